@@ -1,0 +1,344 @@
+"""Agent descriptions: trees of NR chains (report sections 1.1 and 1.2).
+
+An agent is a set of *nodes* (named points: end effectors such as ``left_hand`` and
+junctions such as ``neck``) joined by *chains*. A chain of N links runs from its ``start``
+node to its ``end`` node through N - 1 interior vertices and has N joints:
+
+- joint 0 sits at the start node and measures the first link's **absolute** angle from the
+  world +x axis (counter-clockwise positive). It is always unbounded: after a pivot switch
+  it becomes ``sum(q) - pi`` of the reversed chain, so no range could be kept (report 3.7).
+  This also makes a child chain's first angle independent of its parent chain, which is the
+  report's hierarchical 2x2R design (the neck is a free joint).
+- joint i >= 1 measures link i relative to link i - 1 and has a range ``(lo, hi)`` in
+  radians (``-inf``/``inf`` for unbounded).
+
+Every joint has a rate limit in rad/s; with the agent's control timestep ``control_dt`` it
+gives the report's per-tick dq clamp ``rate * control_dt``. Link masses default to
+``LINEAR_DENSITY * length`` (mass proportional to length, as the original), and every
+effector carries a small point mass ``hand_mass`` (the hand body the grip attaches to).
+
+Chains are listed root first: ``chains[0].start`` is the *canonical root* effector and
+every later chain starts at a node an earlier chain reached, so the list is a tree rooted
+there. The canonical rooting is the MuJoCo model's kinematic tree; the planner re-roots at
+whichever effector is the pivot (see :mod:`stick_mj.kinematics`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from stick_mj.exceptions import AgentError, field_error
+
+LINEAR_DENSITY = 2.0
+"""Default link mass per metre of length, kg/m."""
+
+DEFAULT_HAND_MASS = 0.05
+"""Default point mass of each effector's hand, kg."""
+
+DEFAULT_CONTROL_DT = 0.02
+"""Default control timestep, s (50 Hz)."""
+
+DEFAULT_RATE = 2.0
+"""Default joint rate limit, rad/s: 0.04 rad per 20 ms tick, the original's MAX_DELTA_Q."""
+
+UNBOUNDED = (-math.inf, math.inf)
+
+
+@dataclass(frozen=True)
+class Chain:
+    """One NR chain of a tree, in its declared direction ``start -> end``."""
+
+    name: str
+    start: str
+    end: str
+    lengths: tuple[float, ...]
+    ranges: tuple[tuple[float, float], ...]
+    rates: tuple[float, ...]
+    masses: tuple[float, ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.lengths)
+
+
+@dataclass(frozen=True)
+class Agent:
+    """A tree of NR chains with named end effectors."""
+
+    name: str
+    chains: tuple[Chain, ...]
+    control_dt: float = DEFAULT_CONTROL_DT
+    hand_mass: float = DEFAULT_HAND_MASS
+
+    @property
+    def root(self) -> str:
+        """The canonical root effector (start of the first chain)."""
+        return self.chains[0].start
+
+    @property
+    def nodes(self) -> tuple[str, ...]:
+        """Every node, root first, in the order the chains reach them."""
+        out = [self.root]
+        out.extend(c.end for c in self.chains)
+        return tuple(out)
+
+    @property
+    def effectors(self) -> tuple[str, ...]:
+        """Nodes touched by exactly one chain (the ends that can grab holds), root first."""
+        degree = {node: 0 for node in self.nodes}
+        for c in self.chains:
+            degree[c.start] += 1
+            degree[c.end] += 1
+        return tuple(node for node in self.nodes if degree[node] == 1)
+
+    @property
+    def n_links(self) -> int:
+        return sum(c.n for c in self.chains)
+
+    @property
+    def total_length(self) -> float:
+        return sum(sum(c.lengths) for c in self.chains)
+
+    @property
+    def total_mass(self) -> float:
+        return sum(sum(c.masses) for c in self.chains) + self.hand_mass * len(self.effectors)
+
+    def to_dict(self) -> dict:
+        """The JSON agent-file form of this agent (``load_agent`` reads it back)."""
+
+        def bound(x: float) -> float | None:
+            return None if math.isinf(x) else x
+
+        return {
+            "name": self.name,
+            "control_dt": self.control_dt,
+            "hand_mass": self.hand_mass,
+            "chains": [
+                {
+                    "name": c.name,
+                    "start": c.start,
+                    "end": c.end,
+                    "lengths": list(c.lengths),
+                    "ranges": [[bound(lo), bound(hi)] for lo, hi in c.ranges],
+                    "rates": list(c.rates),
+                    "masses": list(c.masses),
+                }
+                for c in self.chains
+            ],
+        }
+
+
+def make_chain(
+    name: str,
+    start: str,
+    end: str,
+    lengths: list[float],
+    ranges: list[tuple[float, float]] | None = None,
+    rates: list[float] | None = None,
+    masses: list[float] | None = None,
+    source: str = "<agent>",
+) -> Chain:
+    """Build and validate a chain; missing ranges are unbounded, rates and masses default."""
+    where = f"chain {name!r}"
+    lengths = [_number(x, source, f"{where}.lengths[{i}]") for i, x in enumerate(lengths)]
+    n = len(lengths)
+    if n == 0:
+        raise field_error(AgentError, source, f"{where}.lengths", lengths, "a chain needs at least one link")
+    for i, length in enumerate(lengths):
+        if not length > 0 or math.isinf(length):
+            raise field_error(AgentError, source, f"{where}.lengths[{i}]", length, "must be positive and finite")
+    if ranges is None:
+        ranges = [UNBOUNDED] * n
+    if len(ranges) != n:
+        raise field_error(AgentError, source, f"{where}.ranges", ranges, f"needs {n} entries, one per joint")
+    checked_ranges = []
+    for i, r in enumerate(ranges):
+        if r is None:
+            r = UNBOUNDED
+        if not isinstance(r, (list, tuple)) or len(r) != 2:
+            raise field_error(AgentError, source, f"{where}.ranges[{i}]", r, "must be [lo, hi] or null")
+        lo = -math.inf if r[0] is None else _number(r[0], source, f"{where}.ranges[{i}][0]")
+        hi = math.inf if r[1] is None else _number(r[1], source, f"{where}.ranges[{i}][1]")
+        if not lo < hi:
+            raise field_error(AgentError, source, f"{where}.ranges[{i}]", [lo, hi], "lo must be below hi")
+        if i == 0 and (lo, hi) != UNBOUNDED:
+            raise field_error(
+                AgentError, source, f"{where}.ranges[0]", [lo, hi],
+                "the first joint is an absolute angle and must be unbounded (null) for pivot switching",
+            )
+        checked_ranges.append((lo, hi))
+    if rates is None:
+        rates = [DEFAULT_RATE] * n
+    if len(rates) != n:
+        raise field_error(AgentError, source, f"{where}.rates", rates, f"needs {n} entries, one per joint")
+    rates = [_number(x, source, f"{where}.rates[{i}]") for i, x in enumerate(rates)]
+    for i, rate in enumerate(rates):
+        if not rate > 0 or math.isinf(rate):
+            raise field_error(AgentError, source, f"{where}.rates[{i}]", rate, "must be positive and finite (rad/s)")
+    if masses is None:
+        masses = [LINEAR_DENSITY * length for length in lengths]
+    if len(masses) != n:
+        raise field_error(AgentError, source, f"{where}.masses", masses, f"needs {n} entries, one per link")
+    masses = [_number(x, source, f"{where}.masses[{i}]") for i, x in enumerate(masses)]
+    for i, mass in enumerate(masses):
+        if not mass > 0 or math.isinf(mass):
+            raise field_error(AgentError, source, f"{where}.masses[{i}]", mass, "must be positive and finite (kg)")
+    return Chain(name, start, end, tuple(lengths), tuple(checked_ranges), tuple(rates), tuple(masses))
+
+
+def make_agent(
+    name: str,
+    chains: list[Chain],
+    control_dt: float = DEFAULT_CONTROL_DT,
+    hand_mass: float = DEFAULT_HAND_MASS,
+    source: str = "<agent>",
+) -> Agent:
+    """Build and validate an agent: the chains must form a tree listed root first."""
+    if not chains:
+        raise field_error(AgentError, source, "chains", [], "an agent needs at least one chain")
+    control_dt = _number(control_dt, source, "control_dt")
+    if not 0 < control_dt < math.inf:
+        raise field_error(AgentError, source, "control_dt", control_dt, "must be positive and finite (s)")
+    hand_mass = _number(hand_mass, source, "hand_mass")
+    if not 0 < hand_mass < math.inf:
+        raise field_error(AgentError, source, "hand_mass", hand_mass, "must be positive and finite (kg)")
+    names = set()
+    reached = {chains[0].start}
+    for i, c in enumerate(chains):
+        if c.name in names:
+            raise field_error(AgentError, source, f"chains[{i}].name", c.name, "duplicate chain name")
+        names.add(c.name)
+        if c.start not in reached:
+            raise field_error(
+                AgentError, source, f"chains[{i}].start", c.start,
+                "must be the root or a node an earlier chain ends at (chains are listed root first)",
+            )
+        if c.end in reached:
+            raise field_error(
+                AgentError, source, f"chains[{i}].end", c.end,
+                "duplicate node name (a node may end only one chain, and chains must form a tree)",
+            )
+        reached.add(c.end)
+    agent = Agent(name, tuple(chains), control_dt, hand_mass)
+    if len(agent.effectors) < 1:
+        raise field_error(AgentError, source, "chains", [c.name for c in chains], "the agent has no end effector")
+    return agent
+
+
+def _number(x: object, source: str, field: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise field_error(AgentError, source, field, x, "must be a number")
+    return float(x)
+
+
+# --- presets -------------------------------------------------------------------------------
+
+HALF_PI = math.pi / 2
+
+
+def chain4() -> Agent:
+    """The report's 4R chain modelling two arms: 0.2 m links, clamps of the original (section 1)."""
+    return make_agent(
+        "chain4",
+        [
+            make_chain(
+                "body", "left_hand", "right_hand", [0.2] * 4,
+                ranges=[UNBOUNDED, (0.0, HALF_PI), (-HALF_PI, math.pi), (0.0, HALF_PI)],
+            )
+        ],
+    )
+
+
+def two_arm() -> Agent:
+    """The report's 2x2R tree: two 2R arms of 0.2 m links joined at a free neck.
+
+    Elbow ranges are the original's, (-pi, 0) in each arm's hold-to-neck-to-hand direction,
+    which is (0, pi) in the canonical left-hand-to-right-hand direction for both elbows.
+    """
+    return make_agent(
+        "two_arm",
+        [
+            make_chain("left_arm", "left_hand", "neck", [0.2, 0.2], ranges=[UNBOUNDED, (0.0, math.pi)]),
+            make_chain("right_arm", "neck", "right_hand", [0.2, 0.2], ranges=[UNBOUNDED, (0.0, math.pi)]),
+        ],
+    )
+
+
+def chain_n(n: int) -> Agent:
+    """An NR chain of total length 0.8 m with interior joints in (-pi/2, pi/2)."""
+    return make_agent(
+        f"chain:{n}",
+        [
+            make_chain(
+                "body", "left_hand", "right_hand", [0.8 / n] * n,
+                ranges=[UNBOUNDED] + [(-HALF_PI, HALF_PI)] * (n - 1),
+            )
+        ],
+    )
+
+
+PRESETS = {"chain4": chain4, "two_arm": two_arm}
+
+
+def load_agent(name_or_path: str | Path) -> Agent:
+    """A preset (``chain4``, ``two_arm``, ``chain:N``) or a JSON agent file."""
+    text = str(name_or_path)
+    if text in PRESETS:
+        return PRESETS[text]()
+    if text.startswith("chain:"):
+        tail = text.split(":", 1)[1]
+        if not tail.isdigit() or int(tail) < 1:
+            raise field_error(AgentError, "--agent", "agent", text, "chain:N needs a whole number N >= 1")
+        return chain_n(int(tail))
+    path = Path(text)
+    if path.suffix != ".json" and not path.exists():
+        known = ", ".join([*PRESETS, "chain:N"])
+        raise field_error(AgentError, "--agent", "agent", text, f"unknown preset (known: {known}) and no such file")
+    return agent_from_file(path)
+
+
+def agent_from_file(path: Path) -> Agent:
+    """Read a JSON agent file (the form :meth:`Agent.to_dict` writes)."""
+    source = str(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise field_error(AgentError, source, "file", source, "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise field_error(AgentError, source, "file", source, f"cannot read: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise AgentError(f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    return agent_from_dict(data, source)
+
+
+def agent_from_dict(data: object, source: str = "<agent>") -> Agent:
+    if not isinstance(data, dict):
+        raise field_error(AgentError, source, "(top level)", type(data).__name__, "must be a JSON object")
+    chains_data = data.get("chains")
+    if not isinstance(chains_data, list):
+        raise field_error(AgentError, source, "chains", chains_data, "must be a list of chain objects")
+    chains = []
+    for i, c in enumerate(chains_data):
+        if not isinstance(c, dict):
+            raise field_error(AgentError, source, f"chains[{i}]", c, "must be an object")
+        for key in ("name", "start", "end"):
+            if not isinstance(c.get(key), str) or not c.get(key):
+                raise field_error(AgentError, source, f"chains[{i}].{key}", c.get(key), "must be a non-empty string")
+        for key in ("lengths", "ranges", "rates", "masses"):
+            if key in c and not isinstance(c[key], list):
+                raise field_error(AgentError, source, f"chains[{i}].{key}", c[key], "must be a list")
+        if "lengths" not in c:
+            raise field_error(AgentError, source, f"chains[{i}].lengths", None, "is required")
+        chains.append(
+            make_chain(c["name"], c["start"], c["end"], c["lengths"], c.get("ranges"), c.get("rates"),
+                       c.get("masses"), source)
+        )
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str):
+        raise field_error(AgentError, source, "name", name, "must be a string")
+    return make_agent(
+        name, chains, data.get("control_dt", DEFAULT_CONTROL_DT), data.get("hand_mass", DEFAULT_HAND_MASS), source
+    )

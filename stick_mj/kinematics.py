@@ -1,0 +1,262 @@
+"""Batched forward kinematics of a tree of NR chains rooted at a pivot (report 1.1, 1.2, 3.2, 3.7).
+
+A :class:`Rooting` is an agent seen from one pivot effector: every chain is oriented away
+from the pivot and its joints are the planner's coordinates ``q`` (one per link). Within an
+oriented chain, link ``m`` has the absolute angle
+
+    theta_m = sum_{j <= m} q_j            (so theta = C q, C a 0/1 matrix per chain)
+
+because each chain's joint 0 is absolute. The link vectors are ``e_l = l_l (cos theta_l,
+sin theta_l)`` and every vertex is the pivot plus the link vectors on its path,
+``v_k = p + sum_l P_kl e_l``. The whole-body centre of mass (link masses at link midpoints,
+hand point masses at effectors) is also linear in the link vectors,
+``com = p + sum_l w_l e_l``. Derivatives follow from ``d e_l / d theta_l = z x e_l =
+l_l (-sin theta_l, cos theta_l)``:
+
+    d v_k / d q_j = sum_l P_kl C_lj (z x e_l),      d com / d q_j = sum_l w_l C_lj (z x e_l).
+
+Both are exact for any number of links and any tree; the COM one equals
+``sum_{i >= j} (m_i / M) z x (mid_i - v_j)`` summed over the links j moves (the original's
+recursion was wrong from the third joint on).
+
+All functions broadcast over leading batch dimensions: ``q`` is ``(..., n)`` and ``pivot``
+is ``(..., 2)`` (or ``(2,)``). Positions are in the wall plane, (x, y) = world (x, z).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from stick_mj.agents import Agent
+
+
+@dataclass(frozen=True)
+class OrientedChain:
+    """A chain of the agent as the pivot sees it."""
+
+    name: str
+    agent_index: int  # index into agent.chains
+    reversed: bool  # True when oriented end -> start of its declared direction
+    start: str  # node at the oriented base
+    end: str  # node at the oriented tip
+    dofs: slice  # its joints (and links) in q
+    parent: int  # index of the oriented chain whose tip is this chain's base, -1 at the pivot
+
+
+class Rooting:
+    """An agent re-rooted at a pivot effector, with the matrices of its kinematics."""
+
+    def __init__(self, agent: Agent, pivot: str, dtype: type = np.float64):
+        if pivot not in agent.effectors:
+            raise ValueError(f"{pivot!r} is not an effector of {agent.name} ({', '.join(agent.effectors)})")
+        self.agent = agent
+        self.pivot = pivot
+        self.dtype = np.dtype(dtype)
+        self.chains = self._orient(agent, pivot)
+        n = agent.n_links
+        self.n = n
+
+        lengths, masses, lo, hi, rates, canonical = [], [], [], [], [], []
+        offsets = np.cumsum([0] + [c.n for c in agent.chains])
+        for oc in self.chains:
+            c = agent.chains[oc.agent_index]
+            order = range(c.n - 1, -1, -1) if oc.reversed else range(c.n)
+            lengths += [c.lengths[m] for m in order]
+            masses += [c.masses[m] for m in order]
+            canonical += [int(offsets[oc.agent_index]) + m for m in order]
+            if oc.reversed:
+                # report 3.7: reversed joint i (i >= 1) is old joint n - i with range (-hi, -lo)
+                ranges = [c.ranges[0]] + [(-c.ranges[c.n - i][1], -c.ranges[c.n - i][0]) for i in range(1, c.n)]
+                rates += [c.rates[0]] + [c.rates[c.n - i] for i in range(1, c.n)]
+            else:
+                ranges = list(c.ranges)
+                rates += list(c.rates)
+            lo += [r[0] for r in ranges]
+            hi += [r[1] for r in ranges]
+        self.lengths = np.array(lengths, dtype=self.dtype)
+        self.masses = np.array(masses, dtype=self.dtype)
+        self.lo = np.array(lo, dtype=self.dtype)
+        self.hi = np.array(hi, dtype=self.dtype)
+        self.rates = np.array(rates, dtype=self.dtype)
+        self.max_step = self.rates * agent.control_dt
+        """Per-joint dq clamp per control tick, rad (report 3.1)."""
+        self.canonical_link = np.array(canonical)
+        """For each link here, its index in the canonical (agent-root) rooting."""
+
+        # theta = q @ C.T, C[l, j] = 1 when j is in l's chain at or before l
+        C = np.zeros((n, n))
+        first = np.zeros(n, dtype=bool)
+        for oc in self.chains:
+            s = oc.dofs
+            first[s.start] = True
+            C[s, s] = np.tril(np.ones((s.stop - s.start,) * 2))
+        self.C = C.astype(self.dtype)
+        self.first_joint = first
+        """True for each chain's absolute (always unbounded) joint 0."""
+
+        # vertices: 0 is the pivot, then each oriented chain's vertices after its base
+        self.vertex_of: dict[str, int] = {pivot: 0}
+        link_start = np.zeros(n, dtype=int)
+        link_end = np.zeros(n, dtype=int)
+        paths = [np.zeros(n)]
+        for oc in self.chains:
+            base = self.vertex_of[oc.start]
+            for l in range(oc.dofs.start, oc.dofs.stop):
+                link_start[l] = base
+                row = paths[base].copy()
+                row[l] = 1.0
+                paths.append(row)
+                base = len(paths) - 1
+                link_end[l] = base
+            self.vertex_of[oc.end] = base
+        self.P = np.array(paths, dtype=self.dtype)
+        self.n_vertices = len(paths)
+        self.link_start = link_start
+        self.link_end = link_end
+        self.effector_vertex = {e: self.vertex_of[e] for e in agent.effectors}
+
+        # mass elements: each link (mass at its midpoint) and each hand (point mass at its
+        # effector), as weight rows on the link vectors, each owned by the link it rides on
+        rows, element_mass, owner = [], [], []
+        for l in range(n):
+            row = self.P[link_start[l]].copy()
+            row[l] += 0.5
+            rows.append(row)
+            element_mass.append(float(self.masses[l]))
+            owner.append(l)
+        for e in agent.effectors:
+            v = self.vertex_of[e]
+            rows.append(self.P[v])
+            element_mass.append(agent.hand_mass)
+            owner.append(int(np.flatnonzero(link_end == v)[0]) if v else 0)
+        self._element_rows = np.array(rows)
+        self._element_mass = np.array(element_mass)
+        self._element_owner = np.array(owner)
+        self.total_mass = float(self._element_mass.sum())
+        self.com_weights = self.discounted_com_weights(np.ones(n))
+
+    def discounted_com_weights(self, discount: np.ndarray) -> np.ndarray:
+        """COM weights with each mass element scaled by the discount of the link it rides on.
+
+        ``discount = 1`` gives the exact whole-body COM weights ``w``. A discount below 1 on
+        links far from the pivot makes them care less about the COM (report 3.2, Notes); the
+        result is the exact gradient of the discounted COM ``p + sum_l w'_l e_l``.
+        """
+        share = self._element_mass * np.asarray(discount, dtype=float)[self._element_owner] / self.total_mass
+        return (share @ self._element_rows).astype(self.dtype)
+
+    @staticmethod
+    def _orient(agent: Agent, pivot: str) -> list[OrientedChain]:
+        touching: dict[str, list[int]] = {}
+        for i, c in enumerate(agent.chains):
+            touching.setdefault(c.start, []).append(i)
+            touching.setdefault(c.end, []).append(i)
+        out: list[OrientedChain] = []
+        tip_of: dict[str, int] = {}
+        seen: set[int] = set()
+        queue = deque([pivot])
+        offset = 0
+        while queue:
+            node = queue.popleft()
+            for i in touching[node]:
+                if i in seen:
+                    continue
+                seen.add(i)
+                c = agent.chains[i]
+                rev = c.end == node
+                far = c.start if rev else c.end
+                out.append(OrientedChain(c.name, i, rev, node, far, slice(offset, offset + c.n), tip_of.get(node, -1)))
+                tip_of[far] = len(out) - 1
+                offset += c.n
+                queue.append(far)
+        return out
+
+    # --- forward kinematics ---------------------------------------------------------------
+
+    def link_angles(self, q: np.ndarray) -> np.ndarray:
+        """Absolute angle of every link, ``(..., n)``."""
+        return q @ self.C.T
+
+    def link_vectors(self, q: np.ndarray) -> np.ndarray:
+        """Link vectors ``e_l``, ``(..., n, 2)``."""
+        theta = self.link_angles(q)
+        return np.stack([np.cos(theta), np.sin(theta)], axis=-1) * self.lengths[:, None]
+
+    def vertices(self, q: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+        """Every vertex position, ``(..., n_vertices, 2)``; vertex 0 is the pivot."""
+        return np.asarray(pivot, dtype=self.dtype)[..., None, :] + self.P @ self.link_vectors(q)
+
+    def point(self, q: np.ndarray, pivot: np.ndarray, vertex: int) -> np.ndarray:
+        """One vertex position, ``(..., 2)``."""
+        return np.asarray(pivot, dtype=self.dtype) + np.einsum("l,...ld->...d", self.P[vertex], self.link_vectors(q))
+
+    def com(self, q: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+        """Whole-body centre of mass, ``(..., 2)``."""
+        return np.asarray(pivot, dtype=self.dtype) + np.einsum(
+            "l,...ld->...d", self.com_weights, self.link_vectors(q)
+        )
+
+    def _jacobian(self, weights: np.ndarray, q: np.ndarray) -> np.ndarray:
+        theta = self.link_angles(q)
+        perp = np.stack([-np.sin(theta), np.cos(theta)], axis=-2) * self.lengths  # (..., 2, n)
+        return (perp * weights) @ self.C  # (..., 2, n): sum_l w_l perp_l C_lj
+
+    def jacobian(self, q: np.ndarray, vertex: int) -> np.ndarray:
+        """``d v_vertex / d q``, ``(..., 2, n)``."""
+        return self._jacobian(self.P[vertex], q)
+
+    def com_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """``d com / d q``, ``(..., 2, n)``."""
+        return self._jacobian(self.com_weights, q)
+
+    def discounted_com_jacobian(self, q: np.ndarray, discount: np.ndarray) -> np.ndarray:
+        """Jacobian of the discounted COM (see :meth:`discounted_com_weights`), ``(..., 2, n)``."""
+        return self._jacobian(self.discounted_com_weights(discount), q)
+
+    # --- pivot switching (report 3.7) -----------------------------------------------------
+
+    def convert(self, q: np.ndarray, pivot: np.ndarray, other: Rooting) -> tuple[np.ndarray, np.ndarray]:
+        """The same pose in ``other``'s coordinates: ``(q_other, pivot_other)``.
+
+        Links whose orientation flips get ``theta - pi`` (so one switch of a chain gives the
+        report's ``q' = [sum(q) - pi, -q_{n-1}, ..., -q_1]``), then each chain's joints are
+        the differences of consecutive link angles. Vertices are preserved exactly; switching
+        back gives the same vertices and clamps, with q_0 shifted by -2 pi as in the original.
+        """
+        theta = self.link_angles(q)
+        canonical = np.empty_like(theta)
+        canonical[..., self.canonical_link] = theta
+        mine = np.zeros(self.n, dtype=bool)
+        mine[self.canonical_link] = self._flipped()
+        theirs = np.zeros(self.n, dtype=bool)
+        theirs[other.canonical_link] = other._flipped()
+        canonical = canonical - math.pi * (mine != theirs)
+        theta_other = canonical[..., other.canonical_link]
+        q_other = theta_other.copy()
+        q_other[..., 1:] -= theta_other[..., :-1]
+        q_other[..., other.first_joint] = theta_other[..., other.first_joint]
+        pivot_other = self.point(q, pivot, self.vertex_of[other.pivot])
+        return q_other, pivot_other
+
+    def _flipped(self) -> np.ndarray:
+        """For each link here, whether it points against its declared (canonical) direction."""
+        out = np.zeros(self.n, dtype=bool)
+        for oc in self.chains:
+            out[oc.dofs] = oc.reversed
+        return out
+
+    def clamp(self, q: np.ndarray) -> np.ndarray:
+        """Hard-clamp joints to their ranges (report 3.1)."""
+        return np.clip(q, self.lo, self.hi)
+
+    def clamp_step(self, dq: np.ndarray) -> np.ndarray:
+        """Clamp each joint's change per tick to its rate limit (report 3.1, a per-joint box)."""
+        return np.clip(dq, -self.max_step, self.max_step)
+
+    def violations(self, q: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """Joints outside their ranges, ``(..., n)`` bool."""
+        return (q < self.lo - tol) | (q > self.hi + tol)

@@ -1,0 +1,155 @@
+"""Route files: holds on the wall and the order the free effector must reach them (report 1.3).
+
+A route is JSON::
+
+    {"name": "standard",
+     "holds": {"start": [0.0, -0.1], "h0": [0.0, 0.0], ...},   # id -> [x, z] in metres
+     "start": {"left_hand": "start"},                           # effector -> hold at t = 0
+     "sequence": ["h0", "c1", ...]}                             # holds to reach, last = finish
+
+Positions are in the wall plane (x right, z up). Keys other than these four are kept in
+:attr:`Route.extra` for later features (e.g. stances of multi-limb agents).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from stick_mj.agents import Agent
+from stick_mj.exceptions import RouteError, field_error
+
+ROUTES_DIR = Path(__file__).resolve().parent.parent / "assets" / "routes"
+
+
+@dataclass(frozen=True)
+class Route:
+    name: str
+    holds: dict[str, tuple[float, float]]
+    start: dict[str, str]
+    sequence: tuple[str, ...]
+    extra: dict = field(default_factory=dict)
+    source: str = "<route>"
+
+    def position(self, hold: str) -> tuple[float, float]:
+        return self.holds[hold]
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "holds": {k: list(v) for k, v in self.holds.items()},
+            "start": dict(self.start),
+            "sequence": list(self.sequence),
+            **self.extra,
+        }
+
+    def check_agent(self, agent: Agent) -> None:
+        """Raise :class:`RouteError` if the route names an effector the agent does not have."""
+        for effector in self.start:
+            if effector not in agent.effectors:
+                raise field_error(
+                    RouteError, self.source, f"start.{effector}", effector,
+                    f"agent {agent.name} has no such effector (it has {', '.join(agent.effectors)})",
+                )
+
+
+def builtin_routes() -> list[str]:
+    return sorted(p.stem for p in ROUTES_DIR.glob("*.json"))
+
+
+def load_route(name_or_path: str | Path) -> Route:
+    """A built-in route by name (``assets/routes/NAME.json``) or a route file."""
+    text = str(name_or_path)
+    builtin = ROUTES_DIR / f"{text}.json"
+    if "/" not in text and not text.endswith(".json") and builtin.exists():
+        return route_from_file(builtin, source=text)
+    path = Path(text)
+    if not path.exists():
+        raise field_error(
+            RouteError, "--route", "route", text,
+            f"no such file and no built-in route of that name (built-in: {', '.join(builtin_routes())})",
+        )
+    return route_from_file(path)
+
+
+def route_from_file(path: Path, source: str | None = None) -> Route:
+    source = source or str(path)
+    try:
+        raw = path.read_bytes()
+        data = json.loads(raw.decode("utf-8"), object_pairs_hook=_no_duplicate_keys)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise field_error(RouteError, source, "file", str(path), f"cannot read: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise RouteError(f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    except _DuplicateKey as exc:
+        where = "holds" if exc.in_holds else "(object)"
+        raise field_error(RouteError, source, where, exc.key, "duplicate id") from None
+    except RecursionError:
+        raise RouteError(f"{source}: malformed JSON: nested too deeply") from None
+    return route_from_dict(data, source)
+
+
+def route_from_dict(data: object, source: str = "<route>") -> Route:
+    """Validate a decoded route; every error names the source, the field and the value."""
+    if not isinstance(data, dict):
+        raise field_error(RouteError, source, "(top level)", type(data).__name__, "must be a JSON object")
+    for key in ("name", "holds", "start", "sequence"):
+        if key not in data:
+            raise field_error(RouteError, source, key, None, "is required")
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        raise field_error(RouteError, source, "name", name, "must be a non-empty string")
+
+    holds_data = data["holds"]
+    if not isinstance(holds_data, dict) or not holds_data:
+        raise field_error(RouteError, source, "holds", holds_data, "must be a non-empty object of id: [x, z]")
+    holds: dict[str, tuple[float, float]] = {}
+    for hold_id, pos in holds_data.items():
+        where = f"holds.{hold_id}"
+        if not hold_id:
+            raise field_error(RouteError, source, "holds", hold_id, "hold ids must be non-empty")
+        if not isinstance(pos, list) or len(pos) != 2:
+            raise field_error(RouteError, source, where, pos, "must be [x, z]")
+        for axis, x in zip("xz", pos, strict=True):
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise field_error(RouteError, source, f"{where}.{axis}", x, "must be a number")
+            if not math.isfinite(x):
+                raise field_error(RouteError, source, f"{where}.{axis}", x, "must be finite")
+        holds[hold_id] = (float(pos[0]), float(pos[1]))
+
+    start_data = data["start"]
+    if not isinstance(start_data, dict) or not start_data:
+        raise field_error(RouteError, source, "start", start_data, "must be a non-empty object of effector: hold id")
+    start: dict[str, str] = {}
+    for effector, hold_id in start_data.items():
+        if not isinstance(hold_id, str) or hold_id not in holds:
+            raise field_error(RouteError, source, f"start.{effector}", hold_id, "unknown hold id")
+        start[effector] = hold_id
+
+    sequence_data = data["sequence"]
+    if not isinstance(sequence_data, list) or not sequence_data:
+        raise field_error(RouteError, source, "sequence", sequence_data, "must be a non-empty list of hold ids")
+    for i, hold_id in enumerate(sequence_data):
+        if not isinstance(hold_id, str) or hold_id not in holds:
+            raise field_error(RouteError, source, f"sequence[{i}]", hold_id, "unknown hold id")
+
+    extra = {k: v for k, v in data.items() if k not in ("name", "holds", "start", "sequence")}
+    return Route(name, holds, start, tuple(sequence_data), extra, source)
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: str, in_holds: bool):
+        self.key, self.in_holds = key, in_holds
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, object]]) -> dict:
+    """``json.loads`` silently keeps the last of duplicate keys; a route must not have any."""
+    out: dict = {}
+    for key, value in pairs:
+        if key in out:
+            numeric = isinstance(value, list)
+            raise _DuplicateKey(key, numeric)
+        out[key] = value
+    return out
