@@ -31,10 +31,12 @@ def run_model(args: argparse.Namespace) -> int:
     from stick_mj.agents import load_agent
     from stick_mj.atomic import write_text
     from stick_mj.routes import load_route
-    from stick_mj.scene import SceneOptions, build_scene
 
     agent = load_agent(args.agent)
     route = load_route(args.route)
+    route.check_agent(agent)
+    from stick_mj.scene import SceneOptions, build_scene  # after validation: errors come fast
+
     scene = build_scene(agent, route, SceneOptions(grip=args.grip))
     write_text(args.out, scene.to_xml())
     print(f"wrote {args.out}: {scene.model.nbody} bodies, {scene.model.njnt} joints, "
