@@ -280,7 +280,25 @@ def chain_n(n: int) -> Agent:
     )
 
 
-PRESETS = {"chain4": chain4, "two_arm": two_arm}
+def four_limb() -> Agent:
+    """A human-like stick figure: two 2R arms and a torso meeting at the neck, two 2R legs at the hip.
+
+    A tree with a three-way junction at each end of the torso (report 1.2, Future work). Knees
+    bend forward (canonical direction from the hip), elbows as in :func:`two_arm`.
+    """
+    return make_agent(
+        "four_limb",
+        [
+            make_chain("left_arm", "left_hand", "neck", [0.2, 0.2], ranges=[UNBOUNDED, (0.0, math.pi)]),
+            make_chain("right_arm", "neck", "right_hand", [0.2, 0.2], ranges=[UNBOUNDED, (0.0, math.pi)]),
+            make_chain("torso", "neck", "hip", [0.25, 0.25], ranges=[UNBOUNDED, (-0.5, 0.5)]),
+            make_chain("left_leg", "hip", "left_foot", [0.25, 0.25], ranges=[UNBOUNDED, (0.0, 2.5)]),
+            make_chain("right_leg", "hip", "right_foot", [0.25, 0.25], ranges=[UNBOUNDED, (-2.5, 0.0)]),
+        ],
+    )
+
+
+PRESETS = {"chain4": chain4, "two_arm": two_arm, "four_limb": four_limb}
 
 
 def load_agent(name_or_path: str | Path) -> Agent:
