@@ -1,0 +1,243 @@
+"""Offscreen video of a climb (report Fig. 17): MuJoCo's renderer through EGL, MP4 by imageio.
+
+A :class:`VideoRecorder` renders the scene's own MjModel from one of its cameras (``track``
+follows the agent, ``route`` shows the whole wall), adds what the model does not contain as
+decoration geoms of the render scene (the route as line segments between consecutive holds,
+the current goal and the centre of mass as markers), and prints an overlay (ticks, holds
+reached) into the RGB frame with PIL. Frames are taken at a fixed video rate from the
+simulation clock: frame k is the state at the first control tick with ``time >= k / fps``,
+so a run of duration T gives ``floor(T * fps) + 1`` frames whatever the control rate.
+
+The MP4 goes through imageio's FFMPEG plugin, whose ``imageio-ffmpeg`` wheel ships its own
+encoder binary (no system ffmpeg), into a temporary file that is renamed onto the target only
+when the recorder closes without an error (:mod:`stick_mj.atomic`): an interrupted run leaves
+no partial video. Shadows and reflections are switched off: on a software (llvmpipe) EGL
+context they cost ~5x the rest of the frame.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from stick_mj.atomic import atomic_path
+from stick_mj.exceptions import SceneError, field_error
+
+CAMERAS = ("track", "route")
+
+ROUTE_RGBA = np.array([0.55, 0.55, 0.55, 1.0], dtype=np.float32)
+GOAL_RGBA = np.array([0.1, 0.85, 0.2, 1.0], dtype=np.float32)
+COM_RGBA = np.array([0.9, 0.1, 0.1, 1.0], dtype=np.float32)
+REACHED_RGBA = np.array([0.2, 0.45, 0.95, 1.0], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class VideoOptions:
+    """Size, rate and camera of the video."""
+
+    width: int = 640
+    height: int = 480
+    fps: int = 30
+    camera: str = "track"
+    marker_radius: float = 0.015
+    """Radius of the goal and COM markers, m."""
+    line_width: float = 2.0
+    """Width of the route lines, pixels."""
+
+    def check(self) -> None:
+        for name in ("width", "height", "fps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise field_error(SceneError, "video", name, value, "must be a positive whole number")
+        if self.width % 2 or self.height % 2:
+            raise field_error(SceneError, "video", "size", (self.width, self.height), "H.264 needs even sizes")
+        if self.camera not in CAMERAS:
+            raise field_error(SceneError, "video", "camera", self.camera, f"must be one of {', '.join(CAMERAS)}")
+
+
+@dataclass(frozen=True)
+class Overlay:
+    """What one frame shows beyond the model: wall-plane points (x, z) and text lines."""
+
+    goal: tuple[float, float] | None
+    com: tuple[float, float]
+    reached: Sequence[tuple[float, float]] = ()
+    text: Sequence[str] = ()
+
+
+def expected_frames(duration: float, fps: int) -> int:
+    """Frames a recorder takes over a run of ``duration`` seconds (see the module docstring)."""
+    return math.floor(duration * fps + 1e-9) + 1
+
+
+def frame_count(path: str | Path) -> int:
+    """Decode an MP4 and count its frames (for tests and checks)."""
+    import imageio.v2 as imageio
+
+    with contextlib.closing(imageio.get_reader(str(path), format="FFMPEG")) as reader:
+        return sum(1 for _ in reader)
+
+
+class VideoRecorder:
+    """Render frames of a running simulation into an MP4, atomically.
+
+    Use as a context manager; call :meth:`capture` after every control tick (it renders only
+    when a video frame is due) and :meth:`frame` to render one RGB image without writing.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        model,
+        route_points: np.ndarray,
+        options: VideoOptions = VideoOptions(),
+        plane_y: float = 0.0,
+    ):
+        options.check()
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        import mujoco
+
+        self._mujoco = mujoco
+        self.path = Path(path)
+        self.model = model
+        self.options = options
+        self.plane_y = plane_y
+        self.route_points = np.asarray(route_points, dtype=float).reshape(-1, 2)
+        has_camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, options.camera) >= 0
+        self._camera = options.camera if has_camera else -1  # -1: MuJoCo's free camera
+        self._offwidth, self._offheight = int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
+        if options.width > self._offwidth or options.height > self._offheight:
+            raise field_error(
+                SceneError, "video", "size", (options.width, options.height),
+                f"exceeds the model's offscreen buffer {self._offwidth}x{self._offheight} (visual/global offwidth)",
+            )
+        self._renderer = mujoco.Renderer(model, options.height, options.width)
+        self._stack: contextlib.ExitStack | None = None
+        self._writer = None
+        self.frames = 0
+        self._font = None
+
+    # --- lifecycle --------------------------------------------------------------------------
+
+    def __enter__(self) -> VideoRecorder:
+        import imageio.v2 as imageio
+
+        stack = contextlib.ExitStack()
+        try:
+            tmp = stack.enter_context(atomic_path(self.path))
+            self._writer = imageio.get_writer(
+                str(tmp), format="FFMPEG", fps=self.options.fps, codec="libx264", quality=6,
+                pixelformat="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
+                output_params=["-preset", "veryfast"],
+            )
+            stack.callback(self._writer.close)  # LIFO: the encoder closes before the rename
+        except BaseException:
+            stack.close()
+            raise
+        self._stack = stack
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        stack, self._stack = self._stack, None
+        try:
+            if stack is not None:
+                stack.__exit__(exc_type, exc, tb)
+        finally:
+            self._renderer.close()
+
+    # --- frames -----------------------------------------------------------------------------
+
+    def due(self, time: float) -> bool:
+        """Whether the state at simulation time ``time`` gives the next video frame."""
+        return time + 1e-9 >= self.frames / self.options.fps
+
+    def capture(self, data, overlay: Overlay) -> bool:
+        """Render and append a frame if one is due at ``data.time``; return whether it did."""
+        if self._writer is None:
+            raise RuntimeError("VideoRecorder.capture outside its with-block")
+        if not self.due(data.time):
+            return False
+        self._writer.append_data(self.frame(data, overlay))
+        self.frames += 1
+        return True
+
+    def frame(self, data, overlay: Overlay) -> np.ndarray:
+        """One RGB frame ``(height, width, 3)`` uint8 of ``data`` with the overlay."""
+        mujoco = self._mujoco
+        r = self._renderer
+        r.update_scene(data, camera=self._camera)
+        scn = r.scene
+        scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        for a, b in zip(self.route_points[:-1], self.route_points[1:], strict=True):
+            if np.allclose(a, b):
+                continue
+            self._line(scn, a, b, ROUTE_RGBA)
+        for p in overlay.reached:
+            self._sphere(scn, p, 0.6 * self.options.marker_radius, REACHED_RGBA)
+        if overlay.goal is not None:
+            self._sphere(scn, overlay.goal, self.options.marker_radius, GOAL_RGBA)
+        self._sphere(scn, overlay.com, self.options.marker_radius, COM_RGBA)
+        image = r.render()
+        if overlay.text:
+            image = self._text(image, overlay.text)
+        return image
+
+    def _world(self, p: Sequence[float], dy: float = 0.0) -> np.ndarray:
+        # in front of the wall plane (toward the cameras at -y), so the marker is not hidden
+        return np.array([p[0], self.plane_y - dy, p[1]], dtype=float)
+
+    def _new_geom(self, scn):
+        if scn.ngeom >= scn.maxgeom:
+            return None
+        g = scn.geoms[scn.ngeom]
+        scn.ngeom += 1
+        return g
+
+    def _line(self, scn, a: np.ndarray, b: np.ndarray, rgba: np.ndarray) -> None:
+        mujoco = self._mujoco
+        g = self._new_geom(scn)
+        if g is None:
+            return
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, self.options.line_width,
+                             self._world(a, 0.005), self._world(b, 0.005))
+
+    def _sphere(self, scn, p: Sequence[float], radius: float, rgba: np.ndarray) -> None:
+        mujoco = self._mujoco
+        g = self._new_geom(scn)
+        if g is None:
+            return
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]),
+                            self._world(p, 0.03), np.eye(3).ravel(), rgba)
+
+    def _text(self, image: np.ndarray, lines: Sequence[str]) -> np.ndarray:
+        from PIL import Image, ImageDraw, ImageFont
+
+        if self._font is None:
+            self._font = ImageFont.load_default(size=max(12, self.options.height // 30))
+        pil = Image.fromarray(image)
+        draw = ImageDraw.Draw(pil)
+        text = "\n".join(lines)
+        x, y = 10, 8
+        box = draw.multiline_textbbox((x, y), text, font=self._font)
+        draw.rectangle((box[0] - 4, box[1] - 4, box[2] + 4, box[3] + 4), fill=(0, 0, 0))
+        draw.multiline_text((x, y), text, fill=(255, 255, 255), font=self._font)
+        return np.asarray(pil)
+
+
+def save_png(path: str | Path, image: np.ndarray) -> None:
+    """Write one RGB frame as a PNG, atomically."""
+    from PIL import Image
+
+    with atomic_path(path) as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")

@@ -1,0 +1,84 @@
+"""Offscreen video: frame timing, decoding, overlay drawing, atomic output, option errors."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco
+import numpy as np
+import pytest
+
+from stick_mj.exceptions import SceneError
+from stick_mj.render import Overlay, VideoOptions, VideoRecorder, expected_frames, frame_count
+
+XML = """
+<mujoco>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <worldbody>
+    <light pos="0 -2 3"/>
+    <camera name="track" pos="0 -2 0.3" xyaxes="1 0 0 0 0 1"/>
+    <geom type="plane" size="2 2 .1" zaxis="0 -1 0" pos="0 0.05 0"/>
+    <body pos="0 0 0.5"><joint type="hinge" axis="0 -1 0"/>
+      <geom type="capsule" fromto="0 0 0 0.4 0 0" size=".02"/></body>
+  </worldbody>
+</mujoco>
+"""
+ROUTE = np.array([[0.0, 0.0], [0.3, 0.3], [0.6, 0.0], [0.6, 0.0]])
+SMALL = VideoOptions(width=160, height=120, fps=10)
+
+
+@pytest.fixture
+def sim():
+    model = mujoco.MjModel.from_xml_string(XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def run_ticks(model, data, recorder, ticks: int, dt: float = 0.02) -> None:
+    for k in range(ticks):
+        data.time = k * dt
+        recorder.capture(data, Overlay(goal=(0.3, 0.3), com=(0.1, 0.4), text=[f"ticks {k}"]))
+
+
+def test_frames_follow_the_simulation_clock_and_decode(sim, tmp_path):
+    model, data = sim
+    path = tmp_path / "v.mp4"
+    with VideoRecorder(path, model, ROUTE, SMALL) as rec:
+        run_ticks(model, data, rec, 51)  # 1.0 s of simulation at 50 Hz
+    assert rec.frames == expected_frames(1.0, SMALL.fps) == 11
+    assert frame_count(path) == 11
+
+
+def test_overlay_markers_and_text_are_drawn(sim, tmp_path):
+    model, data = sim
+    rec = VideoRecorder(tmp_path / "unused.mp4", model, ROUTE, VideoOptions(camera="track"))
+    bare = rec.frame(data, Overlay(goal=None, com=(5.0, 5.0)))
+    marked = rec.frame(data, Overlay(goal=(0.3, 0.3), com=(0.1, 0.4)))
+    texted = rec.frame(data, Overlay(goal=None, com=(5.0, 5.0), text=["ticks 7"]))
+    assert bare.shape == (480, 640, 3) and bare.dtype == np.uint8
+    assert (np.abs(marked.astype(int) - bare).sum(axis=2) > 60).sum() > 20  # the goal and COM spheres
+    diff = np.abs(texted.astype(int) - bare).sum(axis=2) > 60
+    assert diff[:60, :200].any() and not diff[240:].any()  # text only in the top-left box
+
+
+def test_interrupted_video_leaves_no_file(sim, tmp_path):
+    model, data = sim
+    path = tmp_path / "v.mp4"
+    with pytest.raises(KeyboardInterrupt), VideoRecorder(path, model, ROUTE, SMALL) as rec:
+        run_ticks(model, data, rec, 5)
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "options", [VideoOptions(width=0), VideoOptions(fps=-1), VideoOptions(width=161), VideoOptions(camera="side"),
+                VideoOptions(width=1280, height=960)],
+)
+def test_bad_options_are_one_line_errors(sim, tmp_path, options):
+    model, _ = sim
+    with pytest.raises(SceneError) as info:
+        VideoRecorder(tmp_path / "v.mp4", model, ROUTE, options)
+    assert "\n" not in str(info.value) and "video" in str(info.value)
