@@ -44,7 +44,29 @@ def run_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_plot_policy(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plot-policy", help="draw a neck policy: distance, direction and texture maps (PNG)")
+    p.add_argument("--weights", type=Path, required=True, help="policy weights (.safetensors)")
+    p.add_argument("--out", type=Path, required=True, help="directory for distance.png, direction.png, texture.png")
+    p.add_argument("--stripe", type=float, default=0.1, help="texture stripe width, m (the original used 1)")
+
+
+def run_plot_policy(args: argparse.Namespace) -> int:
+    from stick_mj.exceptions import PolicyError, field_error
+    from stick_mj.policy import NeckPolicy
+    from stick_mj.policy_plots import plot_policy
+
+    if not args.stripe > 0:
+        raise field_error(PolicyError, "--stripe", "stripe", args.stripe, "must be positive")
+    policy = NeckPolicy.load(args.weights)
+    for path in plot_policy(policy, args.out, args.stripe):
+        print(f"wrote {path}")
+    return 0
+
+
 COMMANDS = {"model": (add_model, run_model)}
+
+COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import torch
@@ -140,3 +143,22 @@ def test_mismatched_agent_is_rejected():
     with pytest.raises(PolicyError, match="trained for other arms"):
         policy.check_agent(two_arm())
 
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "stick_mj.cli", *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.slow
+def test_plot_policy_cli_writes_the_figures(tmp_path):
+    weights = tmp_path / "net.safetensors"
+    _policy(holding="right").save(weights)
+    result = _cli("plot-policy", "--weights", str(weights), "--out", str(tmp_path / "img"))
+    assert result.returncode == 0, result.stderr
+    for name in ("distance.png", "direction.png", "texture.png"):
+        assert (tmp_path / "img" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bad = tmp_path / "bad.safetensors"
+    bad.write_text("{}")
+    result = _cli("plot-policy", "--weights", str(bad), "--out", str(tmp_path / "img2"))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "bad.safetensors" in result.stderr
+    assert not (tmp_path / "img2").exists()
