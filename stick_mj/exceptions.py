@@ -34,6 +34,10 @@ class PlanFileError(StickMjError, ValueError):
     """A kinematic plan file is malformed."""
 
 
+class CheckError(StickMjError, ValueError):
+    """A plausibility-check option is invalid."""
+
+
 def field_error(cls: type[StickMjError], source: str, field: str, value: object, why: str) -> StickMjError:
     """Build the one-line message ``source: field=value: why`` as an exception of type ``cls``."""
     text = repr(value)
