@@ -217,6 +217,66 @@ class Rooting:
         """Jacobian of the discounted COM (see :meth:`discounted_com_weights`), ``(..., 2, n)``."""
         return self._jacobian(self.discounted_com_weights(discount), q)
 
+    # --- fused hot path: points linear in the link vectors ---------------------------------
+    #
+    # Every point the planner needs (a vertex, the COM, a discounted COM, a chain's own COM)
+    # is ``pivot + sum_l r_l e_l`` for a *row* ``r`` of weights on the link vectors
+    # (``P[v]`` for vertex v, ``com_weights`` for the COM). With ``ex, ey`` the link vector
+    # components, a stack of rows ``R`` (k, n) gives the points' offsets from the pivot as
+    # two matrix products, and a vector-Jacobian product needs no (…, 2, n) Jacobian at all:
+    #
+    #     sum_r (gx_r dX_r/dq_j + gy_r dY_r/dq_j) = sum_l C_lj (-ey_l (gx R)_l + ex_l (gy R)_l)
+    #
+    # which is the transpose of :meth:`_jacobian` applied to (gx, gy).
+
+    def row_fk(self, q: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Link vector components and row points: ``(ex, ey, X, Y)``.
+
+        ``ex, ey`` are ``(..., n)``; ``X, Y`` are ``(..., k)``, the offsets of the ``k`` row
+        points from the pivot (add the pivot to get positions).
+        """
+        theta = q @ self.C.T
+        ex = np.cos(theta)
+        ex *= self.lengths
+        ey = np.sin(theta)
+        ey *= self.lengths
+        return ex, ey, ex @ rows.T, ey @ rows.T
+
+    def row_vjp(self, ex: np.ndarray, ey: np.ndarray, rows: np.ndarray, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+        """``sum_r gx_r dX_r/dq + gy_r dY_r/dq``, ``(..., n)``, from :meth:`row_fk`'s ``ex, ey``.
+
+        ``gx, gy`` are ``(..., k)`` cotangents of the ``k`` row points.
+        """
+        return (ex * (gy @ rows) - ey * (gx @ rows)) @ self.C
+
+    def chain_link_vectors(self, q_chain: np.ndarray, chain: int) -> tuple[np.ndarray, np.ndarray]:
+        """Link vector components ``(ex, ey)`` of one oriented chain from its own joints only.
+
+        Valid because every chain's joint 0 is absolute: a chain's link angles depend only on
+        its own joints. ``q_chain`` is ``(..., n_chain)``; the results have the same shape.
+        """
+        s = self.chains[chain].dofs
+        theta = q_chain @ self.C[s, s].T
+        return np.cos(theta) * self.lengths[s], np.sin(theta) * self.lengths[s]
+
+    def chain_com_row(self, chain: int) -> np.ndarray:
+        """Row (n,) of one oriented chain's own centre of mass (its links and the hands at its
+        effectors), normalised to that chain's mass. Restricted to the chain's dofs it gives
+        the chain COM's offset from the chain's base vertex."""
+        s = self.chains[chain].dofs
+        mine = (self._element_owner >= s.start) & (self._element_owner < s.stop)
+        share = self._element_mass * mine
+        return ((share / share.sum()) @ self._element_rows).astype(self.dtype)
+
+    def base_vertex(self, chain: int) -> int:
+        """Vertex index of an oriented chain's base (0, the pivot, for the first chain)."""
+        return self.vertex_of[self.chains[chain].start]
+
+    def vertex_chain(self, vertex: int) -> int:
+        """Index of the oriented chain whose links carry ``vertex`` (vertex > 0)."""
+        link = int(np.flatnonzero(self.link_end == vertex)[0])
+        return next(i for i, oc in enumerate(self.chains) if oc.dofs.start <= link < oc.dofs.stop)
+
     # --- pivot switching (report 3.7) -----------------------------------------------------
 
     def convert(self, q: np.ndarray, pivot: np.ndarray, other: Rooting) -> tuple[np.ndarray, np.ndarray]:
