@@ -64,9 +64,56 @@ def run_plot_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_check(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("check", help="replay a kinematic plan in physics and judge whether it is plausible")
+    p.add_argument("plan", type=Path, help="plan JSON (stick_mj.plan/1, see docs/plausibility.md)")
+    p.add_argument("--summary", type=Path, help="write the per-move and overall metrics and the verdict as JSON")
+    p.add_argument("--grip", default="weld", choices=["weld", "pin"], help="how a hand holds a hold")
+    # defaults None = SceneOptions / Thresholds defaults (docs/plausibility.md), not imported here:
+    # mujoco would slow every command's start
+    for name, help_text in [
+        ("kp", "actuator stiffness, N m/rad"),
+        ("kv", "actuator damping, N m s/rad"),
+        ("forcerange", "actuator torque limit, N m"),
+        ("max_error", "largest tolerated tracking error, rad"),
+        ("max_rms_error", "largest tolerated RMS tracking error, rad"),
+        ("max_saturated_fraction", "largest tolerated fraction of ticks with a saturated actuator"),
+        ("max_ideal_torque_ratio", "largest tolerated perfect-tracker torque / forcerange"),
+        ("max_unsupported", "largest tolerated force no grip can supply / body weight"),
+        ("max_hold_drift", "largest tolerated drift of a held effector on its hold, m"),
+        ("grab_tolerance", "a grab farther than this from its hold is missed, m"),
+    ]:
+        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=None, help=help_text)
+    p.add_argument("--quiet", action="store_true", help="print only the verdict line")
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from dataclasses import fields
+
+    from stick_mj.atomic import write_text
+    from stick_mj.plan import read_plan
+    from stick_mj.plausibility import Thresholds, check_plan, format_report
+    from stick_mj.scene import SceneOptions
+
+    def given(cls: type) -> dict:
+        return {f.name: getattr(args, f.name) for f in fields(cls) if getattr(args, f.name, None) is not None}
+
+    thresholds = Thresholds(**given(Thresholds))
+    options = SceneOptions(**given(SceneOptions))
+    plan = read_plan(args.plan)
+    summary = check_plan(plan, options, thresholds)
+    if args.summary:
+        import json
+
+        write_text(args.summary, json.dumps(summary, indent=1) + "\n")
+    print(format_report(summary, verbose=not args.quiet))
+    return 0 if summary["verdict"] == "plausible" else 1
+
+
 COMMANDS = {"model": (add_model, run_model)}
 
 COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
+COMMANDS["check"] = (add_check, run_check)
 
 
 def build_parser() -> argparse.ArgumentParser:

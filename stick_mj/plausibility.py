@@ -1,0 +1,335 @@
+"""Physical plausibility of a kinematic plan: replay it in MuJoCo and measure (report, Limitations).
+
+The kinematic planner moves joints at their rate limits but knows nothing of mass, torque
+or grip. :func:`check_plan` asks whether real actuators could have done what a plan says:
+
+1. **Replay.** The scene of the plan's agent and route is built, the agent is put in pose 0
+   and grabs the holds of the tick-0 events. Then every control tick ``t`` the position
+   actuators get the plan's pose ``t`` as targets (:meth:`Scene.ctrl_for`), the physics
+   advances ``control_dt`` under gravity, and the plan's events of tick ``t`` are applied:
+   a grab succeeds only if the physical effector is within ``grab_tolerance`` of the hold
+   (otherwise it is a *missed grab* and the hand stays free); a release lets go. Losing
+   every grip is a *fall* and ends the replay.
+2. **Measure**, per tick: the tracking error ``|wrap(q_actual - q_plan)|`` of every
+   canonical joint (rad) and the largest vertex distance between the actual and the
+   planned body (m); each actuator's ``|force| / forcerange`` (1 = saturated); for every
+   active grip the *hold drift*, how far the effector has moved on its hold since it
+   grabbed (m).
+3. **Inverse dynamics** of the plan itself. With the poses ``qpos_t`` (hands level with
+   their links, a held hand frozen in the pose it grabbed in), ``qvel_t`` and ``qacc_t`` by
+   central finite differences, ``mj_inverse`` (grips off) gives the generalized force
+   ``tau = M qacc + c`` the motion needs. The grips of the plan supply ``J_g^T f`` (``J_g``
+   the held hands' planar Jacobian rows: x, z and, for a weld, the rotation), so with
+   ``U`` the unactuated planar-root dofs and ``A`` the actuated ones
+
+       f = lstsq(J_g[:, U]^T, tau_U),   tau_A* = tau_A - J_g[:, A]^T f,   r = tau_U - J_g[:, U]^T f.
+
+   ``tau_A*`` is the torque a perfect tracker would need (reported relative to
+   forcerange); ``r`` is the part of the motion nothing can supply (free flight, or a pose
+   off the vertical of a pinned hold), reported relative to the body weight ``W = M g``
+   (forces) and ``W * total length`` (torques). With several grips ``f`` is the
+   least-norm split (the real one is statically indeterminate).
+
+The **verdict** is ``implausible`` when any of these holds (thresholds in
+:class:`Thresholds`, documented in docs/plausibility.md): max tracking error above
+``max_error``, RMS above ``max_rms_error``, actuators saturated in more than
+``max_saturated_fraction`` of ticks, a perfect tracker needing more than
+``max_ideal_torque_ratio`` of forcerange, unsupported force above ``max_unsupported``, a
+hold drift above ``max_hold_drift``, a missed grab, a fall, or a diverged simulation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import mujoco
+import numpy as np
+
+from stick_mj.exceptions import CheckError, field_error
+from stick_mj.plan import Plan
+from stick_mj.scene import ROOT_JOINTS, Scene, SceneOptions, build_scene
+
+SATURATED = 0.99
+"""An actuator counts as saturated at this fraction of its forcerange."""
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Limits of a plausible plan (units: rad, fraction, fraction, fraction, fraction, m, m)."""
+
+    max_error: float = 0.2
+    max_rms_error: float = 0.08
+    max_saturated_fraction: float = 0.05
+    max_ideal_torque_ratio: float = 1.0
+    max_unsupported: float = 0.05
+    max_hold_drift: float = 0.02
+    grab_tolerance: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise field_error(CheckError, "check options", name, value, "must be a positive finite number")
+
+
+@dataclass
+class Replay:
+    """Per-tick measurements; row ``t`` is tick ``t`` (rows after a fall or divergence are NaN)."""
+
+    tracking_error: np.ndarray  # (T + 1, n) rad
+    position_error: np.ndarray  # (T + 1,) m
+    force_ratio: np.ndarray  # (T + 1, nu)
+    hold_drift: np.ndarray  # (T + 1,) m, max over active grips (0 without any)
+    ideal_ratio: np.ndarray  # (T + 1, nu) perfect-tracker torque / forcerange
+    unsupported: np.ndarray  # (T + 1,) relative to the body weight (and weight * length)
+    replayed: int  # last tick reached by the physics
+    falls: list[int] = field(default_factory=list)  # ticks at which every grip was lost
+    missed_grabs: list[tuple[int, str, str, float]] = field(default_factory=list)  # tick, effector, hold, distance
+    diverged: int | None = None  # tick at which the simulation diverged
+
+
+def check_plan(plan: Plan, options: SceneOptions | None = None, thresholds: Thresholds | None = None) -> dict:
+    """Replay ``plan`` in physics and return the summary (the ``check`` command's JSON)."""
+    started = time.perf_counter()
+    options = options or SceneOptions()
+    thresholds = thresholds or Thresholds()
+    substeps = max(1, round(plan.control_dt / options.timestep))
+    options = SceneOptions(**{**asdict(options), "timestep": plan.control_dt / substeps})
+    scene = build_scene(plan.agent, plan.route, options)
+    replay = replay_plan(plan, scene, substeps, thresholds)
+    summary = summarise(plan, scene, replay, thresholds)
+    summary["wall_time_s"] = time.perf_counter() - started
+    return summary
+
+
+def planned_trajectory(plan: Plan, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The plan's canonical ``q`` (absolute angles unwrapped) and its qpos ``(T + 1, nq)``.
+
+    Free hands are level with their links (wrist 0, as :meth:`Scene.ctrl_for` drives them);
+    a held hand keeps the absolute angle it had when it grabbed.
+    """
+    canonical = scene.canonical
+    q = plan.q.copy()
+    q[:, canonical.first_joint] = np.unwrap(q[:, canonical.first_joint], axis=0)
+    theta = canonical.link_angles(q)
+    link_of = {}
+    for e in scene.effectors:
+        v = canonical.effector_vertex[e]
+        link_of[e] = 0 if v == 0 else int(np.flatnonzero(canonical.link_end == v)[0])
+    phi = np.stack([theta[:, link_of[e]] for e in scene.effectors], axis=1)
+    column = {e: k for k, e in enumerate(scene.effectors)}
+    held_from: dict[str, int] = {}
+    for t in range(plan.ticks + 1):
+        for e in plan.events_at(t):
+            if e.type == "grab":
+                held_from[e.effector] = t
+            else:
+                held_from.pop(e.effector, None)
+        for effector, t0 in held_from.items():
+            phi[t, column[effector]] = phi[t0, column[effector]]
+    return q, scene.qpos_from(canonical, q, plan.root, phi)
+
+
+def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds) -> Replay:
+    """Track the plan with the position actuators (module docstring, steps 1-3)."""
+    model, canonical = scene.model, scene.canonical
+    data = mujoco.MjData(model)
+    q_plan, qpos_plan = planned_trajectory(plan, scene)
+    T, n, nu = plan.ticks, canonical.n, model.nu
+    out = Replay(np.full((T + 1, n), np.nan), np.full(T + 1, np.nan), np.full((T + 1, nu), np.nan),
+                 np.full(T + 1, np.nan), *ideal_torques(plan, scene, qpos_plan), replayed=0)
+    forcerange = model.actuator_forcerange[:, 1]
+    planned_vertices = canonical.vertices(q_plan, plan.root)
+    offsets: dict[str, np.ndarray] = {}  # effector -> (effector - hold) when it grabbed
+
+    def apply_events(t: int) -> None:
+        mujoco.mj_kinematics(model, data)
+        for e in plan.events_at(t):
+            held = scene.active_grips(data)
+            if e.type == "release":
+                if held.get(e.effector) == e.hold:
+                    scene.release(data, e.effector)
+                    offsets.pop(e.effector)
+                continue
+            gap = scene.effector_position(data, e.effector) - scene.hold_position(e.hold)
+            if np.linalg.norm(gap) > thresholds.grab_tolerance:
+                out.missed_grabs.append((t, e.effector, e.hold, float(np.linalg.norm(gap))))
+                continue
+            scene.grab(model, data, e.effector, e.hold)
+            offsets[e.effector] = gap
+
+    data.qpos[:] = qpos_plan[0]
+    mujoco.mj_forward(model, data)
+    apply_events(0)
+    out.tracking_error[0], out.position_error[0], out.force_ratio[0], out.hold_drift[0] = 0.0, 0.0, 0.0, 0.0
+    if not scene.active_grips(data):
+        out.falls.append(0)
+        return out
+    for t in range(1, T + 1):
+        data.ctrl[:] = scene.ctrl_for(data, canonical, q_plan[t])
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+        if not np.isfinite(data.qpos).all() or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            out.diverged = t
+            break
+        mujoco.mj_kinematics(model, data)
+        q_actual, root_actual = scene.pose(data, canonical)
+        out.tracking_error[t] = np.abs(_wrap(q_actual - q_plan[t]))
+        out.position_error[t] = np.linalg.norm(canonical.vertices(q_actual, root_actual) - planned_vertices[t],
+                                               axis=-1).max()
+        out.force_ratio[t] = np.abs(data.actuator_force) / forcerange
+        out.hold_drift[t] = max(
+            (float(np.linalg.norm(scene.effector_position(data, e) - scene.hold_position(h) - offsets[e]))
+             for e, h in scene.active_grips(data).items()),
+            default=0.0,
+        )
+        out.replayed = t
+        apply_events(t)
+        if not scene.active_grips(data):
+            out.falls.append(t)
+            break
+    return out
+
+
+def ideal_torques(plan: Plan, scene: Scene, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Perfect-tracker torque / forcerange ``(T + 1, nu)`` and unsupported force ``(T + 1,)``.
+
+    The inverse dynamics of the module docstring, step 3, on the planned qpos.
+    """
+    model = scene.model
+    data = mujoco.MjData(model)
+    dt = plan.control_dt
+    qvel = np.gradient(qpos, dt, axis=0)
+    qacc = np.zeros_like(qpos)
+    qacc[1:-1] = (qpos[2:] - 2 * qpos[1:-1] + qpos[:-2]) / dt**2
+    root = np.array([model.jnt_dofadr[model.joint(name).id] for name in ROOT_JOINTS])
+    act = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+    gear = model.actuator_gear[:, 0]
+    forcerange = model.actuator_forcerange[:, 1]
+    weight = scene.canonical.total_mass * float(np.linalg.norm(model.opt.gravity))
+    scale = np.array([weight, weight, weight * plan.agent.total_length])
+    rows = [0, 2] if scene.options.grip == "pin" else [0, 2, 4]  # x, z; rotation about y
+    jac = np.zeros((6, model.nv))
+    data.eq_active[:] = 0
+    ratio = np.zeros((plan.ticks + 1, model.nu))
+    unsupported = np.zeros(plan.ticks + 1)
+    for t in range(plan.ticks + 1):
+        data.qpos[:], data.qvel[:], data.qacc[:] = qpos[t], qvel[t], qacc[t]
+        mujoco.mj_inverse(model, data)
+        tau = data.qfrc_inverse.copy()
+        grips = plan.grips(max(t - 1, 0))  # the grips held while moving into pose t
+        if grips:
+            blocks = []
+            for effector, _ in grips:
+                mujoco.mj_jacBody(model, data, jac[:3], jac[3:], model.body(f"hand/{effector}").id)
+                blocks.append(jac[rows].copy())
+            J = np.vstack(blocks)
+            f = np.linalg.lstsq(J[:, root].T, tau[root], rcond=None)[0]
+            tau = tau - J.T @ f
+        ratio[t] = np.abs(tau[act] / gear) / forcerange
+        unsupported[t] = np.max(np.abs(tau[root]) / scale)
+    return ratio, unsupported
+
+
+def summarise(plan: Plan, scene: Scene, replay: Replay, thresholds: Thresholds) -> dict:
+    """Per-move and overall metrics, and the verdict with its reasons."""
+    moves = []
+    for move in plan.moves():
+        ticks = slice(move.start_tick + 1, move.end_tick + 1)
+        moves.append({"index": move.index, "effector": move.effector, "hold": move.hold,
+                      "start_tick": move.start_tick, "end_tick": move.end_tick,
+                      **_metrics(replay, ticks, move.start_tick, move.end_tick)})
+    overall = _metrics(replay, slice(1, plan.ticks + 1), 0, plan.ticks)
+    reasons = []
+    if replay.diverged is not None:
+        reasons.append(f"the simulation diverged at tick {replay.diverged}")
+    for t in replay.falls:
+        reasons.append(f"fell at tick {t}: no grip held")
+    for t, effector, hold, gap in replay.missed_grabs:
+        reasons.append(f"missed grab at tick {t}: {effector} was {gap:.3f} m from {hold} "
+                       f"(grab_tolerance {thresholds.grab_tolerance} m)")
+    limits = [
+        ("max_error_rad", "max_error", "max tracking error {:.3f} rad exceeds {} rad"),
+        ("rms_error_rad", "max_rms_error", "RMS tracking error {:.3f} rad exceeds {} rad"),
+        ("saturated_fraction", "max_saturated_fraction", "actuators saturated in {:.1%} of ticks (limit {:.0%})"),
+        ("ideal_torque_ratio", "max_ideal_torque_ratio",
+         "a perfect tracker needs {:.2f} x forcerange (limit {})"),
+        ("unsupported_ratio", "max_unsupported", "{:.2f} of the body weight is unsupported by any grip (limit {})"),
+        ("max_hold_drift_m", "max_hold_drift", "a held effector drifted {:.3f} m on its hold (limit {} m)"),
+    ]
+    for key, limit, text in limits:
+        value = overall[key]
+        if value is not None and value > getattr(thresholds, limit):
+            reasons.append(text.format(value, getattr(thresholds, limit)))
+    return {
+        "plan": plan.source,
+        "agent": plan.agent.name,
+        "route": plan.route.name,
+        "ticks": plan.ticks,
+        "control_dt": plan.control_dt,
+        "sim_time_s": replay.replayed * plan.control_dt,
+        "replayed_ticks": replay.replayed,
+        "scene": {k: getattr(scene.options, k) for k in ("grip", "kp", "kv", "forcerange", "timestep")},
+        "thresholds": asdict(thresholds),
+        "overall": overall | {"falls": len(replay.falls), "missed_grabs": len(replay.missed_grabs),
+                              "diverged": replay.diverged is not None},
+        "moves": moves,
+        "verdict": "implausible" if reasons else "plausible",
+        "reasons": reasons,
+    }
+
+
+def _metrics(replay: Replay, ticks: slice, start: int, end: int) -> dict:
+    err = replay.tracking_error[ticks]
+    done = np.isfinite(err).all(axis=1)
+    measured = err[done]
+
+    def peak(x: np.ndarray) -> float | None:
+        return float(np.max(x)) if x.size else None
+
+    return {
+        "replayed": bool(done.all()) and end <= replay.replayed,
+        "max_error_rad": peak(measured),
+        "rms_error_rad": float(np.sqrt(np.mean(measured**2))) if measured.size else None,
+        "max_position_error_m": peak(replay.position_error[ticks][done]),
+        "peak_force_ratio": peak(replay.force_ratio[ticks][done]),
+        "saturated_fraction": float(np.mean(np.any(replay.force_ratio[ticks][done] >= SATURATED, axis=1)))
+        if measured.size else None,
+        "ideal_torque_ratio": peak(replay.ideal_ratio[ticks]),
+        "unsupported_ratio": peak(replay.unsupported[ticks]),
+        "max_hold_drift_m": peak(replay.hold_drift[ticks][done]),
+        "falls": sum(start < t <= end for t in replay.falls),
+        "missed_grabs": sum(start < t <= end for t, *_ in replay.missed_grabs),
+    }
+
+
+def _wrap(x: np.ndarray) -> np.ndarray:
+    """Angles to [-pi, pi): a joint 2 pi off its target is on target."""
+    return (x + math.pi) % (2 * math.pi) - math.pi
+
+
+def format_report(summary: dict, verbose: bool = True) -> str:
+    """The ``check`` command's screen: a table of moves, the overall line and the verdict."""
+    verdict = f"verdict: {summary['verdict']}" + "".join(f"\n  - {r}" for r in summary["reasons"])
+    if not verbose:
+        return verdict
+    s = summary["scene"]
+    lines = [f"{summary['plan']}: {summary['agent']} on {summary['route']}, {summary['ticks']} ticks "
+             f"({summary['ticks'] * summary['control_dt']:.2f} s), grip {s['grip']}, kp {s['kp']:g} N m/rad, "
+             f"kv {s['kv']:g} N m s/rad, forcerange {s['forcerange']:g} N m",
+             f"{'move':>5} {'hold':<12} {'ticks':>11} {'max err':>8} {'rms err':>8} {'F/Fmax':>7} "
+             f"{'ideal':>6} {'drift mm':>8} {'falls':>5}"]
+
+    def row(label: str, hold: str, ticks: str, m: dict) -> str:
+        def num(key: str, fmt: str, scale: float = 1.0) -> str:
+            return "-" if m[key] is None else format(m[key] * scale, fmt)
+
+        return (f"{label:>5} {hold:<12} {ticks:>11} {num('max_error_rad', '8.3f')} {num('rms_error_rad', '8.3f')} "
+                f"{num('peak_force_ratio', '7.2f')} {num('ideal_torque_ratio', '6.2f')} "
+                f"{num('max_hold_drift_m', '8.1f', 1e3)} {m['falls']:>5}")
+
+    for m in summary["moves"]:
+        lines.append(row(str(m["index"]), m["hold"] or "(unfinished)", f"{m['start_tick']}-{m['end_tick']}", m))
+    lines.append(row("all", "", f"0-{summary['ticks']}", summary["overall"]))
+    return "\n".join(lines + [verdict])
