@@ -148,3 +148,12 @@ def test_any_malformed_plan_gives_one_line_exit_2(tmp_path, capsys, content):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("stick-mj: error: ")
     assert not (tmp_path / "s.json").exists()
+
+
+def test_the_documented_example_is_a_valid_plan():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "plausibility.md").read_text()
+    example = text.split("```json", 1)[1].split("```", 1)[0]
+    plan = plan_from_dict(json.loads(example), "docs/plausibility.md")
+    assert plan.ticks == 2 and plan.grips(0) == [("left_hand", "a")]
