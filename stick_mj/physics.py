@@ -1,0 +1,350 @@
+"""Climbing in MuJoCo physics: mink local phase, position actuators, grasp and release.
+
+The planner's controllers think in a pivot-rooted ``q`` (:class:`~stick_mj.kinematics.Rooting`);
+here that ``q`` is realised by a simulated body under gravity. One *control tick*
+(``agent.control_dt``, 50 Hz by default) is:
+
+1. **state**: the actual pose ``q`` of the current pivot's rooting is read off ``qpos``
+   (:meth:`Scene.pose`), with the effector positions and the COM (``subtree_com[1]``).
+2. **local phase** (:class:`MinkLocalPhase`): one differential-IK step of mink on the
+   scene's *own* MjModel, from the actual ``qpos``: a position-only FrameTask pulls each
+   target site (the free effector, and the neck when a neck goal is given) to its goal, a
+   ComTask pulls the COM towards ``(x*, p_y - total_length)`` (the loss's COM-x target and
+   its downward COM-y push), an :class:`mink.EqualityConstraintTask` keeps every *active*
+   grip (``equalities=None``: whatever ``eq_active`` says, copied into mink's own MjData),
+   the joint ranges are a ConfigurationLimit and the per-tick dq clamp is a VelocityLimit
+   of ``rate`` rad/s. The step is mapped back to the rooting's ``q``: ``dq_local``.
+3. **blend** (report 3.6, done by the planner's controller): ``dq = clamp(alpha (q* - q) +
+   (1 - alpha) dq_local)`` with ``alpha = (1 + ticks)^-0.5``.
+4. **realise** (:meth:`PhysicsBackend.realise`): the backend keeps a *commanded* pose
+   ``q_cmd`` and moves it by the controller's ``dq``: ``q_cmd <- clamp(q_cmd + dq)``, kept
+   within ``max_lead`` of the actual pose (no wind-up when an actuator saturates). Because
+   the controllers see the actual pose, the loop closes on it: a sagging arm is pushed
+   further until the *actual* hand reaches the goal. ``q_cmd`` becomes position-actuator
+   targets (:meth:`Scene.ctrl_for`) and ``mj_step`` advances ``control_dt / timestep``
+   physics steps (500 Hz by default).
+
+**Grasp** (:meth:`PhysicsBackend.grasp`): when the free effector is within the reach
+tolerance of its goal hold, that (effector, hold) weld is activated with the relative pose
+the hand has *now* (no jump), then the previous pivot is released: the report's pivot
+switch (3.7) done physically. The new ``q_cmd`` is the old one converted to the new rooting
+(:meth:`Rooting.convert`), so the targets do not jump either. The agent always holds at
+least one hold; any number may be active.
+
+**Falls and divergence.** A fall is the agent coming off the wall: no grip active, or a
+held hand more than ``fall_distance`` from where it grabbed (the constraint gave way);
+each such episode counts once. A non-finite state,
+a MuJoCo warning (e.g. bad qacc) or an absurd velocity marks the run ``diverged``; the
+backend then stops stepping instead of raising.
+
+**Metrics** (for the summary): falls, peak ``|actuator_force| / forcerange``, the largest
+tracking error ``|q_cmd - q|`` (radians, in the pivot's coordinates), and ticks with an
+*actual* joint outside its range by more than ``limit_tolerance``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from stick_mj.agents import Agent
+from stick_mj.exceptions import PlannerError, field_error
+from stick_mj.kinematics import Rooting
+from stick_mj.routes import Route
+from stick_mj.scene import AGENT_Y, ROOT_JOINTS, Scene, SceneOptions, build_scene
+
+SLACK = 0.01
+"""Reach tolerance: the free effector must be closer than this to its goal hold, m."""
+
+_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
+
+
+@dataclass(frozen=True)
+class PhysicsOptions:
+    """Parameters of the physics control loop (units: m, rad, rad/s, s)."""
+
+    frame_cost: float = 1.0
+    """mink FrameTask position cost of each target site."""
+    com_cost: float = 0.1
+    """mink ComTask cost (x and z) of the COM terms."""
+    grip_cost: float = 100.0
+    """mink EqualityConstraintTask cost of the active grips."""
+    damping: float = 1e-3
+    """Levenberg-Marquardt damping of mink's QP."""
+    slack: float = SLACK
+    max_lead: float = 0.3
+    """Largest ``|q_cmd - q|`` per joint, rad (anti wind-up)."""
+    fall_distance: float = 0.05
+    """A held hand farther than this from its hold counts as a fall, m."""
+    limit_tolerance: float = 0.02
+    """An actual joint beyond its range by more than this is a joint-limit violation, rad."""
+    max_speed: float = 1e3
+    """Any |qvel| above this is divergence (rad/s or m/s)."""
+
+    def __post_init__(self) -> None:
+        for name in ("frame_cost", "com_cost", "grip_cost", "slack", "max_lead", "fall_distance",
+                     "limit_tolerance", "max_speed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise field_error(PlannerError, "physics options", name, value, "must be a positive finite number")
+        if not 0 <= self.damping < math.inf:
+            raise field_error(PlannerError, "physics options", "damping", self.damping, "must be >= 0 and finite")
+
+
+class MinkLocalPhase:
+    """The local phase in physics: one mink differential-IK step on the scene's own model."""
+
+    def __init__(self, scene: Scene, options: PhysicsOptions):
+        import mink
+
+        self._mink = mink
+        logging.getLogger("mink").setLevel(logging.ERROR)
+        self.scene = scene
+        self.options = options
+        m = scene.model
+        self.configuration = mink.Configuration(m)
+        hinges = [m.joint(j).name for j in range(m.njnt)
+                  if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and m.joint(j).name not in ROOT_JOINTS]
+        rate = {name: self._rate(scene.agent, name) for name in hinges}
+        self.limits = [mink.ConfigurationLimit(m), mink.VelocityLimit(m, rate)]
+        self.frame_tasks = {node: mink.FrameTask(node, "site", position_cost=[options.frame_cost, 0.0,
+                                                                             options.frame_cost],
+                                                 orientation_cost=0.0)
+                            for node in scene.agent.nodes}
+        self.com_task = mink.ComTask(cost=[options.com_cost, 0.0, options.com_cost])
+        self.grip_task = mink.EqualityConstraintTask(m, cost=options.grip_cost, equalities=None)
+        self.dt = scene.agent.control_dt
+        self.failures = 0
+        """Ticks at which mink's QP had no solution (the local phase then holds still)."""
+        limited = m.jnt_limited.astype(bool) & (m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+        self._limited_adr = m.jnt_qposadr[limited]
+        self._limited_range = m.jnt_range[limited]
+
+    @staticmethod
+    def _rate(agent: Agent, joint: str) -> float:
+        # a chain joint keeps its own rate; wrists and junctions get the fastest rate they drive
+        chain, _, tail = joint.partition("/")
+        for c in agent.chains:
+            if c.name == chain and tail.startswith("q"):
+                return float(c.rates[int(tail[1:])])
+        return float(max(max(c.rates) for c in agent.chains))
+
+    def step(self, data: mujoco.MjData, rooting: Rooting, targets: list[tuple[str, np.ndarray]],
+             com_target_x: float) -> np.ndarray:
+        """The pose ``q`` of ``rooting`` one mink step from ``data``'s state towards the targets.
+
+        ``targets`` are ``(node, goal (x, z))`` pairs; the COM is pulled towards
+        ``(com_target_x, pivot_z - total_length)``.
+        """
+        mink = self._mink
+        cfg = self.configuration
+        cfg.data.eq_active[:] = data.eq_active
+        # MuJoCo's joint limits are soft: a joint a hair past its range would make the
+        # ConfigurationLimit infeasible, so mink starts from the state clipped into range
+        qpos = data.qpos.copy()
+        qpos[self._limited_adr] = np.clip(qpos[self._limited_adr], self._limited_range[:, 0],
+                                          self._limited_range[:, 1])
+        cfg.update(qpos)
+        tasks = [self.grip_task, self.com_task]
+        for node, goal in targets:
+            task = self.frame_tasks[node]
+            task.set_target(mink.SE3.from_translation(np.array([goal[0], AGENT_Y, goal[1]])))
+            tasks.append(task)
+        pivot_z = float(cfg.data.site_xpos[self.scene.node_site[rooting.pivot], 2])
+        self.com_task.set_target(np.array([com_target_x, AGENT_Y, pivot_z - self.scene.agent.total_length]))
+        try:
+            v = mink.solve_ik(cfg, tasks, self.dt, "daqp", damping=self.options.damping, limits=self.limits,
+                              safety_break=False)
+        except mink.exceptions.NoSolutionFound:
+            self.failures += 1
+            v = np.zeros(cfg.model.nv)
+        q, _ = self.scene.q_from(rooting, cfg.integrate(v, self.dt))
+        return q
+
+
+@dataclass
+class PhysicsMetrics:
+    """What the summary reports about the physics of a run."""
+
+    falls: int = 0
+    peak_force_ratio: float = 0.0
+    max_tracking_error: float = 0.0
+    joint_limit_violations: int = 0
+    diverged: bool = False
+    divergence: str = ""
+    events: list[dict] = field(default_factory=list)
+
+
+class PhysicsBackend:
+    """The state of a climb in MuJoCo: a scene, its MjData, the commanded pose and metrics."""
+
+    name = "physics"
+
+    def __init__(self, agent: Agent, route: Route, scene_options: SceneOptions | None = None,
+                 options: PhysicsOptions | None = None):
+        self.agent = agent
+        self.route = route
+        self.options = options or PhysicsOptions()
+        self.scene = build_scene(agent, route, scene_options)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        timestep = self.model.opt.timestep
+        self.substeps = max(1, round(agent.control_dt / timestep))
+        if abs(self.substeps * timestep - agent.control_dt) > 1e-9:
+            raise field_error(PlannerError, agent.name, "control_dt", agent.control_dt,
+                              f"must be a whole multiple of the physics timestep {timestep}")
+        self.local = MinkLocalPhase(self.scene, self.options)
+        self.metrics = PhysicsMetrics()
+        self.rooting: Rooting | None = None
+        self._pose: tuple[np.ndarray, np.ndarray] | None = None
+        self.q_cmd: np.ndarray | None = None
+        self.ticks = 0
+        self._rootings: dict[str, Rooting] = {}
+        self._forcerange = np.abs(self.model.actuator_forcerange).max(axis=1)
+        self._limited = self.model.jnt_limited.astype(bool) & (self.model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+        self._limited_adr = self.model.jnt_qposadr[self._limited]
+        self._limited_range = self.model.jnt_range[self._limited]
+
+    # --- set-up ------------------------------------------------------------------------------
+
+    def rooting_at(self, pivot: str) -> Rooting:
+        if pivot not in self._rootings:
+            self._rootings[pivot] = Rooting(self.agent, pivot)
+        return self._rootings[pivot]
+
+    def reset(self, pivot: str, q: np.ndarray, grips: dict[str, str]) -> None:
+        """Place the pose ``q`` of ``pivot``'s rooting with the pivot on its hold and grab ``grips``."""
+        rooting = self.rooting_at(pivot)
+        if pivot not in grips:
+            raise field_error(PlannerError, self.route.source, "start", grips, f"the pivot {pivot} must hold")
+        mujoco.mj_resetData(self.model, self.data)
+        self.scene.set_pose(self.data, rooting, np.asarray(q, dtype=float), self.scene.hold_position(grips[pivot]))
+        mujoco.mj_forward(self.model, self.data)
+        self._grabbed_at = {}
+        self._fallen = False
+        for effector, hold in grips.items():
+            self.scene.grab(self.model, self.data, effector, hold)
+            self._grabbed_at[effector] = self.effector_position(effector)
+        self.rooting = rooting
+        self._pose = None
+        self.q_cmd = np.asarray(q, dtype=float).copy()
+        self.data.ctrl[:] = self.scene.ctrl_for(self.data, rooting, self.q_cmd)
+        mujoco.mj_forward(self.model, self.data)
+        self.metrics = PhysicsMetrics()
+        self.ticks = 0
+
+    # --- state ---------------------------------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def pose(self, rooting: Rooting | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Actual ``(q, pivot)`` in ``rooting`` (default: the current pivot's, cached per tick)."""
+        if rooting is not None and rooting is not self.rooting:
+            return self.scene.pose(self.data, rooting)
+        if self._pose is None:
+            self._pose = self.scene.pose(self.data, self.rooting)
+        return self._pose
+
+    def effector_position(self, node: str) -> np.ndarray:
+        return self.scene.effector_position(self.data, node)
+
+    def com(self) -> np.ndarray:
+        return self.scene.com(self.data)
+
+    def grips(self) -> dict[str, str]:
+        return self.scene.active_grips(self.data)
+
+    # --- the loop ------------------------------------------------------------------------------
+
+    def local_step(self, targets: list[tuple[str, np.ndarray]], com_target_x: float) -> np.ndarray:
+        """The local phase's displacement ``dq_local`` from the actual pose (see MinkLocalPhase)."""
+        q, _ = self.pose()
+        return self.local.step(self.data, self.rooting, targets, com_target_x) - q
+
+    def realise(self, dq: np.ndarray) -> bool:
+        """Move the commanded pose by ``dq`` and advance one control tick; False once diverged."""
+        if self.metrics.diverged:
+            return False
+        r = self.rooting
+        q, _ = self.pose()
+        q_cmd = r.clamp(self.q_cmd + np.asarray(dq, dtype=float))
+        self.q_cmd = np.clip(q_cmd, q - self.options.max_lead, q + self.options.max_lead)
+        self.data.ctrl[:] = self.scene.ctrl_for(self.data, r, self.q_cmd)
+        for _ in range(self.substeps):
+            mujoco.mj_step(self.model, self.data)
+        # mj_step leaves positions of the state before its last step: bring sites and COM up to date
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        self._pose = None
+        self.ticks += 1
+        return self._check()
+
+    def _check(self) -> bool:
+        d, o = self.data, self.options
+        problem = ""
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            problem = "non-finite state"
+        elif np.abs(d.qvel).max(initial=0.0) > o.max_speed:
+            problem = f"speed above {o.max_speed}"
+        else:
+            for w in _WARNINGS:
+                if d.warning[w].number:
+                    problem = f"MuJoCo warning {w.name}"
+                    break
+        if problem:
+            self.metrics.diverged = True
+            self.metrics.divergence = f"tick {self.ticks}: {problem}"
+            return False
+        mt = self.metrics
+        mt.peak_force_ratio = max(mt.peak_force_ratio, float((np.abs(d.actuator_force) / self._forcerange).max()))
+        q, _ = self.pose()
+        mt.max_tracking_error = max(mt.max_tracking_error, float(np.abs(self.q_cmd - q).max()))
+        qj = d.qpos[self._limited_adr]
+        tol = o.limit_tolerance
+        if ((qj < self._limited_range[:, 0] - tol) | (qj > self._limited_range[:, 1] + tol)).any():
+            mt.joint_limit_violations += 1
+        grips = self.grips()
+        slipped = any(np.linalg.norm(self.effector_position(e) - self._grabbed_at[e]) > o.fall_distance
+                      for e in grips)
+        fallen = not grips or slipped
+        if fallen and not self._fallen:
+            mt.falls += 1
+        self._fallen = fallen
+        return True
+
+    def reached(self, effector: str, hold: str) -> bool:
+        """Whether ``effector`` is within the reach tolerance of ``hold``."""
+        return float(np.linalg.norm(self.effector_position(effector) - self.scene.hold_position(hold))) < \
+            self.options.slack
+
+    def grasp(self, effector: str, hold: str, release: str | None) -> None:
+        """Grab ``hold`` with ``effector`` where the hand is now, then release ``release``.
+
+        With ``release`` the current pivot, this is the pivot switch: ``effector`` becomes
+        the pivot and the commanded pose is converted to its rooting.
+        """
+        mujoco.mj_kinematics(self.model, self.data)
+        self.scene.grab(self.model, self.data, effector, hold)
+        self._grabbed_at[effector] = self.effector_position(effector)
+        self.metrics.events.append({"tick": self.ticks, "type": "grab", "effector": effector, "hold": hold})
+        if release is not None:
+            self.scene.release(self.data, release)
+            self.metrics.events.append({"tick": self.ticks, "type": "release", "effector": release})
+        if release == self.rooting.pivot:
+            new = self.rooting_at(effector)
+            q_cmd, _ = self.rooting.convert(self.q_cmd, np.zeros(2), new)
+            # the switch may shift absolute angles by 2 pi (report 3.7): take the branch of
+            # the actual pose, or the pivot wrist's target would be a whole turn away
+            q, _ = self.pose(new)
+            first = new.first_joint
+            q_cmd[first] += 2 * math.pi * np.round((q[first] - q_cmd[first]) / (2 * math.pi))
+            self.q_cmd = q_cmd
+            self.rooting = new
+        mujoco.mj_forward(self.model, self.data)
+        self._pose = None
