@@ -1,0 +1,66 @@
+"""Figures of the task suite: the scripted planner on ``reach``, and environment speed.
+
+    .venv/bin/python scripts/suite_reach.py [--seeds 20]
+
+For every domain: how many of the seeds the planner (``nprs-gd`` with the mink local phase,
+and with the kinematic GD local phase) finishes ``reach`` in (time limit 10 s = 500 control
+steps), the median control steps to the grab, and the wall time; then control steps per
+second of every task under a uniform random policy (one core; noisy on a shared machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from tasks import suite  # noqa: E402
+from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
+
+
+def reach_table(seeds: int) -> None:
+    print(f"{'domain':8} {'local':5} {'finished':>9} {'median steps':>12} {'wall s':>7}")
+    for domain in suite.TASKS_BY_DOMAIN:
+        for local in ("mink", "gd"):
+            finished, steps = 0, []
+            start = time.perf_counter()
+            for seed in range(seeds):
+                env = suite.load(domain, "reach", task_kwargs={"random": seed})
+                done, n = run_episode(env, PlannerPolicy(env.physics, seed=seed, local=local))
+                finished += done
+                if done:
+                    steps.append(n)
+            wall = time.perf_counter() - start
+            median = f"{np.median(steps):.0f}" if steps else "-"
+            print(f"{domain:8} {local:5} {finished:>4d} / {seeds:<3d} {median:>12} {wall:>7.1f}")
+
+
+def speed_table(steps: int = 2000) -> None:
+    print(f"\n{'task':24} {'steps/s':>8} {'x real time':>11}")
+    for domain, task in suite.ALL_TASKS:
+        env = suite.load(domain, task, task_kwargs={"random": 0})
+        spec = env.action_spec()
+        random = np.random.RandomState(0)
+        actions = random.uniform(spec.minimum, spec.maximum, (steps, *spec.shape))
+        time_step = env.reset()
+        start = time.perf_counter()
+        for action in actions:
+            time_step = env.step(action) if not time_step.last() else env.reset()
+        rate = steps / (time.perf_counter() - start)
+        print(f"{domain + '/' + task:24} {rate:>8.0f} {rate * env.control_timestep():>11.0f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    args = parser.parse_args()
+    reach_table(args.seeds)
+    speed_table()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,378 @@
+"""Climbing logic shared by every domain of the task suite (dm_control style).
+
+An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
+:class:`Physics` plus a :class:`Climb` task. Its parts:
+
+- **Holds.** The scene is compiled once from a *template* route; each episode the task's
+  :meth:`Climb.hold_layout` may move the hold bodies (``model.body_pos``), which is how
+  ``reach`` and ``random_route`` draw a new layout from the task's seed every episode.
+  Hold positions are therefore read from the simulation, never from the route file.
+- **Initial pose.** Drawn from the task's ``random``: each chain's absolute first joint
+  (seen from the start pivot) in ``HANG_CENTRE +- HANG_SPREAD`` (hanging below the hold),
+  every other joint uniformly in the middle ``1 - 2 * RANGE_MARGIN`` of its range, hand
+  angles in ``+-HAND_SPREAD``; redrawn while the free effector starts within
+  ``MIN_START_DISTANCE`` of the goal. The start effectors then grab their start holds.
+- **Grasping follows the physics rule**: after every control step, if the free effector
+  (the first effector, in ``Scene.effectors`` order, with no active grip) is within
+  ``SLACK`` of the current goal hold, it grabs it (weld at its current relative pose) and
+  every other grip is released: the report's pivot switch, done physically. The agent
+  therefore only outputs joint targets.
+- **Actions** are normalised to ``[-1, 1]`` per actuator. A position actuator with a finite
+  ``ctrlrange`` (the joint's range) maps ``-1 .. 1`` linearly onto it. An unbounded joint
+  (wrists, the neck of ``two_arm``) has no range to map onto: its target is the joint's
+  current angle plus ``UNBOUNDED_SPAN * a``, a window of +-pi around where it is now, so
+  the mapping stays valid however many turns the joint has made after pivot switches.
+- **Reward**: with ``k`` holds of the ``n``-hold sequence reached and ``d`` the distance of
+  the free effector to the next one, ``r = (k + tolerance(d, (0, SLACK), margin)) / n``
+  (gaussian sigmoid, ``margin = REWARD_MARGIN * total length``): in ``[0, 1]``, rising
+  with progress, ``1`` once the route is finished.
+- **Termination**: finishing ends the episode with discount 1 (the finished state is
+  treated as absorbing at the maximal reward, so bootstrapping from it is right; a
+  discount of 0 would make finishing worth less than hovering next to the last hold);
+  falling ends it with discount 0. The agent *falls* when no grip is active or a gripping
+  hand has been dragged more than ``FALL_SLIP`` from its hold (the grip failed).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco as mj
+import numpy as np
+from dm_control import mujoco
+from dm_control.mujoco import wrapper
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_control.utils import rewards
+from dm_env import specs
+
+from stick_mj.agents import Agent
+from stick_mj.kinematics import Rooting
+from stick_mj.routes import Route
+from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
+
+SLACK = 0.01
+"""Reach tolerance, m: a free effector this close to its goal hold grabs it."""
+UNBOUNDED_SPAN = math.pi
+"""Half-width of the target window of an unbounded joint around its current angle, rad."""
+FALL_SLIP = 0.05
+"""A gripping hand farther than this from its hold has lost it, m."""
+REWARD_MARGIN = 0.5
+"""Distance at which the reach term of the reward has dropped to 0.1, in total lengths."""
+HANG_CENTRE = -0.5 * math.pi
+HANG_SPREAD = 0.6
+RANGE_MARGIN = 0.1
+HAND_SPREAD = 0.5 * math.pi
+MIN_START_DISTANCE = 0.1
+
+
+@dataclass(frozen=True)
+class Region:
+    """Where a next hold is drawn, relative to the pivot's hold.
+
+    Distance ``r`` uniform in ``[r_min, r_max] * total length``; direction ``angle`` uniform
+    in ``[angle_min, angle_max]`` (rad) measured from the side the free effector works on:
+    ``(cos angle, sin angle)`` when the canonical root (left) hand holds, mirrored in x when
+    any other effector does. Every point at most the total length away is kinematically
+    reachable by chain4 and two_arm (their joint ranges leave the whole disc reachable).
+    """
+
+    r_min: float
+    r_max: float
+    angle_min: float
+    angle_max: float
+
+    def sample(self, random: np.random.RandomState, length: float, side: float) -> np.ndarray:
+        r = length * random.uniform(self.r_min, self.r_max)
+        angle = random.uniform(self.angle_min, self.angle_max)
+        return r * np.array([side * math.cos(angle), math.sin(angle)])
+
+
+START = (0.0, 0.0)
+
+
+def reach_route(agent: Agent, region: Region) -> Route:
+    """Template of ``reach``: the root hand on ``start``; ``goal`` is drawn every episode."""
+    far = (START[0] + region.r_max * agent.total_length, START[1])
+    return Route("reach", {"start": START, "goal": far}, {agent.root: "start"}, ("goal",), source="<reach>")
+
+
+def reach_layout(agent: Agent, region: Region) -> Callable[[np.random.RandomState], dict]:
+    def layout(random: np.random.RandomState) -> dict:
+        return {"start": START, "goal": tuple(np.add(START, region.sample(random, agent.total_length, 1.0)))}
+    return layout
+
+
+def random_route(agent: Agent, region: Region, n_holds: int, random: np.random.RandomState) -> Route:
+    """A reachable route of ``n_holds`` holds for two hands taking turns (a zig-zag).
+
+    The root hand starts on ``start``; hold ``h<k>`` is drawn from :class:`Region` around
+    ``h<k-1>`` (where the pivot is when it is the goal), on the right of it for odd ``k``
+    (the left hand holds) and on the left for even ``k`` (the right hand holds).
+    """
+    holds = {"start": START}
+    previous = np.array(START)
+    for k in range(1, n_holds + 1):
+        previous = previous + region.sample(random, agent.total_length, 1.0 if k % 2 else -1.0)
+        holds[f"h{k}"] = (float(previous[0]), float(previous[1]))
+    return Route(f"random{n_holds}", holds, {agent.root: "start"}, tuple(f"h{k}" for k in range(1, n_holds + 1)),
+                 source="<random_route>")
+
+
+def random_route_layout(agent: Agent, region: Region, n_holds: int) -> Callable[[np.random.RandomState], dict]:
+    def layout(random: np.random.RandomState) -> dict:
+        return random_route(agent, region, n_holds, random).holds
+    return layout
+
+
+class Physics(mujoco.Physics):
+    """A climbing scene with named accessors; planar positions are wall-plane ``(x, z)``.
+
+    Attributes set by :meth:`from_scene`: ``scene`` (the :class:`Scene`) and ``goal`` (the
+    id of the hold the free effector must reach next, ``None`` once the route is finished).
+    """
+
+    scene: Scene
+    goal: str | None
+
+    @classmethod
+    def from_scene(cls, scene: Scene) -> Physics:
+        physics = cls.from_model(wrapper.MjModel(scene.model))
+        physics.scene = scene
+        physics.goal = None
+        m = scene.model
+        physics._hinges = np.array([j for j in range(m.njnt) if m.jnt_type[j] == mj.mjtJoint.mjJNT_HINGE])
+        physics._hand = np.array([m.body(f"hand/{e}").id for e in scene.effectors])
+        physics._hold = {h: m.body(f"hold/{h}").id for h in scene.holds}
+        physics._act_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
+        physics._act_limited = m.actuator_ctrllimited.astype(bool)
+        physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
+        return physics
+
+    # --- state -----------------------------------------------------------------------------
+
+    def joint_angles(self) -> np.ndarray:
+        """Every hinge angle (``root/rot``, wrists, interior and junction joints), rad."""
+        return self.data.qpos[self.model.jnt_qposadr[self._hinges]].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        """Every hinge's angular velocity, rad/s."""
+        return self.data.qvel[self.model.jnt_dofadr[self._hinges]].copy()
+
+    def effector_positions(self) -> np.ndarray:
+        """``(n_effectors, 2)`` effector positions in ``scene.effectors`` order."""
+        return np.array([self.scene.effector_position(self.data.ptr, e) for e in self.scene.effectors])
+
+    def effector_position(self, effector: str) -> np.ndarray:
+        return self.scene.effector_position(self.data.ptr, effector)
+
+    def center_of_mass(self) -> np.ndarray:
+        """Whole-body centre of mass."""
+        return self.scene.com(self.data.ptr)
+
+    def hold_position(self, hold: str) -> np.ndarray:
+        """Where the hold is in this episode (the task may have moved it)."""
+        return self.model.body_pos[self._hold[hold]][[0, 2]].copy()
+
+    def set_hold_position(self, hold: str, position: np.ndarray) -> None:
+        """Move a hold (call :meth:`forward` after)."""
+        self.model.body_pos[self._hold[hold]] = [position[0], AGENT_Y, position[1]]
+
+    # --- grips -----------------------------------------------------------------------------
+
+    def active_holds(self) -> dict[str, str]:
+        """``{effector: hold}`` of every active grip."""
+        return self.scene.active_grips(self.data.ptr)
+
+    def grip_flags(self) -> np.ndarray:
+        """1.0 for each effector (``scene.effectors`` order) that grips a hold, else 0.0."""
+        active = self.active_holds()
+        return np.array([float(e in active) for e in self.scene.effectors])
+
+    def pivot_effector(self) -> str | None:
+        """The first gripping effector (the report's pivot), ``None`` when nothing is held."""
+        active = self.active_holds()
+        return next((e for e in self.scene.effectors if e in active), None)
+
+    def pivot_position(self) -> np.ndarray:
+        """Position of the pivot's hold (of the root hand when nothing is held)."""
+        pivot = self.pivot_effector()
+        if pivot is None:
+            return self.effector_position(self.scene.agent.root)
+        return self.hold_position(self.active_holds()[pivot])
+
+    def free_effector(self) -> str | None:
+        """The first effector that grips nothing, ``None`` when every effector holds."""
+        active = self.active_holds()
+        return next((e for e in self.scene.effectors if e not in active), None)
+
+    def goal_position(self) -> np.ndarray | None:
+        return None if self.goal is None else self.hold_position(self.goal)
+
+    def goal_distance(self) -> float:
+        """Distance from the free effector to the current goal hold (inf if there is none)."""
+        free, goal = self.free_effector(), self.goal_position()
+        if free is None or goal is None:
+            return math.inf
+        return float(np.linalg.norm(self.effector_position(free) - goal))
+
+    def rooting(self) -> Rooting:
+        """The planner's view from the current pivot (the root effector when nothing is held)."""
+        return self._rootings[self.pivot_effector() or self.scene.agent.root]
+
+    def planner_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, pivot)`` of the current pose in :meth:`rooting` coordinates."""
+        return self.scene.pose(self.data.ptr, self.rooting())
+
+    def grip_slip(self) -> float:
+        """Largest distance between a gripping hand and its hold (0 when nothing is held)."""
+        return max(
+            (float(np.linalg.norm(self.effector_position(e) - self.hold_position(h)))
+             for e, h in self.active_holds().items()),
+            default=0.0,
+        )
+
+    def grab(self, effector: str, hold: str) -> None:
+        """``effector`` grips ``hold`` where it is now; every other effector lets go."""
+        self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)
+        for other in self.scene.effectors:
+            if other != effector:
+                self.scene.release(self.data.ptr, other)
+        self.forward()  # constraint rows of the next step must see the new grips
+
+    # --- actions ---------------------------------------------------------------------------
+
+    def action_to_ctrl(self, action: np.ndarray) -> np.ndarray:
+        """Actuator targets of a normalised action (module docstring, *Actions*)."""
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        lo, hi = self.model.actuator_ctrlrange.T
+        window = self.data.qpos[self._act_qpos] + UNBOUNDED_SPAN * a
+        return np.where(self._act_limited, lo + 0.5 * (a + 1.0) * (hi - lo), window)
+
+    def ctrl_to_action(self, ctrl: np.ndarray) -> np.ndarray:
+        """The normalised action closest to the actuator targets ``ctrl`` (clipped to [-1, 1])."""
+        ctrl = np.asarray(ctrl, dtype=float)
+        lo, hi = self.model.actuator_ctrlrange.T
+        span = np.where(self._act_limited, hi - lo, 1.0)
+        limited = 2.0 * (ctrl - lo) / span - 1.0
+        window = (ctrl - self.data.qpos[self._act_qpos]) / UNBOUNDED_SPAN
+        return np.clip(np.where(self._act_limited, limited, window), -1.0, 1.0)
+
+
+class Climb(base.Task):
+    """Reach the route's holds in order, starting from its start grips.
+
+    ``layout(random) -> {hold: (x, z)}`` draws where the holds are each episode (``None``:
+    where the route file puts them).
+    """
+
+    def __init__(self, route: Route, layout: Callable[[np.random.RandomState], dict] | None = None,
+                 random: int | np.random.RandomState | None = None):
+        self._route = route
+        self._layout = layout
+        self._progress = 0
+        super().__init__(random=random)
+
+    @property
+    def route(self) -> Route:
+        return self._route
+
+    @property
+    def progress(self) -> int:
+        """Number of holds of the sequence reached in this episode."""
+        return self._progress
+
+    @property
+    def finished(self) -> bool:
+        return self._progress >= len(self._route.sequence)
+
+    def action_spec(self, physics: Physics) -> specs.BoundedArray:
+        return specs.BoundedArray(shape=(physics.model.nu,), dtype=float, minimum=-1.0, maximum=1.0,
+                                  name="\t".join(physics.model.id2name(i, "actuator") for i in range(physics.model.nu)))
+
+    def initialize_episode(self, physics: Physics) -> None:
+        layout = self._layout(self.random) if self._layout is not None else self._route.holds
+        for hold, position in layout.items():
+            physics.set_hold_position(hold, np.asarray(position, dtype=float))
+        self._progress = 0
+        physics.goal = self._route.sequence[0]
+        scene, data = physics.scene, physics.data.ptr
+        pivot, start_hold = next(iter(self._route.start.items()))
+        rooting = Rooting(scene.agent, pivot)
+        q = self._initial_pose(physics, rooting, physics.hold_position(start_hold))
+        for effector, hold in self._route.start.items():
+            scene.grab(physics.model.ptr, data, effector, hold)
+        physics.set_control(scene.ctrl_for(data, rooting, q))
+        super().initialize_episode(physics)
+
+    def _initial_pose(self, physics: Physics, rooting: Rooting, pivot: np.ndarray) -> np.ndarray:
+        first = rooting.first_joint  # the only unbounded joints: they get the hanging window
+        lo, hi = np.where(first, 0.0, rooting.lo), np.where(first, 0.0, rooting.hi)
+        lo, hi = lo + RANGE_MARGIN * (hi - lo), hi - RANGE_MARGIN * (hi - lo)
+        lo = np.where(first, HANG_CENTRE - HANG_SPREAD, lo)
+        hi = np.where(first, HANG_CENTRE + HANG_SPREAD, hi)
+        n_eff = len(physics.scene.effectors)
+        while True:  # a hanging pose is almost never near the goal, so this ends at once
+            q = self.random.uniform(lo, hi)
+            hands = dict(zip(physics.scene.effectors, self.random.uniform(-HAND_SPREAD, HAND_SPREAD, n_eff),
+                             strict=True))
+            physics.scene.set_pose(physics.data.ptr, rooting, q, pivot, hands)
+            mj.mj_kinematics(physics.model.ptr, physics.data.ptr)
+            free = next(e for e in physics.scene.effectors if e not in self._route.start)
+            if np.linalg.norm(physics.effector_position(free) - physics.goal_position()) > MIN_START_DISTANCE:
+                return q
+
+    def before_step(self, action: np.ndarray, physics: Physics) -> None:
+        physics.set_control(physics.action_to_ctrl(action))
+
+    def after_step(self, physics: Physics) -> None:
+        if not self.finished and physics.goal_distance() < SLACK:
+            physics.grab(physics.free_effector(), physics.goal)
+            self._progress += 1
+            physics.goal = None if self.finished else self._route.sequence[self._progress]
+        super().after_step(physics)
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        """Joint state, and positions relative to the pivot's hold (module docstring)."""
+        pivot = physics.pivot_position()
+        goal = physics.goal_position()
+        if goal is None:
+            goal = physics.hold_position(self._route.sequence[-1])
+        obs = collections.OrderedDict()
+        obs["joint_angles"] = physics.joint_angles()
+        obs["joint_velocities"] = physics.joint_velocities()
+        obs["effectors"] = (physics.effector_positions() - pivot).ravel()
+        obs["com"] = physics.center_of_mass() - pivot
+        obs["goal"] = goal - pivot
+        obs["grips"] = physics.grip_flags()
+        return obs
+
+    def get_reward(self, physics: Physics) -> float:
+        if self.finished:
+            return 1.0
+        margin = REWARD_MARGIN * physics.scene.agent.total_length
+        reach = rewards.tolerance(physics.goal_distance(), bounds=(0.0, SLACK), margin=margin)
+        return (self._progress + reach) / len(self._route.sequence)
+
+    def get_termination(self, physics: Physics) -> float | None:
+        if self.finished:
+            return 1.0
+        if not physics.active_holds() or physics.grip_slip() > FALL_SLIP:
+            return 0.0
+        return None
+
+
+def environment(agent: Agent, route: Route, layout: Callable[[np.random.RandomState], dict] | None,
+                time_limit: float, random: int | np.random.RandomState | None,
+                environment_kwargs: dict | None, physics_class: type[Physics] = Physics,
+                scene_options: SceneOptions | None = None) -> control.Environment:
+    """A control.Environment stepping at the agent's control rate (``agent.control_dt``)."""
+    physics = physics_class.from_scene(build_scene(agent, route, scene_options))
+    task = Climb(route, layout, random=random)
+    kwargs = dict(environment_kwargs or {})
+    if "n_sub_steps" not in kwargs:
+        kwargs.setdefault("control_timestep", agent.control_dt)
+    return control.Environment(physics, task, time_limit=time_limit, **kwargs)
