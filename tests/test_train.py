@@ -1,0 +1,147 @@
+"""Neck-policy episodes and the CEM training script: determinism, resume, Ctrl-C, outputs, errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stick_mj.agents import two_arm
+from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator
+from stick_mj.policy import NeckPolicy, n_params, region
+from train.cem_neck import Args, train
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = dict(generations=4, batch_size=6, episodes=3, ticks=15, samples=300, validation_episodes=8, workers=1,
+            checkpoint_every=2, progress=False)
+
+
+def _evaluator(holding="left", **config) -> NeckEvaluator:
+    return NeckEvaluator(two_arm(), holding, "relu", EpisodeConfig(**config))
+
+
+@pytest.mark.parametrize("holding", ["left", "right"])
+def test_episodes_sample_the_side_region_and_elbow_ranges(holding):
+    ev = _evaluator(holding)
+    goals, q0 = ev.sample(500, np.random.default_rng(0))
+    lo, hi = region(holding, 0.8)
+    assert np.all((goals >= lo) & (goals <= hi))
+    assert (goals[:, 0].mean() > 0) == (holding == "left")
+    r = ev.rooting
+    assert np.all(q0[:, r.first_joint] == 0) and not r.violations(q0).any()
+    assert q0[:, ~r.first_joint].std() > 0.5
+
+
+def test_a_reachable_pair_of_goals_is_reached_and_paid():
+    ev = _evaluator(samples=5000)
+    r = ev.rooting
+    q_true = np.array([[-1.2, 1.5, 0.3, 1.0], [-0.3, 2.0, -1.0, 0.8]])
+    neck = r.point(q_true, np.zeros(2), r.vertex_of["neck"]).astype(float)
+    hand = r.point(q_true, np.zeros(2), r.vertex_of["right_hand"]).astype(float)
+    out = ev.rollout(neck, hand, np.zeros((2, 4)) + [0, 1.0, 0, 1.0], np.random.default_rng(0))
+    assert out.reached.all() and np.all(out.hand_distance < 0.01) and np.all(out.neck_distance < 0.01)
+    # the bonuses are paid exactly when the distances are within slack
+    no_terms = _evaluator(samples=5000, neck_weight=0, hand_weight=0, com_y_weight=0, com_x_weight=0)
+    far = no_terms.rollout(neck + [0, 5.0], hand, np.zeros((2, 4)) + [0, 1.0, 0, 1.0], np.random.default_rng(0))
+    np.testing.assert_array_equal(far.reward, 1000.0 * (far.hand_distance < 0.01))
+
+
+def test_scores_are_seeded_and_independent_of_the_candidate_split():
+    ev = _evaluator(ticks=20, samples=400)
+    thetas = np.random.default_rng(3).normal(size=(5, n_params(6)))
+    whole = ev.score_seeded(thetas, [1, 2], [3, 4], 4)
+    parts = np.concatenate([ev.score_seeded(thetas[:2], [1, 2], [3, 4], 4),
+                            ev.score_seeded(thetas[2:], [1, 2], [3, 4], 4)])
+    np.testing.assert_array_equal(whole, parts)
+    assert not np.array_equal(whole, ev.score_seeded(thetas, [1, 2], [3, 5], 4))
+
+
+def _log(out: Path) -> list[dict]:
+    with open(out / "log.csv") as f:
+        return [{k: v for k, v in row.items() if k != "seconds"} for row in csv.DictReader(f)]
+
+
+def test_training_outputs_and_resume_match_an_uninterrupted_run(tmp_path):
+    straight = train(Args(out=tmp_path / "a", **TINY))
+    assert [p.name for p in sorted((tmp_path / "a").iterdir())] == [
+        "checkpoint.json", "left.safetensors", "log.csv", "log.rrd"]
+    saved = NeckPolicy.load(tmp_path / "a" / "left.safetensors", holding="left")
+    np.testing.assert_array_equal(saved.theta, straight.theta)
+    assert saved.training_args["generations"] == 4 and saved.seed == 0 and np.isfinite(saved.score)
+    assert [int(r["generation"]) for r in _log(tmp_path / "a")] == [0, 1, 2, 3]
+
+    train(Args(out=tmp_path / "b", **(TINY | dict(generations=2))))
+    given = {"generations", "resume", "out", "workers"}
+    resumed = train(Args(out=tmp_path / "b", resume=True, **(TINY | dict(workers=2))), given)
+    np.testing.assert_array_equal(resumed.theta, straight.theta)
+    assert resumed.score == straight.score
+    assert _log(tmp_path / "b") == _log(tmp_path / "a")
+
+
+def _script(*args: str, **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "train.cem_neck", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def _flags(config: dict) -> list[str]:
+    out = []
+    for k, v in config.items():
+        flag = "--" + k.replace("_", "-")
+        out += [flag if v else "--no-" + flag[2:]] if isinstance(v, bool) else [flag, str(v)]
+    return out
+
+
+@pytest.mark.slow
+def test_ctrl_c_saves_a_checkpoint_and_resume_finishes_the_same(tmp_path):
+    slow = TINY | dict(generations=10_000, checkpoint_every=10_000, workers=2)
+    proc = _script(*_flags(slow), "--out", str(tmp_path / "run"), start_new_session=True)
+    log = tmp_path / "run" / "log.csv"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < 4):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the workers get it too
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted: checkpoint at generation" in err
+    done = json.loads((tmp_path / "run" / "checkpoint.json").read_text())["cem"]["generation"]
+    assert done >= 3 and not (tmp_path / "run" / "left.safetensors").exists()
+
+    target = done + 2
+    proc = _script("--resume", "--generations", str(target), "--no-progress", "--out", str(tmp_path / "run"))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    straight = train(Args(out=tmp_path / "straight", **(TINY | dict(generations=target))))
+    np.testing.assert_array_equal(NeckPolicy.load(tmp_path / "run" / "left.safetensors").theta, straight.theta)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--holding", "up"], "--holding='up': must be left or right"),
+    (["--elite-frac", "0"], "--elite-frac=0.0"),
+    (["--resume"], "no checkpoint to resume from"),
+])
+def test_bad_arguments_give_one_line_errors(tmp_path, flags, message):
+    proc = _script(*flags, "--out", str(tmp_path / "x"))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and err.count("\n") == 1 and message in err, err
+
+
+def test_resume_rejects_a_changed_training_argument(tmp_path):
+    from stick_mj.exceptions import PolicyError
+
+    train(Args(out=tmp_path, **(TINY | dict(generations=1))))
+    with pytest.raises(PolicyError, match="args.batch_size"):
+        train(Args(out=tmp_path, resume=True, **(TINY | dict(batch_size=8))), {"resume", "batch_size", "out"})
+    args = replace(Args(out=tmp_path, **TINY), resume=True)
+    (tmp_path / "checkpoint.json").write_text("{not json")
+    with pytest.raises(PolicyError, match="unreadable checkpoint"):
+        train(args, {"resume", "out"})

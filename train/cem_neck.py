@@ -1,0 +1,327 @@
+"""Train a neck policy with the cross-entropy method (report 3.9, Table 1; original section 5).
+
+    python -m train.cem_neck --holding left --out runs/left      # Table 1, all cores
+    python -m train.cem_neck --holding left --out runs/left --resume
+
+One generation: the optimiser proposes ``batch_size`` parameter vectors; every candidate (and
+the current mean, logged as ``mu_score``) plays the **same** ``episodes`` seeded episodes
+(paired evaluation, bug 10 of the original); all candidates x episodes run in lockstep through
+the batched kinematic planner (:mod:`stick_mj.neck_episodes`), split by candidate over
+``workers`` processes. The episode goals of generation ``g`` come from the seed sequence
+``(seed, 1, g)`` and the planner's samples from ``(seed, 2, g)``, so they do not depend on the
+number of workers, and a run resumed from a checkpoint (which holds the optimiser's mean,
+sigma and generator state) ends with the same weights as one never interrupted.
+
+Outputs in ``--out``: ``log.csv`` and ``log.rrd`` (per generation: best, mean, elite mean,
+mu score, sigma), ``checkpoint.json`` (every ``checkpoint_every`` generations, at the end and
+on Ctrl-C) and ``{holding}.safetensors``, the final mean scored on ``validation_episodes``
+held-out seeded episodes.
+"""
+
+from __future__ import annotations
+
+import os
+
+# one BLAS thread per process: the parallelism is the worker processes
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import dataclasses  # noqa: E402
+import io  # noqa: E402
+import json  # noqa: E402
+import multiprocessing  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from stick_mj.agents import load_agent  # noqa: E402
+from stick_mj.atomic import write_text  # noqa: E402
+from stick_mj.cem import CEM  # noqa: E402
+from stick_mj.exceptions import PolicyError, StickMjError, field_error  # noqa: E402
+from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator  # noqa: E402
+from stick_mj.policy import ACTIVATIONS, HOLDING_SIDES, NeckPolicy, arm_lengths, n_params  # noqa: E402
+
+CHECKPOINT_FORMAT = "stick_mj.cem_checkpoint/1"
+LOG_FIELDS = ("generation", "best", "mean", "elite_mean", "mu_score", "sigma", "seconds")
+
+
+@dataclass
+class Args:
+    """Training arguments. Defaults: report Table 1 and the original's episode (section 5)."""
+
+    holding: str = field(default="left", metadata={"help": "which hand holds the pivot: left or right"})
+    generations: int = field(default=500, metadata={"help": "CEM generations"})
+    batch_size: int = field(default=50, metadata={"help": "candidates per generation"})
+    episodes: int = field(default=20, metadata={"help": "episodes per candidate per generation (shared goals)"})
+    ticks: int = field(default=200, metadata={"help": "planner ticks per episode"})
+    elite_frac: float = field(default=0.25, metadata={"help": "fraction of the batch kept as elites"})
+    initial_std: float = field(default=1.0, metadata={"help": "initial sigma of every parameter"})
+    noise_factor: float = field(default=1.0, metadata={"help": "extra sigma noise_factor / (generation + 1)"})
+    samples: int = field(default=10_000, metadata={"help": "NPRS samples per arm (shared by the batch)"})
+    activation: str = field(default="relu", metadata={"help": "hidden activation: relu or leaky_relu (0.1)"})
+    agent: str = field(default="two_arm", metadata={"help": "agent preset or JSON file (a two-arm couple)"})
+    workers: int = field(default=os.cpu_count() or 1, metadata={"help": "worker processes (default: all cores)"})
+    seed: int = field(default=0, metadata={"help": "seed of the optimiser, the goals and the planner"})
+    out: Path = field(default=Path("runs/cem_neck"), metadata={"help": "directory for weights, logs, checkpoints"})
+    resume: bool = field(default=False, metadata={"help": "continue from OUT/checkpoint.json"})
+    checkpoint_every: int = field(default=25, metadata={"help": "generations between checkpoints"})
+    validation_episodes: int = field(default=200, metadata={"help": "held-out episodes scoring the final mean"})
+    progress: bool = field(default=True, metadata={"help": "show a progress bar (--no-progress to hide)"})
+
+
+# arguments a resumed run may change; every other one must match the checkpoint
+RESUMABLE = {"generations", "workers", "out", "resume", "checkpoint_every", "progress"}
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[Args, set[str]]:
+    """The dataclass from the command line, and the names of the flags that were given."""
+    parser = argparse.ArgumentParser(prog="python -m train.cem_neck", description=__doc__.split("\n\n")[0])
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=f.metadata["help"])
+        else:
+            kind = {"int": int, "float": float, "str": str, "Path": Path}[str(f.type)]
+            parser.add_argument(flag, type=kind, default=None, help=f"{f.metadata['help']} (default {f.default})")
+    ns = parser.parse_args(argv)
+    given = {k for k, v in vars(ns).items() if v is not None}
+    return Args(**{k: v for k, v in vars(ns).items() if v is not None}), given
+
+
+def check_args(args: Args) -> None:
+    def bad(name: str, why: str) -> StickMjError:
+        return field_error(PolicyError, "train.cem_neck", "--" + name.replace("_", "-"), getattr(args, name), why)
+
+    if args.holding not in HOLDING_SIDES:
+        raise bad("holding", "must be left or right")
+    if args.activation not in ACTIVATIONS:
+        raise bad("activation", f"must be one of {', '.join(ACTIVATIONS)}")
+    for name in ("generations", "episodes", "ticks", "samples", "workers", "checkpoint_every", "validation_episodes"):
+        if getattr(args, name) < 1:
+            raise bad(name, "must be at least 1")
+    if args.batch_size < 2:
+        raise bad("batch_size", "must be at least 2")
+    if not 0 < args.elite_frac <= 1:
+        raise bad("elite_frac", "must be in (0, 1]")
+    if not args.initial_std > 0:
+        raise bad("initial_std", "must be positive")
+    if not args.noise_factor >= 0:
+        raise bad("noise_factor", "must be non-negative")
+
+
+def args_to_json(args: Args) -> dict:
+    return {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()}
+
+
+# --- evaluation, in the main process or in workers ----------------------------------------
+
+_EVALUATOR: NeckEvaluator | None = None
+
+
+def make_evaluator(args: Args) -> NeckEvaluator:
+    return NeckEvaluator(load_agent(args.agent), args.holding, args.activation,
+                         EpisodeConfig(ticks=args.ticks, samples=args.samples))
+
+
+def _init_worker(args: Args) -> None:
+    global _EVALUATOR
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
+    _EVALUATOR = make_evaluator(args)
+
+
+def _score_chunk(thetas: np.ndarray, episode_seed: list[int], sample_seed: list[int], n_episodes: int) -> np.ndarray:
+    return _EVALUATOR.score_seeded(thetas, episode_seed, sample_seed, n_episodes)
+
+
+class Scorer:
+    """Scores a batch of parameter vectors on one generation's episodes, split over workers."""
+
+    def __init__(self, args: Args):
+        self.args = args
+        self.evaluator = make_evaluator(args)
+        self.pool = None
+        if args.workers > 1:
+            # fork: workers start in milliseconds and share the loaded modules
+            self.pool = ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("fork"),
+                                            initializer=_init_worker, initargs=(args,))
+
+    def __call__(self, thetas: np.ndarray, episode_seed: list[int], sample_seed: list[int],
+                 n_episodes: int) -> np.ndarray:
+        if self.pool is None:
+            return self.evaluator.score_seeded(thetas, episode_seed, sample_seed, n_episodes)
+        chunks = np.array_split(thetas, min(self.args.workers, len(thetas)))
+        futures = [self.pool.submit(_score_chunk, c, episode_seed, sample_seed, n_episodes) for c in chunks]
+        return np.concatenate([f.result() for f in futures])
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+# --- checkpoints and logs -----------------------------------------------------------------
+
+def save_checkpoint(path: Path, args: Args, cem_state: dict, rows: list[dict]) -> None:
+    state = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in cem_state.items()}
+    rows = [r for r in rows if r["generation"] < cem_state["generation"]]
+    write_text(path, json.dumps({"format": CHECKPOINT_FORMAT, "args": args_to_json(args), "cem": state,
+                                 "log": rows}))
+
+
+def load_checkpoint(path: Path) -> dict:
+    source = str(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise field_error(PolicyError, source, "file", source, "no checkpoint to resume from") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise field_error(PolicyError, source, "file", source, f"unreadable checkpoint ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise field_error(PolicyError, source, "format", data.get("format") if isinstance(data, dict) else data,
+                          f"expected {CHECKPOINT_FORMAT!r}")
+    for key in ("args", "cem", "log"):
+        if key not in data:
+            raise field_error(PolicyError, source, key, None, "missing")
+    return data
+
+
+def resumed_args(args: Args, given: set[str], checkpoint: dict, source: str) -> Args:
+    """The checkpoint's arguments, with the ones a resumed run may change taken from the command line."""
+    saved = dict(checkpoint["args"])
+    names = {f.name for f in dataclasses.fields(Args)}
+    if set(saved) != names:
+        raise field_error(PolicyError, source, "args", sorted(set(saved) ^ names), "do not match this script's")
+    mine = args_to_json(args)
+    for name in given - RESUMABLE:
+        if mine[name] != saved[name]:
+            raise field_error(PolicyError, source, f"args.{name}", saved[name],
+                              f"the checkpoint was trained with this, not {mine[name]!r}")
+    for name in RESUMABLE:
+        saved[name] = getattr(args, name)
+    saved["out"] = Path(saved["out"])
+    return Args(**saved)
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=LOG_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(path, buf.getvalue())
+
+
+class RerunLog:
+    """Per-generation scalars to an .rrd file (written beside, renamed on close)."""
+
+    def __init__(self, path: Path, app: str):
+        import rerun as rr
+
+        self.rr = rr
+        self.path = path
+        self.tmp = path.with_name(f".{path.name}.partial")
+        self.rec = rr.RecordingStream(app)
+        self.rec.save(str(self.tmp))
+
+    def log(self, row: dict) -> None:
+        self.rec.set_time("generation", sequence=int(row["generation"]))
+        for key in ("best", "mean", "elite_mean", "mu_score", "sigma"):
+            self.rec.log(f"cem/{key}", self.rr.Scalars(float(row[key])))
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
+        os.replace(self.tmp, self.path)
+
+
+# --- the loop -----------------------------------------------------------------------------
+
+def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
+    """Run (or resume) one training; write the outputs into ``args.out``; return the policy."""
+    given = set() if given is None else given
+    checkpoint_path = args.out / "checkpoint.json"
+    rows: list[dict] = []
+    if args.resume:
+        checkpoint = load_checkpoint(checkpoint_path)
+        args = resumed_args(args, given, checkpoint, str(checkpoint_path))
+    check_args(args)
+    agent = load_agent(args.agent)
+    hl, rl = arm_lengths(agent, args.holding)
+    size = n_params(len(hl) + len(rl) + 2)
+    if args.resume:
+        cem = CEM.from_state_dict(checkpoint["cem"])
+        if cem.mu.size != size:
+            raise field_error(PolicyError, str(checkpoint_path), "cem.mu", cem.mu.size, f"the network needs {size}")
+        rows = [r for r in checkpoint["log"] if r["generation"] < cem.generation]
+    else:
+        mu0 = np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, size)  # the original's U[0, 1)
+        cem = CEM(mu0, args.initial_std, args.elite_frac, args.noise_factor, args.batch_size, args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    from tqdm import tqdm
+
+    scorer = Scorer(args)
+    rerun_log = RerunLog(args.out / "log.rrd", f"stick_mj_cem_neck_{args.holding}")
+    for row in rows:
+        rerun_log.log(row)
+    state = cem.state_dict()
+    bar = tqdm(total=args.generations, initial=cem.generation, desc=f"cem {args.holding}", unit="gen",
+               disable=not args.progress, dynamic_ncols=True)
+    try:
+        while cem.generation < args.generations:
+            g = cem.generation
+            state = cem.state_dict()  # what Ctrl-C saves: the run as of the last whole generation
+            start = time.perf_counter()
+            thetas = cem.ask()
+            scores = scorer(np.vstack([thetas, cem.mu[None]]), [args.seed, 1, g], [args.seed, 2, g], args.episodes)
+            stats = cem.tell(thetas, scores[:-1])
+            rows.append({"generation": g, "best": stats.best, "mean": stats.mean, "elite_mean": stats.elite_mean,
+                         "mu_score": float(scores[-1]), "sigma": stats.sigma,
+                         "seconds": round(time.perf_counter() - start, 4)})
+            rerun_log.log(rows[-1])
+            write_csv(args.out / "log.csv", rows)
+            bar.update(1)
+            bar.set_postfix(best=f"{stats.best:.0f}", mean=f"{stats.mean:.0f}", mu=f"{scores[-1]:.0f}")
+            state = cem.state_dict()
+            if cem.generation % args.checkpoint_every == 0:
+                save_checkpoint(checkpoint_path, args, state, rows)
+    except KeyboardInterrupt:
+        save_checkpoint(checkpoint_path, args, state, rows)
+        bar.close()
+        print(f"interrupted: checkpoint at generation {state['generation']} in {checkpoint_path}", file=sys.stderr)
+        raise
+    finally:
+        bar.close()
+        rerun_log.close()
+    save_checkpoint(checkpoint_path, args, cem.state_dict(), rows)
+    validation = scorer.evaluator.score_seeded(cem.mu[None], [args.seed, 3], [args.seed, 4],
+                                               args.validation_episodes)
+    scorer.close()
+    policy = NeckPolicy(args.holding, hl, rl, cem.mu, args.activation, seed=args.seed, score=float(validation[0]),
+                        training_args=args_to_json(args))
+    policy.save(args.out / f"{args.holding}.safetensors")
+    return policy
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args, given = parse_args(argv)
+        start = time.perf_counter()
+        policy = train(args, given)
+    except StickMjError as exc:
+        print(f"train.cem_neck: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    print(f"wrote {args.out / (policy.holding + '.safetensors')}: validation score {policy.score:.1f} "
+          f"in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
