@@ -1,0 +1,71 @@
+"""Benchmark the CEM neck training: full Table-1 wall time and the 1- vs 2-worker speed-up.
+
+    .venv/bin/python scripts/bench_cem.py                  # speed-up on 40 generations, then the full run
+    .venv/bin/python scripts/bench_cem.py --skip-full      # speed-up only
+
+The speed-up runs ``--generations`` Table-1 generations (batch 50, 20 episodes, 200 ticks,
+10,000 NPRS samples) with 1 and then 2 workers and compares seconds per generation (median
+of the logged per-generation times, which excludes start-up). The full run is the whole
+Table-1 training (500 generations) with ``--workers`` workers, timed end to end including
+start-up and the final validation. The load average is printed before and after: other
+processes on the machine make the figures noisy.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from train.cem_neck import Args, train  # noqa: E402
+
+
+def load() -> str:
+    return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def per_generation(out: Path) -> float:
+    with open(out / "log.csv") as f:
+        return statistics.median(float(r["seconds"]) for r in csv.DictReader(f))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--generations", type=int, default=40, help="generations of the speed-up runs")
+    parser.add_argument("--workers", type=int, default=2, help="workers of the full run")
+    parser.add_argument("--holding", default="left", choices=["left", "right"])
+    parser.add_argument("--skip-full", action="store_true", help="skip the full 500-generation run")
+    opts = parser.parse_args()
+    print(f"cores: {os.cpu_count()}; {load()}")
+    with tempfile.TemporaryDirectory() as tmp:
+        seconds = {}
+        for workers in (1, 2):
+            out = Path(tmp) / f"w{workers}"
+            train(Args(holding=opts.holding, generations=opts.generations, workers=workers, out=out,
+                       progress=False, validation_episodes=1))
+            seconds[workers] = per_generation(out)
+            print(f"{workers} worker(s): {seconds[workers]:.3f} s per generation (median of {opts.generations}); "
+                  f"{load()}")
+        print(f"speed-up 1 -> 2 workers: {seconds[1] / seconds[2]:.2f}x")
+        if not opts.skip_full:
+            start = time.perf_counter()
+            policy = train(Args(holding=opts.holding, workers=opts.workers, out=Path(tmp) / "full", progress=False))
+            wall = time.perf_counter() - start
+            print(f"full Table-1 training ({opts.holding}, {opts.workers} workers): {wall:.1f} s wall, "
+                  f"validation score {policy.score:.1f}; {load()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
