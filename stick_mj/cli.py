@@ -110,10 +110,50 @@ def run_check(args: argparse.Namespace) -> int:
     return 0 if summary["verdict"] == "plausible" else 1
 
 
+def add_climb(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("climb", help="climb a route (the main job): physics by default, with summary, video, rerun")
+    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
+    p.add_argument("--controller", default="nprs-gd", help="gd, relax-gd, nprs-gd, csrs-gd")
+    p.add_argument("--backend", default="physics", choices=["physics", "kinematic"],
+                   help="physics: MuJoCo under gravity; kinematic: the report's exact kinematic body")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
+    p.add_argument("--max-ticks", type=int, default=None, help="stop after this many control ticks")
+    p.add_argument("--summary", type=Path, help="write the run summary as JSON")
+    p.add_argument("--video", type=Path, help="write an MP4 of the climb (offscreen, MUJOCO_GL=egl)")
+    p.add_argument("--rerun", type=Path, help="write a rerun recording (.rrd; open with `rerun FILE`)")
+    p.add_argument("--camera", default="track", choices=["track", "route"],
+                   help="video camera: follow the agent or show the whole route")
+    p.add_argument("--fps", type=int, default=30, help="video frames per second")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary on stdout")
+
+
+def run_climb(args: argparse.Namespace) -> int:
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from stick_mj.agents import load_agent
+    from stick_mj.climb import ClimbOutputs, climb, format_summary
+    from stick_mj.render import VideoOptions
+    from stick_mj.routes import load_route
+
+    agent = load_agent(args.agent)
+    route = load_route(args.route)
+    video_options = VideoOptions(fps=args.fps, camera=args.camera)
+    video_options.check()
+    outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, video_options=video_options,
+                           progress=not args.quiet and sys.stderr.isatty())
+    summary = climb(agent, route, args.controller, args.backend, args.seed, args.max_ticks, outputs)
+    if not args.quiet:
+        print(format_summary(summary))
+    return 0 if summary["reached_finish"] else 1
+
+
 COMMANDS = {"model": (add_model, run_model)}
 
 COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
 COMMANDS["check"] = (add_check, run_check)
+COMMANDS["climb"] = (add_climb, run_climb)
 
 
 def build_parser() -> argparse.ArgumentParser:

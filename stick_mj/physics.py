@@ -95,6 +95,23 @@ class PhysicsOptions:
             raise field_error(PlannerError, "physics options", "damping", self.damping, "must be >= 0 and finite")
 
 
+def _grip_task(model: mujoco.MjModel, cost: float):
+    """mink's EqualityConstraintTask over every grip, whichever are active (``equalities=None``).
+
+    Every equality of the scene is a grip with the same cost, so the active rows are simply
+    the equality rows of the constraint set: this skips mink's general per-call id lookup
+    (``np.isin`` over all (effector, hold) pairs, twice per solve), a third of a solve here.
+    """
+    import mink
+
+    class GripTask(mink.EqualityConstraintTask):
+        def _update_active_constraints(self, configuration: mink.Configuration) -> None:
+            self._mask = configuration.data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+            self.cost = np.full(int(self._mask.sum()), self._cost[0])
+
+    return GripTask(model, cost=cost, equalities=None)
+
+
 class MinkLocalPhase:
     """The local phase in physics: one mink differential-IK step on the scene's own model."""
 
@@ -116,9 +133,10 @@ class MinkLocalPhase:
                                                  orientation_cost=0.0)
                             for node in scene.agent.nodes}
         self.com_task = mink.ComTask(cost=[options.com_cost, 0.0, options.com_cost])
-        self.grip_task = mink.EqualityConstraintTask(m, cost=options.grip_cost, equalities=None)
+        self.grip_task = _grip_task(m, options.grip_cost)
         self.dt = scene.agent.control_dt
         self.failures = 0
+        self._linear: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         """Ticks at which mink's QP had no solution (the local phase then holds still)."""
         limited = m.jnt_limited.astype(bool) & (m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
         self._limited_adr = m.jnt_qposadr[limited]
@@ -162,8 +180,18 @@ class MinkLocalPhase:
         except mink.exceptions.NoSolutionFound:
             self.failures += 1
             v = np.zeros(cfg.model.nv)
-        q, _ = self.scene.q_from(rooting, cfg.integrate(v, self.dt))
-        return q
+        M, c = self.scene_linear(rooting)
+        return M @ cfg.integrate(v, self.dt) + c
+
+    def scene_linear(self, rooting: Rooting) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, c)`` with ``q = M qpos + c`` for ``rooting`` (Scene.q_from is affine in qpos)."""
+        key = rooting.pivot
+        if key not in self._linear:
+            nq = self.scene.model.nq
+            c, _ = self.scene.q_from(rooting, np.zeros(nq))
+            M = np.stack([self.scene.q_from(rooting, e)[0] - c for e in np.eye(nq)], axis=1)
+            self._linear[key] = (M, c)
+        return self._linear[key]
 
 
 @dataclass
@@ -171,6 +199,7 @@ class PhysicsMetrics:
     """What the summary reports about the physics of a run."""
 
     falls: int = 0
+    peak_force: float = 0.0
     peak_force_ratio: float = 0.0
     max_tracking_error: float = 0.0
     joint_limit_violations: int = 0
@@ -246,10 +275,15 @@ class PhysicsBackend:
     def pose(self, rooting: Rooting | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Actual ``(q, pivot)`` in ``rooting`` (default: the current pivot's, cached per tick)."""
         if rooting is not None and rooting is not self.rooting:
-            return self.scene.pose(self.data, rooting)
+            return self._pose_in(rooting)
         if self._pose is None:
-            self._pose = self.scene.pose(self.data, self.rooting)
+            self._pose = self._pose_in(self.rooting)
         return self._pose
+
+    def _pose_in(self, rooting: Rooting) -> tuple[np.ndarray, np.ndarray]:
+        # Scene.pose, from its affine map and the pivot's site (kinematics are kept current)
+        M, c = self.local.scene_linear(rooting)
+        return M @ self.data.qpos + c, self.effector_position(rooting.pivot)
 
     def effector_position(self, node: str) -> np.ndarray:
         return self.scene.effector_position(self.data, node)
@@ -302,7 +336,9 @@ class PhysicsBackend:
             self.metrics.divergence = f"tick {self.ticks}: {problem}"
             return False
         mt = self.metrics
-        mt.peak_force_ratio = max(mt.peak_force_ratio, float((np.abs(d.actuator_force) / self._forcerange).max()))
+        force = np.abs(d.actuator_force)
+        mt.peak_force = max(mt.peak_force, float(force.max()))
+        mt.peak_force_ratio = max(mt.peak_force_ratio, float((force / self._forcerange).max()))
         q, _ = self.pose()
         mt.max_tracking_error = max(mt.max_tracking_error, float(np.abs(self.q_cmd - q).max()))
         qj = d.qpos[self._limited_adr]
@@ -317,6 +353,23 @@ class PhysicsBackend:
             mt.falls += 1
         self._fallen = fallen
         return True
+
+    def summary_fields(self) -> dict:
+        """The physics fields of the run summary (see the module docstring, Metrics)."""
+        mt = self.metrics
+        out = {
+            "joint_limit_violations": mt.joint_limit_violations,
+            "falls": mt.falls,
+            "peak_actuator_force": round(mt.peak_force, 6),
+            "forcerange": float(self._forcerange.max()),
+            "peak_force_ratio": round(mt.peak_force_ratio, 6),
+            "max_tracking_error_rad": round(mt.max_tracking_error, 6),
+            "mink_failures": self.local.failures,
+            "physics_timestep_s": float(self.model.opt.timestep),
+        }
+        if mt.diverged:
+            out["divergence"] = mt.divergence
+        return out
 
     def reached(self, effector: str, hold: str) -> bool:
         """Whether ``effector`` is within the reach tolerance of ``hold``."""

@@ -11,8 +11,8 @@ so a run of duration T gives ``floor(T * fps) + 1`` frames whatever the control 
 The MP4 goes through imageio's FFMPEG plugin, whose ``imageio-ffmpeg`` wheel ships its own
 encoder binary (no system ffmpeg), into a temporary file that is renamed onto the target only
 when the recorder closes without an error (:mod:`stick_mj.atomic`): an interrupted run leaves
-no partial video. Shadows and reflections are switched off: on a software (llvmpipe) EGL
-context they cost ~5x the rest of the frame.
+no partial video. Shadows, reflections, the skybox and multisampling are off by default: on
+a software (llvmpipe) EGL context they cost several times the rest of the frame.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from stick_mj.exceptions import SceneError, field_error
 CAMERAS = ("track", "route")
 
 ROUTE_RGBA = np.array([0.55, 0.55, 0.55, 1.0], dtype=np.float32)
-GOAL_RGBA = np.array([0.1, 0.85, 0.2, 1.0], dtype=np.float32)
+GOAL_RGBA = np.array([1.0, 0.8, 0.0, 1.0], dtype=np.float32)
 COM_RGBA = np.array([0.9, 0.1, 0.1, 1.0], dtype=np.float32)
 REACHED_RGBA = np.array([0.2, 0.45, 0.95, 1.0], dtype=np.float32)
 
@@ -46,16 +46,20 @@ class VideoOptions:
     height: int = 480
     fps: int = 30
     camera: str = "track"
-    marker_radius: float = 0.015
+    marker_radius: float = 0.02
     """Radius of the goal and COM markers, m."""
     line_width: float = 2.0
     """Width of the route lines, pixels."""
+    multisample: int = 0
+    """MSAA samples of the offscreen buffer (the model's default 4 triples the cost on llvmpipe)."""
+    skybox: bool = False
+    """Draw the model's skybox (the wall fills the frame; the skybox costs ~30%)."""
 
     def check(self) -> None:
-        for name in ("width", "height", "fps"):
+        for name, least in (("width", 1), ("height", 1), ("fps", 1), ("multisample", 0)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise field_error(SceneError, "video", name, value, "must be a positive whole number")
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise field_error(SceneError, "video", name, value, f"must be a whole number >= {least}")
         if self.width % 2 or self.height % 2:
             raise field_error(SceneError, "video", "size", (self.width, self.height), "H.264 needs even sizes")
         if self.camera not in CAMERAS:
@@ -118,7 +122,12 @@ class VideoRecorder:
                 SceneError, "video", "size", (options.width, options.height),
                 f"exceeds the model's offscreen buffer {self._offwidth}x{self._offheight} (visual/global offwidth)",
             )
-        self._renderer = mujoco.Renderer(model, options.height, options.width)
+        samples = int(model.vis.quality.offsamples)
+        model.vis.quality.offsamples = options.multisample  # read once, when the GL context is made
+        try:
+            self._renderer = mujoco.Renderer(model, options.height, options.width)
+        finally:
+            model.vis.quality.offsamples = samples
         self._stack: contextlib.ExitStack | None = None
         self._writer = None
         self.frames = 0
@@ -178,6 +187,7 @@ class VideoRecorder:
         scn = r.scene
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = self.options.skybox
         for a, b in zip(self.route_points[:-1], self.route_points[1:], strict=True):
             if np.allclose(a, b):
                 continue
@@ -185,7 +195,7 @@ class VideoRecorder:
         for p in overlay.reached:
             self._sphere(scn, p, 0.6 * self.options.marker_radius, REACHED_RGBA)
         if overlay.goal is not None:
-            self._sphere(scn, overlay.goal, self.options.marker_radius, GOAL_RGBA)
+            self._sphere(scn, overlay.goal, 1.6 * self.options.marker_radius, GOAL_RGBA)
         self._sphere(scn, overlay.com, self.options.marker_radius, COM_RGBA)
         image = r.render()
         if overlay.text:

@@ -1,0 +1,224 @@
+"""The main job: climb a route with a controller on a backend, with summary, video and rerun log.
+
+:func:`climb` wires the pieces together: a backend (``physics``: :class:`PhysicsBackend`,
+the agent under gravity in MuJoCo; ``kinematic``: the report's exact kinematic body), the
+planner's :class:`~stick_mj.planner.RouteFollower` (route progress, matching hands, pivot
+switches, stuck detection, the run record), and per-tick observers:
+
+- the video (:class:`~stick_mj.render.VideoRecorder`) renders the scene's own model; for the
+  kinematic backend the pose is written into a scene's MjData just for the picture;
+- the rerun log (:class:`~stick_mj.recording.RunRecording`): links, COM, goal, grips and the
+  scalars ``loss/end``, ``loss/com_x``, ``loss/com_y`` (the loss terms of the current task),
+  ``distance_to_goal`` and ``blend_alpha``;
+- a tqdm progress bar of holds reached (on a terminal, unless quiet).
+
+Outputs are atomic: an interrupted run (Ctrl-C) leaves neither a video, a recording nor a
+summary behind, and re-raises KeyboardInterrupt for the CLI.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from stick_mj.agents import Agent
+from stick_mj.atomic import write_text
+from stick_mj.exceptions import PlannerError, field_error
+from stick_mj.physics import PhysicsBackend, PhysicsOptions
+from stick_mj.planner import FollowOptions, KinematicBackend, RouteFollower, make_controller
+from stick_mj.render import Overlay, VideoOptions, VideoRecorder
+from stick_mj.routes import Route
+from stick_mj.scene import AGENT_Y, SceneOptions, build_scene
+
+BACKENDS = ("physics", "kinematic")
+
+
+@dataclass(frozen=True)
+class ClimbOutputs:
+    """Where the results go (None: not written) and how the run talks to the terminal."""
+
+    summary: Path | None = None
+    video: Path | None = None
+    rerun: Path | None = None
+    video_options: VideoOptions = VideoOptions()
+    progress: bool = False
+
+
+def route_points(route: Route) -> np.ndarray:
+    """The route polyline: the start hold of the first effector, then the sequence, (k, 2)."""
+    first = next(iter(route.start.values()))
+    return np.array([route.holds[h] for h in (first, *route.sequence)], dtype=float)
+
+
+def make_backend(name: str, agent: Agent, route: Route, scene_options: SceneOptions | None = None,
+                 physics_options: PhysicsOptions | None = None):
+    if name == "physics":
+        return PhysicsBackend(agent, route, scene_options, physics_options)
+    if name == "kinematic":
+        return KinematicBackend(agent, route)
+    raise field_error(PlannerError, "--backend", "backend", name, f"must be one of {', '.join(BACKENDS)}")
+
+
+class _View:
+    """MjData showing the backend's body: the physics state itself, or a kinematic pose written in."""
+
+    def __init__(self, backend, agent: Agent, route: Route, scene_options: SceneOptions | None):
+        self.backend = backend
+        if isinstance(backend, PhysicsBackend):
+            self.scene, self.model, self.data = backend.scene, backend.model, backend.data
+        else:
+            self.scene = build_scene(agent, route, scene_options)
+            self.model = self.scene.model
+            self.data = mujoco.MjData(self.model)
+
+    def update(self) -> mujoco.MjData:
+        if not isinstance(self.backend, PhysicsBackend):
+            q, pivot = self.backend.pose()
+            self.scene.set_pose(self.data, self.backend.rooting, q, pivot)
+            self.data.time = self.backend.time
+            mujoco.mj_kinematics(self.model, self.data)
+            mujoco.mj_comPos(self.model, self.data)
+        return self.data
+
+
+def _goal(follower: RouteFollower) -> np.ndarray | None:
+    move = follower.move
+    return None if move is None else np.asarray(follower.route.position(move.hold), dtype=float)
+
+
+def _reached_points(follower: RouteFollower) -> list[tuple[float, float]]:
+    return [follower.route.position(m.hold) for m in follower.record.moves if m.reached]
+
+
+def _overlay_text(follower: RouteFollower, controller: str, backend: str) -> list[str]:
+    rec = follower.record
+    hold = follower.move.hold if follower.move is not None else "-"
+    return [f"{follower.backend.agent.name}  {controller}  {backend}",
+            f"ticks {rec.ticks}   t {follower.backend.time:6.2f} s",
+            f"holds {rec.holds_reached}/{rec.holds_total}   goal {hold}"]
+
+
+def _scalars(follower: RouteFollower) -> dict[str, float]:
+    p = follower.planner
+    out: dict[str, float] = {"blend_alpha": float(p.blend()[0])}
+    if p.task is not None:
+        terms = p.loss.terms(p.q, p.pivot, p.task)
+        out["loss/end"] = float(terms.end[0])
+        out["loss/com_x"] = float(terms.com_x[0])
+        out["loss/com_y"] = float(terms.com_y[0])
+    goal = _goal(follower)
+    if goal is not None:
+        out["distance_to_goal"] = float(np.linalg.norm(follower.backend.effector_position(follower.reacher) - goal))
+    return out
+
+
+def climb(
+    agent: Agent,
+    route: Route,
+    controller: str = "nprs-gd",
+    backend: str = "physics",
+    seed: int = 0,
+    max_ticks: int | None = None,
+    outputs: ClimbOutputs = ClimbOutputs(),
+    scene_options: SceneOptions | None = None,
+    physics_options: PhysicsOptions | None = None,
+    follow_options: FollowOptions | None = None,
+) -> dict:
+    """Run one climb and return its summary (also written to ``outputs.summary``)."""
+    ctl = make_controller(controller, agent)
+    body = make_backend(backend, agent, route, scene_options, physics_options)
+    follow = follow_options or FollowOptions()
+    if max_ticks is not None:
+        if max_ticks < 1:
+            raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
+        follow = replace(follow, max_ticks=max_ticks)
+    follower = RouteFollower(body, route, ctl, seed, follow)
+    points = route_points(route)
+    frames = 0
+
+    with contextlib.ExitStack() as stack:
+        view = video = recording = bar = None
+        if outputs.video is not None:
+            view = _View(body, agent, route, scene_options)
+            video = stack.enter_context(
+                VideoRecorder(outputs.video, view.model, points, outputs.video_options, plane_y=AGENT_Y))
+        if outputs.rerun is not None:
+            from stick_mj.recording import RunRecording
+
+            recording = stack.enter_context(RunRecording(outputs.rerun, route.holds, points,
+                                                         recording_id=f"{agent.name}-{route.name}-{seed}"))
+        if outputs.progress:
+            from tqdm import tqdm
+
+            bar = stack.enter_context(tqdm(total=len(route.sequence), unit="hold", desc="climb", file=sys.stderr,
+                                           dynamic_ncols=True))
+
+        def observe(f: RouteFollower) -> None:
+            if video is not None:
+                data = view.update()
+                if video.due(data.time):
+                    com = tuple(f.backend.com())
+                    goal = _goal(f)
+                    video.capture(data, Overlay(goal=None if goal is None else tuple(goal), com=com,
+                                                reached=_reached_points(f), text=_overlay_text(f, controller, backend)))
+            if recording is not None:
+                r = f.backend.rooting
+                q, pivot = f.backend.pose()
+                links = list(zip(r.link_start.tolist(), r.link_end.tolist(), strict=True))
+                recording.log_tick(f.record.ticks, r.vertices(q, pivot), links, f.backend.com(), _goal(f),
+                                   [f.route.position(h) for h in f.backend.grips().values()], _scalars(f))
+            if bar is not None and f.record.ticks % 25 == 0:
+                bar.set_postfix_str(f"ticks {f.record.ticks}", refresh=False)
+
+        def moved(f: RouteFollower) -> None:
+            if bar is not None:
+                bar.n = f.record.holds_reached
+                bar.refresh()
+
+        observe(follower)  # the starting pose: frame 0 at t = 0
+        rec = follower.run(on_tick=observe, on_move=moved)
+        if rec.reason == "interrupted":
+            raise KeyboardInterrupt  # unwinds the outputs: no partial files
+        if video is not None:
+            frames = video.frames
+
+    summary = rec.summary(agent=agent.name, route=route.name, controller=controller, backend=backend, seed=seed)
+    summary["control_dt_s"] = agent.control_dt
+    if outputs.video is not None:
+        summary["video_frames"] = frames
+        summary["video_fps"] = outputs.video_options.fps
+    if outputs.summary is not None:
+        write_text(outputs.summary, json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def format_summary(summary: dict) -> str:
+    """A one-screen text form of a summary."""
+    lines = [
+        f"climb: {summary['agent']} on {summary['route']} with {summary['controller']} ({summary['backend']}), "
+        f"seed {summary['seed']}",
+        f"  finish reached   {'yes' if summary['reached_finish'] else 'no'}"
+        + (f"  ({summary['reason']})" if summary.get("reason") else ""),
+        f"  holds reached    {summary['holds_reached']}/{summary['holds_total']}  (matches {summary['matches']})",
+        f"  ticks            {summary['ticks']}  ({summary['sim_time_s']:.2f} s simulated, "
+        f"{summary['wall_time_s']:.2f} s wall)",
+        f"  stuck moves      {summary['stuck_moves']}",
+        f"  joint-limit viol {summary['joint_limit_violations']}",
+    ]
+    if "falls" in summary:
+        lines += [
+            f"  falls            {summary['falls']}",
+            f"  peak actuator    {summary['peak_actuator_force']:.2f} / {summary['forcerange']:.0f} N m",
+            f"  max tracking err {summary['max_tracking_error_rad']:.3f} rad",
+        ]
+    if "divergence" in summary:
+        lines.append(f"  divergence       {summary['divergence']}")
+    if "video_frames" in summary:
+        lines.append(f"  video            {summary['video_frames']} frames at {summary['video_fps']} fps")
+    return "\n".join(lines)
