@@ -33,6 +33,9 @@ import numpy as np
 
 from stick_mj.kinematics import Rooting
 
+LIMIT_TOLERANCE = 1e-3
+"""A joint this close to a limit (rad) counts as at it for the projected end term."""
+
 
 @dataclass(frozen=True)
 class LossWeights:
@@ -160,6 +163,7 @@ class Loss:
         com_x_gain: float | np.ndarray,
         com_y_gain: float | np.ndarray,
         com_y_hinge: bool = False,
+        bounds: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """The hot path of the local phase: one fused pass for
 
@@ -169,13 +173,19 @@ class Loss:
         ``end_step`` is given (the original's ``0.01 / |J^T|`` normalisation). Gains may be
         scalars or ``(B,)`` arrays (e.g. a per-agent tick-dependent schedule). With
         ``com_y_hinge`` the COM-y gain is multiplied by ``max(c_y - p_y, 0)`` (the original's
-        plain-GD law: push the COM down only while it is above the pivot).
+        plain-GD law: push the COM down only while it is above the pivot). With ``bounds =
+        (lo, hi)`` the end term is *projected* before it is rescaled: components pushing a
+        joint within ``LIMIT_TOLERANCE`` of its limit further out are dropped, so the normalised step goes
+        into the joints that can move (otherwise the q clamp eats part of a fixed-size step).
         """
         r = self.rooting
         ex, ey, X, Y = r.row_fk(q, self.rows)
         res_x = task.goals[..., 0] - X[..., :-1] - pivot[..., 0:1]
         res_y = task.goals[..., 1] - Y[..., :-1] - pivot[..., 1:2]
         u = r.row_vjp(ex, ey, self._target_rows, res_x, res_y)
+        if bounds is not None:
+            lo, hi = bounds
+            u[((q <= lo + LIMIT_TOLERANCE) & (u < 0)) | ((q >= hi - LIMIT_TOLERANCE) & (u > 0))] = 0.0
         if end_step is not None:
             norm = np.sqrt((u * u).sum(axis=-1, keepdims=True))
             u *= end_step / np.maximum(norm, 1e-12)

@@ -53,8 +53,10 @@ dq before blending), so a physics backend can substitute its own IK (e.g. mink).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
+from typing import Protocol
 
 import numpy as np
 
@@ -62,7 +64,11 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.loss import Loss, LossWeights, Task, make_task
-from stick_mj.sampling import Sampler, SampleWeights
+from stick_mj.routes import Route
+from stick_mj.sampling import Sampler, SampleWeights, pivot_side
+
+SLACK = 0.01
+"""Reach tolerance, m: a hold is reached when |end - hold| < SLACK (strict)."""
 
 
 @dataclass(frozen=True)
@@ -103,12 +109,12 @@ def make_controller(name: str, agent: Agent | None = None, **overrides: object) 
         c = Controller("relax-gd", None, end_step=0.03, com_x_gain=0.2, com_y_gain=0.1, com_y_mode="hinge",
                        relax_ticks=50)
     elif name in ("nprs-gd", "csrs-gd"):
-        c = Controller(name, name.split("-")[0])
+        c = Controller(name, name.split("-")[0], blend_power=0.8)
     else:
         known = ", ".join(CONTROLLERS)
         raise field_error(PlannerError, "--controller", "controller", name, f"unknown (known: {known})")
     if agent is not None and len(agent.chains) > 1:
-        c = replace(c, end_step=None, sample_weights=SampleWeights(end=10.0))
+        c = replace(c, end_step=None, sample_weights=SampleWeights(end=10.0), blend_power=0.5)
     options = {f.name for f in fields(Controller)} - {"name", "global_phase"}
     for key in overrides:
         if key not in options:
@@ -151,7 +157,7 @@ def gd_local(planner: Planner) -> np.ndarray:
     else:
         k_y = c.com_y_gain
     dq = planner.loss.descent(planner.q, planner.pivot, planner.task, c.end_gain, c.end_step, c.com_x_gain, k_y,
-                              com_y_hinge=c.com_y_mode == "hinge")
+                              com_y_hinge=c.com_y_mode == "hinge", bounds=planner.bounds)
     if c.relax_ticks:
         relaxing = planner.since_switch < c.relax_ticks
         if relaxing.any():
@@ -191,6 +197,8 @@ class Planner:
         self._max_step = rooting.max_step.astype(dt)
         self._lo = rooting.lo.astype(dt)
         self._hi = rooting.hi.astype(dt)
+        self.bounds = (self._lo, self._hi)
+        """Joint ranges, for the projected end term of :func:`gd_local`."""
 
     # --- state and task -------------------------------------------------------------------
 
@@ -276,3 +284,376 @@ def initial_pose(rooting: Rooting) -> np.ndarray:
     q = np.clip(np.zeros(rooting.n), rooting.lo, rooting.hi)
     q[rooting.first_joint] = -math.pi / 2
     return q.astype(rooting.dtype)
+
+
+# --- route following (report 3.7, 3.8) ---------------------------------------------------------
+#
+# The follower owns everything that is not the body: route progress, goal selection,
+# matching hands, when to switch pivots, the blend schedule (through a Planner), stuck
+# detection, the run record and the summary. A *backend* owns the body's state and realises
+# joint displacements; the kinematic one is below, the physics one is stick_mj.physics.
+
+
+class Backend(Protocol):
+    """What the route follower needs from a body (kinematic or simulated).
+
+    Coordinates are the current pivot's rooting (``backend.rooting``); positions are in the
+    wall plane. A backend may also offer ``local_step(targets, com_target_x) -> dq_local``
+    (``targets`` = ``(node, goal (2,))`` pairs): the follower then uses it as the planner's
+    local phase instead of gradient descent on L (physics substitutes mink this way).
+    """
+
+    name: str
+    agent: Agent
+    rooting: Rooting
+
+    def rooting_at(self, pivot: str) -> Rooting: ...
+
+    def reset(self, pivot: str, q: np.ndarray, grips: dict[str, str]) -> None:
+        """Place pose ``q`` (pivot's rooting) with the pivot on its hold; grab ``grips``."""
+
+    @property
+    def time(self) -> float:
+        """Simulated time, s."""
+
+    def pose(self, rooting: Rooting | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Actual ``(q (n,), pivot position (2,))`` in ``rooting`` (default: the current one)."""
+
+    def effector_position(self, node: str) -> np.ndarray: ...
+
+    def com(self) -> np.ndarray: ...
+
+    def grips(self) -> dict[str, str]:
+        """Effector -> hold id of every active grip (any number may be active)."""
+
+    def realise(self, dq: np.ndarray) -> bool:
+        """Move the body by the (already clamped) ``dq`` for one control tick; False if the
+        body can no longer be driven (e.g. diverged): the run then ends."""
+
+    def reached(self, effector: str, hold: str) -> bool:
+        """Whether ``effector`` is within the reach tolerance of ``hold``."""
+
+    def grasp(self, effector: str, hold: str, release: str | None) -> None:
+        """Grab ``hold`` with ``effector`` where it is now (no snapping), then release
+        ``release``; releasing the pivot switches the pivot to ``effector`` (report 3.7)."""
+
+    def summary_fields(self) -> dict:
+        """Backend-specific summary fields; must include ``joint_limit_violations``."""
+
+
+class KinematicBackend:
+    """The report's purely kinematic body: q integrates the clamped update exactly.
+
+    ``realise(dq)`` sets ``q := clip(q + clip(dq, -max_step, max_step), lo, hi)`` (the clamps
+    are idempotent on the planner's already clamped update); a grasp is allowed when
+    ``|end - hold| < slack`` and nothing snaps: the new pivot is where the hand is. The pivot
+    switch is :meth:`Rooting.convert`. A joint-limit violation is a commanded step that had
+    to be clamped to stay in range (0 with the planner's own clamps).
+    """
+
+    name = "kinematic"
+
+    def __init__(self, agent: Agent, route: Route, slack: float = SLACK):
+        self.agent = agent
+        self.route = route
+        self.slack = slack
+        self._rootings: dict[str, Rooting] = {}
+        self.rooting: Rooting = self.rooting_at(agent.effectors[0])
+        self.q = np.zeros(self.rooting.n)
+        self.pivot = np.zeros(2)
+        self._grips: dict[str, str] = {}
+        self.ticks = 0
+        self.violations = 0
+
+    def rooting_at(self, pivot: str) -> Rooting:
+        if pivot not in self._rootings:
+            self._rootings[pivot] = Rooting(self.agent, pivot)
+        return self._rootings[pivot]
+
+    def reset(self, pivot: str, q: np.ndarray, grips: dict[str, str]) -> None:
+        if pivot not in grips:
+            raise field_error(PlannerError, self.route.source, "start", grips, f"the pivot {pivot} must hold")
+        self.rooting = self.rooting_at(pivot)
+        self.q = np.asarray(q, dtype=float).copy()
+        self.pivot = np.array(self.route.position(grips[pivot]), dtype=float)
+        self._grips = dict(grips)
+        self.ticks = 0
+        self.violations = 0
+
+    @property
+    def time(self) -> float:
+        return self.ticks * self.agent.control_dt
+
+    def pose(self, rooting: Rooting | None = None) -> tuple[np.ndarray, np.ndarray]:
+        if rooting is None or rooting is self.rooting:
+            return self.q.copy(), self.pivot.copy()
+        return self.rooting.convert(self.q, self.pivot, rooting)
+
+    def effector_position(self, node: str) -> np.ndarray:
+        return self.rooting.point(self.q, self.pivot, self.rooting.vertex_of[node])
+
+    def com(self) -> np.ndarray:
+        return self.rooting.com(self.q, self.pivot)
+
+    def grips(self) -> dict[str, str]:
+        return dict(self._grips)
+
+    def realise(self, dq: np.ndarray) -> bool:
+        r = self.rooting
+        q = self.q + r.clamp_step(np.asarray(dq, dtype=float))
+        self.violations += int(r.violations(q).any())
+        self.q = r.clamp(q)
+        self.ticks += 1
+        return True
+
+    def reached(self, effector: str, hold: str) -> bool:
+        d = self.effector_position(effector) - np.asarray(self.route.position(hold))
+        return float(np.hypot(d[0], d[1])) < self.slack
+
+    def grasp(self, effector: str, hold: str, release: str | None) -> None:
+        self._grips[effector] = hold
+        if release is not None:
+            self._grips.pop(release, None)
+        if release == self.rooting.pivot:
+            new = self.rooting_at(effector)
+            self.q, self.pivot = self.rooting.convert(self.q, self.pivot, new)
+            self.rooting = new
+
+    def summary_fields(self) -> dict:
+        return {"joint_limit_violations": self.violations}
+
+
+NeckGoal = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
+"""``(pivot (..., 2), hand goal (..., 2), side) -> neck goal (..., 2)``: where the tip of the
+holding chain should go for a tree agent (the CEM policy plugs in here)."""
+
+
+def offset_neck_goal(radius: float) -> NeckGoal:
+    """The fixed-offset heuristic: the neck ``radius`` from both the pivot and the hand goal,
+    below the line between them (the apex of an isosceles triangle hanging under it); on the
+    line when they are more than ``2 radius`` apart."""
+
+    def neck_goal(pivot: np.ndarray, hand_goal: np.ndarray, side: int) -> np.ndarray:
+        pivot, hand_goal = np.asarray(pivot, dtype=float), np.asarray(hand_goal, dtype=float)
+        d = hand_goal - pivot
+        half = 0.5 * np.hypot(d[..., 0], d[..., 1])
+        h = np.sqrt(np.maximum(radius * radius - half * half, 0.0))
+        normal = np.stack([d[..., 1], -d[..., 0]], axis=-1)
+        normal = np.where(normal[..., 1:2] > 0, -normal, normal)  # the perpendicular pointing down
+        length = np.hypot(normal[..., 0], normal[..., 1])[..., None]
+        down = np.where(length > 1e-12, normal / np.maximum(length, 1e-12), np.array([0.0, -1.0]))
+        return pivot + 0.5 * d + h[..., None] * down
+
+    return neck_goal
+
+
+def default_neck_goal(agent: Agent) -> NeckGoal:
+    """:func:`offset_neck_goal` at 3/4 of the shorter arm's reach."""
+    return offset_neck_goal(0.75 * min(sum(c.lengths) for c in agent.chains))
+
+
+@dataclass(frozen=True)
+class FollowOptions:
+    """Route-following parameters (ticks are control ticks)."""
+
+    move_budget: int = 1000
+    """Ticks one move may take before it is recorded stuck and the run ends."""
+    max_ticks: int | None = None
+    """Total tick cap (None: only the per-move budget, which bounds every run)."""
+    slack: float = SLACK
+    """Matching-hands threshold (report 3.8): goals within this of the pivot's x never match."""
+    neck_goal: NeckGoal | None = None
+    """Neck-goal source for tree agents (default :func:`default_neck_goal`)."""
+    sides: dict[str, int] | None = None
+    """Per pivot effector, the side (+1/-1) of the free hand (default :func:`pivot_side`)."""
+
+
+@dataclass
+class Move:
+    hold: str
+    effector: str
+    matching: bool
+    reached: bool = False
+    stuck: bool = False
+    ticks: int = 0
+
+    def to_dict(self) -> dict:
+        return {"hold": self.hold, "effector": self.effector, "matching": self.matching,
+                "reached": self.reached, "stuck": self.stuck, "ticks": self.ticks}
+
+
+@dataclass
+class RunRecord:
+    """What a run did: its moves, totals and, when it ended early, why."""
+
+    holds_total: int
+    moves: list[Move] = field(default_factory=list)
+    ticks: int = 0
+    reached_finish: bool = False
+    reason: str | None = None
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    backend_fields: dict = field(default_factory=dict)
+
+    @property
+    def holds_reached(self) -> int:
+        return sum(m.reached and not m.matching for m in self.moves)
+
+    @property
+    def stuck_moves(self) -> int:
+        return sum(m.stuck for m in self.moves)
+
+    def summary(self, **meta: object) -> dict:
+        """The summary JSON object; ``meta`` (agent, route, controller, backend, seed) first."""
+        out = dict(meta)
+        out.update(
+            reached_finish=self.reached_finish,
+            holds_total=self.holds_total,
+            holds_reached=self.holds_reached,
+            matches=sum(m.matching and m.reached for m in self.moves),
+            ticks=self.ticks,
+            sim_time_s=round(self.sim_time_s, 6),
+            wall_time_s=round(self.wall_time_s, 3),
+            stuck_moves=self.stuck_moves,
+        )
+        out.update(self.backend_fields)
+        out["moves"] = [m.to_dict() for m in self.moves]
+        if self.reason is not None:
+            out["reason"] = self.reason
+        return out
+
+
+TIMING_FIELDS = ("wall_time_s",)
+"""Summary fields that differ between runs with the same seed."""
+
+TickCallback = Callable[["RouteFollower"], None]
+
+
+class RouteFollower:
+    """Climb a route with a controller on a backend (report 3.7, 3.8; module docstring).
+
+    Each tick: if the free effector has reached its goal hold, grasp it and release the
+    pivot (the pivot switch) and take the next hold; a new goal on the wrong side of the
+    pivot (``side * (goal_x - pivot_x) < -slack``) first makes the free hand *match*: it
+    goes to the pivot's hold (report 3.8), then the switch flips the side. Every new goal
+    is a replan (global phase, ticks reset). Otherwise one planner tick is realised. A move
+    that exceeds ``move_budget`` ticks is recorded and ends the run with reason ``stuck``.
+    """
+
+    def __init__(self, backend: Backend, route: Route, controller: Controller, seed: int,
+                 options: FollowOptions = FollowOptions()):
+        agent = backend.agent
+        route.check_agent(agent)
+        if len(route.start) != 1:
+            raise field_error(PlannerError, route.source, "start", route.start,
+                              "the route follower starts from exactly one held effector")
+        if len(agent.effectors) != 2:
+            raise field_error(PlannerError, agent.name, "effectors", agent.effectors,
+                              "the route follower alternates two effectors (one holding, one reaching)")
+        self.backend = backend
+        self.route = route
+        self.controller = controller
+        self.options = options
+        self.rng = np.random.default_rng(seed)
+        self.sides = options.sides or {e: pivot_side(agent, e) for e in agent.effectors}
+        self.neck_goal = options.neck_goal or default_neck_goal(agent)
+        self._planners: dict[str, Planner] = {}
+        self.record = RunRecord(holds_total=len(route.sequence))
+        self.queue: list[str] = list(route.sequence)
+        self.move: Move | None = None
+        self.targets: list[tuple[str, np.ndarray]] = []
+        pivot = next(iter(route.start))
+        backend.reset(pivot, initial_pose(backend.rooting_at(pivot)), dict(route.start))
+
+    @property
+    def pivot(self) -> str:
+        return self.backend.rooting.pivot
+
+    @property
+    def reacher(self) -> str:
+        return next(e for e in self.backend.agent.effectors if e != self.pivot)
+
+    @property
+    def planner(self) -> Planner:
+        pivot = self.pivot
+        if pivot not in self._planners:
+            p = Planner(self.backend.rooting, self.controller)
+            local_step = getattr(self.backend, "local_step", None)
+            if callable(local_step):
+                p.local_phase = lambda planner: local_step(self.targets, float(planner.task.com_target_x[0]))[None]
+            self._planners[pivot] = p
+        return self._planners[pivot]
+
+    def _observe(self) -> Planner:
+        p = self.planner
+        q, pivot = self.backend.pose()
+        p.set_state(q[None], pivot[None], self.sides[self.pivot])
+        return p
+
+    def _start_move(self) -> None:
+        hold = self.queue[0]
+        p = self._observe()
+        pivot_pos = p.pivot[0]
+        goal = np.asarray(self.route.position(hold), dtype=float)
+        matching = self.sides[self.pivot] * (goal[0] - pivot_pos[0]) < -self.options.slack
+        if matching:
+            hold = self.backend.grips()[self.pivot]
+            goal = np.asarray(self.route.position(hold), dtype=float)
+            self.queue.insert(0, hold)
+        self.move = Move(hold, self.reacher, bool(matching))
+        self.record.moves.append(self.move)
+        targets = [(self.reacher, goal)]
+        tip = self.backend.rooting.chains[0].end
+        if tip != self.reacher:
+            targets.insert(0, (tip, self.neck_goal(pivot_pos, goal, self.sides[self.pivot])))
+        self.targets = targets
+        p.set_task([(node, g[None]) for node, g in targets])
+        p.replan(self.rng)
+
+    def _finish_move(self) -> None:
+        self.backend.grasp(self.reacher, self.move.hold, release=self.pivot)
+        self.move.reached = True
+        self.queue.pop(0)
+        self.move = None
+        self.planner.since_switch[...] = 0
+
+    def run(self, on_tick: TickCallback | None = None, on_move: TickCallback | None = None) -> RunRecord:
+        """Follow the route to the end, a stuck move, the tick cap or Ctrl-C; never raises on those."""
+        rec, o = self.record, self.options
+        wall = time.perf_counter()
+        try:
+            while True:
+                if not self.queue:
+                    rec.reached_finish = True
+                    break
+                if self.move is None:
+                    self._start_move()
+                if self.backend.reached(self.reacher, self.move.hold):
+                    self._finish_move()
+                    if on_move is not None:
+                        on_move(self)
+                    continue
+                if self.move.ticks >= o.move_budget:
+                    self.move.stuck = True
+                    rec.reason = f"stuck: hold {self.move.hold} not reached in {o.move_budget} ticks"
+                    break
+                if o.max_ticks is not None and rec.ticks >= o.max_ticks:
+                    rec.reason = f"max_ticks: {o.max_ticks} ticks used"
+                    break
+                p = self._observe()
+                q = p.q[0].copy()
+                p.step()
+                ok = self.backend.realise(p.q[0] - q)
+                self.move.ticks += 1
+                rec.ticks += 1
+                if on_tick is not None:
+                    on_tick(self)
+                if not ok:
+                    rec.reason = "diverged"
+                    break
+        except KeyboardInterrupt:
+            rec.reason = "interrupted"
+        rec.sim_time_s = self.backend.time
+        rec.wall_time_s = time.perf_counter() - wall
+        rec.backend_fields = self.backend.summary_fields()
+        return rec
