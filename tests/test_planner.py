@@ -43,7 +43,8 @@ def test_blend_schedule_and_replan_resets_ticks():
     for _ in range(5):
         alphas.append(float(p.blend()[0]))
         p.step()
-    np.testing.assert_allclose(alphas, (1.0 + np.arange(5)) ** -0.5)
+    np.testing.assert_allclose(alphas, (1.0 + np.arange(5)) ** -p.controller.blend_power)
+    assert make_controller("nprs-gd", two_arm()).blend_power == 0.5  # the report's 3.6 schedule
     p.replan(np.random.default_rng(1))
     assert p.ticks[0] == 0
     assert np.all(_chain4_planner("gd").blend() == 0)
