@@ -1,0 +1,87 @@
+"""End to end through the real CLI: a short route climbed in physics, with video, rerun log, summary."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from stick_mj.recording import read_entities
+from stick_mj.render import expected_frames, frame_count
+
+ENV = {**os.environ, "MUJOCO_GL": "egl"}
+CLI = [sys.executable, "-m", "stick_mj.cli"]
+
+
+@pytest.mark.slow
+def test_short_route_in_physics_with_every_output(tmp_path: Path):
+    video, rrd, summary_path = tmp_path / "c.mp4", tmp_path / "c.rrd", tmp_path / "s.json"
+    run = subprocess.run(
+        [*CLI, "climb", "--route", "short", "--fps", "20", "--camera", "route", "--video", str(video),
+         "--rerun", str(rrd), "--summary", str(summary_path)],
+        env=ENV, capture_output=True, text=True, timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "finish reached   yes" in run.stdout
+    s = json.loads(summary_path.read_text())
+    assert (s["agent"], s["route"], s["controller"], s["backend"], s["seed"]) == \
+        ("two_arm", "short", "nprs-gd", "physics", 0)
+    assert s["reached_finish"] and s["holds_reached"] == s["holds_total"] == 3
+    assert s["falls"] == 0 and s["joint_limit_violations"] == 0 and s["stuck_moves"] == 0
+    assert 0 < s["peak_actuator_force"] <= s["forcerange"] and s["max_tracking_error_rad"] > 0
+    assert s["sim_time_s"] == pytest.approx(s["ticks"] * s["control_dt_s"])
+    assert [m["hold"] for m in s["moves"] if m["reached"] and not m["matching"]] == ["o", "a", "b"]
+    frames = expected_frames(s["sim_time_s"], 20)
+    assert s["video_frames"] == frames and frame_count(video) == frames
+    entities = read_entities(rrd)
+    assert entities["/world/agent/links"] == s["ticks"] + 1  # the start pose and every tick
+    assert entities["/scalars/blend_alpha"] == s["ticks"] + 1
+
+
+@pytest.mark.slow
+def test_same_seed_same_summary(tmp_path: Path):
+    out = []
+    for k in range(2):
+        path = tmp_path / f"s{k}.json"
+        run = subprocess.run([*CLI, "climb", "--agent", "chain4", "--route", "short", "--controller", "csrs-gd",
+                              "--seed", "3", "--quiet", "--summary", str(path)], env=ENV, capture_output=True,
+                             text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        assert run.stdout == ""  # --quiet
+        s = json.loads(path.read_text())
+        s.pop("wall_time_s")
+        out.append(s)
+    assert out[0] == out[1]
+
+
+@pytest.mark.slow
+def test_ctrl_c_leaves_no_partial_files(tmp_path: Path):
+    outputs = [tmp_path / "c.mp4", tmp_path / "c.rrd", tmp_path / "s.json"]
+    proc = subprocess.Popen(
+        [*CLI, "climb", "--video", str(outputs[0]), "--rerun", str(outputs[1]), "--summary", str(outputs[2])],
+        env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not any(p.name.startswith(".c.mp4") for p in tmp_path.iterdir()):  # the video has started
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_input_is_one_line_exit_2(tmp_path: Path):
+    for args, word in ([["--controller", "nope"], "controller"], [["--route", "nowhere"], "route"],
+                       [["--max-ticks", "0"], "max_ticks"]):
+        run = subprocess.run([*CLI, "climb", "--quiet", *args], env=ENV, capture_output=True, text=True, timeout=120)
+        assert run.returncode == 2, (args, run.stderr)
+        assert run.stderr.count("\n") == 1 and word in run.stderr and "Traceback" not in run.stderr
