@@ -17,6 +17,12 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   ``SLACK`` of the current goal hold, it grabs it (weld at its current relative pose) and
   every other grip is released: the report's pivot switch, done physically. The agent
   therefore only outputs joint targets.
+- **Matching hands** (report 3.8) is allowed the same way: while the goal is on the wrong
+  side of the pivot (``side * (goal_x - pivot_x) < -SLACK``, ``side`` = +1 for the left
+  hand, -1 for the right, :func:`stick_mj.sampling.pivot_side`), a free effector within
+  ``SLACK`` of the pivot's hold grabs it and the pivot lets go; the side flips, so the goal
+  is then on the right side. This is what lets chain4, whose ``q_0`` sampling window
+  keeps it from reaching across its pivot, follow the standard route.
 - **Actions** are normalised to ``[-1, 1]`` per actuator. A position actuator with a finite
   ``ctrlrange`` (the joint's range) maps ``-1 .. 1`` linearly onto it. An unbounded joint
   (wrists, the neck of ``two_arm``) has no range to map onto: its target is the joint's
@@ -52,6 +58,7 @@ from dm_env import specs
 from stick_mj.agents import Agent
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
+from stick_mj.sampling import pivot_side
 from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
 
 SLACK = 0.01
@@ -150,6 +157,7 @@ class Physics(mujoco.Physics):
         physics._act_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
+        physics._sides = {e: pivot_side(scene.agent, e) for e in scene.effectors}
         return physics
 
     # --- state -----------------------------------------------------------------------------
@@ -218,6 +226,13 @@ class Physics(mujoco.Physics):
         if free is None or goal is None:
             return math.inf
         return float(np.linalg.norm(self.effector_position(free) - goal))
+
+    def matching(self) -> bool:
+        """Whether the goal is on the wrong side of the pivot, so the free hand may match."""
+        pivot, goal = self.pivot_effector(), self.goal_position()
+        if pivot is None or goal is None:
+            return False
+        return self._sides[pivot] * (goal[0] - self.pivot_position()[0]) < -SLACK
 
     def rooting(self) -> Rooting:
         """The planner's view from the current pivot (the root effector when nothing is held)."""
@@ -329,10 +344,15 @@ class Climb(base.Task):
         physics.set_control(physics.action_to_ctrl(action))
 
     def after_step(self, physics: Physics) -> None:
+        free = physics.free_effector()
         if not self.finished and physics.goal_distance() < SLACK:
-            physics.grab(physics.free_effector(), physics.goal)
+            physics.grab(free, physics.goal)
             self._progress += 1
             physics.goal = None if self.finished else self._route.sequence[self._progress]
+        elif free is not None and physics.matching():
+            held = physics.active_holds()[physics.pivot_effector()]
+            if np.linalg.norm(physics.effector_position(free) - physics.hold_position(held)) < SLACK:
+                physics.grab(free, held)
         super().after_step(physics)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:

@@ -7,7 +7,7 @@ the environment's *actual* physics state, the way :mod:`stick_mj.physics` closes
    from the physics (:meth:`tasks.climbing.Physics.planner_pose`);
 2. when the pivot or the goal changes, *replan*: the controller's global phase (NPRS for
    ``nprs-gd``) solves ``q*`` for the free effector's goal (and, for an agent with a neck,
-   the neck goal of a :data:`~stick_mj.policy.NeckGoalSource`), and the commanded pose is
+   the neck goal of a :data:`~stick_mj.planner.NeckGoal`), and the commanded pose is
    reset to the actual one;
 3. every tick, one planner tick from the actual pose gives ``dq`` (the report's blend of
    ``q* - q`` and the local phase, dq- and q-clamped). The local phase is the physics
@@ -23,54 +23,28 @@ the environment's *actual* physics state, the way :mod:`stick_mj.physics` closes
 Grasping is the environment's job (free hand within the reach tolerance of the goal), so
 the policy never touches the grips.
 
-The neck goal of ``two_arm`` defaults to :func:`bisector_neck`, a geometric choice (not the
-report's CEM network): the neck sits below the midpoint of pivot and goal, where each arm
-is at ``NECK_REACH`` of its length; pass ``neck_goal=stick_mj.policy.neck_goal_source()``
-to use the trained networks instead.
+When the goal is on the wrong side of the pivot the policy first *matches hands* (report
+3.8): its target is the pivot's own hold, which the environment lets the free hand grab
+(see :mod:`tasks.climbing`). The neck goal of ``two_arm`` is the planner's
+:func:`~stick_mj.planner.default_neck_goal` (a geometric heuristic, as the route follower
+uses, not the report's CEM network); any :data:`~stick_mj.planner.NeckGoal` can be passed.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions
-from stick_mj.planner import Planner, make_controller
-from stick_mj.policy import NeckGoalSource
+from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
 from stick_mj.sampling import pivot_side
 from tasks.climbing import Physics
-
-NECK_REACH = 0.8
-"""Fraction of an arm's length between its ends at the default neck goal."""
-
-
-def bisector_neck(arm_length: float) -> NeckGoalSource:
-    """Neck goal on the perpendicular bisector of pivot -> hand goal, below the line.
-
-    With ``d`` the pivot-goal distance and ``r = NECK_REACH * arm_length``, the neck is the
-    midpoint dropped by ``sqrt(max(r^2 - (d/2)^2, 0))`` on the lower side of the line, so
-    each arm spans ``r`` (or is straight when the goal is farther than ``2 r``).
-    """
-    r = NECK_REACH * arm_length
-
-    def source(pivot: np.ndarray, hand_goal: np.ndarray, holding: str) -> np.ndarray:
-        pivot, hand_goal = np.asarray(pivot, dtype=float), np.asarray(hand_goal, dtype=float)
-        half = 0.5 * (hand_goal - pivot)
-        d = float(np.linalg.norm(half))
-        normal = np.array([half[1], -half[0]]) / max(d, 1e-12)
-        if normal[1] > 0:  # the lower side of the line
-            normal = -normal
-        return pivot + half + math.sqrt(max(r * r - d * d, 0.0)) * normal
-
-    return source
 
 
 class PlannerPolicy:
     """``policy(time_step) -> action`` for an environment of :mod:`tasks.suite`."""
 
     def __init__(self, physics: Physics, controller: str = "nprs-gd", seed: int = 0,
-                 neck_goal: NeckGoalSource | None = None, max_lead: float = PhysicsOptions.max_lead,
+                 neck_goal: NeckGoal | None = None, max_lead: float = PhysicsOptions.max_lead,
                  local: str = "mink",
                  **controller_options: object):
         agent = physics.scene.agent
@@ -79,9 +53,7 @@ class PlannerPolicy:
         self.max_lead = max_lead
         self.rng = np.random.default_rng(seed)
         self.neck = next((n for n in agent.nodes if n not in agent.effectors), None)
-        if self.neck is not None and neck_goal is None:
-            neck_goal = bisector_neck(sum(agent.chains[0].lengths))
-        self.neck_goal = neck_goal
+        self.neck_goal = neck_goal or default_neck_goal(agent)
         self.local = MinkLocalPhase(physics.scene, PhysicsOptions()) if local == "mink" else None
         self._targets: list[tuple[str, np.ndarray]] = []
         self._planners: dict[str, Planner] = {}
@@ -100,16 +72,20 @@ class PlannerPolicy:
         physics = self.physics
         rooting = physics.rooting()
         q, pivot_position = physics.planner_pose()
-        goal, free = physics.goal_position(), physics.free_effector()
-        if goal is None or free is None:  # finished (or nothing to reach): hold the pose
+        free = physics.free_effector()
+        if physics.goal is None or free is None:  # finished (or nothing to reach): hold the pose
             return physics.ctrl_to_action(physics.scene.ctrl_for(physics.data.ptr, rooting, q))
+        # the report's matching hands: a goal across the pivot is reached via the pivot's hold
+        hold = physics.active_holds()[rooting.pivot] if physics.matching() else physics.goal
+        goal = physics.hold_position(hold)
         planner = self._planner(rooting.pivot)
-        planner.set_state(q[None], pivot_position[None], pivot_side(physics.scene.agent, rooting.pivot))
-        key = (rooting.pivot, physics.goal)
+        side = pivot_side(physics.scene.agent, rooting.pivot)
+        planner.set_state(q[None], pivot_position[None], side)
+        key = (rooting.pivot, hold)
         if key != self._plan_key:
             targets = [(free, goal[None])]
             if self.neck is not None:
-                neck = self.neck_goal(pivot_position, goal, rooting.pivot)
+                neck = self.neck_goal(pivot_position, goal, side)
                 targets.insert(0, (self.neck, np.asarray(neck)[None]))
             planner.set_task(targets)
             self._targets = [(node, g[0]) for node, g in targets]
