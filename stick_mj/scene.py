@@ -1,0 +1,495 @@
+"""The MuJoCo scene: a wall, the route's holds, the agent on a planar root, grips (MjSpec).
+
+Geometry. World z is up and the wall is the x-z plane: a thin box whose front face is
+``y = 0``. The agent moves in the plane ``y = AGENT_Y`` just in front of it and the holds
+are pegs sticking out of the wall to that plane, so a planar point ``(x, y)`` of the
+planner is the world point ``(x, AGENT_Y, y)``. No geom collides with anything (the agent
+is a planar kinematic tree; contacts would only add cost), so gravity, actuators and grips
+are the only forces.
+
+Kinematic tree (canonical rooting ``Rooting(agent, agent.root)``):
+
+- body 1 is the root effector's *hand* (mink's ComTask reads ``subtree_com[1]``), on a
+  planar root: slides ``root/x``, ``root/z`` and hinge ``root/rot`` (the hand's absolute
+  angle).
+- every link is one body whose frame sits at the link's start vertex with the link along
+  its +x axis; its inertial is explicit (the chain's mass at the midpoint, solid-rod
+  inertia), so ``subtree_com[1]`` equals :meth:`Rooting.com` to rounding.
+- link ``m`` of chain ``c`` hangs off the previous link by hinge ``c/q<m>`` (the agent's
+  relative joint ``q_m``, limited where its range is finite). A chain that starts at a
+  junction node (the ``neck`` of ``two_arm``) hangs off the last link of the chain ending
+  there by an unbounded hinge ``c/q0`` (the difference of the two links' absolute angles).
+- every effector has a hand body (point mass ``agent.hand_mass`` at the effector vertex)
+  joined to its link by an actuated hinge ``wrist/<effector>``. A weld grip fixes the
+  hand's pose, so the holding hand's wrist is the report's pivot joint: it still rotates
+  the body and carries the torque that holds it. For the root effector the wrist sits
+  between body 1 and the first link; for the others between the last link and the hand.
+
+All hinge axes are (0, -1, 0), so positive angles are counter-clockwise in the (x, z)
+picture, as in the planner. Sites named after every node (effectors, junctions) sit at
+the vertices; hold bodies ``hold/<id>`` carry a site of the same name.
+
+Grips: one equality constraint ``grip/<effector>/<hold>`` per pair, inactive at start.
+
+- ``weld`` (default): the hand is welded to the hold in the relative pose it has when
+  it grabs (``eq_data[3:6]`` = hold position in the hand frame, ``eq_data[6:10]`` =
+  ``conj(q_hand) * q_hold``), like a hand gripping a jug: it transmits force *and* torque,
+  so the agent can hold poses whose COM is not under the hold.
+- ``pin``: a connect constraint at the effector point (``eq_data[3:6]`` = that point in
+  the hold frame), like a ring on a peg: the body swings freely about the hold and only
+  poses with the COM under the pivot are static.
+
+Actuators: a position actuator on every hinge except ``root/rot`` (wrists, interior joints,
+junctions), named after its joint, ``ctrlrange`` = the joint's range where finite. The
+defaults are sized for 0.2 m / 0.4 kg links: holding the whole two_arm body (1.8 kg)
+sideways needs about 1.8 * 9.81 * 0.4 = 7 N m at the pivot wrist, so ``kp = 400 N m/rad``
+keeps the static tracking error near 0.02 rad and ``forcerange = 30 N m`` leaves room for
+acceleration. ``kv = 10 N m s/rad`` damps the whole-body swing (moment of inertia about a
+hand ~0.35 kg m^2) close to critically; it is integrated implicitly (``implicitfast``).
+``armature = 0.002 kg m^2`` on every hinge keeps the nearly inertia-free hands stable at
+``kp * timestep^2 / armature = 0.8``.
+
+Joint mapping: planner coordinates ``(q, pivot)`` of any :class:`Rooting` go to qpos via
+the canonical rooting (:meth:`Rooting.convert`): with the canonical absolute link angles
+``theta`` and hand angles ``phi``, every hinge is a difference of two of them (``root/rot
+= phi_root``, ``wrist/root = theta_0 - phi_root``, interior/junction hinges ``theta_l -
+theta_parent``, other wrists ``phi_e - theta_last``), and back ``theta = A qpos``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from xml.etree import ElementTree
+
+import mujoco
+import numpy as np
+
+from stick_mj.agents import Agent
+from stick_mj.exceptions import SceneError, field_error
+from stick_mj.kinematics import Rooting
+from stick_mj.routes import Route
+
+AGENT_Y = -0.06
+"""World y of the agent's plane (in front of the wall face at y = 0), m."""
+
+LINK_RADIUS = 0.015
+HAND_RADIUS = 0.025
+HOLD_RADIUS = 0.03
+WALL_THICKNESS = 0.02
+GRIPS = ("weld", "pin")
+GRIP_TIMECONST = 0.005
+"""Grip constraint time constant, s: stiffer than MuJoCo's 0.02 so a swinging body stays on
+the hold (it must stay above 2 timesteps for stability)."""
+GRIP_SOLIMP = [0.95, 0.99, 0.001, 0.5, 2.0]
+ROOT_JOINTS = ("root/x", "root/z", "root/rot")
+
+
+@dataclass(frozen=True)
+class SceneOptions:
+    """Physics and look of a scene (units: N m/rad, N m s/rad, N m, s, kg m^2, pixels)."""
+
+    grip: str = "weld"
+    kp: float = 400.0
+    kv: float = 10.0
+    forcerange: float = 30.0
+    timestep: float = 0.002
+    armature: float = 0.002
+    allow_falls: bool = True
+    """Whether the physics loop lets the agent fall when no hold is held (it stops otherwise)."""
+    width: int = 1280
+    height: int = 720
+
+    def __post_init__(self) -> None:
+        if self.grip not in GRIPS:
+            raise field_error(SceneError, "scene options", "grip", self.grip, f"must be one of {', '.join(GRIPS)}")
+        for name in ("kp", "kv", "forcerange", "timestep", "armature"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise field_error(SceneError, "scene options", name, value, "must be a positive finite number")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise field_error(SceneError, "scene options", name, value, "must be a positive whole number")
+
+
+class Scene:
+    """A compiled scene with the maps between planner coordinates and MuJoCo state.
+
+    Attributes: ``agent``, ``route``, ``options``, ``spec`` (the MjSpec), ``model``,
+    ``canonical`` (the rooting at ``agent.root`` whose q the kinematic tree realises),
+    ``effectors``, ``holds`` (ids in route order).
+    """
+
+    def __init__(self, agent: Agent, route: Route, options: SceneOptions, spec: mujoco.MjSpec,
+                 hinges: list[tuple[str, int, int]]):
+        self.agent = agent
+        self.route = route
+        self.options = options
+        self.spec = spec
+        self.model = spec.compile()
+        self.canonical = Rooting(agent, agent.root)
+        self.effectors = agent.effectors
+        self.holds = tuple(route.holds)
+        m = self.model
+        n, n_eff = self.canonical.n, len(self.effectors)
+        self._zero = n + n_eff  # index of a constant 0 in u = [theta, phi, 0]
+
+        # hinge values are u[plus] - u[minus]; theta = A qpos and phi = H qpos invert that
+        qadr = np.array([m.jnt_qposadr[m.joint(name).id] for name, _, _ in hinges])
+        self._hinge_qpos = qadr
+        self._hinge_plus = np.array([p for _, p, _ in hinges])
+        self._hinge_minus = np.array([q for _, _, q in hinges])
+        self._root_xz = np.array([m.jnt_qposadr[m.joint(name).id] for name in ROOT_JOINTS[:2]])
+        rows = np.zeros((n + n_eff + 1, m.nq))
+        done = np.zeros(n + n_eff + 1, dtype=bool)
+        done[self._zero] = True
+        while not done.all():  # each u = u[minus] + hinge (or u[plus] - hinge): resolve in tree order
+            for adr, plus, minus in zip(qadr, self._hinge_plus, self._hinge_minus, strict=True):
+                if done[minus] and not done[plus]:
+                    rows[plus] = rows[minus]
+                    rows[plus, adr] += 1.0
+                    done[plus] = True
+                elif done[plus] and not done[minus]:
+                    rows[minus] = rows[plus]
+                    rows[minus, adr] -= 1.0
+                    done[minus] = True
+        self._theta_rows = rows[:n]
+        self._phi_rows = rows[n:n + n_eff]
+        self._theta_to_q = np.rint(np.linalg.inv(self.canonical.C))
+
+        # actuators: one per hinge but root/rot, in hinge order
+        act_joint = [m.actuator_trnid[i, 0] for i in range(m.nu)]
+        hinge_of_joint = {m.joint(name).id: k for k, (name, _, _) in enumerate(hinges)}
+        self._act_hinge = np.array([hinge_of_joint[j] for j in act_joint])
+        self._act_wrist = {e: m.actuator(f"wrist/{e}").id for e in self.effectors}
+
+        self._grip_ids = {
+            (e, h): m.equality(f"grip/{e}/{h}").id for e in self.effectors for h in self.holds
+        }
+        self._grips_of = {e: np.array([self._grip_ids[e, h] for h in self.holds]) for e in self.effectors}
+        self._grip_pair = {i: pair for pair, i in self._grip_ids.items()}
+        self._hand_body = {e: m.body(f"hand/{e}").id for e in self.effectors}
+        self._hold_body = {h: m.body(f"hold/{h}").id for h in self.holds}
+        self.node_site = {node: m.site(node).id for node in agent.nodes}
+
+    # --- element look-ups ------------------------------------------------------------------
+
+    def grip_id(self, effector: str, hold: str) -> int:
+        """Index of the equality constraint by which ``effector`` grips ``hold``."""
+        return self._grip_ids[effector, hold]
+
+    def hold_position(self, hold: str) -> np.ndarray:
+        """The hold's planar position ``(x, z)``, m."""
+        return np.array(self.route.holds[hold], dtype=float)
+
+    def effector_position(self, data: mujoco.MjData, effector: str) -> np.ndarray:
+        """Planar position of an effector from ``site_xpos`` (valid after mj_kinematics), m."""
+        return data.site_xpos[self.node_site[effector]][[0, 2]].copy()
+
+    def com(self, data: mujoco.MjData) -> np.ndarray:
+        """Planar whole-body COM ``subtree_com[1]`` (valid after mj_comPos / mj_forward), m."""
+        return data.subtree_com[1][[0, 2]].copy()
+
+    def to_xml(self) -> str:
+        """The scene as an MJCF string, numbers at full precision so it reloads to the same model."""
+        return _full_precision_xml(self.spec, self.model)
+
+    # --- grips -----------------------------------------------------------------------------
+
+    def grab(self, model: mujoco.MjModel, data: mujoco.MjData, effector: str, hold: str) -> None:
+        """Grip ``hold`` with ``effector`` where the hand is now, releasing its other grips.
+
+        The constraint's relative pose is written into ``model.eq_data`` (it is per model,
+        so simulations sharing a model must not grab the same pair at different poses).
+        """
+        i = self.grip_id(effector, hold)
+        mujoco.mj_kinematics(model, data)  # poses of the current qpos (after mj_step they lag)
+        hand, peg = self._hand_body[effector], self._hold_body[hold]
+        x1, x2 = data.xpos[hand], data.xpos[peg]
+        if self.options.grip == "weld":
+            r1 = data.xmat[hand].reshape(3, 3)
+            model.eq_data[i, 3:6] = r1.T @ (x2 - x1)  # hold origin in the hand frame
+            conj = np.empty(4)
+            mujoco.mju_negQuat(conj, data.xquat[hand])
+            mujoco.mju_mulQuat(model.eq_data[i, 6:10], conj, data.xquat[peg])
+        else:
+            r2 = data.xmat[peg].reshape(3, 3)
+            model.eq_data[i, 3:6] = r2.T @ (x1 - x2)  # effector point in the hold frame
+        data.eq_active[self._grips_of[effector]] = 0
+        data.eq_active[i] = 1
+
+    def release(self, data: mujoco.MjData, effector: str) -> None:
+        """Let go of whatever ``effector`` holds."""
+        data.eq_active[self._grips_of[effector]] = 0
+
+    def active_grips(self, data: mujoco.MjData) -> dict[str, str]:
+        """``{effector: hold}`` for every active grip."""
+        return dict(self._grip_pair[int(i)] for i in np.flatnonzero(data.eq_active))
+
+    # --- joint mapping -----------------------------------------------------------------------
+
+    def qpos_from(self, rooting: Rooting, q: np.ndarray, pivot: np.ndarray,
+                  hand_angles: np.ndarray | None = None) -> np.ndarray:
+        """qpos ``(..., nq)`` of the pose ``(q, pivot)`` of ``rooting``.
+
+        ``hand_angles`` ``(..., n_effectors)`` are the hands' absolute angles in
+        ``self.effectors`` order (default 0: every hand level).
+        """
+        q0, p0 = rooting.convert(np.asarray(q, dtype=float), np.asarray(pivot, dtype=float), self.canonical)
+        theta = self.canonical.link_angles(q0)
+        batch = theta.shape[:-1]
+        phi = np.zeros((*batch, len(self.effectors))) if hand_angles is None else np.broadcast_to(
+            np.asarray(hand_angles, dtype=float), (*batch, len(self.effectors)))
+        u = np.concatenate([theta, phi, np.zeros((*batch, 1))], axis=-1)
+        qpos = np.zeros((*batch, self.model.nq))
+        qpos[..., self._hinge_qpos] = u[..., self._hinge_plus] - u[..., self._hinge_minus]
+        qpos[..., self._root_xz] = p0
+        return qpos
+
+    def q_from(self, rooting: Rooting, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, pivot)`` of ``rooting`` for qpos ``(..., nq)``."""
+        qpos = np.asarray(qpos, dtype=float)
+        theta = qpos @ self._theta_rows.T
+        q0 = theta @ self._theta_to_q.T
+        return self.canonical.convert(q0, qpos[..., self._root_xz], rooting)
+
+    def hand_angles(self, qpos: np.ndarray) -> np.ndarray:
+        """Absolute hand angles ``(..., n_effectors)`` in ``self.effectors`` order."""
+        return np.asarray(qpos, dtype=float) @ self._phi_rows.T
+
+    def set_pose(self, data: mujoco.MjData, rooting: Rooting, q: np.ndarray, pivot: np.ndarray,
+                 hand_angles: dict[str, float] | None = None) -> None:
+        """Write ``data.qpos`` for the pose ``(q, pivot)`` of ``rooting`` (call mj_forward after).
+
+        Hands keep absolute angle 0 unless ``hand_angles`` gives one; qvel is untouched.
+        """
+        phi = None
+        if hand_angles is not None:
+            phi = np.array([hand_angles.get(e, 0.0) for e in self.effectors])
+        data.qpos[:] = self.qpos_from(rooting, q, pivot, phi)
+
+    def pose(self, data: mujoco.MjData, rooting: Rooting) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, pivot)`` of ``rooting`` for the current ``data.qpos``."""
+        return self.q_from(rooting, data.qpos)
+
+    def ctrl_for(self, data: mujoco.MjData, rooting: Rooting, q_target: np.ndarray) -> np.ndarray:
+        """Actuator targets ``(nu,)`` that bring the links to the absolute angles of ``q_target``.
+
+        Interior and junction hinges get the target's relative angles. A weld-holding hand's
+        wrist gets the angle that puts its link at the target given the hand's current
+        (welded) absolute angle; free wrists (and every wrist under a pin grip) target 0.
+        """
+        q0, _ = rooting.convert(np.asarray(q_target, dtype=float), np.zeros(2), self.canonical)
+        theta = self.canonical.link_angles(q0)
+        # a pivot switch (and convert's round trip) may shift absolute angles by 2 pi: take
+        # each link's branch nearest its actual angle, or a hinge target is a whole turn away
+        actual = data.qpos @ self._theta_rows.T
+        theta = theta + 2 * math.pi * np.round((actual - theta) / (2 * math.pi))
+        u = np.concatenate([theta, self.hand_angles(data.qpos), [0.0]])
+        hinge = u[self._hinge_plus] - u[self._hinge_minus]
+        ctrl = hinge[self._act_hinge]
+        holding = self.active_grips(data) if self.options.grip == "weld" else {}
+        for e in self.effectors:
+            if e not in holding:
+                ctrl[self._act_wrist[e]] = 0.0
+        return ctrl
+
+
+def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None) -> Scene:
+    """Build and compile the scene of ``agent`` on ``route`` (see the module docstring)."""
+    options = options or SceneOptions()
+    route.check_agent(agent)
+    if agent.root not in agent.effectors:
+        raise field_error(SceneError, agent.name, "chains[0].start", agent.root,
+                          "the root node must be an end effector (it carries the planar root)")
+    canonical = Rooting(agent, agent.root)
+    n = canonical.n
+    phi_index = {e: n + k for k, e in enumerate(agent.effectors)}
+    zero = n + len(agent.effectors)
+
+    spec = mujoco.MjSpec()
+    spec.modelname = f"stick_mj_{agent.name}_{route.name}"
+    spec.compiler.degree = False
+    spec.compiler.autolimits = True
+    spec.option.timestep = options.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.visual.global_.offwidth = options.width
+    spec.visual.global_.offheight = options.height
+    spec.visual.quality.shadowsize = 0
+    _add_assets(spec)
+
+    hinges: list[tuple[str, int, int]] = []  # (joint name, plus, minus) with value u[plus] - u[minus]
+
+    def hinge(body: mujoco.MjsBody, name: str, plus: int, minus: int, lo: float, hi: float,
+              actuated: bool = True) -> None:
+        joint = body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
+                               armature=options.armature)
+        if math.isfinite(lo) and math.isfinite(hi):
+            joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+            joint.range = [lo, hi]
+        hinges.append((name, plus, minus))
+        if actuated:
+            act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            act.set_to_position(kp=options.kp, kv=options.kv)
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.forcerange = [-options.forcerange, options.forcerange]
+            if math.isfinite(lo) and math.isfinite(hi):
+                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+                act.ctrlrange = [lo, hi]
+            else:
+                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+    def hand(parent: mujoco.MjsBody, effector: str, pos: list[float]) -> mujoco.MjsBody:
+        body = parent.add_body(name=f"hand/{effector}", pos=pos)
+        body.explicitinertial = True
+        body.mass = agent.hand_mass
+        body.ipos = [0, 0, 0]
+        body.inertia = [0.4 * agent.hand_mass * HAND_RADIUS**2] * 3
+        body.add_geom(name=f"hand/{effector}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[HAND_RADIUS, 0, 0],
+                      material="hand", contype=0, conaffinity=0)
+        body.add_site(name=effector, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1], group=3)
+        return body
+
+    # body 1: the root hand on the planar root
+    root = hand(spec.worldbody, agent.root, [0, AGENT_Y, 0])
+    for name, axis in (("root/x", [1, 0, 0]), ("root/z", [0, 0, 1])):
+        root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
+    hinge(root, "root/rot", phi_index[agent.root], zero, -math.inf, math.inf, actuated=False)
+    track = root.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                            pos=[0.5 * agent.total_length, -3.0 * agent.total_length, 0.0],
+                            quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
+    track.fovy = 45.0
+
+    end_of: dict[str, tuple[mujoco.MjsBody, list[float], int]] = {agent.root: (root, [0, 0, 0], -1)}
+    for oc in canonical.chains:
+        chain = agent.chains[oc.agent_index]
+        parent, pos, parent_link = end_of[oc.start]
+        for m in range(chain.n):
+            link = oc.dofs.start + m
+            length, mass = chain.lengths[m], chain.masses[m]
+            body = parent.add_body(name=f"{chain.name}/link{m}", pos=pos)
+            body.explicitinertial = True
+            body.mass = mass
+            body.ipos = [0.5 * length, 0, 0]
+            rod = mass * (3 * LINK_RADIUS**2 + length**2) / 12
+            body.inertia = [0.5 * mass * LINK_RADIUS**2, rod, rod]
+            if m == 0 and parent_link < 0:  # first link on the root hand: the root wrist
+                hinge(body, f"wrist/{agent.root}", link, phi_index[agent.root], -math.inf, math.inf)
+            elif m == 0:  # a junction: relative to the parent chain's last link
+                hinge(body, f"{chain.name}/q0", link, parent_link, -math.inf, math.inf)
+            else:
+                hinge(body, f"{chain.name}/q{m}", link, link - 1, *chain.ranges[m])
+            body.add_geom(name=f"{chain.name}/link{m}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                          fromto=[0, 0, 0, length, 0, 0], size=[LINK_RADIUS, 0, 0], material="link",
+                          contype=0, conaffinity=0)
+            parent, pos, parent_link = body, [length, 0, 0], link
+        end_of[oc.end] = (parent, pos, parent_link)
+        if oc.end in phi_index:
+            tip = hand(parent, oc.end, pos)
+            hinge(tip, f"wrist/{oc.end}", phi_index[oc.end], parent_link, -math.inf, math.inf)
+        else:
+            parent.add_site(name=oc.end, pos=pos, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1],
+                            group=3)
+
+    _add_wall_and_holds(spec, agent, route, options)
+
+    for e in agent.effectors:
+        for h in route.holds:
+            eq = spec.add_equality(name=f"grip/{e}/{h}", objtype=mujoco.mjtObj.mjOBJ_BODY,
+                                   name1=f"hand/{e}", name2=f"hold/{h}", active=False,
+                                   solref=[GRIP_TIMECONST, 1.0], solimp=GRIP_SOLIMP)
+            eq.type = mujoco.mjtEq.mjEQ_WELD if options.grip == "weld" else mujoco.mjtEq.mjEQ_CONNECT
+            data = np.zeros(len(eq.data))
+            data[10] = 1.0  # weld torquescale: full torque
+            eq.data = data
+    return Scene(agent, route, options, spec, hinges)
+
+
+# MJCF attributes rewritten at full precision: (tag, attribute) -> model field (by element name)
+_EXACT = {
+    "body": {"pos": "body_pos", "quat": "body_quat"},
+    "inertial": {"pos": "body_ipos", "mass": "body_mass", "diaginertia": "body_inertia"},
+    "joint": {"range": "jnt_range"},
+    "geom": {"pos": "geom_pos", "quat": "geom_quat", "size": "geom_size"},
+    "site": {"pos": "site_pos"},
+    "camera": {"pos": "cam_pos", "quat": "cam_quat"},
+    "general": {"ctrlrange": "actuator_ctrlrange", "forcerange": "actuator_forcerange",
+                "gainprm": "actuator_gainprm", "biasprm": "actuator_biasprm"},
+}
+_LOOKUP = {"body": "body", "inertial": "body", "joint": "joint", "geom": "geom", "site": "site",
+           "camera": "camera", "general": "actuator"}
+
+
+def _full_precision_xml(spec: mujoco.MjSpec, model: mujoco.MjModel) -> str:
+    """``spec.to_xml()`` with the numbers that shape the model written at full precision.
+
+    MuJoCo writes ``%g`` (6 significant digits), which would move e.g. the end of a 0.8/6 m
+    link by 3e-7 m and a pi/2 limit by 4e-6 rad. Every attribute in ``_EXACT`` that the
+    writer emitted is rewritten from the compiled model (same frames as the MJCF), so the
+    file reloads to the same model.
+    """
+    root = ElementTree.fromstring(spec.to_xml())
+    parent_of = {child: parent for parent in root.iter() for child in parent}
+    for element in root.iter():
+        fields = _EXACT.get(element.tag)
+        if fields is None:
+            continue
+        named = parent_of[element] if element.tag == "inertial" else element
+        name = named.get("name")
+        if name is None:
+            continue
+        index = getattr(model, _LOOKUP[element.tag])(name).id
+        for attribute, field in fields.items():
+            if attribute in element.attrib:
+                count = len(element.get(attribute).split())
+                values = np.atleast_1d(getattr(model, field)[index])[:count]
+                element.set(attribute, " ".join(repr(float(x)) for x in values))
+    return ElementTree.tostring(root, encoding="unicode") + "\n"
+
+
+def _add_assets(spec: mujoco.MjSpec) -> None:
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.55, 0.7, 0.85], rgb2=[0.1, 0.15, 0.25], width=256, height=256)
+    spec.add_texture(name="wall", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.82, 0.78, 0.72], rgb2=[0.74, 0.70, 0.64], width=256, height=256)
+    wall = spec.add_material(name="wall", texrepeat=[1, 1], texuniform=True, reflectance=0.0)
+    wall.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "wall"
+    spec.add_material(name="link", rgba=[0.2, 0.45, 0.8, 1], specular=0.3)
+    spec.add_material(name="hand", rgba=[0.9, 0.5, 0.2, 1], specular=0.3)
+    spec.add_material(name="hold", rgba=[0.25, 0.6, 0.3, 1], specular=0.2)
+
+
+def _route_frame(agent: Agent, route: Route) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half-size (planar x, z) of the holds' bounding box plus half the agent's length."""
+    xz = np.array(list(route.holds.values()), dtype=float)
+    margin = 0.5 * agent.total_length
+    lo, hi = xz.min(axis=0) - margin, xz.max(axis=0) + margin
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def _add_wall_and_holds(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOptions) -> None:
+    centre, half = _route_frame(agent, route)
+    world = spec.worldbody
+    world.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_BOX,
+                   pos=[centre[0], 0.5 * WALL_THICKNESS, centre[1]],
+                   size=[2 * half[0], 0.5 * WALL_THICKNESS, 2 * half[1]], material="wall", contype=0, conaffinity=0)
+    for h, (x, z) in route.holds.items():
+        body = world.add_body(name=f"hold/{h}", pos=[x, AGENT_Y, z])
+        body.add_geom(name=f"hold/{h}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                      fromto=[0, -0.3 * HOLD_RADIUS, 0, 0, -AGENT_Y, 0], size=[HOLD_RADIUS, 0, 0],
+                      material="hold", contype=0, conaffinity=0)
+        body.add_site(name=f"hold/{h}", size=[0.5 * HOLD_RADIUS, 0, 0], rgba=[0.2, 0.9, 0.3, 1], group=3)
+
+    # the route camera frames every hold with margin, looking +y at the wall
+    fovy = 45.0
+    tan = math.tan(math.radians(fovy) / 2)
+    distance = max(half[1] / tan, half[0] / (tan * options.width / options.height))
+    cam = world.add_camera(name="route", pos=[centre[0], AGENT_Y - distance, centre[1]],
+                           quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
+    cam.fovy = fovy
+    directional = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+    world.add_light(name="key", type=directional, pos=[centre[0], -distance, centre[1] + distance],
+                    dir=[0.2, 0.6, -0.6], diffuse=[0.7, 0.7, 0.7], specular=[0.2, 0.2, 0.2], castshadow=False)
+    world.add_light(name="fill", type=directional, pos=[centre[0], -distance, centre[1]],
+                    dir=[-0.3, 1, 0.2], diffuse=[0.3, 0.3, 0.3], specular=[0, 0, 0], castshadow=False)
