@@ -84,6 +84,8 @@ def add_check(sub: argparse._SubParsersAction) -> None:
         ("grab_tolerance", "a grab farther than this from its hold is missed, m"),
     ]:
         p.add_argument(f"--{name.replace('_', '-')}", type=float, default=None, help=help_text)
+    p.add_argument("--continuous", action="store_true",
+                   help="replay the whole plan in one go (default: each move from its planned start)")
     p.add_argument("--quiet", action="store_true", help="print only the verdict line")
 
 
@@ -101,7 +103,7 @@ def run_check(args: argparse.Namespace) -> int:
     thresholds = Thresholds(**given(Thresholds))
     options = SceneOptions(**given(SceneOptions))
     plan = read_plan(args.plan)
-    summary = check_plan(plan, options, thresholds)
+    summary = check_plan(plan, options, thresholds, args.continuous)
     if args.summary:
         import json
 
@@ -122,6 +124,7 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--summary", type=Path, help="write the run summary as JSON")
     p.add_argument("--video", type=Path, help="write an MP4 of the climb (offscreen, MUJOCO_GL=egl)")
     p.add_argument("--rerun", type=Path, help="write a rerun recording (.rrd; open with `rerun FILE`)")
+    p.add_argument("--plan", type=Path, help="write the joint trajectory and grips as a plan for `stick-mj check`")
     p.add_argument("--camera", default="track", choices=["track", "route"],
                    help="video camera: follow the agent or show the whole route")
     p.add_argument("--fps", type=int, default=30, help="video frames per second")
@@ -141,7 +144,8 @@ def run_climb(args: argparse.Namespace) -> int:
     route = load_route(args.route)
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
     video_options.check()
-    outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, video_options=video_options,
+    outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
+                           video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
     summary = climb(agent, route, args.controller, args.backend, args.seed, args.max_ticks, outputs)
     if not args.quiet:

@@ -31,6 +31,7 @@ from stick_mj.agents import Agent
 from stick_mj.atomic import write_text
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
+from stick_mj.plan import PlanRecorder, write_plan
 from stick_mj.planner import FollowOptions, KinematicBackend, RouteFollower, make_controller
 from stick_mj.render import Overlay, VideoOptions, VideoRecorder
 from stick_mj.routes import Route
@@ -46,6 +47,8 @@ class ClimbOutputs:
     summary: Path | None = None
     video: Path | None = None
     rerun: Path | None = None
+    plan: Path | None = None
+    """The kinematic plan (stick_mj.plan/1: per-tick poses and grips) for ``stick-mj check``."""
     video_options: VideoOptions = VideoOptions()
     progress: bool = False
 
@@ -159,7 +162,11 @@ def climb(
             bar = stack.enter_context(tqdm(total=len(route.sequence), unit="hold", desc="climb", file=sys.stderr,
                                            dynamic_ncols=True))
 
+        plan = PlanRecorder(agent, route) if outputs.plan is not None else None
+
         def observe(f: RouteFollower) -> None:
+            if plan is not None:
+                plan.observe(f.record.ticks, f.pivot, *f.backend.pose(), f.backend.grips())
             if video is not None:
                 data = view.update()
                 if video.due(data.time):
@@ -177,6 +184,8 @@ def climb(
                 bar.set_postfix_str(f"ticks {f.record.ticks}", refresh=False)
 
         def moved(f: RouteFollower) -> None:
+            if plan is not None:  # the grasp: new grips at the tick it happened
+                plan.observe(f.record.ticks, f.pivot, *f.backend.pose(), f.backend.grips())
             if bar is not None:
                 bar.n = f.record.holds_reached
                 bar.refresh()
@@ -190,6 +199,9 @@ def climb(
 
     summary = rec.summary(agent=agent.name, route=route.name, controller=controller, backend=backend, seed=seed)
     summary["control_dt_s"] = agent.control_dt
+    if plan is not None:
+        meta = {k: summary[k] for k in ("controller", "backend", "seed", "reached_finish", "holds_reached")}
+        write_plan(plan.plan(meta | {"reason": summary.get("reason")}), outputs.plan)
     if outputs.video is not None:
         summary["video_frames"] = frames
         summary["video_fps"] = outputs.video_options.fps

@@ -161,6 +161,43 @@ def from_pivot_rooted(
     return plan
 
 
+class PlanRecorder:
+    """Collects a plan from a climb, one observation per tick (``climb --plan``).
+
+    :meth:`observe` takes the tick number, the pivot, the pose ``(q, pivot position)`` in
+    the pivot's rooting and the active grips ``{effector: hold}``. The first observation of a
+    tick records its pose; a change of grips since the previous observation becomes events of
+    the current tick (grabs before releases, as a pivot switch grabs before letting go).
+    """
+
+    def __init__(self, agent: Agent, route: Route):
+        self.agent, self.route = agent, route
+        self.pivots: list[str] = []
+        self.qs: list[np.ndarray] = []
+        self.positions: list[np.ndarray] = []
+        self.events: list[PlanEvent] = []
+        self._grips: dict[str, str] = {}
+
+    def observe(self, tick: int, pivot: str, q: np.ndarray, pivot_position: np.ndarray,
+                grips: dict[str, str]) -> None:
+        if tick == len(self.qs):
+            self.pivots.append(pivot)
+            self.qs.append(np.array(q, dtype=float))
+            self.positions.append(np.array(pivot_position, dtype=float))
+        gone = [(e, h) for e, h in self._grips.items() if grips.get(e) != h]
+        new = [(e, h) for e, h in grips.items() if self._grips.get(e) != h]
+        moved = {e for e, _ in new}
+        # a hand moving from one hold to another lets go first; otherwise grab before release
+        self.events += [PlanEvent(tick, "release", e, h) for e, h in gone if e in moved]
+        self.events += [PlanEvent(tick, "grab", e, h) for e, h in new]
+        self.events += [PlanEvent(tick, "release", e, h) for e, h in gone if e not in moved]
+        self._grips = dict(grips)
+
+    def plan(self, meta: dict | None = None) -> Plan:
+        return from_pivot_rooted(self.agent, self.route, self.pivots, np.array(self.qs), np.array(self.positions),
+                                 self.events, meta)
+
+
 # --- reading and validation -------------------------------------------------------------
 
 

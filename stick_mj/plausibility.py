@@ -3,13 +3,17 @@
 The kinematic planner moves joints at their rate limits but knows nothing of mass, torque
 or grip. :func:`check_plan` asks whether real actuators could have done what a plan says:
 
-1. **Replay.** The scene of the plan's agent and route is built, the agent is put in pose 0
-   and grabs the holds of the tick-0 events. Then every control tick ``t`` the position
-   actuators get the plan's pose ``t`` as targets (:meth:`Scene.ctrl_for`), the physics
-   advances ``control_dt`` under gravity, and the plan's events of tick ``t`` are applied:
-   a grab succeeds only if the physical effector is within ``grab_tolerance`` of the hold
-   (otherwise it is a *missed grab* and the hand stays free); a release lets go. Losing
-   every grip is a *fall* and ends the replay.
+1. **Replay**, move by move. The scene of the plan's agent and route is built. Each move
+   starts from its planned pose and velocity at its first tick, holding the grips the plan
+   holds then. Every control tick ``t`` the position actuators get the plan's pose ``t`` as
+   targets (:meth:`Scene.ctrl_for`), the physics advances ``control_dt`` under gravity, and
+   the plan's events of tick ``t`` are applied: a grab succeeds only if the physical
+   effector is within ``grab_tolerance`` of the hold (otherwise it is a *missed grab* and
+   the hand stays free); a release lets go. Losing every grip is a *fall* and ends the
+   move. Starting each move from the plan judges every move on its own: replayed in one
+   go (``continuous``), the tracking error at each grab moves the next pivot off the
+   planned one, and these offsets add up along the route although no single move is at
+   fault.
 2. **Measure**, per tick: the tracking error ``|wrap(q_actual - q_plan)|`` of every
    canonical joint (rad) and the largest vertex distance between the actual and the
    planned body (m); each actuator's ``|force| / forcerange`` (1 = saturated); for every
@@ -83,22 +87,27 @@ class Replay:
     hold_drift: np.ndarray  # (T + 1,) m, max over active grips (0 without any)
     ideal_ratio: np.ndarray  # (T + 1, nu) perfect-tracker torque / forcerange
     unsupported: np.ndarray  # (T + 1,) relative to the body weight (and weight * length)
-    replayed: int  # last tick reached by the physics
+    replayed: int  # ticks simulated
     falls: list[int] = field(default_factory=list)  # ticks at which every grip was lost
     missed_grabs: list[tuple[int, str, str, float]] = field(default_factory=list)  # tick, effector, hold, distance
     diverged: int | None = None  # tick at which the simulation diverged
 
 
-def check_plan(plan: Plan, options: SceneOptions | None = None, thresholds: Thresholds | None = None) -> dict:
-    """Replay ``plan`` in physics and return the summary (the ``check`` command's JSON)."""
+def check_plan(plan: Plan, options: SceneOptions | None = None, thresholds: Thresholds | None = None,
+               continuous: bool = False) -> dict:
+    """Replay ``plan`` in physics and return the summary (the ``check`` command's JSON).
+
+    ``continuous``: one replay of the whole plan instead of one per move (:func:`replay_plan`).
+    """
     started = time.perf_counter()
     options = options or SceneOptions()
     thresholds = thresholds or Thresholds()
     substeps = max(1, round(plan.control_dt / options.timestep))
     options = SceneOptions(**{**asdict(options), "timestep": plan.control_dt / substeps})
     scene = build_scene(plan.agent, plan.route, options)
-    replay = replay_plan(plan, scene, substeps, thresholds)
+    replay = replay_plan(plan, scene, substeps, thresholds, continuous)
     summary = summarise(plan, scene, replay, thresholds)
+    summary["mode"] = "continuous" if continuous else "moves"
     summary["wall_time_s"] = time.perf_counter() - started
     return summary
 
@@ -131,11 +140,17 @@ def planned_trajectory(plan: Plan, scene: Scene) -> tuple[np.ndarray, np.ndarray
     return q, scene.qpos_from(canonical, q, plan.root, phi)
 
 
-def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds) -> Replay:
-    """Track the plan with the position actuators (module docstring, steps 1-3)."""
+def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds, continuous: bool = False) -> Replay:
+    """Track the plan with the position actuators (module docstring, steps 1-2).
+
+    By default every move starts afresh from its planned pose and velocity with its planned
+    grips, so each move is judged on its own; ``continuous`` replays the plan in one go, and
+    the tracking error at each grab then carries over into where the next pivot is.
+    """
     model, canonical = scene.model, scene.canonical
     data = mujoco.MjData(model)
     q_plan, qpos_plan = planned_trajectory(plan, scene)
+    qvel_plan = np.gradient(qpos_plan, plan.control_dt, axis=0)
     T, n, nu = plan.ticks, canonical.n, model.nu
     out = Replay(np.full((T + 1, n), np.nan), np.full(T + 1, np.nan), np.full((T + 1, nu), np.nan),
                  np.full(T + 1, np.nan), *ideal_torques(plan, scene, qpos_plan), replayed=0)
@@ -143,51 +158,69 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds)
     planned_vertices = canonical.vertices(q_plan, plan.root)
     offsets: dict[str, np.ndarray] = {}  # effector -> (effector - hold) when it grabbed
 
+    def grab(t: int, effector: str, hold: str) -> None:
+        gap = scene.effector_position(data, effector) - scene.hold_position(hold)
+        if np.linalg.norm(gap) > thresholds.grab_tolerance:
+            if not any(m[:3] == (t, effector, hold) for m in out.missed_grabs):  # not again as the next move starts
+                out.missed_grabs.append((t, effector, hold, float(np.linalg.norm(gap))))
+            return
+        scene.grab(model, data, effector, hold)
+        offsets[effector] = gap
+
     def apply_events(t: int) -> None:
         mujoco.mj_kinematics(model, data)
         for e in plan.events_at(t):
-            held = scene.active_grips(data)
-            if e.type == "release":
-                if held.get(e.effector) == e.hold:
-                    scene.release(data, e.effector)
-                    offsets.pop(e.effector)
-                continue
-            gap = scene.effector_position(data, e.effector) - scene.hold_position(e.hold)
-            if np.linalg.norm(gap) > thresholds.grab_tolerance:
-                out.missed_grabs.append((t, e.effector, e.hold, float(np.linalg.norm(gap))))
-                continue
-            scene.grab(model, data, e.effector, e.hold)
-            offsets[e.effector] = gap
+            if e.type == "grab":
+                grab(t, e.effector, e.hold)
+            elif scene.active_grips(data).get(e.effector) == e.hold:
+                scene.release(data, e.effector)
+                offsets.pop(e.effector)
 
-    data.qpos[:] = qpos_plan[0]
-    mujoco.mj_forward(model, data)
-    apply_events(0)
-    out.tracking_error[0], out.position_error[0], out.force_ratio[0], out.hold_drift[0] = 0.0, 0.0, 0.0, 0.0
-    if not scene.active_grips(data):
-        out.falls.append(0)
-        return out
-    for t in range(1, T + 1):
-        data.ctrl[:] = scene.ctrl_for(data, canonical, q_plan[t])
-        for _ in range(substeps):
-            mujoco.mj_step(model, data)
-        if not np.isfinite(data.qpos).all() or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
-            out.diverged = t
-            break
-        mujoco.mj_kinematics(model, data)
-        q_actual, root_actual = scene.pose(data, canonical)
-        out.tracking_error[t] = np.abs(_wrap(q_actual - q_plan[t]))
-        out.position_error[t] = np.linalg.norm(canonical.vertices(q_actual, root_actual) - planned_vertices[t],
-                                               axis=-1).max()
-        out.force_ratio[t] = np.abs(data.actuator_force) / forcerange
-        out.hold_drift[t] = max(
-            (float(np.linalg.norm(scene.effector_position(data, e) - scene.hold_position(h) - offsets[e]))
-             for e, h in scene.active_grips(data).items()),
-            default=0.0,
-        )
-        out.replayed = t
-        apply_events(t)
-        if not scene.active_grips(data):
-            out.falls.append(t)
+    def start(t: int) -> None:
+        """The planned state of tick ``t`` with the grips the plan holds after its events."""
+        mujoco.mj_resetData(model, data)
+        data.qpos[:], data.qvel[:] = qpos_plan[t], qvel_plan[t]
+        mujoco.mj_forward(model, data)
+        offsets.clear()
+        for effector, hold in plan.grips(t):
+            grab(t, effector, hold)
+        out.tracking_error[t], out.position_error[t], out.force_ratio[t], out.hold_drift[t] = 0.0, 0.0, 0.0, 0.0
+
+    for move in plan.moves():
+        if move.index == 0 or not continuous:
+            start(move.start_tick)
+            if not scene.active_grips(data):
+                if move.start_tick not in out.falls:
+                    out.falls.append(move.start_tick)
+                if continuous:
+                    break
+                continue
+        fell = False
+        for t in range(move.start_tick + 1, move.end_tick + 1):
+            data.ctrl[:] = scene.ctrl_for(data, canonical, q_plan[t])
+            for _ in range(substeps):
+                mujoco.mj_step(model, data)
+            if not np.isfinite(data.qpos).all() or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+                out.diverged = t
+                return out
+            mujoco.mj_kinematics(model, data)
+            q_actual, root_actual = scene.pose(data, canonical)
+            out.tracking_error[t] = np.abs(_wrap(q_actual - q_plan[t]))
+            out.position_error[t] = np.linalg.norm(canonical.vertices(q_actual, root_actual) - planned_vertices[t],
+                                                   axis=-1).max()
+            out.force_ratio[t] = np.abs(data.actuator_force) / forcerange
+            out.hold_drift[t] = max(
+                (float(np.linalg.norm(scene.effector_position(data, e) - scene.hold_position(h) - offsets[e]))
+                 for e, h in scene.active_grips(data).items()),
+                default=0.0,
+            )
+            out.replayed += 1
+            apply_events(t)
+            if not scene.active_grips(data):
+                out.falls.append(t)
+                fell = True
+                break
+        if fell and continuous:
             break
     return out
 
@@ -289,7 +322,7 @@ def _metrics(replay: Replay, ticks: slice, start: int, end: int) -> dict:
         return float(np.max(x)) if x.size else None
 
     return {
-        "replayed": bool(done.all()) and end <= replay.replayed,
+        "replayed": bool(done.all()),
         "max_error_rad": peak(measured),
         "rms_error_rad": float(np.sqrt(np.mean(measured**2))) if measured.size else None,
         "max_position_error_m": peak(replay.position_error[ticks][done]),
@@ -323,7 +356,7 @@ def format_report(summary: dict, verbose: bool = True) -> str:
 
     def row(label: str, hold: str, ticks: str, m: dict) -> str:
         def num(key: str, fmt: str, scale: float = 1.0) -> str:
-            return "-" if m[key] is None else format(m[key] * scale, fmt)
+            return format("-", f">{fmt.split('.')[0]}") if m[key] is None else format(m[key] * scale, fmt)
 
         return (f"{label:>5} {hold:<12} {ticks:>11} {num('max_error_rad', '8.3f')} {num('rms_error_rad', '8.3f')} "
                 f"{num('peak_force_ratio', '7.2f')} {num('ideal_torque_ratio', '6.2f')} "

@@ -10,7 +10,7 @@ import pytest
 
 from stick_mj.agents import load_agent
 from stick_mj.kinematics import Rooting
-from stick_mj.plan import Plan, PlanEvent, write_plan
+from stick_mj.plan import Plan, PlanEvent, read_plan, write_plan
 from stick_mj.plausibility import Thresholds, check_plan
 from stick_mj.routes import load_route, route_from_dict
 from stick_mj.scene import SceneOptions
@@ -79,8 +79,9 @@ def _switch_plan(reach_hold: bool) -> Plan:
     return Plan(agent, route, agent.control_dt, q, root, events)
 
 
-def test_switching_pivots_keeps_the_body_on_the_new_hold():
-    summary = check_plan(_switch_plan(reach_hold=True))
+@pytest.mark.parametrize("continuous", [False, True])
+def test_switching_pivots_keeps_the_body_on_the_new_hold(continuous):
+    summary = check_plan(_switch_plan(reach_hold=True), continuous=continuous)
     assert summary["verdict"] == "plausible", summary["reasons"]
     assert [m["hold"] for m in summary["moves"]] == ["b", None]
     assert all(m["replayed"] and m["falls"] == 0 for m in summary["moves"])
@@ -110,3 +111,25 @@ def test_check_cli_writes_summary_with_verdict(tmp_path):
     assert "verdict: plausible" in ok.stdout
     bad = subprocess.run(cli + [str(tmp_path / "fast.json"), "--quiet"], capture_output=True, text=True)
     assert bad.returncode == 1 and bad.stdout.startswith("verdict: implausible")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("agent", ["chain4", "two_arm"])
+def test_kinematic_climb_plan_replays_plausibly(tmp_path, agent):
+    """climb --plan writes the kinematic run; its grabs are where the planner reached the holds."""
+    path = tmp_path / "plan.json"
+    out = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--backend", "kinematic", "--agent", agent,
+                          "--route", "short", "--seed", "1", "--plan", str(path), "--quiet"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    plan = read_plan(path)
+    assert plan.meta["reached_finish"] and plan.meta["controller"] == "nprs-gd"
+    canonical = Rooting(plan.agent, plan.agent.root)
+    grabs = [e for e in plan.events if e.type == "grab"]
+    assert [e.hold for e in grabs[1:]][-1] == "b" and len(plan.moves()) == len(grabs) - 1
+    for e in grabs:
+        hand = canonical.point(plan.q[e.tick], plan.root[e.tick], canonical.effector_vertex[e.effector])
+        assert np.linalg.norm(hand - plan.route.holds[e.hold]) < 0.01 + 1e-9  # the reach tolerance
+    summary = check_plan(plan)
+    assert summary["verdict"] == "plausible", summary["reasons"]
+    assert all(m["replayed"] for m in summary["moves"])
