@@ -114,6 +114,14 @@ class Loss:
         self.com_row = com_discount_weights(rooting, weights.com_discount)
         self.rows = np.ascontiguousarray(np.vstack([rooting.P[list(self.vertices)], self.com_row[None]]))
         self._target_rows = np.ascontiguousarray(self.rows[:-1])
+        # each target's row restricted to the links of its own chain: the VJP through these
+        # moves only that chain's joints (see ``descent``'s ``own_chain``)
+        own = np.zeros_like(self._target_rows)
+        for t, v in enumerate(self.vertices):
+            if v:
+                s = rooting.chains[rooting.vertex_chain(v)].dofs
+                own[t, s] = self._target_rows[t, s]
+        self._own_rows = own
         self._com_rows = np.ascontiguousarray(self.rows[-1:])
 
     def terms(self, q: np.ndarray, pivot: np.ndarray, task: Task) -> LossTerms:
@@ -164,6 +172,7 @@ class Loss:
         com_y_gain: float | np.ndarray,
         com_y_hinge: bool = False,
         bounds: tuple[np.ndarray, np.ndarray] | None = None,
+        own_chain: bool = False,
     ) -> np.ndarray:
         """The hot path of the local phase: one fused pass for
 
@@ -177,12 +186,16 @@ class Loss:
         (lo, hi)`` the end term is *projected* before it is rescaled: components pushing a
         joint within ``LIMIT_TOLERANCE`` of its limit further out are dropped, so the normalised step goes
         into the joints that can move (otherwise the q clamp eats part of a fixed-size step).
+        With ``own_chain`` each target drives only the joints of the chain it lies on (the
+        original couple: each arm chases its own goal, the holding arm the neck goal, the
+        reaching arm the hand goal); this is not the gradient of L for a tree, but it keeps
+        a hand goal reachable whenever the neck is within reach, wherever the neck ends up.
         """
         r = self.rooting
         ex, ey, X, Y = r.row_fk(q, self.rows)
         res_x = task.goals[..., 0] - X[..., :-1] - pivot[..., 0:1]
         res_y = task.goals[..., 1] - Y[..., :-1] - pivot[..., 1:2]
-        u = r.row_vjp(ex, ey, self._target_rows, res_x, res_y)
+        u = r.row_vjp(ex, ey, self._own_rows if own_chain else self._target_rows, res_x, res_y)
         if bounds is not None:
             lo, hi = bounds
             u[((q <= lo + LIMIT_TOLERANCE) & (u < 0)) | ((q >= hi - LIMIT_TOLERANCE) & (u > 0))] = 0.0

@@ -26,14 +26,20 @@ name     global phase local phase (defaults: the original's route examples, [202
 ======== ============ ===================================================================
 gd       none         end_step 0.03, com_x_gain 0.2, com_y 0.1 hinge
 relax-gd none         as gd, plus 50 relaxation ticks (gains 1 and 5) after each switch
-nprs-gd  NPRS         end_step 0.01, com_x_gain 0.1, com_y 0.1 decay; blend power 0.5
+nprs-gd  NPRS         end_step 0.01, com_x_gain 0.1, com_y 0.1 decay; blend power 0.8
 csrs-gd  CSRS         as nprs-gd; radius 3.0 rad, 3 rounds, shrink 0.5
 ======== ============ ===================================================================
 
-For an agent of several chains (the two-arm couple) the defaults follow the original's
-couple: a raw ``J^T`` (``end_step = None``) and sampling weight ``w_end = 10``. The original
-chain examples used ``(1 + t)^-0.8`` and an unblended ``0.01 / |J^T|`` term; here every
-controller uses the report's 3.6 schedule ``a = (1 + t)^-0.5, 1 - a`` (``blend_power``).
+For a single chain the blend power is the original chain examples' 0.8. For an agent of
+several chains (the two-arm couple) the defaults follow the original's couple: the report's
+3.6 schedule ``a = (1 + t)^-0.5``, sampling weight ``w_end = 10`` and ``own_chain`` (each
+arm chases its own goal: the holding arm the neck goal, the reaching arm the hand goal).
+Two deliberate departures, both measured in docs/planner.md: the end term is always
+*projected* off active joint limits and rescaled to ``end_step`` (the original couple used a
+raw ``J^T``, whose pull vanishes near the goal so the COM terms hold the hand 1-2 cm short),
+and the local phase is multiplied by ``1 - a`` in every controller (the original chain law
+added its ``0.01 / |J^T|`` term unblended). With the report's 0.5 a single chain stays
+pinned near an inexact ``q*`` for too long (also measured).
 
 **Batched planner.** :class:`Planner` runs ``B`` agents in lockstep with one rooting (one
 pivot effector for the batch), each with its own pose, pivot position, side, goals and tick
@@ -89,6 +95,7 @@ class Controller:
     com_y_gain: float = 0.1
     com_y_mode: str = "decay"
     com_discount: float = 1.0
+    own_chain: bool = False
     relax_ticks: int = 0
     relax_com_x_gain: float = 1.0
     relax_com_y_gain: float = 5.0
@@ -114,7 +121,7 @@ def make_controller(name: str, agent: Agent | None = None, **overrides: object) 
         known = ", ".join(CONTROLLERS)
         raise field_error(PlannerError, "--controller", "controller", name, f"unknown (known: {known})")
     if agent is not None and len(agent.chains) > 1:
-        c = replace(c, end_step=None, sample_weights=SampleWeights(end=10.0), blend_power=0.5)
+        c = replace(c, sample_weights=SampleWeights(end=10.0), blend_power=0.5, own_chain=True)
     options = {f.name for f in fields(Controller)} - {"name", "global_phase"}
     for key in overrides:
         if key not in options:
@@ -157,7 +164,7 @@ def gd_local(planner: Planner) -> np.ndarray:
     else:
         k_y = c.com_y_gain
     dq = planner.loss.descent(planner.q, planner.pivot, planner.task, c.end_gain, c.end_step, c.com_x_gain, k_y,
-                              com_y_hinge=c.com_y_mode == "hinge", bounds=planner.bounds)
+                              com_y_hinge=c.com_y_mode == "hinge", bounds=planner.bounds, own_chain=c.own_chain)
     if c.relax_ticks:
         relaxing = planner.since_switch < c.relax_ticks
         if relaxing.any():
@@ -441,7 +448,8 @@ def offset_neck_goal(radius: float) -> NeckGoal:
         normal = np.stack([d[..., 1], -d[..., 0]], axis=-1)
         normal = np.where(normal[..., 1:2] > 0, -normal, normal)  # the perpendicular pointing down
         length = np.hypot(normal[..., 0], normal[..., 1])[..., None]
-        down = np.where(length > 1e-12, normal / np.maximum(length, 1e-12), np.array([0.0, -1.0]))
+        # a hand goal at (or near) the pivot, as when matching hands: hang the neck straight down
+        down = np.where(length > 0.25 * radius, normal / np.maximum(length, 1e-12), np.array([0.0, -1.0]))
         return pivot + 0.5 * d + h[..., None] * down
 
     return neck_goal

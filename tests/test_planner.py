@@ -119,5 +119,6 @@ def test_bad_controller_names_and_options():
         make_controller("nprs-gd", n_sample=3)
     with pytest.raises(PlannerError, match="csrs_rounds"):
         make_controller("csrs-gd", csrs_rounds=0)
-    assert make_controller("nprs-gd", two_arm()).end_step is None
-    assert make_controller("nprs-gd", chain4()).end_step == 0.01
+    assert make_controller("nprs-gd", two_arm()).own_chain
+    assert not make_controller("nprs-gd", chain4()).own_chain
+    assert make_controller("nprs-gd", chain4(), end_step=None).end_step is None
