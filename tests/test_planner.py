@@ -1,12 +1,27 @@
 """Planner: controllers by name, clamps, blend schedule, batching, pluggable local phase."""
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
-from stick_mj.agents import chain4, two_arm
+from stick_mj.agents import chain4, load_agent, two_arm
 from stick_mj.exceptions import PlannerError
 from stick_mj.kinematics import Rooting
-from stick_mj.planner import CONTROLLERS, Planner, initial_pose, make_controller
+from stick_mj.planner import (
+    CONTROLLERS,
+    TIMING_FIELDS,
+    FollowOptions,
+    KinematicBackend,
+    Planner,
+    RouteFollower,
+    initial_pose,
+    make_controller,
+    offset_neck_goal,
+)
+from stick_mj.routes import load_route, route_from_dict
 
 
 def _chain4_planner(name, B=1, **kw):
@@ -122,3 +137,148 @@ def test_bad_controller_names_and_options():
     assert make_controller("nprs-gd", two_arm()).own_chain
     assert not make_controller("nprs-gd", chain4()).own_chain
     assert make_controller("nprs-gd", chain4(), end_step=None).end_step is None
+
+
+# --- route follower ----------------------------------------------------------------------------
+
+
+def _follow(agent="chain4", route="short", controller="nprs-gd", seed=0, **options):
+    agent, route = load_agent(agent), load_route(route) if isinstance(route, str) else route
+    follower = RouteFollower(KinematicBackend(agent, route), route, make_controller(controller, agent), seed,
+                             FollowOptions(**options))
+    return follower, follower.run()
+
+
+@pytest.mark.parametrize("agent", ["chain4", "two_arm"])
+def test_short_route_is_climbed_within_clamps(agent):
+    follower, rec = _follow(agent)
+    s = rec.summary(agent=agent)
+    assert s["reached_finish"] and "reason" not in s
+    assert s["holds_reached"] == s["holds_total"] == 3
+    assert s["joint_limit_violations"] == 0 and s["stuck_moves"] == 0
+    assert s["ticks"] == sum(m["ticks"] for m in s["moves"])
+    assert s["sim_time_s"] == pytest.approx(s["ticks"] * follower.backend.agent.control_dt)
+    # the last hold is held by the last mover, within slack and not snapped onto it
+    last = follower.record.moves[-1]
+    assert follower.backend.grips()[last.effector] == last.hold
+    assert follower.backend.rooting.pivot == last.effector
+    d = np.linalg.norm(follower.backend.effector_position(last.effector) - follower.route.position(last.hold))
+    assert 0 < d < 0.01
+
+
+def test_same_seed_same_summary_and_seeds_differ():
+    a = _follow(seed=3)[1].summary()
+    b = _follow(seed=3)[1].summary()
+    c = _follow(seed=4)[1].summary()
+    for s in (a, b, c):
+        for key in TIMING_FIELDS:
+            s.pop(key)
+    assert a == b
+    assert a != c
+
+
+def _route(holds, sequence):
+    return route_from_dict({"name": "t", "holds": {"start": [0.0, -0.1], **holds}, "start": {"left_hand": "start"},
+                            "sequence": sequence})
+
+
+def test_matching_hands_when_goal_is_across_the_pivot():
+    # right hand takes o; holding with the right hand, the left hand reaches a, left of the
+    # pivot (fine); b is then left of the left-hand pivot: the right hand must match first
+    route = _route({"o": [0.0, 0.0], "a": [-0.3, 0.2], "b": [-0.6, 0.3]}, ["o", "a", "b"])
+    follower, rec = _follow(route=route)
+    assert rec.reached_finish
+    kinds = [(m.hold, m.effector, m.matching) for m in rec.moves]
+    assert kinds == [("o", "right_hand", False), ("a", "left_hand", False), ("a", "right_hand", True),
+                     ("b", "left_hand", False)]
+    assert rec.summary()["holds_reached"] == 3 and rec.summary()["matches"] == 1
+
+
+def test_stuck_move_ends_the_run_with_reason():
+    far = _route({"o": [0.0, 0.0], "far": [0.0, 5.0]}, ["o", "far"])
+    _, rec = _follow(route=far, move_budget=120)
+    s = rec.summary()
+    assert not s["reached_finish"] and s["stuck_moves"] == 1
+    assert s["reason"].startswith("stuck: hold far")
+    assert s["moves"][-1] == {"hold": "far", "effector": "left_hand", "matching": False, "reached": False,
+                              "stuck": True, "ticks": 120}
+
+
+def test_max_ticks_and_interrupt_end_cleanly():
+    _, rec = _follow(max_ticks=10)
+    assert rec.ticks == 10 and rec.reason.startswith("max_ticks")
+    agent, route = chain4(), load_route("short")
+    follower = RouteFollower(KinematicBackend(agent, route), route, make_controller("gd", agent), 0)
+
+    def interrupt(f):
+        if f.record.ticks == 5:
+            raise KeyboardInterrupt
+
+    rec = follower.run(on_tick=interrupt)
+    assert rec.reason == "interrupted" and rec.ticks == 5 and not rec.reached_finish
+
+
+def test_backend_local_step_replaces_gradient_descent():
+    calls = []
+
+    class Frozen(KinematicBackend):
+        def local_step(self, targets, com_target_x):
+            calls.append((targets, com_target_x))
+            return np.zeros(self.rooting.n)
+
+    agent, route = chain4(), load_route("short")
+    follower = RouteFollower(Frozen(agent, route), route, make_controller("gd", agent), 0,
+                             FollowOptions(move_budget=5))
+    rec = follower.run()
+    assert len(calls) == 5 and rec.stuck_moves == 1  # gd has no global phase: nothing moves
+    assert calls[0][0][0][0] == "right_hand"
+    np.testing.assert_allclose(follower.backend.q, [-np.pi / 2, 0, 0, 0])
+
+
+def test_neck_goal_source_is_pluggable_and_heuristic_geometry():
+    seen = []
+
+    def neck(pivot, hand_goal, side):
+        seen.append(side)
+        return offset_neck_goal(0.3)(pivot, hand_goal, side)
+
+    _, rec = _follow("two_arm", neck_goal=neck)
+    assert rec.reached_finish and seen[:2] == [1, -1]
+    h = offset_neck_goal(0.3)
+    p, g = np.array([0.0, 0.0]), np.array([0.4, 0.2])
+    n = h(p, g, 1)
+    assert np.linalg.norm(n - p) == pytest.approx(0.3) and np.linalg.norm(n - g) == pytest.approx(0.3)
+    d, e = g - p, n - p
+    assert d[0] * e[1] - d[1] * e[0] < 0  # below the line from pivot to goal
+    np.testing.assert_allclose(h(p, p + [0.005, 0.0], 1), [0.0025, -0.3], atol=1e-4)  # matching: straight down
+    batch = h(np.zeros((3, 2)), np.array([[0.4, 0.2], [0.0, 0.0], [2.0, 0.0]]), 1)
+    np.testing.assert_allclose(batch[0], n)
+    np.testing.assert_allclose(batch[2], [1.0, 0.0])  # out of reach: on the line
+
+
+def test_follower_rejects_unsupported_starts_and_agents():
+    two = route_from_dict({"name": "t", "holds": {"s": [0.0, 0.0], "t": [0.1, 0.0]},
+                           "start": {"left_hand": "s", "right_hand": "t"}, "sequence": ["t"]})
+    with pytest.raises(PlannerError, match="exactly one held effector"):
+        RouteFollower(KinematicBackend(chain4(), two), two, make_controller("gd"), 0)
+
+
+@pytest.mark.slow
+def test_climb_cli_kinematic_standard_route(tmp_path):
+    def run(name):
+        out = tmp_path / name
+        cmd = [sys.executable, "-m", "stick_mj.cli", "climb", "--backend", "kinematic", "--agent", "chain4",
+               "--controller", "nprs-gd", "--route", "standard", "--seed", "0", "--summary", str(out), "--quiet"]
+        subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+        return json.loads(out.read_text())
+
+    a, b = run("a.json"), run("b.json")
+    for key in ("agent", "route", "controller", "backend", "seed", "reached_finish", "holds_total",
+                "holds_reached", "ticks", "sim_time_s", "wall_time_s", "stuck_moves", "joint_limit_violations",
+                "moves"):
+        assert key in a
+    assert a["reached_finish"] and a["holds_reached"] == a["holds_total"] == 35
+    assert a["backend"] == "kinematic" and a["controller"] == "nprs-gd" and a["seed"] == 0
+    for key in TIMING_FIELDS:
+        a.pop(key), b.pop(key)
+    assert a == b
