@@ -1,45 +1,48 @@
 """Climbing in MuJoCo physics: mink local phase, position actuators, grasp and release.
 
 The planner's controllers think in a pivot-rooted ``q`` (:class:`~stick_mj.kinematics.Rooting`);
-here that ``q`` is realised by a simulated body under gravity. One *control tick*
-(``agent.control_dt``, 50 Hz by default) is:
+here that ``q`` is realised by a simulated body under gravity. The backend keeps a
+*reference* pose ``q_ref`` (what the controllers see and move: the planner's intended
+motion) and servos the body to it. One *control tick* (``agent.control_dt``, 50 Hz by
+default) is:
 
-1. **state**: the actual pose ``q`` of the current pivot's rooting is read off ``qpos``
-   (:meth:`Scene.pose`), with the effector positions and the COM (``subtree_com[1]``).
-2. **local phase** (:class:`MinkLocalPhase`): one differential-IK step of mink on the
-   scene's *own* MjModel, from the actual ``qpos``: a position-only FrameTask pulls each
-   target site (the free effector, and the neck when a neck goal is given) to its goal, a
-   ComTask pulls the COM towards ``(x*, p_y - total_length)`` (the loss's COM-x target and
-   its downward COM-y push), an :class:`mink.EqualityConstraintTask` keeps every *active*
-   grip (``equalities=None``: whatever ``eq_active`` says, copied into mink's own MjData),
-   the joint ranges are a ConfigurationLimit and the per-tick dq clamp is a VelocityLimit
-   of ``rate`` rad/s. The step is mapped back to the rooting's ``q``: ``dq_local``.
-3. **blend** (report 3.6, done by the planner's controller): ``dq = clamp(alpha (q* - q) +
-   (1 - alpha) dq_local)`` with ``alpha = (1 + ticks)^-0.5``.
-4. **realise** (:meth:`PhysicsBackend.realise`): the backend keeps a *commanded* pose
-   ``q_cmd`` and moves it by the controller's ``dq``: ``q_cmd <- clamp(q_cmd + dq)``, kept
-   within ``max_lead`` of the actual pose (no wind-up when an actuator saturates). Because
-   the controllers see the actual pose, the loop closes on it: a sagging arm is pushed
-   further until the *actual* hand reaches the goal. ``q_cmd`` becomes position-actuator
-   targets (:meth:`Scene.ctrl_for`) and ``mj_step`` advances ``control_dt / timestep``
-   physics steps (500 Hz by default).
+1. **local phase** (:class:`MinkLocalPhase`): one differential-IK step of mink on the
+   scene's *own* MjModel, from the reference placed at the actual pivot with the actual hand
+   angles: a position-only FrameTask pulls each target site (the free effector, and the
+   neck when a neck goal is given) to its goal, a ComTask pulls the COM towards
+   ``(x*, p_y - total_length)`` (the loss's COM-x target and its downward COM-y push), an
+   EqualityConstraintTask keeps every *active* grip (``equalities=None``: whatever
+   ``eq_active`` says, copied into mink's own MjData), the joint ranges are a
+   ConfigurationLimit and the per-tick dq clamp is a VelocityLimit of ``rate`` rad/s. The
+   step is mapped back to the rooting's ``q`` (``q = M qpos + c``, the scene's joint map is
+   affine): ``dq_local``.
+2. **blend** (report 3.6, done by the planner's controller): ``dq = clamp(alpha (q* - q_ref)
+   + (1 - alpha) dq_local)`` with ``alpha = (1 + ticks)^-0.5``; ``q_ref <- clamp(q_ref + dq)``.
+3. **servo** (:meth:`PhysicsBackend.realise`): position actuators get ``q_cmd = clamp(q_ref +
+   b)`` (:meth:`Scene.ctrl_for`), where the integral term ``b <- clip(b + k_i (q_ref - q),
+   +-max_bias)`` removes the steady sag under gravity of a pure position servo; then
+   ``mj_step`` advances ``control_dt / timestep`` physics steps (500 Hz by default). Driving
+   the planner loop from the *actual* pose instead (mink steps added to the command while
+   the body lags) makes a limit cycle: the body overshoots and swings about the hold.
 
-**Grasp** (:meth:`PhysicsBackend.grasp`): when the free effector is within the reach
+**Grasp** (:meth:`PhysicsBackend.grasp`): when the *actual* free effector is within the reach
 tolerance of its goal hold, that (effector, hold) weld is activated with the relative pose
-the hand has *now* (no jump), then the previous pivot is released: the report's pivot
-switch (3.7) done physically. The new ``q_cmd`` is the old one converted to the new rooting
-(:meth:`Rooting.convert`), so the targets do not jump either. The agent always holds at
-least one hold; any number may be active.
+the hand has now (no jump), then the previous pivot is released: the report's pivot switch
+(3.7) done physically. ``q_ref`` and ``q_cmd`` are converted to the new rooting
+(:meth:`Rooting.convert`, on the 2 pi branch of the actual pose), so the targets do not
+jump; a released hand keeps its wrist angle. The agent always holds at least one hold; any
+number may be active.
 
 **Falls and divergence.** A fall is the agent coming off the wall: no grip active, or a
 held hand more than ``fall_distance`` from where it grabbed (the constraint gave way);
-each such episode counts once. A non-finite state,
-a MuJoCo warning (e.g. bad qacc) or an absurd velocity marks the run ``diverged``; the
-backend then stops stepping instead of raising.
+each such episode counts once. A non-finite state, a MuJoCo warning (e.g. bad qacc) or an
+absurd velocity marks the run ``diverged``; the backend then stops stepping instead of
+raising.
 
-**Metrics** (for the summary): falls, peak ``|actuator_force| / forcerange``, the largest
-tracking error ``|q_cmd - q|`` (radians, in the pivot's coordinates), and ticks with an
-*actual* joint outside its range by more than ``limit_tolerance``.
+**Metrics** (for the summary): falls, peak ``|actuator_force|`` and its ratio to the
+forcerange, the largest tracking error ``|q_ref - q|`` (radians, in the pivot's
+coordinates), and ticks with an *actual* joint outside its range by more than
+``limit_tolerance``.
 """
 
 from __future__ import annotations
@@ -76,8 +79,10 @@ class PhysicsOptions:
     damping: float = 1e-3
     """Levenberg-Marquardt damping of mink's QP."""
     slack: float = SLACK
-    max_lead: float = 0.3
-    """Largest ``|q_cmd - q|`` per joint, rad (anti wind-up)."""
+    integral_gain: float = 0.1
+    """Per-tick gain of the servo's integral term (sag compensation), 1/tick."""
+    max_bias: float = 0.25
+    """Largest integral correction per joint, rad (anti wind-up)."""
     fall_distance: float = 0.05
     """A held hand farther than this from its hold counts as a fall, m."""
     limit_tolerance: float = 0.02
@@ -86,7 +91,7 @@ class PhysicsOptions:
     """Any |qvel| above this is divergence (rad/s or m/s)."""
 
     def __post_init__(self) -> None:
-        for name in ("frame_cost", "com_cost", "grip_cost", "slack", "max_lead", "fall_distance",
+        for name in ("frame_cost", "com_cost", "grip_cost", "slack", "integral_gain", "max_bias", "fall_distance",
                      "limit_tolerance", "max_speed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
@@ -151,19 +156,18 @@ class MinkLocalPhase:
                 return float(c.rates[int(tail[1:])])
         return float(max(max(c.rates) for c in agent.chains))
 
-    def step(self, data: mujoco.MjData, rooting: Rooting, targets: list[tuple[str, np.ndarray]],
+    def step(self, qpos: np.ndarray, eq_active: np.ndarray, rooting: Rooting, targets: list[tuple[str, np.ndarray]],
              com_target_x: float) -> np.ndarray:
-        """The pose ``q`` of ``rooting`` one mink step from ``data``'s state towards the targets.
+        """The pose ``q`` of ``rooting`` one mink step from ``qpos`` towards the targets.
 
         ``targets`` are ``(node, goal (x, z))`` pairs; the COM is pulled towards
-        ``(com_target_x, pivot_z - total_length)``.
+        ``(com_target_x, pivot_z - total_length)``; ``eq_active`` are the grips to keep.
         """
         mink = self._mink
         cfg = self.configuration
-        cfg.data.eq_active[:] = data.eq_active
-        # MuJoCo's joint limits are soft: a joint a hair past its range would make the
-        # ConfigurationLimit infeasible, so mink starts from the state clipped into range
-        qpos = data.qpos.copy()
+        cfg.data.eq_active[:] = eq_active
+        # a joint a hair past its range would make the ConfigurationLimit infeasible
+        qpos = np.array(qpos, dtype=float)
         qpos[self._limited_adr] = np.clip(qpos[self._limited_adr], self._limited_range[:, 0],
                                           self._limited_range[:, 1])
         cfg.update(qpos)
@@ -229,7 +233,11 @@ class PhysicsBackend:
         self.local = MinkLocalPhase(self.scene, self.options)
         self.metrics = PhysicsMetrics()
         self.rooting: Rooting | None = None
-        self._pose: tuple[np.ndarray, np.ndarray] | None = None
+        self._actual: tuple[np.ndarray, np.ndarray] | None = None
+        self.q_ref: np.ndarray | None = None
+        """The reference pose the controllers move (pivot's rooting)."""
+        self.bias: np.ndarray | None = None
+        """The servo's integral correction: actuator targets are ``clamp(q_ref + bias)``."""
         self.q_cmd: np.ndarray | None = None
         self.ticks = 0
         self._rootings: dict[str, Rooting] = {}
@@ -237,6 +245,10 @@ class PhysicsBackend:
         self._limited = self.model.jnt_limited.astype(bool) & (self.model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
         self._limited_adr = self.model.jnt_qposadr[self._limited]
         self._limited_range = self.model.jnt_range[self._limited]
+        m = self.model
+        self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
+                       for e in agent.effectors}
+        self._free_wrist: dict[str, float] = {}
 
     # --- set-up ------------------------------------------------------------------------------
 
@@ -259,9 +271,12 @@ class PhysicsBackend:
             self.scene.grab(self.model, self.data, effector, hold)
             self._grabbed_at[effector] = self.effector_position(effector)
         self.rooting = rooting
-        self._pose = None
-        self.q_cmd = np.asarray(q, dtype=float).copy()
-        self.data.ctrl[:] = self.scene.ctrl_for(self.data, rooting, self.q_cmd)
+        self._actual = None
+        self.q_ref = np.asarray(q, dtype=float).copy()
+        self.bias = np.zeros_like(self.q_ref)
+        self.q_cmd = self.q_ref.copy()
+        self._free_wrist = {e: float(self.data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}
+        self._actuate()
         mujoco.mj_forward(self.model, self.data)
         self.metrics = PhysicsMetrics()
         self.ticks = 0
@@ -273,12 +288,19 @@ class PhysicsBackend:
         return float(self.data.time)
 
     def pose(self, rooting: Rooting | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Actual ``(q, pivot)`` in ``rooting`` (default: the current pivot's, cached per tick)."""
+        """The reference ``(q_ref, pivot)``: what the controllers act on (module docstring).
+
+        In another rooting (e.g. to plan a switch) it is the actual pose.
+        """
         if rooting is not None and rooting is not self.rooting:
             return self._pose_in(rooting)
-        if self._pose is None:
-            self._pose = self._pose_in(self.rooting)
-        return self._pose
+        return self.q_ref.copy(), self.effector_position(self.rooting.pivot)
+
+    def actual_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The body's actual ``(q, pivot)`` in the current rooting (cached per tick)."""
+        if self._actual is None:
+            self._actual = self._pose_in(self.rooting)
+        return self._actual
 
     def _pose_in(self, rooting: Rooting) -> tuple[np.ndarray, np.ndarray]:
         # Scene.pose, from its affine map and the pivot's site (kinematics are kept current)
@@ -297,27 +319,45 @@ class PhysicsBackend:
     # --- the loop ------------------------------------------------------------------------------
 
     def local_step(self, targets: list[tuple[str, np.ndarray]], com_target_x: float) -> np.ndarray:
-        """The local phase's displacement ``dq_local`` from the actual pose (see MinkLocalPhase)."""
-        q, _ = self.pose()
-        return self.local.step(self.data, self.rooting, targets, com_target_x) - q
+        """The local phase's displacement ``dq_local`` of the reference pose (see MinkLocalPhase).
+
+        mink starts from the reference placed at the actual pivot with the actual hand
+        angles, and keeps the active grips.
+        """
+        r = self.rooting
+        qpos = self.scene.qpos_from(r, self.q_ref, self.effector_position(r.pivot),
+                                    self.scene.hand_angles(self.data.qpos))
+        dq = self.local.step(qpos, self.data.eq_active, r, targets, com_target_x) - self.q_ref
+        # qpos_from and back may land on another 2 pi branch of the absolute angles; a step is small
+        dq[r.first_joint] = np.remainder(dq[r.first_joint] + math.pi, 2 * math.pi) - math.pi
+        return dq
 
     def realise(self, dq: np.ndarray) -> bool:
-        """Move the commanded pose by ``dq`` and advance one control tick; False once diverged."""
+        """Move the reference by ``dq``, servo the body to it for one control tick; False once diverged."""
         if self.metrics.diverged:
             return False
-        r = self.rooting
-        q, _ = self.pose()
-        q_cmd = r.clamp(self.q_cmd + np.asarray(dq, dtype=float))
-        self.q_cmd = np.clip(q_cmd, q - self.options.max_lead, q + self.options.max_lead)
-        self.data.ctrl[:] = self.scene.ctrl_for(self.data, r, self.q_cmd)
+        r, o = self.rooting, self.options
+        self.q_ref = r.clamp(self.q_ref + np.asarray(dq, dtype=float))
+        q, _ = self.actual_pose()
+        self.bias = np.clip(self.bias + o.integral_gain * (self.q_ref - q), -o.max_bias, o.max_bias)
+        self.q_cmd = r.clamp(self.q_ref + self.bias)
+        self._actuate()
         for _ in range(self.substeps):
             mujoco.mj_step(self.model, self.data)
         # mj_step leaves positions of the state before its last step: bring sites and COM up to date
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
-        self._pose = None
+        self._actual = None
         self.ticks += 1
         return self._check()
+
+    def _actuate(self) -> None:
+        ctrl = self.scene.ctrl_for(self.data, self.rooting, self.q_cmd)
+        # a free hand keeps the wrist angle it let go with (Scene.ctrl_for would straighten it,
+        # a whole-forcerange kick on the nearly massless hand at every release)
+        for e, angle in self._free_wrist.items():
+            ctrl[self._wrist[e][0]] = angle
+        self.data.ctrl[:] = ctrl
 
     def _check(self) -> bool:
         d, o = self.data, self.options
@@ -339,8 +379,8 @@ class PhysicsBackend:
         force = np.abs(d.actuator_force)
         mt.peak_force = max(mt.peak_force, float(force.max()))
         mt.peak_force_ratio = max(mt.peak_force_ratio, float((force / self._forcerange).max()))
-        q, _ = self.pose()
-        mt.max_tracking_error = max(mt.max_tracking_error, float(np.abs(self.q_cmd - q).max()))
+        q, _ = self.actual_pose()
+        mt.max_tracking_error = max(mt.max_tracking_error, float(np.abs(self.q_ref - q).max()))
         qj = d.qpos[self._limited_adr]
         tol = o.limit_tolerance
         if ((qj < self._limited_range[:, 0] - tol) | (qj > self._limited_range[:, 1] + tol)).any():
@@ -385,19 +425,26 @@ class PhysicsBackend:
         mujoco.mj_kinematics(self.model, self.data)
         self.scene.grab(self.model, self.data, effector, hold)
         self._grabbed_at[effector] = self.effector_position(effector)
+        self._free_wrist.pop(effector, None)
         self.metrics.events.append({"tick": self.ticks, "type": "grab", "effector": effector, "hold": hold})
         if release is not None:
             self.scene.release(self.data, release)
+            self._free_wrist[release] = float(self.data.qpos[self._wrist[release][1]])
             self.metrics.events.append({"tick": self.ticks, "type": "release", "effector": release})
         if release == self.rooting.pivot:
             new = self.rooting_at(effector)
-            q_cmd, _ = self.rooting.convert(self.q_cmd, np.zeros(2), new)
-            # the switch may shift absolute angles by 2 pi (report 3.7): take the branch of
-            # the actual pose, or the pivot wrist's target would be a whole turn away
-            q, _ = self.pose(new)
+            q, _ = self._pose_in(new)
             first = new.first_joint
-            q_cmd[first] += 2 * math.pi * np.round((q[first] - q_cmd[first]) / (2 * math.pi))
-            self.q_cmd = q_cmd
+
+            def switched(x: np.ndarray) -> np.ndarray:
+                # the switch may shift absolute angles by 2 pi (report 3.7): take the branch of
+                # the actual pose, or the pivot wrist's target would be a whole turn away
+                y, _ = self.rooting.convert(x, np.zeros(2), new)
+                y[first] += 2 * math.pi * np.round((q[first] - y[first]) / (2 * math.pi))
+                return y
+
+            self.q_ref, self.q_cmd = switched(self.q_ref), switched(self.q_cmd)
+            self.bias = self.q_cmd - self.q_ref  # the actuator targets do not jump
             self.rooting = new
         mujoco.mj_forward(self.model, self.data)
-        self._pose = None
+        self._actual = None
