@@ -1,11 +1,11 @@
 """The MuJoCo scene: a wall, the route's holds, the agent on a planar root, grips (MjSpec).
 
-Geometry. World z is up and the wall is the x-z plane: a thin box whose front face is
-``y = 0``. The agent moves in the plane ``y = AGENT_Y`` just in front of it and the holds
-are pegs sticking out of the wall to that plane, so a planar point ``(x, y)`` of the
-planner is the world point ``(x, AGENT_Y, y)``. No geom collides with anything (the agent
-is a planar kinematic tree; contacts would only add cost), so gravity, actuators and grips
-are the only forces.
+Geometry. World z is up and the wall is the x-z plane: a plane at ``y = 0`` facing -y.
+The agent moves in the plane ``y = AGENT_Y`` just in front of it and the holds are pegs
+sticking out of the wall to that plane, so a planar point ``(x, y)`` of the planner is the
+world point ``(x, AGENT_Y, y)``. No geom collides with anything (the agent is a planar
+kinematic tree; contacts would only add cost), so gravity, actuators and grips are the
+only forces.
 
 Kinematic tree (canonical rooting ``Rooting(agent, agent.root)``):
 
@@ -76,7 +76,6 @@ AGENT_Y = -0.06
 LINK_RADIUS = 0.015
 HAND_RADIUS = 0.025
 HOLD_RADIUS = 0.03
-WALL_THICKNESS = 0.02
 GRIPS = ("weld", "pin")
 GRIP_TIMECONST = 0.005
 """Grip constraint time constant, s: stiffer than MuJoCo's 0.02 so a swinging body stays on
@@ -156,13 +155,21 @@ class Scene:
                     done[minus] = True
         self._theta_rows = rows[:n]
         self._phi_rows = rows[n:n + n_eff]
+        difference = np.zeros((len(hinges), n + n_eff + 1))
+        difference[np.arange(len(hinges)), self._hinge_plus] += 1.0
+        difference[np.arange(len(hinges)), self._hinge_minus] -= 1.0
+        self._hinge_theta, self._hinge_phi = difference[:, :n], difference[:, n:n + n_eff]
         self._theta_to_q = np.rint(np.linalg.inv(self.canonical.C))
 
         # actuators: one per hinge but root/rot, in hinge order
         act_joint = [m.actuator_trnid[i, 0] for i in range(m.nu)]
         hinge_of_joint = {m.joint(name).id: k for k, (name, _, _) in enumerate(hinges)}
-        self._act_hinge = np.array([hinge_of_joint[j] for j in act_joint])
-        self._act_wrist = {e: m.actuator(f"wrist/{e}").id for e in self.effectors}
+        act_hinge = np.array([hinge_of_joint[j] for j in act_joint])
+        # actuator targets = (hinge values of [theta_target, phi_now])[act_hinge], as two products
+        self._act_theta = self._hinge_theta[act_hinge]
+        self._act_qpos = self._hinge_phi[act_hinge] @ self._phi_rows
+        self._wrist_actuators = np.array([m.actuator(f"wrist/{e}").id for e in self.effectors])
+        self._maps: dict[str, _RootingMap] = {}
 
         self._grip_ids = {
             (e, h): m.equality(f"grip/{e}/{h}").id for e in self.effectors for h in self.holds
@@ -229,6 +236,28 @@ class Scene:
 
     # --- joint mapping -----------------------------------------------------------------------
 
+    def _affine(self, rooting: Rooting) -> _RootingMap:
+        """The angle parts of ``rooting.convert`` to and from the canonical rooting, as affine maps.
+
+        Pivot switching only re-indexes link angles, negates some and shifts them by multiples
+        of pi, so ``theta_canonical = M q + b`` and ``q = N theta_canonical + c`` exactly; the
+        maps are read off :meth:`Rooting.convert` itself (at 0 and the unit vectors) and cached.
+        """
+        cached = self._maps.get(rooting.pivot)
+        if cached is not None:
+            return cached
+        n, zero2 = rooting.n, np.zeros(2)
+        to_canonical = lambda q: self.canonical.link_angles(rooting.convert(q, zero2, self.canonical)[0])  # noqa: E731
+        from_canonical = lambda theta: self.canonical.convert(theta @ self._theta_to_q.T, zero2, rooting)[0]  # noqa: E731
+        b, c = to_canonical(np.zeros(n)), from_canonical(np.zeros(n))
+        eye = np.eye(n)
+        m = np.rint(np.stack([to_canonical(eye[j]) - b for j in range(n)], axis=1))
+        k = np.rint(np.stack([from_canonical(eye[j]) - c for j in range(n)], axis=1))
+        result = _RootingMap(m, b, k, c, rooting.vertex_of[self.canonical.pivot],
+                             self.canonical.vertex_of[rooting.pivot])
+        self._maps[rooting.pivot] = result
+        return result
+
     def qpos_from(self, rooting: Rooting, q: np.ndarray, pivot: np.ndarray,
                   hand_angles: np.ndarray | None = None) -> np.ndarray:
         """qpos ``(..., nq)`` of the pose ``(q, pivot)`` of ``rooting``.
@@ -236,23 +265,24 @@ class Scene:
         ``hand_angles`` ``(..., n_effectors)`` are the hands' absolute angles in
         ``self.effectors`` order (default 0: every hand level).
         """
-        q0, p0 = rooting.convert(np.asarray(q, dtype=float), np.asarray(pivot, dtype=float), self.canonical)
-        theta = self.canonical.link_angles(q0)
+        q = np.asarray(q, dtype=float)
+        affine = self._affine(rooting)
+        theta = q @ affine.m.T + affine.b
         batch = theta.shape[:-1]
         phi = np.zeros((*batch, len(self.effectors))) if hand_angles is None else np.broadcast_to(
             np.asarray(hand_angles, dtype=float), (*batch, len(self.effectors)))
-        u = np.concatenate([theta, phi, np.zeros((*batch, 1))], axis=-1)
         qpos = np.zeros((*batch, self.model.nq))
-        qpos[..., self._hinge_qpos] = u[..., self._hinge_plus] - u[..., self._hinge_minus]
-        qpos[..., self._root_xz] = p0
+        qpos[..., self._hinge_qpos] = theta @ self._hinge_theta.T + phi @ self._hinge_phi.T
+        qpos[..., self._root_xz] = rooting.point(q, np.asarray(pivot, dtype=float), affine.root_vertex)
         return qpos
 
     def q_from(self, rooting: Rooting, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(q, pivot)`` of ``rooting`` for qpos ``(..., nq)``."""
         qpos = np.asarray(qpos, dtype=float)
+        affine = self._affine(rooting)
         theta = qpos @ self._theta_rows.T
-        q0 = theta @ self._theta_to_q.T
-        return self.canonical.convert(q0, qpos[..., self._root_xz], rooting)
+        pivot = self.canonical.point(theta @ self._theta_to_q.T, qpos[..., self._root_xz], affine.pivot_vertex)
+        return theta @ affine.k.T + affine.c, pivot
 
     def hand_angles(self, qpos: np.ndarray) -> np.ndarray:
         """Absolute hand angles ``(..., n_effectors)`` in ``self.effectors`` order."""
@@ -280,20 +310,30 @@ class Scene:
         wrist gets the angle that puts its link at the target given the hand's current
         (welded) absolute angle; free wrists (and every wrist under a pin grip) target 0.
         """
-        q0, _ = rooting.convert(np.asarray(q_target, dtype=float), np.zeros(2), self.canonical)
-        theta = self.canonical.link_angles(q0)
+        affine = self._affine(rooting)
+        theta = np.asarray(q_target, dtype=float) @ affine.m.T + affine.b
         # a pivot switch (and convert's round trip) may shift absolute angles by 2 pi: take
         # each link's branch nearest its actual angle, or a hinge target is a whole turn away
-        actual = data.qpos @ self._theta_rows.T
+        actual = self._theta_rows @ data.qpos
         theta = theta + 2 * math.pi * np.round((actual - theta) / (2 * math.pi))
-        u = np.concatenate([theta, self.hand_angles(data.qpos), [0.0]])
-        hinge = u[self._hinge_plus] - u[self._hinge_minus]
-        ctrl = hinge[self._act_hinge]
-        holding = self.active_grips(data) if self.options.grip == "weld" else {}
-        for e in self.effectors:
-            if e not in holding:
-                ctrl[self._act_wrist[e]] = 0.0
+        ctrl = self._act_theta @ theta + self._act_qpos @ data.qpos
+        free = np.ones(len(self.effectors), dtype=bool)
+        if self.options.grip == "weld":  # grips are declared effector-major: one row per effector
+            free = ~data.eq_active.reshape(len(self.effectors), len(self.holds)).any(axis=1)
+        ctrl[self._wrist_actuators[free]] = 0.0
         return ctrl
+
+
+@dataclass(frozen=True)
+class _RootingMap:
+    """``theta_canonical = m q + b``, ``q = k theta_canonical + c``, and the vertices the pivots sit at."""
+
+    m: np.ndarray
+    b: np.ndarray
+    k: np.ndarray
+    c: np.ndarray
+    root_vertex: int  # the canonical root's vertex in the rooting
+    pivot_vertex: int  # the rooting's pivot in the canonical rooting
 
 
 def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None) -> Scene:
@@ -453,7 +493,7 @@ def _add_assets(spec: mujoco.MjSpec) -> None:
                      rgb1=[0.55, 0.7, 0.85], rgb2=[0.1, 0.15, 0.25], width=256, height=256)
     spec.add_texture(name="wall", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                      rgb1=[0.82, 0.78, 0.72], rgb2=[0.74, 0.70, 0.64], width=256, height=256)
-    wall = spec.add_material(name="wall", texrepeat=[1, 1], texuniform=True, reflectance=0.0)
+    wall = spec.add_material(name="wall", texrepeat=[2, 2], texuniform=True, reflectance=0.0)
     wall.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "wall"
     spec.add_material(name="link", rgba=[0.2, 0.45, 0.8, 1], specular=0.3)
     spec.add_material(name="hand", rgba=[0.9, 0.5, 0.2, 1], specular=0.3)
@@ -471,9 +511,10 @@ def _route_frame(agent: Agent, route: Route) -> tuple[np.ndarray, np.ndarray]:
 def _add_wall_and_holds(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOptions) -> None:
     centre, half = _route_frame(agent, route)
     world = spec.worldbody
-    world.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_BOX,
-                   pos=[centre[0], 0.5 * WALL_THICKNESS, centre[1]],
-                   size=[2 * half[0], 0.5 * WALL_THICKNESS, 2 * half[1]], material="wall", contype=0, conaffinity=0)
+    # a plane facing -y (its normal is local z, turned by +90 degrees about x) at y = 0
+    world.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[centre[0], 0, centre[1]],
+                   quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0],
+                   size=[2 * half[0], 2 * half[1], 0.5], material="wall", contype=0, conaffinity=0)
     for h, (x, z) in route.holds.items():
         body = world.add_body(name=f"hold/{h}", pos=[x, AGENT_Y, z])
         body.add_geom(name=f"hold/{h}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
