@@ -153,11 +153,46 @@ def run_climb(args: argparse.Namespace) -> int:
     return 0 if summary["reached_finish"] else 1
 
 
+def add_experiment(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("experiment", help="the report's experiments: controllers x backends x seeds, CSV + table")
+    p.add_argument("--seeds", type=int, default=20, help="seeds 0 .. N-1 per configuration and backend")
+    p.add_argument("--out", type=Path, required=True,
+                   help="directory for runs.csv, table.csv, table.md, experiments.png")
+    p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
+    p.add_argument("--controllers", nargs="+", help="only these controllers (names or configuration labels)")
+    p.add_argument("--backends", nargs="+", help="only these backends (kinematic, physics)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
+
+
+def run_experiment(args: argparse.Namespace) -> int:
+    import os
+    import shlex
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from stick_mj.experiment import jobs_for, run_experiment, write_outputs
+    from stick_mj.routes import load_route
+
+    load_route(args.route)  # a bad route fails here, not in every worker
+    jobs, notes = jobs_for(args.seeds, args.route, args.controllers, args.backends)
+    for note in notes:
+        print(f"stick-mj experiment: {note}", file=sys.stderr)
+    rows = run_experiment(jobs, args.workers, progress=not args.quiet and sys.stderr.isatty())
+    command = "stick-mj experiment " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["experiment"] else [])
+    header = f"`{command.strip()}`: {len(jobs)} runs, route {args.route}, seeds 0-{args.seeds - 1}"
+    paths = write_outputs(rows, args.out, header + "".join(f"\n\n{n}" for n in notes))
+    if not args.quiet:
+        print((args.out / "table.md").read_text(), end="")
+        print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
 COMMANDS = {"model": (add_model, run_model)}
 
 COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
 COMMANDS["check"] = (add_check, run_check)
 COMMANDS["climb"] = (add_climb, run_climb)
+COMMANDS["experiment"] = (add_experiment, run_experiment)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import json
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -132,8 +133,13 @@ def climb(
     scene_options: SceneOptions | None = None,
     physics_options: PhysicsOptions | None = None,
     follow_options: FollowOptions | None = None,
+    observer: Callable[[RouteFollower], None] | None = None,
 ) -> dict:
-    """Run one climb and return its summary (also written to ``outputs.summary``)."""
+    """Run one climb and return its summary (also written to ``outputs.summary``).
+
+    ``observer`` is called with the follower at the start, after every tick and after every
+    grasp (as the plan recorder is), e.g. to collect per-tick metrics.
+    """
     ctl = make_controller(controller, agent)
     body = make_backend(backend, agent, route, scene_options, physics_options)
     follow = follow_options or FollowOptions()
@@ -167,6 +173,8 @@ def climb(
         def observe(f: RouteFollower) -> None:
             if plan is not None:
                 plan.observe(f.record.ticks, f.pivot, *f.backend.pose(), f.backend.grips())
+            if observer is not None:
+                observer(f)
             if video is not None:
                 data = view.update()
                 if video.due(data.time):
@@ -186,6 +194,8 @@ def climb(
         def moved(f: RouteFollower) -> None:
             if plan is not None:  # the grasp: new grips at the tick it happened
                 plan.observe(f.record.ticks, f.pivot, *f.backend.pose(), f.backend.grips())
+            if observer is not None:
+                observer(f)
             if bar is not None:
                 bar.n = f.record.holds_reached
                 bar.refresh()

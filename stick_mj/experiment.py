@@ -1,0 +1,338 @@
+"""The report's experiments (section 4) as one command: controllers x backends x seeds.
+
+``stick-mj experiment --seeds 20 --out DIR`` climbs a route (default: the standard route)
+with every configuration of :data:`CONFIGS` in every backend for seeds ``0 .. S-1``, in
+parallel processes, and writes
+
+- ``DIR/runs.csv``: one row per run (configuration, backend, seed and the metrics below);
+- ``DIR/table.csv`` and ``DIR/table.md``: one row per configuration and backend;
+- ``DIR/experiments.png``: success rate and ticks per move per configuration.
+
+Metrics of a run (from its summary and a per-tick observer):
+
+- success: the finish hold was reached; holds reached (of the route's total);
+- ticks per move: control ticks of every *reached* move (mean and 95th percentile pooled over
+  all runs of a configuration); stuck moves (a move over its tick budget ends the run);
+- falls (physics only: the agent lost every grip or slid off a hold) and joint-limit
+  violations (the backends' own counts);
+- cartwheels: moves in which the pivot's first link (the unbounded absolute joint, report
+  3.7, Figure 7) turns through more than 2 pi, i.e. ``max - min`` of its unwrapped angle;
+- COM below the pivot: the mean over ticks of ``pivot_z - com_z`` (m; positive = hanging);
+- plausible (kinematic runs only): the run's plan passes ``stick-mj check``
+  (:mod:`stick_mj.plausibility`, default thresholds);
+- wall time per run (s; not deterministic, everything else is: same seed, same numbers).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stick_mj.atomic import atomic_path, write_text
+from stick_mj.exceptions import PlannerError, StickMjError, field_error
+
+BACKENDS = ("kinematic", "physics")
+
+
+@dataclass(frozen=True)
+class Config:
+    """One experimental configuration: an agent preset with a controller."""
+
+    agent: str
+    controller: str
+    note: str = ""
+
+    @property
+    def label(self) -> str:
+        return f"{self.agent} {self.controller}" + (f" ({self.note})" if self.note else "")
+
+
+CONFIGS = (
+    Config("chain4", "gd"),
+    Config("chain4", "relax-gd"),
+    Config("chain4", "nprs-gd"),
+    Config("chain4", "csrs-gd"),
+    Config("two_arm", "cem"),
+    Config("two_arm", "nprs-gd", "fixed neck offset"),
+)
+"""The report's section 4: the 4R chain with its four controllers, the 2x2R couple with the
+CEM neck policy, and the couple with NPRS-GD and the fixed-offset neck goal as baseline."""
+
+
+@dataclass(frozen=True)
+class Job:
+    config: Config
+    backend: str
+    seed: int
+    route: str
+
+
+RUN_FIELDS = ("label", "agent", "controller", "backend", "seed", "reached_finish", "holds_reached", "holds_total",
+              "ticks", "moves_reached", "mean_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations",
+              "cartwheels", "com_below_pivot_m", "plausible", "wall_time_s", "reason")
+TABLE_FIELDS = ("label", "backend", "runs", "success_rate", "holds_reached", "holds_total", "mean_ticks_per_move",
+                "p95_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations", "cartwheels",
+                "com_below_pivot_m", "plausible_rate", "wall_time_s")
+
+
+class RunObserver:
+    """Per-tick metrics of one climb (an ``observer`` of :func:`stick_mj.climb.climb`)."""
+
+    def __init__(self, recorder=None):
+        self.recorder = recorder  # a PlanRecorder for the plausibility check, or None
+        self.below: list[float] = []
+        self.cartwheels = 0
+        self._tick = -1
+        self._move: tuple[int, str] | None = None
+        self._angle = self._lo = self._hi = 0.0
+        self._last = 0.0
+
+    def __call__(self, follower) -> None:
+        backend = follower.backend
+        q, pivot = backend.pose()
+        if self.recorder is not None:
+            self.recorder.observe(follower.record.ticks, follower.pivot, q, pivot, backend.grips())
+        if follower.record.ticks != self._tick:
+            self._tick = follower.record.ticks
+            self.below.append(float(pivot[1] - backend.com()[1]))
+        move = (len(follower.record.moves), follower.pivot)
+        first = float(q[0])  # the pivot's first joint: its first link's absolute angle
+        if move != self._move:
+            self._finish_move()
+            self._move, self._angle, self._lo, self._hi = move, 0.0, 0.0, 0.0
+        else:
+            self._angle += (first - self._last + math.pi) % (2 * math.pi) - math.pi
+            self._lo, self._hi = min(self._lo, self._angle), max(self._hi, self._angle)
+        self._last = first
+
+    def _finish_move(self) -> None:
+        if self._hi - self._lo > 2 * math.pi:
+            self.cartwheels += 1
+
+    def close(self) -> None:
+        self._finish_move()
+        self._move = None
+
+
+def run_job(job: Job) -> dict:
+    """One climb and its metrics row (runs in a worker process)."""
+    from stick_mj.agents import load_agent
+    from stick_mj.climb import climb
+    from stick_mj.plan import PlanRecorder
+    from stick_mj.plausibility import check_plan
+    from stick_mj.routes import load_route
+
+    agent, route = load_agent(job.config.agent), load_route(job.route)
+    kinematic = job.backend == "kinematic"
+    observer = RunObserver(PlanRecorder(agent, route) if kinematic else None)
+    summary = climb(agent, route, job.config.controller, job.backend, job.seed, observer=observer)
+    observer.close()
+    plausible = ""
+    if kinematic:
+        plausible = check_plan(observer.recorder.plan())["verdict"] == "plausible"
+    move_ticks = [m["ticks"] for m in summary["moves"] if m["reached"]]
+    return {
+        "label": job.config.label,
+        "agent": agent.name,
+        "controller": job.config.controller,
+        "backend": job.backend,
+        "seed": job.seed,
+        "reached_finish": summary["reached_finish"],
+        "holds_reached": summary["holds_reached"],
+        "holds_total": summary["holds_total"],
+        "ticks": summary["ticks"],
+        "moves_reached": len(move_ticks),
+        "mean_ticks_per_move": float(np.mean(move_ticks)) if move_ticks else "",
+        "stuck_moves": summary["stuck_moves"],
+        "falls": summary.get("falls", 0),
+        "joint_limit_violations": summary["joint_limit_violations"],
+        "cartwheels": observer.cartwheels,
+        "com_below_pivot_m": float(np.mean(observer.below)),
+        "plausible": plausible,
+        "wall_time_s": summary["wall_time_s"],
+        "reason": summary.get("reason") or "",
+        "move_ticks": move_ticks,
+    }
+
+
+def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
+             backends: Sequence[str] | None = None) -> tuple[list[Job], list[str]]:
+    """The jobs of an experiment, and notes on configurations left out.
+
+    ``controllers`` filters by controller name or configuration label; without it a
+    configuration whose controller does not exist (yet) is left out with a note, with it
+    that is an error.
+    """
+    from stick_mj.agents import load_agent
+    from stick_mj.planner import make_controller
+
+    if seeds < 1:
+        raise field_error(PlannerError, "--seeds", "seeds", seeds, "must be at least 1")
+    backends = list(backends or BACKENDS)
+    for b in backends:
+        if b not in BACKENDS:
+            raise field_error(PlannerError, "--backends", "backend", b, f"must be one of {', '.join(BACKENDS)}")
+    configs = list(CONFIGS)
+    if controllers:
+        known = {c.controller for c in CONFIGS} | {c.label for c in CONFIGS}
+        for name in controllers:
+            if name not in known:
+                raise field_error(PlannerError, "--controllers", "controller", name,
+                                  f"not in the experiment (known: {', '.join(sorted(known))})")
+        configs = [c for c in configs if c.controller in controllers or c.label in controllers]
+    notes, chosen = [], []
+    for c in configs:
+        try:
+            make_controller(c.controller, load_agent(c.agent))
+        except StickMjError as exc:
+            if controllers:
+                raise
+            notes.append(f"left out {c.label}: {exc}")
+            continue
+        chosen.append(c)
+    jobs = [Job(c, b, s, route) for c in chosen for b in backends for s in range(seeds)]
+    return jobs, notes
+
+
+def run_experiment(jobs: Sequence[Job], workers: int | None = None, progress: bool = False) -> list[dict]:
+    """Run every job (in ``workers`` processes; 1 = in this process); rows in job order."""
+    workers = workers or os.cpu_count() or 1
+    if workers < 1:
+        raise field_error(PlannerError, "--workers", "workers", workers, "must be at least 1")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), unit="run", desc="experiment", file=sys.stderr, dynamic_ncols=True)
+    rows: list[dict | None] = [None] * len(jobs)
+    try:
+        if workers == 1:
+            for i, job in enumerate(jobs):
+                rows[i] = run_job(job)
+                if bar is not None:
+                    bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+                for future in as_completed(futures):
+                    rows[futures[future]] = future.result()
+                    if bar is not None:
+                        bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    return rows
+
+
+def aggregate(rows: Sequence[dict]) -> list[dict]:
+    """One row per (configuration, backend), in the order they first appear."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["label"], r["backend"]), []).append(r)
+    out = []
+    for (label, backend), rs in groups.items():
+        ticks = [t for r in rs for t in r["move_ticks"]]
+        kinematic = backend == "kinematic"
+        out.append({
+            "label": label,
+            "backend": backend,
+            "runs": len(rs),
+            "success_rate": float(np.mean([r["reached_finish"] for r in rs])),
+            "holds_reached": float(np.mean([r["holds_reached"] for r in rs])),
+            "holds_total": rs[0]["holds_total"],
+            "mean_ticks_per_move": float(np.mean(ticks)) if ticks else None,
+            "p95_ticks_per_move": float(np.percentile(ticks, 95)) if ticks else None,
+            "stuck_moves": sum(r["stuck_moves"] for r in rs),
+            "falls": sum(r["falls"] for r in rs),
+            "joint_limit_violations": sum(r["joint_limit_violations"] for r in rs),
+            "cartwheels": sum(r["cartwheels"] for r in rs),
+            "com_below_pivot_m": float(np.mean([r["com_below_pivot_m"] for r in rs])),
+            "plausible_rate": float(np.mean([r["plausible"] for r in rs])) if kinematic else None,
+            "wall_time_s": float(np.mean([r["wall_time_s"] for r in rs])),
+        })
+    return out
+
+
+def markdown_table(table: Sequence[dict]) -> str:
+    """The aggregate table in markdown (counts are totals over the seeds)."""
+
+    def num(x: float | None, fmt: str) -> str:
+        return "-" if x is None else format(x, fmt)
+
+    lines = ["| configuration | backend | runs | success | holds reached | ticks/move mean | p95 | stuck moves "
+             "| falls | joint-limit viol. | cartwheels | COM below pivot m | plausible plans | wall s/run |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for t in table:
+        lines.append(
+            f"| {t['label']} | {t['backend']} | {t['runs']} | {t['success_rate']:.0%} "
+            f"| {t['holds_reached']:.1f}/{t['holds_total']} | {num(t['mean_ticks_per_move'], '.0f')} "
+            f"| {num(t['p95_ticks_per_move'], '.0f')} | {t['stuck_moves']} | {t['falls']} "
+            f"| {t['joint_limit_violations']} | {t['cartwheels']} | {t['com_below_pivot_m']:.3f} "
+            f"| {num(t['plausible_rate'], '.0%')} | {t['wall_time_s']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(table: Sequence[dict], path: Path) -> None:
+    """Success rate and ticks per move (mean, with the p95 as a whisker) per configuration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = list(dict.fromkeys(t["label"] for t in table))
+    backends = list(dict.fromkeys(t["backend"] for t in table))
+    by = {(t["label"], t["backend"]): t for t in table}
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    width = 0.8 / len(backends)
+    x = np.arange(len(labels))
+    for k, b in enumerate(backends):
+        rows = [by.get((label, b)) for label in labels]
+        offset = x + (k - (len(backends) - 1) / 2) * width
+        success = [r["success_rate"] if r else 0.0 for r in rows]
+        axes[0].bar(offset, success, width, label=b)
+        mean = [(r["mean_ticks_per_move"] or 0.0) if r else 0.0 for r in rows]
+        p95 = [(r["p95_ticks_per_move"] or 0.0) if r else 0.0 for r in rows]
+        axes[1].bar(offset, mean, width, label=b)
+        axes[1].errorbar(offset, mean, yerr=[np.zeros(len(mean)), np.subtract(p95, mean)], fmt="none",
+                         ecolor="black", capsize=3)
+    axes[0].set_ylabel("success rate (finish reached)")
+    axes[0].set_ylim(0, 1.25)
+    axes[1].set_ylabel("ticks per reached move (mean, whisker: p95)")
+    for ax in axes:
+        ax.set_xticks(x, labels, rotation=20, ha="right", fontsize=8)
+        ax.legend(loc="upper center", ncol=len(backends))
+        ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def _csv(rows: Sequence[dict], fields: Sequence[str]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(fields), extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in fields})
+    return buffer.getvalue()
+
+
+def write_outputs(rows: Sequence[dict], out: Path, header: str) -> list[Path]:
+    """runs.csv, table.csv, table.md (with ``header`` above the table) and experiments.png."""
+    table = aggregate(rows)
+    out = Path(out)
+    paths = [out / "runs.csv", out / "table.csv", out / "table.md", out / "experiments.png"]
+    write_text(paths[0], _csv(rows, RUN_FIELDS))
+    write_text(paths[1], _csv(table, TABLE_FIELDS))
+    write_text(paths[2], header + "\n\n" + markdown_table(table))
+    plot(table, paths[3])
+    return paths
