@@ -257,7 +257,11 @@ class Rooting:
         """
         s = self.chains[chain].dofs
         theta = q_chain @ self.C[s, s].T
-        return np.cos(theta) * self.lengths[s], np.sin(theta) * self.lengths[s]
+        ex = np.cos(theta)
+        ex *= self.lengths[s]
+        np.sin(theta, out=theta)
+        theta *= self.lengths[s]
+        return ex, theta
 
     def chain_com_row(self, chain: int) -> np.ndarray:
         """Row (n,) of one oriented chain's own centre of mass (its links and the hands at its

@@ -116,11 +116,18 @@ class _Stage:
 class Sampler:
     """NPRS and CSRS for one rooting and one tuple of target vertices."""
 
-    def __init__(self, rooting: Rooting, vertices: tuple[int, ...], weights: SampleWeights = SampleWeights()):
+    def __init__(self, rooting: Rooting, vertices: tuple[int, ...], weights: SampleWeights = SampleWeights(),
+                 fk_dtype: type = np.float32):
         self.rooting = rooting
+        self.fk_dtype = np.dtype(fk_dtype)
+        # samples are drawn, and their FK and ranking done, in fk_dtype (float32 by default:
+        # twice as fast, and its ~1e-7 m errors cannot change which sample is best in any way
+        # that matters at a 0.01 m reach tolerance); q* is returned in the rooting's dtype
+        same = rooting.dtype == self.fk_dtype
+        self._fk = rooting if same else Rooting(rooting.agent, rooting.pivot, dtype=self.fk_dtype)
         self.vertices = tuple(vertices)
         self.weights = weights
-        self.stages = [_Stage(rooting, i, self.vertices) for i in range(len(rooting.chains))]
+        self.stages = [_Stage(self._fk, i, self.vertices) for i in range(len(rooting.chains))]
 
     # --- NPRS ------------------------------------------------------------------------------
 
@@ -138,8 +145,11 @@ class Sampler:
         side = np.broadcast_to(np.asarray(side), q.shape[:1])
         q_star = q.copy()
         for stage in self.stages:
-            u = rng.random((n_samples, stage.dofs.stop - stage.dofs.start))
-            samples = stage.lo + u * (stage.hi - stage.lo)
+            fk = self.fk_dtype
+            samples = rng.random((n_samples, stage.dofs.stop - stage.dofs.start), dtype=fk)  # U[0, 1)
+            u0 = samples[:, 0].copy()
+            samples *= (stage.hi - stage.lo).astype(fk)
+            samples += stage.lo.astype(fk)
             q0_cur = q[:, stage.dofs.start]
             if stage.chain == 0:
                 for sd in (1, -1):
@@ -147,10 +157,9 @@ class Sampler:
                     if agents.size == 0:
                         continue
                     lo, hi = q0_window(sd)
-                    s_side = samples.copy()
-                    s_side[:, 0] = lo + u[:, 0] * (hi - lo)
-                    best = self._rank_shared(stage, s_side, q_star, pivot, task, agents)
-                    q_star[agents, stage.dofs] = s_side[best]
+                    samples[:, 0] = lo + u0 * (hi - lo)
+                    best = self._rank_shared(stage, samples, q_star, pivot, task, agents)
+                    q_star[agents, stage.dofs] = samples[best]
                     q_star[agents, stage.dofs.start] += window_base(q0_cur[agents], sd)
             else:
                 agents = np.arange(q.shape[0])
@@ -164,7 +173,7 @@ class Sampler:
         agents: np.ndarray,
     ) -> np.ndarray:
         """Index of the best shared sample for each of ``agents``."""
-        ex, ey = self.rooting.chain_link_vectors(samples.astype(self.rooting.dtype), stage.chain)
+        ex, ey = self._fk.chain_link_vectors(samples, stage.chain)
         X, Y = ex @ stage.target_rows.T, ey @ stage.target_rows.T  # (K, T_s)
         cx, cy = ex @ stage.com_row, ey @ stage.com_row  # (K,)
         base = self._base(stage, q_star[agents], pivot[agents])
@@ -214,7 +223,7 @@ class Sampler:
         self, stage: _Stage, cand: np.ndarray, q_star: np.ndarray, pivot: np.ndarray, task: Task
     ) -> np.ndarray:
         """Index of the best of each agent's own candidates ``cand`` (B, K, n_s)."""
-        ex, ey = self.rooting.chain_link_vectors(cand.astype(self.rooting.dtype), stage.chain)
+        ex, ey = self._fk.chain_link_vectors(cand.astype(self.fk_dtype), stage.chain)
         X, Y = ex @ stage.target_rows.T, ey @ stage.target_rows.T  # (B, K, T_s)
         cx, cy = ex @ stage.com_row, ey @ stage.com_row  # (B, K)
         base = self._base(stage, q_star, pivot)
@@ -226,20 +235,20 @@ class Sampler:
     def _base(self, stage: _Stage, q_star: np.ndarray, pivot: np.ndarray) -> np.ndarray:
         """Position of the stage's base vertex (B, 2), from the earlier stages' choice."""
         if stage.base_vertex == 0:
-            return np.asarray(pivot, dtype=float)
-        return self.rooting.point(q_star, pivot, stage.base_vertex)
+            return np.asarray(pivot, dtype=self.fk_dtype)
+        return self.rooting.point(q_star, pivot, stage.base_vertex).astype(self.fk_dtype)
 
     def _cost(
         self, stage: _Stage, X: np.ndarray, Y: np.ndarray, cx: np.ndarray, cy: np.ndarray, base: np.ndarray,
         task: Task, agents: np.ndarray,
     ) -> np.ndarray:
         """S for every (agent, sample) pair, ``(b, K)``; per-agent constants are dropped."""
-        w = self.weights
-        cost = w.com_x * np.abs(cx + (base[:, 0] - task.com_target_x[agents])[:, None])
+        w, fk = self.weights, self.fk_dtype
+        cost = w.com_x * np.abs(cx + (base[:, 0] - task.com_target_x[agents]).astype(fk)[:, None])
         cost += w.com_y * cy  # c_y - p_y = base_y - p_y + cy: only cy varies within an agent
         for k, t in enumerate(stage.targets):
-            gx = (task.goals[agents, t, 0] - base[:, 0])[:, None]
-            gy = (task.goals[agents, t, 1] - base[:, 1])[:, None]
+            gx = (task.goals[agents, t, 0] - base[:, 0]).astype(fk)[:, None]
+            gy = (task.goals[agents, t, 1] - base[:, 1]).astype(fk)[:, None]
             dx = X[..., k] - gx
             dy = Y[..., k] - gy
             dx *= dx

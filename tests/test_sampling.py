@@ -72,7 +72,7 @@ def test_nprs_shared_batch_equals_single_agents_and_beats_random():
         np.testing.assert_allclose(one[0], batch[b], atol=1e-12)
     # the winner is at least as good as any of another seed's samples evaluated independently
     other = s.nprs(q, pivot, task, side, np.random.default_rng(8), 50)
-    assert np.all(_cost(s, batch, pivot, task) <= _cost(s, other, pivot, task) + 1e-9)
+    assert np.all(_cost(s, batch, pivot, task) <= _cost(s, other, pivot, task) + 1e-5)
     # with reach only, 3000 samples of a 4R chain get within a few cm of a reachable goal
     reach = Sampler(r, task.vertices, SampleWeights(end=1.0, com_x=0.0, com_y=0.0))
     best = reach.nprs(q, pivot, task, side, np.random.default_rng(7), 3000)
@@ -87,8 +87,9 @@ def test_csrs_never_worse_than_current_and_more_rounds_help():
     start = r.clamp(q)
     c1 = s.csrs(start, pivot, task, side, np.random.default_rng(0), 500, radius=3.0, rounds=1)
     c4 = s.csrs(start, pivot, task, side, np.random.default_rng(0), 500, radius=3.0, rounds=4)
-    assert np.all(_cost(s, c1, pivot, task) <= _cost(s, start, pivot, task) + 1e-9)
-    assert np.all(_cost(s, c4, pivot, task) <= _cost(s, c1, pivot, task) + 1e-9)
+    # ranked in float32 (the default fk_dtype): "never worse" up to its rounding
+    assert np.all(_cost(s, c1, pivot, task) <= _cost(s, start, pivot, task) + 1e-5)
+    assert np.all(_cost(s, c4, pivot, task) <= _cost(s, c1, pivot, task) + 1e-5)
     assert not r.violations(c4).any()
 
 
