@@ -11,8 +11,10 @@ Success is the hand coming within the reach tolerance (0.01 m) at some tick, whi
 the route follower would switch. It is reported over all goals and over the goals the arms
 can reach at all (``|goal - pivot| < L - slack``; the region's corners lie beyond ``L``).
 
-Baseline: the neck goal at a fixed offset from the pivot (mirrored for the right hand), the
-best offset of a grid chosen on a separate tuning set of goals (seed + 1).
+Baselines: the neck goal at a fixed offset from the pivot (mirrored for the right hand), the
+best offset of a grid chosen on a separate tuning set of goals (seed + 1); and the planner's
+geometric heuristic :func:`stick_mj.planner.default_neck_goal` (the apex of the isosceles
+triangle of side 0.3 m under the pivot-goal line), the route follower's default.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np  # noqa: E402
 
 from stick_mj.agents import load_agent  # noqa: E402
 from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator, Outcome  # noqa: E402
+from stick_mj.planner import default_neck_goal  # noqa: E402
 from stick_mj.policy import POLICIES_DIR, NeckPolicy, fixed_offset_source  # noqa: E402
 
 OFFSETS = list(itertools.product([0.0, 0.1, 0.2, 0.3], [-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3]))
@@ -66,6 +69,8 @@ def evaluate(policy: NeckPolicy, agent_name: str, episodes: int, seed: int, tick
     baseline = ev.rollout(neck, goals, q0, np.random.default_rng([seed, 1]))
     side = 1 if policy.holding == "left" else -1
     print(summary(f"fixed offset ({side * best[1][0]:+.1f}, {best[1][1]:+.1f}) m", baseline, reachable))
+    heuristic = ev.rollout(default_neck_goal(agent)(pivot, goals, side), goals, q0, np.random.default_rng([seed, 1]))
+    print(summary("planner heuristic", heuristic, reachable))
 
 
 def main() -> int:

@@ -309,15 +309,28 @@ def default_policy(holding: str) -> NeckPolicy:
     return NeckPolicy.load(POLICIES_DIR / f"{holding}.safetensors", holding=holding)
 
 
-NeckGoalSource = Callable[[np.ndarray, np.ndarray, str], np.ndarray]
-"""``(pivot, hand_goal, holding side) -> neck goal``: what a route follower asks at each switch."""
+NeckGoalSource = Callable[[np.ndarray, np.ndarray, "int | str"], np.ndarray]
+"""``(pivot, hand_goal, side) -> neck goal``: the route follower's neck-goal source
+(:data:`stick_mj.planner.NeckGoal`). ``side`` is the planner's +1 (free hand to the right of
+the pivot: the left hand holds) or -1 (the right hand holds), or a name ``"left"``,
+``"right"``, ``"left_hand"``, ``"right_hand"``."""
+
+
+def holding_side(side: int | str) -> str:
+    """``"left"`` or ``"right"`` from a planner side (+1/-1) or a hand or side name."""
+    if isinstance(side, str):
+        name = side.removesuffix("_hand")
+        if name in HOLDING_SIDES:
+            return name
+    elif side in (1, -1):
+        return "left" if side > 0 else "right"
+    raise field_error(PolicyError, "neck goal source", "side", side, "must be +1, -1, left or right")
 
 
 def neck_goal_source(left: NeckPolicy | None = None, right: NeckPolicy | None = None,
                      agent: Agent | None = None) -> NeckGoalSource:
     """A neck-goal source dispatching to the left- or right-holding network (shipped ones by default).
 
-    ``holding`` is ``"left"``/``"right"`` or the effector name ``"left_hand"``/``"right_hand"``.
     If ``agent`` is given, both networks are checked against its arm lengths.
     """
     nets = {"left": left or default_policy("left"), "right": right or default_policy("right")}
@@ -327,25 +340,18 @@ def neck_goal_source(left: NeckPolicy | None = None, right: NeckPolicy | None = 
         if agent is not None:
             net.check_agent(agent, f"{side} policy")
 
-    def source(pivot: np.ndarray, hand_goal: np.ndarray, holding: str) -> np.ndarray:
-        side = holding.removesuffix("_hand")
-        if side not in nets:
-            raise field_error(PolicyError, "neck_goal_source", "holding", holding, "must be left or right")
-        return nets[side](pivot, hand_goal)
+    def source(pivot: np.ndarray, hand_goal: np.ndarray, side: int | str) -> np.ndarray:
+        return nets[holding_side(side)](pivot, hand_goal)
 
     return source
 
 
 def fixed_offset_source(offset: tuple[float, float]) -> NeckGoalSource:
-    """Baseline neck-goal source: the neck goal at a fixed offset from the pivot, mirrored for the right hand.
-
-    ``offset`` is for the left-holding side; the right-holding side uses ``(-dx, dy)``.
-    """
+    """Baseline: the neck goal at a fixed offset from the pivot, mirrored in x when the right hand holds."""
     dx, dy = offset
 
-    def source(pivot: np.ndarray, hand_goal: np.ndarray, holding: str) -> np.ndarray:
-        side = holding.removesuffix("_hand")
-        off = np.array([dx if side == "left" else -dx, dy])
+    def source(pivot: np.ndarray, hand_goal: np.ndarray, side: int | str) -> np.ndarray:
+        off = np.array([dx if holding_side(side) == "left" else -dx, dy])
         return np.broadcast_to(np.asarray(pivot, dtype=float) + off, np.shape(hand_goal)).copy()
 
     return source

@@ -162,3 +162,13 @@ def test_plot_policy_cli_writes_the_figures(tmp_path):
     result = _cli("plot-policy", "--weights", str(bad), "--out", str(tmp_path / "img2"))
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "bad.safetensors" in result.stderr
     assert not (tmp_path / "img2").exists()
+
+
+def test_sides_from_planner_signs_and_names():
+    from stick_mj.policy import fixed_offset_source, holding_side
+
+    assert [holding_side(s) for s in (1, -1, "left", "right_hand")] == ["left", "right", "left", "right"]
+    with pytest.raises(PolicyError, match="side"):
+        holding_side(0)
+    source = fixed_offset_source((0.2, -0.1))
+    np.testing.assert_allclose(source(np.array([1.0, 1.0]), np.zeros((3, 2)), -1), [[0.8, 0.9]] * 3)

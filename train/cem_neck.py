@@ -49,6 +49,7 @@ from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator  # noqa: E402
 from stick_mj.policy import ACTIVATIONS, HOLDING_SIDES, NeckPolicy, arm_lengths, n_params  # noqa: E402
 
 CHECKPOINT_FORMAT = "stick_mj.cem_checkpoint/1"
+INITS = ("uniform", "zeros")
 LOG_FIELDS = ("generation", "best", "mean", "elite_mean", "mu_score", "sigma", "seconds")
 
 
@@ -65,7 +66,8 @@ class Args:
     initial_std: float = field(default=1.0, metadata={"help": "initial sigma of every parameter"})
     noise_factor: float = field(default=1.0, metadata={"help": "extra sigma noise_factor / (generation + 1)"})
     samples: int = field(default=10_000, metadata={"help": "NPRS samples per arm (shared by the batch)"})
-    activation: str = field(default="relu", metadata={"help": "hidden activation: relu or leaky_relu (0.1)"})
+    activation: str = field(default="leaky_relu", metadata={"help": "leaky_relu (0.1, the original) or relu"})
+    init: str = field(default="uniform", metadata={"help": "initial mean: uniform (the original's U[0, 1)) or zeros"})
     agent: str = field(default="two_arm", metadata={"help": "agent preset or JSON file (a two-arm couple)"})
     workers: int = field(default=os.cpu_count() or 1, metadata={"help": "worker processes (default: all cores)"})
     seed: int = field(default=0, metadata={"help": "seed of the optimiser, the goals and the planner"})
@@ -101,6 +103,8 @@ def check_args(args: Args) -> None:
 
     if args.holding not in HOLDING_SIDES:
         raise bad("holding", "must be left or right")
+    if args.init not in INITS:
+        raise bad("init", f"must be one of {', '.join(INITS)}")
     if args.activation not in ACTIVATIONS:
         raise bad("activation", f"must be one of {', '.join(ACTIVATIONS)}")
     for name in ("generations", "episodes", "ticks", "samples", "workers", "checkpoint_every", "validation_episodes"):
@@ -259,7 +263,10 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
             raise field_error(PolicyError, str(checkpoint_path), "cem.mu", cem.mu.size, f"the network needs {size}")
         rows = [r for r in checkpoint["log"] if r["generation"] < cem.generation]
     else:
-        mu0 = np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, size)  # the original's U[0, 1)
+        if args.init == "uniform":
+            mu0 = np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, size)  # the original's U[0, 1)
+        else:
+            mu0 = np.zeros(size)
         cem = CEM(mu0, args.initial_std, args.elite_frac, args.noise_factor, args.batch_size, args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
 
