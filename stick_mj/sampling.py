@@ -166,7 +166,7 @@ class Sampler:
                 best = self._rank_shared(stage, samples, q_star, pivot, task, agents)
                 q_star[:, stage.dofs] = samples[best]
                 q_star[:, stage.dofs.start] = _nearest_equivalent(samples[best, 0], q0_cur)
-        return q_star
+        return r.clamp(q_star)  # float32 draws may sit a rounding error outside a range
 
     def _rank_shared(
         self, stage: _Stage, samples: np.ndarray, q_star: np.ndarray, pivot: np.ndarray, task: Task,
@@ -217,7 +217,7 @@ class Sampler:
                 centre = cand[np.arange(B), best]
                 m *= shrink
             q_star[:, stage.dofs] = centre
-        return q_star
+        return r.clamp(q_star)  # float32 draws may sit a rounding error outside a range
 
     def _rank_own(
         self, stage: _Stage, cand: np.ndarray, q_star: np.ndarray, pivot: np.ndarray, task: Task
