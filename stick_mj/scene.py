@@ -44,16 +44,18 @@ junctions), named after its joint, ``ctrlrange`` = the joint's range where finit
 defaults are sized for 0.2 m / 0.4 kg links: holding the whole two_arm body (1.8 kg)
 sideways needs about 1.8 * 9.81 * 0.4 = 7 N m at the pivot wrist, so ``kp = 400 N m/rad``
 keeps the static tracking error near 0.02 rad and ``forcerange = 30 N m`` leaves room for
-acceleration. ``kv = 10 N m s/rad`` damps the whole-body swing (moment of inertia about a
-hand ~0.35 kg m^2) close to critically; it is integrated implicitly (``implicitfast``).
-``armature = 0.002 kg m^2`` on every hinge keeps the nearly inertia-free hands stable at
-``kp * timestep^2 / armature = 0.8``.
+acceleration. ``kv = 10 N m s/rad`` gives the whole-body swing (moment of inertia about a
+hand ~0.37 kg m^2) a damping ratio of ~0.4 and overdamps single distal links, at a tracking
+lag of kv / kp * 2 rad/s = 0.05 rad at the full joint rate; ``implicitfast`` integrates it
+implicitly. ``armature = 0.002 kg m^2`` on every hinge keeps the nearly inertia-free hands
+stable (``kp * timestep^2 / armature = 0.8``).
 
 Joint mapping: planner coordinates ``(q, pivot)`` of any :class:`Rooting` go to qpos via
 the canonical rooting (:meth:`Rooting.convert`): with the canonical absolute link angles
 ``theta`` and hand angles ``phi``, every hinge is a difference of two of them (``root/rot
 = phi_root``, ``wrist/root = theta_0 - phi_root``, interior/junction hinges ``theta_l -
-theta_parent``, other wrists ``phi_e - theta_last``), and back ``theta = A qpos``.
+theta_parent``, other wrists ``phi_e - theta_last``), and back ``theta = A qpos``. The
+angle part of ``convert`` is affine, so it is read off once per pivot and cached.
 """
 
 from __future__ import annotations
