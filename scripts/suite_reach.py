@@ -1,11 +1,12 @@
 """Figures of the task suite: the scripted planner on ``reach``, and environment speed.
 
-    .venv/bin/python scripts/suite_reach.py [--seeds 20]
+    .venv/bin/python scripts/suite_reach.py [--seeds 20] [--route-seeds 3]
 
 For every domain: how many of the seeds the planner (``nprs-gd`` with the mink local phase,
 and with the kinematic GD local phase) finishes ``reach`` in (time limit 10 s = 500 control
 steps), the median control steps to the grab, and the wall time; then control steps per
-second of every task under a uniform random policy (one core; noisy on a shared machine).
+the same planner on the route tasks (``--route-seeds``); then control steps per second of
+every task under a uniform random policy (one core; noisy on a shared machine).
 """
 
 from __future__ import annotations
@@ -39,6 +40,22 @@ def reach_table(seeds: int) -> None:
             print(f"{domain:8} {local:5} {finished:>4d} / {seeds:<3d} {median:>12} {wall:>7.1f}")
 
 
+def route_table(seeds: int) -> None:
+    print(f"\n{'task':24} {'finished':>9} {'holds reached (median)':>23} {'wall s':>7}")
+    for domain in suite.TASKS_BY_DOMAIN:
+        for task in ("random_route", "standard_route"):
+            finished, holds = 0, []
+            start = time.perf_counter()
+            for seed in range(seeds):
+                env = suite.load(domain, task, task_kwargs={"random": seed})
+                finished += run_episode(env, PlannerPolicy(env.physics, seed=seed))[0]
+                holds.append(env.task.progress)
+            total = len(env.task.route.sequence)
+            wall = time.perf_counter() - start
+            print(f"{domain + '/' + task:24} {finished:>4d} / {seeds:<3d} {np.median(holds):>16.0f} / {total:<4d} "
+                  f"{wall:>7.1f}")
+
+
 def speed_table(steps: int = 2000) -> None:
     print(f"\n{'task':24} {'steps/s':>8} {'x real time':>11}")
     for domain, task in suite.ALL_TASKS:
@@ -56,9 +73,12 @@ def speed_table(steps: int = 2000) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--seeds", type=int, default=20, help="seeds of reach per domain and local phase")
+    parser.add_argument("--route-seeds", type=int, default=3, help="seeds of the route tasks (0: skip them)")
     args = parser.parse_args()
     reach_table(args.seeds)
+    if args.route_seeds:
+        route_table(args.route_seeds)
     speed_table()
 
 

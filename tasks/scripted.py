@@ -1,105 +1,125 @@
 """A scripted policy: the report's planner acting in a suite environment.
 
-:class:`PlannerPolicy` maps a ``TimeStep`` to a normalised action by running the planner on
-the environment's *actual* physics state, the way :mod:`stick_mj.physics` closes its loop:
+:class:`PlannerPolicy` maps a ``TimeStep`` to a normalised action with the same loop as the
+physics backend (:class:`stick_mj.physics.PhysicsBackend`), but acting through the
+environment's actions instead of stepping the simulation itself:
 
-1. read the pose ``q`` of the current pivot's rooting, the pivot's hold and the goal hold
-   from the physics (:meth:`tasks.climbing.Physics.planner_pose`);
-2. when the pivot or the goal changes, *replan*: the controller's global phase (NPRS for
-   ``nprs-gd``) solves ``q*`` for the free effector's goal (and, for an agent with a neck,
-   the neck goal of a :data:`~stick_mj.planner.NeckGoal`), and the commanded pose is
-   reset to the actual one;
-3. every tick, one planner tick from the actual pose gives ``dq`` (the report's blend of
-   ``q* - q`` and the local phase, dq- and q-clamped). The local phase is the physics
-   backend's mink step (:class:`stick_mj.physics.MinkLocalPhase`, ``local="mink"``,
-   default) or the planner's kinematic gradient step (``local="gd"``, which stalls a few cm
-   short of holds near the edge of the workspace, where the COM terms balance the end
-   term). The commanded pose moves by
-   it, kept within ``max_lead`` of the actual pose (as ``PhysicsBackend.realise``: a
-   sagging arm is pushed on until the *actual* hand arrives, without wind-up);
-4. :meth:`Scene.ctrl_for` turns the commanded pose into actuator targets and
-   :meth:`Physics.ctrl_to_action` into the environment's normalised action.
+1. the policy keeps a *reference* pose ``q_ref`` in the current pivot's rooting (the
+   planner's intended motion); at the start and after every pivot switch it is the actual
+   pose (:meth:`tasks.climbing.Physics.planner_pose`);
+2. when the pivot or the target hold changes, *replan*: the controller's global phase (NPRS
+   for ``nprs-gd``) solves ``q*`` for the free effector's target (and, for an agent with a
+   neck, the neck goal of a :data:`~stick_mj.planner.NeckGoal`);
+3. every step, one planner tick moves ``q_ref`` (the report's blend of ``q* - q_ref`` and the
+   local phase, dq- and q-clamped). The local phase is the backend's mink step
+   (:class:`stick_mj.physics.MinkLocalPhase`, ``local="mink"``, default; started from
+   ``q_ref`` placed at the actual pivot with the actual hand angles, as
+   ``PhysicsBackend.local_step``) or the planner's kinematic gradient step (``local="gd"``);
+4. the servo: ``bias <- clip(bias + k_i (q_ref - q), +-max_bias)`` (the backend's integral
+   term, ``PhysicsOptions.integral_gain`` / ``max_bias``, which removes the sag of a pure
+   position servo under gravity), ``q_cmd = clamp(q_ref + bias)``; :meth:`Scene.ctrl_for`
+   turns ``q_cmd`` into actuator targets (a free hand keeps the wrist angle it had when it
+   let go) and :meth:`Physics.ctrl_to_action` into the environment's normalised action.
 
-Grasping is the environment's job (free hand within the reach tolerance of the goal), so
-the policy never touches the grips.
-
-When the goal is on the wrong side of the pivot the policy first *matches hands* (report
-3.8): its target is the pivot's own hold, which the environment lets the free hand grab
-(see :mod:`tasks.climbing`). The neck goal of ``two_arm`` is the planner's
-:func:`~stick_mj.planner.default_neck_goal` (a geometric heuristic, as the route follower
-uses, not the report's CEM network); any :data:`~stick_mj.planner.NeckGoal` can be passed.
+Grasping is the environment's job (a free hand within the reach tolerance of its goal), so
+the policy never touches the grips. When the goal is on the wrong side of the pivot the
+policy first *matches hands* (report 3.8): its target is the pivot's own hold, which the
+environment lets the free hand grab (see :mod:`tasks.climbing`). The neck goal of
+``two_arm`` is the planner's :func:`~stick_mj.planner.default_neck_goal` (a geometric
+heuristic, as the route follower uses, not the report's CEM network); any
+:data:`~stick_mj.planner.NeckGoal` can be passed.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions
 from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
 from stick_mj.sampling import pivot_side
 from tasks.climbing import Physics
+
+LOCAL_PHASES = ("mink", "gd")
 
 
 class PlannerPolicy:
     """``policy(time_step) -> action`` for an environment of :mod:`tasks.suite`."""
 
     def __init__(self, physics: Physics, controller: str = "nprs-gd", seed: int = 0,
-                 neck_goal: NeckGoal | None = None, max_lead: float = PhysicsOptions.max_lead,
-                 local: str = "mink",
+                 neck_goal: NeckGoal | None = None, local: str = "mink", options: PhysicsOptions | None = None,
                  **controller_options: object):
+        if local not in LOCAL_PHASES:
+            raise field_error(PlannerError, "scripted policy", "local", local, f"must be one of {LOCAL_PHASES}")
         agent = physics.scene.agent
         self.physics = physics
+        self.options = options or PhysicsOptions()
         self.controller = make_controller(controller, agent, **controller_options)
-        self.max_lead = max_lead
         self.rng = np.random.default_rng(seed)
         self.neck = next((n for n in agent.nodes if n not in agent.effectors), None)
         self.neck_goal = neck_goal or default_neck_goal(agent)
-        self.local = MinkLocalPhase(physics.scene, PhysicsOptions()) if local == "mink" else None
+        self.local = MinkLocalPhase(physics.scene, self.options) if local == "mink" else None
+        m = physics.model
+        self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
+                       for e in agent.effectors}
         self._targets: list[tuple[str, np.ndarray]] = []
         self._planners: dict[str, Planner] = {}
         self._plan_key: tuple | None = None
-        self.q_cmd: np.ndarray | None = None
+        self._pivot: str | None = None
+        self._free_wrist: dict[str, float] = {}
+        self.q_ref: np.ndarray | None = None
+        self.bias: np.ndarray | None = None
 
     def _planner(self, pivot: str) -> Planner:
         if pivot not in self._planners:
-            if self.local is None:
-                self._planners[pivot] = Planner(self.physics.rooting(), self.controller)
-            else:
-                self._planners[pivot] = Planner(self.physics.rooting(), self.controller, local_phase=self._mink)
+            local = {} if self.local is None else {"local_phase": self._mink}
+            self._planners[pivot] = Planner(self.physics.rooting(), self.controller, **local)
         return self._planners[pivot]
 
     def __call__(self, time_step: object = None) -> np.ndarray:
-        physics = self.physics
+        physics, o = self.physics, self.options
+        data = physics.data.ptr
         rooting = physics.rooting()
         q, pivot_position = physics.planner_pose()
+        if rooting.pivot != self._pivot:  # start or pivot switch: take the body as it is
+            self._pivot = rooting.pivot
+            self.q_ref, self.bias = q.copy(), np.zeros_like(q)
+            grips = physics.active_holds()
+            self._free_wrist = {e: float(data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}
         free = physics.free_effector()
-        if physics.goal is None or free is None:  # finished (or nothing to reach): hold the pose
-            return physics.ctrl_to_action(physics.scene.ctrl_for(physics.data.ptr, rooting, q))
-        # the report's matching hands: a goal across the pivot is reached via the pivot's hold
-        hold = physics.active_holds()[rooting.pivot] if physics.matching() else physics.goal
-        goal = physics.hold_position(hold)
-        planner = self._planner(rooting.pivot)
-        side = pivot_side(physics.scene.agent, rooting.pivot)
-        planner.set_state(q[None], pivot_position[None], side)
-        key = (rooting.pivot, hold)
-        if key != self._plan_key:
-            targets = [(free, goal[None])]
-            if self.neck is not None:
-                neck = self.neck_goal(pivot_position, goal, side)
-                targets.insert(0, (self.neck, np.asarray(neck)[None]))
-            planner.set_task(targets)
-            self._targets = [(node, g[0]) for node, g in targets]
-            planner.replan(self.rng)
-            self._plan_key = key
-            self.q_cmd = q.copy()
-        dq = planner.step()[0] - q
-        self.q_cmd = np.clip(rooting.clamp(self.q_cmd + dq), q - self.max_lead, q + self.max_lead)
-        return physics.ctrl_to_action(physics.scene.ctrl_for(physics.data.ptr, rooting, self.q_cmd))
-
+        if physics.goal is not None and free is not None:
+            # the report's matching hands: a goal across the pivot is reached via the pivot's hold
+            hold = physics.active_holds()[rooting.pivot] if physics.matching() else physics.goal
+            planner = self._planner(rooting.pivot)
+            side = pivot_side(physics.scene.agent, rooting.pivot)
+            planner.set_state(self.q_ref[None], pivot_position[None], side)
+            if (rooting.pivot, hold) != self._plan_key:
+                goal = physics.hold_position(hold)
+                targets = [(free, goal)]
+                if self.neck is not None:
+                    targets.insert(0, (self.neck, np.asarray(self.neck_goal(pivot_position, goal, side))))
+                planner.set_task([(node, g[None]) for node, g in targets])
+                self._targets = targets
+                planner.replan(self.rng)
+                self._plan_key = (rooting.pivot, hold)
+            self.q_ref = planner.step()[0].copy()
+        self.bias = np.clip(self.bias + o.integral_gain * (self.q_ref - q), -o.max_bias, o.max_bias)
+        ctrl = physics.scene.ctrl_for(data, rooting, rooting.clamp(self.q_ref + self.bias))
+        for e, angle in self._free_wrist.items():
+            ctrl[self._wrist[e][0]] = angle
+        return physics.ctrl_to_action(ctrl)
 
     def _mink(self, planner: Planner) -> np.ndarray:
-        q = self.local.step(self.physics.data.ptr, planner.rooting, self._targets, float(planner.task.com_target_x[0]))
-        return (q - planner.q[0])[None]
+        """The backend's mink step from the reference placed at the actual pivot (dq, ``(1, n)``)."""
+        scene, data, r = self.physics.scene, self.physics.data.ptr, planner.rooting
+        q_ref = planner.q[0]
+        qpos = scene.qpos_from(r, q_ref, planner.pivot[0], scene.hand_angles(data.qpos))
+        dq = self.local.step(qpos, data.eq_active, r, self._targets, float(planner.task.com_target_x[0])) - q_ref
+        # qpos_from and back may land on another 2 pi branch of the absolute angles; a step is small
+        dq[r.first_joint] = np.remainder(dq[r.first_joint] + math.pi, 2 * math.pi) - math.pi
+        return dq[None]
 
 
 def run_episode(env, policy: PlannerPolicy) -> tuple[bool, int]:

@@ -5,6 +5,8 @@ In the style of dm_control's own suite_test.py: each test runs for every (domain
 """
 
 import os
+import re
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -199,3 +201,43 @@ def test_scripted_planner_solves_reach(domain):
         env = load(domain, "reach", seed=seed, time_limit=10.0)
         finished += run_episode(env, PlannerPolicy(env.physics, seed=seed))[0]
     assert finished >= 19
+
+
+@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+def test_goal_across_the_pivot_lets_the_free_hand_match(domain):
+    env = load(domain, "random_route", seed=0, time_limit=5.0)
+    env.reset()
+    physics = env.physics
+    (pivot, held), = physics.active_holds().items()
+    free = physics.free_effector()
+    assert not physics.matching()
+    physics.set_hold_position("h1", physics.hold_position(held) + [-0.3, 0.1])  # the goal, now across the pivot
+    assert physics.matching()
+    # fold the body so that the free hand touches the pivot's own hold
+    rooting = physics.rooting()
+    random = np.random.RandomState(0)
+    lo, hi = np.where(rooting.first_joint, -np.pi, rooting.lo), np.where(rooting.first_joint, np.pi, rooting.hi)
+    qs = random.uniform(lo, hi, (200_000, rooting.n))
+    pivot_position = physics.hold_position(held)
+    ends = rooting.point(qs, pivot_position, rooting.effector_vertex[free])
+    q = qs[np.argmin(np.linalg.norm(ends - pivot_position, axis=1))]
+    physics.scene.set_pose(physics.data.ptr, rooting, q, pivot_position)
+    physics.grab(pivot, held)  # the weld's relative pose must be the new pose's
+    assert np.linalg.norm(physics.effector_position(free) - pivot_position) < 0.5 * climbing.SLACK
+    action = physics.ctrl_to_action(physics.scene.ctrl_for(physics.data.ptr, rooting, q))
+    time_step = env.step(action)
+    assert physics.active_holds() == {free: held}
+    assert env.task.progress == 0 and physics.goal == "h1" and not time_step.last()
+    assert not physics.matching()  # the side flipped with the pivot: the goal is now ahead
+
+
+def test_docs_examples_run():
+    """The examples of docs/tasks.md, as written."""
+    text = (Path(__file__).resolve().parent.parent / "docs" / "tasks.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) == 2 and len(blocks[0].strip().splitlines()) <= 10
+    namespace = {}
+    for block in blocks:
+        exec(compile(block, "docs/tasks.md", "exec"), namespace)  # noqa: S102
+    assert namespace["pixels"].shape == (240, 320, 3)
+    assert namespace["finished"] and namespace["steps"] > 0
