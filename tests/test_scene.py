@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from stick_mj.agents import load_agent
+from stick_mj.agents import UNBOUNDED, load_agent, make_agent, make_chain
 from stick_mj.exceptions import SceneError
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import load_route
@@ -37,6 +37,34 @@ def random_pose(rooting: Rooting, rng: np.random.Generator) -> tuple[np.ndarray,
 
 def wrap(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def branching_agent():
+    """A tree whose breadth-first order (from the root) differs from its declared order,
+    with two chains leaving one junction."""
+    return make_agent("branching", [
+        make_chain("a", "left_hand", "hip", [0.2, 0.15], ranges=[UNBOUNDED, (-1.0, 1.0)]),
+        make_chain("b", "hip", "knee", [0.25]),
+        make_chain("c", "knee", "right_foot", [0.1, 0.3, 0.2]),
+        make_chain("d", "hip", "right_hand", [0.3, 0.1], masses=[0.9, 0.1]),
+    ])
+
+
+def test_fk_matches_library_on_a_branching_tree(route):
+    agent = branching_agent()
+    scene = build_scene(agent, route)
+    assert [oc.name for oc in scene.canonical.chains] != [c.name for c in agent.chains]
+    test_fk_matches_library_for_every_pivot(scene)
+    test_joint_mapping_round_trips(scene)
+
+
+def test_root_must_be_an_effector(route):
+    agent = make_agent("star", [
+        make_chain("a", "hip", "left_hand", [0.2]),
+        make_chain("b", "hip", "right_hand", [0.2]),
+    ])
+    with pytest.raises(SceneError, match="root node must be an end effector"):
+        build_scene(agent, route)
 
 
 def test_root_is_body_1(scene):
@@ -109,6 +137,10 @@ def test_ctrl_for_targets_relative_joints_and_the_holding_wrist(scene):
     np.testing.assert_allclose(wrap(ctrl[held] - joint_value[held]), 0, atol=1e-12)
     np.testing.assert_array_equal(ctrl[free], 0)
     # a different target moves the holding wrist by the change of its link's absolute angle
+    # the same pose a whole turn away (as after a pivot switch round trip) gives the same targets
+    q_turn = q.copy()
+    q_turn[0] -= 2 * math.pi
+    np.testing.assert_allclose(scene.ctrl_for(d, rooting, q_turn), ctrl, atol=1e-12)
     q_new = q.copy()
     q_new[0] += 0.3
     wrist = m.actuator(f"wrist/{holder}").id
@@ -165,6 +197,28 @@ def test_pin_grip_holds_while_the_body_swings(route):
     assert worst < 0.005
     q_end, _ = scene.pose(d, rooting)
     assert abs(wrap(q_end[0] - q[0])) > 0.5
+
+
+def test_actuators_track_a_moving_target_at_the_rate_limit(route):
+    """Holding one hold, every joint follows a target moving at the agent's rate limit."""
+    scene = build_scene(load_agent("two_arm"), route)
+    m, d = scene.model, mujoco.MjData(scene.model)
+    rooting = Rooting(scene.agent, "left_hand")
+    q0 = np.array([math.pi / 2, 1.2, 0.0, 1.2])
+    scene.set_pose(d, rooting, q0, scene.hold_position("start"))
+    scene.grab(m, d, "left_hand", "start")
+    substeps = round(scene.agent.control_dt / m.opt.timestep)
+    worst = 0.0
+    for tick in range(100):
+        phase = tick * rooting.max_step / 0.6  # amplitude 0.6 rad: peak speed = the rate limit
+        q = q0 + 0.6 * np.sin(phase)
+        d.ctrl[:] = scene.ctrl_for(d, rooting, q)
+        for _ in range(substeps):
+            mujoco.mj_step(m, d)
+        q_now, _ = scene.pose(d, rooting)
+        worst = max(worst, float(np.abs(wrap(rooting.link_angles(q_now) - rooting.link_angles(q))).max()))
+    assert np.isfinite(d.qpos).all() and d.warning.number.sum() == 0
+    assert worst < 0.1, worst  # measured 0.067: kv / kp * rate lag plus gravity sag
 
 
 def test_grab_writes_the_current_relative_pose(route):
