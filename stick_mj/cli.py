@@ -116,7 +116,8 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("climb", help="climb a route (the main job): physics by default, with summary, video, rerun")
     p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
-    p.add_argument("--controller", default="nprs-gd", help="gd, relax-gd, nprs-gd, csrs-gd")
+    p.add_argument("--controller", default="nprs-gd",
+                   help="gd, relax-gd, nprs-gd, csrs-gd, or cem (two_arm: NPRS-GD with the CEM neck policy)")
     p.add_argument("--backend", default="physics", choices=["physics", "kinematic"],
                    help="physics: MuJoCo under gravity; kinematic: the report's exact kinematic body")
     p.add_argument("--seed", type=int, default=0, help="seed of every random choice")

@@ -39,6 +39,9 @@ from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, SceneOptions, build_scene
 
 BACKENDS = ("physics", "kinematic")
+CEM = "cem"
+"""The report's 3.9 controller for the two-arm agent: NPRS-GD with the CEM-trained neck policy
+(:func:`stick_mj.policy.neck_goal_source`, shipped weights) as the neck-goal source."""
 
 
 @dataclass(frozen=True)
@@ -140,9 +143,18 @@ def climb(
     ``observer`` is called with the follower at the start, after every tick and after every
     grasp (as the plan recorder is), e.g. to collect per-tick metrics.
     """
-    ctl = make_controller(controller, agent)
-    body = make_backend(backend, agent, route, scene_options, physics_options)
     follow = follow_options or FollowOptions()
+    if controller == CEM:
+        from stick_mj.policy import neck_goal_source
+
+        if len(agent.chains) != 2:
+            raise field_error(PlannerError, "--controller", "controller", CEM,
+                              f"the neck policy needs a two-arm agent, not {agent.name}")
+        follow = replace(follow, neck_goal=neck_goal_source(agent=agent))
+        ctl = make_controller("nprs-gd", agent)
+    else:
+        ctl = make_controller(controller, agent)
+    body = make_backend(backend, agent, route, scene_options, physics_options)
     if max_ticks is not None:
         if max_ticks < 1:
             raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
