@@ -134,32 +134,32 @@ class Scene:
         self.holds = tuple(route.holds)
         m = self.model
         n, n_eff = self.canonical.n, len(self.effectors)
-        self._zero = n + n_eff  # index of a constant 0 in u = [theta, phi, 0]
+        zero = n + n_eff  # index of a constant 0 in u = [theta, phi, 0]
 
         # hinge values are u[plus] - u[minus]; theta = A qpos and phi = H qpos invert that
         qadr = np.array([m.jnt_qposadr[m.joint(name).id] for name, _, _ in hinges])
         self._hinge_qpos = qadr
-        self._hinge_plus = np.array([p for _, p, _ in hinges])
-        self._hinge_minus = np.array([q for _, _, q in hinges])
+        plus = np.array([p for _, p, _ in hinges])
+        minus = np.array([q for _, _, q in hinges])
         self._root_xz = np.array([m.jnt_qposadr[m.joint(name).id] for name in ROOT_JOINTS[:2]])
         rows = np.zeros((n + n_eff + 1, m.nq))
         done = np.zeros(n + n_eff + 1, dtype=bool)
-        done[self._zero] = True
+        done[zero] = True
         while not done.all():  # each u = u[minus] + hinge (or u[plus] - hinge): resolve in tree order
-            for adr, plus, minus in zip(qadr, self._hinge_plus, self._hinge_minus, strict=True):
-                if done[minus] and not done[plus]:
-                    rows[plus] = rows[minus]
-                    rows[plus, adr] += 1.0
-                    done[plus] = True
-                elif done[plus] and not done[minus]:
-                    rows[minus] = rows[plus]
-                    rows[minus, adr] -= 1.0
-                    done[minus] = True
+            for adr, a, b in zip(qadr, plus, minus, strict=True):
+                if done[b] and not done[a]:
+                    rows[a] = rows[b]
+                    rows[a, adr] += 1.0
+                    done[a] = True
+                elif done[a] and not done[b]:
+                    rows[b] = rows[a]
+                    rows[b, adr] -= 1.0
+                    done[b] = True
         self._theta_rows = rows[:n]
         self._phi_rows = rows[n:n + n_eff]
         difference = np.zeros((len(hinges), n + n_eff + 1))
-        difference[np.arange(len(hinges)), self._hinge_plus] += 1.0
-        difference[np.arange(len(hinges)), self._hinge_minus] -= 1.0
+        difference[np.arange(len(hinges)), plus] += 1.0
+        difference[np.arange(len(hinges)), minus] -= 1.0
         self._hinge_theta, self._hinge_phi = difference[:, :n], difference[:, n:n + n_eff]
         self._theta_to_q = np.rint(np.linalg.inv(self.canonical.C))
 
@@ -173,9 +173,12 @@ class Scene:
         self._wrist_actuators = np.array([m.actuator(f"wrist/{e}").id for e in self.effectors])
         self._maps: dict[str, _RootingMap] = {}
 
+        # declared effector-major, so eq_active reshapes to (effector, hold) in ctrl_for
         self._grip_ids = {
             (e, h): m.equality(f"grip/{e}/{h}").id for e in self.effectors for h in self.holds
         }
+        if list(self._grip_ids.values()) != list(range(m.neq)):
+            raise SceneError(f"{agent.name}: grip constraints are not in effector-major order")
         self._grips_of = {e: np.array([self._grip_ids[e, h] for h in self.holds]) for e in self.effectors}
         self._grip_pair = {i: pair for pair, i in self._grip_ids.items()}
         self._hand_body = {e: m.body(f"hand/{e}").id for e in self.effectors}
