@@ -6,7 +6,8 @@ For every domain: how many of the seeds the planner (``nprs-gd`` with the mink l
 and with the kinematic GD local phase) finishes ``reach`` in (time limit 10 s = 500 control
 steps), the median control steps to the grab, and the wall time; then control steps per
 the same planner on the route tasks (``--route-seeds``); then control steps per second of
-every task under a uniform random policy (one core; noisy on a shared machine).
+every task under a uniform random policy and the time of its MuJoCo substeps alone (one
+core; noisy on a shared machine).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def route_table(seeds: int) -> None:
 
 
 def speed_table(steps: int = 2000) -> None:
-    print(f"\n{'task':24} {'steps/s':>8} {'x real time':>11}")
+    print(f"\n{'task':24} {'steps/s':>8} {'x real time':>11} {'MuJoCo us/step':>14}")
     for domain, task in suite.ALL_TASKS:
         env = suite.load(domain, task, task_kwargs={"random": 0})
         spec = env.action_spec()
@@ -68,7 +69,12 @@ def speed_table(steps: int = 2000) -> None:
         for action in actions:
             time_step = env.step(action) if not time_step.last() else env.reset()
         rate = steps / (time.perf_counter() - start)
-        print(f"{domain + '/' + task:24} {rate:>8.0f} {rate * env.control_timestep():>11.0f}")
+        n_sub_steps = round(env.control_timestep() / env.physics.timestep())
+        start = time.perf_counter()
+        for _ in range(steps):
+            env.physics.step(n_sub_steps)  # the physics alone, without the task's Python
+        physics_us = 1e6 * (time.perf_counter() - start) / steps
+        print(f"{domain + '/' + task:24} {rate:>8.0f} {rate * env.control_timestep():>11.0f} {physics_us:>14.0f}")
 
 
 def main() -> None:

@@ -158,6 +158,7 @@ class Physics(mujoco.Physics):
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
         physics._sides = {e: pivot_side(scene.agent, e) for e in scene.effectors}
+        physics._grips_key, physics._grips = None, {}
         return physics
 
     # --- state -----------------------------------------------------------------------------
@@ -193,7 +194,10 @@ class Physics(mujoco.Physics):
 
     def active_holds(self) -> dict[str, str]:
         """``{effector: hold}`` of every active grip."""
-        return self.scene.active_grips(self.data.ptr)
+        key = self.data.eq_active.tobytes()  # grips change rarely: skip the scan when they did not
+        if self._grips_key != key:
+            self._grips_key, self._grips = key, self.scene.active_grips(self.data.ptr)
+        return dict(self._grips)
 
     def grip_flags(self) -> np.ndarray:
         """1.0 for each effector (``scene.effectors`` order) that grips a hold, else 0.0."""
