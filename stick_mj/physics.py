@@ -109,9 +109,11 @@ def _grip_task(model: mujoco.MjModel, cost: float):
     """
     import mink
 
+    equality = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)  # an int: comparing arrays to the enum is slow
+
     class GripTask(mink.EqualityConstraintTask):
         def _update_active_constraints(self, configuration: mink.Configuration) -> None:
-            self._mask = configuration.data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+            self._mask = configuration.data.efc_type == equality
             self.cost = np.full(int(self._mask.sum()), self._cost[0])
 
     return GripTask(model, cost=cost, equalities=None)
@@ -392,6 +394,10 @@ class PhysicsBackend:
         if fallen and not self._fallen:
             mt.falls += 1
         self._fallen = fallen
+        if not grips and not self.scene.options.allow_falls:
+            mt.diverged = True  # the run cannot go on: the loop ends (reported like a divergence)
+            mt.divergence = f"tick {self.ticks}: no hold is held and the scene does not allow falling"
+            return False
         return True
 
     def summary_fields(self) -> dict:

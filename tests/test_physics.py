@@ -115,3 +115,19 @@ def test_bad_options_are_one_line_errors():
         PhysicsOptions(slack=-1.0)
     with pytest.raises(PlannerError, match="damping"):
         PhysicsOptions(damping=math.inf)
+
+
+@pytest.mark.parametrize("allow", [True, False])
+def test_letting_go_of_every_hold_is_a_fall(allow):
+    from stick_mj.scene import SceneOptions
+
+    be = PhysicsBackend(chain4(), ROUTE, SceneOptions(allow_falls=allow))
+    be.reset("left_hand", HANG["chain4"], {"left_hand": "start"})
+    be.scene.release(be.data, "left_hand")
+    z0 = be.com()[1]
+    ok = [be.realise(np.zeros(4)) for _ in range(10)]
+    assert be.metrics.falls == 1
+    if allow:
+        assert all(ok) and be.com()[1] < z0 - 0.1  # free fall: ~0.2 m in 0.2 s
+    else:
+        assert ok[0] is False and "does not allow falling" in be.metrics.divergence

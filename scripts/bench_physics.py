@@ -1,0 +1,66 @@
+"""Benchmark: how much faster than simulated real time a physics climb runs (issue 4).
+
+    .venv/bin/python scripts/bench_physics.py                  # two_arm and chain4, nprs-gd, seed 0
+    .venv/bin/python scripts/bench_physics.py --cases two_arm:nprs-gd --repeat 3
+
+For each case it climbs the standard route twice: headless, and with the MP4 video
+(640x480, 30 fps, track camera). It prints simulated time, wall time, the real-time factor
+``sim / wall`` and the same factor from the process's own CPU time (``sim / cpu``: less
+sensitive to other load on a shared machine; the video's encoder runs in a separate ffmpeg
+process and is not in it). BLAS and llvmpipe are pinned to one thread, so the headless run
+uses one core. The best of ``--repeat`` runs is reported.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+
+def run(agent_name: str, controller: str, video: bool) -> dict:
+    from stick_mj.agents import load_agent
+    from stick_mj.climb import ClimbOutputs, climb
+    from stick_mj.routes import load_route
+
+    agent, route = load_agent(agent_name), load_route("standard")
+    with tempfile.TemporaryDirectory() as tmp:
+        outputs = ClimbOutputs(video=Path(tmp) / "bench.mp4" if video else None)
+        wall, cpu = time.perf_counter(), time.process_time()
+        s = climb(agent, route, controller, "physics", 0, outputs=outputs)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return {"sim": s["sim_time_s"], "wall": wall, "cpu": cpu, "ticks": s["ticks"], "finished": s["reached_finish"],
+            "frames": s.get("video_frames", 0)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", nargs="+", default=["two_arm:nprs-gd", "chain4:nprs-gd"])
+    ap.add_argument("--repeat", type=int, default=1)
+    args = ap.parse_args(argv)
+    print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared: figures are noisy under load)")
+    print("| case | mode | ticks | sim s | wall s | sim/wall | sim/cpu | ms/tick (wall) | frames |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for case in args.cases:
+        agent, controller = case.split(":", 1)
+        for video in (False, True):
+            best = min((run(agent, controller, video) for _ in range(args.repeat)), key=lambda r: r["wall"])
+            mode = "video 640x480@30" if video else "headless"
+            print(f"| {agent} {controller} | {mode} | {best['ticks']} | {best['sim']:.1f} | {best['wall']:.2f} | "
+                  f"{best['sim'] / best['wall']:.1f}x | {best['sim'] / best['cpu']:.1f}x | "
+                  f"{1e3 * best['wall'] / best['ticks']:.2f} | {best['frames']} |"
+                  + ("" if best["finished"] else " (did not finish)"), flush=True)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
