@@ -231,18 +231,23 @@ class VideoRecorder:
                             self._world(p, 0.03), np.eye(3).ravel(), rgba)
 
     def _text(self, image: np.ndarray, lines: Sequence[str]) -> np.ndarray:
+        # white text on a black box in the top-left corner, drawn on a small canvas and
+        # copied in (cheaper than converting the whole frame to PIL and back)
         from PIL import Image, ImageDraw, ImageFont
 
         if self._font is None:
             self._font = ImageFont.load_default(size=max(12, self.options.height // 30))
-        pil = Image.fromarray(image)
-        draw = ImageDraw.Draw(pil)
         text = "\n".join(lines)
-        x, y = 10, 8
-        box = draw.multiline_textbbox((x, y), text, font=self._font)
-        draw.rectangle((box[0] - 4, box[1] - 4, box[2] + 4, box[3] + 4), fill=(0, 0, 0))
-        draw.multiline_text((x, y), text, fill=(255, 255, 255), font=self._font)
-        return np.asarray(pil)
+        pad = 4
+        probe = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+        left, top, right, bottom = probe.multiline_textbbox((pad, pad), text, font=self._font)
+        h, w = image.shape[:2]
+        box_w, box_h = min(w - 6, right + pad), min(h - 6, bottom + pad)
+        canvas = Image.new("RGB", (box_w, box_h), (0, 0, 0))
+        ImageDraw.Draw(canvas).multiline_text((pad, pad), text, fill=(255, 255, 255), font=self._font)
+        out = image.copy() if not image.flags.writeable else image
+        out[6:6 + box_h, 6:6 + box_w] = np.asarray(canvas)
+        return out
 
 
 def save_png(path: str | Path, image: np.ndarray) -> None:
