@@ -20,25 +20,30 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from stick_mj.policy import POLICIES_DIR  # noqa: E402
 from tasks import suite  # noqa: E402
 from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
 
 
 def reach_table(seeds: int) -> None:
-    print(f"{'domain':8} {'local':5} {'finished':>9} {'median steps':>12} {'wall s':>7}")
-    for domain in suite.TASKS_BY_DOMAIN:
-        for local in ("mink", "gd"):
-            finished, steps = 0, []
-            start = time.perf_counter()
-            for seed in range(seeds):
-                env = suite.load(domain, "reach", task_kwargs={"random": seed})
-                done, n = run_episode(env, PlannerPolicy(env.physics, seed=seed, local=local))
-                finished += done
-                if done:
-                    steps.append(n)
-            wall = time.perf_counter() - start
-            median = f"{np.median(steps):.0f}" if steps else "-"
-            print(f"{domain:8} {local:5} {finished:>4d} / {seeds:<3d} {median:>12} {wall:>7.1f}")
+    print(f"{'domain':8} {'controller':10} {'local':5} {'finished':>9} {'median steps':>12} {'wall s':>7}")
+    runs = [(domain, "nprs-gd", local) for domain in suite.TASKS_BY_DOMAIN for local in ("mink", "gd")]
+    if (POLICIES_DIR / "left.safetensors").exists() and (POLICIES_DIR / "right.safetensors").exists():
+        runs.append(("two_arm", "cem", "mink"))
+    else:
+        print(f"(no cem row: no shipped neck policy in {POLICIES_DIR})")
+    for domain, controller, local in runs:
+        finished, steps = 0, []
+        start = time.perf_counter()
+        for seed in range(seeds):
+            env = suite.load(domain, "reach", task_kwargs={"random": seed})
+            done, n = run_episode(env, PlannerPolicy(env.physics, controller, seed=seed, local=local))
+            finished += done
+            if done:
+                steps.append(n)
+        wall = time.perf_counter() - start
+        median = f"{np.median(steps):.0f}" if steps else "-"
+        print(f"{domain:8} {controller:10} {local:5} {finished:>4d} / {seeds:<3d} {median:>12} {wall:>7.1f}")
 
 
 def route_table(seeds: int) -> None:

@@ -26,7 +26,8 @@ the policy never touches the grips. When the goal is on the wrong side of the pi
 policy first *matches hands* (report 3.8): its target is the pivot's own hold, which the
 environment lets the free hand grab (see :mod:`tasks.climbing`). The neck goal of
 ``two_arm`` is the planner's :func:`~stick_mj.planner.default_neck_goal` (a geometric
-heuristic, as the route follower uses, not the report's CEM network); any
+heuristic, as the route follower uses); ``controller="cem"`` is the report's 3.9 controller,
+NPRS-GD with the CEM-trained neck networks (:func:`cem_neck_goal`); any other
 :data:`~stick_mj.planner.NeckGoal` can be passed.
 """
 
@@ -36,6 +37,7 @@ import math
 
 import numpy as np
 
+from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions
 from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
@@ -43,6 +45,21 @@ from stick_mj.sampling import pivot_side
 from tasks.climbing import Physics
 
 LOCAL_PHASES = ("mink", "gd")
+CEM = "cem"
+"""The report's 3.9 controller for two_arm: NPRS-GD with the CEM-trained neck policy."""
+
+
+def cem_neck_goal(agent: Agent) -> NeckGoal:
+    """The report's CEM-trained neck networks (shipped weights) as a :data:`NeckGoal`.
+
+    The planner's side +1 is the left hand holding (:func:`stick_mj.sampling.pivot_side`).
+    Raises :class:`~stick_mj.exceptions.PolicyError` when the weights are missing or do
+    not fit ``agent``.
+    """
+    from stick_mj.policy import neck_goal_source
+
+    source = neck_goal_source(agent=agent)
+    return lambda pivot, hand_goal, side: source(pivot, hand_goal, "left" if side > 0 else "right")
 
 
 class PlannerPolicy:
@@ -56,6 +73,13 @@ class PlannerPolicy:
         agent = physics.scene.agent
         self.physics = physics
         self.options = options or PhysicsOptions()
+        if controller == CEM:
+            if len(agent.chains) != 2 or neck_goal is not None:
+                raise field_error(PlannerError, "scripted policy", "controller", CEM,
+                                  f"is NPRS-GD with the trained neck policy: a two-arm agent (not {agent.name}) "
+                                  "and no other neck_goal")
+            neck_goal = cem_neck_goal(agent)
+            controller = "nprs-gd"
         self.controller = make_controller(controller, agent, **controller_options)
         self.rng = np.random.default_rng(seed)
         self.neck = next((n for n in agent.nodes if n not in agent.effectors), None)

@@ -14,6 +14,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 
+from stick_mj.exceptions import PlannerError, PolicyError  # noqa: E402
+from stick_mj.policy import POLICIES_DIR  # noqa: E402
 from tasks import climbing, suite  # noqa: E402
 from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
 
@@ -241,3 +243,27 @@ def test_docs_examples_run():
         exec(compile(block, "docs/tasks.md", "exec"), namespace)  # noqa: S102
     assert namespace["pixels"].shape == (240, 320, 3)
     assert namespace["finished"] and namespace["steps"] > 0
+
+
+def test_scripted_policy_rejects_bad_options():
+    physics = load("chain4", "reach").physics
+    with pytest.raises(PlannerError, match="two-arm agent"):
+        PlannerPolicy(physics, controller="cem")
+    with pytest.raises(PlannerError, match="local='ik'"):
+        PlannerPolicy(physics, local="ik")
+
+
+@pytest.mark.slow
+def test_cem_controller_uses_the_shipped_neck_policy():
+    """two_arm with the report's 3.9 controller: finishes reach if the trained networks are
+    shipped, else says which weights file is missing."""
+    env = load("two_arm", "reach", seed=0, time_limit=10.0)
+    if not (POLICIES_DIR / "left.safetensors").exists():
+        with pytest.raises(PolicyError, match="left.safetensors"):
+            PlannerPolicy(env.physics, controller="cem")
+        return
+    finished = 0
+    for seed in range(20):
+        env = load("two_arm", "reach", seed=seed, time_limit=10.0)
+        finished += run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=seed))[0]
+    assert finished >= 19
