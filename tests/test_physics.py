@@ -53,8 +53,10 @@ def test_pivot_switches_keep_targets_and_pose(make):
         be.grasp(free, "a" if k % 2 == 0 else "b", release=pivot)
         assert be.rooting.pivot == free and set(be.grips()) == {free}
         assert np.allclose(be.effector_position(free), hand, atol=1e-9)  # grabbed where the hand was
-        q, _ = be.pose()
-        assert np.abs(be.q_cmd - q).max() < 0.1  # same 2 pi branch as the actual pose
+        q, pivot = be.actual_pose()
+        q_scene, pivot_scene = be.scene.pose(be.data, be.rooting)  # the affine fast path is Scene.pose
+        assert np.allclose(q, q_scene) and np.allclose(pivot, pivot_scene)
+        assert np.abs(be.q_cmd - q).max() < 0.1 and np.abs(be.q_ref - q).max() < 0.1  # same 2 pi branch
         for _ in range(10):
             assert be.realise(np.zeros(be.rooting.n))
             assert hinge_targets_match(be) < 0.2
