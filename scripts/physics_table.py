@@ -5,8 +5,8 @@
 
 Each run is ``stick_mj.climb.climb`` with the physics backend (no video). A row counts the
 seeds that reached the finish, with falls and joint-limit violations summed over all seeds,
-the median ticks of the finished runs, the worst peak actuator force ratio and tracking
-error, and the failure reasons. Runs are spread over worker processes (one run each).
+the median ticks of the finished runs, the worst peak actuator force ratio, saturated ticks
+and tracking error, and the failure reasons. Runs are spread over worker processes (one run each).
 """
 
 from __future__ import annotations
@@ -35,11 +35,12 @@ def one_run(job: tuple[str, str, str, int]) -> dict:
 
 def table(rows: list[dict], route: str, seeds: int) -> str:
     head = (f"| agent | controller | finished ({seeds} seeds) | falls | joint-limit violations | median ticks | "
-            "peak force / range | max tracking error (rad) | failures |")
-    out = [f"Route `{route}`, physics backend:", "", head, "|" + "---|" * 9]
+            "peak force / range | saturated ticks (worst run) | max tracking error (rad) | failures |")
+    out = [f"Route `{route}`, physics backend:", "", head, "|" + "---|" * 10]
     for r in rows:
         out.append(f"| {r['agent']} | {r['controller']} | {r['finished']}/{r['runs']} | {r['falls']} | "
                    f"{r['joint_limit_violations']} | {r['median_ticks']} | {r['peak_force_ratio']:.2f} | "
+                   f"{r['saturated_ticks']} | "
                    f"{r['max_tracking_error_rad']:.3f} | {r['failures'] or '-'} |")
     return "\n".join(out)
 
@@ -67,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
             "joint_limit_violations": sum(r["joint_limit_violations"] for r in mine),
             "median_ticks": int(statistics.median(r["ticks"] for r in done)) if done else None,
             "peak_force_ratio": max(r["peak_force_ratio"] for r in mine),
+            "saturated_ticks": max(r["saturated_ticks"] for r in mine),
             "max_tracking_error_rad": max(r["max_tracking_error_rad"] for r in mine),
             "failures": ", ".join(f"{k} x{v}" for k, v in reasons.items()),
             "failed_seeds": [r["seed"] for r in mine if not r["reached_finish"]],

@@ -40,9 +40,9 @@ absurd velocity marks the run ``diverged``; the backend then stops stepping inst
 raising.
 
 **Metrics** (for the summary): falls, peak ``|actuator_force|`` and its ratio to the
-forcerange, the largest tracking error ``|q_ref - q|`` (radians, in the pivot's
-coordinates), and ticks with an *actual* joint outside its range by more than
-``limit_tolerance``.
+forcerange, ticks ending with an actuator at its forcerange (saturated), the largest
+tracking error ``|q_ref - q|`` (radians, in the pivot's coordinates), and ticks with an
+*actual* joint outside its range by more than ``limit_tolerance``.
 """
 
 from __future__ import annotations
@@ -207,6 +207,7 @@ class PhysicsMetrics:
     falls: int = 0
     peak_force: float = 0.0
     peak_force_ratio: float = 0.0
+    saturated_ticks: int = 0
     max_tracking_error: float = 0.0
     joint_limit_violations: int = 0
     diverged: bool = False
@@ -380,7 +381,9 @@ class PhysicsBackend:
         mt = self.metrics
         force = np.abs(d.actuator_force)
         mt.peak_force = max(mt.peak_force, float(force.max()))
-        mt.peak_force_ratio = max(mt.peak_force_ratio, float((force / self._forcerange).max()))
+        ratio = float((force / self._forcerange).max())
+        mt.peak_force_ratio = max(mt.peak_force_ratio, ratio)
+        mt.saturated_ticks += ratio > 0.999
         q, _ = self.actual_pose()
         mt.max_tracking_error = max(mt.max_tracking_error, float(np.abs(self.q_ref - q).max()))
         qj = d.qpos[self._limited_adr]
@@ -409,6 +412,7 @@ class PhysicsBackend:
             "peak_actuator_force": round(mt.peak_force, 6),
             "forcerange": float(self._forcerange.max()),
             "peak_force_ratio": round(mt.peak_force_ratio, 6),
+            "saturated_ticks": mt.saturated_ticks,
             "max_tracking_error_rad": round(mt.max_tracking_error, 6),
             "mink_failures": self.local.failures,
             "physics_timestep_s": float(self.model.opt.timestep),
