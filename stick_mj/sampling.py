@@ -173,15 +173,34 @@ class Sampler:
         agents: np.ndarray,
     ) -> np.ndarray:
         """Index of the best shared sample for each of ``agents``."""
+        w, fk = self.weights, self.fk_dtype
         ex, ey = self._fk.chain_link_vectors(samples, stage.chain)
         X, Y = ex @ stage.target_rows.T, ey @ stage.target_rows.T  # (K, T_s)
         cx, cy = ex @ stage.com_row, ey @ stage.com_row  # (K,)
+        # w^2 |r_k - g_b|^2 = [x_k, y_k, |r_k|^2, 1] . w^2 [-2 gx_b, -2 gy_b, 1, |g_b|^2]: one
+        # matrix product per target gives every (agent, sample) distance (the squared form
+        # loses ~1e-7 m^2 to rounding, far below the reach tolerance)
+        feats = [np.stack([X[:, k], Y[:, k], X[:, k] ** 2 + Y[:, k] ** 2, np.ones_like(X[:, k])], axis=1)
+                 for k in range(X.shape[1])]
+        wcx, wcy = (w.com_x * cx).astype(fk), (w.com_y * cy).astype(fk)
         base = self._base(stage, q_star[agents], pivot[agents])
         best = np.empty(agents.size, dtype=np.intp)
         step = max(1, _CHUNK // samples.shape[0])
+        w2 = w.end * w.end
         for a in range(0, agents.size, step):
             sl = slice(a, a + step)
-            cost = self._cost(stage, X, Y, cx, cy, base[sl], task, agents[sl])
+            b, idx = base[sl], agents[sl]
+            cost = wcx[None, :] + (w.com_x * (b[:, 0] - task.com_target_x[idx])).astype(fk)[:, None]
+            np.abs(cost, out=cost)
+            cost += wcy  # c_y - p_y = base_y - p_y + cy: only cy varies within an agent
+            for k, t in enumerate(stage.targets):
+                g = (task.goals[idx, t] - b).astype(fk)
+                coef = np.stack([-2.0 * w2 * g[:, 0], -2.0 * w2 * g[:, 1], np.full(len(g), w2, dtype=fk),
+                                 w2 * (g * g).sum(axis=1)], axis=1).astype(fk)
+                d = coef @ feats[k].T
+                np.maximum(d, 0.0, out=d)
+                np.sqrt(d, out=d)
+                cost += d
             best[sl] = np.argmin(cost, axis=-1)
         return best
 
