@@ -19,7 +19,7 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   therefore only outputs joint targets.
 - **Matching hands** (report 3.8) is allowed the same way: while the goal is on the wrong
   side of the pivot (``side * (goal_x - pivot_x) < -SLACK``, ``side`` = +1 for the left
-  hand, -1 for the right, :func:`stick_mj.sampling.pivot_side`), a free effector within
+  hand, -1 for the right, :meth:`Physics.side`), a free effector within
   ``SLACK`` of the pivot's hold grabs it and the pivot lets go; the side flips, so the goal
   is then on the right side. This is what lets chain4, whose ``q_0`` sampling window
   keeps it from reaching across its pivot, follow the standard route.
@@ -58,7 +58,6 @@ from dm_env import specs
 from stick_mj.agents import Agent
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
-from stick_mj.sampling import pivot_side
 from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
 
 SLACK = 0.01
@@ -101,19 +100,24 @@ class Region:
 START = (0.0, 0.0)
 
 
-def reach_route(agent: Agent, region: Region) -> Route:
-    """Template of ``reach``: the root hand on ``start``; ``goal`` is drawn every episode."""
-    far = (START[0] + region.r_max * agent.total_length, START[1])
+def reach_route(agent: Agent, region: Region, length: float | None = None) -> Route:
+    """Template of ``reach``: the root hand on ``start``; ``goal`` is drawn every episode.
+
+    ``length`` scales the region (default: the agent's total length).
+    """
+    far = (START[0] + region.r_max * (length or agent.total_length), START[1])
     return Route("reach", {"start": START, "goal": far}, {agent.root: "start"}, ("goal",), source="<reach>")
 
 
-def reach_layout(agent: Agent, region: Region) -> Callable[[np.random.RandomState], dict]:
+def reach_layout(agent: Agent, region: Region, length: float | None = None
+                 ) -> Callable[[np.random.RandomState], dict]:
     def layout(random: np.random.RandomState) -> dict:
-        return {"start": START, "goal": tuple(np.add(START, region.sample(random, agent.total_length, 1.0)))}
+        return {"start": START, "goal": tuple(np.add(START, region.sample(random, length or agent.total_length, 1.0)))}
     return layout
 
 
-def random_route(agent: Agent, region: Region, n_holds: int, random: np.random.RandomState) -> Route:
+def random_route(agent: Agent, region: Region, n_holds: int, random: np.random.RandomState,
+                 length: float | None = None) -> Route:
     """A reachable route of ``n_holds`` holds for two hands taking turns (a zig-zag).
 
     The root hand starts on ``start``; hold ``h<k>`` is drawn from :class:`Region` around
@@ -123,15 +127,16 @@ def random_route(agent: Agent, region: Region, n_holds: int, random: np.random.R
     holds = {"start": START}
     previous = np.array(START)
     for k in range(1, n_holds + 1):
-        previous = previous + region.sample(random, agent.total_length, 1.0 if k % 2 else -1.0)
+        previous = previous + region.sample(random, length or agent.total_length, 1.0 if k % 2 else -1.0)
         holds[f"h{k}"] = (float(previous[0]), float(previous[1]))
     return Route(f"random{n_holds}", holds, {agent.root: "start"}, tuple(f"h{k}" for k in range(1, n_holds + 1)),
                  source="<random_route>")
 
 
-def random_route_layout(agent: Agent, region: Region, n_holds: int) -> Callable[[np.random.RandomState], dict]:
+def random_route_layout(agent: Agent, region: Region, n_holds: int, length: float | None = None
+                        ) -> Callable[[np.random.RandomState], dict]:
     def layout(random: np.random.RandomState) -> dict:
-        return random_route(agent, region, n_holds, random).holds
+        return random_route(agent, region, n_holds, random, length).holds
     return layout
 
 
@@ -157,7 +162,7 @@ class Physics(mujoco.Physics):
         physics._act_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
-        physics._sides = {e: pivot_side(scene.agent, e) for e in scene.effectors}
+        physics._sides = {e: _side(scene.agent, e) for e in scene.effectors}
         physics._grips_key, physics._grips = None, {}
         return physics
 
@@ -231,6 +236,10 @@ class Physics(mujoco.Physics):
             return math.inf
         return float(np.linalg.norm(self.effector_position(free) - goal))
 
+    def side(self, pivot: str) -> int:
+        """+1 when the hand that reaches while ``pivot`` holds works on its right, else -1."""
+        return self._sides[pivot]
+
     def matching(self) -> bool:
         """Whether the goal is on the wrong side of the pivot, so the free hand may match."""
         pivot, goal = self.pivot_effector(), self.goal_position()
@@ -279,6 +288,19 @@ class Physics(mujoco.Physics):
         limited = 2.0 * (ctrl - lo) / span - 1.0
         window = (ctrl - self.data.qpos[self._act_qpos]) / UNBOUNDED_SPAN
         return np.clip(np.where(self._act_limited, limited, window), -1.0, 1.0)
+
+
+def _side(agent: Agent, pivot: str) -> int:
+    """:func:`stick_mj.sampling.pivot_side` judged by the effector that reaches, not all of them.
+
+    While ``pivot`` holds, the first other effector (in the agent's order) reaches; its side
+    is read off the canonical straight pose as ``pivot_side`` does. For two effectors the
+    two agree; for four_limb the feet would otherwise put the right hand's work on its right.
+    """
+    canonical = Rooting(agent, agent.root)
+    x = canonical.vertices(np.zeros(canonical.n), np.zeros(2))[:, 0]
+    reacher = next(e for e in agent.effectors if e != pivot)
+    return 1 if x[canonical.vertex_of[reacher]] >= x[canonical.vertex_of[pivot]] else -1
 
 
 class Climb(base.Task):

@@ -41,7 +41,6 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions
 from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
-from stick_mj.sampling import pivot_side
 from tasks.climbing import Physics
 
 LOCAL_PHASES = ("mink", "gd")
@@ -117,7 +116,7 @@ class PlannerPolicy:
             # the report's matching hands: a goal across the pivot is reached via the pivot's hold
             hold = physics.active_holds()[rooting.pivot] if physics.matching() else physics.goal
             planner = self._planner(rooting.pivot)
-            side = pivot_side(physics.scene.agent, rooting.pivot)
+            side = physics.side(rooting.pivot)
             planner.set_state(self.q_ref[None], pivot_position[None], side)
             if (rooting.pivot, hold) != self._plan_key:
                 goal = physics.hold_position(hold)

@@ -5,7 +5,7 @@ from tasks import suite
 env = suite.load("two_arm", "reach", task_kwargs={"random": 0})
 ```
 
-Each domain module (:mod:`tasks.chain4`, :mod:`tasks.two_arm`) holds ``SUITE``, a
+Each domain module (:mod:`tasks.chain4`, :mod:`tasks.two_arm`, :mod:`tasks.four_limb`) holds ``SUITE``, a
 ``containers.TaggedTasks`` of task factories ``(time_limit=..., random=None,
 environment_kwargs=None, **task options)`` returning a ``control.Environment``. The tags
 ``benchmarking``, ``easy`` and ``hard`` give the subsets below.
@@ -17,9 +17,9 @@ import collections
 
 from dm_control.rl import control
 
-from tasks import chain4, two_arm
+from tasks import chain4, four_limb, two_arm
 
-_DOMAINS = {"chain4": chain4, "two_arm": two_arm}
+_DOMAINS = {"chain4": chain4, "four_limb": four_limb, "two_arm": two_arm}
 
 
 def _get_tasks(tag: str | None) -> tuple[tuple[str, str], ...]:

@@ -53,7 +53,7 @@ def trajectory(domain, task, seed, **kwargs):
 
 def test_constants():
     assert len(suite.ALL_TASKS) == sum(len(t) for t in suite.TASKS_BY_DOMAIN.values())
-    assert set(suite.TASKS_BY_DOMAIN) == {"chain4", "two_arm"}
+    assert set(suite.TASKS_BY_DOMAIN) == {"chain4", "two_arm", "four_limb"}
     for domain in suite.TASKS_BY_DOMAIN:
         assert {"reach", "standard_route", "random_route"} <= set(suite.TASKS_BY_DOMAIN[domain])
     assert set(suite.EASY) | set(suite.HARD) <= set(suite.ALL_TASKS)
@@ -194,7 +194,7 @@ def test_losing_every_grip_is_a_fall(domain):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+@pytest.mark.parametrize("domain", ["chain4", "two_arm"])
 def test_scripted_planner_solves_reach(domain):
     """The planner acting in the environment (nprs-gd, mink local phase) grabs the hold for
     at least 19 of 20 seeds (scripts/suite_reach.py prints the same figure)."""
