@@ -4,14 +4,15 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
 :class:`Physics` plus a :class:`Climb` task. Its parts:
 
 - **Holds.** The scene is compiled once from a *template* route; each episode the task's
-  :meth:`Climb.hold_layout` may move the hold bodies (``model.body_pos``), which is how
+  ``layout`` (a callable of its ``random``) may move the hold bodies (``model.body_pos``), which is how
   ``reach`` and ``random_route`` draw a new layout from the task's seed every episode.
   Hold positions are therefore read from the simulation, never from the route file.
 - **Initial pose.** Drawn from the task's ``random``: each chain's absolute first joint
   (seen from the start pivot) in ``HANG_CENTRE +- HANG_SPREAD`` (hanging below the hold),
   every other joint uniformly in the middle ``1 - 2 * RANGE_MARGIN`` of its range, hand
-  angles in ``+-HAND_SPREAD``; redrawn while the free effector starts within
-  ``MIN_START_DISTANCE`` of the goal. The start effectors then grab their start holds.
+  angles in ``+-HAND_SPREAD``; redrawn (at most ``POSE_DRAWS`` times) while the free
+  effector starts within ``MIN_START_DISTANCE`` of the goal. The start effectors then grab
+  their start holds.
 - **Grasping follows the physics rule**: after every control step, if the free effector
   (the first effector, in ``Scene.effectors`` order, with no active grip) is within
   ``SLACK`` of the current goal hold, it grabs it (weld at its current relative pose) and
@@ -56,6 +57,7 @@ from dm_control.utils import rewards
 from dm_env import specs
 
 from stick_mj.agents import Agent
+from stick_mj.exceptions import RouteError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
@@ -73,13 +75,15 @@ HANG_SPREAD = 0.6
 RANGE_MARGIN = 0.1
 HAND_SPREAD = 0.5 * math.pi
 MIN_START_DISTANCE = 0.1
+POSE_DRAWS = 100
 
 
 @dataclass(frozen=True)
 class Region:
     """Where a next hold is drawn, relative to the pivot's hold.
 
-    Distance ``r`` uniform in ``[r_min, r_max] * total length``; direction ``angle`` uniform
+    Distance ``r`` uniform in ``[r_min, r_max] * length`` (the agent's total length unless a
+    domain scales by something else, e.g. four_limb's arms); direction ``angle`` uniform
     in ``[angle_min, angle_max]`` (rad) measured from the side the free effector works on:
     ``(cos angle, sin angle)`` when the canonical root (left) hand holds, mirrored in x when
     any other effector does. Every point at most the total length away is kinematically
@@ -121,9 +125,11 @@ def random_route(agent: Agent, region: Region, n_holds: int, random: np.random.R
     """A reachable route of ``n_holds`` holds for two hands taking turns (a zig-zag).
 
     The root hand starts on ``start``; hold ``h<k>`` is drawn from :class:`Region` around
-    ``h<k-1>`` (where the pivot is when it is the goal), on the right of it for odd ``k``
-    (the left hand holds) and on the left for even ``k`` (the right hand holds).
+    ``h<k-1>``, the pivot's hold while ``h<k>`` is the goal: on its right for odd ``k`` (the
+    left hand holds) and on its left for even ``k`` (the right hand holds).
     """
+    if isinstance(n_holds, bool) or not isinstance(n_holds, int) or n_holds < 1:
+        raise field_error(RouteError, "random_route", "n_holds", n_holds, "must be a whole number >= 1")
     holds = {"start": START}
     previous = np.array(START)
     for k in range(1, n_holds + 1):
@@ -157,7 +163,6 @@ class Physics(mujoco.Physics):
         physics.goal = None
         m = scene.model
         physics._hinges = np.array([j for j in range(m.njnt) if m.jnt_type[j] == mj.mjtJoint.mjJNT_HINGE])
-        physics._hand = np.array([m.body(f"hand/{e}").id for e in scene.effectors])
         physics._hold = {h: m.body(f"hold/{h}").id for h in scene.holds}
         physics._act_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
@@ -247,9 +252,10 @@ class Physics(mujoco.Physics):
             return False
         return self._sides[pivot] * (goal[0] - self.pivot_position()[0]) < -SLACK
 
-    def rooting(self) -> Rooting:
-        """The planner's view from the current pivot (the root effector when nothing is held)."""
-        return self._rootings[self.pivot_effector() or self.scene.agent.root]
+    def rooting(self, pivot: str | None = None) -> Rooting:
+        """The planner's view from ``pivot`` (default: the current pivot, or the root
+        effector when nothing is held)."""
+        return self._rootings[pivot or self.pivot_effector() or self.scene.agent.root]
 
     def planner_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``(q, pivot)`` of the current pose in :meth:`rooting` coordinates."""
@@ -342,7 +348,7 @@ class Climb(base.Task):
         physics.goal = self._route.sequence[0]
         scene, data = physics.scene, physics.data.ptr
         pivot, start_hold = next(iter(self._route.start.items()))
-        rooting = Rooting(scene.agent, pivot)
+        rooting = physics.rooting(pivot)
         q = self._initial_pose(physics, rooting, physics.hold_position(start_hold))
         for effector, hold in self._route.start.items():
             scene.grab(physics.model.ptr, data, effector, hold)
@@ -356,15 +362,16 @@ class Climb(base.Task):
         lo = np.where(first, HANG_CENTRE - HANG_SPREAD, lo)
         hi = np.where(first, HANG_CENTRE + HANG_SPREAD, hi)
         n_eff = len(physics.scene.effectors)
-        while True:  # a hanging pose is almost never near the goal, so this ends at once
+        free = next(e for e in physics.scene.effectors if e not in self._route.start)
+        for _ in range(POSE_DRAWS):  # a hanging pose is almost never near the goal
             q = self.random.uniform(lo, hi)
             hands = dict(zip(physics.scene.effectors, self.random.uniform(-HAND_SPREAD, HAND_SPREAD, n_eff),
                              strict=True))
             physics.scene.set_pose(physics.data.ptr, rooting, q, pivot, hands)
             mj.mj_kinematics(physics.model.ptr, physics.data.ptr)
-            free = next(e for e in physics.scene.effectors if e not in self._route.start)
             if np.linalg.norm(physics.effector_position(free) - physics.goal_position()) > MIN_START_DISTANCE:
-                return q
+                break
+        return q  # (a route whose goal every hanging pose touches starts with the grab)
 
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
         physics.set_control(physics.action_to_ctrl(action))

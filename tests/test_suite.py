@@ -14,7 +14,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 
-from stick_mj.exceptions import PlannerError, PolicyError  # noqa: E402
+from stick_mj.exceptions import PlannerError, PolicyError, RouteError  # noqa: E402
 from stick_mj.policy import POLICIES_DIR  # noqa: E402
 from tasks import climbing, suite  # noqa: E402
 from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
@@ -60,11 +60,27 @@ def test_constants():
     assert set(suite.BENCHMARKING) == set(suite.ALL_TASKS)
 
 
-def test_unknown_names_raise():
+def test_unknown_names_and_bad_options_raise():
     with pytest.raises(ValueError, match="Domain 'cheetah'"):
         suite.load("cheetah", "run")
     with pytest.raises(ValueError, match="Task 'run' does not exist in domain 'chain4'"):
         suite.load("chain4", "run")
+    with pytest.raises(RouteError, match="n_holds=0"):
+        suite.load("two_arm", "random_route", task_kwargs={"n_holds": 0})
+
+
+@pytest.mark.parametrize("n_holds", [1, 3, 8])
+def test_random_route_has_n_reachable_holds(n_holds):
+    env = suite.load("chain4", "random_route", task_kwargs={"random": 1, "n_holds": n_holds})
+    for _ in range(3):
+        env.reset()
+        holds = [env.physics.hold_position(h) for h in ("start", *env.task.route.sequence)]
+        assert len(holds) == n_holds + 1
+        steps = np.linalg.norm(np.diff(holds, axis=0), axis=1) / env.physics.scene.agent.total_length
+        region = suite._DOMAINS["chain4"].ROUTE_REGION
+        assert np.all((steps >= region.r_min - 1e-12) & (steps <= region.r_max + 1e-12))
+        # the hands take turns: each hold is on the reaching hand's side of the previous one
+        assert np.all(np.diff(holds, axis=0)[:, 0] * [(-1) ** k for k in range(n_holds)] > 0)
 
 
 @pytest.mark.parametrize("domain, task", TASKS)
