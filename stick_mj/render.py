@@ -11,8 +11,9 @@ so a run of duration T gives ``floor(T * fps) + 1`` frames whatever the control 
 The MP4 goes through imageio's FFMPEG plugin, whose ``imageio-ffmpeg`` wheel ships its own
 encoder binary (no system ffmpeg), into a temporary file that is renamed onto the target only
 when the recorder closes without an error (:mod:`stick_mj.atomic`): an interrupted run leaves
-no partial video. Shadows, reflections, the skybox and multisampling are off by default: on
-a software (llvmpipe) EGL context they cost several times the rest of the frame.
+no partial video. Shadows, reflections, the skybox and multisampling are off by default and
+round shapes have fewer facets: on a software (llvmpipe) EGL context these cost several times
+the rest of the frame.
 """
 
 from __future__ import annotations
@@ -54,9 +55,11 @@ class VideoOptions:
     """MSAA samples of the offscreen buffer (the model's default 4 triples the cost on llvmpipe)."""
     skybox: bool = False
     """Draw the model's skybox (the wall fills the frame; the skybox costs ~30%)."""
+    slices: int = 8
+    """Slices of spheres and capsules (stacks: half as many); MuJoCo's default 28 costs ~40% more."""
 
     def check(self) -> None:
-        for name, least in (("width", 1), ("height", 1), ("fps", 1), ("multisample", 0)):
+        for name, least in (("width", 1), ("height", 1), ("fps", 1), ("multisample", 0), ("slices", 3)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < least:
                 raise field_error(SceneError, "video", name, value, f"must be a whole number >= {least}")
@@ -122,12 +125,14 @@ class VideoRecorder:
                 SceneError, "video", "size", (options.width, options.height),
                 f"exceeds the model's offscreen buffer {self._offwidth}x{self._offheight} (visual/global offwidth)",
             )
-        samples = int(model.vis.quality.offsamples)
-        model.vis.quality.offsamples = options.multisample  # read once, when the GL context is made
+        quality = model.vis.quality  # read once, when the GL context is made: set, make, restore
+        kept = (int(quality.offsamples), int(quality.numslices), int(quality.numstacks))
+        quality.offsamples, quality.numslices, quality.numstacks = (
+            options.multisample, options.slices, max(2, options.slices // 2))
         try:
             self._renderer = mujoco.Renderer(model, options.height, options.width)
         finally:
-            model.vis.quality.offsamples = samples
+            quality.offsamples, quality.numslices, quality.numstacks = kept
         self._stack: contextlib.ExitStack | None = None
         self._writer = None
         self.frames = 0
