@@ -178,7 +178,7 @@ def run_experiment(args: argparse.Namespace) -> int:
     jobs, notes = jobs_for(args.seeds, args.route, args.controllers, args.backends)
     for note in notes:
         print(f"stick-mj experiment: {note}", file=sys.stderr)
-    rows = run_experiment(jobs, args.workers, progress=not args.quiet and sys.stderr.isatty())
+    rows = run_experiment(jobs, args.workers, progress=not args.quiet)
     command = "stick-mj experiment " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["experiment"] else [])
     header = f"`{command.strip()}`: {len(jobs)} runs, route {args.route}, seeds 0-{args.seeds - 1}"
     paths = write_outputs(rows, args.out, header + "".join(f"\n\n{n}" for n in notes))

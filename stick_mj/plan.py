@@ -33,6 +33,7 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -93,19 +94,31 @@ class Plan:
         return len(self.q) - 1
 
     def events_at(self, tick: int) -> list[PlanEvent]:
-        return [e for e in self.events if e.tick == tick]
+        return self._by_tick.get(tick, [])
 
     def grips(self, tick: int) -> list[tuple[str, str]]:
         """The (effector, hold) grips active after the events of ``tick``."""
-        active: list[tuple[str, str]] = []
+        return list(self._grips[tick])
+
+    @cached_property
+    def _by_tick(self) -> dict[int, list[PlanEvent]]:
+        out: dict[int, list[PlanEvent]] = {}
         for e in self.events:
-            if e.tick > tick:
-                break
-            if e.type == "grab":
-                active.append((e.effector, e.hold))
-            else:
-                active.remove((e.effector, e.hold))
-        return active
+            out.setdefault(e.tick, []).append(e)
+        return out
+
+    @cached_property
+    def _grips(self) -> list[tuple[tuple[str, str], ...]]:
+        active: list[tuple[str, str]] = []
+        out = []
+        for t in range(self.ticks + 1):
+            for e in self.events_at(t):
+                if e.type == "grab":
+                    active.append((e.effector, e.hold))
+                else:
+                    active.remove((e.effector, e.hold))
+            out.append(tuple(active))
+        return out
 
     def moves(self) -> list[Move]:
         out: list[Move] = []
