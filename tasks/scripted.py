@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 
+import dm_env
 import numpy as np
 
 from stick_mj.agents import Agent
@@ -101,7 +102,14 @@ class PlannerPolicy:
             self._planners[pivot] = Planner(self.physics.rooting(), self.controller, **local)
         return self._planners[pivot]
 
-    def __call__(self, time_step: object = None) -> np.ndarray:
+    def reset(self) -> None:
+        """Forget the episode: the next call starts from the body as it is and replans."""
+        self._pivot = self._plan_key = None
+
+    def __call__(self, time_step: dm_env.TimeStep | None = None) -> np.ndarray:
+        """The action for the environment's current state (a ``FIRST`` step resets the policy)."""
+        if time_step is not None and time_step.first():
+            self.reset()
         physics, o = self.physics, self.options
         data = physics.data.ptr
         rooting = physics.rooting()

@@ -261,6 +261,16 @@ def test_docs_examples_run():
     assert namespace["finished"] and namespace["steps"] > 0
 
 
+def test_scripted_policy_starts_afresh_every_episode():
+    env = load("two_arm", "reach", seed=5, time_limit=10.0)
+    policy = PlannerPolicy(env.physics, seed=5)
+    goals = []
+    for _ in range(2):
+        assert run_episode(env, policy)[0]
+        goals.append(env.physics.hold_position("goal"))
+    assert not np.array_equal(*goals)
+
+
 def test_scripted_policy_rejects_bad_options():
     physics = load("chain4", "reach").physics
     with pytest.raises(PlannerError, match="two-arm agent"):
