@@ -248,7 +248,8 @@ def format_summary(summary: dict) -> str:
     if "falls" in summary:
         lines += [
             f"  falls            {summary['falls']}",
-            f"  peak actuator    {summary['peak_actuator_force']:.2f} / {summary['forcerange']:.0f} N m",
+            f"  peak actuator    {summary['peak_actuator_force']:.2f} / {summary['forcerange']:.0f} N m "
+            f"(saturated {summary['saturated_ticks']} ticks)",
             f"  max tracking err {summary['max_tracking_error_rad']:.3f} rad",
         ]
     if "divergence" in summary:
