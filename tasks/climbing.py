@@ -171,6 +171,20 @@ class Physics(mujoco.Physics):
         physics._grips_key, physics._grips = None, {}
         return physics
 
+    _OWN = ("scene", "goal", "_hinges", "_hold", "_act_qpos", "_act_limited", "_rootings", "_sides")
+
+    def copy(self, share_model: bool = False) -> Physics:
+        """A copy (dm_control's), keeping the climbing attributes; the grip cache starts empty.
+
+        Every :class:`Scene` method used here takes the model and data explicitly, so a copy
+        with its own model stays independent of the original.
+        """
+        new = super().copy(share_model)
+        for name in self._OWN:
+            setattr(new, name, getattr(self, name))
+        new._grips_key, new._grips = None, {}
+        return new
+
     # --- state -----------------------------------------------------------------------------
 
     def joint_angles(self) -> np.ndarray:

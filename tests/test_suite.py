@@ -293,3 +293,17 @@ def test_cem_controller_uses_the_shipped_neck_policy():
         env = load("two_arm", "reach", seed=seed, time_limit=10.0)
         finished += run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=seed))[0]
     assert finished >= 19
+
+
+@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+def test_physics_copy_steps_like_the_original(domain):
+    env = load(domain, "reach", seed=0)
+    env.reset()
+    copy = env.physics.copy()
+    action = np.random.RandomState(0).uniform(-1, 1, env.physics.model.nu)
+    for physics in (env.physics, copy):
+        physics.set_control(physics.action_to_ctrl(action))
+        physics.step(10)
+    np.testing.assert_array_equal(copy.joint_angles(), env.physics.joint_angles())
+    assert copy.active_holds() == env.physics.active_holds() and copy.goal == env.physics.goal
+    assert copy.goal_distance() == env.physics.goal_distance()
