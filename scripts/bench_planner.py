@@ -41,13 +41,17 @@ def two_arm_batch(controller: str, batch: int, dtype: type, seed: int = 0) -> Pl
     return planner
 
 
-def bench_ticks(controller: str, batch: int, ticks: int, dtype: type) -> float:
-    planner = two_arm_batch(controller, batch, dtype)
-    planner.step()  # warm-up
-    t = time.perf_counter()
-    for _ in range(ticks):
-        planner.step()
-    return batch * ticks / (time.perf_counter() - t)
+def bench_ticks(controller: str, batch: int, ticks: int, dtype: type, rounds: int = 3) -> tuple[float, float]:
+    """Agent-ticks per second: (median, best) of ``rounds`` episodes of ``ticks`` ticks."""
+    rates = []
+    for r in range(rounds):
+        planner = two_arm_batch(controller, batch, dtype, seed=r)
+        planner.step()  # warm-up
+        t = time.perf_counter()
+        for _ in range(ticks):
+            planner.step()
+        rates.append(batch * ticks / (time.perf_counter() - t))
+    return float(np.median(rates)), float(np.max(rates))
 
 
 def bench_nprs_chain4(repeats: int, samples: int) -> tuple[float, float]:
@@ -85,15 +89,15 @@ def main() -> None:
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (shared machine: figures are noisy)")
     for controller in ("gd", "nprs-gd"):
         for dtype in (np.float64, np.float32):
-            rate = bench_ticks(controller, args.agents, args.ticks, dtype)
+            med, best = bench_ticks(controller, args.agents, args.ticks, dtype)
             print(f"{controller:8s} {np.dtype(dtype).name}: {args.agents} two-arm agents x {args.ticks} ticks: "
-                  f"{rate / 1e6:.2f} M agent-ticks/s")
+                  f"median {med / 1e6:.2f}, best {best / 1e6:.2f} M agent-ticks/s")
     med, best = bench_nprs_chain4(args.repeats, args.samples)
     print(f"NPRS chain4, {args.samples} samples, one solve: median {med * 1e3:.3f} ms, best {best * 1e3:.3f} ms")
     for dtype in (np.float64, np.float32):
-        t = bench_nprs_batch(args.agents, dtype)
+        t = min(bench_nprs_batch(args.agents, dtype) for _ in range(3))
         print(f"NPRS two_arm replan of {args.agents} agents ({np.dtype(dtype).name} planner), {args.samples} "
-              f"samples per stage: {t * 1e3:.1f} ms")
+              f"samples per stage: best of 3 {t * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":

@@ -54,6 +54,19 @@ counter::
 
 ``local_phase`` is pluggable (a callable ``(planner) -> (B, n)`` returning the local-phase
 dq before blending), so a physics backend can substitute its own IK (e.g. mink).
+
+**Route following** (report 3.7, 3.8). :class:`RouteFollower` climbs a route's sequence on
+a :class:`Backend` (the body: :class:`KinematicBackend` here, ``stick_mj.physics`` in
+MuJoCo). The follower owns route progress, goal selection, matching hands, the pivot-switch
+decision, the blend (through a one-agent :class:`Planner` per pivot), stuck detection (a
+per-move tick budget) and the :class:`RunRecord` / summary; the backend owns the state,
+realises each tick's clamped ``dq``, grasps and releases. A tree agent's holding-chain tip
+(the two-arm neck) gets its goal from a pluggable :data:`NeckGoal` callable (default: the
+fixed-offset :func:`default_neck_goal`; the CEM policy plugs in there)::
+
+    follower = RouteFollower(KinematicBackend(agent, route), route, make_controller("nprs-gd", agent), seed=0)
+    record = follower.run(on_tick=None, on_move=None)     # never loops forever, never raises on Ctrl-C
+    summary = record.summary(agent=agent.name, route=route.name, controller="nprs-gd", backend="kinematic", seed=0)
 """
 
 from __future__ import annotations
