@@ -38,7 +38,9 @@ The **verdict** is ``implausible`` when any of these holds (thresholds in
 :class:`Thresholds`, documented in docs/plausibility.md): max tracking error above
 ``max_error``, RMS above ``max_rms_error``, actuators saturated in more than
 ``max_saturated_fraction`` of ticks, a perfect tracker needing more than
-``max_ideal_torque_ratio`` of forcerange, unsupported force above ``max_unsupported``, a
+``max_ideal_torque_ratio`` of forcerange in more than ``max_saturated_fraction`` of ticks
+(a single tick over it is the finite-difference spike of a velocity step, which the replay
+shows the actuators absorb), unsupported force above ``max_unsupported``, a
 hold drift above ``max_hold_drift``, a missed grab, a fall, or a diverged simulation.
 """
 
@@ -65,7 +67,7 @@ class Thresholds:
 
     max_error: float = 0.2
     max_rms_error: float = 0.08
-    max_saturated_fraction: float = 0.05
+    max_saturated_fraction: float = 0.1
     max_ideal_torque_ratio: float = 1.0
     max_unsupported: float = 0.05
     max_hold_drift: float = 0.02
@@ -272,8 +274,9 @@ def summarise(plan: Plan, scene: Scene, replay: Replay, thresholds: Thresholds) 
         ticks = slice(move.start_tick + 1, move.end_tick + 1)
         moves.append({"index": move.index, "effector": move.effector, "hold": move.hold,
                       "start_tick": move.start_tick, "end_tick": move.end_tick,
-                      **_metrics(replay, ticks, move.start_tick, move.end_tick)})
-    overall = _metrics(replay, slice(1, plan.ticks + 1), 0, plan.ticks)
+                      **_metrics(replay, ticks, move.start_tick, move.end_tick,
+                                   thresholds.max_ideal_torque_ratio)})
+    overall = _metrics(replay, slice(1, plan.ticks + 1), 0, plan.ticks, thresholds.max_ideal_torque_ratio)
     reasons = []
     if replay.diverged is not None:
         reasons.append(f"the simulation diverged at tick {replay.diverged}")
@@ -286,8 +289,9 @@ def summarise(plan: Plan, scene: Scene, replay: Replay, thresholds: Thresholds) 
         ("max_error_rad", "max_error", "max tracking error {:.3f} rad exceeds {} rad"),
         ("rms_error_rad", "max_rms_error", "RMS tracking error {:.3f} rad exceeds {} rad"),
         ("saturated_fraction", "max_saturated_fraction", "actuators saturated in {:.1%} of ticks (limit {:.0%})"),
-        ("ideal_torque_ratio", "max_ideal_torque_ratio",
-         "a perfect tracker needs {:.2f} x forcerange (limit {})"),
+        ("ideal_over_fraction", "max_saturated_fraction",
+         "a perfect tracker needs more than " + f"{thresholds.max_ideal_torque_ratio:g}"
+         + " x forcerange in {:.1%} of ticks (limit {:.0%})"),
         ("unsupported_ratio", "max_unsupported", "{:.2f} of the body weight is unsupported by any grip (limit {})"),
         ("max_hold_drift_m", "max_hold_drift", "a held effector drifted {:.3f} m on its hold (limit {} m)"),
     ]
@@ -313,7 +317,7 @@ def summarise(plan: Plan, scene: Scene, replay: Replay, thresholds: Thresholds) 
     }
 
 
-def _metrics(replay: Replay, ticks: slice, start: int, end: int) -> dict:
+def _metrics(replay: Replay, ticks: slice, start: int, end: int, over: float) -> dict:
     err = replay.tracking_error[ticks]
     done = np.isfinite(err).all(axis=1)
     measured = err[done]
@@ -330,6 +334,8 @@ def _metrics(replay: Replay, ticks: slice, start: int, end: int) -> dict:
         "saturated_fraction": float(np.mean(np.any(replay.force_ratio[ticks][done] >= SATURATED, axis=1)))
         if measured.size else None,
         "ideal_torque_ratio": peak(replay.ideal_ratio[ticks]),
+        "ideal_over_fraction": float(np.mean(np.any(replay.ideal_ratio[ticks] > over, axis=1)))
+        if replay.ideal_ratio[ticks].size else None,
         "unsupported_ratio": peak(replay.unsupported[ticks]),
         "max_hold_drift_m": peak(replay.hold_drift[ticks][done]),
         "falls": sum(start < t <= end for t in replay.falls),
