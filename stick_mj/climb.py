@@ -160,6 +160,8 @@ def climb(
             raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
         follow = replace(follow, max_ticks=max_ticks)
     follower = RouteFollower(body, route, ctl, seed, follow)
+    if ctl.relax_ticks and isinstance(body, PhysicsBackend):  # relax-gd's relaxation, for mink
+        body.relaxing = lambda: bool(follower.planner.since_switch[0] < ctl.relax_ticks)
     points = route_points(route)
     frames = 0
 

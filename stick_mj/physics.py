@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -252,6 +253,8 @@ class PhysicsBackend:
         self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
                        for e in agent.effectors}
         self._free_wrist: dict[str, float] = {}
+        self.relaxing: Callable[[], bool] | None = None
+        """Set by the caller for ``relax-gd``: whether the controller relaxes this tick."""
 
     # --- set-up ------------------------------------------------------------------------------
 
@@ -325,8 +328,12 @@ class PhysicsBackend:
         """The local phase's displacement ``dq_local`` of the reference pose (see MinkLocalPhase).
 
         mink starts from the reference placed at the actual pivot with the actual hand
-        angles, and keeps the active grips.
+        angles, and keeps the active grips. While :attr:`relaxing` says so (``relax-gd``'s
+        ticks after a switch) the targets are dropped: only the COM task acts, the
+        relaxation of the report's 3.1 in mink's terms.
         """
+        if self.relaxing is not None and self.relaxing():
+            targets = []
         r = self.rooting
         qpos = self.scene.qpos_from(r, self.q_ref, self.effector_position(r.pivot),
                                     self.scene.hand_angles(self.data.qpos))
