@@ -43,13 +43,20 @@ from stick_mj.exceptions import PlannerError, StickMjError, field_error
 BACKENDS = ("kinematic", "physics")
 
 
+FIXED_NECK_OFFSET = (0.3, -0.1)
+"""The fixed-offset neck-goal baseline, m from the pivot (left hand holding; mirrored in x for
+the right), as in scripts/physics_neck_policy.py."""
+
+
 @dataclass(frozen=True)
 class Config:
-    """One experimental configuration: an agent preset with a controller."""
+    """One experimental configuration: an agent preset with a controller (and, for a tree
+    agent, a fixed neck offset instead of the follower's default neck goal)."""
 
     agent: str
     controller: str
     note: str = ""
+    neck_offset: tuple[float, float] | None = None
 
     @property
     def label(self) -> str:
@@ -62,10 +69,13 @@ CONFIGS = (
     Config("chain4", "nprs-gd"),
     Config("chain4", "csrs-gd"),
     Config("two_arm", "cem"),
-    Config("two_arm", "nprs-gd", "fixed neck offset"),
+    Config("two_arm", "nprs-gd", "neck heuristic"),
+    Config("two_arm", "nprs-gd", "fixed neck offset", FIXED_NECK_OFFSET),
 )
 """The report's section 4: the 4R chain with its four controllers, the 2x2R couple with the
-CEM neck policy, and the couple with NPRS-GD and the fixed-offset neck goal as baseline."""
+CEM neck policy; as baselines the couple with NPRS-GD and the planner's geometric neck-goal
+heuristic (:func:`stick_mj.planner.offset_neck_goal`, the follower's default) and with a
+fixed neck offset (:func:`stick_mj.policy.fixed_offset_source`)."""
 
 
 @dataclass(frozen=True)
@@ -128,13 +138,19 @@ def run_job(job: Job) -> dict:
     from stick_mj.agents import load_agent
     from stick_mj.climb import climb
     from stick_mj.plan import PlanRecorder
+    from stick_mj.planner import FollowOptions
     from stick_mj.plausibility import check_plan
+    from stick_mj.policy import fixed_offset_source
     from stick_mj.routes import load_route
 
     agent, route = load_agent(job.config.agent), load_route(job.route)
     kinematic = job.backend == "kinematic"
     observer = RunObserver(PlanRecorder(agent, route) if kinematic else None)
-    summary = climb(agent, route, job.config.controller, job.backend, job.seed, observer=observer)
+    follow = None
+    if job.config.neck_offset is not None:
+        follow = FollowOptions(neck_goal=fixed_offset_source(job.config.neck_offset))
+    summary = climb(agent, route, job.config.controller, job.backend, job.seed, follow_options=follow,
+                    observer=observer)
     observer.close()
     plausible = ""
     if kinematic:
@@ -173,7 +189,9 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
     that is an error.
     """
     from stick_mj.agents import load_agent
+    from stick_mj.climb import CEM
     from stick_mj.planner import make_controller
+    from stick_mj.policy import neck_goal_source
 
     if seeds < 1:
         raise field_error(PlannerError, "--seeds", "seeds", seeds, "must be at least 1")
@@ -192,7 +210,11 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
     notes, chosen = [], []
     for c in configs:
         try:
-            make_controller(c.controller, load_agent(c.agent))
+            agent = load_agent(c.agent)
+            if c.controller == CEM:
+                neck_goal_source(agent=agent)  # the shipped networks must load
+            else:
+                make_controller(c.controller, agent)
         except StickMjError as exc:
             if controllers:
                 raise

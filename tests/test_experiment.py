@@ -75,12 +75,13 @@ def test_same_seed_same_row():
 @pytest.mark.slow
 def test_experiment_cli_tiny_config(tmp_path):
     out = subprocess.run([sys.executable, "-m", "stick_mj.cli", "experiment", "--seeds", "2", "--route", "short",
-                          "--controllers", "nprs-gd", "--workers", "2", "--out", str(tmp_path), "--quiet"],
+                          "--controllers", "chain4 nprs-gd", "two_arm nprs-gd (fixed neck offset)", "--workers", "2",
+                          "--out", str(tmp_path), "--quiet"],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     with open(tmp_path / "runs.csv") as f:
         runs = list(csv.DictReader(f))
-    assert len(runs) == 2 * 2 * 2  # chain4 and two_arm, both backends, two seeds
+    assert len(runs) == 2 * 2 * 2  # two configurations, both backends, two seeds
     assert {r["backend"] for r in runs} == {"kinematic", "physics"}
     table = (tmp_path / "table.md").read_text()
     assert table.startswith("`stick-mj experiment --seeds 2") and table.count("\n| ") == 1 + 4
