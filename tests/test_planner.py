@@ -261,6 +261,9 @@ def test_follower_rejects_unsupported_starts_and_agents():
                            "start": {"left_hand": "s", "right_hand": "t"}, "sequence": ["t"]})
     with pytest.raises(PlannerError, match="exactly one held effector"):
         RouteFollower(KinematicBackend(chain4(), two), two, make_controller("gd"), 0)
+    four, short = load_agent("four_limb"), load_route("short")
+    with pytest.raises(PlannerError, match="alternates two effectors"):
+        RouteFollower(KinematicBackend(four, short), short, make_controller("gd", four), 0)
 
 
 @pytest.mark.slow
