@@ -13,7 +13,8 @@ The default local phase is :func:`gd_local`:
 
     local = end_gain * u - com_x_gain * d(c_x - x*)^2/dq - k_y * d c_y/dq
 
-with ``u = sum_t J_t^T (g_t - v_t)`` (raw, or rescaled to norm ``end_step``) and
+with ``u = sum_t J_t^T (g_t - v_t)`` (projected off active joint limits when
+``project_end``, then raw or rescaled to norm ``end_step``) and
 ``k_y = com_y_gain / (1 + t)`` (``com_y_mode = "decay"``) or
 ``com_y_gain * max(c_y - p_y, 0)`` (``"hinge"``, the original's plain-GD law). For
 ``relax_ticks`` ticks after each pivot switch, ``relax-gd`` replaces it by the relaxation
@@ -109,6 +110,7 @@ class Controller:
     com_y_mode: str = "decay"
     com_discount: float = 1.0
     own_chain: bool = False
+    project_end: bool = True
     relax_ticks: int = 0
     relax_com_x_gain: float = 1.0
     relax_com_y_gain: float = 5.0
@@ -177,7 +179,8 @@ def gd_local(planner: Planner) -> np.ndarray:
     else:
         k_y = c.com_y_gain
     dq = planner.loss.descent(planner.q, planner.pivot, planner.task, c.end_gain, c.end_step, c.com_x_gain, k_y,
-                              com_y_hinge=c.com_y_mode == "hinge", bounds=planner.bounds, own_chain=c.own_chain)
+                              com_y_hinge=c.com_y_mode == "hinge", own_chain=c.own_chain,
+                              bounds=planner.bounds if c.project_end else None)
     if c.relax_ticks:
         relaxing = planner.since_switch < c.relax_ticks
         if relaxing.any():
