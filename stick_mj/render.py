@@ -11,9 +11,9 @@ so a run of duration T gives ``floor(T * fps) + 1`` frames whatever the control 
 The MP4 goes through imageio's FFMPEG plugin, whose ``imageio-ffmpeg`` wheel ships its own
 encoder binary (no system ffmpeg), into a temporary file that is renamed onto the target only
 when the recorder closes without an error (:mod:`stick_mj.atomic`): an interrupted run leaves
-no partial video. Shadows, reflections, the skybox and multisampling are off by default and
-round shapes have fewer facets: on a software (llvmpipe) EGL context these cost several times
-the rest of the frame.
+no partial video. Shadows, reflections, the skybox, textures and multisampling are off by
+default (the wall is a plain colour) and round shapes have fewer facets: on a software
+(llvmpipe) EGL context these cost several times the rest of the frame.
 """
 
 from __future__ import annotations
@@ -37,6 +37,8 @@ ROUTE_RGBA = np.array([0.55, 0.55, 0.55, 1.0], dtype=np.float32)
 GOAL_RGBA = np.array([1.0, 0.8, 0.0, 1.0], dtype=np.float32)
 COM_RGBA = np.array([0.9, 0.1, 0.1, 1.0], dtype=np.float32)
 REACHED_RGBA = np.array([0.2, 0.45, 0.95, 1.0], dtype=np.float32)
+WALL_RGBA = np.array([0.60, 0.56, 0.50, 1.0], dtype=np.float32)
+"""The wall's colour when textures are off."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,8 @@ class VideoOptions:
     """MSAA samples of the offscreen buffer (the model's default 4 triples the cost on llvmpipe)."""
     skybox: bool = False
     """Draw the model's skybox (the wall fills the frame; the skybox costs ~30%)."""
+    textures: bool = False
+    """Draw textures (the wall's checker); off, the wall is a plain colour: half the frame's cost."""
     slices: int = 8
     """Slices of spheres and capsules (stacks: half as many); MuJoCo's default 28 costs ~40% more."""
 
@@ -131,6 +135,9 @@ class VideoRecorder:
             options.multisample, options.slices, max(2, options.slices // 2))
         try:
             self._renderer = mujoco.Renderer(model, options.height, options.width)
+            self._scene_option = mujoco.MjvOption()
+            self._scene_option.flags[mujoco.mjtVisFlag.mjVIS_TEXTURE] = options.textures
+            self._wall = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "wall")
         finally:
             quality.offsamples, quality.numslices, quality.numstacks = kept
         self._stack: contextlib.ExitStack | None = None
@@ -188,8 +195,14 @@ class VideoRecorder:
         """One RGB frame ``(height, width, 3)`` uint8 of ``data`` with the overlay."""
         mujoco = self._mujoco
         r = self._renderer
-        r.update_scene(data, camera=self._camera)
+        r.update_scene(data, camera=self._camera, scene_option=self._scene_option)
         scn = r.scene
+        if not self.options.textures and self._wall >= 0:
+            for k in range(scn.ngeom):
+                g = scn.geoms[k]
+                if g.objid == self._wall and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                    g.rgba = WALL_RGBA
+                    break
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = self.options.skybox
