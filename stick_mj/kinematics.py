@@ -247,6 +247,8 @@ class Rooting:
 
         ``gx, gy`` are ``(..., k)`` cotangents of the ``k`` row points.
         """
+        if rows.shape[0] == 1:  # one row (e.g. the COM): a broadcast beats a k = 1 matrix product
+            return (ex * (gy * rows[0]) - ey * (gx * rows[0])) @ self.C
         return (ex * (gy @ rows) - ey * (gx @ rows)) @ self.C
 
     def chain_link_vectors(self, q_chain: np.ndarray, chain: int) -> tuple[np.ndarray, np.ndarray]:

@@ -200,7 +200,7 @@ class Loss:
             lo, hi = bounds
             u[((q <= lo + LIMIT_TOLERANCE) & (u < 0)) | ((q >= hi - LIMIT_TOLERANCE) & (u > 0))] = 0.0
         if end_step is not None:
-            norm = np.sqrt((u * u).sum(axis=-1, keepdims=True))
+            norm = np.sqrt((u * u) @ np.ones((u.shape[-1], 1), dtype=u.dtype))  # faster than a short-axis sum
             u *= end_step / np.maximum(norm, 1e-12)
         u *= np.asarray(end_gain, dtype=u.dtype)[..., None] if np.ndim(end_gain) else end_gain
         dx = X[..., -1] + pivot[..., 0] - task.com_target_x
