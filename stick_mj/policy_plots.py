@@ -6,7 +6,8 @@ pivot) to the neck goal, so it can be drawn whole:
 - ``distance.png`` (Figs. 11 / 14): ``d = |raw output|``, the neck goal's distance from the
   pivot in units of the total length L, as a surface over a grid of hand goals, zoomed out
   (+-4 m, far outside the training region, where the network extrapolates) and zoomed in
-  (the original's grid: x, y = i / 60 for i = -50..50, about +-0.83 m);
+  (the original's grid: x, y = i / 60 for i = -50..50, about +-0.83 m, the surface clipped at
+  1.5 L so the trained region's valley stays visible);
 - ``direction.png`` (Figs. 12 / 15): the unit direction of the neck goal from the pivot
   (quiver) on the zoomed-in grid;
 - ``texture.png`` (Figs. 13 / 16): the texture distortion map. The "original" texture colours
@@ -31,6 +32,9 @@ from stick_mj.policy import NeckPolicy, region
 ZOOM_IN = np.arange(-50, 51) / 60.0
 """The original's grid coordinates, m."""
 ZOOM_OUT = np.linspace(-4.0, 4.0, 101)
+ZOOM_IN_CAP = 1.5
+"""The zoomed-in distance surface is clipped here (in units of L) so that the valley of the
+trained region is not flattened by the hills outside it."""
 COLOURS = np.array([[0.85, 0.2, 0.2], [0.2, 0.7, 0.3], [0.2, 0.35, 0.85]])
 
 
@@ -72,9 +76,12 @@ def plot_policy(policy: NeckPolicy, out: str | Path, stripe: float = 0.1) -> lis
     paths = []
 
     fig = plt.figure(figsize=(12, 5))
-    for k, (axis, name) in enumerate([(ZOOM_OUT, "zoomed out"), (ZOOM_IN, "zoomed in")]):
+    for k, (axis, name, cap) in enumerate([(ZOOM_OUT, "zoomed out", None), (ZOOM_IN, "zoomed in", ZOOM_IN_CAP)]):
         x, y, goals = _grid(axis)
         d = np.linalg.norm(policy.raw(origin, goals), axis=-1)
+        if cap is not None:
+            d = np.minimum(d, cap)
+            name += f", clipped at {cap:g}"
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         ax.plot_surface(x, y, d, cmap="viridis", linewidth=0, antialiased=False)
         ax.set(xlabel="hand goal x - pivot x (m)", ylabel="hand goal y - pivot y (m)",
