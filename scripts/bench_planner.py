@@ -19,6 +19,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"  # one core, before numpy loads its BLAS
 
 import argparse  # noqa: E402
+import math  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -41,17 +42,20 @@ def two_arm_batch(controller: str, batch: int, dtype: type, seed: int = 0) -> Pl
     return planner
 
 
-def bench_ticks(controller: str, batch: int, ticks: int, dtype: type, rounds: int = 3) -> tuple[float, float]:
-    """Agent-ticks per second: (median, best) of ``rounds`` episodes of ``ticks`` ticks."""
-    rates = []
+def bench_ticks(controller: str, batch: int, ticks: int, dtype: type, rounds: int = 3) -> tuple[float, float, float]:
+    """Agent-ticks per second: median and best of ``rounds`` episodes of ``ticks`` ticks, and
+    at the fastest single tick (the least disturbed by other jobs on a shared machine)."""
+    rates, fastest = [], math.inf
     for r in range(rounds):
         planner = two_arm_batch(controller, batch, dtype, seed=r)
         planner.step()  # warm-up
-        t = time.perf_counter()
+        start = time.perf_counter()
         for _ in range(ticks):
+            t = time.perf_counter()
             planner.step()
-        rates.append(batch * ticks / (time.perf_counter() - t))
-    return float(np.median(rates)), float(np.max(rates))
+            fastest = min(fastest, time.perf_counter() - t)
+        rates.append(batch * ticks / (time.perf_counter() - start))
+    return float(np.median(rates)), float(np.max(rates)), batch / fastest
 
 
 def bench_nprs_chain4(repeats: int, samples: int) -> tuple[float, float]:
@@ -89,9 +93,9 @@ def main() -> None:
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (shared machine: figures are noisy)")
     for controller in ("gd", "nprs-gd"):
         for dtype in (np.float64, np.float32):
-            med, best = bench_ticks(controller, args.agents, args.ticks, dtype)
+            med, best, tick = bench_ticks(controller, args.agents, args.ticks, dtype)
             print(f"{controller:8s} {np.dtype(dtype).name}: {args.agents} two-arm agents x {args.ticks} ticks: "
-                  f"median {med / 1e6:.2f}, best {best / 1e6:.2f} M agent-ticks/s")
+                  f"median {med / 1e6:.2f}, best {best / 1e6:.2f}, fastest tick {tick / 1e6:.2f} M agent-ticks/s")
     med, best = bench_nprs_chain4(args.repeats, args.samples)
     print(f"NPRS chain4, {args.samples} samples, one solve: median {med * 1e3:.3f} ms, best {best * 1e3:.3f} ms")
     for dtype in (np.float64, np.float32):
