@@ -26,7 +26,7 @@ from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
 
 
 def reach_table(seeds: int) -> None:
-    print(f"{'domain':8} {'controller':10} {'local':5} {'finished':>9} {'median steps':>12} {'wall s':>7}")
+    print(f"{'domain':9} {'controller':10} {'local':5} {'finished':>9} {'median steps':>12} {'wall s':>7}")
     runs = [(domain, "nprs-gd", local) for domain in suite.TASKS_BY_DOMAIN for local in ("mink", "gd")]
     if (POLICIES_DIR / "left.safetensors").exists() and (POLICIES_DIR / "right.safetensors").exists():
         runs.append(("two_arm", "cem", "mink"))
@@ -43,7 +43,7 @@ def reach_table(seeds: int) -> None:
                 steps.append(n)
         wall = time.perf_counter() - start
         median = f"{np.median(steps):.0f}" if steps else "-"
-        print(f"{domain:8} {controller:10} {local:5} {finished:>4d} / {seeds:<3d} {median:>12} {wall:>7.1f}")
+        print(f"{domain:9} {controller:10} {local:5} {finished:>4d} / {seeds:<3d} {median:>12} {wall:>7.1f}")
 
 
 def route_table(seeds: int) -> None:
