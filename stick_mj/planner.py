@@ -73,6 +73,7 @@ fixed-offset :func:`default_neck_goal`; the CEM policy plugs in there)::
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
@@ -138,10 +139,22 @@ def make_controller(name: str, agent: Agent | None = None, **overrides: object) 
     if agent is not None and len(agent.chains) > 1:
         c = replace(c, sample_weights=SampleWeights(end=10.0), blend_power=0.5, own_chain=True)
     options = {f.name for f in fields(Controller)} - {"name", "global_phase"}
-    for key in overrides:
+    for key, value in overrides.items():
         if key not in options:
             known = ", ".join(sorted(options))
-            raise field_error(PlannerError, "controller", key, overrides[key], f"unknown option (known: {known})")
+            raise field_error(PlannerError, "controller", key, value, f"unknown option (known: {known})")
+        default = getattr(c, key)
+        if key == "end_step" and value is None:
+            continue
+        if isinstance(default, bool) or isinstance(default, str):
+            ok = type(value) is type(default)
+        elif isinstance(default, (int, float)):
+            ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+            ok = ok and (isinstance(value, numbers.Integral) or not isinstance(default, int))
+        else:
+            ok = isinstance(value, type(default))
+        if not ok:
+            raise field_error(PlannerError, f"controller {name}", key, value, f"must be like {default!r}")
     c = replace(c, **overrides)
     _check(c)
     return c
@@ -490,6 +503,18 @@ class FollowOptions:
     """Neck-goal source for tree agents (default :func:`default_neck_goal`)."""
     sides: dict[str, int] | None = None
     """Per pivot effector, the side (+1/-1) of the free hand (default :func:`pivot_side`)."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.move_budget, bool) or not isinstance(self.move_budget, int) or self.move_budget < 1:
+            raise field_error(PlannerError, "follow options", "move_budget", self.move_budget, "must be an int >= 1")
+        if self.max_ticks is not None and (isinstance(self.max_ticks, bool) or not isinstance(self.max_ticks, int)
+                                           or self.max_ticks < 1):
+            raise field_error(PlannerError, "follow options", "max_ticks", self.max_ticks,
+                              "must be None or an int >= 1")
+        if not (isinstance(self.slack, (int, float)) and 0 < self.slack < math.inf):
+            raise field_error(PlannerError, "follow options", "slack", self.slack, "must be positive and finite")
+        if self.sides is not None and any(v not in (1, -1) for v in self.sides.values()):
+            raise field_error(PlannerError, "follow options", "sides", self.sides, "each side must be +1 or -1")
 
 
 @dataclass

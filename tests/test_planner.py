@@ -134,6 +134,15 @@ def test_bad_controller_names_and_options():
         make_controller("nprs-gd", n_sample=3)
     with pytest.raises(PlannerError, match="csrs_rounds"):
         make_controller("csrs-gd", csrs_rounds=0)
+    with pytest.raises(PlannerError, match="n_samples"):
+        make_controller("nprs-gd", n_samples=2.5)
+    with pytest.raises(PlannerError, match="own_chain"):
+        make_controller("nprs-gd", own_chain=1)
+    with pytest.raises(PlannerError, match="move_budget"):
+        FollowOptions(move_budget=0)
+    with pytest.raises(PlannerError, match="sides"):
+        FollowOptions(sides={"left_hand": 0})
+    assert make_controller("nprs-gd", com_x_gain=1).com_x_gain == 1
     assert make_controller("nprs-gd", two_arm()).own_chain
     assert not make_controller("nprs-gd", chain4()).own_chain
     assert make_controller("nprs-gd", chain4(), end_step=None).end_step is None
