@@ -28,10 +28,10 @@ from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
 def reach_table(seeds: int) -> None:
     print(f"{'domain':9} {'controller':10} {'local':5} {'finished':>9} {'median steps':>12} {'wall s':>7}")
     runs = [(domain, "nprs-gd", local) for domain in suite.TASKS_BY_DOMAIN for local in ("mink", "gd")]
-    if (POLICIES_DIR / "left.safetensors").exists() and (POLICIES_DIR / "right.safetensors").exists():
+    if (POLICIES_DIR / "left.safetensors").exists():  # reach only ever holds with the left hand
         runs.append(("two_arm", "cem", "mink"))
     else:
-        print(f"(no cem row: no shipped neck policy in {POLICIES_DIR})")
+        print(f"(no cem row: no shipped left-holding neck policy in {POLICIES_DIR})")
     for domain, controller, local in runs:
         finished, steps = 0, []
         start = time.perf_counter()

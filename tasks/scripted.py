@@ -53,13 +53,23 @@ def cem_neck_goal(agent: Agent) -> NeckGoal:
     """The report's CEM-trained neck networks (shipped weights) as a :data:`NeckGoal`.
 
     The planner's side +1 is the left hand holding (:func:`stick_mj.sampling.pivot_side`).
-    Raises :class:`~stick_mj.exceptions.PolicyError` when the weights are missing or do
-    not fit ``agent``.
+    Each side's network is loaded (and checked against ``agent``) when that side first
+    holds, so ``reach``, where only the left hand ever holds, needs only the left one. A
+    missing or mismatched file raises :class:`~stick_mj.exceptions.PolicyError` then.
     """
-    from stick_mj.policy import neck_goal_source
+    from stick_mj.policy import default_policy
 
-    source = neck_goal_source(agent=agent)
-    return lambda pivot, hand_goal, side: source(pivot, hand_goal, "left" if side > 0 else "right")
+    nets = {}
+
+    def neck_goal(pivot: np.ndarray, hand_goal: np.ndarray, side: int) -> np.ndarray:
+        holding = "left" if side > 0 else "right"
+        if holding not in nets:
+            net = default_policy(holding)
+            net.check_agent(agent, f"{holding} policy")
+            nets[holding] = net
+        return nets[holding](pivot, hand_goal)
+
+    return neck_goal
 
 
 class PlannerPolicy:

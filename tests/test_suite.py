@@ -281,21 +281,23 @@ def test_scripted_policy_rejects_bad_options():
 
 @pytest.mark.slow
 def test_cem_controller_uses_the_shipped_neck_policy():
-    """two_arm with the report's 3.9 controller: finishes reach if the trained networks are
-    shipped, else says which weights file is missing."""
-    env = load("two_arm", "reach", seed=0, time_limit=10.0)
-    if not (POLICIES_DIR / "left.safetensors").exists():
-        with pytest.raises(PolicyError, match="left.safetensors"):
-            PlannerPolicy(env.physics, controller="cem")
-        return
-    finished = 0
-    for seed in range(20):
-        env = load("two_arm", "reach", seed=seed, time_limit=10.0)
-        finished += run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=seed))[0]
-    assert finished >= 19
+    """two_arm with the report's 3.9 controller: finishes reach (only the left hand ever holds)
+    if the left network is shipped; a route needs the right one too, else a PolicyError
+    names the missing file when the right hand first holds."""
+    shipped = {side: (POLICIES_DIR / f"{side}.safetensors").exists() for side in ("left", "right")}
+    if shipped["left"]:
+        finished = 0
+        for seed in range(20):
+            env = load("two_arm", "reach", seed=seed, time_limit=10.0)
+            finished += run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=seed))[0]
+        assert finished >= 19
+    if not all(shipped.values()):
+        env = load("two_arm", "random_route", seed=0, time_limit=40.0)
+        missing = "left" if not shipped["left"] else "right"
+        with pytest.raises(PolicyError, match=f"{missing}.safetensors: .*no such file"):
+            run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=0))
 
 
-@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
 def test_physics_copy_steps_like_the_original(domain):
     env = load(domain, "reach", seed=0)
     env.reset()
