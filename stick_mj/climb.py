@@ -144,21 +144,21 @@ def climb(
     grasp (as the plan recorder is), e.g. to collect per-tick metrics.
     """
     follow = follow_options or FollowOptions()
+    if max_ticks is not None:
+        if max_ticks < 1:
+            raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
+        follow = replace(follow, max_ticks=max_ticks)
     if controller == CEM:
-        from stick_mj.policy import neck_goal_source
-
         if len(agent.chains) != 2:
             raise field_error(PlannerError, "--controller", "controller", CEM,
                               f"the neck policy needs a two-arm agent, not {agent.name}")
+        from stick_mj.policy import neck_goal_source  # imports torch: only when needed
+
         follow = replace(follow, neck_goal=neck_goal_source(agent=agent))
         ctl = make_controller("nprs-gd", agent)
     else:
         ctl = make_controller(controller, agent)
     body = make_backend(backend, agent, route, scene_options, physics_options)
-    if max_ticks is not None:
-        if max_ticks < 1:
-            raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
-        follow = replace(follow, max_ticks=max_ticks)
     follower = RouteFollower(body, route, ctl, seed, follow)
     if ctl.relax_ticks and isinstance(body, PhysicsBackend):  # relax-gd's relaxation, for mink
         body.relaxing = lambda: bool(follower.planner.since_switch[0] < ctl.relax_ticks)

@@ -79,9 +79,13 @@ def test_ctrl_c_leaves_no_partial_files(tmp_path: Path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_bad_input_is_one_line_exit_2(tmp_path: Path):
-    for args, word in ([["--controller", "nope"], "controller"], [["--route", "nowhere"], "route"],
-                       [["--max-ticks", "0"], "max_ticks"], [["--agent", "chain4", "--controller", "cem"], "two-arm"]):
-        run = subprocess.run([*CLI, "climb", "--quiet", *args], env=ENV, capture_output=True, text=True, timeout=120)
-        assert run.returncode == 2, (args, run.stderr)
-        assert run.stderr.count("\n") == 1 and word in run.stderr and "Traceback" not in run.stderr
+@pytest.mark.parametrize("args, word", [
+    (["--controller", "nope"], "controller"), (["--route", "nowhere"], "route"), (["--max-ticks", "0"], "max_ticks"),
+    (["--agent", "chain4", "--controller", "cem"], "two-arm"), (["--fps", "0"], "fps"),
+])
+def test_bad_input_is_one_line_exit_2(args, word, capsys):
+    from stick_mj.cli import main
+
+    assert main(["climb", "--quiet", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and word in err and "Traceback" not in err
