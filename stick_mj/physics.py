@@ -50,7 +50,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -144,8 +144,8 @@ class MinkLocalPhase:
         self.grip_task = _grip_task(m, options.grip_cost)
         self.dt = scene.agent.control_dt
         self.failures = 0
-        self._linear: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         """Ticks at which mink's QP had no solution (the local phase then holds still)."""
+        self._linear: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         limited = m.jnt_limited.astype(bool) & (m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
         self._limited_adr = m.jnt_qposadr[limited]
         self._limited_range = m.jnt_range[limited]
@@ -213,7 +213,6 @@ class PhysicsMetrics:
     joint_limit_violations: int = 0
     diverged: bool = False
     divergence: str = ""
-    events: list[dict] = field(default_factory=list)
 
 
 class PhysicsBackend:
@@ -443,11 +442,9 @@ class PhysicsBackend:
         self.scene.grab(self.model, self.data, effector, hold)
         self._grabbed_at[effector] = self.effector_position(effector)
         self._free_wrist.pop(effector, None)
-        self.metrics.events.append({"tick": self.ticks, "type": "grab", "effector": effector, "hold": hold})
         if release is not None:
             self.scene.release(self.data, release)
             self._free_wrist[release] = float(self.data.qpos[self._wrist[release][1]])
-            self.metrics.events.append({"tick": self.ticks, "type": "release", "effector": release})
         if release == self.rooting.pivot:
             new = self.rooting_at(effector)
             q, _ = self._pose_in(new)
