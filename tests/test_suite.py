@@ -298,6 +298,7 @@ def test_cem_controller_uses_the_shipped_neck_policy():
             run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=0))
 
 
+@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
 def test_physics_copy_steps_like_the_original(domain):
     env = load(domain, "reach", seed=0)
     env.reset()
