@@ -172,3 +172,17 @@ def test_sides_from_planner_signs_and_names():
         holding_side(0)
     source = fixed_offset_source((0.2, -0.1))
     np.testing.assert_allclose(source(np.array([1.0, 1.0]), np.zeros((3, 2)), -1), [[0.8, 0.9]] * 3)
+
+
+def test_shipped_weights_load_and_serve_both_sides():
+    from stick_mj.policy import default_policy, neck_goal_source
+
+    source = neck_goal_source(agent=two_arm())
+    for side, sign in (("left", 1), ("right", -1)):
+        policy = default_policy(side)
+        assert policy.holding == side and policy.activation == "leaky_relu" and policy.score is not None
+        goal = np.array([0.3 * sign, 0.1])
+        np.testing.assert_allclose(source(np.zeros(2), goal, sign), policy(np.zeros(2), goal))
+        # trained: for a reachable goal the neck goal lies within both arms' reach
+        neck = policy(np.zeros(2), goal)
+        assert np.linalg.norm(neck) < 0.4 and np.linalg.norm(goal - neck) < 0.4
