@@ -91,6 +91,7 @@ class _View:
             self.data.time = self.backend.time
             mujoco.mj_kinematics(self.model, self.data)
             mujoco.mj_comPos(self.model, self.data)
+            mujoco.mj_camlight(self.model, self.data)  # cameras and lights follow the pose
         return self.data
 
 

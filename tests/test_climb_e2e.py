@@ -89,3 +89,27 @@ def test_bad_input_is_one_line_exit_2(args, word, capsys):
     assert main(["climb", "--quiet", *args]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and word in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("camera", ["track", "route"])
+def test_kinematic_video_shows_the_wall(tmp_path: Path, camera: str):
+    """The kinematic backend's video poses a scene copy: its cameras must follow (not sit at the origin)."""
+    import imageio.v2 as imageio
+    import numpy as np
+
+    from stick_mj.agents import load_agent
+    from stick_mj.climb import ClimbOutputs, climb
+    from stick_mj.render import VideoOptions
+    from stick_mj.routes import load_route
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    video = tmp_path / "k.mp4"
+    outputs = ClimbOutputs(video=video, video_options=VideoOptions(width=160, height=120, fps=5, camera=camera))
+    s = climb(load_agent("chain4"), load_route("short"), backend="kinematic", outputs=outputs)
+    reader = imageio.get_reader(str(video), format="FFMPEG")
+    frames = [f for f in reader]  # not list(): the reader's length hint is inf
+    reader.close()
+    assert len(frames) == s["video_frames"] == expected_frames(s["sim_time_s"], 5)
+    last = np.asarray(frames[-1], dtype=float)
+    assert last[60:].mean() > 100  # the lit wall, not the black void behind a misplaced camera
