@@ -17,7 +17,8 @@ default) is:
    step is mapped back to the rooting's ``q`` (``q = M qpos + c``, the scene's joint map is
    affine): ``dq_local``.
 2. **blend** (report 3.6, done by the planner's controller): ``dq = clamp(alpha (q* - q_ref)
-   + (1 - alpha) dq_local)`` with ``alpha = (1 + ticks)^-0.5``; ``q_ref <- clamp(q_ref + dq)``.
+   + (1 - alpha) dq_local)`` with ``alpha = (1 + ticks)^-p`` (the controller's blend power);
+   ``q_ref <- clamp(q_ref + dq)``.
 3. **servo** (:meth:`PhysicsBackend.realise`): position actuators get ``q_cmd = clamp(q_ref +
    b)`` (:meth:`Scene.ctrl_for`), where the integral term ``b <- clip(b + k_i (q_ref - q),
    +-max_bias)`` removes the steady sag under gravity of a pure position servo; then
