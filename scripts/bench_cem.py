@@ -4,8 +4,9 @@
     .venv/bin/python scripts/bench_cem.py --skip-full      # speed-up only
 
 The speed-up runs ``--generations`` Table-1 generations (batch 50, 20 episodes, 200 ticks,
-10,000 NPRS samples) with 1 and then 2 workers and compares seconds per generation (median
-of the logged per-generation times, which excludes start-up). The full run is the whole
+10,000 NPRS samples) with 1 and then 2 workers and compares seconds per generation (the
+median and the minimum of the logged per-generation times, which exclude start-up; the
+minimum is the generation least disturbed by other processes). The full run is the whole
 Table-1 training (500 generations) with ``--workers`` workers, timed end to end including
 start-up and the final validation. The load average is printed before and after: other
 processes on the machine make the figures noisy.
@@ -35,9 +36,11 @@ def load() -> str:
     return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def per_generation(out: Path) -> float:
+def per_generation(out: Path) -> tuple[float, float]:
+    """Median and minimum seconds per generation (the minimum is the least disturbed by load)."""
     with open(out / "log.csv") as f:
-        return statistics.median(float(r["seconds"]) for r in csv.DictReader(f))
+        seconds = [float(r["seconds"]) for r in csv.DictReader(f)]
+    return statistics.median(seconds), min(seconds)
 
 
 def main() -> int:
@@ -55,9 +58,10 @@ def main() -> int:
             train(Args(holding=opts.holding, generations=opts.generations, workers=workers, out=out,
                        progress=False, validation_episodes=1))
             seconds[workers] = per_generation(out)
-            print(f"{workers} worker(s): {seconds[workers]:.3f} s per generation (median of {opts.generations}); "
-                  f"{load()}")
-        print(f"speed-up 1 -> 2 workers: {seconds[1] / seconds[2]:.2f}x")
+            print(f"{workers} worker(s): {seconds[workers][0]:.3f} s per generation (median of {opts.generations}), "
+                  f"{seconds[workers][1]:.3f} s (min); {load()}")
+        print(f"speed-up 1 -> 2 workers: {seconds[1][0] / seconds[2][0]:.2f}x (medians), "
+              f"{seconds[1][1] / seconds[2][1]:.2f}x (minima)")
         if not opts.skip_full:
             start = time.perf_counter()
             policy = train(Args(holding=opts.holding, workers=opts.workers, out=Path(tmp) / "full", progress=False))
