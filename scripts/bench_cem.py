@@ -9,7 +9,11 @@ median and the minimum of the logged per-generation times, which exclude start-u
 minimum is the generation least disturbed by other processes). The full run is the whole
 Table-1 training (500 generations) with ``--workers`` workers, timed end to end including
 start-up and the final validation. The load average is printed before and after: other
-processes on the machine make the figures noisy.
+processes on the machine make the figures noisy, and when the cores are already busy a
+second worker cannot speed anything up. So the script also times, in one process, one
+generation's scoring of the whole batch (51 networks: 50 candidates and the mean) against
+the larger half a 2-worker split gives each worker (26): their ratio is the speed-up two
+idle cores would give, less the pool's overhead.
 """
 
 from __future__ import annotations
@@ -29,7 +33,9 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from train.cem_neck import Args, train  # noqa: E402
+import numpy as np  # noqa: E402
+
+from train.cem_neck import Args, make_evaluator, train  # noqa: E402
 
 
 def load() -> str:
@@ -51,6 +57,18 @@ def main() -> int:
     parser.add_argument("--skip-full", action="store_true", help="skip the full 500-generation run")
     opts = parser.parse_args()
     print(f"cores: {os.cpu_count()}; {load()}")
+    evaluator = make_evaluator(Args(holding=opts.holding))
+    thetas = np.random.default_rng(0).uniform(size=(51, 418))
+    split = {}
+    for k in (51, 26):
+        runs = []
+        for rep in range(5):
+            start = time.perf_counter()
+            evaluator.score_seeded(thetas[:k], [0, 1, rep], [0, 2, rep], 20)
+            runs.append(time.perf_counter() - start)
+        split[k] = min(runs)
+        print(f"scoring {k} networks x 20 episodes in one process: {split[k]:.3f} s (min of 5); {load()}")
+    print(f"work split over 2 workers: {split[51] / split[26]:.2f}x")
     with tempfile.TemporaryDirectory() as tmp:
         seconds = {}
         for workers in (1, 2):
