@@ -33,7 +33,14 @@ from stick_mj.atomic import write_text
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
 from stick_mj.plan import PlanRecorder, write_plan
-from stick_mj.planner import FollowOptions, KinematicBackend, RouteFollower, make_controller
+from stick_mj.planner import (
+    FollowOptions,
+    KinematicBackend,
+    NeckGoal,
+    RouteFollower,
+    default_neck_goal,
+    make_controller,
+)
 from stick_mj.render import Overlay, VideoOptions, VideoRecorder
 from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, SceneOptions, build_scene
@@ -42,6 +49,31 @@ BACKENDS = ("physics", "kinematic")
 CEM = "cem"
 """The report's 3.9 controller for the two-arm agent: NPRS-GD with the CEM-trained neck policy
 (:func:`stick_mj.policy.neck_goal_source`, shipped weights) as the neck-goal source."""
+
+MATCHING_DISTANCE = 0.05
+"""A hand goal this close to the pivot is a matching move (the pivot is within the 0.01 m
+slack of the hold the free hand is sent to, plus drift), m."""
+
+
+def cem_neck_goal(agent: Agent) -> NeckGoal:
+    """The CEM policy's neck goal, but the planner's heuristic for matching moves.
+
+    The networks were trained on hand goals spread over a region around the pivot (report
+    3.9); a matching move sends the hand to the pivot's own hold, where the prediction is
+    arbitrary and the climb stalls (both backends, standard route, seed 0: stuck matching at
+    ``left6``). There the heuristic hangs the neck straight down (``default_neck_goal``).
+    """
+    from stick_mj.policy import neck_goal_source  # imports torch: only when needed
+
+    policy = neck_goal_source(agent=agent)
+    heuristic = default_neck_goal(agent)
+
+    def neck_goal(pivot: np.ndarray, hand_goal: np.ndarray, side: int) -> np.ndarray:
+        d = np.asarray(hand_goal, dtype=float) - np.asarray(pivot, dtype=float)
+        matching = float(np.hypot(d[..., 0], d[..., 1]).max()) < MATCHING_DISTANCE
+        return heuristic(pivot, hand_goal, side) if matching else policy(pivot, hand_goal, side)
+
+    return neck_goal
 
 
 @dataclass(frozen=True)
@@ -153,9 +185,7 @@ def climb(
         if len(agent.chains) != 2:
             raise field_error(PlannerError, "--controller", "controller", CEM,
                               f"the neck policy needs a two-arm agent, not {agent.name}")
-        from stick_mj.policy import neck_goal_source  # imports torch: only when needed
-
-        follow = replace(follow, neck_goal=neck_goal_source(agent=agent))
+        follow = replace(follow, neck_goal=cem_neck_goal(agent))
         ctl = make_controller("nprs-gd", agent)
     else:
         ctl = make_controller(controller, agent)

@@ -73,7 +73,9 @@ class PhysicsOptions:
     """Parameters of the physics control loop (units: m, rad, rad/s, s)."""
 
     frame_cost: float = 1.0
-    """mink FrameTask position cost of each target site."""
+    """mink FrameTask position cost of the reaching effector (the last target)."""
+    junction_cost: float = 1.0
+    """mink FrameTask position cost of a junction target (the two-arm neck goal)."""
     com_cost: float = 0.1
     """mink ComTask cost (x and z) of the COM terms."""
     grip_cost: float = 100.0
@@ -93,8 +95,8 @@ class PhysicsOptions:
     """Any |qvel| above this is divergence (rad/s or m/s)."""
 
     def __post_init__(self) -> None:
-        for name in ("frame_cost", "com_cost", "grip_cost", "slack", "integral_gain", "max_bias", "fall_distance",
-                     "limit_tolerance", "max_speed"):
+        for name in ("frame_cost", "junction_cost", "com_cost", "grip_cost", "slack", "integral_gain", "max_bias",
+                     "fall_distance", "limit_tolerance", "max_speed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "physics options", name, value, "must be a positive finite number")
@@ -137,8 +139,10 @@ class MinkLocalPhase:
                   if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and m.joint(j).name not in ROOT_JOINTS]
         rate = {name: self._rate(scene.agent, name) for name in hinges}
         self.limits = [mink.ConfigurationLimit(m), mink.VelocityLimit(m, rate)]
-        self.frame_tasks = {node: mink.FrameTask(node, "site", position_cost=[options.frame_cost, 0.0,
-                                                                             options.frame_cost],
+        def cost(node: str) -> float:
+            return options.frame_cost if node in scene.agent.effectors else options.junction_cost
+
+        self.frame_tasks = {node: mink.FrameTask(node, "site", position_cost=[cost(node), 0.0, cost(node)],
                                                  orientation_cost=0.0)
                             for node in scene.agent.nodes}
         self.com_task = mink.ComTask(cost=[options.com_cost, 0.0, options.com_cost])
