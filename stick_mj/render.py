@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,8 +111,7 @@ class VideoRecorder:
         plane_y: float = 0.0,
     ):
         options.check()
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        import mujoco
+        import mujoco  # its GL backend was fixed at first import: MUJOCO_GL=egl (CLI, ./run, tests)
 
         self._mujoco = mujoco
         self.path = Path(path)
