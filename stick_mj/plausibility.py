@@ -63,7 +63,7 @@ SATURATED = 0.99
 
 @dataclass(frozen=True)
 class Thresholds:
-    """Limits of a plausible plan (units: rad, fraction, fraction, fraction, fraction, m, m)."""
+    """Limits of a plausible plan (units in field order: rad, rad, fraction, x forcerange, fraction, m, m)."""
 
     max_error: float = 0.2
     max_rms_error: float = 0.08
