@@ -157,11 +157,17 @@ def test_plot_policy_cli_writes_the_figures(tmp_path):
     assert result.returncode == 0, result.stderr
     for name in ("distance.png", "direction.png", "texture.png"):
         assert (tmp_path / "img" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plot_policy_cli_rejects_a_bad_weights_file(tmp_path, capsys):
+    from stick_mj.cli import main
+
     bad = tmp_path / "bad.safetensors"
     bad.write_text("{}")
-    result = _cli("plot-policy", "--weights", str(bad), "--out", str(tmp_path / "img2"))
-    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "bad.safetensors" in result.stderr
-    assert not (tmp_path / "img2").exists()
+    assert main(["plot-policy", "--weights", str(bad), "--out", str(tmp_path / "img")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.safetensors" in err
+    assert not (tmp_path / "img").exists()
 
 
 def test_sides_from_planner_signs_and_names():

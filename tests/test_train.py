@@ -123,16 +123,18 @@ def test_ctrl_c_saves_a_checkpoint_and_resume_finishes_the_same(tmp_path):
     np.testing.assert_array_equal(NeckPolicy.load(tmp_path / "run" / "left.safetensors").theta, straight.theta)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(("flags", "message"), [
     (["--holding", "up"], "--holding='up': must be left or right"),
     (["--elite-frac", "0"], "--elite-frac=0.0"),
     (["--resume"], "no checkpoint to resume from"),
 ])
-def test_bad_arguments_give_one_line_errors(tmp_path, flags, message):
-    proc = _script(*flags, "--out", str(tmp_path / "x"))
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 2 and err.count("\n") == 1 and message in err, err
+def test_bad_arguments_give_one_line_errors(tmp_path, capsys, flags, message):
+    from train.cem_neck import main
+
+    assert main([*flags, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert not (tmp_path / "x").exists()
 
 
 def test_resume_rejects_a_changed_training_argument(tmp_path):
