@@ -7,7 +7,7 @@ turns and the feet hang free (the grasp rule is :mod:`tasks.climbing`'s). Its ac
 the wrists and ankles, the neck and hip junctions (unbounded) and the elbows, the waist and
 the knees (bounded).
 
-Tasks (all tagged ``benchmarking`` and ``hard``: the 4.6 kg body saturates the actuators
+Tasks (all tagged ``benchmarking`` and ``hard``: the 4.8 kg body saturates the actuators
 when it has to be held out sideways, so even ``reach`` is not reliably solved by the scripted
 planner; distances in lengths of the *arms*, 0.8 m, since the hands do the reaching):
 
