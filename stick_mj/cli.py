@@ -116,8 +116,9 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("climb", help="climb a route (the main job): physics by default, with summary, video, rerun")
     p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
-    p.add_argument("--controller", default="nprs-gd",
-                   help="gd, relax-gd, nprs-gd, csrs-gd, or cem (two_arm: NPRS-GD with the CEM neck policy)")
+    p.add_argument("--controller", default=None,
+                   help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd "
+                        "(default: cem for an agent of two chains, nprs-gd otherwise)")
     p.add_argument("--backend", default="physics", choices=["physics", "kinematic"],
                    help="physics: MuJoCo under gravity; kinematic: the report's exact kinematic body")
     p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
@@ -148,7 +149,8 @@ def run_climb(args: argparse.Namespace) -> int:
     outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
                            video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
-    summary = climb(agent, route, args.controller, args.backend, args.seed, args.max_ticks, outputs)
+    controller = args.controller or ("cem" if len(agent.chains) == 2 else "nprs-gd")
+    summary = climb(agent, route, controller, args.backend, args.seed, args.max_ticks, outputs)
     if not args.quiet:
         print(format_summary(summary))
     return 0 if summary["reached_finish"] else 1

@@ -31,7 +31,7 @@ def test_short_route_in_physics_with_every_output(tmp_path: Path):
     assert "finish reached   yes" in run.stdout
     s = json.loads(summary_path.read_text())
     assert (s["agent"], s["route"], s["controller"], s["backend"], s["seed"]) == \
-        ("two_arm", "short", "nprs-gd", "physics", 0)
+        ("two_arm", "short", "cem", "physics", 0)
     assert s["reached_finish"] and s["holds_reached"] == s["holds_total"] == 3
     assert s["falls"] == 0 and s["joint_limit_violations"] == 0 and s["stuck_moves"] == 0
     assert 0 < s["peak_actuator_force"] <= s["forcerange"] and s["max_tracking_error_rad"] > 0
