@@ -1,6 +1,6 @@
 """Benchmark: how much faster than simulated real time a physics climb runs (issue 4).
 
-    .venv/bin/python scripts/bench_physics.py                  # two_arm and chain4, nprs-gd, seed 0
+    .venv/bin/python scripts/bench_physics.py                  # two_arm cem and nprs-gd, chain4 nprs-gd; seed 0
     .venv/bin/python scripts/bench_physics.py --cases two_arm:nprs-gd --repeat 3
 
 For each case it climbs the standard route twice: headless, and with the MP4 video
@@ -43,7 +43,7 @@ def run(agent_name: str, controller: str, video: bool) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", nargs="+", default=["two_arm:nprs-gd", "chain4:nprs-gd"])
+    ap.add_argument("--cases", nargs="+", default=["two_arm:cem", "two_arm:nprs-gd", "chain4:nprs-gd"])
     ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared: figures are noisy under load)")
