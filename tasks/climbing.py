@@ -342,6 +342,16 @@ class Climb(base.Task):
         return self._route
 
     @property
+    def visualize_reward(self) -> bool:
+        return False
+
+    @visualize_reward.setter
+    def visualize_reward(self, value: bool) -> None:
+        # dm_control recolours materials named self/effector/target; these scenes have none
+        if value:
+            raise ValueError("climbing tasks do not visualise the reward (tag no_reward_visualization)")
+
+    @property
     def progress(self) -> int:
         """Number of holds of the sequence reached in this episode."""
         return self._progress

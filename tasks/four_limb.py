@@ -54,7 +54,7 @@ class Physics(climbing.Physics):
         return self.data.site_xpos[self.scene.node_site["hip"]][[0, 2]].copy()
 
 
-@SUITE.add("benchmarking", "hard")
+@SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
     """Grab one randomly placed reachable hold from the start hold."""
     agent = four_limb()
@@ -63,14 +63,14 @@ def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=
                                 environment_kwargs, Physics)
 
 
-@SUITE.add("benchmarking", "hard")
+@SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
     """Climb the report's standard route (Figure 17) hand over hand; only the initial pose is random."""
     return climbing.environment(four_limb(), load_route("standard"), None, time_limit, random, environment_kwargs,
                                 Physics)
 
 
-@SUITE.add("benchmarking", "hard")
+@SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
                  n_holds: int = RANDOM_ROUTE_HOLDS) -> control.Environment:
     """Climb a reachable zig-zag of ``n_holds`` holds drawn from the task's seed every episode."""

@@ -8,7 +8,7 @@ env = suite.load("two_arm", "reach", task_kwargs={"random": 0})
 Each domain module (:mod:`tasks.chain4`, :mod:`tasks.two_arm`, :mod:`tasks.four_limb`) holds ``SUITE``, a
 ``containers.TaggedTasks`` of task factories ``(time_limit=..., random=None,
 environment_kwargs=None, **task options)`` returning a ``control.Environment``. The tags
-``benchmarking``, ``easy`` and ``hard`` give the subsets below.
+``benchmarking``, ``easy``, ``hard`` and ``no_reward_visualization`` give the subsets below.
 """
 
 from __future__ import annotations
@@ -38,6 +38,9 @@ BENCHMARKING = _get_tasks("benchmarking")
 EASY = _get_tasks("easy")
 HARD = _get_tasks("hard")
 EXTRA = tuple(sorted(set(ALL_TASKS) - set(BENCHMARKING)))
+NO_REWARD_VIZ = _get_tasks("no_reward_visualization")
+"""Tasks whose bodies are not recoloured by the reward (all, so far: no ``visualize_reward``)."""
+REWARD_VIZ = tuple(sorted(set(ALL_TASKS) - set(NO_REWARD_VIZ)))
 
 TASKS_BY_DOMAIN: dict[str, tuple[str, ...]] = {}
 for _domain, _task in ALL_TASKS:

@@ -49,7 +49,7 @@ class Physics(climbing.Physics):
         return self.neck_position() - self.pivot_position()
 
 
-@SUITE.add("benchmarking", "easy")
+@SUITE.add("benchmarking", "easy", "no_reward_visualization")
 def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
     """Grab one randomly placed reachable hold from the start hold."""
     agent = two_arm()
@@ -58,14 +58,14 @@ def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=
                                 environment_kwargs, Physics)
 
 
-@SUITE.add("benchmarking", "hard")
+@SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
     """Climb the report's standard route (Figure 17); only the initial pose is random."""
     return climbing.environment(two_arm(), load_route("standard"), None, time_limit, random, environment_kwargs,
                                 Physics)
 
 
-@SUITE.add("benchmarking", "hard")
+@SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
                  n_holds: int = RANDOM_ROUTE_HOLDS) -> control.Environment:
     """Climb a reachable zig-zag of ``n_holds`` holds drawn from the task's seed every episode."""

@@ -58,6 +58,9 @@ def test_constants():
         assert {"reach", "standard_route", "random_route"} <= set(suite.TASKS_BY_DOMAIN[domain])
     assert set(suite.EASY) | set(suite.HARD) <= set(suite.ALL_TASKS)
     assert set(suite.BENCHMARKING) == set(suite.ALL_TASKS)
+    assert set(suite.NO_REWARD_VIZ) == set(suite.ALL_TASKS) and not suite.REWARD_VIZ
+    with pytest.raises(ValueError, match="no_reward_visualization"):
+        load("chain4", "reach").task.visualize_reward = True
 
 
 def test_unknown_names_and_bad_options_raise():
