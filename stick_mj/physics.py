@@ -250,6 +250,7 @@ class PhysicsBackend:
         self.ticks = 0
         self._rootings: dict[str, Rooting] = {}
         self._forcerange = np.abs(self.model.actuator_forcerange).max(axis=1)
+        self._inv_forcerange = 1.0 / self._forcerange
         self._limited = self.model.jnt_limited.astype(bool) & (self.model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
         self._limited_adr = self.model.jnt_qposadr[self._limited]
         self._limited_range = self.model.jnt_range[self._limited]
@@ -257,6 +258,9 @@ class PhysicsBackend:
         self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
                        for e in agent.effectors}
         self._free_wrist: dict[str, float] = {}
+        self._qpos_maps: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._root_xz = np.array([m.jnt_qposadr[m.joint(name).id] for name in ROOT_JOINTS[:2]])
+        self._warnings = [int(w) for w in _WARNINGS]
         self.relaxing: Callable[[], bool] | None = None
         """Set by the caller for ``relax-gd``: whether the controller relaxes this tick."""
 
@@ -339,12 +343,30 @@ class PhysicsBackend:
         if self.relaxing is not None and self.relaxing():
             targets = []
         r = self.rooting
-        qpos = self.scene.qpos_from(r, self.q_ref, self.effector_position(r.pivot),
-                                    self.scene.hand_angles(self.data.qpos))
+        qpos = self._reference_qpos()
         dq = self.local.step(qpos, self.data.eq_active, r, targets, com_target_x) - self.q_ref
         # qpos_from and back may land on another 2 pi branch of the absolute angles; a step is small
         dq[r.first_joint] = np.remainder(dq[r.first_joint] + math.pi, 2 * math.pi) - math.pi
         return dq
+
+    def _reference_qpos(self) -> np.ndarray:
+        """``Scene.qpos_from(rooting, q_ref, actual pivot, actual hand angles)``, fast.
+
+        The hinges are affine in ``(q, hand angles)`` (cached per rooting); the planar
+        root's slides are the root effector's position, by forward kinematics.
+        """
+        r = self.rooting
+        if r.pivot not in self._qpos_maps:
+            n, k = r.n, len(self.agent.effectors)
+            base = self.scene.qpos_from(r, np.zeros(n), np.zeros(2), np.zeros(k))
+            cols = [self.scene.qpos_from(r, e[:n], np.zeros(2), e[n:]) - base for e in np.eye(n + k)]
+            self._qpos_maps[r.pivot] = (np.stack(cols, axis=1), base)
+        L, base = self._qpos_maps[r.pivot]
+        x = np.concatenate([self.q_ref, self.scene.hand_angles(self.data.qpos)])
+        qpos = L @ x + base
+        pivot = self.effector_position(r.pivot)
+        qpos[self._root_xz] = r.point(self.q_ref, pivot, r.vertex_of[self.agent.root])
+        return qpos
 
     def realise(self, dq: np.ndarray) -> bool:
         """Move the reference by ``dq``, servo the body to it for one control tick; False once diverged."""
@@ -376,14 +398,14 @@ class PhysicsBackend:
     def _check(self) -> bool:
         d, o = self.data, self.options
         problem = ""
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            problem = "non-finite state"
-        elif np.abs(d.qvel).max(initial=0.0) > o.max_speed:
-            problem = f"speed above {o.max_speed}"
+        speed = float(np.abs(d.qvel).max(initial=0.0))
+        if not (speed <= o.max_speed and np.isfinite(d.qpos).all()):  # NaN fails the comparison too
+            problem = "non-finite state" if not np.isfinite(speed) or not np.isfinite(d.qpos).all() \
+                else f"speed above {o.max_speed}"
         else:
-            for w in _WARNINGS:
+            for w in self._warnings:
                 if d.warning[w].number:
-                    problem = f"MuJoCo warning {w.name}"
+                    problem = f"MuJoCo warning {mujoco.mjtWarning(w).name}"
                     break
         if problem:
             self.metrics.diverged = True
@@ -392,7 +414,7 @@ class PhysicsBackend:
         mt = self.metrics
         force = np.abs(d.actuator_force)
         mt.peak_force = max(mt.peak_force, float(force.max()))
-        ratio = float((force / self._forcerange).max())
+        ratio = float((force * self._inv_forcerange).max())
         mt.peak_force_ratio = max(mt.peak_force_ratio, ratio)
         mt.saturated_ticks += ratio > 0.999
         q, _ = self.actual_pose()
@@ -402,8 +424,10 @@ class PhysicsBackend:
         if ((qj < self._limited_range[:, 0] - tol) | (qj > self._limited_range[:, 1] + tol)).any():
             mt.joint_limit_violations += 1
         grips = self.grips()
-        slipped = any(np.linalg.norm(self.effector_position(e) - self._grabbed_at[e]) > o.fall_distance
-                      for e in grips)
+        slipped = False
+        for e in grips:
+            dx, dz = self.effector_position(e) - self._grabbed_at[e]
+            slipped |= dx * dx + dz * dz > o.fall_distance ** 2
         fallen = not grips or slipped
         if fallen and not self._fallen:
             mt.falls += 1
