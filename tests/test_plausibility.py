@@ -120,7 +120,8 @@ def test_kinematic_climb_plan_replays_plausibly(tmp_path, agent):
     and the physics replay makes the same grabs."""
     path = tmp_path / "plan.json"
     out = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--backend", "kinematic", "--agent", agent,
-                          "--route", "short", "--seed", "1", "--plan", str(path), "--quiet"],
+                          "--route", "short", "--controller", "nprs-gd", "--seed", "1", "--plan", str(path),
+                          "--quiet"],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     plan = read_plan(path)
