@@ -1,0 +1,37 @@
+"""Shipped assets stay valid: example agents climb, exported MJCF is what build_scene makes."""
+
+from pathlib import Path
+
+import mujoco
+import pytest
+
+from stick_mj.agents import load_agent
+from stick_mj.climb import climb
+from stick_mj.routes import builtin_routes, load_route
+from stick_mj.scene import SceneOptions, build_scene
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+
+
+@pytest.mark.parametrize("path", sorted((ASSETS / "agents").glob("*.json")), ids=lambda p: p.stem)
+def test_example_agent_climbs_the_short_route(path):
+    agent = load_agent(str(path))
+    summary = climb(agent, load_route("short"), controller="nprs-gd", backend="kinematic", seed=0)
+    assert summary["reached_finish"] and summary["joint_limit_violations"] == 0
+
+
+@pytest.mark.parametrize("name", builtin_routes())
+def test_builtin_routes_load(name):
+    route = load_route(name)
+    route.check_agent(load_agent("two_arm"))
+
+
+@pytest.mark.parametrize("path", sorted((ASSETS / "mjcf").glob("*.xml")), ids=lambda p: p.stem)
+def test_exported_mjcf_is_up_to_date(path):
+    """Regenerate with: stick-mj model --agent AGENT --route ROUTE -o assets/mjcf/AGENT_ROUTE.xml"""
+    agent_name, route_name = path.stem.rsplit("_", 1)
+    scene = build_scene(load_agent(agent_name), load_route(route_name), SceneOptions())
+    assert path.read_text() == scene.to_xml()
+    model = mujoco.MjModel.from_xml_path(str(path))
+    assert (model.nbody, model.njnt, model.nu, model.neq) == (
+        scene.model.nbody, scene.model.njnt, scene.model.nu, scene.model.neq)
