@@ -304,7 +304,8 @@ def markdown_table(table: Sequence[dict]) -> str:
 
 
 def plot(table: Sequence[dict], path: Path) -> None:
-    """Success rate and ticks per move (mean, with the p95 as a whisker) per configuration."""
+    """Route progress (mean holds reached / holds total, labelled with the success rate) and
+    ticks per move (mean, with the p95 as a whisker) per configuration."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -319,14 +320,17 @@ def plot(table: Sequence[dict], path: Path) -> None:
     for k, b in enumerate(backends):
         rows = [by.get((label, b)) for label in labels]
         offset = x + (k - (len(backends) - 1) / 2) * width
-        success = [r["success_rate"] if r else 0.0 for r in rows]
-        axes[0].bar(offset, success, width, label=b)
+        progress = [r["holds_reached"] / r["holds_total"] if r else 0.0 for r in rows]
+        axes[0].bar(offset, progress, width, label=b)
+        for xi, yi, r in zip(offset, progress, rows, strict=True):
+            if r:
+                axes[0].text(xi, yi + 0.02, f"{r['success_rate']:.0%}", ha="center", fontsize=7)
         mean = [(r["mean_ticks_per_move"] or 0.0) if r else 0.0 for r in rows]
         p95 = [(r["p95_ticks_per_move"] or 0.0) if r else 0.0 for r in rows]
         axes[1].bar(offset, mean, width, label=b)
         axes[1].errorbar(offset, mean, yerr=[np.zeros(len(mean)), np.subtract(p95, mean)], fmt="none",
                          ecolor="black", capsize=3)
-    axes[0].set_ylabel("success rate (finish reached)")
+    axes[0].set_ylabel("holds reached / route length (label: success rate)")
     axes[0].set_ylim(0, 1.25)
     axes[1].set_ylabel("ticks per reached move (mean, whisker: p95)")
     for ax in axes:
