@@ -30,12 +30,9 @@ import numpy as np
 
 from stick_mj.agents import Agent
 from stick_mj.kinematics import Rooting
-from stick_mj.planner import Planner, make_controller
+from stick_mj.planner import SLACK, Planner, make_controller
 from stick_mj.policy import arm_lengths, batched_forward, decode, encode, region
 from stick_mj.sampling import pivot_side
-
-SLACK = 0.01
-"""Reach tolerance, m ([2020] GOAL_REACHED_SLACK)."""
 
 
 @dataclass(frozen=True)
