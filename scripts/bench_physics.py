@@ -8,7 +8,8 @@ For each case it climbs the standard route twice: headless, and with the MP4 vid
 ``sim / wall`` and the same factor from the process's own CPU time (``sim / cpu``: less
 sensitive to other load on a shared machine; the video's encoder runs in a separate ffmpeg
 process and is not in it). BLAS and llvmpipe are pinned to one thread, so the headless run
-uses one core. The best of ``--repeat`` runs is reported.
+uses one core. Each case first climbs the short route once (imports, policy weights, GL
+context: start-up, not climbing); the best of ``--repeat`` runs is reported.
 """
 
 from __future__ import annotations
@@ -26,12 +27,12 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 
-def run(agent_name: str, controller: str, video: bool) -> dict:
+def run(agent_name: str, controller: str, video: bool, route_name: str = "standard") -> dict:
     from stick_mj.agents import load_agent
     from stick_mj.climb import ClimbOutputs, climb
     from stick_mj.routes import load_route
 
-    agent, route = load_agent(agent_name), load_route("standard")
+    agent, route = load_agent(agent_name), load_route(route_name)
     with tempfile.TemporaryDirectory() as tmp:
         outputs = ClimbOutputs(video=Path(tmp) / "bench.mp4" if video else None)
         wall, cpu = time.perf_counter(), time.process_time()
@@ -51,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|---|---|---|")
     for case in args.cases:
         agent, controller = case.split(":", 1)
+        run(agent, controller, True, "short")  # warm-up: imports (torch for cem), weights, GL context
         for video in (False, True):
             best = min((run(agent, controller, video) for _ in range(args.repeat)), key=lambda r: r["wall"])
             mode = "video 640x480@30" if video else "headless"
