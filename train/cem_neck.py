@@ -82,9 +82,14 @@ class Args:
 RESUMABLE = {"generations", "workers", "out", "resume", "checkpoint_every", "progress"}
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def parse_args(argv: list[str] | None = None) -> tuple[Args, set[str]]:
     """The dataclass from the command line, and the names of the flags that were given."""
-    parser = argparse.ArgumentParser(prog="python -m train.cem_neck", description=__doc__.split("\n\n")[0])
+    parser = _Parser(prog="python -m train.cem_neck", description=__doc__.split("\n\n")[0])
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
