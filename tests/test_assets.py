@@ -35,3 +35,16 @@ def test_exported_mjcf_is_up_to_date(path):
     model = mujoco.MjModel.from_xml_path(str(path))
     assert (model.nbody, model.njnt, model.nu, model.neq) == (
         scene.model.nbody, scene.model.njnt, scene.model.nu, scene.model.neq)
+
+
+def test_atomic_outputs_have_ordinary_permissions(tmp_path):
+    import os
+
+    from stick_mj.atomic import write_text
+
+    umask = os.umask(0o022)
+    try:
+        write_text(tmp_path / "out.json", "{}")
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "out.json").stat().st_mode & 0o777 == 0o644
