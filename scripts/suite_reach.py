@@ -47,19 +47,22 @@ def reach_table(seeds: int) -> None:
 
 
 def route_table(seeds: int) -> None:
-    print(f"\n{'task':24} {'finished':>9} {'holds reached (median)':>23} {'wall s':>7}")
-    for domain in suite.TASKS_BY_DOMAIN:
-        for task in ("random_route", "standard_route"):
-            finished, holds = 0, []
-            start = time.perf_counter()
-            for seed in range(seeds):
-                env = suite.load(domain, task, task_kwargs={"random": seed})
-                finished += run_episode(env, PlannerPolicy(env.physics, seed=seed))[0]
-                holds.append(env.task.progress)
-            total = len(env.task.route.sequence)
-            wall = time.perf_counter() - start
-            print(f"{domain + '/' + task:24} {finished:>4d} / {seeds:<3d} {np.median(holds):>16.0f} / {total:<4d} "
-                  f"{wall:>7.1f}")
+    print(f"\n{'task':24} {'controller':10} {'finished':>9} {'holds reached (median)':>23} {'wall s':>7}")
+    runs = [(domain, task, "nprs-gd") for domain in suite.TASKS_BY_DOMAIN
+            for task in ("random_route", "standard_route")]
+    if all((POLICIES_DIR / f"{side}.safetensors").exists() for side in ("left", "right")):
+        runs += [("two_arm", task, "cem") for task in ("random_route", "standard_route")]
+    for domain, task, controller in runs:
+        finished, holds = 0, []
+        start = time.perf_counter()
+        for seed in range(seeds):
+            env = suite.load(domain, task, task_kwargs={"random": seed})
+            finished += run_episode(env, PlannerPolicy(env.physics, controller, seed=seed))[0]
+            holds.append(env.task.progress)
+        total = len(env.task.route.sequence)
+        wall = time.perf_counter() - start
+        print(f"{domain + '/' + task:24} {controller:10} {finished:>4d} / {seeds:<3d} "
+              f"{np.median(holds):>16.0f} / {total:<4d} {wall:>7.1f}")
 
 
 def speed_table(steps: int = 2000) -> None:

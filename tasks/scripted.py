@@ -27,8 +27,9 @@ policy first *matches hands* (report 3.8): its target is the pivot's own hold, w
 environment lets the free hand grab (see :mod:`tasks.climbing`). The neck goal of
 ``two_arm`` is the planner's :func:`~stick_mj.planner.default_neck_goal` (a geometric
 heuristic, as the route follower uses); ``controller="cem"`` is the report's 3.9 controller,
-NPRS-GD with the CEM-trained neck networks (:func:`cem_neck_goal`); any other
-:data:`~stick_mj.planner.NeckGoal` can be passed.
+NPRS-GD with the CEM-trained neck networks, exactly as ``stick-mj climb --controller cem``
+(:func:`stick_mj.climb.cem_neck_goal`: the networks, and the heuristic for matching moves,
+where they were never trained); any other :data:`~stick_mj.planner.NeckGoal` can be passed.
 """
 
 from __future__ import annotations
@@ -38,7 +39,6 @@ import math
 import dm_env
 import numpy as np
 
-from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions
 from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
@@ -47,29 +47,6 @@ from tasks.climbing import Physics
 LOCAL_PHASES = ("mink", "gd")
 CEM = "cem"
 """The report's 3.9 controller for two_arm: NPRS-GD with the CEM-trained neck policy."""
-
-
-def cem_neck_goal(agent: Agent) -> NeckGoal:
-    """The report's CEM-trained neck networks (shipped weights) as a :data:`NeckGoal`.
-
-    The planner's side +1 is the left hand holding (:func:`stick_mj.sampling.pivot_side`).
-    Each side's network is loaded (and checked against ``agent``) when that side first
-    holds, so ``reach``, where only the left hand ever holds, needs only the left one. A
-    missing or mismatched file raises :class:`~stick_mj.exceptions.PolicyError` then.
-    """
-    from stick_mj.policy import default_policy
-
-    nets = {}
-
-    def neck_goal(pivot: np.ndarray, hand_goal: np.ndarray, side: int) -> np.ndarray:
-        holding = "left" if side > 0 else "right"
-        if holding not in nets:
-            net = default_policy(holding)
-            net.check_agent(agent, f"{holding} policy")
-            nets[holding] = net
-        return nets[holding](pivot, hand_goal)
-
-    return neck_goal
 
 
 class PlannerPolicy:
@@ -88,6 +65,8 @@ class PlannerPolicy:
                 raise field_error(PlannerError, "scripted policy", "controller", CEM,
                                   f"is NPRS-GD with the trained neck policy: a two-arm agent (not {agent.name}) "
                                   "and no other neck_goal")
+            from stick_mj.climb import cem_neck_goal  # the main job's (imports torch: only when needed)
+
             neck_goal = cem_neck_goal(agent)
             controller = "nprs-gd"
         self.controller = make_controller(controller, agent, **controller_options)

@@ -284,21 +284,18 @@ def test_scripted_policy_rejects_bad_options():
 
 @pytest.mark.slow
 def test_cem_controller_uses_the_shipped_neck_policy():
-    """two_arm with the report's 3.9 controller: finishes reach (only the left hand ever holds)
-    if the left network is shipped; a route needs the right one too, else a PolicyError
-    names the missing file when the right hand first holds."""
-    shipped = {side: (POLICIES_DIR / f"{side}.safetensors").exists() for side in ("left", "right")}
-    if shipped["left"]:
-        finished = 0
-        for seed in range(20):
-            env = load("two_arm", "reach", seed=seed, time_limit=10.0)
-            finished += run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=seed))[0]
-        assert finished >= 19
-    if not all(shipped.values()):
-        env = load("two_arm", "random_route", seed=0, time_limit=40.0)
-        missing = "left" if not shipped["left"] else "right"
-        with pytest.raises(PolicyError, match=f"{missing}.safetensors: .*no such file"):
-            run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=0))
+    """two_arm with the report's 3.9 controller finishes reach, or says which weights are missing."""
+    missing = [side for side in ("left", "right") if not (POLICIES_DIR / f"{side}.safetensors").exists()]
+    env = load("two_arm", "reach", seed=0, time_limit=10.0)
+    if missing:
+        with pytest.raises(PolicyError, match=f"{missing[0]}.safetensors: .*no such file"):
+            PlannerPolicy(env.physics, controller="cem")
+        return
+    finished = 0
+    for seed in range(20):
+        env = load("two_arm", "reach", seed=seed, time_limit=10.0)
+        finished += run_episode(env, PlannerPolicy(env.physics, controller="cem", seed=seed))[0]
+    assert finished >= 19
 
 
 @pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
