@@ -286,7 +286,13 @@ class PhysicsBackend:
             self._grabbed_at[effector] = self.effector_position(effector)
         self.rooting = rooting
         self._actual = None
+        # the reference on the actual pose's 2 pi branch: the qpos map may land a whole turn away
+        # (e.g. when the pivot is not the model's root), which would wind up the servo's integral
+        q_actual, _ = self.actual_pose()
         self.q_ref = np.asarray(q, dtype=float).copy()
+        first = rooting.first_joint
+        turn = self.q_ref[first] - q_actual[first]
+        self.q_ref[first] = q_actual[first] + np.remainder(turn + math.pi, 2 * math.pi) - math.pi
         self.bias = np.zeros_like(self.q_ref)
         self.q_cmd = self.q_ref.copy()
         self._free_wrist = {e: float(self.data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}

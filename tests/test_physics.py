@@ -135,3 +135,15 @@ def test_letting_go_of_every_hold_is_a_fall(allow):
         assert all(ok) and be.com()[1] < z0 - 0.1  # free fall: ~0.2 m in 0.2 s
     else:
         assert ok[0] is False and "does not allow falling" in be.metrics.divergence
+
+
+@pytest.mark.parametrize("make", [chain4, two_arm])
+def test_a_climb_starting_on_the_non_root_hand_tracks_its_reference(make):
+    """The right hand is not the model's root: its rooting's qpos map lands a turn away."""
+    from stick_mj.climb import climb
+
+    route = route_from_dict({"name": "right_start", "holds": {"s": [0.0, -0.1], "a": [-0.3, 0.0], "b": [-0.5, 0.2]},
+                             "start": {"right_hand": "s"}, "sequence": ["a", "b"]})
+    summary = climb(make(), route, controller="nprs-gd", backend="physics", seed=0)
+    assert summary["reached_finish"] and summary["falls"] == 0
+    assert summary["max_tracking_error_rad"] < 0.5
