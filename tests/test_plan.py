@@ -157,3 +157,22 @@ def test_the_documented_example_is_a_valid_plan():
     example = text.split("```json", 1)[1].split("```", 1)[0]
     plan = plan_from_dict(json.loads(example), "docs/plausibility.md")
     assert plan.ticks == 2 and plan.grips(0) == [("left_hand", "a")]
+
+
+def test_recorder_turns_grip_changes_into_valid_events():
+    from stick_mj.plan import PlanRecorder
+
+    agent, route = load_agent("chain4"), load_route("standard")
+    rooting = Rooting(agent, "left_hand")
+    q, pivot = np.array([-math.pi / 2, 0.1, 0.2, 0.1]), np.array(route.holds["start"])
+    rec = PlanRecorder(agent, route)
+    rec.observe(0, "left_hand", q, pivot, {"left_hand": "start"})
+    rec.observe(1, "left_hand", q, pivot, {"left_hand": "start"})
+    rec.observe(1, "left_hand", q, pivot, {"left_hand": "start", "right_hand": "o"})  # a grasp: same tick
+    rec.observe(2, "left_hand", q, pivot, {"left_hand": "o", "right_hand": "o"})  # a hand changing holds
+    plan = rec.plan({"seed": 3})
+    assert plan.ticks == 2 and plan.meta == {"seed": 3}
+    assert [(e.tick, e.type, e.effector, e.hold) for e in plan.events] == [
+        (0, "grab", "left_hand", "start"), (1, "grab", "right_hand", "o"),
+        (2, "release", "left_hand", "start"), (2, "grab", "left_hand", "o")]
+    assert np.allclose(plan.q, q) and np.allclose(rooting.point(plan.q[2], plan.root[2], 0), pivot)
