@@ -24,7 +24,8 @@ the last grab form an unfinished move.
 
 :func:`from_pivot_rooted` turns the planner's per-tick pivot-rooted ``q`` into canonical
 poses with :meth:`Rooting.convert` and unwraps the absolute angles, which the pivot switch
-shifts by multiples of 2 pi (a bookkeeping jump, not a motion).
+shifts by multiples of 2 pi (a bookkeeping jump, not a motion). :class:`PlanRecorder` builds
+a plan from a climb's per-tick observations (``stick-mj climb --plan``).
 """
 
 from __future__ import annotations
