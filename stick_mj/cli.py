@@ -173,10 +173,13 @@ def run_experiment(args: argparse.Namespace) -> int:
     import shlex
 
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from stick_mj.exceptions import PlannerError, field_error
     from stick_mj.experiment import jobs_for, run_experiment, write_outputs
     from stick_mj.routes import load_route
 
     load_route(args.route)  # a bad route fails here, not in every worker
+    if args.workers is not None and args.workers < 1:
+        raise field_error(PlannerError, "--workers", "workers", args.workers, "must be at least 1")
     jobs, notes = jobs_for(args.seeds, args.route, args.controllers, args.backends)
     for note in notes:
         print(f"stick-mj experiment: {note}", file=sys.stderr)

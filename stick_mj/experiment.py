@@ -227,9 +227,9 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
 
 def run_experiment(jobs: Sequence[Job], workers: int | None = None, progress: bool = False) -> list[dict]:
     """Run every job (in ``workers`` processes; 1 = in this process); rows in job order."""
-    workers = workers or os.cpu_count() or 1
-    if workers < 1:
+    if workers is not None and workers < 1:
         raise field_error(PlannerError, "--workers", "workers", workers, "must be at least 1")
+    workers = workers or os.cpu_count() or 1
     bar = None
     if progress:
         from tqdm import tqdm

@@ -89,3 +89,10 @@ def test_experiment_cli_tiny_config(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "stick_mj.cli", "experiment", "--seeds", "2", "--out", str(tmp_path),
                           "--controllers", "nope"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+
+
+def test_workers_must_be_positive():
+    from stick_mj.experiment import run_experiment
+
+    with pytest.raises(PlannerError, match="workers=0"):
+        run_experiment([], workers=0)
