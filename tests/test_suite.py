@@ -1,23 +1,21 @@
 """The climbing task suite: every task held to dm_control's suite invariants.
 
 In the style of dm_control's own suite_test.py: each test runs for every (domain, task) of
-``suite.ALL_TASKS``. Episodes are short (``time_limit``) to keep the module fast.
+``suite.ALL_TASKS``. Episodes are short (``time_limit``) to keep the module fast. Rendering
+is offscreen through EGL (``MUJOCO_GL``, set by conftest.py).
 """
 
-import os
 import re
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
+import pytest
+from dm_control.rl import control
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from dm_control.rl import control  # noqa: E402
-
-from stick_mj.exceptions import PlannerError, PolicyError, RouteError  # noqa: E402
-from stick_mj.policy import POLICIES_DIR  # noqa: E402
-from tasks import climbing, suite  # noqa: E402
-from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
+from stick_mj.exceptions import PlannerError, PolicyError, RouteError
+from stick_mj.policy import POLICIES_DIR
+from tasks import climbing, suite
+from tasks.scripted import PlannerPolicy, run_episode
 
 TIME_LIMIT = 0.4  # 20 control steps of 0.02 s
 TASKS = [pytest.param(d, t, id=f"{d}-{t}") for d, t in suite.ALL_TASKS]
