@@ -35,8 +35,8 @@ import multiprocessing  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
+from multiprocessing.connection import Connection  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -131,47 +131,72 @@ def args_to_json(args: Args) -> dict:
 
 # --- evaluation, in the main process or in workers ----------------------------------------
 
-_EVALUATOR: NeckEvaluator | None = None
-
-
 def make_evaluator(args: Args) -> NeckEvaluator:
     return NeckEvaluator(load_agent(args.agent), args.holding, args.activation,
                          EpisodeConfig(ticks=args.ticks, samples=args.samples))
 
 
-def _init_worker(args: Args) -> None:
-    global _EVALUATOR
+def _serve(conn: Connection, evaluator: NeckEvaluator) -> None:
+    """A worker: score each ``(thetas, episode_seed, sample_seed, n_episodes)`` it is sent
+    until it is sent ``None``; reply ``(True, scores)`` or ``(False, exception)``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
-    _EVALUATOR = make_evaluator(args)
-
-
-def _score_chunk(thetas: np.ndarray, episode_seed: list[int], sample_seed: list[int], n_episodes: int) -> np.ndarray:
-    return _EVALUATOR.score_seeded(thetas, episode_seed, sample_seed, n_episodes)
+    while (job := conn.recv()) is not None:
+        try:
+            conn.send((True, evaluator.score_seeded(*job)))
+        except Exception as exc:  # noqa: BLE001 - handed to the main process, which raises it
+            conn.send((False, exc))
+    conn.close()
 
 
 class Scorer:
-    """Scores a batch of parameter vectors on one generation's episodes, split over workers."""
+    """Scores a batch of parameter vectors on one generation's episodes, split over workers.
+
+    ``workers - 1`` persistent processes are forked once, each with a copy of the evaluator
+    (so its planner caches survive between generations); the main process scores one share
+    itself. A generation sends each worker only its share of the parameters and the seeds
+    (a few tens of kB through a pipe) and reads back its scores: no pool, no queue threads.
+    """
 
     def __init__(self, args: Args):
         self.args = args
         self.evaluator = make_evaluator(args)
-        self.pool = None
-        if args.workers > 1:
-            # fork: workers start in milliseconds and share the loaded modules
-            self.pool = ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("fork"),
-                                            initializer=_init_worker, initargs=(args,))
+        self.workers: list[tuple[multiprocessing.process.BaseProcess, Connection]] = []
+        ctx = multiprocessing.get_context("fork")  # workers start in milliseconds, modules shared
+        for _ in range(args.workers - 1):
+            mine, theirs = ctx.Pipe()
+            proc = ctx.Process(target=_serve, args=(theirs, self.evaluator), daemon=True)
+            proc.start()
+            theirs.close()
+            self.workers.append((proc, mine))
 
     def __call__(self, thetas: np.ndarray, episode_seed: list[int], sample_seed: list[int],
                  n_episodes: int) -> np.ndarray:
-        if self.pool is None:
-            return self.evaluator.score_seeded(thetas, episode_seed, sample_seed, n_episodes)
-        chunks = np.array_split(thetas, min(self.args.workers, len(thetas)))
-        futures = [self.pool.submit(_score_chunk, c, episode_seed, sample_seed, n_episodes) for c in chunks]
-        return np.concatenate([f.result() for f in futures])
+        chunks = np.array_split(thetas, min(len(self.workers) + 1, len(thetas)))
+        # the main process takes the last (never larger) share; the workers the others
+        sent = [conn for _, conn in self.workers[: len(chunks) - 1]]
+        for conn, chunk in zip(sent, chunks[:-1], strict=True):
+            conn.send((chunk, episode_seed, sample_seed, n_episodes))
+        last = self.evaluator.score_seeded(chunks[-1], episode_seed, sample_seed, n_episodes)
+        scores = []
+        for conn in sent:
+            ok, result = conn.recv()
+            if not ok:
+                raise result
+            scores.append(result)
+        return np.concatenate([*scores, last])
 
     def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
+        for _, conn in self.workers:
+            try:
+                conn.send(None)
+            except OSError:  # the worker is already gone
+                pass
+        for proc, conn in self.workers:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+            conn.close()
+        self.workers = []
 
 
 # --- checkpoints and logs -----------------------------------------------------------------
@@ -304,6 +329,7 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
                 save_checkpoint(checkpoint_path, args, state, rows)
     except KeyboardInterrupt:
         save_checkpoint(checkpoint_path, args, state, rows)
+        scorer.close()
         bar.close()
         print(f"interrupted: checkpoint at generation {state['generation']} in {checkpoint_path}", file=sys.stderr)
         raise
