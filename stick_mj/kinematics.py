@@ -95,6 +95,8 @@ class Rooting:
             first[s.start] = True
             C[s, s] = np.tril(np.ones((s.stop - s.start,) * 2))
         self.C = C.astype(self.dtype)
+        self._C_t = np.ascontiguousarray(self.C.T)  # a contiguous operand: a faster small matmul
+        self._tiled: dict[tuple[int, ...], np.ndarray] = {}  # see _tiled_lengths
         self.first_joint = first
         """True for each chain's absolute (always unbounded) joint 0."""
 
@@ -235,12 +237,24 @@ class Rooting:
         ``ex, ey`` are ``(..., n)``; ``X, Y`` are ``(..., k)``, the offsets of the ``k`` row
         points from the pivot (add the pivot to get positions).
         """
-        theta = q @ self.C.T
+        theta = q @ self._C_t
+        lengths = self._tiled_lengths(theta.shape)
         ex = np.cos(theta)
-        ex *= self.lengths
-        ey = np.sin(theta)
-        ey *= self.lengths
+        ex *= lengths
+        ey = np.sin(theta, out=theta)
+        ey *= lengths
         return ex, ey, ex @ rows.T, ey @ rows.T
+
+    def _tiled_lengths(self, shape: tuple[int, ...]) -> np.ndarray:
+        """The link lengths repeated to ``shape`` (..., n), cached per shape: numpy is several
+        times slower on ``(B, n) * (n,)`` than on two ``(B, n)`` arrays (the broadcast's inner
+        loop is only ``n`` long). The few most recent shapes are kept."""
+        out = self._tiled.get(shape)
+        if out is None:
+            if len(self._tiled) >= 8:
+                self._tiled.clear()
+            out = self._tiled[shape] = np.ascontiguousarray(np.broadcast_to(self.lengths, shape))
+        return out
 
     def row_vjp(self, ex: np.ndarray, ey: np.ndarray, rows: np.ndarray, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
         """``sum_r gx_r dX_r/dq + gy_r dY_r/dq``, ``(..., n)``, from :meth:`row_fk`'s ``ex, ey``.

@@ -123,6 +123,20 @@ class Loss:
                 own[t, s] = self._target_rows[t, s]
         self._own_rows = own
         self._com_rows = np.ascontiguousarray(self.rows[-1:])
+        self._ones = np.ones((rooting.n, 1), dtype=rooting.dtype)
+        self._limits: tuple = ()  # (lo, hi, shape, lo + tol, hi - tol) of the last descent's bounds
+
+    def _tolerant_limits(self, bounds: tuple[np.ndarray, np.ndarray], shape: tuple[int, ...]
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """``lo + LIMIT_TOLERANCE`` and ``hi - LIMIT_TOLERANCE`` at full size ``shape``, cached
+        while the same (constant) bound arrays come back: numpy is several times slower on
+        ``(B, n) op (n,)`` than on two ``(B, n)`` arrays."""
+        lo, hi = bounds
+        c = self._limits
+        if not c or c[0] is not lo or c[1] is not hi or c[2] != shape:
+            c = self._limits = (lo, hi, shape, np.ascontiguousarray(np.broadcast_to(lo + LIMIT_TOLERANCE, shape)),
+                                np.ascontiguousarray(np.broadcast_to(hi - LIMIT_TOLERANCE, shape)))
+        return c[3], c[4]
 
     def terms(self, q: np.ndarray, pivot: np.ndarray, task: Task) -> LossTerms:
         r = self.rooting
@@ -197,12 +211,16 @@ class Loss:
         res_y = task.goals[..., 1] - Y[..., :-1] - pivot[..., 1:2]
         u = r.row_vjp(ex, ey, self._own_rows if own_chain else self._target_rows, res_x, res_y)
         if bounds is not None:
-            lo, hi = bounds
-            u[((q <= lo + LIMIT_TOLERANCE) & (u < 0)) | ((q >= hi - LIMIT_TOLERANCE) & (u > 0))] = 0.0
+            lo_in, hi_in = self._tolerant_limits(bounds, u.shape)
+            np.copyto(u, 0.0, where=((q <= lo_in) & (u < 0)) | ((q >= hi_in) & (u > 0)))
         if end_step is not None:
-            norm = np.sqrt((u * u) @ np.ones((u.shape[-1], 1), dtype=u.dtype))  # faster than a short-axis sum
+            ones = self._ones if self._ones.dtype == u.dtype else self._ones.astype(u.dtype)
+            norm = np.sqrt((u * u) @ ones)  # faster than a short-axis sum
             u *= end_step / np.maximum(norm, 1e-12)
-        u *= np.asarray(end_gain, dtype=u.dtype)[..., None] if np.ndim(end_gain) else end_gain
+        if np.ndim(end_gain):
+            u *= np.asarray(end_gain, dtype=u.dtype)[..., None]
+        elif end_gain != 1.0:  # x * 1.0 == x exactly: skip the pass
+            u *= end_gain
         dx = X[..., -1] + pivot[..., 0] - task.com_target_x
         gx = -2.0 * np.asarray(com_x_gain, dtype=u.dtype) * dx
         gy = np.broadcast_to(-np.asarray(com_y_gain, dtype=u.dtype), dx.shape)

@@ -235,6 +235,10 @@ class Planner:
         self._hi = rooting.hi.astype(dt)
         self.bounds = (self._lo, self._hi)
         """Joint ranges, for the projected end term of :func:`gd_local`."""
+        # the clamps at full size (B, n): numpy is several times slower on (B, n) op (n,)
+        full = (batch, n)
+        self._clamps = tuple(np.ascontiguousarray(np.broadcast_to(v, full))
+                             for v in (-self._max_step, self._max_step, self._lo, self._hi))
 
     # --- state and task -------------------------------------------------------------------
 
@@ -301,9 +305,13 @@ class Planner:
         a = self.blend()[:, None]
         local = self.local_phase(self)
         dq = a * (self.q_star - self.q) + (1.0 - a) * local
-        np.clip(dq, -self._max_step, self._max_step, out=dq)
+        step_lo, step_hi, lo, hi = self._clamps
+        # np.clip(x, lo, hi) is exactly minimum(maximum(x, lo), hi); this pair is faster
+        np.maximum(dq, step_lo, out=dq)
+        np.minimum(dq, step_hi, out=dq)
         dq += self.q
-        np.clip(dq, self._lo, self._hi, out=dq)
+        np.maximum(dq, lo, out=dq)
+        np.minimum(dq, hi, out=dq)
         return dq
 
     def step(self) -> np.ndarray:
