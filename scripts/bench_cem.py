@@ -13,7 +13,7 @@ processes on the machine make the figures noisy, and when the cores are already 
 second worker cannot speed anything up. So the script also times, in one process, one
 generation's scoring of the whole batch (51 networks: 50 candidates and the mean) against
 the larger half a 2-worker split gives each worker (26): their ratio is the speed-up two
-idle cores would give, less the pool's overhead.
+idle cores would give, less the workers' overhead (the pipes and the main process's own work).
 """
 
 from __future__ import annotations

@@ -212,7 +212,9 @@ class Loss:
         u = r.row_vjp(ex, ey, self._own_rows if own_chain else self._target_rows, res_x, res_y)
         if bounds is not None:
             lo_in, hi_in = self._tolerant_limits(bounds, u.shape)
-            np.copyto(u, 0.0, where=((q <= lo_in) & (u < 0)) | ((q >= hi_in) & (u > 0)))
+            # drop u < 0 at a lower limit and u > 0 at an upper one: max(u, 0) / min(u, 0) there
+            np.maximum(u, 0.0, out=u, where=q <= lo_in)
+            np.minimum(u, 0.0, out=u, where=q >= hi_in)
         if end_step is not None:
             ones = self._ones if self._ones.dtype == u.dtype else self._ones.astype(u.dtype)
             norm = np.sqrt((u * u) @ ones)  # faster than a short-axis sum
@@ -223,7 +225,9 @@ class Loss:
             u *= end_gain
         dx = X[..., -1] + pivot[..., 0] - task.com_target_x
         gx = -2.0 * np.asarray(com_x_gain, dtype=u.dtype) * dx
-        gy = np.broadcast_to(-np.asarray(com_y_gain, dtype=u.dtype), dx.shape)
+        gy = -np.asarray(com_y_gain, dtype=u.dtype)
+        if gy.shape != dx.shape:
+            gy = np.broadcast_to(gy, dx.shape)
         if com_y_hinge:
             gy = gy * np.maximum(Y[..., -1], 0.0)
         u += r.row_vjp(ex, ey, self._com_rows, gx[..., None], gy[..., None])
