@@ -237,11 +237,12 @@ def plan_from_dict(data: object, source: str = "<plan>") -> Plan:
     """Validate a decoded plan; every error names the source, the field and the value."""
     if not isinstance(data, dict):
         raise field_error(PlanFileError, source, "(top level)", type(data).__name__, "must be a JSON object")
-    for key in ("format", "agent", "route", "control_dt", "trajectory", "events"):
+    # the format first: a file of another kind (a route, a summary) is named as such
+    if data.get("format") != FORMAT:
+        raise field_error(PlanFileError, source, "format", data.get("format"), f"must be {FORMAT!r}")
+    for key in ("agent", "route", "control_dt", "trajectory", "events"):
         if key not in data:
             raise field_error(PlanFileError, source, key, None, "is required")
-    if data["format"] != FORMAT:
-        raise field_error(PlanFileError, source, "format", data["format"], f"must be {FORMAT!r}")
     units = data.get("units", UNITS)
     if units != UNITS:
         raise field_error(PlanFileError, source, "units", units, f"must be {UNITS} (no conversion is done)")

@@ -176,3 +176,11 @@ def test_recorder_turns_grip_changes_into_valid_events():
         (0, "grab", "left_hand", "start"), (1, "grab", "right_hand", "o"),
         (2, "release", "left_hand", "start"), (2, "grab", "left_hand", "o")]
     assert np.allclose(plan.q, q) and np.allclose(rooting.point(plan.q[2], plan.root[2], 0), pivot)
+
+
+def test_a_file_of_another_kind_is_named_by_its_format(tmp_path):
+    from stick_mj.exceptions import PlanFileError
+    from stick_mj.plan import plan_from_dict
+
+    with pytest.raises(PlanFileError, match="format=None"):
+        plan_from_dict({"name": "short", "holds": {}, "start": {}, "sequence": []}, "route.json")
