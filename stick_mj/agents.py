@@ -25,12 +25,12 @@ whichever effector is the pivot (see :mod:`stick_mj.kinematics`).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from stick_mj.exceptions import AgentError, field_error
+from stick_mj.jsonfile import read_json
 
 LINEAR_DENSITY = 2.0
 """Default link mass per metre of length, kg/m."""
@@ -321,14 +321,7 @@ def load_agent(name_or_path: str | Path) -> Agent:
 def agent_from_file(path: Path) -> Agent:
     """Read a JSON agent file (the form :meth:`Agent.to_dict` writes)."""
     source = str(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise field_error(AgentError, source, "file", source, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise field_error(AgentError, source, "file", source, f"cannot read: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise AgentError(f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    data = read_json(path, AgentError, source)
     return agent_from_dict(data, source)
 
 

@@ -42,6 +42,7 @@ import numpy as np
 from stick_mj.agents import Agent, agent_from_dict
 from stick_mj.atomic import write_text
 from stick_mj.exceptions import AgentError, PlanFileError, RouteError, field_error
+from stick_mj.jsonfile import read_json
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route, route_from_dict
 
@@ -218,18 +219,7 @@ class PlanRecorder:
 def read_plan(path: str | Path) -> Plan:
     """Read and validate a plan file; any problem is a one-line :class:`PlanFileError`."""
     source = str(path)
-    try:
-        data = json.loads(Path(path).read_bytes().decode("utf-8"), object_pairs_hook=_no_duplicate_keys)
-    except FileNotFoundError:
-        raise field_error(PlanFileError, source, "file", source, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise field_error(PlanFileError, source, "file", source, f"cannot read: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise PlanFileError(f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
-    except _DuplicateKey as exc:
-        raise field_error(PlanFileError, source, "(object)", exc.key, "duplicate key") from None
-    except RecursionError:
-        raise PlanFileError(f"{source}: malformed JSON: nested too deeply") from None
+    data = read_json(path, PlanFileError, source)
     return plan_from_dict(data, source)
 
 
@@ -339,17 +329,3 @@ def _check_events(events: Sequence[PlanEvent], agent: Agent, route: Route, ticks
             gripping.remove(e.effector)
     if not any(e.tick == 0 and e.type == "grab" for e in events):
         raise field_error(PlanFileError, source, "events", "no grab at tick 0", "a plan must start holding a hold")
-
-
-class _DuplicateKey(Exception):
-    def __init__(self, key: str):
-        self.key = key
-
-
-def _no_duplicate_keys(pairs: list[tuple[str, object]]) -> dict:
-    out: dict = {}
-    for key, value in pairs:
-        if key in out:
-            raise _DuplicateKey(key)
-        out[key] = value
-    return out

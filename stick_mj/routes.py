@@ -13,13 +13,13 @@ Positions are in the wall plane (x right, z up). Keys other than these four are 
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
+from stick_mj.jsonfile import read_json
 
 ROUTES_DIR = Path(__file__).resolve().parent.parent / "assets" / "routes"
 
@@ -76,18 +76,7 @@ def load_route(name_or_path: str | Path) -> Route:
 
 def route_from_file(path: Path, source: str | None = None) -> Route:
     source = source or str(path)
-    try:
-        raw = path.read_bytes()
-        data = json.loads(raw.decode("utf-8"), object_pairs_hook=_no_duplicate_keys)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise field_error(RouteError, source, "file", str(path), f"cannot read: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise RouteError(f"{source}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
-    except _DuplicateKey as exc:
-        where = "holds" if exc.in_holds else "(object)"
-        raise field_error(RouteError, source, where, exc.key, "duplicate id") from None
-    except RecursionError:
-        raise RouteError(f"{source}: malformed JSON: nested too deeply") from None
+    data = read_json(path, RouteError, source)
     return route_from_dict(data, source)
 
 
@@ -137,19 +126,3 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
 
     extra = {k: v for k, v in data.items() if k not in ("name", "holds", "start", "sequence")}
     return Route(name, holds, start, tuple(sequence_data), extra, source)
-
-
-class _DuplicateKey(Exception):
-    def __init__(self, key: str, in_holds: bool):
-        self.key, self.in_holds = key, in_holds
-
-
-def _no_duplicate_keys(pairs: list[tuple[str, object]]) -> dict:
-    """``json.loads`` silently keeps the last of duplicate keys; a route must not have any."""
-    out: dict = {}
-    for key, value in pairs:
-        if key in out:
-            numeric = isinstance(value, list)
-            raise _DuplicateKey(key, numeric)
-        out[key] = value
-    return out
