@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from stick_mj.exceptions import StickMjError
+from stick_mj.exceptions import StickMjError, one_line
 
 
 class _Parser(argparse.ArgumentParser):
@@ -214,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return COMMANDS[args.command][1](args)
     except StickMjError as exc:
-        print(f"stick-mj: error: {exc}", file=sys.stderr)
+        print(f"stick-mj: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("stick-mj: interrupted", file=sys.stderr)

@@ -38,9 +38,14 @@ class CheckError(StickMjError, ValueError):
     """A plausibility-check option is invalid."""
 
 
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other unprintable characters escaped, so it stays one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def field_error(cls: type[StickMjError], source: str, field: str, value: object, why: str) -> StickMjError:
     """Build the one-line message ``source: field=value: why`` as an exception of type ``cls``."""
     text = repr(value)
     if len(text) > 80:
         text = text[:77] + "..."
-    return cls(f"{source}: {field}={text}: {why}")
+    return cls(one_line(f"{source}: {field}={text}: {why}"))

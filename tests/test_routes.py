@@ -125,3 +125,10 @@ def test_any_malformed_route_file_gives_one_line_exit_2(tmp_path, capsys, conten
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("stick-mj: error: ")
     assert not out_file.exists()
+
+
+def test_a_hold_id_with_a_line_break_still_gives_one_line(tmp_path, capsys):
+    path = tmp_path / "route.json"
+    path.write_text(json.dumps({"name": "r", "holds": {"\n": None}, "start": {"left_hand": "a"}, "sequence": ["b"]}))
+    assert main(["model", "--route", str(path), "-o", str(tmp_path / "x.xml")]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
