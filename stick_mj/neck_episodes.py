@@ -34,6 +34,8 @@ from stick_mj.planner import SLACK, Planner, make_controller
 from stick_mj.policy import arm_lengths, batched_forward, decode, encode, region
 from stick_mj.sampling import pivot_side
 
+_BLOCK = 1 << 15  # agent-ticks whose reward terms are evaluated at once
+
 
 @dataclass(frozen=True)
 class EpisodeConfig:
@@ -107,18 +109,30 @@ class NeckEvaluator:
         planner.set_state(q0, pivot, self.side)
         planner.set_task([(self.neck, neck_goals), (self.hand, hand_goals)])
         planner.replan(rng)
-        reward = np.zeros(B)
-        first = np.full(B, -1)
+        # the poses of a block of ticks are kept and the block's reward terms evaluated at
+        # once: the same elementwise arithmetic as tick by tick, but one numpy call per tick
+        # instead of ~25 (at the small batch a worker scores, that per-call cost is most of an
+        # episode's fixed cost); blocks of _BLOCK agent-ticks keep the temporaries in cache
+        block = min(c.ticks, max(1, _BLOCK // B))
+        poses = np.empty((block, *q0.shape), dtype=self.rooting.dtype)
         com_target_x = 0.5 * (hand_goals[:, 0] + pivot[:, 0])
-        for t in range(c.ticks):
-            q = planner.step()
-            _, _, X, Y = self.rooting.row_fk(q, self._rows)  # offsets from the pivot: neck, hand, COM
-            dn = np.hypot(X[:, 0] - neck_goals[:, 0], Y[:, 0] - neck_goals[:, 1])
-            dh = np.hypot(X[:, 1] - hand_goals[:, 0], Y[:, 1] - hand_goals[:, 1])
-            reward -= (c.neck_weight * dn + c.hand_weight * dh + c.com_y_weight * Y[:, 2]
-                       + c.com_x_weight * np.abs(X[:, 2] - com_target_x))
-            first[(first < 0) & (dh < c.slack)] = t + 1
-        reward += c.neck_bonus * (dn < c.slack) + c.hand_bonus * (dh < c.slack)
+        total = np.zeros(B)  # sum of the per-tick penalties; the reward is its negative
+        first = np.full(B, -1)
+        for start in range(0, c.ticks, block):
+            k = min(block, c.ticks - start)
+            for t in range(k):
+                poses[t] = planner.step()
+            _, _, X, Y = self.rooting.row_fk(poses[:k], self._rows)  # (k, B, 3) offsets: neck, hand, COM
+            dn = np.hypot(X[..., 0] - neck_goals[:, 0], Y[..., 0] - neck_goals[:, 1])
+            dh = np.hypot(X[..., 1] - hand_goals[:, 0], Y[..., 1] - hand_goals[:, 1])
+            penalty = (c.neck_weight * dn + c.hand_weight * dh + c.com_y_weight * Y[..., 2]
+                       + c.com_x_weight * np.abs(X[..., 2] - com_target_x))
+            total = np.cumsum(np.vstack([total[None], penalty]), axis=0)[-1]  # in tick order
+            hit = dh < c.slack
+            newly = (first < 0) & hit.any(axis=0)
+            first[newly] = start + hit[:, newly].argmax(axis=0) + 1
+        dn, dh = dn[-1], dh[-1]
+        reward = -total + (c.neck_bonus * (dn < c.slack) + c.hand_bonus * (dh < c.slack))
         return Outcome(reward, dn, dh, first)
 
     def neck_goals(self, thetas: np.ndarray, hand_goals: np.ndarray) -> np.ndarray:
