@@ -1,19 +1,30 @@
-"""Benchmark the CEM neck training: full Table-1 wall time and the 1- vs 2-worker speed-up.
+"""Benchmark the CEM neck training: the 1- vs 2-worker speed-up and the full Table-1 wall time.
 
-    .venv/bin/python scripts/bench_cem.py                  # speed-up on 40 generations, then the full run
+    .venv/bin/python scripts/bench_cem.py                  # speed-up (12 paired blocks), then full runs
     .venv/bin/python scripts/bench_cem.py --skip-full      # speed-up only
 
-The speed-up runs ``--generations`` Table-1 generations (batch 50, 20 episodes, 200 ticks,
-10,000 NPRS samples) with 1 and then 2 workers and compares seconds per generation (the
-median and the minimum of the logged per-generation times, which exclude start-up; the
-minimum is the generation least disturbed by other processes). The full run is the whole
-Table-1 training (500 generations) with ``--workers`` workers, timed end to end including
-start-up and the final validation. The load average is printed before and after: other
-processes on the machine make the figures noisy, and when the cores are already busy a
-second worker cannot speed anything up. So the script also times, in one process, one
-generation's scoring of the whole batch (51 networks: 50 candidates and the mean) against
-the larger half a 2-worker split gives each worker (26): their ratio is the speed-up two
-idle cores would give, less the workers' overhead (the pipes and the main process's own work).
+Three measurements, all with the Table-1 generation (batch 50 and the mean, 20 episodes, 200
+ticks, 10,000 NPRS samples):
+
+1. **Cost model**, one process: seconds to score K networks (K = 1, 26, 51; minimum of 5).
+   A score call costs ``F + s K``: ``F`` is paid by every process each generation (200 ticks
+   of numpy calls whatever the batch, the NPRS sample set), ``s`` per network. Splitting 51
+   networks 26 + 25 over two idle cores can at best give ``(F + 51 s) / (F + 26 s)``.
+2. **Speed-up, paired blocks**: the training loop (ask, score, tell) runs a block of
+   generations with a 1-worker scorer, then the same generations' candidates are scored again
+   by a 2-worker scorer (their scores must be bit-identical: the split does not change them);
+   blocks alternate so both see the same machine. Other tenants of this VM's host make the
+   figures bursty (a block can be 30% slower for no reason of ours), hence paired blocks and
+   three statistics: the speed-up of the medians, of the 10th percentiles (the generations
+   least disturbed) and the median of the per-generation ratios.
+3. **Full runs**: the whole Table-1 training (500 generations) with 1 and with 2 workers,
+   timed end to end including start-up and the final validation.
+
+Before the paired blocks a **concurrency probe** times one 26-network score alone and then
+in two independent processes at once. On two idle cores both take as long as one alone; on
+this VM there are periods (minutes long) when two busy processes each run ~25% slower while
+one alone does not, and then no split can give much over 1.3x. The load average is printed
+as it goes: when the cores are already busy a second worker cannot speed anything up.
 """
 
 from __future__ import annotations
@@ -24,8 +35,8 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import csv  # noqa: E402
-import statistics  # noqa: E402
+import dataclasses  # noqa: E402
+import multiprocessing  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -35,57 +46,125 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
-from train.cem_neck import Args, make_evaluator, train  # noqa: E402
+from stick_mj.cem import CEM  # noqa: E402
+from train.cem_neck import Args, Scorer, make_evaluator, train  # noqa: E402
 
 
 def load() -> str:
     return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def per_generation(out: Path) -> tuple[float, float]:
-    """Median and minimum seconds per generation (the minimum is the least disturbed by load)."""
-    with open(out / "log.csv") as f:
-        seconds = [float(r["seconds"]) for r in csv.DictReader(f)]
-    return statistics.median(seconds), min(seconds)
+def cost_model(args: Args) -> None:
+    evaluator = make_evaluator(args)
+    thetas = np.random.default_rng(0).uniform(size=(51, 418))
+    seconds = {}
+    for k in (1, 26, 51):
+        runs = []
+        for rep in range(5):
+            start = time.perf_counter()
+            evaluator.score_seeded(thetas[:k], [0, 1, rep], [0, 2, rep], args.episodes)
+            runs.append(time.perf_counter() - start)
+        seconds[k] = min(runs)
+        print(f"scoring {k:2d} networks x {args.episodes} episodes in one process: {seconds[k] * 1e3:6.1f} ms")
+    s = (seconds[51] - seconds[26]) / 25
+    fixed = seconds[26] - 26 * s
+    print(f"cost model: F = {fixed * 1e3:.1f} ms per process, s = {s * 1e3:.2f} ms per network; "
+          f"two idle cores can give at most {seconds[51] / seconds[26]:.2f}x; {load()}")
+
+
+def _time_scores(evaluator, thetas: np.ndarray, episodes: int, reps: int, out=None) -> list[float]:
+    runs = []
+    for rep in range(reps):
+        start = time.perf_counter()
+        evaluator.score_seeded(thetas, [0, 1, rep], [0, 2, rep], episodes)
+        runs.append(time.perf_counter() - start)
+    if out is not None:
+        out.send(runs)
+    return runs
+
+
+def concurrency_probe(args: Args, reps: int = 8) -> None:
+    """The same 26-network score alone, then in two independent processes at once: on idle
+    cores both take as long as one alone; a slowdown is the machine's, not the split's."""
+    evaluator = make_evaluator(args)
+    thetas = np.random.default_rng(0).uniform(size=(26, 418))
+    alone = np.median(_time_scores(evaluator, thetas, args.episodes, reps))
+    ctx = multiprocessing.get_context("fork")
+    pipes = [ctx.Pipe() for _ in range(2)]
+    procs = [ctx.Process(target=_time_scores, args=(evaluator, thetas, args.episodes, reps, w)) for _, w in pipes]
+    for proc in procs:
+        proc.start()
+    together = [np.median(r.recv()) for r, _ in pipes]
+    for proc in procs:
+        proc.join()
+    print(f"concurrency probe: a 26-network score takes {alone * 1e3:.1f} ms alone, "
+          f"{' and '.join(f'{t * 1e3:.1f}' for t in together)} ms in two processes at once "
+          f"({max(together) / alone:.2f}x); {load()}")
+
+
+def paired_blocks(args: Args, blocks: int, block: int) -> None:
+    one = Scorer(dataclasses.replace(args, workers=1))
+    two = Scorer(dataclasses.replace(args, workers=2))
+    cem = CEM(np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, 418), args.initial_std, args.elite_frac,
+              args.noise_factor, args.batch_size, args.seed)
+    t1, t2 = [], []
+    try:
+        for b in range(blocks):
+            jobs = []
+            for _ in range(block):
+                g = cem.generation
+                thetas = np.vstack([cem.ask(), cem.mu[None]])
+                start = time.perf_counter()
+                scores = one(thetas, [args.seed, 1, g], [args.seed, 2, g], args.episodes)
+                t1.append(time.perf_counter() - start)
+                cem.tell(thetas[:-1], scores[:-1])
+                jobs.append((thetas, g, scores))
+            for thetas, g, scores in jobs:
+                start = time.perf_counter()
+                again = two(thetas, [args.seed, 1, g], [args.seed, 2, g], args.episodes)
+                t2.append(time.perf_counter() - start)
+                if not np.array_equal(again, scores):
+                    raise AssertionError(f"generation {g}: 2-worker scores differ from 1-worker scores")
+            print(f"block {b + 1}/{blocks}: 1 worker {np.median(t1[-block:]) * 1e3:.1f} ms, "
+                  f"2 workers {np.median(t2[-block:]) * 1e3:.1f} ms per generation; {load()}", flush=True)
+    finally:
+        one.close()
+        two.close()
+    a, b = np.array(t1), np.array(t2)
+    print(f"per generation over {len(a)} paired generations: 1 worker median {np.median(a) * 1e3:.1f} ms "
+          f"(p10 {np.percentile(a, 10) * 1e3:.1f}), 2 workers median {np.median(b) * 1e3:.1f} ms "
+          f"(p10 {np.percentile(b, 10) * 1e3:.1f})")
+    print(f"speed-up 1 -> 2 workers: {np.median(a) / np.median(b):.2f}x (medians), "
+          f"{np.percentile(a, 10) / np.percentile(b, 10):.2f}x (10th percentiles), "
+          f"{np.median(a / b):.2f}x (median per-generation ratio)")
+
+
+def full_runs(args: Args) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        wall = {}
+        for workers in (1, 2):
+            start = time.perf_counter()
+            policy = train(dataclasses.replace(args, workers=workers, out=Path(tmp) / f"w{workers}", progress=False))
+            wall[workers] = time.perf_counter() - start
+            print(f"full Table-1 training ({args.holding}, {workers} worker(s)): {wall[workers]:.1f} s wall, "
+                  f"validation score {policy.score:.1f}; {load()}", flush=True)
+        print(f"full-run speed-up 1 -> 2 workers: {wall[1] / wall[2]:.2f}x")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--generations", type=int, default=40, help="generations of the speed-up runs")
-    parser.add_argument("--workers", type=int, default=2, help="workers of the full run")
+    parser.add_argument("--blocks", type=int, default=12, help="paired blocks of the speed-up measurement")
+    parser.add_argument("--block", type=int, default=10, help="generations per block")
     parser.add_argument("--holding", default="left", choices=["left", "right"])
-    parser.add_argument("--skip-full", action="store_true", help="skip the full 500-generation run")
+    parser.add_argument("--skip-full", action="store_true", help="skip the two full 500-generation runs")
     opts = parser.parse_args()
+    args = Args(holding=opts.holding)
     print(f"cores: {os.cpu_count()}; {load()}")
-    evaluator = make_evaluator(Args(holding=opts.holding))
-    thetas = np.random.default_rng(0).uniform(size=(51, 418))
-    split = {}
-    for k in (51, 26):
-        runs = []
-        for rep in range(5):
-            start = time.perf_counter()
-            evaluator.score_seeded(thetas[:k], [0, 1, rep], [0, 2, rep], 20)
-            runs.append(time.perf_counter() - start)
-        split[k] = min(runs)
-        print(f"scoring {k} networks x 20 episodes in one process: {split[k]:.3f} s (min of 5); {load()}")
-    print(f"work split over 2 workers: {split[51] / split[26]:.2f}x")
-    with tempfile.TemporaryDirectory() as tmp:
-        seconds = {}
-        for workers in (1, 2):
-            out = Path(tmp) / f"w{workers}"
-            train(Args(holding=opts.holding, generations=opts.generations, workers=workers, out=out,
-                       progress=False, validation_episodes=1))
-            seconds[workers] = per_generation(out)
-            print(f"{workers} worker(s): {seconds[workers][0]:.3f} s per generation (median of {opts.generations}), "
-                  f"{seconds[workers][1]:.3f} s (min); {load()}")
-        print(f"speed-up 1 -> 2 workers: {seconds[1][0] / seconds[2][0]:.2f}x (medians), "
-              f"{seconds[1][1] / seconds[2][1]:.2f}x (minima)")
-        if not opts.skip_full:
-            start = time.perf_counter()
-            policy = train(Args(holding=opts.holding, workers=opts.workers, out=Path(tmp) / "full", progress=False))
-            wall = time.perf_counter() - start
-            print(f"full Table-1 training ({opts.holding}, {opts.workers} workers): {wall:.1f} s wall, "
-                  f"validation score {policy.score:.1f}; {load()}")
+    cost_model(args)
+    concurrency_probe(args)
+    paired_blocks(args, opts.blocks, opts.block)
+    if not opts.skip_full:
+        full_runs(args)
     return 0
 
 

@@ -172,18 +172,18 @@ class Scorer:
     def __call__(self, thetas: np.ndarray, episode_seed: list[int], sample_seed: list[int],
                  n_episodes: int) -> np.ndarray:
         chunks = np.array_split(thetas, min(len(self.workers) + 1, len(thetas)))
-        # the main process takes the last (never larger) share; the workers the others
+        # the main process takes the first (never smaller) share, so the workers are usually
+        # done when it asks for their scores and it does not sleep on a pipe
         sent = [conn for _, conn in self.workers[: len(chunks) - 1]]
-        for conn, chunk in zip(sent, chunks[:-1], strict=True):
+        for conn, chunk in zip(sent, chunks[1:], strict=True):
             conn.send((chunk, episode_seed, sample_seed, n_episodes))
-        last = self.evaluator.score_seeded(chunks[-1], episode_seed, sample_seed, n_episodes)
-        scores = []
+        scores = [self.evaluator.score_seeded(chunks[0], episode_seed, sample_seed, n_episodes)]
         for conn in sent:
             ok, result = conn.recv()
             if not ok:
                 raise result
             scores.append(result)
-        return np.concatenate([*scores, last])
+        return np.concatenate(scores)
 
     def close(self) -> None:
         for _, conn in self.workers:
