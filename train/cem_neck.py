@@ -242,12 +242,24 @@ def resumed_args(args: Args, given: set[str], checkpoint: dict, source: str) -> 
     return Args(**saved)
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=LOG_FIELDS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text(path, buf.getvalue())
+class CsvLog:
+    """``log.csv``, rewritten atomically after every generation from lines formatted once:
+    re-formatting every row each time grows with the run (2.2 ms for 500 rows; ~5 s over a
+    1,500-generation run, against 0.6 ms per write for the file itself)."""
+
+    def __init__(self, path: Path, rows: list[dict]):
+        self.path = path
+        self.lines = [",".join(LOG_FIELDS) + "\n"]
+        for row in rows:
+            self.append(row)
+
+    def append(self, row: dict) -> None:
+        buf = io.StringIO()
+        csv.DictWriter(buf, fieldnames=LOG_FIELDS, lineterminator="\n").writerow(row)
+        self.lines.append(buf.getvalue())
+
+    def write(self) -> None:
+        write_text(self.path, "".join(self.lines))
 
 
 class RerunLog:
@@ -306,6 +318,7 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
     rerun_log = RerunLog(args.out / "log.rrd", f"stick_mj_cem_neck_{args.holding}")
     for row in rows:
         rerun_log.log(row)
+    csv_log = CsvLog(args.out / "log.csv", rows)
     state = cem.state_dict()
     bar = tqdm(total=args.generations, initial=cem.generation, desc=f"cem {args.holding}", unit="gen",
                disable=not args.progress, dynamic_ncols=True)
@@ -321,7 +334,8 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
                          "mu_score": float(scores[-1]), "sigma": stats.sigma,
                          "seconds": round(time.perf_counter() - start, 4)})
             rerun_log.log(rows[-1])
-            write_csv(args.out / "log.csv", rows)
+            csv_log.append(rows[-1])
+            csv_log.write()
             bar.update(1)
             bar.set_postfix(best=f"{stats.best:.0f}", mean=f"{stats.mean:.0f}", mu=f"{scores[-1]:.0f}")
             state = cem.state_dict()
