@@ -2,11 +2,12 @@
 
     .venv/bin/python scripts/bench_cem.py                  # speed-up (12 paired blocks), then full runs
     .venv/bin/python scripts/bench_cem.py --skip-full      # speed-up only
+    .venv/bin/python scripts/bench_cem.py --skip-full --plot docs/img/cem_speedup.png
 
 Three measurements, all with the Table-1 generation (batch 50 and the mean, 20 episodes, 200
 ticks, 10,000 NPRS samples):
 
-1. **Cost model**, one process: seconds to score K networks (K = 1, 26, 51; minimum of 5).
+1. **Cost model**, one process: seconds to score K networks (K = 1, 26, 51 in turn; minimum of 9).
    A score call costs ``F + s K``: ``F`` is paid by every process each generation (200 ticks
    of numpy calls whatever the batch, the NPRS sample set), ``s`` per network. Splitting 51
    networks 26 + 25 over two idle cores can at best give ``(F + 51 s) / (F + 26 s)``.
@@ -57,15 +58,15 @@ def load() -> str:
 def cost_model(args: Args) -> None:
     evaluator = make_evaluator(args)
     thetas = np.random.default_rng(0).uniform(size=(51, 418))
-    seconds = {}
-    for k in (1, 26, 51):
-        runs = []
-        for rep in range(5):
+    runs: dict[int, list[float]] = {1: [], 26: [], 51: []}
+    for rep in range(9):  # the sizes take turns, so a slow stretch of the machine hits all three
+        for k, times in runs.items():
             start = time.perf_counter()
             evaluator.score_seeded(thetas[:k], [0, 1, rep], [0, 2, rep], args.episodes)
-            runs.append(time.perf_counter() - start)
-        seconds[k] = min(runs)
-        print(f"scoring {k:2d} networks x {args.episodes} episodes in one process: {seconds[k] * 1e3:6.1f} ms")
+            times.append(time.perf_counter() - start)
+    seconds = {k: min(times) for k, times in runs.items()}
+    for k, t in seconds.items():
+        print(f"scoring {k:2d} networks x {args.episodes} episodes in one process: {t * 1e3:6.1f} ms (min of 9)")
     s = (seconds[51] - seconds[26]) / 25
     fixed = seconds[26] - 26 * s
     print(f"cost model: F = {fixed * 1e3:.1f} ms per process, s = {s * 1e3:.2f} ms per network; "
@@ -102,7 +103,7 @@ def concurrency_probe(args: Args, reps: int = 8) -> None:
           f"({max(together) / alone:.2f}x); {load()}")
 
 
-def paired_blocks(args: Args, blocks: int, block: int) -> None:
+def paired_blocks(args: Args, blocks: int, block: int) -> tuple[np.ndarray, np.ndarray]:
     one = Scorer(dataclasses.replace(args, workers=1))
     two = Scorer(dataclasses.replace(args, workers=2))
     cem = CEM(np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, 418), args.initial_std, args.elite_frac,
@@ -137,6 +138,37 @@ def paired_blocks(args: Args, blocks: int, block: int) -> None:
     print(f"speed-up 1 -> 2 workers: {np.median(a) / np.median(b):.2f}x (medians), "
           f"{np.percentile(a, 10) / np.percentile(b, 10):.2f}x (10th percentiles), "
           f"{np.median(a / b):.2f}x (median per-generation ratio)")
+    return a, b
+
+
+def plot(one: np.ndarray, two: np.ndarray, block: int, path: Path) -> None:
+    """Seconds per generation of the paired blocks, 1 and 2 workers, and their ratio."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from stick_mj.atomic import atomic_path
+
+    g = np.arange(len(one))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, height_ratios=[2, 1])
+    for t, label in ((one, "1 worker"), (two, "2 workers")):
+        line, = top.plot(g, 1e3 * t, ".-", lw=0.8, ms=3, label=f"{label} (median {1e3 * np.median(t):.1f} ms)")
+        top.axhline(1e3 * np.median(t), color=line.get_color(), lw=0.8, ls="--")
+    top.set_ylabel("ms per generation")
+    top.legend(loc="upper right", fontsize=8)
+    top.set_title("CEM generation (51 networks x 20 episodes x 200 ticks): paired blocks", fontsize=10)
+    bottom.plot(g, one / two, ".", ms=3, color="k")
+    bottom.axhline(1.6, color="tab:red", lw=0.8, ls="--", label="target 1.6x")
+    bottom.axhline(np.median(one / two), color="k", lw=0.8, label=f"median {np.median(one / two):.2f}x")
+    bottom.set_ylabel("speed-up")
+    bottom.set_xlabel(f"generation (blocks of {block}: each scored by both)")
+    bottom.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    print(f"wrote {path}")
 
 
 def full_runs(args: Args) -> None:
@@ -157,12 +189,15 @@ def main() -> int:
     parser.add_argument("--block", type=int, default=10, help="generations per block")
     parser.add_argument("--holding", default="left", choices=["left", "right"])
     parser.add_argument("--skip-full", action="store_true", help="skip the two full 500-generation runs")
+    parser.add_argument("--plot", type=Path, help="write a PNG of the paired blocks' per-generation times here")
     opts = parser.parse_args()
     args = Args(holding=opts.holding)
     print(f"cores: {os.cpu_count()}; {load()}")
     cost_model(args)
     concurrency_probe(args)
-    paired_blocks(args, opts.blocks, opts.block)
+    one, two = paired_blocks(args, opts.blocks, opts.block)
+    if opts.plot:
+        plot(one, two, opts.block, opts.plot)
     if not opts.skip_full:
         full_runs(args)
     return 0
