@@ -183,23 +183,34 @@ def full_runs(args: Args) -> None:
         print(f"full-run speed-up 1 -> 2 workers: {wall[1] / wall[2]:.2f}x")
 
 
+def positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
+    return value
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--blocks", type=int, default=12, help="paired blocks of the speed-up measurement")
-    parser.add_argument("--block", type=int, default=10, help="generations per block")
+    parser.add_argument("--blocks", type=positive, default=12, help="paired blocks of the speed-up measurement")
+    parser.add_argument("--block", type=positive, default=10, help="generations per block")
     parser.add_argument("--holding", default="left", choices=["left", "right"])
     parser.add_argument("--skip-full", action="store_true", help="skip the two full 500-generation runs")
     parser.add_argument("--plot", type=Path, help="write a PNG of the paired blocks' per-generation times here")
     opts = parser.parse_args()
     args = Args(holding=opts.holding)
     print(f"cores: {os.cpu_count()}; {load()}")
-    cost_model(args)
-    concurrency_probe(args)
-    one, two = paired_blocks(args, opts.blocks, opts.block)
-    if opts.plot:
-        plot(one, two, opts.block, opts.plot)
-    if not opts.skip_full:
-        full_runs(args)
+    try:
+        cost_model(args)
+        concurrency_probe(args)
+        one, two = paired_blocks(args, opts.blocks, opts.block)
+        if opts.plot:
+            plot(one, two, opts.block, opts.plot)
+        if not opts.skip_full:
+            full_runs(args)
+    except KeyboardInterrupt:  # the scorers' workers are closed on the way out
+        print("interrupted", file=sys.stderr)
+        return 130
     return 0
 
 
