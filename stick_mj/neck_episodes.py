@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stick_mj.agents import Agent
+from stick_mj.exceptions import PolicyError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.planner import SLACK, Planner, make_controller
 from stick_mj.policy import arm_lengths, batched_forward, decode, encode, region
@@ -51,6 +52,13 @@ class EpisodeConfig:
     com_x_weight: float = 1.0
     neck_bonus: float = 500.0
     hand_bonus: float = 1000.0
+
+    def __post_init__(self) -> None:
+        for name in ("ticks", "samples"):
+            if getattr(self, name) < 1:
+                raise field_error(PolicyError, "EpisodeConfig", name, getattr(self, name), "must be at least 1")
+        if not self.slack > 0:
+            raise field_error(PolicyError, "EpisodeConfig", "slack", self.slack, "must be positive")
 
 
 @dataclass

@@ -92,6 +92,14 @@ def test_the_blocked_reward_equals_the_tick_by_tick_reward(monkeypatch):
     assert (first > 0).sum() >= 2 and (first < 0).any()  # some reach (at different ticks), some do not
 
 
+@pytest.mark.parametrize("field, value", [("ticks", 0), ("samples", 0), ("slack", 0.0)])
+def test_an_episode_config_out_of_range_is_a_policy_error(field, value):
+    from stick_mj.exceptions import PolicyError
+
+    with pytest.raises(PolicyError, match=f"EpisodeConfig: {field}="):
+        EpisodeConfig(**{field: value})
+
+
 def test_scores_are_seeded_and_independent_of_the_candidate_split():
     ev = _evaluator(ticks=20, samples=400)
     thetas = np.random.default_rng(3).normal(size=(5, n_params(6)))
