@@ -1,6 +1,6 @@
 """Benchmark the CEM neck training: the 1- vs 2-worker speed-up and the full Table-1 wall time.
 
-    .venv/bin/python scripts/bench_cem.py                  # speed-up (12 paired blocks), then full runs
+    .venv/bin/python scripts/bench_cem.py                  # speed-up (12 paired blocks), then 2 x 2 full runs
     .venv/bin/python scripts/bench_cem.py --skip-full      # speed-up only
     .venv/bin/python scripts/bench_cem.py --skip-full --plot docs/img/cem_speedup.png
 
@@ -19,7 +19,8 @@ ticks, 10,000 NPRS samples):
    three statistics: the speed-up of the medians, of the 10th percentiles (the generations
    least disturbed) and the median of the per-generation ratios.
 3. **Full runs**: the whole Table-1 training (500 generations) with 1 and with 2 workers,
-   timed end to end including start-up and the final validation.
+   in turn, twice (``--full-repeats``), timed end to end including start-up and the final
+   validation; the speed-up of the fastest run of each, and of each pair.
 
 Before the paired blocks a **concurrency probe** times one 26-network score alone and then
 in two independent processes at once. On two idle cores both take as long as one alone; on
@@ -171,16 +172,20 @@ def plot(one: np.ndarray, two: np.ndarray, block: int, path: Path) -> None:
     print(f"wrote {path}")
 
 
-def full_runs(args: Args) -> None:
+def full_runs(args: Args, repeats: int) -> None:
+    wall: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
-        wall = {}
-        for workers in (1, 2):
-            start = time.perf_counter()
-            policy = train(dataclasses.replace(args, workers=workers, out=Path(tmp) / f"w{workers}", progress=False))
-            wall[workers] = time.perf_counter() - start
-            print(f"full Table-1 training ({args.holding}, {workers} worker(s)): {wall[workers]:.1f} s wall, "
-                  f"validation score {policy.score:.1f}; {load()}", flush=True)
-        print(f"full-run speed-up 1 -> 2 workers: {wall[1] / wall[2]:.2f}x")
+        for rep in range(repeats):  # 1, 2, 1, 2, ...: a slow stretch of the host hits both
+            for workers, walls in wall.items():
+                start = time.perf_counter()
+                out = Path(tmp) / f"w{workers}_{rep}"
+                policy = train(dataclasses.replace(args, workers=workers, out=out, progress=False))
+                walls.append(time.perf_counter() - start)
+                print(f"full Table-1 training ({args.holding}, {workers} worker(s)): {walls[-1]:.1f} s wall, "
+                      f"validation score {policy.score:.1f}; {load()}", flush=True)
+    pairs = ", ".join(f"{a / b:.2f}x" for a, b in zip(wall[1], wall[2], strict=True))
+    print(f"full-run speed-up 1 -> 2 workers: {min(wall[1]) / min(wall[2]):.2f}x (fastest runs); "
+          f"per pair {pairs}")
 
 
 def positive(text: str) -> int:
@@ -195,7 +200,8 @@ def main() -> int:
     parser.add_argument("--blocks", type=positive, default=12, help="paired blocks of the speed-up measurement")
     parser.add_argument("--block", type=positive, default=10, help="generations per block")
     parser.add_argument("--holding", default="left", choices=["left", "right"])
-    parser.add_argument("--skip-full", action="store_true", help="skip the two full 500-generation runs")
+    parser.add_argument("--skip-full", action="store_true", help="skip the full 500-generation runs")
+    parser.add_argument("--full-repeats", type=positive, default=2, help="full runs per worker count")
     parser.add_argument("--plot", type=Path, help="write a PNG of the paired blocks' per-generation times here")
     opts = parser.parse_args()
     args = Args(holding=opts.holding)
@@ -207,7 +213,7 @@ def main() -> int:
         if opts.plot:
             plot(one, two, opts.block, opts.plot)
         if not opts.skip_full:
-            full_runs(args)
+            full_runs(args, opts.full_repeats)
     except KeyboardInterrupt:  # the scorers' workers are closed on the way out
         print("interrupted", file=sys.stderr)
         return 130
