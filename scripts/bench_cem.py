@@ -48,8 +48,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
-from stick_mj.cem import CEM  # noqa: E402
-from train.cem_neck import Args, Scorer, make_evaluator, train  # noqa: E402
+from stick_mj.agents import load_agent  # noqa: E402
+from stick_mj.policy import arm_lengths, n_params  # noqa: E402
+from train.cem_neck import Args, Scorer, initial_cem, make_evaluator, train  # noqa: E402
+
+
+def network_size(args: Args) -> int:
+    holding, reaching = arm_lengths(load_agent(args.agent), args.holding)
+    return n_params(len(holding) + len(reaching) + 2)
 
 
 def load() -> str:
@@ -58,7 +64,7 @@ def load() -> str:
 
 def cost_model(args: Args) -> None:
     evaluator = make_evaluator(args)
-    thetas = np.random.default_rng(0).uniform(size=(51, 418))
+    thetas = np.random.default_rng(0).uniform(size=(51, network_size(args)))
     runs: dict[int, list[float]] = {1: [], 26: [], 51: []}
     for rep in range(9):  # the sizes take turns, so a slow stretch of the machine hits all three
         for k, times in runs.items():
@@ -89,7 +95,7 @@ def concurrency_probe(args: Args, reps: int = 8) -> None:
     """The same 26-network score alone, then in two independent processes at once: on idle
     cores both take as long as one alone; a slowdown is the machine's, not the split's."""
     evaluator = make_evaluator(args)
-    thetas = np.random.default_rng(0).uniform(size=(26, 418))
+    thetas = np.random.default_rng(0).uniform(size=(26, network_size(args)))
     alone = np.median(_time_scores(evaluator, thetas, args.episodes, reps))
     ctx = multiprocessing.get_context("fork")
     pipes = [ctx.Pipe() for _ in range(2)]
@@ -107,8 +113,7 @@ def concurrency_probe(args: Args, reps: int = 8) -> None:
 def paired_blocks(args: Args, blocks: int, block: int) -> tuple[np.ndarray, np.ndarray]:
     one = Scorer(dataclasses.replace(args, workers=1))
     two = Scorer(dataclasses.replace(args, workers=2))
-    cem = CEM(np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, 418), args.initial_std, args.elite_frac,
-              args.noise_factor, args.batch_size, args.seed)
+    cem = initial_cem(args, network_size(args))
     t1, t2 = [], []
     try:
         for b in range(blocks):

@@ -287,6 +287,15 @@ class RerunLog:
 
 # --- the loop -----------------------------------------------------------------------------
 
+def initial_cem(args: Args, size: int) -> CEM:
+    """The optimiser of a new run over ``size`` network parameters."""
+    if args.init == "uniform":
+        mu0 = np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, size)  # the original's U[0, 1)
+    else:
+        mu0 = np.zeros(size)
+    return CEM(mu0, args.initial_std, args.elite_frac, args.noise_factor, args.batch_size, args.seed)
+
+
 def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
     """Run (or resume) one training; write the outputs into ``args.out``; return the policy."""
     given = set() if given is None else given
@@ -305,11 +314,7 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
             raise field_error(PolicyError, str(checkpoint_path), "cem.mu", cem.mu.size, f"the network needs {size}")
         rows = [r for r in checkpoint["log"] if r["generation"] < cem.generation]
     else:
-        if args.init == "uniform":
-            mu0 = np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, size)  # the original's U[0, 1)
-        else:
-            mu0 = np.zeros(size)
-        cem = CEM(mu0, args.initial_std, args.elite_frac, args.noise_factor, args.batch_size, args.seed)
+        cem = initial_cem(args, size)
     args.out.mkdir(parents=True, exist_ok=True)
 
     from tqdm import tqdm
