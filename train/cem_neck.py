@@ -243,23 +243,22 @@ def resumed_args(args: Args, given: set[str], checkpoint: dict, source: str) -> 
 
 
 class CsvLog:
-    """``log.csv``, rewritten atomically after every generation from lines formatted once:
-    re-formatting every row each time grows with the run (2.2 ms for 500 rows; ~5 s over a
-    1,500-generation run, against 0.6 ms per write for the file itself)."""
+    """``log.csv``, rewritten atomically after every generation from a buffer that each row
+    is formatted into once: re-formatting every row each time grows with the run (2.2 ms
+    for 500 rows, against 0.6 ms per write for the file itself)."""
 
     def __init__(self, path: Path, rows: list[dict]):
         self.path = path
-        self.lines = [",".join(LOG_FIELDS) + "\n"]
-        for row in rows:
-            self.append(row)
+        self.buffer = io.StringIO()
+        self.writer = csv.DictWriter(self.buffer, fieldnames=LOG_FIELDS, lineterminator="\n")
+        self.writer.writeheader()
+        self.writer.writerows(rows)
 
     def append(self, row: dict) -> None:
-        buf = io.StringIO()
-        csv.DictWriter(buf, fieldnames=LOG_FIELDS, lineterminator="\n").writerow(row)
-        self.lines.append(buf.getvalue())
+        self.writer.writerow(row)
 
     def write(self) -> None:
-        write_text(self.path, "".join(self.lines))
+        write_text(self.path, self.buffer.getvalue())
 
 
 class RerunLog:
