@@ -172,8 +172,8 @@ class Scorer:
     def __call__(self, thetas: np.ndarray, episode_seed: list[int], sample_seed: list[int],
                  n_episodes: int) -> np.ndarray:
         chunks = np.array_split(thetas, min(len(self.workers) + 1, len(thetas)))
-        # the main process takes the first (never smaller) share, so the workers are usually
-        # done when it asks for their scores and it does not sleep on a pipe
+        # the main process takes the first (never smaller) share: the workers' shares start
+        # a pipe send and a wake-up later
         sent = [conn for _, conn in self.workers[: len(chunks) - 1]]
         for conn, chunk in zip(sent, chunks[1:], strict=True):
             conn.send((chunk, episode_seed, sample_seed, n_episodes))
