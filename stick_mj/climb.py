@@ -96,9 +96,9 @@ def route_points(route: Route) -> np.ndarray:
 
 
 def make_backend(name: str, agent: Agent, route: Route, scene_options: SceneOptions | None = None,
-                 physics_options: PhysicsOptions | None = None):
+                 physics_options: PhysicsOptions | None = None, seed: int = 0):
     if name == "physics":
-        return PhysicsBackend(agent, route, scene_options, physics_options)
+        return PhysicsBackend(agent, route, scene_options, physics_options, seed)
     if name == "kinematic":
         return KinematicBackend(agent, route)
     raise field_error(PlannerError, "--backend", "backend", name, f"must be one of {', '.join(BACKENDS)}")
@@ -189,7 +189,7 @@ def climb(
         ctl = make_controller("nprs-gd", agent)
     else:
         ctl = make_controller(controller, agent)
-    body = make_backend(backend, agent, route, scene_options, physics_options)
+    body = make_backend(backend, agent, route, scene_options, physics_options, seed)
     follower = RouteFollower(body, route, ctl, seed, follow)
     if ctl.relax_ticks and isinstance(body, PhysicsBackend):  # relax-gd's relaxation, for mink
         body.relaxing = lambda: bool(follower.planner.since_switch[0] < ctl.relax_ticks)

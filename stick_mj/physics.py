@@ -48,6 +48,7 @@ tracking error ``|q_ref - q|`` (radians, in the pivot's coordinates), and ticks 
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections.abc import Callable
@@ -93,6 +94,12 @@ class PhysicsOptions:
     """An actual joint beyond its range by more than this is a joint-limit violation, rad."""
     max_speed: float = 1e3
     """Any |qvel| above this is divergence (rad/s or m/s)."""
+    motor_noise: float = 0.0
+    """Standard deviation of a Gaussian torque added to every actuated joint, N m, drawn anew at
+    every physics step from the run's seed (the report's "precision of motors, noise")."""
+    balance_ticks: int = 100
+    """Limited grips (pin, hand): after a grab the old hold is let go only once the COM is over
+    the new one (its moment within half the grip's limit), or after this many ticks."""
 
     def __post_init__(self) -> None:
         for name in ("frame_cost", "junction_cost", "com_cost", "grip_cost", "slack", "integral_gain", "max_bias",
@@ -100,8 +107,13 @@ class PhysicsOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "physics options", name, value, "must be a positive finite number")
-        if not 0 <= self.damping < math.inf:
-            raise field_error(PlannerError, "physics options", "damping", self.damping, "must be >= 0 and finite")
+        for name in ("damping", "motor_noise"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+                raise field_error(PlannerError, "physics options", name, value, "must be >= 0 and finite")
+        if isinstance(self.balance_ticks, bool) or not isinstance(self.balance_ticks, int) or self.balance_ticks < 0:
+            raise field_error(PlannerError, "physics options", "balance_ticks", self.balance_ticks,
+                              "must be a whole number >= 0")
 
 
 def _grip_task(model: mujoco.MjModel, cost: float):
@@ -133,7 +145,11 @@ class MinkLocalPhase:
         logging.getLogger("mink").setLevel(logging.ERROR)
         self.scene = scene
         self.options = options
-        m = scene.model
+        # mink works on its own copy: the physics model's grip friction rows (hand grips) are
+        # not constraints for IK; the grips' relative poses are copied in at every step
+        m = copy.deepcopy(scene.model)
+        m.tendon_frictionloss[:] = 0.0
+        self._physics_model = scene.model
         self.configuration = mink.Configuration(m)
         hinges = [m.joint(j).name for j in range(m.njnt)
                   if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and m.joint(j).name not in ROOT_JOINTS]
@@ -173,6 +189,7 @@ class MinkLocalPhase:
         """
         mink = self._mink
         cfg = self.configuration
+        cfg.model.eq_data[:] = self._physics_model.eq_data
         cfg.data.eq_active[:] = eq_active
         # a joint a hair past its range would make the ConfigurationLimit infeasible
         qpos = np.array(qpos, dtype=float)
@@ -218,6 +235,11 @@ class PhysicsMetrics:
     joint_limit_violations: int = 0
     diverged: bool = False
     divergence: str = ""
+    fell: bool = False
+    work: float = 0.0
+    """Mechanical work of the actuators, sum of |force * velocity| dt, J."""
+    torque_sq: float = 0.0
+    """Sum of squared actuator forces times dt, N^2 m^2 s."""
 
 
 class PhysicsBackend:
@@ -226,7 +248,7 @@ class PhysicsBackend:
     name = "physics"
 
     def __init__(self, agent: Agent, route: Route, scene_options: SceneOptions | None = None,
-                 options: PhysicsOptions | None = None):
+                 options: PhysicsOptions | None = None, seed: int = 0):
         self.agent = agent
         self.route = route
         self.options = options or PhysicsOptions()
@@ -261,6 +283,12 @@ class PhysicsBackend:
         self._qpos_maps: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._root_xz = np.array([m.jnt_qposadr[m.joint(name).id] for name in ROOT_JOINTS[:2]])
         self._warnings = [int(w) for w in _WARNINGS]
+        self._seed = seed
+        act_joint = m.actuator_trnid[:, 0]
+        self._actuated_dofs = m.jnt_dofadr[act_joint]
+        self._weight = float(m.body_subtreemass[1]) * float(np.linalg.norm(m.opt.gravity))
+        self.stop_reason = ""
+        """Why realise returned False: "diverged" or "fell" ("" while the run goes on)."""
         self.relaxing: Callable[[], bool] | None = None
         """Set by the caller for ``relax-gd``: whether the controller relaxes this tick."""
 
@@ -277,6 +305,12 @@ class PhysicsBackend:
         if pivot not in grips:
             raise field_error(PlannerError, self.route.source, "start", grips, f"the pivot {pivot} must hold")
         mujoco.mj_resetData(self.model, self.data)
+        self.model.tendon_frictionloss[:] = 0.0
+        self.monitor = self.scene.grip_monitor()
+        self._rng = np.random.default_rng(self._seed)
+        self._letting_go: str | None = None
+        self._balance = 0
+        self.stop_reason = ""
         self.scene.set_pose(self.data, rooting, np.asarray(q, dtype=float), self.scene.hold_position(grips[pivot]))
         mujoco.mj_forward(self.model, self.data)
         self._grabbed_at = {}
@@ -375,9 +409,16 @@ class PhysicsBackend:
         return qpos
 
     def realise(self, dq: np.ndarray) -> bool:
-        """Move the reference by ``dq``, servo the body to it for one control tick; False once diverged."""
-        if self.metrics.diverged:
+        """Move the reference by ``dq``, servo the body to it for one control tick.
+
+        While an old hold is still held after a grab (limited grips: :attr:`PhysicsOptions.balance_ticks`)
+        the planner's step is replaced by a mink step that only moves the COM over the new pivot.
+        False once the run cannot go on (:attr:`stop_reason`).
+        """
+        if self.metrics.diverged or self.metrics.fell:
             return False
+        if self._letting_go is not None:
+            dq = self._balance_step()
         r, o = self.rooting, self.options
         self.q_ref = r.clamp(self.q_ref + np.asarray(dq, dtype=float))
         q, _ = self.actual_pose()
@@ -385,13 +426,44 @@ class PhysicsBackend:
         self.q_cmd = r.clamp(self.q_ref + self.bias)
         self._actuate()
         for _ in range(self.substeps):
-            mujoco.mj_step(self.model, self.data)
+            self._physics_step()
         # mj_step leaves positions of the state before its last step: bring sites and COM up to date
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
         self._actual = None
         self.ticks += 1
         return self._check()
+
+    def _physics_step(self) -> None:
+        """One mj_step with the motor noise, then the grips' loads, breaks and the effort."""
+        m, d, o = self.model, self.data, self.options
+        if o.motor_noise:
+            d.qfrc_applied[self._actuated_dofs] = o.motor_noise * self._rng.standard_normal(m.nu)
+        mujoco.mj_step(m, d)
+        for k in self.monitor.measure(d):
+            effector = self.scene.effectors[k]
+            self.scene.release(d, effector, m)
+            self._free_wrist[effector] = float(d.qpos[self._wrist[effector][1]])
+            if self._letting_go == effector:
+                self._letting_go = None
+        force = d.actuator_force
+        dt = m.opt.timestep
+        mt = self.metrics
+        mt.work += float(np.abs(force * d.qvel[self._actuated_dofs]).sum()) * dt
+        mt.torque_sq += float(force @ force) * dt
+
+    def _balance_step(self) -> np.ndarray:
+        """Both holds held: let go of the old one once the COM is over the new pivot, else move it there."""
+        pivot = self.effector_position(self.rooting.pivot)
+        offset = abs(float(self.com()[0] - pivot[0]))
+        limits = self.scene.grip_limits
+        self._balance += 1
+        if offset * self._weight <= 0.5 * limits.torque or self._balance > self.options.balance_ticks:
+            effector, self._letting_go = self._letting_go, None
+            self.scene.release(self.data, effector, self.model)
+            self._free_wrist[effector] = float(self.data.qpos[self._wrist[effector][1]])
+            return np.zeros_like(self.q_ref)
+        return self.local_step([], float(pivot[0]))
 
     def _actuate(self) -> None:
         ctrl = self.scene.ctrl_for(self.data, self.rooting, self.q_cmd)
@@ -414,10 +486,15 @@ class PhysicsBackend:
                     problem = f"MuJoCo warning {mujoco.mjtWarning(w).name}"
                     break
         if problem:
+            self.stop_reason = "diverged"
             self.metrics.diverged = True
             self.metrics.divergence = f"tick {self.ticks}: {problem}"
             return False
         mt = self.metrics
+        if self.com()[1] < self.scene.floor_z:
+            mt.fell = True
+            self.stop_reason = "fell"
+            return False
         force = np.abs(d.actuator_force)
         mt.peak_force = max(mt.peak_force, float(force.max()))
         ratio = float((force * self._inv_forcerange).max())
@@ -439,6 +516,7 @@ class PhysicsBackend:
             mt.falls += 1
         self._fallen = fallen
         if not grips and not self.scene.options.allow_falls:
+            self.stop_reason = "diverged"
             mt.diverged = True  # the run cannot go on: the loop ends (reported like a divergence)
             mt.divergence = f"tick {self.ticks}: no hold is held and the scene does not allow falling"
             return False
@@ -457,13 +535,20 @@ class PhysicsBackend:
             "max_tracking_error_rad": round(mt.max_tracking_error, 6),
             "mink_failures": self.local.failures,
             "physics_timestep_s": float(self.model.opt.timestep),
+            "grip": self.scene.options.grip,
+            **self.monitor.summary(),
+            "effort_work_j": round(mt.work, 6),
+            "effort_torque_sq": round(mt.torque_sq, 6),
+            "motor_noise": self.options.motor_noise,
         }
         if mt.diverged:
             out["divergence"] = mt.divergence
         return out
 
     def reached(self, effector: str, hold: str) -> bool:
-        """Whether ``effector`` is within the reach tolerance of ``hold``."""
+        """Whether ``effector`` is within the reach tolerance of ``hold`` (never while it still holds)."""
+        if effector == self._letting_go:
+            return False
         return float(np.linalg.norm(self.effector_position(effector) - self.scene.hold_position(hold))) < \
             self.options.slack
 
@@ -477,8 +562,10 @@ class PhysicsBackend:
         self.scene.grab(self.model, self.data, effector, hold)
         self._grabbed_at[effector] = self.effector_position(effector)
         self._free_wrist.pop(effector, None)
-        if release is not None:
-            self.scene.release(self.data, release)
+        if release is not None and self.scene.grip_limits is not None and self.options.balance_ticks:
+            self._letting_go, self._balance = release, 0  # let go once balanced (_balance_step)
+        elif release is not None:
+            self.scene.release(self.data, release, self.model)
             self._free_wrist[release] = float(self.data.qpos[self._wrist[release][1]])
         if release == self.rooting.pivot:
             new = self.rooting_at(effector)

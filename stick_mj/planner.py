@@ -350,6 +350,8 @@ class Backend(Protocol):
     name: str
     agent: Agent
     rooting: Rooting
+    stop_reason: str
+    """Why :meth:`realise` returned False (e.g. ``diverged``, ``fell``); "" while it has not."""
 
     def rooting_at(self, pivot: str) -> Rooting: ...
 
@@ -408,6 +410,7 @@ class KinematicBackend:
         self._grips: dict[str, str] = {}
         self.ticks = 0
         self.violations = 0
+        self.stop_reason = ""  # the kinematic body can always be driven
 
     def rooting_at(self, pivot: str) -> Rooting:
         if pivot not in self._rootings:
@@ -706,7 +709,7 @@ class RouteFollower:
                 if on_tick is not None:
                     on_tick(self)
                 if not ok:
-                    rec.reason = "diverged"
+                    rec.reason = self.backend.stop_reason or "diverged"
                     break
         except KeyboardInterrupt:
             rec.reason = "interrupted"

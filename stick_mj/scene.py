@@ -38,6 +38,14 @@ Grips: one equality constraint ``grip/<effector>/<hold>`` per pair, inactive at 
 - ``pin``: a connect constraint at the effector point (``eq_data[3:6]`` = that point in
   the hold frame), like a ring on a peg: the body swings freely about the hold and only
   poses with the COM under the pivot are static.
+- ``hand``: the pin plus a bounded moment: a fixed tendon ``grip/<effector>/moment`` whose
+  length is the absolute angle of the link next to the hand gets ``frictionloss =
+  grip_torque`` while that hand holds (:mod:`stick_mj.grips`).
+
+``pin`` and ``hand`` grips break when their force stays above ``grip_force``
+(:class:`~stick_mj.grips.GripMonitor`). A visual floor (no contacts) lies at
+:attr:`Scene.floor_z`, one agent length below the lowest hold: a body whose COM drops
+below it has fallen off the wall.
 
 Actuators: a position actuator on every hinge except ``root/rot`` (wrists, interior joints,
 junctions), named after its joint, ``ctrlrange`` = the joint's range where finite. The
@@ -69,6 +77,7 @@ import numpy as np
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import SceneError, field_error
+from stick_mj.grips import GRIPS, LIMITED_GRIPS, GripLimits, GripMonitor, resolve_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
 
@@ -78,7 +87,6 @@ AGENT_Y = -0.06
 LINK_RADIUS = 0.015
 HAND_RADIUS = 0.025
 HOLD_RADIUS = 0.03
-GRIPS = ("weld", "pin")
 GRIP_TIMECONST = 0.005
 """Grip constraint time constant, s: stiffer than MuJoCo's 0.02 so a swinging body stays on
 the hold (it must stay above 2 timesteps for stability)."""
@@ -91,6 +99,10 @@ class SceneOptions:
     """Physics and look of a scene (units: N m/rad, N m s/rad, N m, s, kg m^2, pixels)."""
 
     grip: str = "weld"
+    grip_torque: float | None = None
+    """Largest moment a ``hand`` grip puts on the body, N m (None: the agent's human-derived default)."""
+    grip_force: float | None = None
+    """Largest sustained force of a ``pin`` or ``hand`` grip before it breaks, N (None: the default)."""
     kp: float = 400.0
     kv: float = 10.0
     forcerange: float = 30.0
@@ -108,6 +120,12 @@ class SceneOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(SceneError, "scene options", name, value, "must be a positive finite number")
+        for name in ("grip_torque", "grip_force"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                      or not 0 <= value < math.inf or (name == "grip_force" and value == 0)):
+                raise field_error(SceneError, "scene options", name, value,
+                                  "must be a finite number >= 0 (grip_force > 0)")
         for name in ("width", "height"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -184,6 +202,26 @@ class Scene:
         self._hand_body = {e: m.body(f"hand/{e}").id for e in self.effectors}
         self._hold_body = {h: m.body(f"hold/{h}").id for h in self.holds}
         self.node_site = {node: m.site(node).id for node in agent.nodes}
+        self.grip_limits: GripLimits | None = None
+        """The limits of a ``pin`` or ``hand`` grip (None for ``weld``: unlimited)."""
+        if options.grip in LIMITED_GRIPS:
+            torque = 0.0 if options.grip == "pin" else options.grip_torque
+            self.grip_limits = resolve_limits(agent, torque, options.grip_force)
+        self._moment_tendon = {e: m.tendon(f"grip/{e}/moment").id for e in self.effectors} \
+            if options.grip == "hand" else {}
+        self.floor_z = float(min(z for _, z in route.holds.values()) - agent.total_length)
+        """Height of the floor, m: one agent length below the lowest hold."""
+
+    def grip_monitor(self) -> GripMonitor:
+        """A :class:`~stick_mj.grips.GripMonitor` of this scene's grips."""
+        m = self.model
+        eff_index = {e: k for k, e in enumerate(self.effectors)}
+        of_eq = np.array([eff_index[self._grip_pair[i][0]] for i in range(m.neq)], dtype=np.int64)
+        of_tendon = np.full(m.ntendon, -1, dtype=np.int64)
+        for e, t in self._moment_tendon.items():
+            of_tendon[t] = eff_index[e]
+        return GripMonitor(self.effectors, of_eq, of_tendon, self.options.grip == "weld", self.grip_limits,
+                           float(m.opt.timestep))
 
     # --- element look-ups ------------------------------------------------------------------
 
@@ -230,10 +268,14 @@ class Scene:
             model.eq_data[i, 3:6] = r2.T @ (x1 - x2)  # effector point in the hold frame
         data.eq_active[self._grips_of[effector]] = 0
         data.eq_active[i] = 1
+        if effector in self._moment_tendon:
+            model.tendon_frictionloss[self._moment_tendon[effector]] = self.grip_limits.torque
 
-    def release(self, data: mujoco.MjData, effector: str) -> None:
-        """Let go of whatever ``effector`` holds."""
+    def release(self, data: mujoco.MjData, effector: str, model: mujoco.MjModel | None = None) -> None:
+        """Let go of whatever ``effector`` holds (``model``: the one whose moment tendon to free)."""
         data.eq_active[self._grips_of[effector]] = 0
+        if effector in self._moment_tendon:
+            (model or self.model).tendon_frictionloss[self._moment_tendon[effector]] = 0.0
 
     def active_grips(self, data: mujoco.MjData) -> dict[str, str]:
         """``{effector: hold}`` for every active grip."""
@@ -365,6 +407,8 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
     _add_assets(spec)
 
     hinges: list[tuple[str, int, int]] = []  # (joint name, plus, minus) with value u[plus] - u[minus]
+    # every hinge turns about (0, -1, 0), so a body's absolute angle is the sum of the hinges above it
+    angle_joints: dict[str, list[str]] = {}
 
     def hinge(body: mujoco.MjsBody, name: str, plus: int, minus: int, lo: float, hi: float,
               actuated: bool = True) -> None:
@@ -401,6 +445,8 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
     for name, axis in (("root/x", [1, 0, 0]), ("root/z", [0, 0, 1])):
         root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
     hinge(root, "root/rot", phi_index[agent.root], zero, -math.inf, math.inf, actuated=False)
+    angle_joints[root.name] = ["root/rot"]
+    moment_joints: dict[str, list[str]] = {}  # effector -> joints summing to its adjacent link's angle
     track = root.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
                             pos=[0.5 * agent.total_length, -3.0 * agent.total_length, 0.0],
                             quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
@@ -420,17 +466,24 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
             rod = mass * (3 * LINK_RADIUS**2 + length**2) / 12
             body.inertia = [0.5 * mass * LINK_RADIUS**2, rod, rod]
             if m == 0 and parent_link < 0:  # first link on the root hand: the root wrist
-                hinge(body, f"wrist/{agent.root}", link, phi_index[agent.root], -math.inf, math.inf)
+                joint = f"wrist/{agent.root}"
+                hinge(body, joint, link, phi_index[agent.root], -math.inf, math.inf)
             elif m == 0:  # a junction: relative to the parent chain's last link
-                hinge(body, f"{chain.name}/q0", link, parent_link, -math.inf, math.inf)
+                joint = f"{chain.name}/q0"
+                hinge(body, joint, link, parent_link, -math.inf, math.inf)
             else:
-                hinge(body, f"{chain.name}/q{m}", link, link - 1, *chain.ranges[m])
+                joint = f"{chain.name}/q{m}"
+                hinge(body, joint, link, link - 1, *chain.ranges[m])
+            angle_joints[body.name] = angle_joints[parent.name] + [joint]
+            if m == 0 and parent_link < 0:
+                moment_joints[agent.root] = angle_joints[body.name]
             body.add_geom(name=f"{chain.name}/link{m}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                           fromto=[0, 0, 0, length, 0, 0], size=[LINK_RADIUS, 0, 0], material="link",
                           contype=0, conaffinity=0)
             parent, pos, parent_link = body, [length, 0, 0], link
         end_of[oc.end] = (parent, pos, parent_link)
         if oc.end in phi_index:
+            moment_joints[oc.end] = angle_joints[parent.name]
             tip = hand(parent, oc.end, pos)
             hinge(tip, f"wrist/{oc.end}", phi_index[oc.end], parent_link, -math.inf, math.inf)
         else:
@@ -448,6 +501,11 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
             data = np.zeros(len(eq.data))
             data[10] = 1.0  # weld torquescale: full torque
             eq.data = data
+    if options.grip == "hand":
+        for e in agent.effectors:  # frictionloss is set while the hand holds (Scene.grab)
+            tendon = spec.add_tendon(name=f"grip/{e}/moment", frictionloss=0.0)
+            for joint in moment_joints[e]:
+                tendon.wrap_joint(joint, 1.0)
     return Scene(agent, route, options, spec, hinges)
 
 
@@ -520,6 +578,9 @@ def _add_wall_and_holds(spec: mujoco.MjSpec, agent: Agent, route: Route, options
     world.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[centre[0], 0, centre[1]],
                    quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0],
                    size=[2 * half[0], 2 * half[1], 0.5], material="wall", contype=0, conaffinity=0)
+    floor_z = min(z for _, z in route.holds.values()) - agent.total_length  # Scene.floor_z
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[centre[0], 0.5 * AGENT_Y, floor_z - 0.01],
+                   size=[2 * half[0], -AGENT_Y, 0.01], rgba=[0.35, 0.3, 0.25, 1], contype=0, conaffinity=0)
     for h, (x, z) in route.holds.items():
         body = world.add_body(name=f"hold/{h}", pos=[x, AGENT_Y, z])
         body.add_geom(name=f"hold/{h}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,

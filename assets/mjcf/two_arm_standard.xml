@@ -19,6 +19,7 @@
 
   <worldbody>
     <geom name="wall" size="4.8 3.751057 0.5" pos="0.0 0.0 0.5244715" quat="0.7071067811865476 0.7071067811865475 0.0 0.0" type="plane" contype="0" conaffinity="0" material="wall" />
+    <geom name="floor" size="4.8 0.06 0.01" pos="0.0 -0.03 -1.761057" type="box" contype="0" conaffinity="0" rgba="0.35 0.3 0.25 1" />
     <camera name="route" quat="0.7071067811865476 0.7071067811865475 0.0 0.0" pos="0.0 -4.587926341317267 0.5244715" />
     <light name="key" castshadow="false" pos="0 -4.52793 5.0524" dir="0.229416 0.688247 -0.688247" specular="0.2 0.2 0.2" type="directional" />
     <light name="fill" castshadow="false" pos="0 -4.52793 0.524471" dir="-0.282216 0.940721 0.188144" diffuse="0.3 0.3 0.3" specular="0 0 0" type="directional" />

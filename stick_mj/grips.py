@@ -1,0 +1,183 @@
+"""How a hand holds a hold: grip kinds, their limits, and the loads a grip transmits.
+
+Three kinds (``SceneOptions.grip``):
+
+- ``weld``: the hand is welded to the hold (6 constraint rows). It transmits any force and
+  any moment: a motor mount, not a hand. Kept as the reference model of the report's
+  kinematic world (every pose is holdable); its loads are measured, never limited.
+- ``pin``: a connect constraint at the hand (3 rows): force, no moment. The body swings
+  freely about the hold. It is the ``hand`` grip with ``grip_torque = 0``.
+- ``hand`` (the honest grip): a connect constraint plus dry friction on the absolute angle of
+  the link next to the hand (a fixed tendon with ``frictionloss = grip_torque``). MuJoCo
+  solves friction as a constraint whose force is bounded by ``frictionloss``, so the moment
+  the hold puts on the body is at most ``grip_torque`` *by construction*: below it the body
+  does not turn on the hold, above it the hand turns (slips) against that moment.
+
+For ``pin`` and ``hand`` the constraint force is limited to ``grip_force``: a grip whose force
+stays above it for longer than ``break_window`` breaks (the equality switches off, the
+hand lets go). The window lets the short spikes of a grab through: a real hand also
+survives a brief overload, not a sustained one.
+
+**Default limits** (:func:`default_limits`), from human figures scaled to the agent:
+
+- force: Naderi et al. 2017 give a hold a force limit of ``f_ideal = 1000 N`` for their
+  humanoid; for a 70 kg climber that is ``1000 / (70 * 9.81) = 1.46`` body weights per hand
+  (dynamometer grip force, ~541 N for men, is ~0.8 of it). The agent's hand gets the same
+  share of its own weight: ``grip_force = 1.46 * m g``.
+- moment: a hand on a hold resists a moment by shifting its force towards one edge of the
+  fingers, so at most ``grip_force * w / 2`` for a contact of width ``w``. A human hand is
+  ~0.085 m wide on a 0.75 m arm (shoulder to fingertip); the agent's limb (its total length
+  over its effectors, 0.4 m for two_arm and chain4) scales that to ``w = 0.085 * 0.4 / 0.75
+  = 0.045 m``, so ``grip_torque = 1.46 m g * 0.0227`` (0.58 N m for two_arm, 0.55 N m for
+  chain4: ~8% of the ~7 N m it takes to hold the body level). No measured figure for the
+  in-plane ("barn-door") moment of a hand was found; this bound is geometric.
+
+**Loads** (:class:`GripMonitor`): after every physics step, from the active grips' rows of
+``efc_force``: the force is the norm of the translational rows (connect: 3, weld: first 3);
+the moment is the norm of the weld's rotational rows, or the friction row of the hand's
+tendon (zero for a pin). These are what the grip constraint itself transmits, not what a
+wrist actuator asks for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from stick_mj.agents import Agent
+from stick_mj.exceptions import SceneError, field_error
+
+GRIPS = ("weld", "pin", "hand")
+LIMITED_GRIPS = ("pin", "hand")
+"""Grip kinds whose force is limited (they break above ``grip_force``)."""
+
+GRAVITY = 9.81
+HOLD_FORCE_BODY_WEIGHTS = 1000.0 / (70.0 * GRAVITY)
+"""A hold's force limit per body weight: Naderi et al. 2017's 1000 N for a 70 kg climber."""
+HUMAN_HAND_WIDTH = 0.085
+HUMAN_ARM_LENGTH = 0.75
+BREAK_WINDOW = 0.1
+"""How long a grip's force may stay above ``grip_force`` before it breaks, s."""
+
+
+@dataclass(frozen=True)
+class GripLimits:
+    """What one hand can put on its hold: moment ``torque`` (N m) and force ``force`` (N)."""
+
+    torque: float
+    force: float
+    break_window: float = BREAK_WINDOW
+
+    def __post_init__(self) -> None:
+        for name in ("torque", "force", "break_window"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+                raise field_error(SceneError, "grip limits", f"grip_{name}" if name != "break_window" else name,
+                                  value, "must be a finite number >= 0")
+        if self.force == 0:
+            raise field_error(SceneError, "grip limits", "grip_force", self.force, "must be positive")
+
+
+def body_weight(agent: Agent) -> float:
+    """The agent's weight ``m g`` (links and hands), N."""
+    links = sum(sum(c.masses) for c in agent.chains)
+    return (links + agent.hand_mass * len(agent.effectors)) * GRAVITY
+
+
+def default_limits(agent: Agent) -> GripLimits:
+    """The human-derived limits of the module docstring, for ``agent``'s size and weight."""
+    force = HOLD_FORCE_BODY_WEIGHTS * body_weight(agent)
+    limb = agent.total_length / len(agent.effectors)
+    width = HUMAN_HAND_WIDTH * limb / HUMAN_ARM_LENGTH
+    return GripLimits(torque=force * width / 2, force=force)
+
+
+def resolve_limits(agent: Agent, torque: float | None, force: float | None) -> GripLimits:
+    """The defaults of :func:`default_limits` with the given values put in."""
+    base = default_limits(agent)
+    return GripLimits(torque=base.torque if torque is None else torque, force=base.force if force is None else force)
+
+
+_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+_FRICTION_TENDON = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
+
+
+class GripMonitor:
+    """Per-step loads of the active grips, their peaks, and the breaking rule.
+
+    ``effector_of_eq[i]`` is the effector index of equality ``i``; ``tendon_effector[j]`` the
+    effector index of moment tendon ``j`` (or -1). ``limits`` None: loads are only measured.
+    """
+
+    def __init__(self, effectors: tuple[str, ...], effector_of_eq: np.ndarray, tendon_effector: np.ndarray,
+                 weld: bool, limits: GripLimits | None, timestep: float):
+        self.effectors = effectors
+        self._eq_effector = np.asarray(effector_of_eq, dtype=np.int64)
+        self._tendon_effector = np.asarray(tendon_effector, dtype=np.int64)
+        self._weld = weld
+        self.limits = limits
+        self._dt = timestep
+        k = len(effectors)
+        self.peak_force = np.zeros(k)
+        self.peak_moment = np.zeros(k)
+        self.over = np.zeros(k)
+        """Seconds each hand's force has been above the limit without a break."""
+        self.breaks = np.zeros(k, dtype=np.int64)
+        self.force = np.zeros(k)
+        self.moment = np.zeros(k)
+
+    def measure(self, data: mujoco.MjData) -> np.ndarray:
+        """Loads of the constraint rows of the last step; returns the effectors (indices) to break."""
+        k = len(self.effectors)
+        force = np.zeros(k)
+        moment = np.zeros(k)
+        if data.nefc:
+            kind, ids, f = data.efc_type, data.efc_id, data.efc_force
+            rows = np.flatnonzero(kind == _EQUALITY)
+            if rows.size:
+                eff = self._eq_effector[ids[rows]]
+                if self._weld:  # 6 rows per weld: 3 force, 3 moment
+                    per = rows.reshape(-1, 6)
+                    e = eff[::6]
+                    force[e] = np.sqrt((f[per[:, :3]] ** 2).sum(axis=1))
+                    moment[e] = np.sqrt((f[per[:, 3:]] ** 2).sum(axis=1))
+                else:
+                    np.add.at(force, eff, f[rows] ** 2)
+                    np.sqrt(force, out=force)
+            rows = np.flatnonzero(kind == _FRICTION_TENDON)
+            if rows.size:
+                e = self._tendon_effector[ids[rows]]
+                moment[e] = np.abs(f[rows])
+        self.force, self.moment = force, moment
+        np.maximum(self.peak_force, force, out=self.peak_force)
+        np.maximum(self.peak_moment, moment, out=self.peak_moment)
+        if self.limits is None:
+            return np.zeros(0, dtype=np.int64)
+        above = force > self.limits.force
+        self.over = np.where(above, self.over + self._dt, 0.0)
+        broken = np.flatnonzero(self.over > self.limits.break_window)
+        self.over[broken] = 0.0
+        self.breaks[broken] += 1
+        return broken
+
+    def summary(self) -> dict:
+        """``peak_grip_moment`` / ``peak_grip_force`` (also per hand, and over the limits), breaks."""
+        out: dict = {
+            "grip_breaks": int(self.breaks.sum()),
+            "peak_grip_moment": round(float(self.peak_moment.max(initial=0.0)), 6),
+            "peak_grip_force": round(float(self.peak_force.max(initial=0.0)), 6),
+            "grip_per_hand": {
+                e: {"peak_moment": round(float(self.peak_moment[i]), 6),
+                    "peak_force": round(float(self.peak_force[i]), 6), "breaks": int(self.breaks[i])}
+                for i, e in enumerate(self.effectors)},
+        }
+        if self.limits is not None:
+            out["grip_torque"] = self.limits.torque
+            out["grip_force"] = self.limits.force
+            out["peak_grip_moment_ratio"] = round(out["peak_grip_moment"] / self.limits.torque, 6) \
+                if self.limits.torque > 0 else 0.0
+            out["peak_grip_force_ratio"] = round(out["peak_grip_force"] / self.limits.force, 6)
+        return out
