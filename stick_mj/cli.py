@@ -14,6 +14,25 @@ from pathlib import Path
 from stick_mj.exceptions import StickMjError, one_line
 
 
+def add_grip_options(p: argparse.ArgumentParser, noise: bool = True) -> None:
+    """The grip model's flags (docs/physics.md, Grips); None = the agent's human-derived default."""
+    p.add_argument("--grip", default="weld", choices=["weld", "pin", "hand"],
+                   help="how a hand holds a hold: weld (any force and moment), pin (force, no moment), "
+                        "hand (force up to --grip-force, moment up to --grip-torque) (default: weld)")
+    p.add_argument("--grip-torque", type=float, default=None,
+                   help="largest moment a hand grip puts on the body, N m (default: from human figures)")
+    p.add_argument("--grip-force", type=float, default=None,
+                   help="a pin or hand grip loaded above this for 0.1 s breaks, N (default: from human figures)")
+    if noise:
+        p.add_argument("--motor-noise", type=float, default=0.0,
+                       help="std of a Gaussian torque on every actuated joint, N m, seeded (default: 0)")
+
+
+def grip_scene_options(args: argparse.Namespace) -> dict:
+    """SceneOptions keywords of :func:`add_grip_options`' flags."""
+    return {"grip": args.grip, "grip_torque": args.grip_torque, "grip_force": args.grip_force}
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -23,7 +42,7 @@ def add_model(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model", help="write the MuJoCo scene (MJCF) for an agent on a route")
     p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
-    p.add_argument("--grip", default="weld", choices=["weld", "pin"], help="how a hand holds a hold")
+    add_grip_options(p, noise=False)
     p.add_argument("-o", "--out", type=Path, required=True, help="MJCF file to write")
 
 
@@ -37,7 +56,7 @@ def run_model(args: argparse.Namespace) -> int:
     route.check_agent(agent)
     from stick_mj.scene import SceneOptions, build_scene  # after validation: errors come fast
 
-    scene = build_scene(agent, route, SceneOptions(grip=args.grip))
+    scene = build_scene(agent, route, SceneOptions(**grip_scene_options(args)))
     write_text(args.out, scene.to_xml())
     print(f"wrote {args.out}: {scene.model.nbody} bodies, {scene.model.njnt} joints, "
           f"{scene.model.nu} actuators, {scene.model.neq} grip constraints")
@@ -68,7 +87,7 @@ def add_check(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("check", help="replay a kinematic plan in physics and judge whether it is plausible")
     p.add_argument("plan", type=Path, help="plan JSON (stick_mj.plan/1, see docs/plausibility.md)")
     p.add_argument("--summary", type=Path, help="write the per-move and overall metrics and the verdict as JSON")
-    p.add_argument("--grip", default="weld", choices=["weld", "pin"], help="how a hand holds a hold")
+    add_grip_options(p)
     # defaults None = SceneOptions / Thresholds defaults (docs/plausibility.md), not imported here:
     # mujoco would slow every command's start
     for name, help_text in [
@@ -103,7 +122,7 @@ def run_check(args: argparse.Namespace) -> int:
     thresholds = Thresholds(**given(Thresholds))
     options = SceneOptions(**given(SceneOptions))
     plan = read_plan(args.plan)
-    summary = check_plan(plan, options, thresholds, args.continuous)
+    summary = check_plan(plan, options, thresholds, args.continuous, motor_noise=args.motor_noise)
     if args.summary:
         import json
 
@@ -130,6 +149,7 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--camera", default="track", choices=["track", "route"],
                    help="video camera: follow the agent or show the whole route")
     p.add_argument("--fps", type=int, default=30, help="video frames per second")
+    add_grip_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary on stdout")
 
 
@@ -139,18 +159,23 @@ def run_climb(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from stick_mj.agents import load_agent
     from stick_mj.climb import ClimbOutputs, climb, format_summary
+    from stick_mj.physics import PhysicsOptions
     from stick_mj.render import VideoOptions
     from stick_mj.routes import load_route
+    from stick_mj.scene import SceneOptions
 
     agent = load_agent(args.agent)
     route = load_route(args.route)
+    scene_options = SceneOptions(**grip_scene_options(args))
+    physics_options = PhysicsOptions(motor_noise=args.motor_noise)
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
     video_options.check()
     outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
                            video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
     controller = args.controller or ("cem" if len(agent.chains) == 2 else "nprs-gd")
-    summary = climb(agent, route, controller, args.backend, args.seed, args.max_ticks, outputs)
+    summary = climb(agent, route, controller, args.backend, args.seed, args.max_ticks, outputs,
+                    scene_options=scene_options, physics_options=physics_options)
     if not args.quiet:
         print(format_summary(summary))
     return 0 if summary["reached_finish"] else 1
@@ -165,6 +190,7 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controllers", nargs="+", help="only these controllers (names or configuration labels)")
     p.add_argument("--backends", nargs="+", help="only these backends (kinematic, physics)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    add_grip_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
 
 
@@ -174,13 +200,14 @@ def run_experiment(args: argparse.Namespace) -> int:
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     from stick_mj.exceptions import PlannerError, field_error
-    from stick_mj.experiment import jobs_for, run_experiment, write_outputs
+    from stick_mj.experiment import GripSetting, jobs_for, run_experiment, write_outputs
     from stick_mj.routes import load_route
 
     load_route(args.route)  # a bad route fails here, not in every worker
     if args.workers is not None and args.workers < 1:
         raise field_error(PlannerError, "--workers", "workers", args.workers, "must be at least 1")
-    jobs, notes = jobs_for(args.seeds, args.route, args.controllers, args.backends)
+    grip = GripSetting(**grip_scene_options(args), motor_noise=args.motor_noise)
+    jobs, notes = jobs_for(args.seeds, args.route, args.controllers, args.backends, grip)
     for note in notes:
         print(f"stick-mj experiment: {note}", file=sys.stderr)
     rows = run_experiment(jobs, args.workers, progress=not args.quiet)

@@ -84,11 +84,32 @@ class Job:
     backend: str
     seed: int
     route: str
+    grip: GripSetting = None  # type: ignore[assignment]  # default set in __post_init__
+
+    def __post_init__(self) -> None:
+        if self.grip is None:
+            object.__setattr__(self, "grip", GripSetting())
+
+
+@dataclass(frozen=True)
+class GripSetting:
+    """The grip model and motor noise of a run (stick_mj.grips; None = the agent's default limit)."""
+
+    grip: str = "weld"
+    grip_torque: float | None = None
+    grip_force: float | None = None
+    motor_noise: float = 0.0
+
+    def scene_options(self):
+        from stick_mj.scene import SceneOptions
+
+        return SceneOptions(grip=self.grip, grip_torque=self.grip_torque, grip_force=self.grip_force)
 
 
 RUN_FIELDS = ("label", "agent", "controller", "backend", "seed", "reached_finish", "holds_reached", "holds_total",
               "ticks", "moves_reached", "mean_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations",
-              "cartwheels", "com_below_pivot_m", "plausible", "wall_time_s", "reason")
+              "cartwheels", "com_below_pivot_m", "plausible", "wall_time_s", "reason", "grip", "grip_breaks",
+              "peak_grip_moment", "peak_grip_force")
 TABLE_FIELDS = ("label", "backend", "runs", "success_rate", "holds_reached", "holds_total", "mean_ticks_per_move",
                 "p95_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations", "cartwheels",
                 "com_below_pivot_m", "plausible_rate", "wall_time_s")
@@ -149,12 +170,16 @@ def run_job(job: Job) -> dict:
     follow = None
     if job.config.neck_offset is not None:
         follow = FollowOptions(neck_goal=fixed_offset_source(job.config.neck_offset))
+    from stick_mj.physics import PhysicsOptions
+
+    scene_options = job.grip.scene_options()
     summary = climb(agent, route, job.config.controller, job.backend, job.seed, follow_options=follow,
-                    observer=observer)
+                    observer=observer, scene_options=scene_options,
+                    physics_options=PhysicsOptions(motor_noise=job.grip.motor_noise))
     observer.close()
     plausible = ""
     if kinematic:
-        plausible = check_plan(observer.recorder.plan())["verdict"] == "plausible"
+        plausible = check_plan(observer.recorder.plan(), scene_options)["verdict"] == "plausible"
     move_ticks = [m["ticks"] for m in summary["moves"] if m["reached"]]
     return {
         "label": job.config.label,
@@ -176,12 +201,16 @@ def run_job(job: Job) -> dict:
         "plausible": plausible,
         "wall_time_s": summary["wall_time_s"],
         "reason": summary.get("reason") or "",
+        "grip": job.grip.grip,
+        "grip_breaks": summary.get("grip_breaks", ""),
+        "peak_grip_moment": summary.get("peak_grip_moment", ""),
+        "peak_grip_force": summary.get("peak_grip_force", ""),
         "move_ticks": move_ticks,
     }
 
 
 def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
-             backends: Sequence[str] | None = None) -> tuple[list[Job], list[str]]:
+             backends: Sequence[str] | None = None, grip: GripSetting | None = None) -> tuple[list[Job], list[str]]:
     """The jobs of an experiment, and notes on configurations left out.
 
     ``controllers`` filters by controller name or configuration label; without it a
@@ -221,7 +250,9 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
             notes.append(f"left out {c.label}: {exc}")
             continue
         chosen.append(c)
-    jobs = [Job(c, b, s, route) for c in chosen for b in backends for s in range(seeds)]
+    grip = grip or GripSetting()
+    grip.scene_options()  # bad grip values fail here, not in every worker
+    jobs = [Job(c, b, s, route, grip) for c in chosen for b in backends for s in range(seeds)]
     return jobs, notes
 
 

@@ -89,25 +89,31 @@ class Replay:
     hold_drift: np.ndarray  # (T + 1,) m, max over active grips (0 without any)
     ideal_ratio: np.ndarray  # (T + 1, nu) perfect-tracker torque / forcerange
     unsupported: np.ndarray  # (T + 1,) relative to the body weight (and weight * length)
+    grip_moment: np.ndarray  # (T + 1, n_effectors) perfect-tracker moment on each held hand, N m
     replayed: int  # ticks simulated
     falls: list[int] = field(default_factory=list)  # ticks at which every grip was lost
     missed_grabs: list[tuple[int, str, str, float]] = field(default_factory=list)  # tick, effector, hold, distance
     diverged: int | None = None  # tick at which the simulation diverged
+    grip_breaks: list[tuple[int, str]] = field(default_factory=list)  # tick, effector
+    motor_noise: float = 0.0
 
 
 def check_plan(plan: Plan, options: SceneOptions | None = None, thresholds: Thresholds | None = None,
-               continuous: bool = False) -> dict:
+               continuous: bool = False, motor_noise: float = 0.0, seed: int = 0) -> dict:
     """Replay ``plan`` in physics and return the summary (the ``check`` command's JSON).
 
-    ``continuous``: one replay of the whole plan instead of one per move (:func:`replay_plan`).
+    ``continuous``: one replay of the whole plan instead of one per move (:func:`replay_plan`);
+    ``motor_noise``: std of a Gaussian torque on every actuated joint (N m), drawn from ``seed``.
     """
+    if isinstance(motor_noise, bool) or not isinstance(motor_noise, (int, float)) or not 0 <= motor_noise < math.inf:
+        raise field_error(CheckError, "check options", "motor_noise", motor_noise, "must be >= 0 and finite")
     started = time.perf_counter()
     options = options or SceneOptions()
     thresholds = thresholds or Thresholds()
     substeps = max(1, round(plan.control_dt / options.timestep))
     options = SceneOptions(**{**asdict(options), "timestep": plan.control_dt / substeps})
     scene = build_scene(plan.agent, plan.route, options)
-    replay = replay_plan(plan, scene, substeps, thresholds, continuous)
+    replay = replay_plan(plan, scene, substeps, thresholds, continuous, motor_noise, seed)
     summary = summarise(plan, scene, replay, thresholds)
     summary["mode"] = "continuous" if continuous else "moves"
     summary["wall_time_s"] = time.perf_counter() - started
@@ -142,7 +148,8 @@ def planned_trajectory(plan: Plan, scene: Scene) -> tuple[np.ndarray, np.ndarray
     return q, scene.qpos_from(canonical, q, plan.root, phi)
 
 
-def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds, continuous: bool = False) -> Replay:
+def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds, continuous: bool = False,
+                motor_noise: float = 0.0, seed: int = 0) -> Replay:
     """Track the plan with the position actuators (module docstring, steps 1-2).
 
     By default every move starts afresh from its planned pose and velocity with its planned
@@ -155,10 +162,23 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
     qvel_plan = np.gradient(qpos_plan, plan.control_dt, axis=0)
     T, n, nu = plan.ticks, canonical.n, model.nu
     out = Replay(np.full((T + 1, n), np.nan), np.full(T + 1, np.nan), np.full((T + 1, nu), np.nan),
-                 np.full(T + 1, np.nan), *ideal_torques(plan, scene, qpos_plan), replayed=0)
+                 np.full(T + 1, np.nan), *ideal_torques(plan, scene, qpos_plan), replayed=0, motor_noise=motor_noise)
     forcerange = model.actuator_forcerange[:, 1]
     planned_vertices = canonical.vertices(q_plan, plan.root)
     offsets: dict[str, np.ndarray] = {}  # effector -> (effector - hold) when it grabbed
+    monitor = scene.grip_monitor()
+    rng = np.random.default_rng(seed)
+    actuated = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+
+    def physics_step(t: int) -> None:
+        if motor_noise:
+            data.qfrc_applied[actuated] = motor_noise * rng.standard_normal(nu)
+        mujoco.mj_step(model, data)
+        for k in monitor.measure(data):
+            effector = scene.effectors[k]
+            scene.release(data, effector)
+            offsets.pop(effector, None)
+            out.grip_breaks.append((t, effector))
 
     def grab(t: int, effector: str, hold: str) -> None:
         gap = scene.effector_position(data, effector) - scene.hold_position(hold)
@@ -181,6 +201,7 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
     def start(t: int) -> None:
         """The planned state of tick ``t`` with the grips the plan holds after its events."""
         mujoco.mj_resetData(model, data)
+        model.tendon_frictionloss[:] = 0.0
         data.qpos[:], data.qvel[:] = qpos_plan[t], qvel_plan[t]
         mujoco.mj_forward(model, data)
         offsets.clear()
@@ -201,7 +222,7 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
         for t in range(move.start_tick + 1, move.end_tick + 1):
             data.ctrl[:] = scene.ctrl_for(data, canonical, q_plan[t])
             for _ in range(substeps):
-                mujoco.mj_step(model, data)
+                physics_step(t)
             if not np.isfinite(data.qpos).all() or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
                 out.diverged = t
                 return out
@@ -227,8 +248,12 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
     return out
 
 
-def ideal_torques(plan: Plan, scene: Scene, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Perfect-tracker torque / forcerange ``(T + 1, nu)`` and unsupported force ``(T + 1,)``.
+def ideal_torques(plan: Plan, scene: Scene, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Perfect-tracker torque / forcerange ``(T + 1, nu)``, unsupported force ``(T + 1,)`` and the
+    moment each held hand must put on its hold ``(T + 1, n_effectors)``, N m (0 where it is free).
+
+    A ``hand`` grip is solved like a weld (force and moment rows), so the moment it would
+    have to transmit is known and can be held to ``grip_torque``.
 
     The inverse dynamics of the module docstring, step 3, on the planned qpos.
     """
@@ -244,11 +269,13 @@ def ideal_torques(plan: Plan, scene: Scene, qpos: np.ndarray) -> tuple[np.ndarra
     forcerange = model.actuator_forcerange[:, 1]
     weight = scene.canonical.total_mass * float(np.linalg.norm(model.opt.gravity))
     scale = np.array([weight, weight, weight * plan.agent.total_length])
-    rows = [0, 2] if scene.options.grip == "pin" else [0, 2, 4]  # x, z; rotation about y
+    rows = [0, 2] if scene.options.grip == "pin" else [0, 2, 4]  # x, z; rotation about y (weld, hand)
     jac = np.zeros((6, model.nv))
     data.eq_active[:] = 0
     ratio = np.zeros((plan.ticks + 1, model.nu))
     unsupported = np.zeros(plan.ticks + 1)
+    moment = np.zeros((plan.ticks + 1, len(scene.effectors)))
+    index = {e: k for k, e in enumerate(scene.effectors)}
     for t in range(plan.ticks + 1):
         data.qpos[:], data.qvel[:], data.qacc[:] = qpos[t], qvel[t], qacc[t]
         mujoco.mj_inverse(model, data)
@@ -262,9 +289,12 @@ def ideal_torques(plan: Plan, scene: Scene, qpos: np.ndarray) -> tuple[np.ndarra
             J = np.vstack(blocks)
             f = np.linalg.lstsq(J[:, root].T, tau[root], rcond=None)[0]
             tau = tau - J.T @ f
+            if len(rows) == 3:
+                for k, (effector, _) in enumerate(grips):
+                    moment[t, index[effector]] = abs(f[3 * k + 2])
         ratio[t] = np.abs(tau[act] / gear) / forcerange
         unsupported[t] = np.max(np.abs(tau[root]) / scale)
-    return ratio, unsupported
+    return ratio, unsupported, moment
 
 
 def summarise(plan: Plan, scene: Scene, replay: Replay, thresholds: Thresholds) -> dict:
@@ -282,6 +312,15 @@ def summarise(plan: Plan, scene: Scene, replay: Replay, thresholds: Thresholds) 
         reasons.append(f"the simulation diverged at tick {replay.diverged}")
     for t in replay.falls:
         reasons.append(f"fell at tick {t}: no grip held")
+    for t, effector in replay.grip_breaks:
+        reasons.append(f"grip broke at tick {t}: {effector} loaded above grip_force {scene.grip_limits.force:.2f} N")
+    if scene.options.grip == "hand":
+        over = np.argwhere(replay.grip_moment > scene.grip_limits.torque)
+        if over.size:
+            t, k = over[0]
+            reasons.append(f"grip moment {replay.grip_moment[t, k]:.2f} N m on {scene.effectors[k]} at tick {t} "
+                           f"exceeds grip_torque {scene.grip_limits.torque:.2f} N m "
+                           f"({len(np.unique(over[:, 0]))} ticks over)")
     for t, effector, hold, gap in replay.missed_grabs:
         reasons.append(f"missed grab at tick {t}: {effector} was {gap:.3f} m from {hold} "
                        f"(grab_tolerance {thresholds.grab_tolerance} m)")
@@ -308,9 +347,12 @@ def summarise(plan: Plan, scene: Scene, replay: Replay, thresholds: Thresholds) 
         "sim_time_s": replay.replayed * plan.control_dt,
         "replayed_ticks": replay.replayed,
         "scene": {k: getattr(scene.options, k) for k in ("grip", "kp", "kv", "forcerange", "timestep")},
+        "motor_noise": replay.motor_noise,
         "thresholds": asdict(thresholds),
         "overall": overall | {"falls": len(replay.falls), "missed_grabs": len(replay.missed_grabs),
-                              "diverged": replay.diverged is not None},
+                              "diverged": replay.diverged is not None, "grip_breaks": len(replay.grip_breaks),
+                              "peak_grip_moment": float(replay.grip_moment.max(initial=0.0))},
+        "grip_limits": None if scene.grip_limits is None else asdict(scene.grip_limits),
         "moves": moves,
         "verdict": "implausible" if reasons else "plausible",
         "reasons": reasons,
