@@ -471,6 +471,12 @@ class PhysicsBackend:
         # a whole-forcerange kick on the nearly massless hand at every release)
         for e, angle in self._free_wrist.items():
             ctrl[self._wrist[e][0]] = angle
+        if self.scene.grip_limits is not None:
+            # a pinned hand turns freely on its hold: its wrist only follows (a target away from
+            # the current angle would spin the hand and kick the body with the reaction)
+            for e in self.grips():
+                actuator, adr = self._wrist[e]
+                ctrl[actuator] = self.data.qpos[adr]
         self.data.ctrl[:] = ctrl
 
     def _check(self) -> bool:

@@ -1,0 +1,193 @@
+"""The grip model: bounded moment and force, breaks, real falls, loads, motor noise, effort."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stick_mj.agents import chain4, two_arm
+from stick_mj.exceptions import PlannerError, SceneError
+from stick_mj.grips import GripLimits, body_weight, default_limits, resolve_limits
+from stick_mj.physics import PhysicsBackend, PhysicsOptions
+from stick_mj.routes import route_from_dict
+from stick_mj.scene import SceneOptions, build_scene
+
+ROUTE = route_from_dict({
+    "name": "one-hold",
+    "holds": {"start": [0.0, 0.0], "a": [0.3, 0.2]},
+    "start": {"left_hand": "start"},
+    "sequence": ["a"],
+})
+DOWN = np.array([-math.pi / 2, 0.0, 0.0, 0.0])  # chain4 hanging straight down: COM under the hold
+
+
+def hanging(q: np.ndarray, **scene: object) -> PhysicsBackend:
+    be = PhysicsBackend(chain4(), ROUTE, SceneOptions(**scene))
+    be.reset("left_hand", q, {"left_hand": "start"})
+    return be
+
+
+def first_link_angle(be: PhysicsBackend) -> float:
+    return float(be.actual_pose()[0][0])
+
+
+def tilted(offset_angle: float) -> np.ndarray:
+    """chain4 straight, turned by ``offset_angle`` from hanging: its COM is 0.4 sin(angle) off the hold."""
+    return np.array([-math.pi / 2 + offset_angle, 0.0, 0.0, 0.0])
+
+
+def test_default_limits_are_human_scaled_and_below_one_newton_metre():
+    for agent in (chain4(), two_arm()):
+        limits = default_limits(agent)
+        assert limits.force == pytest.approx(1000 / (70 * 9.81) * body_weight(agent))
+        assert 0 < limits.torque <= 1.0
+        level_hold = body_weight(agent) * agent.total_length / 2  # the body held out level from one hand
+        assert limits.torque < 0.15 * level_hold
+    assert resolve_limits(chain4(), 0.3, None).torque == 0.3
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, "1", True])
+def test_bad_grip_values_are_one_line_errors(bad):
+    with pytest.raises(SceneError, match="grip_torque"):
+        SceneOptions(grip="hand", grip_torque=bad)
+    with pytest.raises(SceneError, match="grip_force"):
+        SceneOptions(grip="hand", grip_force=bad)
+    with pytest.raises(SceneError, match="grip_force"):
+        GripLimits(torque=0.1, force=0.0)
+    with pytest.raises(PlannerError, match="motor_noise"):
+        PhysicsOptions(motor_noise=-0.1)
+
+
+def test_a_hand_holds_a_small_offset_and_turns_under_a_large_one():
+    """Below grip_torque the friction holds the body still; above it the body turns towards hanging."""
+    limits = default_limits(chain4())
+    weight = body_weight(chain4())
+    small = math.asin(0.4 * limits.torque / (weight * 0.4))  # gravity moment 0.4 x the limit
+    large = math.asin(min(1.0, 4.0 * limits.torque / (weight * 0.4)))
+    be = hanging(tilted(small), grip="hand")
+    start = first_link_angle(be)
+    for _ in range(50):
+        be.realise(np.zeros(4))
+    assert abs(first_link_angle(be) - start) < 0.02
+    assert be.monitor.peak_moment.max() <= limits.torque + 1e-9
+    be = hanging(tilted(large), grip="hand")
+    start = first_link_angle(be)
+    for _ in range(50):
+        be.realise(np.zeros(4))
+    assert first_link_angle(be) < start - 0.1  # swung down towards hanging
+    summary = be.summary_fields()
+    assert summary["peak_grip_moment"] <= summary["grip_torque"] + 1e-9
+    assert summary["peak_grip_moment_ratio"] == pytest.approx(1.0, abs=1e-6)  # it slipped at the limit
+
+
+def test_a_pinned_body_off_the_vertical_swings_and_a_weld_does_not():
+    be = hanging(tilted(0.3), grip="pin")
+    start = first_link_angle(be)
+    angles = []
+    for _ in range(40):
+        be.realise(np.zeros(4))
+        angles.append(first_link_angle(be))
+    assert min(angles) < start - 0.25  # through the vertical: no static moment
+    assert be.summary_fields()["peak_grip_moment"] == 0.0
+    weld = hanging(tilted(0.3), grip="weld")
+    for _ in range(40):
+        weld.realise(np.zeros(4))
+    assert abs(first_link_angle(weld) - (-math.pi / 2 + 0.3)) < 0.05
+    assert weld.summary_fields()["peak_grip_moment"] > 1.0  # what it took to hold it
+
+
+def test_an_overloaded_grip_breaks_and_the_body_falls_to_the_floor():
+    from stick_mj.planner import KinematicBackend  # noqa: F401  (the follower's protocol: stop_reason)
+
+    weight = body_weight(chain4())
+    be = hanging(DOWN, grip="hand", grip_force=0.5 * weight)  # cannot even hang
+    ok = True
+    ticks = 0
+    while ok and ticks < 200:
+        ok = be.realise(np.zeros(4))
+        ticks += 1
+    assert not ok and be.stop_reason == "fell"
+    summary = be.summary_fields()
+    assert summary["grip_breaks"] == 1 and summary["falls"] == 1
+    assert be.com()[1] < be.scene.floor_z
+    # the break came after the documented window, not at the first overloaded step
+    assert ticks * chain4().control_dt > be.scene.grip_limits.break_window
+    strong = hanging(DOWN, grip="hand", grip_force=2.0 * weight)
+    assert all(strong.realise(np.zeros(4)) for _ in range(100))
+    assert strong.summary_fields()["grip_breaks"] == 0
+    assert strong.summary_fields()["peak_grip_force"] == pytest.approx(weight, rel=0.05)  # hanging still
+
+
+def test_a_fall_ends_the_climb_with_reason_fell():
+    from stick_mj.climb import climb
+
+    summary = climb(chain4(), ROUTE, "nprs-gd", "physics", seed=0,
+                    scene_options=SceneOptions(grip="hand", grip_force=0.5 * body_weight(chain4())))
+    assert summary["reason"] == "fell" and not summary["reached_finish"]
+    assert summary["grip_breaks"] >= 1
+
+
+def test_grip_loads_match_the_constraint_force_mujoco_reports():
+    """The monitor's force is the norm of the grip's own efc rows (here: hanging still = the weight)."""
+    be = hanging(DOWN, grip="pin")
+    for _ in range(50):
+        be.realise(np.zeros(4))
+    d = be.data
+    rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+    assert be.monitor.force[0] == pytest.approx(float(np.linalg.norm(d.efc_force[rows])))
+    assert be.monitor.force[0] == pytest.approx(body_weight(chain4()), rel=0.02)
+
+
+def test_motor_noise_changes_the_run_and_the_seed_repeats_it():
+    def run(noise: float, seed: int) -> np.ndarray:
+        be = PhysicsBackend(chain4(), ROUTE, SceneOptions(grip="hand"), PhysicsOptions(motor_noise=noise), seed=seed)
+        be.reset("left_hand", DOWN, {"left_hand": "start"})
+        for _ in range(20):
+            be.realise(np.zeros(4))
+        return be.data.qpos.copy()
+
+    quiet, a, b, other = run(0.0, 0), run(0.5, 0), run(0.5, 0), run(0.5, 1)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, quiet, atol=1e-6) and not np.allclose(a, other, atol=1e-6)
+
+
+def test_effort_is_zero_at_rest_and_grows_with_motion():
+    be = hanging(DOWN, grip="weld")
+    for _ in range(10):
+        be.realise(np.zeros(4))
+    still = be.summary_fields()["effort_work_j"]
+    for _ in range(20):
+        be.realise(np.array([0.0, 0.04, 0.04, 0.04]))
+    moving = be.summary_fields()
+    assert moving["effort_work_j"] > still + 0.01 and moving["effort_torque_sq"] > 0
+
+
+@settings(max_examples=10, deadline=None)
+@given(torque=st.floats(0.0, 1.0), tilt=st.floats(-1.2, 1.2))
+def test_the_grip_moment_never_exceeds_grip_torque(torque, tilt):
+    be = hanging(tilted(tilt), grip="hand", grip_torque=torque)
+    for _ in range(10):
+        be.realise(np.array([0.0, 0.03, -0.03, 0.03]))
+    assert be.monitor.peak_moment.max() <= torque + 1e-9
+
+
+def test_hand_scene_has_one_moment_tendon_per_effector_on_the_link_angle():
+    """The tendon's length is the absolute angle of the link next to the hand (MuJoCo's own value)."""
+    scene = build_scene(two_arm(), ROUTE, SceneOptions(grip="hand"))
+    m = scene.model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    d.qpos[:] = rng.uniform(-1, 1, m.nq)
+    mujoco.mj_forward(m, d)
+    for e in scene.effectors:
+        length = d.ten_length[m.tendon(f"grip/{e}/moment").id]
+        hand = m.body(f"hand/{e}").id
+        link = m.body(f"hand/{e}").parentid if e != two_arm().root else m.body("left_arm/link0").id
+        x = d.xmat[link].reshape(3, 3)[:, 0]  # the link's +x axis in the world (x, z) plane
+        assert hand >= 0
+        assert math.isclose(math.remainder(length - math.atan2(x[2], x[0]), 2 * math.pi), 0.0, abs_tol=1e-9)
