@@ -7,11 +7,13 @@ Three kinds (``SceneOptions.grip``):
   kinematic world (every pose is holdable); its loads are measured, never limited.
 - ``pin``: a connect constraint at the hand (3 rows): force, no moment. The body swings
   freely about the hold. It is the ``hand`` grip with ``grip_torque = 0``.
-- ``hand`` (the honest grip): a connect constraint plus dry friction on the absolute angle of
-  the link next to the hand (a fixed tendon with ``frictionloss = grip_torque``). MuJoCo
-  solves friction as a constraint whose force is bounded by ``frictionloss``, so the moment
-  the hold puts on the body is at most ``grip_torque`` *by construction*: below it the body
-  does not turn on the hold, above it the hand turns (slips) against that moment.
+- ``hand`` (the honest grip): a connect constraint plus dry friction on the hand's absolute
+  angle (a fixed tendon with ``frictionloss = grip_torque``), and the holding wrist's
+  actuator limited to ``grip_torque``. MuJoCo solves friction as a constraint whose force is
+  bounded by ``frictionloss``, so the moment the hold puts on the body is at most
+  ``grip_torque`` *by construction* (whatever the wrist's armature and the body's inertia
+  ask): below it the hand does not turn on the hold and the wrist can turn the body, above it
+  the hand turns (slips) against that moment.
 
 For ``pin`` and ``hand`` the constraint force is limited to ``grip_force``: a grip whose force
 stays above it for longer than ``break_window`` breaks (the equality switches off, the

@@ -97,13 +97,20 @@ class PhysicsOptions:
     motor_noise: float = 0.0
     """Standard deviation of a Gaussian torque added to every actuated joint, N m, drawn anew at
     every physics step from the run's seed (the report's "precision of motors, noise")."""
+    smooth: bool = True
+    """Limited grips: ramp the actuator targets over each tick, limit the reference's
+    acceleration and let go of the old hold only once balanced (the three fields below)."""
+    max_acceleration: float = 10.0
+    """Limited grips: largest change of the reference's joint rate, rad/s^2. The report's dq
+    clamp bounds the rate only; starting a move at the full 2 rad/s in one tick jerks the
+    hold with several body weights."""
     balance_ticks: int = 100
     """Limited grips (pin, hand): after a grab the old hold is let go only once the COM is over
     the new one (its moment within half the grip's limit), or after this many ticks."""
 
     def __post_init__(self) -> None:
         for name in ("frame_cost", "junction_cost", "com_cost", "grip_cost", "slack", "integral_gain", "max_bias",
-                     "fall_distance", "limit_tolerance", "max_speed"):
+                     "fall_distance", "limit_tolerance", "max_speed", "max_acceleration"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "physics options", name, value, "must be a positive finite number")
@@ -328,6 +335,7 @@ class PhysicsBackend:
         turn = self.q_ref[first] - q_actual[first]
         self.q_ref[first] = q_actual[first] + np.remainder(turn + math.pi, 2 * math.pi) - math.pi
         self.bias = np.zeros_like(self.q_ref)
+        self._last_dq = np.zeros_like(self.q_ref)
         self.q_cmd = self.q_ref.copy()
         self._free_wrist = {e: float(self.data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}
         self._actuate()
@@ -420,13 +428,29 @@ class PhysicsBackend:
         if self._letting_go is not None:
             dq = self._balance_step()
         r, o = self.rooting, self.options
-        self.q_ref = r.clamp(self.q_ref + np.asarray(dq, dtype=float))
+        dq = np.asarray(dq, dtype=float)
+        smooth = o.smooth and self.scene.grip_limits is not None
+        if smooth:
+            step = o.max_acceleration * self.agent.control_dt ** 2
+            dq = np.clip(dq, self._last_dq - step, self._last_dq + step)
+        before = self.q_ref
+        self.q_ref = r.clamp(self.q_ref + dq)
+        self._last_dq = self.q_ref - before
         q, _ = self.actual_pose()
         self.bias = np.clip(self.bias + o.integral_gain * (self.q_ref - q), -o.max_bias, o.max_bias)
         self.q_cmd = r.clamp(self.q_ref + self.bias)
+        before = self.data.ctrl.copy()
         self._actuate()
-        for _ in range(self.substeps):
-            self._physics_step()
+        if not smooth:
+            for _ in range(self.substeps):
+                self._physics_step()
+        else:
+            # limited grips: the targets ramp over the tick instead of stepping at its start (a
+            # 0.04 rad step is a 16 N m torque step, ~10 body weights on the hold for a few ms)
+            after = self.data.ctrl.copy()
+            for k in range(1, self.substeps + 1):
+                self.data.ctrl[:] = before + (after - before) * (k / self.substeps)
+                self._physics_step()
         # mj_step leaves positions of the state before its last step: bring sites and COM up to date
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
@@ -471,7 +495,7 @@ class PhysicsBackend:
         # a whole-forcerange kick on the nearly massless hand at every release)
         for e, angle in self._free_wrist.items():
             ctrl[self._wrist[e][0]] = angle
-        if self.scene.grip_limits is not None:
+        if self.scene.options.grip == "pin":
             # a pinned hand turns freely on its hold: its wrist only follows (a target away from
             # the current angle would spin the hand and kick the body with the reaction)
             for e in self.grips():
@@ -568,7 +592,8 @@ class PhysicsBackend:
         self.scene.grab(self.model, self.data, effector, hold)
         self._grabbed_at[effector] = self.effector_position(effector)
         self._free_wrist.pop(effector, None)
-        if release is not None and self.scene.grip_limits is not None and self.options.balance_ticks:
+        if release is not None and self.scene.grip_limits is not None and self.options.smooth \
+                and self.options.balance_ticks:
             self._letting_go, self._balance = release, 0  # let go once balanced (_balance_step)
         elif release is not None:
             self.scene.release(self.data, release, self.model)
@@ -585,8 +610,11 @@ class PhysicsBackend:
                 y[first] += 2 * math.pi * np.round((q[first] - y[first]) / (2 * math.pi))
                 return y
 
+            moved = switched(self.q_ref + self._last_dq)
             self.q_ref, self.q_cmd = switched(self.q_ref), switched(self.q_cmd)
             self.bias = self.q_cmd - self.q_ref  # the actuator targets do not jump
+            # the reference's rate in the new rooting (its joint map is affine: rates map linearly)
+            self._last_dq = (moved - self.q_ref + math.pi) % (2 * math.pi) - math.pi
             self.rooting = new
         mujoco.mj_forward(self.model, self.data)
         self._actual = None

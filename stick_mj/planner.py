@@ -115,6 +115,9 @@ class Controller:
     relax_ticks: int = 0
     relax_com_x_gain: float = 1.0
     relax_com_y_gain: float = 5.0
+    com_target: str = "midpoint"
+    """The COM-x target ``x*``: ``midpoint`` of pivot and goal (the report) or ``pivot`` (the
+    COM over the holding hand: the only static pose for a grip that carries little moment)."""
 
     def loss_weights(self) -> LossWeights:
         return LossWeights(alpha=self.end_gain, beta=self.com_x_gain, gamma=self.com_y_gain,
@@ -179,6 +182,8 @@ def _check(c: Controller) -> None:
         raise bad("com_y_mode", "must be 'decay' or 'hinge'")
     if c.relax_ticks < 0:
         raise bad("relax_ticks", "must be non-negative")
+    if c.com_target not in ("midpoint", "pivot"):
+        raise bad("com_target", "must be 'midpoint' or 'pivot'")
 
 
 LocalPhase = Callable[["Planner"], np.ndarray]
@@ -667,7 +672,8 @@ class RouteFollower:
         if tip != self.reacher:
             targets.insert(0, (tip, self.neck_goal(pivot_pos, goal, self.sides[self.pivot])))
         self.targets = targets
-        p.set_task([(node, g[None]) for node, g in targets])
+        com_target_x = pivot_pos[None, 0] if self.controller.com_target == "pivot" else None
+        p.set_task([(node, g[None]) for node, g in targets], com_target_x)
         p.replan(self.rng)
 
     def _finish_move(self) -> None:

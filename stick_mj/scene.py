@@ -39,8 +39,8 @@ Grips: one equality constraint ``grip/<effector>/<hold>`` per pair, inactive at 
   the hold frame), like a ring on a peg: the body swings freely about the hold and only
   poses with the COM under the pivot are static.
 - ``hand``: the pin plus a bounded moment: a fixed tendon ``grip/<effector>/moment`` whose
-  length is the absolute angle of the link next to the hand gets ``frictionloss =
-  grip_torque`` while that hand holds (:mod:`stick_mj.grips`).
+  length is the hand's absolute angle gets ``frictionloss = grip_torque`` while that hand
+  holds, and the holding wrist's actuator is limited to ``grip_torque`` (:mod:`stick_mj.grips`).
 
 ``pin`` and ``hand`` grips break when their force stays above ``grip_force``
 (:class:`~stick_mj.grips.GripMonitor`). A visual floor (no contacts) lies at
@@ -189,6 +189,7 @@ class Scene:
         self._act_theta = self._hinge_theta[act_hinge]
         self._act_qpos = self._hinge_phi[act_hinge] @ self._phi_rows
         self._wrist_actuators = np.array([m.actuator(f"wrist/{e}").id for e in self.effectors])
+        self._wrist_of = dict(zip(self.effectors, self._wrist_actuators.tolist(), strict=True))
         self._maps: dict[str, _RootingMap] = {}
 
         # declared effector-major, so eq_active reshapes to (effector, hold) in ctrl_for
@@ -269,13 +270,17 @@ class Scene:
         data.eq_active[self._grips_of[effector]] = 0
         data.eq_active[i] = 1
         if effector in self._moment_tendon:
-            model.tendon_frictionloss[self._moment_tendon[effector]] = self.grip_limits.torque
+            torque = self.grip_limits.torque
+            model.tendon_frictionloss[self._moment_tendon[effector]] = torque
+            model.actuator_forcerange[self._wrist_of[effector]] = [-torque, torque]
 
     def release(self, data: mujoco.MjData, effector: str, model: mujoco.MjModel | None = None) -> None:
         """Let go of whatever ``effector`` holds (``model``: the one whose moment tendon to free)."""
         data.eq_active[self._grips_of[effector]] = 0
         if effector in self._moment_tendon:
-            (model or self.model).tendon_frictionloss[self._moment_tendon[effector]] = 0.0
+            model = model or self.model
+            model.tendon_frictionloss[self._moment_tendon[effector]] = 0.0
+            model.actuator_forcerange[self._wrist_of[effector]] = [-self.options.forcerange, self.options.forcerange]
 
     def active_grips(self, data: mujoco.MjData) -> dict[str, str]:
         """``{effector: hold}`` for every active grip."""
@@ -365,7 +370,7 @@ class Scene:
         theta = theta + 2 * math.pi * np.round((actual - theta) / (2 * math.pi))
         ctrl = self._act_theta @ theta + self._act_qpos @ data.qpos
         free = np.ones(len(self.effectors), dtype=bool)
-        if self.options.grip == "weld":  # grips are declared effector-major: one row per effector
+        if self.options.grip != "pin":  # grips are declared effector-major: one row per effector
             free = ~data.eq_active.reshape(len(self.effectors), len(self.holds)).any(axis=1)
         ctrl[self._wrist_actuators[free]] = 0.0
         return ctrl
@@ -446,7 +451,7 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
         root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
     hinge(root, "root/rot", phi_index[agent.root], zero, -math.inf, math.inf, actuated=False)
     angle_joints[root.name] = ["root/rot"]
-    moment_joints: dict[str, list[str]] = {}  # effector -> joints summing to its adjacent link's angle
+    moment_joints: dict[str, list[str]] = {agent.root: ["root/rot"]}  # effector -> its hand's absolute angle
     track = root.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
                             pos=[0.5 * agent.total_length, -3.0 * agent.total_length, 0.0],
                             quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
@@ -475,17 +480,15 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
                 joint = f"{chain.name}/q{m}"
                 hinge(body, joint, link, link - 1, *chain.ranges[m])
             angle_joints[body.name] = angle_joints[parent.name] + [joint]
-            if m == 0 and parent_link < 0:
-                moment_joints[agent.root] = angle_joints[body.name]
             body.add_geom(name=f"{chain.name}/link{m}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                           fromto=[0, 0, 0, length, 0, 0], size=[LINK_RADIUS, 0, 0], material="link",
                           contype=0, conaffinity=0)
             parent, pos, parent_link = body, [length, 0, 0], link
         end_of[oc.end] = (parent, pos, parent_link)
         if oc.end in phi_index:
-            moment_joints[oc.end] = angle_joints[parent.name]
             tip = hand(parent, oc.end, pos)
             hinge(tip, f"wrist/{oc.end}", phi_index[oc.end], parent_link, -math.inf, math.inf)
+            moment_joints[oc.end] = angle_joints[parent.name] + [f"wrist/{oc.end}"]
         else:
             parent.add_site(name=oc.end, pos=pos, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1],
                             group=3)

@@ -177,7 +177,7 @@ def test_the_grip_moment_never_exceeds_grip_torque(torque, tilt):
 
 
 def test_hand_scene_has_one_moment_tendon_per_effector_on_the_link_angle():
-    """The tendon's length is the absolute angle of the link next to the hand (MuJoCo's own value)."""
+    """The tendon's length is the hand's absolute angle (MuJoCo's own body orientation)."""
     scene = build_scene(two_arm(), ROUTE, SceneOptions(grip="hand"))
     m = scene.model
     d = mujoco.MjData(m)
@@ -186,8 +186,5 @@ def test_hand_scene_has_one_moment_tendon_per_effector_on_the_link_angle():
     mujoco.mj_forward(m, d)
     for e in scene.effectors:
         length = d.ten_length[m.tendon(f"grip/{e}/moment").id]
-        hand = m.body(f"hand/{e}").id
-        link = m.body(f"hand/{e}").parentid if e != two_arm().root else m.body("left_arm/link0").id
-        x = d.xmat[link].reshape(3, 3)[:, 0]  # the link's +x axis in the world (x, z) plane
-        assert hand >= 0
+        x = d.xmat[m.body(f"hand/{e}").id].reshape(3, 3)[:, 0]  # the hand's +x axis in the (x, z) plane
         assert math.isclose(math.remainder(length - math.atan2(x[2], x[0]), 2 * math.pi), 0.0, abs_tol=1e-9)
