@@ -170,8 +170,12 @@ def climb(
     physics_options: PhysicsOptions | None = None,
     follow_options: FollowOptions | None = None,
     observer: Callable[[RouteFollower], None] | None = None,
+    controller_overrides: dict | None = None,
 ) -> dict:
     """Run one climb and return its summary (also written to ``outputs.summary``).
+
+    ``controller_overrides`` are fields of :class:`~stick_mj.planner.Controller` (e.g.
+    ``com_target="pivot"``).
 
     ``observer`` is called with the follower at the start, after every tick and after every
     grasp (as the plan recorder is), e.g. to collect per-tick metrics.
@@ -186,9 +190,9 @@ def climb(
             raise field_error(PlannerError, "--controller", "controller", CEM,
                               f"the neck policy needs a two-arm agent, not {agent.name}")
         follow = replace(follow, neck_goal=cem_neck_goal(agent))
-        ctl = make_controller("nprs-gd", agent)
+        ctl = make_controller("nprs-gd", agent, **(controller_overrides or {}))
     else:
-        ctl = make_controller(controller, agent)
+        ctl = make_controller(controller, agent, **(controller_overrides or {}))
     body = make_backend(backend, agent, route, scene_options, physics_options, seed)
     follower = RouteFollower(body, route, ctl, seed, follow)
     if ctl.relax_ticks and isinstance(body, PhysicsBackend):  # relax-gd's relaxation, for mink

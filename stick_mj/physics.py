@@ -78,7 +78,7 @@ class PhysicsOptions:
     junction_cost: float = 1.0
     """mink FrameTask position cost of a junction target (the two-arm neck goal)."""
     com_cost: float = 0.1
-    """mink ComTask cost (x and z) of the COM terms."""
+    """mink ComTask cost (x and z) of the COM terms (0: no COM task)."""
     grip_cost: float = 100.0
     """mink EqualityConstraintTask cost of the active grips."""
     damping: float = 1e-3
@@ -109,12 +109,12 @@ class PhysicsOptions:
     the new one (its moment within half the grip's limit), or after this many ticks."""
 
     def __post_init__(self) -> None:
-        for name in ("frame_cost", "junction_cost", "com_cost", "grip_cost", "slack", "integral_gain", "max_bias",
+        for name in ("frame_cost", "junction_cost", "grip_cost", "slack", "integral_gain", "max_bias",
                      "fall_distance", "limit_tolerance", "max_speed", "max_acceleration"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "physics options", name, value, "must be a positive finite number")
-        for name in ("damping", "motor_noise"):
+        for name in ("damping", "motor_noise", "com_cost"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
                 raise field_error(PlannerError, "physics options", name, value, "must be >= 0 and finite")
@@ -203,7 +203,7 @@ class MinkLocalPhase:
         qpos[self._limited_adr] = np.clip(qpos[self._limited_adr], self._limited_range[:, 0],
                                           self._limited_range[:, 1])
         cfg.update(qpos)
-        tasks = [self.grip_task, self.com_task]
+        tasks = [self.grip_task, self.com_task] if self.options.com_cost else [self.grip_task]
         for node, goal in targets:
             task = self.frame_tasks[node]
             task.set_target(mink.SE3.from_translation(np.array([goal[0], AGENT_Y, goal[1]])))

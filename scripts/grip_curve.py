@@ -1,0 +1,153 @@
+"""The grip curve: holds reached on the standard route vs the hand grip's moment limit.
+
+For each climber (``quasi-static``: the servo and COM terms as on weld grips; ``balanced``:
+the smooth servo of limited grips and the COM-x target over the holding hand), controller
+(chain4 nprs-gd and csrs-gd, two_arm cem), ``grip_torque`` and seed, one physics climb with
+the ``hand`` grip (default ``grip_force``). Also the COM-terms ablation under the default
+grip (``com_x_gain = com_y_gain = 0`` against the report's values).
+
+    .venv/bin/python scripts/grip_curve.py --seeds 5 --out results/grip_curve
+
+writes ``runs.csv``, ``table.md`` and ``grip_curve.png`` into ``--out`` (and prints the table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+TORQUES = (0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 30.0)
+CONTROLLERS = (("chain4", "nprs-gd"), ("chain4", "csrs-gd"), ("two_arm", "cem"))
+CLIMBERS = ("quasi-static", "balanced")
+FIELDS = ("study", "climber", "agent", "controller", "grip_torque", "seed", "holds_reached", "holds_total", "reason",
+          "grip_breaks", "peak_grip_moment", "peak_grip_force", "grip_force", "sim_time_s", "wall_time_s")
+
+
+def run(study: str, climber: str, agent_name: str, controller: str, torque: float | None, seed: int) -> dict:
+    from stick_mj.agents import load_agent
+    from stick_mj.climb import climb
+    from stick_mj.physics import PhysicsOptions
+    from stick_mj.routes import load_route
+    from stick_mj.scene import SceneOptions
+
+    from stick_mj.planner import make_controller
+    from stick_mj.sampling import SampleWeights
+
+    agent = load_agent(agent_name)
+    overrides = {"com_target": "pivot"} if climber == "balanced" else {}
+    physics = PhysicsOptions(smooth=climber == "balanced")
+    if study == "no-com-terms":  # every COM term off: sampling loss, gradient law and mink's ComTask
+        end = make_controller("nprs-gd" if controller == "cem" else controller, agent).sample_weights.end
+        overrides |= {"com_x_gain": 0.0, "com_y_gain": 0.0, "sample_weights": SampleWeights(end, 0.0, 0.0)}
+        physics = PhysicsOptions(smooth=climber == "balanced", com_cost=0.0)
+    summary = climb(agent, load_route("standard"), controller, "physics", seed,
+                    scene_options=SceneOptions(grip="hand", grip_torque=torque),
+                    physics_options=physics, controller_overrides=overrides)
+    row = {"study": study, "climber": climber, "agent": agent_name, "controller": controller, "seed": seed}
+    row |= {k: summary.get(k) for k in FIELDS if k in summary}
+    row["grip_torque"] = summary["grip_torque"]
+    row["reason"] = summary.get("reason") or ""
+    return row
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    args = parser.parse_args()
+    if args.seeds < 1 or args.workers < 1:
+        print("grip_curve: --seeds and --workers must be at least 1", file=sys.stderr)
+        return 2
+    if not args.out.parent.is_dir():
+        print(f"grip_curve: --out {args.out}: parent folder does not exist", file=sys.stderr)
+        return 2
+    jobs = [("curve", c, a, ctl, t, s) for c in CLIMBERS for a, ctl in CONTROLLERS for t in TORQUES
+            for s in range(args.seeds)]
+    jobs += [(study, c, a, ctl, None, s) for study in ("com-terms", "no-com-terms") for c in CLIMBERS
+             for a, ctl in CONTROLLERS for s in range(args.seeds)]
+    rows = []
+    try:
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            futures = [pool.submit(run, *job) for job in jobs]
+            for k, future in enumerate(as_completed(futures), 1):
+                rows.append(future.result())
+                print(f"\r{k}/{len(jobs)} runs", end="", file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        print("\ngrip_curve: interrupted, nothing written", file=sys.stderr)
+        return 130
+    print(file=sys.stderr)
+    key = {job: i for i, job in enumerate(jobs)}
+    rows.sort(key=lambda r: key[(r["study"], r["climber"], r["agent"], r["controller"],
+                                 None if r["study"] != "curve" else r["grip_torque"], r["seed"])])
+    args.out.mkdir(exist_ok=True)
+    with open(args.out / "runs.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+    table = tables(rows, args.seeds)
+    (args.out / "table.md").write_text(table)
+    plot(rows, args.out / "grip_curve.png")
+    print(table, end="")
+    return 0
+
+
+def mean_holds(rows: list[dict]) -> str:
+    holds = [r["holds_reached"] for r in rows]
+    finished = sum(r["holds_reached"] == r["holds_total"] for r in rows)
+    return f"{sum(holds) / len(holds):.1f} ({finished}/{len(rows)})"
+
+
+def tables(rows: list[dict], seeds: int) -> str:
+    curve = [r for r in rows if r["study"] == "curve"]
+    lines = [f"Holds reached of 35, mean over {seeds} seeds (finished runs), hand grip, standard route.", "",
+             "| climber | agent controller | " + " | ".join(f"{t:g} N m" for t in TORQUES) + " |",
+             "|---|---|" + "---|" * len(TORQUES)]
+    for c in CLIMBERS:
+        for a, ctl in CONTROLLERS:
+            cells = [mean_holds([r for r in curve if (r["climber"], r["agent"], r["controller"]) == (c, a, ctl)
+                                 and r["grip_torque"] == t]) for t in TORQUES]
+            lines.append(f"| {c} | {a} {ctl} | " + " | ".join(cells) + " |")
+    lines += ["", "COM-terms ablation, default hand grip: holds reached (finished), grip breaks, peak grip force (N).",
+              "", "| climber | agent controller | report's COM gains | COM gains 0 |", "|---|---|---|---|"]
+    for c in CLIMBERS:
+        for a, ctl in CONTROLLERS:
+            cells = []
+            for study in ("com-terms", "no-com-terms"):
+                sel = [r for r in rows if (r["study"], r["climber"], r["agent"], r["controller"]) == (study, c, a, ctl)]
+                breaks = sum(r["grip_breaks"] for r in sel)
+                peak = max(r["peak_grip_force"] for r in sel)
+                cells.append(f"{mean_holds(sel)}, {breaks} breaks, {peak:.0f} N")
+            lines.append(f"| {c} | {a} {ctl} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x = range(len(TORQUES))
+    for c, style in zip(CLIMBERS, ("--", "-"), strict=True):
+        for a, ctl in CONTROLLERS:
+            sel = [[r["holds_reached"] for r in rows if r["study"] == "curve" and r["climber"] == c
+                    and (r["agent"], r["controller"]) == (a, ctl) and r["grip_torque"] == t] for t in TORQUES]
+            ax.plot(x, [sum(s) / len(s) for s in sel], style, marker="o", label=f"{c}: {a} {ctl}")
+    ax.set_xticks(list(x), [f"{t:g}" for t in TORQUES])
+    ax.set_xlabel("grip_torque, N m (hand grip)")
+    ax.set_ylabel("holds reached (of 35)")
+    ax.set_title("standard route, hand grip, default grip_force")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
