@@ -31,11 +31,10 @@ def run(study: str, climber: str, agent_name: str, controller: str, torque: floa
     from stick_mj.agents import load_agent
     from stick_mj.climb import climb
     from stick_mj.physics import PhysicsOptions
-    from stick_mj.routes import load_route
-    from stick_mj.scene import SceneOptions
-
     from stick_mj.planner import make_controller
+    from stick_mj.routes import load_route
     from stick_mj.sampling import SampleWeights
+    from stick_mj.scene import SceneOptions
 
     agent = load_agent(agent_name)
     overrides = {"com_target": "pivot"} if climber == "balanced" else {}
