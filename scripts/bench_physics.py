@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/bench_physics.py                  # two_arm cem and nprs-gd, chain4 nprs-gd; seed 0
     .venv/bin/python scripts/bench_physics.py --cases two_arm:nprs-gd --repeat 3
+    .venv/bin/python scripts/bench_physics.py --grip hand --headless   # the honest grip's loop, no video
 
 For each case it climbs the standard route twice: headless, and with the MP4 video
 (640x480, 30 fps, track camera). It prints simulated time, wall time, the real-time factor
@@ -27,16 +28,17 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 
-def run(agent_name: str, controller: str, video: bool, route_name: str = "standard") -> dict:
+def run(agent_name: str, controller: str, video: bool, route_name: str = "standard", grip: str = "weld") -> dict:
     from stick_mj.agents import load_agent
     from stick_mj.climb import ClimbOutputs, climb
     from stick_mj.routes import load_route
+    from stick_mj.scene import SceneOptions
 
     agent, route = load_agent(agent_name), load_route(route_name)
     with tempfile.TemporaryDirectory() as tmp:
         outputs = ClimbOutputs(video=Path(tmp) / "bench.mp4" if video else None)
         wall, cpu = time.perf_counter(), time.process_time()
-        s = climb(agent, route, controller, "physics", 0, outputs=outputs)
+        s = climb(agent, route, controller, "physics", 0, outputs=outputs, scene_options=SceneOptions(grip=grip))
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     return {"sim": s["sim_time_s"], "wall": wall, "cpu": cpu, "ticks": s["ticks"], "finished": s["reached_finish"],
             "frames": s.get("video_frames", 0)}
@@ -46,17 +48,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", nargs="+", default=["two_arm:cem", "two_arm:nprs-gd", "chain4:nprs-gd"])
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--grip", default="weld", choices=["weld", "pin", "hand"], help="grip kind (default limits)")
+    ap.add_argument("--headless", action="store_true", help="skip the video runs")
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared: figures are noisy under load)")
     print("| case | mode | ticks | sim s | wall s | sim/wall | sim/cpu | ms/tick (wall) | frames |")
     print("|---|---|---|---|---|---|---|---|---|")
     for case in args.cases:
         agent, controller = case.split(":", 1)
-        run(agent, controller, True, "short")  # warm-up: imports (torch for cem), weights, GL context
-        for video in (False, True):
-            best = min((run(agent, controller, video) for _ in range(args.repeat)), key=lambda r: r["wall"])
+        run(agent, controller, not args.headless, "short", args.grip)  # warm-up: imports, weights, GL context
+        for video in (False,) if args.headless else (False, True):
+            best = min((run(agent, controller, video, grip=args.grip) for _ in range(args.repeat)),
+                       key=lambda r: r["wall"])
             mode = "video 640x480@30" if video else "headless"
-            print(f"| {agent} {controller} | {mode} | {best['ticks']} | {best['sim']:.1f} | {best['wall']:.2f} | "
+            print(f"| {agent} {controller} {args.grip} | {mode} | {best['ticks']} | {best['sim']:.1f} | "
+                  f"{best['wall']:.2f} | "
                   f"{best['sim'] / best['wall']:.1f}x | {best['sim'] / best['cpu']:.1f}x | "
                   f"{1e3 * best['wall'] / best['ticks']:.2f} | {best['frames']} |"
                   + ("" if best["finished"] else " (did not finish)"), flush=True)
