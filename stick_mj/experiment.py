@@ -39,6 +39,7 @@ import numpy as np
 
 from stick_mj.atomic import atomic_path, write_text
 from stick_mj.exceptions import PlannerError, StickMjError, field_error
+from stick_mj.rules import wrap
 
 BACKENDS = ("kinematic", "physics")
 
@@ -120,7 +121,7 @@ class RunObserver:
             self._finish_move()
             self._move, self._angle, self._lo, self._hi = move, 0.0, 0.0, 0.0
         else:
-            self._angle += (first - self._last + math.pi) % (2 * math.pi) - math.pi
+            self._angle += float(wrap(first - self._last))
             self._lo, self._hi = min(self._lo, self._angle), max(self._hi, self._angle)
         self._last = first
 

@@ -31,9 +31,9 @@ import numpy as np
 from stick_mj.agents import Agent
 from stick_mj.exceptions import PolicyError, field_error
 from stick_mj.kinematics import Rooting
-from stick_mj.planner import SLACK, Planner, make_controller
+from stick_mj.planner import Planner, make_controller
 from stick_mj.policy import arm_lengths, batched_forward, decode, encode, region
-from stick_mj.sampling import pivot_side
+from stick_mj.rules import SLACK, pivot_side
 
 _BLOCK = 1 << 15  # agent-ticks whose reward terms are evaluated at once
 

@@ -60,10 +60,8 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
+from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, nearest_branch, within, wrap
 from stick_mj.scene import AGENT_Y, ROOT_JOINTS, Scene, SceneOptions, build_scene
-
-SLACK = 0.01
-"""Reach tolerance: the free effector must be closer than this to its goal hold, m."""
 
 _WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
 
@@ -83,12 +81,13 @@ class PhysicsOptions:
     damping: float = 1e-3
     """Levenberg-Marquardt damping of mink's QP."""
     slack: float = SLACK
+    """Reach tolerance: the free effector must be closer than this to its goal hold, m."""
     integral_gain: float = 0.1
     """Per-tick gain of the servo's integral term (sag compensation), 1/tick."""
     max_bias: float = 0.25
     """Largest integral correction per joint, rad (anti wind-up)."""
-    fall_distance: float = 0.05
-    """A held hand farther than this from its hold counts as a fall, m."""
+    fall_distance: float = FALL_DISTANCE
+    """A held hand farther than this from where it grabbed counts as a fall, m."""
     limit_tolerance: float = 0.02
     """An actual joint beyond its range by more than this is a joint-limit violation, rad."""
     max_speed: float = 1e3
@@ -291,8 +290,7 @@ class PhysicsBackend:
         q_actual, _ = self.actual_pose()
         self.q_ref = np.asarray(q, dtype=float).copy()
         first = rooting.first_joint
-        turn = self.q_ref[first] - q_actual[first]
-        self.q_ref[first] = q_actual[first] + np.remainder(turn + math.pi, 2 * math.pi) - math.pi
+        self.q_ref[first] = nearest_branch(self.q_ref[first], q_actual[first])
         self.bias = np.zeros_like(self.q_ref)
         self.q_cmd = self.q_ref.copy()
         self._free_wrist = {e: float(self.data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}
@@ -352,7 +350,7 @@ class PhysicsBackend:
         qpos = self._reference_qpos()
         dq = self.local.step(qpos, self.data.eq_active, r, targets, com_target_x) - self.q_ref
         # qpos_from and back may land on another 2 pi branch of the absolute angles; a step is small
-        dq[r.first_joint] = np.remainder(dq[r.first_joint] + math.pi, 2 * math.pi) - math.pi
+        dq[r.first_joint] = wrap(dq[r.first_joint])
         return dq
 
     def _reference_qpos(self) -> np.ndarray:
@@ -430,14 +428,11 @@ class PhysicsBackend:
         if ((qj < self._limited_range[:, 0] - tol) | (qj > self._limited_range[:, 1] + tol)).any():
             mt.joint_limit_violations += 1
         grips = self.grips()
-        slipped = False
-        for e in grips:
-            dx, dz = self.effector_position(e) - self._grabbed_at[e]
-            slipped |= dx * dx + dz * dz > o.fall_distance ** 2
-        fallen = not grips or slipped
-        if fallen and not self._fallen:
+        slip = max((float(np.linalg.norm(self.effector_position(e) - self._grabbed_at[e])) for e in grips), default=0.0)
+        off = fallen(len(grips), slip, o.fall_distance)
+        if off and not self._fallen:
             mt.falls += 1
-        self._fallen = fallen
+        self._fallen = off
         if not grips and not self.scene.options.allow_falls:
             mt.diverged = True  # the run cannot go on: the loop ends (reported like a divergence)
             mt.divergence = f"tick {self.ticks}: no hold is held and the scene does not allow falling"
@@ -464,8 +459,7 @@ class PhysicsBackend:
 
     def reached(self, effector: str, hold: str) -> bool:
         """Whether ``effector`` is within the reach tolerance of ``hold``."""
-        return float(np.linalg.norm(self.effector_position(effector) - self.scene.hold_position(hold))) < \
-            self.options.slack
+        return within(self.effector_position(effector), self.scene.hold_position(hold), self.options.slack)
 
     def grasp(self, effector: str, hold: str, release: str | None) -> None:
         """Grab ``hold`` with ``effector`` where the hand is now, then release ``release``.
@@ -489,7 +483,7 @@ class PhysicsBackend:
                 # the switch may shift absolute angles by 2 pi (report 3.7): take the branch of
                 # the actual pose, or the pivot wrist's target would be a whole turn away
                 y, _ = self.rooting.convert(x, np.zeros(2), new)
-                y[first] += 2 * math.pi * np.round((q[first] - y[first]) / (2 * math.pi))
+                y[first] = nearest_branch(y[first], q[first])
                 return y
 
             self.q_ref, self.q_cmd = switched(self.q_ref), switched(self.q_cmd)

@@ -86,10 +86,8 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.loss import Loss, LossWeights, Task, make_task
 from stick_mj.routes import Route
-from stick_mj.sampling import Sampler, SampleWeights, pivot_side
-
-SLACK = 0.01
-"""Reach tolerance, m: a hold is reached when |end - hold| < SLACK (strict)."""
+from stick_mj.rules import SLACK, pivot_side, within, wrong_side
+from stick_mj.sampling import Sampler, SampleWeights
 
 
 @dataclass(frozen=True)
@@ -451,8 +449,7 @@ class KinematicBackend:
         return True
 
     def reached(self, effector: str, hold: str) -> bool:
-        d = self.effector_position(effector) - np.asarray(self.route.position(hold))
-        return float(np.hypot(d[0], d[1])) < self.slack
+        return within(self.effector_position(effector), self.route.position(hold), self.slack)
 
     def grasp(self, effector: str, hold: str, release: str | None) -> None:
         self._grips[effector] = hold
@@ -652,7 +649,7 @@ class RouteFollower:
         p = self._observe()
         pivot_pos = p.pivot[0]
         goal = np.asarray(self.route.position(hold), dtype=float)
-        matching = self.sides[self.pivot] * (goal[0] - pivot_pos[0]) < -self.options.slack
+        matching = wrong_side(self.sides[self.pivot], goal[0], pivot_pos[0], self.options.slack)
         if matching:
             hold = self.backend.grips()[self.pivot]
             goal = np.asarray(self.route.position(hold), dtype=float)

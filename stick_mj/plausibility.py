@@ -55,6 +55,7 @@ import numpy as np
 
 from stick_mj.exceptions import CheckError, field_error
 from stick_mj.plan import Plan
+from stick_mj.rules import wrap
 from stick_mj.scene import ROOT_JOINTS, Scene, SceneOptions, build_scene
 
 SATURATED = 0.99
@@ -207,7 +208,7 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
                 return out
             mujoco.mj_kinematics(model, data)
             q_actual, root_actual = scene.pose(data, canonical)
-            out.tracking_error[t] = np.abs(_wrap(q_actual - q_plan[t]))
+            out.tracking_error[t] = np.abs(wrap(q_actual - q_plan[t]))
             out.position_error[t] = np.linalg.norm(canonical.vertices(q_actual, root_actual) - planned_vertices[t],
                                                    axis=-1).max()
             out.force_ratio[t] = np.abs(data.actuator_force) / forcerange
@@ -341,11 +342,6 @@ def _metrics(replay: Replay, ticks: slice, start: int, end: int, over: float) ->
         "falls": sum(start < t <= end for t in replay.falls),
         "missed_grabs": sum(start < t <= end for t, *_ in replay.missed_grabs),
     }
-
-
-def _wrap(x: np.ndarray) -> np.ndarray:
-    """Angles to [-pi, pi): a joint 2 pi off its target is on target."""
-    return (x + math.pi) % (2 * math.pi) - math.pi
 
 
 def format_report(summary: dict, verbose: bool = True) -> str:

@@ -44,11 +44,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stick_mj.agents import Agent
 from stick_mj.kinematics import Rooting
 from stick_mj.loss import Task
+from stick_mj.rules import TWO_PI, nearest_branch
 
-TWO_PI = 2.0 * math.pi
 LEFT_WINDOW = (-5.0 * math.pi / 6.0, math.pi / 3.0)
 """q_0 window for side +1 (the original's Left): -150 to 60 degrees about b."""
 RIGHT_WINDOW = (2.0 * math.pi / 3.0, 11.0 * math.pi / 6.0)
@@ -75,21 +74,6 @@ def window_base(q0: np.ndarray, side: np.ndarray) -> np.ndarray:
     """The multiple of 2 pi the window is placed at: the original's Left/Right bases."""
     shift = np.where(np.asarray(side) > 0, math.pi, 0.0)
     return TWO_PI * np.floor((np.asarray(q0) + shift) / TWO_PI)
-
-
-def pivot_side(agent: Agent, pivot: str) -> int:
-    """+1 when the agent's other effectors lie to the right of ``pivot``, else -1.
-
-    Read off the canonical straight pose (every link along +x from the agent's root): for
-    the presets the left hand is the root, so holding with it gives +1 (the original's Left).
-    """
-    canonical = Rooting(agent, agent.root)
-    v = canonical.vertices(np.zeros(canonical.n), np.zeros(2))
-    x = {e: v[canonical.vertex_of[e], 0] for e in agent.effectors}
-    others = [x[e] for e in agent.effectors if e != pivot]
-    if not others:
-        return 1
-    return 1 if float(np.mean(others)) >= x[pivot] else -1
 
 
 class _Stage:
@@ -165,7 +149,7 @@ class Sampler:
                 agents = np.arange(q.shape[0])
                 best = self._rank_shared(stage, samples, q_star, pivot, task, agents)
                 q_star[:, stage.dofs] = samples[best]
-                q_star[:, stage.dofs.start] = _nearest_equivalent(samples[best, 0], q0_cur)
+                q_star[:, stage.dofs.start] = nearest_branch(samples[best, 0], q0_cur)
         return r.clamp(q_star)  # float32 draws may sit a rounding error outside a range
 
     def _rank_shared(
@@ -277,8 +261,3 @@ class Sampler:
             dx *= w.end
             cost += dx
         return cost
-
-
-def _nearest_equivalent(angle: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """``angle + 2 pi k`` nearest to ``reference``."""
-    return reference + (angle - reference + math.pi) % TWO_PI - math.pi

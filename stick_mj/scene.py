@@ -71,6 +71,7 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import SceneError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
+from stick_mj.rules import nearest_branch
 
 AGENT_Y = -0.06
 """World y of the agent's plane (in front of the wall face at y = 0), m."""
@@ -320,7 +321,7 @@ class Scene:
         # a pivot switch (and convert's round trip) may shift absolute angles by 2 pi: take
         # each link's branch nearest its actual angle, or a hinge target is a whole turn away
         actual = self._theta_rows @ data.qpos
-        theta = theta + 2 * math.pi * np.round((actual - theta) / (2 * math.pi))
+        theta = nearest_branch(theta, actual)
         ctrl = self._act_theta @ theta + self._act_qpos @ data.qpos
         free = np.ones(len(self.effectors), dtype=bool)
         if self.options.grip == "weld":  # grips are declared effector-major: one row per effector

@@ -37,7 +37,8 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   treated as absorbing at the maximal reward, so bootstrapping from it is right; a
   discount of 0 would make finishing worth less than hovering next to the last hold);
   falling ends it with discount 0. The agent *falls* when no grip is active or a gripping
-  hand has been dragged more than ``FALL_SLIP`` from its hold (the grip failed).
+  hand has been dragged more than ``FALL_DISTANCE`` from where it grabbed (the grip failed;
+  the rules of :mod:`stick_mj.rules`, as in the physics backend).
 """
 
 from __future__ import annotations
@@ -60,14 +61,11 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
+from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, within, wrong_side
 from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
 
-SLACK = 0.01
-"""Reach tolerance, m: a free effector this close to its goal hold grabs it."""
 UNBOUNDED_SPAN = math.pi
 """Half-width of the target window of an unbounded joint around its current angle, rad."""
-FALL_SLIP = 0.05
-"""A gripping hand farther than this from its hold has lost it, m."""
 REWARD_MARGIN = 0.5
 """Distance at which the reach term of the reward has dropped to 0.1, in total lengths."""
 HANG_CENTRE = -0.5 * math.pi
@@ -167,8 +165,9 @@ class Physics(mujoco.Physics):
         physics._act_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
-        physics._sides = {e: _side(scene.agent, e) for e in scene.effectors}
+        physics._sides = {e: pivot_side(scene.agent, e) for e in scene.effectors}
         physics._grips_key, physics._grips = None, {}
+        physics._grabbed_at = {}
         return physics
 
     _OWN = ("scene", "goal", "_hinges", "_hold", "_act_qpos", "_act_limited", "_rootings", "_sides")
@@ -183,6 +182,7 @@ class Physics(mujoco.Physics):
         for name in self._OWN:
             setattr(new, name, getattr(self, name))
         new._grips_key, new._grips = None, {}
+        new._grabbed_at = dict(self._grabbed_at)
         return new
 
     # --- state -----------------------------------------------------------------------------
@@ -264,7 +264,7 @@ class Physics(mujoco.Physics):
         pivot, goal = self.pivot_effector(), self.goal_position()
         if pivot is None or goal is None:
             return False
-        return self._sides[pivot] * (goal[0] - self.pivot_position()[0]) < -SLACK
+        return wrong_side(self._sides[pivot], goal[0], self.pivot_position()[0])
 
     def rooting(self, pivot: str | None = None) -> Rooting:
         """The planner's view from ``pivot`` (default: the current pivot, or the root
@@ -276,16 +276,22 @@ class Physics(mujoco.Physics):
         return self.scene.pose(self.data.ptr, self.rooting())
 
     def grip_slip(self) -> float:
-        """Largest distance between a gripping hand and its hold (0 when nothing is held)."""
-        return max(
-            (float(np.linalg.norm(self.effector_position(e) - self.hold_position(h)))
-             for e, h in self.active_holds().items()),
-            default=0.0,
-        )
+        """Largest distance between a gripping hand and where it grabbed (0 when nothing is held)."""
+        return max((float(np.linalg.norm(self.effector_position(e) - self._grabbed_at[e]))
+                    for e in self.active_holds()), default=0.0)
+
+    def fallen(self) -> bool:
+        """Whether the agent is off the wall (:func:`stick_mj.rules.fallen`)."""
+        return fallen(len(self.active_holds()), self.grip_slip(), FALL_DISTANCE)
+
+    def grip(self, effector: str, hold: str) -> None:
+        """``effector`` also grips ``hold`` where it is now (its other grips let go)."""
+        self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)
+        self._grabbed_at[effector] = self.effector_position(effector)
 
     def grab(self, effector: str, hold: str) -> None:
         """``effector`` grips ``hold`` where it is now; every other effector lets go."""
-        self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)
+        self.grip(effector, hold)
         for other in self.scene.effectors:
             if other != effector:
                 self.scene.release(self.data.ptr, other)
@@ -308,19 +314,6 @@ class Physics(mujoco.Physics):
         limited = 2.0 * (ctrl - lo) / span - 1.0
         window = (ctrl - self.data.qpos[self._act_qpos]) / UNBOUNDED_SPAN
         return np.clip(np.where(self._act_limited, limited, window), -1.0, 1.0)
-
-
-def _side(agent: Agent, pivot: str) -> int:
-    """:func:`stick_mj.sampling.pivot_side` judged by the effector that reaches, not all of them.
-
-    While ``pivot`` holds, the first other effector (in the agent's order) reaches; its side
-    is read off the canonical straight pose as ``pivot_side`` does. For two effectors the
-    two agree; for four_limb the feet would otherwise put the right hand's work on its right.
-    """
-    canonical = Rooting(agent, agent.root)
-    x = canonical.vertices(np.zeros(canonical.n), np.zeros(2))[:, 0]
-    reacher = next(e for e in agent.effectors if e != pivot)
-    return 1 if x[canonical.vertex_of[reacher]] >= x[canonical.vertex_of[pivot]] else -1
 
 
 class Climb(base.Task):
@@ -374,8 +367,9 @@ class Climb(base.Task):
         pivot, start_hold = next(iter(self._route.start.items()))
         rooting = physics.rooting(pivot)
         q = self._initial_pose(physics, rooting, physics.hold_position(start_hold))
+        physics._grabbed_at.clear()
         for effector, hold in self._route.start.items():
-            scene.grab(physics.model.ptr, data, effector, hold)
+            physics.grip(effector, hold)
         physics.set_control(scene.ctrl_for(data, rooting, q))
         super().initialize_episode(physics)
 
@@ -408,7 +402,7 @@ class Climb(base.Task):
             physics.goal = None if self.finished else self._route.sequence[self._progress]
         elif free is not None and physics.matching():
             held = physics.active_holds()[physics.pivot_effector()]
-            if np.linalg.norm(physics.effector_position(free) - physics.hold_position(held)) < SLACK:
+            if within(physics.effector_position(free), physics.hold_position(held)):
                 physics.grab(free, held)
         super().after_step(physics)
 
@@ -437,7 +431,7 @@ class Climb(base.Task):
     def get_termination(self, physics: Physics) -> float | None:
         if self.finished:
             return 1.0
-        if not physics.active_holds() or physics.grip_slip() > FALL_SLIP:
+        if physics.fallen():
             return 0.0
         return None
 

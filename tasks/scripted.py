@@ -34,14 +34,13 @@ where they were never trained); any other :data:`~stick_mj.planner.NeckGoal` can
 
 from __future__ import annotations
 
-import math
-
 import dm_env
 import numpy as np
 
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions
 from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
+from stick_mj.rules import wrap
 from tasks.climbing import Physics
 
 LOCAL_PHASES = ("mink", "gd")
@@ -138,7 +137,7 @@ class PlannerPolicy:
         qpos = scene.qpos_from(r, q_ref, planner.pivot[0], scene.hand_angles(data.qpos))
         dq = self.local.step(qpos, data.eq_active, r, self._targets, float(planner.task.com_target_x[0])) - q_ref
         # qpos_from and back may land on another 2 pi branch of the absolute angles; a step is small
-        dq[r.first_joint] = np.remainder(dq[r.first_joint] + math.pi, 2 * math.pi) - math.pi
+        dq[r.first_joint] = wrap(dq[r.first_joint])
         return dq[None]
 
 

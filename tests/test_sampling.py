@@ -13,7 +13,6 @@ from stick_mj.sampling import (
     RIGHT_WINDOW,
     Sampler,
     SampleWeights,
-    pivot_side,
     window_base,
 )
 
@@ -24,12 +23,6 @@ def _cost(sampler, q, pivot, task):
     d = sum(np.linalg.norm(r.point(q, pivot, v) - task.goals[:, t], axis=-1) for t, v in enumerate(task.vertices))
     c = r.com(q, pivot)
     return w.end * d + w.com_x * np.abs(c[:, 0] - task.com_target_x) + w.com_y * (c[:, 1] - pivot[:, 1])
-
-
-def test_pivot_sides():
-    assert pivot_side(chain4(), "left_hand") == 1
-    assert pivot_side(chain4(), "right_hand") == -1
-    assert pivot_side(two_arm(), "right_hand") == -1
 
 
 def test_window_bases_are_the_originals():
