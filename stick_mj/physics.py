@@ -149,7 +149,6 @@ class MinkLocalPhase:
         self.dt = scene.agent.control_dt
         self.failures = 0
         """Ticks at which mink's QP had no solution (the local phase then holds still)."""
-        self._linear: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         limited = m.jnt_limited.astype(bool) & (m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
         self._limited_adr = m.jnt_qposadr[limited]
         self._limited_range = m.jnt_range[limited]
@@ -191,18 +190,96 @@ class MinkLocalPhase:
         except mink.exceptions.NoSolutionFound:
             self.failures += 1
             v = np.zeros(cfg.model.nv)
-        M, c = self.scene_linear(rooting)
-        return M @ cfg.integrate(v, self.dt) + c
+        return self.scene.joint_map(rooting).q(cfg.integrate(v, self.dt))
 
-    def scene_linear(self, rooting: Rooting) -> tuple[np.ndarray, np.ndarray]:
-        """``(M, c)`` with ``q = M qpos + c`` for ``rooting`` (Scene.q_from is affine in qpos)."""
-        key = rooting.pivot
-        if key not in self._linear:
-            nq = self.scene.model.nq
-            c, _ = self.scene.q_from(rooting, np.zeros(nq))
-            M = np.stack([self.scene.q_from(rooting, e)[0] - c for e in np.eye(nq)], axis=1)
-            self._linear[key] = (M, c)
-        return self._linear[key]
+
+class Servo:
+    """The reference pose ``q_ref`` and the position servo that tracks it (module docstring).
+
+    The controllers move ``q_ref``; :meth:`track` adds the integral term ``b <- clip(b +
+    k_i (q_ref - q), +-max_bias)`` and gives ``q_cmd = clamp(q_ref + b)``; :meth:`ctrl` turns
+    it into actuator targets, a free hand keeping the wrist angle it let go with
+    (:meth:`Scene.ctrl_for` would straighten it, a whole-forcerange kick on the nearly
+    massless hand at every release). :meth:`local_step` is the mink local phase started from
+    the reference. Used by :class:`PhysicsBackend` and the suite's scripted policy alike.
+    """
+
+    def __init__(self, scene: Scene, options: PhysicsOptions, local: MinkLocalPhase | None = None):
+        self.scene = scene
+        self.options = options
+        self.local = local
+        m = scene.model
+        self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
+                       for e in scene.effectors}
+        self.rooting: Rooting | None = None
+        self.q_ref: np.ndarray | None = None
+        """The reference pose the controllers move (the rooting's coordinates)."""
+        self.bias: np.ndarray | None = None
+        """The integral correction: actuator targets are ``clamp(q_ref + bias)``."""
+        self.q_cmd: np.ndarray | None = None
+        self.free_wrist: dict[str, float] = {}
+        """Wrist angle each free hand holds (the angle it let go with)."""
+
+    def reset(self, rooting: Rooting, q_ref: np.ndarray, data: mujoco.MjData, grips: dict[str, str]) -> None:
+        """Start from the reference ``q_ref`` with no integral term; free hands keep their wrists."""
+        self.rooting = rooting
+        self.q_ref = np.asarray(q_ref, dtype=float).copy()
+        self.bias = np.zeros_like(self.q_ref)
+        self.q_cmd = self.q_ref.copy()
+        self.free_wrist = {e: float(data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}
+
+    def track(self, q_actual: np.ndarray) -> np.ndarray:
+        """One integral step towards ``q_ref`` from the actual pose; the command ``q_cmd``."""
+        o = self.options
+        self.bias = np.clip(self.bias + o.integral_gain * (self.q_ref - q_actual), -o.max_bias, o.max_bias)
+        self.q_cmd = self.rooting.clamp(self.q_ref + self.bias)
+        return self.q_cmd
+
+    def ctrl(self, data: mujoco.MjData) -> np.ndarray:
+        """Actuator targets ``(nu,)`` of ``q_cmd``."""
+        ctrl = self.scene.ctrl_for(data, self.rooting, self.q_cmd)
+        for e, angle in self.free_wrist.items():
+            ctrl[self._wrist[e][0]] = angle
+        return ctrl
+
+    def grab(self, effector: str) -> None:
+        """``effector`` grips: its wrist follows the grip again."""
+        self.free_wrist.pop(effector, None)
+
+    def release(self, effector: str, data: mujoco.MjData) -> None:
+        """``effector`` lets go: its wrist holds the angle it has now."""
+        self.free_wrist[effector] = float(data.qpos[self._wrist[effector][1]])
+
+    def switch(self, rooting: Rooting, q_actual: np.ndarray) -> None:
+        """Convert reference and command to the new pivot's ``rooting`` (the pivot switch).
+
+        The switch may shift absolute angles by 2 pi (report 3.7): both take the branch of
+        the actual pose ``q_actual`` (in ``rooting``), or the pivot wrist's target would be a
+        whole turn away; the integral term is what keeps the actuator targets from jumping.
+        """
+        first = rooting.first_joint
+
+        def switched(x: np.ndarray) -> np.ndarray:
+            y, _ = self.rooting.convert(x, np.zeros(2), rooting)
+            y[first] = nearest_branch(y[first], q_actual[first])
+            return y
+
+        self.q_ref, self.q_cmd = switched(self.q_ref), switched(self.q_cmd)
+        self.bias = self.q_cmd - self.q_ref
+        self.rooting = rooting
+
+    def local_step(self, data: mujoco.MjData, pivot: np.ndarray, targets: list[tuple[str, np.ndarray]],
+                   com_target_x: float) -> np.ndarray:
+        """The mink step's ``dq_local`` of the reference placed at ``pivot`` with the actual hand angles.
+
+        The mink step starts from qpos (the scene's joint map) and ends in qpos mapped back:
+        the round trip may land on another 2 pi branch of the absolute angles; a step is small.
+        """
+        r = self.rooting
+        qpos = self.scene.joint_map(r).qpos(r, self.q_ref, pivot, self.scene.hand_angles(data.qpos))
+        dq = self.local.step(qpos, data.eq_active, r, targets, com_target_x) - self.q_ref
+        dq[r.first_joint] = wrap(dq[r.first_joint])
+        return dq
 
 
 @dataclass
@@ -238,14 +315,10 @@ class PhysicsBackend:
             raise field_error(PlannerError, agent.name, "control_dt", agent.control_dt,
                               f"must be a whole multiple of the physics timestep {timestep}")
         self.local = MinkLocalPhase(self.scene, self.options)
+        self.servo = Servo(self.scene, self.options, self.local)
         self.metrics = PhysicsMetrics()
         self.rooting: Rooting | None = None
         self._actual: tuple[np.ndarray, np.ndarray] | None = None
-        self.q_ref: np.ndarray | None = None
-        """The reference pose the controllers move (pivot's rooting)."""
-        self.bias: np.ndarray | None = None
-        """The servo's integral correction: actuator targets are ``clamp(q_ref + bias)``."""
-        self.q_cmd: np.ndarray | None = None
         self.ticks = 0
         self._rootings: dict[str, Rooting] = {}
         self._forcerange = np.abs(self.model.actuator_forcerange).max(axis=1)
@@ -253,12 +326,6 @@ class PhysicsBackend:
         self._limited = self.model.jnt_limited.astype(bool) & (self.model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
         self._limited_adr = self.model.jnt_qposadr[self._limited]
         self._limited_range = self.model.jnt_range[self._limited]
-        m = self.model
-        self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
-                       for e in agent.effectors}
-        self._free_wrist: dict[str, float] = {}
-        self._qpos_maps: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        self._root_xz = np.array([m.jnt_qposadr[m.joint(name).id] for name in ROOT_JOINTS[:2]])
         self._warnings = [int(w) for w in _WARNINGS]
         self.relaxing: Callable[[], bool] | None = None
         """Set by the caller for ``relax-gd``: whether the controller relaxes this tick."""
@@ -288,13 +355,11 @@ class PhysicsBackend:
         # the reference on the actual pose's 2 pi branch: the qpos map may land a whole turn away
         # (e.g. when the pivot is not the model's root), which would wind up the servo's integral
         q_actual, _ = self.actual_pose()
-        self.q_ref = np.asarray(q, dtype=float).copy()
+        q_ref = np.asarray(q, dtype=float).copy()
         first = rooting.first_joint
-        self.q_ref[first] = nearest_branch(self.q_ref[first], q_actual[first])
-        self.bias = np.zeros_like(self.q_ref)
-        self.q_cmd = self.q_ref.copy()
-        self._free_wrist = {e: float(self.data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}
-        self._actuate()
+        q_ref[first] = nearest_branch(q_ref[first], q_actual[first])
+        self.servo.reset(rooting, q_ref, self.data, grips)
+        self.data.ctrl[:] = self.servo.ctrl(self.data)
         mujoco.mj_forward(self.model, self.data)
         self.metrics = PhysicsMetrics()
         self.ticks = 0
@@ -312,7 +377,7 @@ class PhysicsBackend:
         """
         if rooting is not None and rooting is not self.rooting:
             return self._pose_in(rooting)
-        return self.q_ref.copy(), self.effector_position(self.rooting.pivot)
+        return self.servo.q_ref.copy(), self.effector_position(self.rooting.pivot)
 
     def actual_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The body's actual ``(q, pivot)`` in the current rooting (cached per tick)."""
@@ -322,8 +387,7 @@ class PhysicsBackend:
 
     def _pose_in(self, rooting: Rooting) -> tuple[np.ndarray, np.ndarray]:
         # Scene.pose, from its affine map and the pivot's site (kinematics are kept current)
-        M, c = self.local.scene_linear(rooting)
-        return M @ self.data.qpos + c, self.effector_position(rooting.pivot)
+        return self.scene.joint_map(rooting).q(self.data.qpos), self.effector_position(rooting.pivot)
 
     def effector_position(self, node: str) -> np.ndarray:
         return self.scene.effector_position(self.data, node)
@@ -346,42 +410,16 @@ class PhysicsBackend:
         """
         if self.relaxing is not None and self.relaxing():
             targets = []
-        r = self.rooting
-        qpos = self._reference_qpos()
-        dq = self.local.step(qpos, self.data.eq_active, r, targets, com_target_x) - self.q_ref
-        # qpos_from and back may land on another 2 pi branch of the absolute angles; a step is small
-        dq[r.first_joint] = wrap(dq[r.first_joint])
-        return dq
-
-    def _reference_qpos(self) -> np.ndarray:
-        """``Scene.qpos_from(rooting, q_ref, actual pivot, actual hand angles)``, fast.
-
-        The hinges are affine in ``(q, hand angles)`` (cached per rooting); the planar
-        root's slides are the root effector's position, by forward kinematics.
-        """
-        r = self.rooting
-        if r.pivot not in self._qpos_maps:
-            n, k = r.n, len(self.agent.effectors)
-            base = self.scene.qpos_from(r, np.zeros(n), np.zeros(2), np.zeros(k))
-            cols = [self.scene.qpos_from(r, e[:n], np.zeros(2), e[n:]) - base for e in np.eye(n + k)]
-            self._qpos_maps[r.pivot] = (np.stack(cols, axis=1), base)
-        L, base = self._qpos_maps[r.pivot]
-        x = np.concatenate([self.q_ref, self.scene.hand_angles(self.data.qpos)])
-        qpos = L @ x + base
-        pivot = self.effector_position(r.pivot)
-        qpos[self._root_xz] = r.point(self.q_ref, pivot, r.vertex_of[self.agent.root])
-        return qpos
+        return self.servo.local_step(self.data, self.effector_position(self.rooting.pivot), targets, com_target_x)
 
     def realise(self, dq: np.ndarray) -> bool:
         """Move the reference by ``dq``, servo the body to it for one control tick; False once diverged."""
         if self.metrics.diverged:
             return False
-        r, o = self.rooting, self.options
-        self.q_ref = r.clamp(self.q_ref + np.asarray(dq, dtype=float))
-        q, _ = self.actual_pose()
-        self.bias = np.clip(self.bias + o.integral_gain * (self.q_ref - q), -o.max_bias, o.max_bias)
-        self.q_cmd = r.clamp(self.q_ref + self.bias)
-        self._actuate()
+        servo = self.servo
+        servo.q_ref = self.rooting.clamp(servo.q_ref + np.asarray(dq, dtype=float))
+        servo.track(self.actual_pose()[0])
+        self.data.ctrl[:] = servo.ctrl(self.data)
         for _ in range(self.substeps):
             mujoco.mj_step(self.model, self.data)
         # mj_step leaves positions of the state before its last step: bring sites and COM up to date
@@ -390,14 +428,6 @@ class PhysicsBackend:
         self._actual = None
         self.ticks += 1
         return self._check()
-
-    def _actuate(self) -> None:
-        ctrl = self.scene.ctrl_for(self.data, self.rooting, self.q_cmd)
-        # a free hand keeps the wrist angle it let go with (Scene.ctrl_for would straighten it,
-        # a whole-forcerange kick on the nearly massless hand at every release)
-        for e, angle in self._free_wrist.items():
-            ctrl[self._wrist[e][0]] = angle
-        self.data.ctrl[:] = ctrl
 
     def _check(self) -> bool:
         d, o = self.data, self.options
@@ -422,7 +452,7 @@ class PhysicsBackend:
         mt.peak_force_ratio = max(mt.peak_force_ratio, ratio)
         mt.saturated_ticks += ratio > 0.999
         q, _ = self.actual_pose()
-        mt.max_tracking_error = max(mt.max_tracking_error, float(np.abs(self.q_ref - q).max()))
+        mt.max_tracking_error = max(mt.max_tracking_error, float(np.abs(self.servo.q_ref - q).max()))
         qj = d.qpos[self._limited_adr]
         tol = o.limit_tolerance
         if ((qj < self._limited_range[:, 0] - tol) | (qj > self._limited_range[:, 1] + tol)).any():
@@ -470,24 +500,13 @@ class PhysicsBackend:
         mujoco.mj_kinematics(self.model, self.data)
         self.scene.grab(self.model, self.data, effector, hold)
         self._grabbed_at[effector] = self.effector_position(effector)
-        self._free_wrist.pop(effector, None)
+        self.servo.grab(effector)
         if release is not None:
             self.scene.release(self.data, release)
-            self._free_wrist[release] = float(self.data.qpos[self._wrist[release][1]])
+            self.servo.release(release, self.data)
         if release == self.rooting.pivot:
             new = self.rooting_at(effector)
-            q, _ = self._pose_in(new)
-            first = new.first_joint
-
-            def switched(x: np.ndarray) -> np.ndarray:
-                # the switch may shift absolute angles by 2 pi (report 3.7): take the branch of
-                # the actual pose, or the pivot wrist's target would be a whole turn away
-                y, _ = self.rooting.convert(x, np.zeros(2), new)
-                y[first] = nearest_branch(y[first], q[first])
-                return y
-
-            self.q_ref, self.q_cmd = switched(self.q_ref), switched(self.q_cmd)
-            self.bias = self.q_cmd - self.q_ref  # the actuator targets do not jump
+            self.servo.switch(new, self._pose_in(new)[0])
             self.rooting = new
         mujoco.mj_forward(self.model, self.data)
         self._actual = None

@@ -173,6 +173,7 @@ class Scene:
         self._act_qpos = self._hinge_phi[act_hinge] @ self._phi_rows
         self._wrist_actuators = np.array([m.actuator(f"wrist/{e}").id for e in self.effectors])
         self._maps: dict[str, _RootingMap] = {}
+        self._joint_maps: dict[str, JointMap] = {}
 
         # declared effector-major, so eq_active reshapes to (effector, hold) in ctrl_for
         self._grip_ids = {
@@ -290,6 +291,27 @@ class Scene:
         pivot = self.canonical.point(theta @ self._theta_to_q.T, qpos[..., self._root_xz], affine.pivot_vertex)
         return theta @ affine.k.T + affine.c, pivot
 
+    def joint_map(self, rooting: Rooting) -> JointMap:
+        """The affine maps between ``rooting``'s ``(q, hand angles)`` and qpos (cached per pivot).
+
+        :meth:`q_from` and :meth:`qpos_from` are affine in their arguments (the rooting map
+        re-indexes, negates and shifts angles by multiples of pi); their matrices are read
+        off the two methods at 0 and the unit vectors, so the maps give the same numbers.
+        """
+        cached = self._joint_maps.get(rooting.pivot)
+        if cached is not None:
+            return cached
+        nq, n, k = self.model.nq, rooting.n, len(self.effectors)
+        q_offset, _ = self.q_from(rooting, np.zeros(nq))
+        q_of_qpos = np.stack([self.q_from(rooting, e)[0] - q_offset for e in np.eye(nq)], axis=1)
+        qpos_offset = self.qpos_from(rooting, np.zeros(n), np.zeros(2), np.zeros(k))
+        qpos_of_q = np.stack([self.qpos_from(rooting, e[:n], np.zeros(2), e[n:]) - qpos_offset
+                              for e in np.eye(n + k)], axis=1)
+        result = JointMap(q_of_qpos, q_offset, qpos_of_q, qpos_offset, self._root_xz,
+                          rooting.vertex_of[self.agent.root])
+        self._joint_maps[rooting.pivot] = result
+        return result
+
     def hand_angles(self, qpos: np.ndarray) -> np.ndarray:
         """Absolute hand angles ``(..., n_effectors)`` in ``self.effectors`` order."""
         return np.asarray(qpos, dtype=float) @ self._phi_rows.T
@@ -328,6 +350,33 @@ class Scene:
             free = ~data.eq_active.reshape(len(self.effectors), len(self.holds)).any(axis=1)
         ctrl[self._wrist_actuators[free]] = 0.0
         return ctrl
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """One rooting's joint mapping as matrices (:meth:`Scene.joint_map`).
+
+    ``q = q_of_qpos @ qpos + q_offset``; ``qpos = qpos_of_q @ [q, hand angles] + qpos_offset``
+    for every joint but the planar root's slides (``root_xz``, zero there), which are the
+    position of the rooting's vertex ``root_vertex`` (the canonical root), by forward kinematics.
+    """
+
+    q_of_qpos: np.ndarray
+    q_offset: np.ndarray
+    qpos_of_q: np.ndarray
+    qpos_offset: np.ndarray
+    root_xz: np.ndarray
+    root_vertex: int
+
+    def q(self, qpos: np.ndarray) -> np.ndarray:
+        """The rooting's ``q`` of ``qpos``."""
+        return self.q_of_qpos @ qpos + self.q_offset
+
+    def qpos(self, rooting: Rooting, q: np.ndarray, pivot: np.ndarray, hand_angles: np.ndarray) -> np.ndarray:
+        """qpos of the pose ``(q, pivot)`` with the hands at absolute ``hand_angles``."""
+        qpos = self.qpos_of_q @ np.concatenate([q, hand_angles]) + self.qpos_offset
+        qpos[self.root_xz] = rooting.point(q, pivot, self.root_vertex)
+        return qpos
 
 
 @dataclass(frozen=True)

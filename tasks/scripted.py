@@ -38,9 +38,8 @@ import dm_env
 import numpy as np
 
 from stick_mj.exceptions import PlannerError, field_error
-from stick_mj.physics import MinkLocalPhase, PhysicsOptions
+from stick_mj.physics import MinkLocalPhase, PhysicsOptions, Servo
 from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
-from stick_mj.rules import wrap
 from tasks.climbing import Physics
 
 LOCAL_PHASES = ("mink", "gd")
@@ -73,16 +72,11 @@ class PlannerPolicy:
         self.neck = next((n for n in agent.nodes if n not in agent.effectors), None)
         self.neck_goal = neck_goal or default_neck_goal(agent)
         self.local = MinkLocalPhase(physics.scene, self.options) if local == "mink" else None
-        m = physics.model
-        self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
-                       for e in agent.effectors}
+        self.servo = Servo(physics.scene, self.options, self.local)
         self._targets: list[tuple[str, np.ndarray]] = []
         self._planners: dict[str, Planner] = {}
         self._plan_key: tuple | None = None
         self._pivot: str | None = None
-        self._free_wrist: dict[str, float] = {}
-        self.q_ref: np.ndarray | None = None
-        self.bias: np.ndarray | None = None
 
     def _planner(self, pivot: str) -> Planner:
         if pivot not in self._planners:
@@ -98,22 +92,20 @@ class PlannerPolicy:
         """The action for the environment's current state (a ``FIRST`` step resets the policy)."""
         if time_step is not None and time_step.first():
             self.reset()
-        physics, o = self.physics, self.options
+        physics, servo = self.physics, self.servo
         data = physics.data.ptr
         rooting = physics.rooting()
         q, pivot_position = physics.planner_pose()
         if rooting.pivot != self._pivot:  # start or pivot switch: take the body as it is
             self._pivot = rooting.pivot
-            self.q_ref, self.bias = q.copy(), np.zeros_like(q)
-            grips = physics.active_holds()
-            self._free_wrist = {e: float(data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}
+            servo.reset(rooting, q, data, physics.active_holds())
         free = physics.free_effector()
         if physics.goal is not None and free is not None:
             # the report's matching hands: a goal across the pivot is reached via the pivot's hold
             hold = physics.active_holds()[rooting.pivot] if physics.matching() else physics.goal
             planner = self._planner(rooting.pivot)
             side = physics.side(rooting.pivot)
-            planner.set_state(self.q_ref[None], pivot_position[None], side)
+            planner.set_state(servo.q_ref[None], pivot_position[None], side)
             if (rooting.pivot, hold) != self._plan_key:
                 goal = physics.hold_position(hold)
                 targets = [(free, goal)]
@@ -123,21 +115,14 @@ class PlannerPolicy:
                 self._targets = targets
                 planner.replan(self.rng)
                 self._plan_key = (rooting.pivot, hold)
-            self.q_ref = planner.step()[0].copy()
-        self.bias = np.clip(self.bias + o.integral_gain * (self.q_ref - q), -o.max_bias, o.max_bias)
-        ctrl = physics.scene.ctrl_for(data, rooting, rooting.clamp(self.q_ref + self.bias))
-        for e, angle in self._free_wrist.items():
-            ctrl[self._wrist[e][0]] = angle
-        return physics.ctrl_to_action(ctrl)
+            servo.q_ref = planner.step()[0].copy()
+        servo.track(q)
+        return physics.ctrl_to_action(servo.ctrl(data))
 
     def _mink(self, planner: Planner) -> np.ndarray:
-        """The backend's mink step from the reference placed at the actual pivot (dq, ``(1, n)``)."""
-        scene, data, r = self.physics.scene, self.physics.data.ptr, planner.rooting
-        q_ref = planner.q[0]
-        qpos = scene.qpos_from(r, q_ref, planner.pivot[0], scene.hand_angles(data.qpos))
-        dq = self.local.step(qpos, data.eq_active, r, self._targets, float(planner.task.com_target_x[0])) - q_ref
-        # qpos_from and back may land on another 2 pi branch of the absolute angles; a step is small
-        dq[r.first_joint] = wrap(dq[r.first_joint])
+        """The servo's mink step from the reference placed at the actual pivot (dq, ``(1, n)``)."""
+        dq = self.servo.local_step(self.physics.data.ptr, planner.pivot[0], self._targets,
+                                   float(planner.task.com_target_x[0]))
         return dq[None]
 
 

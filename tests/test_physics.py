@@ -56,9 +56,11 @@ def test_pivot_switches_keep_targets_and_pose(make):
         q, pivot = be.actual_pose()
         q_scene, pivot_scene = be.scene.pose(be.data, be.rooting)  # the affine fast path is Scene.pose
         assert np.allclose(q, q_scene) and np.allclose(pivot, pivot_scene)
-        slow = be.scene.qpos_from(be.rooting, be.q_ref, pivot, be.scene.hand_angles(be.data.qpos))
-        assert np.allclose(be._reference_qpos(), slow)  # mink's start, by the affine fast path
-        assert np.abs(be.q_cmd - q).max() < 0.1 and np.abs(be.q_ref - q).max() < 0.1  # same 2 pi branch
+        servo, hands = be.servo, be.scene.hand_angles(be.data.qpos)
+        slow = be.scene.qpos_from(be.rooting, servo.q_ref, pivot, hands)
+        fast = be.scene.joint_map(be.rooting).qpos(be.rooting, servo.q_ref, pivot, hands)
+        assert np.allclose(fast, slow)  # mink's start, by the joint map
+        assert np.abs(servo.q_cmd - q).max() < 0.1 and np.abs(servo.q_ref - q).max() < 0.1  # same 2 pi branch
         for _ in range(10):
             assert be.realise(np.zeros(be.rooting.n))
             assert hinge_targets_match(be) < 0.2
