@@ -26,7 +26,8 @@ import numpy as np  # noqa: E402
 
 from stick_mj.agents import chain4, two_arm  # noqa: E402
 from stick_mj.kinematics import Rooting  # noqa: E402
-from stick_mj.planner import Planner, default_neck_goal, initial_pose, make_controller  # noqa: E402
+from stick_mj.neck_goals import default_neck_goal  # noqa: E402
+from stick_mj.planner import Planner, initial_pose, make_controller  # noqa: E402
 
 
 def two_arm_batch(controller: str, batch: int, dtype: type, seed: int = 0) -> Planner:

@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 from stick_mj.agents import load_agent  # noqa: E402
 from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator, Outcome  # noqa: E402
-from stick_mj.planner import default_neck_goal  # noqa: E402
+from stick_mj.neck_goals import default_neck_goal  # noqa: E402
 from stick_mj.policy import POLICIES_DIR, NeckPolicy, fixed_offset_source  # noqa: E402
 
 OFFSETS = list(itertools.product([0.0, 0.1, 0.2, 0.3], [-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3]))

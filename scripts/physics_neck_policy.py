@@ -26,8 +26,9 @@ import numpy as np
 
 from stick_mj.agents import load_agent
 from stick_mj.climb import climb
+from stick_mj.follower import FollowOptions
 from stick_mj.neck_episodes import NeckEvaluator
-from stick_mj.planner import FollowOptions, default_neck_goal
+from stick_mj.neck_goals import default_neck_goal
 from stick_mj.policy import default_policy, fixed_offset_source, neck_goal_source
 from stick_mj.routes import Route
 

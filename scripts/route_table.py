@@ -21,7 +21,9 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from stick_mj.agents import load_agent
-from stick_mj.planner import CONTROLLERS, FollowOptions, KinematicBackend, RouteFollower, make_controller
+from stick_mj.backends import KinematicBackend
+from stick_mj.follower import FollowOptions, RouteFollower
+from stick_mj.planner import CONTROLLERS, make_controller
 from stick_mj.routes import load_route
 
 

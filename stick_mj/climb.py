@@ -2,7 +2,7 @@
 
 :func:`climb` wires the pieces together: a backend (``physics``: :class:`PhysicsBackend`,
 the agent under gravity in MuJoCo; ``kinematic``: the report's exact kinematic body), the
-planner's :class:`~stick_mj.planner.RouteFollower` (route progress, matching hands, pivot
+:class:`~stick_mj.follower.RouteFollower` (route progress, matching hands, pivot
 switches, stuck detection, the run record), and per-tick observers:
 
 - the video (:class:`~stick_mj.render.VideoRecorder`) renders the scene's own model; for the
@@ -30,17 +30,13 @@ import numpy as np
 
 from stick_mj.agents import Agent
 from stick_mj.atomic import write_text
+from stick_mj.backends import KinematicBackend
 from stick_mj.exceptions import PlannerError, field_error
+from stick_mj.follower import FollowOptions, RouteFollower
+from stick_mj.neck_goals import NeckGoal, default_neck_goal
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
 from stick_mj.plan import PlanRecorder, write_plan
-from stick_mj.planner import (
-    FollowOptions,
-    KinematicBackend,
-    NeckGoal,
-    RouteFollower,
-    default_neck_goal,
-    make_controller,
-)
+from stick_mj.planner import make_controller
 from stick_mj.render import Overlay, VideoOptions, VideoRecorder
 from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, SceneOptions, build_scene
@@ -191,8 +187,6 @@ def climb(
         ctl = make_controller(controller, agent)
     body = make_backend(backend, agent, route, scene_options, physics_options)
     follower = RouteFollower(body, route, ctl, seed, follow)
-    if ctl.relax_ticks and isinstance(body, PhysicsBackend):  # relax-gd's relaxation, for mink
-        body.relaxing = lambda: bool(follower.planner.since_switch[0] < ctl.relax_ticks)
     points = route_points(route)
     frames = 0
 

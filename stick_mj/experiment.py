@@ -75,7 +75,7 @@ CONFIGS = (
 )
 """The report's section 4: the 4R chain with its four controllers, the 2x2R couple with the
 CEM neck policy; as baselines the couple with NPRS-GD and the planner's geometric neck-goal
-heuristic (:func:`stick_mj.planner.offset_neck_goal`, the follower's default) and with a
+heuristic (:func:`stick_mj.neck_goals.offset_neck_goal`, the follower's default) and with a
 fixed neck offset (:func:`stick_mj.policy.fixed_offset_source`)."""
 
 
@@ -138,8 +138,8 @@ def run_job(job: Job) -> dict:
     """One climb and its metrics row (runs in a worker process)."""
     from stick_mj.agents import load_agent
     from stick_mj.climb import climb
+    from stick_mj.follower import FollowOptions
     from stick_mj.plan import PlanRecorder
-    from stick_mj.planner import FollowOptions
     from stick_mj.plausibility import check_plan
     from stick_mj.policy import fixed_offset_source
     from stick_mj.routes import load_route

@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -327,8 +326,6 @@ class PhysicsBackend:
         self._limited_adr = self.model.jnt_qposadr[self._limited]
         self._limited_range = self.model.jnt_range[self._limited]
         self._warnings = [int(w) for w in _WARNINGS]
-        self.relaxing: Callable[[], bool] | None = None
-        """Set by the caller for ``relax-gd``: whether the controller relaxes this tick."""
 
     # --- set-up ------------------------------------------------------------------------------
 
@@ -400,15 +397,16 @@ class PhysicsBackend:
 
     # --- the loop ------------------------------------------------------------------------------
 
-    def local_step(self, targets: list[tuple[str, np.ndarray]], com_target_x: float) -> np.ndarray:
+    def local_step(self, targets: list[tuple[str, np.ndarray]], com_target_x: float,
+                   relaxing: bool = False) -> np.ndarray:
         """The local phase's displacement ``dq_local`` of the reference pose (see MinkLocalPhase).
 
         mink starts from the reference placed at the actual pivot with the actual hand
-        angles, and keeps the active grips. While :attr:`relaxing` says so (``relax-gd``'s
-        ticks after a switch) the targets are dropped: only the COM task acts, the
-        relaxation of the report's 3.1 in mink's terms.
+        angles, and keeps the active grips. While ``relaxing`` (``relax-gd``'s ticks after a
+        switch) the targets are dropped: only the COM task acts, the relaxation of the
+        report's 3.1 in mink's terms.
         """
-        if self.relaxing is not None and self.relaxing():
+        if relaxing:
             targets = []
         return self.servo.local_step(self.data, self.effector_position(self.rooting.pivot), targets, com_target_x)
 

@@ -38,8 +38,9 @@ import dm_env
 import numpy as np
 
 from stick_mj.exceptions import PlannerError, field_error
+from stick_mj.neck_goals import NeckGoal, default_neck_goal
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions, Servo
-from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
+from stick_mj.planner import Planner, make_controller
 from tasks.climbing import Physics
 
 LOCAL_PHASES = ("mink", "gd")

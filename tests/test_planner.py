@@ -8,19 +8,12 @@ import numpy as np
 import pytest
 
 from stick_mj.agents import chain4, load_agent, two_arm
+from stick_mj.backends import KinematicBackend
 from stick_mj.exceptions import PlannerError
+from stick_mj.follower import TIMING_FIELDS, FollowOptions, RouteFollower
 from stick_mj.kinematics import Rooting
-from stick_mj.planner import (
-    CONTROLLERS,
-    TIMING_FIELDS,
-    FollowOptions,
-    KinematicBackend,
-    Planner,
-    RouteFollower,
-    initial_pose,
-    make_controller,
-    offset_neck_goal,
-)
+from stick_mj.neck_goals import offset_neck_goal
+from stick_mj.planner import CONTROLLERS, Planner, initial_pose, make_controller
 from stick_mj.routes import load_route, route_from_dict
 
 
@@ -231,7 +224,7 @@ def test_backend_local_step_replaces_gradient_descent():
     calls = []
 
     class Frozen(KinematicBackend):
-        def local_step(self, targets, com_target_x):
+        def local_step(self, targets, com_target_x, relaxing):
             calls.append((targets, com_target_x))
             return np.zeros(self.rooting.n)
 
