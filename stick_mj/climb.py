@@ -33,7 +33,6 @@ from stick_mj.atomic import write_text
 from stick_mj.backends import KinematicBackend
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.follower import FollowOptions, RouteFollower
-from stick_mj.neck_goals import NeckGoal, default_neck_goal
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
 from stick_mj.plan import PlanRecorder, write_plan
 from stick_mj.planner import make_controller
@@ -42,36 +41,6 @@ from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, SceneOptions, build_scene
 
 BACKENDS = ("physics", "kinematic")
-CEM = "cem"
-"""The report's 3.9 controller for the two-arm agent: NPRS-GD with the CEM-trained neck policy
-(:func:`stick_mj.policy.neck_goal_source`, shipped weights) as the neck-goal source."""
-
-MATCHING_DISTANCE = 0.05
-"""A hand goal this close to the pivot is a matching move (the pivot is within the 0.01 m
-slack of the hold the free hand is sent to, plus drift), m."""
-
-
-def cem_neck_goal(agent: Agent) -> NeckGoal:
-    """The CEM policy's neck goal, but the planner's heuristic for matching moves.
-
-    The networks were trained on hand goals spread over a region around the pivot (report
-    3.9); a matching move sends the hand to the pivot's own hold, where the prediction is
-    arbitrary and the climb stalls (both backends, standard route, seed 0: stuck matching at
-    ``left6``). There the heuristic hangs the neck straight down (``default_neck_goal``).
-    """
-    from stick_mj.policy import neck_goal_source  # imports torch: only when needed
-
-    policy = neck_goal_source(agent=agent)
-    heuristic = default_neck_goal(agent)
-
-    def neck_goal(pivot: np.ndarray, hand_goal: np.ndarray, side: int) -> np.ndarray:
-        d = np.asarray(hand_goal, dtype=float) - np.asarray(pivot, dtype=float)
-        matching = float(np.hypot(d[..., 0], d[..., 1]).max()) < MATCHING_DISTANCE
-        return heuristic(pivot, hand_goal, side) if matching else policy(pivot, hand_goal, side)
-
-    return neck_goal
-
-
 @dataclass(frozen=True)
 class ClimbOutputs:
     """Where the results go (None: not written) and how the run talks to the terminal."""
@@ -177,14 +146,7 @@ def climb(
         if max_ticks < 1:
             raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
         follow = replace(follow, max_ticks=max_ticks)
-    if controller == CEM:
-        if len(agent.chains) != 2:
-            raise field_error(PlannerError, "--controller", "controller", CEM,
-                              f"the neck policy needs a two-arm agent, not {agent.name}")
-        follow = replace(follow, neck_goal=cem_neck_goal(agent))
-        ctl = make_controller("nprs-gd", agent)
-    else:
-        ctl = make_controller(controller, agent)
+    ctl = make_controller(controller, agent)
     body = make_backend(backend, agent, route, scene_options, physics_options)
     follower = RouteFollower(body, route, ctl, seed, follow)
     points = route_points(route)

@@ -190,9 +190,7 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
     that is an error.
     """
     from stick_mj.agents import load_agent
-    from stick_mj.climb import CEM
     from stick_mj.planner import make_controller
-    from stick_mj.policy import neck_goal_source
 
     if seeds < 1:
         raise field_error(PlannerError, "--seeds", "seeds", seeds, "must be at least 1")
@@ -212,10 +210,7 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
     for c in configs:
         try:
             agent = load_agent(c.agent)
-            if c.controller == CEM:
-                neck_goal_source(agent=agent)  # the shipped networks must load
-            else:
-                make_controller(c.controller, agent)
+            make_controller(c.controller, agent)  # cem: the shipped networks must load
         except StickMjError as exc:
             if controllers:
                 raise

@@ -7,8 +7,8 @@ selection, matching hands, the pivot-switch decision, the blend (through a one-a
 :class:`~stick_mj.planner.Planner` per pivot), stuck detection (a per-move tick budget) and
 the :class:`RunRecord` / summary; the backend owns the state, realises each tick's clamped
 ``dq``, grasps and releases. A tree agent's holding-chain tip (the two-arm neck) gets its
-goal from a pluggable :data:`~stick_mj.neck_goals.NeckGoal` (default: the fixed-offset
-:func:`~stick_mj.neck_goals.default_neck_goal`; the CEM policy plugs in there)::
+goal from a pluggable :data:`~stick_mj.neck_goals.NeckGoal` (the controller's,
+:attr:`~stick_mj.planner.Controller.neck_goal`, unless the options give one)::
 
     follower = RouteFollower(KinematicBackend(agent, route), route, make_controller("nprs-gd", agent), seed=0)
     record = follower.run(on_tick=None, on_move=None)     # never loops forever, never raises on Ctrl-C
@@ -43,7 +43,7 @@ class FollowOptions:
     slack: float = SLACK
     """Matching-hands threshold (report 3.8): goals within this of the pivot's x never match."""
     neck_goal: NeckGoal | None = None
-    """Neck-goal source for tree agents (default :func:`default_neck_goal`)."""
+    """Neck-goal source for tree agents (default: the controller's, else :func:`default_neck_goal`)."""
     sides: dict[str, int] | None = None
     """Per pivot effector, the side (+1/-1) of the free hand (default :func:`pivot_side`)."""
 
@@ -148,7 +148,7 @@ class RouteFollower:
         self.options = options
         self.rng = np.random.default_rng(seed)
         self.sides = options.sides or {e: pivot_side(agent, e) for e in agent.effectors}
-        self.neck_goal = options.neck_goal or default_neck_goal(agent)
+        self.neck_goal = options.neck_goal or controller.neck_goal or default_neck_goal(agent)
         self._planners: dict[str, Planner] = {}
         self.record = RunRecord(holds_total=len(route.sequence))
         self.queue: list[str] = list(route.sequence)

@@ -41,3 +41,28 @@ def default_neck_goal(agent: Agent) -> NeckGoal:
     """:func:`offset_neck_goal` at 3/4 of the shorter arm's reach."""
     return offset_neck_goal(0.75 * min(sum(c.lengths) for c in agent.chains))
 
+
+MATCHING_DISTANCE = 0.05
+"""A hand goal this close to the pivot is a matching move (the pivot is within the 0.01 m
+slack of the hold the free hand is sent to, plus drift), m."""
+
+
+def cem_neck_goal(agent: Agent) -> NeckGoal:
+    """The CEM policy's neck goal (the shipped networks), but the heuristic for matching moves.
+
+    The networks were trained on hand goals spread over a region around the pivot (report
+    3.9); a matching move sends the hand to the pivot's own hold, where the prediction is
+    arbitrary and the climb stalls (both backends, standard route, seed 0: stuck matching at
+    ``left6``). There the heuristic hangs the neck straight down (:func:`default_neck_goal`).
+    """
+    from stick_mj.policy import neck_goal_source  # imports torch: only when needed
+
+    policy = neck_goal_source(agent=agent)
+    heuristic = default_neck_goal(agent)
+
+    def neck_goal(pivot: np.ndarray, hand_goal: np.ndarray, side: int) -> np.ndarray:
+        d = np.asarray(hand_goal, dtype=float) - np.asarray(pivot, dtype=float)
+        matching = float(np.hypot(d[..., 0], d[..., 1]).max()) < MATCHING_DISTANCE
+        return heuristic(pivot, hand_goal, side) if matching else policy(pivot, hand_goal, side)
+
+    return neck_goal

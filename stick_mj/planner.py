@@ -29,6 +29,8 @@ gd       none         end_step 0.03, com_x_gain 0.2, com_y 0.1 hinge
 relax-gd none         as gd, plus 50 relaxation ticks (gains 1 and 5) after each switch
 nprs-gd  NPRS         end_step 0.01, com_x_gain 0.1, com_y 0.1 decay; blend power 0.8
 csrs-gd  CSRS         as nprs-gd; radius 3.0 rad, 3 rounds, shrink 0.5
+cem      NPRS         as nprs-gd, for two-arm agents only, with the CEM-trained neck policy as
+                      the neck-goal source (report 3.9, :func:`~stick_mj.neck_goals.cem_neck_goal`)
 ======== ============ ===================================================================
 
 For a single chain the blend power is the original chain examples' 0.8. For an agent of
@@ -73,6 +75,7 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.loss import Loss, LossWeights, Task, make_task
+from stick_mj.neck_goals import NeckGoal, cem_neck_goal
 from stick_mj.sampling import Sampler, SampleWeights
 
 
@@ -99,13 +102,15 @@ class Controller:
     relax_ticks: int = 0
     relax_com_x_gain: float = 1.0
     relax_com_y_gain: float = 5.0
+    neck_goal: NeckGoal | None = None
+    """Where a tree agent's neck goes for a hand goal (None: the follower's default heuristic)."""
 
     def loss_weights(self) -> LossWeights:
         return LossWeights(alpha=self.end_gain, beta=self.com_x_gain, gamma=self.com_y_gain,
                            com_discount=self.com_discount)
 
 
-CONTROLLERS = ("gd", "relax-gd", "nprs-gd", "csrs-gd")
+CONTROLLERS = ("gd", "relax-gd", "nprs-gd", "csrs-gd", "cem")
 
 
 def make_controller(name: str, agent: Agent | None = None, **overrides: object) -> Controller:
@@ -117,12 +122,17 @@ def make_controller(name: str, agent: Agent | None = None, **overrides: object) 
                        relax_ticks=50)
     elif name in ("nprs-gd", "csrs-gd"):
         c = Controller(name, name.split("-")[0], blend_power=0.8)
+    elif name == "cem":
+        if agent is None or len(agent.chains) != 2:
+            raise field_error(PlannerError, "--controller", "controller", name,
+                              f"the neck policy needs a two-arm agent, not {agent.name if agent else None}")
+        c = Controller(name, "nprs", neck_goal=cem_neck_goal(agent))
     else:
         known = ", ".join(CONTROLLERS)
         raise field_error(PlannerError, "--controller", "controller", name, f"unknown (known: {known})")
     if agent is not None and len(agent.chains) > 1:
         c = replace(c, sample_weights=SampleWeights(end=10.0), blend_power=0.5, own_chain=True)
-    options = {f.name for f in fields(Controller)} - {"name", "global_phase"}
+    options = {f.name for f in fields(Controller)} - {"name", "global_phase", "neck_goal"}
     for key, value in overrides.items():
         if key not in options:
             known = ", ".join(sorted(options))

@@ -9,7 +9,7 @@ environment's actions instead of stepping the simulation itself:
    pose (:meth:`tasks.climbing.Physics.planner_pose`);
 2. when the pivot or the target hold changes, *replan*: the controller's global phase (NPRS
    for ``nprs-gd``) solves ``q*`` for the free effector's target (and, for an agent with a
-   neck, the neck goal of a :data:`~stick_mj.planner.NeckGoal`);
+   neck, the neck goal of a :data:`~stick_mj.neck_goals.NeckGoal`);
 3. every step, one planner tick moves ``q_ref`` (the report's blend of ``q* - q_ref`` and the
    local phase, dq- and q-clamped). The local phase is the backend's mink step
    (:class:`stick_mj.physics.MinkLocalPhase`, ``local="mink"``, default; started from
@@ -25,11 +25,11 @@ Grasping is the environment's job (a free hand within the reach tolerance of its
 the policy never touches the grips. When the goal is on the wrong side of the pivot the
 policy first *matches hands* (report 3.8): its target is the pivot's own hold, which the
 environment lets the free hand grab (see :mod:`tasks.climbing`). The neck goal of
-``two_arm`` is the planner's :func:`~stick_mj.planner.default_neck_goal` (a geometric
-heuristic, as the route follower uses); ``controller="cem"`` is the report's 3.9 controller,
-NPRS-GD with the CEM-trained neck networks, exactly as ``stick-mj climb --controller cem``
-(:func:`stick_mj.climb.cem_neck_goal`: the networks, and the heuristic for matching moves,
-where they were never trained); any other :data:`~stick_mj.planner.NeckGoal` can be passed.
+``two_arm`` is the controller's (:attr:`stick_mj.planner.Controller.neck_goal`: for
+``controller="cem"``, the report's 3.9 controller, the CEM-trained networks with the
+heuristic for matching moves, exactly as ``stick-mj climb --controller cem``), else the
+geometric :func:`~stick_mj.neck_goals.default_neck_goal` the route follower uses; a
+``neck_goal`` passed here overrides both.
 """
 
 from __future__ import annotations
@@ -44,8 +44,6 @@ from stick_mj.planner import Planner, make_controller
 from tasks.climbing import Physics
 
 LOCAL_PHASES = ("mink", "gd")
-CEM = "cem"
-"""The report's 3.9 controller for two_arm: NPRS-GD with the CEM-trained neck policy."""
 
 
 class PlannerPolicy:
@@ -59,19 +57,10 @@ class PlannerPolicy:
         agent = physics.scene.agent
         self.physics = physics
         self.options = options or PhysicsOptions()
-        if controller == CEM:
-            if len(agent.chains) != 2 or neck_goal is not None:
-                raise field_error(PlannerError, "scripted policy", "controller", CEM,
-                                  f"is NPRS-GD with the trained neck policy: a two-arm agent (not {agent.name}) "
-                                  "and no other neck_goal")
-            from stick_mj.climb import cem_neck_goal  # the main job's (imports torch: only when needed)
-
-            neck_goal = cem_neck_goal(agent)
-            controller = "nprs-gd"
         self.controller = make_controller(controller, agent, **controller_options)
         self.rng = np.random.default_rng(seed)
         self.neck = next((n for n in agent.nodes if n not in agent.effectors), None)
-        self.neck_goal = neck_goal or default_neck_goal(agent)
+        self.neck_goal = neck_goal or self.controller.neck_goal or default_neck_goal(agent)
         self.local = MinkLocalPhase(physics.scene, self.options) if local == "mink" else None
         self.servo = Servo(physics.scene, self.options, self.local)
         self._targets: list[tuple[str, np.ndarray]] = []

@@ -25,7 +25,7 @@ def _chain4_planner(name, B=1, **kw):
     return p
 
 
-@pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.parametrize("name", [c for c in CONTROLLERS if c != "cem"])  # cem: two-arm agents only
 def test_every_controller_reaches_a_near_goal_within_clamps(name):
     p = _chain4_planner(name)
     goal = np.array([[0.0, 0.0]])

@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 from dm_control.rl import control
 
-from stick_mj.exceptions import PlannerError, PolicyError, RouteError
-from stick_mj.policy import POLICIES_DIR
+from stick_mj.exceptions import PlannerError, RouteError
 from tasks import climbing, suite
 from tasks.scripted import PlannerPolicy, run_episode
 
@@ -282,13 +281,7 @@ def test_scripted_policy_rejects_bad_options():
 
 @pytest.mark.slow
 def test_cem_controller_uses_the_shipped_neck_policy():
-    """two_arm with the report's 3.9 controller finishes reach, or says which weights are missing."""
-    missing = [side for side in ("left", "right") if not (POLICIES_DIR / f"{side}.safetensors").exists()]
-    env = load("two_arm", "reach", seed=0, time_limit=10.0)
-    if missing:
-        with pytest.raises(PolicyError, match=f"{missing[0]}.safetensors: .*no such file"):
-            PlannerPolicy(env.physics, controller="cem")
-        return
+    """two_arm with the report's 3.9 controller (the shipped networks) finishes reach."""
     finished = 0
     for seed in range(20):
         env = load("two_arm", "reach", seed=seed, time_limit=10.0)
