@@ -39,6 +39,7 @@ import numpy as np
 
 from stick_mj.atomic import atomic_path, write_text
 from stick_mj.exceptions import PlannerError, StickMjError, field_error
+from stick_mj.rules import wrap
 
 BACKENDS = ("kinematic", "physics")
 
@@ -74,7 +75,7 @@ CONFIGS = (
 )
 """The report's section 4: the 4R chain with its four controllers, the 2x2R couple with the
 CEM neck policy; as baselines the couple with NPRS-GD and the planner's geometric neck-goal
-heuristic (:func:`stick_mj.planner.offset_neck_goal`, the follower's default) and with a
+heuristic (:func:`stick_mj.neck_goals.offset_neck_goal`, the follower's default) and with a
 fixed neck offset (:func:`stick_mj.policy.fixed_offset_source`)."""
 
 
@@ -141,7 +142,7 @@ class RunObserver:
             self._finish_move()
             self._move, self._angle, self._lo, self._hi = move, 0.0, 0.0, 0.0
         else:
-            self._angle += (first - self._last + math.pi) % (2 * math.pi) - math.pi
+            self._angle += float(wrap(first - self._last))
             self._lo, self._hi = min(self._lo, self._angle), max(self._hi, self._angle)
         self._last = first
 
@@ -158,8 +159,8 @@ def run_job(job: Job) -> dict:
     """One climb and its metrics row (runs in a worker process)."""
     from stick_mj.agents import load_agent
     from stick_mj.climb import climb
+    from stick_mj.follower import FollowOptions
     from stick_mj.plan import PlanRecorder
-    from stick_mj.planner import FollowOptions
     from stick_mj.plausibility import check_plan
     from stick_mj.policy import fixed_offset_source
     from stick_mj.routes import load_route
@@ -218,9 +219,7 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
     that is an error.
     """
     from stick_mj.agents import load_agent
-    from stick_mj.climb import CEM
     from stick_mj.planner import make_controller
-    from stick_mj.policy import neck_goal_source
 
     if seeds < 1:
         raise field_error(PlannerError, "--seeds", "seeds", seeds, "must be at least 1")
@@ -240,10 +239,7 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
     for c in configs:
         try:
             agent = load_agent(c.agent)
-            if c.controller == CEM:
-                neck_goal_source(agent=agent)  # the shipped networks must load
-            else:
-                make_controller(c.controller, agent)
+            make_controller(c.controller, agent)  # cem: the shipped networks must load
         except StickMjError as exc:
             if controllers:
                 raise

@@ -9,7 +9,7 @@ environment's actions instead of stepping the simulation itself:
    pose (:meth:`tasks.climbing.Physics.planner_pose`);
 2. when the pivot or the target hold changes, *replan*: the controller's global phase (NPRS
    for ``nprs-gd``) solves ``q*`` for the free effector's target (and, for an agent with a
-   neck, the neck goal of a :data:`~stick_mj.planner.NeckGoal`);
+   neck, the neck goal of a :data:`~stick_mj.neck_goals.NeckGoal`);
 3. every step, one planner tick moves ``q_ref`` (the report's blend of ``q* - q_ref`` and the
    local phase, dq- and q-clamped). The local phase is the backend's mink step
    (:class:`stick_mj.physics.MinkLocalPhase`, ``local="mink"``, default; started from
@@ -25,28 +25,25 @@ Grasping is the environment's job (a free hand within the reach tolerance of its
 the policy never touches the grips. When the goal is on the wrong side of the pivot the
 policy first *matches hands* (report 3.8): its target is the pivot's own hold, which the
 environment lets the free hand grab (see :mod:`tasks.climbing`). The neck goal of
-``two_arm`` is the planner's :func:`~stick_mj.planner.default_neck_goal` (a geometric
-heuristic, as the route follower uses); ``controller="cem"`` is the report's 3.9 controller,
-NPRS-GD with the CEM-trained neck networks, exactly as ``stick-mj climb --controller cem``
-(:func:`stick_mj.climb.cem_neck_goal`: the networks, and the heuristic for matching moves,
-where they were never trained); any other :data:`~stick_mj.planner.NeckGoal` can be passed.
+``two_arm`` is the controller's (:attr:`stick_mj.planner.Controller.neck_goal`: for
+``controller="cem"``, the report's 3.9 controller, the CEM-trained networks with the
+heuristic for matching moves, exactly as ``stick-mj climb --controller cem``), else the
+geometric :func:`~stick_mj.neck_goals.default_neck_goal` the route follower uses; a
+``neck_goal`` passed here overrides both.
 """
 
 from __future__ import annotations
-
-import math
 
 import dm_env
 import numpy as np
 
 from stick_mj.exceptions import PlannerError, field_error
-from stick_mj.physics import MinkLocalPhase, PhysicsOptions
-from stick_mj.planner import NeckGoal, Planner, default_neck_goal, make_controller
+from stick_mj.neck_goals import NeckGoal, default_neck_goal
+from stick_mj.physics import MinkLocalPhase, PhysicsOptions, Servo
+from stick_mj.planner import Planner, make_controller
 from tasks.climbing import Physics
 
 LOCAL_PHASES = ("mink", "gd")
-CEM = "cem"
-"""The report's 3.9 controller for two_arm: NPRS-GD with the CEM-trained neck policy."""
 
 
 class PlannerPolicy:
@@ -60,30 +57,16 @@ class PlannerPolicy:
         agent = physics.scene.agent
         self.physics = physics
         self.options = options or PhysicsOptions()
-        if controller == CEM:
-            if len(agent.chains) != 2 or neck_goal is not None:
-                raise field_error(PlannerError, "scripted policy", "controller", CEM,
-                                  f"is NPRS-GD with the trained neck policy: a two-arm agent (not {agent.name}) "
-                                  "and no other neck_goal")
-            from stick_mj.climb import cem_neck_goal  # the main job's (imports torch: only when needed)
-
-            neck_goal = cem_neck_goal(agent)
-            controller = "nprs-gd"
         self.controller = make_controller(controller, agent, **controller_options)
         self.rng = np.random.default_rng(seed)
         self.neck = next((n for n in agent.nodes if n not in agent.effectors), None)
-        self.neck_goal = neck_goal or default_neck_goal(agent)
+        self.neck_goal = neck_goal or self.controller.neck_goal or default_neck_goal(agent)
         self.local = MinkLocalPhase(physics.scene, self.options) if local == "mink" else None
-        m = physics.model
-        self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
-                       for e in agent.effectors}
+        self.servo = Servo(physics.scene, self.options, self.local)
         self._targets: list[tuple[str, np.ndarray]] = []
         self._planners: dict[str, Planner] = {}
         self._plan_key: tuple | None = None
         self._pivot: str | None = None
-        self._free_wrist: dict[str, float] = {}
-        self.q_ref: np.ndarray | None = None
-        self.bias: np.ndarray | None = None
 
     def _planner(self, pivot: str) -> Planner:
         if pivot not in self._planners:
@@ -99,22 +82,20 @@ class PlannerPolicy:
         """The action for the environment's current state (a ``FIRST`` step resets the policy)."""
         if time_step is not None and time_step.first():
             self.reset()
-        physics, o = self.physics, self.options
+        physics, servo = self.physics, self.servo
         data = physics.data.ptr
         rooting = physics.rooting()
         q, pivot_position = physics.planner_pose()
         if rooting.pivot != self._pivot:  # start or pivot switch: take the body as it is
             self._pivot = rooting.pivot
-            self.q_ref, self.bias = q.copy(), np.zeros_like(q)
-            grips = physics.active_holds()
-            self._free_wrist = {e: float(data.qpos[adr]) for e, (_, adr) in self._wrist.items() if e not in grips}
+            servo.reset(rooting, q, data, physics.active_holds())
         free = physics.free_effector()
         if physics.goal is not None and free is not None:
             # the report's matching hands: a goal across the pivot is reached via the pivot's hold
             hold = physics.active_holds()[rooting.pivot] if physics.matching() else physics.goal
             planner = self._planner(rooting.pivot)
             side = physics.side(rooting.pivot)
-            planner.set_state(self.q_ref[None], pivot_position[None], side)
+            planner.set_state(servo.q_ref[None], pivot_position[None], side)
             if (rooting.pivot, hold) != self._plan_key:
                 goal = physics.hold_position(hold)
                 targets = [(free, goal)]
@@ -124,21 +105,14 @@ class PlannerPolicy:
                 self._targets = targets
                 planner.replan(self.rng)
                 self._plan_key = (rooting.pivot, hold)
-            self.q_ref = planner.step()[0].copy()
-        self.bias = np.clip(self.bias + o.integral_gain * (self.q_ref - q), -o.max_bias, o.max_bias)
-        ctrl = physics.scene.ctrl_for(data, rooting, rooting.clamp(self.q_ref + self.bias))
-        for e, angle in self._free_wrist.items():
-            ctrl[self._wrist[e][0]] = angle
-        return physics.ctrl_to_action(ctrl)
+            servo.q_ref = planner.step()[0].copy()
+        servo.track(q)
+        return physics.ctrl_to_action(servo.ctrl(data))
 
     def _mink(self, planner: Planner) -> np.ndarray:
-        """The backend's mink step from the reference placed at the actual pivot (dq, ``(1, n)``)."""
-        scene, data, r = self.physics.scene, self.physics.data.ptr, planner.rooting
-        q_ref = planner.q[0]
-        qpos = scene.qpos_from(r, q_ref, planner.pivot[0], scene.hand_angles(data.qpos))
-        dq = self.local.step(qpos, data.eq_active, r, self._targets, float(planner.task.com_target_x[0])) - q_ref
-        # qpos_from and back may land on another 2 pi branch of the absolute angles; a step is small
-        dq[r.first_joint] = np.remainder(dq[r.first_joint] + math.pi, 2 * math.pi) - math.pi
+        """The servo's mink step from the reference placed at the actual pivot (dq, ``(1, n)``)."""
+        dq = self.servo.local_step(self.physics.data.ptr, planner.pivot[0], self._targets,
+                                   float(planner.task.com_target_x[0]))
         return dq[None]
 
 

@@ -102,8 +102,6 @@ def test_a_pinned_body_off_the_vertical_swings_and_a_weld_does_not():
 
 
 def test_an_overloaded_grip_breaks_and_the_body_falls_to_the_floor():
-    from stick_mj.planner import KinematicBackend  # noqa: F401  (the follower's protocol: stop_reason)
-
     weight = body_weight(chain4())
     be = hanging(DOWN, grip="hand", grip_force=0.5 * weight)  # cannot even hang
     ok = True
