@@ -40,8 +40,9 @@ class Backend(Protocol):
     def time(self) -> float:
         """Simulated time, s."""
 
-    def pose(self, rooting: Rooting | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Actual ``(q (n,), pivot position (2,))`` in ``rooting`` (default: the current one)."""
+    def reference_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q (n,), pivot position (2,))`` the controllers act on, in the current rooting: the
+        body's pose (kinematic) or the reference the servo tracks (physics)."""
 
     def effector_position(self, node: str) -> np.ndarray: ...
 
@@ -114,10 +115,8 @@ class KinematicBackend:
     def time(self) -> float:
         return self.ticks * self.agent.control_dt
 
-    def pose(self, rooting: Rooting | None = None) -> tuple[np.ndarray, np.ndarray]:
-        if rooting is None or rooting is self.rooting:
-            return self.q.copy(), self.pivot.copy()
-        return self.rooting.convert(self.q, self.pivot, rooting)
+    def reference_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.q.copy(), self.pivot.copy()
 
     def effector_position(self, node: str) -> np.ndarray:
         return self.rooting.point(self.q, self.pivot, self.rooting.vertex_of[node])

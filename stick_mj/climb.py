@@ -83,7 +83,7 @@ class _View:
 
     def update(self) -> mujoco.MjData:
         if not isinstance(self.backend, PhysicsBackend):
-            q, pivot = self.backend.pose()
+            q, pivot = self.backend.reference_pose()
             self.scene.set_pose(self.data, self.backend.rooting, q, pivot)
             self.data.time = self.backend.time
             mujoco.mj_kinematics(self.model, self.data)
@@ -173,7 +173,7 @@ def climb(
 
         def observe(f: RouteFollower) -> None:
             if plan is not None:
-                plan.observe(f.record.ticks, f.pivot, *f.backend.pose(), f.backend.grips())
+                plan.observe(f.record.ticks, f.pivot, *f.backend.reference_pose(), f.backend.grips())
             if observer is not None:
                 observer(f)
             if video is not None:
@@ -185,7 +185,7 @@ def climb(
                                                 reached=_reached_points(f), text=_overlay_text(f, controller, backend)))
             if recording is not None:
                 r = f.backend.rooting
-                q, pivot = f.backend.pose()
+                q, pivot = f.backend.reference_pose()
                 links = list(zip(r.link_start.tolist(), r.link_end.tolist(), strict=True))
                 recording.log_tick(f.record.ticks, r.vertices(q, pivot), links, f.backend.com(), _goal(f),
                                    [f.route.position(h) for h in f.backend.grips().values()], _scalars(f))
@@ -194,7 +194,7 @@ def climb(
 
         def moved(f: RouteFollower) -> None:
             if plan is not None:  # the grasp: new grips at the tick it happened
-                plan.observe(f.record.ticks, f.pivot, *f.backend.pose(), f.backend.grips())
+                plan.observe(f.record.ticks, f.pivot, *f.backend.reference_pose(), f.backend.grips())
             if observer is not None:
                 observer(f)
             if bar is not None:

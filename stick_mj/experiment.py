@@ -46,7 +46,7 @@ BACKENDS = ("kinematic", "physics")
 
 FIXED_NECK_OFFSET = (0.3, -0.1)
 """The fixed-offset neck-goal baseline, m from the pivot (left hand holding; mirrored in x for
-the right), as in scripts/physics_neck_policy.py."""
+the right), as in ``stick-mj eval-policy --physics``."""
 
 
 @dataclass(frozen=True)
@@ -109,7 +109,7 @@ class RunObserver:
 
     def __call__(self, follower) -> None:
         backend = follower.backend
-        q, pivot = backend.pose()
+        q, pivot = backend.reference_pose()
         if self.recorder is not None:
             self.recorder.observe(follower.record.ticks, follower.pivot, q, pivot, backend.grips())
         if follower.record.ticks != self._tick:

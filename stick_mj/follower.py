@@ -40,8 +40,8 @@ class FollowOptions:
     """Ticks one move may take before it is recorded stuck and the run ends."""
     max_ticks: int | None = None
     """Total tick cap (None: only the per-move budget, which bounds every run)."""
-    slack: float = SLACK
-    """Matching-hands threshold (report 3.8): goals within this of the pivot's x never match."""
+    match_threshold: float = SLACK
+    """Matching-hands threshold (report 3.8): goals within this of the pivot's x never match, m."""
     neck_goal: NeckGoal | None = None
     """Neck-goal source for tree agents (default: the controller's, else :func:`default_neck_goal`)."""
     sides: dict[str, int] | None = None
@@ -54,8 +54,9 @@ class FollowOptions:
                                            or self.max_ticks < 1):
             raise field_error(PlannerError, "follow options", "max_ticks", self.max_ticks,
                               "must be None or an int >= 1")
-        if not (isinstance(self.slack, (int, float)) and 0 < self.slack < math.inf):
-            raise field_error(PlannerError, "follow options", "slack", self.slack, "must be positive and finite")
+        if not (isinstance(self.match_threshold, (int, float)) and 0 < self.match_threshold < math.inf):
+            raise field_error(PlannerError, "follow options", "match_threshold", self.match_threshold,
+                              "must be positive and finite")
         if self.sides is not None and any(v not in (1, -1) for v in self.sides.values()):
             raise field_error(PlannerError, "follow options", "sides", self.sides, "each side must be +1 or -1")
 
@@ -126,7 +127,7 @@ class RouteFollower:
 
     Each tick: if the free effector has reached its goal hold, grasp it and release the
     pivot (the pivot switch) and take the next hold; a new goal on the wrong side of the
-    pivot (``side * (goal_x - pivot_x) < -slack``) first makes the free hand *match*: it
+    pivot (``side * (goal_x - pivot_x) < -match_threshold``) first makes the free hand *match*: it
     goes to the pivot's hold (report 3.8), then the switch flips the side. Every new goal
     is a replan (global phase, ticks reset). Otherwise one planner tick is realised. A move
     that exceeds ``move_budget`` ticks is recorded and ends the run with reason ``stuck``.
@@ -180,7 +181,7 @@ class RouteFollower:
 
     def _observe(self) -> Planner:
         p = self.planner
-        q, pivot = self.backend.pose()
+        q, pivot = self.backend.reference_pose()
         p.set_state(q[None], pivot[None], self.sides[self.pivot])
         return p
 
@@ -189,7 +190,7 @@ class RouteFollower:
         p = self._observe()
         pivot_pos = p.pivot[0]
         goal = np.asarray(self.route.position(hold), dtype=float)
-        matching = wrong_side(self.sides[self.pivot], goal[0], pivot_pos[0], self.options.slack)
+        matching = wrong_side(self.sides[self.pivot], goal[0], pivot_pos[0], self.options.match_threshold)
         if matching:
             hold = self.backend.grips()[self.pivot]
             goal = np.asarray(self.route.position(hold), dtype=float)

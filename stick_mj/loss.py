@@ -3,7 +3,10 @@
 For a batch of agents seen from one :class:`~stick_mj.kinematics.Rooting`, with pivot ``p``
 and a *task* of targets ``(vertex v_t, goal g_t)``:
 
-    L(q) = alpha * sum_t |g_t - v_t(q)|^2 + beta * (c_x(q) - x*)^2 + gamma * (c_y(q) - p_y)
+    L(q) = end_gain * sum_t |g_t - v_t(q)|^2 + com_x_gain * (c_x(q) - x*)^2 + com_y_gain * (c_y(q) - p_y)
+
+(the report's alpha, beta and gamma; the controllers of :mod:`stick_mj.planner` carry the
+same three gains under the same names).
 
 - ``c`` is the **discounted** centre of mass ``p + sum_l w'_l e_l`` with
   ``w' = Rooting.discounted_com_weights(d)`` and ``d_l = com_discount ** depth_l``
@@ -41,9 +44,9 @@ LIMIT_TOLERANCE = 1e-3
 class LossWeights:
     """Weights of L. Defaults: the original's COM-x gain 0.1 and COM-y gain 0.1 (section 2)."""
 
-    alpha: float = 1.0
-    beta: float = 0.1
-    gamma: float = 0.1
+    end_gain: float = 1.0
+    com_x_gain: float = 0.1
+    com_y_gain: float = 0.1
     com_discount: float = 1.0
 
 
@@ -58,7 +61,7 @@ def com_discount_weights(rooting: Rooting, com_discount: float) -> np.ndarray:
 
 
 @dataclass
-class Task:
+class Goals:
     """What a batch of agents is asked to do: put ``vertices[t]`` on ``goals[:, t]``.
 
     ``com_target_x`` is ``x*``, the COM-x target, one per agent.
@@ -69,12 +72,12 @@ class Task:
     com_target_x: np.ndarray  # (B,)
 
 
-def make_task(
+def make_goals(
     rooting: Rooting,
     targets: list[tuple[int | str, np.ndarray]],
     pivot: np.ndarray,
     com_target_x: np.ndarray | None = None,
-) -> Task:
+) -> Goals:
     """Build a task from ``(vertex index or node name, goal (B, 2))`` pairs.
 
     The COM-x target defaults to the midpoint of the pivot and the **last** target's goal
@@ -87,7 +90,7 @@ def make_task(
     goals = np.stack([np.broadcast_to(np.asarray(g, dtype=rooting.dtype), pivot.shape) for _, g in targets], axis=-2)
     if com_target_x is None:
         com_target_x = 0.5 * (pivot[..., 0] + goals[..., -1, 0])
-    return Task(vertices, np.ascontiguousarray(goals), np.asarray(com_target_x, dtype=rooting.dtype))
+    return Goals(vertices, np.ascontiguousarray(goals), np.asarray(com_target_x, dtype=rooting.dtype))
 
 
 @dataclass
@@ -138,7 +141,7 @@ class Loss:
                                 np.ascontiguousarray(np.broadcast_to(hi - LIMIT_TOLERANCE, shape)))
         return c[3], c[4]
 
-    def terms(self, q: np.ndarray, pivot: np.ndarray, task: Task) -> LossTerms:
+    def terms(self, q: np.ndarray, pivot: np.ndarray, task: Goals) -> LossTerms:
         r = self.rooting
         ex, ey, X, Y = r.row_fk(q, self.rows)
         px, py = pivot[..., 0:1], pivot[..., 1:2]
@@ -161,25 +164,25 @@ class Loss:
             com=com,
         )
 
-    def value(self, q: np.ndarray, pivot: np.ndarray, task: Task) -> np.ndarray:
+    def value(self, q: np.ndarray, pivot: np.ndarray, task: Goals) -> np.ndarray:
         """L, ``(B,)``."""
         w = self.weights
         t = self.terms(q, pivot, task)
-        return w.alpha * t.end + w.beta * t.com_x + w.gamma * t.com_y
+        return w.end_gain * t.end + w.com_x_gain * t.com_x + w.com_y_gain * t.com_y
 
-    def value_and_grad(self, q: np.ndarray, pivot: np.ndarray, task: Task) -> tuple[np.ndarray, np.ndarray]:
+    def value_and_grad(self, q: np.ndarray, pivot: np.ndarray, task: Goals) -> tuple[np.ndarray, np.ndarray]:
         """``(L (B,), dL/dq (B, n))``."""
         w = self.weights
         t = self.terms(q, pivot, task)
-        value = w.alpha * t.end + w.beta * t.com_x + w.gamma * t.com_y
-        grad = -2.0 * w.alpha * t.end_descent + w.beta * t.com_x_grad + w.gamma * t.com_y_grad
+        value = w.end_gain * t.end + w.com_x_gain * t.com_x + w.com_y_gain * t.com_y
+        grad = -2.0 * w.end_gain * t.end_descent + w.com_x_gain * t.com_x_grad + w.com_y_gain * t.com_y_grad
         return value, grad
 
     def descent(
         self,
         q: np.ndarray,
         pivot: np.ndarray,
-        task: Task,
+        task: Goals,
         end_gain: float | np.ndarray,
         end_step: float | None,
         com_x_gain: float | np.ndarray,

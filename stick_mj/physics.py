@@ -367,13 +367,9 @@ class PhysicsBackend:
     def time(self) -> float:
         return float(self.data.time)
 
-    def pose(self, rooting: Rooting | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """The reference ``(q_ref, pivot)``: what the controllers act on (module docstring).
-
-        In another rooting (e.g. to plan a switch) it is the actual pose.
-        """
-        if rooting is not None and rooting is not self.rooting:
-            return self._pose_in(rooting)
+    def reference_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reference ``(q_ref, pivot)``: what the controllers act on (module docstring);
+        :meth:`actual_pose` is the body's."""
         return self.servo.q_ref.copy(), self.effector_position(self.rooting.pivot)
 
     def actual_pose(self) -> tuple[np.ndarray, np.ndarray]:

@@ -74,7 +74,7 @@ import numpy as np
 from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.kinematics import Rooting
-from stick_mj.loss import Loss, LossWeights, Task, make_task
+from stick_mj.loss import Goals, Loss, LossWeights, make_goals
 from stick_mj.neck_goals import NeckGoal, cem_neck_goal
 from stick_mj.sampling import Sampler, SampleWeights
 
@@ -106,7 +106,7 @@ class Controller:
     """Where a tree agent's neck goes for a hand goal (None: the follower's default heuristic)."""
 
     def loss_weights(self) -> LossWeights:
-        return LossWeights(alpha=self.end_gain, beta=self.com_x_gain, gamma=self.com_y_gain,
+        return LossWeights(end_gain=self.end_gain, com_x_gain=self.com_x_gain, com_y_gain=self.com_y_gain,
                            com_discount=self.com_discount)
 
 
@@ -221,7 +221,7 @@ class Planner:
         """Ticks since each agent's last replan (float for the schedules)."""
         self.since_switch = np.zeros(batch, dtype=np.int64)
         """Ticks since each agent's last pivot switch (for relax-gd); the caller resets it."""
-        self.task: Task | None = None
+        self.task: Goals | None = None
         self._losses: dict[tuple[int, ...], Loss] = {}
         self._samplers: dict[tuple[int, ...], Sampler] = {}
         self._max_step = rooting.max_step.astype(dt)
@@ -248,7 +248,7 @@ class Planner:
 
         The COM-x target defaults to the midpoint of each agent's pivot and last goal.
         """
-        self.task = make_task(self.rooting, targets, self.pivot, com_target_x)
+        self.task = make_goals(self.rooting, targets, self.pivot, com_target_x)
 
     @property
     def loss(self) -> Loss:
@@ -279,7 +279,7 @@ class Planner:
         if c.global_phase is None:
             self.q_star[idx] = self.q[idx]
         else:
-            sub = Task(self.task.vertices, self.task.goals[idx], self.task.com_target_x[idx])
+            sub = Goals(self.task.vertices, self.task.goals[idx], self.task.com_target_x[idx])
             if c.global_phase == "nprs":
                 self.q_star[idx] = self.sampler.nprs(self.q[idx], self.pivot[idx], sub, self.side[idx], rng,
                                                      c.n_samples)

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stick_mj.kinematics import Rooting
-from stick_mj.loss import Task
+from stick_mj.loss import Goals
 from stick_mj.rules import TWO_PI, nearest_branch
 
 LEFT_WINDOW = (-5.0 * math.pi / 6.0, math.pi / 3.0)
@@ -116,7 +116,7 @@ class Sampler:
     # --- NPRS ------------------------------------------------------------------------------
 
     def nprs(
-        self, q: np.ndarray, pivot: np.ndarray, task: Task, side: np.ndarray, rng: np.random.Generator,
+        self, q: np.ndarray, pivot: np.ndarray, task: Goals, side: np.ndarray, rng: np.random.Generator,
         n_samples: int = 10_000,
     ) -> np.ndarray:
         """No-prior random sampling (report 3.4): the best of ``n_samples`` poses per stage.
@@ -153,7 +153,7 @@ class Sampler:
         return r.clamp(q_star)  # float32 draws may sit a rounding error outside a range
 
     def _rank_shared(
-        self, stage: _Stage, samples: np.ndarray, q_star: np.ndarray, pivot: np.ndarray, task: Task,
+        self, stage: _Stage, samples: np.ndarray, q_star: np.ndarray, pivot: np.ndarray, task: Goals,
         agents: np.ndarray,
     ) -> np.ndarray:
         """Index of the best shared sample for each of ``agents``."""
@@ -191,7 +191,7 @@ class Sampler:
     # --- CSRS ------------------------------------------------------------------------------
 
     def csrs(
-        self, q: np.ndarray, pivot: np.ndarray, task: Task, side: np.ndarray, rng: np.random.Generator,
+        self, q: np.ndarray, pivot: np.ndarray, task: Goals, side: np.ndarray, rng: np.random.Generator,
         n_samples: int = 10_000, radius: float = 3.0, rounds: int = 3, shrink: float = 0.5,
     ) -> np.ndarray:
         """Current-state random sampling (report 3.5), ``rounds`` rounds around the best."""
@@ -223,7 +223,7 @@ class Sampler:
         return r.clamp(q_star)  # float32 draws may sit a rounding error outside a range
 
     def _rank_own(
-        self, stage: _Stage, cand: np.ndarray, q_star: np.ndarray, pivot: np.ndarray, task: Task
+        self, stage: _Stage, cand: np.ndarray, q_star: np.ndarray, pivot: np.ndarray, task: Goals
     ) -> np.ndarray:
         """Index of the best of each agent's own candidates ``cand`` (B, K, n_s)."""
         ex, ey = self._fk.chain_link_vectors(cand.astype(self.fk_dtype), stage.chain)
@@ -243,7 +243,7 @@ class Sampler:
 
     def _cost(
         self, stage: _Stage, X: np.ndarray, Y: np.ndarray, cx: np.ndarray, cy: np.ndarray, base: np.ndarray,
-        task: Task, agents: np.ndarray,
+        task: Goals, agents: np.ndarray,
     ) -> np.ndarray:
         """S for every (agent, sample) pair, ``(b, K)``; per-agent constants are dropped."""
         w, fk = self.weights, self.fk_dtype

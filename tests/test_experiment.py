@@ -33,7 +33,7 @@ def test_bad_selections_are_one_line_errors(kwargs, field):
 
 
 def _follower(tick: int, moves: int, pivot: str, q0: float, pivot_z: float = 0.0, com_z: float = -0.3):
-    backend = SimpleNamespace(pose=lambda: (np.array([q0, 0.0]), np.array([0.0, pivot_z])),
+    backend = SimpleNamespace(reference_pose=lambda: (np.array([q0, 0.0]), np.array([0.0, pivot_z])),
                               com=lambda: np.array([0.0, com_z]), grips=lambda: {pivot: "h"})
     return SimpleNamespace(backend=backend, pivot=pivot, record=SimpleNamespace(ticks=tick, moves=[None] * moves))
 

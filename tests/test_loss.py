@@ -5,7 +5,7 @@ import pytest
 
 from stick_mj.agents import chain_n, two_arm
 from stick_mj.kinematics import Rooting
-from stick_mj.loss import Loss, LossWeights, com_discount_weights, make_task
+from stick_mj.loss import Loss, LossWeights, com_discount_weights, make_goals
 
 AGENTS = [chain_n(n) for n in range(1, 9)] + [two_arm()]
 
@@ -18,14 +18,14 @@ def _setup(agent, B=4, seed=0):
     targets = [(agent.effectors[0], rng.normal(size=(B, 2)))]
     if "neck" in r.vertex_of:
         targets.insert(0, ("neck", rng.normal(size=(B, 2))))
-    return r, q, pivot, make_task(r, targets, pivot)
+    return r, q, pivot, make_goals(r, targets, pivot)
 
 
 @pytest.mark.parametrize("agent", AGENTS, ids=lambda a: a.name)
 @pytest.mark.parametrize("discount", [1.0, 0.5])
 def test_gradient_matches_finite_differences(agent, discount):
     r, q, pivot, task = _setup(agent)
-    loss = Loss(r, LossWeights(alpha=1.3, beta=0.7, gamma=0.4, com_discount=discount), task.vertices)
+    loss = Loss(r, LossWeights(end_gain=1.3, com_x_gain=0.7, com_y_gain=0.4, com_discount=discount), task.vertices)
     _, grad = loss.value_and_grad(q, pivot, task)
     eps = 1e-6
     fd = np.zeros_like(q)
@@ -57,8 +57,8 @@ def test_fused_descent_equals_terms(agent):
 def test_com_target_is_midpoint_and_com_y_relative_to_pivot():
     r, q, pivot, task = _setup(chain_n(3))
     np.testing.assert_allclose(task.com_target_x, 0.5 * (pivot[:, 0] + task.goals[:, -1, 0]))
-    loss = Loss(r, LossWeights(alpha=0.0, beta=0.0, gamma=1.0), task.vertices)
-    lifted = loss.value(q, pivot + [0.0, 5.0], make_task(r, [(task.vertices[0], task.goals[:, 0] + [0, 5])],
+    loss = Loss(r, LossWeights(end_gain=0.0, com_x_gain=0.0, com_y_gain=1.0), task.vertices)
+    lifted = loss.value(q, pivot + [0.0, 5.0], make_goals(r, [(task.vertices[0], task.goals[:, 0] + [0, 5])],
                                                           pivot + [0.0, 5.0]))
     np.testing.assert_allclose(lifted, loss.value(q, pivot, task), atol=1e-12)
 

@@ -98,7 +98,7 @@ def test_mink_local_phase_moves_the_free_hand_to_its_goal():
     start = np.linalg.norm(be.effector_position("right_hand") - goal)
     r = be.rooting
     for _ in range(150):
-        q, p = be.pose()
+        q, p = be.reference_pose()
         dq = r.clamp_step(be.local_step([("right_hand", goal)], 0.5 * (p[0] + goal[0])))
         be.realise(dq)
         if be.reached("right_hand", "a"):

@@ -7,7 +7,7 @@ import pytest
 
 from stick_mj.agents import chain4, two_arm
 from stick_mj.kinematics import Rooting
-from stick_mj.loss import make_task
+from stick_mj.loss import make_goals
 from stick_mj.sampling import (
     LEFT_WINDOW,
     RIGHT_WINDOW,
@@ -37,7 +37,7 @@ def _chain4_case(B=3, seed=0):
     q = np.tile([-2.0, 0.0, 2.0, 0.0], (B, 1)) + [[2 * math.pi * k, 0, 0, 0] for k in range(B)]
     pivot = rng.normal(size=(B, 2)) * 0.1
     goal = pivot + rng.uniform([-0.2, -0.3], [0.6, 0.6], (B, 2))
-    return r, q, pivot, make_task(r, [("right_hand", goal)], pivot)
+    return r, q, pivot, make_goals(r, [("right_hand", goal)], pivot)
 
 
 def test_nprs_respects_window_and_clamps_and_seed():
@@ -60,7 +60,7 @@ def test_nprs_shared_batch_equals_single_agents_and_beats_random():
     side = np.ones(4, dtype=int)
     batch = s.nprs(q, pivot, task, side, np.random.default_rng(7), 3000)
     for b in range(4):
-        sub = make_task(r, [("right_hand", task.goals[b : b + 1, 0])], pivot[b : b + 1])
+        sub = make_goals(r, [("right_hand", task.goals[b : b + 1, 0])], pivot[b : b + 1])
         one = s.nprs(q[b : b + 1], pivot[b : b + 1], sub, side[b : b + 1], np.random.default_rng(7), 3000)
         np.testing.assert_allclose(one[0], batch[b], atol=1e-12)
     # the winner is at least as good as any of another seed's samples evaluated independently
@@ -92,7 +92,7 @@ def test_two_arm_staged_nprs_reaches_both_goals_and_unwraps_neck():
     hand = np.array([[0.5, 0.2], [0.3, -0.3]])
     neck = np.array([[0.25, -0.05], [0.2, -0.25]])
     q = np.array([[-1.5, 1.0, -1.5 + 4 * math.pi, 0.5]] * 2)
-    task = make_task(r, [("neck", neck), ("right_hand", hand)], pivot)
+    task = make_goals(r, [("neck", neck), ("right_hand", hand)], pivot)
     s = Sampler(r, task.vertices, SampleWeights(end=10.0))
     qs = s.nprs(q, pivot, task, np.ones(2, dtype=int), np.random.default_rng(0))
     assert np.all(np.linalg.norm(r.point(qs, pivot, r.vertex_of["neck"]) - neck, axis=1) < 0.03)
@@ -104,7 +104,7 @@ def test_two_arm_staged_nprs_reaches_both_goals_and_unwraps_neck():
 def test_float32_sampling(dtype):
     r = Rooting(chain4(), "left_hand", dtype=dtype)
     pivot = np.zeros((1, 2), dtype=dtype)
-    task = make_task(r, [("right_hand", np.array([[0.3, 0.3]]))], pivot)
+    task = make_goals(r, [("right_hand", np.array([[0.3, 0.3]]))], pivot)
     reach = Sampler(r, task.vertices, SampleWeights(end=1.0, com_x=0.0, com_y=0.0))
     qs = reach.nprs(np.zeros((1, 4), dtype), pivot, task, np.ones(1, int), np.random.default_rng(0), 5000)
     assert qs.dtype == dtype
