@@ -1,4 +1,4 @@
-"""Benchmark: how much faster than simulated real time a physics climb runs (issue 4).
+"""Benchmark: how much faster than simulated real time a physics climb runs.
 
     .venv/bin/python scripts/bench_physics.py                  # two_arm cem and nprs-gd, chain4 nprs-gd; seed 0
     .venv/bin/python scripts/bench_physics.py --cases two_arm:nprs-gd --repeat 3

@@ -1,4 +1,4 @@
-"""Benchmark of the batched kinematic planner (issue 3 targets), on one core.
+"""Benchmark of the batched kinematic planner against the speed targets of docs/planner.md, on one core.
 
     .venv/bin/python scripts/bench_planner.py [--agents 1000] [--ticks 200] [--repeats 200]
 

@@ -1,4 +1,4 @@
-"""Success table of physics climbs: agents x controllers x seeds on a route (issue 4).
+"""Success table of physics climbs: agents x controllers x seeds on a route.
 
     .venv/bin/python scripts/physics_table.py                      # the docs' table, 20 seeds
     .venv/bin/python scripts/physics_table.py --seeds 5 --workers 2 --json out/physics_table.json

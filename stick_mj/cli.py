@@ -193,12 +193,51 @@ def run_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_eval_policy(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval-policy", help="neck policies on held-out hand goals vs baselines (kinematic or physics)")
+    p.add_argument("--weights", type=Path, nargs="+", help="networks to evaluate (default: the shipped left and right)")
+    p.add_argument("--agent", default="two_arm", help="agent preset or file the networks drive")
+    p.add_argument("--episodes", type=int, default=1000, help="held-out goals per network (kinematic)")
+    p.add_argument("--seed", type=int, default=2026, help="seed of the held-out goals (no training uses it)")
+    p.add_argument("--ticks", type=int, default=200, help="planner ticks per episode (kinematic)")
+    p.add_argument("--physics", action="store_true",
+                   help="climb each goal in MuJoCo physics instead (shipped networks, two_arm)")
+    p.add_argument("--goals", type=int, default=100, help="held-out goals per side (physics)")
+    p.add_argument("--budget", type=int, default=200, help="ticks the goal move may take (physics)")
+    p.add_argument("--offset", type=float, nargs=2, default=(0.3, -0.1), help="fixed-offset baseline (left), m")
+    p.add_argument("--sources", nargs="+", default=["policy", "heuristic", "offset"],
+                   choices=["policy", "heuristic", "offset"], help="neck-goal sources to run (physics)")
+
+
+def run_eval_policy(args: argparse.Namespace) -> int:
+    import os
+
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")  # the rollouts are many small matrix products
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from stick_mj.exceptions import PolicyError, field_error
+
+    for name in ("episodes", "ticks", "goals", "budget"):
+        if getattr(args, name) < 1:
+            raise field_error(PolicyError, f"--{name}", name, getattr(args, name), "must be at least 1")
+    from stick_mj import policy_eval
+    from stick_mj.policy import POLICIES_DIR
+
+    if args.physics:
+        policy_eval.evaluate_physics(args.goals, args.seed, args.budget, tuple(args.offset), args.sources)
+    else:
+        weights = args.weights or [POLICIES_DIR / "left.safetensors", POLICIES_DIR / "right.safetensors"]
+        policy_eval.evaluate_weights(weights, args.agent, args.episodes, args.seed, args.ticks)
+    return 0
+
+
 COMMANDS = {"model": (add_model, run_model)}
 
 COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
 COMMANDS["check"] = (add_check, run_check)
 COMMANDS["climb"] = (add_climb, run_climb)
 COMMANDS["experiment"] = (add_experiment, run_experiment)
+COMMANDS["eval-policy"] = (add_eval_policy, run_eval_policy)
 
 
 def build_parser() -> argparse.ArgumentParser:
