@@ -9,7 +9,9 @@ simulation clock: frame k is the state at the first control tick with ``time >= 
 so a run of duration T gives ``floor(T * fps) + 1`` frames whatever the control rate.
 
 The MP4 goes through imageio's FFMPEG plugin, whose ``imageio-ffmpeg`` wheel ships its own
-encoder binary (no system ffmpeg), into a temporary file that is renamed onto the target only
+encoder binary (no system ffmpeg), with the index (``moov`` atom) moved in front of the
+frames (``-movflags +faststart``: a browser starts playing before the whole file has
+arrived), into a temporary file that is renamed onto the target only
 when the recorder closes without an error (:mod:`stick_mj.atomic`): an interrupted run leaves
 no partial video. Shadows, reflections, the skybox, textures and multisampling are off by
 default (the wall is a plain colour) and round shapes have fewer facets: on a software
@@ -154,7 +156,7 @@ class VideoRecorder:
             self._writer = imageio.get_writer(
                 str(tmp), format="FFMPEG", fps=self.options.fps, codec="libx264", quality=6,
                 pixelformat="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
-                output_params=["-preset", "veryfast"],
+                output_params=["-preset", "veryfast", "-movflags", "+faststart"],
             )
             stack.callback(self._writer.close)  # LIFO: the encoder closes before the rename
         except BaseException:

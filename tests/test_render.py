@@ -50,6 +50,21 @@ def test_frames_follow_the_simulation_clock_and_decode(sim, tmp_path):
         run_ticks(model, data, rec, 51)  # 1.0 s of simulation at 50 Hz
     assert rec.frames == expected_frames(1.0, SMALL.fps) == 11
     assert frame_count(path) == 11
+    assert top_level_atoms(path).index("moov") < top_level_atoms(path).index("mdat")  # faststart
+
+
+def top_level_atoms(path) -> list[str]:
+    """The MP4's top-level atoms in file order, as ffmpeg's own parser reports them (``-v trace``)."""
+    import re
+    import subprocess
+
+    import imageio_ffmpeg
+
+    run = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-v", "trace", "-i", str(path)],
+                         capture_output=True, text=True, timeout=60)
+    atoms = re.findall(r"type:'(\w{4})' parent:'root'", run.stderr)
+    assert "moov" in atoms and "mdat" in atoms, run.stderr[-2000:]
+    return atoms
 
 
 def test_overlay_markers_and_text_are_drawn(sim, tmp_path):
