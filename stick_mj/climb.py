@@ -7,9 +7,9 @@ switches, stuck detection, the run record), and per-tick observers:
 
 - the video (:class:`~stick_mj.render.VideoRecorder`) renders the scene's own model; for the
   kinematic backend the pose is written into a scene's MjData just for the picture;
-- the rerun log (:class:`~stick_mj.recording.RunRecording`): links, COM, goal, grips and the
-  scalars ``loss/end``, ``loss/com_x``, ``loss/com_y`` (the loss terms of the current task),
-  ``distance_to_goal`` and ``blend_alpha``;
+- the rerun log (:class:`~stick_mj.recording.RunRecording`, on the ``tick`` and ``sim_time``
+  timelines): links, COM, goal, grips and the scalars ``loss/end``, ``loss/com_x``,
+  ``loss/com_y`` (the loss terms of the current task), ``distance_to_goal`` and ``blend_alpha``;
 - a tqdm progress bar of holds reached (on a terminal, unless quiet).
 
 Outputs are atomic: an interrupted run (Ctrl-C) leaves neither a video, a recording nor a
@@ -232,7 +232,8 @@ def climb(
                 q, pivot = f.backend.pose()
                 links = list(zip(r.link_start.tolist(), r.link_end.tolist(), strict=True))
                 recording.log_tick(f.record.ticks, r.vertices(q, pivot), links, f.backend.com(), _goal(f),
-                                   [f.route.position(h) for h in f.backend.grips().values()], _scalars(f))
+                                   [f.route.position(h) for h in f.backend.grips().values()], _scalars(f),
+                                   f.backend.time)
             if bar is not None and f.record.ticks % 25 == 0:
                 bar.set_postfix_str(f"ticks {f.record.ticks}", refresh=False)
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from stick_mj.recording import read_entities
+from stick_mj.recording import SIM_TIME, TIMELINE, read_entities, read_rows
 from stick_mj.render import expected_frames, frame_count
 
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
@@ -42,6 +42,10 @@ def test_short_route_in_physics_with_every_output(tmp_path: Path):
     entities = read_entities(rrd)
     assert entities["/world/agent/links"] == s["ticks"] + 1  # the start pose and every tick
     assert entities["/scalars/blend_alpha"] == s["ticks"] + 1
+    com = read_rows(rrd, "/world/agent/com")
+    assert com[TIMELINE] == list(range(s["ticks"] + 1))
+    assert com[SIM_TIME][0] == 0 and com[SIM_TIME][-1] * 1e-9 == pytest.approx(s["sim_time_s"])
+    assert com["Points2D:positions"][0][0][1] < -0.1  # true height: hanging below the start hold (z = -0.1)
 
 
 @pytest.mark.slow
