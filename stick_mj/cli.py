@@ -20,7 +20,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def add_model(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("model", help="write the MuJoCo scene (MJCF) for an agent on a route")
+    p = sub.add_parser("model", help="write the MuJoCo scene (MJCF) for an agent on a route, with the start "
+                                     "pose as keyframe 'start' and the start grip active")
     p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--grip", default="weld", choices=["weld", "pin"], help="how a hand holds a hold")
@@ -35,12 +36,17 @@ def run_model(args: argparse.Namespace) -> int:
     agent = load_agent(args.agent)
     route = load_route(args.route)
     route.check_agent(agent)
-    from stick_mj.scene import SceneOptions, build_scene  # after validation: errors come fast
+    import mujoco  # after validation: errors come fast
 
-    scene = build_scene(agent, route, SceneOptions(grip=args.grip))
-    write_text(args.out, scene.to_xml())
-    print(f"wrote {args.out}: {scene.model.nbody} bodies, {scene.model.njnt} joints, "
-          f"{scene.model.nu} actuators, {scene.model.neq} grip constraints")
+    from stick_mj.export import START_KEY, start_mjcf
+    from stick_mj.scene import SceneOptions
+
+    xml = start_mjcf(agent, route, SceneOptions(grip=args.grip))
+    model = mujoco.MjModel.from_xml_string(xml)
+    write_text(args.out, xml)
+    print(f"wrote {args.out}: {model.nbody} bodies, {model.njnt} joints, {model.nu} actuators, "
+          f"{model.neq} grip constraints ({int(model.eq_active0.sum())} active), keyframe {START_KEY!r}: "
+          f"the start pose on hold {route.start[next(iter(route.start))]!r}")
     return 0
 
 

@@ -158,6 +158,32 @@ def _scalars(follower: RouteFollower) -> dict[str, float]:
     return out
 
 
+def make_follower(body, route: Route, controller: str, seed: int, max_ticks: int | None = None,
+                  follow_options: FollowOptions | None = None) -> RouteFollower:
+    """The route follower of ``controller`` on the backend ``body``, placed at the route's start.
+
+    Calling it again on the same backend starts the climb over (the backend is reset).
+    """
+    agent = body.agent
+    follow = follow_options or FollowOptions()
+    if max_ticks is not None:
+        if max_ticks < 1:
+            raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
+        follow = replace(follow, max_ticks=max_ticks)
+    if controller == CEM:
+        if len(agent.chains) != 2:
+            raise field_error(PlannerError, "--controller", "controller", CEM,
+                              f"the neck policy needs a two-arm agent, not {agent.name}")
+        follow = replace(follow, neck_goal=cem_neck_goal(agent))
+        ctl = make_controller("nprs-gd", agent)
+    else:
+        ctl = make_controller(controller, agent)
+    follower = RouteFollower(body, route, ctl, seed, follow)
+    if ctl.relax_ticks and isinstance(body, PhysicsBackend):  # relax-gd's relaxation, for mink
+        body.relaxing = lambda: bool(follower.planner.since_switch[0] < ctl.relax_ticks)
+    return follower
+
+
 def climb(
     agent: Agent,
     route: Route,
@@ -176,23 +202,9 @@ def climb(
     ``observer`` is called with the follower at the start, after every tick and after every
     grasp (as the plan recorder is), e.g. to collect per-tick metrics.
     """
-    follow = follow_options or FollowOptions()
-    if max_ticks is not None:
-        if max_ticks < 1:
-            raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
-        follow = replace(follow, max_ticks=max_ticks)
-    if controller == CEM:
-        if len(agent.chains) != 2:
-            raise field_error(PlannerError, "--controller", "controller", CEM,
-                              f"the neck policy needs a two-arm agent, not {agent.name}")
-        follow = replace(follow, neck_goal=cem_neck_goal(agent))
-        ctl = make_controller("nprs-gd", agent)
-    else:
-        ctl = make_controller(controller, agent)
-    body = make_backend(backend, agent, route, scene_options, physics_options)
-    follower = RouteFollower(body, route, ctl, seed, follow)
-    if ctl.relax_ticks and isinstance(body, PhysicsBackend):  # relax-gd's relaxation, for mink
-        body.relaxing = lambda: bool(follower.planner.since_switch[0] < ctl.relax_ticks)
+    follower = make_follower(make_backend(backend, agent, route, scene_options, physics_options), route,
+                             controller, seed, max_ticks, follow_options)
+    body = follower.backend
     points = route_points(route)
     frames = 0
 

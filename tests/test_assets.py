@@ -7,6 +7,7 @@ import pytest
 
 from stick_mj.agents import load_agent
 from stick_mj.climb import climb
+from stick_mj.export import start_mjcf
 from stick_mj.routes import builtin_routes, load_route
 from stick_mj.scene import SceneOptions, build_scene
 
@@ -30,8 +31,9 @@ def test_builtin_routes_load(name):
 def test_exported_mjcf_is_up_to_date(path):
     """Regenerate with: stick-mj model --agent AGENT --route ROUTE -o assets/mjcf/AGENT_ROUTE.xml"""
     agent_name, route_name = path.stem.rsplit("_", 1)
-    scene = build_scene(load_agent(agent_name), load_route(route_name), SceneOptions())
-    assert path.read_text() == scene.to_xml()
+    agent, route = load_agent(agent_name), load_route(route_name)
+    scene = build_scene(agent, route, SceneOptions())
+    assert path.read_text() == start_mjcf(agent, route, SceneOptions())
     model = mujoco.MjModel.from_xml_path(str(path))
     assert (model.nbody, model.njnt, model.nu, model.neq) == (
         scene.model.nbody, scene.model.njnt, scene.model.nu, scene.model.neq)

@@ -192,7 +192,7 @@
   </worldbody>
 
   <equality>
-    <weld name="grip/left_hand/start" body1="hand/left_hand" body2="hold/start" active="false" solref="0.005" solimp="0.95 0.99" />
+    <weld name="grip/left_hand/start" body1="hand/left_hand" body2="hold/start" active="true" solref="0.005" solimp="0.95 0.99" relpose="0.0 0.0 0.0 1.0 0.0 0.0 0.0" />
     <weld name="grip/left_hand/o" body1="hand/left_hand" body2="hold/o" active="false" solref="0.005" solimp="0.95 0.99" />
     <weld name="grip/left_hand/left1" body1="hand/left_hand" body2="hold/left1" active="false" solref="0.005" solimp="0.95 0.99" />
     <weld name="grip/left_hand/left2" body1="hand/left_hand" body2="hold/left2" active="false" solref="0.005" solimp="0.95 0.99" />
@@ -267,4 +267,8 @@
     <general name="body/q3" joint="body/q3" ctrlrange="0.0 1.5707963267948966" ctrllimited="true" forcelimited="true" forcerange="-30.0 30.0" input="pos" biastype="affine" gainprm="400.0" biasprm="0.0 -400.0 -10.0" />
     <general name="wrist/right_hand" joint="wrist/right_hand" ctrllimited="false" forcelimited="true" forcerange="-30.0 30.0" input="pos" biastype="affine" gainprm="400.0" biasprm="0.0 -400.0 -10.0" />
   </actuator>
+
+  <keyframe>
+    <key name="start" qpos="0.0 -0.1 0.0 -1.5707963267948966 0.0 0.0 0.0 1.5707963267948966" ctrl="-1.5707963267948966 0.0 0.0 0.0 1.5707963267948966" />
+  </keyframe>
 </mujoco>
