@@ -162,6 +162,59 @@ def run_climb(args: argparse.Namespace) -> int:
     return 0 if summary["reached_finish"] else 1
 
 
+def add_view(sub: argparse._SubParsersAction) -> None:
+    from stick_mj.keymap import SPEEDS, keys_help
+    p = sub.add_parser("view", help="watch and steer a climb live in MuJoCo's viewer (needs a display)",
+                       description="The climb of `stick-mj climb` live in MuJoCo's viewer (MUJOCO_GL=glfw, "
+                                   "a display; without one, use `stick-mj climb --video FILE`). Keys:\n"
+                                   + keys_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
+    p.add_argument("--controller", default=None,
+                   help="cem, gd, relax-gd, nprs-gd, csrs-gd (default: cem for an agent of two chains, nprs-gd "
+                        "otherwise; with --task: the scripted planner policy's controller, default nprs-gd)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
+    p.add_argument("--max-ticks", type=int, default=None, help="stop the route after this many control ticks")
+    p.add_argument("--camera", default="track", choices=["track", "route"], help="the camera at the start")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help=f"simulated seconds per wall second, one of {', '.join(f'{s:g}' for s in SPEEDS)}")
+    p.add_argument("--paused", action="store_true", help="start paused (Space runs)")
+    p.add_argument("--ui", action="store_true", help="show MuJoCo's side panels (Tab / Shift-Tab in the viewer)")
+    p.add_argument("--task", default=None, metavar="DOMAIN/TASK",
+                   help="instead: dm_control's viewer on a suite task (e.g. two_arm/reach), the planner acting")
+
+
+def run_view(args: argparse.Namespace) -> int:
+    import os
+
+    os.environ["MUJOCO_GL"] = "glfw"  # the viewer's windows: GLFW on the display, not offscreen EGL
+    os.environ.pop("PYOPENGL_PLATFORM", None)  # set to egl by an offscreen parent: dm_control's viewer draws in GLX
+    import glfw
+
+    glfw.ERROR_REPORTING = "ignore"  # importing dm_control inits GLFW; no display is reported below, in one line
+    from stick_mj.exceptions import ViewerError, field_error
+    from stick_mj.viewer import ViewOptions, view, view_task
+
+    if args.task is not None:
+        domain, _, task = args.task.partition("/")
+        from tasks import suite
+
+        if (domain, task) not in suite.ALL_TASKS:
+            known = ", ".join(f"{d}/{t}" for d, t in suite.ALL_TASKS)
+            raise field_error(ViewerError, "--task", "task", args.task, f"unknown (known: {known})")
+        view_task(domain, task, args.controller or "nprs-gd", args.seed)
+        return 0
+    from stick_mj.agents import load_agent
+    from stick_mj.routes import load_route
+
+    agent = load_agent(args.agent)
+    route = load_route(args.route)
+    options = ViewOptions(speed=args.speed, camera=args.camera, paused=args.paused, show_ui=args.ui)
+    controller = args.controller or ("cem" if len(agent.chains) == 2 else "nprs-gd")
+    view(agent, route, controller, args.seed, args.max_ticks, options)
+    return 0
+
+
 def add_experiment(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("experiment", help="the report's experiments: controllers x backends x seeds, CSV + table")
     p.add_argument("--seeds", type=int, default=20, help="seeds 0 .. N-1 per configuration and backend")
@@ -205,6 +258,7 @@ COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
 COMMANDS["check"] = (add_check, run_check)
 COMMANDS["climb"] = (add_climb, run_climb)
 COMMANDS["experiment"] = (add_experiment, run_experiment)
+COMMANDS["view"] = (add_view, run_view)
 
 
 def build_parser() -> argparse.ArgumentParser:

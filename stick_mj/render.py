@@ -82,6 +82,51 @@ class Overlay:
     com: tuple[float, float]
     reached: Sequence[tuple[float, float]] = ()
     text: Sequence[str] = ()
+    marks: Sequence[tuple[tuple[float, float], float, np.ndarray]] = ()
+    """Further markers: (point, radius in marker radii, RGBA)."""
+
+
+def decorate(scn, route_points: np.ndarray, overlay: Overlay, plane_y: float, marker_radius: float = 0.02,
+             line_width: float = 2.0) -> None:
+    """Add the route, reached holds, goal, COM and ``overlay.marks`` to an ``MjvScene`` as decoration geoms.
+
+    Wall-plane points (x, z) become world points ``(x, plane_y - dy, z)``: slightly in front
+    of the agent's plane (toward the cameras at -y), so markers are not hidden by the holds.
+    Geoms beyond ``scn.maxgeom`` are dropped.
+    """
+    import mujoco
+
+    def new_geom():
+        if scn.ngeom >= scn.maxgeom:
+            return None
+        scn.ngeom += 1
+        return scn.geoms[scn.ngeom - 1]
+
+    def world(p: Sequence[float], dy: float) -> np.ndarray:
+        return np.array([p[0], plane_y - dy, p[1]], dtype=float)
+
+    def sphere(p: Sequence[float], radius: float, rgba: np.ndarray) -> None:
+        g = new_geom()
+        if g is not None:
+            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]), world(p, 0.03),
+                                np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
+
+    points = np.asarray(route_points, dtype=float).reshape(-1, 2)
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        if np.allclose(a, b):
+            continue
+        g = new_geom()
+        if g is None:
+            break
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), ROUTE_RGBA)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, line_width, world(a, 0.005), world(b, 0.005))
+    for p in overlay.reached:
+        sphere(p, 0.6 * marker_radius, REACHED_RGBA)
+    if overlay.goal is not None:
+        sphere(overlay.goal, 1.6 * marker_radius, GOAL_RGBA)
+    sphere(overlay.com, marker_radius, COM_RGBA)
+    for p, scale, rgba in overlay.marks:
+        sphere(p, scale * marker_radius, rgba)
 
 
 def expected_frames(duration: float, fps: int) -> int:
@@ -206,47 +251,11 @@ class VideoRecorder:
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = self.options.skybox
-        for a, b in zip(self.route_points[:-1], self.route_points[1:], strict=True):
-            if np.allclose(a, b):
-                continue
-            self._line(scn, a, b, ROUTE_RGBA)
-        for p in overlay.reached:
-            self._sphere(scn, p, 0.6 * self.options.marker_radius, REACHED_RGBA)
-        if overlay.goal is not None:
-            self._sphere(scn, overlay.goal, 1.6 * self.options.marker_radius, GOAL_RGBA)
-        self._sphere(scn, overlay.com, self.options.marker_radius, COM_RGBA)
+        decorate(scn, self.route_points, overlay, self.plane_y, self.options.marker_radius, self.options.line_width)
         image = r.render()
         if overlay.text:
             image = self._text(image, overlay.text)
         return image
-
-    def _world(self, p: Sequence[float], dy: float = 0.0) -> np.ndarray:
-        # in front of the wall plane (toward the cameras at -y), so the marker is not hidden
-        return np.array([p[0], self.plane_y - dy, p[1]], dtype=float)
-
-    def _new_geom(self, scn):
-        if scn.ngeom >= scn.maxgeom:
-            return None
-        g = scn.geoms[scn.ngeom]
-        scn.ngeom += 1
-        return g
-
-    def _line(self, scn, a: np.ndarray, b: np.ndarray, rgba: np.ndarray) -> None:
-        mujoco = self._mujoco
-        g = self._new_geom(scn)
-        if g is None:
-            return
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
-        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, self.options.line_width,
-                             self._world(a, 0.005), self._world(b, 0.005))
-
-    def _sphere(self, scn, p: Sequence[float], radius: float, rgba: np.ndarray) -> None:
-        mujoco = self._mujoco
-        g = self._new_geom(scn)
-        if g is None:
-            return
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]),
-                            self._world(p, 0.03), np.eye(3).ravel(), rgba)
 
     def _text(self, image: np.ndarray, lines: Sequence[str]) -> np.ndarray:
         # white text on a black box in the top-left corner, drawn on a small canvas and
