@@ -7,9 +7,9 @@ switches, stuck detection, the run record), and per-tick observers:
 
 - the video (:class:`~stick_mj.render.VideoRecorder`) renders the scene's own model; for the
   kinematic backend the pose is written into a scene's MjData just for the picture;
-- the rerun log (:class:`~stick_mj.recording.RunRecording`): links, COM, goal, grips and the
-  scalars ``loss/end``, ``loss/com_x``, ``loss/com_y`` (the loss terms of the current task),
-  ``distance_to_goal`` and ``blend_alpha``;
+- the rerun log (:class:`~stick_mj.recording.RunRecording`, on the ``tick`` and ``sim_time``
+  timelines): links, COM, goal, grips and the scalars ``loss/end``, ``loss/com_x``,
+  ``loss/com_y`` (the loss terms of the current task), ``distance_to_goal`` and ``blend_alpha``;
 - a tqdm progress bar of holds reached (on a terminal, unless quiet).
 
 Outputs are atomic: an interrupted run (Ctrl-C) leaves neither a video, a recording nor a
@@ -123,6 +123,23 @@ def _scalars(follower: RouteFollower) -> dict[str, float]:
     return out
 
 
+def make_follower(body, route: Route, controller: str, seed: int, max_ticks: int | None = None,
+                  follow_options: FollowOptions | None = None,
+                  controller_overrides: dict | None = None) -> RouteFollower:
+    """The route follower of ``controller`` on the backend ``body``, placed at the route's start.
+
+    Calling it again on the same backend starts the climb over (the backend is reset).
+    ``controller_overrides`` are fields of :class:`~stick_mj.planner.Controller`.
+    """
+    follow = follow_options or FollowOptions()
+    if max_ticks is not None:
+        if max_ticks < 1:
+            raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
+        follow = replace(follow, max_ticks=max_ticks)
+    ctl = make_controller(controller, body.agent, **(controller_overrides or {}))
+    return RouteFollower(body, route, ctl, seed, follow)
+
+
 def climb(
     agent: Agent,
     route: Route,
@@ -145,14 +162,9 @@ def climb(
     ``observer`` is called with the follower at the start, after every tick and after every
     grasp (as the plan recorder is), e.g. to collect per-tick metrics.
     """
-    follow = follow_options or FollowOptions()
-    if max_ticks is not None:
-        if max_ticks < 1:
-            raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
-        follow = replace(follow, max_ticks=max_ticks)
-    ctl = make_controller(controller, agent, **(controller_overrides or {}))
-    body = make_backend(backend, agent, route, scene_options, physics_options, seed)
-    follower = RouteFollower(body, route, ctl, seed, follow)
+    follower = make_follower(make_backend(backend, agent, route, scene_options, physics_options, seed), route,
+                             controller, seed, max_ticks, follow_options, controller_overrides)
+    body = follower.backend
     points = route_points(route)
     frames = 0
 
@@ -192,7 +204,8 @@ def climb(
                 q, pivot = f.backend.reference_pose()
                 links = list(zip(r.link_start.tolist(), r.link_end.tolist(), strict=True))
                 recording.log_tick(f.record.ticks, r.vertices(q, pivot), links, f.backend.com(), _goal(f),
-                                   [f.route.position(h) for h in f.backend.grips().values()], _scalars(f))
+                                   [f.route.position(h) for h in f.backend.grips().values()], _scalars(f),
+                                   f.backend.time)
             if bar is not None and f.record.ticks % 25 == 0:
                 bar.set_postfix_str(f"ticks {f.record.ticks}", refresh=False)
 
