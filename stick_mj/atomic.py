@@ -1,6 +1,9 @@
 """Atomic output files: written to a temporary file beside the target, then renamed.
 
-A run that fails or is interrupted never leaves a half-written output behind.
+A run that fails or is interrupted never leaves a half-written output behind. The target is
+checked by the output policy (:func:`stick_mj.io_policy.check_output`: a regular file or a
+new one, in an existing folder) first; an error creating, writing or renaming the file is a
+one-line :class:`~stick_mj.exceptions.OutputError`.
 """
 
 from __future__ import annotations
@@ -11,30 +14,45 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from stick_mj.exceptions import OutputError, field_error
+from stick_mj.io_policy import check_output
+
+
+def _failed(target: Path, exc: OSError) -> OutputError:
+    return field_error(OutputError, str(target), "path", str(target), f"cannot write: {exc.strerror or exc}")
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success rename it onto ``target``."""
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get ordinary permissions
+    target = check_output(target)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent)
+    except OSError as exc:
+        raise _failed(target, exc) from None
     tmp_path = Path(tmp)
     try:
+        os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get ordinary permissions
         yield tmp_path
-        os.replace(tmp_path, target)
+        check_output(target)  # the target may have changed kind during the run
+        try:
+            os.replace(tmp_path, target)
+        except OSError as exc:
+            raise _failed(target, exc) from None
     finally:
         tmp_path.unlink(missing_ok=True)
 
 
 def write_text(target: str | Path, text: str) -> None:
-    with atomic_path(target) as tmp:
-        tmp.write_text(text)
+    write_bytes(target, text.encode("utf-8"))
 
 
 def write_bytes(target: str | Path, data: bytes) -> None:
     with atomic_path(target) as tmp:
-        tmp.write_bytes(data)
+        try:
+            tmp.write_bytes(data)
+        except OSError as exc:
+            raise _failed(Path(target), exc) from None

@@ -2,7 +2,9 @@
 
 Each subcommand is a pair ``add_<name>(subparsers)`` / ``run_<name>(args) -> int``. Any
 :class:`~stick_mj.exceptions.StickMjError` becomes one line on stderr and exit code 2;
-Ctrl-C exits with 130 after the command has cleaned up its partial outputs.
+Ctrl-C (SIGINT) exits with 130 and SIGTERM with 143 after the command has cleaned up its
+partial outputs and stopped its child processes. Paths, files and numbers follow the input
+and output policy of :mod:`stick_mj.io_policy`.
 """
 
 from __future__ import annotations
@@ -11,12 +13,35 @@ import argparse
 import sys
 from pathlib import Path
 
-from stick_mj.exceptions import StickMjError, one_line
+from stick_mj import interrupt
+from stick_mj import io_policy as io
+from stick_mj.exceptions import SceneError, StickMjError, one_line
+
+EXIT_CODES = """exit codes:
+  0    success (climb: the finish was reached; check: the plan is plausible)
+  1    the run ended but did not succeed (climb: finish not reached; check: implausible)
+  2    bad input: usage, a file, a field or a value (one line on stderr names it)
+  130  interrupted by Ctrl-C (SIGINT); 143: stopped by SIGTERM. No partial output is left."""
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Help with each option's default (when it has one) and the epilog kept as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default not in (None, False, argparse.SUPPRESS) and "%(default)" not in text:
+            text += " (default: %(default)s)"
+        return text
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _Formatter)
+        kwargs.setdefault("epilog", EXIT_CODES)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def add_model(sub: argparse._SubParsersAction) -> None:
@@ -24,7 +49,7 @@ def add_model(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--grip", default="weld", choices=["weld", "pin"], help="how a hand holds a hold")
-    p.add_argument("-o", "--out", type=Path, required=True, help="MJCF file to write")
+    p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="MJCF file to write")
 
 
 def run_model(args: argparse.Namespace) -> int:
@@ -47,8 +72,10 @@ def run_model(args: argparse.Namespace) -> int:
 def add_plot_policy(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot-policy", help="draw a neck policy: distance, direction and texture maps (PNG)")
     p.add_argument("--weights", type=Path, required=True, help="policy weights (.safetensors)")
-    p.add_argument("--out", type=Path, required=True, help="directory for distance.png, direction.png, texture.png")
-    p.add_argument("--stripe", type=float, default=0.1, help="texture stripe width, m (the original used 1)")
+    p.add_argument("--out", type=io.output_dir("--out", "distance.png", "direction.png", "texture.png"), required=True,
+                   help="directory for distance.png, direction.png, texture.png (created if missing)")
+    p.add_argument("--stripe", type=io.float_flag(0.0, 10.0, lo_open=True), default=0.1,
+                   help="texture stripe width, m (the original used 1)")
 
 
 def run_plot_policy(args: argparse.Namespace) -> int:
@@ -67,7 +94,8 @@ def run_plot_policy(args: argparse.Namespace) -> int:
 def add_check(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("check", help="replay a kinematic plan in physics and judge whether it is plausible")
     p.add_argument("plan", type=Path, help="plan JSON (stick_mj.plan/1, see docs/plausibility.md)")
-    p.add_argument("--summary", type=Path, help="write the per-move and overall metrics and the verdict as JSON")
+    p.add_argument("--summary", type=io.output_file("--summary"),
+                   help="write the per-move and overall metrics and the verdict as JSON")
     p.add_argument("--grip", default="weld", choices=["weld", "pin"], help="how a hand holds a hold")
     # defaults None = SceneOptions / Thresholds defaults (docs/plausibility.md), not imported here:
     # mujoco would slow every command's start
@@ -83,7 +111,8 @@ def add_check(sub: argparse._SubParsersAction) -> None:
         ("max_hold_drift", "largest tolerated drift of a held effector on its hold, m"),
         ("grab_tolerance", "a grab farther than this from its hold is missed, m"),
     ]:
-        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=None, help=help_text)
+        p.add_argument(f"--{name.replace('_', '-')}", type=io.float_flag(0.0, 1e6, lo_open=True), default=None,
+                       help=help_text)
     p.add_argument("--continuous", action="store_true",
                    help="replay the whole plan in one go (default: each move from its planned start)")
     p.add_argument("--quiet", action="store_true", help="print only the verdict line")
@@ -121,15 +150,19 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
                         "(default: cem for an agent of two chains, nprs-gd otherwise)")
     p.add_argument("--backend", default="physics", choices=["physics", "kinematic"],
                    help="physics: MuJoCo under gravity; kinematic: the report's exact kinematic body")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
-    p.add_argument("--max-ticks", type=int, default=None, help="stop after this many control ticks")
-    p.add_argument("--summary", type=Path, help="write the run summary as JSON")
-    p.add_argument("--video", type=Path, help="write an MP4 of the climb (offscreen, MUJOCO_GL=egl)")
-    p.add_argument("--rerun", type=Path, help="write a rerun recording (.rrd; open with `rerun FILE`)")
-    p.add_argument("--plan", type=Path, help="write the joint trajectory and grips as a plan for `stick-mj check`")
+    p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), default=0, help="seed of every random choice")
+    p.add_argument("--max-ticks", type=io.int_flag(*io.TICKS_RANGE), default=None,
+                   help="stop after this many control ticks")
+    p.add_argument("--summary", type=io.output_file("--summary"), help="write the run summary as JSON")
+    p.add_argument("--video", type=io.output_file("--video", ".mp4"),
+                   help="write an MP4 (.mp4) of the climb (offscreen, MUJOCO_GL=egl)")
+    p.add_argument("--rerun", type=io.output_file("--rerun"),
+                   help="write a rerun recording (.rrd; open with `rerun FILE`)")
+    p.add_argument("--plan", type=io.output_file("--plan"),
+                   help="write the joint trajectory and grips as a plan for `stick-mj check`")
     p.add_argument("--camera", default="track", choices=["track", "route"],
                    help="video camera: follow the agent or show the whole route")
-    p.add_argument("--fps", type=int, default=30, help="video frames per second")
+    p.add_argument("--fps", type=io.int_flag(*io.FPS_RANGE), default=30, help="video frames per second")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary on stdout")
 
 
@@ -157,14 +190,18 @@ def run_climb(args: argparse.Namespace) -> int:
 
 
 def add_experiment(sub: argparse._SubParsersAction) -> None:
+    from stick_mj.experiment import OUTPUT_NAMES
+
     p = sub.add_parser("experiment", help="the report's experiments: controllers x backends x seeds, CSV + table")
-    p.add_argument("--seeds", type=int, default=20, help="seeds 0 .. N-1 per configuration and backend")
-    p.add_argument("--out", type=Path, required=True,
-                   help="directory for runs.csv, table.csv, table.md, experiments.png")
+    p.add_argument("--seeds", type=io.int_flag(*io.SEEDS_RANGE), default=20,
+                   help="seeds 0 .. N-1 per configuration and backend")
+    p.add_argument("--out", type=io.output_dir("--out", *OUTPUT_NAMES), required=True,
+                   help="directory for runs.csv, table.csv, table.md, experiments.png (created if missing)")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--controllers", nargs="+", help="only these controllers (names or configuration labels)")
     p.add_argument("--backends", nargs="+", help="only these backends (kinematic, physics)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--workers", type=io.int_flag(*io.WORKERS_RANGE), default=None,
+                   help="worker processes (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
 
 
@@ -202,23 +239,40 @@ COMMANDS["experiment"] = (add_experiment, run_experiment)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from stick_mj import __version__
+
     parser = _Parser(prog="stick-mj", description="Wall-climbing stick agents in MuJoCo physics.")
+    parser.add_argument("--version", action="version", version=f"stick-mj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add, _ in COMMANDS.values():
         add(sub)
     return parser
 
 
+INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--weights"}
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return COMMANDS[args.command][1](args)
-    except StickMjError as exc:
-        print(f"stick-mj: error: {one_line(str(exc))}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("stick-mj: interrupted", file=sys.stderr)
-        return 130
+    with interrupt.handled():
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:  # usage errors (2), --help and --version (0)
+            return int(exc.code or 0)
+        try:
+            io.check_distinct(io.outputs_of(args),
+                              {flag: Path(getattr(args, dest)) for dest, flag in INPUTS.items()
+                               if getattr(args, dest, None) is not None})
+            if getattr(args, "video", None) is not None:
+                io.check_gl(SceneError)
+            else:
+                io.neutral_gl()
+            return COMMANDS[args.command][1](args)
+        except StickMjError as exc:
+            print(f"stick-mj: error: {one_line(str(exc))}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:
+            print("stick-mj: interrupted", file=sys.stderr)
+            return interrupt.exit_code(exc)
 
 
 if __name__ == "__main__":

@@ -38,6 +38,10 @@ class CheckError(StickMjError, ValueError):
     """A plausibility-check option is invalid."""
 
 
+class OutputError(StickMjError, ValueError):
+    """An output path breaks the output policy (stick_mj.io_policy) or cannot be written."""
+
+
 def one_line(text: str) -> str:
     """``text`` with line breaks and other unprintable characters escaped, so it stays one line."""
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)

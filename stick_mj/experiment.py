@@ -39,8 +39,11 @@ import numpy as np
 
 from stick_mj.atomic import atomic_path, write_text
 from stick_mj.exceptions import PlannerError, StickMjError, field_error
+from stick_mj.io_policy import make_output_dir
 
 BACKENDS = ("kinematic", "physics")
+OUTPUT_NAMES = ("runs.csv", "table.csv", "table.md", "experiments.png")
+"""The files an experiment writes into its output folder."""
 
 
 FIXED_NECK_OFFSET = (0.3, -0.1)
@@ -355,8 +358,8 @@ def _csv(rows: Sequence[dict], fields: Sequence[str]) -> str:
 def write_outputs(rows: Sequence[dict], out: Path, header: str) -> list[Path]:
     """runs.csv, table.csv, table.md (with ``header`` above the table) and experiments.png."""
     table = aggregate(rows)
-    out = Path(out)
-    paths = [out / "runs.csv", out / "table.csv", out / "table.md", out / "experiments.png"]
+    out = make_output_dir(out)
+    paths = [out / name for name in OUTPUT_NAMES]
     write_text(paths[0], _csv(rows, RUN_FIELDS))
     write_text(paths[1], _csv(table, TABLE_FIELDS))
     write_text(paths[2], header + "\n\n" + markdown_table(table))

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from stick_mj.atomic import atomic_path
+from stick_mj.io_policy import make_output_dir
 from stick_mj.policy import NeckPolicy, region
 
 ZOOM_IN = np.arange(-50, 51) / 60.0
@@ -69,8 +70,7 @@ def plot_policy(policy: NeckPolicy, out: str | Path, stripe: float = 0.1) -> lis
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_output_dir(out)
     title = f"{policy.holding}-holding network ({policy.activation})"
     origin = np.zeros(2)
     paths = []

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -132,7 +133,11 @@ class VideoRecorder:
         quality.offsamples, quality.numslices, quality.numstacks = (
             options.multisample, options.slices, max(2, options.slices // 2))
         try:
-            self._renderer = mujoco.Renderer(model, options.height, options.width)
+            try:
+                self._renderer = mujoco.Renderer(model, options.height, options.width)
+            except mujoco.FatalError as exc:  # no usable GL context: the MUJOCO_GL backend
+                raise field_error(SceneError, "environment", "MUJOCO_GL", os.environ.get("MUJOCO_GL"),
+                                  f"cannot render offscreen ({exc}); try MUJOCO_GL=egl") from None
             self._scene_option = mujoco.MjvOption()
             self._scene_option.flags[mujoco.mjtVisFlag.mjVIS_TEXTURE] = options.textures
             self._wall = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "wall")

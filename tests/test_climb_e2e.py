@@ -80,7 +80,7 @@ def test_ctrl_c_leaves_no_partial_files(tmp_path: Path):
 
 
 @pytest.mark.parametrize("args, word", [
-    (["--controller", "nope"], "controller"), (["--route", "nowhere"], "route"), (["--max-ticks", "0"], "max_ticks"),
+    (["--controller", "nope"], "controller"), (["--route", "nowhere"], "route"), (["--max-ticks", "0"], "--max-ticks"),
     (["--agent", "chain4", "--controller", "cem"], "two-arm"), (["--fps", "0"], "fps"),
 ])
 def test_bad_input_is_one_line_exit_2(args, word, capsys):

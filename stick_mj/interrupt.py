@@ -1,0 +1,57 @@
+"""SIGINT and SIGTERM, handled alike: the command unwinds as on Ctrl-C and leaves no trace.
+
+:func:`handled` makes both signals raise :class:`Interrupted` (a ``KeyboardInterrupt``, so every
+clean-up written for Ctrl-C, temporary files, workers, encoders, runs for a scheduler's or
+``timeout``'s SIGTERM too). Only the first signal raises: a second one during the clean-up is
+remembered but does not cut it short. :func:`exit_code` is ``128 + signal``: 130 for SIGINT,
+143 for SIGTERM. Worker processes call :func:`worker_signals`: they ignore SIGINT (the parent
+handles Ctrl-C and stops them) and die on SIGTERM.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+from collections.abc import Iterator
+
+_received: list[int] = []
+
+
+class Interrupted(KeyboardInterrupt):
+    """A SIGINT or SIGTERM arrived (``signum``)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _handler(signum: int, frame) -> None:
+    _received.append(signum)
+    if len(_received) == 1:
+        raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def handled() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM of this (main) process raise :class:`Interrupted`;
+    the previous handlers come back after it."""
+    _received.clear()
+    previous = {signum: signal.signal(signum, _handler) for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
+
+
+def exit_code(exc: BaseException | None = None) -> int:
+    """The exit status of a run stopped by ``exc`` (a KeyboardInterrupt): 128 + the first signal."""
+    if isinstance(exc, Interrupted):
+        return 128 + exc.signum
+    return 128 + (_received[0] if _received else signal.SIGINT)
+
+
+def worker_signals() -> None:
+    """In a worker process: ignore SIGINT, die on SIGTERM (undo :func:`handled` after a fork)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
