@@ -30,6 +30,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from stick_mj.exceptions import AgentError, field_error
+from stick_mj.io_policy import (
+    ANGLE_LIMIT,
+    CONTROL_DT_RANGE,
+    LENGTH_RANGE,
+    MASS_RANGE,
+    MAX_LINKS,
+    RATE_RANGE,
+    check_name,
+    check_number,
+)
 from stick_mj.jsonfile import read_json
 
 LINEAR_DENSITY = 2.0
@@ -143,13 +153,15 @@ def make_chain(
 ) -> Chain:
     """Build and validate a chain; missing ranges are unbounded, rates and masses default."""
     where = f"chain {name!r}"
-    lengths = [_number(x, source, f"{where}.lengths[{i}]") for i, x in enumerate(lengths)]
+    if not isinstance(lengths, (list, tuple)):
+        raise field_error(AgentError, source, f"{where}.lengths", lengths, "must be a list")
     n = len(lengths)
     if n == 0:
         raise field_error(AgentError, source, f"{where}.lengths", lengths, "a chain needs at least one link")
-    for i, length in enumerate(lengths):
-        if not length > 0 or math.isinf(length):
-            raise field_error(AgentError, source, f"{where}.lengths[{i}]", length, "must be positive and finite")
+    if n > MAX_LINKS:
+        raise field_error(AgentError, source, f"{where}.lengths", f"{n} links", f"an agent has at most {MAX_LINKS}")
+    lengths = [check_number(x, AgentError, source, f"{where}.lengths[{i}]", *LENGTH_RANGE, "m")
+               for i, x in enumerate(lengths)]
     if ranges is None:
         ranges = [UNBOUNDED] * n
     if len(ranges) != n:
@@ -160,8 +172,14 @@ def make_chain(
             r = UNBOUNDED
         if not isinstance(r, (list, tuple)) or len(r) != 2:
             raise field_error(AgentError, source, f"{where}.ranges[{i}]", r, "must be [lo, hi] or null")
-        lo = -math.inf if r[0] is None else _number(r[0], source, f"{where}.ranges[{i}][0]")
-        hi = math.inf if r[1] is None else _number(r[1], source, f"{where}.ranges[{i}][1]")
+        lo, hi = (
+            bound if bound is None or (isinstance(bound, float) and math.isinf(bound))
+            else check_number(bound, AgentError, source, f"{where}.ranges[{i}][{k}]", -ANGLE_LIMIT, ANGLE_LIMIT,
+                              "rad (or null: unbounded)")
+            for k, bound in enumerate(r)
+        )
+        lo = -math.inf if lo is None else lo
+        hi = math.inf if hi is None else hi
         if not lo < hi:
             raise field_error(AgentError, source, f"{where}.ranges[{i}]", [lo, hi], "lo must be below hi")
         if i == 0 and (lo, hi) != UNBOUNDED:
@@ -174,18 +192,14 @@ def make_chain(
         rates = [DEFAULT_RATE] * n
     if len(rates) != n:
         raise field_error(AgentError, source, f"{where}.rates", rates, f"needs {n} entries, one per joint")
-    rates = [_number(x, source, f"{where}.rates[{i}]") for i, x in enumerate(rates)]
-    for i, rate in enumerate(rates):
-        if not rate > 0 or math.isinf(rate):
-            raise field_error(AgentError, source, f"{where}.rates[{i}]", rate, "must be positive and finite (rad/s)")
+    rates = [check_number(x, AgentError, source, f"{where}.rates[{i}]", *RATE_RANGE, "rad/s")
+             for i, x in enumerate(rates)]
     if masses is None:
         masses = [LINEAR_DENSITY * length for length in lengths]
     if len(masses) != n:
         raise field_error(AgentError, source, f"{where}.masses", masses, f"needs {n} entries, one per link")
-    masses = [_number(x, source, f"{where}.masses[{i}]") for i, x in enumerate(masses)]
-    for i, mass in enumerate(masses):
-        if not mass > 0 or math.isinf(mass):
-            raise field_error(AgentError, source, f"{where}.masses[{i}]", mass, "must be positive and finite (kg)")
+    masses = [check_number(x, AgentError, source, f"{where}.masses[{i}]", *MASS_RANGE, "kg")
+              for i, x in enumerate(masses)]
     return Chain(name, start, end, tuple(lengths), tuple(checked_ranges), tuple(rates), tuple(masses))
 
 
@@ -199,12 +213,12 @@ def make_agent(
     """Build and validate an agent: the chains must form a tree listed root first."""
     if not chains:
         raise field_error(AgentError, source, "chains", [], "an agent needs at least one chain")
-    control_dt = _number(control_dt, source, "control_dt")
-    if not 0 < control_dt < math.inf:
-        raise field_error(AgentError, source, "control_dt", control_dt, "must be positive and finite (s)")
-    hand_mass = _number(hand_mass, source, "hand_mass")
-    if not 0 < hand_mass < math.inf:
-        raise field_error(AgentError, source, "hand_mass", hand_mass, "must be positive and finite (kg)")
+    check_name(name, AgentError, source, "name")
+    control_dt = check_number(control_dt, AgentError, source, "control_dt", *CONTROL_DT_RANGE, "s")
+    hand_mass = check_number(hand_mass, AgentError, source, "hand_mass", *MASS_RANGE, "kg")
+    links = sum(c.n for c in chains)
+    if links > MAX_LINKS:
+        raise field_error(AgentError, source, "chains", f"{links} links", f"an agent has at most {MAX_LINKS}")
     names = set()
     reached = {chains[0].start}
     for i, c in enumerate(chains):
@@ -226,12 +240,6 @@ def make_agent(
     if len(agent.effectors) < 1:
         raise field_error(AgentError, source, "chains", [c.name for c in chains], "the agent has no end effector")
     return agent
-
-
-def _number(x: object, source: str, field: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise field_error(AgentError, source, field, x, "must be a number")
-    return float(x)
 
 
 # --- presets -------------------------------------------------------------------------------
@@ -308,8 +316,9 @@ def load_agent(name_or_path: str | Path) -> Agent:
         return PRESETS[text]()
     if text.startswith("chain:"):
         tail = text.split(":", 1)[1]
-        if not tail.isdigit() or int(tail) < 1:
-            raise field_error(AgentError, "--agent", "agent", text, "chain:N needs a whole number N >= 1")
+        if not (tail.isascii() and tail.isdigit() and len(tail) <= 6) or not 1 <= int(tail) <= MAX_LINKS:
+            raise field_error(AgentError, "--agent", "agent", text,
+                              f"chain:N needs a whole number N from 1 to {MAX_LINKS}")
         return chain_n(int(tail))
     path = Path(text)
     if path.suffix != ".json" and not path.exists():
@@ -331,13 +340,15 @@ def agent_from_dict(data: object, source: str = "<agent>") -> Agent:
     chains_data = data.get("chains")
     if not isinstance(chains_data, list):
         raise field_error(AgentError, source, "chains", chains_data, "must be a list of chain objects")
+    if len(chains_data) > MAX_LINKS:
+        raise field_error(AgentError, source, "chains", f"{len(chains_data)} chains",
+                          f"an agent has at most {MAX_LINKS} links")
     chains = []
     for i, c in enumerate(chains_data):
         if not isinstance(c, dict):
             raise field_error(AgentError, source, f"chains[{i}]", c, "must be an object")
         for key in ("name", "start", "end"):
-            if not isinstance(c.get(key), str) or not c.get(key):
-                raise field_error(AgentError, source, f"chains[{i}].{key}", c.get(key), "must be a non-empty string")
+            check_name(c.get(key), AgentError, source, f"chains[{i}].{key}")
         for key in ("lengths", "ranges", "rates", "masses"):
             if key in c and not isinstance(c[key], list):
                 raise field_error(AgentError, source, f"chains[{i}].{key}", c[key], "must be a list")
@@ -348,8 +359,6 @@ def agent_from_dict(data: object, source: str = "<agent>") -> Agent:
                        c.get("masses"), source)
         )
     name = data.get("name", Path(source).stem)
-    if not isinstance(name, str):
-        raise field_error(AgentError, source, "name", name, "must be a string")
     return make_agent(
         name, chains, data.get("control_dt", DEFAULT_CONTROL_DT), data.get("hand_mass", DEFAULT_HAND_MASS), source
     )

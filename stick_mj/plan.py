@@ -42,6 +42,7 @@ import numpy as np
 from stick_mj.agents import Agent, agent_from_dict
 from stick_mj.atomic import write_text
 from stick_mj.exceptions import AgentError, PlanFileError, RouteError, field_error
+from stick_mj.io_policy import COORDINATE_LIMIT, PLAN_ANGLE_LIMIT
 from stick_mj.jsonfile import read_json
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route, route_from_dict
@@ -245,15 +246,18 @@ def plan_from_dict(data: object, source: str = "<plan>") -> Plan:
         raise PlanFileError(str(exc)) from None
 
     control_dt = data["control_dt"]
-    if isinstance(control_dt, bool) or not isinstance(control_dt, (int, float)) or not 0 < control_dt < math.inf:
+    if isinstance(control_dt, bool) or not isinstance(control_dt, (int, float)) or not 0 < control_dt <= 1e300:
         raise field_error(PlanFileError, source, "control_dt", control_dt, "must be a positive finite number (s)")
+    if not math.isclose(control_dt, agent.control_dt, rel_tol=1e-9):
+        raise field_error(PlanFileError, source, "control_dt", control_dt,
+                          f"must be the plan's agent's control_dt {agent.control_dt} (poses are its ticks)")
 
     trajectory = data["trajectory"]
     if not isinstance(trajectory, dict):
         raise field_error(PlanFileError, source, "trajectory", trajectory, "must be an object with q and root")
     n = agent.n_links
-    q = _matrix(trajectory.get("q"), n, source, "trajectory.q", f"{n} joint angles (rad)")
-    root = _matrix(trajectory.get("root"), 2, source, "trajectory.root", "[x, z] (m)")
+    q = _matrix(trajectory.get("q"), n, source, "trajectory.q", f"{n} joint angles (rad)", PLAN_ANGLE_LIMIT)
+    root = _matrix(trajectory.get("root"), 2, source, "trajectory.root", "[x, z] (m)", COORDINATE_LIMIT)
     if len(q) != len(root):
         raise field_error(PlanFileError, source, "trajectory.root", f"{len(root)} rows",
                           f"needs one row per pose ({len(q)}, as trajectory.q)")
@@ -272,15 +276,16 @@ def plan_from_dict(data: object, source: str = "<plan>") -> Plan:
     return Plan(agent, route, float(control_dt), q, root, events, meta, source)
 
 
-def _matrix(rows: object, width: int, source: str, where: str, what: str) -> np.ndarray:
+def _matrix(rows: object, width: int, source: str, where: str, what: str, limit: float) -> np.ndarray:
     if not isinstance(rows, list):
         raise field_error(PlanFileError, source, where, rows, f"must be a list of rows of {what}")
     for i, row in enumerate(rows):
         if not isinstance(row, list) or len(row) != width:
             raise field_error(PlanFileError, source, f"{where}[{i}]", row, f"must be {what}")
         for j, x in enumerate(row):
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                raise field_error(PlanFileError, source, f"{where}[{i}][{j}]", x, "must be a finite number")
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not -limit <= x <= limit:  # NaN fails too
+                raise field_error(PlanFileError, source, f"{where}[{i}][{j}]", x,
+                                  f"must be a finite number in [{-limit:g}, {limit:g}]")
     return np.array(rows, dtype=float).reshape(len(rows), width)
 
 

@@ -37,6 +37,7 @@ from torch import nn
 from stick_mj.agents import Agent
 from stick_mj.atomic import atomic_path
 from stick_mj.exceptions import PolicyError, field_error
+from stick_mj.io_policy import LENGTH_RANGE, MAX_LINKS, WEIGHT_LIMIT, check_number, read_input
 
 FORMAT = "stick_mj.neck_policy/1"
 ACTIVATIONS = ("relu", "leaky_relu")
@@ -44,6 +45,8 @@ LEAKY_SLOPE = 0.1
 """Negative slope of the original's LeakyReLU."""
 HIDDEN = (16, 16)
 HOLDING_SIDES = ("left", "right")
+MAX_WEIGHTS_BYTES = 2**20
+"""Largest weights file read, bytes (a 6-16-16-2 network is about 4.4 kB)."""
 POLICIES_DIR = Path(__file__).resolve().parent.parent / "assets" / "policies"
 """Where the shipped weights live: ``left.safetensors`` and ``right.safetensors``."""
 
@@ -246,8 +249,7 @@ class NeckPolicy:
         from safetensors import safe_open
 
         source = str(path)
-        if not Path(path).is_file():
-            raise field_error(PolicyError, source, "file", source, "no such file")
+        read_input(path, PolicyError, source, limit=MAX_WEIGHTS_BYTES)  # a regular file of sane size
         try:
             with safe_open(source, framework="pt") as f:
                 meta = f.metadata() or {}
@@ -274,8 +276,14 @@ class NeckPolicy:
                 ) from None
         for key in ("holding_lengths", "reaching_lengths"):
             v = values[key]
-            if not (isinstance(v, list) and v and all(isinstance(x, (int, float)) and x > 0 for x in v)):
+            if not (isinstance(v, list) and 0 < len(v) <= MAX_LINKS):
                 raise field_error(PolicyError, source, f"metadata.{key}", v, "must be a list of positive lengths")
+            for i, x in enumerate(v):
+                check_number(x, PolicyError, source, f"metadata.{key}[{i}]", *LENGTH_RANGE, "m")
+        if values["seed"] is not None and (isinstance(values["seed"], bool) or not isinstance(values["seed"], int)):
+            raise field_error(PolicyError, source, "metadata.seed", values["seed"], "must be a whole number or null")
+        if values["score"] is not None:
+            check_number(values["score"], PolicyError, source, "metadata.score", -1e300, 1e300)
         n_in = len(values["holding_lengths"]) + len(values["reaching_lengths"]) + 2
         net = NeckMLP(n_in, activation)
         expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}
@@ -289,6 +297,9 @@ class NeckPolicy:
         theta = net.flat()
         if not np.all(np.isfinite(theta)):
             raise field_error(PolicyError, source, "tensors", "non-finite", "weights must be finite")
+        if np.abs(theta).max() > WEIGHT_LIMIT:
+            raise field_error(PolicyError, source, "tensors", float(np.abs(theta).max()),
+                              f"weights must lie in [{-WEIGHT_LIMIT:g}, {WEIGHT_LIMIT:g}]")
         score = values["score"]
         return cls(
             holding=side,

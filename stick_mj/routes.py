@@ -19,6 +19,7 @@ from pathlib import Path
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
+from stick_mj.io_policy import COORDINATE_LIMIT, MAX_HOLDS, MAX_SEQUENCE, check_name, check_number
 from stick_mj.jsonfile import read_json
 
 ROUTES_DIR = Path(__file__).resolve().parent.parent / "assets" / "routes"
@@ -87,25 +88,25 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
     for key in ("name", "holds", "start", "sequence"):
         if key not in data:
             raise field_error(RouteError, source, key, None, "is required")
-    name = data["name"]
-    if not isinstance(name, str) or not name:
-        raise field_error(RouteError, source, "name", name, "must be a non-empty string")
+    name = check_name(data["name"], RouteError, source, "name")
 
     holds_data = data["holds"]
     if not isinstance(holds_data, dict) or not holds_data:
         raise field_error(RouteError, source, "holds", holds_data, "must be a non-empty object of id: [x, z]")
+    if len(holds_data) > MAX_HOLDS:
+        raise field_error(RouteError, source, "holds", f"{len(holds_data)} holds", f"a route has at most {MAX_HOLDS}")
     holds: dict[str, tuple[float, float]] = {}
     for hold_id, pos in holds_data.items():
-        where = f"holds.{hold_id}"
         if not hold_id:
             raise field_error(RouteError, source, "holds", hold_id, "hold ids must be non-empty")
+        check_name(hold_id, RouteError, source, "holds (id)")
+        where = f"holds.{hold_id}"
         if not isinstance(pos, list) or len(pos) != 2:
             raise field_error(RouteError, source, where, pos, "must be [x, z]")
         for axis, x in zip("xz", pos, strict=True):
-            if isinstance(x, bool) or not isinstance(x, (int, float)):
-                raise field_error(RouteError, source, f"{where}.{axis}", x, "must be a number")
-            if not math.isfinite(x):
+            if isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isfinite(x):
                 raise field_error(RouteError, source, f"{where}.{axis}", x, "must be finite")
+            check_number(x, RouteError, source, f"{where}.{axis}", -COORDINATE_LIMIT, COORDINATE_LIMIT, "m")
         holds[hold_id] = (float(pos[0]), float(pos[1]))
 
     start_data = data["start"]
@@ -113,6 +114,7 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
         raise field_error(RouteError, source, "start", start_data, "must be a non-empty object of effector: hold id")
     start: dict[str, str] = {}
     for effector, hold_id in start_data.items():
+        check_name(effector, RouteError, source, "start (effector)")
         if not isinstance(hold_id, str) or hold_id not in holds:
             raise field_error(RouteError, source, f"start.{effector}", hold_id, "unknown hold id")
         start[effector] = hold_id
@@ -120,6 +122,9 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
     sequence_data = data["sequence"]
     if not isinstance(sequence_data, list) or not sequence_data:
         raise field_error(RouteError, source, "sequence", sequence_data, "must be a non-empty list of hold ids")
+    if len(sequence_data) > MAX_SEQUENCE:
+        raise field_error(RouteError, source, "sequence", f"{len(sequence_data)} holds",
+                          f"a route's sequence has at most {MAX_SEQUENCE}")
     for i, hold_id in enumerate(sequence_data):
         if not isinstance(hold_id, str) or hold_id not in holds:
             raise field_error(RouteError, source, f"sequence[{i}]", hold_id, "unknown hold id")
