@@ -1,7 +1,5 @@
 """``python -m stick_mj``: the ``stick-mj`` command line."""
 
-import sys
+from stick_mj.cli import entry
 
-from stick_mj.cli import main
-
-sys.exit(main())
+entry()

@@ -275,5 +275,10 @@ def main(argv: list[str] | None = None) -> int:
             return interrupt.exit_code(exc)
 
 
+def entry() -> None:
+    """The console script: :func:`main`, then exit with its code."""
+    interrupt.exit_now(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

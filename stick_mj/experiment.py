@@ -28,10 +28,10 @@ from __future__ import annotations
 import csv
 import io
 import math
+import multiprocessing
 import os
 import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +39,7 @@ import numpy as np
 
 from stick_mj.atomic import atomic_path, write_text
 from stick_mj.exceptions import PlannerError, StickMjError, field_error
+from stick_mj.interrupt import worker_signals
 from stick_mj.io_policy import make_output_dir
 
 BACKENDS = ("kinematic", "physics")
@@ -183,6 +184,10 @@ def run_job(job: Job) -> dict:
     }
 
 
+def _indexed_job(item: tuple[int, Job]) -> tuple[int, dict]:
+    return item[0], run_job(item[1])
+
+
 def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
              backends: Sequence[str] | None = None) -> tuple[list[Job], list[str]]:
     """The jobs of an experiment, and notes on configurations left out.
@@ -246,10 +251,11 @@ def run_experiment(jobs: Sequence[Job], workers: int | None = None, progress: bo
                 if bar is not None:
                     bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
-                for future in as_completed(futures):
-                    rows[futures[future]] = future.result()
+            # the workers ignore SIGINT: on Ctrl-C (or SIGTERM) only this process unwinds, and
+            # leaving the block terminates the pool (pending runs dropped, workers reaped)
+            with multiprocessing.get_context("fork").Pool(workers, initializer=worker_signals) as pool:
+                for i, row in pool.imap_unordered(_indexed_job, list(enumerate(jobs))):
+                    rows[i] = row
                     if bar is not None:
                         bar.update()
     finally:

@@ -4,14 +4,17 @@
 clean-up written for Ctrl-C, temporary files, workers, encoders, runs for a scheduler's or
 ``timeout``'s SIGTERM too). Only the first signal raises: a second one during the clean-up is
 remembered but does not cut it short. :func:`exit_code` is ``128 + signal``: 130 for SIGINT,
-143 for SIGTERM. Worker processes call :func:`worker_signals`: they ignore SIGINT (the parent
-handles Ctrl-C and stops them) and die on SIGTERM.
+143 for SIGTERM; :func:`exit_now` ends the process with it. Worker processes call
+:func:`worker_signals`: they ignore SIGINT (the parent handles Ctrl-C and stops them) and die
+on SIGTERM.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 from collections.abc import Iterator
 
 _received: list[int] = []
@@ -55,3 +58,14 @@ def worker_signals() -> None:
     """In a worker process: ignore SIGINT, die on SIGTERM (undo :func:`handled` after a fork)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def exit_now(code: int) -> None:
+    """Exit with ``code``; after an interrupt (``code >= 128``: every output and worker is
+    already cleaned up) without the interpreter's teardown, which takes a second or more once
+    torch is imported, so a stopped command ends at once."""
+    if code < 128:
+        sys.exit(code)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -32,7 +32,6 @@ import dataclasses  # noqa: E402
 import io  # noqa: E402
 import json  # noqa: E402
 import multiprocessing  # noqa: E402
-import signal  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
@@ -41,10 +40,14 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from stick_mj import interrupt  # noqa: E402
 from stick_mj.agents import load_agent  # noqa: E402
 from stick_mj.atomic import write_text  # noqa: E402
 from stick_mj.cem import CEM  # noqa: E402
-from stick_mj.exceptions import PolicyError, StickMjError, field_error  # noqa: E402
+from stick_mj.exceptions import PolicyError, StickMjError, field_error, one_line  # noqa: E402
+from stick_mj.interrupt import worker_signals  # noqa: E402
+from stick_mj.io_policy import SEED_RANGE, WORKERS_RANGE, make_output_dir  # noqa: E402
+from stick_mj.jsonfile import read_json  # noqa: E402
 from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator  # noqa: E402
 from stick_mj.policy import ACTIVATIONS, HOLDING_SIDES, NeckPolicy, arm_lengths, n_params  # noqa: E402
 
@@ -77,6 +80,13 @@ class Args:
     validation_episodes: int = field(default=200, metadata={"help": "held-out episodes scoring the final mean"})
     progress: bool = field(default=True, metadata={"help": "show a progress bar (--no-progress to hide)"})
 
+
+INT_RANGES = {"generations": (1, 1_000_000), "batch_size": (2, 10_000), "episodes": (1, 10_000),
+              "ticks": (1, 100_000), "samples": (1, 1_000_000), "workers": WORKERS_RANGE,
+              "seed": SEED_RANGE, "checkpoint_every": (1, 1_000_000), "validation_episodes": (1, 100_000)}
+"""Ranges of the whole-number arguments (closed)."""
+FLOAT_RANGES = {"elite_frac": (0.0, 1.0, True), "initial_std": (0.0, 1e3, True), "noise_factor": (0.0, 1e3, False)}
+"""Ranges of the real arguments: (lo, hi, whether lo is excluded)."""
 
 # arguments a resumed run may change; every other one must match the checkpoint
 RESUMABLE = {"generations", "workers", "out", "resume", "checkpoint_every", "progress"}
@@ -112,21 +122,27 @@ def check_args(args: Args) -> None:
         raise bad("init", f"must be one of {', '.join(INITS)}")
     if args.activation not in ACTIVATIONS:
         raise bad("activation", f"must be one of {', '.join(ACTIVATIONS)}")
-    for name in ("generations", "episodes", "ticks", "samples", "workers", "checkpoint_every", "validation_episodes"):
-        if getattr(args, name) < 1:
-            raise bad(name, "must be at least 1")
-    if args.batch_size < 2:
-        raise bad("batch_size", "must be at least 2")
-    if not 0 < args.elite_frac <= 1:
-        raise bad("elite_frac", "must be in (0, 1]")
-    if not args.initial_std > 0:
-        raise bad("initial_std", "must be positive")
-    if not args.noise_factor >= 0:
-        raise bad("noise_factor", "must be non-negative")
+    for name, (lo, hi) in INT_RANGES.items():
+        value = getattr(args, name)
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            raise bad(name, f"must be a whole number from {lo} to {hi}")
+    for name, (lo, hi, lo_open) in FLOAT_RANGES.items():
+        value = getattr(args, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value <= hi \
+                or not (lo < value if lo_open else lo <= value):
+            raise bad(name, f"must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+    if not isinstance(args.agent, str):
+        raise bad("agent", "must be a preset name or a file")
 
 
 def args_to_json(args: Args) -> dict:
     return {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()}
+
+
+def policy_args(args: Args) -> dict:
+    """The training arguments a weights file records: all but the output folder, a local path
+    that says nothing about the network."""
+    return {k: v for k, v in args_to_json(args).items() if k != "out"}
 
 
 # --- evaluation, in the main process or in workers ----------------------------------------
@@ -136,15 +152,20 @@ def make_evaluator(args: Args) -> NeckEvaluator:
                          EpisodeConfig(ticks=args.ticks, samples=args.samples))
 
 
-def _serve(conn: Connection, evaluator: NeckEvaluator) -> None:
+def _serve(conn: Connection, evaluator: NeckEvaluator, parent_end: Connection) -> None:
     """A worker: score each ``(thetas, episode_seed, sample_seed, n_episodes)`` it is sent
-    until it is sent ``None``; reply ``(True, scores)`` or ``(False, exception)``."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
-    while (job := conn.recv()) is not None:
-        try:
-            conn.send((True, evaluator.score_seeded(*job)))
-        except Exception as exc:  # noqa: BLE001 - handed to the main process, which raises it
-            conn.send((False, exc))
+    until it is sent ``None`` or the main process is gone; reply ``(True, scores)`` or
+    ``(False, exception)``."""
+    worker_signals()  # Ctrl-C and SIGTERM are the main process's to handle
+    parent_end.close()  # the fork's copy: with it open, the main process's exit would never reach recv
+    try:
+        while (job := conn.recv()) is not None:
+            try:
+                conn.send((True, evaluator.score_seeded(*job)))
+            except Exception as exc:  # noqa: BLE001 - handed to the main process, which raises it
+                conn.send((False, exc))
+    except (EOFError, OSError):  # the main process ended
+        pass
     conn.close()
 
 
@@ -162,12 +183,16 @@ class Scorer:
         self.evaluator = make_evaluator(args)
         self.workers: list[tuple[multiprocessing.process.BaseProcess, Connection]] = []
         ctx = multiprocessing.get_context("fork")  # workers start in milliseconds, modules shared
-        for _ in range(args.workers - 1):
-            mine, theirs = ctx.Pipe()
-            proc = ctx.Process(target=_serve, args=(theirs, self.evaluator), daemon=True)
-            proc.start()
-            theirs.close()
-            self.workers.append((proc, mine))
+        try:
+            for _ in range(args.workers - 1):
+                mine, theirs = ctx.Pipe()
+                proc = ctx.Process(target=_serve, args=(theirs, self.evaluator, mine), daemon=True)
+                proc.start()
+                theirs.close()
+                self.workers.append((proc, mine))
+        except BaseException:  # an interrupt while forking: stop the ones started
+            self.close()
+            raise
 
     def __call__(self, thetas: np.ndarray, episode_seed: list[int], sample_seed: list[int],
                  n_episodes: int) -> np.ndarray:
@@ -210,12 +235,12 @@ def save_checkpoint(path: Path, args: Args, cem_state: dict, rows: list[dict]) -
 
 def load_checkpoint(path: Path) -> dict:
     source = str(path)
+    if not path.exists() and not path.is_symlink():
+        raise field_error(PolicyError, source, "file", source, "no checkpoint to resume from")
     try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise field_error(PolicyError, source, "file", source, "no checkpoint to resume from") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise field_error(PolicyError, source, "file", source, f"unreadable checkpoint ({exc})") from None
+        data = read_json(path, PolicyError, source)
+    except PolicyError as exc:
+        raise PolicyError(f"unreadable checkpoint: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise field_error(PolicyError, source, "format", data.get("format") if isinstance(data, dict) else data,
                           f"expected {CHECKPOINT_FORMAT!r}")
@@ -314,19 +339,27 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
         rows = [r for r in checkpoint["log"] if r["generation"] < cem.generation]
     else:
         cem = initial_cem(args, size)
-    args.out.mkdir(parents=True, exist_ok=True)
-
-    from tqdm import tqdm
+    make_output_dir(args.out, "--out")
 
     scorer = Scorer(args)
+    try:
+        return _run(args, cem, rows, scorer, checkpoint_path, hl, rl)
+    finally:
+        scorer.close()  # also on an error or an interrupt: no worker is left running
+
+
+def _run(args: Args, cem: CEM, rows: list[dict], scorer: Scorer, checkpoint_path: Path,
+         hl: tuple[float, ...], rl: tuple[float, ...]) -> NeckPolicy:
+    from tqdm import tqdm
+
     rerun_log = RerunLog(args.out / "log.rrd", f"stick_mj_cem_neck_{args.holding}")
-    for row in rows:
-        rerun_log.log(row)
-    csv_log = CsvLog(args.out / "log.csv", rows)
     state = cem.state_dict()
     bar = tqdm(total=args.generations, initial=cem.generation, desc=f"cem {args.holding}", unit="gen",
                disable=not args.progress, dynamic_ncols=True)
     try:
+        for row in rows:
+            rerun_log.log(row)
+        csv_log = CsvLog(args.out / "log.csv", rows)
         while cem.generation < args.generations:
             g = cem.generation
             state = cem.state_dict()  # what Ctrl-C saves: the run as of the last whole generation
@@ -348,7 +381,6 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
     except KeyboardInterrupt:
         save_checkpoint(checkpoint_path, args, state, rows)
         scorer.close()
-        bar.close()
         print(f"interrupted: checkpoint at generation {state['generation']} in {checkpoint_path}", file=sys.stderr)
         raise
     finally:
@@ -359,25 +391,26 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
                                                args.validation_episodes)
     scorer.close()
     policy = NeckPolicy(args.holding, hl, rl, cem.mu, args.activation, seed=args.seed, score=float(validation[0]),
-                        training_args=args_to_json(args))
+                        training_args=policy_args(args))
     policy.save(args.out / f"{args.holding}.safetensors")
     return policy
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        args, given = parse_args(argv)
-        start = time.perf_counter()
-        policy = train(args, given)
-    except StickMjError as exc:
-        print(f"train.cem_neck: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    with interrupt.handled():  # SIGTERM as Ctrl-C: checkpoint saved, workers stopped
+        try:
+            args, given = parse_args(argv)
+            start = time.perf_counter()
+            policy = train(args, given)
+        except StickMjError as exc:
+            print(f"train.cem_neck: error: {one_line(str(exc))}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:
+            return interrupt.exit_code(exc)
     print(f"wrote {args.out / (policy.holding + '.safetensors')}: validation score {policy.score:.1f} "
           f"in {time.perf_counter() - start:.1f} s")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    interrupt.exit_now(main())
