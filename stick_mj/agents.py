@@ -39,6 +39,7 @@ from stick_mj.io_policy import (
     RATE_RANGE,
     check_name,
     check_number,
+    path_exists,
 )
 from stick_mj.jsonfile import read_json
 
@@ -321,7 +322,7 @@ def load_agent(name_or_path: str | Path) -> Agent:
                               f"chain:N needs a whole number N from 1 to {MAX_LINKS}")
         return chain_n(int(tail))
     path = Path(text)
-    if path.suffix != ".json" and not path.exists():
+    if path.suffix != ".json" and not path_exists(path):
         known = ", ".join([*PRESETS, "chain:N"])
         raise field_error(AgentError, "--agent", "agent", text, f"unknown preset (known: {known}) and no such file")
     return agent_from_file(path)

@@ -69,7 +69,7 @@ MAX_SEQUENCE = 10_000
 
 # ranges of command-line numbers
 SEED_RANGE = (0, 2**32 - 1)
-WORKERS_RANGE = (1, 256)
+WORKERS_RANGE = (1, 1024)
 FPS_RANGE = (1, 240)
 TICKS_RANGE = (1, 10_000_000)
 SEEDS_RANGE = (1, 100_000)
@@ -101,7 +101,7 @@ def check_number(value: object, error: type[StickMjError], source: str, field: s
     try:
         x = float(value)
     except OverflowError:  # an int beyond the float range
-        x = math.copysign(math.inf, value)
+        x = math.inf if value > 0 else -math.inf
     if not lo <= x <= hi:
         raise field_error(error, source, field, value, f"must be in [{lo:g}, {hi:g}]{unit and ' ' + unit}")
     return x
@@ -231,6 +231,15 @@ def _check_parent(p: Path, source: str) -> None:
         raise field_error(OutputError, source, "path", str(p), f"the folder {str(parent)!r} is not writable")
 
 
+def path_exists(path: str | Path) -> bool:
+    """Whether anything is at ``path``; a path no file can have (too long, a NUL) is not an error."""
+    try:
+        os.stat(path)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
 def _identity(path: Path) -> str:
     return os.path.realpath(os.path.abspath(path))
 
@@ -246,7 +255,7 @@ def check_distinct(outputs: Mapping[str, Iterable[Path]], inputs: Mapping[str, P
                 raise field_error(OutputError, flag, "path", str(p), f"is also the output of {seen[key]}")
             seen[key] = flag
     for flag, p in (inputs or {}).items():
-        if p is not None and Path(p).is_file() and _identity(Path(p)) in seen:
+        if p is not None and path_exists(p) and _identity(Path(p)) in seen:
             raise field_error(OutputError, seen[_identity(Path(p))], "path", str(p),
                               f"is the input file of {flag}: an output would overwrite it")
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
-from stick_mj.io_policy import COORDINATE_LIMIT, MAX_HOLDS, MAX_SEQUENCE, check_name, check_number
+from stick_mj.io_policy import COORDINATE_LIMIT, MAX_HOLDS, MAX_SEQUENCE, check_name, check_number, path_exists
 from stick_mj.jsonfile import read_json
 
 ROUTES_DIR = Path(__file__).resolve().parent.parent / "assets" / "routes"
@@ -64,10 +64,10 @@ def load_route(name_or_path: str | Path) -> Route:
     """A built-in route by name (``assets/routes/NAME.json``) or a route file."""
     text = str(name_or_path)
     builtin = ROUTES_DIR / f"{text}.json"
-    if "/" not in text and not text.endswith(".json") and builtin.exists():
+    if "/" not in text and not text.endswith(".json") and path_exists(builtin):
         return route_from_file(builtin, source=text)
     path = Path(text)
-    if not path.exists():
+    if not path_exists(path):
         raise field_error(
             RouteError, "--route", "route", text,
             f"no such file and no built-in route of that name (built-in: {', '.join(builtin_routes())})",
@@ -104,7 +104,7 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
         if not isinstance(pos, list) or len(pos) != 2:
             raise field_error(RouteError, source, where, pos, "must be [x, z]")
         for axis, x in zip("xz", pos, strict=True):
-            if isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isfinite(x):
+            if isinstance(x, float) and not math.isfinite(x):
                 raise field_error(RouteError, source, f"{where}.{axis}", x, "must be finite")
             check_number(x, RouteError, source, f"{where}.{axis}", -COORDINATE_LIMIT, COORDINATE_LIMIT, "m")
         holds[hold_id] = (float(pos[0]), float(pos[1]))
