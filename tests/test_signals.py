@@ -1,0 +1,141 @@
+"""SIGINT (Ctrl-C) and SIGTERM (a scheduler's or ``timeout``'s stop) on climb, check, experiment
+and training: exit 130 / 143, no temporary file left, no child process left running.
+
+Each command runs in its own session (process group); SIGINT goes to the whole group, as a
+terminal's Ctrl-C does, SIGTERM to the main process only, as ``kill`` and ``timeout`` do. The
+signal is sent once the command is at work (its handlers are installed: SIGTERM appears in the
+process's caught-signal mask, and the command's own sign of progress is there).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from stick_mj.plan import write_plan
+
+REPO = Path(__file__).resolve().parent.parent
+ENV = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
+SIGNALS = [pytest.param(signal.SIGINT, 130, id="SIGINT"), pytest.param(signal.SIGTERM, 143, id="SIGTERM")]
+
+
+def _catches_sigterm(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")), 16)
+    return bool(mask >> (signal.SIGTERM - 1) & 1)
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _group(pgid: int) -> list[int]:
+    """Processes (not zombies) of the process group ``pgid``."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            out.append(int(entry.name))
+    return out
+
+
+def _stop(cmd: list[str], cwd: Path, ready: Callable[[subprocess.Popen], bool], sig: int) -> tuple[int, str, float]:
+    proc = subprocess.Popen(cmd, cwd=cwd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not (_catches_sigterm(proc.pid) and ready(proc)):
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "the command never got to work"
+            time.sleep(0.05)
+        time.sleep(0.3)
+        start = time.monotonic()
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, sig)  # a terminal's Ctrl-C: the whole group
+        else:
+            proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        seconds = time.monotonic() - start
+        deadline = time.monotonic() + 5
+        while _group(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _group(proc.pid) == [], "a child process is still running"
+        return proc.returncode, err, seconds
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def _hidden(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.startswith(".") or p.name.endswith(".partial")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", SIGNALS)
+def test_climb_stops_cleanly(sig, code, tmp_path):
+    cmd = [sys.executable, "-m", "stick_mj", "climb", "--video", "v.mp4", "--rerun", "r.rrd", "--summary", "s.json",
+           "--plan", "p.json"]
+    rc, err, _ = _stop(cmd, tmp_path, lambda p: any(x.name.startswith(".v.mp4.") for x in tmp_path.iterdir()), sig)
+    assert rc == code, err
+    assert err.strip().splitlines()[-1] == "stick-mj: interrupted"
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", SIGNALS)
+def test_check_stops_cleanly(sig, code, tmp_path):
+    from test_plausibility import swing_plan
+
+    write_plan(swing_plan(20_000, 0.3), tmp_path / "plan.json")  # minutes of replay
+    started = []
+
+    def ready(proc: subprocess.Popen) -> bool:
+        started.append(time.monotonic())
+        return time.monotonic() - started[0] > 3.0  # imported and replaying
+
+    rc, err, _ = _stop([sys.executable, "-m", "stick_mj", "check", "plan.json", "--summary", "s.json"], tmp_path,
+                       ready, sig)
+    assert rc == code, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", SIGNALS)
+def test_experiment_stops_within_a_second(sig, code, tmp_path):
+    cmd = [sys.executable, "-m", "stick_mj", "experiment", "--seeds", "3", "--route", "short", "--out", "e",
+           "--workers", "2"]
+    rc, err, seconds = _stop(cmd, tmp_path, lambda p: len(_children(p.pid)) >= 2, sig)
+    assert rc == code, err
+    assert list(tmp_path.iterdir()) == []  # no output folder
+    assert seconds < 3.0  # ~0.1 s measured; slack for a loaded machine
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", SIGNALS)
+def test_training_stops_with_a_checkpoint(sig, code, tmp_path):
+    cmd = [sys.executable, "-m", "train.cem_neck", "--out", "t", "--generations", "100000", "--batch-size", "6",
+           "--episodes", "3", "--ticks", "15", "--samples", "300", "--workers", "2", "--no-progress"]
+    rc, err, _ = _stop(cmd, tmp_path, lambda p: (tmp_path / "t" / "log.csv").exists(), sig)
+    assert rc == code, err
+    assert "interrupted: checkpoint at generation" in err
+    assert sorted(p.name for p in (tmp_path / "t").iterdir()) == ["checkpoint.json", "log.csv", "log.rrd"]
+    assert _hidden(tmp_path) == []
