@@ -10,6 +10,7 @@ and output policy of :mod:`stick_mj.io_policy`.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -29,7 +30,7 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
-        if action.default not in (None, False, argparse.SUPPRESS) and "%(default)" not in text:
+        if all(action.default is not x for x in (None, False, argparse.SUPPRESS)) and "%(default)" not in text:
             text += " (default: %(default)s)"
         return text
 
@@ -276,8 +277,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry() -> None:
-    """The console script: :func:`main`, then exit with its code."""
-    interrupt.exit_now(main())
+    """The console script: :func:`main`, then exit with its code. Standard output that cannot
+    be written (a full disk, a closed pipe) is one line and exit code 2, as any output."""
+    try:
+        code = main()
+        sys.stdout.flush()
+    except OSError as exc:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's flush would fail again
+        print(f"stick-mj: error: standard output: cannot write: {exc.strerror or exc}", file=sys.stderr)
+        code = 2
+    interrupt.exit_now(code)
 
 
 if __name__ == "__main__":

@@ -320,7 +320,7 @@ def test_version_help_and_module_entry():
 
     parser = build_parser()
     climb_help = " ".join(parser._subparsers._group_actions[0].choices["climb"].format_help().split())
-    assert "(default: 30)" in climb_help and "(default: standard)" in climb_help
+    assert "(default: 30)" in climb_help and "(default: standard)" in climb_help and "(default: 0)" in climb_help
     assert "exit codes:" in climb_help and "130" in climb_help and " 1 " in climb_help
     assert "exit codes:" in parser.format_help()
 
