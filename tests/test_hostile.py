@@ -223,9 +223,21 @@ CASES = [
     ("training elite fraction nan", lambda d: ["train", "--elite-frac", "nan", "--out", "t"], "--elite-frac"),
     ("training agent a FIFO", lambda d: (os.mkfifo(d / "a.json"), ["train", "--agent", "a.json", "--out", "t"])[1],
      "FIFO"),
+    ("training checkpoint of a bad optimiser state", lambda d: _checkpoint(d, cem={"mu": "x"}), "cem"),
+    ("training checkpoint of bad log rows", lambda d: _checkpoint(d, log=[5]), "log[0]"),
+    ("training checkpoint of infinite means", lambda d: _checkpoint(d, cem={"mu": [1e400] * 418}), "cem"),
     ("training resume from a FIFO", lambda d: ((d / "t").mkdir(), os.mkfifo(d / "t" / "checkpoint.json"),
                                                 ["train", "--resume", "--out", "t"])[2], "FIFO"),
 ]
+
+
+def _checkpoint(d: Path, **fields) -> list[str]:
+    from train.cem_neck import CHECKPOINT_FORMAT, Args, args_to_json
+
+    (d / "t").mkdir()
+    data = {"format": CHECKPOINT_FORMAT, "args": args_to_json(Args(out=Path("t"))), "cem": {}, "log": []} | fields
+    (d / "t" / "checkpoint.json").write_text(json.dumps(data))
+    return ["train", "--resume", "--out", "t"]
 
 
 def _mk(path: Path) -> Path:

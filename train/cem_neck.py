@@ -244,10 +244,31 @@ def load_checkpoint(path: Path) -> dict:
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise field_error(PolicyError, source, "format", data.get("format") if isinstance(data, dict) else data,
                           f"expected {CHECKPOINT_FORMAT!r}")
-    for key in ("args", "cem", "log"):
+    for key, kind, name in (("args", dict, "object"), ("cem", dict, "object"), ("log", list, "list")):
         if key not in data:
             raise field_error(PolicyError, source, key, None, "missing")
+        if not isinstance(data[key], kind):
+            raise field_error(PolicyError, source, key, data[key], f"must be a JSON {name}")
+    for i, row in enumerate(data["log"]):
+        if not isinstance(row, dict) or set(row) != set(LOG_FIELDS) or isinstance(row["generation"], bool) \
+                or not isinstance(row["generation"], int):
+            raise field_error(PolicyError, source, f"log[{i}]", row, f"must be a row of {', '.join(LOG_FIELDS)}")
     return data
+
+
+def checkpoint_cem(state: dict, size: int, source: str) -> CEM:
+    """The optimiser a checkpoint holds, checked: ``size`` finite means and positive finite sigmas."""
+    try:
+        cem = CEM.from_state_dict(state)
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        raise field_error(PolicyError, source, "cem", type(exc).__name__, f"not an optimiser state ({exc})") from None
+    if cem.mu.shape != (size,) or cem.sigma.shape != (size,):
+        raise field_error(PolicyError, source, "cem.mu", cem.mu.size, f"the network needs {size}")
+    if not (np.all(np.isfinite(cem.mu)) and np.all(np.isfinite(cem.sigma)) and np.all(cem.sigma >= 0)):
+        raise field_error(PolicyError, source, "cem", "mu/sigma", "must be finite (sigma non-negative)")
+    if cem.generation < 0:
+        raise field_error(PolicyError, source, "cem.generation", cem.generation, "must be non-negative")
+    return cem
 
 
 def resumed_args(args: Args, given: set[str], checkpoint: dict, source: str) -> Args:
@@ -333,9 +354,7 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
     hl, rl = arm_lengths(agent, args.holding)
     size = n_params(len(hl) + len(rl) + 2)
     if args.resume:
-        cem = CEM.from_state_dict(checkpoint["cem"])
-        if cem.mu.size != size:
-            raise field_error(PolicyError, str(checkpoint_path), "cem.mu", cem.mu.size, f"the network needs {size}")
+        cem = checkpoint_cem(checkpoint["cem"], size, str(checkpoint_path))
         rows = [r for r in checkpoint["log"] if r["generation"] < cem.generation]
     else:
         cem = initial_cem(args, size)
