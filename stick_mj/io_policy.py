@@ -240,14 +240,20 @@ def path_exists(path: str | Path) -> bool:
     return True
 
 
-def _identity(path: Path) -> str:
-    return os.path.realpath(os.path.abspath(path))
+def _identity(path: Path) -> str | tuple[int, int]:
+    """What makes two paths one file: its device and inode if it exists (hard links too), else
+    the resolved path."""
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return os.path.realpath(os.path.abspath(path))
+    return st.st_dev, st.st_ino
 
 
 def check_distinct(outputs: Mapping[str, Iterable[Path]], inputs: Mapping[str, Path] | None = None) -> None:
     """Raise :class:`OutputError` if two outputs (flag -> the files it writes) name the same
     file, or an output names one of the ``inputs`` (flag -> file)."""
-    seen: dict[str, str] = {}
+    seen: dict[str | tuple[int, int], str] = {}
     for flag, paths in outputs.items():
         for p in paths:
             key = _identity(p)
