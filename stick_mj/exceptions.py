@@ -42,6 +42,10 @@ class ViewerError(StickMjError, RuntimeError):
     """The live viewer cannot run (no display) or was given a bad option."""
 
 
+class OutputError(StickMjError, ValueError):
+    """An output path breaks the output policy (stick_mj.io_policy) or cannot be written."""
+
+
 def one_line(text: str) -> str:
     """``text`` with line breaks and other unprintable characters escaped, so it stays one line."""
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)

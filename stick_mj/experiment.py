@@ -28,10 +28,10 @@ from __future__ import annotations
 import csv
 import io
 import math
+import multiprocessing
 import os
 import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,9 +39,13 @@ import numpy as np
 
 from stick_mj.atomic import atomic_path, write_text
 from stick_mj.exceptions import PlannerError, StickMjError, field_error
+from stick_mj.interrupt import worker_signals
+from stick_mj.io_policy import make_output_dir
 from stick_mj.rules import wrap
 
 BACKENDS = ("kinematic", "physics")
+OUTPUT_NAMES = ("runs.csv", "table.csv", "table.md", "experiments.png")
+"""The files an experiment writes into its output folder."""
 
 
 FIXED_NECK_OFFSET = (0.3, -0.1)
@@ -210,6 +214,10 @@ def run_job(job: Job) -> dict:
     }
 
 
+def _indexed_job(item: tuple[int, Job]) -> tuple[int, dict]:
+    return item[0], run_job(item[1])
+
+
 def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
              backends: Sequence[str] | None = None, grip: GripSetting | None = None) -> tuple[list[Job], list[str]]:
     """The jobs of an experiment, and notes on configurations left out.
@@ -270,10 +278,11 @@ def run_experiment(jobs: Sequence[Job], workers: int | None = None, progress: bo
                 if bar is not None:
                     bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
-                for future in as_completed(futures):
-                    rows[futures[future]] = future.result()
+            # the workers ignore SIGINT: on Ctrl-C (or SIGTERM) only this process unwinds, and
+            # leaving the block terminates the pool (pending runs dropped, workers reaped)
+            with multiprocessing.get_context("fork").Pool(workers, initializer=worker_signals) as pool:
+                for i, row in pool.imap_unordered(_indexed_job, list(enumerate(jobs))):
+                    rows[i] = row
                     if bar is not None:
                         bar.update()
     finally:
@@ -382,8 +391,8 @@ def _csv(rows: Sequence[dict], fields: Sequence[str]) -> str:
 def write_outputs(rows: Sequence[dict], out: Path, header: str) -> list[Path]:
     """runs.csv, table.csv, table.md (with ``header`` above the table) and experiments.png."""
     table = aggregate(rows)
-    out = Path(out)
-    paths = [out / "runs.csv", out / "table.csv", out / "table.md", out / "experiments.png"]
+    out = make_output_dir(out)
+    paths = [out / name for name in OUTPUT_NAMES]
     write_text(paths[0], _csv(rows, RUN_FIELDS))
     write_text(paths[1], _csv(table, TABLE_FIELDS))
     write_text(paths[2], header + "\n\n" + markdown_table(table))

@@ -49,9 +49,9 @@ import numpy as np
 from stick_mj.agents import Agent
 from stick_mj.climb import _goal, _reached_points, make_follower, route_points
 from stick_mj.exceptions import ViewerError, field_error
+from stick_mj.follower import RouteFollower
 from stick_mj.keymap import GOAL_STEP, KEYS, SPEEDS
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
-from stick_mj.follower import RouteFollower
 from stick_mj.render import CAMERAS, Overlay, decorate
 from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, SceneOptions
