@@ -52,8 +52,12 @@ def test_live_viewer_draws_pauses_and_steers():
         try:
             lines = Lines(proc)
             lines.wait(r"ready t=0\.000 paused", timeout=180)
-            time.sleep(2.0)  # a few frames drawn
-            window = xd.screenshot()[: xd.height * 2 // 3, : xd.width * 2 // 3]  # GLFW's default window
+            deadline = time.monotonic() + 60
+            while True:  # the first frames take a while in software GL
+                time.sleep(1.0)
+                window = xd.screenshot()[: xd.height * 2 // 3, : xd.width * 2 // 3]  # GLFW's default window
+                if link_pixels(window) > 200 or time.monotonic() > deadline:
+                    break
             assert window.std() > 10 and link_pixels(window) > 200, "the agent is not drawn"
             wall_before = wall_pixels(window)
 
