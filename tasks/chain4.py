@@ -52,13 +52,13 @@ class Physics(climbing.Physics):
         return float(np.sum(q[~self.rooting().first_joint]))
 
 
-@SUITE.add("benchmarking", "easy", "no_reward_visualization")
+@SUITE.add("benchmarking", "easy")
 def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
     """Grab one randomly placed reachable hold from the start hold."""
     agent = chain4()
     return climbing.environment(agent, climbing.reach_route(agent, REACH_REGION),
                                 climbing.reach_layout(agent, REACH_REGION), time_limit, random,
-                                environment_kwargs, Physics)
+                                environment_kwargs, Physics, reward_target="goal")
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")

@@ -331,10 +331,12 @@ class Climb(base.Task):
     """
 
     def __init__(self, route: Route, layout: Callable[[np.random.RandomState], dict] | None = None,
-                 random: int | np.random.RandomState | None = None):
+                 random: int | np.random.RandomState | None = None, reward_colours: bool = False):
         self._route = route
         self._layout = layout
         self._progress = 0
+        self._reward_colours = reward_colours
+        self._observation_spec: collections.OrderedDict | None = None
         super().__init__(random=random)
 
     @property
@@ -343,13 +345,15 @@ class Climb(base.Task):
 
     @property
     def visualize_reward(self) -> bool:
-        return False
+        return self._visualize_reward
 
     @visualize_reward.setter
     def visualize_reward(self, value: bool) -> None:
-        # dm_control recolours materials named self/effector/target; these scenes have none
-        if value:
-            raise ValueError("climbing tasks do not visualise the reward (tag no_reward_visualization)")
+        if not isinstance(value, bool):
+            raise ValueError(f"visualize_reward must be a bool, got {type(value).__name__}")
+        if value and not self._reward_colours:
+            raise ValueError(f"{self._route.name}: the task does not visualise its reward (no_reward_visualization)")
+        self._visualize_reward = value
 
     @property
     def progress(self) -> int:
@@ -361,8 +365,20 @@ class Climb(base.Task):
         return self._progress >= len(self._route.sequence)
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
-        return specs.BoundedArray(shape=(physics.model.nu,), dtype=float, minimum=-1.0, maximum=1.0,
-                                  name="\t".join(physics.model.id2name(i, "actuator") for i in range(physics.model.nu)))
+        """One float32 action in [-1, 1] per actuator (array bounds of shape ``(nu,)``, as dm_control's)."""
+        nu = physics.model.nu
+        return specs.BoundedArray(shape=(nu,), dtype=np.float32, minimum=np.full(nu, -1.0, np.float32),
+                                  maximum=np.full(nu, 1.0, np.float32),
+                                  name="\t".join(physics.model.id2name(i, "actuator") for i in range(nu)))
+
+    def observation_spec(self, physics: Physics) -> collections.OrderedDict:
+        """float64 arrays; the grip flags are bounded to [0, 1], everything else is unbounded."""
+        if self._observation_spec is None:  # shapes are the scene's: the same every episode
+            self._observation_spec = collections.OrderedDict(
+                (name, specs.BoundedArray(value.shape, value.dtype, 0.0, 1.0, name=name) if name == "grips"
+                 else specs.Array(value.shape, value.dtype, name=name))
+                for name, value in self.get_observation(physics).items())
+        return self._observation_spec
 
     def initialize_episode(self, physics: Physics) -> None:
         layout = self._layout(self.random) if self._layout is not None else self._route.holds
@@ -442,14 +458,62 @@ class Climb(base.Task):
         return None
 
 
+class Environment(control.Environment):
+    """``control.Environment`` whose flat observation spec is the flattened task spec.
+
+    dm_control uses a task's ``observation_spec`` as it is even with ``flat_observation``;
+    the climbing task's spec is per key (for the grip bounds), so the flat one is built here.
+    """
+
+    def observation_spec(self) -> collections.OrderedDict:
+        spec = self._task.observation_spec(self._physics)
+        if not self._flat_observation:
+            return spec
+        size = sum(int(np.prod(s.shape)) for s in spec.values())
+        key = control.FLAT_OBSERVATION_KEY
+        return collections.OrderedDict([(key, specs.Array((size,), np.float64, name=key))])
+
+
+REWARD_MATERIALS = {"self": "link", "effector": "hand", "target": "hold"}
+"""dm_control's reward-coloured materials (``suite.base``) and the scene material each replaces."""
+REWARD_HIGHLIGHT = {"self": (0.3, 0.75, 0.45, 1.0), "effector": (1.0, 0.8, 0.2, 1.0), "target": (1.0, 0.85, 0.1, 1.0)}
+
+
+def colour_by_reward(scene: Scene, target: str) -> None:
+    """Give ``scene`` dm_control's reward materials: links ``self``, hands ``effector``, hold ``target``.
+
+    Each material and its ``_default`` have the colour of the scene material it replaces
+    (so nothing looks different until the reward is visualised); ``_highlight`` is the
+    colour at reward 1 (``suite.base`` blends by ``reward ** 4``). Only materials change, so
+    every element id (and every index the :class:`Scene` holds) stays as it was.
+    """
+    spec = scene.spec
+    for name, replaced in REWARD_MATERIALS.items():
+        rgba = np.array(spec.material(replaced).rgba)
+        for suffix, colour in (("", rgba), ("_default", rgba), ("_highlight", REWARD_HIGHLIGHT[name])):
+            spec.add_material(name=name + suffix, rgba=colour)
+    for geom in spec.geoms:
+        if geom.material in ("link", "hand"):
+            geom.material = "self" if geom.material == "link" else "effector"
+    spec.geom(f"hold/{target}").material = "target"
+    scene.model = spec.compile()
+
+
 def environment(agent: Agent, route: Route, layout: Callable[[np.random.RandomState], dict] | None,
                 time_limit: float, random: int | np.random.RandomState | None,
                 environment_kwargs: dict | None, physics_class: type[Physics] = Physics,
-                scene_options: SceneOptions | None = None) -> control.Environment:
-    """A control.Environment stepping at the agent's control rate (``agent.control_dt``)."""
-    physics = physics_class.from_scene(build_scene(agent, route, scene_options))
-    task = Climb(route, layout, random=random)
+                scene_options: SceneOptions | None = None, reward_target: str | None = None) -> Environment:
+    """An :class:`Environment` stepping at the agent's control rate (``agent.control_dt``).
+
+    ``reward_target``: the hold coloured by the reward when ``task.visualize_reward`` is on
+    (``None``: the task cannot visualise its reward).
+    """
+    scene = build_scene(agent, route, scene_options)
+    if reward_target is not None:
+        colour_by_reward(scene, reward_target)
+    physics = physics_class.from_scene(scene)
+    task = Climb(route, layout, random=random, reward_colours=reward_target is not None)
     kwargs = dict(environment_kwargs or {})
     if "n_sub_steps" not in kwargs:
         kwargs.setdefault("control_timestep", agent.control_dt)
-    return control.Environment(physics, task, time_limit=time_limit, **kwargs)
+    return Environment(physics, task, time_limit=time_limit, **kwargs)

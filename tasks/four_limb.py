@@ -54,13 +54,13 @@ class Physics(climbing.Physics):
         return self.data.site_xpos[self.scene.node_site["hip"]][[0, 2]].copy()
 
 
-@SUITE.add("benchmarking", "hard", "no_reward_visualization")
+@SUITE.add("benchmarking", "hard")
 def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
     """Grab one randomly placed reachable hold from the start hold."""
     agent = four_limb()
     return climbing.environment(agent, climbing.reach_route(agent, REACH_REGION, ARMS),
                                 climbing.reach_layout(agent, REACH_REGION, ARMS), time_limit, random,
-                                environment_kwargs, Physics)
+                                environment_kwargs, Physics, reward_target="goal")
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
