@@ -355,6 +355,10 @@ class Climb(base.Task):
             raise ValueError(f"{self._route.name}: the task does not visualise its reward (no_reward_visualization)")
         self._visualize_reward = value
 
+    def seed(self, seed: int | np.random.RandomState | None) -> None:
+        """Draw every later episode from ``seed`` (a new ``RandomState``, as the constructor's)."""
+        self._random = seed if isinstance(seed, np.random.RandomState) else np.random.RandomState(seed)
+
     @property
     def progress(self) -> int:
         """Number of holds of the sequence reached in this episode."""

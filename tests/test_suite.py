@@ -148,12 +148,13 @@ def test_docs_examples_run():
     """The examples of docs/tasks.md, as written."""
     text = (Path(__file__).resolve().parent.parent / "docs" / "tasks.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    assert len(blocks) == 2 and len(blocks[0].strip().splitlines()) <= 10
+    assert len(blocks) == 3 and len(blocks[0].strip().splitlines()) <= 10
     namespace = {}
     for block in blocks:
         exec(compile(block, "docs/tasks.md", "exec"), namespace)  # noqa: S102
     assert namespace["pixels"].shape == (240, 320, 3)
     assert namespace["finished"] and namespace["steps"] > 0
+    assert namespace["env"].observation_space.contains(namespace["obs"])
 
 
 def test_scripted_policy_starts_afresh_every_episode():

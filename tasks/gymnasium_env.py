@@ -1,0 +1,72 @@
+"""The suite as Gymnasium environments, through shimmy's dm_control compatibility env.
+
+```python
+import gymnasium as gym
+import tasks.gymnasium_env  # registers stick_mj/<domain>-<task>-v0 for every task of the suite
+
+env = gym.make("stick_mj/chain4-reach-v0")
+obs, info = env.reset(seed=0)        # the same seed, the same episode (the task's random is reseeded)
+obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+```
+
+Observations are a ``Dict`` of float64 ``Box`` es (``grips`` in [0, 1], the rest unbounded, as
+the dm_control specs say; ``gymnasium.wrappers.FlattenObservation`` makes one vector);
+actions a float32 ``Box`` in [-1, 1]. shimmy maps a ``LAST`` step with discount 0 (a fall) to
+``terminated`` and one with discount 1 to ``truncated``: the time limit, and also the finish,
+whose discount is 1 because it counts as absorbing at the maximal reward (bootstrapping from
+it is right). ``info["finished"]`` tells the finish apart. Needs the optional ``[gym]`` extra (gymnasium, shimmy).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+from shimmy.dm_control_compatibility import DmControlCompatibilityV0
+
+from tasks import suite
+
+RENDER = {"height": 240, "width": 320, "camera_id": "track"}
+"""Default ``render_kwargs`` of ``render_mode="rgb_array"``."""
+
+
+def env_id(domain: str, task: str) -> str:
+    return f"stick_mj/{domain}-{task}-v0"
+
+
+class SuiteEnv(DmControlCompatibilityV0):
+    """shimmy's compatibility env whose ``reset(seed=s)`` reseeds the task (shimmy alone only
+    reseeds its own ``np_random``, so two resets with one seed would start differently)."""
+
+    def __init__(self, domain: str, task: str, task_kwargs: dict | None = None,
+                 environment_kwargs: dict | None = None, render_mode: str | None = None,
+                 render_kwargs: dict | None = None):
+        env = suite.load(domain, task, task_kwargs, environment_kwargs)
+        kwargs = dict(RENDER, **(render_kwargs or {})) if render_mode == "rgb_array" else render_kwargs
+        super().__init__(env, render_mode=render_mode, render_kwargs=kwargs)
+
+    @property
+    def dm_env(self):
+        """The wrapped ``control.Environment``."""
+        return self._env
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self._env.task.seed(seed)
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        info["finished"] = self._env.task.finished
+        return obs, reward, terminated, truncated, info
+
+
+def register() -> None:
+    """Register ``stick_mj/<domain>-<task>-v0`` for every task (idempotent)."""
+    for domain, task in suite.ALL_TASKS:
+        if env_id(domain, task) not in gymnasium.registry:
+            gymnasium.register(env_id(domain, task), entry_point=SuiteEnv,
+                               kwargs={"domain": domain, "task": task})
+
+
+register()

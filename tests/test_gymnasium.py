@@ -1,0 +1,63 @@
+"""The Gymnasium bridge (tasks.gymnasium_env): gymnasium's own env checker on every task."""
+
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import tasks.gymnasium_env as bridge
+from tasks import climbing, suite
+
+TASKS = [pytest.param(d, t, id=f"{d}-{t}") for d, t in suite.ALL_TASKS]
+SHORT = {"time_limit": 0.2}
+
+
+@pytest.mark.parametrize("domain, task", TASKS)
+def test_env_checker_passes(domain, task):
+    env = gymnasium.make(bridge.env_id(domain, task), task_kwargs=SHORT, render_mode="rgb_array",
+                         render_kwargs={"height": 48, "width": 64})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    # the only warnings: unbounded observations (positions, angles, velocities have no bounds),
+    # and that gymnasium.make wraps the env (its checker then checks the unwrapped one)
+    allowed = ("observation space minimum value is -infinity", "observation space maximum value is infinity",
+               "is different from the unwrapped version")
+    unexpected = [str(w.message) for w in caught if not any(a in str(w.message) for a in allowed)]
+    assert not unexpected
+    assert env.action_space.dtype == np.float32 and env.action_space.shape == (env.unwrapped.dm_env.physics.model.nu,)
+    grips = env.observation_space["grips"]
+    assert np.all(grips.low == 0.0) and np.all(grips.high == 1.0)
+    env.reset(seed=0)
+    assert env.render().shape == (48, 64, 3)
+    env.close()
+
+
+def test_same_seed_same_episode_and_episode_ends():
+    env = gymnasium.make("stick_mj/two_arm-reach-v0", task_kwargs=SHORT)
+    first, _ = env.reset(seed=3)
+    again, _ = env.reset(seed=3)
+    other, _ = env.reset(seed=4)
+    for key in first:
+        np.testing.assert_array_equal(first[key], again[key], err_msg=key)
+    assert not np.array_equal(first["goal"], other["goal"])
+    dm = suite.load("two_arm", "reach", task_kwargs={"random": 3}).reset().observation
+    np.testing.assert_array_equal(first["goal"], dm["goal"])
+    steps, truncated, terminated = 0, False, False
+    while not (truncated or terminated):
+        _, reward, terminated, truncated, info = env.step(np.zeros(5, np.float32))
+        steps += 1
+        assert 0.0 <= reward <= 1.0
+    assert steps == 10 and truncated and not terminated and info["finished"] is False
+
+
+def test_finish_is_truncated_and_reported():
+    env = gymnasium.make("stick_mj/chain4-reach-v0")
+    env.reset(seed=0)
+    physics = env.unwrapped.dm_env.physics
+    physics.set_hold_position("goal", physics.effector_position(physics.free_effector()) + [0.5 * climbing.SLACK, 0])
+    physics.forward()
+    _, reward, terminated, truncated, info = env.step(physics.ctrl_to_action(physics.data.ctrl).astype(np.float32))
+    assert reward == 1.0 and truncated and not terminated and info["finished"] is True
