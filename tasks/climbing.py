@@ -53,7 +53,6 @@ from dm_control import mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_control.suite import base
-from dm_control.utils import rewards
 from dm_env import specs
 
 from stick_mj.agents import Agent
@@ -146,6 +145,19 @@ def random_route_layout(agent: Agent, region: Region, n_holds: int, length: floa
     return layout
 
 
+_GAUSSIAN_SCALE = math.sqrt(-2.0 * math.log(0.1))
+
+
+def reach_tolerance(distance: float, margin: float) -> float:
+    """``rewards.tolerance(distance, bounds=(0, SLACK), margin=margin)`` (gaussian, 0.1 at the
+    margin) on a scalar: 1 within ``SLACK``, else ``exp(-(s (distance - SLACK) / margin)^2 / 2)``
+    with ``s = sqrt(-2 ln 0.1)``; math on a float instead of dm_control's arrays (~20 us)."""
+    if distance <= SLACK:
+        return 1.0
+    x = (distance - SLACK) / margin * _GAUSSIAN_SCALE
+    return math.exp(-0.5 * x * x)
+
+
 class Physics(mujoco.Physics):
     """A climbing scene with named accessors; planar positions are wall-plane ``(x, z)``.
 
@@ -155,6 +167,8 @@ class Physics(mujoco.Physics):
 
     scene: Scene
     goal: str | None
+    _version = 0  # counts steps, forwards, resets, hold moves (dm_control's constructor forwards)
+    _frame = None
 
     @classmethod
     def from_scene(cls, scene: Scene) -> Physics:
@@ -168,10 +182,59 @@ class Physics(mujoco.Physics):
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
         physics._sides = {e: _side(scene.agent, e) for e in scene.effectors}
-        physics._grips_key, physics._grips = None, {}
+        physics._index()
         return physics
 
     _OWN = ("scene", "goal", "_hinges", "_hold", "_act_qpos", "_act_limited", "_rootings", "_sides")
+
+    def _index(self) -> None:
+        """Look up once what every step reads: flat indices into this model's and data's arrays
+        (views, so nothing is looked up by name or allocated for it per step), and empty the
+        grip cache."""
+        m, d = self.model.ptr, self.data.ptr
+        self._m, self._d = m, d
+        self._plain_step = m.opt.integrator != mj.mjtIntegrator.mjINT_RK4
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._site_xpos, self._body_pos = d.site_xpos.reshape(-1), m.body_pos.reshape(-1)
+        self._subtree_com, self._eq_active = d.subtree_com.reshape(-1), d.eq_active
+        self._hinge_qpos, self._hinge_dof = m.jnt_qposadr[self._hinges], m.jnt_dofadr[self._hinges]
+        xz = np.array([0, 2])
+        self._effector_xz = (3 * np.array([self.scene.node_site[e] for e in self.scene.effectors])[:, None]
+                             + xz).ravel()
+        self._hold_xz = {h: 3 * b + xz for h, b in self._hold.items()}
+        self._com_xz = 3 + xz  # subtree_com of body 1, the root hand: the whole agent
+        # action a -> ctrl = offset + gain * a: the range's middle + half-width (bounded joints),
+        # the current angle + UNBOUNDED_SPAN (unbounded ones, offset filled in every step)
+        lo, hi = m.actuator_ctrlrange.T
+        self._ctrl_mid = np.where(self._act_limited, 0.5 * (lo + hi), 0.0)
+        self._ctrl_gain = np.where(self._act_limited, 0.5 * (hi - lo), UNBOUNDED_SPAN)
+        self._unbounded = np.flatnonzero(~self._act_limited)
+        self._unbounded_qpos = self._act_qpos[self._unbounded]
+        self._action = np.empty(m.nu)
+        self._grips_key, self._grip = None, None
+        self._frame = None
+
+    def step(self, nstep: int = 1) -> None:
+        """dm_control's legacy step (``mj_step2``, ``nstep - 1`` ``mj_step`` s, ``mj_step1``, so
+        the position-dependent fields match ``qpos`` after it) with the pointers looked up once;
+        dm_control's own for RK4 models or ``legacy_step = False``."""
+        if not self._plain_step or not self.legacy_step:
+            self._version += 1
+            return super().step(nstep)
+        self._version += 1
+        with self.check_invalid_state():
+            mj.mj_step2(self._m, self._d)
+            if nstep > 1:
+                mj.mj_step(self._m, self._d, nstep - 1)
+            mj.mj_step1(self._m, self._d)
+
+    def forward(self) -> None:
+        self._version += 1
+        super().forward()
+
+    def reset(self, keyframe_id: int | None = None) -> None:
+        self._version += 1
+        super().reset(keyframe_id)
 
     def copy(self, share_model: bool = False) -> Physics:
         """A copy (dm_control's), keeping the climbing attributes; the grip cache starts empty.
@@ -182,78 +245,84 @@ class Physics(mujoco.Physics):
         new = super().copy(share_model)
         for name in self._OWN:
             setattr(new, name, getattr(self, name))
-        new._grips_key, new._grips = None, {}
+        new._index()
         return new
 
     # --- state -----------------------------------------------------------------------------
 
     def joint_angles(self) -> np.ndarray:
         """Every hinge angle (``root/rot``, wrists, interior and junction joints), rad."""
-        return self.data.qpos[self.model.jnt_qposadr[self._hinges]].copy()
+        return self._qpos[self._hinge_qpos]
 
     def joint_velocities(self) -> np.ndarray:
         """Every hinge's angular velocity, rad/s."""
-        return self.data.qvel[self.model.jnt_dofadr[self._hinges]].copy()
+        return self._qvel[self._hinge_dof]
 
     def effector_positions(self) -> np.ndarray:
         """``(n_effectors, 2)`` effector positions in ``scene.effectors`` order."""
-        return np.array([self.scene.effector_position(self.data.ptr, e) for e in self.scene.effectors])
+        return self.frame().effectors.reshape(-1, 2).copy()
 
     def effector_position(self, effector: str) -> np.ndarray:
         return self.scene.effector_position(self.data.ptr, effector)
 
     def center_of_mass(self) -> np.ndarray:
-        """Whole-body centre of mass."""
-        return self.scene.com(self.data.ptr)
+        """Whole-body centre of mass (``subtree_com`` of the root hand's body, as ``Scene.com``)."""
+        return self._subtree_com[self._com_xz]
 
     def hold_position(self, hold: str) -> np.ndarray:
         """Where the hold is in this episode (the task may have moved it)."""
-        return self.model.body_pos[self._hold[hold]][[0, 2]].copy()
+        return self._body_pos[self._hold_xz[hold]]
 
     def set_hold_position(self, hold: str, position: np.ndarray) -> None:
         """Move a hold (call :meth:`forward` after)."""
+        self._version += 1
         self.model.body_pos[self._hold[hold]] = [position[0], AGENT_Y, position[1]]
 
     # --- grips -----------------------------------------------------------------------------
 
+    def _grips(self) -> _Grips:
+        """The grip bookkeeping, recomputed only when ``eq_active`` changed (grips change rarely)."""
+        key = self._eq_active.tobytes()
+        if self._grips_key != key:
+            self._grips_key, self._grip = key, _Grips(self.scene.active_grips(self.data.ptr), self)
+        return self._grip
+
     def active_holds(self) -> dict[str, str]:
         """``{effector: hold}`` of every active grip."""
-        key = self.data.eq_active.tobytes()  # grips change rarely: skip the scan when they did not
-        if self._grips_key != key:
-            self._grips_key, self._grips = key, self.scene.active_grips(self.data.ptr)
-        return dict(self._grips)
+        return dict(self._grips().active)
 
     def grip_flags(self) -> np.ndarray:
         """1.0 for each effector (``scene.effectors`` order) that grips a hold, else 0.0."""
-        active = self.active_holds()
-        return np.array([float(e in active) for e in self.scene.effectors])
+        return self._grips().flags.copy()
 
     def pivot_effector(self) -> str | None:
         """The first gripping effector (the report's pivot), ``None`` when nothing is held."""
-        active = self.active_holds()
-        return next((e for e in self.scene.effectors if e in active), None)
+        return self._grips().pivot
+
+    def frame(self) -> _Frame:
+        """The positions every control step reads (effectors, pivot, goal, distance, slip), as of
+        the last step, forward, reset, hold move, grip change or new goal: computed once, however
+        often it is read (an edit of ``data`` not followed by :meth:`forward` is not seen)."""
+        frame = self._frame
+        if (frame is None or frame.version != self._version or frame.grips is not self._grips()
+                or frame.goal_id != self.goal):
+            frame = self._frame = _Frame(self)
+        return frame
 
     def pivot_position(self) -> np.ndarray:
         """Position of the pivot's hold (of the root hand when nothing is held)."""
-        pivot = self.pivot_effector()
-        if pivot is None:
-            return self.effector_position(self.scene.agent.root)
-        return self.hold_position(self.active_holds()[pivot])
+        return self.frame().pivot.copy()
 
     def free_effector(self) -> str | None:
         """The first effector that grips nothing, ``None`` when every effector holds."""
-        active = self.active_holds()
-        return next((e for e in self.scene.effectors if e not in active), None)
+        return self._grips().free
 
     def goal_position(self) -> np.ndarray | None:
         return None if self.goal is None else self.hold_position(self.goal)
 
     def goal_distance(self) -> float:
         """Distance from the free effector to the current goal hold (inf if there is none)."""
-        free, goal = self.free_effector(), self.goal_position()
-        if free is None or goal is None:
-            return math.inf
-        return float(np.linalg.norm(self.effector_position(free) - goal))
+        return self.frame().goal_distance
 
     def side(self, pivot: str) -> int:
         """+1 when the hand that reaches while ``pivot`` holds works on its right, else -1."""
@@ -261,10 +330,11 @@ class Physics(mujoco.Physics):
 
     def matching(self) -> bool:
         """Whether the goal is on the wrong side of the pivot, so the free hand may match."""
-        pivot, goal = self.pivot_effector(), self.goal_position()
-        if pivot is None or goal is None:
+        g = self._grips()
+        if g.pivot is None or self.goal is None:
             return False
-        return self._sides[pivot] * (goal[0] - self.pivot_position()[0]) < -SLACK
+        goal_x = self._body_pos[self._hold_xz[self.goal][0]]
+        return self._sides[g.pivot] * (goal_x - self._body_pos[g.pivot_xz[0]]) < -SLACK
 
     def rooting(self, pivot: str | None = None) -> Rooting:
         """The planner's view from ``pivot`` (default: the current pivot, or the root
@@ -277,11 +347,7 @@ class Physics(mujoco.Physics):
 
     def grip_slip(self) -> float:
         """Largest distance between a gripping hand and its hold (0 when nothing is held)."""
-        return max(
-            (float(np.linalg.norm(self.effector_position(e) - self.hold_position(h)))
-             for e, h in self.active_holds().items()),
-            default=0.0,
-        )
+        return self.frame().slip
 
     def grab(self, effector: str, hold: str) -> None:
         """``effector`` grips ``hold`` where it is now; every other effector lets go."""
@@ -295,19 +361,68 @@ class Physics(mujoco.Physics):
 
     def action_to_ctrl(self, action: np.ndarray) -> np.ndarray:
         """Actuator targets of a normalised action (module docstring, *Actions*)."""
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        lo, hi = self.model.actuator_ctrlrange.T
-        window = self.data.qpos[self._act_qpos] + UNBOUNDED_SPAN * a
-        return np.where(self._act_limited, lo + 0.5 * (a + 1.0) * (hi - lo), window)
+        ctrl = np.empty(self.model.nu)
+        self._write_ctrl(action, ctrl)
+        return ctrl
+
+    def set_action(self, action: np.ndarray) -> None:
+        """``data.ctrl = action_to_ctrl(action)``, written in place."""
+        self._write_ctrl(action, self._ctrl)
+
+    def _write_ctrl(self, action: np.ndarray, out: np.ndarray) -> None:
+        a = np.clip(action, -1.0, 1.0, out=self._action)
+        np.multiply(a, self._ctrl_gain, out=out)
+        out += self._ctrl_mid
+        out[self._unbounded] += self._qpos[self._unbounded_qpos]
 
     def ctrl_to_action(self, ctrl: np.ndarray) -> np.ndarray:
         """The normalised action closest to the actuator targets ``ctrl`` (clipped to [-1, 1])."""
-        ctrl = np.asarray(ctrl, dtype=float)
-        lo, hi = self.model.actuator_ctrlrange.T
-        span = np.where(self._act_limited, hi - lo, 1.0)
-        limited = 2.0 * (ctrl - lo) / span - 1.0
-        window = (ctrl - self.data.qpos[self._act_qpos]) / UNBOUNDED_SPAN
-        return np.clip(np.where(self._act_limited, limited, window), -1.0, 1.0)
+        offset = self._ctrl_mid.copy()
+        offset[self._unbounded] = self._qpos[self._unbounded_qpos]
+        return np.clip((np.asarray(ctrl, dtype=float) - offset) / self._ctrl_gain, -1.0, 1.0)
+
+
+class _Grips:
+    """What the active grips determine, computed once per change of ``eq_active``: the pivot
+    and free effector, and flat indices of their positions and of every (hand, hold) pair."""
+
+    def __init__(self, active: dict[str, str], physics: Physics):
+        effectors = physics.scene.effectors
+        self.active = active
+        self.flags = np.array([float(e in active) for e in effectors])
+        self.pivot = next((e for e in effectors if e in active), None)
+        self.free = next((e for e in effectors if e not in active), None)
+        site = {e: physics._effector_xz[2 * k: 2 * k + 2] for k, e in enumerate(effectors)}
+        # the pivot's hold in body_pos, or (nothing held) the root hand in site_xpos
+        self.pivot_xz = physics._hold_xz[active[self.pivot]] if self.pivot else site[physics.scene.agent.root]
+        self.free_xz = site[self.free] if self.free else None
+        pairs = list(active.items())
+        self.grip_site_xz = np.concatenate([site[e] for e, _ in pairs]) if pairs else None
+        self.grip_hold_xz = np.concatenate([physics._hold_xz[h] for _, h in pairs]) if pairs else None
+
+
+
+class _Frame:
+    """One read of the positions a control step needs (:meth:`Physics.frame`), in a few numpy
+    calls; distances are Python floats."""
+
+    def __init__(self, physics: Physics):
+        g = self.grips = physics._grips()
+        self.version = physics._version
+        sites, bodies = physics._site_xpos, physics._body_pos
+        self.effectors = sites[physics._effector_xz]
+        self.pivot = bodies[g.pivot_xz] if g.pivot is not None else sites[g.pivot_xz]
+        goal = self.goal_id = physics.goal
+        self.goal = None if goal is None else bodies[physics._hold_xz[goal]]
+        if g.free is None or goal is None:
+            self.goal_distance = math.inf
+        else:
+            dx, dz = (sites[g.free_xz] - self.goal).tolist()
+            self.goal_distance = math.sqrt(dx * dx + dz * dz)
+        self.slip = 0.0
+        if g.active:
+            offset = (sites[g.grip_site_xz] - bodies[g.grip_hold_xz]).tolist()
+            self.slip = math.sqrt(max(offset[k] ** 2 + offset[k + 1] ** 2 for k in range(0, len(offset), 2)))
 
 
 def _side(agent: Agent, pivot: str) -> int:
@@ -418,7 +533,7 @@ class Climb(base.Task):
         return q  # (a route whose goal every hanging pose touches starts with the grab)
 
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
-        physics.set_control(physics.action_to_ctrl(action))
+        physics.set_action(action)
 
     def after_step(self, physics: Physics) -> None:
         free = physics.free_effector()
@@ -434,14 +549,14 @@ class Climb(base.Task):
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Joint state, and positions relative to the pivot's hold (module docstring)."""
-        pivot = physics.pivot_position()
-        goal = physics.goal_position()
+        frame = physics.frame()
+        pivot, goal = frame.pivot, frame.goal
         if goal is None:
             goal = physics.hold_position(self._route.sequence[-1])
         obs = collections.OrderedDict()
         obs["joint_angles"] = physics.joint_angles()
         obs["joint_velocities"] = physics.joint_velocities()
-        obs["effectors"] = (physics.effector_positions() - pivot).ravel()
+        obs["effectors"] = (frame.effectors.reshape(-1, 2) - pivot).ravel()
         obs["com"] = physics.center_of_mass() - pivot
         obs["goal"] = goal - pivot
         obs["grips"] = physics.grip_flags()
@@ -450,14 +565,13 @@ class Climb(base.Task):
     def get_reward(self, physics: Physics) -> float:
         if self.finished:
             return 1.0
-        margin = REWARD_MARGIN * physics.scene.agent.total_length
-        reach = rewards.tolerance(physics.goal_distance(), bounds=(0.0, SLACK), margin=margin)
+        reach = reach_tolerance(physics.goal_distance(), REWARD_MARGIN * physics.scene.agent.total_length)
         return (self._progress + reach) / len(self._route.sequence)
 
     def get_termination(self, physics: Physics) -> float | None:
         if self.finished:
             return 1.0
-        if not physics.active_holds() or physics.grip_slip() > FALL_SLIP:
+        if physics.pivot_effector() is None or physics.grip_slip() > FALL_SLIP:
             return 0.0
         return None
 
@@ -476,6 +590,36 @@ class Environment(control.Environment):
         size = sum(int(np.prod(s.shape)) for s in spec.values())
         key = control.FLAT_OBSERVATION_KEY
         return collections.OrderedDict([(key, specs.Array((size,), np.float64, name=key))])
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything the rest of the run depends on, as arrays (for checkpoints): MuJoCo's full
+        integration state (``mjSTATE_INTEGRATION``: time, qpos, qvel, ctrl, warm start, grips),
+        the hold positions and grip poses of the model, the task's random state and progress,
+        and the step counter. :meth:`set_state` of it continues bit for bit."""
+        physics, task = self._physics, self._task
+        m, d = physics.model.ptr, physics.data.ptr
+        sim = np.empty(mj.mj_stateSize(m, mj.mjtState.mjSTATE_INTEGRATION))
+        mj.mj_getState(m, d, sim, mj.mjtState.mjSTATE_INTEGRATION)
+        _, keys, pos, has_gauss, gauss = task.random.get_state()
+        return {"sim": sim, "body_pos": m.body_pos.copy(), "eq_data": m.eq_data.copy(), "random_keys": keys.copy(),
+                "random": np.array([pos, has_gauss, gauss], dtype=float),
+                "counters": np.array([self._step_count, self._reset_next_step, task._progress], dtype=np.int64)}
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        physics, task = self._physics, self._task
+        m, d = physics.model.ptr, physics.data.ptr
+        m.body_pos[:] = state["body_pos"]
+        m.eq_data[:] = state["eq_data"]
+        mj.mj_setState(m, d, np.asarray(state["sim"], dtype=float), mj.mjtState.mjSTATE_INTEGRATION)
+        pos, has_gauss, gauss = state["random"]
+        task.random.set_state(("MT19937", np.asarray(state["random_keys"], dtype=np.uint32), int(pos),
+                               int(has_gauss), float(gauss)))
+        self._step_count, reset_next, task._progress = (int(x) for x in state["counters"])
+        self._reset_next_step = bool(reset_next)
+        sequence = task.route.sequence
+        physics.goal = sequence[task._progress] if task._progress < len(sequence) else None
+        mj.mj_forward(m, d)  # the derived fields (positions) of the restored state
+        physics._version += 1
 
 
 REWARD_MATERIALS = {"self": "link", "effector": "hand", "target": "hold"}

@@ -203,3 +203,47 @@ def test_physics_copy_steps_like_the_original(domain):
     np.testing.assert_array_equal(copy.joint_angles(), env.physics.joint_angles())
     assert copy.active_holds() == env.physics.active_holds() and copy.goal == env.physics.goal
     assert copy.goal_distance() == env.physics.goal_distance()
+
+
+@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+def test_step_quantities_match_their_definitions(domain):
+    """The per-step frame (cached indices, Python floats) against the plain definitions."""
+    from dm_control.utils import rewards
+
+    env = load(domain, "random_route", seed=2, time_limit=2.0)
+    env.reset()
+    physics, random = env.physics, np.random.RandomState(2)
+    while True:
+        time_step = env.step(random.uniform(-1, 1, physics.model.nu))
+        free, goal = physics.free_effector(), physics.goal
+        if free is not None and goal is not None:
+            distance = np.linalg.norm(physics.effector_position(free) - physics.hold_position(goal))
+            assert physics.goal_distance() == pytest.approx(distance, abs=1e-15)
+            margin = climbing.REWARD_MARGIN * physics.scene.agent.total_length
+            assert climbing.reach_tolerance(distance, margin) == pytest.approx(
+                float(rewards.tolerance(distance, bounds=(0.0, climbing.SLACK), margin=margin)), abs=1e-15)
+        slips = [np.linalg.norm(physics.effector_position(e) - physics.hold_position(h))
+                 for e, h in physics.active_holds().items()]
+        assert physics.grip_slip() == pytest.approx(max(slips, default=0.0), abs=1e-15)
+        pivot = physics.pivot_position()
+        effectors = np.array([physics.effector_position(e) for e in physics.scene.effectors])
+        np.testing.assert_array_equal(time_step.observation["effectors"], (effectors - pivot).ravel())
+        np.testing.assert_array_equal(time_step.observation["com"], physics.scene.com(physics.data.ptr) - pivot)
+        if time_step.last():
+            break
+
+
+@pytest.mark.parametrize("domain, task", [("chain4", "reach"), ("two_arm", "random_route")])
+def test_environment_state_restores_bit_for_bit(domain, task):
+    env, other = load(domain, task, seed=4, time_limit=0.6), load(domain, task, seed=99, time_limit=0.6)
+    actions = np.random.RandomState(0).uniform(-1, 1, (80, env.physics.model.nu))
+    time_step = env.reset()
+    for action in actions[:17]:
+        time_step = env.reset() if time_step.last() else env.step(action)
+    other.reset()
+    other.set_state(env.get_state())
+    for action in actions[17:]:  # through episode ends and resets (the task's random state)
+        a, b = env.step(action), other.step(action)
+        assert a.step_type == b.step_type and a.reward == b.reward and a.discount == b.discount
+        for key in a.observation:
+            np.testing.assert_array_equal(a.observation[key], b.observation[key], err_msg=key)
