@@ -243,17 +243,8 @@ class NeckPolicy:
     @classmethod
     def load(cls, path: str | Path, holding: str | None = None) -> NeckPolicy:
         """Read and validate a weights file; ``holding`` (if given) must match the file's side."""
-        from safetensors import safe_open
-
         source = str(path)
-        if not Path(path).is_file():
-            raise field_error(PolicyError, source, "file", source, "no such file")
-        try:
-            with safe_open(source, framework="pt") as f:
-                meta = f.metadata() or {}
-                tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open has no iterator)
-        except Exception as exc:  # safetensors raises its own error types for every kind of corruption
-            raise field_error(PolicyError, source, "file", source, f"not a readable safetensors file ({exc})") from None
+        meta, tensors = read_weights(path)
         if meta.get("format") != FORMAT:
             raise field_error(PolicyError, source, "metadata.format", meta.get("format"), f"expected {FORMAT!r}")
         side = meta.get("holding")
@@ -300,6 +291,23 @@ class NeckPolicy:
             score=None if score is None else float(score),
             training_args=values["training_args"] if isinstance(values["training_args"], dict) else {},
         )
+
+
+def read_weights(path: str | Path) -> tuple[dict[str, str], dict[str, torch.Tensor]]:
+    """``(metadata, tensors)`` of a safetensors file; a PolicyError naming the file if it is
+    missing or unreadable."""
+    from safetensors import safe_open
+
+    source = str(path)
+    if not Path(path).is_file():
+        raise field_error(PolicyError, source, "file", source, "no such file")
+    try:
+        with safe_open(source, framework="pt") as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open has no iterator)
+    except Exception as exc:  # safetensors raises its own error types for every kind of corruption
+        raise field_error(PolicyError, source, "file", source, f"not a readable safetensors file ({exc})") from None
+    return meta, tensors
 
 
 def default_policy(holding: str) -> NeckPolicy:

@@ -26,9 +26,7 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-import argparse  # noqa: E402
 import csv  # noqa: E402
-import dataclasses  # noqa: E402
 import io  # noqa: E402
 import json  # noqa: E402
 import multiprocessing  # noqa: E402
@@ -47,6 +45,7 @@ from stick_mj.cem import CEM  # noqa: E402
 from stick_mj.exceptions import PolicyError, StickMjError, field_error  # noqa: E402
 from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator  # noqa: E402
 from stick_mj.policy import ACTIVATIONS, HOLDING_SIDES, NeckPolicy, arm_lengths, n_params  # noqa: E402
+from train import arguments  # noqa: E402
 
 CHECKPOINT_FORMAT = "stick_mj.cem_checkpoint/1"
 INITS = ("uniform", "zeros")
@@ -82,24 +81,9 @@ class Args:
 RESUMABLE = {"generations", "workers", "out", "resume", "checkpoint_every", "progress"}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def parse_args(argv: list[str] | None = None) -> tuple[Args, set[str]]:
     """The dataclass from the command line, and the names of the flags that were given."""
-    parser = _Parser(prog="python -m train.cem_neck", description=__doc__.split("\n\n")[0])
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=f.metadata["help"])
-        else:
-            kind = {"int": int, "float": float, "str": str, "Path": Path}[str(f.type)]
-            parser.add_argument(flag, type=kind, default=None, help=f"{f.metadata['help']} (default {f.default})")
-    ns = parser.parse_args(argv)
-    given = {k for k, v in vars(ns).items() if v is not None}
-    return Args(**{k: v for k, v in vars(ns).items() if v is not None}), given
+    return arguments.parse(Args, "python -m train.cem_neck", __doc__.split("\n\n")[0], argv)
 
 
 def check_args(args: Args) -> None:
@@ -126,7 +110,7 @@ def check_args(args: Args) -> None:
 
 
 def args_to_json(args: Args) -> dict:
-    return {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()}
+    return arguments.to_dict(args)
 
 
 # --- evaluation, in the main process or in workers ----------------------------------------
@@ -227,19 +211,7 @@ def load_checkpoint(path: Path) -> dict:
 
 def resumed_args(args: Args, given: set[str], checkpoint: dict, source: str) -> Args:
     """The checkpoint's arguments, with the ones a resumed run may change taken from the command line."""
-    saved = dict(checkpoint["args"])
-    names = {f.name for f in dataclasses.fields(Args)}
-    if set(saved) != names:
-        raise field_error(PolicyError, source, "args", sorted(set(saved) ^ names), "do not match this script's")
-    mine = args_to_json(args)
-    for name in given - RESUMABLE:
-        if mine[name] != saved[name]:
-            raise field_error(PolicyError, source, f"args.{name}", saved[name],
-                              f"the checkpoint was trained with this, not {mine[name]!r}")
-    for name in RESUMABLE:
-        saved[name] = getattr(args, name)
-    saved["out"] = Path(saved["out"])
-    return Args(**saved)
+    return arguments.resumed(args, given, checkpoint["args"], RESUMABLE, source)
 
 
 class CsvLog:
