@@ -84,3 +84,31 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
         LearnedPolicy.load(bad)
     with pytest.raises(PolicyError, match="no such file"):
         LearnedPolicy.load(tmp_path / "missing.safetensors")
+
+
+def test_shipped_chain4_policy_reaches_held_out_holds():
+    """assets/policies/ppo_chain4_reach.safetensors (docs/rl.md): 95 of the 100 held-out episodes,
+    18 of the first 20 (10005 and 10008 fail); one flip allowed for another machine's rounding."""
+    from stick_mj.policy import POLICIES_DIR
+
+    policy = LearnedPolicy.load(POLICIES_DIR / "ppo_chain4_reach.safetensors")
+    assert policy.info["success"] >= 0.9 and policy.info["eval_seeds"] == [10_000, 10_099]
+    finished = 0
+    for seed in range(10_000, 10_020):
+        env = suite.load("chain4", "reach", task_kwargs={"random": seed})
+        policy.check_env(env)
+        finished += run_episode(env, policy)[0]
+    assert finished >= 17
+
+
+def test_docs_example_runs(monkeypatch):
+    """The example of docs/rl.md, as written (from the repository root)."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    (block,) = re.findall(r"```python\n(.*?)```", (root / "docs" / "rl.md").read_text(), flags=re.S)
+    monkeypatch.chdir(root)
+    namespace = {}
+    exec(compile(block, "docs/rl.md", "exec"), namespace)  # noqa: S102
+    assert namespace["finished"] and 0 < namespace["steps"] < 100
