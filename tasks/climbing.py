@@ -37,8 +37,7 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   treated as absorbing at the maximal reward, so bootstrapping from it is right; a
   discount of 0 would make finishing worth less than hovering next to the last hold);
   falling ends it with discount 0. The agent *falls* when no grip is active or a gripping
-  hand has been dragged more than ``FALL_DISTANCE`` from where it grabbed (the grip failed;
-  the rules of :mod:`stick_mj.rules`, as in the physics backend).
+  hand has been dragged more than ``stick_mj.rules.FALL_DISTANCE`` from its hold (the grip failed).
 """
 
 from __future__ import annotations
@@ -54,14 +53,13 @@ from dm_control import mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_control.suite import base
-from dm_control.utils import rewards
 from dm_env import specs
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, within, wrong_side
+from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, wrong_side
 from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
 
 UNBOUNDED_SPAN = math.pi
@@ -144,6 +142,19 @@ def random_route_layout(agent: Agent, region: Region, n_holds: int, length: floa
     return layout
 
 
+_GAUSSIAN_SCALE = math.sqrt(-2.0 * math.log(0.1))
+
+
+def reach_tolerance(distance: float, margin: float) -> float:
+    """``rewards.tolerance(distance, bounds=(0, SLACK), margin=margin)`` (gaussian, 0.1 at the
+    margin) on a scalar: 1 within ``SLACK``, else ``exp(-(s (distance - SLACK) / margin)^2 / 2)``
+    with ``s = sqrt(-2 ln 0.1)``; math on a float instead of dm_control's arrays (~20 us)."""
+    if distance <= SLACK:
+        return 1.0
+    x = (distance - SLACK) / margin * _GAUSSIAN_SCALE
+    return math.exp(-0.5 * x * x)
+
+
 class Physics(mujoco.Physics):
     """A climbing scene with named accessors; planar positions are wall-plane ``(x, z)``.
 
@@ -153,6 +164,8 @@ class Physics(mujoco.Physics):
 
     scene: Scene
     goal: str | None
+    _version = 0  # counts steps, forwards, resets, hold moves (dm_control's constructor forwards)
+    _frame = None
 
     @classmethod
     def from_scene(cls, scene: Scene) -> Physics:
@@ -166,11 +179,59 @@ class Physics(mujoco.Physics):
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
         physics._sides = {e: pivot_side(scene.agent, e) for e in scene.effectors}
-        physics._grips_key, physics._grips = None, {}
-        physics._grabbed_at = {}
+        physics._index()
         return physics
 
     _OWN = ("scene", "goal", "_hinges", "_hold", "_act_qpos", "_act_limited", "_rootings", "_sides")
+
+    def _index(self) -> None:
+        """Look up once what every step reads: flat indices into this model's and data's arrays
+        (views, so nothing is looked up by name or allocated for it per step), and empty the
+        grip cache."""
+        m, d = self.model.ptr, self.data.ptr
+        self._m, self._d = m, d
+        self._plain_step = m.opt.integrator != mj.mjtIntegrator.mjINT_RK4
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._site_xpos, self._body_pos = d.site_xpos.reshape(-1), m.body_pos.reshape(-1)
+        self._subtree_com, self._eq_active = d.subtree_com.reshape(-1), d.eq_active
+        self._hinge_qpos, self._hinge_dof = m.jnt_qposadr[self._hinges], m.jnt_dofadr[self._hinges]
+        xz = np.array([0, 2])
+        self._effector_xz = (3 * np.array([self.scene.node_site[e] for e in self.scene.effectors])[:, None]
+                             + xz).ravel()
+        self._hold_xz = {h: 3 * b + xz for h, b in self._hold.items()}
+        self._com_xz = 3 + xz  # subtree_com of body 1, the root hand: the whole agent
+        # action a -> ctrl = offset + gain * a: the range's middle + half-width (bounded joints),
+        # the current angle + UNBOUNDED_SPAN (unbounded ones, offset filled in every step)
+        lo, hi = m.actuator_ctrlrange.T
+        self._ctrl_mid = np.where(self._act_limited, 0.5 * (lo + hi), 0.0)
+        self._ctrl_gain = np.where(self._act_limited, 0.5 * (hi - lo), UNBOUNDED_SPAN)
+        self._unbounded = np.flatnonzero(~self._act_limited)
+        self._unbounded_qpos = self._act_qpos[self._unbounded]
+        self._action = np.empty(m.nu)
+        self._grips_key, self._grip = None, None
+        self._frame = None
+
+    def step(self, nstep: int = 1) -> None:
+        """dm_control's legacy step (``mj_step2``, ``nstep - 1`` ``mj_step`` s, ``mj_step1``, so
+        the position-dependent fields match ``qpos`` after it) with the pointers looked up once;
+        dm_control's own for RK4 models or ``legacy_step = False``."""
+        if not self._plain_step or not self.legacy_step:
+            self._version += 1
+            return super().step(nstep)
+        self._version += 1
+        with self.check_invalid_state():
+            mj.mj_step2(self._m, self._d)
+            if nstep > 1:
+                mj.mj_step(self._m, self._d, nstep - 1)
+            mj.mj_step1(self._m, self._d)
+
+    def forward(self) -> None:
+        self._version += 1
+        super().forward()
+
+    def reset(self, keyframe_id: int | None = None) -> None:
+        self._version += 1
+        super().reset(keyframe_id)
 
     def copy(self, share_model: bool = False) -> Physics:
         """A copy (dm_control's), keeping the climbing attributes; the grip cache starts empty.
@@ -181,79 +242,84 @@ class Physics(mujoco.Physics):
         new = super().copy(share_model)
         for name in self._OWN:
             setattr(new, name, getattr(self, name))
-        new._grips_key, new._grips = None, {}
-        new._grabbed_at = dict(self._grabbed_at)
+        new._index()
         return new
 
     # --- state -----------------------------------------------------------------------------
 
     def joint_angles(self) -> np.ndarray:
         """Every hinge angle (``root/rot``, wrists, interior and junction joints), rad."""
-        return self.data.qpos[self.model.jnt_qposadr[self._hinges]].copy()
+        return self._qpos[self._hinge_qpos]
 
     def joint_velocities(self) -> np.ndarray:
         """Every hinge's angular velocity, rad/s."""
-        return self.data.qvel[self.model.jnt_dofadr[self._hinges]].copy()
+        return self._qvel[self._hinge_dof]
 
     def effector_positions(self) -> np.ndarray:
         """``(n_effectors, 2)`` effector positions in ``scene.effectors`` order."""
-        return np.array([self.scene.effector_position(self.data.ptr, e) for e in self.scene.effectors])
+        return self.frame().effectors.reshape(-1, 2).copy()
 
     def effector_position(self, effector: str) -> np.ndarray:
         return self.scene.effector_position(self.data.ptr, effector)
 
     def center_of_mass(self) -> np.ndarray:
-        """Whole-body centre of mass."""
-        return self.scene.com(self.data.ptr)
+        """Whole-body centre of mass (``subtree_com`` of the root hand's body, as ``Scene.com``)."""
+        return self._subtree_com[self._com_xz]
 
     def hold_position(self, hold: str) -> np.ndarray:
         """Where the hold is in this episode (the task may have moved it)."""
-        return self.model.body_pos[self._hold[hold]][[0, 2]].copy()
+        return self._body_pos[self._hold_xz[hold]]
 
     def set_hold_position(self, hold: str, position: np.ndarray) -> None:
         """Move a hold (call :meth:`forward` after)."""
+        self._version += 1
         self.model.body_pos[self._hold[hold]] = [position[0], AGENT_Y, position[1]]
 
     # --- grips -----------------------------------------------------------------------------
 
+    def _grips(self) -> _Grips:
+        """The grip bookkeeping, recomputed only when ``eq_active`` changed (grips change rarely)."""
+        key = self._eq_active.tobytes()
+        if self._grips_key != key:
+            self._grips_key, self._grip = key, _Grips(self.scene.active_grips(self.data.ptr), self)
+        return self._grip
+
     def active_holds(self) -> dict[str, str]:
         """``{effector: hold}`` of every active grip."""
-        key = self.data.eq_active.tobytes()  # grips change rarely: skip the scan when they did not
-        if self._grips_key != key:
-            self._grips_key, self._grips = key, self.scene.active_grips(self.data.ptr)
-        return dict(self._grips)
+        return dict(self._grips().active)
 
     def grip_flags(self) -> np.ndarray:
         """1.0 for each effector (``scene.effectors`` order) that grips a hold, else 0.0."""
-        active = self.active_holds()
-        return np.array([float(e in active) for e in self.scene.effectors])
+        return self._grips().flags.copy()
 
     def pivot_effector(self) -> str | None:
         """The first gripping effector (the report's pivot), ``None`` when nothing is held."""
-        active = self.active_holds()
-        return next((e for e in self.scene.effectors if e in active), None)
+        return self._grips().pivot
+
+    def frame(self) -> _Frame:
+        """The positions every control step reads (effectors, pivot, goal, distance, slip), as of
+        the last step, forward, reset, hold move, grip change or new goal: computed once, however
+        often it is read (an edit of ``data`` not followed by :meth:`forward` is not seen)."""
+        frame = self._frame
+        if (frame is None or frame.version != self._version or frame.grips is not self._grips()
+                or frame.goal_id != self.goal):
+            frame = self._frame = _Frame(self)
+        return frame
 
     def pivot_position(self) -> np.ndarray:
         """Position of the pivot's hold (of the root hand when nothing is held)."""
-        pivot = self.pivot_effector()
-        if pivot is None:
-            return self.effector_position(self.scene.agent.root)
-        return self.hold_position(self.active_holds()[pivot])
+        return self.frame().pivot.copy()
 
     def free_effector(self) -> str | None:
         """The first effector that grips nothing, ``None`` when every effector holds."""
-        active = self.active_holds()
-        return next((e for e in self.scene.effectors if e not in active), None)
+        return self._grips().free
 
     def goal_position(self) -> np.ndarray | None:
         return None if self.goal is None else self.hold_position(self.goal)
 
     def goal_distance(self) -> float:
         """Distance from the free effector to the current goal hold (inf if there is none)."""
-        free, goal = self.free_effector(), self.goal_position()
-        if free is None or goal is None:
-            return math.inf
-        return float(np.linalg.norm(self.effector_position(free) - goal))
+        return self.frame().goal_distance
 
     def side(self, pivot: str) -> int:
         """+1 when the hand that reaches while ``pivot`` holds works on its right, else -1."""
@@ -261,10 +327,11 @@ class Physics(mujoco.Physics):
 
     def matching(self) -> bool:
         """Whether the goal is on the wrong side of the pivot, so the free hand may match."""
-        pivot, goal = self.pivot_effector(), self.goal_position()
-        if pivot is None or goal is None:
+        g = self._grips()
+        if g.pivot is None or self.goal is None:
             return False
-        return wrong_side(self._sides[pivot], goal[0], self.pivot_position()[0])
+        goal_x = self._body_pos[self._hold_xz[self.goal][0]]
+        return wrong_side(self._sides[g.pivot], goal_x, self._body_pos[g.pivot_xz[0]])
 
     def rooting(self, pivot: str | None = None) -> Rooting:
         """The planner's view from ``pivot`` (default: the current pivot, or the root
@@ -276,22 +343,12 @@ class Physics(mujoco.Physics):
         return self.scene.pose(self.data.ptr, self.rooting())
 
     def grip_slip(self) -> float:
-        """Largest distance between a gripping hand and where it grabbed (0 when nothing is held)."""
-        return max((float(np.linalg.norm(self.effector_position(e) - self._grabbed_at[e]))
-                    for e in self.active_holds()), default=0.0)
-
-    def fallen(self) -> bool:
-        """Whether the agent is off the wall (:func:`stick_mj.rules.fallen`)."""
-        return fallen(len(self.active_holds()), self.grip_slip(), FALL_DISTANCE)
-
-    def grip(self, effector: str, hold: str) -> None:
-        """``effector`` also grips ``hold`` where it is now (its other grips let go)."""
-        self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)
-        self._grabbed_at[effector] = self.effector_position(effector)
+        """Largest distance between a gripping hand and its hold (0 when nothing is held)."""
+        return self.frame().slip
 
     def grab(self, effector: str, hold: str) -> None:
         """``effector`` grips ``hold`` where it is now; every other effector lets go."""
-        self.grip(effector, hold)
+        self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)
         for other in self.scene.effectors:
             if other != effector:
                 self.scene.release(self.data.ptr, other)
@@ -301,19 +358,68 @@ class Physics(mujoco.Physics):
 
     def action_to_ctrl(self, action: np.ndarray) -> np.ndarray:
         """Actuator targets of a normalised action (module docstring, *Actions*)."""
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        lo, hi = self.model.actuator_ctrlrange.T
-        window = self.data.qpos[self._act_qpos] + UNBOUNDED_SPAN * a
-        return np.where(self._act_limited, lo + 0.5 * (a + 1.0) * (hi - lo), window)
+        ctrl = np.empty(self.model.nu)
+        self._write_ctrl(action, ctrl)
+        return ctrl
+
+    def set_action(self, action: np.ndarray) -> None:
+        """``data.ctrl = action_to_ctrl(action)``, written in place."""
+        self._write_ctrl(action, self._ctrl)
+
+    def _write_ctrl(self, action: np.ndarray, out: np.ndarray) -> None:
+        a = np.clip(action, -1.0, 1.0, out=self._action)
+        np.multiply(a, self._ctrl_gain, out=out)
+        out += self._ctrl_mid
+        out[self._unbounded] += self._qpos[self._unbounded_qpos]
 
     def ctrl_to_action(self, ctrl: np.ndarray) -> np.ndarray:
         """The normalised action closest to the actuator targets ``ctrl`` (clipped to [-1, 1])."""
-        ctrl = np.asarray(ctrl, dtype=float)
-        lo, hi = self.model.actuator_ctrlrange.T
-        span = np.where(self._act_limited, hi - lo, 1.0)
-        limited = 2.0 * (ctrl - lo) / span - 1.0
-        window = (ctrl - self.data.qpos[self._act_qpos]) / UNBOUNDED_SPAN
-        return np.clip(np.where(self._act_limited, limited, window), -1.0, 1.0)
+        offset = self._ctrl_mid.copy()
+        offset[self._unbounded] = self._qpos[self._unbounded_qpos]
+        return np.clip((np.asarray(ctrl, dtype=float) - offset) / self._ctrl_gain, -1.0, 1.0)
+
+
+class _Grips:
+    """What the active grips determine, computed once per change of ``eq_active``: the pivot
+    and free effector, and flat indices of their positions and of every (hand, hold) pair."""
+
+    def __init__(self, active: dict[str, str], physics: Physics):
+        effectors = physics.scene.effectors
+        self.active = active
+        self.flags = np.array([float(e in active) for e in effectors])
+        self.pivot = next((e for e in effectors if e in active), None)
+        self.free = next((e for e in effectors if e not in active), None)
+        site = {e: physics._effector_xz[2 * k: 2 * k + 2] for k, e in enumerate(effectors)}
+        # the pivot's hold in body_pos, or (nothing held) the root hand in site_xpos
+        self.pivot_xz = physics._hold_xz[active[self.pivot]] if self.pivot else site[physics.scene.agent.root]
+        self.free_xz = site[self.free] if self.free else None
+        pairs = list(active.items())
+        self.grip_site_xz = np.concatenate([site[e] for e, _ in pairs]) if pairs else None
+        self.grip_hold_xz = np.concatenate([physics._hold_xz[h] for _, h in pairs]) if pairs else None
+
+
+
+class _Frame:
+    """One read of the positions a control step needs (:meth:`Physics.frame`), in a few numpy
+    calls; distances are Python floats."""
+
+    def __init__(self, physics: Physics):
+        g = self.grips = physics._grips()
+        self.version = physics._version
+        sites, bodies = physics._site_xpos, physics._body_pos
+        self.effectors = sites[physics._effector_xz]
+        self.pivot = bodies[g.pivot_xz] if g.pivot is not None else sites[g.pivot_xz]
+        goal = self.goal_id = physics.goal
+        self.goal = None if goal is None else bodies[physics._hold_xz[goal]]
+        if g.free is None or goal is None:
+            self.goal_distance = math.inf
+        else:
+            dx, dz = (sites[g.free_xz] - self.goal).tolist()
+            self.goal_distance = math.sqrt(dx * dx + dz * dz)
+        self.slip = 0.0
+        if g.active:
+            offset = (sites[g.grip_site_xz] - bodies[g.grip_hold_xz]).tolist()
+            self.slip = math.sqrt(max(offset[k] ** 2 + offset[k + 1] ** 2 for k in range(0, len(offset), 2)))
 
 
 class Climb(base.Task):
@@ -324,10 +430,12 @@ class Climb(base.Task):
     """
 
     def __init__(self, route: Route, layout: Callable[[np.random.RandomState], dict] | None = None,
-                 random: int | np.random.RandomState | None = None):
+                 random: int | np.random.RandomState | None = None, reward_colours: bool = False):
         self._route = route
         self._layout = layout
         self._progress = 0
+        self._reward_colours = reward_colours
+        self._observation_spec: collections.OrderedDict | None = None
         super().__init__(random=random)
 
     @property
@@ -336,13 +444,19 @@ class Climb(base.Task):
 
     @property
     def visualize_reward(self) -> bool:
-        return False
+        return self._visualize_reward
 
     @visualize_reward.setter
     def visualize_reward(self, value: bool) -> None:
-        # dm_control recolours materials named self/effector/target; these scenes have none
-        if value:
-            raise ValueError("climbing tasks do not visualise the reward (tag no_reward_visualization)")
+        if not isinstance(value, bool):
+            raise ValueError(f"visualize_reward must be a bool, got {type(value).__name__}")
+        if value and not self._reward_colours:
+            raise ValueError(f"{self._route.name}: the task does not visualise its reward (no_reward_visualization)")
+        self._visualize_reward = value
+
+    def seed(self, seed: int | np.random.RandomState | None) -> None:
+        """Draw every later episode from ``seed`` (a new ``RandomState``, as the constructor's)."""
+        self._random = seed if isinstance(seed, np.random.RandomState) else np.random.RandomState(seed)
 
     @property
     def progress(self) -> int:
@@ -354,8 +468,20 @@ class Climb(base.Task):
         return self._progress >= len(self._route.sequence)
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
-        return specs.BoundedArray(shape=(physics.model.nu,), dtype=float, minimum=-1.0, maximum=1.0,
-                                  name="\t".join(physics.model.id2name(i, "actuator") for i in range(physics.model.nu)))
+        """One float32 action in [-1, 1] per actuator (array bounds of shape ``(nu,)``, as dm_control's)."""
+        nu = physics.model.nu
+        return specs.BoundedArray(shape=(nu,), dtype=np.float32, minimum=np.full(nu, -1.0, np.float32),
+                                  maximum=np.full(nu, 1.0, np.float32),
+                                  name="\t".join(physics.model.id2name(i, "actuator") for i in range(nu)))
+
+    def observation_spec(self, physics: Physics) -> collections.OrderedDict:
+        """float64 arrays; the grip flags are bounded to [0, 1], everything else is unbounded."""
+        if self._observation_spec is None:  # shapes are the scene's: the same every episode
+            self._observation_spec = collections.OrderedDict(
+                (name, specs.BoundedArray(value.shape, value.dtype, 0.0, 1.0, name=name) if name == "grips"
+                 else specs.Array(value.shape, value.dtype, name=name))
+                for name, value in self.get_observation(physics).items())
+        return self._observation_spec
 
     def initialize_episode(self, physics: Physics) -> None:
         layout = self._layout(self.random) if self._layout is not None else self._route.holds
@@ -367,9 +493,8 @@ class Climb(base.Task):
         pivot, start_hold = next(iter(self._route.start.items()))
         rooting = physics.rooting(pivot)
         q = self._initial_pose(physics, rooting, physics.hold_position(start_hold))
-        physics._grabbed_at.clear()
         for effector, hold in self._route.start.items():
-            physics.grip(effector, hold)
+            scene.grab(physics.model.ptr, data, effector, hold)
         physics.set_control(scene.ctrl_for(data, rooting, q))
         super().initialize_episode(physics)
 
@@ -392,7 +517,7 @@ class Climb(base.Task):
         return q  # (a route whose goal every hanging pose touches starts with the grab)
 
     def before_step(self, action: np.ndarray, physics: Physics) -> None:
-        physics.set_control(physics.action_to_ctrl(action))
+        physics.set_action(action)
 
     def after_step(self, physics: Physics) -> None:
         free = physics.free_effector()
@@ -402,20 +527,20 @@ class Climb(base.Task):
             physics.goal = None if self.finished else self._route.sequence[self._progress]
         elif free is not None and physics.matching():
             held = physics.active_holds()[physics.pivot_effector()]
-            if within(physics.effector_position(free), physics.hold_position(held)):
+            if np.linalg.norm(physics.effector_position(free) - physics.hold_position(held)) < SLACK:
                 physics.grab(free, held)
         super().after_step(physics)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Joint state, and positions relative to the pivot's hold (module docstring)."""
-        pivot = physics.pivot_position()
-        goal = physics.goal_position()
+        frame = physics.frame()
+        pivot, goal = frame.pivot, frame.goal
         if goal is None:
             goal = physics.hold_position(self._route.sequence[-1])
         obs = collections.OrderedDict()
         obs["joint_angles"] = physics.joint_angles()
         obs["joint_velocities"] = physics.joint_velocities()
-        obs["effectors"] = (physics.effector_positions() - pivot).ravel()
+        obs["effectors"] = (frame.effectors.reshape(-1, 2) - pivot).ravel()
         obs["com"] = physics.center_of_mass() - pivot
         obs["goal"] = goal - pivot
         obs["grips"] = physics.grip_flags()
@@ -424,26 +549,103 @@ class Climb(base.Task):
     def get_reward(self, physics: Physics) -> float:
         if self.finished:
             return 1.0
-        margin = REWARD_MARGIN * physics.scene.agent.total_length
-        reach = rewards.tolerance(physics.goal_distance(), bounds=(0.0, SLACK), margin=margin)
+        reach = reach_tolerance(physics.goal_distance(), REWARD_MARGIN * physics.scene.agent.total_length)
         return (self._progress + reach) / len(self._route.sequence)
 
     def get_termination(self, physics: Physics) -> float | None:
         if self.finished:
             return 1.0
-        if physics.fallen():
+        if fallen(len(physics.active_holds()), physics.grip_slip(), FALL_DISTANCE):
             return 0.0
         return None
+
+
+class Environment(control.Environment):
+    """``control.Environment`` whose flat observation spec is the flattened task spec.
+
+    dm_control uses a task's ``observation_spec`` as it is even with ``flat_observation``;
+    the climbing task's spec is per key (for the grip bounds), so the flat one is built here.
+    """
+
+    def observation_spec(self) -> collections.OrderedDict:
+        spec = self._task.observation_spec(self._physics)
+        if not self._flat_observation:
+            return spec
+        size = sum(int(np.prod(s.shape)) for s in spec.values())
+        key = control.FLAT_OBSERVATION_KEY
+        return collections.OrderedDict([(key, specs.Array((size,), np.float64, name=key))])
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Everything the rest of the run depends on, as arrays (for checkpoints): MuJoCo's full
+        integration state (``mjSTATE_INTEGRATION``: time, qpos, qvel, ctrl, warm start, grips),
+        the hold positions and grip poses of the model, the task's random state and progress,
+        and the step counter. :meth:`set_state` of it continues bit for bit."""
+        physics, task = self._physics, self._task
+        m, d = physics.model.ptr, physics.data.ptr
+        sim = np.empty(mj.mj_stateSize(m, mj.mjtState.mjSTATE_INTEGRATION))
+        mj.mj_getState(m, d, sim, mj.mjtState.mjSTATE_INTEGRATION)
+        _, keys, pos, has_gauss, gauss = task.random.get_state()
+        return {"sim": sim, "body_pos": m.body_pos.copy(), "eq_data": m.eq_data.copy(), "random_keys": keys.copy(),
+                "random": np.array([pos, has_gauss, gauss], dtype=float),
+                "counters": np.array([self._step_count, self._reset_next_step, task._progress], dtype=np.int64)}
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        physics, task = self._physics, self._task
+        m, d = physics.model.ptr, physics.data.ptr
+        m.body_pos[:] = state["body_pos"]
+        m.eq_data[:] = state["eq_data"]
+        mj.mj_setState(m, d, np.asarray(state["sim"], dtype=float), mj.mjtState.mjSTATE_INTEGRATION)
+        pos, has_gauss, gauss = state["random"]
+        task.random.set_state(("MT19937", np.asarray(state["random_keys"], dtype=np.uint32), int(pos),
+                               int(has_gauss), float(gauss)))
+        self._step_count, reset_next, task._progress = (int(x) for x in state["counters"])
+        self._reset_next_step = bool(reset_next)
+        sequence = task.route.sequence
+        physics.goal = sequence[task._progress] if task._progress < len(sequence) else None
+        mj.mj_forward(m, d)  # the derived fields (positions) of the restored state
+        physics._version += 1
+
+
+REWARD_MATERIALS = {"self": "link", "effector": "hand", "target": "hold"}
+"""dm_control's reward-coloured materials (``suite.base``) and the scene material each replaces."""
+REWARD_HIGHLIGHT = {"self": (0.3, 0.75, 0.45, 1.0), "effector": (1.0, 0.8, 0.2, 1.0), "target": (1.0, 0.85, 0.1, 1.0)}
+
+
+def colour_by_reward(scene: Scene, target: str) -> None:
+    """Give ``scene`` dm_control's reward materials: links ``self``, hands ``effector``, hold ``target``.
+
+    Each material and its ``_default`` have the colour of the scene material it replaces
+    (so nothing looks different until the reward is visualised); ``_highlight`` is the
+    colour at reward 1 (``suite.base`` blends by ``reward ** 4``). Only materials change, so
+    every element id (and every index the :class:`Scene` holds) stays as it was.
+    """
+    spec = scene.spec
+    for name, replaced in REWARD_MATERIALS.items():
+        rgba = np.array(spec.material(replaced).rgba)
+        for suffix, colour in (("", rgba), ("_default", rgba), ("_highlight", REWARD_HIGHLIGHT[name])):
+            spec.add_material(name=name + suffix, rgba=colour)
+    for geom in spec.geoms:
+        if geom.material in ("link", "hand"):
+            geom.material = "self" if geom.material == "link" else "effector"
+    spec.geom(f"hold/{target}").material = "target"
+    scene.model = spec.compile()
 
 
 def environment(agent: Agent, route: Route, layout: Callable[[np.random.RandomState], dict] | None,
                 time_limit: float, random: int | np.random.RandomState | None,
                 environment_kwargs: dict | None, physics_class: type[Physics] = Physics,
-                scene_options: SceneOptions | None = None) -> control.Environment:
-    """A control.Environment stepping at the agent's control rate (``agent.control_dt``)."""
-    physics = physics_class.from_scene(build_scene(agent, route, scene_options))
-    task = Climb(route, layout, random=random)
+                scene_options: SceneOptions | None = None, reward_target: str | None = None) -> Environment:
+    """An :class:`Environment` stepping at the agent's control rate (``agent.control_dt``).
+
+    ``reward_target``: the hold coloured by the reward when ``task.visualize_reward`` is on
+    (``None``: the task cannot visualise its reward).
+    """
+    scene = build_scene(agent, route, scene_options)
+    if reward_target is not None:
+        colour_by_reward(scene, reward_target)
+    physics = physics_class.from_scene(scene)
+    task = Climb(route, layout, random=random, reward_colours=reward_target is not None)
     kwargs = dict(environment_kwargs or {})
     if "n_sub_steps" not in kwargs:
         kwargs.setdefault("control_timestep", agent.control_dt)
-    return control.Environment(physics, task, time_limit=time_limit, **kwargs)
+    return Environment(physics, task, time_limit=time_limit, **kwargs)

@@ -1,8 +1,8 @@
-"""The climbing task suite: every task held to dm_control's suite invariants.
+"""The climbing task suite: its own rules (grasping, matching, falls, actions, routes), rendering
+and the scripted policy. dm_control's and dm_env's conformance tests are in test_conformance.py.
 
-In the style of dm_control's own suite_test.py: each test runs for every (domain, task) of
-``suite.ALL_TASKS``. Episodes are short (``time_limit``) to keep the module fast. Rendering
-is offscreen through EGL (``MUJOCO_GL``, set by conftest.py).
+Episodes are short (``time_limit``) to keep the module fast. Rendering is offscreen through
+EGL (``MUJOCO_GL``, set by conftest.py).
 """
 
 import re
@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dm_control.rl import control
 
 from stick_mj.exceptions import PlannerError, RouteError
 from tasks import climbing, suite
@@ -18,34 +17,11 @@ from tasks.scripted import PlannerPolicy, run_episode
 
 TIME_LIMIT = 0.4  # 20 control steps of 0.02 s
 TASKS = [pytest.param(d, t, id=f"{d}-{t}") for d, t in suite.ALL_TASKS]
-ELEMENTS = [("body", "nbody"), ("joint", "njnt"), ("geom", "ngeom"), ("site", "nsite"), ("camera", "ncam"),
-            ("light", "nlight"), ("mesh", "nmesh"), ("hfield", "nhfield"), ("texture", "ntex"), ("material", "nmat"),
-            ("equality", "neq"), ("tendon", "ntendon"), ("actuator", "nu"), ("sensor", "nsensor"),
-            ("numeric", "nnumeric"), ("text", "ntext"), ("tuple", "ntuple")]
 
 
 def load(domain, task, seed=None, time_limit=TIME_LIMIT, **environment_kwargs):
     return suite.load(domain, task, task_kwargs={"random": seed, "time_limit": time_limit},
                       environment_kwargs=environment_kwargs or None)
-
-
-def uniform_random_policy(action_spec, seed=None):
-    random = np.random.RandomState(seed)
-    return lambda time_step: random.uniform(action_spec.minimum, action_spec.maximum)
-
-
-def step_environment(env, policy, num_episodes=3):
-    for _ in range(num_episodes):
-        time_step = env.reset()
-        yield time_step
-        while not time_step.last():
-            time_step = env.step(policy(time_step))
-            yield time_step
-
-
-def trajectory(domain, task, seed, **kwargs):
-    env = load(domain, task, seed)
-    return step_environment(env, uniform_random_policy(env.action_spec(), seed), **kwargs)
 
 
 def test_constants():
@@ -55,9 +31,7 @@ def test_constants():
         assert {"reach", "standard_route", "random_route"} <= set(suite.TASKS_BY_DOMAIN[domain])
     assert set(suite.EASY) | set(suite.HARD) <= set(suite.ALL_TASKS)
     assert set(suite.BENCHMARKING) == set(suite.ALL_TASKS)
-    assert set(suite.NO_REWARD_VIZ) == set(suite.ALL_TASKS) and not suite.REWARD_VIZ
-    with pytest.raises(ValueError, match="no_reward_visualization"):
-        load("chain4", "reach").task.visualize_reward = True
+    assert set(suite.NO_REWARD_VIZ) | set(suite.REWARD_VIZ) == set(suite.ALL_TASKS)
 
 
 def test_unknown_names_and_bad_options_raise():
@@ -81,86 +55,6 @@ def test_random_route_has_n_reachable_holds(n_holds):
         assert np.all((steps >= region.r_min - 1e-12) & (steps <= region.r_max + 1e-12))
         # the hands take turns: each hold is on the reaching hand's side of the previous one
         assert np.all(np.diff(holds, axis=0)[:, 0] * [(-1) ** k for k in range(n_holds)] > 0)
-
-
-@pytest.mark.parametrize("domain, task", TASKS)
-def test_components_have_names(domain, task):
-    model = load(domain, task).physics.model
-    for element, size in ELEMENTS:
-        for i in range(getattr(model, size)):
-            assert model.id2name(i, element), f"unnamed {element} {i}"
-
-
-@pytest.mark.parametrize("domain, task", TASKS)
-def test_model_has_at_least_2_cameras(domain, task):
-    assert load(domain, task).physics.model.ncam >= 2
-
-
-@pytest.mark.parametrize("domain, task", TASKS)
-def test_task_conforms_to_spec(domain, task):
-    env = load(domain, task)
-    observation_spec, action_spec = env.observation_spec(), env.action_spec()
-    if (domain, task) in suite.BENCHMARKING:
-        assert np.all(action_spec.minimum == -1.0) and np.all(action_spec.maximum == 1.0)
-        assert action_spec.shape == (env.physics.model.nu,)
-    for time_step in step_environment(env, uniform_random_policy(action_spec)):
-        obs = dict(time_step.observation)
-        for name, spec in observation_spec.items():
-            array = obs.pop(name)
-            assert array.shape == spec.shape and array.dtype == spec.dtype, name
-            assert np.all(np.isfinite(array)), name
-        assert not obs, f"observations not in the spec: {sorted(obs)}"
-        if time_step.first():
-            assert time_step.reward is None and time_step.discount is None
-        else:
-            assert isinstance(time_step.reward, float) and 0.0 <= time_step.reward <= 1.0
-            assert isinstance(time_step.discount, float) and 0.0 <= time_step.discount <= 1.0
-
-
-@pytest.mark.parametrize("domain, task", TASKS)
-def test_environment_is_deterministic(domain, task):
-    for step1, step2 in zip(trajectory(domain, task, 0), trajectory(domain, task, 0), strict=True):
-        assert step1.step_type == step2.step_type
-        assert step1.reward == step2.reward and step1.discount == step2.discount
-        for key in step1.observation:
-            np.testing.assert_array_equal(step1.observation[key], step2.observation[key], err_msg=key)
-
-
-@pytest.mark.parametrize("domain, task", TASKS)
-def test_task_supports_environment_kwargs(domain, task):
-    env = load(domain, task, flat_observation=True)
-    assert set(env.observation_spec()) == {control.FLAT_OBSERVATION_KEY}
-
-
-@pytest.mark.parametrize("domain, task", TASKS)
-def test_observation_arrays_dont_share_memory(domain, task):
-    env = load(domain, task)
-    first = env.reset()
-    second = env.step(np.zeros(env.action_spec().shape))
-    for name, array in first.observation.items():
-        assert not np.may_share_memory(array, second.observation[name]), name
-
-
-@pytest.mark.parametrize("domain, task", TASKS)
-def test_observations_dont_contain_constant_elements(domain, task):
-    observations = {}
-    for time_step in trajectory(domain, task, 0, num_episodes=2):
-        for name, array in time_step.observation.items():
-            observations.setdefault(name, []).append(array)
-    # Random actions essentially never reach a hold, so the grip flags stay as they start
-    # (dm_control exempts its touch sensors for the same reason); on the fixed standard
-    # route the first goal relative to the start hold is the same every episode.
-    exempt = {"grips"} | ({"goal"} if task == "standard_route" else set())
-    constant = [name for name, arrays in observations.items()
-                if name not in exempt and np.any(np.all(np.array(arrays) == arrays[0], axis=0))]
-    assert not constant
-
-
-@pytest.mark.parametrize("domain, task", TASKS)
-def test_initial_state_is_randomized(domain, task):
-    env = load(domain, task, seed=42)
-    obs1, obs2 = env.reset().observation, env.reset().observation
-    assert not all(np.array_equal(obs1[k], obs2[k]) for k in obs1)
 
 
 @pytest.mark.parametrize("domain, task", TASKS)
@@ -253,12 +147,13 @@ def test_docs_examples_run():
     """The examples of docs/tasks.md, as written."""
     text = (Path(__file__).resolve().parent.parent / "docs" / "tasks.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    assert len(blocks) == 2 and len(blocks[0].strip().splitlines()) <= 10
+    assert len(blocks) == 3 and len(blocks[0].strip().splitlines()) <= 10
     namespace = {}
     for block in blocks:
         exec(compile(block, "docs/tasks.md", "exec"), namespace)  # noqa: S102
     assert namespace["pixels"].shape == (240, 320, 3)
     assert namespace["finished"] and namespace["steps"] > 0
+    assert namespace["env"].observation_space.contains(namespace["obs"])
 
 
 def test_scripted_policy_starts_afresh_every_episode():
@@ -301,3 +196,47 @@ def test_physics_copy_steps_like_the_original(domain):
     np.testing.assert_array_equal(copy.joint_angles(), env.physics.joint_angles())
     assert copy.active_holds() == env.physics.active_holds() and copy.goal == env.physics.goal
     assert copy.goal_distance() == env.physics.goal_distance()
+
+
+@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+def test_step_quantities_match_their_definitions(domain):
+    """The per-step frame (cached indices, Python floats) against the plain definitions."""
+    from dm_control.utils import rewards
+
+    env = load(domain, "random_route", seed=2, time_limit=2.0)
+    env.reset()
+    physics, random = env.physics, np.random.RandomState(2)
+    while True:
+        time_step = env.step(random.uniform(-1, 1, physics.model.nu))
+        free, goal = physics.free_effector(), physics.goal
+        if free is not None and goal is not None:
+            distance = np.linalg.norm(physics.effector_position(free) - physics.hold_position(goal))
+            assert physics.goal_distance() == pytest.approx(distance, abs=1e-15)
+            margin = climbing.REWARD_MARGIN * physics.scene.agent.total_length
+            assert climbing.reach_tolerance(distance, margin) == pytest.approx(
+                float(rewards.tolerance(distance, bounds=(0.0, climbing.SLACK), margin=margin)), abs=1e-15)
+        slips = [np.linalg.norm(physics.effector_position(e) - physics.hold_position(h))
+                 for e, h in physics.active_holds().items()]
+        assert physics.grip_slip() == pytest.approx(max(slips, default=0.0), abs=1e-15)
+        pivot = physics.pivot_position()
+        effectors = np.array([physics.effector_position(e) for e in physics.scene.effectors])
+        np.testing.assert_array_equal(time_step.observation["effectors"], (effectors - pivot).ravel())
+        np.testing.assert_array_equal(time_step.observation["com"], physics.scene.com(physics.data.ptr) - pivot)
+        if time_step.last():
+            break
+
+
+@pytest.mark.parametrize("domain, task", [("chain4", "reach"), ("two_arm", "random_route")])
+def test_environment_state_restores_bit_for_bit(domain, task):
+    env, other = load(domain, task, seed=4, time_limit=0.6), load(domain, task, seed=99, time_limit=0.6)
+    actions = np.random.RandomState(0).uniform(-1, 1, (80, env.physics.model.nu))
+    time_step = env.reset()
+    for action in actions[:17]:
+        time_step = env.reset() if time_step.last() else env.step(action)
+    other.reset()
+    other.set_state(env.get_state())
+    for action in actions[17:]:  # through episode ends and resets (the task's random state)
+        a, b = env.step(action), other.step(action)
+        assert a.step_type == b.step_type and a.reward == b.reward and a.discount == b.discount
+        for key in a.observation:
+            np.testing.assert_array_equal(a.observation[key], b.observation[key], err_msg=key)
