@@ -260,9 +260,13 @@ def main(argv: list[str] | None = None) -> int:
         except SystemExit as exc:  # usage errors (2), --help and --version (0)
             return int(exc.code or 0)
         try:
-            io.check_distinct(io.outputs_of(args),
-                              {flag: Path(getattr(args, dest)) for dest, flag in INPUTS.items()
-                               if getattr(args, dest, None) is not None})
+            from stick_mj.routes import builtin_route_file
+
+            inputs = {flag: Path(getattr(args, dest)) for dest, flag in INPUTS.items()
+                      if getattr(args, dest, None) is not None}
+            if getattr(args, "route", None) is not None:
+                inputs["--route"] = builtin_route_file(args.route) or inputs["--route"]
+            io.check_distinct(io.outputs_of(args), inputs)
             if getattr(args, "video", None) is not None:
                 io.check_gl(SceneError)
             else:

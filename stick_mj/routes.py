@@ -60,11 +60,20 @@ def builtin_routes() -> list[str]:
     return sorted(p.stem for p in ROUTES_DIR.glob("*.json"))
 
 
+def builtin_route_file(name: str | Path) -> Path | None:
+    """The file of the built-in route ``name`` (``assets/routes/NAME.json``), or None."""
+    text = str(name)
+    builtin = ROUTES_DIR / f"{text}.json"
+    if "/" not in text and not text.endswith(".json") and path_exists(builtin):
+        return builtin
+    return None
+
+
 def load_route(name_or_path: str | Path) -> Route:
     """A built-in route by name (``assets/routes/NAME.json``) or a route file."""
     text = str(name_or_path)
-    builtin = ROUTES_DIR / f"{text}.json"
-    if "/" not in text and not text.endswith(".json") and path_exists(builtin):
+    builtin = builtin_route_file(text)
+    if builtin is not None:
         return route_from_file(builtin, source=text)
     path = Path(text)
     if not path_exists(path):

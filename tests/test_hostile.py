@@ -111,6 +111,8 @@ CASES = [
     ("output overwrites the input route", lambda d: (_write(d / "r.json", ROUTE),
                                                      ["climb", "--route", "r.json", "--plan", "r.json"])[1],
      "input file"),
+    ("output overwrites the built-in route", lambda d: ["model", "--route", "short", "-o",
+                                                         str(REPO / "assets/routes/short.json")], "input file"),
     ("experiment out is a file", lambda d: (_write(d / "o", "x"), ["experiment", "--out", "o", "--seeds", "1"])[1],
      "--out"),
     ("experiment out parent missing", lambda d: ["experiment", "--out", "a/b", "--seeds", "1"], "does not exist"),
