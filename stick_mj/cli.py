@@ -172,12 +172,13 @@ def run_climb(args: argparse.Namespace) -> int:
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     from stick_mj.agents import load_agent
-    from stick_mj.climb import ClimbOutputs, climb, format_summary
     from stick_mj.render import VideoOptions
     from stick_mj.routes import load_route
 
     agent = load_agent(args.agent)
     route = load_route(args.route)
+    from stick_mj.climb import ClimbOutputs, climb, format_summary  # after validation: errors come fast
+
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
     video_options.check()
     outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
