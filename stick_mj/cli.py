@@ -198,14 +198,15 @@ def run_climb(args: argparse.Namespace) -> int:
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     from stick_mj.agents import load_agent
-    from stick_mj.climb import ClimbOutputs, climb, format_summary
-    from stick_mj.physics import PhysicsOptions
     from stick_mj.render import VideoOptions
     from stick_mj.routes import load_route
-    from stick_mj.scene import SceneOptions
 
     agent = load_agent(args.agent)
     route = load_route(args.route)
+    from stick_mj.climb import ClimbOutputs, climb, format_summary  # after validation: errors come fast
+    from stick_mj.physics import PhysicsOptions
+    from stick_mj.scene import SceneOptions
+
     scene_options = SceneOptions(**grip_scene_options(args))
     physics_options = PhysicsOptions(motor_noise=args.motor_noise)
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
@@ -386,9 +387,13 @@ def main(argv: list[str] | None = None) -> int:
         except SystemExit as exc:  # usage errors (2), --help and --version (0)
             return int(exc.code or 0)
         try:
-            io.check_distinct(io.outputs_of(args),
-                              {flag: Path(getattr(args, dest)) for dest, flag in INPUTS.items()
-                               if getattr(args, dest, None) is not None})
+            from stick_mj.routes import builtin_route_file
+
+            inputs = {flag: Path(getattr(args, dest)) for dest, flag in INPUTS.items()
+                      if getattr(args, dest, None) is not None}
+            if getattr(args, "route", None) is not None:
+                inputs["--route"] = builtin_route_file(args.route) or inputs["--route"]
+            io.check_distinct(io.outputs_of(args), inputs)
             if getattr(args, "video", None) is not None:
                 io.check_gl(SceneError)
             else:
