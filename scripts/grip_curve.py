@@ -7,8 +7,10 @@ the ``hand`` grip (default ``grip_force``). Also the COM-terms ablation under th
 grip (``com_x_gain = com_y_gain = 0`` against the report's values).
 
     .venv/bin/python scripts/grip_curve.py --seeds 5 --out results/grip_curve
+    .venv/bin/python scripts/grip_curve.py --seeds 2 --first-seed 3 --out results/b --merge results/a/runs.csv
 
-writes ``runs.csv``, ``table.md`` and ``grip_curve.png`` into ``--out`` (and prints the table).
+writes ``runs.csv``, ``table.md`` and ``grip_curve.png`` into ``--out`` (and prints the table);
+``--merge`` adds the rows of earlier runs (other seeds) to the tables, figure and ``runs.csv``.
 """
 
 from __future__ import annotations
@@ -57,18 +59,24 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--merge", type=Path, nargs="*", default=[], help="runs.csv files of other seeds")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
-    if args.seeds < 1 or args.workers < 1:
-        print("grip_curve: --seeds and --workers must be at least 1", file=sys.stderr)
+    if args.seeds < 1 or args.workers < 1 or args.first_seed < 0:
+        print("grip_curve: --seeds and --workers must be at least 1, --first-seed at least 0", file=sys.stderr)
         return 2
+    for path in args.merge:
+        if not path.is_file():
+            print(f"grip_curve: --merge {path}: no such file", file=sys.stderr)
+            return 2
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
     if not args.out.parent.is_dir():
         print(f"grip_curve: --out {args.out}: parent folder does not exist", file=sys.stderr)
         return 2
-    jobs = [("curve", c, a, ctl, t, s) for c in CLIMBERS for a, ctl in CONTROLLERS for t in TORQUES
-            for s in range(args.seeds)]
+    jobs = [("curve", c, a, ctl, t, s) for c in CLIMBERS for a, ctl in CONTROLLERS for t in TORQUES for s in seeds]
     jobs += [(study, c, a, ctl, None, s) for study in ("com-terms", "no-com-terms") for c in CLIMBERS
-             for a, ctl in CONTROLLERS for s in range(args.seeds)]
+             for a, ctl in CONTROLLERS for s in seeds]
     rows = []
     try:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -80,19 +88,31 @@ def main() -> int:
         print("\ngrip_curve: interrupted, nothing written", file=sys.stderr)
         return 130
     print(file=sys.stderr)
-    key = {job: i for i, job in enumerate(jobs)}
-    rows.sort(key=lambda r: key[(r["study"], r["climber"], r["agent"], r["controller"],
-                                 None if r["study"] != "curve" else r["grip_torque"], r["seed"])])
+    for path in args.merge:
+        with open(path, newline="") as f:
+            rows += [parse(r) for r in csv.DictReader(f)]
+    rows.sort(key=lambda r: (r["study"], CLIMBERS.index(r["climber"]), CONTROLLERS.index((r["agent"], r["controller"])),
+                             r["grip_torque"], r["seed"]))
     args.out.mkdir(exist_ok=True)
     with open(args.out / "runs.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, FIELDS)
         writer.writeheader()
         writer.writerows(rows)
-    table = tables(rows, args.seeds)
+    table = tables(rows, len({r["seed"] for r in rows}))
     (args.out / "table.md").write_text(table)
     plot(rows, args.out / "grip_curve.png")
     print(table, end="")
     return 0
+
+
+def parse(row: dict) -> dict:
+    """A runs.csv row with its numbers read back."""
+    out = dict(row)
+    for k in ("grip_torque", "peak_grip_moment", "peak_grip_force", "grip_force", "sim_time_s", "wall_time_s"):
+        out[k] = float(row[k])
+    for k in ("seed", "holds_reached", "holds_total", "grip_breaks"):
+        out[k] = int(row[k])
+    return out
 
 
 def mean_holds(rows: list[dict]) -> str:
