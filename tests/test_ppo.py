@@ -112,3 +112,14 @@ def test_docs_example_runs(monkeypatch):
     namespace = {}
     exec(compile(block, "docs/rl.md", "exec"), namespace)  # noqa: S102
     assert namespace["finished"] and 0 < namespace["steps"] < 100
+
+
+def test_shipped_two_arm_policy_reaches_held_out_holds():
+    """assets/policies/ppo_two_arm_reach.safetensors (docs/rl.md): 100 of the 100 held-out episodes."""
+    from stick_mj.policy import POLICIES_DIR
+
+    policy = LearnedPolicy.load(POLICIES_DIR / "ppo_two_arm_reach.safetensors")
+    assert policy.info["success"] >= 0.8 and policy.domain == "two_arm"
+    finished = sum(run_episode(suite.load("two_arm", "reach", task_kwargs={"random": seed}), policy)[0]
+                   for seed in range(10_000, 10_020))
+    assert finished >= 19
