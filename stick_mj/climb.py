@@ -120,6 +120,10 @@ def _scalars(follower: RouteFollower) -> dict[str, float]:
     goal = _goal(follower)
     if goal is not None:
         out["distance_to_goal"] = float(np.linalg.norm(follower.backend.effector_position(follower.reacher) - goal))
+    if isinstance(follower.backend, PhysicsBackend):  # what the grips carry at the end of the tick
+        monitor = follower.backend.monitor
+        out["grip/force"] = float(monitor.force.max(initial=0.0))
+        out["grip/moment"] = float(monitor.moment.max(initial=0.0))
     return out
 
 

@@ -41,15 +41,17 @@ def _points(points) -> np.ndarray:
 
 
 def blueprint():
-    """The recording's default layout: the wall in 2D, the loss terms and the other scalars over time."""
+    """The recording's default layout: the wall in 2D, the loss terms, the grip load and the other scalars over time."""
     import rerun.blueprint as rrb
 
     return rrb.Blueprint(rrb.Horizontal(
         rrb.Spatial2DView(name="wall", origin="/", contents="world/**"),
         rrb.Vertical(rrb.TimeSeriesView(name="loss terms", origin="scalars/loss"),
                      rrb.TimeSeriesView(name="distance to goal", contents="scalars/distance_to_goal"),
+                     rrb.TimeSeriesView(name="grip load", origin="scalars/grip"),
                      rrb.TimeSeriesView(name="other scalars", contents=["scalars/**", "- scalars/loss/**",
-                                                                        "- scalars/distance_to_goal"])),
+                                                                        "- scalars/distance_to_goal",
+                                                                        "- scalars/grip/**"])),
         column_shares=[3, 2]))
 
 

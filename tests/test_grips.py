@@ -186,3 +186,14 @@ def test_hand_scene_has_one_moment_tendon_per_effector_on_the_link_angle():
         length = d.ten_length[m.tendon(f"grip/{e}/moment").id]
         x = d.xmat[m.body(f"hand/{e}").id].reshape(3, 3)[:, 0]  # the hand's +x axis in the (x, z) plane
         assert math.isclose(math.remainder(length - math.atan2(x[2], x[0]), 2 * math.pi), 0.0, abs_tol=1e-9)
+
+
+def test_the_rerun_recording_plots_the_grip_load(tmp_path):
+    from stick_mj.climb import ClimbOutputs, climb
+    from stick_mj.recording import read_entities
+
+    path = tmp_path / "grip.rrd"
+    summary = climb(chain4(), ROUTE, "nprs-gd", "physics", seed=0, max_ticks=20,
+                    outputs=ClimbOutputs(rerun=path), scene_options=SceneOptions(grip="hand"))
+    counts = read_entities(path)
+    assert counts["/scalars/grip/force"] == counts["/scalars/grip/moment"] == summary["ticks"] + 1
