@@ -288,6 +288,10 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--backends", nargs="+", help="only these backends (kinematic, physics)")
     p.add_argument("--workers", type=io.int_flag(*io.WORKERS_RANGE), default=None,
                    help="worker processes (default: all cores)")
+    p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="a controller option for every configuration, e.g. blend_power=0.5 end_step=None")
+    p.add_argument("--move-budget", type=io.int_flag(*io.TICKS_RANGE), default=1000,
+                   help="ticks one move may take before the run ends stuck (default: 1000)")
     add_grip_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
 
@@ -298,14 +302,15 @@ def run_experiment(args: argparse.Namespace) -> int:
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     from stick_mj.exceptions import PlannerError, field_error
-    from stick_mj.experiment import GripSetting, jobs_for, run_experiment, write_outputs
+    from stick_mj.experiment import Settings, jobs_for, parse_overrides, run_experiment, write_outputs
     from stick_mj.routes import load_route
 
     load_route(args.route)  # a bad route fails here, not in every worker
     if args.workers is not None and args.workers < 1:
         raise field_error(PlannerError, "--workers", "workers", args.workers, "must be at least 1")
-    grip = GripSetting(**grip_scene_options(args), motor_noise=args.motor_noise)
-    jobs, notes = jobs_for(args.seeds, args.route, args.controllers, args.backends, grip)
+    settings = Settings(**grip_scene_options(args), motor_noise=args.motor_noise, overrides=parse_overrides(args.set),
+                        move_budget=args.move_budget)
+    jobs, notes = jobs_for(args.seeds, args.route, args.controllers, args.backends, settings)
     for note in notes:
         print(f"stick-mj experiment: {note}", file=sys.stderr)
     rows = run_experiment(jobs, args.workers, progress=not args.quiet)

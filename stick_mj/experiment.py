@@ -89,21 +89,25 @@ class Job:
     backend: str
     seed: int
     route: str
-    grip: GripSetting = None  # type: ignore[assignment]  # default set in __post_init__
+    settings: Settings = None  # type: ignore[assignment]  # default set in __post_init__
 
     def __post_init__(self) -> None:
-        if self.grip is None:
-            object.__setattr__(self, "grip", GripSetting())
+        if self.settings is None:
+            object.__setattr__(self, "settings", Settings())
 
 
 @dataclass(frozen=True)
-class GripSetting:
-    """The grip model and motor noise of a run (stick_mj.grips; None = the agent's default limit)."""
+class Settings:
+    """What every run of an experiment shares besides its configuration, backend and seed: the
+    grip model and motor noise (stick_mj.grips; None = the agent's default limit), controller
+    options set for every configuration (``--set KEY=VALUE``) and the per-move tick budget."""
 
     grip: str = "weld"
     grip_torque: float | None = None
     grip_force: float | None = None
     motor_noise: float = 0.0
+    overrides: tuple[tuple[str, object], ...] = ()
+    move_budget: int = 1000
 
     def scene_options(self):
         from stick_mj.scene import SceneOptions
@@ -114,7 +118,7 @@ class GripSetting:
 RUN_FIELDS = ("label", "agent", "controller", "backend", "seed", "reached_finish", "holds_reached", "holds_total",
               "ticks", "moves_reached", "mean_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations",
               "cartwheels", "com_below_pivot_m", "plausible", "wall_time_s", "reason", "grip", "grip_breaks",
-              "peak_grip_moment", "peak_grip_force")
+              "peak_grip_moment", "peak_grip_force", "peak_force_ratio", "saturated_ticks", "max_tracking_error_rad")
 TABLE_FIELDS = ("label", "backend", "runs", "success_rate", "holds_reached", "holds_total", "mean_ticks_per_move",
                 "p95_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations", "cartwheels",
                 "com_below_pivot_m", "plausible_rate", "wall_time_s")
@@ -172,15 +176,17 @@ def run_job(job: Job) -> dict:
     agent, route = load_agent(job.config.agent), load_route(job.route)
     kinematic = job.backend == "kinematic"
     observer = RunObserver(PlanRecorder(agent, route) if kinematic else None)
-    follow = None
-    if job.config.neck_offset is not None:
-        follow = FollowOptions(neck_goal=fixed_offset_source(job.config.neck_offset))
     from stick_mj.physics import PhysicsOptions
 
-    scene_options = job.grip.scene_options()
+    settings = job.settings
+    follow = FollowOptions(move_budget=settings.move_budget)
+    if job.config.neck_offset is not None:
+        follow = FollowOptions(move_budget=settings.move_budget, neck_goal=fixed_offset_source(job.config.neck_offset))
+    scene_options = settings.scene_options()
     summary = climb(agent, route, job.config.controller, job.backend, job.seed, follow_options=follow,
                     observer=observer, scene_options=scene_options,
-                    physics_options=PhysicsOptions(motor_noise=job.grip.motor_noise))
+                    physics_options=PhysicsOptions(motor_noise=settings.motor_noise),
+                    controller_overrides=dict(settings.overrides))
     observer.close()
     plausible = ""
     if kinematic:
@@ -206,7 +212,10 @@ def run_job(job: Job) -> dict:
         "plausible": plausible,
         "wall_time_s": summary["wall_time_s"],
         "reason": summary.get("reason") or "",
-        "grip": job.grip.grip,
+        "grip": job.settings.grip,
+        "peak_force_ratio": summary.get("peak_force_ratio", ""),
+        "saturated_ticks": summary.get("saturated_ticks", ""),
+        "max_tracking_error_rad": summary.get("max_tracking_error_rad", ""),
         "grip_breaks": summary.get("grip_breaks", ""),
         "peak_grip_moment": summary.get("peak_grip_moment", ""),
         "peak_grip_force": summary.get("peak_grip_force", ""),
@@ -219,7 +228,7 @@ def _indexed_job(item: tuple[int, Job]) -> tuple[int, dict]:
 
 
 def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
-             backends: Sequence[str] | None = None, grip: GripSetting | None = None) -> tuple[list[Job], list[str]]:
+             backends: Sequence[str] | None = None, settings: Settings | None = None) -> tuple[list[Job], list[str]]:
     """The jobs of an experiment, and notes on configurations left out.
 
     ``controllers`` filters by controller name or configuration label; without it a
@@ -231,6 +240,11 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
 
     if seeds < 1:
         raise field_error(PlannerError, "--seeds", "seeds", seeds, "must be at least 1")
+    settings = settings or Settings()
+    settings.scene_options()  # bad grip values fail here, not in every worker
+    if isinstance(settings.move_budget, bool) or not isinstance(settings.move_budget, int) \
+            or settings.move_budget < 1:
+        raise field_error(PlannerError, "--move-budget", "move_budget", settings.move_budget, "must be at least 1")
     backends = list(backends or BACKENDS)
     for b in backends:
         if b not in BACKENDS:
@@ -253,11 +267,28 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
                 raise
             notes.append(f"left out {c.label}: {exc}")
             continue
+        make_controller(c.controller, agent, **dict(settings.overrides))  # a bad --set fails here, for any config
         chosen.append(c)
-    grip = grip or GripSetting()
-    grip.scene_options()  # bad grip values fail here, not in every worker
-    jobs = [Job(c, b, s, route, grip) for c in chosen for b in backends for s in range(seeds)]
+    jobs = [Job(c, b, s, route, settings) for c in chosen for b in backends for s in range(seeds)]
     return jobs, notes
+
+
+def parse_overrides(items: Sequence[str]) -> tuple[tuple[str, object], ...]:
+    """``--set KEY=VALUE`` items as controller overrides; VALUE is a Python literal (``0.5``,
+    ``None``, ``False``, ``'pivot'``) or else a plain string."""
+    import ast
+
+    out = []
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise field_error(PlannerError, "--set", "item", item, "must be KEY=VALUE")
+        try:
+            parsed = ast.literal_eval(value)
+        except (ValueError, SyntaxError, MemoryError, RecursionError):
+            parsed = value
+        out.append((key, parsed))
+    return tuple(out)
 
 
 def run_experiment(jobs: Sequence[Job], workers: int | None = None, progress: bool = False) -> list[dict]:

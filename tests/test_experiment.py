@@ -96,3 +96,21 @@ def test_workers_must_be_positive():
 
     with pytest.raises(PlannerError, match="workers=0"):
         run_experiment([], workers=0)
+
+
+def test_settings_reach_every_run_and_bad_ones_fail_before_any_run():
+    from stick_mj.experiment import Settings, parse_overrides
+
+    assert parse_overrides(["blend_power=0.5", "end_step=None", "com_target=pivot"]) == (
+        ("blend_power", 0.5), ("end_step", None), ("com_target", "pivot"))
+    with pytest.raises(PlannerError, match="--set"):
+        parse_overrides(["blend_power"])
+    with pytest.raises(PlannerError, match="n_samples"):
+        jobs_for(1, "short", ["chain4 nprs-gd"], ["kinematic"], Settings(overrides=(("n_samples", 0),)))
+    with pytest.raises(PlannerError, match="move_budget"):
+        jobs_for(1, "short", ["chain4 nprs-gd"], ["kinematic"], Settings(move_budget=0))
+    jobs, _ = jobs_for(1, "short", ["chain4 nprs-gd"], ["kinematic"], Settings(move_budget=3, grip="hand"))
+    row = run_job(jobs[0])
+    assert row["stuck_moves"] == 1 and row["ticks"] == 3 and row["grip"] == "hand"  # the budget ended the first move
+    row = run_job(jobs_for(1, "short", ["chain4 nprs-gd"], ["physics"])[0][0])
+    assert row["reached_finish"] and row["peak_force_ratio"] > 0 and row["max_tracking_error_rad"] > 0
