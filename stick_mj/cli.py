@@ -242,6 +242,8 @@ def add_view(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ui", action="store_true", help="show MuJoCo's side panels (Tab / Shift-Tab in the viewer)")
     p.add_argument("--task", default=None, metavar="DOMAIN/TASK",
                    help="instead: dm_control's viewer on a suite task (e.g. two_arm/reach), the planner acting")
+    p.add_argument("--policy", default=None, metavar="FILE",
+                   help="with --task: a trained policy (.safetensors from `python -m train.ppo`) acts instead")
 
 
 def run_view(args: argparse.Namespace) -> int:
@@ -255,6 +257,8 @@ def run_view(args: argparse.Namespace) -> int:
     from stick_mj.exceptions import ViewerError, field_error
     from stick_mj.viewer import ViewOptions, view, view_task
 
+    if args.policy is not None and args.task is None:
+        raise field_error(ViewerError, "--policy", "policy", args.policy, "needs --task DOMAIN/TASK")
     if args.task is not None:
         domain, _, task = args.task.partition("/")
         from tasks import suite
@@ -262,7 +266,7 @@ def run_view(args: argparse.Namespace) -> int:
         if (domain, task) not in suite.ALL_TASKS:
             known = ", ".join(f"{d}/{t}" for d, t in suite.ALL_TASKS)
             raise field_error(ViewerError, "--task", "task", args.task, f"unknown (known: {known})")
-        view_task(domain, task, args.controller or "nprs-gd", args.seed)
+        view_task(domain, task, args.controller or "nprs-gd", args.seed, args.policy)
         return 0
     from stick_mj.agents import load_agent
     from stick_mj.routes import load_route

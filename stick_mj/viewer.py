@@ -500,8 +500,17 @@ def view(agent: Agent, route: Route, controller: str, seed: int = 0, max_ticks: 
     LiveClimb(agent, route, controller, seed, max_ticks, options).run()
 
 
-def view_task(domain: str, task: str, controller: str, seed: int = 0) -> None:
-    """``stick-mj view --task DOMAIN/TASK``: dm_control's viewer on a suite task, the planner acting."""
+def view_task(domain: str, task: str, controller: str, seed: int = 0, policy_file: str | None = None) -> None:
+    """``stick-mj view --task DOMAIN/TASK [--policy FILE]``: dm_control's viewer on a suite task,
+    the planner acting, or a trained policy (``tasks.learned``, e.g. from ``train.ppo``)."""
+    learned = None
+    if policy_file is not None:  # a bad file or a policy of another task fails before any window
+        from tasks.learned import LearnedPolicy
+
+        learned = LearnedPolicy.load(policy_file)
+        if (learned.domain, learned.task) != (domain, task):
+            raise field_error(ViewerError, policy_file, "metadata.task", f"{learned.domain}/{learned.task}",
+                              f"the policy was trained on another task than {domain}/{task}")
     check_display()
     from dm_control import viewer as dm_viewer
 
@@ -509,6 +518,9 @@ def view_task(domain: str, task: str, controller: str, seed: int = 0) -> None:
     from tasks.scripted import PlannerPolicy
 
     env = suite.load(domain, task, task_kwargs={"random": seed})
-    policy = PlannerPolicy(env.physics, controller=controller, seed=seed)
-    print(f"view: dm_control viewer on {domain}/{task} with the {controller} planner policy", file=sys.stderr)
+    if learned is None:
+        policy, what = PlannerPolicy(env.physics, controller=controller, seed=seed), f"the {controller} planner policy"
+    else:
+        policy, what = learned, f"the learned policy {policy_file}"
+    print(f"view: dm_control viewer on {domain}/{task} with {what}", file=sys.stderr)
     dm_viewer.launch(env, policy=policy)

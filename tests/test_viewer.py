@@ -15,12 +15,15 @@ import re
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 from xvfb import Lines, VirtualDisplay, missing_tools
 
 CLI = [sys.executable, "-m", "stick_mj.cli"]
+POLICIES = Path(__file__).resolve().parents[1] / "assets" / "policies"
+PPO_TWO_ARM, NECK_LEFT = POLICIES / "ppo_two_arm_reach.safetensors", POLICIES / "left.safetensors"
 FLOAT = r"(-?\d+\.\d+)"
 POINT = rf"\({FLOAT}, {FLOAT}\)"
 
@@ -163,10 +166,12 @@ def test_no_display_is_one_line_naming_display_and_mujoco_gl(display):
 
 
 @pytest.mark.slow
-def test_task_view_runs_dm_control_viewer_with_the_planner_policy():
+@pytest.mark.parametrize("policy", [[], ["--policy", str(PPO_TWO_ARM)]],
+                         ids=["planner", "learned"])
+def test_task_view_runs_dm_control_viewer_with_the_planner_policy(policy):
     assert not missing_tools(), f"{missing_tools()} missing: ./run test installs Debian's xvfb and xdotool"
     with VirtualDisplay() as xd:
-        proc = subprocess.Popen([*CLI, "view", "--task", "two_arm/reach"], env=xd.env(LP_NUM_THREADS="1"),
+        proc = subprocess.Popen([*CLI, "view", "--task", "two_arm/reach", *policy], env=xd.env(LP_NUM_THREADS="1"),
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             deadline = time.monotonic() + 180
@@ -184,6 +189,18 @@ def test_task_view_runs_dm_control_viewer_with_the_planner_policy():
         finally:
             proc.terminate()
             proc.wait(timeout=60)
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--task", "chain4/reach", "--policy", str(PPO_TWO_ARM)],
+     "trained on another task than chain4/reach"),
+    (["--policy", str(PPO_TWO_ARM)], "needs --task"),
+    (["--task", "two_arm/reach", "--policy", str(NECK_LEFT)], "metadata.format"),
+])
+def test_a_policy_that_does_not_fit_is_one_line_exit_2(args, text):
+    run = subprocess.run([*CLI, "view", *args], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert text in run.stderr
 
 
 def test_unknown_task_is_one_line_exit_2():
