@@ -351,7 +351,7 @@ class Physics(mujoco.Physics):
         self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)
         for other in self.scene.effectors:
             if other != effector:
-                self.scene.release(self.data.ptr, other)
+                self.scene.release(self.data.ptr, other, self.model.ptr)
         self.forward()  # constraint rows of the next step must see the new grips
 
     # --- actions ---------------------------------------------------------------------------
@@ -634,13 +634,17 @@ def colour_by_reward(scene: Scene, target: str) -> None:
 def environment(agent: Agent, route: Route, layout: Callable[[np.random.RandomState], dict] | None,
                 time_limit: float, random: int | np.random.RandomState | None,
                 environment_kwargs: dict | None, physics_class: type[Physics] = Physics,
-                scene_options: SceneOptions | None = None, reward_target: str | None = None) -> Environment:
+                scene_options: SceneOptions | None = None, reward_target: str | None = None,
+                grip: str = "weld") -> Environment:
     """An :class:`Environment` stepping at the agent's control rate (``agent.control_dt``).
+
+    ``grip``: the grip kind of the scene (``weld``, ``pin`` or the honest ``hand``, whose moment
+    on the hold is bounded: stick_mj.grips; its default limits), unless ``scene_options`` say.
 
     ``reward_target``: the hold coloured by the reward when ``task.visualize_reward`` is on
     (``None``: the task cannot visualise its reward).
     """
-    scene = build_scene(agent, route, scene_options)
+    scene = build_scene(agent, route, scene_options or SceneOptions(grip=grip))
     if reward_target is not None:
         colour_by_reward(scene, reward_target)
     physics = physics_class.from_scene(scene)

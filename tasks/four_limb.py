@@ -55,26 +55,28 @@ class Physics(climbing.Physics):
 
 
 @SUITE.add("benchmarking", "hard")
-def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
+def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None,
+          grip: str = "weld") -> control.Environment:
     """Grab one randomly placed reachable hold from the start hold."""
     agent = four_limb()
     return climbing.environment(agent, climbing.reach_route(agent, REACH_REGION, ARMS),
                                 climbing.reach_layout(agent, REACH_REGION, ARMS), time_limit, random,
-                                environment_kwargs, Physics, reward_target="goal")
+                                environment_kwargs, Physics, reward_target="goal", grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
+def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
+                   grip: str = "weld") -> control.Environment:
     """Climb the report's standard route (Figure 17) hand over hand; only the initial pose is random."""
     return climbing.environment(four_limb(), load_route("standard"), None, time_limit, random, environment_kwargs,
-                                Physics)
+                                Physics, grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
+def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None, grip: str = "weld",
                  n_holds: int = RANDOM_ROUTE_HOLDS) -> control.Environment:
     """Climb a reachable zig-zag of ``n_holds`` holds drawn from the task's seed every episode."""
     agent = four_limb()
     template = climbing.random_route(agent, ROUTE_REGION, n_holds, np.random.RandomState(0), ARMS)
     return climbing.environment(agent, template, climbing.random_route_layout(agent, ROUTE_REGION, n_holds, ARMS),
-                                time_limit, random, environment_kwargs, Physics)
+                                time_limit, random, environment_kwargs, Physics, grip=grip)

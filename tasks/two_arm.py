@@ -50,26 +50,28 @@ class Physics(climbing.Physics):
 
 
 @SUITE.add("benchmarking", "easy")
-def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
+def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None,
+          grip: str = "weld") -> control.Environment:
     """Grab one randomly placed reachable hold from the start hold."""
     agent = two_arm()
     return climbing.environment(agent, climbing.reach_route(agent, REACH_REGION),
                                 climbing.reach_layout(agent, REACH_REGION), time_limit, random,
-                                environment_kwargs, Physics, reward_target="goal")
+                                environment_kwargs, Physics, reward_target="goal", grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None) -> control.Environment:
+def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
+                   grip: str = "weld") -> control.Environment:
     """Climb the report's standard route (Figure 17); only the initial pose is random."""
     return climbing.environment(two_arm(), load_route("standard"), None, time_limit, random, environment_kwargs,
-                                Physics)
+                                Physics, grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
+def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None, grip: str = "weld",
                  n_holds: int = RANDOM_ROUTE_HOLDS) -> control.Environment:
     """Climb a reachable zig-zag of ``n_holds`` holds drawn from the task's seed every episode."""
     agent = two_arm()
     template = climbing.random_route(agent, ROUTE_REGION, n_holds, np.random.RandomState(0))
     return climbing.environment(agent, template, climbing.random_route_layout(agent, ROUTE_REGION, n_holds),
-                                time_limit, random, environment_kwargs, Physics)
+                                time_limit, random, environment_kwargs, Physics, grip=grip)

@@ -197,3 +197,29 @@ def test_the_rerun_recording_plots_the_grip_load(tmp_path):
                     outputs=ClimbOutputs(rerun=path), scene_options=SceneOptions(grip="hand"))
     counts = read_entities(path)
     assert counts["/scalars/grip/force"] == counts["/scalars/grip/moment"] == summary["ticks"] + 1
+
+
+@pytest.mark.parametrize("domain", ["chain4", "two_arm"])
+def test_the_suite_has_the_hand_grip_as_a_task_option(domain):
+    """task_kwargs grip="hand": the scene's honest grip; its moment on the hold stays bounded."""
+    from tasks import suite
+
+    env = suite.load(domain, "reach", task_kwargs={"random": 0, "grip": "hand"})
+    physics = env.physics
+    limits = physics.scene.grip_limits
+    assert physics.scene.options.grip == "hand" and limits.torque <= 1.0
+    spec = env.action_spec()
+    rng = np.random.default_rng(0)
+    env.reset()
+    friction = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
+    peak = 0.0
+    for _ in range(60):
+        env.step(rng.uniform(spec.minimum, spec.maximum).astype(spec.dtype))
+        d = physics.data.ptr
+        mujoco.mj_forward(physics.model.ptr, d)  # the legacy step leaves efc_force a step behind efc_type
+        rows = d.efc_type[:d.nefc] == friction
+        peak = max(peak, float(np.abs(d.efc_force[:d.nefc][rows]).max(initial=0.0)))
+        held = {physics.scene.effectors.index(e) for e in physics.active_holds()}
+        tendons = physics.model.ptr.tendon_frictionloss
+        assert all((tendons[k] > 0) == (k in held) for k in range(len(tendons)))  # friction only while held
+    assert 0 < peak <= limits.torque + 1e-9
