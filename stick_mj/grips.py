@@ -103,7 +103,6 @@ def resolve_limits(agent: Agent, torque: float | None, force: float | None) -> G
     return GripLimits(torque=base.torque if torque is None else torque, force=base.force if force is None else force)
 
 
-_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
 _FRICTION_TENDON = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
 
 
@@ -117,52 +116,67 @@ class GripMonitor:
     def __init__(self, effectors: tuple[str, ...], effector_of_eq: np.ndarray, tendon_effector: np.ndarray,
                  weld: bool, limits: GripLimits | None, timestep: float):
         self.effectors = effectors
-        self._eq_effector = np.asarray(effector_of_eq, dtype=np.int64)
-        self._tendon_effector = np.asarray(tendon_effector, dtype=np.int64)
-        self._weld = weld
+        # per-step work is a handful of Python floats: numpy's per-call cost would exceed mj_step's
+        self._eq_effector = [int(e) for e in effector_of_eq]
+        self._tendon_effector = [int(e) for e in tendon_effector]
+        self._block = 6 if weld else 3  # constraint rows per active grip (weld: 3 force + 3 moment)
         self.limits = limits
         self._dt = timestep
         k = len(effectors)
-        self.peak_force = np.zeros(k)
-        self.peak_moment = np.zeros(k)
-        self.over = np.zeros(k)
-        """Seconds each hand's force has been above the limit without a break."""
-        self.breaks = np.zeros(k, dtype=np.int64)
-        self.force = np.zeros(k)
-        self.moment = np.zeros(k)
+        self._peak_force = [0.0] * k
+        self._peak_moment = [0.0] * k
+        self._over = [0.0] * k  # seconds each hand's force has been above the limit without a break
+        self._breaks = [0] * k
+        self._force = [0.0] * k
+        self._moment = [0.0] * k
 
-    def measure(self, data: mujoco.MjData) -> np.ndarray:
-        """Loads of the constraint rows of the last step; returns the effectors (indices) to break."""
+    peak_force = property(lambda self: np.array(self._peak_force))
+    peak_moment = property(lambda self: np.array(self._peak_moment))
+    force = property(lambda self: np.array(self._force))
+    """Each hand's grip force at the last step, N."""
+    moment = property(lambda self: np.array(self._moment))
+    """Each hand's grip moment at the last step, N m."""
+    breaks = property(lambda self: np.array(self._breaks))
+
+    def measure(self, data: mujoco.MjData) -> list[int]:
+        """Loads of the constraint rows of the last step; returns the effectors (indices) to break.
+
+        MuJoCo orders the rows equality first (``data.ne`` of them, one block per active
+        grip), then friction (``data.nf``: the hands' moment tendons).
+        """
         k = len(self.effectors)
-        force = np.zeros(k)
-        moment = np.zeros(k)
-        if data.nefc:
-            kind, ids, f = data.efc_type, data.efc_id, data.efc_force
-            rows = np.flatnonzero(kind == _EQUALITY)
-            if rows.size:
-                eff = self._eq_effector[ids[rows]]
-                if self._weld:  # 6 rows per weld: 3 force, 3 moment
-                    per = rows.reshape(-1, 6)
-                    e = eff[::6]
-                    force[e] = np.sqrt((f[per[:, :3]] ** 2).sum(axis=1))
-                    moment[e] = np.sqrt((f[per[:, 3:]] ** 2).sum(axis=1))
-                else:
-                    np.add.at(force, eff, f[rows] ** 2)
-                    np.sqrt(force, out=force)
-            rows = np.flatnonzero(kind == _FRICTION_TENDON)
-            if rows.size:
-                e = self._tendon_effector[ids[rows]]
-                moment[e] = np.abs(f[rows])
-        self.force, self.moment = force, moment
-        np.maximum(self.peak_force, force, out=self.peak_force)
-        np.maximum(self.peak_moment, moment, out=self.peak_moment)
-        if self.limits is None:
-            return np.zeros(0, dtype=np.int64)
-        above = force > self.limits.force
-        self.over = np.where(above, self.over + self._dt, 0.0)
-        broken = np.flatnonzero(self.over > self.limits.break_window)
-        self.over[broken] = 0.0
-        self.breaks[broken] += 1
+        force = [0.0] * k
+        moment = [0.0] * k
+        ne, nf = data.ne, data.nf
+        if ne:
+            f = data.efc_force[:ne].tolist()
+            ids = data.efc_id[:ne].tolist()
+            block = self._block
+            for r in range(0, ne, block):
+                e = self._eq_effector[ids[r]]
+                force[e] = math.sqrt(f[r] * f[r] + f[r + 1] * f[r + 1] + f[r + 2] * f[r + 2])
+                if block == 6:
+                    moment[e] = math.sqrt(f[r + 3] * f[r + 3] + f[r + 4] * f[r + 4] + f[r + 5] * f[r + 5])
+        if nf:
+            f = data.efc_force[ne:ne + nf].tolist()
+            ids = data.efc_id[ne:ne + nf].tolist()
+            kinds = data.efc_type[ne:ne + nf].tolist()
+            for r in range(nf):
+                if kinds[r] == _FRICTION_TENDON and self._tendon_effector[ids[r]] >= 0:
+                    moment[self._tendon_effector[ids[r]]] = abs(f[r])
+        self._force, self._moment = force, moment
+        broken = []
+        for e in range(k):
+            if force[e] > self._peak_force[e]:
+                self._peak_force[e] = force[e]
+            if moment[e] > self._peak_moment[e]:
+                self._peak_moment[e] = moment[e]
+            if self.limits is not None:
+                self._over[e] = self._over[e] + self._dt if force[e] > self.limits.force else 0.0
+                if self._over[e] > self.limits.break_window:
+                    self._over[e] = 0.0
+                    self._breaks[e] += 1
+                    broken.append(e)
         return broken
 
     def summary(self) -> dict:

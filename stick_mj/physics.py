@@ -395,6 +395,8 @@ class PhysicsBackend:
         if pivot not in grips:
             raise field_error(PlannerError, self.route.source, "start", grips, f"the pivot {pivot} must hold")
         mujoco.mj_resetData(self.model, self.data)
+        self._actuator_force, self._actuator_velocity = self.data.actuator_force, self.data.actuator_velocity
+        self._timestep = float(self.model.opt.timestep)
         self.model.tendon_frictionloss[:] = 0.0
         self.monitor = self.scene.grip_monitor()
         self._rng = np.random.default_rng(self._seed)
@@ -513,11 +515,10 @@ class PhysicsBackend:
             self.servo.release(effector, d)
             if self._letting_go == effector:
                 self._letting_go = None
-        force = d.actuator_force
-        dt = m.opt.timestep
+        force, velocity = self._actuator_force, self._actuator_velocity  # views, looked up once
         mt = self.metrics
-        mt.work += float(np.abs(force * d.qvel[self._actuated_dofs]).sum()) * dt
-        mt.torque_sq += float(force @ force) * dt
+        mt.work += float(np.abs(force * velocity).sum()) * self._timestep  # joint transmissions, gear 1: qdot
+        mt.torque_sq += float(force @ force) * self._timestep
 
     def _balance_step(self) -> np.ndarray:
         """Both holds held: let go of the old one once the COM is over the new pivot, else move it there."""
