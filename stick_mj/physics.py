@@ -58,6 +58,7 @@ import numpy as np
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
+from stick_mj.grips import body_weight
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, nearest_branch, within, wrap
@@ -378,7 +379,7 @@ class PhysicsBackend:
         m = self.model
         self._seed = seed
         self._actuated_dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
-        self._weight = float(m.body_subtreemass[1]) * float(np.linalg.norm(m.opt.gravity))
+        self._weight = body_weight(agent)
         self.stop_reason = ""
         """Why realise returned False: "diverged" or "fell" ("" while the run goes on)."""
 
@@ -397,7 +398,7 @@ class PhysicsBackend:
         mujoco.mj_resetData(self.model, self.data)
         self._actuator_force, self._actuator_velocity = self.data.actuator_force, self.data.actuator_velocity
         self._timestep = float(self.model.opt.timestep)
-        self.model.tendon_frictionloss[:] = 0.0
+        self.scene.release_all(self.data, self.model)
         self.monitor = self.scene.grip_monitor()
         self._rng = np.random.default_rng(self._seed)
         self._letting_go: str | None = None

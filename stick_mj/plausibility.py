@@ -202,7 +202,7 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
     def start(t: int) -> None:
         """The planned state of tick ``t`` with the grips the plan holds after its events."""
         mujoco.mj_resetData(model, data)
-        model.tendon_frictionloss[:] = 0.0
+        scene.release_all(data, model)
         data.qpos[:], data.qvel[:] = qpos_plan[t], qvel_plan[t]
         mujoco.mj_forward(model, data)
         offsets.clear()

@@ -284,6 +284,12 @@ class Scene:
             model.tendon_frictionloss[self._moment_tendon[effector]] = 0.0
             model.actuator_forcerange[self._wrist_of[effector]] = [-self.options.forcerange, self.options.forcerange]
 
+    def release_all(self, data: mujoco.MjData, model: mujoco.MjModel | None = None) -> None:
+        """Let go of every grip, and free every hand's moment tendon and wrist limit in ``model``
+        (they live in the model, so a reset of the data alone keeps them)."""
+        for effector in self.effectors:
+            self.release(data, effector, model)
+
     def active_grips(self, data: mujoco.MjData) -> dict[str, str]:
         """``{effector: hold}`` for every active grip."""
         return dict(self._grip_pair[int(i)] for i in np.flatnonzero(data.eq_active))

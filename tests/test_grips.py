@@ -223,3 +223,16 @@ def test_the_suite_has_the_hand_grip_as_a_task_option(domain):
         tendons = physics.model.ptr.tendon_frictionloss
         assert all((tendons[k] > 0) == (k in held) for k in range(len(tendons)))  # friction only while held
     assert 0 < peak <= limits.torque + 1e-9
+
+
+def test_a_reset_frees_the_moment_and_wrist_limits_of_hands_no_longer_holding():
+    """Grip limits live in the model: starting over must not leave a hand's tendon or wrist limited."""
+    be = hanging(DOWN, grip="hand")
+    m = be.model
+    right = m.actuator("wrist/right_hand").id
+    be.scene.grab(m, be.data, "right_hand", "a")  # both hands hold
+    assert m.actuator_forcerange[right, 1] == pytest.approx(be.scene.grip_limits.torque)
+    be.reset("left_hand", DOWN, {"left_hand": "start"})  # only the left hand holds again
+    assert m.actuator_forcerange[right, 1] == be.scene.options.forcerange
+    assert m.tendon_frictionloss[m.tendon("grip/right_hand/moment").id] == 0.0
+    assert m.tendon_frictionloss[m.tendon("grip/left_hand/moment").id] == pytest.approx(be.scene.grip_limits.torque)
