@@ -77,8 +77,8 @@ class RunRecording:
             tmp = stack.enter_context(atomic_path(self.path))
             self._stream.save(tmp, default_blueprint=blueprint())
             stack.callback(self._close_stream)  # LIFO: flushed and closed before the rename
-        except BaseException:
-            stack.close()
+        except BaseException as exc:  # unwind with the error: atomic_path must not rename a partial file
+            stack.__exit__(type(exc), exc, exc.__traceback__)
             raise
         self._stack = stack
         names = list(self.holds)

@@ -209,8 +209,8 @@ class VideoRecorder:
                 output_params=["-preset", "veryfast", "-movflags", "+faststart"],
             )
             stack.callback(self._writer.close)  # LIFO: the encoder closes before the rename
-        except BaseException:
-            stack.close()
+        except BaseException as exc:  # unwind with the error: atomic_path must not rename a partial file
+            stack.__exit__(type(exc), exc, exc.__traceback__)
             raise
         self._stack = stack
         return self

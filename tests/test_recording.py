@@ -44,6 +44,19 @@ def test_interrupted_recording_leaves_no_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_interrupt_while_the_recording_opens_leaves_no_file(tmp_path, monkeypatch):
+    """Ctrl-C inside rerun's save (before the with-block starts) must not rename the empty file into place."""
+    import rerun as rr
+
+    def interrupted(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rr.RecordingStream, "save", interrupted)
+    with pytest.raises(KeyboardInterrupt), RunRecording(tmp_path / "run.rrd", HOLDS, ROUTE):
+        pass
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_rerun_verifies_the_file_and_it_reads_back_with_true_heights_and_both_timelines(tmp_path):
     path = tmp_path / "run.rrd"
     with RunRecording(path, HOLDS, ROUTE) as rec:

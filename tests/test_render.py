@@ -88,6 +88,20 @@ def test_interrupted_video_leaves_no_file(sim, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_interrupt_while_the_encoder_starts_leaves_no_file(sim, tmp_path, monkeypatch):
+    """Ctrl-C while ffmpeg starts (before the with-block) must not rename the empty file into place."""
+    import imageio.v2 as imageio
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    model, _ = sim
+    monkeypatch.setattr(imageio, "get_writer", interrupted)
+    with pytest.raises(KeyboardInterrupt), VideoRecorder(tmp_path / "v.mp4", model, ROUTE, SMALL):
+        pass
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize(
     "options", [VideoOptions(width=0), VideoOptions(fps=-1), VideoOptions(width=161), VideoOptions(camera="side"),
                 VideoOptions(width=1280, height=960)],
