@@ -365,6 +365,53 @@ def run_eval_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_reach(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reach", help="which moves of a route a bounded grip can do: at rest, by a swing, or not")
+    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
+    p.add_argument("--grip-torque", type=io.float_flag(0.0, 1e3), default=None,
+                   help="largest moment a hand grip puts on the body, N m (default: from human figures)")
+    p.add_argument("--grip-force", type=io.float_flag(0.0, 1e6, lo_open=True), default=None,
+                   help="largest force a hand grip holds, N (default: from human figures)")
+    p.add_argument("--seed", type=io.int_flag(0, 2**32 - 1), default=0, help="seed of the optimiser's starts")
+    p.add_argument("--starts", type=io.int_flag(1, 1000), default=8, help="random starts per optimisation")
+    p.add_argument("--json", type=io.output_file("--json"), default=None, help="write the figures as JSON")
+
+
+def run_reach(args: argparse.Namespace) -> int:
+    import json
+
+    from tqdm import tqdm
+
+    from stick_mj import reach
+    from stick_mj.agents import load_agent
+    from stick_mj.atomic import write_text
+    from stick_mj.grips import resolve_limits
+    from stick_mj.routes import load_route
+
+    agent = load_agent(args.agent)
+    route = load_route(args.route)
+    route.check_agent(agent)
+    limits = resolve_limits(agent, args.grip_torque, args.grip_force)
+    reach.route_moves(agent, route)  # a wrong agent is an error before the progress bar
+    with tqdm(total=None, unit="move", desc="reach", file=sys.stderr, dynamic_ncols=True) as bar:
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        moves = reach.analyse(agent, route, seed=args.seed, starts=args.starts, progress=progress)
+    figures = reach.report(moves, limits)
+    if args.json is not None:
+        write_text(args.json, json.dumps({"agent": agent.name, "route": route.name, "seed": args.seed,
+                                          "starts": args.starts, **figures}, indent=2) + "\n")
+    print(reach.table(moves, limits))
+    c = figures["counts"]
+    print(f"{agent.name} on {route.name}: {c['rest']} of {len(moves)} moves at rest, {c['swing']} by a swing, "
+          f"{c['no']} not at all with {limits.torque:.3g} N m / {limits.force:.3g} N; "
+          f"the hardest move at rest needs {figures['largest_static_moment']} N m")
+    return 0
+
+
 COMMANDS = {"model": (add_model, run_model)}
 
 COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
@@ -373,6 +420,7 @@ COMMANDS["climb"] = (add_climb, run_climb)
 COMMANDS["experiment"] = (add_experiment, run_experiment)
 COMMANDS["eval-policy"] = (add_eval_policy, run_eval_policy)
 COMMANDS["view"] = (add_view, run_view)
+COMMANDS["reach"] = (add_reach, run_reach)
 
 
 def build_parser() -> argparse.ArgumentParser:

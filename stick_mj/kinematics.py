@@ -202,6 +202,19 @@ class Rooting:
             "l,...ld->...d", self.com_weights, self.link_vectors(q)
         )
 
+    def inertia(self, q: np.ndarray) -> np.ndarray:
+        """Moment of inertia about the pivot, ``(...)``, kg m^2: every mass element (link
+        midpoints, hands) as a point, plus each link's own thin-rod ``m l^2 / 12``."""
+        offsets = np.einsum("kl,...ld->...kd", self._element_rows, self.link_vectors(q))
+        rods = float((self.masses * self.lengths ** 2).sum()) / 12.0
+        return np.einsum("k,...kd,...kd->...", self._element_mass, offsets, offsets) + rods
+
+    def inertia_gradient(self, q: np.ndarray) -> np.ndarray:
+        """``d inertia / d q``, ``(n,)``: ``2 sum_k m_k o_k . d o_k / d q`` over the mass elements."""
+        offsets = self._element_rows @ self.link_vectors(q)  # (k, 2)
+        jacobians = self._jacobian(self._element_rows[:, None, :], q)  # (k, 2, n)
+        return 2.0 * np.einsum("k,kd,kdn->n", self._element_mass, offsets, jacobians)
+
     def _jacobian(self, weights: np.ndarray, q: np.ndarray) -> np.ndarray:
         theta = self.link_angles(q)
         perp = np.stack([-np.sin(theta), np.cos(theta)], axis=-2) * self.lengths  # (..., 2, n)

@@ -1,0 +1,227 @@
+"""Honest reach: which moves of a route a bounded grip can do at all, at rest or by a swing.
+
+A move hangs the body from one hand (the pivot) while the other hand reaches the next hold.
+For each move of a route (the follower's order: hands alternate, and a goal on the wrong side
+of the pivot is matched first, :func:`stick_mj.rules.wrong_side`) this module asks two
+questions of the agent's kinematics, over every pose ``q`` (joint ranges respected) whose
+reaching hand ``v(q)`` is on the hold ``g``:
+
+**At rest.** The pivot's hold carries the body's weight ``W`` and the moment
+``W |c_x(q) - p_x|`` (the COM's horizontal lever arm about the pivot ``p``). The least moment
+of a reaching pose is
+
+    M* = W min_q |c_x(q) - p_x|   subject to   v(q) = g.
+
+With ``M* > grip_torque`` no quasi-static motion can put the hand on the hold: the body turns
+about the pivot until its COM hangs under it (a pin is ``grip_torque = 0``).
+
+**By a swing.** Else the hand can arrive at the turning point of a swing, where the body is at
+rest (the softest catch there is). A rigid body of mass ``m`` swinging about the pivot, its COM
+at distance ``r`` and angle ``theta`` from straight below, moment of inertia ``I`` about the
+pivot, carries at the bottom of a swing whose turning point is ``theta``
+
+    F(q) = W (1 + 2 m r^2 (1 - cos theta) / I)     (energy: I w^2 / 2 = W r (1 - cos theta);
+                                                    force: W + m r w^2 at the bottom)
+
+and swings over the pivot (theta > pi / 2) cannot stay taut with a hand's force. The least
+bottom force of a reaching pose is ``F* = min_q F(q)`` subject to ``v(q) = g``; with
+``F* > grip_force`` a pumped swing in a fixed pose breaks the grip before its turning point
+reaches the hold. (A body that changes shape while it swings can do a little better; ``F*``
+is the figure of the simplest swing, a screening bound, not a proof.)
+
+Both minimisations are smooth, with one equality constraint: SLSQP from ``starts`` seeded
+random poses. The maths uses :class:`~stick_mj.kinematics.Rooting` (FK, COM, inertia); the
+tests check the inertia against MuJoCo's mass matrix, ``F`` against the grip force MuJoCo
+measures on a swinging body, and the move order against the route follower's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from stick_mj.agents import Agent
+from stick_mj.exceptions import AgentError, field_error
+from stick_mj.grips import GRAVITY, GripLimits, body_weight
+from stick_mj.kinematics import Rooting
+from stick_mj.routes import Route
+from stick_mj.rules import SLACK, pivot_side, wrong_side
+
+REACH_TOLERANCE = 1e-4
+"""How close (m) the optimised hand must be to its hold for the pose to count as reaching."""
+
+
+@dataclass(frozen=True)
+class MoveReach:
+    """What one move of a route needs from the pivot's grip (module docstring)."""
+
+    index: int
+    """Position of the move in the route's order (matching moves included)."""
+    effector: str
+    """The reaching hand."""
+    pivot_hold: str
+    hold: str
+    distance: float
+    """Pivot hold to target hold, m."""
+    static_moment: float
+    """``M*``: the least moment on the pivot's hold of a pose reaching the hold at rest, N m
+    (``inf``: no pose reaches it)."""
+    swing_force: float
+    """``F*``: the least bottom-of-swing grip force of a swing whose turning point reaches it, N."""
+
+    def at_rest(self, limits: GripLimits) -> bool:
+        return self.static_moment <= limits.torque
+
+    def by_swing(self, limits: GripLimits) -> bool:
+        return self.swing_force <= limits.force
+
+    def verdict(self, limits: GripLimits) -> str:
+        """``"rest"``, ``"swing"`` or ``"no"``: the easiest way a grip within ``limits`` can do it."""
+        if self.at_rest(limits):
+            return "rest"
+        return "swing" if self.by_swing(limits) else "no"
+
+
+def swing_force(rooting: Rooting, q: np.ndarray, weight: float) -> float:
+    """``F(q)`` of the module docstring, N (``inf`` for a COM above the pivot's horizontal)."""
+    offset = rooting.com(q, np.zeros(2))
+    r2 = float(offset @ offset)
+    if r2 == 0.0:
+        return weight
+    cos_theta = -float(offset[1]) / math.sqrt(r2)  # theta from straight below the pivot
+    if cos_theta < 0.0:
+        return math.inf
+    mass = weight / GRAVITY
+    return weight * (1.0 + 2.0 * mass * r2 * (1.0 - cos_theta) / float(rooting.inertia(q)))
+
+
+def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tuple[str, str, str, str]]:
+    """The route's moves as ``(reaching effector, pivot effector, pivot hold, target hold)``, in the
+    route follower's order: hands alternate and a goal on the wrong side of the pivot is matched."""
+    if len(agent.effectors) != 2:
+        raise field_error(AgentError, agent.name, "effectors", len(agent.effectors),
+                          "the reach analysis needs two effectors (the hands alternate)")
+    pivot = next(iter(route.start))
+    holding = {pivot: route.start[pivot]}
+    sides = {e: pivot_side(agent, e) for e in agent.effectors}
+    moves = []
+    queue = list(route.sequence)
+    while queue:
+        reacher = next(e for e in agent.effectors if e != pivot)
+        hold = queue[0]
+        pivot_x = route.position(holding[pivot])[0]
+        if wrong_side(sides[pivot], route.position(hold)[0], pivot_x, threshold):
+            hold = holding[pivot]
+            queue.insert(0, hold)
+        moves.append((reacher, pivot, holding[pivot], hold))
+        holding = {reacher: hold}
+        pivot = reacher
+        queue.pop(0)
+    return moves
+
+
+def _minimise(rooting: Rooting, objective, gradient, pivot: np.ndarray, goal: np.ndarray, vertex: int,
+              rng: np.random.Generator, starts: int) -> float:
+    from scipy.optimize import minimize
+
+    lo = np.where(np.isfinite(rooting.lo), rooting.lo, -math.pi)
+    hi = np.where(np.isfinite(rooting.hi), rooting.hi, math.pi)
+    bounds = [(float(a) if math.isfinite(a) else None, float(b) if math.isfinite(b) else None)
+              for a, b in zip(rooting.lo, rooting.hi, strict=True)]
+    reach = {"type": "eq", "fun": lambda q: rooting.point(q, pivot, vertex) - goal,
+             "jac": lambda q: rooting.jacobian(q, vertex)}
+    best = math.inf
+    for _ in range(starts):
+        result = minimize(objective, rng.uniform(lo, hi), jac=gradient, method="SLSQP", bounds=bounds,
+                          constraints=[reach], options={"maxiter": 200, "ftol": 1e-12})
+        q = result.x
+        if np.linalg.norm(rooting.point(q, pivot, vertex) - goal) <= REACH_TOLERANCE \
+                and not rooting.violations(q, 1e-6).any():
+            best = min(best, float(objective(q)))
+    return best
+
+
+def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
+            progress: Callable[[int, int], None] | None = None) -> list[MoveReach]:
+    """``M*`` and ``F*`` of every move of ``route`` (module docstring), seeded; ``progress`` is
+    called with (moves done, moves) after each move.
+
+    Moves of the same geometry (hands, and target relative to pivot) are solved once."""
+    weight = body_weight(agent)
+    rootings: dict[str, Rooting] = {}
+    solved: dict[tuple, tuple[float, float]] = {}
+    out = []
+    moves = route_moves(agent, route)
+    for index, (reacher, pivot, pivot_hold, hold) in enumerate(moves):
+        rooting = rootings.setdefault(pivot, Rooting(agent, pivot))
+        p = np.asarray(route.position(pivot_hold), dtype=float)
+        g = np.asarray(route.position(hold), dtype=float)
+        key = (reacher, pivot, *np.round(g - p, 9))
+        if key not in solved:
+            # one generator per geometry: a move's figures do not depend on the moves before it
+            rng = np.random.default_rng([seed, len(solved)])
+            solved[key] = _least_load(rooting, rooting.effector_vertex[reacher], g - p, weight, rng, starts)
+        moment, force = solved[key]
+        out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force))
+        if progress is not None:
+            progress(index + 1, len(moves))
+    return out
+
+
+def _least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, rng: np.random.Generator,
+                starts: int) -> tuple[float, float]:
+    """(M*, F*) for a hold at ``goal`` relative to the pivot."""
+    origin = np.zeros(2)
+
+    def lever(q: np.ndarray) -> float:
+        return float(rooting.com(q, origin)[0] ** 2)
+
+    def lever_gradient(q: np.ndarray) -> np.ndarray:
+        return 2.0 * float(rooting.com(q, origin)[0]) * rooting.com_jacobian(q)[0]
+
+    mass = weight / GRAVITY
+
+    def swing(q: np.ndarray) -> float:
+        return min(swing_force(rooting, q, weight), 1e6)  # a finite wall for the optimiser
+
+    def swing_gradient(q: np.ndarray) -> np.ndarray:
+        # F = W (1 + 2 m u / I) with u = r^2 (1 - cos theta) = r^2 + c_y r (c: COM offset)
+        c = rooting.com(q, origin)
+        jc = rooting.com_jacobian(q)
+        r = float(np.hypot(*c))
+        if swing(q) >= 1e6 or r == 0.0:
+            return np.zeros(rooting.n)
+        u = r * r + c[1] * r
+        du = 2.0 * c @ jc + jc[1] * r + c[1] * (c @ jc) / r
+        inertia = float(rooting.inertia(q))
+        return weight * 2.0 * mass * (du * inertia - u * rooting.inertia_gradient(q)) / inertia ** 2
+
+    arm2 = _minimise(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts)
+    force = _minimise(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts)
+    return (weight * math.sqrt(arm2) if math.isfinite(arm2) else math.inf,
+            force if force < 1e6 else math.inf)
+
+
+def table(moves: list[MoveReach], limits: GripLimits) -> str:
+    """A Markdown table of :func:`analyse`'s moves under ``limits``."""
+    lines = [f"| move | hand | from -> to | distance m | least moment at rest N m | least swing force N | "
+             f"with {limits.torque:.2f} N m / {limits.force:.1f} N |", "|---|---|---|---|---|---|---|"]
+    for m in moves:
+        lines.append(f"| {m.index} | {m.effector} | {m.pivot_hold} -> {m.hold} | {m.distance:.3f} | "
+                     f"{m.static_moment:.3f} | {m.swing_force:.1f} | {m.verdict(limits)} |")
+    return "\n".join(lines)
+
+
+def report(moves: list[MoveReach], limits: GripLimits) -> dict:
+    """JSON-ready figures: every move with its verdict under ``limits``, and the counts."""
+    rows = [{**asdict(m), "verdict": m.verdict(limits)} for m in moves]
+    for row in rows:  # JSON has no infinity: a move no pose reaches is null
+        for name in ("static_moment", "swing_force"):
+            row[name] = round(row[name], 6) if math.isfinite(row[name]) else None
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("rest", "swing", "no")}
+    finite = [m.static_moment for m in moves if math.isfinite(m.static_moment)]
+    return {"grip_torque": limits.torque, "grip_force": limits.force, "moves": rows, "counts": counts,
+            "largest_static_moment": round(max(finite), 6) if finite else None}

@@ -1,0 +1,127 @@
+"""Honest reach: the inertia and swing-force maths against finite differences and MuJoCo, the
+follower's move order, the verdicts on known geometry, determinism and the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stick_mj.agents import chain4, two_arm
+from stick_mj.backends import KinematicBackend
+from stick_mj.follower import RouteFollower
+from stick_mj.grips import GRAVITY, GripLimits, body_weight, default_limits
+from stick_mj.kinematics import Rooting
+from stick_mj.physics import PhysicsBackend
+from stick_mj.planner import make_controller
+from stick_mj.reach import analyse, route_moves, swing_force
+from stick_mj.routes import load_route, route_from_dict
+from stick_mj.scene import SceneOptions, build_scene
+
+# a horizontal reach of 0.618 m (the standard route's left2 -> left3) and a short one up
+ROUTE = route_from_dict({
+    "name": "two-moves",
+    "holds": {"start": [0.0, -0.1], "o": [0.0, 0.0], "far": [-0.618034, 0.0], "near": [-0.5, 0.25]},
+    "start": {"left_hand": "start"},
+    "sequence": ["o", "far", "near"],
+})
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.sampled_from(["chain4", "two_arm"]), st.integers(0, 2**31))
+def test_inertia_gradient_matches_finite_differences(name, seed):
+    rooting = Rooting({"chain4": chain4, "two_arm": two_arm}[name](), "left_hand")
+    q = np.random.default_rng(seed).uniform(-2, 2, rooting.n)
+    eps = 1e-6
+    fd = [(rooting.inertia(q + eps * e) - rooting.inertia(q - eps * e)) / (2 * eps) for e in np.eye(rooting.n)]
+    np.testing.assert_allclose(rooting.inertia_gradient(q), fd, atol=1e-8)
+
+
+@pytest.mark.parametrize("agent", [chain4(), two_arm()], ids=lambda a: a.name)
+def test_inertia_about_the_pivot_is_mujocos(agent):
+    """A rigid turn about the root hand is the root hinge alone: its diagonal of MuJoCo's mass
+    matrix (less the hinge's armature) is the body's moment of inertia about the pivot, to the
+    rods' thickness and the hands' own inertia (1.2e-4 kg m^2 in all)."""
+    scene = build_scene(agent, ROUTE)
+    data = mujoco.MjData(scene.model)
+    rooting = Rooting(agent, agent.root)
+    q = np.random.default_rng(3).uniform(rooting.lo.clip(-2, None), rooting.hi.clip(None, 2))
+    scene.set_pose(data, rooting, q, np.zeros(2))
+    mujoco.mj_forward(scene.model, data)
+    mass = np.zeros((scene.model.nv, scene.model.nv))
+    mujoco.mj_fullM(scene.model, data, mass)
+    dof = scene.model.jnt_dofadr[scene.model.joint("root/rot").id]
+    assert mass[dof, dof] - scene.model.dof_armature[dof] == pytest.approx(rooting.inertia(q), abs=2e-4)
+
+
+def test_a_swinging_pose_loads_its_pin_as_the_swing_formula_says():
+    """chain4 held straight, let go 35 degrees off hanging on a pin: MuJoCo's peak grip force at
+    the bottom of the swing is F(q) of the module docstring (the servo keeps the pose nearly rigid)."""
+    agent = chain4()
+    tilt = math.radians(35)
+    q = np.array([-math.pi / 2 + tilt, 0.0, 0.0, 0.0])
+    weight = body_weight(agent)
+    predicted = swing_force(Rooting(agent, "left_hand"), q, weight)
+    assert weight < predicted < 1.46 * weight
+    be = PhysicsBackend(agent, ROUTE, SceneOptions(grip="pin", grip_force=10 * weight))
+    be.reset("left_hand", q, {"left_hand": "start"})
+    for _ in range(40):  # a swing's half period is about 0.6 s
+        assert be.realise(np.zeros(4))
+    assert be.monitor.summary()["peak_grip_force"] == pytest.approx(predicted, rel=0.05)
+
+
+def test_swing_force_of_the_hanging_pose_is_the_weight_and_over_the_pivot_is_infinite():
+    agent = chain4()
+    rooting = Rooting(agent, "left_hand")
+    weight = body_weight(agent)
+    assert swing_force(rooting, np.array([-math.pi / 2, 0, 0, 0]), weight) == pytest.approx(weight)
+    assert swing_force(rooting, np.array([math.pi / 2, 0, 0, 0]), weight) == math.inf
+    # a rod on its end: m r^2 / I = 3/4 without the hands; the formula's factor stays below the point mass's 2
+    q = np.array([-math.pi / 2 + 0.5, 0, 0, 0])
+    assert weight < swing_force(rooting, q, weight) < weight * (3 - 2 * math.cos(0.5))
+    assert GRAVITY == pytest.approx(9.81)
+
+
+def test_route_moves_are_the_followers_moves():
+    route = load_route("standard")
+    agent = two_arm()
+    follower = RouteFollower(KinematicBackend(agent, route), route, make_controller("nprs-gd", agent), seed=0)
+    record = follower.run()
+    assert record.reached_finish
+    moves = route_moves(agent, route)
+    assert [(m.effector, m.hold) for m in record.moves] == [(e, h) for e, _, _, h in moves]
+
+
+def test_verdicts_on_a_long_horizontal_reach_and_a_short_one():
+    agent = two_arm()
+    moves = analyse(agent, ROUTE, seed=0, starts=6)
+    by_hold = {m.hold: m for m in moves if m.distance > 0}
+    far, near = by_hold["far"], by_hold["near"]
+    # held out sideways: the COM cannot stay over the pivot; a swing would need more than 1.46 weights
+    assert far.static_moment > 2.5
+    assert far.verdict(default_limits(agent)) == "no"
+    assert far.verdict(GripLimits(torque=5.0, force=100.0)) == "rest"
+    assert far.verdict(GripLimits(torque=0.5, force=100.0)) == "swing"
+    assert near.static_moment < far.static_moment
+    assert analyse(agent, ROUTE, seed=0, starts=6) == moves  # seeded: the same figures
+
+
+@pytest.mark.slow
+def test_cli_writes_the_figures_and_rejects_bad_input(tmp_path):
+    out = tmp_path / "reach.json"
+    cli = [sys.executable, "-m", "stick_mj"]
+    done = subprocess.run([*cli, "reach", "--route", "short", "--starts", "3", "--json", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    figures = json.loads(out.read_text())
+    assert sum(figures["counts"].values()) == len(figures["moves"]) == len(route_moves(two_arm(), load_route("short")))
+    assert "moves at rest" in done.stdout.splitlines()[-1]
+    bad = subprocess.run([*cli, "reach", "--agent", "four_limb"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "effectors" in bad.stderr
