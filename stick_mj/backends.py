@@ -66,9 +66,10 @@ class Backend(Protocol):
     def reached(self, effector: str, hold: str) -> bool:
         """Whether ``effector`` is within the reach tolerance of ``hold``."""
 
-    def grasp(self, effector: str, hold: str, release: str | None) -> None:
+    def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
         """Grab ``hold`` with ``effector`` where it is now (no snapping), then release
-        ``release``; releasing the pivot switches the pivot to ``effector`` (report 3.7)."""
+        ``release``; releasing the pivot switches the pivot to ``effector`` (report 3.7).
+        ``at_once``: let go now, even where the backend would first balance over the new hold."""
 
     def summary_fields(self) -> dict:
         """Backend-specific summary fields; must include ``joint_limit_violations``."""
@@ -145,7 +146,7 @@ class KinematicBackend:
     def reached(self, effector: str, hold: str) -> bool:
         return within(self.effector_position(effector), self.route.position(hold), self.slack)
 
-    def grasp(self, effector: str, hold: str, release: str | None) -> None:
+    def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
         self._grips[effector] = hold
         if release is not None:
             self._grips.pop(release, None)

@@ -172,7 +172,8 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--controller", default=None,
-                   help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd "
+                   help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd, "
+                        "hang (the hanging climber for honest grips, docs/physics.md) "
                         "(default: cem for an agent of two chains, nprs-gd otherwise)")
     p.add_argument("--backend", default="physics", choices=["physics", "kinematic"],
                    help="physics: MuJoCo under gravity; kinematic: the report's exact kinematic body")

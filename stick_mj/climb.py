@@ -35,7 +35,7 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.follower import FollowOptions, RouteFollower
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
 from stick_mj.plan import PlanRecorder, write_plan
-from stick_mj.planner import make_controller
+from stick_mj.planner import CONTROLLERS, make_controller
 from stick_mj.render import Overlay, VideoOptions, VideoRecorder
 from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, SceneOptions, build_scene
@@ -140,6 +140,20 @@ def make_follower(body, route: Route, controller: str, seed: int, max_ticks: int
         if max_ticks < 1:
             raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
         follow = replace(follow, max_ticks=max_ticks)
+    if controller == "hang":
+        from dataclasses import fields
+
+        from stick_mj.hanging import HangingFollower, HangOptions
+
+        known = {f.name for f in fields(HangOptions)}
+        for key in controller_overrides or {}:
+            if key not in known:
+                raise field_error(PlannerError, "--set", key, controller_overrides[key],
+                                  f"not an option of the hang controller (known: {', '.join(sorted(known))})")
+        return HangingFollower(body, route, seed, follow, HangOptions(**(controller_overrides or {})))
+    if controller not in CONTROLLERS:
+        raise field_error(PlannerError, "--controller", "controller", controller,
+                          f"unknown (known: {', '.join((*CONTROLLERS, 'hang'))})")
     ctl = make_controller(controller, body.agent, **(controller_overrides or {}))
     return RouteFollower(body, route, ctl, seed, follow)
 

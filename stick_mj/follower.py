@@ -133,6 +133,9 @@ class RouteFollower:
     that exceeds ``move_budget`` ticks is recorded and ends the run with reason ``stuck``.
     """
 
+    release_at_once = False
+    """Whether a grasp lets go of the old hold at once (else as the backend balances it)."""
+
     def __init__(self, backend: Backend, route: Route, controller: Controller, seed: int,
                  options: FollowOptions = FollowOptions()):
         agent = backend.agent
@@ -154,6 +157,8 @@ class RouteFollower:
         self.record = RunRecord(holds_total=len(route.sequence))
         self.queue: list[str] = list(route.sequence)
         self.move: Move | None = None
+        self.refusal = ""
+        """Why the controller cannot do the current move ("" while it can)."""
         self.targets: list[tuple[str, np.ndarray]] = []
         pivot = next(iter(route.start))
         backend.reset(pivot, initial_pose(backend.rooting_at(pivot)), dict(route.start))
@@ -197,6 +202,12 @@ class RouteFollower:
             self.queue.insert(0, hold)
         self.move = Move(hold, self.reacher, bool(matching))
         self.record.moves.append(self.move)
+        self._plan_move(goal)
+
+    def _plan_move(self, goal: np.ndarray) -> None:
+        """Set the planner's task for the new move towards ``goal`` and replan."""
+        p = self.planner
+        pivot_pos = p.pivot[0]
         targets = [(self.reacher, goal)]
         tip = self.backend.rooting.chains[0].end
         if tip != self.reacher:
@@ -206,8 +217,16 @@ class RouteFollower:
         p.set_task([(node, g[None]) for node, g in targets], com_target_x)
         p.replan(self.rng)
 
+    def _step(self) -> np.ndarray:
+        """One planner tick: the reference's ``dq``. A controller that cannot do the move sets
+        :attr:`refusal` instead (the move is recorded stuck, the run ends)."""
+        p = self._observe()
+        q = p.q[0].copy()
+        p.step()
+        return p.q[0] - q
+
     def _finish_move(self) -> None:
-        self.backend.grasp(self.reacher, self.move.hold, release=self.pivot)
+        self.backend.grasp(self.reacher, self.move.hold, release=self.pivot, at_once=self.release_at_once)
         self.move.reached = True
         self.queue.pop(0)
         self.move = None
@@ -236,10 +255,12 @@ class RouteFollower:
                 if o.max_ticks is not None and rec.ticks >= o.max_ticks:
                     rec.reason = f"max_ticks: {o.max_ticks} ticks used"
                     break
-                p = self._observe()
-                q = p.q[0].copy()
-                p.step()
-                ok = self.backend.realise(p.q[0] - q)
+                dq = self._step()
+                if self.refusal:
+                    self.move.stuck = True
+                    rec.reason = f"stuck: {self.refusal}"
+                    break
+                ok = self.backend.realise(dq)
                 self.move.ticks += 1
                 rec.ticks += 1
                 if on_tick is not None:

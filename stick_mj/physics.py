@@ -609,8 +609,9 @@ class PhysicsBackend:
             return False
         return within(self.effector_position(effector), self.scene.hold_position(hold), self.options.slack)
 
-    def grasp(self, effector: str, hold: str, release: str | None) -> None:
-        """Grab ``hold`` with ``effector`` where the hand is now, then release ``release``.
+    def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
+        """Grab ``hold`` with ``effector`` where the hand is now, then release ``release`` (under
+        limited grips once the COM is over the new hold, :meth:`_balance_step`, unless ``at_once``).
 
         With ``release`` the current pivot, this is the pivot switch: ``effector`` becomes
         the pivot and the commanded pose is converted to its rooting.
@@ -620,7 +621,7 @@ class PhysicsBackend:
         self._grabbed_at[effector] = self.effector_position(effector)
         self.servo.grab(effector)
         if release is not None and self.scene.grip_limits is not None and self.options.smooth \
-                and self.options.balance_ticks:
+                and self.options.balance_ticks and not at_once:
             self._letting_go, self._balance = release, 0  # let go once balanced (_balance_step)
         elif release is not None:
             self.scene.release(self.data, release, self.model)

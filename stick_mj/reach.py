@@ -123,14 +123,21 @@ def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tu
     return moves
 
 
-def _minimise(rooting: Rooting, objective, gradient, pivot: np.ndarray, goal: np.ndarray, vertex: int,
-              rng: np.random.Generator, starts: int) -> float:
-    from scipy.optimize import minimize
-
+def search_box(rooting: Rooting) -> tuple[np.ndarray, np.ndarray, list[tuple[float | None, float | None]]]:
+    """Where random starts are drawn (``lo``, ``hi``: an unbounded joint in [-pi, pi]) and the
+    joint ranges as SciPy bounds (None where unbounded)."""
     lo = np.where(np.isfinite(rooting.lo), rooting.lo, -math.pi)
     hi = np.where(np.isfinite(rooting.hi), rooting.hi, math.pi)
     bounds = [(float(a) if math.isfinite(a) else None, float(b) if math.isfinite(b) else None)
               for a, b in zip(rooting.lo, rooting.hi, strict=True)]
+    return lo, hi, bounds
+
+
+def _minimise(rooting: Rooting, objective, gradient, pivot: np.ndarray, goal: np.ndarray, vertex: int,
+              rng: np.random.Generator, starts: int) -> float:
+    from scipy.optimize import minimize
+
+    lo, hi, bounds = search_box(rooting)
     reach = {"type": "eq", "fun": lambda q: rooting.point(q, pivot, vertex) - goal,
              "jac": lambda q: rooting.jacobian(q, vertex)}
     best = math.inf

@@ -1,0 +1,191 @@
+"""The hanging climber: moves a bounded grip can hold, because the body always hangs balanced.
+
+Under an honest grip (``hand`` or ``pin``, docs/physics.md) the pivot's hold puts at most
+``grip_torque`` on the body, so the body's absolute angle is not the controller's to choose:
+gravity turns the body about the pivot until the COM's lever arm ``c_x - p_x`` carries no more
+than ``grip_torque / W``. The report's planner commands that angle like any joint, and the
+body swings away from its plan (:mod:`stick_mj.reach` measures which moves can be done at all).
+This climber plans on the *hanging manifold* instead:
+
+- **Balance.** For a shape (every joint but the chains' absolute angles), :func:`balanced`
+  turns the whole body rigidly about the pivot so that its COM hangs below the pivot with the
+  lever arm ``offset``: ``q + delta * first_joint`` with ``delta`` the angle from the COM's
+  direction ``atan2(c_y, c_x)`` to ``atan2(-sqrt(r^2 - offset^2), offset)``.
+- **Reach.** :func:`hanging_pose` finds the pose nearest in shape to the current one with the
+  reaching hand on the hold, the COM below the pivot and ``|c_x - p_x| <= band`` (``band =
+  margin * grip_torque / W``): SLSQP from the current pose and seeded random starts. No such
+  pose: the move is refused with the moment it would need (``stick-mj reach``).
+- **Move.** The shape goes from the current reference to the reaching pose along a minimum-jerk
+  profile ``s(t) = 10 t^3 - 15 t^4 + 6 t^5`` no faster than ``rate`` on any joint, the lever
+  arm from its current value to the reaching pose's; every tick's reference is the balanced
+  pose, so the servo never fights gravity for the absolute angle and the body never swings.
+
+The grasp, the balance before letting go and the breaks are the backend's
+(:class:`~stick_mj.physics.PhysicsBackend`); on the kinematic backend the same motion is a
+plan that ``stick-mj check`` can judge. A quasi-static climber: moves that need a swing
+(``stick-mj reach``'s "swing") are refused too.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from stick_mj.backends import Backend
+from stick_mj.exceptions import PlannerError, field_error
+from stick_mj.follower import FollowOptions, RouteFollower
+from stick_mj.grips import body_weight, default_limits
+from stick_mj.kinematics import Rooting
+from stick_mj.planner import make_controller
+from stick_mj.reach import search_box
+from stick_mj.routes import Route
+from stick_mj.rules import wrap
+
+ORIGIN = np.zeros(2)
+
+
+@dataclass(frozen=True)
+class HangOptions:
+    """Parameters of the hanging climber (module docstring)."""
+
+    rate: float = 0.6
+    """Largest joint speed of the shape's motion, rad/s (slow: the body stays quasi-static)."""
+    margin: float = 0.8
+    """The COM's lever arm stays within ``margin * grip_torque / W`` (1: the grip's limit)."""
+    clearance: float = 0.05
+    """The COM stays at least this far below the pivot, m (above it the balance is unstable)."""
+    starts: int = 12
+    """Random starts of the reaching-pose search besides the current pose."""
+
+    def __post_init__(self) -> None:
+        checks = {"rate": 0 < self.rate < math.inf, "margin": 0 <= self.margin <= 1,
+                  "clearance": 0 <= self.clearance < math.inf,
+                  "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not ok:
+                raise field_error(PlannerError, "hang options", name, value, "out of range")
+
+
+def balanced(rooting: Rooting, q: np.ndarray, offset: float = 0.0) -> np.ndarray:
+    """``q`` turned rigidly about the pivot so the COM hangs below it with lever arm ``offset`` (m)."""
+    c = rooting.com(q, ORIGIN)
+    r = float(np.hypot(c[0], c[1]))
+    o = float(np.clip(offset, -r, r))
+    want = math.atan2(-math.sqrt(max(r * r - o * o, 0.0)), o)
+    return q + wrap(want - math.atan2(c[1], c[0])) * rooting.first_joint
+
+
+def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, band: float,
+                 clearance: float, rng: np.random.Generator, starts: int) -> np.ndarray | None:
+    """The pose nearest in shape to ``q_from`` with vertex ``vertex`` at ``goal`` (relative to the
+    pivot), the COM at least ``clearance`` below the pivot and its lever arm within ``band``: SLSQP
+    from ``q_from``, then (only if that fails) from ``starts`` random poses; None when none finds one."""
+    from scipy.optimize import minimize
+
+    shape = ~rooting.first_joint
+    lo, hi, bounds = search_box(rooting)
+    goal = np.asarray(goal, dtype=float)
+
+    def cost(q: np.ndarray) -> float:
+        d = (q - q_from)[shape]
+        return float(d @ d) + 100.0 * float(rooting.com(q, ORIGIN)[0]) ** 2
+
+    def cost_gradient(q: np.ndarray) -> np.ndarray:
+        g = 2.0 * (q - q_from) * shape
+        return g + 200.0 * float(rooting.com(q, ORIGIN)[0]) * rooting.com_jacobian(q)[0]
+
+    def com_rows(q: np.ndarray) -> np.ndarray:
+        c = rooting.com(q, ORIGIN)
+        return np.array([band - c[0], band + c[0], -clearance - c[1]])
+
+    def com_rows_jacobian(q: np.ndarray) -> np.ndarray:
+        j = rooting.com_jacobian(q)
+        return np.stack([-j[0], j[0], -j[1]])
+
+    constraints = [
+        {"type": "eq", "fun": lambda q: rooting.point(q, ORIGIN, vertex) - goal,
+         "jac": lambda q: rooting.jacobian(q, vertex)},
+        {"type": "ineq", "fun": com_rows, "jac": com_rows_jacobian},
+    ]
+    best, best_cost = None, math.inf
+    for k in range(starts + 1):
+        q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
+        q = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
+                     options={"maxiter": 300}).x
+        ok = (np.linalg.norm(rooting.point(q, ORIGIN, vertex) - goal) <= 1e-4
+              and (com_rows(q) >= -1e-6).all() and not rooting.violations(q, 1e-6).any())
+        if ok and cost(q) < best_cost:
+            best, best_cost = q, cost(q)
+        if k == 0 and best is not None:
+            break  # found from the current pose: the nearest in shape, no random start needed
+    return best
+
+
+def min_jerk(t: float) -> float:
+    """``10 t^3 - 15 t^4 + 6 t^5`` on ``[0, 1]``: zero speed and acceleration at both ends."""
+    t = min(max(t, 0.0), 1.0)
+    return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+
+
+class HangingFollower(RouteFollower):
+    """The route follower with the hanging climber's moves (module docstring); the route
+    order, matching, grasps and the record are :class:`~stick_mj.follower.RouteFollower`'s."""
+
+    def __init__(self, backend: Backend, route: Route, seed: int, options: FollowOptions | None = None,
+                 hang: HangOptions | None = None):
+        self.hang = hang = hang or HangOptions()
+        limits = getattr(getattr(backend, "scene", None), "grip_limits", None) or default_limits(backend.agent)
+        self.band = hang.margin * limits.torque / body_weight(backend.agent)
+        """The largest lever arm of the COM about the pivot, m."""
+        self._path: tuple[np.ndarray, np.ndarray, float, float, int] | None = None
+        self._tick = 0
+        super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
+
+    def _plan_move(self, goal: np.ndarray) -> None:
+        self.targets = [(self.reacher, goal)]
+        self._path = None  # planned at the first tick with one hold held (after the backend let go)
+
+    def _plan_path(self) -> None:
+        r = self.backend.rooting
+        goal = self.targets[0][1]
+        q_start, pivot = self.backend.reference_pose()
+        target = hanging_pose(r, r.effector_vertex[self.reacher], goal - pivot, q_start, self.band,
+                              self.hang.clearance, self.rng, self.hang.starts)
+        if target is None:
+            self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold} with the COM's lever "
+                            f"arm within {self.band:.4f} m of the pivot (stick-mj reach: the moment it needs)")
+            return
+        first = r.first_joint
+        target[first] = q_start[first] + wrap(target[first] - q_start[first])
+        span = float(np.abs(target - q_start)[~first].max(initial=0.0))
+        ticks = max(1, math.ceil(span / (self.hang.rate * self.backend.agent.control_dt)))
+        self._path = (q_start, target, float(r.com(q_start, ORIGIN)[0]), float(r.com(target, ORIGIN)[0]), ticks)
+        self._tick = 0
+
+    def _step(self) -> np.ndarray:
+        q_ref = self.backend.reference_pose()[0]
+        if len(self.backend.grips()) > 1:  # the old hold is still held: the backend balances, then lets go
+            return np.zeros_like(q_ref)
+        if self._path is None:
+            self._plan_path()
+            if self._path is None:
+                return np.zeros_like(q_ref)
+        r = self.backend.rooting
+        q_start, target, offset_start, offset_end, ticks = self._path
+        self._tick += 1
+        s = min_jerk(self._tick / ticks)
+        want = balanced(r, q_start + s * (target - q_start), offset_start + s * (offset_end - offset_start))
+        dq = want - q_ref
+        dq[r.first_joint] = wrap(dq[r.first_joint])
+        return dq
+
+    release_at_once = True
+    """Two holds make a stiff closed chain (a servo's hundredth of a radian is tens of newtons on
+    them): the old hold is let go at once, and the small swing about the new one settles."""
+
+    def _finish_move(self) -> None:
+        super()._finish_move()
+        self._path = None

@@ -1,0 +1,84 @@
+"""The hanging climber: the balance map, the reaching pose's constraints, and honest physics
+(the reach under a hand grip stays within the grip's force; an impossible move is refused)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stick_mj.agents import two_arm
+from stick_mj.climb import climb
+from stick_mj.exceptions import PlannerError
+from stick_mj.grips import default_limits
+from stick_mj.hanging import HangOptions, balanced, hanging_pose, min_jerk
+from stick_mj.kinematics import Rooting
+from stick_mj.routes import load_route
+from stick_mj.scene import SceneOptions
+
+ORIGIN = np.zeros(2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31), st.floats(-0.05, 0.05))
+def test_balanced_hangs_the_com_below_the_pivot_with_the_lever_arm_asked(seed, offset):
+    rooting = Rooting(two_arm(), "left_hand")
+    q = np.random.default_rng(seed).uniform(-2, 2, rooting.n)
+    b = balanced(rooting, q, offset)
+    c = rooting.com(b, ORIGIN)
+    r = float(np.hypot(*rooting.com(q, ORIGIN)))
+    assert c[0] == pytest.approx(np.clip(offset, -r, r), abs=1e-9)
+    assert c[1] <= 1e-12
+    shape = ~rooting.first_joint  # a rigid turn: the shape is untouched
+    np.testing.assert_array_equal(b[shape], q[shape])
+    assert np.ptp(b[rooting.first_joint] - q[rooting.first_joint]) < 1e-12
+
+
+def test_hanging_pose_meets_its_constraints_or_says_none():
+    rooting = Rooting(two_arm(), "left_hand")
+    vertex = rooting.effector_vertex["right_hand"]
+    band = 0.02
+    q = hanging_pose(rooting, vertex, np.array([0.1, -0.2]), np.zeros(rooting.n), band, 0.05,
+                     np.random.default_rng(0), 4)
+    assert q is not None
+    np.testing.assert_allclose(rooting.point(q, ORIGIN, vertex), [0.1, -0.2], atol=1e-4)
+    c = rooting.com(q, ORIGIN)
+    assert abs(c[0]) <= band + 1e-6 and c[1] <= -0.05 + 1e-6
+    assert not rooting.violations(q, 1e-6).any()
+    # straight above the pivot at arm's length: the COM cannot hang below
+    assert hanging_pose(rooting, vertex, np.array([0.0, 0.6]), np.zeros(rooting.n), band, 0.05,
+                        np.random.default_rng(0), 4) is None
+
+
+def test_min_jerk_starts_and_ends_at_rest():
+    assert min_jerk(0.0) == 0.0 and min_jerk(1.0) == 1.0 and min_jerk(2.0) == 1.0
+    eps = 1e-6
+    assert (min_jerk(eps) - min_jerk(0.0)) / eps < 1e-6
+    assert (min_jerk(1.0) - min_jerk(1.0 - eps)) / eps < 1e-6
+
+
+@pytest.mark.parametrize("bad", [{"rate": 0.0}, {"margin": 1.5}, {"clearance": -1.0}, {"starts": -1},
+                                 {"rate": math.nan}, {"starts": True}])
+def test_bad_options_are_one_line_errors(bad):
+    with pytest.raises(PlannerError, match=next(iter(bad))):
+        HangOptions(**bad)
+
+
+@pytest.mark.slow
+def test_a_hanging_reach_under_a_hand_grip_is_honest_and_an_impossible_move_is_refused():
+    """two_arm on the short route: start -> o is a hanging reach (within the grip's force, no
+    break, no fall); o -> a needs a lever arm the hand grip cannot hold at rest: refused."""
+    agent = two_arm()
+    summary = climb(agent, load_route("short"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=2000)
+    limits = default_limits(agent)
+    assert summary["holds_reached"] >= 1
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
+    assert summary["peak_grip_force"] <= limits.force
+    assert summary["peak_grip_moment"] <= limits.torque + 1e-6
+    assert summary["reason"].startswith("stuck: no hanging pose")
+    # the same climber on the kinematic body: the same first move, the same refusal
+    kinematic = climb(agent, load_route("short"), "hang", backend="kinematic", max_ticks=2000)
+    assert kinematic["holds_reached"] >= 1 and kinematic["reason"].startswith("stuck: no hanging pose")
