@@ -39,7 +39,7 @@ from stick_mj.follower import FollowOptions, RouteFollower
 from stick_mj.grips import body_weight, default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.planner import make_controller
-from stick_mj.reach import search_box
+from stick_mj.reach import search_box, swing_force
 from stick_mj.routes import Route
 from stick_mj.rules import wrap
 
@@ -58,9 +58,13 @@ class HangOptions:
     """The COM stays at least this far below the pivot, m (above it the balance is unstable)."""
     starts: int = 12
     """Random starts of the reaching-pose search besides the current pose."""
+    release_margin: float = 0.8
+    """Letting go of the old hold, the swing about the new one loads it with at most this share
+    of ``grip_force`` (the reaching pose is chosen so)."""
 
     def __post_init__(self) -> None:
         checks = {"rate": 0 < self.rate < math.inf, "margin": 0 <= self.margin <= 1,
+                  "release_margin": 0 < self.release_margin <= 1,
                   "clearance": 0 <= self.clearance < math.inf,
                   "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
         for name, ok in checks.items():
@@ -79,10 +83,14 @@ def balanced(rooting: Rooting, q: np.ndarray, offset: float = 0.0) -> np.ndarray
 
 
 def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, band: float,
-                 clearance: float, rng: np.random.Generator, starts: int) -> np.ndarray | None:
+                 clearance: float, rng: np.random.Generator, starts: int,
+                 letting_go: tuple[float, float] | None = None) -> np.ndarray | None:
     """The pose nearest in shape to ``q_from`` with vertex ``vertex`` at ``goal`` (relative to the
     pivot), the COM at least ``clearance`` below the pivot and its lever arm within ``band``: SLSQP
-    from ``q_from``, then (only if that fails) from ``starts`` random poses; None when none finds one."""
+    from ``q_from``, then (only if that fails) from ``starts`` random poses; None when none finds one.
+
+    ``letting_go = (weight, force)``: also, once the pivot lets go and the body swings about the
+    hold at ``goal``, the swing's grip force (:func:`stick_mj.reach.swing_force`) stays within ``force``."""
     from scipy.optimize import minimize
 
     shape = ~rooting.first_joint
@@ -110,13 +118,21 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
          "jac": lambda q: rooting.jacobian(q, vertex)},
         {"type": "ineq", "fun": com_rows, "jac": com_rows_jacobian},
     ]
+    if letting_go is not None:
+        weight, force = letting_go
+
+        def swing_row(q: np.ndarray) -> np.ndarray:  # finite for the optimiser's differences
+            return np.array([force - min(swing_force(rooting, q, weight, about=goal), 10.0 * force)])
+
+        constraints.append({"type": "ineq", "fun": swing_row})
     best, best_cost = None, math.inf
     for k in range(starts + 1):
         q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
         q = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
                      options={"maxiter": 300}).x
         ok = (np.linalg.norm(rooting.point(q, ORIGIN, vertex) - goal) <= 1e-4
-              and (com_rows(q) >= -1e-6).all() and not rooting.violations(q, 1e-6).any())
+              and (com_rows(q) >= -1e-6).all() and not rooting.violations(q, 1e-6).any()
+              and (letting_go is None or swing_row(q)[0] >= -1e-6))
         if ok and cost(q) < best_cost:
             best, best_cost = q, cost(q)
         if k == 0 and best is not None:
@@ -138,8 +154,11 @@ class HangingFollower(RouteFollower):
                  hang: HangOptions | None = None):
         self.hang = hang = hang or HangOptions()
         limits = getattr(getattr(backend, "scene", None), "grip_limits", None) or default_limits(backend.agent)
-        self.band = hang.margin * limits.torque / body_weight(backend.agent)
+        weight = body_weight(backend.agent)
+        self.band = hang.margin * limits.torque / weight
         """The largest lever arm of the COM about the pivot, m."""
+        self.letting_go = (weight, hang.release_margin * limits.force)
+        """``(W, the largest grip force of the swing after letting go)``, N."""
         self._path: tuple[np.ndarray, np.ndarray, float, float, int] | None = None
         self._tick = 0
         super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
@@ -153,10 +172,11 @@ class HangingFollower(RouteFollower):
         goal = self.targets[0][1]
         q_start, pivot = self.backend.reference_pose()
         target = hanging_pose(r, r.effector_vertex[self.reacher], goal - pivot, q_start, self.band,
-                              self.hang.clearance, self.rng, self.hang.starts)
+                              self.hang.clearance, self.rng, self.hang.starts, self.letting_go)
         if target is None:
             self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold} with the COM's lever "
-                            f"arm within {self.band:.4f} m of the pivot (stick-mj reach: the moment it needs)")
+                            f"arm within {self.band:.4f} m of the pivot and the swing after letting go within "
+                            f"{self.letting_go[1]:.1f} N (stick-mj reach: the moment it needs)")
             return
         first = r.first_joint
         target[first] = q_start[first] + wrap(target[first] - q_start[first])

@@ -85,17 +85,24 @@ class MoveReach:
         return "swing" if self.by_swing(limits) else "no"
 
 
-def swing_force(rooting: Rooting, q: np.ndarray, weight: float) -> float:
-    """``F(q)`` of the module docstring, N (``inf`` for a COM above the pivot's horizontal)."""
-    offset = rooting.com(q, np.zeros(2))
+def swing_force(rooting: Rooting, q: np.ndarray, weight: float, about: np.ndarray | None = None) -> float:
+    """``F(q)`` of the module docstring, N (``inf`` for a COM above the hold's horizontal), for a
+    swing about the pivot or about the point ``about`` (relative to the pivot: the hold of the
+    other hand, once the pivot lets go; its inertia by the parallel-axis theorem)."""
+    c = rooting.com(q, np.zeros(2))
+    mass = weight / GRAVITY
+    inertia = float(rooting.inertia(q))
+    offset = c
+    if about is not None:
+        offset = c - np.asarray(about, dtype=float)
+        inertia += mass * (float(offset @ offset) - float(c @ c))
     r2 = float(offset @ offset)
     if r2 == 0.0:
         return weight
-    cos_theta = -float(offset[1]) / math.sqrt(r2)  # theta from straight below the pivot
+    cos_theta = -float(offset[1]) / math.sqrt(r2)  # theta from straight below the hold
     if cos_theta < 0.0:
         return math.inf
-    mass = weight / GRAVITY
-    return weight * (1.0 + 2.0 * mass * r2 * (1.0 - cos_theta) / float(rooting.inertia(q)))
+    return weight * (1.0 + 2.0 * mass * r2 * (1.0 - cos_theta) / inertia)
 
 
 def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tuple[str, str, str, str]]:
