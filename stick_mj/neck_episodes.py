@@ -1,4 +1,4 @@
-"""Episodes of the neck-policy task (report 3.9; original section 5), batched.
+"""Episodes of the neck-policy task (report 3.9; the original's ``examples/reach_ohc_nn_ceo.rs``), batched.
 
 One episode, for a two-arm couple holding a pivot at the origin with the ``holding`` hand:
 
@@ -14,7 +14,8 @@ One episode, for a two-arm couple holding a pivot at the origin with the ``holdi
 
        r -= 2 |n - n*| + 10 |h - h*| + 5 (c_y - p_y) + |c_x - (h*_x + p_x) / 2|
 
-   with ``c_y`` relative to the pivot (bug 10 of the original, which used the raw height);
+   with ``c_y`` relative to the pivot (the original used the raw height, which biased its
+   training against high goals);
    at the end ``+500`` if ``|n - n*| < slack`` and ``+1000`` if ``|h - h*| < slack``.
 
 All ``K`` candidates x ``E`` episodes run as one planner batch of ``K E`` agents in lockstep.
@@ -35,8 +36,6 @@ from stick_mj.planner import Planner, make_controller
 from stick_mj.policy import arm_lengths, batched_forward, decode, encode, region
 from stick_mj.rules import SLACK, pivot_side
 
-_BLOCK = 1 << 15  # agent-ticks whose reward terms are evaluated at once
-
 
 @dataclass(frozen=True)
 class EpisodeConfig:
@@ -52,9 +51,12 @@ class EpisodeConfig:
     com_x_weight: float = 1.0
     neck_bonus: float = 500.0
     hand_bonus: float = 1000.0
+    block: int = 1 << 15
+    """Agent-ticks whose reward terms are evaluated at once (speed only: any value gives the
+    same rewards to the bit)."""
 
     def __post_init__(self) -> None:
-        for name in ("ticks", "samples"):
+        for name in ("ticks", "samples", "block"):
             if getattr(self, name) < 1:
                 raise field_error(PolicyError, "EpisodeConfig", name, getattr(self, name), "must be at least 1")
         if not self.slack > 0:
@@ -120,8 +122,8 @@ class NeckEvaluator:
         # the poses of a block of ticks are kept and the block's reward terms evaluated at
         # once: the same elementwise arithmetic as tick by tick, but one numpy call per tick
         # instead of ~25 (at the small batch a worker scores, that per-call cost is most of an
-        # episode's fixed cost); blocks of _BLOCK agent-ticks keep the temporaries in cache
-        block = min(c.ticks, max(1, _BLOCK // B))
+        # episode's fixed cost); blocks of ``config.block`` agent-ticks keep the temporaries in cache
+        block = min(c.ticks, max(1, c.block // B))
         poses = np.empty((block, *q0.shape), dtype=self.rooting.dtype)
         com_target_x = 0.5 * (hand_goals[:, 0] + pivot[:, 0])
         total = np.zeros(B)  # sum of the per-tick penalties; the reward is its negative

@@ -24,7 +24,9 @@ def test_example_agent_climbs_the_short_route(path):
 @pytest.mark.parametrize("name", builtin_routes())
 def test_builtin_routes_load(name):
     route = load_route(name)
-    route.check_agent(load_agent("two_arm"))
+    assert route.name == name and route.sequence and route.extra["description"]
+    assert set(route.start.values()) | set(route.sequence) <= set(route.holds)
+    assert set(route.start) <= set(load_agent("two_arm").effectors)
 
 
 @pytest.mark.parametrize("path", sorted((ASSETS / "mjcf").glob("*.xml")), ids=lambda p: p.stem)

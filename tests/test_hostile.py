@@ -328,7 +328,7 @@ def test_mujoco_gl_does_not_matter_to_a_command_that_never_renders(value, tmp_pa
     assert (tmp_path / "m.xml").stat().st_size > 0
 
 
-def test_version_help_and_module_entry():
+def test_version_help_and_module_entry(capsys):
     from stick_mj import __version__
 
     out = subprocess.run([*CLI, "--version"], capture_output=True, text=True, timeout=60)
@@ -336,7 +336,10 @@ def test_version_help_and_module_entry():
     from stick_mj.cli import build_parser
 
     parser = build_parser()
-    climb_help = " ".join(parser._subparsers._group_actions[0].choices["climb"].format_help().split())
+    with pytest.raises(SystemExit) as exit_info:
+        parser.parse_args(["climb", "--help"])
+    assert exit_info.value.code == 0
+    climb_help = " ".join(capsys.readouterr().out.split())
     assert "(default: 30)" in climb_help and "(default: standard)" in climb_help and "(default: 0)" in climb_help
     assert "exit codes:" in climb_help and "130" in climb_help and " 1 " in climb_help
     assert "exit codes:" in parser.format_help()

@@ -52,10 +52,9 @@ def test_row_fk_and_vjp_agree_with_dense(agent):
     np.testing.assert_allclose(X[:, :-1], verts[:, 1:, 0], atol=1e-12)
     np.testing.assert_allclose(Y[:, -1], r.com(q, np.zeros(2))[:, 1], atol=1e-12)
     gx, gy = rng.normal(size=X.shape), rng.normal(size=Y.shape)
-    dense = sum(
-        gx[:, k, None] * r._jacobian(rows[k], q)[:, 0] + gy[:, k, None] * r._jacobian(rows[k], q)[:, 1]
-        for k in range(rows.shape[0])
-    )
+    # the rows' dense Jacobians: vertices 1.. and the COM
+    jacobians = [r.jacobian(q, v) for v in range(1, r.n_vertices)] + [r.com_jacobian(q)]
+    dense = sum(gx[:, k, None] * J[:, 0] + gy[:, k, None] * J[:, 1] for k, J in enumerate(jacobians))
     np.testing.assert_allclose(r.row_vjp(ex, ey, rows, gx, gy), dense, atol=1e-10)
 
 

@@ -55,16 +55,17 @@ def test_a_reachable_pair_of_goals_is_reached_and_paid():
     np.testing.assert_array_equal(far.reward, 1000.0 * (far.hand_distance < 0.01))
 
 
-def test_the_blocked_reward_equals_the_tick_by_tick_reward(monkeypatch):
+def test_the_blocked_reward_equals_the_tick_by_tick_reward():
     """The rollout evaluates its reward terms a block of ticks at a time: the same numbers,
     to the bit, as a reward summed tick by tick (the original's loop), whatever the block."""
-    from stick_mj import neck_episodes
     from stick_mj.planner import Planner
 
     ev = _evaluator(ticks=47, samples=2000)
     hand, q0 = ev.sample(6, np.random.default_rng(1))
     neck = 0.5 * hand + [0.0, 0.1]
     c = ev.config
+    r = ev.rooting
+    rows = np.stack([r.P[r.vertex_of["neck"]], r.P[r.vertex_of["right_hand"]], r.com_weights]).astype(r.dtype)
     planner = Planner(ev.rooting, ev.controller, batch=6)
     planner.set_state(q0, np.zeros((6, 2)), ev.side)
     planner.set_task([(ev.neck, neck), (ev.hand, hand)])
@@ -74,7 +75,7 @@ def test_the_blocked_reward_equals_the_tick_by_tick_reward(monkeypatch):
         q = planner.step()
         n = ev.rooting.point(q, np.zeros(2), ev.rooting.vertex_of["neck"])
         h = ev.rooting.point(q, np.zeros(2), ev.rooting.vertex_of["right_hand"])
-        _, _, X, Y = ev.rooting.row_fk(q, ev._rows)
+        _, _, X, Y = ev.rooting.row_fk(q, rows)
         np.testing.assert_allclose(np.stack([X[:, 0], Y[:, 0]], axis=1), n, atol=1e-6)
         np.testing.assert_allclose(np.stack([X[:, 1], Y[:, 1]], axis=1), h, atol=1e-6)
         dn = np.hypot(X[:, 0] - neck[:, 0], Y[:, 0] - neck[:, 1])
@@ -83,16 +84,17 @@ def test_the_blocked_reward_equals_the_tick_by_tick_reward(monkeypatch):
                    + c.com_x_weight * np.abs(X[:, 2] - 0.5 * hand[:, 0]))
         first[(first < 0) & (dh < c.slack)] = t + 1
     reward += c.neck_bonus * (dn < c.slack) + c.hand_bonus * (dh < c.slack)
-    for block in (1 << 15, 6 * 5, 6):  # one block, blocks of 5 ticks (the last one short), tick by tick
-        monkeypatch.setattr(neck_episodes, "_BLOCK", block)
-        out = ev.rollout(neck, hand, q0, np.random.default_rng(2))
+    assert c.block // 6 >= c.ticks  # the default: the whole episode in one block
+    for block in (c.block, 6 * 5, 6):  # one block, blocks of 5 ticks (the last one short), tick by tick
+        blocked = NeckEvaluator(ev.agent, ev.holding, ev.activation, replace(c, block=block))
+        out = blocked.rollout(neck, hand, q0, np.random.default_rng(2))
         np.testing.assert_array_equal(out.reward, reward)
         np.testing.assert_array_equal(out.first_reach, first)
         np.testing.assert_array_equal(out.hand_distance, dh)
     assert (first > 0).sum() >= 2 and (first < 0).any()  # some reach (at different ticks), some do not
 
 
-@pytest.mark.parametrize("field, value", [("ticks", 0), ("samples", 0), ("slack", 0.0)])
+@pytest.mark.parametrize("field, value", [("ticks", 0), ("samples", 0), ("block", 0), ("slack", 0.0)])
 def test_an_episode_config_out_of_range_is_a_policy_error(field, value):
     from stick_mj.exceptions import PolicyError
 
