@@ -101,10 +101,10 @@ def _reached_points(follower: RouteFollower) -> list[tuple[float, float]]:
     return [follower.route.position(m.hold) for m in follower.record.moves if m.reached]
 
 
-def _overlay_text(follower: RouteFollower, controller: str, backend: str) -> list[str]:
+def _overlay_text(follower: RouteFollower, label: str) -> list[str]:
     rec = follower.record
     hold = follower.move.hold if follower.move is not None else "-"
-    return [f"{follower.backend.agent.name}  {controller}  {backend}",
+    return [label,
             f"ticks {rec.ticks}   t {follower.backend.time:6.2f} s",
             f"holds {rec.holds_reached}/{rec.holds_total}   goal {hold}"]
 
@@ -168,78 +168,94 @@ def climb(
     """
     follower = make_follower(make_backend(backend, agent, route, scene_options, physics_options, seed), route,
                              controller, seed, max_ticks, follow_options, controller_overrides)
-    body = follower.backend
-    points = route_points(route)
-    frames = 0
-
     with contextlib.ExitStack() as stack:
-        view = video = recording = bar = None
-        if outputs.video is not None:
-            view = _View(body, agent, route, scene_options)
-            video = stack.enter_context(
-                VideoRecorder(outputs.video, view.model, points, outputs.video_options, plane_y=AGENT_Y))
-        if outputs.rerun is not None:
-            from stick_mj.recording import RunRecording
-
-            recording = stack.enter_context(RunRecording(outputs.rerun, route.holds, points,
-                                                         recording_id=f"{agent.name}-{route.name}-{seed}"))
-        if outputs.progress:
-            from tqdm import tqdm
-
-            bar = stack.enter_context(tqdm(total=len(route.sequence), unit="hold", desc="climb", file=sys.stderr,
-                                           dynamic_ncols=True))
-
-        plan = PlanRecorder(agent, route) if outputs.plan is not None else None
-
-        def observe(f: RouteFollower) -> None:
-            if plan is not None:
-                plan.observe(f.record.ticks, f.pivot, *f.backend.reference_pose(), f.backend.grips())
-            if observer is not None:
-                observer(f)
-            if video is not None:
-                data = view.update()
-                if video.due(data.time):
-                    com = tuple(f.backend.com())
-                    goal = _goal(f)
-                    video.capture(data, Overlay(goal=None if goal is None else tuple(goal), com=com,
-                                                reached=_reached_points(f), text=_overlay_text(f, controller, backend)))
-            if recording is not None:
-                r = f.backend.rooting
-                q, pivot = f.backend.reference_pose()
-                links = list(zip(r.link_start.tolist(), r.link_end.tolist(), strict=True))
-                recording.log_tick(f.record.ticks, r.vertices(q, pivot), links, f.backend.com(), _goal(f),
-                                   [f.route.position(h) for h in f.backend.grips().values()], _scalars(f),
-                                   f.backend.time)
-            if bar is not None and f.record.ticks % 25 == 0:
-                bar.set_postfix_str(f"ticks {f.record.ticks}", refresh=False)
-
-        def moved(f: RouteFollower) -> None:
-            if plan is not None:  # the grasp: new grips at the tick it happened
-                plan.observe(f.record.ticks, f.pivot, *f.backend.reference_pose(), f.backend.grips())
-            if observer is not None:
-                observer(f)
-            if bar is not None:
-                bar.n = f.record.holds_reached
-                bar.refresh()
-
-        observe(follower)  # the starting pose: frame 0 at t = 0
-        rec = follower.run(on_tick=observe, on_move=moved)
+        observers = _Observers(stack, follower, controller, backend, seed, outputs, scene_options, observer)
+        observers.tick(follower)  # the starting pose: frame 0 at t = 0
+        rec = follower.run(on_tick=observers.tick, on_move=observers.move)
         if rec.reason == "interrupted":
             raise KeyboardInterrupt  # unwinds the outputs: no partial files
-        if video is not None:
-            frames = video.frames
+        frames = observers.video.frames if observers.video is not None else 0
 
     summary = rec.summary(agent=agent.name, route=route.name, controller=controller, backend=backend, seed=seed)
     summary["control_dt_s"] = agent.control_dt
-    if plan is not None:
+    if observers.plan is not None:
         meta = {k: summary[k] for k in ("controller", "backend", "seed", "reached_finish", "holds_reached")}
-        write_plan(plan.plan(meta | {"reason": summary.get("reason")}), outputs.plan)
+        write_plan(observers.plan.plan(meta | {"reason": summary.get("reason")}), outputs.plan)
     if outputs.video is not None:
         summary["video_frames"] = frames
         summary["video_fps"] = outputs.video_options.fps
     if outputs.summary is not None:
         write_text(outputs.summary, json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+class _Observers:
+    """What watches a climb, opened on ``stack`` (closed with it, so an interrupted run leaves
+    no file): the plan recorder, the caller's observer, the video, the rerun log and the
+    progress bar. :meth:`tick` runs at the start and after every tick, :meth:`move` after
+    every grasp."""
+
+    def __init__(self, stack: contextlib.ExitStack, follower: RouteFollower, controller: str, backend: str,
+                 seed: int, outputs: ClimbOutputs, scene_options: SceneOptions | None,
+                 observer: Callable[[RouteFollower], None] | None):
+        agent, route = follower.backend.agent, follower.route
+        self.label = f"{agent.name}  {controller}  {backend}"
+        self.observer = observer
+        self.view = self.video = self.recording = self.bar = None
+        points = route_points(route)
+        if outputs.video is not None:
+            self.view = _View(follower.backend, agent, route, scene_options)
+            self.video = stack.enter_context(
+                VideoRecorder(outputs.video, self.view.model, points, outputs.video_options, plane_y=AGENT_Y))
+        if outputs.rerun is not None:
+            from stick_mj.recording import RunRecording
+
+            self.recording = stack.enter_context(RunRecording(outputs.rerun, route.holds, points,
+                                                              recording_id=f"{agent.name}-{route.name}-{seed}"))
+        if outputs.progress:
+            from tqdm import tqdm
+
+            self.bar = stack.enter_context(tqdm(total=len(route.sequence), unit="hold", desc="climb",
+                                                file=sys.stderr, dynamic_ncols=True))
+        self.plan = PlanRecorder(agent, route) if outputs.plan is not None else None
+
+    def tick(self, f: RouteFollower) -> None:
+        self._record_plan(f)
+        if self.observer is not None:
+            self.observer(f)
+        if self.video is not None:
+            self._capture_frame(f)
+        if self.recording is not None:
+            self._log_tick(f)
+        if self.bar is not None and f.record.ticks % 25 == 0:
+            self.bar.set_postfix_str(f"ticks {f.record.ticks}", refresh=False)
+
+    def move(self, f: RouteFollower) -> None:
+        self._record_plan(f)  # the grasp: new grips at the tick it happened
+        if self.observer is not None:
+            self.observer(f)
+        if self.bar is not None:
+            self.bar.n = f.record.holds_reached
+            self.bar.refresh()
+
+    def _record_plan(self, f: RouteFollower) -> None:
+        if self.plan is not None:
+            self.plan.observe(f.record.ticks, f.pivot, *f.backend.reference_pose(), f.backend.grips())
+
+    def _capture_frame(self, f: RouteFollower) -> None:
+        data = self.view.update()
+        if self.video.due(data.time):
+            goal = _goal(f)
+            self.video.capture(data, Overlay(goal=None if goal is None else tuple(goal), com=tuple(f.backend.com()),
+                                             reached=_reached_points(f), text=_overlay_text(f, self.label)))
+
+    def _log_tick(self, f: RouteFollower) -> None:
+        r = f.backend.rooting
+        q, pivot = f.backend.reference_pose()
+        links = list(zip(r.link_start.tolist(), r.link_end.tolist(), strict=True))
+        self.recording.log_tick(f.record.ticks, r.vertices(q, pivot), links, f.backend.com(), _goal(f),
+                                [f.route.position(h) for h in f.backend.grips().values()], _scalars(f),
+                                f.backend.time)
 
 
 def format_summary(summary: dict) -> str:

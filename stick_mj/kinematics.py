@@ -57,9 +57,17 @@ class Rooting:
         self.pivot = pivot
         self.dtype = np.dtype(dtype)
         self.chains = self._orient(agent, pivot)
-        n = agent.n_links
-        self.n = n
+        self.n = agent.n_links
+        self._link_parameters()
+        self._angle_matrix()
+        self._vertex_paths()
+        self._mass_elements()
+        self.com_weights = self.discounted_com_weights(np.ones(self.n))
 
+    def _link_parameters(self) -> None:
+        """Per-link lengths, masses, q ranges and rates in the oriented order (report 3.7:
+        a reversed chain's joints and ranges are mirrored)."""
+        agent = self.agent
         lengths, masses, lo, hi, rates, canonical = [], [], [], [], [], []
         offsets = np.cumsum([0] + [c.n for c in agent.chains])
         for oc in self.chains:
@@ -87,7 +95,9 @@ class Rooting:
         self.canonical_link = np.array(canonical)
         """For each link here, its index in the canonical (agent-root) rooting."""
 
-        # theta = q @ C.T, C[l, j] = 1 when j is in l's chain at or before l
+    def _angle_matrix(self) -> None:
+        """``theta = q @ C.T``, ``C[l, j] = 1`` when j is in l's chain at or before l."""
+        n = self.n
         C = np.zeros((n, n))
         first = np.zeros(n, dtype=bool)
         for oc in self.chains:
@@ -100,8 +110,11 @@ class Rooting:
         self.first_joint = first
         """True for each chain's absolute (always unbounded) joint 0."""
 
-        # vertices: 0 is the pivot, then each oriented chain's vertices after its base
-        self.vertex_of: dict[str, int] = {pivot: 0}
+    def _vertex_paths(self) -> None:
+        """Vertices: 0 is the pivot, then each oriented chain's vertices after its base; row
+        ``P[k]`` marks the links on vertex k's path from the pivot."""
+        n = self.n
+        self.vertex_of: dict[str, int] = {self.pivot: 0}
         link_start = np.zeros(n, dtype=int)
         link_end = np.zeros(n, dtype=int)
         paths = [np.zeros(n)]
@@ -119,27 +132,27 @@ class Rooting:
         self.n_vertices = len(paths)
         self.link_start = link_start
         self.link_end = link_end
-        self.effector_vertex = {e: self.vertex_of[e] for e in agent.effectors}
+        self.effector_vertex = {e: self.vertex_of[e] for e in self.agent.effectors}
 
-        # mass elements: each link (mass at its midpoint) and each hand (point mass at its
-        # effector), as weight rows on the link vectors, each owned by the link it rides on
+    def _mass_elements(self) -> None:
+        """Mass elements: each link (mass at its midpoint) and each hand (point mass at its
+        effector), as weight rows on the link vectors, each owned by the link it rides on."""
         rows, element_mass, owner = [], [], []
-        for l in range(n):
-            row = self.P[link_start[l]].copy()
+        for l in range(self.n):
+            row = self.P[self.link_start[l]].copy()
             row[l] += 0.5
             rows.append(row)
             element_mass.append(float(self.masses[l]))
             owner.append(l)
-        for e in agent.effectors:
+        for e in self.agent.effectors:
             v = self.vertex_of[e]
             rows.append(self.P[v])
-            element_mass.append(agent.hand_mass)
-            owner.append(int(np.flatnonzero(link_end == v)[0]) if v else 0)
+            element_mass.append(self.agent.hand_mass)
+            owner.append(int(np.flatnonzero(self.link_end == v)[0]) if v else 0)
         self._element_rows = np.array(rows)
         self._element_mass = np.array(element_mass)
         self._element_owner = np.array(owner)
         self.total_mass = float(self._element_mass.sum())
-        self.com_weights = self.discounted_com_weights(np.ones(n))
 
     def discounted_com_weights(self, discount: np.ndarray) -> np.ndarray:
         """COM weights with each mass element scaled by the discount of the link it rides on.

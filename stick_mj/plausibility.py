@@ -54,7 +54,7 @@ import mujoco
 import numpy as np
 
 from stick_mj.exceptions import CheckError, field_error
-from stick_mj.plan import Plan
+from stick_mj.plan import Move, Plan
 from stick_mj.rules import wrap
 from stick_mj.scene import ROOT_JOINTS, Scene, SceneOptions, build_scene
 
@@ -157,96 +157,124 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
     grips, so each move is judged on its own; ``continuous`` replays the plan in one go, and
     the tracking error at each grab then carries over into where the next pivot is.
     """
-    model, canonical = scene.model, scene.canonical
-    data = mujoco.MjData(model)
-    q_plan, qpos_plan = planned_trajectory(plan, scene)
-    qvel_plan = np.gradient(qpos_plan, plan.control_dt, axis=0)
-    T, n, nu = plan.ticks, canonical.n, model.nu
-    out = Replay(np.full((T + 1, n), np.nan), np.full(T + 1, np.nan), np.full((T + 1, nu), np.nan),
-                 np.full(T + 1, np.nan), *ideal_torques(plan, scene, qpos_plan), replayed=0, motor_noise=motor_noise)
-    forcerange = model.actuator_forcerange[:, 1]
-    planned_vertices = canonical.vertices(q_plan, plan.root)
-    offsets: dict[str, np.ndarray] = {}  # effector -> (effector - hold) when it grabbed
-    monitor = scene.grip_monitor()
-    rng = np.random.default_rng(seed)
-    actuated = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+    replay = _Replayer(plan, scene, substeps, thresholds, motor_noise, seed)
+    for move in plan.moves():
+        if (move.index == 0 or not continuous) and not replay.start(move.start_tick):
+            if continuous:
+                break
+            continue
+        end = replay.track(move)
+        if end == "diverged" or (end == "fell" and continuous):
+            break
+    return replay.out
 
-    def physics_step(t: int) -> None:
-        if motor_noise:
-            data.qfrc_applied[actuated] = motor_noise * rng.standard_normal(nu)
-        mujoco.mj_step(model, data)
-        for k in monitor.measure(data):
+
+class _Replayer:
+    """One replay of a plan in ``scene``: the simulation, its grips and the measurements."""
+
+    def __init__(self, plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds, motor_noise: float,
+                 seed: int):
+        self.plan, self.scene, self.substeps, self.thresholds = plan, scene, substeps, thresholds
+        self.model, self.canonical = model, canonical = scene.model, scene.canonical
+        self.data = mujoco.MjData(model)
+        self.q_plan, self.qpos_plan = planned_trajectory(plan, scene)
+        self.qvel_plan = np.gradient(self.qpos_plan, plan.control_dt, axis=0)
+        T, n, nu = plan.ticks, canonical.n, model.nu
+        self.out = Replay(np.full((T + 1, n), np.nan), np.full(T + 1, np.nan), np.full((T + 1, nu), np.nan),
+                          np.full(T + 1, np.nan), *ideal_torques(plan, scene, self.qpos_plan), replayed=0,
+                          motor_noise=motor_noise)
+        self.forcerange = model.actuator_forcerange[:, 1]
+        self.planned_vertices = canonical.vertices(self.q_plan, plan.root)
+        self.offsets: dict[str, np.ndarray] = {}  # effector -> (effector - hold) when it grabbed
+        self.monitor = scene.grip_monitor()
+        self.motor_noise = motor_noise
+        self.rng = np.random.default_rng(seed)
+        self.actuated = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+
+    def start(self, t: int) -> bool:
+        """The planned state of tick ``t`` with the grips the plan holds after its events;
+        False (a fall at ``t``) when none of them could be grabbed."""
+        model, data, out = self.model, self.data, self.out
+        mujoco.mj_resetData(model, data)
+        self.scene.release_all(data, model)
+        data.qpos[:], data.qvel[:] = self.qpos_plan[t], self.qvel_plan[t]
+        mujoco.mj_forward(model, data)
+        self.offsets.clear()
+        for effector, hold in self.plan.grips(t):
+            self.grab(t, effector, hold)
+        out.tracking_error[t], out.position_error[t], out.force_ratio[t], out.hold_drift[t] = 0.0, 0.0, 0.0, 0.0
+        if self.scene.active_grips(data):
+            return True
+        if t not in out.falls:
+            out.falls.append(t)
+        return False
+
+    def track(self, move: Move) -> str | None:
+        """Replay the ticks of ``move``; ``"diverged"`` or ``"fell"`` when it ended early."""
+        scene, data, out = self.scene, self.data, self.out
+        for t in range(move.start_tick + 1, move.end_tick + 1):
+            data.ctrl[:] = scene.ctrl_for(data, self.canonical, self.q_plan[t])
+            for _ in range(self.substeps):
+                self.physics_step(t)
+            if not np.isfinite(data.qpos).all() or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+                out.diverged = t
+                return "diverged"
+            self.measure(t)
+            out.replayed += 1
+            self.apply_events(t)
+            if not scene.active_grips(data):
+                out.falls.append(t)
+                return "fell"
+        return None
+
+    def physics_step(self, t: int) -> None:
+        """One physics step with the motor noise; grips that break are let go."""
+        scene, data = self.scene, self.data
+        if self.motor_noise:
+            data.qfrc_applied[self.actuated] = self.motor_noise * self.rng.standard_normal(self.model.nu)
+        mujoco.mj_step(self.model, data)
+        for k in self.monitor.measure(data):
             effector = scene.effectors[k]
             scene.release(data, effector)
-            offsets.pop(effector, None)
-            out.grip_breaks.append((t, effector))
+            self.offsets.pop(effector, None)
+            self.out.grip_breaks.append((t, effector))
 
-    def grab(t: int, effector: str, hold: str) -> None:
+    def measure(self, t: int) -> None:
+        """Tick ``t``'s tracking and position errors, actuator load and hold drift."""
+        scene, data, out, canonical = self.scene, self.data, self.out, self.canonical
+        mujoco.mj_kinematics(self.model, data)
+        q_actual, root_actual = scene.pose(data, canonical)
+        out.tracking_error[t] = np.abs(wrap(q_actual - self.q_plan[t]))
+        out.position_error[t] = np.linalg.norm(canonical.vertices(q_actual, root_actual) - self.planned_vertices[t],
+                                               axis=-1).max()
+        out.force_ratio[t] = np.abs(data.actuator_force) / self.forcerange
+        out.hold_drift[t] = max(
+            (float(np.linalg.norm(scene.effector_position(data, e) - scene.hold_position(h) - self.offsets[e]))
+             for e, h in scene.active_grips(data).items()),
+            default=0.0,
+        )
+
+    def grab(self, t: int, effector: str, hold: str) -> None:
+        """Grab ``hold`` if the effector is within ``grab_tolerance`` of it, else a missed grab."""
+        scene, data, out = self.scene, self.data, self.out
         gap = scene.effector_position(data, effector) - scene.hold_position(hold)
-        if np.linalg.norm(gap) > thresholds.grab_tolerance:
+        if np.linalg.norm(gap) > self.thresholds.grab_tolerance:
             if not any(m[:3] == (t, effector, hold) for m in out.missed_grabs):  # not again as the next move starts
                 out.missed_grabs.append((t, effector, hold, float(np.linalg.norm(gap))))
             return
-        scene.grab(model, data, effector, hold)
-        offsets[effector] = gap
+        scene.grab(self.model, data, effector, hold)
+        self.offsets[effector] = gap
 
-    def apply_events(t: int) -> None:
-        mujoco.mj_kinematics(model, data)
-        for e in plan.events_at(t):
+    def apply_events(self, t: int) -> None:
+        """The plan's grabs and releases of tick ``t``."""
+        scene, data = self.scene, self.data
+        mujoco.mj_kinematics(self.model, data)
+        for e in self.plan.events_at(t):
             if e.type == "grab":
-                grab(t, e.effector, e.hold)
+                self.grab(t, e.effector, e.hold)
             elif scene.active_grips(data).get(e.effector) == e.hold:
                 scene.release(data, e.effector)
-                offsets.pop(e.effector)
-
-    def start(t: int) -> None:
-        """The planned state of tick ``t`` with the grips the plan holds after its events."""
-        mujoco.mj_resetData(model, data)
-        scene.release_all(data, model)
-        data.qpos[:], data.qvel[:] = qpos_plan[t], qvel_plan[t]
-        mujoco.mj_forward(model, data)
-        offsets.clear()
-        for effector, hold in plan.grips(t):
-            grab(t, effector, hold)
-        out.tracking_error[t], out.position_error[t], out.force_ratio[t], out.hold_drift[t] = 0.0, 0.0, 0.0, 0.0
-
-    for move in plan.moves():
-        if move.index == 0 or not continuous:
-            start(move.start_tick)
-            if not scene.active_grips(data):
-                if move.start_tick not in out.falls:
-                    out.falls.append(move.start_tick)
-                if continuous:
-                    break
-                continue
-        fell = False
-        for t in range(move.start_tick + 1, move.end_tick + 1):
-            data.ctrl[:] = scene.ctrl_for(data, canonical, q_plan[t])
-            for _ in range(substeps):
-                physics_step(t)
-            if not np.isfinite(data.qpos).all() or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
-                out.diverged = t
-                return out
-            mujoco.mj_kinematics(model, data)
-            q_actual, root_actual = scene.pose(data, canonical)
-            out.tracking_error[t] = np.abs(wrap(q_actual - q_plan[t]))
-            out.position_error[t] = np.linalg.norm(canonical.vertices(q_actual, root_actual) - planned_vertices[t],
-                                                   axis=-1).max()
-            out.force_ratio[t] = np.abs(data.actuator_force) / forcerange
-            out.hold_drift[t] = max(
-                (float(np.linalg.norm(scene.effector_position(data, e) - scene.hold_position(h) - offsets[e]))
-                 for e, h in scene.active_grips(data).items()),
-                default=0.0,
-            )
-            out.replayed += 1
-            apply_events(t)
-            if not scene.active_grips(data):
-                out.falls.append(t)
-                fell = True
-                break
-        if fell and continuous:
-            break
-    return out
+                self.offsets.pop(e.effector)
 
 
 def ideal_torques(plan: Plan, scene: Scene, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

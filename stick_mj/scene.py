@@ -151,11 +151,22 @@ class Scene:
         self.canonical = Rooting(agent, agent.root)
         self.effectors = agent.effectors
         self.holds = tuple(route.holds)
+        self._index_hinges(hinges)
+        self._index_actuators(hinges)
+        self._maps: dict[str, _RootingMap] = {}
+        self._joint_maps: dict[str, JointMap] = {}
+        self._index_grips()
+        self.node_site = {node: self.model.site(node).id for node in agent.nodes}
+        self.floor_z = float(min(z for _, z in route.holds.values()) - agent.total_length)
+        """Height of the floor, m: one agent length below the lowest hold."""
+
+    def _index_hinges(self, hinges: list[tuple[str, int, int]]) -> None:
+        """The linear maps between qpos and ``u = [theta, phi, 0]`` (absolute link angles,
+        hand angles, a constant 0): hinge values are ``u[plus] - u[minus]``; ``theta = A qpos``
+        and ``phi = H qpos`` invert that."""
         m = self.model
         n, n_eff = self.canonical.n, len(self.effectors)
         zero = n + n_eff  # index of a constant 0 in u = [theta, phi, 0]
-
-        # hinge values are u[plus] - u[minus]; theta = A qpos and phi = H qpos invert that
         qadr = np.array([m.jnt_qposadr[m.joint(name).id] for name, _, _ in hinges])
         self._hinge_qpos = qadr
         plus = np.array([p for _, p, _ in hinges])
@@ -182,7 +193,9 @@ class Scene:
         self._hinge_theta, self._hinge_phi = difference[:, :n], difference[:, n:n + n_eff]
         self._theta_to_q = np.rint(np.linalg.inv(self.canonical.C))
 
-        # actuators: one per hinge but root/rot, in hinge order
+    def _index_actuators(self, hinges: list[tuple[str, int, int]]) -> None:
+        """Actuators: one per hinge but ``root/rot``, in hinge order."""
+        m = self.model
         act_joint = [m.actuator_trnid[i, 0] for i in range(m.nu)]
         hinge_of_joint = {m.joint(name).id: k for k, (name, _, _) in enumerate(hinges)}
         act_hinge = np.array([hinge_of_joint[j] for j in act_joint])
@@ -191,29 +204,27 @@ class Scene:
         self._act_qpos = self._hinge_phi[act_hinge] @ self._phi_rows
         self._wrist_actuators = np.array([m.actuator(f"wrist/{e}").id for e in self.effectors])
         self._wrist_of = dict(zip(self.effectors, self._wrist_actuators.tolist(), strict=True))
-        self._maps: dict[str, _RootingMap] = {}
-        self._joint_maps: dict[str, JointMap] = {}
 
-        # declared effector-major, so eq_active reshapes to (effector, hold) in ctrl_for
+    def _index_grips(self) -> None:
+        """The grip constraints (declared effector-major, so ``eq_active`` reshapes to
+        (effector, hold) in :meth:`ctrl_for`), the bodies they join and the grip limits."""
+        m, options = self.model, self.options
         self._grip_ids = {
             (e, h): m.equality(f"grip/{e}/{h}").id for e in self.effectors for h in self.holds
         }
         if list(self._grip_ids.values()) != list(range(m.neq)):
-            raise SceneError(f"{agent.name}: grip constraints are not in effector-major order")
+            raise SceneError(f"{self.agent.name}: grip constraints are not in effector-major order")
         self._grips_of = {e: np.array([self._grip_ids[e, h] for h in self.holds]) for e in self.effectors}
         self._grip_pair = {i: pair for pair, i in self._grip_ids.items()}
         self._hand_body = {e: m.body(f"hand/{e}").id for e in self.effectors}
         self._hold_body = {h: m.body(f"hold/{h}").id for h in self.holds}
-        self.node_site = {node: m.site(node).id for node in agent.nodes}
         self.grip_limits: GripLimits | None = None
         """The limits of a ``pin`` or ``hand`` grip (None for ``weld``: unlimited)."""
         if options.grip in LIMITED_GRIPS:
             torque = 0.0 if options.grip == "pin" else options.grip_torque
-            self.grip_limits = resolve_limits(agent, torque, options.grip_force)
+            self.grip_limits = resolve_limits(self.agent, torque, options.grip_force)
         self._moment_tendon = {e: m.tendon(f"grip/{e}/moment").id for e in self.effectors} \
             if options.grip == "hand" else {}
-        self.floor_z = float(min(z for _, z in route.holds.values()) - agent.total_length)
-        """Height of the floor, m: one agent length below the lowest hold."""
 
     def grip_monitor(self) -> GripMonitor:
         """A :class:`~stick_mj.grips.GripMonitor` of this scene's grips."""
@@ -451,11 +462,16 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
     if agent.root not in agent.effectors:
         raise field_error(SceneError, agent.name, "chains[0].start", agent.root,
                           "the root node must be an end effector (it carries the planar root)")
-    canonical = Rooting(agent, agent.root)
-    n = canonical.n
-    phi_index = {e: n + k for k, e in enumerate(agent.effectors)}
-    zero = n + len(agent.effectors)
+    spec = _new_spec(agent, route, options)
+    body = _AgentBuilder(spec, agent, options)
+    body.add_chains(body.add_root())
+    _add_wall_and_holds(spec, agent, route, options)
+    _add_grips(spec, agent, route, options, body.moment_joints)
+    return Scene(agent, route, options, spec, body.hinges)
 
+
+def _new_spec(agent: Agent, route: Route, options: SceneOptions) -> mujoco.MjSpec:
+    """An empty spec with the scene's compiler, integrator, offscreen size and materials."""
     spec = mujoco.MjSpec()
     spec.modelname = f"stick_mj_{agent.name}_{route.name}"
     spec.compiler.degree = False
@@ -466,21 +482,39 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
     spec.visual.global_.offheight = options.height
     spec.visual.quality.shadowsize = 0
     _add_assets(spec)
+    return spec
 
-    hinges: list[tuple[str, int, int]] = []  # (joint name, plus, minus) with value u[plus] - u[minus]
-    # every hinge turns about (0, -1, 0), so a body's absolute angle is the sum of the hinges above it
-    angle_joints: dict[str, list[str]] = {}
 
-    def hinge(body: mujoco.MjsBody, name: str, plus: int, minus: int, lo: float, hi: float,
+class _AgentBuilder:
+    """Adds the agent's kinematic tree to a spec: hands, links, hinges and their actuators
+    (module docstring, *Kinematic tree*).
+
+    Hinge values are differences ``u[plus] - u[minus]`` of ``u = [theta, phi, 0]``: the
+    canonical absolute link angles, the hand angles and a constant 0.
+    """
+
+    def __init__(self, spec: mujoco.MjSpec, agent: Agent, options: SceneOptions):
+        self.spec, self.agent, self.options = spec, agent, options
+        self.canonical = Rooting(agent, agent.root)
+        n = self.canonical.n
+        self.phi_index = {e: n + k for k, e in enumerate(agent.effectors)}
+        self.zero = n + len(agent.effectors)
+        self.hinges: list[tuple[str, int, int]] = []  # (joint name, plus, minus) with value u[plus] - u[minus]
+        # every hinge turns about (0, -1, 0), so a body's absolute angle is the sum of the hinges above it
+        self.angle_joints: dict[str, list[str]] = {}
+        self.moment_joints: dict[str, list[str]] = {}  # effector -> the hinges summing to its hand's absolute angle
+
+    def hinge(self, body: mujoco.MjsBody, name: str, plus: int, minus: int, lo: float, hi: float,
               actuated: bool = True) -> None:
+        options = self.options
         joint = body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
                                armature=options.armature)
         if math.isfinite(lo) and math.isfinite(hi):
             joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
             joint.range = [lo, hi]
-        hinges.append((name, plus, minus))
+        self.hinges.append((name, plus, minus))
         if actuated:
-            act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            act = self.spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
             act.set_to_position(kp=options.kp, kv=options.kv)
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.forcerange = [-options.forcerange, options.forcerange]
@@ -490,67 +524,83 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
             else:
                 act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
-    def hand(parent: mujoco.MjsBody, effector: str, pos: list[float]) -> mujoco.MjsBody:
+    def hand(self, parent: mujoco.MjsBody, effector: str, pos: list[float]) -> mujoco.MjsBody:
+        mass = self.agent.hand_mass
         body = parent.add_body(name=f"hand/{effector}", pos=pos)
         body.explicitinertial = True
-        body.mass = agent.hand_mass
+        body.mass = mass
         body.ipos = [0, 0, 0]
-        body.inertia = [0.4 * agent.hand_mass * HAND_RADIUS**2] * 3
+        body.inertia = [0.4 * mass * HAND_RADIUS**2] * 3
         body.add_geom(name=f"hand/{effector}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[HAND_RADIUS, 0, 0],
                       material="hand", contype=0, conaffinity=0)
         body.add_site(name=effector, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1], group=3)
         return body
 
-    # body 1: the root hand on the planar root
-    root = hand(spec.worldbody, agent.root, [0, AGENT_Y, 0])
-    for name, axis in (("root/x", [1, 0, 0]), ("root/z", [0, 0, 1])):
-        root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
-    hinge(root, "root/rot", phi_index[agent.root], zero, -math.inf, math.inf, actuated=False)
-    angle_joints[root.name] = ["root/rot"]
-    moment_joints: dict[str, list[str]] = {agent.root: ["root/rot"]}  # effector -> its hand's absolute angle
-    track = root.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
-                            pos=[0.5 * agent.total_length, -3.0 * agent.total_length, 0.0],
-                            quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
-    track.fovy = 45.0
+    def add_root(self) -> mujoco.MjsBody:
+        """Body 1: the root hand on the planar root, with the tracking camera."""
+        agent = self.agent
+        root = self.hand(self.spec.worldbody, agent.root, [0, AGENT_Y, 0])
+        for name, axis in (("root/x", [1, 0, 0]), ("root/z", [0, 0, 1])):
+            root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
+        self.hinge(root, "root/rot", self.phi_index[agent.root], self.zero, -math.inf, math.inf, actuated=False)
+        self.angle_joints[root.name] = ["root/rot"]
+        self.moment_joints[agent.root] = ["root/rot"]
+        track = root.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                                pos=[0.5 * agent.total_length, -3.0 * agent.total_length, 0.0],
+                                quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
+        track.fovy = 45.0
+        return root
 
-    end_of: dict[str, tuple[mujoco.MjsBody, list[float], int]] = {agent.root: (root, [0, 0, 0], -1)}
-    for oc in canonical.chains:
-        chain = agent.chains[oc.agent_index]
-        parent, pos, parent_link = end_of[oc.start]
-        for m in range(chain.n):
-            link = oc.dofs.start + m
-            length, mass = chain.lengths[m], chain.masses[m]
-            body = parent.add_body(name=f"{chain.name}/link{m}", pos=pos)
-            body.explicitinertial = True
-            body.mass = mass
-            body.ipos = [0.5 * length, 0, 0]
-            rod = mass * (3 * LINK_RADIUS**2 + length**2) / 12
-            body.inertia = [0.5 * mass * LINK_RADIUS**2, rod, rod]
-            if m == 0 and parent_link < 0:  # first link on the root hand: the root wrist
-                joint = f"wrist/{agent.root}"
-                hinge(body, joint, link, phi_index[agent.root], -math.inf, math.inf)
-            elif m == 0:  # a junction: relative to the parent chain's last link
-                joint = f"{chain.name}/q0"
-                hinge(body, joint, link, parent_link, -math.inf, math.inf)
+    def add_chains(self, root: mujoco.MjsBody) -> None:
+        """Every chain's links in canonical order, a hand at each effector and a site at each junction."""
+        agent, phi_index = self.agent, self.phi_index
+        end_of: dict[str, tuple[mujoco.MjsBody, list[float], int]] = {agent.root: (root, [0, 0, 0], -1)}
+        for oc in self.canonical.chains:
+            chain = agent.chains[oc.agent_index]
+            parent, pos, parent_link = end_of[oc.start]
+            for m in range(chain.n):
+                link = oc.dofs.start + m
+                body = self.add_link(parent, chain.name, m, pos, chain.lengths[m], chain.masses[m])
+                if m == 0 and parent_link < 0:  # first link on the root hand: the root wrist
+                    joint = f"wrist/{agent.root}"
+                    self.hinge(body, joint, link, phi_index[agent.root], -math.inf, math.inf)
+                elif m == 0:  # a junction: relative to the parent chain's last link
+                    joint = f"{chain.name}/q0"
+                    self.hinge(body, joint, link, parent_link, -math.inf, math.inf)
+                else:
+                    joint = f"{chain.name}/q{m}"
+                    self.hinge(body, joint, link, link - 1, *chain.ranges[m])
+                self.angle_joints[body.name] = self.angle_joints[parent.name] + [joint]
+                body.add_geom(name=f"{chain.name}/link{m}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                              fromto=[0, 0, 0, chain.lengths[m], 0, 0], size=[LINK_RADIUS, 0, 0], material="link",
+                              contype=0, conaffinity=0)
+                parent, pos, parent_link = body, [chain.lengths[m], 0, 0], link
+            end_of[oc.end] = (parent, pos, parent_link)
+            if oc.end in phi_index:
+                tip = self.hand(parent, oc.end, pos)
+                self.hinge(tip, f"wrist/{oc.end}", phi_index[oc.end], parent_link, -math.inf, math.inf)
+                self.moment_joints[oc.end] = self.angle_joints[parent.name] + [f"wrist/{oc.end}"]
             else:
-                joint = f"{chain.name}/q{m}"
-                hinge(body, joint, link, link - 1, *chain.ranges[m])
-            angle_joints[body.name] = angle_joints[parent.name] + [joint]
-            body.add_geom(name=f"{chain.name}/link{m}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                          fromto=[0, 0, 0, length, 0, 0], size=[LINK_RADIUS, 0, 0], material="link",
-                          contype=0, conaffinity=0)
-            parent, pos, parent_link = body, [length, 0, 0], link
-        end_of[oc.end] = (parent, pos, parent_link)
-        if oc.end in phi_index:
-            tip = hand(parent, oc.end, pos)
-            hinge(tip, f"wrist/{oc.end}", phi_index[oc.end], parent_link, -math.inf, math.inf)
-            moment_joints[oc.end] = angle_joints[parent.name] + [f"wrist/{oc.end}"]
-        else:
-            parent.add_site(name=oc.end, pos=pos, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1],
-                            group=3)
+                parent.add_site(name=oc.end, pos=pos, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1],
+                                group=3)
 
-    _add_wall_and_holds(spec, agent, route, options)
+    @staticmethod
+    def add_link(parent: mujoco.MjsBody, chain: str, m: int, pos: list[float], length: float,
+                 mass: float) -> mujoco.MjsBody:
+        """Link ``m`` of ``chain``: its frame at the start vertex, the rod's explicit inertial."""
+        body = parent.add_body(name=f"{chain}/link{m}", pos=pos)
+        body.explicitinertial = True
+        body.mass = mass
+        body.ipos = [0.5 * length, 0, 0]
+        rod = mass * (3 * LINK_RADIUS**2 + length**2) / 12
+        body.inertia = [0.5 * mass * LINK_RADIUS**2, rod, rod]
+        return body
 
+
+def _add_grips(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOptions,
+               moment_joints: dict[str, list[str]]) -> None:
+    """One inactive grip constraint per (effector, hold), effector-major; for ``hand`` grips
+    each hand's moment tendon (its absolute angle; frictionloss is set while it holds)."""
     for e in agent.effectors:
         for h in route.holds:
             eq = spec.add_equality(name=f"grip/{e}/{h}", objtype=mujoco.mjtObj.mjOBJ_BODY,
@@ -565,7 +615,6 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
             tendon = spec.add_tendon(name=f"grip/{e}/moment", frictionloss=0.0)
             for joint in moment_joints[e]:
                 tendon.wrap_joint(joint, 1.0)
-    return Scene(agent, route, options, spec, hinges)
 
 
 # MJCF attributes rewritten at full precision: (tag, attribute) -> model field (by element name)
