@@ -61,7 +61,7 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.grips import body_weight
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, nearest_branch, within, wrap
+from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, nearest_branch, slip, within, wrap
 from stick_mj.scene import AGENT_Y, ROOT_JOINTS, Scene, SceneOptions, build_scene
 
 _WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
@@ -568,8 +568,8 @@ class PhysicsBackend:
         if ((qj < self._limited_range[:, 0] - tol) | (qj > self._limited_range[:, 1] + tol)).any():
             mt.joint_limit_violations += 1
         grips = self.grips()
-        slip = max((float(np.linalg.norm(self.effector_position(e) - self._grabbed_at[e])) for e in grips), default=0.0)
-        off = fallen(len(grips), slip, o.fall_distance)
+        dragged = slip([self.effector_position(e) for e in grips], [self._grabbed_at[e] for e in grips])
+        off = fallen(len(grips), dragged, o.fall_distance)
         if off and not self._fallen:
             mt.falls += 1
         self._fallen = off

@@ -55,7 +55,7 @@ import numpy as np
 
 from stick_mj.exceptions import CheckError, field_error
 from stick_mj.plan import Move, Plan
-from stick_mj.rules import wrap
+from stick_mj.rules import slip, wrap
 from stick_mj.scene import ROOT_JOINTS, Scene, SceneOptions, build_scene
 
 SATURATED = 0.99
@@ -248,11 +248,9 @@ class _Replayer:
         out.position_error[t] = np.linalg.norm(canonical.vertices(q_actual, root_actual) - self.planned_vertices[t],
                                                axis=-1).max()
         out.force_ratio[t] = np.abs(data.actuator_force) / self.forcerange
-        out.hold_drift[t] = max(
-            (float(np.linalg.norm(scene.effector_position(data, e) - scene.hold_position(h) - self.offsets[e]))
-             for e, h in scene.active_grips(data).items()),
-            default=0.0,
-        )
+        grips = scene.active_grips(data).items()
+        out.hold_drift[t] = slip([scene.effector_position(data, e) - scene.hold_position(h) for e, h in grips],
+                                 [self.offsets[e] for e, _ in grips])
 
     def grab(self, t: int, effector: str, hold: str) -> None:
         """Grab ``hold`` if the effector is within ``grab_tolerance`` of it, else a missed grab."""

@@ -10,7 +10,9 @@
   ``side * (goal_x - pivot_x) < -threshold`` (threshold ``SLACK``), is reached by first
   sending the free hand to the pivot's own hold.
 - **Fall**: the agent is off the wall when no grip is active, or a gripping hand is more
-  than ``FALL_DISTANCE`` from where it grabbed (the grip gave way).
+  than ``FALL_DISTANCE`` from where it grabbed (the grip gave way): its :func:`slip`,
+  measured from the grab point, not the hold's centre (a hand grabs up to ``SLACK`` off
+  it), on every path.
 - **Angles** of absolute joints are only defined modulo 2 pi: :func:`wrap` is the principal
   value in ``[-pi, pi)``, :func:`nearest_branch` the ``angle + 2 pi k`` nearest a reference.
 """
@@ -53,9 +55,18 @@ def wrong_side(side: int, goal_x: float, pivot_x: float, threshold: float = SLAC
     return bool(side * (goal_x - pivot_x) < -threshold)
 
 
+def slip(hands: np.ndarray, grabbed_at: np.ndarray) -> float:
+    """How far the gripping hands have moved since they grabbed: the largest ``|hand -
+    grabbed_at|`` over the rows of two ``(k, 2)`` (or flat ``(2 k,)``) arrays, the hands
+    and the points where they grabbed, both in one frame (the wall's, or each hand's hold's:
+    ``hand - hold`` and ``grabbed_at - hold``); 0 m when nothing is held."""
+    d = (np.asarray(hands, dtype=float) - np.asarray(grabbed_at, dtype=float)).ravel().tolist()
+    return math.sqrt(max((d[k] * d[k] + d[k + 1] * d[k + 1] for k in range(0, len(d), 2)), default=0.0))
+
+
 def fallen(grips: int, slip: float, fall_distance: float = FALL_DISTANCE) -> bool:
     """Whether the agent is off the wall: ``grips`` active grips, ``slip`` the largest
-    distance of a gripping hand from where it grabbed (m)."""
+    distance of a gripping hand from where it grabbed (m, :func:`slip`)."""
     return grips == 0 or slip > fall_distance
 
 

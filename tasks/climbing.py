@@ -37,7 +37,8 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   treated as absorbing at the maximal reward, so bootstrapping from it is right; a
   discount of 0 would make finishing worth less than hovering next to the last hold);
   falling ends it with discount 0. The agent *falls* when no grip is active or a gripping
-  hand has been dragged more than ``stick_mj.rules.FALL_DISTANCE`` from its hold (the grip failed).
+  hand has been dragged more than ``stick_mj.rules.FALL_DISTANCE`` from where it grabbed
+  (the grip failed; :func:`stick_mj.rules.slip`, as in the physics backend).
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, wrong_side
+from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, slip, wrong_side
 from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
 
 UNBOUNDED_SPAN = math.pi
@@ -179,6 +180,7 @@ class Physics(mujoco.Physics):
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
         physics._sides = {e: pivot_side(scene.agent, e) for e in scene.effectors}
+        physics._grab_offset = np.zeros(2 * len(scene.effectors))
         physics._index()
         return physics
 
@@ -242,6 +244,7 @@ class Physics(mujoco.Physics):
         new = super().copy(share_model)
         for name in self._OWN:
             setattr(new, name, getattr(self, name))
+        new._grab_offset = self._grab_offset.copy()
         new._index()
         return new
 
@@ -343,16 +346,24 @@ class Physics(mujoco.Physics):
         return self.scene.pose(self.data.ptr, self.rooting())
 
     def grip_slip(self) -> float:
-        """Largest distance between a gripping hand and its hold (0 when nothing is held)."""
+        """How far the gripping hands have moved on their holds since they grabbed
+        (:func:`stick_mj.rules.slip`; 0 when nothing is held)."""
         return self.frame().slip
 
     def grab(self, effector: str, hold: str) -> None:
         """``effector`` grips ``hold`` where it is now; every other effector lets go."""
-        self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)
+        self.add_grip(effector, hold)
         for other in self.scene.effectors:
             if other != effector:
                 self.scene.release(self.data.ptr, other, self.model.ptr)
         self.forward()  # constraint rows of the next step must see the new grips
+
+    def add_grip(self, effector: str, hold: str) -> None:
+        """``effector`` grips ``hold`` where it is now, keeping the other grips (call
+        :meth:`forward` after); where it grabbed is kept relative to the hold."""
+        self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)  # (it updates the positions)
+        k = 2 * self.scene.effectors.index(effector)
+        self._grab_offset[k:k + 2] = self.effector_position(effector) - self.hold_position(hold)
 
     # --- actions ---------------------------------------------------------------------------
 
@@ -396,6 +407,8 @@ class _Grips:
         pairs = list(active.items())
         self.grip_site_xz = np.concatenate([site[e] for e, _ in pairs]) if pairs else None
         self.grip_hold_xz = np.concatenate([physics._hold_xz[h] for _, h in pairs]) if pairs else None
+        grabbed = {e: np.arange(2 * k, 2 * k + 2) for k, e in enumerate(effectors)}  # in _grab_offset
+        self.grab_offset_xz = np.concatenate([grabbed[e] for e, _ in pairs]) if pairs else None
 
 
 
@@ -417,9 +430,8 @@ class _Frame:
             dx, dz = (sites[g.free_xz] - self.goal).tolist()
             self.goal_distance = math.sqrt(dx * dx + dz * dz)
         self.slip = 0.0
-        if g.active:
-            offset = (sites[g.grip_site_xz] - bodies[g.grip_hold_xz]).tolist()
-            self.slip = math.sqrt(max(offset[k] ** 2 + offset[k + 1] ** 2 for k in range(0, len(offset), 2)))
+        if g.active:  # hands and where they grabbed, relative to their holds
+            self.slip = slip(sites[g.grip_site_xz] - bodies[g.grip_hold_xz], physics._grab_offset[g.grab_offset_xz])
 
 
 class Climb(base.Task):
@@ -494,7 +506,7 @@ class Climb(base.Task):
         rooting = physics.rooting(pivot)
         q = self._initial_pose(physics, rooting, physics.hold_position(start_hold))
         for effector, hold in self._route.start.items():
-            scene.grab(physics.model.ptr, data, effector, hold)
+            physics.add_grip(effector, hold)
         physics.set_control(scene.ctrl_for(data, rooting, q))
         super().initialize_episode(physics)
 
@@ -579,14 +591,14 @@ class Environment(control.Environment):
         """Everything the rest of the run depends on, as arrays (for checkpoints): MuJoCo's full
         integration state (``mjSTATE_INTEGRATION``: time, qpos, qvel, ctrl, warm start, grips),
         the hold positions and grip poses of the model, the task's random state and progress,
-        and the step counter. :meth:`set_state` of it continues bit for bit."""
+        and the step counter, and where each hand grabbed. :meth:`set_state` of it continues bit for bit."""
         physics, task = self._physics, self._task
         m, d = physics.model.ptr, physics.data.ptr
         sim = np.empty(mj.mj_stateSize(m, mj.mjtState.mjSTATE_INTEGRATION))
         mj.mj_getState(m, d, sim, mj.mjtState.mjSTATE_INTEGRATION)
         _, keys, pos, has_gauss, gauss = task.random.get_state()
         return {"sim": sim, "body_pos": m.body_pos.copy(), "eq_data": m.eq_data.copy(), "random_keys": keys.copy(),
-                "random": np.array([pos, has_gauss, gauss], dtype=float),
+                "random": np.array([pos, has_gauss, gauss], dtype=float), "grab_offset": physics._grab_offset.copy(),
                 "counters": np.array([self._step_count, self._reset_next_step, task._progress], dtype=np.int64)}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -594,6 +606,7 @@ class Environment(control.Environment):
         m, d = physics.model.ptr, physics.data.ptr
         m.body_pos[:] = state["body_pos"]
         m.eq_data[:] = state["eq_data"]
+        physics._grab_offset[:] = state["grab_offset"]
         mj.mj_setState(m, d, np.asarray(state["sim"], dtype=float), mj.mjtState.mjSTATE_INTEGRATION)
         pos, has_gauss, gauss = state["random"]
         task.random.set_state(("MT19937", np.asarray(state["random_keys"], dtype=np.uint32), int(pos),

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -51,3 +52,54 @@ def test_wrap_is_the_principal_value(x):
     assert -math.pi <= y < math.pi + 1e-12
     assert abs(math.remainder(y - x, 2 * math.pi)) < 1e-9
     assert rules.nearest_branch(np.float64(x), np.float64(x)) == x  # already on its branch: unchanged
+
+
+def test_slip_is_the_largest_drag_from_the_grab_points():
+    hands = np.array([[0.1, 0.2], [1.0, -1.0]])
+    grabbed = hands + [[0.03, 0.04], [0.0, -0.01]]
+    assert rules.slip(hands, grabbed) == pytest.approx(0.05, abs=1e-15)
+    assert rules.slip(hands.ravel(), grabbed.ravel()) == rules.slip(hands, grabbed)
+    assert rules.slip(np.empty((0, 2)), np.empty((0, 2))) == 0.0 and rules.slip([], []) == 0.0
+
+
+@given(st.lists(st.tuples(angles, angles, angles, angles), max_size=4))
+def test_slip_is_the_largest_distance(pairs):
+    hands, grabbed = np.array([p[:2] for p in pairs]).reshape(-1, 2), np.array([p[2:] for p in pairs]).reshape(-1, 2)
+    expected = max((float(np.linalg.norm(h - g)) for h, g in zip(hands, grabbed, strict=True)), default=0.0)
+    assert rules.slip(hands, grabbed) == pytest.approx(expected, rel=1e-12, abs=1e-300)
+
+
+@pytest.mark.parametrize("agent", [chain4(), two_arm()], ids=lambda a: a.name)
+def test_a_grab_off_the_hold_centre_is_no_fall_in_the_suite_or_in_physics(agent):
+    """Falls are measured from where a hand grabbed, on every path: a hand that grabs a hold
+    farther than FALL_DISTANCE from its centre has not slipped (it has, measured from the
+    centre), so the suite's episode goes on and the physics backend counts no fall."""
+    from stick_mj.physics import PhysicsBackend
+    from stick_mj.routes import route_from_dict
+    from tasks import suite
+
+    env = suite.load(agent.name, "reach", task_kwargs={"random": 0, "time_limit": 0.4})
+    env.reset()
+    physics = env.physics
+    free, goal = physics.free_effector(), physics.goal
+    assert np.linalg.norm(physics.effector_position(free) - physics.hold_position(goal)) > 2 * rules.FALL_DISTANCE
+    physics.add_grip(free, goal)
+    physics.forward()
+    assert len(physics.active_holds()) == 2 and physics.grip_slip() < 1e-12
+    still = physics.ctrl_to_action(physics.scene.ctrl_for(physics.data.ptr, physics.rooting(),
+                                                          physics.planner_pose()[0]))
+    for _ in range(5):
+        assert not env.step(still).last()
+    assert env.task.get_termination(physics) is None and 0 < physics.grip_slip() < rules.SLACK
+
+    route = route_from_dict({"name": "two", "holds": {"start": [0.0, -0.1], "a": [0.3, 0.2]},
+                             "start": {"left_hand": "start"}, "sequence": ["a"]})
+    body = PhysicsBackend(agent, route)
+    body.reset("left_hand", np.array([-1.6, 0.6, -1.6, 0.6] if agent.name == "two_arm" else [-2.0, 0, 2.0, 0]),
+               {"left_hand": "start"})
+    gap = np.linalg.norm(body.effector_position("right_hand") - body.scene.hold_position("a"))
+    assert gap > 2 * rules.FALL_DISTANCE
+    body.grasp("right_hand", "a", release=None)
+    for _ in range(5):
+        assert body.realise(np.zeros(body.rooting.n))
+    assert body.grips() == {"left_hand": "start", "right_hand": "a"} and body.metrics.falls == 0

@@ -206,8 +206,14 @@ def test_step_quantities_match_their_definitions(domain):
     env = load(domain, "random_route", seed=2, time_limit=2.0)
     env.reset()
     physics, random = env.physics, np.random.RandomState(2)
+    grips = physics.active_holds()
+    grabbed = {e: physics.effector_position(e) - physics.hold_position(h) for e, h in grips.items()}
     while True:
         time_step = env.step(random.uniform(-1, 1, physics.model.nu))
+        for e, h in physics.active_holds().items():
+            if grips.get(e) != h:  # grabbed at the end of this step: where it is now, relative to its hold
+                grabbed[e] = physics.effector_position(e) - physics.hold_position(h)
+        grips = physics.active_holds()
         free, goal = physics.free_effector(), physics.goal
         if free is not None and goal is not None:
             distance = np.linalg.norm(physics.effector_position(free) - physics.hold_position(goal))
@@ -215,7 +221,7 @@ def test_step_quantities_match_their_definitions(domain):
             margin = climbing.REWARD_MARGIN * physics.scene.agent.total_length
             assert climbing.reach_tolerance(distance, margin) == pytest.approx(
                 float(rewards.tolerance(distance, bounds=(0.0, climbing.SLACK), margin=margin)), abs=1e-15)
-        slips = [np.linalg.norm(physics.effector_position(e) - physics.hold_position(h))
+        slips = [np.linalg.norm(physics.effector_position(e) - physics.hold_position(h) - grabbed[e])
                  for e, h in physics.active_holds().items()]
         assert physics.grip_slip() == pytest.approx(max(slips, default=0.0), abs=1e-15)
         pivot = physics.pivot_position()
