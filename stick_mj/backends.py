@@ -20,6 +20,24 @@ from stick_mj.routes import Route
 from stick_mj.rules import SLACK, within
 
 
+class Rootings(dict):
+    """An agent's rootings by pivot, each made on first use (every backend keeps one)."""
+
+    def __init__(self, agent: Agent):
+        super().__init__()
+        self.agent = agent
+
+    def __missing__(self, pivot: str) -> Rooting:
+        rooting = self[pivot] = Rooting(self.agent, pivot)
+        return rooting
+
+
+def check_start(route: Route, pivot: str, grips: dict[str, str]) -> None:
+    """A body starts with its pivot holding: else a one-line error naming the route's ``start``."""
+    if pivot not in grips:
+        raise field_error(PlannerError, route.source, "start", grips, f"the pivot {pivot} must hold")
+
+
 class Backend(Protocol):
     """What the route follower needs from a body (kinematic or simulated).
 
@@ -90,7 +108,7 @@ class KinematicBackend:
         self.agent = agent
         self.route = route
         self.slack = slack
-        self._rootings: dict[str, Rooting] = {}
+        self._rootings = Rootings(agent)
         self.rooting: Rooting = self.rooting_at(agent.effectors[0])
         self.q = np.zeros(self.rooting.n)
         self.pivot = np.zeros(2)
@@ -100,13 +118,10 @@ class KinematicBackend:
         self.stop_reason = ""  # the kinematic body can always be driven
 
     def rooting_at(self, pivot: str) -> Rooting:
-        if pivot not in self._rootings:
-            self._rootings[pivot] = Rooting(self.agent, pivot)
         return self._rootings[pivot]
 
     def reset(self, pivot: str, q: np.ndarray, grips: dict[str, str]) -> None:
-        if pivot not in grips:
-            raise field_error(PlannerError, self.route.source, "start", grips, f"the pivot {pivot} must hold")
+        check_start(self.route, pivot, grips)
         self.rooting = self.rooting_at(pivot)
         self.q = np.asarray(q, dtype=float).copy()
         self.pivot = np.array(self.route.position(grips[pivot]), dtype=float)

@@ -57,6 +57,7 @@ import mujoco
 import numpy as np
 
 from stick_mj.agents import Agent
+from stick_mj.backends import Rootings, check_start
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.grips import body_weight
 from stick_mj.kinematics import Rooting
@@ -369,7 +370,7 @@ class PhysicsBackend:
         self.rooting: Rooting | None = None
         self._actual: tuple[np.ndarray, np.ndarray] | None = None
         self.ticks = 0
-        self._rootings: dict[str, Rooting] = {}
+        self._rootings = Rootings(agent)
         self._forcerange = np.abs(self.model.actuator_forcerange).max(axis=1)
         self._inv_forcerange = 1.0 / self._forcerange
         self._limited = self.model.jnt_limited.astype(bool) & (self.model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
@@ -386,15 +387,12 @@ class PhysicsBackend:
     # --- set-up ------------------------------------------------------------------------------
 
     def rooting_at(self, pivot: str) -> Rooting:
-        if pivot not in self._rootings:
-            self._rootings[pivot] = Rooting(self.agent, pivot)
         return self._rootings[pivot]
 
     def reset(self, pivot: str, q: np.ndarray, grips: dict[str, str]) -> None:
         """Place the pose ``q`` of ``pivot``'s rooting with the pivot on its hold and grab ``grips``."""
         rooting = self.rooting_at(pivot)
-        if pivot not in grips:
-            raise field_error(PlannerError, self.route.source, "start", grips, f"the pivot {pivot} must hold")
+        check_start(self.route, pivot, grips)
         mujoco.mj_resetData(self.model, self.data)
         self._actuator_force, self._actuator_velocity = self.data.actuator_force, self.data.actuator_velocity
         self._timestep = float(self.model.opt.timestep)
