@@ -249,7 +249,7 @@ HALF_PI = math.pi / 2
 
 
 def chain4() -> Agent:
-    """The report's 4R chain modelling two arms: 0.2 m links, clamps of the original (section 1)."""
+    """The report's 4R chain modelling two arms: 0.2 m links, clamps of the original (``src/act/switchable_nr.rs``)."""
     return make_agent(
         "chain4",
         [

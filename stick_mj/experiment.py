@@ -1,4 +1,4 @@
-"""The report's experiments (section 4) as one command: controllers x backends x seeds.
+"""The report's experiments (report section 4) as one command: controllers x backends x seeds.
 
 ``stick-mj experiment --seeds 20 --out DIR`` climbs a route (default: the standard route)
 with every configuration of :data:`CONFIGS` in every backend for seeds ``0 .. S-1``, in

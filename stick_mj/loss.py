@@ -42,7 +42,7 @@ LIMIT_TOLERANCE = 1e-3
 
 @dataclass(frozen=True)
 class LossWeights:
-    """Weights of L. Defaults: the original's COM-x gain 0.1 and COM-y gain 0.1 (section 2)."""
+    """Weights of L. Defaults: the original's COM-x gain 0.1 and COM-y gain 0.1 (its NPRS/CSRS update law)."""
 
     end_gain: float = 1.0
     com_x_gain: float = 0.1

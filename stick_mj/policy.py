@@ -1,4 +1,4 @@
-"""The CEM-trained neck policy of the 2x2R agent (report 3.9; original section 5).
+"""The CEM-trained neck policy of the 2x2R agent (report 3.9; the original's ``src/plan/cross_entropy_optimizing/``).
 
 Given the hand goal of the reaching arm, a small network predicts where the neck (the end
 of the holding arm) should go. With ``L = sum of all link lengths`` and the pivot ``p``:

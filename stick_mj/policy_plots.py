@@ -1,4 +1,4 @@
-"""Pictures of a neck policy (report figures 11-16; original section 6).
+"""Pictures of a neck policy (report figures 11-16; the original's ``examples/plot_ohc.rs``).
 
 For fixed arm lengths the policy is a map R^2 -> R^2 from the hand goal (relative to the
 pivot) to the neck goal, so it can be drawn whole:

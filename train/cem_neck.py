@@ -1,12 +1,12 @@
-"""Train a neck policy with the cross-entropy method (report 3.9, Table 1; original section 5).
+"""Train a neck policy with the cross-entropy method (report 3.9, Table 1; the original's CEM).
 
     python -m train.cem_neck --holding left --out runs/left      # Table 1, all cores
     python -m train.cem_neck --holding left --out runs/left --resume
 
 One generation: the optimiser proposes ``batch_size`` parameter vectors; every candidate (and
 the current mean, logged as ``mu_score``) plays the **same** ``episodes`` seeded episodes
-(paired evaluation, bug 10 of the original); all candidates x episodes run in lockstep through
-the batched kinematic planner (:mod:`stick_mj.neck_episodes`), split by candidate over
+(paired evaluation; the original drew fresh unseeded episodes); all candidates x episodes run
+in lockstep through the batched kinematic planner (:mod:`stick_mj.neck_episodes`), split by candidate over
 ``workers`` processes. The episode goals of generation ``g`` come from the seed sequence
 ``(seed, 1, g)`` and the planner's samples from ``(seed, 2, g)``, so they do not depend on the
 number of workers, and a run resumed from a checkpoint (which holds the optimiser's mean,
@@ -57,7 +57,7 @@ LOG_FIELDS = ("generation", "best", "mean", "elite_mean", "mu_score", "sigma", "
 
 @dataclass
 class Args:
-    """Training arguments. Defaults: report Table 1 and the original's episode (section 5)."""
+    """Training arguments. Defaults: report Table 1 and the original's episode (``examples/reach_ohc_nn_ceo.rs``)."""
 
     holding: str = field(default="left", metadata={"help": "which hand holds the pivot: left or right"})
     generations: int = field(default=500, metadata={"help": "CEM generations"})
