@@ -214,7 +214,8 @@ class NeckPolicy:
     def check_agent(self, agent: Agent, source: str = "<policy>") -> None:
         """Raise PolicyError unless the agent's arm lengths are the ones this network was trained for."""
         hl, rl = arm_lengths(agent, self.holding)
-        if not (np.allclose(hl, self.holding_lengths) and np.allclose(rl, self.reaching_lengths)):
+        same = (len(hl), len(rl)) == (len(self.holding_lengths), len(self.reaching_lengths))  # arms of 2R and 3R
+        if not (same and np.allclose(hl, self.holding_lengths) and np.allclose(rl, self.reaching_lengths)):
             raise field_error(
                 PolicyError, source, "holding_lengths/reaching_lengths",
                 [list(self.holding_lengths), list(self.reaching_lengths)],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -142,6 +143,11 @@ def test_mismatched_agent_is_rejected():
     policy = NeckPolicy("left", (0.3, 0.3), (0.2, 0.2), np.zeros(418))
     with pytest.raises(PolicyError, match="trained for other arms"):
         policy.check_agent(two_arm())
+    from stick_mj.agents import load_agent
+
+    uneven = load_agent(str(Path(__file__).resolve().parent.parent / "assets" / "agents" / "uneven_couple.json"))
+    with pytest.raises(PolicyError, match="trained for other arms"):  # a 3R arm: other lengths, not a crash
+        NeckPolicy("left", (0.2, 0.2), (0.2, 0.2), np.zeros(418)).check_agent(uneven)
 
 
 
