@@ -20,7 +20,6 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from stick_mj.policy import POLICIES_DIR  # noqa: E402
 from tasks import suite  # noqa: E402
 from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
 
@@ -28,10 +27,7 @@ from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
 def reach_table(seeds: int) -> None:
     print(f"{'domain':9} {'controller':10} {'local':5} {'finished':>9} {'median steps':>12} {'wall s':>7}")
     runs = [(domain, "nprs-gd", local) for domain in suite.TASKS_BY_DOMAIN for local in ("mink", "gd")]
-    if (POLICIES_DIR / "left.safetensors").exists():  # reach only ever holds with the left hand
-        runs.append(("two_arm", "cem", "mink"))
-    else:
-        print(f"(no cem row: no shipped left-holding neck policy in {POLICIES_DIR})")
+    runs.append(("two_arm", "cem", "mink"))  # the shipped neck policies
     for domain, controller, local in runs:
         finished, steps = 0, []
         start = time.perf_counter()
@@ -50,8 +46,7 @@ def route_table(seeds: int) -> None:
     print(f"\n{'task':24} {'controller':10} {'finished':>9} {'holds reached (median)':>23} {'wall s':>7}")
     runs = [(domain, task, "nprs-gd") for domain in suite.TASKS_BY_DOMAIN
             for task in ("random_route", "standard_route")]
-    if all((POLICIES_DIR / f"{side}.safetensors").exists() for side in ("left", "right")):
-        runs += [("two_arm", task, "cem") for task in ("random_route", "standard_route")]
+    runs += [("two_arm", task, "cem") for task in ("random_route", "standard_route")]
     for domain, task, controller in runs:
         finished, holds = 0, []
         start = time.perf_counter()
