@@ -591,7 +591,7 @@ class Environment(control.Environment):
         """Everything the rest of the run depends on, as arrays (for checkpoints): MuJoCo's full
         integration state (``mjSTATE_INTEGRATION``: time, qpos, qvel, ctrl, warm start, grips),
         the hold positions and grip poses of the model, the task's random state and progress,
-        and the step counter, and where each hand grabbed. :meth:`set_state` of it continues bit for bit."""
+        the step counter and where each hand grabbed. :meth:`set_state` of it continues bit for bit."""
         physics, task = self._physics, self._task
         m, d = physics.model.ptr, physics.data.ptr
         sim = np.empty(mj.mj_stateSize(m, mj.mjtState.mjSTATE_INTEGRATION))
