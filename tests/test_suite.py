@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from stick_mj.exceptions import PlannerError, RouteError
-from tasks import climbing, suite
+from tasks import chain4, climbing, suite
 from tasks.scripted import PlannerPolicy, run_episode
 
 TIME_LIMIT = 0.4  # 20 control steps of 0.02 s
@@ -51,7 +51,7 @@ def test_random_route_has_n_reachable_holds(n_holds):
         holds = [env.physics.hold_position(h) for h in ("start", *env.task.route.sequence)]
         assert len(holds) == n_holds + 1
         steps = np.linalg.norm(np.diff(holds, axis=0), axis=1) / env.physics.scene.agent.total_length
-        region = suite._DOMAINS["chain4"].ROUTE_REGION
+        region = chain4.ROUTE_REGION
         assert np.all((steps >= region.r_min - 1e-12) & (steps <= region.r_max + 1e-12))
         # the hands take turns: each hold is on the reaching hand's side of the previous one
         assert np.all(np.diff(holds, axis=0)[:, 0] * [(-1) ** k for k in range(n_holds)] > 0)
@@ -206,8 +206,14 @@ def test_step_quantities_match_their_definitions(domain):
     env = load(domain, "random_route", seed=2, time_limit=2.0)
     env.reset()
     physics, random = env.physics, np.random.RandomState(2)
+    grips = physics.active_holds()
+    grabbed = {e: physics.effector_position(e) - physics.hold_position(h) for e, h in grips.items()}
     while True:
         time_step = env.step(random.uniform(-1, 1, physics.model.nu))
+        for e, h in physics.active_holds().items():
+            if grips.get(e) != h:  # grabbed at the end of this step: where it is now, relative to its hold
+                grabbed[e] = physics.effector_position(e) - physics.hold_position(h)
+        grips = physics.active_holds()
         free, goal = physics.free_effector(), physics.goal
         if free is not None and goal is not None:
             distance = np.linalg.norm(physics.effector_position(free) - physics.hold_position(goal))
@@ -215,7 +221,7 @@ def test_step_quantities_match_their_definitions(domain):
             margin = climbing.REWARD_MARGIN * physics.scene.agent.total_length
             assert climbing.reach_tolerance(distance, margin) == pytest.approx(
                 float(rewards.tolerance(distance, bounds=(0.0, climbing.SLACK), margin=margin)), abs=1e-15)
-        slips = [np.linalg.norm(physics.effector_position(e) - physics.hold_position(h))
+        slips = [np.linalg.norm(physics.effector_position(e) - physics.hold_position(h) - grabbed[e])
                  for e, h in physics.active_holds().items()]
         assert physics.grip_slip() == pytest.approx(max(slips, default=0.0), abs=1e-15)
         pivot = physics.pivot_position()
