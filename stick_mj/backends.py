@@ -84,6 +84,10 @@ class Backend(Protocol):
     def reached(self, effector: str, hold: str) -> bool:
         """Whether ``effector`` is within the reach tolerance of ``hold``."""
 
+    def let_hang(self) -> None:
+        """Leave the body's absolute angle to gravity from now on: the holding hands only damp
+        (for controllers that plan hanging poses, :mod:`stick_mj.hanging`)."""
+
     def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
         """Grab ``hold`` with ``effector`` where it is now (no snapping), then release
         ``release``; releasing the pivot switches the pivot to ``effector`` (report 3.7).
@@ -160,6 +164,9 @@ class KinematicBackend:
 
     def reached(self, effector: str, hold: str) -> bool:
         return within(self.effector_position(effector), self.route.position(hold), self.slack)
+
+    def let_hang(self) -> None:
+        """The kinematic body has no gravity: its poses are what the controller plans."""
 
     def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
         self._grips[effector] = hold

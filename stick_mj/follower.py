@@ -225,6 +225,10 @@ class RouteFollower:
         p.step()
         return p.q[0] - q
 
+    def _reached(self) -> bool:
+        """Whether the reaching hand may grasp its hold now (within the reach tolerance)."""
+        return self.backend.reached(self.reacher, self.move.hold)
+
     def _finish_move(self) -> None:
         self.backend.grasp(self.reacher, self.move.hold, release=self.pivot, at_once=self.release_at_once)
         self.move.reached = True
@@ -243,7 +247,7 @@ class RouteFollower:
                     break
                 if self.move is None:
                     self._start_move()
-                if self.backend.reached(self.reacher, self.move.hold):
+                if self._reached():
                     self._finish_move()
                     if on_move is not None:
                         on_move(self)

@@ -52,19 +52,29 @@ class HangOptions:
 
     rate: float = 0.6
     """Largest joint speed of the shape's motion, rad/s (slow: the body stays quasi-static)."""
-    margin: float = 0.8
-    """The COM's lever arm stays within ``margin * grip_torque / W`` (1: the grip's limit)."""
+    margin: float = 0.3
+    """The COM's lever arm stays within ``margin * grip_torque / W`` (1: the grip's limit; the
+    holding wrists only damp, so a lever arm is held by the hold's friction alone)."""
     clearance: float = 0.05
     """The COM stays at least this far below the pivot, m (above it the balance is unstable)."""
     starts: int = 12
     """Random starts of the reaching-pose search besides the current pose."""
-    release_margin: float = 0.8
+    grab_speed: float = 0.05
+    """A hand grasps its hold only moving slower than this, m/s."""
+    settle_speed: float = 0.05
+    """After letting go, the next move starts once the COM moves slower than this, m/s."""
+    settle_ticks: int = 150
+    """... or after this many ticks of waiting."""
+    release_margin: float = 1.0
     """Letting go of the old hold, the swing about the new one loads it with at most this share
     of ``grip_force`` (the reaching pose is chosen so)."""
 
     def __post_init__(self) -> None:
         checks = {"rate": 0 < self.rate < math.inf, "margin": 0 <= self.margin <= 1,
                   "release_margin": 0 < self.release_margin <= 1,
+                  "settle_speed": 0 < self.settle_speed < math.inf,
+                  "grab_speed": 0 < self.grab_speed < math.inf,
+                  "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
                   "clearance": 0 <= self.clearance < math.inf,
                   "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
         for name, ok in checks.items():
@@ -161,7 +171,11 @@ class HangingFollower(RouteFollower):
         """``(W, the largest grip force of the swing after letting go)``, N."""
         self._path: tuple[np.ndarray, np.ndarray, float, float, int] | None = None
         self._tick = 0
+        self._waited = 0
         super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
+        backend.let_hang()
+        self._last_com = backend.com()  # the start pose may swing too: the first move waits as well
+        self._last_hand = backend.effector_position(self.reacher)
 
     def _plan_move(self, goal: np.ndarray) -> None:
         self.targets = [(self.reacher, goal)]
@@ -185,10 +199,26 @@ class HangingFollower(RouteFollower):
         self._path = (q_start, target, float(r.com(q_start, ORIGIN)[0]), float(r.com(target, ORIGIN)[0]), ticks)
         self._tick = 0
 
+    def _settled(self) -> bool:
+        """Whether the swing after letting go has died down: the COM slow and over the pivot
+        within the lever-arm band (a swing starts at rest, away from it), or the waiting has lasted."""
+        be = self.backend
+        com = be.com()
+        speed = float(np.linalg.norm(com - self._last_com)) / be.agent.control_dt
+        self._last_com = com
+        self._waited += 1
+        lever = abs(float(com[0] - be.effector_position(be.rooting.pivot)[0]))
+        return (speed < self.hang.settle_speed and lever <= self.band) or self._waited > self.hang.settle_ticks
+
     def _step(self) -> np.ndarray:
         q_ref = self.backend.reference_pose()[0]
         if len(self.backend.grips()) > 1:  # the old hold is still held: the backend balances, then lets go
             return np.zeros_like(q_ref)
+        if self._path is None and not self._settled():
+            # hang balanced in the current shape while the swing dies down
+            dq = balanced(self.backend.rooting, q_ref) - q_ref
+            dq[self.backend.rooting.first_joint] = wrap(dq[self.backend.rooting.first_joint])
+            return dq
         if self._path is None:
             self._plan_path()
             if self._path is None:
@@ -202,6 +232,14 @@ class HangingFollower(RouteFollower):
         dq[r.first_joint] = wrap(dq[r.first_joint])
         return dq
 
+    def _reached(self) -> bool:
+        # a hand takes its hold at rest: slow itself, on a still body (a moving body caught by
+        # a hold is a force spike on it); the minimum-jerk path ends at zero speed
+        hand = self.backend.effector_position(self.reacher)
+        speed = float(np.linalg.norm(hand - self._last_hand)) / self.backend.agent.control_dt
+        self._last_hand = hand
+        return speed < self.hang.grab_speed and super()._reached()
+
     release_at_once = True
     """Two holds make a stiff closed chain (a servo's hundredth of a radian is tens of newtons on
     them): the old hold is let go at once, and the small swing about the new one settles."""
@@ -209,3 +247,5 @@ class HangingFollower(RouteFollower):
     def _finish_move(self) -> None:
         super()._finish_move()
         self._path = None
+        self._last_com, self._waited = self.backend.com(), 0
+        self._last_hand = self.backend.effector_position(self.reacher)

@@ -246,6 +246,8 @@ class Servo:
         """Wrist angle each free hand holds (the angle it let go with)."""
         self.last_dq: np.ndarray | None = None
         """The reference's last step (its rate times the tick), for the acceleration limit."""
+        self.hanging = False
+        """Holding wrists only follow (damp), as on a pin: :meth:`PhysicsBackend.let_hang`."""
 
     def reset(self, rooting: Rooting, q_ref: np.ndarray, data: mujoco.MjData, grips: dict[str, str]) -> None:
         """Start from the reference ``q_ref`` with no integral term; free hands keep their wrists."""
@@ -277,9 +279,10 @@ class Servo:
         ctrl = self.scene.ctrl_for(data, self.rooting, self.q_cmd)
         for e, angle in self.free_wrist.items():
             ctrl[self._wrist[e][0]] = angle
-        if self.scene.options.grip == "pin":
+        if self.scene.options.grip == "pin" or self.hanging:
             # a pinned hand turns freely on its hold: its wrist only follows (a target away from
-            # the current angle would spin the hand and kick the body with the reaction)
+            # the current angle would spin the hand and kick the body with the reaction); a
+            # hanging body's holding wrists only damp (kv): the body's angle is gravity's
             for e in self.scene.active_grips(data):
                 actuator, adr = self._wrist[e]
                 ctrl[actuator] = data.qpos[adr]
@@ -600,6 +603,12 @@ class PhysicsBackend:
         if mt.diverged:
             out["divergence"] = mt.divergence
         return out
+
+    def let_hang(self) -> None:
+        """From now on the holding wrists only damp: the body turns about its holds as gravity
+        and the grip's moment let it (a position target on a wrist limited to ``grip_torque``
+        saturates at a thousandth of a radian and pumps the swing like a relay)."""
+        self.servo.hanging = True
 
     def reached(self, effector: str, hold: str) -> bool:
         """Whether ``effector`` is within the reach tolerance of ``hold`` (never while it still holds)."""
