@@ -20,7 +20,8 @@ from stick_mj.exceptions import SceneError, StickMjError, one_line
 
 EXIT_CODES = """exit codes:
   0    success (climb: the finish was reached; check: the plan is plausible)
-  1    the run ended but did not succeed (climb: finish not reached; check: implausible)
+  1    the run ended but did not succeed (climb: finish not reached; check: implausible;
+       experiment: a run failed)
   2    bad input: usage, a file, a field or a value (one line on stderr names it)
   130  interrupted by Ctrl-C (SIGINT); 143: stopped by SIGTERM. No partial output is left."""
 
@@ -279,25 +280,47 @@ def run_view(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_experiment(sub: argparse._SubParsersAction) -> None:
-    from stick_mj.experiment import OUTPUT_NAMES
+GRID_FLAGS = ("seeds", "route", "controllers", "backends", "set", "move_budget", "grip", "grip_torque", "grip_force",
+              "motor_noise")
+"""``stick-mj experiment``'s flags that describe the grid (a shorthand for a sweep file)."""
 
-    p = sub.add_parser("experiment", help="the report's experiments: controllers x backends x seeds, CSV + table")
-    p.add_argument("--seeds", type=io.int_flag(*io.SEEDS_RANGE), default=20,
-                   help="seeds 0 .. N-1 per configuration and backend")
-    p.add_argument("--out", type=io.output_dir("--out", *OUTPUT_NAMES), required=True,
-                   help="directory for runs.csv, table.csv, table.md, experiments.png (created if missing)")
-    p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
+
+def add_experiment(sub: argparse._SubParsersAction) -> None:
+    from stick_mj.engines import ENGINES, RETRIES_RANGE
+    from stick_mj.experiment import OUTPUT_NAMES, TABLE_NAMES
+
+    p = sub.add_parser("experiment", help="the report's experiments, or any sweep: controllers x backends x "
+                                          "grip options x seeds, on this machine or a Ray cluster; CSV + tables")
+    p.add_argument("--out", type=io.output_dir("--out", *OUTPUT_NAMES),
+                   help="directory for runs.csv (appended as runs end), sweep.json, table.csv, table.md, "
+                        "experiments.png (created if missing)")
+    p.add_argument("--report", type=io.output_dir("--report", *TABLE_NAMES), metavar="DIR",
+                   help="only redo table.csv, table.md and experiments.png from DIR/runs.csv and DIR/sweep.json")
+    p.add_argument("--sweep", type=Path, metavar="FILE",
+                   help="the grid as a JSON sweep file (docs/experiments.md) instead of the flags below")
+    p.add_argument("--seeds", type=io.int_flag(*io.SEEDS_RANGE), default=None,
+                   help="seeds 0 .. N-1 per configuration and backend (default: 20)")
+    p.add_argument("--route", default=None, help="built-in route name or route JSON file (default: standard)")
     p.add_argument("--controllers", nargs="+", help="only these controllers (names or configuration labels)")
     p.add_argument("--backends", nargs="+", help="only these backends (kinematic, physics)")
-    p.add_argument("--workers", type=io.int_flag(*io.WORKERS_RANGE), default=None,
-                   help="worker processes (default: all cores)")
-    p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE",
                    help="a controller option for every configuration, e.g. blend_power=0.5 end_step=None")
-    p.add_argument("--move-budget", type=io.int_flag(*io.TICKS_RANGE), default=1000,
+    p.add_argument("--move-budget", type=io.int_flag(*io.TICKS_RANGE), default=None,
                    help="ticks one move may take before the run ends stuck (default: 1000)")
     add_grip_options(p)
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
+    p.set_defaults(grip=None, motor_noise=None)  # unset: a --sweep file may not be combined with them
+    p.add_argument("--resume", action="store_true",
+                   help="go on with the runs.csv in --out: skip the runs already in it")
+    p.add_argument("--engine", choices=ENGINES, default="local",
+                   help="local: a process per run on this machine; ray: Ray tasks (pip install '.[ray]')")
+    p.add_argument("--address", default=None,
+                   help="with --engine ray: the cluster to join (auto, HOST:PORT, ray://HOST:PORT; "
+                        "default: start a local Ray instance of --workers CPUs)")
+    p.add_argument("--workers", type=io.int_flag(*io.WORKERS_RANGE), default=None,
+                   help="runs at a time on this machine (default: all cores)")
+    p.add_argument("--max-retries", type=io.int_flag(*RETRIES_RANGE), default=3,
+                   help="times a run is started again after its worker process died; then it is a failure row")
+    p.add_argument("--quiet", action="store_true", help="no progress and no table on stdout")
 
 
 def run_experiment(args: argparse.Namespace) -> int:
@@ -305,26 +328,48 @@ def run_experiment(args: argparse.Namespace) -> int:
     import shlex
 
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from stick_mj.exceptions import PlannerError, field_error
-    from stick_mj.experiment import Settings, jobs_for, parse_overrides, run_experiment, write_outputs
-    from stick_mj.routes import load_route
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")  # one core per run, as Ray's workers have
+    from stick_mj.exceptions import SweepError, field_error
+    from stick_mj.experiment import Settings, parse_overrides
+    from stick_mj.sweep import load_sweep, report, report_sweep, run_sweep
 
-    load_route(args.route)  # a bad route fails here, not in every worker
-    if args.workers is not None and args.workers < 1:
-        raise field_error(PlannerError, "--workers", "workers", args.workers, "must be at least 1")
-    settings = Settings(**grip_scene_options(args), motor_noise=args.motor_noise, overrides=parse_overrides(args.set),
-                        move_budget=args.move_budget)
-    jobs, notes = jobs_for(args.seeds, args.route, args.controllers, args.backends, settings)
-    for note in notes:
-        print(f"stick-mj experiment: {note}", file=sys.stderr)
-    rows = run_experiment(jobs, args.workers, progress=not args.quiet)
-    command = "stick-mj experiment " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["experiment"] else [])
-    header = f"`{command.strip()}`: {len(jobs)} runs, route {args.route}, seeds 0-{args.seeds - 1}"
-    paths = write_outputs(rows, args.out, header + "".join(f"\n\n{n}" for n in notes))
+    given = [f"--{name.replace('_', '-')}" for name in GRID_FLAGS if getattr(args, name) is not None]
+    if args.report is not None:
+        for flag, value in [("--out", args.out), ("--sweep", args.sweep), *((f, True) for f in given)]:
+            if value is not None:
+                raise field_error(SweepError, "--report", "with", flag, "--report only redoes the tables")
+        rows, paths = report(args.report)
+        out = args.report
+    else:
+        if args.out is None:
+            raise field_error(SweepError, "experiment", "--out", None, "is required (or --report DIR)")
+        if args.sweep is not None:
+            if given:
+                raise field_error(SweepError, "--sweep", "with", given[0], "the sweep file describes the grid")
+            sweep, notes = load_sweep(args.sweep), []
+        else:
+            from stick_mj.routes import load_route
+
+            route = args.route or "standard"
+            load_route(route)  # a bad route fails here, not in every worker
+            settings = Settings(grip=args.grip or "weld", grip_torque=args.grip_torque, grip_force=args.grip_force,
+                                motor_noise=args.motor_noise or 0.0, overrides=parse_overrides(args.set or []),
+                                move_budget=args.move_budget or 1000)
+            sweep, notes = report_sweep(args.seeds or 20, route, args.controllers, args.backends, settings)
+        for note in notes:
+            print(f"stick-mj experiment: {note}", file=sys.stderr)
+        command = "stick-mj experiment " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["experiment"] else [])
+        rows, paths = run_sweep(sweep, args.out, args.engine, args.workers, args.address, args.max_retries,
+                                args.resume, progress=not args.quiet, command=command.strip(), notes=notes)
+        out = args.out
+    failed = sum(r["status"] == "failed" for r in rows)
     if not args.quiet:
-        print((args.out / "table.md").read_text(), end="")
+        print((out / "table.md").read_text(), end="")
         print("wrote " + ", ".join(str(p) for p in paths))
-    return 0
+    if failed:
+        print(f"stick-mj experiment: {failed} of {len(rows)} runs failed (runs.csv, status failed)", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def add_eval_policy(sub: argparse._SubParsersAction) -> None:

@@ -38,6 +38,10 @@ class CheckError(StickMjError, ValueError):
     """A plausibility-check option is invalid."""
 
 
+class SweepError(StickMjError, ValueError):
+    """A sweep description, its options or its ``runs.csv`` is invalid."""
+
+
 class ViewerError(StickMjError, RuntimeError):
     """The live viewer cannot run (no display) or was given a bad option."""
 

@@ -1,12 +1,17 @@
 """The report's experiments (section 4) as one command: controllers x backends x seeds.
 
 ``stick-mj experiment --seeds 20 --out DIR`` climbs a route (default: the standard route)
-with every configuration of :data:`CONFIGS` in every backend for seeds ``0 .. S-1``, in
-parallel processes, and writes
+with every configuration of :data:`CONFIGS` in every backend for seeds ``0 .. S-1`` (a grid
+of :mod:`stick_mj.sweep`, run by an engine of :mod:`stick_mj.engines`) and writes
 
-- ``DIR/runs.csv``: one row per run (configuration, backend, seed and the metrics below);
-- ``DIR/table.csv`` and ``DIR/table.md``: one row per configuration and backend;
+- ``DIR/runs.csv``: one row per run (its key, configuration, backend, seed, grip options and
+  the metrics below), appended as runs finish;
+- ``DIR/table.csv`` and ``DIR/table.md``: one row per configuration and backend (and grip
+  option, route, ... where the grid varies them), made from ``runs.csv``;
 - ``DIR/experiments.png``: success rate and ticks per move per configuration.
+
+This module is one run and its row (:func:`run_job`, :func:`run_or_fail`), the row's text
+form in ``runs.csv`` (:func:`format_row`, :func:`parse_row`) and the tables made from rows.
 
 Metrics of a run (from its summary and a per-tick observer):
 
@@ -26,11 +31,10 @@ Metrics of a run (from its summary and a per-tick observer):
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
+import json
 import math
-import multiprocessing
-import os
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,13 +42,14 @@ from pathlib import Path
 import numpy as np
 
 from stick_mj.atomic import atomic_path, write_text
-from stick_mj.exceptions import PlannerError, StickMjError, field_error
-from stick_mj.interrupt import worker_signals
+from stick_mj.exceptions import PlannerError, SweepError, field_error, one_line
 from stick_mj.io_policy import make_output_dir
 from stick_mj.rules import wrap
 
 BACKENDS = ("kinematic", "physics")
-OUTPUT_NAMES = ("runs.csv", "table.csv", "table.md", "experiments.png")
+TABLE_NAMES = ("table.csv", "table.md", "experiments.png")
+"""The files made from ``runs.csv`` (``stick-mj experiment --report DIR`` redoes them)."""
+OUTPUT_NAMES = ("runs.csv", "sweep.json", *TABLE_NAMES)
 """The files an experiment writes into its output folder."""
 
 
@@ -85,6 +90,9 @@ fixed neck offset (:func:`stick_mj.policy.fixed_offset_source`)."""
 
 @dataclass(frozen=True)
 class Job:
+    """One run of a sweep. Its only random input is ``seed``, so a run is the same wherever,
+    whenever and in whichever order it runs; :attr:`key` names it in ``runs.csv``."""
+
     config: Config
     backend: str
     seed: int
@@ -94,6 +102,21 @@ class Job:
     def __post_init__(self) -> None:
         if self.settings is None:
             object.__setattr__(self, "settings", Settings())
+
+    def identity(self) -> dict:
+        """Everything that makes this run what it is: the ``runs.csv`` columns of its key."""
+        s = self.settings
+        return {"label": self.config.label, "agent": self.config.agent, "controller": self.config.controller,
+                "neck_offset": list(self.config.neck_offset) if self.config.neck_offset is not None else None,
+                "route": self.route, "backend": self.backend, "seed": self.seed, "grip": s.grip,
+                "grip_torque": s.grip_torque, "grip_force": s.grip_force, "motor_noise": s.motor_noise,
+                "overrides": s.overrides_text, "move_budget": s.move_budget}
+
+    @property
+    def key(self) -> str:
+        """The first 16 hex digits of the SHA-256 of :meth:`identity` as canonical JSON."""
+        text = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -114,11 +137,28 @@ class Settings:
 
         return SceneOptions(grip=self.grip, grip_torque=self.grip_torque, grip_force=self.grip_force)
 
+    @property
+    def overrides_text(self) -> str:
+        """The overrides as ``--set`` items (``KEY=repr(VALUE)`` separated by spaces):
+        :func:`parse_overrides` reads them back."""
+        return " ".join(f"{k}={v!r}" for k, v in self.overrides)
 
-RUN_FIELDS = ("label", "agent", "controller", "backend", "seed", "reached_finish", "holds_reached", "holds_total",
-              "ticks", "moves_reached", "mean_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations",
-              "cartwheels", "com_below_pivot_m", "plausible", "wall_time_s", "reason", "grip", "grip_breaks",
-              "peak_grip_moment", "peak_grip_force", "peak_force_ratio", "saturated_ticks", "max_tracking_error_rad")
+
+IDENTITY_FIELDS = ("route", "grip_torque", "grip_force", "motor_noise", "overrides", "move_budget")
+"""What a run is besides label, agent, controller, backend, seed and grip (see :meth:`Job.identity`)."""
+RUN_FIELDS = ("key", "status", "label", "agent", "controller", "backend", "seed", "reached_finish", "holds_reached",
+              "holds_total", "ticks", "moves_reached", "mean_ticks_per_move", "stuck_moves", "falls",
+              "joint_limit_violations", "cartwheels", "com_below_pivot_m", "plausible", "wall_time_s", "reason", "grip",
+              "grip_breaks", "peak_grip_moment", "peak_grip_force", "peak_force_ratio", "saturated_ticks",
+              "max_tracking_error_rad", *IDENTITY_FIELDS, "move_ticks", "error")
+"""The columns of ``runs.csv``: ``status`` is ``ok`` or ``failed`` (then ``error`` says why and
+the metrics are empty); ``move_ticks`` lists the ticks of every reached move."""
+_INT_FIELDS = frozenset({"seed", "holds_reached", "holds_total", "ticks", "moves_reached", "stuck_moves", "falls",
+                         "joint_limit_violations", "cartwheels", "grip_breaks", "saturated_ticks", "move_budget"})
+_FLOAT_FIELDS = frozenset({"mean_ticks_per_move", "com_below_pivot_m", "wall_time_s", "peak_grip_moment",
+                           "peak_grip_force", "peak_force_ratio", "max_tracking_error_rad", "grip_torque", "grip_force",
+                           "motor_noise"})
+_BOOL_FIELDS = frozenset({"reached_finish", "plausible"})
 TABLE_FIELDS = ("label", "backend", "runs", "success_rate", "holds_reached", "holds_total", "mean_ticks_per_move",
                 "p95_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations", "cartwheels",
                 "com_below_pivot_m", "plausible_rate", "wall_time_s")
@@ -193,11 +233,8 @@ def run_job(job: Job) -> dict:
         plausible = check_plan(observer.recorder.plan(), scene_options)["verdict"] == "plausible"
     move_ticks = [m["ticks"] for m in summary["moves"] if m["reached"]]
     return {
-        "label": job.config.label,
-        "agent": agent.name,
-        "controller": job.config.controller,
-        "backend": job.backend,
-        "seed": job.seed,
+        **_identity_row(job),
+        "status": "ok",
         "reached_finish": summary["reached_finish"],
         "holds_reached": summary["holds_reached"],
         "holds_total": summary["holds_total"],
@@ -212,7 +249,6 @@ def run_job(job: Job) -> dict:
         "plausible": plausible,
         "wall_time_s": summary["wall_time_s"],
         "reason": summary.get("reason") or "",
-        "grip": job.settings.grip,
         "peak_force_ratio": summary.get("peak_force_ratio", ""),
         "saturated_ticks": summary.get("saturated_ticks", ""),
         "max_tracking_error_rad": summary.get("max_tracking_error_rad", ""),
@@ -223,54 +259,66 @@ def run_job(job: Job) -> dict:
     }
 
 
-def _indexed_job(item: tuple[int, Job]) -> tuple[int, dict]:
-    return item[0], run_job(item[1])
+def _identity_row(job: Job) -> dict:
+    row = job.identity()
+    del row["neck_offset"]  # part of the label
+    return {"key": job.key, **row}
 
 
-def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
-             backends: Sequence[str] | None = None, settings: Settings | None = None) -> tuple[list[Job], list[str]]:
-    """The jobs of an experiment, and notes on configurations left out.
+def failure_row(job: Job, error: str) -> dict:
+    """The row of a run that did not finish: its identity, ``status`` failed and why."""
+    return {**_identity_row(job), "status": "failed", "error": error}
 
-    ``controllers`` filters by controller name or configuration label; without it a
-    configuration whose controller does not exist (yet) is left out with a note, with it
-    that is an error.
-    """
-    from stick_mj.agents import load_agent
-    from stick_mj.planner import make_controller
 
-    if seeds < 1:
-        raise field_error(PlannerError, "--seeds", "seeds", seeds, "must be at least 1")
-    settings = settings or Settings()
-    settings.scene_options()  # bad grip values fail here, not in every worker
-    if isinstance(settings.move_budget, bool) or not isinstance(settings.move_budget, int) \
-            or settings.move_budget < 1:
-        raise field_error(PlannerError, "--move-budget", "move_budget", settings.move_budget, "must be at least 1")
-    backends = list(backends or BACKENDS)
-    for b in backends:
-        if b not in BACKENDS:
-            raise field_error(PlannerError, "--backends", "backend", b, f"must be one of {', '.join(BACKENDS)}")
-    configs = list(CONFIGS)
-    if controllers:
-        known = {c.controller for c in CONFIGS} | {c.label for c in CONFIGS}
-        for name in controllers:
-            if name not in known:
-                raise field_error(PlannerError, "--controllers", "controller", name,
-                                  f"not in the experiment (known: {', '.join(sorted(known))})")
-        configs = [c for c in configs if c.controller in controllers or c.label in controllers]
-    notes, chosen = [], []
-    for c in configs:
+def run_or_fail(job: Job) -> dict:
+    """:func:`run_job`, or its :func:`failure_row` if the run raised: one bad run (bad input
+    only this run meets, a solver failure, a bug) is recorded and the sweep goes on."""
+    try:
+        return run_job(job)
+    except Exception as exc:  # noqa: BLE001 - any error of one run is that run's result
+        text = one_line(f"{type(exc).__name__}: {exc}")
+        return failure_row(job, text if len(text) <= 300 else text[:297] + "...")
+
+
+def format_row(row: dict) -> dict[str, str]:
+    """A row as the text of its ``runs.csv`` cells (None: empty; floats as ``repr``, which
+    reads back exactly; ``move_ticks`` space-separated)."""
+    out = {}
+    for k in RUN_FIELDS:
+        v = row.get(k)
+        if v is None:
+            out[k] = ""
+        elif k == "move_ticks":
+            out[k] = " ".join(str(int(t)) for t in v)
+        else:
+            out[k] = str(v)
+    return out
+
+
+def parse_row(cells: dict[str, str], source: str) -> dict:
+    """A ``runs.csv`` row read back into the values :func:`run_job` made (empty: None);
+    a cell that is not of its column's type is a one-line :class:`SweepError`."""
+    row: dict = {}
+    for k in RUN_FIELDS:
+        text = cells[k]
         try:
-            agent = load_agent(c.agent)
-            make_controller(c.controller, agent)  # cem: the shipped networks must load
-        except StickMjError as exc:
-            if controllers:
-                raise
-            notes.append(f"left out {c.label}: {exc}")
-            continue
-        make_controller(c.controller, agent, **dict(settings.overrides))  # a bad --set fails here, for any config
-        chosen.append(c)
-    jobs = [Job(c, b, s, route, settings) for c in chosen for b in backends for s in range(seeds)]
-    return jobs, notes
+            if k == "move_ticks":
+                row[k] = [int(t) for t in text.split()]
+            elif text == "":
+                row[k] = None
+            elif k in _INT_FIELDS:
+                row[k] = int(text)
+            elif k in _FLOAT_FIELDS:
+                row[k] = float(text)
+            elif k in _BOOL_FIELDS:
+                row[k] = {"True": True, "False": False}[text]
+            else:
+                row[k] = text
+        except (ValueError, KeyError):
+            raise field_error(SweepError, source, k, text, "is not a value of this column") from None
+    if row["status"] not in ("ok", "failed") or row["key"] is None:
+        raise field_error(SweepError, source, "status", row["status"], "must be ok or failed, with a key")
+    return row
 
 
 def parse_overrides(items: Sequence[str]) -> tuple[tuple[str, object], ...]:
@@ -291,42 +339,26 @@ def parse_overrides(items: Sequence[str]) -> tuple[tuple[str, object], ...]:
     return tuple(out)
 
 
-def run_experiment(jobs: Sequence[Job], workers: int | None = None, progress: bool = False) -> list[dict]:
-    """Run every job (in ``workers`` processes; 1 = in this process); rows in job order."""
-    if workers is not None and workers < 1:
-        raise field_error(PlannerError, "--workers", "workers", workers, "must be at least 1")
-    workers = workers or os.cpu_count() or 1
-    bar = None
-    if progress:
-        from tqdm import tqdm
+VARIANT_FIELDS = ("grip", *IDENTITY_FIELDS)
+"""Run options that, where a sweep varies them, split the table's rows (and name them)."""
 
-        bar = tqdm(total=len(jobs), unit="run", desc="experiment", file=sys.stderr, dynamic_ncols=True)
-    rows: list[dict | None] = [None] * len(jobs)
-    try:
-        if workers == 1:
-            for i, job in enumerate(jobs):
-                rows[i] = run_job(job)
-                if bar is not None:
-                    bar.update()
-        else:
-            # the workers ignore SIGINT: on Ctrl-C (or SIGTERM) only this process unwinds, and
-            # leaving the block terminates the pool (pending runs dropped, workers reaped)
-            with multiprocessing.get_context("fork").Pool(workers, initializer=worker_signals) as pool:
-                for i, row in pool.imap_unordered(_indexed_job, list(enumerate(jobs))):
-                    rows[i] = row
-                    if bar is not None:
-                        bar.update()
-    finally:
-        if bar is not None:
-            bar.close()
-    return rows
+
+def variant(row: dict, varied: Sequence[str]) -> str:
+    """``row``'s values of the ``varied`` fields as ``field=value`` (empty value: default)."""
+    return " ".join(f"{k}={'default' if row.get(k) in (None, '') else row[k]}" for k in varied)
 
 
 def aggregate(rows: Sequence[dict]) -> list[dict]:
-    """One row per (configuration, backend), in the order they first appear."""
+    """One row per configuration and backend (and value of every :data:`VARIANT_FIELDS`
+    that differs between ``rows``, put in brackets after the label), in the order they
+    first appear. Failed runs are left out (:func:`failures` lists them)."""
+    varied = [k for k in VARIANT_FIELDS if len({r.get(k) for r in rows}) > 1]
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
-        groups.setdefault((r["label"], r["backend"]), []).append(r)
+        if r.get("status", "ok") != "ok":
+            continue
+        label = r["label"] + (f" [{variant(r, varied)}]" if varied else "")
+        groups.setdefault((label, r["backend"]), []).append(r)
     out = []
     for (label, backend), rs in groups.items():
         ticks = [t for r in rs for t in r["move_ticks"]]
@@ -419,13 +451,30 @@ def _csv(rows: Sequence[dict], fields: Sequence[str]) -> str:
     return buffer.getvalue()
 
 
-def write_outputs(rows: Sequence[dict], out: Path, header: str) -> list[Path]:
-    """runs.csv, table.csv, table.md (with ``header`` above the table) and experiments.png."""
+def failures(rows: Sequence[dict], most: int = 20) -> str:
+    """Markdown lines naming the failed runs (the first ``most``) and why, or ''."""
+    failed = [r for r in rows if r.get("status") == "failed"]
+    if not failed:
+        return ""
+    lines = [f"{len(failed)} run(s) failed and are not in the table:"]
+    lines += [f"- `{r['key']}` {r['label']}, {r['backend']}, seed {r['seed']}: {r['error']}" for r in failed[:most]]
+    if len(failed) > most:
+        lines.append(f"- ... and {len(failed) - most} more (runs.csv, status failed)")
+    return "\n".join(lines)
+
+
+def write_tables(rows: Sequence[dict], out: Path, header: str) -> list[Path]:
+    """table.csv, table.md (``header``, the failed runs, the table) and experiments.png, from
+    the rows of ``runs.csv``."""
     table = aggregate(rows)
     out = make_output_dir(out)
-    paths = [out / name for name in OUTPUT_NAMES]
-    write_text(paths[0], _csv(rows, RUN_FIELDS))
-    write_text(paths[1], _csv(table, TABLE_FIELDS))
-    write_text(paths[2], header + "\n\n" + markdown_table(table))
-    plot(table, paths[3])
+    paths = [out / name for name in TABLE_NAMES]
+    write_text(paths[0], _csv(table, TABLE_FIELDS))
+    notes = failures(rows)
+    write_text(paths[1], header + "\n\n" + (notes + "\n\n" if notes else "") + markdown_table(table))
+    if table:
+        plot(table, paths[2])
+    else:
+        paths[2].unlink(missing_ok=True)  # no finished run: no figure (a stale one would mislead)
+        paths.pop()
     return paths

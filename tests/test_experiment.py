@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from stick_mj.exceptions import PlannerError
-from stick_mj.experiment import Job, RunObserver, aggregate, jobs_for, markdown_table, run_job
+from stick_mj.experiment import Job, RunObserver, aggregate, markdown_table, run_job
+from stick_mj.sweep import jobs_for
 
 
 def test_jobs_filter_by_controller_and_backend():
@@ -92,10 +93,12 @@ def test_experiment_cli_tiny_config(tmp_path):
 
 
 def test_workers_must_be_positive():
-    from stick_mj.experiment import run_experiment
+    from stick_mj.engines import run_local, run_ray
+    from stick_mj.exceptions import SweepError
 
-    with pytest.raises(PlannerError, match="workers=0"):
-        run_experiment([], workers=0)
+    for run in (run_local, run_ray):
+        with pytest.raises(SweepError, match="workers=0"):
+            run([], print, workers=0)
 
 
 def test_settings_reach_every_run_and_bad_ones_fail_before_any_run():

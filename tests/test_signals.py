@@ -125,7 +125,10 @@ def test_experiment_stops_within_a_second(sig, code, tmp_path):
            "--workers", "2"]
     rc, err, seconds = _stop(cmd, tmp_path, lambda p: len(_children(p.pid)) >= 2, sig)
     assert rc == code, err
-    assert list(tmp_path.iterdir()) == []  # no output folder
+    # the runs that ended are in runs.csv, whole lines (resume goes on from them); no table yet
+    assert sorted(p.name for p in (tmp_path / "e").iterdir()) == ["runs.csv", "sweep.json"]
+    assert (tmp_path / "e" / "runs.csv").read_text().startswith("key,status,")
+    assert (tmp_path / "e" / "runs.csv").read_text().endswith("\n") and _hidden(tmp_path) == []
     assert seconds < 3.0  # ~0.1 s measured; slack for a loaded machine
 
 

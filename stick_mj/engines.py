@@ -1,0 +1,174 @@
+"""Engines that run a sweep's jobs: ``local`` (one forked process per run, on this machine)
+and ``ray`` (Ray Core tasks, on a local Ray instance or a cluster).
+
+Both call ``on_row(index, row)`` in this process as each run ends, in the order runs end,
+with the row of :func:`stick_mj.experiment.run_or_fail`: a run is computed by the same code
+from the same :class:`~stick_mj.experiment.Job` wherever it runs, so its row is the same
+(wall time aside) whichever engine and however many workers. A run whose worker process dies
+(killed, out of memory, a lost node) is started again, at most ``max_retries`` times; after
+that its row is :func:`~stick_mj.experiment.failure_row` with :func:`died`, and the sweep
+goes on. On Ctrl-C or SIGTERM (:mod:`stick_mj.interrupt`) the engine stops its runs and
+returns nothing more: a run is either recorded whole or not at all.
+"""
+
+from __future__ import annotations
+
+import collections
+import multiprocessing
+import multiprocessing.connection
+import os
+from collections.abc import Callable, Sequence
+
+from stick_mj.exceptions import SweepError, field_error
+from stick_mj.experiment import Job, failure_row, run_or_fail
+from stick_mj.interrupt import worker_signals
+
+ENGINES = ("local", "ray")
+RETRIES_RANGE = (0, 100)
+
+OnRow = Callable[[int, dict], None]
+
+
+def died(attempts: int) -> str:
+    """The ``error`` of a run whose worker process died on every one of its ``attempts``."""
+    return f"worker process died ({attempts} attempt{'s' * (attempts != 1)})"
+
+
+def check_retries(max_retries: int) -> int:
+    if isinstance(max_retries, bool) or not isinstance(max_retries, int) \
+            or not RETRIES_RANGE[0] <= max_retries <= RETRIES_RANGE[1]:
+        raise field_error(SweepError, "--max-retries", "max_retries", max_retries,
+                          f"must be a whole number from {RETRIES_RANGE[0]} to {RETRIES_RANGE[1]}")
+    return max_retries
+
+
+def preload() -> None:
+    """Import what a run needs, so a forked run starts at once instead of importing it."""
+    import stick_mj.climb  # noqa: F401
+    import stick_mj.plausibility  # noqa: F401
+    import stick_mj.policy  # noqa: F401
+
+
+def _child(job: Job, conn: multiprocessing.connection.Connection) -> None:
+    worker_signals()
+    conn.send(run_or_fail(job))
+    conn.close()
+
+
+def run_local(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, max_retries: int = 3,
+              on_retry: Callable[[int, int], None] | None = None) -> None:
+    """Run ``jobs`` in at most ``workers`` (default: all cores) forked processes at a time,
+    one process per run, so a process that dies takes only its own run with it. Workers
+    ignore SIGINT; on Ctrl-C or SIGTERM this process terminates and reaps them.
+    ``on_retry(index, attempt)`` is told when a run is started again after its worker died."""
+    if workers is not None and workers < 1:
+        raise field_error(SweepError, "--workers", "workers", workers, "must be at least 1")
+    max_retries = check_retries(max_retries)
+    workers = workers or os.cpu_count() or 1
+    preload()
+    ctx = multiprocessing.get_context("fork")
+    pending = collections.deque(range(len(jobs)))
+    attempts = [0] * len(jobs)
+    running: dict[int, tuple[multiprocessing.process.BaseProcess, multiprocessing.connection.Connection]] = {}
+    try:
+        while pending or running:
+            while pending and len(running) < workers:
+                i = pending.popleft()
+                attempts[i] += 1
+                receive, send = ctx.Pipe(duplex=False)
+                process = ctx.Process(target=_child, args=(jobs[i], send), daemon=True)
+                process.start()
+                send.close()
+                running[i] = (process, receive)
+            owner = {}
+            for i, (process, receive) in running.items():
+                owner[receive], owner[process.sentinel] = i, i
+            for ready in multiprocessing.connection.wait(list(owner)):
+                i = owner[ready]
+                if i not in running:
+                    continue  # its pipe and its sentinel were both ready
+                process, receive = running[i]
+                row = None
+                if receive.poll():
+                    try:
+                        row = receive.recv()
+                    except EOFError:  # it died before sending
+                        row = None
+                elif ready is not process.sentinel:
+                    continue
+                process.join()
+                receive.close()
+                del running[i]
+                if row is not None:
+                    on_row(i, row)
+                elif attempts[i] <= max_retries:
+                    if on_retry is not None:
+                        on_retry(i, attempts[i] + 1)
+                    pending.appendleft(i)
+                else:
+                    on_row(i, failure_row(jobs[i], died(attempts[i])))
+    finally:
+        for process, _ in running.values():
+            process.terminate()  # workers die on SIGTERM
+        for process, receive in running.values():
+            process.join()
+            receive.close()
+
+
+def run_ray(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, address: str | None = None,
+            max_retries: int = 3) -> None:
+    """Run ``jobs`` as Ray tasks (one CPU each). Without ``address``, a local Ray instance of
+    ``workers`` CPUs (default: all cores) is started and stopped afterwards; with it, the
+    sweep joins that cluster (``auto``, ``HOST:PORT`` or ``ray://HOST:PORT``) and uses every
+    CPU it has. Every node must have stick_mj installed (the same environment). At most two
+    tasks per cluster CPU are in flight, so a sweep of 10^5 runs does not sit in Ray's queue
+    as 10^5 objects. Ray starts a task again when its worker dies (``max_retries``); after
+    that its row is a failure row."""
+    if workers is not None and workers < 1:
+        raise field_error(SweepError, "--workers", "workers", workers, "must be at least 1")
+    max_retries = check_retries(max_retries)
+    try:
+        import ray
+        import ray.exceptions
+    except ImportError:
+        raise field_error(SweepError, "--engine", "engine", "ray",
+                          "needs the ray package: pip install -c constraints.txt -e '.[ray]'") from None
+    import logging
+
+    options = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
+    try:
+        if address is None:
+            ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
+        else:
+            ray.init(address=address, **options)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        ray.shutdown()
+        raise field_error(SweepError, "--address", "address", address, f"cannot join the Ray cluster: "
+                          f"{' '.join(str(exc).split())[:200]}") from None
+    inflight: dict = {}
+    try:
+        run = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(run_or_fail)
+        window = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
+        queue = iter(range(len(jobs)))
+        while True:
+            while len(inflight) < window:
+                i = next(queue, None)
+                if i is None:
+                    break
+                inflight[run.remote(jobs[i])] = i
+            if not inflight:
+                break
+            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=0.5)
+            for ref in ready:
+                i = inflight.pop(ref)
+                try:
+                    row = ray.get(ref)
+                except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                        ray.exceptions.ObjectLostError, ray.exceptions.OwnerDiedError,
+                        ray.exceptions.LocalRayletDiedError):
+                    row = failure_row(jobs[i], died(max_retries + 1))
+                on_row(i, row)
+    finally:
+        for ref in inflight:
+            ray.cancel(ref, force=True)
+        ray.shutdown()
