@@ -328,8 +328,7 @@ def run_experiment(args: argparse.Namespace) -> int:
     import shlex
 
     os.environ.setdefault("MUJOCO_GL", "egl")
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")  # one core per run, as Ray's workers have
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # torch, imported later: one thread per run, as in Ray's workers
     from stick_mj.exceptions import SweepError, field_error
     from stick_mj.experiment import Settings, parse_overrides
     from stick_mj.sweep import load_sweep, report, report_sweep, run_sweep

@@ -17,6 +17,7 @@ import collections
 import multiprocessing
 import multiprocessing.connection
 import os
+import signal
 from collections.abc import Callable, Sequence
 
 from stick_mj.exceptions import SweepError, field_error
@@ -115,6 +116,29 @@ def run_local(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, ma
             receive.close()
 
 
+def _join(ray, address: str | None, cpus: int) -> None:
+    """``ray.init``: a new local instance of ``cpus`` CPUs, or join the cluster at ``address``.
+
+    SIGINT is blocked meanwhile, and Ray's processes inherit the mask: a terminal's Ctrl-C
+    reaches only this process (once unblocked), whose ``ray.shutdown()`` stops them in order
+    (hit by it, the raylet dies first and its agents live on)."""
+    import logging
+
+    options = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        if address is None:
+            # "local": a new instance even where RAY_ADDRESS or a running `ray start` would be joined
+            ray.init(address="local", num_cpus=cpus, **options)
+        else:
+            ray.init(address=address, **options)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise field_error(SweepError, "--address", "address", address, f"cannot join the Ray cluster: "
+                          f"{' '.join(str(exc).split())[:200]}") from None
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def run_ray(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, address: str | None = None,
             max_retries: int = 3) -> None:
     """Run ``jobs`` as Ray tasks (one CPU each). Without ``address``, a local Ray instance of
@@ -133,20 +157,9 @@ def run_ray(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, addr
     except ImportError:
         raise field_error(SweepError, "--engine", "engine", "ray",
                           "needs the ray package: pip install -c constraints.txt -e '.[ray]'") from None
-    import logging
-
-    options = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
-    try:
-        if address is None:
-            ray.init(num_cpus=workers or os.cpu_count() or 1, **options)
-        else:
-            ray.init(address=address, **options)
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        ray.shutdown()
-        raise field_error(SweepError, "--address", "address", address, f"cannot join the Ray cluster: "
-                          f"{' '.join(str(exc).split())[:200]}") from None
     inflight: dict = {}
     try:
+        _join(ray, address, workers or os.cpu_count() or 1)
         run = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(run_or_fail)
         window = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
         queue = iter(range(len(jobs)))

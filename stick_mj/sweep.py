@@ -409,19 +409,21 @@ class Progress:
 
     def __init__(self, total: int, done: int, show: bool, every: float = 2.0):
         self.total, self.done, self.failed, self.show, self.every = total, done, 0, show, every
-        self.start, self.last, self.new = time.monotonic(), 0.0, 0
+        self.first, self.last, self.new = 0.0, 0.0, 0
 
     def update(self, row: dict) -> None:
         self.done += 1
         self.new += 1
         self.failed += row["status"] == "failed"
         now = time.monotonic()
+        if self.new == 1:
+            self.first = now  # the rate is counted from the first run's end: start-up is not a run
         if self.show and (now - self.last >= self.every or self.done == self.total):
             self.last = now
-            rate = (now - self.start) / self.new
-            left = (self.total - self.done) * rate
-            print(f"experiment: {self.done}/{self.total} runs, {self.failed} failed, {rate:.2f} s/run, "
-                  f"ETA {_duration(left)}", file=sys.stderr, flush=True)
+            rate = f"{(now - self.first) / (self.new - 1):.2f} s/run" if self.new > 1 else "? s/run"
+            left = _duration((self.total - self.done) * (now - self.first) / (self.new - 1)) if self.new > 1 else "?"
+            print(f"experiment: {self.done}/{self.total} runs, {self.failed} failed, {rate}, ETA {left}",
+                  file=sys.stderr, flush=True)
 
     def note(self, text: str) -> None:
         if self.show:

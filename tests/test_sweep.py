@@ -1,0 +1,260 @@
+"""Sweeps: the description (JSON and the flags' shorthand), run keys, the append-only runs.csv,
+resume after Ctrl-C, the report from runs.csv, and the local engine's handling of a worker
+process that dies (retried, then a failure row)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from stick_mj.engines import died, run_local
+from stick_mj.exceptions import SweepError
+from stick_mj.experiment import CONFIGS, Job, Settings, failure_row
+from stick_mj.sweep import RunsLog, load_sweep, read_runs, report_sweep, run_sweep, sweep_from_dict
+
+REPO = Path(__file__).resolve().parent.parent
+ENV = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
+GRID = ["--seeds", "2", "--route", "short", "--controllers", "chain4 nprs-gd"]
+"""The tiny grid of the end-to-end tests: chain4 NPRS-GD on the short route, both backends, 2 seeds."""
+
+
+def tiny_sweep():
+    return report_sweep(2, "short", ["chain4 nprs-gd"])[0]
+
+
+def rows_by_key(out: Path) -> dict[str, dict]:
+    """runs.csv's rows by key, without the wall time (the one column that may differ)."""
+    rows, _ = read_runs((out / "runs.csv").read_bytes(), "runs.csv")
+    assert len({r["key"] for r in rows}) == len(rows), "a run is in runs.csv twice"
+    return {r["key"]: {k: v for k, v in r.items() if k != "wall_time_s"} for r in rows}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> dict[str, dict]:
+    """The tiny grid's rows from the local engine with one worker, in this process."""
+    out = tmp_path_factory.mktemp("reference")
+    run_sweep(tiny_sweep(), out, workers=1, progress=False)
+    return rows_by_key(out)
+
+
+def experiment(args: list[str], cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "stick_mj", "experiment", *args], cwd=cwd, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def finish(proc: subprocess.Popen, timeout: float = 600) -> tuple[int, str]:
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return proc.returncode, err
+
+
+def wait_for(proc: subprocess.Popen, what, timeout: float = 300):
+    """Poll ``what()`` until it is truthy (and return it) while ``proc`` runs."""
+    deadline = time.monotonic() + timeout
+    while not (found := what()):
+        assert proc.poll() is None, finish(proc)[1]
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+    return found
+
+
+def lines(path: Path) -> int:
+    return path.read_text().count("\n") if path.exists() else 0
+
+
+def children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+# --- the description ----------------------------------------------------------------------
+
+
+def test_a_sweep_file_is_the_product_of_its_lists_and_round_trips(tmp_path):
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({
+        "configs": ["chain4 gd", {"agent": ["chain4", "chain:3"], "controller": ["nprs-gd", "csrs-gd"]},
+                    {"agent": "two_arm", "controller": "nprs-gd", "note": "offset", "neck_offset": [0.3, -0.1]}],
+        "route": ["short", "standard"], "backend": "physics", "seeds": [3, 7], "grip": "hand",
+        "grip_torque": [0.25, None], "grip_force": None, "motor_noise": [0, 0.2],
+        "overrides": [{}, {"blend_power": 0.5}], "move_budget": 500}))
+    sweep = load_sweep(path)
+    jobs = sweep.jobs()
+    assert len(jobs) == 6 * 2 * 1 * 2 * 2 * 2 * 2  # configs, routes, backend, seeds, torques, noises, overrides
+    assert len({j.key for j in jobs}) == len(jobs)
+    assert [c.label for c in sweep.configs[:3]] == ["chain4 gd", "chain4 nprs-gd", "chain4 csrs-gd"]
+    assert sweep.configs[-1].neck_offset == (0.3, -0.1) and jobs[0].settings.grip == "hand"
+    assert {j.seed for j in jobs} == {3, 7} and jobs[0].config == jobs[31].config != jobs[32].config  # config-major
+    assert sweep_from_dict(json.loads(json.dumps(sweep.to_json())), "again") == sweep
+
+
+def test_the_flags_are_a_shorthand_for_the_same_runs(tmp_path):
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({"configs": ["chain4 nprs-gd"], "route": "short", "seeds": 2, "grip": "hand",
+                                "grip_torque": 0.5, "overrides": {"blend_power": 0.5}}))
+    flags = report_sweep(2, "short", ["chain4 nprs-gd"], None,
+                         Settings(grip="hand", grip_torque=0.5, overrides=(("blend_power", 0.5),)))[0]
+    assert [j.key for j in flags.jobs()] == [j.key for j in load_sweep(path).jobs()]
+    assert len(report_sweep(20, "standard")[0].jobs()) == 20 * 2 * len(CONFIGS)  # the report's 280 runs
+    assert flags.jobs()[0].key != Job(flags.configs[0], "kinematic", 0, "short").key  # the grip is in the key
+
+
+@pytest.mark.parametrize("data, field", [
+    ({"seed": 3}, "seed=3"),
+    ([1, 2], "file='list'"),
+    ({"configs": []}, "configs=[]"),
+    ({"configs": ["nope"]}, "configs[0]='nope'"),
+    ({"configs": [{"agent": "chain4"}]}, "needs 'controller'"),
+    ({"configs": [{"agent": "chain4", "controller": "gd", "colour": 1}]}, "configs[0].colour=1"),
+    ({"configs": [{"agent": "chain:999", "controller": "gd"}]}, "configs[0].agent"),
+    ({"configs": [{"agent": "chain4", "controller": "sgd"}]}, "sgd"),
+    ({"configs": ["chain4 gd", "chain4 gd"]}, "in the grid twice"),
+    ({"route": "nowhere"}, "route[0]"),
+    ({"backend": ["ode"]}, "backend[0]='ode'"),
+    ({"seeds": 0}, "seeds=0"),
+    ({"seeds": [1, 1]}, "seeds=[1, 1]"),
+    ({"seeds": [-1]}, "seeds[0]=-1"),
+    ({"grip": "glue"}, "glue"),
+    ({"grip_torque": [-1]}, "grip_torque[0]=-1"),
+    ({"grip_force": 0}, "grip_force=0"),
+    ({"motor_noise": "x"}, "motor_noise='x'"),
+    ({"motor_noise": [0, 0.0]}, "lists a value twice"),
+    ({"move_budget": 0}, "move_budget=0"),
+    ({"overrides": [{"n_samples": 0}]}, "overrides[0]"),
+    ({"overrides": ["blend_power=0.5"]}, "overrides[0]='blend_power=0.5'"),
+    ({"configs": [{"agent": "two_arm", "controller": "gd", "neck_offset": [1]}]}, "neck_offset=[1]"),
+])
+def test_a_bad_sweep_file_is_one_line_naming_file_field_and_value(tmp_path, data, field):
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(SweepError) as info:
+        load_sweep(path)
+    message = str(info.value)
+    assert message.startswith(str(path)) and field in message and "\n" not in message
+
+
+def test_a_sweep_file_that_is_not_json_is_one_line(tmp_path):
+    (tmp_path / "s.json").write_text("{configs: ")
+    with pytest.raises(SweepError, match="s.json"):
+        load_sweep(tmp_path / "s.json")
+
+
+# --- runs.csv -------------------------------------------------------------------------------
+
+
+def _job(seed: int) -> Job:
+    return Job(CONFIGS[0], "kinematic", seed, "short")
+
+
+def test_runs_csv_resume_cuts_a_partial_last_line_and_is_locked(tmp_path):
+    path = tmp_path / "runs.csv"
+    log = RunsLog(path, resume=False)
+    for seed in (0, 1):
+        log.append(failure_row(_job(seed), 'an error, with "quotes"'))
+    with pytest.raises(SweepError, match="in use by another sweep"):
+        RunsLog(path, resume=True)
+    log.close()
+    whole = path.read_bytes()
+    with open(path, "ab") as f:
+        f.write(whole.splitlines(keepends=True)[-1][:30])  # a crash in the middle of a write
+    with pytest.raises(SweepError, match="--resume"):
+        RunsLog(path, resume=False)
+    assert read_runs(path.read_bytes(), "x")[1] == len(whole)  # the partial line is no row
+    log = RunsLog(path, resume=True)
+    assert [r["seed"] for r in log.rows] == [0, 1] and log.cut == 30 and path.read_bytes() == whole
+    log.append(failure_row(_job(2), "x"))
+    log.close()
+    rows, _ = read_runs(path.read_bytes(), "x")
+    assert [(r["seed"], r["status"], r["error"]) for r in rows] == [
+        (0, "failed", 'an error, with "quotes"'), (1, "failed", 'an error, with "quotes"'), (2, "failed", "x")]
+    assert rows[0]["key"] == _job(0).key and rows[0]["label"] == "chain4 gd" and rows[0]["holds_reached"] is None
+
+
+@pytest.mark.parametrize("text, match", [
+    ("label,agent\nchain4 gd,chain4\n", "header"),
+    (None, r"runs.csv:2: cells=3"),
+    (None, r"runs.csv:2: seed='zero'"),
+])
+def test_a_malformed_runs_csv_is_one_line_naming_the_line(tmp_path, text, match):
+    from stick_mj.experiment import RUN_FIELDS, format_row
+
+    header = ",".join(RUN_FIELDS) + "\n"
+    if text is None:
+        cells = format_row(failure_row(_job(0), "x"))
+        text = header + ("a,b,c\n" if "cells" in match else ",".join({**cells, "seed": "zero"}.values()) + "\n")
+    with pytest.raises(SweepError, match=match):
+        read_runs(text.encode(), "runs.csv")
+
+
+def test_a_run_that_raises_is_a_failure_row_and_the_sweep_goes_on():
+    good = Job(CONFIGS[0], "kinematic", 0, "short", Settings(move_budget=3))
+    bad = Job(CONFIGS[0], "kinematic", 0, "no_such_route", Settings(move_budget=3))
+    rows = {}
+    run_local([bad, good], lambda i, row: rows.setdefault(i, row), workers=2)
+    assert rows[0]["status"] == "failed" and rows[0]["error"].startswith("RouteError: ")
+    assert rows[0]["key"] == bad.key and rows[1]["status"] == "ok" and rows[1]["ticks"] == 3
+    assert died(1) == "worker process died (1 attempt)"
+
+
+# --- end to end: the CLI, the local engine ----------------------------------------------
+
+
+@pytest.mark.slow
+def test_resume_after_ctrl_c_loses_and_repeats_nothing_and_report_redoes_the_tables(tmp_path, reference):
+    proc = experiment([*GRID, "--out", "e", "--workers", "2"], tmp_path)
+    wait_for(proc, lambda: lines(tmp_path / "e" / "runs.csv") >= 2)  # a run is recorded
+    os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: the whole group
+    rc, err = finish(proc)
+    assert rc == 130, err
+    before = (tmp_path / "e" / "runs.csv").read_bytes()
+    done = len(rows_by_key(tmp_path / "e"))
+    assert 1 <= done < 4 and before.endswith(b"\n")
+    again = subprocess.run([sys.executable, "-m", "stick_mj", "experiment", *GRID, "--out", "e"], cwd=tmp_path,
+                           env=ENV, capture_output=True, text=True)
+    assert again.returncode == 2 and "--resume" in again.stderr and again.stderr.count("\n") == 1
+    proc = experiment([*GRID, "--out", "e", "--workers", "2", "--resume"], tmp_path)
+    rc, err = finish(proc)
+    assert rc == 0, err
+    assert f"{done} of 4 runs are in" in err
+    assert (tmp_path / "e" / "runs.csv").read_bytes().startswith(before)  # appended, nothing rewritten
+    assert rows_by_key(tmp_path / "e") == reference  # nothing lost, nothing twice, the same rows
+    table = (tmp_path / "e" / "table.md").read_text()
+    assert table.count("\n| chain4 nprs-gd | ") == 2 and "4 runs, route short, seeds 0-1" in table
+    (tmp_path / "e" / "table.md").unlink()
+    redo = subprocess.run([sys.executable, "-m", "stick_mj", "experiment", "--report", "e", "--quiet"],
+                          cwd=tmp_path, env=ENV, capture_output=True, text=True)
+    assert redo.returncode == 0, redo.stderr
+    assert (tmp_path / "e" / "table.md").read_text() == table
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("retries", [1, 0])
+def test_a_killed_worker_is_retried_then_recorded_local(tmp_path, reference, retries):
+    proc = experiment([*GRID, "--out", "e", "--workers", "2", "--max-retries", str(retries)], tmp_path)
+    os.kill(wait_for(proc, lambda: children(proc.pid))[0], signal.SIGKILL)  # one run's process
+    rc, err = finish(proc)
+    rows = rows_by_key(tmp_path / "e")
+    assert len(rows) == 4
+    if retries:
+        assert rc == 0, err
+        assert "worker died on run" in err and rows == reference
+    else:
+        assert rc == 1, err
+        (failed,) = [r for r in rows.values() if r["status"] == "failed"]
+        assert failed["error"] == "worker process died (1 attempt)" and failed["holds_reached"] is None
+        assert {k: r for k, r in rows.items() if r is not failed} == {k: reference[k] for k in rows
+                                                                       if k != failed["key"]}
+        assert "1 run(s) failed" in (tmp_path / "e" / "table.md").read_text()
