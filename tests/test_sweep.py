@@ -258,3 +258,153 @@ def test_a_killed_worker_is_retried_then_recorded_local(tmp_path, reference, ret
         assert {k: r for k, r in rows.items() if r is not failed} == {k: reference[k] for k in rows
                                                                        if k != failed["key"]}
         assert "1 run(s) failed" in (tmp_path / "e" / "table.md").read_text()
+
+
+# --- end to end: Ray, a local instance and a two-node cluster on this machine -------------
+
+
+@pytest.fixture
+def ray_serial(tmp_path):
+    """One Ray test at a time on this machine (pytest-xdist runs two): Ray's processes are
+    heavy for two cores, and a local instance's agents take fixed default ports."""
+    import fcntl
+
+    with open(Path(os.environ.get("TMPDIR", "/tmp")) / "stick_mj-ray-tests.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
+
+
+def _free_ports(n: int) -> list[int]:
+    import socket
+
+    sockets = [socket.socket() for _ in range(n)]
+    for s in sockets:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in sockets]
+    for s in sockets:
+        s.close()
+    return ports
+
+
+def _processes(sessions: set[int], title: str) -> list[int]:
+    """Processes (not zombies) of the sessions ``sessions`` whose command line starts with
+    ``title`` (Ray's workers have process groups of their own, but keep the raylet's session)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if fields[0] != "Z" and int(fields[3]) in sessions \
+                    and (entry / "cmdline").read_bytes().startswith(title.encode()):
+                out.append(int(entry.name))
+        except (OSError, ValueError):
+            continue
+    return out
+
+
+def _signal(pids: list[int], sig: int) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, sig)
+        except ProcessLookupError:
+            pass
+
+
+@pytest.fixture
+def cluster(ray_serial, tmp_path):
+    """A head node and a second node with its own resources (``ray start``, 1 CPU each), on
+    free ports with their own token and temporary folder; yields (address, environment,
+    sessions). Each ``ray start --block`` leads a session of its own, so stopping the
+    processes of the two sessions stops every process of this cluster and of no other."""
+    import secrets
+    import shutil
+    import tempfile
+
+    root = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths have a limit
+    (root / "token").write_text(secrets.token_hex(32))
+    env = {**ENV, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(root / "token"),
+           "RAY_USAGE_STATS_ENABLED": "0"}
+    gcs, dashboard, agent_head, agent_node = _free_ports(4)
+    ray = str(Path(sys.executable).parent / "ray")
+    common = ["--block", "--num-cpus=1", "--disable-usage-stats"]
+    nodes = []
+
+    def start(args: list[str], log: str) -> None:
+        with open(root / log, "w") as f:
+            nodes.append(subprocess.Popen([ray, "start", *common, *args], env=env, stdout=f, stderr=subprocess.STDOUT,
+                                          start_new_session=True))
+
+    def up(n: int) -> bool:
+        status = subprocess.run([ray, "status", f"--address=127.0.0.1:{gcs}"], env=env, capture_output=True,
+                                text=True)
+        return f"/{n}.0 CPU" in status.stdout
+
+    try:
+        start(["--head", f"--port={gcs}", "--include-dashboard=false", f"--dashboard-port={dashboard}",
+               f"--dashboard-agent-listen-port={agent_head}", f"--temp-dir={root}"], "head.log")
+        deadline = time.monotonic() + 120
+        while not up(1):
+            assert time.monotonic() < deadline and nodes[0].poll() is None, (root / "head.log").read_text()[-2000:]
+            time.sleep(1)
+        start([f"--address=127.0.0.1:{gcs}", '--resources={"second_node": 1}',
+               f"--dashboard-agent-listen-port={agent_node}"], "node.log")
+        while not up(2):
+            assert time.monotonic() < deadline and nodes[1].poll() is None, (root / "node.log").read_text()[-2000:]
+            time.sleep(1)
+        yield f"127.0.0.1:{gcs}", env, {p.pid for p in nodes}
+    finally:
+        sessions = {p.pid for p in nodes}
+        _signal(_processes(sessions, ""), signal.SIGTERM)
+        deadline = time.monotonic() + 10
+        while _processes(sessions, "") and time.monotonic() < deadline:
+            time.sleep(0.2)
+        _signal(_processes(sessions, ""), signal.SIGKILL)
+        for p in nodes:
+            p.wait()
+        shutil.rmtree(root, ignore_errors=True)
+
+
+@pytest.mark.slow
+@pytest.mark.ray
+def test_a_local_ray_instance_gives_the_local_engines_rows(tmp_path, reference, ray_serial):
+    rows, _ = run_sweep(tiny_sweep(), tmp_path, engine="ray", workers=2, progress=False)  # ray.init(num_cpus=2)
+    assert rows_by_key(tmp_path) == reference
+    assert [r["key"] for r in rows] == [j.key for j in tiny_sweep().jobs()]  # the table's order is the grid's
+
+
+@pytest.mark.slow
+@pytest.mark.ray
+def test_two_node_cluster_records_a_lost_worker_resumes_after_ctrl_c_and_retries(tmp_path, reference, cluster):
+    address, env, sessions = cluster
+    args = [*GRID, "--out", "e", "--engine", "ray", "--address", address]
+    runs = tmp_path / "e" / "runs.csv"
+
+    def run(extra: list[str]) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "stick_mj", "experiment", *args, *extra], cwd=tmp_path,
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+
+    # no retry: the run whose worker is killed is a failure row; Ctrl-C once it is recorded
+    proc = run(["--max-retries", "0"])
+    first = wait_for(proc, lambda: _processes(sessions, "ray::run_or_fail"))[0]
+    os.kill(first, signal.SIGKILL)
+    wait_for(proc, lambda: "worker process died" in (runs.read_text() if runs.exists() else ""))
+    os.killpg(proc.pid, signal.SIGINT)
+    rc, err = finish(proc)
+    assert rc == 130, err
+    before = runs.read_bytes()
+    done = rows_by_key(tmp_path / "e")
+    assert 1 <= len(done) < 4, "the sweep ended before its Ctrl-C"
+    (failed,) = [r for r in done.values() if r["status"] == "failed"]
+    assert failed["error"] == "worker process died (1 attempt)"
+    # resume with one retry: a killed worker's run is run again and completes
+    seen = set(_processes(sessions, "ray::"))
+    proc = run(["--resume", "--max-retries", "1"])
+    os.kill(wait_for(proc, lambda: [p for p in _processes(sessions, "ray::run_or_fail") if p not in seen])[0],
+            signal.SIGKILL)
+    rc, err = finish(proc)
+    assert rc == 1, err  # the failure row of the first sweep stays
+    assert runs.read_bytes().startswith(before)
+    rows = rows_by_key(tmp_path / "e")
+    assert rows[failed["key"]] == failed  # skipped by --resume, not run twice
+    assert {k: r for k, r in rows.items() if k != failed["key"]} == {k: r for k, r in reference.items()
+                                                                      if k != failed["key"]}
