@@ -14,11 +14,12 @@ returns nothing more: a run is either recorded whole or not at all.
 from __future__ import annotations
 
 import collections
+import contextlib
 import multiprocessing
 import multiprocessing.connection
 import os
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 from stick_mj.exceptions import SweepError, field_error
 from stick_mj.experiment import Job, failure_row, run_or_fail
@@ -116,50 +117,71 @@ def run_local(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, ma
             receive.close()
 
 
-def _join(ray, address: str | None, cpus: int) -> None:
-    """``ray.init``: a new local instance of ``cpus`` CPUs, or join the cluster at ``address``.
+def _reachable(address: str) -> None:
+    """A ``HOST:PORT`` address must accept a connection within 5 s: Ray itself retries an
+    unreachable one for minutes."""
+    import socket
 
-    SIGINT is blocked meanwhile, and Ray's processes inherit the mask: a terminal's Ctrl-C
-    reaches only this process (once unblocked), whose ``ray.shutdown()`` stops them in order
-    (hit by it, the raylet dies first and its agents live on)."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        raise field_error(SweepError, "--address", "address", address, "must be auto or HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except (OSError, ValueError) as exc:
+        raise field_error(SweepError, "--address", "address", address,
+                          f"cannot reach the Ray cluster: {getattr(exc, 'strerror', None) or exc}") from None
+
+
+@contextlib.contextmanager
+def ray_cluster(address: str | None = None, workers: int | None = None) -> Iterator[object]:
+    """Ray, initialised: a new local instance of ``workers`` CPUs (default: all cores) without
+    ``address``, else the cluster at ``address`` (``auto``: the one ``ray start`` made on this
+    machine; ``HOST:PORT``); ``ray.shutdown()`` after the block (which stops a local instance).
+
+    SIGINT is blocked while Ray starts, and Ray's processes inherit the mask: a terminal's
+    Ctrl-C reaches only this process (once unblocked), whose ``ray.shutdown()`` stops them in
+    order (hit by it, the raylet dies first and its agents live on)."""
     import logging
 
-    options = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        if address is None:
-            # "local": a new instance even where RAY_ADDRESS or a running `ray start` would be joined
-            ray.init(address="local", num_cpus=cpus, **options)
-        else:
-            ray.init(address=address, **options)
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        raise field_error(SweepError, "--address", "address", address, f"cannot join the Ray cluster: "
-                          f"{' '.join(str(exc).split())[:200]}") from None
-    finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
-
-def run_ray(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, address: str | None = None,
-            max_retries: int = 3) -> None:
-    """Run ``jobs`` as Ray tasks (one CPU each). Without ``address``, a local Ray instance of
-    ``workers`` CPUs (default: all cores) is started and stopped afterwards; with it, the
-    sweep joins that cluster (``auto``, ``HOST:PORT`` or ``ray://HOST:PORT``) and uses every
-    CPU it has. Every node must have stick_mj installed (the same environment). At most two
-    tasks per cluster CPU are in flight, so a sweep of 10^5 runs does not sit in Ray's queue
-    as 10^5 objects. Ray starts a task again when its worker dies (``max_retries``); after
-    that its row is a failure row."""
     if workers is not None and workers < 1:
         raise field_error(SweepError, "--workers", "workers", workers, "must be at least 1")
-    max_retries = check_retries(max_retries)
     try:
         import ray
-        import ray.exceptions
     except ImportError:
         raise field_error(SweepError, "--engine", "engine", "ray",
                           "needs the ray package: pip install -c constraints.txt -e '.[ray]'") from None
+    if address not in (None, "auto"):
+        _reachable(address)
+    options = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
+    try:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            if address is None:
+                # "local": a new instance even where RAY_ADDRESS or a running `ray start` would be joined
+                ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, **options)
+            else:
+                ray.init(address=address, **options)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise field_error(SweepError, "--address", "address", address, f"cannot join the Ray cluster: "
+                              f"{' '.join(str(exc).split())[:200]}") from None
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def run_ray(jobs: Sequence[Job], on_row: OnRow, ray, max_retries: int = 3) -> None:
+    """Run ``jobs`` as Ray tasks of one CPU each on the cluster of :func:`ray_cluster` (every
+    node must have stick_mj installed: the same environment). At most two tasks per cluster
+    CPU are in flight, so a sweep of 10^5 runs does not sit in Ray's queue as 10^5 objects.
+    Ray starts a task again when its worker process or node dies (``max_retries``); after that
+    its row is a failure row. In-flight tasks are cancelled when this stops early."""
+    import ray.exceptions
+
+    max_retries = check_retries(max_retries)
     inflight: dict = {}
     try:
-        _join(ray, address, workers or os.cpu_count() or 1)
         run = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(run_or_fail)
         window = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
         queue = iter(range(len(jobs)))
@@ -184,4 +206,3 @@ def run_ray(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, addr
     finally:
         for ref in inflight:
             ray.cancel(ref, force=True)
-        ray.shutdown()

@@ -27,6 +27,7 @@ where it stopped. The tables and the figure are made from ``runs.csv`` alone (wi
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import fcntl
 import io
@@ -313,13 +314,6 @@ def report_sweep(seeds: int, route: str, controllers: Sequence[str] | None = Non
     return sweep, notes
 
 
-def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
-             backends: Sequence[str] | None = None, settings: Settings | None = None) -> tuple[list[Job], list[str]]:
-    """The jobs of :func:`report_sweep`, and its notes."""
-    sweep, notes = report_sweep(seeds, route, controllers, backends, settings)
-    return sweep.jobs(), notes
-
-
 # --- runs.csv -------------------------------------------------------------------------------
 
 
@@ -450,9 +444,12 @@ def run_sweep(sweep: Sweep, out: Path, engine: str = "local", workers: int | Non
         raise field_error(SweepError, "--address", "address", address, "needs --engine ray")
     engines.check_retries(max_retries)
     jobs = sweep.jobs()
-    out = make_output_dir(out)
-    log = RunsLog(out / "runs.csv", resume)
-    try:
+    with contextlib.ExitStack() as stack:
+        # Ray first: a cluster that cannot be joined leaves the output folder as it was
+        ray = stack.enter_context(engines.ray_cluster(address, workers)) if engine == "ray" else None
+        out = make_output_dir(out)
+        log = RunsLog(out / "runs.csv", resume)
+        stack.callback(log.close)
         description = {"command": command, "notes": list(notes), **sweep.to_json()}
         write_text(out / "sweep.json", json.dumps(description, indent=1) + "\n")
         done = {r["key"] for r in log.rows}
@@ -467,15 +464,13 @@ def run_sweep(sweep: Sweep, out: Path, engine: str = "local", workers: int | Non
             log.append(row)
             meter.update(row)
 
-        if engine == "local":
+        if ray is None:
             engines.run_local(todo, on_row, workers, max_retries,
                               on_retry=lambda i, n: meter.note(f"worker died on run {todo[i].key} "
                                                                f"({todo[i].config.label}, {todo[i].backend}, "
                                                                f"seed {todo[i].seed}): attempt {n}"))
         else:
-            engines.run_ray(todo, on_row, workers, address, max_retries)
-    finally:
-        log.close()
+            engines.run_ray(todo, on_row, ray, max_retries)
     return report(out)
 
 

@@ -11,7 +11,12 @@ import pytest
 
 from stick_mj.exceptions import PlannerError
 from stick_mj.experiment import Job, RunObserver, aggregate, markdown_table, run_job
-from stick_mj.sweep import jobs_for
+from stick_mj.sweep import report_sweep
+
+
+def jobs_for(*args, **kwargs):
+    sweep, notes = report_sweep(*args, **kwargs)
+    return sweep.jobs(), notes
 
 
 def test_jobs_filter_by_controller_and_backend():
@@ -93,12 +98,13 @@ def test_experiment_cli_tiny_config(tmp_path):
 
 
 def test_workers_must_be_positive():
-    from stick_mj.engines import run_local, run_ray
+    from stick_mj.engines import ray_cluster, run_local
     from stick_mj.exceptions import SweepError
 
-    for run in (run_local, run_ray):
-        with pytest.raises(SweepError, match="workers=0"):
-            run([], print, workers=0)
+    with pytest.raises(SweepError, match="workers=0"):
+        run_local([], print, workers=0)
+    with pytest.raises(SweepError, match="workers=0"), ray_cluster(workers=0):
+        pass
 
 
 def test_settings_reach_every_run_and_bad_ones_fail_before_any_run():
