@@ -209,6 +209,15 @@ def test_a_run_that_raises_is_a_failure_row_and_the_sweep_goes_on():
     assert died(1) == "worker process died (1 attempt)"
 
 
+def test_a_cluster_that_cannot_be_joined_is_one_line_and_leaves_no_output(tmp_path):
+    (port,) = _free_ports(1)  # closed again: nothing listens
+    with pytest.raises(SweepError, match=f"address='127.0.0.1:{port}': cannot reach the Ray cluster"):
+        run_sweep(tiny_sweep(), tmp_path / "o", engine="ray", address=f"127.0.0.1:{port}", progress=False)
+    with pytest.raises(SweepError, match="needs --engine ray"):
+        run_sweep(tiny_sweep(), tmp_path / "o", address=f"127.0.0.1:{port}", progress=False)
+    assert not (tmp_path / "o").exists()
+
+
 # --- end to end: the CLI, the local engine ----------------------------------------------
 
 
