@@ -6,7 +6,8 @@ runs) with the local engine and with Ray on this machine: wall time side by side
 
 Each engine runs the same grid from scratch into ``OUT/<engine>/`` with ``--workers`` runs
 at a time (Ray: a new local instance of that many CPUs, its start-up and shutdown counted).
-Printed per engine: wall time, wall time x workers / runs (the machine's cost of one run),
+Printed first: the time to start and stop a local Ray instance alone (the fixed part of
+Ray's overhead). Per engine: wall time, wall time x workers / runs (the machine's cost of one run),
 the mean of the runs' own wall times, and the overhead against the local engine; then
 whether the rows are the same (wall time aside) and the load average before and after (the
 machine is shared: a load above the worker count slows both engines, unevenly).
@@ -31,6 +32,7 @@ def main() -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from stick_mj.engines import ray_cluster
     from stick_mj.sweep import report_sweep, run_sweep
 
     sweep, notes = report_sweep(args.seeds, "standard")
@@ -40,6 +42,11 @@ def main() -> int:
     args.out.mkdir(exist_ok=True)
     results = {}
     print(f"{runs} runs per engine, {args.workers} workers; load average {os.getloadavg()[0]:.1f} before")
+    if "ray" in args.engines:
+        start = time.perf_counter()
+        with ray_cluster(workers=args.workers):
+            pass
+        print(f"ray: starting and stopping a local instance alone: {time.perf_counter() - start:.1f} s", flush=True)
     for engine in args.engines:
         out = args.out / engine
         if (out / "runs.csv").exists():

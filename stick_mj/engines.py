@@ -45,7 +45,11 @@ def check_retries(max_retries: int) -> int:
 
 
 def preload() -> None:
-    """Import what a run needs, so a forked run starts at once instead of importing it."""
+    """Import what a run needs, so a forked run starts at once instead of importing it
+    (``mink`` and ``safetensors`` are imported inside functions; mink alone takes ~1-2 s)."""
+    import mink  # noqa: F401
+    import safetensors.torch  # noqa: F401
+
     import stick_mj.climb  # noqa: F401
     import stick_mj.plausibility  # noqa: F401
     import stick_mj.policy  # noqa: F401
