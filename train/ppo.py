@@ -41,6 +41,7 @@ from torch import nn
 
 from stick_mj.atomic import atomic_path, write_text
 from stick_mj.exceptions import PolicyError, StickMjError, field_error
+from stick_mj.grips import GRIPS
 from tasks import suite
 from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp
 from train import arguments
@@ -59,6 +60,7 @@ class Args:
     total_steps: int = field(default=3_000_000, metadata={"help": "environment steps to train for"})
     max_minutes: float = field(default=0.0, metadata={"help": "stop after this much training time (0: no limit)"})
     time_limit: float = field(default=0.0, metadata={"help": "training episodes' time limit, s (0: the task's)"})
+    grip: str = field(default="weld", metadata={"help": "the task's grip: weld, pin or the honest hand"})
     num_envs: int = field(default=8, metadata={"help": "environments stepped in turn"})
     num_steps: int = field(default=256, metadata={"help": "steps per environment per iteration"})
     learning_rate: float = field(default=3e-4, metadata={"help": "Adam step size (annealed linearly to 0)"})
@@ -100,6 +102,8 @@ def check_args(args: Args) -> None:
     if (args.domain, args.task) not in suite.ALL_TASKS:
         names = ", ".join(map("/".join, suite.ALL_TASKS))
         raise bad("task", f"is not a task of domain {args.domain!r} (tasks: {names})")
+    if args.grip not in GRIPS:
+        raise bad("grip", f"must be one of {', '.join(GRIPS)}")
     for name in ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden",
                  "checkpoint_every", "eval_episodes", "threads"):
         if getattr(args, name) < 1:
@@ -147,8 +151,8 @@ class Envs:
 
     def __init__(self, args: Args):
         limit = {"time_limit": args.time_limit} if args.time_limit else {}
-        self.envs = [suite.load(args.domain, args.task,
-                                task_kwargs={"random": np.random.RandomState([args.seed, 1, i]), **limit})
+        self.envs = [suite.load(args.domain, args.task, task_kwargs={
+                         "random": np.random.RandomState([args.seed, 1, i]), "grip": args.grip, **limit})
                      for i in range(args.num_envs)]
         self.keys = tuple(self.envs[0].observation_spec())
         self.obs = np.stack([flatten(env.reset().observation, self.keys) for env in self.envs])
@@ -204,7 +208,7 @@ def evaluate(policy: LearnedPolicy, args: Args, episodes: int) -> float:
     acting with the mean action."""
     finished = 0
     for k in range(episodes):
-        env = suite.load(args.domain, args.task, task_kwargs={"random": args.eval_seed + k})
+        env = suite.load(args.domain, args.task, task_kwargs={"random": args.eval_seed + k, "grip": args.grip})
         time_step = env.reset()
         while not time_step.last():
             time_step = env.step(policy(time_step))
