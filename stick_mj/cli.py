@@ -169,11 +169,16 @@ def run_check(args: argparse.Namespace) -> int:
 
 def add_climb(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("climb", help="climb a route (the main job): physics by default, with summary, video, rerun")
-    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--agent", default=None,
+                   help="preset (chain4, two_arm, chain:N) or agent JSON file (default: two_arm; with "
+                        "--controller ppo: the policy's)")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--controller", default=None,
-                   help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd "
+                   help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd, "
+                        "ppo (a policy trained by `python -m train.ppo`, with --policy) "
                         "(default: cem for an agent of two chains, nprs-gd otherwise)")
+    p.add_argument("--policy", default=None, metavar="FILE",
+                   help="with --controller ppo: the trained policy (.safetensors; physics only, summary and video)")
     p.add_argument("--backend", default="physics", choices=["physics", "kinematic"],
                    help="physics: MuJoCo under gravity; kinematic: the report's exact kinematic body")
     p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), default=0, help="seed of every random choice")
@@ -201,7 +206,15 @@ def run_climb(args: argparse.Namespace) -> int:
     from stick_mj.render import VideoOptions
     from stick_mj.routes import load_route
 
-    agent = load_agent(args.agent)
+    if (args.controller == "ppo") != (args.policy is not None):
+        from stick_mj.exceptions import PolicyError, field_error
+
+        if args.policy is None:
+            raise field_error(PolicyError, "--controller", "controller", "ppo", "needs --policy FILE")
+        raise field_error(PolicyError, "--policy", "policy", args.policy, "needs --controller ppo")
+    if args.controller == "ppo":
+        return _climb_policy(args)
+    agent = load_agent(args.agent or "two_arm")
     route = load_route(args.route)
     from stick_mj.climb import ClimbOutputs, climb, format_summary  # after validation: errors come fast
     from stick_mj.physics import PhysicsOptions
@@ -217,6 +230,34 @@ def run_climb(args: argparse.Namespace) -> int:
     controller = args.controller or ("cem" if len(agent.chains) == 2 else "nprs-gd")
     summary = climb(agent, route, controller, args.backend, args.seed, args.max_ticks, outputs,
                     scene_options=scene_options, physics_options=physics_options)
+    if not args.quiet:
+        print(format_summary(summary))
+    return 0 if summary["reached_finish"] else 1
+
+
+def _climb_policy(args: argparse.Namespace) -> int:
+    """``climb --controller ppo --policy FILE``: the learned policy in a suite environment on the route."""
+    from stick_mj.exceptions import PolicyError, field_error
+    from stick_mj.render import VideoOptions
+    from stick_mj.routes import load_route
+
+    for flag, value, default in (("--backend", args.backend, "physics"), ("--rerun", args.rerun, None),
+                                 ("--plan", args.plan, None), ("--motor-noise", args.motor_noise, 0.0)):
+        if value != default:
+            raise field_error(PolicyError, flag, flag.lstrip("-").replace("-", "_"), str(value),
+                              "is not available with --controller ppo")
+    route = load_route(args.route)
+    from stick_mj.climb import ClimbOutputs, format_summary
+    from stick_mj.scene import SceneOptions
+    from tasks.policy_climb import climb_with_policy, load_route_policy
+
+    policy = load_route_policy(args.policy, args.agent)
+    video_options = VideoOptions(fps=args.fps, camera=args.camera)
+    video_options.check()
+    outputs = ClimbOutputs(summary=args.summary, video=args.video, video_options=video_options,
+                           progress=not args.quiet and sys.stderr.isatty())
+    summary = climb_with_policy(policy, route, args.seed, args.max_ticks, outputs,
+                                SceneOptions(**grip_scene_options(args)), source=str(args.policy))
     if not args.quiet:
         print(format_summary(summary))
     return 0 if summary["reached_finish"] else 1
@@ -386,7 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--weights"}
+INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--weights", "policy": "--policy"}
 
 
 def main(argv: list[str] | None = None) -> int:

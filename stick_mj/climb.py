@@ -234,6 +234,12 @@ def climb(
     if plan is not None:
         meta = {k: summary[k] for k in ("controller", "backend", "seed", "reached_finish", "holds_reached")}
         write_plan(plan.plan(meta | {"reason": summary.get("reason")}), outputs.plan)
+    return write_summary(summary, outputs, frames)
+
+
+def write_summary(summary: dict, outputs: ClimbOutputs, frames: int) -> dict:
+    """``summary`` with the video's frame count and rate (if there is a video), written to
+    ``outputs.summary`` (if given)."""
     if outputs.video is not None:
         summary["video_frames"] = frames
         summary["video_fps"] = outputs.video_options.fps
@@ -246,18 +252,20 @@ def format_summary(summary: dict) -> str:
     """A one-screen text form of a summary."""
     lines = [
         f"climb: {summary['agent']} on {summary['route']} with {summary['controller']} ({summary['backend']}), "
-        f"seed {summary['seed']}",
+        f"seed {summary['seed']}" + (f", policy {summary['policy']}" if "policy" in summary else ""),
         f"  finish reached   {'yes' if summary['reached_finish'] else 'no'}"
         + (f"  ({summary['reason']})" if summary.get("reason") else ""),
         f"  holds reached    {summary['holds_reached']}/{summary['holds_total']}  (matches {summary['matches']})",
         f"  ticks            {summary['ticks']}  ({summary['sim_time_s']:.2f} s simulated, "
         f"{summary['wall_time_s']:.2f} s wall)",
-        f"  stuck moves      {summary['stuck_moves']}",
-        f"  joint-limit viol {summary['joint_limit_violations']}",
     ]
+    if "stuck_moves" in summary:  # the route follower's (a learned policy's climb has no such rules)
+        lines += [f"  stuck moves      {summary['stuck_moves']}",
+                  f"  joint-limit viol {summary['joint_limit_violations']}"]
     if "falls" in summary:
+        lines.append(f"  falls            {summary['falls']}")
+    if "peak_actuator_force" in summary:
         lines += [
-            f"  falls            {summary['falls']}",
             f"  peak actuator    {summary['peak_actuator_force']:.2f} / {summary['forcerange']:.0f} N m "
             f"(saturated {summary['saturated_ticks']} ticks)",
             f"  max tracking err {summary['max_tracking_error_rad']:.3f} rad",

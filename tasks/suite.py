@@ -19,14 +19,15 @@ from dm_control.rl import control
 
 from tasks import chain4, four_limb, two_arm
 
-_DOMAINS = {"chain4": chain4, "four_limb": four_limb, "two_arm": two_arm}
+DOMAINS = {"chain4": chain4, "four_limb": four_limb, "two_arm": two_arm}
+"""Domain name -> its module (``SUITE``, ``Physics``, the task constants)."""
 
 
 def _get_tasks(tag: str | None) -> tuple[tuple[str, str], ...]:
     """``(domain, task)`` pairs of every task carrying ``tag`` (all tasks for ``None``)."""
     out = []
-    for domain_name in sorted(_DOMAINS):
-        tasks = _DOMAINS[domain_name].SUITE
+    for domain_name in sorted(DOMAINS):
+        tasks = DOMAINS[domain_name].SUITE
         if tag is not None:
             tasks = tasks.tagged(tag)
         out.extend((domain_name, task_name) for task_name in tasks)
@@ -57,9 +58,9 @@ def load(domain_name: str, task_name: str, task_kwargs: dict | None = None,
     such as ``n_holds``); ``environment_kwargs`` to ``control.Environment`` (e.g.
     ``flat_observation=True``). Unknown names raise ``ValueError``, as dm_control does.
     """
-    if domain_name not in _DOMAINS:
-        raise ValueError(f"Domain {domain_name!r} does not exist (domains: {', '.join(sorted(_DOMAINS))}).")
-    domain = _DOMAINS[domain_name]
+    if domain_name not in DOMAINS:
+        raise ValueError(f"Domain {domain_name!r} does not exist (domains: {', '.join(sorted(DOMAINS))}).")
+    domain = DOMAINS[domain_name]
     if task_name not in domain.SUITE:
         raise ValueError(f"Task {task_name!r} does not exist in domain {domain_name!r} "
                          f"(tasks: {', '.join(domain.SUITE)}).")

@@ -51,7 +51,7 @@ def test_random_route_has_n_reachable_holds(n_holds):
         holds = [env.physics.hold_position(h) for h in ("start", *env.task.route.sequence)]
         assert len(holds) == n_holds + 1
         steps = np.linalg.norm(np.diff(holds, axis=0), axis=1) / env.physics.scene.agent.total_length
-        region = suite._DOMAINS["chain4"].ROUTE_REGION
+        region = suite.DOMAINS["chain4"].ROUTE_REGION
         assert np.all((steps >= region.r_min - 1e-12) & (steps <= region.r_max + 1e-12))
         # the hands take turns: each hold is on the reaching hand's side of the previous one
         assert np.all(np.diff(holds, axis=0)[:, 0] * [(-1) ** k for k in range(n_holds)] > 0)
