@@ -1,14 +1,23 @@
 """Environment speed of the task suite against its MuJoCo bound.
 
-    .venv/bin/python scripts/bench_suite.py [--tasks chain4/reach two_arm/reach] [--steps 10000]
+    nice -n 10 .venv/bin/python scripts/bench_suite.py [--tasks chain4/reach two_arm/reach] [--steps 10000]
 
-For each task: a uniform random policy steps the environment (``env.step``, and ``env.reset``
-after every last step, as an RL loop sees it) and, interleaved call by call on a copy of the
-same state, the bound: the control step's ``n_sub_steps`` ``mj_step`` s in one call on the raw
-model and data. Every call is timed on its own and the figures are medians (and the fastest
-tenth), which a shared machine's preemptions move far less than a total; the env rate counts
-each step plus its share of the resets. The ratio env / bound is the share of MuJoCo's speed
-the environment keeps (target >= 80%). One core.
+For each task a uniform random policy steps the environment (``env.step``, and ``env.reset``
+after every last step, as an RL loop sees it). Interleaved call by call, two bounds:
+
+- *same state* (the target's): before every step the environment's MjData is copied into a
+  shadow MjData, given the actuator targets of the step's action, and the control step's
+  ``n_sub_steps`` ``mj_step`` s run on it in one call: exactly the physics the environment has
+  to do at that state (the constraint rows and solver iterations of the climber it steps);
+- *idle copy* (the figure used before): a copy of the physics made before the first reset,
+  stepped on its own with zero actuator targets; its trajectory differs from the
+  environment's, and so does the cost of its steps (printed: the mean constraint rows ``nefc``
+  of both).
+
+Every call is timed on its own and the figures are medians (and the fastest tenth), which a
+shared machine's preemptions move far less than a total; the env rate counts each step plus
+its share of the resets. env / bound is the share of MuJoCo's speed the environment keeps
+(target >= 80% of the same-state bound). One core.
 """
 
 from __future__ import annotations
@@ -27,30 +36,41 @@ import mujoco  # noqa: E402
 from tasks import suite  # noqa: E402
 
 
-def bench(domain: str, task: str, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Seconds of every call: ``(env.step, env.reset, bound)``."""
+def bench(domain: str, task: str, steps: int) -> dict[str, np.ndarray]:
+    """Seconds of every call (``step``, ``reset``, ``bound``: same state, ``idle``: idle copy) and
+    the constraint rows of the environment's and the idle copy's states (``nefc``, ``idle_nefc``)."""
     env = suite.load(domain, task, task_kwargs={"random": 0})
     spec = env.action_spec()
-    actions = np.random.RandomState(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape))
-    n_sub_steps = round(env.control_timestep() / env.physics.timestep())
-    bound = env.physics.copy()  # the same model and state, stepped by MuJoCo alone
-    m, d = bound.model.ptr, bound.data.ptr
-    bound.set_control(np.zeros(m.nu))
-    step_times, reset_times, bound_times = [], [], np.empty(steps)
+    actions = np.random.RandomState(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape)).astype(spec.dtype)
+    physics = env.physics
+    n_sub_steps = round(env.control_timestep() / physics.timestep())
+    idle = physics.copy()  # the figure used before: the same model, stepped by MuJoCo alone
+    m, d, di = physics.model.ptr, physics.data.ptr, idle.data.ptr
+    idle.set_control(np.zeros(m.nu))
+    shadow = mujoco.MjData(m)
+    out = {name: [] for name in ("step", "reset", "bound", "idle", "nefc", "idle_nefc")}
     clock = time.perf_counter
     time_step = env.reset()
-    for k, action in enumerate(actions):
-        start = clock()
+    for action in actions:
         if time_step.last():
+            start = clock()
             time_step = env.reset()
-            reset_times.append(clock() - start)
-        else:
-            time_step = env.step(action)
-            step_times.append(clock() - start)
+            out["reset"].append(clock() - start)
+            continue
+        mujoco.mj_copyData(shadow, m, d)
+        shadow.ctrl[:] = physics.action_to_ctrl(action)
         start = clock()
-        mujoco.mj_step(m, d, n_sub_steps)
-        bound_times[k] = clock() - start
-    return np.array(step_times), np.array(reset_times), bound_times
+        time_step = env.step(action)
+        out["step"].append(clock() - start)
+        start = clock()
+        mujoco.mj_step(m, shadow, n_sub_steps)
+        out["bound"].append(clock() - start)
+        start = clock()
+        mujoco.mj_step(m, di, n_sub_steps)
+        out["idle"].append(clock() - start)
+        out["nefc"].append(d.nefc)
+        out["idle_nefc"].append(di.nefc)
+    return {k: np.array(v) for k, v in out.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,20 +89,20 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench_suite: error: --tasks: {name!r} is not a task (domain/task)", file=sys.stderr)
             return 2
         pairs.append((domain, task))
-    print(f"{'task':24} {'env steps/s':>11} {'mj_step bound':>13} {'env/bound':>9} {'p10 env':>8} {'p10 bound':>9} "
-          f"{'reset ms':>8} {'episode':>7}")
+    print(f"{'task':24} {'env steps/s':>11} {'bound':>7} {'env/bound':>9} {'p10 env':>8} {'p10 bound':>9} "
+          f"{'idle bound':>10} {'env/idle':>8} {'nefc':>5} {'idle nefc':>9} {'reset ms':>8}")
     for domain, task in pairs:
-        step_t, reset_t, bound_t = bench(domain, task, args.steps)
+        t = bench(domain, task, args.steps)
         # an RL loop's rate: a step plus its share of the resets (one per episode)
-        per_step = np.median(step_t) + (np.median(reset_t) * len(reset_t) / len(step_t) if len(reset_t) else 0.0)
-        env_rate, bound_rate = 1 / per_step, 1 / np.median(bound_t)
-        p10_env, p10_bound = 1 / np.percentile(step_t, 10), 1 / np.percentile(bound_t, 10)
-        episode = len(step_t) / max(len(reset_t), 1)
-        print(f"{domain + '/' + task:24} {env_rate:>11.0f} {bound_rate:>13.0f} {env_rate / bound_rate:>9.0%} "
-              f"{p10_env:>8.0f} {p10_bound:>9.0f} {1e3 * np.median(reset_t) if len(reset_t) else 0:>8.2f} "
-              f"{episode:>7.0f}")
-    print(f"(medians of {args.steps} calls each, timed one by one; p10: the fastest tenth; load average "
-          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+        resets = np.median(t["reset"]) * len(t["reset"]) / len(t["step"]) if len(t["reset"]) else 0.0
+        env_rate = 1 / (np.median(t["step"]) + resets)
+        bound, idle = 1 / np.median(t["bound"]), 1 / np.median(t["idle"])
+        p10_env, p10_bound = 1 / np.percentile(t["step"], 10), 1 / np.percentile(t["bound"], 10)
+        print(f"{domain + '/' + task:24} {env_rate:>11.0f} {bound:>7.0f} {env_rate / bound:>9.0%} {p10_env:>8.0f} "
+              f"{p10_bound:>9.0f} {idle:>10.0f} {env_rate / idle:>8.0%} {t['nefc'].mean():>5.1f} "
+              f"{t['idle_nefc'].mean():>9.1f} {1e3 * np.median(t['reset']) if len(t['reset']) else 0:>8.2f}")
+    print(f"(medians of {args.steps} calls each, timed one by one; bound: the same state's mj_steps; p10: the "
+          f"fastest tenth; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     return 0
 
 

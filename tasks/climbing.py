@@ -49,6 +49,7 @@ from dataclasses import dataclass
 
 import mujoco as mj
 import numpy as np
+from absl import logging
 from dm_control import mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control
@@ -72,6 +73,7 @@ RANGE_MARGIN = 0.1
 HAND_SPREAD = 0.5 * math.pi
 MIN_START_DISTANCE = 0.1
 POSE_DRAWS = 100
+OBSERVATION_KEYS = ("joint_angles", "joint_velocities", "effectors", "com", "goal", "grips")
 
 
 @dataclass(frozen=True)
@@ -192,6 +194,7 @@ class Physics(mujoco.Physics):
         self._m, self._d = m, d
         self._plain_step = m.opt.integrator != mj.mjtIntegrator.mjINT_RK4
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._warning_counts = d.warning.number
         self._site_xpos, self._body_pos = d.site_xpos.reshape(-1), m.body_pos.reshape(-1)
         self._subtree_com, self._eq_active = d.subtree_com.reshape(-1), d.eq_active
         self._hinge_qpos, self._hinge_dof = m.jnt_qposadr[self._hinges], m.jnt_dofadr[self._hinges]
@@ -200,6 +203,7 @@ class Physics(mujoco.Physics):
                              + xz).ravel()
         self._hold_xz = {h: 3 * b + xz for h, b in self._hold.items()}
         self._com_xz = 3 + xz  # subtree_com of body 1, the root hand: the whole agent
+        self._com_index = self._com_xz.tolist()
         # action a -> ctrl = offset + gain * a: the range's middle + half-width (bounded joints),
         # the current angle + UNBOUNDED_SPAN (unbounded ones, offset filled in every step)
         lo, hi = m.actuator_ctrlrange.T
@@ -207,23 +211,43 @@ class Physics(mujoco.Physics):
         self._ctrl_gain = np.where(self._act_limited, 0.5 * (hi - lo), UNBOUNDED_SPAN)
         self._unbounded = np.flatnonzero(~self._act_limited)
         self._unbounded_qpos = self._act_qpos[self._unbounded]
-        self._action = np.empty(m.nu)
+        self._ctrl_lists = (self._ctrl_gain.tolist(), self._ctrl_mid.tolist(), self._unbounded.tolist())
+        self._reward_margin = REWARD_MARGIN * self.scene.agent.total_length
+        # the observation: one fresh flat array per step, every key a view of its part
+        n_hinges, n_eff = len(self._hinges), len(self.scene.effectors)
+        sizes = dict(zip(OBSERVATION_KEYS, (n_hinges, n_hinges, 2 * n_eff, 2, 2, n_eff), strict=True))
+        ends = np.cumsum(list(sizes.values())).tolist()
+        self._obs_parts = (tuple(sizes), [slice(end - n, end) for n, end in zip(sizes.values(), ends, strict=True)])
+        self._obs_size, self._obs_positions = ends[-1], 2 * n_hinges
         self._grips_key, self._grip = None, None
-        self._frame = None
+        self._frame = self._holds = None
 
     def step(self, nstep: int = 1) -> None:
         """dm_control's legacy step (``mj_step2``, ``nstep - 1`` ``mj_step`` s, ``mj_step1``, so
         the position-dependent fields match ``qpos`` after it) with the pointers looked up once;
         dm_control's own for RK4 models or ``legacy_step = False``."""
-        if not self._plain_step or not self.legacy_step:
-            self._version += 1
-            return super().step(nstep)
         self._version += 1
-        with self.check_invalid_state():
-            mj.mj_step2(self._m, self._d)
-            if nstep > 1:
-                mj.mj_step(self._m, self._d, nstep - 1)
-            mj.mj_step1(self._m, self._d)
+        if not self._plain_step or not self.legacy_step:
+            return super().step(nstep)
+        m, d, counts = self._m, self._d, self._warning_counts
+        before = counts.tobytes()  # dm_control's check_invalid_state without the context manager
+        mj.mj_step2(m, d)
+        if nstep > 1:
+            mj.mj_step(m, d, nstep - 1)
+        mj.mj_step1(m, d)
+        if counts.tobytes() != before:
+            self._new_warnings(np.frombuffer(before, dtype=counts.dtype))
+
+    def _new_warnings(self, before: np.ndarray) -> None:
+        """Raise dm_control's PhysicsError (or log it, under ``suppress_physics_errors``) for the
+        MuJoCo warnings counted since ``before``."""
+        new = self._warning_counts > before
+        if new.any():
+            names = ", ".join(np.compress(new, list(mj.mjtWarning.__members__)))
+            message = f"Physics state is invalid. Warning(s) raised: {names}"
+            if self._warnings_cause_exception:
+                raise control.PhysicsError(message)
+            logging.warning(message)
 
     def forward(self) -> None:
         self._version += 1
@@ -257,7 +281,7 @@ class Physics(mujoco.Physics):
 
     def effector_positions(self) -> np.ndarray:
         """``(n_effectors, 2)`` effector positions in ``scene.effectors`` order."""
-        return self.frame().effectors.reshape(-1, 2).copy()
+        return np.array(self.frame().effectors).reshape(-1, 2)
 
     def effector_position(self, effector: str) -> np.ndarray:
         return self.scene.effector_position(self.data.ptr, effector)
@@ -271,9 +295,17 @@ class Physics(mujoco.Physics):
         return self._body_pos[self._hold_xz[hold]]
 
     def set_hold_position(self, hold: str, position: np.ndarray) -> None:
-        """Move a hold (call :meth:`forward` after)."""
+        """Move a hold (call :meth:`forward` after); holds move only through this and ``set_state``."""
         self._version += 1
+        self._holds = self._grips_key = None
         self.model.body_pos[self._hold[hold]] = [position[0], AGENT_Y, position[1]]
+
+    def _hold_positions(self) -> dict[str, tuple[float, float]]:
+        """Every hold's ``(x, z)`` as Python floats, read once per move of the holds."""
+        if self._holds is None:
+            xz = self._body_pos.reshape(-1, 3)[:, [0, 2]].tolist()
+            self._holds = {h: tuple(xz[b]) for h, b in self._hold.items()}
+        return self._holds
 
     # --- grips -----------------------------------------------------------------------------
 
@@ -290,7 +322,7 @@ class Physics(mujoco.Physics):
 
     def grip_flags(self) -> np.ndarray:
         """1.0 for each effector (``scene.effectors`` order) that grips a hold, else 0.0."""
-        return self._grips().flags.copy()
+        return np.array(self._grips().flags)
 
     def pivot_effector(self) -> str | None:
         """The first gripping effector (the report's pivot), ``None`` when nothing is held."""
@@ -301,14 +333,13 @@ class Physics(mujoco.Physics):
         the last step, forward, reset, hold move, grip change or new goal: computed once, however
         often it is read (an edit of ``data`` not followed by :meth:`forward` is not seen)."""
         frame = self._frame
-        if (frame is None or frame.version != self._version or frame.grips is not self._grips()
-                or frame.goal_id != self.goal):
+        if frame is None or frame.version != self._version or frame.goal_id != self.goal:
             frame = self._frame = _Frame(self)
         return frame
 
     def pivot_position(self) -> np.ndarray:
         """Position of the pivot's hold (of the root hand when nothing is held)."""
-        return self.frame().pivot.copy()
+        return np.array(self.frame().pivot)
 
     def free_effector(self) -> str | None:
         """The first effector that grips nothing, ``None`` when every effector holds."""
@@ -327,11 +358,11 @@ class Physics(mujoco.Physics):
 
     def matching(self) -> bool:
         """Whether the goal is on the wrong side of the pivot, so the free hand may match."""
-        g = self._grips()
-        if g.pivot is None or self.goal is None:
+        frame = self.frame()
+        pivot = frame.grips.pivot
+        if pivot is None or frame.goal is None:
             return False
-        goal_x = self._body_pos[self._hold_xz[self.goal][0]]
-        return wrong_side(self._sides[g.pivot], goal_x, self._body_pos[g.pivot_xz[0]])
+        return wrong_side(self._sides[pivot], frame.goal[0], frame.pivot[0])
 
     def rooting(self, pivot: str | None = None) -> Rooting:
         """The planner's view from ``pivot`` (default: the current pivot, or the root
@@ -367,10 +398,34 @@ class Physics(mujoco.Physics):
         self._write_ctrl(action, self._ctrl)
 
     def _write_ctrl(self, action: np.ndarray, out: np.ndarray) -> None:
-        a = np.clip(action, -1.0, 1.0, out=self._action)
-        np.multiply(a, self._ctrl_gain, out=out)
-        out += self._ctrl_mid
-        out[self._unbounded] += self._qpos[self._unbounded_qpos]
+        # out = gain * clip(a, -1, 1) + mid (+ the angle, unbounded joints), on Python floats: for
+        # a handful of actuators a few numpy calls cost more than the arithmetic
+        gain, mid, unbounded = self._ctrl_lists
+        a = np.asarray(action)
+        if a.shape != out.shape:  # broadcast (or refuse) as numpy does
+            a = np.broadcast_to(a, out.shape)
+        ctrl = [g * (1.0 if x > 1.0 else -1.0 if x < -1.0 else x) + c
+                for x, g, c in zip(a.tolist(), gain, mid, strict=True)]
+        for k, angle in zip(unbounded, self._qpos.take(self._unbounded_qpos).tolist(), strict=True):
+            ctrl[k] += angle
+        out[:] = ctrl
+
+    def observation(self, last_hold: str) -> collections.OrderedDict:
+        """The task's observation (:data:`OBSERVATION_KEYS`): one new flat float64 array whose
+        parts are the keys' arrays; positions relative to the pivot's hold, the goal ``last_hold``
+        once the route is finished."""
+        frame = self.frame()
+        px, pz = frame.pivot
+        gx, gz = frame.goal if frame.goal is not None else self._hold_positions()[last_hold]
+        com, (cx, cz) = self._subtree_com, self._com_index
+        flat = np.empty(self._obs_size)
+        keys, parts = self._obs_parts
+        self._qpos.take(self._hinge_qpos, out=flat[parts[0]])
+        self._qvel.take(self._hinge_dof, out=flat[parts[1]])
+        flat[self._obs_positions:] = [*(v - pz if k & 1 else v - px for k, v in enumerate(frame.effectors)),
+                                      float(com[cx]) - px, float(com[cz]) - pz,
+                                      gx - px, gz - pz, *frame.grips.flags]
+        return collections.OrderedDict(zip(keys, [flat[part] for part in parts], strict=True))
 
     def ctrl_to_action(self, ctrl: np.ndarray) -> np.ndarray:
         """The normalised action closest to the actuator targets ``ctrl`` (clipped to [-1, 1])."""
@@ -381,45 +436,49 @@ class Physics(mujoco.Physics):
 
 class _Grips:
     """What the active grips determine, computed once per change of ``eq_active``: the pivot
-    and free effector, and flat indices of their positions and of every (hand, hold) pair."""
+    and free effector, their slots in the frame's effector list and the flat indices of the
+    held holds."""
 
     def __init__(self, active: dict[str, str], physics: Physics):
         effectors = physics.scene.effectors
+        slot = {e: k for k, e in enumerate(effectors)}
         self.active = active
-        self.flags = np.array([float(e in active) for e in effectors])
+        self.flags = [float(e in active) for e in effectors]
         self.pivot = next((e for e in effectors if e in active), None)
         self.free = next((e for e in effectors if e not in active), None)
-        site = {e: physics._effector_xz[2 * k: 2 * k + 2] for k, e in enumerate(effectors)}
-        # the pivot's hold in body_pos, or (nothing held) the root hand in site_xpos
-        self.pivot_xz = physics._hold_xz[active[self.pivot]] if self.pivot else site[physics.scene.agent.root]
-        self.free_xz = site[self.free] if self.free else None
-        pairs = list(active.items())
-        self.grip_site_xz = np.concatenate([site[e] for e, _ in pairs]) if pairs else None
-        self.grip_hold_xz = np.concatenate([physics._hold_xz[h] for _, h in pairs]) if pairs else None
-
+        self.free_slot = None if self.free is None else slot[self.free]
+        self.grip_slots = [(slot[e], h) for e, h in active.items()]
+        self.pivot_hold = None if self.pivot is None else active[self.pivot]
+        self.root_slot = slot[physics.scene.agent.root]
 
 
 class _Frame:
-    """One read of the positions a control step needs (:meth:`Physics.frame`), in a few numpy
-    calls; distances are Python floats."""
+    """One read of the positions a control step needs (:meth:`Physics.frame`): one ``take`` of
+    the sites, then Python floats (``effectors``: the flat ``x, z`` list in ``scene.effectors``
+    order; ``pivot`` and ``goal``: ``(x, z)``)."""
+
+    __slots__ = ("grips", "version", "goal_id", "effectors", "pivot", "goal", "goal_distance", "slip")
 
     def __init__(self, physics: Physics):
         g = self.grips = physics._grips()
         self.version = physics._version
-        sites, bodies = physics._site_xpos, physics._body_pos
-        self.effectors = sites[physics._effector_xz]
-        self.pivot = bodies[g.pivot_xz] if g.pivot is not None else sites[g.pivot_xz]
         goal = self.goal_id = physics.goal
-        self.goal = None if goal is None else bodies[physics._hold_xz[goal]]
-        if g.free is None or goal is None:
+        eff = self.effectors = physics._site_xpos.take(physics._effector_xz).tolist()
+        holds = physics._hold_positions()
+        k = 2 * g.root_slot
+        self.pivot = holds[g.pivot_hold] if g.pivot_hold is not None else (eff[k], eff[k + 1])
+        self.goal = None if goal is None else holds[goal]
+        if g.free_slot is None or goal is None:
             self.goal_distance = math.inf
         else:
-            dx, dz = (sites[g.free_xz] - self.goal).tolist()
+            dx, dz = eff[2 * g.free_slot] - self.goal[0], eff[2 * g.free_slot + 1] - self.goal[1]
             self.goal_distance = math.sqrt(dx * dx + dz * dz)
-        self.slip = 0.0
-        if g.active:
-            offset = (sites[g.grip_site_xz] - bodies[g.grip_hold_xz]).tolist()
-            self.slip = math.sqrt(max(offset[k] ** 2 + offset[k + 1] ** 2 for k in range(0, len(offset), 2)))
+        slip = 0.0
+        for e, hold in g.grip_slots:
+            hx, hz = holds[hold]
+            dx, dz = eff[2 * e] - hx, eff[2 * e + 1] - hz
+            slip = max(slip, dx * dx + dz * dz)
+        self.slip = math.sqrt(slip)
 
 
 class Climb(base.Task):
@@ -520,8 +579,9 @@ class Climb(base.Task):
         physics.set_action(action)
 
     def after_step(self, physics: Physics) -> None:
-        free = physics.free_effector()
-        if not self.finished and physics.goal_distance() < SLACK:
+        frame = physics.frame()
+        free = frame.grips.free
+        if not self.finished and frame.goal_distance < SLACK:
             physics.grab(free, physics.goal)
             self._progress += 1
             physics.goal = None if self.finished else self._route.sequence[self._progress]
@@ -533,29 +593,19 @@ class Climb(base.Task):
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Joint state, and positions relative to the pivot's hold (module docstring)."""
-        frame = physics.frame()
-        pivot, goal = frame.pivot, frame.goal
-        if goal is None:
-            goal = physics.hold_position(self._route.sequence[-1])
-        obs = collections.OrderedDict()
-        obs["joint_angles"] = physics.joint_angles()
-        obs["joint_velocities"] = physics.joint_velocities()
-        obs["effectors"] = (frame.effectors.reshape(-1, 2) - pivot).ravel()
-        obs["com"] = physics.center_of_mass() - pivot
-        obs["goal"] = goal - pivot
-        obs["grips"] = physics.grip_flags()
-        return obs
+        return physics.observation(self._route.sequence[-1])
 
     def get_reward(self, physics: Physics) -> float:
         if self.finished:
             return 1.0
-        reach = reach_tolerance(physics.goal_distance(), REWARD_MARGIN * physics.scene.agent.total_length)
+        reach = reach_tolerance(physics.frame().goal_distance, physics._reward_margin)
         return (self._progress + reach) / len(self._route.sequence)
 
     def get_termination(self, physics: Physics) -> float | None:
         if self.finished:
             return 1.0
-        if fallen(len(physics.active_holds()), physics.grip_slip(), FALL_DISTANCE):
+        frame = physics.frame()
+        if fallen(len(frame.grips.active), frame.slip, FALL_DISTANCE):
             return 0.0
         return None
 
@@ -604,6 +654,7 @@ class Environment(control.Environment):
         physics.goal = sequence[task._progress] if task._progress < len(sequence) else None
         mj.mj_forward(m, d)  # the derived fields (positions) of the restored state
         physics._version += 1
+        physics._holds = physics._grips_key = None
 
 
 REWARD_MATERIALS = {"self": "link", "effector": "hand", "target": "hold"}
