@@ -248,8 +248,8 @@ def _climb_policy(args: argparse.Namespace) -> int:
                               "is not available with --controller ppo")
     route = load_route(args.route)
     from stick_mj.climb import ClimbOutputs, format_summary
+    from stick_mj.policy_climb import climb_with_policy, load_route_policy
     from stick_mj.scene import SceneOptions
-    from tasks.policy_climb import climb_with_policy, load_route_policy
 
     policy = load_route_policy(args.policy, args.agent)
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
