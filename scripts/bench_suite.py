@@ -1,6 +1,7 @@
 """Environment speed of the task suite against its MuJoCo bound.
 
     nice -n 10 .venv/bin/python scripts/bench_suite.py [--tasks chain4/reach two_arm/reach] [--steps 10000]
+        [--phases]
 
 For each task a uniform random policy steps the environment (``env.step``, and ``env.reset``
 after every last step, as an RL loop sees it). Interleaved call by call, two bounds:
@@ -18,6 +19,11 @@ Every call is timed on its own and the figures are medians (and the fastest tent
 shared machine's preemptions move far less than a total; the env rate counts each step plus
 its share of the resets. env / bound is the share of MuJoCo's speed the environment keeps
 (target >= 80% of the same-state bound). One core.
+
+``--phases`` also splits a step into the calls ``control.Environment.step`` makes (the task's
+``before_step``, ``physics.step``, ``after_step``, ``get_reward``, ``get_observation``,
+``get_termination``), each timed on its own (medians), run the same way outside the
+environment: where the time beyond MuJoCo's goes.
 """
 
 from __future__ import annotations
@@ -73,11 +79,38 @@ def bench(domain: str, task: str, steps: int) -> dict[str, np.ndarray]:
     return {k: np.array(v) for k, v in out.items()}
 
 
+PHASES = ("before_step", "physics.step", "after_step", "get_reward", "get_observation", "get_termination")
+
+
+def phases(domain: str, task: str, steps: int) -> dict[str, float]:
+    """Median seconds of each call of a control step (``PHASES``), made in ``control.Environment.step``'s order."""
+    env = suite.load(domain, task, task_kwargs={"random": 0})
+    spec = env.action_spec()
+    actions = np.random.RandomState(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape)).astype(spec.dtype)
+    physics, climb = env.physics, env.task
+    n_sub_steps = round(env.control_timestep() / physics.timestep())
+    calls = (lambda a: climb.before_step(a, physics), lambda a: physics.step(n_sub_steps),
+             lambda a: climb.after_step(physics), lambda a: climb.get_reward(physics),
+             lambda a: climb.get_observation(physics), lambda a: climb.get_termination(physics))
+    times = np.empty((steps, len(calls)))
+    clock = time.perf_counter
+    env.reset()
+    for k, action in enumerate(actions):
+        for j, call in enumerate(calls):
+            start = clock()
+            result = call(action)
+            times[k, j] = clock() - start
+        if result is not None:  # the episode ended (a fall or the finish)
+            env.reset()
+    return dict(zip(PHASES, np.median(times, axis=0).tolist(), strict=True))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["chain4/reach", "two_arm/reach", "four_limb/reach",
                                                        "two_arm/standard_route"], help="domain/task pairs")
     parser.add_argument("--steps", type=int, default=10_000, help="random-policy steps per task")
+    parser.add_argument("--phases", action="store_true", help="also time each call of a step (medians, us)")
     args = parser.parse_args(argv)
     if args.steps < 1:
         print(f"bench_suite: error: --steps: {args.steps} must be positive", file=sys.stderr)
@@ -103,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
               f"{t['idle_nefc'].mean():>9.1f} {1e3 * np.median(t['reset']) if len(t['reset']) else 0:>8.2f}")
     print(f"(medians of {args.steps} calls each, timed one by one; bound: the same state's mj_steps; p10: the "
           f"fastest tenth; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    if args.phases:
+        print(f"\n{'task (us per call)':24} " + " ".join(f"{name:>15}" for name in PHASES))
+        for domain, task in pairs:
+            split = phases(domain, task, args.steps)
+            print(f"{domain + '/' + task:24} " + " ".join(f"{1e6 * split[name]:>15.1f}" for name in PHASES))
     return 0
 
 

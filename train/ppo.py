@@ -47,7 +47,7 @@ from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp
 from train import arguments
 
 CHECKPOINT_FORMAT = "stick_mj.ppo_checkpoint/1"
-LOG_FIELDS = ("iteration", "steps", "episodes", "success", "episode_reward", "episode_length", "value_loss",
+LOG_FIELDS = ("iteration", "steps", "episodes", "success", "holds", "episode_reward", "episode_length", "value_loss",
               "policy_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate", "seconds")
 
 
@@ -180,7 +180,8 @@ class Envs:
             if ts.last():
                 ended[i], discount[i], finished[i] = True, ts.discount, env.task.finished
                 final[i] = obs
-                done_episodes.append((bool(finished[i]), float(self.episode_reward[i]), int(self.episode_length[i])))
+                done_episodes.append((bool(finished[i]), float(self.episode_reward[i]), int(self.episode_length[i]),
+                                      env.task.progress))
                 self.episode_reward[i], self.episode_length[i] = 0.0, 0
                 obs = flatten(env.reset().observation, self.keys)
             self.obs[i] = obs
@@ -246,20 +247,22 @@ def write_log(path: Path, rows: list[dict]) -> None:
 
 
 def plot_curve(path: Path, rows: list[dict], title: str) -> None:
-    """Training success rate and episode reward against environment steps."""
+    """Success rate and episode reward of the episodes that ended in each iteration (iterations
+    in which none ended are left out) against environment steps."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = [r["steps"] for r in rows]
+    ended = [r for r in rows if int(r["episodes"]) > 0]
+    steps = [r["steps"] for r in ended]
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
-    ax.plot(steps, [r["success"] for r in rows], color="tab:blue", label="success (episodes ended in the iteration)")
+    ax.plot(steps, [r["success"] for r in ended], ".-", color="tab:blue")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("success rate", color="tab:blue")
     ax.set_ylim(-0.02, 1.02)
     twin = ax.twinx()
-    twin.plot(steps, [r["episode_reward"] for r in rows], color="tab:orange", alpha=0.7)
+    twin.plot(steps, [r["episode_reward"] for r in ended], ".-", color="tab:orange", alpha=0.7)
     twin.set_ylabel("episode reward", color="tab:orange")
     ax.set_title(title)
     fig.tight_layout()
@@ -388,6 +391,7 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
             rows.append({
                 "iteration": iteration, "steps": iteration * batch, "episodes": len(episodes),
                 "success": round(float(np.mean([e[0] for e in episodes])), 4) if episodes else float("nan"),
+                "holds": round(float(np.mean([e[3] for e in episodes])), 3) if episodes else float("nan"),
                 "episode_reward": round(float(np.mean([e[1] for e in episodes])), 4) if episodes else float("nan"),
                 "episode_length": round(float(np.mean([e[2] for e in episodes])), 1) if episodes else float("nan"),
                 "value_loss": round(value_loss.item(), 6), "policy_loss": round(policy_loss.item(), 6),
