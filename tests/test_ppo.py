@@ -123,3 +123,28 @@ def test_shipped_two_arm_policy_reaches_held_out_holds():
     finished = sum(run_episode(suite.load("two_arm", "reach", task_kwargs={"random": seed}), policy)[0]
                    for seed in range(10_000, 10_020))
     assert finished >= 19
+
+
+def test_shipped_route_policy_reaches_the_first_hold():
+    """assets/policies/ppo_two_arm_route.safetensors (docs/rl.md): on the standard route it grabs
+    the first hold ('o', at step 811 of held-out seed 10000), then stretches its weld past the
+    fall distance (step 888)."""
+    from stick_mj.policy import POLICIES_DIR
+
+    policy = LearnedPolicy.load(POLICIES_DIR / "ppo_two_arm_route.safetensors")
+    assert (policy.domain, policy.task) == ("two_arm", "standard_route")
+    env = suite.load("two_arm", "standard_route", task_kwargs={"random": 10_000, "time_limit": 20.0})
+    finished, steps = run_episode(env, policy)
+    assert not finished and env.task.progress == 1 and 811 <= steps < 1000
+
+
+def test_shipped_hand_grip_policy_reaches_held_out_holds():
+    """assets/policies/ppo_two_arm_reach_hand.safetensors (docs/rl.md): trained under the hand
+    grip, 44 of the 100 held-out episodes; 5 of the first 6 (all but 10003), one flip allowed."""
+    from stick_mj.policy import POLICIES_DIR
+
+    policy = LearnedPolicy.load(POLICIES_DIR / "ppo_two_arm_reach_hand.safetensors")
+    assert policy.info["args"]["grip"] == "hand" and policy.info["success"] == pytest.approx(0.44)
+    finished = [run_episode(suite.load("two_arm", "reach", task_kwargs={"random": seed, "grip": "hand"}), policy)[0]
+                for seed in range(10_000, 10_006)]
+    assert sum(finished) >= 4 and finished[0]
