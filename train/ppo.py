@@ -41,12 +41,13 @@ from torch import nn
 
 from stick_mj.atomic import atomic_path, write_text
 from stick_mj.exceptions import PolicyError, StickMjError, field_error
+from stick_mj.grips import GRIPS
 from tasks import suite
 from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp
 from train import arguments
 
 CHECKPOINT_FORMAT = "stick_mj.ppo_checkpoint/1"
-LOG_FIELDS = ("iteration", "steps", "episodes", "success", "episode_reward", "episode_length", "value_loss",
+LOG_FIELDS = ("iteration", "steps", "episodes", "success", "holds", "episode_reward", "episode_length", "value_loss",
               "policy_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate", "seconds")
 
 
@@ -59,6 +60,7 @@ class Args:
     total_steps: int = field(default=3_000_000, metadata={"help": "environment steps to train for"})
     max_minutes: float = field(default=0.0, metadata={"help": "stop after this much training time (0: no limit)"})
     time_limit: float = field(default=0.0, metadata={"help": "training episodes' time limit, s (0: the task's)"})
+    grip: str = field(default="weld", metadata={"help": "the task's grip: weld, pin or the honest hand"})
     num_envs: int = field(default=8, metadata={"help": "environments stepped in turn"})
     num_steps: int = field(default=256, metadata={"help": "steps per environment per iteration"})
     learning_rate: float = field(default=3e-4, metadata={"help": "Adam step size (annealed linearly to 0)"})
@@ -100,6 +102,8 @@ def check_args(args: Args) -> None:
     if (args.domain, args.task) not in suite.ALL_TASKS:
         names = ", ".join(map("/".join, suite.ALL_TASKS))
         raise bad("task", f"is not a task of domain {args.domain!r} (tasks: {names})")
+    if args.grip not in GRIPS:
+        raise bad("grip", f"must be one of {', '.join(GRIPS)}")
     for name in ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden",
                  "checkpoint_every", "eval_episodes", "threads"):
         if getattr(args, name) < 1:
@@ -147,8 +151,8 @@ class Envs:
 
     def __init__(self, args: Args):
         limit = {"time_limit": args.time_limit} if args.time_limit else {}
-        self.envs = [suite.load(args.domain, args.task,
-                                task_kwargs={"random": np.random.RandomState([args.seed, 1, i]), **limit})
+        self.envs = [suite.load(args.domain, args.task, task_kwargs={
+                         "random": np.random.RandomState([args.seed, 1, i]), "grip": args.grip, **limit})
                      for i in range(args.num_envs)]
         self.keys = tuple(self.envs[0].observation_spec())
         self.obs = np.stack([flatten(env.reset().observation, self.keys) for env in self.envs])
@@ -176,7 +180,8 @@ class Envs:
             if ts.last():
                 ended[i], discount[i], finished[i] = True, ts.discount, env.task.finished
                 final[i] = obs
-                done_episodes.append((bool(finished[i]), float(self.episode_reward[i]), int(self.episode_length[i])))
+                done_episodes.append((bool(finished[i]), float(self.episode_reward[i]), int(self.episode_length[i]),
+                                      env.task.progress))
                 self.episode_reward[i], self.episode_length[i] = 0.0, 0
                 obs = flatten(env.reset().observation, self.keys)
             self.obs[i] = obs
@@ -204,7 +209,7 @@ def evaluate(policy: LearnedPolicy, args: Args, episodes: int) -> float:
     acting with the mean action."""
     finished = 0
     for k in range(episodes):
-        env = suite.load(args.domain, args.task, task_kwargs={"random": args.eval_seed + k})
+        env = suite.load(args.domain, args.task, task_kwargs={"random": args.eval_seed + k, "grip": args.grip})
         time_step = env.reset()
         while not time_step.last():
             time_step = env.step(policy(time_step))
@@ -242,20 +247,22 @@ def write_log(path: Path, rows: list[dict]) -> None:
 
 
 def plot_curve(path: Path, rows: list[dict], title: str) -> None:
-    """Training success rate and episode reward against environment steps."""
+    """Success rate and episode reward of the episodes that ended in each iteration (iterations
+    in which none ended are left out) against environment steps."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = [r["steps"] for r in rows]
+    ended = [r for r in rows if int(r["episodes"]) > 0]
+    steps = [r["steps"] for r in ended]
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
-    ax.plot(steps, [r["success"] for r in rows], color="tab:blue", label="success (episodes ended in the iteration)")
+    ax.plot(steps, [r["success"] for r in ended], ".-", color="tab:blue")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("success rate", color="tab:blue")
     ax.set_ylim(-0.02, 1.02)
     twin = ax.twinx()
-    twin.plot(steps, [r["episode_reward"] for r in rows], color="tab:orange", alpha=0.7)
+    twin.plot(steps, [r["episode_reward"] for r in ended], ".-", color="tab:orange", alpha=0.7)
     twin.set_ylabel("episode reward", color="tab:orange")
     ax.set_title(title)
     fig.tight_layout()
@@ -384,6 +391,7 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
             rows.append({
                 "iteration": iteration, "steps": iteration * batch, "episodes": len(episodes),
                 "success": round(float(np.mean([e[0] for e in episodes])), 4) if episodes else float("nan"),
+                "holds": round(float(np.mean([e[3] for e in episodes])), 3) if episodes else float("nan"),
                 "episode_reward": round(float(np.mean([e[1] for e in episodes])), 4) if episodes else float("nan"),
                 "episode_length": round(float(np.mean([e[2] for e in episodes])), 1) if episodes else float("nan"),
                 "value_loss": round(value_loss.item(), 6), "policy_loss": round(policy_loss.item(), 6),
