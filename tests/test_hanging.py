@@ -82,3 +82,16 @@ def test_a_hanging_reach_under_a_hand_grip_is_honest_and_an_impossible_move_is_r
     # the same climber on the kinematic body: the same first move, the same refusal
     kinematic = climb(agent, load_route("short"), "hang", backend="kinematic", max_ticks=2000)
     assert kinematic["holds_reached"] >= 1 and kinematic["reason"].startswith("stuck: no hanging pose")
+
+
+@pytest.mark.slow
+def test_the_hanging_climber_climbs_the_staircase_under_the_hand_grip():
+    """Every move of the staircase is one the reach analysis allows: 9/9 holds, nothing breaks,
+    nothing falls, the moment on the holds within the grip's limit."""
+    agent = two_arm()
+    summary = climb(agent, load_route("staircase"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=4000)
+    limits = default_limits(agent)
+    assert summary["reached_finish"], summary.get("reason")
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
+    assert summary["peak_grip_moment"] <= limits.torque + 1e-6
+    assert summary["peak_grip_force"] < 1.2 * limits.force  # spikes when a hold is let go: docs/physics.md
