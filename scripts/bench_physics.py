@@ -3,8 +3,9 @@
     .venv/bin/python scripts/bench_physics.py                  # two_arm cem and nprs-gd, chain4 nprs-gd; seed 0
     .venv/bin/python scripts/bench_physics.py --cases two_arm:nprs-gd --repeat 3
     .venv/bin/python scripts/bench_physics.py --grip hand --headless   # the honest grip's loop, no video
+    .venv/bin/python scripts/bench_physics.py --cases two_arm:hang --route staircase --grip hand --headless
 
-For each case it climbs the standard route twice: headless, and with the MP4 video
+For each case it climbs the route (default: standard) twice: headless, and with the MP4 video
 (640x480, 30 fps, track camera). It prints simulated time, wall time, the real-time factor
 ``sim / wall`` and the same factor from the process's own CPU time (``sim / cpu``: less
 sensitive to other load on a shared machine; the video's encoder runs in a separate ffmpeg
@@ -50,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--grip", default="weld", choices=["weld", "pin", "hand"], help="grip kind (default limits)")
     ap.add_argument("--headless", action="store_true", help="skip the video runs")
+    ap.add_argument("--route", default="standard", help="the route climbed (built-in name or file)")
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared: figures are noisy under load)")
     print("| case | mode | ticks | sim s | wall s | sim/wall | sim/cpu | ms/tick (wall) | frames |")
@@ -58,10 +60,10 @@ def main(argv: list[str] | None = None) -> int:
         agent, controller = case.split(":", 1)
         run(agent, controller, not args.headless, "short", args.grip)  # warm-up: imports, weights, GL context
         for video in (False,) if args.headless else (False, True):
-            best = min((run(agent, controller, video, grip=args.grip) for _ in range(args.repeat)),
+            best = min((run(agent, controller, video, args.route, args.grip) for _ in range(args.repeat)),
                        key=lambda r: r["wall"])
             mode = "video 640x480@30" if video else "headless"
-            print(f"| {agent} {controller} {args.grip} | {mode} | {best['ticks']} | {best['sim']:.1f} | "
+            print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | {best['ticks']} | {best['sim']:.1f} | "
                   f"{best['wall']:.2f} | "
                   f"{best['sim'] / best['wall']:.1f}x | {best['sim'] / best['cpu']:.1f}x | "
                   f"{1e3 * best['wall'] / best['ticks']:.2f} | {best['frames']} |"
