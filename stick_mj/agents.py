@@ -76,13 +76,38 @@ class Chain:
 
 
 @dataclass(frozen=True)
+class AngleLimit:
+    """A range on the relative angle ``theta_b - theta_a`` of two links (absolute angles in
+    the canonical rooting), for joints the tree has no hinge of their own for (a shoulder
+    measured against the torso when the arm hangs off the other arm)."""
+
+    name: str
+    a: tuple[str, int]
+    """``(chain name, link index)`` of the reference link."""
+    b: tuple[str, int]
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
 class Agent:
-    """A tree of NR chains with named end effectors."""
+    """A tree of NR chains with named end effectors.
+
+    ``feet`` are effectors that *stand* on holds (MuJoCo contacts: they push and rub, never
+    pull); the others grip. ``angle_limits`` bound relative link angles (hips, shoulders).
+    """
 
     name: str
     chains: tuple[Chain, ...]
     control_dt: float = DEFAULT_CONTROL_DT
     hand_mass: float = DEFAULT_HAND_MASS
+    feet: tuple[str, ...] = ()
+    angle_limits: tuple[AngleLimit, ...] = ()
+
+    @property
+    def hands(self) -> tuple[str, ...]:
+        """The effectors that grip (every effector but the feet)."""
+        return tuple(e for e in self.effectors if e not in self.feet)
 
     @property
     def root(self) -> str:
@@ -123,6 +148,12 @@ class Agent:
         def bound(x: float) -> float | None:
             return None if math.isinf(x) else x
 
+        optional = {}
+        if self.feet:
+            optional["feet"] = list(self.feet)
+        if self.angle_limits:
+            optional["angle_limits"] = [{"name": a.name, "a": list(a.a), "b": list(a.b), "range": [a.lo, a.hi]}
+                                        for a in self.angle_limits]
         return {
             "name": self.name,
             "control_dt": self.control_dt,
@@ -139,6 +170,7 @@ class Agent:
                 }
                 for c in self.chains
             ],
+            **optional,
         }
 
 
@@ -210,6 +242,8 @@ def make_agent(
     control_dt: float = DEFAULT_CONTROL_DT,
     hand_mass: float = DEFAULT_HAND_MASS,
     source: str = "<agent>",
+    feet: tuple[str, ...] | list[str] = (),
+    angle_limits: tuple[AngleLimit, ...] | list[AngleLimit] = (),
 ) -> Agent:
     """Build and validate an agent: the chains must form a tree listed root first."""
     if not chains:
@@ -240,7 +274,29 @@ def make_agent(
     agent = Agent(name, tuple(chains), control_dt, hand_mass)
     if len(agent.effectors) < 1:
         raise field_error(AgentError, source, "chains", [c.name for c in chains], "the agent has no end effector")
-    return agent
+    if not isinstance(feet, (list, tuple)):
+        raise field_error(AgentError, source, "feet", feet, "must be a list of effector names")
+    for i, foot in enumerate(feet):
+        if foot not in agent.effectors or foot == agent.root:
+            raise field_error(AgentError, source, f"feet[{i}]", foot,
+                              f"must be an effector other than the root {agent.root} (effectors: "
+                              f"{', '.join(agent.effectors)})")
+    if len(set(feet)) != len(feet):
+        raise field_error(AgentError, source, "feet", list(feet), "duplicate foot")
+    links = {c.name: c.n for c in chains}
+    for i, limit in enumerate(angle_limits):
+        for side in ("a", "b"):
+            chain, link = getattr(limit, side)
+            if chain not in links or not (isinstance(link, int) and 0 <= link < links[chain]):
+                raise field_error(AgentError, source, f"angle_limits[{i}].{side}", [chain, link],
+                                  "must be [chain name, link index] of a link of the agent")
+        for key in ("lo", "hi"):
+            check_number(getattr(limit, key), AgentError, source, f"angle_limits[{i}].range", -ANGLE_LIMIT,
+                         ANGLE_LIMIT, "rad")
+        if not limit.lo < limit.hi:
+            raise field_error(AgentError, source, f"angle_limits[{i}].range", [limit.lo, limit.hi],
+                              "lo must be below hi")
+    return Agent(name, tuple(chains), control_dt, hand_mass, tuple(feet), tuple(angle_limits))
 
 
 # --- presets -------------------------------------------------------------------------------
@@ -307,7 +363,55 @@ def four_limb() -> Agent:
     )
 
 
-PRESETS = {"chain4": chain4, "two_arm": two_arm, "four_limb": four_limb}
+HUMANOID_HEIGHT = 1.0
+"""Default standing height of the humanoid, m: its arm (shoulder to grip, 0.386 H) is then the
+0.4 m arm of two_arm and chain4, so it climbs routes drawn for them."""
+_DEG = math.pi / 180.0
+
+
+def humanoid(height: float = HUMANOID_HEIGHT) -> Agent:
+    """A human-like stick figure in the wall plane, seen from behind (docs/humanoid.md).
+
+    Segment lengths are Winter's (Biomechanics and Motor Control of Human Movement, 2009,
+    Table 4.1) fractions of the height ``H``: upper arm 0.186 H, forearm to the middle of the
+    grip 0.146 H + 0.054 H, trunk (shoulder to hip) 0.288 H, thigh 0.245 H, shank to the sole
+    0.246 H + 0.039 H. The arms meet at the neck (the shoulder point of a 2D figure), the
+    legs at the hip. Mass: 2 kg per metre of link as every preset (4.2 kg at H = 1 m, so the
+    scene's actuators fit), split by Winter's segment fractions (each arm 0.05, trunk and
+    head 0.578, each leg 0.161). Joint ranges (in the wall plane): elbows flex 0-150 degrees
+    with the elbow below the hand-shoulder line, knees 0-150 degrees pointing out (a
+    climber's turned-out "frog" knee), shoulders abduct -10..190 degrees from the arm hanging
+    down, hips abduct -20..110 degrees (turned out), all as angles between links.
+    """
+    h = check_number(height, AgentError, "humanoid", "height", 0.2, 5.0, "m")
+    forearm, upper, trunk, thigh, shank = 0.2 * h, 0.186 * h, 0.288 * h, 0.245 * h, 0.285 * h
+    links = 2 * (forearm + upper) + trunk + 2 * (thigh + shank)
+    mass = LINEAR_DENSITY * links
+    elbow, knee = (0.0, 150 * _DEG), (0.0, 150 * _DEG)
+    chains = [
+        make_chain("left_arm", "left_hand", "neck", [forearm, upper], ranges=[UNBOUNDED, elbow],
+                   masses=[0.022 * mass, 0.028 * mass]),
+        make_chain("right_arm", "neck", "right_hand", [upper, forearm], ranges=[UNBOUNDED, elbow],
+                   masses=[0.028 * mass, 0.022 * mass]),
+        make_chain("torso", "neck", "hip", [trunk], masses=[0.578 * mass]),
+        make_chain("left_leg", "hip", "left_foot", [thigh, shank], ranges=[UNBOUNDED, knee],
+                   masses=[0.100 * mass, 0.061 * mass]),
+        make_chain("right_leg", "hip", "right_foot", [thigh, shank], ranges=[UNBOUNDED, (-knee[1], 0.0)],
+                   masses=[0.100 * mass, 0.061 * mass]),
+    ]
+    # relative angles theta_b - theta_a in the canonical rooting (links as declared above): the
+    # left upper arm runs elbow -> neck and the trunk neck -> hip, so the left shoulder's
+    # abduction a is theta_trunk - theta_upper + pi; the right one's is theta_upper - theta_trunk
+    limits = [
+        AngleLimit("left_shoulder", ("left_arm", 1), ("torso", 0), -190 * _DEG, 10 * _DEG),
+        AngleLimit("right_shoulder", ("torso", 0), ("right_arm", 0), -10 * _DEG, 190 * _DEG),
+        AngleLimit("left_hip", ("torso", 0), ("left_leg", 0), -110 * _DEG, 20 * _DEG),
+        AngleLimit("right_hip", ("torso", 0), ("right_leg", 0), -20 * _DEG, 110 * _DEG),
+    ]
+    return make_agent("humanoid", chains, feet=("left_foot", "right_foot"), angle_limits=limits)
+
+
+PRESETS = {"chain4": chain4, "two_arm": two_arm, "four_limb": four_limb, "humanoid": humanoid}
 
 
 def load_agent(name_or_path: str | Path) -> Agent:
@@ -360,6 +464,22 @@ def agent_from_dict(data: object, source: str = "<agent>") -> Agent:
                        c.get("masses"), source)
         )
     name = data.get("name", Path(source).stem)
+    limits_data = data.get("angle_limits", [])
+    if not isinstance(limits_data, list):
+        raise field_error(AgentError, source, "angle_limits", limits_data, "must be a list")
+    limits = []
+    for i, a in enumerate(limits_data):
+        where = f"angle_limits[{i}]"
+        if not isinstance(a, dict):
+            raise field_error(AgentError, source, where, a, "must be an object {name, a, b, range}")
+        check_name(a.get("name"), AgentError, source, f"{where}.name")
+        for key in ("a", "b", "range"):
+            if not isinstance(a.get(key), list) or len(a[key]) != 2:
+                raise field_error(AgentError, source, f"{where}.{key}", a.get(key), "must be a list of two")
+        lo, hi = (check_number(x, AgentError, source, f"{where}.range", -ANGLE_LIMIT, ANGLE_LIMIT, "rad")
+                  for x in a["range"])
+        limits.append(AngleLimit(a["name"], tuple(a["a"]), tuple(a["b"]), lo, hi))
     return make_agent(
-        name, chains, data.get("control_dt", DEFAULT_CONTROL_DT), data.get("hand_mass", DEFAULT_HAND_MASS), source
+        name, chains, data.get("control_dt", DEFAULT_CONTROL_DT), data.get("hand_mass", DEFAULT_HAND_MASS), source,
+        data.get("feet", ()), limits,
     )

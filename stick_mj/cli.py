@@ -64,10 +64,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
+AGENT_HELP = "preset (chain4, two_arm, four_limb, humanoid, chain:N) or agent JSON file"
+
+
 def add_model(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model", help="write the MuJoCo scene (MJCF) for an agent on a route, with the start "
                                      "pose as keyframe 'start' and the start grip active")
-    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--agent", default="two_arm", help=AGENT_HELP)
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="MJCF file to write")
     add_grip_options(p, noise=False)
@@ -169,7 +172,7 @@ def run_check(args: argparse.Namespace) -> int:
 
 def add_climb(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("climb", help="climb a route (the main job): physics by default, with summary, video, rerun")
-    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--agent", default="two_arm", help=AGENT_HELP)
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--controller", default=None,
                    help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd "
@@ -204,6 +207,7 @@ def run_climb(args: argparse.Namespace) -> int:
     agent = load_agent(args.agent)
     route = load_route(args.route)
     from stick_mj.climb import ClimbOutputs, climb, format_summary  # after validation: errors come fast
+    from stick_mj.exceptions import PlannerError, field_error
     from stick_mj.physics import PhysicsOptions
     from stick_mj.scene import SceneOptions
 
@@ -211,6 +215,20 @@ def run_climb(args: argparse.Namespace) -> int:
     physics_options = PhysicsOptions(motor_noise=args.motor_noise)
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
     video_options.check()
+    if agent.feet or route.stances:  # several limbs on holds at once: the stance climber
+        from stick_mj.stance_climb import run_stance_climb
+
+        for flag in ("rerun", "plan"):
+            if getattr(args, flag) is not None:
+                raise field_error(PlannerError, f"--{flag}", flag, str(getattr(args, flag)),
+                                  f"not available for the stance climber of {agent.name}")
+        route.check_agent(agent)
+        summary = run_stance_climb(agent, route, args.controller or "nprs-gd", args.backend, args.seed,
+                                   args.max_ticks, args.summary, args.video, video_options, scene_options,
+                                   args.motor_noise)
+        if not args.quiet:
+            print(format_summary(summary))
+        return 0 if summary["reached_finish"] else 1
     outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
                            video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
@@ -228,7 +246,7 @@ def add_view(sub: argparse._SubParsersAction) -> None:
                        description="The climb of `stick-mj climb` live in MuJoCo's viewer (MUJOCO_GL=glfw, "
                                    "a display; without one, use `stick-mj climb --video FILE`). Keys:\n"
                                    + keys_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--agent", default="two_arm", help=AGENT_HELP)
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--controller", default=None,
                    help="cem, gd, relax-gd, nprs-gd, csrs-gd (default: cem for an agent of two chains, nprs-gd "

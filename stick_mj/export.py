@@ -3,6 +3,8 @@
 :meth:`Scene.to_xml` alone gives a model whose grips are all inactive, so in MuJoCo's
 ``simulate`` the agent free-falls. :func:`start_mjcf` adds what the climb's start has:
 
+- for a figure with feet (the humanoid), the contacts of the footholds it stands on (their
+  ledges' ``conaffinity``), the start placed by the stance climber;
 - the start grip *active* (``active="true"``), with the relative pose it has in the start
   pose: a weld's ``relpose`` (hold frame in the hand frame, as
   :meth:`~stick_mj.scene.Scene.grab` writes it), or a pin's two anchors as the effector and
@@ -34,13 +36,24 @@ def _numbers(values) -> str:
 
 def start_mjcf(agent: Agent, route: Route, options: SceneOptions | None = None) -> str:
     """The scene's MJCF with the start grip active and the start pose as keyframe ``start``."""
-    from stick_mj.climb import make_follower
-    from stick_mj.physics import PhysicsBackend
+    if agent.feet or route.stances:  # several limbs on holds: the stance climber's start
+        from stick_mj.stance_climb import PhysicsStanceBody, StanceFollower
+        from stick_mj.stances import StancePoser
 
-    backend = PhysicsBackend(agent, route, options)
-    make_follower(backend, route, "nprs-gd", seed=0)  # places the agent at the start: pose, grip, targets
+        backend = PhysicsStanceBody(agent, route, StancePoser(agent), options)
+        StanceFollower(backend, route, "nprs-gd", seed=0)  # places the figure: pose, grips, footholds, targets
+    else:
+        from stick_mj.climb import make_follower
+        from stick_mj.physics import PhysicsBackend
+
+        backend = PhysicsBackend(agent, route, options)
+        make_follower(backend, route, "nprs-gd", seed=0)  # places the agent at the start: pose, grip, targets
     scene, model, data = backend.scene, backend.model, backend.data
     root = ElementTree.fromstring(scene.to_xml())
+    for element in root.iter("geom"):  # the footholds the start stance stands on touch their feet
+        name = element.get("name", "")
+        if name.startswith("foothold/"):
+            element.set("conaffinity", str(int(model.geom_conaffinity[model.geom(name).id])))
     for element in root.find("equality"):
         i = model.equality(element.get("name")).id
         if not data.eq_active[i]:

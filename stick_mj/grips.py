@@ -93,6 +93,8 @@ def default_limits(agent: Agent) -> GripLimits:
     """The human-derived limits of the module docstring, for ``agent``'s size and weight."""
     force = HOLD_FORCE_BODY_WEIGHTS * body_weight(agent)
     limb = agent.total_length / len(agent.effectors)
+    if agent.feet:  # a figure with legs: the hand's limb is its arm, the chain that ends at the hand
+        limb = float(np.mean([sum(c.lengths) for c in agent.chains for h in agent.hands if h in (c.start, c.end)]))
     width = HUMAN_HAND_WIDTH * limb / HUMAN_ARM_LENGTH
     return GripLimits(torque=force * width / 2, force=force)
 

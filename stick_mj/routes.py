@@ -7,8 +7,13 @@ A route is JSON::
      "start": {"left_hand": "start"},                           # effector -> hold at t = 0
      "sequence": ["h0", "c1", ...]}                             # holds to reach, last = finish
 
-Positions are in the wall plane (x right, z up). Keys other than these four are kept in
-:attr:`Route.extra` for later features (e.g. stances of multi-limb agents).
+Positions are in the wall plane (x right, z up). Agents with several limbs on holds at once
+(the humanoid) climb an optional ``stances`` list instead: each stance is an object
+``effector -> hold id or null`` (null or left out: free), and each differs from the one
+before it (the first from ``start``) in exactly one effector, since one limb moves at a
+time. A route with ``stances`` may leave out ``sequence`` (it is then the holds the moves
+go to); with both, two-effector agents climb the ``sequence`` and the humanoid the stances.
+Other keys are kept in :attr:`Route.extra`.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ class Route:
     sequence: tuple[str, ...]
     extra: dict = field(default_factory=dict)
     source: str = "<route>"
+    stances: tuple[dict[str, str], ...] = ()
+    """The stances to climb through (held effectors only), after ``start``; () for a sequence route."""
 
     def position(self, hold: str) -> tuple[float, float]:
         return self.holds[hold]
@@ -43,15 +50,18 @@ class Route:
             "holds": {k: list(v) for k, v in self.holds.items()},
             "start": dict(self.start),
             "sequence": list(self.sequence),
+            **({"stances": [dict(st) for st in self.stances]} if self.stances else {}),
             **self.extra,
         }
 
     def check_agent(self, agent: Agent) -> None:
         """Raise :class:`RouteError` if the route names an effector the agent does not have."""
-        for effector in self.start:
+        named = [(f"start.{e}", e) for e in self.start]
+        named += [(f"stances[{i}].{e}", e) for i, st in enumerate(self.stances) for e in st]
+        for where, effector in named:
             if effector not in agent.effectors:
                 raise field_error(
-                    RouteError, self.source, f"start.{effector}", effector,
+                    RouteError, self.source, where, effector,
                     f"agent {agent.name} has no such effector (it has {', '.join(agent.effectors)})",
                 )
 
@@ -94,7 +104,7 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
     """Validate a decoded route; every error names the source, the field and the value."""
     if not isinstance(data, dict):
         raise field_error(RouteError, source, "(top level)", type(data).__name__, "must be a JSON object")
-    for key in ("name", "holds", "start", "sequence"):
+    for key in ("name", "holds", "start") + (() if "stances" in data else ("sequence",)):
         if key not in data:
             raise field_error(RouteError, source, key, None, "is required")
     name = check_name(data["name"], RouteError, source, "name")
@@ -128,7 +138,12 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
             raise field_error(RouteError, source, f"start.{effector}", hold_id, "unknown hold id")
         start[effector] = hold_id
 
-    sequence_data = data["sequence"]
+    stances = _check_stances(data.get("stances"), start, holds, source)
+    if "sequence" not in data:
+        sequence_data = [hold for prev, st in zip((start, *stances), stances, strict=False)
+                         for e, hold in st.items() if prev.get(e) != hold]
+    else:
+        sequence_data = data["sequence"]
     if not isinstance(sequence_data, list) or not sequence_data:
         raise field_error(RouteError, source, "sequence", sequence_data, "must be a non-empty list of hold ids")
     if len(sequence_data) > MAX_SEQUENCE:
@@ -138,5 +153,45 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
         if not isinstance(hold_id, str) or hold_id not in holds:
             raise field_error(RouteError, source, f"sequence[{i}]", hold_id, "unknown hold id")
 
-    extra = {k: v for k, v in data.items() if k not in ("name", "holds", "start", "sequence")}
-    return Route(name, holds, start, tuple(sequence_data), extra, source)
+    extra = {k: v for k, v in data.items() if k not in ("name", "holds", "start", "sequence", "stances")}
+    return Route(name, holds, start, tuple(sequence_data), extra, source, stances)
+
+
+def stance_change(before: dict[str, str], after: dict[str, str]) -> list[str]:
+    """The effectors whose hold differs between two stances (a move changes exactly one)."""
+    return [e for e in sorted(set(before) | set(after)) if before.get(e) != after.get(e)]
+
+
+def _check_stances(data: object, start: dict[str, str], holds: dict, source: str) -> tuple[dict[str, str], ...]:
+    """Validate the optional ``stances`` list; every stance keeps only its held effectors."""
+    if data is None:
+        return ()
+    if not isinstance(data, list) or not data:
+        raise field_error(RouteError, source, "stances", data, "must be a non-empty list of stance objects")
+    if len(data) > MAX_SEQUENCE:
+        raise field_error(RouteError, source, "stances", f"{len(data)} stances",
+                          f"a route has at most {MAX_SEQUENCE}")
+    out: list[dict[str, str]] = []
+    before = start
+    for i, st in enumerate(data):
+        where = f"stances[{i}]"
+        if not isinstance(st, dict):
+            raise field_error(RouteError, source, where, st, "must be an object of effector: hold id or null")
+        stance: dict[str, str] = {}
+        for effector, hold_id in st.items():
+            check_name(effector, RouteError, source, f"{where} (effector)")
+            if hold_id is None:
+                continue
+            if not isinstance(hold_id, str) or hold_id not in holds:
+                raise field_error(RouteError, source, f"{where}.{effector}", hold_id, "unknown hold id (or null: free)")
+            stance[effector] = hold_id
+        if not stance:
+            raise field_error(RouteError, source, where, st, "a stance must hold at least one hold")
+        changed = stance_change(before, stance)
+        if len(changed) != 1:
+            raise field_error(RouteError, source, where, st,
+                              f"must differ from the stance before it in exactly one effector (one limb moves at "
+                              f"a time), not {len(changed)}: {', '.join(changed) or 'none'}")
+        out.append(stance)
+        before = stance
+    return tuple(out)

@@ -92,6 +92,13 @@ GRIP_TIMECONST = 0.005
 """Grip constraint time constant, s: stiffer than MuJoCo's 0.02 so a swinging body stays on
 the hold (it must stay above 2 timesteps for stability)."""
 GRIP_SOLIMP = [0.95, 0.99, 0.001, 0.5, 2.0]
+FOOT_FRICTION = 1.0
+"""Sliding friction of a foot on a hold (rubber on resin is about 1)."""
+LEDGE_HALF_WIDTH = 0.04
+LEDGE_HALF_HEIGHT = 0.008
+FOOT_OFFSET = HOLD_RADIUS + HAND_RADIUS
+"""A foot standing on a hold's ledge (its top at the peg's top) has its effector this far above
+the hold's centre, m."""
 ROOT_JOINTS = ("root/x", "root/z", "root/rot")
 
 
@@ -205,6 +212,8 @@ class Scene:
         self._hand_body = {e: m.body(f"hand/{e}").id for e in self.effectors}
         self._hold_body = {h: m.body(f"hold/{h}").id for h in self.holds}
         self.node_site = {node: m.site(node).id for node in agent.nodes}
+        self._foot_geom = {f: m.geom(f"hand/{f}").id for f in agent.feet}
+        self._hold_geom = {h: m.geom(f"foothold/{h}").id for h in self.holds} if agent.feet else {}
         self.grip_limits: GripLimits | None = None
         """The limits of a ``pin`` or ``hand`` grip (None for ``weld``: unlimited)."""
         if options.grip in LIMITED_GRIPS:
@@ -289,6 +298,39 @@ class Scene:
         (they live in the model, so a reset of the data alone keeps them)."""
         for effector in self.effectors:
             self.release(data, effector, model)
+
+    def stand_point(self, hold: str) -> np.ndarray:
+        """Where a foot standing on ``hold`` has its effector: on top of the peg, m."""
+        return self.hold_position(hold) + np.array([0.0, FOOT_OFFSET])
+
+    def set_foothold(self, model: mujoco.MjModel, foot: str, hold: str, on: bool) -> None:
+        """Let ``foot`` touch ``hold`` (or not): contact is on only for the holds a foot stands on
+        or steps onto; elsewhere a foot passes holds out of the wall plane, as a climber's does."""
+        bit = int(model.geom_contype[self._foot_geom[foot]])
+        geom, body = self._hold_geom[hold], self._hold_body[hold]
+        if on:  # the body's bits are the broadphase's (compiled as the OR of its geoms')
+            model.geom_conaffinity[geom] |= bit
+        else:
+            model.geom_conaffinity[geom] &= ~bit
+        model.body_conaffinity[body] = model.geom_conaffinity[geom]
+
+    def clear_footholds(self, model: mujoco.MjModel) -> None:
+        """No foot touches any hold (the model's contact bits, kept across data resets)."""
+        for hold, geom in self._hold_geom.items():
+            model.geom_conaffinity[geom] = 0
+            model.body_conaffinity[self._hold_body[hold]] = 0
+
+    def foot_force(self, model: mujoco.MjModel, data: mujoco.MjData, foot: str) -> float:
+        """Total normal force of ``foot``'s contacts now, N."""
+        geom = self._foot_geom[foot]
+        total = 0.0
+        wrench = np.zeros(6)
+        for i in range(data.ncon):
+            c = data.contact[i]
+            if geom in (c.geom1, c.geom2):
+                mujoco.mj_contactForce(model, data, i, wrench)
+                total += float(wrench[0])
+        return total
 
     def active_grips(self, data: mujoco.MjData) -> dict[str, str]:
         """``{effector: hold}`` for every active grip."""
@@ -496,11 +538,14 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
         body.mass = agent.hand_mass
         body.ipos = [0, 0, 0]
         body.inertia = [0.4 * agent.hand_mass * HAND_RADIUS**2] * 3
+        # a foot stands on its holds by contact (Scene.step_on): its own contype bit, no affinity
         body.add_geom(name=f"hand/{effector}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[HAND_RADIUS, 0, 0],
-                      material="hand", contype=0, conaffinity=0)
+                      material="hand", contype=foot_bit.get(effector, 0), conaffinity=0,
+                      friction=[FOOT_FRICTION, 0.005, 0.0001])
         body.add_site(name=effector, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1], group=3)
         return body
 
+    foot_bit = {foot: 2 << k for k, foot in enumerate(agent.feet)}
     # body 1: the root hand on the planar root
     root = hand(spec.worldbody, agent.root, [0, AGENT_Y, 0])
     for name, axis in (("root/x", [1, 0, 0]), ("root/z", [0, 0, 1])):
@@ -560,6 +605,17 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
             data = np.zeros(len(eq.data))
             data[10] = 1.0  # weld torquescale: full torque
             eq.data = data
+    for limit in agent.angle_limits:  # theta_b - theta_a: the hinges above b minus those above a
+        coefs: dict[str, float] = {}
+        for side, sign in (("a", -1.0), ("b", 1.0)):
+            chain, link = getattr(limit, side)
+            for joint in angle_joints[f"{chain}/link{link}"]:
+                coefs[joint] = coefs.get(joint, 0.0) + sign
+        tendon = spec.add_tendon(name=f"limit/{limit.name}", limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                                 range=[limit.lo, limit.hi])
+        for joint, coef in coefs.items():
+            if coef:
+                tendon.wrap_joint(joint, coef)
     if options.grip == "hand":
         for e in agent.effectors:  # frictionloss is set while the hand holds (Scene.grab)
             tendon = spec.add_tendon(name=f"grip/{e}/moment", frictionloss=0.0)
@@ -646,6 +702,11 @@ def _add_wall_and_holds(spec: mujoco.MjSpec, agent: Agent, route: Route, options
                       fromto=[0, -0.3 * HOLD_RADIUS, 0, 0, -AGENT_Y, 0], size=[HOLD_RADIUS, 0, 0],
                       material="hold", contype=0, conaffinity=0)
         body.add_site(name=f"hold/{h}", size=[0.5 * HOLD_RADIUS, 0, 0], rgba=[0.2, 0.9, 0.3, 1], group=3)
+        if agent.feet:  # a flat ledge on top of the peg to stand on (Scene.set_foothold switches its contacts)
+            body.add_geom(name=f"foothold/{h}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                          pos=[0, 0.5 * (-AGENT_Y - 0.3 * HOLD_RADIUS), HOLD_RADIUS - LEDGE_HALF_HEIGHT],
+                          size=[LEDGE_HALF_WIDTH, 0.5 * (-AGENT_Y + 0.3 * HOLD_RADIUS), LEDGE_HALF_HEIGHT],
+                          material="hold", contype=0, conaffinity=0)
 
     # the route camera frames every hold with margin, looking +y at the wall
     fovy = 45.0

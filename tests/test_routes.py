@@ -74,8 +74,8 @@ def test_effector_the_agent_lacks():
 
 
 def test_extra_keys_are_kept():
-    route = route_from_dict(_valid() | {"stances": [1, 2]})
-    assert route.extra == {"stances": [1, 2]}
+    route = route_from_dict(_valid() | {"grades": [1, 2]})
+    assert route.extra == {"grades": [1, 2]}
     assert route_from_dict(route.to_dict()) == route
 
 

@@ -1,0 +1,841 @@
+"""Climbing through stances: several pivots at once, one limb moving at a time.
+
+The report's planner generalised to a figure on two to four holds (the humanoid). A route's
+``stances`` (:mod:`stick_mj.routes`) are climbed move by move; a move takes one effector
+``e`` from its hold to the next:
+
+1. **balance**: the global phase picks a torso pose for the current stance with the COM over
+   the support of the stance *without* ``e``; the body moves there with every held effector
+   kept on its hold (the poser's closed-form limbs, :class:`~stick_mj.stances.StancePoser`).
+2. **check**: the move starts only when the remaining stance can hold the body still within
+   the grip limits: the statics LP (:func:`~stick_mj.stances.static_load`) at the body's COM
+   gives the largest hand-force share ``t``, which must be at most ``load_margin``.
+3. **reach**: ``e`` lets go (a hand releases its grip, a foot lifts off) and travels to the
+   new hold (a foot: up, over the new hold, down onto it), while the torso goes to the
+   global phase's pose for the new stance (COM still over the remaining support).
+4. **place**: a hand grips once within the reach tolerance; a foot stands once it touches
+   its hold (MuJoCo contact: the foot pushes and rubs, never pulls).
+
+**Global phase** (:meth:`StancePlanner.torso`): the pose of a stance is fixed by the torso
+(neck position, trunk angle), so the global phase samples torso poses: ``nprs`` draws
+``samples`` uniformly in a box around the current torso (+-``torso_box`` m, trunk within
+``trunk_box`` rad of upright), ``csrs`` refines around the best in ``rounds`` shrinking
+rounds, ``gd`` keeps the current torso (only the moving limb moves). Each sample is scored
+by ``((c_x - x*) / 0.03)^2`` (the COM term: ``x*`` is the middle of the feet of the support,
+or of its hands when no foot holds), the bend of the held limbs away from straight and
+from folded, and its distance from the current torso; samples where a held limb cannot
+reach or a range is broken are dropped; of the best ``check_best``, the first the statics
+LP holds within ``load_margin`` wins.
+
+**Local phase**: between key poses the torso is interpolated (smootherstep in time; the
+duration from ``torso_speed``, ``turn_speed`` and ``effector_speed``, lengthened until no
+joint moves faster than its rate, the report's dq clamp), the moving effector follows its
+waypoints, and every held limb is solved exactly onto its hold at every tick.
+
+Bodies: :class:`KinematicStanceBody` (the reference is the body) and
+:class:`PhysicsStanceBody` (MuJoCo: position servos track the reference, ramped over each
+tick; hands on grips of the scene's kind, feet on holds by contact).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import mujoco
+import numpy as np
+
+from stick_mj.agents import Agent
+from stick_mj.exceptions import PlannerError, field_error
+from stick_mj.grips import body_weight, default_limits
+from stick_mj.routes import Route
+from stick_mj.rules import FALL_DISTANCE, SLACK, within, wrap
+from stick_mj.scene import FOOT_FRICTION, FOOT_OFFSET, HAND_RADIUS, Scene, SceneOptions, build_scene
+from stick_mj.stances import (
+    Stance,
+    StanceMove,
+    StancePoser,
+    max_simultaneous_holds,
+    route_stances,
+    stance_moves,
+    static_forces,
+)
+
+STANCE_CONTROLLERS = ("nprs-gd", "csrs-gd", "gd")
+"""Global phases of the stance planner by the report's controller names (see the module docstring)."""
+
+
+@dataclass(frozen=True)
+class StanceOptions:
+    """Parameters of the stance planner (m, rad, m/s, rad/s, ticks)."""
+
+    samples: int = 2000
+    rounds: int = 3
+    torso_box: float = 0.3
+    trunk_box: float = 0.6
+    check_best: int = 12
+    load_margin: float = 0.8
+    """A move starts only when no hand of the remaining stance needs more than this share of grip_force."""
+    friction: float = 0.5 * FOOT_FRICTION
+    """Foot friction the statics may count on (half the contact's own: a margin for round holds)."""
+    torso_speed: float = 0.15
+    turn_speed: float = 0.5
+    effector_speed: float = 0.3
+    lift: float = 0.04
+    """A foot first lifts this far, and comes down onto its new hold from this high, m."""
+    press: float = 0.003
+    """The reference puts a standing foot this far into its ledge, so it stays loaded, m."""
+    kp: float = 200.0
+    """The servo's stiffness, N m/rad (the scene's 400 halved: stiff servos on a closed chain squeeze
+    the body between its holds when it lags; the statics feed-forward carries the weight)."""
+    move_budget: int = 1000
+    dwell_ticks: int = 150
+    """Ticks a hand may take after its path to come within the reach tolerance of its hold."""
+    settle_ticks: int = 10
+    """Ticks the body settles after balancing, before the statics check."""
+
+    def __post_init__(self) -> None:
+        for name in ("samples", "rounds", "check_best", "move_budget", "dwell_ticks"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise field_error(PlannerError, "stance options", name, value, "must be a whole number >= 1")
+        for name in ("torso_box", "trunk_box", "load_margin", "friction", "torso_speed", "turn_speed",
+                     "effector_speed", "lift"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise field_error(PlannerError, "stance options", name, value, "must be a positive finite number")
+
+
+UP = np.array([0.0, 1.0])
+
+
+def foot_normal(foot: np.ndarray, hold: np.ndarray) -> np.ndarray:
+    """The unit contact normal of a foot on a hold's ledge: straight up."""
+    return UP
+
+
+class StancePlanner:
+    """The global phase and the statics of one figure (module docstring)."""
+
+    def __init__(self, agent: Agent, controller: str, options: StanceOptions, grip_force: float,
+                 grip_torque: float):
+        if controller not in STANCE_CONTROLLERS:
+            raise field_error(PlannerError, "--controller", "controller", controller,
+                              f"the stance planner knows {', '.join(STANCE_CONTROLLERS)}")
+        self.agent = agent
+        self.poser = StancePoser(agent)
+        self.controller = controller
+        self.options = options
+        self.weight = body_weight(agent)
+        self.grip_force = grip_force
+        self.grip_torque = grip_torque
+
+    def support_x(self, points: dict[str, np.ndarray]) -> float:
+        """The COM-x target ``x*`` of a support: the middle of its feet, else of its hands."""
+        feet = [p for e, p in points.items() if e in self.agent.feet]
+        use = feet or list(points.values())
+        xs = [float(p[0]) for p in use]
+        return 0.5 * (min(xs) + max(xs))
+
+    def load(self, com: np.ndarray, points: dict[str, np.ndarray], holds: dict[str, np.ndarray]) -> float | None:
+        """The statics LP for the support ``points`` (effector -> where it is; ``holds``: their holds)."""
+        solved = self.forces(com, points, holds)
+        return None if solved is None else solved[0]
+
+    def forces(self, com: np.ndarray, points: dict[str, np.ndarray], holds: dict[str, np.ndarray]
+               ) -> tuple[float, dict[str, np.ndarray]] | None:
+        """:meth:`load` and the support's forces on the body (:func:`~stick_mj.stances.static_forces`)."""
+        hands = {e: p for e, p in points.items() if e not in self.agent.feet}
+        feet = {e: (p - HAND_RADIUS * foot_normal(p, holds[e]),
+                    foot_normal(p, holds[e])) for e, p in points.items() if e in self.agent.feet}
+        return static_forces(np.asarray(com, dtype=float), self.weight, hands, feet, self.grip_force,
+                             self.grip_torque, self.options.friction)
+
+    def torso(self, current: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
+              free_relative: dict[str, np.ndarray], support: dict[str, np.ndarray],
+              holds: dict[str, np.ndarray], rng: np.random.Generator) -> tuple[tuple[np.ndarray, float],
+                                                                               float | None]:
+        """A torso pose for the stance ``targets`` with the COM over ``support`` and its hand load.
+
+        Returns ``((neck, angle), t)``; ``t`` None when no sample is holdable by the support.
+        """
+        o = self.options
+        neck0, angle0 = np.asarray(current[0], dtype=float), float(current[1])
+        x_star = self.support_x(support)
+        upright = -0.5 * math.pi
+
+        def score(neck: np.ndarray, angle: np.ndarray):
+            q, root, ok = self.poser.pose(neck, angle, targets, free_relative)
+            com = self.poser.com(q, root)
+            bends = []
+            for e in targets:
+                limb = self.poser.limbs[e]
+                inner = self.poser.rooting.link_angles(q)[:, limb.links[1]] - \
+                    self.poser.rooting.link_angles(q)[:, limb.links[0]]
+                bends.append((np.abs(inner) - 0.9) ** 2)
+            cost = ((com[:, 0] - x_star) / 0.03) ** 2 + 0.5 * np.sum(bends, axis=0)
+            cost += (np.hypot(*(neck - neck0).T) / 0.15) ** 2 + ((angle - angle0) / 0.4) ** 2
+            cost = np.where(ok, cost, np.inf)
+            return cost, com
+
+        if self.controller == "gd":
+            candidates = (neck0[None], np.array([angle0]))
+        else:
+            n = o.samples
+            neck = neck0 + rng.uniform(-o.torso_box, o.torso_box, (n, 2))
+            angle = upright + rng.uniform(-o.trunk_box, o.trunk_box, n)
+            neck, angle = np.vstack([neck0[None], neck]), np.concatenate([[angle0], angle])
+            if self.controller == "csrs-gd":
+                radius, turn = o.torso_box, o.trunk_box
+                for _ in range(o.rounds):
+                    cost, _ = score(neck, angle)
+                    best = int(np.argmin(cost))
+                    radius, turn = 0.5 * radius, 0.5 * turn
+                    neck = np.vstack([neck[best][None], neck[best] + rng.uniform(-radius, radius, (n, 2))])
+                    angle = np.concatenate([[angle[best]], angle[best] + rng.uniform(-turn, turn, n)])
+            candidates = (neck, angle)
+        cost, com = score(*candidates)
+        order = np.argsort(cost, kind="stable")[:o.check_best]
+        first = None
+        for i in order:
+            if not np.isfinite(cost[i]):
+                break
+            pose = (candidates[0][i].copy(), float(candidates[1][i]))
+            t = self.load(com[i], support, holds)
+            if first is None:
+                first = (pose, t)
+            if t is not None and t <= o.load_margin:
+                return pose, t
+        if first is None:
+            return (neck0, angle0), None
+        return first
+
+
+@dataclass
+class MoveRecord:
+    effector: str
+    source: str | None
+    target: str | None
+    reached: bool = False
+    stuck: bool = False
+    ticks: int = 0
+    hand_load: float | None = None
+    """The statics LP's largest hand-force share of the remaining stance when the move started."""
+
+    def to_dict(self) -> dict:
+        return {"effector": self.effector, "from": self.source, "hold": self.target, "reached": self.reached,
+                "stuck": self.stuck, "ticks": self.ticks,
+                "hand_load": None if self.hand_load is None else round(self.hand_load, 6)}
+
+
+# --- bodies -------------------------------------------------------------------------------------
+
+
+class KinematicStanceBody:
+    """The reference pose is the body: effectors are exactly where the planner puts them."""
+
+    name = "kinematic"
+
+    def __init__(self, agent: Agent, route: Route, poser: StancePoser):
+        self.agent, self.route, self.poser = agent, route, poser
+        self.q = np.zeros(poser.rooting.n)
+        self.root = np.zeros(2)
+        self.ticks = 0
+        self.stop_reason = ""
+        self.placed: dict[str, np.ndarray] = {}
+
+    def reset(self, q: np.ndarray, root: np.ndarray, stance: Stance, points: dict[str, np.ndarray]) -> None:
+        self.q, self.root = np.asarray(q, dtype=float).copy(), np.asarray(root, dtype=float).copy()
+        self.placed = {e: np.asarray(p, dtype=float).copy() for e, p in points.items()}
+        self.ticks = 0
+
+    @property
+    def time(self) -> float:
+        return self.ticks * self.agent.control_dt
+
+    def realise(self, q: np.ndarray, root: np.ndarray) -> bool:
+        self.q, self.root = np.asarray(q, dtype=float).copy(), np.asarray(root, dtype=float).copy()
+        self.ticks += 1
+        return True
+
+    def effector_position(self, node: str) -> np.ndarray:
+        return self.poser.point(self.q, self.root, node)
+
+    def com(self) -> np.ndarray:
+        return self.poser.com(self.q, self.root)
+
+    def grab(self, hand: str, hold: str) -> None:
+        self.placed[hand] = self.effector_position(hand)
+
+    def release(self, effector: str, hold: str) -> None:
+        self.placed.pop(effector, None)
+
+    def touch(self, foot: str, hold: str, on: bool) -> None:
+        return None
+
+    def landed(self, foot: str, hold: str, point: np.ndarray) -> bool:
+        if within(self.effector_position(foot), point, SLACK):
+            self.placed[foot] = self.effector_position(foot)
+            return True
+        return False
+
+    def summary_fields(self) -> dict:
+        return {"joint_limit_violations": 0}
+
+
+class PhysicsStanceBody:
+    """The figure in MuJoCo: position servos track the reference; hands grip, feet stand."""
+
+    name = "physics"
+
+    def __init__(self, agent: Agent, route: Route, poser: StancePoser, scene_options: SceneOptions | None = None,
+                 motor_noise: float = 0.0, seed: int = 0):
+        self.agent, self.route, self.poser = agent, route, poser
+        self.scene: Scene = build_scene(agent, route, scene_options)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.substeps = max(1, round(agent.control_dt / self.model.opt.timestep))
+        self.motor_noise = motor_noise
+        self._rng = np.random.default_rng(seed)
+        self._dofs = self.model.jnt_dofadr[self.model.actuator_trnid[:, 0]]
+        self.stop_reason = ""
+        self.ticks = 0
+        self.placed: dict[str, np.ndarray] = {}
+        self.falls = 0
+        self.peak_foot_force = 0.0
+        self.violations = 0
+        m = self.model
+        limited = m.jnt_limited.astype(bool) & (m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+        self._limited_adr, self._limited_range = m.jnt_qposadr[limited], m.jnt_range[limited]
+        self._tendon_range = m.tendon_range[m.tendon_limited.astype(bool)]
+        self._tendon_ids = np.flatnonzero(m.tendon_limited)
+        self._kp = m.actuator_gainprm[:, 0].copy()
+        self._forcerange = np.abs(m.actuator_forcerange).max(axis=1)
+        self.peak_force, self.saturated, self.max_error = 0.0, 0, 0.0
+        self.integral_gain = 0.0
+        """Per-tick gain of the servo's integral term (the sag of a long chain, hands to feet)."""
+        self.max_bias = 0.1
+        """Largest integral correction per joint, rad."""
+        self.statics: StancePlanner | None = None
+        """The planner whose statics LP shares the weight out (set by the follower)."""
+        self.on: dict[str, str] = {}
+        """The hold each supporting effector is on."""
+
+    def reset(self, q: np.ndarray, root: np.ndarray, stance: Stance, points: dict[str, np.ndarray]) -> None:
+        m, d, s = self.model, self.data, self.scene
+        mujoco.mj_resetData(m, d)
+        s.release_all(d, m)
+        s.clear_footholds(m)
+        self.monitor = s.grip_monitor()
+        d.qpos[:] = s.qpos_from(s.canonical, q, root)
+        mujoco.mj_forward(m, d)
+        self.placed = {}
+        self.on = dict(stance)
+        for e, hold in stance.items():
+            if e in self.agent.feet:
+                s.set_foothold(m, e, hold, True)
+            else:
+                s.grab(m, d, e, hold)
+            self.placed[e] = self.effector_position(e)
+        self._bias = np.zeros(len(q))
+        # ankles stay stiff at the angle they start with: a foot that turned would roll on its hold
+        self._ankles = {m.actuator(f"wrist/{foot}").id: float(d.qpos[m.jnt_qposadr[m.joint(f"wrist/{foot}").id]])
+                        for foot in self.agent.feet}
+        d.ctrl[:] = self._targets(q)
+        mujoco.mj_forward(m, d)
+        self.ticks = 0
+
+    def _targets(self, q: np.ndarray) -> np.ndarray:
+        s = self.scene
+        actual = s.joint_map(s.canonical).q(self.data.qpos)
+        self._bias = np.clip(self._bias + self.integral_gain * wrap(q - actual), -self.max_bias, self.max_bias)
+        ctrl = s.ctrl_for(self.data, s.canonical, q + self._bias) + self.feedforward()
+        for actuator, angle in self._ankles.items():
+            ctrl[actuator] = angle
+        return ctrl
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def effector_position(self, node: str) -> np.ndarray:
+        return self.scene.effector_position(self.data, node)
+
+    def com(self) -> np.ndarray:
+        return self.scene.com(self.data)
+
+    def feedforward(self) -> np.ndarray:
+        """Actuator target offsets ``tau / kp`` that carry the body's weight as the statics LP
+        shares it out (feet first): ``tau = qfrc_bias - sum_i J_i^T F_i`` on the actuated
+        joints, ``F_i`` the LP's force of support ``i`` at the body's COM. Through the position
+        actuators, so the torques stay within their forcerange."""
+        m, d = self.model, self.data
+        out = np.zeros(m.nu)
+        if self.statics is None or not self.on:
+            return out
+        points = {e: self.effector_position(e) for e in self.on}
+        holds = {e: np.array(self.route.holds[h], dtype=float) for e, h in self.on.items()}
+        solved = self.statics.forces(self.com(), points, holds)
+        if solved is None:
+            return out
+        tau = d.qfrc_bias.copy()
+        jac = np.zeros((3, m.nv))
+        for e, f in solved[1].items():
+            site = self.scene.node_site[e]
+            mujoco.mj_jacSite(m, d, jac, None, site)
+            tau -= jac[0] * f[0] + jac[2] * f[1]
+        return tau[self._dofs] / self._kp
+
+    def realise(self, q: np.ndarray, root: np.ndarray) -> bool:
+        m, d, s = self.model, self.data, self.scene
+        before = d.ctrl.copy()
+        after = self._targets(q)
+        for k in range(1, self.substeps + 1):
+            d.ctrl[:] = before + (after - before) * (k / self.substeps)
+            if self.motor_noise:
+                d.qfrc_applied[self._dofs] = self.motor_noise * self._rng.standard_normal(m.nu)
+            mujoco.mj_step(m, d)
+            for k_e in self.monitor.measure(d):
+                e = s.effectors[k_e]
+                s.release(d, e, m)
+                self.placed.pop(e, None)
+                self.on.pop(e, None)
+                self.stop_reason = f"grip broke: {e}"
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        self.ticks += 1
+        for foot in self.agent.feet:
+            self.peak_foot_force = max(self.peak_foot_force, s.foot_force(m, d, foot))
+        qj = d.qpos[self._limited_adr]
+        bad = ((qj < self._limited_range[:, 0] - 0.02) | (qj > self._limited_range[:, 1] + 0.02)).any()
+        if len(self._tendon_ids):
+            tl = d.ten_length[self._tendon_ids]
+            bad |= bool(((tl < self._tendon_range[:, 0] - 0.02) | (tl > self._tendon_range[:, 1] + 0.02)).any())
+        self.violations += int(bad)
+        force = np.abs(d.actuator_force)
+        self.peak_force = max(self.peak_force, float(force.max()))
+        self.saturated += bool((force >= 0.999 * self._forcerange).any())
+        actual = s.joint_map(s.canonical).q(d.qpos)
+        self.max_error = max(self.max_error, float(np.abs(wrap(q - actual)).max()))
+        if not np.isfinite(d.qpos).all() or float(np.abs(d.qvel).max()) > 1e3:
+            self.stop_reason = "diverged"
+        elif self.com()[1] < s.floor_z or any(
+                np.linalg.norm(self.effector_position(e) - p) > FALL_DISTANCE for e, p in self.placed.items()):
+            self.falls += 1
+            self.stop_reason = "fell"
+        return not self.stop_reason
+
+    def grab(self, hand: str, hold: str) -> None:
+        mujoco.mj_kinematics(self.model, self.data)
+        self.scene.grab(self.model, self.data, hand, hold)
+        self.placed[hand] = self.effector_position(hand)
+        self.on[hand] = hold
+
+    def release(self, effector: str, hold: str) -> None:
+        if effector in self.agent.feet:
+            self.scene.set_foothold(self.model, effector, hold, False)
+        else:
+            self.scene.release(self.data, effector, self.model)
+        self.placed.pop(effector, None)
+        self.on.pop(effector, None)
+
+    def touch(self, foot: str, hold: str, on: bool) -> None:
+        self.scene.set_foothold(self.model, foot, hold, on)
+
+    def landed(self, foot: str, hold: str, point: np.ndarray) -> bool:
+        touching = self.scene.foot_force(self.model, self.data, foot) > 0.0
+        if touching and within(self.effector_position(foot), point, 2 * SLACK):
+            self.placed[foot] = self.effector_position(foot)
+            self.on[foot] = hold
+            return True
+        return False
+
+    def summary_fields(self) -> dict:
+        return {
+            "joint_limit_violations": self.violations,
+            "falls": self.falls,
+            "grip": self.scene.options.grip,
+            **self.monitor.summary(),
+            "peak_foot_force": round(self.peak_foot_force, 6),
+            "peak_actuator_force": round(self.peak_force, 6),
+            "forcerange": float(self._forcerange.max()),
+            "saturated_ticks": self.saturated,
+            "max_tracking_error_rad": round(self.max_error, 6),
+            "motor_noise": self.motor_noise,
+            "physics_timestep_s": float(self.model.opt.timestep),
+        }
+
+
+# --- the follower -------------------------------------------------------------------------------
+
+
+@dataclass
+class StanceRun:
+    moves: list[MoveRecord] = field(default_factory=list)
+    ticks: int = 0
+    reached_finish: bool = False
+    reason: str | None = None
+
+
+class StanceFollower:
+    """Climb a route's stances on a body (module docstring)."""
+
+    def __init__(self, body, route: Route, controller: str = "nprs-gd", seed: int = 0,
+                 options: StanceOptions = StanceOptions(), max_ticks: int | None = None):
+        agent = body.agent
+        route.check_agent(agent)
+        if not route.stances:
+            raise field_error(PlannerError, route.source, "stances", None,
+                              f"agent {agent.name} climbs stances: the route needs a stances list")
+        limits = default_limits(agent)
+        scene = getattr(body, "scene", None)
+        if scene is not None and scene.grip_limits is not None:
+            limits = scene.grip_limits
+        self.planner = StancePlanner(agent, controller, options, limits.force, limits.torque)
+        self.poser = self.planner.poser
+        if hasattr(body, "statics"):
+            body.statics = self.planner
+        self.body, self.route, self.options = body, route, options
+        self.controller = controller
+        self.seed = seed
+        self.max_ticks = max_ticks
+        self.rng = np.random.default_rng(seed)
+        self.stances = route_stances(route)
+        self.moves = stance_moves(self.stances)
+        self.run_record = StanceRun()
+        self.stance: Stance = dict(self.stances[0])
+        self.q = np.zeros(self.poser.rooting.n)
+        self.root = np.zeros(2)
+        self._start()
+
+    # --- geometry ---------------------------------------------------------------------------
+
+    def hold(self, hold: str) -> np.ndarray:
+        return np.array(self.route.holds[hold], dtype=float)
+
+    def stand_point(self, hold: str) -> np.ndarray:
+        return self.hold(hold) + np.array([0.0, FOOT_OFFSET])
+
+    def target_point(self, effector: str, hold: str) -> np.ndarray:
+        """Where ``effector`` goes on ``hold``: a hand to the hold, a foot on top of it."""
+        return self.stand_point(hold) if effector in self.body.agent.feet else self.hold(hold)
+
+    def held_targets(self) -> dict[str, np.ndarray]:
+        """The reference points of the held effectors: where they were placed (a foot pressed in)."""
+        out = {}
+        for e, hold in self.stance.items():
+            p = self.body.placed.get(e, self.target_point(e, hold))
+            if e in self.body.agent.feet:
+                p = p - self.options.press * foot_normal(p, self.hold(hold))
+            out[e] = p
+        return out
+
+    def _start(self) -> None:
+        points = {e: self.target_point(e, h) for e, h in self.stance.items()}
+        holds = {e: self.hold(h) for e, h in self.stance.items()}
+        centre = np.mean(list(points.values()), axis=0)
+        guess = (centre + np.array([0.0, 0.25]), -0.5 * math.pi)
+        free = {e: np.array([0.0, 0.0]) for e in self.poser.limbs}
+        planner = StancePlanner(self.body.agent, "csrs-gd", self.options, self.planner.grip_force,
+                                self.planner.grip_torque)
+        planner.options = StanceOptions(**{**self.options.__dict__, "torso_box": 0.5, "trunk_box": 0.8})
+        (neck, angle), _ = planner.torso(guess, points, free, points, holds, self.rng)
+        q, root, ok = self.poser.pose(neck[None], np.array([angle]), points, free)
+        if not ok[0]:
+            raise field_error(PlannerError, self.route.source, "start", self.route.start,
+                              "no pose of the figure holds every start hold")
+        self.q, self.root = q[0], root[0]
+        self.body.reset(self.q, self.root, self.stance, points)
+
+    # --- paths ------------------------------------------------------------------------------
+
+    def _path(self, torso_to: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
+              moving: tuple[str, list[np.ndarray]] | None, free_relative: dict[str, np.ndarray],
+              torso_by: float = 1.0):
+        """Reference poses, one per tick, from the current pose to the torso ``torso_to``; the
+        torso arrives when the moving effector is ``torso_by`` of the way along its path."""
+        o, dt = self.options, self.body.agent.control_dt
+        neck0, angle0 = self.poser.torso_of(self.q, self.root)
+        neck1, angle1 = np.asarray(torso_to[0], dtype=float), float(torso_to[1])
+        duration = max(float(np.hypot(*(neck1 - neck0))) / o.torso_speed, abs(angle1 - angle0) / o.turn_speed, 0.1)
+        cum = None
+        if moving is not None:
+            pts = np.array(moving[1], dtype=float)
+            seg = np.hypot(*np.diff(pts, axis=0).T)
+            cum = np.concatenate([[0.0], np.cumsum(seg)])
+            duration = max(duration, float(cum[-1]) / o.effector_speed)
+        max_step = self.poser.rooting.max_step
+        for _ in range(6):
+            ticks = max(1, int(math.ceil(duration / dt)))
+            u = np.arange(1, ticks + 1) / ticks
+            s = u * u * u * (u * (6 * u - 15) + 10)  # smootherstep: no jerk at the ends
+            st = np.minimum(1.0, s / torso_by)
+            neck = neck0 + st[:, None] * (neck1 - neck0)
+            angle = angle0 + st * (angle1 - angle0)
+            tg = {e: np.broadcast_to(p, (ticks, 2)) for e, p in targets.items()}
+            if moving is not None:
+                along = s * cum[-1]
+                tg[moving[0]] = np.stack([np.interp(along, cum, pts[:, k]) for k in range(2)], axis=-1)
+            q, root, _ = self.poser.pose(neck, angle, tg, free_relative)
+            # start from the reference as it is (a grab leaves a hand's aim past its hold): the
+            # difference fades out over the path
+            fade = (1.0 - s)[:, None]
+            q = q + fade * wrap(self.q - q[0])
+            root = root + fade * (self.root - root[0])
+            steps = np.abs(wrap(np.diff(np.vstack([self.q[None], q]), axis=0))).max(axis=0)
+            worst = float((steps / max_step).max())
+            if worst <= 1.0 or ticks >= o.move_budget:
+                return q, root, s
+            duration = min(duration * worst * 1.1, o.move_budget * dt)
+        return q, root, s
+
+    def _follow(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None, at=None) -> bool:
+        for k in range(len(q)):
+            if not self._tick(q[k], root[k], move, on_tick):
+                return False
+            if at is not None:
+                at(k)
+        return True
+
+    def _tick(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None) -> bool:
+        rec = self.run_record
+        if move.ticks >= self.options.move_budget:
+            move.stuck = True
+            rec.reason = f"stuck: {move.effector} to {move.target} not done in {self.options.move_budget} ticks"
+            return False
+        if self.max_ticks is not None and rec.ticks >= self.max_ticks:
+            rec.reason = f"max_ticks: {self.max_ticks} ticks used"
+            return False
+        self.q, self.root = q, root
+        ok = self.body.realise(q, root)
+        move.ticks += 1
+        rec.ticks += 1
+        if on_tick is not None:
+            on_tick(self)
+        if not ok:
+            rec.reason = self.body.stop_reason
+        return ok
+
+    # --- one move ---------------------------------------------------------------------------
+
+    def _move(self, m: StanceMove, on_tick=None) -> bool:
+        rec = MoveRecord(m.effector, m.source, m.target)
+        self.run_record.moves.append(rec)
+        self.current = rec
+        agent = self.body.agent
+        e = m.effector
+        free = self.poser.free_relative(self.q)
+        held = self.held_targets()
+        support = {k: p for k, p in held.items() if k != e}
+        holds = {k: self.hold(h) for k, h in self.stance.items()}
+        if not support:
+            raise field_error(PlannerError, self.route.source, "stances", e, "a move must leave something held")
+        torso_now = self.poser.torso_of(self.q, self.root)
+        reach_targets = dict(support)
+        if m.target is not None:
+            goal = self.target_point(e, m.target)
+            reach_targets[e] = goal - (self.options.press * np.array([0.0, 1.0]) if e in agent.feet else 0.0)
+        torso_reach, _ = self.planner.torso(torso_now, reach_targets, free, support, holds, self.rng)
+        # balance: the current stance, COM over the support without e, close to the reach torso
+        torso_bal, _ = self.planner.torso(torso_reach, held, free, support, holds, self.rng)
+        q, root, _ = self._path(torso_bal, held, None, free)
+        if not self._follow(q, root, rec, on_tick):
+            return False
+        for _ in range(self.options.settle_ticks):
+            if not self._tick(self.q, self.root, rec, on_tick):
+                return False
+        actual = {k: self.body.effector_position(k) for k in support}
+        rec.hand_load = self.planner.load(self.body.com(), actual, holds)
+        if rec.hand_load is None or rec.hand_load > self.options.load_margin:
+            rec.stuck = True
+            share = "cannot" if rec.hand_load is None else f"needs {rec.hand_load:.2f} of grip_force to"
+            self.run_record.reason = f"stuck: the stance without {e} {share} hold the body (move to {m.target})"
+            return False
+        # reach: let go, travel, place
+        start_point = self.body.effector_position(e)
+        if m.source is not None and e in agent.feet:
+            self.body.placed.pop(e, None)  # the foot's contact goes off once it has lifted (below)
+            getattr(self.body, "on", {}).pop(e, None)
+        elif m.source is not None:
+            self.body.release(e, m.source)
+        self.stance.pop(e, None)
+        if m.target is None:
+            rec.reached = True
+            return True
+        goal = self.target_point(e, m.target)
+        if e in agent.feet:
+            lift = np.array([0.0, self.options.lift])
+            waypoints = [start_point, start_point + lift, goal + lift, reach_targets[e]]
+        else:
+            waypoints = [start_point, goal]
+        seg = np.hypot(*np.diff(np.array(waypoints), axis=0).T)
+        marks = np.cumsum(seg) / max(float(seg.sum()), 1e-9)
+        # a foot comes down onto its hold with the body still: a moving body would push off it
+        q, root, s = self._path(torso_reach, support, (e, waypoints), free,
+                                torso_by=float(marks[1]) if e in agent.feet else 1.0)
+
+        def at(k: int) -> None:
+            if e in agent.feet and m.source is not None and s[k] >= marks[0] and m.source in self._touching:
+                self.body.touch(e, m.source, False)
+                self._touching.discard(m.source)
+            if e in agent.feet and s[k] >= marks[1] and m.target not in self._touching:
+                self.body.touch(e, m.target, True)
+                self._touching.add(m.target)
+
+        self._touching = {m.source} if e in agent.feet and m.source is not None else set()
+        if not self._follow(q, root, rec, on_tick, at):
+            return False
+        aim = reach_targets[e].copy()
+        for _ in range(self.options.dwell_ticks):
+            placed = self.body.landed(e, m.target, goal) if e in agent.feet else \
+                within(self.body.effector_position(e), goal, SLACK)
+            if placed:
+                break
+            # the servo sags: aim past the goal by the error (bounded), the limb re-solved exactly
+            aim = np.clip(aim + 0.3 * (goal - self.body.effector_position(e)), goal - 0.03, goal + 0.03)
+            if e in agent.feet:
+                aim[1] = min(aim[1], reach_targets[e][1])
+            neck, angle = self.poser.torso_of(self.q, self.root)
+            qq, rr, _ = self.poser.pose(neck[None], np.array([angle]), {**support, e: aim}, free)
+            if not self._tick(qq[0], rr[0], rec, on_tick):
+                return False
+        else:
+            rec.stuck = True
+            self.run_record.reason = f"stuck: {e} did not reach {m.target}"
+            return False
+        if e not in agent.feet:
+            self.body.grab(e, m.target)
+        self.stance[e] = m.target
+        rec.reached = True
+        return True
+
+    def run(self, on_tick=None, on_move=None) -> StanceRun:
+        """Climb every move, or stop at the first that fails, the tick cap or Ctrl-C."""
+        rec = self.run_record
+        try:
+            for m in self.moves:
+                if not self._move(m, on_tick):
+                    break
+                if on_move is not None:
+                    on_move(self)
+            else:
+                rec.reached_finish = True
+        except KeyboardInterrupt:
+            rec.reason = "interrupted"
+        return rec
+
+    def summary(self, wall_time: float, **meta: object) -> dict:
+        rec = self.run_record
+        reached = [m for m in rec.moves if m.reached]
+        held = [dict(self.stances[0])]
+        matches = 0
+        for m in self.moves[:len(reached)]:
+            st = dict(held[-1])
+            matches += m.target in {h for e, h in st.items() if e != m.effector}  # onto a held hold
+            st.pop(m.effector, None)
+            if m.target is not None:
+                st[m.effector] = m.target
+            held.append(st)
+        out = dict(meta)
+        out.update(
+            reached_finish=rec.reached_finish,
+            holds_total=len(self.moves),
+            holds_reached=len(reached),
+            matches=matches,
+            max_simultaneous_holds=max_simultaneous_holds(held),
+            ticks=rec.ticks,
+            sim_time_s=round(self.body.time, 6),
+            wall_time_s=round(wall_time, 3),
+            stuck_moves=sum(m.stuck for m in rec.moves),
+        )
+        out.update(self.body.summary_fields())
+        out["control_dt_s"] = self.body.agent.control_dt
+        out["moves"] = [m.to_dict() for m in rec.moves]
+        if rec.reason:
+            out["reason"] = rec.reason
+        return out
+
+
+def stance_view(follower: StanceFollower, scene: Scene | None = None) -> tuple[Scene, mujoco.MjData]:
+    """The scene and MjData that show a stance climb: the physics state, or the kinematic pose written in."""
+    body = follower.body
+    if isinstance(body, PhysicsStanceBody):
+        return body.scene, body.data
+    scene = scene or build_scene(body.agent, follower.route)
+    data = mujoco.MjData(scene.model)
+    return scene, data
+
+
+def run_stance_climb(agent: Agent, route: Route, controller: str = "nprs-gd", backend: str = "physics",
+                     seed: int = 0, max_ticks: int | None = None, summary_path=None, video_path=None,
+                     video_options=None, scene_options: SceneOptions | None = None, motor_noise: float = 0.0,
+                     options: StanceOptions = StanceOptions()) -> dict:
+    """:func:`climb_stances` with the summary and an MP4 written atomically (``stick-mj climb``)."""
+    import contextlib
+    import json
+
+    from stick_mj.atomic import write_text
+    from stick_mj.render import Overlay, VideoOptions, VideoRecorder
+    from stick_mj.scene import AGENT_Y
+
+    with contextlib.ExitStack() as stack:
+        state: dict = {}
+
+        def on_tick(f: StanceFollower) -> None:
+            if video_path is None:
+                return
+            if "video" not in state:
+                scene, data = stance_view(f)
+                points = np.array([route.holds[h] for h in route.sequence], dtype=float)
+                state["scene"], state["data"] = scene, data
+                state["video"] = stack.enter_context(VideoRecorder(video_path, scene.model, points,
+                                                                   video_options or VideoOptions(), plane_y=AGENT_Y))
+            scene, data, video = state["scene"], state["data"], state["video"]
+            if not isinstance(f.body, PhysicsStanceBody):
+                data.qpos[:] = scene.qpos_from(scene.canonical, f.q, f.root)
+                data.time = f.body.time
+                mujoco.mj_kinematics(scene.model, data)
+                mujoco.mj_comPos(scene.model, data)
+                mujoco.mj_camlight(scene.model, data)
+            if video.due(data.time):
+                move = getattr(f, "current", None)
+                goal = None if move is None or move.target is None else route.holds[move.target]
+                held = [route.holds[h] for h in f.stance.values()]
+                text = [f"{agent.name}  {controller}  {backend}", f"ticks {f.run_record.ticks}   t {data.time:6.2f} s",
+                        f"moves {sum(m.reached for m in f.run_record.moves)}/{len(f.moves)}   holds held {len(held)}"]
+                video.capture(data, Overlay(goal=goal, com=tuple(f.body.com()), reached=held, text=text))
+
+        summary, follower = climb_stances(agent, route, controller, backend, seed, max_ticks, scene_options,
+                                          motor_noise, options, on_tick)
+        if summary.get("reason") == "interrupted":
+            raise KeyboardInterrupt  # unwinds the video: no partial file
+        if "video" in state:
+            summary["video_frames"] = state["video"].frames
+            summary["video_fps"] = (video_options or VideoOptions()).fps
+    if summary_path is not None:
+        write_text(summary_path, json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def climb_stances(agent: Agent, route: Route, controller: str = "nprs-gd", backend: str = "physics", seed: int = 0,
+                  max_ticks: int | None = None, scene_options: SceneOptions | None = None, motor_noise: float = 0.0,
+                  options: StanceOptions = StanceOptions(), on_tick=None) -> tuple[dict, StanceFollower]:
+    """One stance climb; its summary and the follower (for the video and the figures)."""
+    poser = StancePoser(agent)
+    if backend == "physics":
+        scene_options = replace(scene_options or SceneOptions(), kp=options.kp)
+        body = PhysicsStanceBody(agent, route, poser, scene_options, motor_noise, seed)
+    elif backend == "kinematic":
+        body = KinematicStanceBody(agent, route, poser)
+    else:
+        raise field_error(PlannerError, "--backend", "backend", backend, "must be physics or kinematic")
+    wall = time.perf_counter()
+    follower = StanceFollower(body, route, controller, seed, options, max_ticks)
+    if on_tick is not None:
+        on_tick(follower)
+    follower.run(on_tick, on_move=on_tick)
+    summary = follower.summary(time.perf_counter() - wall, agent=agent.name, route=route.name, controller=controller,
+                               backend=backend, seed=seed)
+    return summary, follower
+

@@ -1,0 +1,198 @@
+"""The humanoid, stance routes, the closed-form stance poser, the statics LP and the stance climber."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from stick_mj.agents import agent_from_dict, humanoid, load_agent
+from stick_mj.exceptions import AgentError, PlannerError, RouteError
+from stick_mj.grips import body_weight
+from stick_mj.routes import load_route, route_from_dict
+from stick_mj.scene import SceneOptions, build_scene
+from stick_mj.stance_climb import KinematicStanceBody, StanceFollower, StanceOptions, climb_stances
+from stick_mj.stances import StancePoser, hands_only_route, route_stances, stance_moves, static_load
+
+LADDER = load_route("ladder")
+
+
+def _route(stances: list, **extra) -> dict:
+    return {"name": "r", "holds": {"a": [0, 0], "b": [0, 1], "c": [1, 1], "d": [1, 0]},
+            "start": {"left_hand": "a", "right_hand": "d"}, "stances": stances, **extra}
+
+
+def test_humanoid_proportions_and_file_round_trip():
+    a = humanoid()
+    assert a.effectors == ("left_hand", "right_hand", "left_foot", "right_foot")
+    assert a.feet == ("left_foot", "right_foot") and a.hands == ("left_hand", "right_hand")
+    arm = sum(a.chains[0].lengths)
+    assert arm == pytest.approx(0.386) and sum(a.chains[2].lengths) == pytest.approx(0.288)
+    assert a.total_mass == pytest.approx(2.0 * a.total_length + 4 * a.hand_mass)
+    assert sum(a.chains[2].masses) / (a.total_mass - 4 * a.hand_mass) == pytest.approx(0.578)
+    assert agent_from_dict(a.to_dict()) == a
+    assert load_agent("humanoid") == a
+
+
+def test_agent_file_feet_errors_are_one_line():
+    data = humanoid().to_dict() | {"feet": ["left_foot", "tail"]}
+    with pytest.raises(AgentError, match=r"feet\[1\].*tail"):
+        agent_from_dict(data, "f.json")
+    data = humanoid().to_dict()
+    data["angle_limits"][0]["range"] = [1.0, 0.5]
+    with pytest.raises(AgentError, match=r"angle_limits\[0\].range"):
+        agent_from_dict(data, "f.json")
+
+
+def test_stances_validate_one_limb_at_a_time():
+    route = route_from_dict(_route([{"left_hand": "b", "right_hand": "d"}, {"left_hand": "b", "right_hand": None}]))
+    assert route.sequence == ("b",)  # the holds moves go to; freeing a hand goes nowhere
+    assert [m.effector for m in stance_moves(route_stances(route))] == ["left_hand", "right_hand"]
+    with pytest.raises(RouteError, match=r"stances\[0\].*exactly one effector.*2: left_hand, right_hand"):
+        route_from_dict(_route([{"left_hand": "b", "right_hand": "c"}]), "w.json")
+    with pytest.raises(RouteError, match=r"w.json.*stances\[1\].right_hand.*'zz'"):
+        route_from_dict(_route([{"left_hand": "b", "right_hand": "d"}, {"left_hand": "b", "right_hand": "zz"}]),
+                        "w.json")
+    with pytest.raises(RouteError, match=r"stances\[0\].*at least one hold"):
+        route_from_dict(_route([{"left_hand": None, "right_hand": None}]))
+    assert route_from_dict(route.to_dict()) == route
+
+
+def test_ladder_is_a_vertical_route_of_twelve_moves_on_four_limbs():
+    moves = stance_moves(route_stances(LADDER))
+    assert len(moves) == 12 and {m.effector for m in moves} == set(humanoid().effectors)
+    heights = [LADDER.holds[m.target][1] - LADDER.holds[m.source][1] for m in moves]
+    assert all(h > 0 for h in heights)
+    hands = hands_only_route(LADDER)
+    assert hands.start == {"left_hand": "L5"} and len(hands.sequence) == 7
+
+
+def test_poser_matches_mujoco_kinematics_and_limits():
+    a = humanoid()
+    scene = build_scene(a, LADDER)
+    poser = StancePoser(a)
+    targets = {e: np.array(LADDER.holds[h]) + (np.array([0, 0.055]) if "foot" in e else 0.0)
+               for e, h in LADDER.start.items()}
+    rng = np.random.default_rng(0)
+    neck = np.array([0.0, 0.62]) + rng.uniform(-0.05, 0.05, (20, 2))
+    angle = -math.pi / 2 + rng.uniform(-0.3, 0.3, 20)
+    q, root, ok = poser.pose(neck, angle, targets, {})
+    assert ok.sum() > 10
+    data = mujoco.MjData(scene.model)
+    for k in np.flatnonzero(ok):
+        data.qpos[:] = scene.qpos_from(scene.canonical, q[k], root[k])
+        mujoco.mj_forward(scene.model, data)
+        for e, p in targets.items():
+            np.testing.assert_allclose(scene.effector_position(data, e), p, atol=1e-9)
+        np.testing.assert_allclose(scene.effector_position(data, "neck"), neck[k], atol=1e-9)
+        np.testing.assert_allclose(scene.com(data), poser.com(q[k], root[k]), atol=1e-9)
+        m = scene.model
+        limited = m.tendon_limited.astype(bool)
+        assert np.all((data.ten_length[limited] >= m.tendon_range[limited, 0] - 1e-9)
+                      & (data.ten_length[limited] <= m.tendon_range[limited, 1] + 1e-9))
+        jl = m.jnt_limited.astype(bool)
+        qj = data.qpos[m.jnt_qposadr[jl]]
+        assert np.all((qj >= m.jnt_range[jl, 0] - 1e-9) & (qj <= m.jnt_range[jl, 1] + 1e-9))
+
+
+def test_statics_lp():
+    w, f, t = 40.0, 60.0, 1.0
+    up = np.array([0.0, 1.0])
+    feet = {"l": (np.array([-0.2, 0.0]), up), "r": (np.array([0.2, 0.0]), up)}
+    assert static_load(np.array([0.0, 0.5]), w, {}, feet, f, t, 0.5) == pytest.approx(0.0)
+    assert static_load(np.array([0.5, 0.5]), w, {}, feet, f, t, 0.5) is None  # COM outside the feet: it tips
+    # hanging from one hand straight above the COM: the octagon's inscribed bound
+    load = static_load(np.array([0.0, 0.0]), w, {"h": np.array([0.0, 0.4])}, {}, f, t, 0.5)
+    assert load == pytest.approx(w / (f * math.cos(math.pi / 8)))
+    # a hand beside the COM holds only what its moment limit allows
+    assert static_load(np.array([0.0, 0.0]), w, {"h": np.array([0.3, 0.4])}, {}, f, t, 0.5) is None
+
+
+def test_footholds_push_never_pull():
+    a = humanoid()
+    scene = build_scene(a, LADDER, SceneOptions(grip="hand"))
+    m, d = scene.model, mujoco.MjData(scene.model)
+    foot = m.body("hand/left_foot").id
+    # the foot alone, above the ledge of L0, on the slides of the planar root: only contacts act on it
+    body = KinematicStanceBody(a, LADDER, StancePoser(a))
+    follower = StanceFollower(body, LADDER)
+    d.qpos[:] = scene.qpos_from(scene.canonical, follower.q, follower.root)
+    mujoco.mj_forward(m, d)
+    assert d.ncon == 0  # every foothold starts off
+    scene.set_foothold(m, "left_foot", "L0", True)
+    d.qpos[1] -= 0.002  # 2 mm into the ledge
+    mujoco.mj_forward(m, d)
+    assert d.ncon == 1
+    assert scene.foot_force(m, d, "left_foot") > 0
+    force = np.zeros(6)
+    mujoco.mj_contactForce(m, d, 0, force)
+    assert force[0] > 0  # the normal force pushes the foot out of the hold
+    assert {d.contact[0].geom1, d.contact[0].geom2} == {m.geom("hand/left_foot").id, m.geom("foothold/L0").id}
+    assert foot in (m.geom_bodyid[d.contact[0].geom1], m.geom_bodyid[d.contact[0].geom2])
+    scene.set_foothold(m, "left_foot", "L0", False)
+    mujoco.mj_forward(m, d)
+    assert d.ncon == 0
+
+
+def test_kinematic_climb_is_seeded_and_finishes():
+    options = StanceOptions(samples=400)
+    first, _ = climb_stances(humanoid(), LADDER, "nprs-gd", "kinematic", seed=3, options=options)
+    again, _ = climb_stances(humanoid(), LADDER, "nprs-gd", "kinematic", seed=3, options=options)
+    assert first["reached_finish"] and first["holds_reached"] == 12 and first["max_simultaneous_holds"] == 4
+    first.pop("wall_time_s"), again.pop("wall_time_s")
+    assert first == again
+    with pytest.raises(PlannerError, match="stance planner knows"):
+        climb_stances(humanoid(), LADDER, "cem", "kinematic")
+
+
+@pytest.mark.slow
+def test_physics_climb_under_hand_grips_stands_on_feet():
+    data = LADDER.to_dict()
+    data["stances"] = data["stances"][:4]  # one cycle: right hand, left foot, left hand, right foot
+    route = route_from_dict(data)
+    summary, _ = climb_stances(humanoid(), route, "nprs-gd", "physics", seed=0,
+                               scene_options=SceneOptions(grip="hand"))
+    assert summary["reached_finish"], summary.get("reason")
+    assert summary["falls"] == 0 and summary["grip_breaks"] == 0
+    assert summary["max_simultaneous_holds"] == 4
+    assert summary["peak_foot_force"] > 0.5 * body_weight(humanoid())  # the feet carry the body
+    assert summary["peak_grip_force"] <= summary["grip_force"]
+
+
+def test_cli_climb_humanoid_and_errors(tmp_path):
+    out = tmp_path / "s.json"
+    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--agent", "humanoid", "--route", "ladder",
+                          "--backend", "kinematic", "--summary", str(out), "--quiet", "--max-ticks", "200"],
+                         capture_output=True, text=True)
+    assert run.returncode == 1, run.stderr  # the tick cap: not finished
+    summary = json.loads(out.read_text())
+    assert summary["agent"] == "humanoid" and summary["max_simultaneous_holds"] == 4
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(_route([{"left_hand": "b", "right_hand": "c"}])))
+    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--agent", "humanoid", "--route", str(bad)],
+                         capture_output=True, text=True)
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "stances[0]" in run.stderr
+    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--agent", "humanoid", "--route", "short"],
+                         capture_output=True, text=True)
+    assert run.returncode == 2 and "stances" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_model_exports_the_humanoid_standing(tmp_path):
+    path = tmp_path / "h.xml"
+    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "model", "--agent", "humanoid", "--route", "ladder",
+                          "-o", str(path)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    m = mujoco.MjModel.from_xml_path(str(path))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("start").id)
+    mujoco.mj_forward(m, d)
+    com0 = d.subtree_com[1].copy()
+    for _ in range(250):
+        mujoco.mj_step(m, d)
+    assert d.ncon == 2  # both feet on their footholds
+    assert np.linalg.norm(d.subtree_com[1] - com0) < 0.01
