@@ -383,6 +383,77 @@ def run_eval_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_plan_route(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan-route", help="plan a route on a wall of holds by graph search over stances (A*)")
+    p.add_argument("wall", type=Path, help="wall JSON: a route file whose sequence may be left out")
+    p.add_argument("--agent", default="humanoid", help=AGENT_HELP)
+    p.add_argument("--start-stance", default=None,
+                   help="effector=hold pairs separated by commas (default: the wall's start)")
+    p.add_argument("--finish", default=None, help="the hold to reach (default: the wall's highest)")
+    p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), default=0, help="seed of the global phase's samples")
+    p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="route JSON to write")
+
+
+def _start_stance(text: str | None) -> dict[str, str] | None:
+    from stick_mj.exceptions import RouteError, field_error
+
+    if text is None:
+        return None
+    out = {}
+    for part in text.split(","):
+        effector, sep, hold = part.strip().partition("=")
+        if not sep or not effector or not hold:
+            raise field_error(RouteError, "--start-stance", "stance", text,
+                              "must be effector=hold pairs, comma-separated")
+        out[effector] = hold
+    return out
+
+
+def run_plan_route(args: argparse.Namespace) -> int:
+    import json
+
+    from stick_mj.agents import load_agent
+    from stick_mj.atomic import write_text
+    from stick_mj.routes import route_from_file
+
+    agent = load_agent(args.agent)
+    wall = route_from_file(args.wall, wall=True)
+    start = _start_stance(args.start_stance)
+    from stick_mj.route_planning import plan_route, planned_route_dict
+
+    route = plan_route(agent, wall, args.finish, start, seed=args.seed)
+    write_text(args.out, json.dumps(planned_route_dict(route), indent=1) + "\n")
+    moves = len(route.stances) if route.stances else len(route.sequence)
+    print(f"wrote {args.out}: {moves} moves for {agent.name} to {route.sequence[-1]}")
+    return 0
+
+
+def add_random_wall(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("random-wall", help="a random wall of holds with a solution (plan-route checks it)")
+    p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), required=True, help="seed of the wall")
+    p.add_argument("--height", type=io.float_flag(0.5, 20.0), default=1.2, help="height of the wall, m")
+    p.add_argument("--agent", default="humanoid", help=AGENT_HELP)
+    p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="wall JSON to write")
+
+
+def run_random_wall(args: argparse.Namespace) -> int:
+    import json
+
+    from stick_mj.agents import load_agent
+    from stick_mj.atomic import write_text
+
+    agent = load_agent(args.agent)
+    from stick_mj.route_planning import random_wall
+
+    wall, route = random_wall(agent, args.seed, args.height)
+    data = wall.to_dict()
+    data.pop("sequence")
+    write_text(args.out, json.dumps(data, indent=1) + "\n")
+    moves = len(route.stances) if route.stances else len(route.sequence)
+    print(f"wrote {args.out}: {len(wall.holds)} holds, solved by plan-route in {moves} moves for {agent.name}")
+    return 0
+
+
 COMMANDS = {"model": (add_model, run_model)}
 
 COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
@@ -391,6 +462,8 @@ COMMANDS["climb"] = (add_climb, run_climb)
 COMMANDS["experiment"] = (add_experiment, run_experiment)
 COMMANDS["eval-policy"] = (add_eval_policy, run_eval_policy)
 COMMANDS["view"] = (add_view, run_view)
+COMMANDS["plan-route"] = (add_plan_route, run_plan_route)
+COMMANDS["random-wall"] = (add_random_wall, run_random_wall)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -404,7 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--weights"}
+INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--weights", "wall": "wall"}
 
 
 def main(argv: list[str] | None = None) -> int:

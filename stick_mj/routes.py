@@ -94,17 +94,20 @@ def load_route(name_or_path: str | Path) -> Route:
     return route_from_file(path)
 
 
-def route_from_file(path: Path, source: str | None = None) -> Route:
+def route_from_file(path: Path, source: str | None = None, wall: bool = False) -> Route:
     source = source or str(path)
     data = read_json(path, RouteError, source)
-    return route_from_dict(data, source)
+    return route_from_dict(data, source, wall)
 
 
-def route_from_dict(data: object, source: str = "<route>") -> Route:
-    """Validate a decoded route; every error names the source, the field and the value."""
+def route_from_dict(data: object, source: str = "<route>", wall: bool = False) -> Route:
+    """Validate a decoded route; every error names the source, the field and the value.
+
+    ``wall``: a wall of holds with its start (``stick-mj plan-route``): ``sequence`` may be left out.
+    """
     if not isinstance(data, dict):
         raise field_error(RouteError, source, "(top level)", type(data).__name__, "must be a JSON object")
-    for key in ("name", "holds", "start") + (() if "stances" in data else ("sequence",)):
+    for key in ("name", "holds", "start") + (() if "stances" in data or wall else ("sequence",)):
         if key not in data:
             raise field_error(RouteError, source, key, None, "is required")
     name = check_name(data["name"], RouteError, source, "name")
@@ -139,12 +142,14 @@ def route_from_dict(data: object, source: str = "<route>") -> Route:
         start[effector] = hold_id
 
     stances = _check_stances(data.get("stances"), start, holds, source)
-    if "sequence" not in data:
+    if "sequence" not in data and wall and not stances:
+        sequence_data = []
+    elif "sequence" not in data:
         sequence_data = [hold for prev, st in zip((start, *stances), stances, strict=False)
                          for e, hold in st.items() if prev.get(e) != hold]
     else:
         sequence_data = data["sequence"]
-    if not isinstance(sequence_data, list) or not sequence_data:
+    if not isinstance(sequence_data, list) or not (sequence_data or wall):
         raise field_error(RouteError, source, "sequence", sequence_data, "must be a non-empty list of hold ids")
     if len(sequence_data) > MAX_SEQUENCE:
         raise field_error(RouteError, source, "sequence", f"{len(sequence_data)} holds",
