@@ -76,11 +76,13 @@ CONFIGS = (
     Config("two_arm", "cem"),
     Config("two_arm", "nprs-gd", "neck heuristic"),
     Config("two_arm", "nprs-gd", "fixed neck offset", FIXED_NECK_OFFSET),
+    Config("humanoid", "nprs-gd", "stances"),
 )
 """The report's section 4: the 4R chain with its four controllers, the 2x2R couple with the
 CEM neck policy; as baselines the couple with NPRS-GD and the planner's geometric neck-goal
 heuristic (:func:`stick_mj.neck_goals.offset_neck_goal`, the follower's default) and with a
-fixed neck offset (:func:`stick_mj.policy.fixed_offset_source`)."""
+fixed neck offset (:func:`stick_mj.policy.fixed_offset_source`). The humanoid climbs a route's
+stances (:mod:`stick_mj.stance_climb`); on a route without stances it is left out."""
 
 
 @dataclass(frozen=True)
@@ -174,6 +176,8 @@ def run_job(job: Job) -> dict:
     from stick_mj.routes import load_route
 
     agent, route = load_agent(job.config.agent), load_route(job.route)
+    if agent.feet:
+        return _stance_job(job, agent, route)
     kinematic = job.backend == "kinematic"
     observer = RunObserver(PlanRecorder(agent, route) if kinematic else None)
     from stick_mj.physics import PhysicsOptions
@@ -223,6 +227,22 @@ def run_job(job: Job) -> dict:
     }
 
 
+def _stance_job(job: Job, agent, route) -> dict:
+    """A figure with feet climbs the route's stances: the row of :func:`run_job` (no cartwheel,
+    COM-below-pivot or plausibility metrics: they are the two-effector follower's)."""
+    from stick_mj.stance_climb import climb_stances
+
+    summary, _ = climb_stances(agent, route, job.config.controller, job.backend, job.seed,
+                               scene_options=job.settings.scene_options(), motor_noise=job.settings.motor_noise)
+    move_ticks = [m["ticks"] for m in summary["moves"] if m["reached"]]
+    row = {f: summary.get(f, "") for f in RUN_FIELDS}
+    row.update(label=job.config.label, controller=job.config.controller, moves_reached=len(move_ticks),
+               mean_ticks_per_move=float(np.mean(move_ticks)) if move_ticks else "", falls=summary.get("falls", 0),
+               cartwheels=0, com_below_pivot_m=0.0, plausible="", reason=summary.get("reason") or "",
+               grip=job.settings.grip, move_ticks=move_ticks)
+    return row
+
+
 def _indexed_job(item: tuple[int, Job]) -> tuple[int, dict]:
     return item[0], run_job(item[1])
 
@@ -257,10 +277,19 @@ def jobs_for(seeds: int, route: str, controllers: Sequence[str] | None = None,
                 raise field_error(PlannerError, "--controllers", "controller", name,
                                   f"not in the experiment (known: {', '.join(sorted(known))})")
         configs = [c for c in configs if c.controller in controllers or c.label in controllers]
+    from stick_mj.routes import load_route
+
+    has_stances = bool(load_route(route).stances)
     notes, chosen = [], []
     for c in configs:
         try:
             agent = load_agent(c.agent)
+            if agent.feet and not has_stances:
+                error = field_error(PlannerError, "--route", "route", route, f"has no stances for {c.agent} to climb")
+                if controllers and c.label in controllers:
+                    raise error
+                notes.append(f"left out {c.label}: {error}")
+                continue
             make_controller(c.controller, agent)  # cem: the shipped networks must load
         except StickMjError as exc:
             if controllers:
@@ -345,7 +374,8 @@ def aggregate(rows: Sequence[dict]) -> list[dict]:
             "joint_limit_violations": sum(r["joint_limit_violations"] for r in rs),
             "cartwheels": sum(r["cartwheels"] for r in rs),
             "com_below_pivot_m": float(np.mean([r["com_below_pivot_m"] for r in rs])),
-            "plausible_rate": float(np.mean([r["plausible"] for r in rs])) if kinematic else None,
+            "plausible_rate": float(np.mean(judged)) if kinematic and (judged := [
+                r["plausible"] for r in rs if r["plausible"] != ""]) else None,  # stance climbs are not judged
             "wall_time_s": float(np.mean([r["wall_time_s"] for r in rs])),
         })
     return out

@@ -234,3 +234,15 @@ def test_plan_stances_on_the_ladder_moves_one_limb_at_a_time():
     assert all(len(s) == 4 for s in stances)  # every limb on a hold in every stance
     stance_moves(stances)  # one limb per move (validated again by the route file)
     assert route_from_dict(route.to_dict()).stances == route.stances
+
+
+def test_experiment_includes_the_humanoid_on_stance_routes_only():
+    from stick_mj.experiment import jobs_for
+
+    jobs, notes = jobs_for(2, "ladder", ["humanoid nprs-gd (stances)"], ["kinematic"])
+    assert [(j.config.agent, j.seed) for j in jobs] == [("humanoid", 0), ("humanoid", 1)]
+    jobs, notes = jobs_for(1, "short", ["nprs-gd"], ["kinematic"])
+    assert "humanoid" not in {j.config.agent for j in jobs}
+    assert any("humanoid" in n and "no stances" in n for n in notes)
+    with pytest.raises(PlannerError, match="route='short': has no stances"):
+        jobs_for(1, "short", ["humanoid nprs-gd (stances)"])
