@@ -5,7 +5,10 @@ The agent moves in the plane ``y = AGENT_Y`` just in front of it and the holds a
 sticking out of the wall to that plane, so a planar point ``(x, y)`` of the planner is the
 world point ``(x, AGENT_Y, y)``. No geom collides with anything (the agent is a planar
 kinematic tree; contacts would only add cost), so gravity, actuators and grips are the
-only forces.
+only forces, except the *feet* of an agent that has them (``agent.feet``): every hold then
+carries a flat ledge (``foothold/<id>``) a foot stands on by contact, switched on only for
+the holds a foot stands on or steps onto (:meth:`Scene.set_foothold`). ``agent.angle_limits``
+become limited fixed tendons ``limit/<name>`` (relative link angles: shoulders, hips).
 
 Kinematic tree (canonical rooting ``Rooting(agent, agent.root)``):
 

@@ -1,0 +1,55 @@
+"""docs/img/humanoid_frame.png: the humanoid on the ladder in physics (hand grip, seed 0, tick 560).
+
+    MUJOCO_GL=egl .venv/bin/python scripts/humanoid_frame.py
+
+A free camera 1.9 m from the wall looks at the COM; red: the COM, yellow: the moving limb's
+goal, blue dots: the holds held.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import imageio.v2 as imageio  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from stick_mj.agents import humanoid  # noqa: E402
+from stick_mj.render import Overlay, decorate  # noqa: E402
+from stick_mj.routes import load_route  # noqa: E402
+from stick_mj.scene import AGENT_Y, SceneOptions  # noqa: E402
+from stick_mj.stance_climb import climb_stances  # noqa: E402
+
+TICK = 560
+
+
+def main() -> None:
+    route = load_route("ladder")
+    image = {}
+
+    def grab(f) -> None:
+        if f.run_record.ticks != TICK or image:
+            return
+        body = f.body
+        renderer = mujoco.Renderer(body.model, 480, 640)
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        com = body.com()
+        camera.lookat[:] = [com[0], AGENT_Y, com[1] + 0.1]
+        camera.distance, camera.azimuth, camera.elevation = 1.9, 90.0, 0.0
+        renderer.update_scene(body.data, camera)
+        decorate(renderer.scene, np.zeros((1, 2)), Overlay(goal=route.holds[f.current.target], com=tuple(com),
+                                                           reached=[route.holds[h] for h in f.stance.values()]),
+                 AGENT_Y)
+        image["frame"] = renderer.render()
+
+    climb_stances(humanoid(), route, "nprs-gd", "physics", 0, max_ticks=TICK + 1,
+                  scene_options=SceneOptions(grip="hand"), on_tick=grab)
+    imageio.imwrite("docs/img/humanoid_frame.png", image["frame"])
+    print("wrote docs/img/humanoid_frame.png")
+
+
+if __name__ == "__main__":
+    main()
