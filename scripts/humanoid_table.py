@@ -34,6 +34,7 @@ def main() -> int:
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--weld-seeds", type=int, default=5)
     p.add_argument("--route", default="ladder")
+    p.add_argument("--agents", nargs="+", default=["two_arm", "humanoid"], help="which agents to run")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -42,6 +43,7 @@ def main() -> int:
     runs = [("two_arm", g, s) for g in ("hand", "weld") for s in range(args.weld_seeds)]
     runs += [("humanoid", "hand", s) for s in range(args.seeds)]
     runs += [("humanoid", "weld", s) for s in range(args.weld_seeds)]
+    runs = [r for r in runs if r[0] in args.agents]
     rows = []
     for k, (agent_name, grip, seed) in enumerate(runs):
         options = SceneOptions(grip=grip)

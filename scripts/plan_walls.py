@@ -73,6 +73,16 @@ def main() -> int:
             if len(drawn) < 4:
                 drawn.append((wall, route, np.array(path), summary["reached_finish"]))
     _draw(drawn, agent.name, args.out / f"walls_{agent.name}.png")
+    with open(csv_path) as fh:
+        rows = [r for r in csv.DictReader(fh) if r["agent"] == agent.name and r["grip"] == grip]
+    done = sum(r["reached_finish"] == "True" for r in rows)
+    line = (f"| {agent.name} | {grip} | {len(rows)}/{len(rows)} | "
+            f"{np.mean([int(r['planned_moves']) for r in rows]):.1f} | "
+            f"{np.median([float(r['plan_s']) for r in rows]):.1f} | "
+            f"{done}/{len(rows)} | {sum(int(r['falls'] or 0) for r in rows)} | "
+            f"{sum(int(r['grip_breaks'] or 0) for r in rows)} |")
+    print("| agent | grip | walls planned | planned moves (mean) | plan s (median) | climbed to the finish | falls "
+          "| grip breaks |\n|---|---|---|---|---|---|---|---|\n" + line)
     return 0
 
 

@@ -86,8 +86,8 @@ class StanceOptions:
     """A foot first lifts this far, and comes down onto its new hold from this high, m."""
     press: float = 0.003
     """The reference puts a standing foot this far into its ledge, so it stays loaded, m."""
-    kp: float = 200.0
-    """The servo's stiffness, N m/rad (the scene's 400 halved: stiff servos on a closed chain squeeze
+    kp: float = 150.0
+    """The servo's stiffness, N m/rad (the scene's 400 is too stiff for a closed chain: it squeezes
     the body between its holds when it lags; the statics feed-forward carries the weight)."""
     move_budget: int = 1000
     dwell_ticks: int = 150
