@@ -53,7 +53,7 @@ class PlanOptions:
     samples: int = 300
     max_move: float = 0.32
     """Longest move of one limb of a figure, m: the quasi-static stance climber's comfortable step."""
-    reach_share: float = 0.9
+    reach_share: float = 0.7
     max_expansions: int = 4000
 
 

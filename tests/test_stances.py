@@ -205,7 +205,7 @@ def test_plan_route_for_two_arm_and_its_errors(tmp_path):
     wall, route = random_wall(two_arm(), 3, 2.0)
     assert route.sequence[-1] == max(wall.holds, key=lambda h: wall.holds[h][1])
     hops = [wall.holds[route.start["left_hand"]], *(wall.holds[h] for h in route.sequence)]
-    assert all(np.hypot(b[0] - a[0], b[1] - a[1]) <= 0.9 * 0.8 for a, b in zip(hops, hops[1:], strict=False))
+    assert all(np.hypot(b[0] - a[0], b[1] - a[1]) <= 0.7 * 0.8 for a, b in zip(hops, hops[1:], strict=False))
     assert random_wall(two_arm(), 3, 2.0)[0] == wall  # seeded
     far = route_from_dict({"name": "gap", "holds": {"a": [0, 0], "b": [0, 0.5], "c": [0, 3.0]},
                            "start": {"left_hand": "a"}}, "gap.json", wall=True)
