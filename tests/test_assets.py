@@ -24,7 +24,7 @@ def test_example_agent_climbs_the_short_route(path):
 @pytest.mark.parametrize("name", builtin_routes())
 def test_builtin_routes_load(name):
     route = load_route(name)
-    route.check_agent(load_agent("two_arm"))
+    route.check_agent(load_agent("humanoid" if route.stances else "two_arm"))
 
 
 @pytest.mark.parametrize("path", sorted((ASSETS / "mjcf").glob("*.xml")), ids=lambda p: p.stem)
