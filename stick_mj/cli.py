@@ -65,10 +65,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
+AGENT_HELP = "preset (chain4, two_arm, four_limb, humanoid, chain:N) or agent JSON file"
+
+
 def add_model(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model", help="write the MuJoCo scene (MJCF) for an agent on a route, with the start "
                                      "pose as keyframe 'start' and the start grip active")
-    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--agent", default="two_arm", help=AGENT_HELP)
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="MJCF file to write")
     add_grip_options(p, noise=False)
@@ -171,8 +174,7 @@ def run_check(args: argparse.Namespace) -> int:
 def add_climb(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("climb", help="climb a route (the main job): physics by default, with summary, video, rerun")
     p.add_argument("--agent", default=None,
-                   help="preset (chain4, two_arm, chain:N) or agent JSON file (default: two_arm; with "
-                        "--controller ppo: the policy's)")
+                   help=AGENT_HELP + " (default: two_arm; with --controller ppo: the policy's)")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--controller", default=None,
                    help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd, "
@@ -219,6 +221,7 @@ def run_climb(args: argparse.Namespace) -> int:
     agent = load_agent(args.agent or "two_arm")
     route = load_route(args.route)
     from stick_mj.climb import ClimbOutputs, climb, format_summary  # after validation: errors come fast
+    from stick_mj.exceptions import PlannerError, field_error
     from stick_mj.physics import PhysicsOptions
     from stick_mj.scene import SceneOptions
 
@@ -226,6 +229,20 @@ def run_climb(args: argparse.Namespace) -> int:
     physics_options = PhysicsOptions(motor_noise=args.motor_noise)
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
     video_options.check()
+    if agent.feet or route.stances:  # several limbs on holds at once: the stance climber
+        from stick_mj.stance_climb import run_stance_climb
+
+        for flag in ("rerun", "plan"):
+            if getattr(args, flag) is not None:
+                raise field_error(PlannerError, f"--{flag}", flag, str(getattr(args, flag)),
+                                  f"not available for the stance climber of {agent.name}")
+        route.check_agent(agent)
+        summary = run_stance_climb(agent, route, args.controller or "nprs-gd", args.backend, args.seed,
+                                   args.max_ticks, args.summary, args.video, video_options, scene_options,
+                                   args.motor_noise)
+        if not args.quiet:
+            print(format_summary(summary))
+        return 0 if summary["reached_finish"] else 1
     outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
                            video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
@@ -271,7 +288,7 @@ def add_view(sub: argparse._SubParsersAction) -> None:
                        description="The climb of `stick-mj climb` live in MuJoCo's viewer (MUJOCO_GL=glfw, "
                                    "a display; without one, use `stick-mj climb --video FILE`). Keys:\n"
                                    + keys_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--agent", default="two_arm", help=AGENT_HELP)
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--controller", default=None,
                    help="cem, gd, relax-gd, nprs-gd, csrs-gd (default: cem for an agent of two chains, nprs-gd "
@@ -453,7 +470,7 @@ def run_eval_policy(args: argparse.Namespace) -> int:
 
 def add_reach(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reach", help="which moves of a route a bounded grip can do: at rest, by a swing, or not")
-    p.add_argument("--agent", default="two_arm", help="preset (chain4, two_arm, chain:N) or agent JSON file")
+    p.add_argument("--agent", default="two_arm", help=AGENT_HELP)
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
     p.add_argument("--grip-torque", type=io.float_flag(0.0, 1e3), default=None,
                    help="largest moment a hand grip puts on the body, N m (default: from human figures)")
@@ -498,6 +515,77 @@ def run_reach(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_plan_route(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan-route", help="plan a route on a wall of holds by graph search over stances (A*)")
+    p.add_argument("wall", type=Path, help="wall JSON: a route file whose sequence may be left out")
+    p.add_argument("--agent", default="humanoid", help=AGENT_HELP)
+    p.add_argument("--start-stance", default=None,
+                   help="effector=hold pairs separated by commas (default: the wall's start)")
+    p.add_argument("--finish", default=None, help="the hold to reach (default: the wall's highest)")
+    p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), default=0, help="seed of the global phase's samples")
+    p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="route JSON to write")
+
+
+def _start_stance(text: str | None) -> dict[str, str] | None:
+    from stick_mj.exceptions import RouteError, field_error
+
+    if text is None:
+        return None
+    out = {}
+    for part in text.split(","):
+        effector, sep, hold = part.strip().partition("=")
+        if not sep or not effector or not hold:
+            raise field_error(RouteError, "--start-stance", "stance", text,
+                              "must be effector=hold pairs, comma-separated")
+        out[effector] = hold
+    return out
+
+
+def run_plan_route(args: argparse.Namespace) -> int:
+    import json
+
+    from stick_mj.agents import load_agent
+    from stick_mj.atomic import write_text
+    from stick_mj.routes import route_from_file
+
+    agent = load_agent(args.agent)
+    wall = route_from_file(args.wall, wall=True)
+    start = _start_stance(args.start_stance)
+    from stick_mj.route_planning import plan_route, planned_route_dict
+
+    route = plan_route(agent, wall, args.finish, start, seed=args.seed)
+    write_text(args.out, json.dumps(planned_route_dict(route), indent=1) + "\n")
+    moves = len(route.stances) if route.stances else len(route.sequence)
+    print(f"wrote {args.out}: {moves} moves for {agent.name} to {route.sequence[-1]}")
+    return 0
+
+
+def add_random_wall(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("random-wall", help="a random wall of holds with a solution (plan-route checks it)")
+    p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), required=True, help="seed of the wall")
+    p.add_argument("--height", type=io.float_flag(0.5, 20.0), default=1.2, help="height of the wall, m")
+    p.add_argument("--agent", default="humanoid", help=AGENT_HELP)
+    p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="wall JSON to write")
+
+
+def run_random_wall(args: argparse.Namespace) -> int:
+    import json
+
+    from stick_mj.agents import load_agent
+    from stick_mj.atomic import write_text
+
+    agent = load_agent(args.agent)
+    from stick_mj.route_planning import random_wall
+
+    wall, route = random_wall(agent, args.seed, args.height)
+    data = wall.to_dict()
+    data.pop("sequence")
+    write_text(args.out, json.dumps(data, indent=1) + "\n")
+    moves = len(route.stances) if route.stances else len(route.sequence)
+    print(f"wrote {args.out}: {len(wall.holds)} holds, solved by plan-route in {moves} moves for {agent.name}")
+    return 0
+
+
 COMMANDS = {"model": (add_model, run_model)}
 
 COMMANDS["plot-policy"] = (add_plot_policy, run_plot_policy)
@@ -507,6 +595,8 @@ COMMANDS["experiment"] = (add_experiment, run_experiment)
 COMMANDS["eval-policy"] = (add_eval_policy, run_eval_policy)
 COMMANDS["view"] = (add_view, run_view)
 COMMANDS["reach"] = (add_reach, run_reach)
+COMMANDS["plan-route"] = (add_plan_route, run_plan_route)
+COMMANDS["random-wall"] = (add_random_wall, run_random_wall)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -520,7 +610,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--weights", "policy": "--policy"}
+INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--weights", "policy": "--policy",
+          "wall": "wall"}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -296,10 +296,19 @@ def report_sweep(seeds: int, route: str, controllers: Sequence[str] | None = Non
         if b not in BACKENDS:
             raise field_error(PlannerError, "--backends", "backend", b, f"must be one of {', '.join(BACKENDS)}")
     configs = _report_configs(controllers, "--controllers", "controller") if controllers else list(CONFIGS)
+    from stick_mj.routes import load_route
+
+    has_stances = bool(load_route(route).stances)
     notes, chosen = [], []
     for c in configs:
         try:
             agent = load_agent(c.agent)
+            if agent.feet and not has_stances:
+                error = field_error(PlannerError, "--route", "route", route, f"has no stances for {c.agent} to climb")
+                if controllers and c.label in controllers:
+                    raise error
+                notes.append(f"left out {c.label}: {error}")
+                continue
             make_controller(c.controller, agent)  # cem: the shipped networks must load
         except StickMjError as exc:
             if controllers:

@@ -26,7 +26,7 @@ def test_builtin_routes_load(name):
     route = load_route(name)
     assert route.name == name and route.sequence and route.extra["description"]
     assert set(route.start.values()) | set(route.sequence) <= set(route.holds)
-    assert set(route.start) <= set(load_agent("two_arm").effectors)
+    route.check_agent(load_agent("humanoid" if route.stances else "two_arm"))
 
 
 @pytest.mark.parametrize("path", sorted((ASSETS / "mjcf").glob("*.xml")), ids=lambda p: p.stem)

@@ -108,7 +108,8 @@ def test_the_flags_are_a_shorthand_for_the_same_runs(tmp_path):
     flags = report_sweep(2, "short", ["chain4 nprs-gd"], None,
                          Settings(grip="hand", grip_torque=0.5, overrides=(("blend_power", 0.5),)))[0]
     assert [j.key for j in flags.jobs()] == [j.key for j in load_sweep(path).jobs()]
-    assert len(report_sweep(20, "standard")[0].jobs()) == 20 * 2 * len(CONFIGS)  # the report's 280 runs
+    two_effector = [c for c in CONFIGS if c.agent != "humanoid"]  # the humanoid needs a route with stances
+    assert len(report_sweep(20, "standard")[0].jobs()) == 20 * 2 * len(two_effector) == 280  # the report's runs
     assert flags.jobs()[0].key != Job(flags.configs[0], "kinematic", 0, "short").key  # the grip is in the key
 
 
@@ -223,7 +224,9 @@ def test_a_cluster_that_cannot_be_joined_is_one_line_and_leaves_no_output(tmp_pa
 
 @pytest.mark.slow
 def test_resume_after_ctrl_c_loses_and_repeats_nothing_and_report_redoes_the_tables(tmp_path, reference):
-    proc = experiment([*GRID, "--out", "e", "--workers", "2"], tmp_path)
+    # one worker: three runs are still to go when the first is recorded (two workers could finish
+    # the last ones before the signal lands on a loaded machine)
+    proc = experiment([*GRID, "--out", "e", "--workers", "1"], tmp_path)
     wait_for(proc, lambda: lines(tmp_path / "e" / "runs.csv") >= 2)  # a run is recorded
     os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: the whole group
     rc, err = finish(proc)
