@@ -55,8 +55,12 @@ def preload() -> None:
     import stick_mj.policy  # noqa: F401
 
 
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
 def _child(job: Job, conn: multiprocessing.connection.Connection) -> None:
     worker_signals()
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)  # blocked by the fork (see run_local)
     conn.send(run_or_fail(job))
     conn.close()
 
@@ -83,7 +87,13 @@ def run_local(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, ma
                 attempts[i] += 1
                 receive, send = ctx.Pipe(duplex=False)
                 process = ctx.Process(target=_child, args=(jobs[i], send), daemon=True)
-                process.start()
+                # a signal during the fork would raise in an at-fork hook, where Python drops the
+                # exception: blocked, it arrives just after, in this loop
+                mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+                try:
+                    process.start()
+                finally:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
                 send.close()
                 running[i] = (process, receive)
             owner = {}

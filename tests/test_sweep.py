@@ -23,6 +23,17 @@ REPO = Path(__file__).resolve().parent.parent
 ENV = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
 GRID = ["--seeds", "2", "--route", "short", "--controllers", "chain4 nprs-gd"]
 """The tiny grid of the end-to-end tests: chain4 NPRS-GD on the short route, both backends, 2 seeds."""
+LONGER = ["--seeds", "4", *GRID[2:]]
+"""The same with 4 seeds, for the tests that stop a sweep half-way (the tiny grid may end first)."""
+
+
+def longer_keys() -> set[str]:
+    return {j.key for j in report_sweep(4, "short", ["chain4 nprs-gd"])[0].jobs()}
+
+
+def agrees(rows: dict[str, dict], reference: dict[str, dict], but: str = "") -> bool:
+    """``rows`` has every run of the longer grid once, and the reference's rows (but ``but``)."""
+    return set(rows) == longer_keys() and all(rows[k] == r for k, r in reference.items() if k != but)
 
 
 def tiny_sweep():
@@ -223,25 +234,25 @@ def test_a_cluster_that_cannot_be_joined_is_one_line_and_leaves_no_output(tmp_pa
 
 @pytest.mark.slow
 def test_resume_after_ctrl_c_loses_and_repeats_nothing_and_report_redoes_the_tables(tmp_path, reference):
-    proc = experiment([*GRID, "--out", "e", "--workers", "2"], tmp_path)
+    proc = experiment([*LONGER, "--out", "e", "--workers", "1"], tmp_path)
     wait_for(proc, lambda: lines(tmp_path / "e" / "runs.csv") >= 2)  # a run is recorded
     os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: the whole group
     rc, err = finish(proc)
     assert rc == 130, err
     before = (tmp_path / "e" / "runs.csv").read_bytes()
     done = len(rows_by_key(tmp_path / "e"))
-    assert 1 <= done < 4 and before.endswith(b"\n")
-    again = subprocess.run([sys.executable, "-m", "stick_mj", "experiment", *GRID, "--out", "e"], cwd=tmp_path,
+    assert 1 <= done < 8 and before.endswith(b"\n")
+    again = subprocess.run([sys.executable, "-m", "stick_mj", "experiment", *LONGER, "--out", "e"], cwd=tmp_path,
                            env=ENV, capture_output=True, text=True)
     assert again.returncode == 2 and "--resume" in again.stderr and again.stderr.count("\n") == 1
-    proc = experiment([*GRID, "--out", "e", "--workers", "2", "--resume"], tmp_path)
+    proc = experiment([*LONGER, "--out", "e", "--workers", "2", "--resume"], tmp_path)
     rc, err = finish(proc)
     assert rc == 0, err
-    assert f"{done} of 4 runs are in" in err
+    assert f"{done} of 8 runs are in" in err
     assert (tmp_path / "e" / "runs.csv").read_bytes().startswith(before)  # appended, nothing rewritten
-    assert rows_by_key(tmp_path / "e") == reference  # nothing lost, nothing twice, the same rows
+    assert agrees(rows_by_key(tmp_path / "e"), reference)  # nothing lost, nothing twice, the same rows
     table = (tmp_path / "e" / "table.md").read_text()
-    assert table.count("\n| chain4 nprs-gd | ") == 2 and "4 runs, route short, seeds 0-1" in table
+    assert table.count("\n| chain4 nprs-gd | ") == 2 and "8 runs, route short, seeds 0-3" in table
     (tmp_path / "e" / "table.md").unlink()
     redo = subprocess.run([sys.executable, "-m", "stick_mj", "experiment", "--report", "e", "--quiet"],
                           cwd=tmp_path, env=ENV, capture_output=True, text=True)
@@ -384,7 +395,7 @@ def test_a_local_ray_instance_gives_the_local_engines_rows(tmp_path, reference, 
 @pytest.mark.ray
 def test_two_node_cluster_records_a_lost_worker_resumes_after_ctrl_c_and_retries(tmp_path, reference, cluster):
     address, env, sessions = cluster
-    args = [*GRID, "--out", "e", "--engine", "ray", "--address", address]
+    args = [*LONGER, "--out", "e", "--engine", "ray", "--address", address]
     runs = tmp_path / "e" / "runs.csv"
 
     def run(extra: list[str]) -> subprocess.Popen:
@@ -402,7 +413,7 @@ def test_two_node_cluster_records_a_lost_worker_resumes_after_ctrl_c_and_retries
     assert rc == 130, err
     before = runs.read_bytes()
     done = rows_by_key(tmp_path / "e")
-    assert 1 <= len(done) < 4, "the sweep ended before its Ctrl-C"
+    assert 1 <= len(done) < 8, "the sweep ended before its Ctrl-C"
     (failed,) = [r for r in done.values() if r["status"] == "failed"]
     assert failed["error"] == "worker process died (1 attempt)"
     # resume with one retry: a killed worker's run is run again and completes
@@ -415,5 +426,4 @@ def test_two_node_cluster_records_a_lost_worker_resumes_after_ctrl_c_and_retries
     assert runs.read_bytes().startswith(before)
     rows = rows_by_key(tmp_path / "e")
     assert rows[failed["key"]] == failed  # skipped by --resume, not run twice
-    assert {k: r for k, r in rows.items() if k != failed["key"]} == {k: r for k, r in reference.items()
-                                                                      if k != failed["key"]}
+    assert agrees(rows, reference, but=failed["key"])
