@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -23,15 +24,29 @@ def _failed(target: Path, exc: OSError) -> OutputError:
 
 
 @contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM wait (pending) until the block ends: a Ctrl-C cannot land between
+    creating the temporary file and knowing its name."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+@contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success rename it onto ``target``."""
     target = check_output(target)
+    tmp_path: Path | None = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent)
-    except OSError as exc:
-        raise _failed(target, exc) from None
-    tmp_path = Path(tmp)
-    try:
+        with _signals_held():
+            try:
+                fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent)
+            except OSError as exc:
+                raise _failed(target, exc) from None
+            tmp_path = Path(tmp)
         os.close(fd)
         umask = os.umask(0)
         os.umask(umask)
@@ -43,7 +58,8 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         except OSError as exc:
             raise _failed(target, exc) from None
     finally:
-        tmp_path.unlink(missing_ok=True)
+        if tmp_path is not None:
+            tmp_path.unlink(missing_ok=True)
 
 
 def write_text(target: str | Path, text: str) -> None:

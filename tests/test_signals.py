@@ -142,3 +142,24 @@ def test_training_stops_with_a_checkpoint(sig, code, tmp_path):
     assert "interrupted: checkpoint at generation" in err
     assert sorted(p.name for p in (tmp_path / "t").iterdir()) == ["checkpoint.json", "log.csv", "log.rrd"]
     assert _hidden(tmp_path) == []
+
+
+def test_a_signal_while_the_temporary_file_is_made_leaves_no_file(tmp_path, monkeypatch):
+    """SIGINT delivered just after mkstemp created the file (before its name is known): the
+    signal waits until the name is, then the interrupt unwinds and removes the file."""
+    import tempfile
+
+    from stick_mj import interrupt
+    from stick_mj.atomic import write_text
+
+    real = tempfile.mkstemp
+
+    def mkstemp_then_signal(*args, **kwargs):
+        made = real(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)
+        return made
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp_then_signal)
+    with interrupt.handled(), pytest.raises(interrupt.Interrupted):
+        write_text(tmp_path / "out.txt", "never written")
+    assert list(tmp_path.iterdir()) == []
