@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from stick_mj import interrupt
 from stick_mj.exceptions import OutputError, field_error
 from stick_mj.io_policy import check_output
 
@@ -24,24 +24,12 @@ def _failed(target: Path, exc: OSError) -> OutputError:
 
 
 @contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM wait (pending) until the block ends: a Ctrl-C cannot land between
-    creating the temporary file and knowing its name."""
-    held = {signal.SIGINT, signal.SIGTERM}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-
-
-@contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success rename it onto ``target``."""
     target = check_output(target)
     tmp_path: Path | None = None
     try:
-        with _signals_held():
+        with interrupt.deferred():  # a Ctrl-C cannot land between making the file and naming it
             try:
                 fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent)
             except OSError as exc:

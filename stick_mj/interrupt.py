@@ -28,10 +28,33 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
+_deferring: list[int] = []
+"""Signals that arrived within :func:`deferred` blocks, raised when the outermost ends."""
+_depth = [0]
+
+
 def _handler(signum: int, frame) -> None:
     _received.append(signum)
     if len(_received) == 1:
+        if _depth[0]:
+            _deferring.append(signum)
+            return
         raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """Within the block a first SIGINT or SIGTERM waits; it is raised as :class:`Interrupted`
+    when the block ends (e.g. between creating a temporary file and knowing its name). The
+    handler runs in the main thread whichever thread the signal hit, so this holds with
+    other threads running too, where blocking the signal in one thread would not."""
+    _depth[0] += 1
+    try:
+        yield
+    finally:
+        _depth[0] -= 1
+        if not _depth[0] and _deferring:
+            raise Interrupted(_deferring.pop())
 
 
 @contextlib.contextmanager
@@ -39,6 +62,7 @@ def handled() -> Iterator[None]:
     """Within the block, SIGINT and SIGTERM of this (main) process raise :class:`Interrupted`;
     the previous handlers come back after it."""
     _received.clear()
+    _deferring.clear()
     previous = {signum: signal.signal(signum, _handler) for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
