@@ -59,8 +59,9 @@ class HangOptions:
     """The COM stays at least this far below the pivot, m (above it the balance is unstable)."""
     starts: int = 12
     """Random starts of the reaching-pose search besides the current pose."""
-    grab_speed: float = 0.05
-    """A hand grasps its hold only moving slower than this, m/s."""
+    grab_speed: float = 0.01
+    """A hand grasps its hold only moving slower than this, m/s: the hold stops the body's motion
+    at the grasp, and at 5 cm/s that catch loaded it 10-12 % over ``grip_force`` for ~10 ms."""
     settle_speed: float = 0.05
     """After letting go, the next move starts once the COM moves slower than this, m/s."""
     settle_ticks: int = 150
@@ -174,8 +175,7 @@ class HangingFollower(RouteFollower):
         self._waited = 0
         super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
         backend.let_hang()
-        self._last_com = backend.com()  # the start pose may swing too: the first move waits as well
-        self._last_hand = backend.effector_position(self.reacher)
+        self._speeds = _Speeds(backend, self.reacher)  # the start pose may swing too: the first move waits as well
 
     def _plan_move(self, goal: np.ndarray) -> None:
         self.targets = [(self.reacher, goal)]
@@ -203,12 +203,10 @@ class HangingFollower(RouteFollower):
         """Whether the swing after letting go has died down: the COM slow and over the pivot
         within the lever-arm band (a swing starts at rest, away from it), or the waiting has lasted."""
         be = self.backend
-        com = be.com()
-        speed = float(np.linalg.norm(com - self._last_com)) / be.agent.control_dt
-        self._last_com = com
         self._waited += 1
-        lever = abs(float(com[0] - be.effector_position(be.rooting.pivot)[0]))
-        return (speed < self.hang.settle_speed and lever <= self.band) or self._waited > self.hang.settle_ticks
+        lever = abs(float(be.com()[0] - be.effector_position(be.rooting.pivot)[0]))
+        return (self._speeds.com < self.hang.settle_speed and lever <= self.band) \
+            or self._waited > self.hang.settle_ticks
 
     def _step(self) -> np.ndarray:
         q_ref = self.backend.reference_pose()[0]
@@ -235,10 +233,8 @@ class HangingFollower(RouteFollower):
     def _reached(self) -> bool:
         # a hand takes its hold at rest: slow itself, on a still body (a moving body caught by
         # a hold is a force spike on it); the minimum-jerk path ends at zero speed
-        hand = self.backend.effector_position(self.reacher)
-        speed = float(np.linalg.norm(hand - self._last_hand)) / self.backend.agent.control_dt
-        self._last_hand = hand
-        return speed < self.hang.grab_speed and super()._reached()
+        self._speeds.update(self.record.ticks)
+        return self._speeds.hand < self.hang.grab_speed and super()._reached()
 
     release_at_once = True
     """Two holds make a stiff closed chain (a servo's hundredth of a radian is tens of newtons on
@@ -247,5 +243,26 @@ class HangingFollower(RouteFollower):
     def _finish_move(self) -> None:
         super()._finish_move()
         self._path = None
-        self._last_com, self._waited = self.backend.com(), 0
-        self._last_hand = self.backend.effector_position(self.reacher)
+        self._waited = 0
+        self._speeds = _Speeds(self.backend, self.reacher)
+
+
+class _Speeds:
+    """The COM's and the reaching hand's speeds over the last control tick (m/s), by differencing
+    their positions once per tick (any backend: a kinematic plan has no velocities of its own)."""
+
+    def __init__(self, backend: Backend, hand: str):
+        self._backend, self._hand = backend, hand
+        self._com, self._hand_at = backend.com(), backend.effector_position(hand)
+        self._tick: int | None = None
+        self.com = self.hand = 0.0
+
+    def update(self, tick: int) -> None:
+        """Measure at control tick ``tick`` (again within the same tick: no change)."""
+        if tick == self._tick:
+            return
+        be, dt = self._backend, self._backend.agent.control_dt
+        com, hand = be.com(), be.effector_position(self._hand)
+        self.com = float(np.linalg.norm(com - self._com)) / dt
+        self.hand = float(np.linalg.norm(hand - self._hand_at)) / dt
+        self._com, self._hand_at, self._tick = com, hand, tick

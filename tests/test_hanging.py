@@ -87,11 +87,11 @@ def test_a_hanging_reach_under_a_hand_grip_is_honest_and_an_impossible_move_is_r
 @pytest.mark.slow
 def test_the_hanging_climber_climbs_the_staircase_under_the_hand_grip():
     """Every move of the staircase is one the reach analysis allows: 9/9 holds, nothing breaks,
-    nothing falls, the moment on the holds within the grip's limit."""
+    nothing falls, the moment and the force on the holds within the grip's limits."""
     agent = two_arm()
     summary = climb(agent, load_route("staircase"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=4000)
     limits = default_limits(agent)
     assert summary["reached_finish"], summary.get("reason")
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
     assert summary["peak_grip_moment"] <= limits.torque + 1e-6
-    assert summary["peak_grip_force"] < 1.2 * limits.force  # spikes when a hold is let go: docs/physics.md
+    assert summary["peak_grip_force"] <= limits.force
