@@ -1,10 +1,11 @@
 """The grip curve: holds reached on the standard route vs the hand grip's moment limit.
 
 For each climber (``quasi-static``: the servo and COM terms as on weld grips; ``balanced``:
-the smooth servo of limited grips and the COM-x target over the holding hand), controller
-(chain4 nprs-gd and csrs-gd, two_arm cem), ``grip_torque`` and seed, one physics climb with
-the ``hand`` grip (default ``grip_force``). Also the COM-terms ablation under the default
-grip (``com_x_gain = com_y_gain = 0`` against the report's values).
+the smooth servo of limited grips and the COM-x target over the holding hand; both with the
+report's controllers chain4 nprs-gd and csrs-gd, two_arm cem; ``hanging``: the hanging
+climber ``hang``, two_arm and chain4), ``grip_torque`` and seed, one physics climb with the
+``hand`` grip (default ``grip_force``). Also the COM-terms ablation of the report's
+controllers under the default grip (``com_x_gain = com_y_gain = 0`` against the report's values).
 
     .venv/bin/python scripts/grip_curve.py --seeds 5 --out results/grip_curve
     .venv/bin/python scripts/grip_curve.py --seeds 2 --first-seed 3 --out results/b --merge results/a/runs.csv
@@ -23,8 +24,11 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 TORQUES = (0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 30.0)
-CONTROLLERS = (("chain4", "nprs-gd"), ("chain4", "csrs-gd"), ("two_arm", "cem"))
-CLIMBERS = ("quasi-static", "balanced")
+REPORT_CONTROLLERS = (("chain4", "nprs-gd"), ("chain4", "csrs-gd"), ("two_arm", "cem"))
+LINES = tuple((c, a, ctl) for c in ("quasi-static", "balanced") for a, ctl in REPORT_CONTROLLERS) \
+    + (("hanging", "two_arm", "hang"), ("hanging", "chain4", "hang"))
+"""(climber, agent, controller) of every curve; the COM-terms ablation is of the first six."""
+ABLATED = LINES[:6]
 FIELDS = ("study", "climber", "agent", "controller", "grip_torque", "seed", "holds_reached", "holds_total", "reason",
           "grip_breaks", "peak_grip_moment", "peak_grip_force", "grip_force", "sim_time_s", "wall_time_s")
 
@@ -40,7 +44,7 @@ def run(study: str, climber: str, agent_name: str, controller: str, torque: floa
 
     agent = load_agent(agent_name)
     overrides = {"com_target": "pivot"} if climber == "balanced" else {}
-    physics = PhysicsOptions(smooth=climber == "balanced")
+    physics = PhysicsOptions(smooth=climber != "quasi-static")  # the hanging climber: climb's defaults
     if study == "no-com-terms":  # every COM term off: sampling loss, gradient law and mink's ComTask
         end = make_controller("nprs-gd" if controller == "cem" else controller, agent).sample_weights.end
         overrides |= {"com_x_gain": 0.0, "com_y_gain": 0.0, "sample_weights": SampleWeights(end, 0.0, 0.0)}
@@ -74,9 +78,9 @@ def main() -> int:
     if not args.out.parent.is_dir():
         print(f"grip_curve: --out {args.out}: parent folder does not exist", file=sys.stderr)
         return 2
-    jobs = [("curve", c, a, ctl, t, s) for c in CLIMBERS for a, ctl in CONTROLLERS for t in TORQUES for s in seeds]
-    jobs += [(study, c, a, ctl, None, s) for study in ("com-terms", "no-com-terms") for c in CLIMBERS
-             for a, ctl in CONTROLLERS for s in seeds]
+    jobs = [("curve", c, a, ctl, t, s) for c, a, ctl in LINES for t in TORQUES for s in seeds]
+    jobs += [(study, c, a, ctl, None, s) for study in ("com-terms", "no-com-terms") for c, a, ctl in ABLATED
+             for s in seeds]
     rows = []
     try:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -91,7 +95,7 @@ def main() -> int:
     for path in args.merge:
         with open(path, newline="") as f:
             rows += [parse(r) for r in csv.DictReader(f)]
-    rows.sort(key=lambda r: (r["study"], CLIMBERS.index(r["climber"]), CONTROLLERS.index((r["agent"], r["controller"])),
+    rows.sort(key=lambda r: (r["study"], LINES.index((r["climber"], r["agent"], r["controller"])),
                              r["grip_torque"], r["seed"]))
     args.out.mkdir(exist_ok=True)
     with open(args.out / "runs.csv", "w", newline="") as f:
@@ -126,22 +130,20 @@ def tables(rows: list[dict], seeds: int) -> str:
     lines = [f"Holds reached of 35, mean over {seeds} seeds (finished runs), hand grip, standard route.", "",
              "| climber | agent controller | " + " | ".join(f"{t:g} N m" for t in TORQUES) + " |",
              "|---|---|" + "---|" * len(TORQUES)]
-    for c in CLIMBERS:
-        for a, ctl in CONTROLLERS:
-            cells = [mean_holds([r for r in curve if (r["climber"], r["agent"], r["controller"]) == (c, a, ctl)
-                                 and r["grip_torque"] == t]) for t in TORQUES]
-            lines.append(f"| {c} | {a} {ctl} | " + " | ".join(cells) + " |")
+    for c, a, ctl in LINES:
+        cells = [mean_holds([r for r in curve if (r["climber"], r["agent"], r["controller"]) == (c, a, ctl)
+                             and r["grip_torque"] == t]) for t in TORQUES]
+        lines.append(f"| {c} | {a} {ctl} | " + " | ".join(cells) + " |")
     lines += ["", "COM-terms ablation, default hand grip: holds reached (finished), grip breaks, peak grip force (N).",
               "", "| climber | agent controller | report's COM gains | COM gains 0 |", "|---|---|---|---|"]
-    for c in CLIMBERS:
-        for a, ctl in CONTROLLERS:
-            cells = []
-            for study in ("com-terms", "no-com-terms"):
-                sel = [r for r in rows if (r["study"], r["climber"], r["agent"], r["controller"]) == (study, c, a, ctl)]
-                breaks = sum(r["grip_breaks"] for r in sel)
-                peak = max(r["peak_grip_force"] for r in sel)
-                cells.append(f"{mean_holds(sel)}, {breaks} breaks, {peak:.0f} N")
-            lines.append(f"| {c} | {a} {ctl} | " + " | ".join(cells) + " |")
+    for c, a, ctl in ABLATED:
+        cells = []
+        for study in ("com-terms", "no-com-terms"):
+            sel = [r for r in rows if (r["study"], r["climber"], r["agent"], r["controller"]) == (study, c, a, ctl)]
+            breaks = sum(r["grip_breaks"] for r in sel)
+            peak = max(r["peak_grip_force"] for r in sel)
+            cells.append(f"{mean_holds(sel)}, {breaks} breaks, {peak:.0f} N")
+        lines.append(f"| {c} | {a} {ctl} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -153,11 +155,11 @@ def plot(rows: list[dict], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     x = range(len(TORQUES))
-    for c, style in zip(CLIMBERS, ("--", "-"), strict=True):
-        for a, ctl in CONTROLLERS:
-            sel = [[r["holds_reached"] for r in rows if r["study"] == "curve" and r["climber"] == c
-                    and (r["agent"], r["controller"]) == (a, ctl) and r["grip_torque"] == t] for t in TORQUES]
-            ax.plot(x, [sum(s) / len(s) for s in sel], style, marker="o", label=f"{c}: {a} {ctl}")
+    styles = {"quasi-static": ":", "balanced": "--", "hanging": "-"}
+    for c, a, ctl in LINES:
+        sel = [[r["holds_reached"] for r in rows if r["study"] == "curve" and r["climber"] == c
+                and (r["agent"], r["controller"]) == (a, ctl) and r["grip_torque"] == t] for t in TORQUES]
+        ax.plot(x, [sum(s) / len(s) for s in sel], styles[c], marker="o", label=f"{c}: {a} {ctl}")
     ax.set_xticks(list(x), [f"{t:g}" for t in TORQUES])
     ax.set_xlabel("grip_torque, N m (hand grip)")
     ax.set_ylabel("holds reached (of 35)")
