@@ -41,13 +41,18 @@ def add_grip_options(p: argparse.ArgumentParser, noise: bool = True) -> None:
     p.add_argument("--grip", default="weld", choices=["weld", "pin", "hand"],
                    help="how a hand holds a hold: weld (any force and moment), pin (force, no moment), "
                         "hand (force up to --grip-force, moment up to --grip-torque) (default: weld)")
+    add_grip_limit_options(p)
+    if noise:
+        p.add_argument("--motor-noise", type=io.float_flag(0.0, 1e3), default=0.0,
+                       help="std of a Gaussian torque on every actuated joint, N m, seeded (default: 0)")
+
+
+def add_grip_limit_options(p: argparse.ArgumentParser) -> None:
+    """``--grip-torque`` and ``--grip-force``: a limited grip's moment and force (None: the defaults)."""
     p.add_argument("--grip-torque", type=io.float_flag(0.0, 1e3), default=None,
                    help="largest moment a hand grip puts on the body, N m (default: from human figures)")
     p.add_argument("--grip-force", type=io.float_flag(0.0, 1e6, lo_open=True), default=None,
                    help="a pin or hand grip loaded above this for 0.1 s breaks, N (default: from human figures)")
-    if noise:
-        p.add_argument("--motor-noise", type=io.float_flag(0.0, 1e3), default=0.0,
-                       help="std of a Gaussian torque on every actuated joint, N m, seeded (default: 0)")
 
 
 def grip_scene_options(args: argparse.Namespace) -> dict:
@@ -472,10 +477,7 @@ def add_reach(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reach", help="which moves of a route a bounded grip can do: at rest, by a swing, or not")
     p.add_argument("--agent", default="two_arm", help=AGENT_HELP)
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
-    p.add_argument("--grip-torque", type=io.float_flag(0.0, 1e3), default=None,
-                   help="largest moment a hand grip puts on the body, N m (default: from human figures)")
-    p.add_argument("--grip-force", type=io.float_flag(0.0, 1e6, lo_open=True), default=None,
-                   help="largest force a hand grip holds, N (default: from human figures)")
+    add_grip_limit_options(p)
     p.add_argument("--seed", type=io.int_flag(0, 2**32 - 1), default=0, help="seed of the optimiser's starts")
     p.add_argument("--starts", type=io.int_flag(1, 1000), default=8, help="random starts per optimisation")
     p.add_argument("--json", type=io.output_file("--json"), default=None, help="write the figures as JSON")
