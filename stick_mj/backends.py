@@ -64,6 +64,9 @@ class Backend(Protocol):
         """``(q (n,), pivot position (2,))`` the controllers act on, in the current rooting: the
         body's pose (kinematic) or the reference the servo tracks (physics)."""
 
+    def actual_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, pivot)`` of the body as it is (kinematic: the reference pose itself)."""
+
     def effector_position(self, node: str) -> np.ndarray: ...
 
     def com(self) -> np.ndarray: ...
@@ -140,6 +143,8 @@ class KinematicBackend:
 
     def reference_pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.q.copy(), self.pivot.copy()
+
+    actual_pose = reference_pose
 
     def effector_position(self, node: str) -> np.ndarray:
         return self.rooting.point(self.q, self.pivot, self.rooting.vertex_of[node])

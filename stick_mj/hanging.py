@@ -62,6 +62,8 @@ class HangOptions:
     grab_speed: float = 0.01
     """A hand grasps its hold only moving slower than this, m/s: the hold stops the body's motion
     at the grasp, and at 5 cm/s that catch loaded it 10-12 % over ``grip_force`` for ~10 ms."""
+    approach_gain: float = 0.05
+    """After the path, the share of the hand's remaining error its shape corrects per tick."""
     settle_speed: float = 0.05
     """After letting go, the next move starts once the COM moves slower than this, m/s."""
     settle_ticks: int = 150
@@ -75,6 +77,7 @@ class HangOptions:
                   "release_margin": 0 < self.release_margin <= 1,
                   "settle_speed": 0 < self.settle_speed < math.inf,
                   "grab_speed": 0 < self.grab_speed < math.inf,
+                  "approach_gain": 0 < self.approach_gain <= 1,
                   "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
                   "clearance": 0 <= self.clearance < math.inf,
                   "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
@@ -223,11 +226,30 @@ class HangingFollower(RouteFollower):
                 return np.zeros_like(q_ref)
         r = self.backend.rooting
         q_start, target, offset_start, offset_end, ticks = self._path
+        if self._tick >= ticks:
+            return self._approach(q_ref)
         self._tick += 1
         s = min_jerk(self._tick / ticks)
         want = balanced(r, q_start + s * (target - q_start), offset_start + s * (offset_end - offset_start))
         dq = want - q_ref
         dq[r.first_joint] = wrap(dq[r.first_joint])
+        return dq
+
+    def _approach(self, q_ref: np.ndarray) -> np.ndarray:
+        """After the path, the hand's last centimetres by shape alone: ``dq = k J_s^+ e`` on the
+        shape joints (``e`` the hand's error, ``J_s`` its Jacobian, both of the actual body). The
+        path ends on the plan's pose, but the hold's friction keeps whatever absolute angle the
+        body settled at within the lever-arm band: the hand can stop a centimetre short. A shape
+        change of that size moves the COM millimetres (within the band), so the body's angle
+        stays; ``k`` makes the hand slow down as it closes in, for the grasp."""
+        r = self.backend.rooting
+        shape = ~r.first_joint
+        q_actual = self.backend.actual_pose()[0]
+        error = self.targets[0][1] - self.backend.effector_position(self.reacher)
+        jacobian = r.jacobian(q_actual, r.effector_vertex[self.reacher])[:, shape]
+        dq = np.zeros_like(q_ref)
+        limit = self.hang.rate * self.backend.agent.control_dt
+        dq[shape] = np.clip(self.hang.approach_gain * np.linalg.lstsq(jacobian, error, rcond=None)[0], -limit, limit)
         return dq
 
     def _reached(self) -> bool:

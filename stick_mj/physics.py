@@ -260,9 +260,19 @@ class Servo:
 
     def move(self, dq: np.ndarray, max_change: float | None = None) -> None:
         """``q_ref <- clamp(q_ref + dq)``; ``max_change`` bounds how much the step may differ
-        from the last one (an acceleration limit of ``max_change / tick^2``)."""
+        from the last one (an acceleration limit of ``max_change / tick^2``). A hanging body's
+        angle is gravity's (:meth:`PhysicsBackend.let_hang`): there only its shape is limited, the
+        joints relative to the pivot's chain, whose turn is left as the controller asks (clipped
+        per joint, a turn would bend the body's junctions)."""
         if max_change is not None:
-            dq = np.clip(dq, self.last_dq - max_change, self.last_dq + max_change)
+            turn = np.zeros_like(dq)
+            if self.hanging:
+                first = self.rooting.first_joint
+                turn = first * dq[first][0]
+                last = self.last_dq - first * self.last_dq[first][0]
+            else:
+                last = self.last_dq
+            dq = turn + np.clip(dq - turn, last - max_change, last + max_change)
         before = self.q_ref
         self.q_ref = self.rooting.clamp(self.q_ref + dq)
         self.last_dq = self.q_ref - before

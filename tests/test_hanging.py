@@ -10,12 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import two_arm
+from stick_mj.agents import chain4, two_arm
 from stick_mj.climb import climb
 from stick_mj.exceptions import PlannerError
 from stick_mj.grips import default_limits
 from stick_mj.hanging import HangOptions, balanced, hanging_pose, min_jerk
 from stick_mj.kinematics import Rooting
+from stick_mj.physics import PhysicsBackend
 from stick_mj.routes import load_route
 from stick_mj.scene import SceneOptions
 
@@ -60,8 +61,33 @@ def test_min_jerk_starts_and_ends_at_rest():
     assert (min_jerk(1.0) - min_jerk(1.0 - eps)) / eps < 1e-6
 
 
+def test_a_hanging_servo_limits_the_shape_s_acceleration_not_the_body_s_turn():
+    """Once the body hangs, a turn of every chain by the same angle (gravity's business) passes
+    whole; a change of shape is still held to the acceleration limit."""
+    def started() -> PhysicsBackend:
+        be = PhysicsBackend(two_arm(), load_route("staircase"), SceneOptions(grip="hand"))
+        be.reset("left_hand", np.array([-1.9, 0.6, -1.6, 0.6]), {"left_hand": "start"})
+        return be
+
+    be = started()
+    be.let_hang()
+    servo, first = be.servo, be.rooting.first_joint
+    before = servo.q_ref.copy()
+    servo.move(0.5 * first, max_change=1e-3)  # a rigid turn of 0.5 rad in one tick
+    np.testing.assert_allclose(servo.q_ref - before, 0.5 * first, atol=1e-12)
+    before = servo.q_ref.copy()
+    servo.move(0.3 * first + 0.2 * ~first, max_change=1e-3)  # the same with a shape change
+    np.testing.assert_allclose((servo.q_ref - before)[first], 0.3, atol=1e-12)
+    np.testing.assert_allclose((servo.q_ref - before)[~first], 1e-3, atol=1e-12)
+    held = started().servo
+    before = held.q_ref.copy()
+    held.move(0.5 * first, max_change=1e-3)  # not hanging: the body's angle is the servo's, limited too
+    np.testing.assert_allclose(held.q_ref - before, 1e-3 * first, atol=1e-12)
+
+
 @pytest.mark.parametrize("bad", [{"rate": 0.0}, {"margin": 1.5}, {"clearance": -1.0}, {"starts": -1},
-                                 {"rate": math.nan}, {"starts": True}])
+                                 {"rate": math.nan}, {"starts": True}, {"approach_gain": 0.0},
+                                 {"approach_gain": 2.0}])
 def test_bad_options_are_one_line_errors(bad):
     with pytest.raises(PlannerError, match=next(iter(bad))):
         HangOptions(**bad)
@@ -85,10 +111,11 @@ def test_a_hanging_reach_under_a_hand_grip_is_honest_and_an_impossible_move_is_r
 
 
 @pytest.mark.slow
-def test_the_hanging_climber_climbs_the_staircase_under_the_hand_grip():
+@pytest.mark.parametrize("make_agent", [two_arm, chain4])
+def test_the_hanging_climber_climbs_the_staircase_under_the_hand_grip(make_agent):
     """Every move of the staircase is one the reach analysis allows: 9/9 holds, nothing breaks,
     nothing falls, the moment and the force on the holds within the grip's limits."""
-    agent = two_arm()
+    agent = make_agent()
     summary = climb(agent, load_route("staircase"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=4000)
     limits = default_limits(agent)
     assert summary["reached_finish"], summary.get("reason")
