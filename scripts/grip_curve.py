@@ -66,6 +66,8 @@ def main() -> int:
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--merge", type=Path, nargs="*", default=[], help="runs.csv files of other seeds")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--climbers", nargs="+", choices=sorted({c for c, _, _ in LINES}),
+                        default=sorted({c for c, _, _ in LINES}), help="only these climbers' runs")
     args = parser.parse_args()
     if args.seeds < 1 or args.workers < 1 or args.first_seed < 0:
         print("grip_curve: --seeds and --workers must be at least 1, --first-seed at least 0", file=sys.stderr)
@@ -78,9 +80,9 @@ def main() -> int:
     if not args.out.parent.is_dir():
         print(f"grip_curve: --out {args.out}: parent folder does not exist", file=sys.stderr)
         return 2
-    jobs = [("curve", c, a, ctl, t, s) for c, a, ctl in LINES for t in TORQUES for s in seeds]
+    jobs = [("curve", c, a, ctl, t, s) for c, a, ctl in LINES for t in TORQUES for s in seeds if c in args.climbers]
     jobs += [(study, c, a, ctl, None, s) for study in ("com-terms", "no-com-terms") for c, a, ctl in ABLATED
-             for s in seeds]
+             for s in seeds if c in args.climbers]
     rows = []
     try:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
