@@ -127,6 +127,27 @@ def _scalars(follower: RouteFollower) -> dict[str, float]:
     return out
 
 
+def controller_settings(controller: str, agent, overrides: dict | None = None):
+    """``controller``'s settings with ``overrides`` put in: a :class:`~stick_mj.planner.Controller`,
+    or for ``hang`` the hanging climber's :class:`~stick_mj.hanging.HangOptions`; an unknown
+    name or option is a one-line :class:`PlannerError`."""
+    if controller == "hang":
+        from dataclasses import fields
+
+        from stick_mj.hanging import HangOptions
+
+        known = {f.name for f in fields(HangOptions)}
+        for key in overrides or {}:
+            if key not in known:
+                raise field_error(PlannerError, "--set", key, overrides[key],
+                                  f"not an option of the hang controller (known: {', '.join(sorted(known))})")
+        return HangOptions(**(overrides or {}))
+    if controller not in CONTROLLERS:
+        raise field_error(PlannerError, "--controller", "controller", controller,
+                          f"unknown (known: {', '.join((*CONTROLLERS, 'hang'))})")
+    return make_controller(controller, agent, **(overrides or {}))
+
+
 def make_follower(body, route: Route, controller: str, seed: int, max_ticks: int | None = None,
                   follow_options: FollowOptions | None = None,
                   controller_overrides: dict | None = None) -> RouteFollower:
@@ -140,21 +161,11 @@ def make_follower(body, route: Route, controller: str, seed: int, max_ticks: int
         if max_ticks < 1:
             raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
         follow = replace(follow, max_ticks=max_ticks)
+    ctl = controller_settings(controller, body.agent, controller_overrides)
     if controller == "hang":
-        from dataclasses import fields
+        from stick_mj.hanging import HangingFollower
 
-        from stick_mj.hanging import HangingFollower, HangOptions
-
-        known = {f.name for f in fields(HangOptions)}
-        for key in controller_overrides or {}:
-            if key not in known:
-                raise field_error(PlannerError, "--set", key, controller_overrides[key],
-                                  f"not an option of the hang controller (known: {', '.join(sorted(known))})")
-        return HangingFollower(body, route, seed, follow, HangOptions(**(controller_overrides or {})))
-    if controller not in CONTROLLERS:
-        raise field_error(PlannerError, "--controller", "controller", controller,
-                          f"unknown (known: {', '.join((*CONTROLLERS, 'hang'))})")
-    ctl = make_controller(controller, body.agent, **(controller_overrides or {}))
+        return HangingFollower(body, route, seed, follow, ctl)
     return RouteFollower(body, route, ctl, seed, follow)
 
 

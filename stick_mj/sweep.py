@@ -246,7 +246,7 @@ def check_sweep(sweep: Sweep, source: str) -> None:
     """Every route, agent, controller, grip option and override of ``sweep`` is valid, and no
     run is in it twice; else a one-line :class:`SweepError`, before any run starts."""
     from stick_mj.agents import load_agent
-    from stick_mj.planner import make_controller
+    from stick_mj.climb import controller_settings
     from stick_mj.routes import load_route
 
     def named(field: str, call):
@@ -267,7 +267,7 @@ def check_sweep(sweep: Sweep, source: str) -> None:
         agents[c.agent] = agent
         for k, o in enumerate(sweep.overrides):
             named(f"overrides[{k}] for {c.label}",
-                  lambda c=c, a=agent, o=o: make_controller(c.controller, a, **dict(o)))
+                  lambda c=c, a=agent, o=o: controller_settings(c.controller, a, dict(o)))
     keys: dict[str, Job] = {}
     for job in sweep.jobs():
         if job.key in keys:

@@ -112,6 +112,15 @@ def test_a_sweep_file_is_the_product_of_its_lists_and_round_trips(tmp_path):
     assert sweep_from_dict(json.loads(json.dumps(sweep.to_json())), "again") == sweep
 
 
+def test_a_sweep_runs_the_hanging_climber_with_its_own_options(tmp_path):
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({"configs": [{"agent": ["two_arm", "chain4"], "controller": "hang"}],
+                                "route": "staircase", "backend": "physics", "seeds": 2, "grip": "hand",
+                                "overrides": [{}, {"rate": 0.3}]}))
+    jobs = load_sweep(path).jobs()
+    assert len(jobs) == 2 * 2 * 2 and {j.config.label for j in jobs} == {"two_arm hang", "chain4 hang"}
+
+
 def test_the_flags_are_a_shorthand_for_the_same_runs(tmp_path):
     path = tmp_path / "s.json"
     path.write_text(json.dumps({"configs": ["chain4 nprs-gd"], "route": "short", "seeds": 2, "grip": "hand",
@@ -148,6 +157,8 @@ def test_the_flags_are_a_shorthand_for_the_same_runs(tmp_path):
     ({"overrides": [{"n_samples": 0}]}, "overrides[0]"),
     ({"overrides": ["blend_power=0.5"]}, "overrides[0]='blend_power=0.5'"),
     ({"configs": [{"agent": "two_arm", "controller": "gd", "neck_offset": [1]}]}, "neck_offset=[1]"),
+    ({"configs": [{"agent": "two_arm", "controller": "hang"}], "overrides": {"rate": 0}}, "rate=0"),
+    ({"configs": [{"agent": "two_arm", "controller": "hang"}], "overrides": {"blend_power": 0.5}}, "blend_power"),
 ])
 def test_a_bad_sweep_file_is_one_line_naming_file_field_and_value(tmp_path, data, field):
     path = tmp_path / "s.json"
