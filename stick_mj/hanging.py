@@ -44,6 +44,8 @@ from stick_mj.routes import Route
 from stick_mj.rules import wrap
 
 ORIGIN = np.zeros(2)
+ENOUGH_POSES = 3
+"""The reaching-pose search's random starts stop once this many poses are found."""
 
 
 @dataclass(frozen=True)
@@ -57,8 +59,10 @@ class HangOptions:
     holding wrists only damp, so a lever arm is held by the hold's friction alone)."""
     clearance: float = 0.05
     """The COM stays at least this far below the pivot, m (above it the balance is unstable)."""
-    starts: int = 12
-    """Random starts of the reaching-pose search besides the current pose."""
+    starts: int = 32
+    """Most random starts of the reaching-pose search besides the current pose (it stops at the
+    third pose found; a single start finds one about a quarter of the time on the staircase, so
+    12 starts missed a pose that exists in 1 of 20 seeds)."""
     grab_speed: float = 0.01
     """A hand grasps its hold only moving slower than this, m/s: the hold stops the body's motion
     at the grasp, and at 5 cm/s that catch loaded it 10-12 % over ``grip_force`` for ~10 ms."""
@@ -101,7 +105,8 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
                  letting_go: tuple[float, float] | None = None) -> np.ndarray | None:
     """The pose nearest in shape to ``q_from`` with vertex ``vertex`` at ``goal`` (relative to the
     pivot), the COM at least ``clearance`` below the pivot and its lever arm within ``band``: SLSQP
-    from ``q_from``, then (only if that fails) from ``starts`` random poses; None when none finds one.
+    from ``q_from``, then (only if that fails) from up to ``starts`` random poses until
+    :data:`ENOUGH_POSES` are found, the nearest of them; None when none finds one.
 
     ``letting_go = (weight, force)``: also, once the pivot lets go and the body swings about the
     hold at ``goal``, the swing's grip force (:func:`stick_mj.reach.swing_force`) stays within ``force``."""
@@ -139,7 +144,7 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
             return np.array([force - min(swing_force(rooting, q, weight, about=goal), 10.0 * force)])
 
         constraints.append({"type": "ineq", "fun": swing_row})
-    best, best_cost = None, math.inf
+    best, best_cost, found = None, math.inf, 0
     for k in range(starts + 1):
         q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
         q = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
@@ -147,10 +152,12 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
         ok = (np.linalg.norm(rooting.point(q, ORIGIN, vertex) - goal) <= 1e-4
               and (com_rows(q) >= -1e-6).all() and not rooting.violations(q, 1e-6).any()
               and (letting_go is None or swing_row(q)[0] >= -1e-6))
-        if ok and cost(q) < best_cost:
-            best, best_cost = q, cost(q)
-        if k == 0 and best is not None:
-            break  # found from the current pose: the nearest in shape, no random start needed
+        if ok:
+            found += 1
+            if cost(q) < best_cost:
+                best, best_cost = q, cost(q)
+        if found and k == 0 or found >= ENOUGH_POSES:
+            break  # the current pose's own solution is the nearest in shape; else the nearest of a few
     return best
 
 

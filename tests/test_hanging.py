@@ -98,7 +98,9 @@ def test_a_hanging_reach_under_a_hand_grip_is_honest_and_an_impossible_move_is_r
     """two_arm on the short route: start -> o is a hanging reach (within the grip's force, no
     break, no fall); o -> a needs a lever arm the hand grip cannot hold at rest: refused."""
     agent = two_arm()
-    summary = climb(agent, load_route("short"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=2000)
+    few = {"starts": 6}  # a refusal tries every start: fewer keep the test short
+    summary = climb(agent, load_route("short"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=2000,
+                    controller_overrides=few)
     limits = default_limits(agent)
     assert summary["holds_reached"] >= 1
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
@@ -106,7 +108,7 @@ def test_a_hanging_reach_under_a_hand_grip_is_honest_and_an_impossible_move_is_r
     assert summary["peak_grip_moment"] <= limits.torque + 1e-6
     assert summary["reason"].startswith("stuck: no hanging pose")
     # the same climber on the kinematic body: the same first move, the same refusal
-    kinematic = climb(agent, load_route("short"), "hang", backend="kinematic", max_ticks=2000)
+    kinematic = climb(agent, load_route("short"), "hang", backend="kinematic", max_ticks=2000, controller_overrides=few)
     assert kinematic["holds_reached"] >= 1 and kinematic["reason"].startswith("stuck: no hanging pose")
 
 
