@@ -60,8 +60,17 @@ def slip(hands: np.ndarray, grabbed_at: np.ndarray) -> float:
     grabbed_at|`` over the rows of two ``(k, 2)`` (or flat ``(2 k,)``) arrays, the hands
     and the points where they grabbed, both in one frame (the wall's, or each hand's hold's:
     ``hand - hold`` and ``grabbed_at - hold``); 0 m when nothing is held."""
-    d = (np.asarray(hands, dtype=float) - np.asarray(grabbed_at, dtype=float)).ravel().tolist()
-    return math.sqrt(max((d[k] * d[k] + d[k + 1] * d[k + 1] for k in range(0, len(d), 2)), default=0.0))
+    return planar_slip((np.asarray(hands, dtype=float) - np.asarray(grabbed_at, dtype=float)).ravel().tolist())
+
+
+def planar_slip(moves: list[float]) -> float:
+    """:func:`slip` of the flat ``x, z`` list of ``hand - grabbed_at`` (Python floats, as a control
+    step has them): the largest ``sqrt(dx^2 + dz^2)`` of its pairs, 0 for an empty list."""
+    if len(moves) == 2:  # one grip, the usual case
+        dx, dz = moves
+        return math.sqrt(dx * dx + dz * dz)
+    return math.sqrt(max((moves[k] * moves[k] + moves[k + 1] * moves[k + 1] for k in range(0, len(moves), 2)),
+                         default=0.0))
 
 
 def fallen(grips: int, slip: float, fall_distance: float = FALL_DISTANCE) -> bool:

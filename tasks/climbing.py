@@ -61,7 +61,7 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, slip, wrong_side
+from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
 from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
 
 UNBOUNDED_SPAN = math.pi
@@ -158,6 +158,21 @@ def reach_tolerance(distance: float, margin: float) -> float:
     return math.exp(-0.5 * x * x)
 
 
+def _buffer_view(data: mj.MjData, arrays: list[np.ndarray]) -> tuple[np.ndarray, list[int]]:
+    """A read-only float64 view over the span of ``data``'s buffer that holds ``arrays`` (float64
+    fields of ``data``; MuJoCo allocates all of them in one block, ``mjData.buffer``) and where
+    each array starts in it, in elements: one ``take`` of the view reads from all of them."""
+    starts = [array.ctypes.data for array in arrays]
+    low = min(starts)
+    span = max(start + array.nbytes for start, array in zip(starts, arrays, strict=True)) - low
+    if span > data.nbuffer or any((start - low) % 8 or array.dtype != np.float64 or not array.flags.c_contiguous
+                                  for start, array in zip(starts, arrays, strict=True)):
+        raise RuntimeError("MjData fields outside one float64 buffer: this MuJoCo's layout is not supported")
+    view = np.lib.stride_tricks.as_strided(arrays[starts.index(low)], shape=(span // 8,), strides=(8,),
+                                           writeable=False)
+    return view, [(start - low) // 8 for start in starts]
+
+
 class Physics(mujoco.Physics):
     """A climbing scene with named accessors; planar positions are wall-plane ``(x, z)``.
 
@@ -191,7 +206,7 @@ class Physics(mujoco.Physics):
     def _index(self) -> None:
         """Look up once what every step reads: flat indices into this model's and data's arrays
         (views, so nothing is looked up by name or allocated for it per step), and empty the
-        grip cache."""
+        grip and frame caches."""
         m, d = self.model.ptr, self.data.ptr
         self._m, self._d = m, d
         self._plain_step = m.opt.integrator != mj.mjtIntegrator.mjINT_RK4
@@ -201,11 +216,9 @@ class Physics(mujoco.Physics):
         self._subtree_com, self._eq_active = d.subtree_com.reshape(-1), d.eq_active
         self._hinge_qpos, self._hinge_dof = m.jnt_qposadr[self._hinges], m.jnt_dofadr[self._hinges]
         xz = np.array([0, 2])
-        self._effector_xz = (3 * np.array([self.scene.node_site[e] for e in self.scene.effectors])[:, None]
-                             + xz).ravel()
+        effector_xz = (3 * np.array([self.scene.node_site[e] for e in self.scene.effectors])[:, None] + xz).ravel()
         self._hold_xz = {h: 3 * b + xz for h, b in self._hold.items()}
         self._com_xz = 3 + xz  # subtree_com of body 1, the root hand: the whole agent
-        self._com_index = self._com_xz.tolist()
         # action a -> ctrl = offset + gain * a: the range's middle + half-width (bounded joints),
         # the current angle + UNBOUNDED_SPAN (unbounded ones, offset filled in every step)
         lo, hi = m.actuator_ctrlrange.T
@@ -213,14 +226,27 @@ class Physics(mujoco.Physics):
         self._ctrl_gain = np.where(self._act_limited, 0.5 * (hi - lo), UNBOUNDED_SPAN)
         self._unbounded = np.flatnonzero(~self._act_limited)
         self._unbounded_qpos = self._act_qpos[self._unbounded]
-        self._ctrl_lists = (self._ctrl_gain.tolist(), self._ctrl_mid.tolist(), self._unbounded.tolist())
+        # the qpos address each target adds (an unbounded joint's angle) or nqpos, the 0.0 appended
+        added = np.full(m.nu, m.nq)
+        added[self._unbounded] = self._unbounded_qpos
+        self._ctrl_lists = (self._ctrl_gain.tolist(), self._ctrl_mid.tolist(), added.tolist())
         self._reward_margin = REWARD_MARGIN * self.scene.agent.total_length
         # the observation: one fresh flat array per step, every key a view of its part
         n_hinges, n_eff = len(self._hinges), len(self.scene.effectors)
         sizes = dict(zip(OBSERVATION_KEYS, (n_hinges, n_hinges, 2 * n_eff, 2, 2, n_eff), strict=True))
         ends = np.cumsum(list(sizes.values())).tolist()
-        self._obs_parts = (tuple(sizes), [slice(end - n, end) for n, end in zip(sizes.values(), ends, strict=True)])
-        self._obs_size, self._obs_positions = ends[-1], 2 * n_hinges
+        self._obs_parts = [(key, slice(end - n, end)) for key, n, end in zip(sizes, sizes.values(), ends, strict=True)]
+        # what a step reads (hinge angles and velocities, effectors, centre of mass: the observation's
+        # first parts, in its order) in one take from MjData's buffer, into the head of `_gathered`;
+        # its tail holds the parts fixed by the grips (goal, grip flags), written when they change
+        sources = ((d.qpos, self._hinge_qpos), (d.qvel, self._hinge_dof), (d.site_xpos, effector_xz),
+                   (d.subtree_com, self._com_xz))
+        self._state, offsets = _buffer_view(d, [array for array, _ in sources])
+        self._gather = np.concatenate([offset + i for offset, (_, i) in zip(offsets, sources, strict=True)])
+        head, positions = len(self._gather), 2 * n_hinges
+        self._gathered = np.zeros(ends[-1])
+        self._gathered_head, self._gathered_tail = self._gathered[:head], self._gathered[head:]
+        self._gathered_effectors = self._gathered[positions:positions + 2 * n_eff]
         self._grips_key, self._grip = None, None
         self._frame = self._holds = None
 
@@ -313,11 +339,13 @@ class Physics(mujoco.Physics):
     # --- grips -----------------------------------------------------------------------------
 
     def _grips(self) -> _Grips:
-        """The grip bookkeeping, recomputed only when ``eq_active`` changed (grips change rarely)."""
-        key = self._eq_active.tobytes()
-        if self._grips_key != key:
-            self._grips_key, self._grip = key, _Grips(self.scene.active_grips(self.data.ptr), self)
-        return self._grip
+        """The grip bookkeeping, recomputed only when ``eq_active`` or the goal changed, a hold
+        moved or a hand grabbed (a few times an episode)."""
+        key, grip = self._eq_active.tobytes(), self._grip
+        if self._grips_key != key or grip.goal_id != self.goal:
+            self._grips_key, grip = key, _Grips(self.scene.active_grips(self.data.ptr), self)
+            self._grip = grip
+        return grip
 
     def active_holds(self) -> dict[str, str]:
         """``{effector: hold}`` of every active grip."""
@@ -361,11 +389,7 @@ class Physics(mujoco.Physics):
 
     def matching(self) -> bool:
         """Whether the goal is on the wrong side of the pivot, so the free hand may match."""
-        frame = self.frame()
-        pivot = frame.grips.pivot
-        if pivot is None or frame.goal is None:
-            return False
-        return wrong_side(self._sides[pivot], frame.goal[0], frame.pivot[0])
+        return self._grips().matching
 
     def rooting(self, pivot: str | None = None) -> Rooting:
         """The planner's view from ``pivot`` (default: the current pivot, or the root
@@ -395,6 +419,7 @@ class Physics(mujoco.Physics):
         self.scene.grab(self.model.ptr, self.data.ptr, effector, hold)  # (it updates the positions)
         k = 2 * self.scene.effectors.index(effector)
         self._grab_offset[k:k + 2] = self.effector_position(effector) - self.hold_position(hold)
+        self._grips_key = None  # a new grab point, maybe under the same eq_active
 
     # --- actions ---------------------------------------------------------------------------
 
@@ -409,34 +434,44 @@ class Physics(mujoco.Physics):
         self._write_ctrl(action, self._ctrl)
 
     def _write_ctrl(self, action: np.ndarray, out: np.ndarray) -> None:
-        # out = gain * clip(a, -1, 1) + mid (+ the angle, unbounded joints), on Python floats: for
+        # out = gain * clip(a, -1, 1) + mid + the angle (unbounded joints), on Python floats: for
         # a handful of actuators a few numpy calls cost more than the arithmetic
-        gain, mid, unbounded = self._ctrl_lists
+        # a handful of actuators a few numpy calls cost more than the arithmetic. A bounded joint adds
+        # the 0.0 after qpos, which changes no value (its gain * a + mid is never -0.0)
+        gain, mid, added = self._ctrl_lists
         a = np.asarray(action)
         if a.shape != out.shape:  # broadcast (or refuse) as numpy does
             a = np.broadcast_to(a, out.shape)
-        ctrl = [g * (1.0 if x > 1.0 else -1.0 if x < -1.0 else x) + c
-                for x, g, c in zip(a.tolist(), gain, mid, strict=True)]
-        for k, angle in zip(unbounded, self._qpos.take(self._unbounded_qpos).tolist(), strict=True):
-            ctrl[k] += angle
-        out[:] = ctrl
+        q = self._qpos.tolist()
+        q.append(0.0)
+        out[:] = [g * (1.0 if x > 1.0 else -1.0 if x < -1.0 else x) + c + q[j]
+                  for x, g, c, j in zip(a.tolist(), gain, mid, added, strict=True)]
 
     def observation(self, last_hold: str) -> collections.OrderedDict:
         """The task's observation (:data:`OBSERVATION_KEYS`): one new flat float64 array whose
         parts are the keys' arrays; positions relative to the pivot's hold, the goal ``last_hold``
         once the route is finished."""
         frame = self.frame()
+        grips = frame.grips
+        cached = grips.observation
+        if cached is None or cached[0] != last_hold or grips.pivot_xz is None:  # (no hold: a moving pivot)
+            cached = grips.observation = (last_hold, self._observation_subtrahend(frame, last_hold))
+        flat, observation = np.subtract(self._gathered, cached[1]), collections.OrderedDict()
+        for key, part in self._obs_parts:  # (faster than OrderedDict of an iterable)
+            observation[key] = flat[part]
+        return observation
+
+    def _observation_subtrahend(self, frame: _Frame, last_hold: str) -> np.ndarray:
+        """``s`` with ``observation = _gathered - s``: the pivot's ``(x, z)`` under every position,
+        0 under the joint state and the tail, into which it writes the goal relative to the pivot
+        and the grip flags."""
         px, pz = frame.pivot
         gx, gz = frame.goal if frame.goal is not None else self._hold_positions()[last_hold]
-        com, (cx, cz) = self._subtree_com, self._com_index
-        flat = np.empty(self._obs_size)
-        keys, parts = self._obs_parts
-        self._qpos.take(self._hinge_qpos, out=flat[parts[0]])
-        self._qvel.take(self._hinge_dof, out=flat[parts[1]])
-        flat[self._obs_positions:] = [*(v - pz if k & 1 else v - px for k, v in enumerate(frame.effectors)),
-                                      float(com[cx]) - px, float(com[cz]) - pz,
-                                      gx - px, gz - pz, *frame.grips.flags]
-        return collections.OrderedDict(zip(keys, [flat[part] for part in parts], strict=True))
+        self._gathered_tail[:] = [gx - px, gz - pz, *frame.grips.flags]
+        subtrahend = np.zeros(len(self._gathered))
+        start, end = 2 * len(self._hinges), len(self._gather)
+        subtrahend[start:end] = [px, pz] * ((end - start) // 2)
+        return subtrahend
 
     def ctrl_to_action(self, ctrl: np.ndarray) -> np.ndarray:
         """The normalised action closest to the actuator targets ``ctrl`` (clipped to [-1, 1])."""
@@ -446,52 +481,59 @@ class Physics(mujoco.Physics):
 
 
 class _Grips:
-    """What the active grips determine, computed once per change of ``eq_active``: the pivot
-    and free effector, their slots in the frame's effector list and the flat indices of the
-    held holds."""
+    """What the active grips, the goal, the holds and the grab points determine, computed once
+    per change of one of them (:meth:`Physics._grips`): the pivot and free effector, the free
+    one's ``x`` in the frame's effector list, the pivot's and the goal's holds' ``(x, z)``
+    (``pivot_xz`` is ``None`` when nothing is held: the pivot is then the root hand, which moves),
+    whether the free hand matches first, the terms of the grip slip and the observation's
+    subtrahend (made on first use)."""
 
     def __init__(self, active: dict[str, str], physics: Physics):
         effectors = physics.scene.effectors
-        slot = {e: k for k, e in enumerate(effectors)}
+        slot = {e: 2 * k for k, e in enumerate(effectors)}  # x of the effector in the flat x, z list
+        holds = physics._hold_positions()
         self.active = active
         self.flags = [float(e in active) for e in effectors]
         self.pivot = next((e for e in effectors if e in active), None)
         self.free = next((e for e in effectors if e not in active), None)
-        self.free_slot = None if self.free is None else slot[self.free]
-        self.grip_slots = [(slot[e], h) for e, h in active.items()]
+        self.free_x = None if self.free is None else slot[self.free]
+        self.root_x = slot[physics.scene.agent.root]
         self.pivot_hold = None if self.pivot is None else active[self.pivot]
-        self.root_slot = slot[physics.scene.agent.root]
+        self.pivot_xz = None if self.pivot_hold is None else holds[self.pivot_hold]
+        self.goal_id = physics.goal
+        self.goal = None if self.goal_id is None else holds[self.goal_id]
+        self.matching = (self.pivot is not None and self.goal is not None
+                         and wrong_side(physics._sides[self.pivot], self.goal[0], self.pivot_xz[0]))
+        # (x of the hand, its hold's x, z, where it grabbed relative to the hold): rules.slip's terms
+        offsets = physics._grab_offset.tolist()
+        self.slip_terms = [(slot[e], *holds[h], *offsets[slot[e]:slot[e] + 2]) for e, h in active.items()]
+        self.observation: tuple[str, np.ndarray] | None = None
 
 
 class _Frame:
-    """One read of the positions a control step needs (:meth:`Physics.frame`): one ``take`` of
-    the sites, then Python floats (``effectors``: the flat ``x, z`` list in ``scene.effectors``
-    order; ``pivot`` and ``goal``: ``(x, z)``)."""
+    """One read of the state a control step needs (:meth:`Physics.frame`): one ``take`` from
+    MjData into ``Physics._gathered`` (the observation's joint state and positions), then Python
+    floats (``effectors``: the flat ``x, z`` list in ``scene.effectors`` order; ``pivot`` and
+    ``goal``: ``(x, z)``)."""
 
     __slots__ = ("grips", "version", "goal_id", "effectors", "pivot", "goal", "goal_distance", "slip")
 
     def __init__(self, physics: Physics):
         g = self.grips = physics._grips()
-        self.version = physics._version
-        goal = self.goal_id = physics.goal
-        eff = self.effectors = physics._site_xpos.take(physics._effector_xz).tolist()
-        holds = physics._hold_positions()
-        k = 2 * g.root_slot
-        self.pivot = holds[g.pivot_hold] if g.pivot_hold is not None else (eff[k], eff[k + 1])
-        self.goal = None if goal is None else holds[goal]
-        if g.free_slot is None or goal is None:
+        self.version, self.goal_id, goal = physics._version, g.goal_id, g.goal
+        physics._state.take(physics._gather, out=physics._gathered_head)
+        eff = self.effectors = physics._gathered_effectors.tolist()
+        self.pivot = g.pivot_xz if g.pivot_xz is not None else (eff[g.root_x], eff[g.root_x + 1])
+        self.goal = goal
+        if g.free_x is None or goal is None:
             self.goal_distance = math.inf
         else:
-            dx, dz = eff[2 * g.free_slot] - self.goal[0], eff[2 * g.free_slot + 1] - self.goal[1]
+            dx, dz = eff[g.free_x] - goal[0], eff[g.free_x + 1] - goal[1]
             self.goal_distance = math.sqrt(dx * dx + dz * dz)
-        # hands and where they grabbed, both relative to their holds (rules.slip)
-        offsets = physics._grab_offset.tolist()
-        hands, grabbed = [], []
-        for e, hold in g.grip_slots:
-            hx, hz = holds[hold]
-            hands += [eff[2 * e] - hx, eff[2 * e + 1] - hz]
-            grabbed += offsets[2 * e: 2 * e + 2]
-        self.slip = slip(hands, grabbed)
+        moves = []  # (hand - hold) - (grabbed - hold) of every grip
+        for x, hx, hz, ox, oz in g.slip_terms:
+            moves += [eff[x] - hx - ox, eff[x + 1] - hz - oz]
+        self.slip = planar_slip(moves)
 
 
 class Climb(base.Task):
@@ -506,6 +548,7 @@ class Climb(base.Task):
         self._route = route
         self._layout = layout
         self._progress = 0
+        self._n_holds, self._last_hold = len(route.sequence), route.sequence[-1]
         self._reward_colours = reward_colours
         self._observation_spec: collections.OrderedDict | None = None
         super().__init__(random=random)
@@ -537,7 +580,7 @@ class Climb(base.Task):
 
     @property
     def finished(self) -> bool:
-        return self._progress >= len(self._route.sequence)
+        return self._progress >= self._n_holds
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         """One float32 action in [-1, 1] per actuator (array bounds of shape ``(nu,)``, as dm_control's)."""
@@ -593,29 +636,30 @@ class Climb(base.Task):
 
     def after_step(self, physics: Physics) -> None:
         frame = physics.frame()
-        free = frame.grips.free
-        if not self.finished and frame.goal_distance < SLACK:
-            physics.grab(free, physics.goal)
+        grips = frame.grips
+        if frame.goal_distance < SLACK and self._progress < self._n_holds:
+            physics.grab(grips.free, physics.goal)
             self._progress += 1
             physics.goal = None if self.finished else self._route.sequence[self._progress]
-        elif free is not None and physics.matching():
-            held = physics.active_holds()[physics.pivot_effector()]
-            if np.linalg.norm(physics.effector_position(free) - physics.hold_position(held)) < SLACK:
-                physics.grab(free, held)
-        super().after_step(physics)
+        elif grips.free is not None and grips.matching:
+            held = grips.pivot_hold
+            if np.linalg.norm(physics.effector_position(grips.free) - physics.hold_position(held)) < SLACK:
+                physics.grab(grips.free, held)
+        if self._visualize_reward:  # dm_control's colouring by the reward
+            super().after_step(physics)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         """Joint state, and positions relative to the pivot's hold (module docstring)."""
-        return physics.observation(self._route.sequence[-1])
+        return physics.observation(self._last_hold)
 
     def get_reward(self, physics: Physics) -> float:
-        if self.finished:
+        if self._progress >= self._n_holds:
             return 1.0
         reach = reach_tolerance(physics.frame().goal_distance, physics._reward_margin)
-        return (self._progress + reach) / len(self._route.sequence)
+        return (self._progress + reach) / self._n_holds
 
     def get_termination(self, physics: Physics) -> float | None:
-        if self.finished:
+        if self._progress >= self._n_holds:
             return 1.0
         frame = physics.frame()
         if fallen(len(frame.grips.active), frame.slip, FALL_DISTANCE):

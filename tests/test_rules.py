@@ -67,6 +67,7 @@ def test_slip_is_the_largest_distance(pairs):
     hands, grabbed = np.array([p[:2] for p in pairs]).reshape(-1, 2), np.array([p[2:] for p in pairs]).reshape(-1, 2)
     expected = max((float(np.linalg.norm(h - g)) for h, g in zip(hands, grabbed, strict=True)), default=0.0)
     assert rules.slip(hands, grabbed) == pytest.approx(expected, rel=1e-12, abs=1e-300)
+    assert rules.planar_slip((hands - grabbed).ravel().tolist()) == rules.slip(hands, grabbed)
 
 
 @pytest.mark.parametrize("agent", [chain4(), two_arm()], ids=lambda a: a.name)
