@@ -426,16 +426,14 @@ class Physics(mujoco.Physics):
     def action_to_ctrl(self, action: np.ndarray) -> np.ndarray:
         """Actuator targets of a normalised action (module docstring, *Actions*)."""
         ctrl = np.empty(self.model.nu)
-        self._write_ctrl(action, ctrl)
+        self.set_action(action, ctrl)
         return ctrl
 
-    def set_action(self, action: np.ndarray) -> None:
-        """``data.ctrl = action_to_ctrl(action)``, written in place."""
-        self._write_ctrl(action, self._ctrl)
-
-    def _write_ctrl(self, action: np.ndarray, out: np.ndarray) -> None:
+    def set_action(self, action: np.ndarray, out: np.ndarray | None = None) -> None:
+        """``data.ctrl = action_to_ctrl(action)``, written in place (into ``out`` instead if given)."""
+        if out is None:
+            out = self._ctrl
         # out = gain * clip(a, -1, 1) + mid + the angle (unbounded joints), on Python floats: for
-        # a handful of actuators a few numpy calls cost more than the arithmetic
         # a handful of actuators a few numpy calls cost more than the arithmetic. A bounded joint adds
         # the 0.0 after qpos, which changes no value (its gain * a + mid is never -0.0)
         gain, mid, added = self._ctrl_lists

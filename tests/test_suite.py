@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stick_mj import rules
 from stick_mj.exceptions import PlannerError, RouteError
 from tasks import chain4, climbing, suite
 from tasks.scripted import PlannerPolicy, run_episode
@@ -196,6 +197,12 @@ def test_physics_copy_steps_like_the_original(domain):
     np.testing.assert_array_equal(copy.joint_angles(), env.physics.joint_angles())
     assert copy.active_holds() == env.physics.active_holds() and copy.goal == env.physics.goal
     assert copy.goal_distance() == env.physics.goal_distance()
+    # stepped alone, the copy's observation follows its own state, not the original's
+    copy.step(10)
+    observation = copy.observation(env.task.route.sequence[-1])
+    np.testing.assert_array_equal(observation["joint_angles"], copy.joint_angles())
+    assert not np.array_equal(observation["joint_angles"], env.physics.joint_angles())
+    np.testing.assert_array_equal(observation["effectors"], (copy.effector_positions() - copy.pivot_position()).ravel())
 
 
 @pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
@@ -226,10 +233,48 @@ def test_step_quantities_match_their_definitions(domain):
         assert physics.grip_slip() == pytest.approx(max(slips, default=0.0), abs=1e-15)
         pivot = physics.pivot_position()
         effectors = np.array([physics.effector_position(e) for e in physics.scene.effectors])
-        np.testing.assert_array_equal(time_step.observation["effectors"], (effectors - pivot).ravel())
-        np.testing.assert_array_equal(time_step.observation["com"], physics.scene.com(physics.data.ptr) - pivot)
+        observation = time_step.observation
+        np.testing.assert_array_equal(observation["joint_angles"], physics.joint_angles())
+        np.testing.assert_array_equal(observation["joint_velocities"], physics.joint_velocities())
+        np.testing.assert_array_equal(observation["effectors"], (effectors - pivot).ravel())
+        np.testing.assert_array_equal(observation["com"], physics.scene.com(physics.data.ptr) - pivot)
+        target = physics.hold_position(goal if goal is not None else env.task.route.sequence[-1])
+        np.testing.assert_array_equal(observation["goal"], target - pivot)
+        np.testing.assert_array_equal(observation["grips"], physics.grip_flags())
+        pivot_effector = physics.pivot_effector()
+        assert physics.matching() == (pivot_effector is not None and goal is not None and rules.wrong_side(
+            physics.side(pivot_effector), physics.hold_position(goal)[0], pivot[0]))
         if time_step.last():
             break
+
+
+@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+def test_a_new_grab_point_on_the_same_hold_is_where_slip_counts_from(domain):
+    """Grabbing again where the hand is now leaves ``eq_active`` as it was: the slip still starts over."""
+    env = load(domain, "reach", seed=0, time_limit=5.0)
+    env.reset()
+    physics = env.physics
+    (pivot, held), = physics.active_holds().items()
+    for _ in range(5):
+        env.step(np.ones(physics.model.nu))
+    assert physics.grip_slip() > 0.0  # the weld gives a little as the body swings
+    active = physics.data.eq_active.copy()
+    physics.add_grip(pivot, held)
+    physics.forward()
+    np.testing.assert_array_equal(physics.data.eq_active, active)
+    assert physics.grip_slip() == 0.0
+
+
+def test_the_step_reads_one_mjdata_buffer():
+    physics = load("chain4", "reach").physics
+    data, other = physics.data.ptr, physics.copy().data.ptr
+    view, offsets = climbing._buffer_view(data, [data.qvel, data.site_xpos, data.qpos])
+    for array, offset in zip([data.qvel, data.site_xpos, data.qpos], offsets, strict=True):
+        np.testing.assert_array_equal(view[offset:offset + array.size], array.ravel())
+    assert offsets[2] == 0 and not view.flags.writeable
+    for arrays in ([data.qpos, other.qpos], [data.qpos, data.eq_active]):  # two MjData; not float64
+        with pytest.raises(RuntimeError, match="one float64 buffer"):
+            climbing._buffer_view(data, arrays)
 
 
 @pytest.mark.parametrize("domain, task", [("chain4", "reach"), ("two_arm", "random_route")])
