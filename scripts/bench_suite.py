@@ -1,7 +1,7 @@
 """Environment speed of the task suite against its MuJoCo bound.
 
     nice -n 10 .venv/bin/python scripts/bench_suite.py [--tasks chain4/reach two_arm/reach] [--steps 10000]
-        [--phases]
+        [--phases] [--bound-first]
 
 For each task a uniform random policy steps the environment (``env.step``, and ``env.reset``
 after every last step, as an RL loop sees it). Interleaved call by call, two bounds:
@@ -15,10 +15,13 @@ after every last step, as an RL loop sees it). Interleaved call by call, two bou
   environment's, and so does the cost of its steps (printed: the mean constraint rows ``nefc``
   of both).
 
-Every call is timed on its own and the figures are medians (and the fastest tenth), which a
-shared machine's preemptions move far less than a total; the env rate counts each step plus
-its share of the resets. env / bound is the share of MuJoCo's speed the environment keeps
-(target >= 80% of the same-state bound). One core.
+The calls go copy, environment step, same-state bound, idle copy; ``--bound-first`` times the
+same-state bound before the environment's step instead (the call right after the environment's
+step finds the model warm in the caches the other simulations emptied: the order decides which
+of the two pays for them). Every call is timed on its own and the figures are medians (and the
+fastest tenth), which a shared machine's preemptions move far less than a total; the env rate
+counts each step plus its share of the resets. env / bound is the share of MuJoCo's speed the
+environment keeps (target >= 80% of the same-state bound). One core.
 
 ``--phases`` also splits a step into the calls ``control.Environment.step`` makes (the task's
 ``before_step``, ``physics.step``, ``after_step``, ``get_reward``, ``get_observation``,
@@ -42,9 +45,10 @@ import mujoco  # noqa: E402
 from tasks import suite  # noqa: E402
 
 
-def bench(domain: str, task: str, steps: int) -> dict[str, np.ndarray]:
+def bench(domain: str, task: str, steps: int, bound_first: bool = False) -> dict[str, np.ndarray]:
     """Seconds of every call (``step``, ``reset``, ``bound``: same state, ``idle``: idle copy) and
-    the constraint rows of the environment's and the idle copy's states (``nefc``, ``idle_nefc``)."""
+    the constraint rows of the environment's and the idle copy's states (``nefc``, ``idle_nefc``);
+    ``bound_first``: the same-state bound is timed before the environment's step."""
     env = suite.load(domain, task, task_kwargs={"random": 0})
     spec = env.action_spec()
     actions = np.random.RandomState(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape)).astype(spec.dtype)
@@ -65,12 +69,17 @@ def bench(domain: str, task: str, steps: int) -> dict[str, np.ndarray]:
             continue
         mujoco.mj_copyData(shadow, m, d)
         shadow.ctrl[:] = physics.action_to_ctrl(action)
+        if bound_first:
+            start = clock()
+            mujoco.mj_step(m, shadow, n_sub_steps)
+            out["bound"].append(clock() - start)
         start = clock()
         time_step = env.step(action)
         out["step"].append(clock() - start)
-        start = clock()
-        mujoco.mj_step(m, shadow, n_sub_steps)
-        out["bound"].append(clock() - start)
+        if not bound_first:
+            start = clock()
+            mujoco.mj_step(m, shadow, n_sub_steps)
+            out["bound"].append(clock() - start)
         start = clock()
         mujoco.mj_step(m, di, n_sub_steps)
         out["idle"].append(clock() - start)
@@ -111,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
                                                        "two_arm/standard_route"], help="domain/task pairs")
     parser.add_argument("--steps", type=int, default=10_000, help="random-policy steps per task")
     parser.add_argument("--phases", action="store_true", help="also time each call of a step (medians, us)")
+    parser.add_argument("--bound-first", action="store_true", help="time the same-state bound before the env's step")
     args = parser.parse_args(argv)
     if args.steps < 1:
         print(f"bench_suite: error: --steps: {args.steps} must be positive", file=sys.stderr)
@@ -125,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'task':24} {'env steps/s':>11} {'bound':>7} {'env/bound':>9} {'p10 env':>8} {'p10 bound':>9} "
           f"{'idle bound':>10} {'env/idle':>8} {'nefc':>5} {'idle nefc':>9} {'reset ms':>8}")
     for domain, task in pairs:
-        t = bench(domain, task, args.steps)
+        t = bench(domain, task, args.steps, args.bound_first)
         # an RL loop's rate: a step plus its share of the resets (one per episode)
         resets = np.median(t["reset"]) * len(t["reset"]) / len(t["step"]) if len(t["reset"]) else 0.0
         env_rate = 1 / (np.median(t["step"]) + resets)
@@ -134,8 +144,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{domain + '/' + task:24} {env_rate:>11.0f} {bound:>7.0f} {env_rate / bound:>9.0%} {p10_env:>8.0f} "
               f"{p10_bound:>9.0f} {idle:>10.0f} {env_rate / idle:>8.0%} {t['nefc'].mean():>5.1f} "
               f"{t['idle_nefc'].mean():>9.1f} {1e3 * np.median(t['reset']) if len(t['reset']) else 0:>8.2f}")
-    print(f"(medians of {args.steps} calls each, timed one by one; bound: the same state's mj_steps; p10: the "
-          f"fastest tenth; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    order = "before" if args.bound_first else "after"
+    print(f"(medians of {args.steps} calls each, timed one by one; bound: the same state's mj_steps, timed {order} "
+          f"the env's step; p10: the fastest tenth; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, "
+          f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})")
     if args.phases:
         print(f"\n{'task (us per call)':24} " + " ".join(f"{name:>15}" for name in PHASES))
         for domain, task in pairs:

@@ -44,10 +44,13 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
 from __future__ import annotations
 
 import collections
+import functools
 import math
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import dm_env
 import mujoco as mj
 import numpy as np
 from absl import logging
@@ -206,7 +209,12 @@ class Physics(mujoco.Physics):
     def _index(self) -> None:
         """Look up once what every step reads: flat indices into this model's and data's arrays
         (views, so nothing is looked up by name or allocated for it per step), and empty the
-        grip and frame caches."""
+        grip and frame caches.
+
+        The small reads and writes of every step go through ``memoryview`` s of the data's
+        arrays (``qpos`` and the warning counters to lists, ``eq_active`` compared as bytes,
+        ``ctrl`` packed by ``struct``): far less code than numpy's conversions, which is what
+        a step pays for between two simulations that have pushed it out of the caches."""
         m, d = self.model.ptr, self.data.ptr
         self._m, self._d = m, d
         self._plain_step = m.opt.integrator != mj.mjtIntegrator.mjINT_RK4
@@ -214,6 +222,9 @@ class Physics(mujoco.Physics):
         self._warning_counts = d.warning.number
         self._site_xpos, self._body_pos = d.site_xpos.reshape(-1), m.body_pos.reshape(-1)
         self._subtree_com, self._eq_active = d.subtree_com.reshape(-1), d.eq_active
+        self._qpos_list, self._warnings_list = memoryview(d.qpos).tolist, memoryview(self._warning_counts).tolist
+        self._eq_bytes = memoryview(d.eq_active).cast("B")
+        self._ctrl_view, self._pack_ctrl = memoryview(d.ctrl), struct.Struct(f"={m.nu}d").pack_into
         self._hinge_qpos, self._hinge_dof = m.jnt_qposadr[self._hinges], m.jnt_dofadr[self._hinges]
         xz = np.array([0, 2])
         effector_xz = (3 * np.array([self.scene.node_site[e] for e in self.scene.effectors])[:, None] + xz).ravel()
@@ -246,7 +257,7 @@ class Physics(mujoco.Physics):
         head, positions = len(self._gather), 2 * n_hinges
         self._gathered = np.zeros(ends[-1])
         self._gathered_head, self._gathered_tail = self._gathered[:head], self._gathered[head:]
-        self._gathered_effectors = self._gathered[positions:positions + 2 * n_eff]
+        self._effector_list = memoryview(self._gathered[positions:positions + 2 * n_eff]).tolist
         self._grips_key, self._grip = None, None
         self._frame = self._holds = None
 
@@ -257,16 +268,16 @@ class Physics(mujoco.Physics):
         self._version += 1
         if not self._plain_step or not self.legacy_step:
             return super().step(nstep)
-        m, d, counts = self._m, self._d, self._warning_counts
-        before = counts.tobytes()  # dm_control's check_invalid_state without the context manager
+        m, d, counts = self._m, self._d, self._warnings_list
+        before = counts()  # dm_control's check_invalid_state without the context manager
         mj.mj_step2(m, d)
         if nstep > 1:
             mj.mj_step(m, d, nstep - 1)
         mj.mj_step1(m, d)
-        if counts.tobytes() != before:
-            self._new_warnings(np.frombuffer(before, dtype=counts.dtype))
+        if counts() != before:
+            self._raise_warnings(np.array(before))
 
-    def _new_warnings(self, before: np.ndarray) -> None:
+    def _raise_warnings(self, before: np.ndarray) -> None:
         """Raise dm_control's PhysicsError (or log it, under ``suppress_physics_errors``) for the
         MuJoCo warnings counted since ``before``."""
         new = self._warning_counts > before
@@ -341,9 +352,9 @@ class Physics(mujoco.Physics):
     def _grips(self) -> _Grips:
         """The grip bookkeeping, recomputed only when ``eq_active`` or the goal changed, a hold
         moved or a hand grabbed (a few times an episode)."""
-        key, grip = self._eq_active.tobytes(), self._grip
-        if self._grips_key != key or grip.goal_id != self.goal:
-            self._grips_key, grip = key, _Grips(self.scene.active_grips(self.data.ptr), self)
+        grip = self._grip
+        if self._eq_bytes != self._grips_key or grip.goal_id != self.goal:
+            self._grips_key, grip = self._eq_bytes.tobytes(), _Grips(self.scene.active_grips(self.data.ptr), self)
             self._grip = grip
         return grip
 
@@ -431,19 +442,21 @@ class Physics(mujoco.Physics):
 
     def set_action(self, action: np.ndarray, out: np.ndarray | None = None) -> None:
         """``data.ctrl = action_to_ctrl(action)``, written in place (into ``out`` instead if given)."""
-        if out is None:
-            out = self._ctrl
         # out = gain * clip(a, -1, 1) + mid + the angle (unbounded joints), on Python floats: for
         # a handful of actuators a few numpy calls cost more than the arithmetic. A bounded joint adds
         # the 0.0 after qpos, which changes no value (its gain * a + mid is never -0.0)
         gain, mid, added = self._ctrl_lists
         a = np.asarray(action)
-        if a.shape != out.shape:  # broadcast (or refuse) as numpy does
-            a = np.broadcast_to(a, out.shape)
-        q = self._qpos.tolist()
+        if a.shape != self._ctrl.shape:  # broadcast (or refuse) as numpy does
+            a = np.broadcast_to(a, self._ctrl.shape)
+        q = self._qpos_list()
         q.append(0.0)
-        out[:] = [g * (1.0 if x > 1.0 else -1.0 if x < -1.0 else x) + c + q[j]
-                  for x, g, c, j in zip(a.tolist(), gain, mid, added, strict=True)]
+        ctrl = [g * (1.0 if x > 1.0 else -1.0 if x < -1.0 else x) + c + q[j]
+                for x, g, c, j in zip(a.tolist(), gain, mid, added, strict=True)]
+        if out is None:
+            self._pack_ctrl(self._ctrl_view, 0, *ctrl)
+        else:
+            out[:] = ctrl
 
     def observation(self, last_hold: str) -> collections.OrderedDict:
         """The task's observation (:data:`OBSERVATION_KEYS`): one new flat float64 array whose
@@ -520,7 +533,7 @@ class _Frame:
         g = self.grips = physics._grips()
         self.version, self.goal_id, goal = physics._version, g.goal_id, g.goal
         physics._state.take(physics._gather, out=physics._gathered_head)
-        eff = self.effectors = physics._gathered_effectors.tolist()
+        eff = self.effectors = physics._effector_list()
         self.pivot = g.pivot_xz if g.pivot_xz is not None else (eff[g.root_x], eff[g.root_x + 1])
         self.goal = goal
         if g.free_x is None or goal is None:
@@ -665,12 +678,37 @@ class Climb(base.Task):
         return None
 
 
+_time_step = functools.partial(tuple.__new__, dm_env.TimeStep)
+"""``_time_step((step_type, reward, discount, observation))`` is ``dm_env.TimeStep(...)``: what its
+generated ``__new__`` does, without that Python call."""
+
+
 class Environment(control.Environment):
     """``control.Environment`` whose flat observation spec is the flattened task spec.
 
     dm_control uses a task's ``observation_spec`` as it is even with ``flat_observation``;
     the climbing task's spec is per key (for the grip bounds), so the flat one is built here.
     """
+
+    def step(self, action: np.ndarray) -> dm_env.TimeStep:
+        """``control.Environment.step``: the same calls of the task and the physics in the same
+        order and the same time steps, with the attributes read once."""
+        if self._reset_next_step:
+            return self.reset()
+        task, physics = self._task, self._physics
+        task.before_step(action, physics)
+        physics.step(self._n_sub_steps)
+        task.after_step(physics)
+        reward = task.get_reward(physics)
+        observation = task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
+        self._step_count += 1
+        discount = 1.0 if self._step_count >= self._step_limit else task.get_termination(physics)
+        if discount is None:
+            return _time_step((dm_env.StepType.MID, reward, 1.0, observation))
+        self._reset_next_step = True
+        return _time_step((dm_env.StepType.LAST, reward, discount, observation))
 
     def observation_spec(self) -> collections.OrderedDict:
         spec = self._task.observation_spec(self._physics)

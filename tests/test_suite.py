@@ -265,6 +265,27 @@ def test_a_new_grab_point_on_the_same_hold_is_where_slip_counts_from(domain):
     assert physics.grip_slip() == 0.0
 
 
+def test_an_invalid_state_raises_what_dm_controls_step_raises(caplog):
+    from dm_control import mujoco as dm_mujoco
+    from dm_control.rl import control
+
+    env = load("chain4", "reach", seed=0)
+    env.reset()
+    ours, theirs = env.physics, env.physics.copy()
+    messages = []
+    for physics, step in ((ours, ours.step), (theirs, lambda n: dm_mujoco.Physics.step(theirs, n))):
+        physics.data.qvel[:] = np.nan
+        with pytest.raises(control.PhysicsError, match="Physics state is invalid. Warning") as error:
+            step(10)
+        messages.append(str(error.value))
+    assert messages[0] == messages[1]
+    fresh = load("chain4", "reach", seed=0).physics  # (MuJoCo's reset after a bad state leaves its count at 1)
+    fresh.data.qvel[:] = np.nan
+    with fresh.suppress_physics_errors():
+        fresh.step(10)  # logged instead
+    assert messages[0] in caplog.text
+
+
 def test_the_step_reads_one_mjdata_buffer():
     physics = load("chain4", "reach").physics
     data, other = physics.data.ptr, physics.copy().data.ptr
