@@ -240,7 +240,8 @@ class Physics(mujoco.Physics):
         # the qpos address each target adds (an unbounded joint's angle) or nqpos, the 0.0 appended
         added = np.full(m.nu, m.nq)
         added[self._unbounded] = self._unbounded_qpos
-        self._ctrl_lists = (self._ctrl_gain.tolist(), self._ctrl_mid.tolist(), added.tolist())
+        self._action_io = (self._ctrl_gain.tolist(), self._ctrl_mid.tolist(), added.tolist(), d.ctrl.shape,
+                           self._qpos_list, self._pack_ctrl, self._ctrl_view)  # (one attribute read a step)
         self._reward_margin = REWARD_MARGIN * self.scene.agent.total_length
         # the observation: one fresh flat array per step, every key a view of its part
         n_hinges, n_eff = len(self._hinges), len(self.scene.effectors)
@@ -257,7 +258,8 @@ class Physics(mujoco.Physics):
         head, positions = len(self._gather), 2 * n_hinges
         self._gathered = np.zeros(ends[-1])
         self._gathered_head, self._gathered_tail = self._gathered[:head], self._gathered[head:]
-        self._effector_list = memoryview(self._gathered[positions:positions + 2 * n_eff]).tolist
+        self._gather_io = (self._state.take, self._gather, self._gathered_head,
+                           memoryview(self._gathered[positions:positions + 2 * n_eff]).tolist)
         self._grips_key, self._grip = None, None
         self._frame = self._holds = None
 
@@ -445,16 +447,16 @@ class Physics(mujoco.Physics):
         # out = gain * clip(a, -1, 1) + mid + the angle (unbounded joints), on Python floats: for
         # a handful of actuators a few numpy calls cost more than the arithmetic. A bounded joint adds
         # the 0.0 after qpos, which changes no value (its gain * a + mid is never -0.0)
-        gain, mid, added = self._ctrl_lists
+        gain, mid, added, shape, qpos, pack, ctrl_view = self._action_io
         a = np.asarray(action)
-        if a.shape != self._ctrl.shape:  # broadcast (or refuse) as numpy does
-            a = np.broadcast_to(a, self._ctrl.shape)
-        q = self._qpos_list()
+        if a.shape != shape:  # broadcast (or refuse) as numpy does
+            a = np.broadcast_to(a, shape)
+        q = qpos()
         q.append(0.0)
         ctrl = [g * (1.0 if x > 1.0 else -1.0 if x < -1.0 else x) + c + q[j]
                 for x, g, c, j in zip(a.tolist(), gain, mid, added, strict=True)]
         if out is None:
-            self._pack_ctrl(self._ctrl_view, 0, *ctrl)
+            pack(ctrl_view, 0, *ctrl)
         else:
             out[:] = ctrl
 
@@ -532,8 +534,9 @@ class _Frame:
     def __init__(self, physics: Physics):
         g = self.grips = physics._grips()
         self.version, self.goal_id, goal = physics._version, g.goal_id, g.goal
-        physics._state.take(physics._gather, out=physics._gathered_head)
-        eff = self.effectors = physics._effector_list()
+        take, gather, head, effectors = physics._gather_io
+        take(gather, out=head)
+        eff = self.effectors = effectors()
         self.pivot = g.pivot_xz if g.pivot_xz is not None else (eff[g.root_x], eff[g.root_x + 1])
         self.goal = goal
         if g.free_x is None or goal is None:
