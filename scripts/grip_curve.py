@@ -61,7 +61,7 @@ def run(study: str, climber: str, agent_name: str, controller: str, torque: floa
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--seeds", type=int, default=5, help="seeds to run (0 with --merge: only merge)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--merge", type=Path, nargs="*", default=[], help="runs.csv files of other seeds")
@@ -69,8 +69,9 @@ def main() -> int:
     parser.add_argument("--climbers", nargs="+", choices=sorted({c for c, _, _ in LINES}),
                         default=sorted({c for c, _, _ in LINES}), help="only these climbers' runs")
     args = parser.parse_args()
-    if args.seeds < 1 or args.workers < 1 or args.first_seed < 0:
-        print("grip_curve: --seeds and --workers must be at least 1, --first-seed at least 0", file=sys.stderr)
+    if args.seeds < (0 if args.merge else 1) or args.workers < 1 or args.first_seed < 0:
+        print("grip_curve: --seeds (but for a merge) and --workers must be at least 1, --first-seed at least 0",
+              file=sys.stderr)
         return 2
     for path in args.merge:
         if not path.is_file():
@@ -104,7 +105,7 @@ def main() -> int:
         writer = csv.DictWriter(f, FIELDS)
         writer.writeheader()
         writer.writerows(rows)
-    table = tables(rows, len({r["seed"] for r in rows}))
+    table = tables(rows)
     (args.out / "table.md").write_text(table)
     plot(rows, args.out / "grip_curve.png")
     print(table, end="")
@@ -127,21 +128,25 @@ def mean_holds(rows: list[dict]) -> str:
     return f"{sum(holds) / len(holds):.1f} ({finished}/{len(rows)})"
 
 
-def tables(rows: list[dict], seeds: int) -> str:
+def tables(rows: list[dict]) -> str:
     curve = [r for r in rows if r["study"] == "curve"]
-    lines = [f"Holds reached of 35, mean over {seeds} seeds (finished runs), hand grip, standard route.", "",
+    lines = ["Holds reached of 35, mean over the seeds (finished runs / runs), hand grip, standard route.", "",
              "| climber | agent controller | " + " | ".join(f"{t:g} N m" for t in TORQUES) + " |",
              "|---|---|" + "---|" * len(TORQUES)]
     for c, a, ctl in LINES:
-        cells = [mean_holds([r for r in curve if (r["climber"], r["agent"], r["controller"]) == (c, a, ctl)
-                             and r["grip_torque"] == t]) for t in TORQUES]
-        lines.append(f"| {c} | {a} {ctl} | " + " | ".join(cells) + " |")
+        cells = [[r for r in curve if (r["climber"], r["agent"], r["controller"]) == (c, a, ctl)
+                  and r["grip_torque"] == t] for t in TORQUES]
+        if any(cells):
+            lines.append(f"| {c} | {a} {ctl} | " + " | ".join(mean_holds(x) if x else "-" for x in cells) + " |")
     lines += ["", "COM-terms ablation, default hand grip: holds reached (finished), grip breaks, peak grip force (N).",
               "", "| climber | agent controller | report's COM gains | COM gains 0 |", "|---|---|---|---|"]
     for c, a, ctl in ABLATED:
         cells = []
         for study in ("com-terms", "no-com-terms"):
             sel = [r for r in rows if (r["study"], r["climber"], r["agent"], r["controller"]) == (study, c, a, ctl)]
+            if not sel:
+                cells.append("-")
+                continue
             breaks = sum(r["grip_breaks"] for r in sel)
             peak = max(r["peak_grip_force"] for r in sel)
             cells.append(f"{mean_holds(sel)}, {breaks} breaks, {peak:.0f} N")
@@ -161,7 +166,8 @@ def plot(rows: list[dict], path: Path) -> None:
     for c, a, ctl in LINES:
         sel = [[r["holds_reached"] for r in rows if r["study"] == "curve" and r["climber"] == c
                 and (r["agent"], r["controller"]) == (a, ctl) and r["grip_torque"] == t] for t in TORQUES]
-        ax.plot(x, [sum(s) / len(s) for s in sel], styles[c], marker="o", label=f"{c}: {a} {ctl}")
+        if all(sel):
+            ax.plot(x, [sum(s) / len(s) for s in sel], styles[c], marker="o", label=f"{c}: {a} {ctl}")
     ax.set_xticks(list(x), [f"{t:g}" for t in TORQUES])
     ax.set_xlabel("grip_torque, N m (hand grip)")
     ax.set_ylabel("holds reached (of 35)")
