@@ -5,7 +5,7 @@
 
 Plays ``--episodes`` episodes (task seeds ``--seed``, ``--seed + 1``, ...; the task's own time
 limit) of the policy's task with the learned policy (mean action) and with the scripted
-planner (``tasks.scripted.PlannerPolicy``, nprs-gd, mink local phase, seeded like the task),
+planner (``tasks.scripted.scripted_policy``: nprs-gd, the mink local phase or the stance climber, seeded like the task),
 both under the same grip (``--grip``; default: the one the policy was trained with); prints
 for each the episodes finished, the median control steps of the finished ones and the holds
 of the route reached per episode (median, range).
@@ -26,7 +26,7 @@ from stick_mj.exceptions import StickMjError  # noqa: E402
 from stick_mj.grips import GRIPS  # noqa: E402
 from tasks import suite  # noqa: E402
 from tasks.learned import LearnedPolicy  # noqa: E402
-from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
+from tasks.scripted import run_episode, scripted_policy  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(args.episodes):
             env = suite.load(learned.domain, learned.task, task_kwargs={"random": args.seed + k, "grip": grip})
             learned.check_env(env, args.policy)
-            policy = learned if name.startswith("ppo") else PlannerPolicy(env.physics, seed=args.seed + k)
+            policy = learned if name.startswith("ppo") else scripted_policy(env, seed=args.seed + k)
             done, n = run_episode(env, policy)
             finished += done
             holds.append(env.task.progress)

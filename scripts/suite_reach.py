@@ -2,11 +2,12 @@
 
     .venv/bin/python scripts/suite_reach.py [--seeds 20] [--route-seeds 3]
 
-For every domain: how many of the seeds the planner (``nprs-gd`` with the mink local phase,
-and with the kinematic GD local phase) finishes ``reach`` in (time limit 10 s = 500 control
-steps), the median control steps to the grab, and the wall time; then control steps per
-the same planner on the route tasks (``--route-seeds``); then control steps per second of
-every task under a uniform random policy and the time of its MuJoCo substeps alone (one
+For every domain (``--domains``): how many of the seeds the planner (``nprs-gd`` with the
+mink local phase, and with the kinematic GD local phase; four_limb: the stance policy,
+``tasks.scripted.StancePolicy``, which has no local phase to choose) finishes ``reach`` in
+(the task's default time limit), the median control steps to the grab, and the wall time;
+then the same planner on the route tasks (``--route-seeds``); then control steps per second
+of every task under a uniform random policy and the time of its MuJoCo substeps alone (one
 core; noisy on a shared machine).
 """
 
@@ -21,19 +22,32 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from tasks import suite  # noqa: E402
-from tasks.scripted import PlannerPolicy, run_episode  # noqa: E402
+from tasks.climbing import StanceClimb  # noqa: E402
+from tasks.scripted import PlannerPolicy, StancePolicy, run_episode  # noqa: E402
 
 
-def reach_table(seeds: int) -> None:
+def policy_for(env, controller: str, seed: int, local: str = "mink"):
+    if isinstance(env.task, StanceClimb):
+        return StancePolicy(env, controller, seed)
+    return PlannerPolicy(env.physics, controller, seed=seed, local=local)
+
+
+def stance_domain(domain: str) -> bool:
+    return isinstance(suite.load(domain, "reach").task, StanceClimb)
+
+
+def reach_table(seeds: int, domains: list[str]) -> None:
     print(f"{'domain':9} {'controller':10} {'local':5} {'finished':>9} {'median steps':>12} {'wall s':>7}")
-    runs = [(domain, "nprs-gd", local) for domain in suite.TASKS_BY_DOMAIN for local in ("mink", "gd")]
-    runs.append(("two_arm", "cem", "mink"))  # the shipped neck policies
+    runs = [(domain, "nprs-gd", local) for domain in domains
+            for local in (("-",) if stance_domain(domain) else ("mink", "gd"))]
+    if "two_arm" in domains:
+        runs.append(("two_arm", "cem", "mink"))  # the shipped neck policies
     for domain, controller, local in runs:
         finished, steps = 0, []
         start = time.perf_counter()
         for seed in range(seeds):
             env = suite.load(domain, "reach", task_kwargs={"random": seed})
-            done, n = run_episode(env, PlannerPolicy(env.physics, controller, seed=seed, local=local))
+            done, n = run_episode(env, policy_for(env, controller, seed, local))
             finished += done
             if done:
                 steps.append(n)
@@ -42,17 +56,17 @@ def reach_table(seeds: int) -> None:
         print(f"{domain:9} {controller:10} {local:5} {finished:>4d} / {seeds:<3d} {median:>12} {wall:>7.1f}")
 
 
-def route_table(seeds: int) -> None:
+def route_table(seeds: int, domains: list[str]) -> None:
     print(f"\n{'task':24} {'controller':10} {'finished':>9} {'holds reached (median)':>23} {'wall s':>7}")
-    runs = [(domain, task, "nprs-gd") for domain in suite.TASKS_BY_DOMAIN
-            for task in ("random_route", "standard_route")]
-    runs += [("two_arm", task, "cem") for task in ("random_route", "standard_route")]
+    runs = [(domain, task, "nprs-gd") for domain in domains for task in ("random_route", "standard_route")]
+    if "two_arm" in domains:
+        runs += [("two_arm", task, "cem") for task in ("random_route", "standard_route")]
     for domain, task, controller in runs:
         finished, holds = 0, []
         start = time.perf_counter()
         for seed in range(seeds):
             env = suite.load(domain, task, task_kwargs={"random": seed})
-            finished += run_episode(env, PlannerPolicy(env.physics, controller, seed=seed))[0]
+            finished += run_episode(env, policy_for(env, controller, seed))[0]
             holds.append(env.task.progress)
         total = len(env.task.route.sequence)
         wall = time.perf_counter() - start
@@ -60,9 +74,9 @@ def route_table(seeds: int) -> None:
               f"{np.median(holds):>16.0f} / {total:<4d} {wall:>7.1f}")
 
 
-def speed_table(steps: int = 2000) -> None:
+def speed_table(domains: list[str], steps: int = 2000) -> None:
     print(f"\n{'task':24} {'steps/s':>8} {'x real time':>11} {'MuJoCo us/step':>14}")
-    for domain, task in suite.ALL_TASKS:
+    for domain, task in [(d, t) for d, t in suite.ALL_TASKS if d in domains]:
         env = suite.load(domain, task, task_kwargs={"random": 0})
         spec = env.action_spec()
         random = np.random.RandomState(0)
@@ -84,11 +98,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20, help="seeds of reach per domain and local phase")
     parser.add_argument("--route-seeds", type=int, default=3, help="seeds of the route tasks (0: skip them)")
+    parser.add_argument("--domains", nargs="+", default=list(suite.TASKS_BY_DOMAIN), choices=list(suite.DOMAINS))
     args = parser.parse_args()
-    reach_table(args.seeds)
+    reach_table(args.seeds, args.domains)
     if args.route_seeds:
-        route_table(args.route_seeds)
-    speed_table()
+        route_table(args.route_seeds, args.domains)
+    speed_table(args.domains)
 
 
 if __name__ == "__main__":

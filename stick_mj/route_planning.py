@@ -229,6 +229,48 @@ def planned_route_dict(route: Route) -> dict:
     return data
 
 
+LADDER_STEP = 0.15
+"""Rise between the rows of a ladder wall, m (assets/routes/ladder.json's)."""
+LADDER_X = 0.2
+LADDER_START = {"left_hand": "L5", "right_hand": "R5", "left_foot": "L0", "right_foot": "R0"}
+LADDER_ORDER = ("right_hand", "left_foot", "left_hand", "right_foot")
+"""The limb order of a ladder climb: each moves one row up in turn (assets/routes/ladder.json)."""
+
+
+def ladder_holds(rows: int, rng=None, jitter: tuple[float, float] = (0.04, 0.02)) -> dict[str, list[float]]:
+    """Two columns ``L<k>``, ``R<k>`` at ``x = -+LADDER_X``, ``z = k LADDER_STEP`` for ``k < rows``;
+    with ``rng`` (numpy ``Generator`` or ``RandomState``) each hold moved by up to ``jitter``
+    (across, up), m."""
+    holds: dict[str, list[float]] = {}
+    for k in range(rows):
+        for side, x0 in (("L", -LADDER_X), ("R", LADDER_X)):
+            dx, dz = (0.0, 0.0) if rng is None else (float(rng.uniform(-jitter[0], jitter[0])),
+                                                     float(rng.uniform(-jitter[1], jitter[1])))
+            holds[f"{side}{k}"] = [round(x0 + dx, 4), round(k * LADDER_STEP + dz, 4)]
+    return holds
+
+
+def ladder_stances(moves: int) -> list[dict[str, str]]:
+    """The stances of a ladder climb of ``moves`` moves from :data:`LADDER_START`: the limbs
+    of :data:`LADDER_ORDER` in turn, each one row up (assets/routes/ladder.json is 12 of them)."""
+    stance, out = dict(LADDER_START), []
+    for k in range(moves):
+        e = LADDER_ORDER[k % len(LADDER_ORDER)]
+        side, row = stance[e][0], int(stance[e][1:])
+        stance = {**stance, e: f"{side}{row + 1}"}
+        out.append(stance)
+    return out
+
+
+def ladder_route(moves: int, rng=None, name: str | None = None) -> Route:
+    """A ladder wall climbed by :func:`ladder_stances` (holds jittered with ``rng``, else straight)."""
+    stances = ladder_stances(moves)
+    rows = 1 + max(int(h[1:]) for st in stances for h in st.values()) if stances else 6
+    sequence = tuple(b[e] for a, b in zip([LADDER_START, *stances], stances, strict=False) for e in b if a[e] != b[e])
+    return Route(name or f"ladder{moves}", {h: tuple(p) for h, p in ladder_holds(rows, rng).items()},
+                 dict(LADDER_START), sequence, source=f"<ladder of {moves} moves>", stances=tuple(stances))
+
+
 def random_wall(agent: Agent, seed: int, height: float, distractors: int = 6, attempts: int = 20,
                 options: PlanOptions = PlanOptions()) -> tuple[Route, Route]:
     """A random wall of holds ``height`` m tall with a solution, and the planner's route on it."""
@@ -238,13 +280,8 @@ def random_wall(agent: Agent, seed: int, height: float, distractors: int = 6, at
     for _ in range(attempts):
         holds: dict[str, list[float]] = {}
         if agent.feet:
-            step = 0.15
-            rows = max(6, int(round(height / step)) + 1)
-            for k in range(rows):
-                for side, x0 in (("L", -0.2), ("R", 0.2)):
-                    holds[f"{side}{k}"] = [round(x0 + float(rng.uniform(-0.04, 0.04)), 4),
-                                           round(k * step + float(rng.uniform(-0.02, 0.02)), 4)]
-            start = {"left_hand": "L5", "right_hand": "R5", "left_foot": "L0", "right_foot": "R0"}
+            holds = ladder_holds(max(6, int(round(height / LADDER_STEP)) + 1), rng)
+            start = dict(LADDER_START)
             lo_x, hi_x = -0.5, 0.5
         else:
             x, z = 0.0, 0.0

@@ -94,6 +94,10 @@ class StanceOptions:
     """Ticks a hand may take after its path to come within the reach tolerance of its hold."""
     settle_ticks: int = 10
     """Ticks the body settles after balancing, before the statics check."""
+    foot_slip: float = 0.005
+    """A standing foot that has slid this far along its ledge from where it stood stands where it
+    is now: the reference follows it, m (else the legs' servos drag it back against the hands'
+    grips: a squeeze between the feet and the hands)."""
 
     def __post_init__(self) -> None:
         for name in ("samples", "rounds", "check_best", "move_budget", "dwell_ticks"):
@@ -113,6 +117,12 @@ UP = np.array([0.0, 1.0])
 def foot_normal(foot: np.ndarray, hold: np.ndarray) -> np.ndarray:
     """The unit contact normal of a foot on a hold's ledge: straight up."""
     return UP
+
+
+def foot_stands(scene: Scene, model: mujoco.MjModel, data: mujoco.MjData, foot: str, point: np.ndarray) -> bool:
+    """Whether ``foot`` stands at ``point`` (its stand point on a hold): it touches a ledge and
+    is within twice the reach tolerance of the point."""
+    return scene.foot_force(model, data, foot) > 0.0 and within(scene.effector_position(data, foot), point, 2 * SLACK)
 
 
 class StancePlanner:
@@ -151,6 +161,13 @@ class StancePlanner:
                     foot_normal(p, holds[e])) for e, p in points.items() if e in self.agent.feet}
         return static_forces(np.asarray(com, dtype=float), self.weight, hands, feet, self.grip_force,
                              self.grip_torque, self.options.friction)
+
+    def may_start(self, com: np.ndarray, support: dict[str, np.ndarray], holds: dict[str, np.ndarray]
+                  ) -> tuple[bool, float | None]:
+        """Whether a move may start: the remaining ``support`` (effector -> where it is) holds the
+        body at ``com`` with no hand above ``load_margin`` of ``grip_force``; and the LP's share."""
+        t = self.load(com, support, holds)
+        return t is not None and t <= self.options.load_margin, t
 
     def torso(self, current: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
               free_relative: dict[str, np.ndarray], support: dict[str, np.ndarray],
@@ -212,6 +229,25 @@ class StancePlanner:
         return first
 
 
+def start_pose(planner: StancePlanner, route: Route, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, root)`` of the route's start stance: ``csrs-gd`` over a wide torso box, the COM over
+    the whole stance, every limb on its start hold (hands on the holds, feet on top of them)."""
+    agent, poser = planner.agent, planner.poser
+    holds = {e: np.array(route.holds[h], dtype=float) for e, h in route.start.items()}
+    points = {e: p + (np.array([0.0, FOOT_OFFSET]) if e in agent.feet else 0.0) for e, p in holds.items()}
+    centre = np.mean(list(points.values()), axis=0)
+    guess = (centre + np.array([0.0, 0.25]), -0.5 * math.pi)
+    free = {e: np.array([0.0, 0.0]) for e in poser.limbs}
+    wide = StancePlanner(agent, "csrs-gd", replace(planner.options, torso_box=0.5, trunk_box=0.8),
+                         planner.grip_force, planner.grip_torque)
+    (neck, angle), _ = wide.torso(guess, points, free, points, holds, rng)
+    q, root, ok = poser.pose(neck[None], np.array([angle]), points, free)
+    if not ok[0]:
+        raise field_error(PlannerError, route.source, "start", route.start,
+                          "no pose of the figure holds every start hold")
+    return q[0], root[0]
+
+
 @dataclass
 class MoveRecord:
     effector: str
@@ -245,10 +281,13 @@ class KinematicStanceBody:
         self.stop_reason = ""
         self.placed: dict[str, np.ndarray] = {}
 
-    def reset(self, q: np.ndarray, root: np.ndarray, stance: Stance, points: dict[str, np.ndarray]) -> None:
+    def reset(self, q: np.ndarray, root: np.ndarray, stance: Stance, points: dict[str, np.ndarray]
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Put the body in the pose ``(q, root)`` on ``stance``; returns the pose the climb starts from."""
         self.q, self.root = np.asarray(q, dtype=float).copy(), np.asarray(root, dtype=float).copy()
         self.placed = {e: np.asarray(p, dtype=float).copy() for e, p in points.items()}
         self.ticks = 0
+        return self.q.copy(), self.root.copy()
 
     @property
     def time(self) -> float:
@@ -268,8 +307,10 @@ class KinematicStanceBody:
     def grab(self, hand: str, hold: str) -> None:
         self.placed[hand] = self.effector_position(hand)
 
-    def release(self, effector: str, hold: str) -> None:
+    def release(self, effector: str, hold: str) -> bool:
+        """Let ``effector`` go of ``hold``; whether it has (a body may let go by its own rule)."""
         self.placed.pop(effector, None)
+        return True
 
     def touch(self, foot: str, hold: str, on: bool) -> None:
         return None
@@ -290,11 +331,13 @@ class PhysicsStanceBody:
     name = "physics"
 
     def __init__(self, agent: Agent, route: Route, poser: StancePoser, scene_options: SceneOptions | None = None,
-                 motor_noise: float = 0.0, seed: int = 0):
+                 motor_noise: float = 0.0, seed: int = 0, scene: Scene | None = None,
+                 data: mujoco.MjData | None = None):
+        """``scene`` and ``data``: an existing simulation to act in (default: a new one of the route)."""
         self.agent, self.route, self.poser = agent, route, poser
-        self.scene: Scene = build_scene(agent, route, scene_options)
+        self.scene: Scene = scene or build_scene(agent, route, scene_options)
         self.model = self.scene.model
-        self.data = mujoco.MjData(self.model)
+        self.data = data if data is not None else mujoco.MjData(self.model)
         self.substeps = max(1, round(agent.control_dt / self.model.opt.timestep))
         self.motor_noise = motor_noise
         self._rng = np.random.default_rng(seed)
@@ -322,7 +365,8 @@ class PhysicsStanceBody:
         self.on: dict[str, str] = {}
         """The hold each supporting effector is on."""
 
-    def reset(self, q: np.ndarray, root: np.ndarray, stance: Stance, points: dict[str, np.ndarray]) -> None:
+    def reset(self, q: np.ndarray, root: np.ndarray, stance: Stance, points: dict[str, np.ndarray]
+              ) -> tuple[np.ndarray, np.ndarray]:
         m, d, s = self.model, self.data, self.scene
         mujoco.mj_resetData(m, d)
         s.release_all(d, m)
@@ -345,6 +389,7 @@ class PhysicsStanceBody:
         d.ctrl[:] = self._targets(q)
         mujoco.mj_forward(m, d)
         self.ticks = 0
+        return np.asarray(q, dtype=float).copy(), np.asarray(root, dtype=float).copy()
 
     def _targets(self, q: np.ndarray) -> np.ndarray:
         s = self.scene
@@ -402,6 +447,12 @@ class PhysicsStanceBody:
                 self.placed.pop(e, None)
                 self.on.pop(e, None)
                 self.stop_reason = f"grip broke: {e}"
+        return self.observe(q)
+
+    def observe(self, q: np.ndarray) -> bool:
+        """After a tick's physics steps: the peaks, range violations and tracking error against
+        the reference ``q``; whether the body is still climbing (no fall, no divergence)."""
+        m, d, s = self.model, self.data, self.scene
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         self.ticks += 1
@@ -432,20 +483,20 @@ class PhysicsStanceBody:
         self.placed[hand] = self.effector_position(hand)
         self.on[hand] = hold
 
-    def release(self, effector: str, hold: str) -> None:
-        if effector in self.agent.feet:
-            self.scene.set_foothold(self.model, effector, hold, False)
-        else:
+    def release(self, effector: str, hold: str) -> bool:
+        """A hand lets go of its grip; a foot stops carrying weight (its contact goes off once it
+        has lifted: :meth:`touch`)."""
+        if effector not in self.agent.feet:
             self.scene.release(self.data, effector, self.model)
         self.placed.pop(effector, None)
         self.on.pop(effector, None)
+        return True
 
     def touch(self, foot: str, hold: str, on: bool) -> None:
         self.scene.set_foothold(self.model, foot, hold, on)
 
     def landed(self, foot: str, hold: str, point: np.ndarray) -> bool:
-        touching = self.scene.foot_force(self.model, self.data, foot) > 0.0
-        if touching and within(self.effector_position(foot), point, 2 * SLACK):
+        if foot_stands(self.scene, self.model, self.data, foot, point):
             self.placed[foot] = self.effector_position(foot)
             self.on[foot] = hold
             return True
@@ -532,21 +583,9 @@ class StanceFollower:
         return out
 
     def _start(self) -> None:
+        q, root = start_pose(self.planner, self.route, self.rng)
         points = {e: self.target_point(e, h) for e, h in self.stance.items()}
-        holds = {e: self.hold(h) for e, h in self.stance.items()}
-        centre = np.mean(list(points.values()), axis=0)
-        guess = (centre + np.array([0.0, 0.25]), -0.5 * math.pi)
-        free = {e: np.array([0.0, 0.0]) for e in self.poser.limbs}
-        planner = StancePlanner(self.body.agent, "csrs-gd", self.options, self.planner.grip_force,
-                                self.planner.grip_torque)
-        planner.options = StanceOptions(**{**self.options.__dict__, "torso_box": 0.5, "trunk_box": 0.8})
-        (neck, angle), _ = planner.torso(guess, points, free, points, holds, self.rng)
-        q, root, ok = self.poser.pose(neck[None], np.array([angle]), points, free)
-        if not ok[0]:
-            raise field_error(PlannerError, self.route.source, "start", self.route.start,
-                              "no pose of the figure holds every start hold")
-        self.q, self.root = q[0], root[0]
-        self.body.reset(self.q, self.root, self.stance, points)
+        self.q, self.root = self.body.reset(q, root, self.stance, points)
 
     # --- paths ------------------------------------------------------------------------------
 
@@ -590,15 +629,16 @@ class StanceFollower:
             duration = min(duration * worst * 1.1, o.move_budget * dt)
         return q, root, s
 
-    def _follow(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None, at=None) -> bool:
+    def _follow(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None, at=None):
         for k in range(len(q)):
-            if not self._tick(q[k], root[k], move, on_tick):
+            if not (yield from self._tick(q[k], root[k], move, on_tick)):
                 return False
             if at is not None:
                 at(k)
         return True
 
-    def _tick(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None) -> bool:
+    def _tick(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None):
+        """Yields the tick's reference ``(q, root)``; is sent whether the body realised it."""
         rec = self.run_record
         if move.ticks >= self.options.move_budget:
             move.stuck = True
@@ -607,8 +647,10 @@ class StanceFollower:
         if self.max_ticks is not None and rec.ticks >= self.max_ticks:
             rec.reason = f"max_ticks: {self.max_ticks} ticks used"
             return False
+        q = self._standing(q, root)
         self.q, self.root = q, root
-        ok = self.body.realise(q, root)
+        ok = yield q, root
+        self._slid()
         move.ticks += 1
         rec.ticks += 1
         if on_tick is not None:
@@ -617,9 +659,37 @@ class StanceFollower:
             rec.reason = self.body.stop_reason
         return ok
 
+    def _slid(self) -> None:
+        """Standing feet that slid more than ``foot_slip`` along their ledges stand where they are."""
+        for e in self.stance:
+            placed = self.body.placed.get(e)
+            if e in self.body.agent.feet and placed is not None:
+                x = float(self.body.effector_position(e)[0])
+                if abs(x - placed[0]) > self.options.foot_slip:
+                    self.body.placed[e] = np.array([x, placed[1]])
+
+    def _standing(self, q: np.ndarray, root: np.ndarray) -> np.ndarray:
+        """The reference ``q`` with every standing foot's leg re-solved onto where it stands (the
+        path was made before a foot slid; the torso and the other limbs are the path's)."""
+        targets = self.held_targets()
+        feet = [e for e in self.stance if e in self.body.agent.feet and e in targets and
+                float(np.abs(self.poser.point(q, root, e) - targets[e]).max()) > 1e-6]
+        if not feet:
+            return q
+        neck, angle = self.poser.torso_of(q, root)
+        free = self.poser.free_relative(q)
+        qq, _, ok = self.poser.pose(neck[None], np.array([angle]), {e: targets[e] for e in feet}, free)
+        if not ok[0]:
+            return q
+        out = q.copy()
+        for e in feet:
+            links = list(self.poser.limbs[e].links)
+            out[links] = qq[0][links]
+        return out
+
     # --- one move ---------------------------------------------------------------------------
 
-    def _move(self, m: StanceMove, on_tick=None) -> bool:
+    def _move(self, m: StanceMove, on_tick=None):
         rec = MoveRecord(m.effector, m.source, m.target)
         self.run_record.moves.append(rec)
         self.current = rec
@@ -640,25 +710,23 @@ class StanceFollower:
         # balance: the current stance, COM over the support without e, close to the reach torso
         torso_bal, _ = self.planner.torso(torso_reach, held, free, support, holds, self.rng)
         q, root, _ = self._path(torso_bal, held, None, free)
-        if not self._follow(q, root, rec, on_tick):
+        if not (yield from self._follow(q, root, rec, on_tick)):
             return False
         for _ in range(self.options.settle_ticks):
-            if not self._tick(self.q, self.root, rec, on_tick):
+            if not (yield from self._tick(self.q, self.root, rec, on_tick)):
                 return False
         actual = {k: self.body.effector_position(k) for k in support}
-        rec.hand_load = self.planner.load(self.body.com(), actual, holds)
-        if rec.hand_load is None or rec.hand_load > self.options.load_margin:
+        may, rec.hand_load = self.planner.may_start(self.body.com(), actual, holds)
+        if not may:
             rec.stuck = True
             share = "cannot" if rec.hand_load is None else f"needs {rec.hand_load:.2f} of grip_force to"
             self.run_record.reason = f"stuck: the stance without {e} {share} hold the body (move to {m.target})"
             return False
-        # reach: let go, travel, place
+        # reach: let go (a body that lets go by its own rule may take some ticks), travel, place
+        while m.source is not None and not self.body.release(e, m.source):
+            if not (yield from self._tick(self.q, self.root, rec, on_tick)):
+                return False
         start_point = self.body.effector_position(e)
-        if m.source is not None and e in agent.feet:
-            self.body.placed.pop(e, None)  # the foot's contact goes off once it has lifted (below)
-            getattr(self.body, "on", {}).pop(e, None)
-        elif m.source is not None:
-            self.body.release(e, m.source)
         self.stance.pop(e, None)
         if m.target is None:
             rec.reached = True
@@ -684,7 +752,7 @@ class StanceFollower:
                 self._touching.add(m.target)
 
         self._touching = {m.source} if e in agent.feet and m.source is not None else set()
-        if not self._follow(q, root, rec, on_tick, at):
+        if not (yield from self._follow(q, root, rec, on_tick, at)):
             return False
         aim = reach_targets[e].copy()
         for _ in range(self.options.dwell_ticks):
@@ -698,7 +766,7 @@ class StanceFollower:
                 aim[1] = min(aim[1], reach_targets[e][1])
             neck, angle = self.poser.torso_of(self.q, self.root)
             qq, rr, _ = self.poser.pose(neck[None], np.array([angle]), {**support, e: aim}, free)
-            if not self._tick(qq[0], rr[0], rec, on_tick):
+            if not (yield from self._tick(qq[0], rr[0], rec, on_tick)):
                 return False
         else:
             rec.stuck = True
@@ -710,17 +778,29 @@ class StanceFollower:
         rec.reached = True
         return True
 
+    def climb(self, on_tick=None, on_move=None):
+        """The climb as a generator: it yields each tick's reference ``(q, root)`` and is sent
+        whether the body realised it (:meth:`run` drives it on the follower's own body; the
+        suite's stance policy drives it through an environment's steps)."""
+        rec = self.run_record
+        for m in self.moves:
+            if not (yield from self._move(m, on_tick)):
+                return rec
+            if on_move is not None:
+                on_move(self)
+        rec.reached_finish = True
+        return rec
+
     def run(self, on_tick=None, on_move=None) -> StanceRun:
         """Climb every move, or stop at the first that fails, the tick cap or Ctrl-C."""
         rec = self.run_record
+        steps = self.climb(on_tick, on_move)
         try:
-            for m in self.moves:
-                if not self._move(m, on_tick):
-                    break
-                if on_move is not None:
-                    on_move(self)
-            else:
-                rec.reached_finish = True
+            reference = next(steps)
+            while True:
+                reference = steps.send(self.body.realise(*reference))
+        except StopIteration:
+            pass
         except KeyboardInterrupt:
             rec.reason = "interrupted"
         return rec

@@ -515,11 +515,11 @@ def view_task(domain: str, task: str, controller: str, seed: int = 0, policy_fil
     from dm_control import viewer as dm_viewer
 
     from tasks import suite
-    from tasks.scripted import PlannerPolicy
+    from tasks.scripted import scripted_policy
 
     env = suite.load(domain, task, task_kwargs={"random": seed})
     if learned is None:
-        policy, what = PlannerPolicy(env.physics, controller=controller, seed=seed), f"the {controller} planner policy"
+        policy, what = scripted_policy(env, controller=controller, seed=seed), f"the {controller} planner policy"
     else:
         policy, what = learned, f"the learned policy {policy_file}"
     print(f"view: dm_control viewer on {domain}/{task} with {what}", file=sys.stderr)

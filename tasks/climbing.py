@@ -44,6 +44,7 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -59,10 +60,13 @@ from dm_env import specs
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
+from stick_mj.grips import default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, slip, wrong_side
-from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene
+from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, slip, within, wrong_side
+from stick_mj.scene import AGENT_Y, FOOT_OFFSET, LEDGE_HALF_WIDTH, Scene, SceneOptions, build_scene
+from stick_mj.stance_climb import StanceOptions, StancePlanner, foot_stands, start_pose
+from stick_mj.stances import route_stances, stance_moves
 
 UNBOUNDED_SPAN = math.pi
 """Half-width of the target window of an unbounded joint around its current angle, rad."""
@@ -623,6 +627,213 @@ class Climb(base.Task):
         return None
 
 
+STILL_SPEED = 0.05
+"""A move of a stance task starts only while the COM moves slower than this, m/s (a body at rest)."""
+START_SHIFT = 0.02
+START_TURN = 0.05
+"""Initial pose of a stance task: the start pose's torso moved by up to START_SHIFT m and turned
+by up to START_TURN rad, every limb still on its start hold."""
+
+
+class StanceClimb(Climb):
+    """Climb a route's stances (:mod:`stick_mj.stances`): one limb at a time, hands on grips,
+    feet standing on holds by contact. The environment applies the stance climber's rules
+    (:mod:`stick_mj.stance_climb`), so an agent only outputs joint targets:
+
+    - **a move starts** (its effector lets go: a hand's grip goes off, a foot stops counting as
+      standing) once the body is at rest (COM slower than :data:`STILL_SPEED`) and the rest of
+      the stance holds it within ``load_margin`` of the grip force
+      (:meth:`~stick_mj.stance_climb.StancePlanner.may_start`, the statics LP);
+    - a moving **hand grips** its target hold once within ``SLACK`` of it (the other grips stay);
+    - a moving **foot's** new hold's ledge lets it touch once the foot is over it (within the
+      ledge's half width, at or above its stand point), its old ledge stops once the foot has
+      left it; the foot **stands** when it touches within twice ``SLACK`` of its stand point
+      (:func:`~stick_mj.stance_climb.foot_stands`).
+
+    Progress is moves done; the reward's distance is the moving effector's to where it goes
+    (a foot: its stand point on the hold). The ``grips`` observation flags every effector
+    that holds (a hand gripping, a foot standing). Falling: nothing held or a grip slipped.
+    """
+
+    def __init__(self, route: Route, agent: Agent, layout: Callable[[np.random.RandomState], dict] | None = None,
+                 random: int | np.random.RandomState | None = None, reward_colours: bool = False,
+                 options: StanceOptions | None = None):
+        super().__init__(route, layout, random, reward_colours)
+        limits = default_limits(agent)
+        self.planner = StancePlanner(agent, "csrs-gd", options or StanceOptions(), limits.force, limits.torque)
+        self._moves = stance_moves(route_stances(route))
+        self._start_poses: dict[None, tuple[np.ndarray, np.ndarray]] = {}
+        self.held: dict[str, str] = {}
+        """Effector -> hold of every effector that holds now (the environment's stance)."""
+        self.started = False
+        """Whether the current move's effector has let go."""
+        self._ledges: set[tuple[str, str]] = set()
+
+    @property
+    def moves(self):
+        """The route's one-limb moves (:class:`~stick_mj.stances.StanceMove`)."""
+        return self._moves
+
+    @property
+    def finished(self) -> bool:
+        return self._progress >= len(self._moves)
+
+    def route_now(self, physics: Physics) -> Route:
+        """The route with the holds where this episode put them."""
+        return dataclasses.replace(self._route, holds={h: tuple(physics.hold_position(h).tolist())
+                                                       for h in self._route.holds})
+
+    def target_point(self, physics: Physics, effector: str, hold: str) -> np.ndarray:
+        """Where ``effector`` goes on ``hold``: a hand to the hold, a foot on top of it."""
+        return physics.hold_position(hold) + (np.array([0.0, FOOT_OFFSET]) if effector in self.planner.agent.feet
+                                              else 0.0)
+
+    def _ledge(self, physics: Physics, foot: str, hold: str, on: bool) -> None:
+        physics.scene.set_foothold(physics.model.ptr, foot, hold, on)
+        (self._ledges.add if on else self._ledges.discard)((foot, hold))
+
+    def initialize_episode(self, physics: Physics) -> None:
+        layout = self._layout(self.random) if self._layout is not None else self._route.holds
+        for hold, position in layout.items():
+            physics.set_hold_position(hold, np.asarray(position, dtype=float))
+        scene, m, d = physics.scene, physics.model.ptr, physics.data.ptr
+        route = self.route_now(physics)
+        poser = self.planner.poser
+        points = {e: self.target_point(physics, e, h) for e, h in route.start.items()}
+        # the torso of the template's start pose (the planner's, seeded: the same every time) on
+        # this layout's holds; the planner's own start pose of the layout where that does not fit
+        if None not in self._start_poses:
+            self._start_poses[None] = start_pose(self.planner, self._route, np.random.default_rng(0))
+        q0, root0 = self._start_poses[None]
+        neck0, angle0 = poser.torso_of(q0, root0)
+        free = poser.free_relative(q0)
+        q0, root0, ok = poser.pose(neck0[None], np.array([angle0]), points, free)
+        if not ok[0]:
+            q0, root0 = start_pose(self.planner, route, np.random.default_rng(0))
+            neck0, angle0 = poser.torso_of(q0, root0)
+        else:
+            q0, root0 = q0[0], root0[0]
+        q, root = q0, root0
+        for _ in range(POSE_DRAWS):
+            neck = neck0 + self.random.uniform(-START_SHIFT, START_SHIFT, 2)
+            angle = angle0 + self.random.uniform(-START_TURN, START_TURN)
+            qs, roots, ok = poser.pose(neck[None], np.array([angle]), points, free)
+            if ok[0]:
+                q, root = qs[0], roots[0]
+                break
+        scene.release_all(d, m)
+        scene.clear_footholds(m)
+        self._ledges = set()
+        d.qpos[:] = scene.qpos_from(scene.canonical, q, root)
+        d.qvel[:] = 0.0
+        physics.forward()
+        self.held = dict(route.start)
+        for e, hold in route.start.items():
+            if e in self.planner.agent.feet:
+                self._ledge(physics, e, hold, True)
+            else:
+                physics.add_grip(e, hold)
+        self._progress, self.started = 0, False
+        physics.goal = self._moves[0].target if self._moves else None
+        physics.set_control(scene.ctrl_for(d, scene.canonical, q))
+        physics.forward()
+        base.Task.after_step(self, physics)  # base's reset hook, the reward colours: no move starts before a step
+
+    def after_step(self, physics: Physics) -> None:
+        if self.finished:
+            base.Task.after_step(self, physics)
+            return
+        move = self._moves[self._progress]
+        e, feet = move.effector, self.planner.agent.feet
+        m, d, scene = physics.model.ptr, physics.data.ptr, physics.scene
+        if not self.started:
+            mj.mj_subtreeVel(m, d)
+            if float(np.hypot(*d.subtree_linvel[1][[0, 2]])) < STILL_SPEED:
+                support = {k: physics.effector_position(k) for k in self.held if k != e}
+                holds = {k: physics.hold_position(h) for k, h in self.held.items()}
+                if support and self.planner.may_start(physics.center_of_mass(), support, holds)[0]:
+                    self.started = True
+                    self.held.pop(e, None)
+                    if e not in feet:
+                        scene.release(d, e, m)
+                        physics.forward()
+        elif move.target is None:
+            self._advance(physics)
+        elif e in feet:
+            point = self.target_point(physics, e, move.target)
+            foot = physics.effector_position(e)
+            if (e, move.source) in self._ledges and scene.foot_force(m, d, e) == 0.0:
+                self._ledge(physics, e, move.source, False)
+            if (e, move.target) not in self._ledges and abs(foot[0] - point[0]) < LEDGE_HALF_WIDTH \
+                    and foot[1] >= point[1]:
+                self._ledge(physics, e, move.target, True)
+            elif (e, move.target) in self._ledges and foot_stands(scene, m, d, e, point):
+                if (e, move.source) in self._ledges:
+                    self._ledge(physics, e, move.source, False)
+                self.held[e] = move.target
+                self._advance(physics)
+        elif within(physics.effector_position(e), physics.hold_position(move.target), SLACK):
+            physics.add_grip(e, move.target)
+            physics.forward()
+            self.held[e] = move.target
+            self._advance(physics)
+        base.Task.after_step(self, physics)
+
+    def _advance(self, physics: Physics) -> None:
+        self._progress += 1
+        self.started = False
+        physics.goal = None if self.finished else self._moves[self._progress].target
+
+    def goal_distance(self, physics: Physics) -> float:
+        """The moving effector's distance to where it goes (inf once finished)."""
+        if self.finished or self._moves[self._progress].target is None:
+            return math.inf
+        move = self._moves[self._progress]
+        return float(np.linalg.norm(physics.effector_position(move.effector)
+                                    - self.target_point(physics, move.effector, move.target)))
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        obs = physics.observation(self._route.sequence[-1])
+        obs["grips"][:] = [float(e in self.held) for e in physics.scene.effectors]
+        return obs
+
+    def get_reward(self, physics: Physics) -> float:
+        if self.finished:
+            return 1.0
+        reach = reach_tolerance(self.goal_distance(physics), physics._reward_margin)
+        return (self._progress + reach) / len(self._moves)
+
+    def get_termination(self, physics: Physics) -> float | None:
+        if self.finished:
+            return 1.0
+        m, d, scene = physics.model.ptr, physics.data.ptr, physics.scene
+        standing = sum(scene.foot_force(m, d, e) > 0.0 for e in self.held if e in self.planner.agent.feet)
+        if fallen(len(physics.active_holds()) + standing, physics.frame().slip, FALL_DISTANCE):
+            return 0.0
+        return None
+
+    def extra_state(self, physics: Physics) -> dict[str, np.ndarray]:
+        """What :meth:`Environment.get_state` needs beyond :class:`Climb`'s: the stance, whether
+        the move has started, and the footholds' contact bits."""
+        m = physics.model.ptr
+        effectors = physics.scene.effectors
+        holds = list(self._route.holds)
+        return {"stance": np.array([holds.index(self.held[e]) if e in self.held else -1 for e in effectors]),
+                "started": np.array([self.started]), "geom_conaffinity": m.geom_conaffinity.copy(),
+                "body_conaffinity": m.body_conaffinity.copy(),
+                "ledges": np.array([[effectors.index(f), holds.index(h)] for f, h in sorted(self._ledges)],
+                                   dtype=np.int64).reshape(-1, 2)}
+
+    def set_extra_state(self, physics: Physics, state: dict[str, np.ndarray]) -> None:
+        m = physics.model.ptr
+        effectors, holds = physics.scene.effectors, list(self._route.holds)
+        self.held = {e: holds[int(k)] for e, k in zip(effectors, state["stance"], strict=True) if k >= 0}
+        self.started = bool(state["started"][0])
+        m.geom_conaffinity[:] = state["geom_conaffinity"]
+        m.body_conaffinity[:] = state["body_conaffinity"]
+        self._ledges = {(effectors[int(f)], holds[int(h)]) for f, h in state["ledges"]}
+
+
 class Environment(control.Environment):
     """``control.Environment`` whose flat observation spec is the flattened task spec.
 
@@ -648,9 +859,11 @@ class Environment(control.Environment):
         sim = np.empty(mj.mj_stateSize(m, mj.mjtState.mjSTATE_INTEGRATION))
         mj.mj_getState(m, d, sim, mj.mjtState.mjSTATE_INTEGRATION)
         _, keys, pos, has_gauss, gauss = task.random.get_state()
+        extra = task.extra_state(physics) if isinstance(task, StanceClimb) else {}
         return {"sim": sim, "body_pos": m.body_pos.copy(), "eq_data": m.eq_data.copy(), "random_keys": keys.copy(),
                 "random": np.array([pos, has_gauss, gauss], dtype=float), "grab_offset": physics._grab_offset.copy(),
-                "counters": np.array([self._step_count, self._reset_next_step, task._progress], dtype=np.int64)}
+                "counters": np.array([self._step_count, self._reset_next_step, task._progress], dtype=np.int64),
+                **{f"task/{k}": v for k, v in extra.items()}}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         physics, task = self._physics, self._task
@@ -664,8 +877,12 @@ class Environment(control.Environment):
                                int(has_gauss), float(gauss)))
         self._step_count, reset_next, task._progress = (int(x) for x in state["counters"])
         self._reset_next_step = bool(reset_next)
-        sequence = task.route.sequence
-        physics.goal = sequence[task._progress] if task._progress < len(sequence) else None
+        if isinstance(task, StanceClimb):
+            task.set_extra_state(physics, {k[5:]: v for k, v in state.items() if k.startswith("task/")})
+            physics.goal = None if task.finished else task.moves[task._progress].target
+        else:
+            sequence = task.route.sequence
+            physics.goal = sequence[task._progress] if task._progress < len(sequence) else None
         mj.mj_forward(m, d)  # the derived fields (positions) of the restored state
         physics._version += 1
         physics._holds = physics._grips_key = None
@@ -705,15 +922,22 @@ def environment(agent: Agent, route: Route, layout: Callable[[np.random.RandomSt
 
     ``grip``: the grip kind of the scene (``weld``, ``pin`` or the honest ``hand``, whose moment
     on the hold is bounded: stick_mj.grips; its default limits), unless ``scene_options`` say.
+    A route with ``stances`` is a :class:`StanceClimb` (its servos at the stance climber's
+    ``StanceOptions.kp``), else a :class:`Climb`.
 
     ``reward_target``: the hold coloured by the reward when ``task.visualize_reward`` is on
     (``None``: the task cannot visualise its reward).
     """
-    scene = build_scene(agent, route, scene_options or SceneOptions(grip=grip))
+    if scene_options is None:
+        scene_options = SceneOptions(grip=grip, **({"kp": StanceOptions().kp} if route.stances else {}))
+    scene = build_scene(agent, route, scene_options)
     if reward_target is not None:
         colour_by_reward(scene, reward_target)
     physics = physics_class.from_scene(scene)
-    task = Climb(route, layout, random=random, reward_colours=reward_target is not None)
+    if route.stances:
+        task = StanceClimb(route, agent, layout, random=random, reward_colours=reward_target is not None)
+    else:
+        task = Climb(route, layout, random=random, reward_colours=reward_target is not None)
     kwargs = dict(environment_kwargs or {})
     if "n_sub_steps" not in kwargs:
         kwargs.setdefault("control_timestep", agent.control_dt)

@@ -1,45 +1,46 @@
-"""The four_limb domain: a human-like stick figure, two 2R arms and a torso meeting at the
-neck and two 2R legs at the hip (``stick_mj.agents.four_limb``, 2.3 m of links in all).
+"""The four_limb domain: the human-like stick figure climbing on four limbs (docs/humanoid.md).
 
-It climbs with its hands: the reaching effector is always the first effector without a
-grip in the agent's order (left hand, right hand, left foot, right foot), so the hands take
-turns and the feet hang free (the grasp rule is :mod:`tasks.climbing`'s). Its actuators are
-the wrists and ankles, the neck and hip junctions (unbounded) and the elbows, the waist and
-the knees (bounded).
+The figure is ``stick_mj.agents.humanoid`` (torso, two 2R arms at the neck, two 2R legs at
+the hip, human proportions and joint ranges; 1 m tall) and the rules are the stance
+climber's (:class:`tasks.climbing.StanceClimb`): every task is a route of *stances*, one
+limb moving at a time; hands hold by grips, feet stand on holds by contact (they push and
+rub, never pull); a move starts once the rest of the stance holds the body. Its actuators are
+the wrists and ankles, the neck and hip junctions (unbounded) and the elbows and knees
+(bounded); the shoulders and hips are limited by angle-limit tendons.
 
-Tasks (all tagged ``benchmarking`` and ``hard``: the 4.8 kg body saturates the actuators
-when it has to be held out sideways, so even ``reach`` is not reliably solved by the scripted
-planner; distances in lengths of the *arms*, 0.8 m, since the hands do the reaching):
+Tasks (all tagged ``benchmarking`` and ``hard``):
 
-- ``reach``: from the start hold, grab one hold drawn every episode 0.3-0.7 arm
-  lengths to the right, between 60 degrees below and 60 degrees above the horizontal.
-- ``standard_route``: the report's route (assets/routes/standard.json, 35 holds).
-- ``random_route``: a zig-zag of ``n_holds`` holds drawn every episode.
+- ``reach``: from the ladder's start stance (hands on L5, R5 at 0.75 m, feet on L0, R0),
+  move the right hand to one hold drawn every episode 0.08-0.18 m above its start hold and
+  up to 0.05 m to either side (one move).
+- ``standard_route``: the standard humanoid route (assets/routes/ladder.json: two columns of
+  holds 0.4 m apart and 0.15 m up, 12 moves; the report's standard route has hand holds only,
+  at two_arm's scale).
+- ``random_route``: a ladder of ``n_holds`` moves (the standard route's limb order) whose
+  holds are jittered every episode, up to 0.04 m across and 0.02 m up.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from dm_control.rl import control
 from dm_control.utils import containers
 
-from stick_mj.agents import four_limb
-from stick_mj.routes import load_route
+from stick_mj.agents import humanoid
+from stick_mj.exceptions import RouteError, field_error
+from stick_mj.route_planning import LADDER_START, ladder_holds, ladder_route
+from stick_mj.routes import Route, load_route
 from tasks import climbing
 
 SUITE = containers.TaggedTasks()
 
-REACH_TIME_LIMIT = 10.0
+REACH_TIME_LIMIT = 20.0
 ROUTE_TIME_LIMIT = 300.0
-RANDOM_ROUTE_TIME_LIMIT = 40.0
-RANDOM_ROUTE_HOLDS = 5
-ARMS = 0.8
-"""Both arms' length, m: what the reach regions are scaled by."""
-REACH_REGION = climbing.Region(0.3, 0.7, -math.pi / 3, math.pi / 3)
-ROUTE_REGION = climbing.Region(0.3, 0.6, -math.pi / 6, math.pi / 3)
-"""Holds of a random route go up more than down: a climb, not a traverse."""
+RANDOM_ROUTE_TIME_LIMIT = 100.0
+RANDOM_ROUTE_HOLDS = 4
+REACH_RISE = (0.08, 0.18)
+REACH_SIDE = 0.05
+"""Where reach's goal is drawn: this far above the right hand's start hold (m), and across."""
 
 
 class Physics(climbing.Physics):
@@ -54,29 +55,50 @@ class Physics(climbing.Physics):
         return self.data.site_xpos[self.scene.node_site["hip"]][[0, 2]].copy()
 
 
+def reach_route() -> Route:
+    """Template of ``reach``: the ladder's start holds and a ``goal`` for the right hand."""
+    ladder = ladder_holds(6)
+    holds = {h: tuple(ladder[h]) for h in LADDER_START.values()}
+    start_hold = holds[LADDER_START["right_hand"]]
+    holds["goal"] = (start_hold[0], start_hold[1] + REACH_RISE[1])
+    return Route("reach", holds, dict(LADDER_START), ("goal",), source="<reach>",
+                 stances=({**LADDER_START, "right_hand": "goal"},))
+
+
+def reach_layout(random: np.random.RandomState) -> dict:
+    holds = dict(reach_route().holds)
+    x, z = holds[LADDER_START["right_hand"]]
+    holds["goal"] = (x + random.uniform(-REACH_SIDE, REACH_SIDE), z + random.uniform(*REACH_RISE))
+    return holds
+
+
 @SUITE.add("benchmarking", "hard")
 def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None,
           grip: str = "weld") -> control.Environment:
-    """Grab one randomly placed reachable hold from the start hold."""
-    agent = four_limb()
-    return climbing.environment(agent, climbing.reach_route(agent, REACH_REGION, ARMS),
-                                climbing.reach_layout(agent, REACH_REGION, ARMS), time_limit, random,
-                                environment_kwargs, Physics, reward_target="goal", grip=grip)
+    """Move the right hand to one randomly placed hold, the other three limbs holding."""
+    return climbing.environment(humanoid(), reach_route(), reach_layout, time_limit, random, environment_kwargs,
+                                Physics, reward_target="goal", grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
                    grip: str = "weld") -> control.Environment:
-    """Climb the report's standard route (Figure 17) hand over hand; only the initial pose is random."""
-    return climbing.environment(four_limb(), load_route("standard"), None, time_limit, random, environment_kwargs,
+    """Climb the standard humanoid route (ladder.json, 12 moves); only the initial pose is random."""
+    return climbing.environment(humanoid(), load_route("ladder"), None, time_limit, random, environment_kwargs,
                                 Physics, grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None, grip: str = "weld",
                  n_holds: int = RANDOM_ROUTE_HOLDS) -> control.Environment:
-    """Climb a reachable zig-zag of ``n_holds`` holds drawn from the task's seed every episode."""
-    agent = four_limb()
-    template = climbing.random_route(agent, ROUTE_REGION, n_holds, np.random.RandomState(0), ARMS)
-    return climbing.environment(agent, template, climbing.random_route_layout(agent, ROUTE_REGION, n_holds, ARMS),
-                                time_limit, random, environment_kwargs, Physics, grip=grip)
+    """Climb a ladder of ``n_holds`` moves whose holds are jittered from the task's seed every episode."""
+    if isinstance(n_holds, bool) or not isinstance(n_holds, int) or n_holds < 1:
+        raise field_error(RouteError, "random_route", "n_holds", n_holds, "must be a whole number >= 1")
+    template = ladder_route(n_holds, name=f"random{n_holds}")
+    rows = len(template.holds) // 2
+
+    def layout(random: np.random.RandomState) -> dict:
+        return {h: tuple(p) for h, p in ladder_holds(rows, random).items()}
+
+    return climbing.environment(humanoid(), template, layout, time_limit, random, environment_kwargs, Physics,
+                                grip=grip)

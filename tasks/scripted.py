@@ -30,6 +30,16 @@ environment lets the free hand grab (see :mod:`tasks.climbing`). The neck goal o
 heuristic for matching moves, exactly as ``stick-mj climb --controller cem``), else the
 geometric :func:`~stick_mj.neck_goals.default_neck_goal` the route follower uses; a
 ``neck_goal`` passed here overrides both.
+
+:class:`StancePolicy` is the stance climber (:mod:`stick_mj.stance_climb`) acting in a stance
+task (:class:`tasks.climbing.StanceClimb`, the four_limb domain): the same
+:class:`~stick_mj.stance_climb.StanceFollower` (its global phase, paths, statics check and
+placing) and the same servo with its statics feed-forward
+(:class:`~stick_mj.stance_climb.PhysicsStanceBody`), driven one environment step per tick
+through :meth:`~stick_mj.stance_climb.StanceFollower.climb`; the environment steps the
+simulation and applies the grips and footholds by the same rules, so the policy only waits
+for a limb to be let go of and reads where it stands. :func:`scripted_policy` picks the
+policy a task needs.
 """
 
 from __future__ import annotations
@@ -41,7 +51,8 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.neck_goals import NeckGoal, default_neck_goal
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions, Servo
 from stick_mj.planner import Planner, make_controller
-from tasks.climbing import Physics
+from stick_mj.stance_climb import PhysicsStanceBody, StanceFollower, StanceOptions
+from tasks.climbing import Physics, StanceClimb
 
 LOCAL_PHASES = ("mink", "gd")
 
@@ -124,3 +135,98 @@ def run_episode(env, policy: PlannerPolicy) -> tuple[bool, int]:
         time_step = env.step(policy(time_step))
         steps += 1
     return env.task.finished, steps
+
+
+class _EnvironmentBody(PhysicsStanceBody):
+    """The stance climber's physics body inside an environment: the environment steps the
+    simulation and grips, lets go and stands by its rules (:class:`StanceClimb`); the body
+    turns references into actuator targets (servo and statics feed-forward) and reads the state."""
+
+    def __init__(self, physics: Physics, task: StanceClimb, follower_route, poser):
+        super().__init__(physics.scene.agent, follower_route, poser, scene=physics.scene, data=physics.data.ptr)
+        self.model = physics.model.ptr
+        self.task = task
+        self.monitor = physics.scene.grip_monitor()
+
+    def reset(self, q, root, stance, points):
+        d, s = self.data, self.scene
+        self.on, self.placed = dict(self.task.held), {e: self.effector_position(e) for e in self.task.held}
+        self._bias = np.zeros(len(q))
+        self._ankles = {self.model.actuator(f"wrist/{foot}").id:
+                        float(d.qpos[self.model.jnt_qposadr[self.model.joint(f"wrist/{foot}").id]])
+                        for foot in self.agent.feet}
+        self.ticks = 0
+        return s.pose(d, s.canonical)
+
+    def targets(self, q: np.ndarray) -> np.ndarray:
+        """Actuator targets for the reference ``q``, the feed-forward over what the environment holds."""
+        self.on = dict(self.task.held)
+        return self._targets(q)
+
+    def release(self, effector: str, hold: str) -> bool:
+        if effector in self.task.held:
+            return False  # the environment lets go once the rest of the stance holds the body
+        self.placed.pop(effector, None)
+        return True
+
+    def grab(self, hand: str, hold: str) -> None:
+        self.placed[hand] = self.effector_position(hand)
+
+    def touch(self, foot: str, hold: str, on: bool) -> None:
+        return None  # the environment switches the footholds
+
+    def landed(self, foot: str, hold: str, point: np.ndarray) -> bool:
+        if self.task.held.get(foot) == hold:
+            self.placed[foot] = self.effector_position(foot)
+            return True
+        return False
+
+
+class StancePolicy:
+    """``policy(time_step) -> action`` for a stance task: the stance climber, one tick per step
+    (module docstring). ``run_record`` of the last episode: :attr:`follower`'s."""
+
+    def __init__(self, env, controller: str = "nprs-gd", seed: int = 0, options: StanceOptions | None = None):
+        if not isinstance(env.task, StanceClimb):
+            raise field_error(PlannerError, "stance policy", "task", type(env.task).__name__,
+                              "needs a stance task (a route with stances)")
+        self.env, self.controller, self.seed, self.options = env, controller, seed, options or StanceOptions()
+        self.follower: StanceFollower | None = None
+        self._steps = None
+        self._reference: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the episode: the next call starts a new climb from the body as it is."""
+        self.follower = self._steps = self._reference = None
+
+    def _start(self) -> None:
+        physics, task = self.env.physics, self.env.task
+        route = task.route_now(physics)
+        body = _EnvironmentBody(physics, task, route, task.planner.poser)
+        self.follower = StanceFollower(body, route, self.controller, self.seed, self.options)
+        self._steps = self.follower.climb()
+        self._advance(None)
+
+    def _advance(self, ok: bool | None) -> None:
+        try:
+            self._reference = (next(self._steps) if ok is None else self._steps.send(ok))[0]
+        except StopIteration:
+            self._steps = None  # finished or stuck: hold the last reference
+
+    def __call__(self, time_step: dm_env.TimeStep | None = None) -> np.ndarray:
+        """The action for the environment's current state (a ``FIRST`` step starts a new climb)."""
+        if time_step is not None and time_step.first() or self.follower is None:
+            self.reset()
+            self._start()
+        elif self._steps is not None:
+            self._advance(self.follower.body.observe(self._reference))
+        body = self.follower.body
+        return self.env.physics.ctrl_to_action(body.targets(self._reference))
+
+
+def scripted_policy(env, controller: str = "nprs-gd", seed: int = 0):
+    """The scripted policy of ``env``'s task: :class:`StancePolicy` for a stance task, else
+    :class:`PlannerPolicy` on its physics."""
+    if isinstance(env.task, StanceClimb):
+        return StancePolicy(env, controller, seed)
+    return PlannerPolicy(env.physics, controller, seed)

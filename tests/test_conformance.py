@@ -139,8 +139,9 @@ def test_reach_colours_the_goal_hold_by_reward(domain, task):
     time_step = env.step(np.zeros(env.action_spec().shape))
     blend = time_step.reward ** 4
     colours = env.physics.named.model.mat_rgba
-    np.testing.assert_allclose(colours["target"],
-                               blend * colours["target_highlight"] + (1 - blend) * colours["target_default"])
+    np.testing.assert_allclose(colours["target"],  # materials are float32: one rounding of the blend
+                               blend * colours["target_highlight"] + (1 - blend) * colours["target_default"],
+                               rtol=1e-6)
 
 
 @pytest.mark.parametrize("domain, task", sorted(set(suite.ALL_TASKS) - set(suite.REWARD_VIZ)))

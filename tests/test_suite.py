@@ -17,6 +17,8 @@ from tasks.scripted import PlannerPolicy, run_episode
 
 TIME_LIMIT = 0.4  # 20 control steps of 0.02 s
 TASKS = [pytest.param(d, t, id=f"{d}-{t}") for d, t in suite.ALL_TASKS]
+HAND_OVER_HAND = ["chain4", "two_arm"]
+"""The domains whose hands take turns (tasks.climbing.Climb); four_limb climbs stances."""
 
 
 def load(domain, task, seed=None, time_limit=TIME_LIMIT, **environment_kwargs):
@@ -77,7 +79,7 @@ def test_action_mapping_round_trips(domain):
     np.testing.assert_array_equal(ctrl[limited], physics.model.actuator_ctrlrange[limited, 1])
 
 
-@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+@pytest.mark.parametrize("domain", HAND_OVER_HAND)
 def test_free_hand_within_slack_grabs_and_finishes_reach(domain):
     env = load(domain, "reach", seed=0, time_limit=5.0)
     env.reset()
@@ -93,7 +95,7 @@ def test_free_hand_within_slack_grabs_and_finishes_reach(domain):
     assert time_step.observation["grips"][physics.scene.effectors.index(free)] == 1.0
 
 
-@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+@pytest.mark.parametrize("domain", HAND_OVER_HAND)
 def test_losing_every_grip_is_a_fall(domain):
     env = load(domain, "random_route", seed=0, time_limit=5.0)
     env.reset()
@@ -115,7 +117,7 @@ def test_scripted_planner_solves_reach(domain):
     assert finished >= 19
 
 
-@pytest.mark.parametrize("domain", sorted(suite.TASKS_BY_DOMAIN))
+@pytest.mark.parametrize("domain", HAND_OVER_HAND)
 def test_goal_across_the_pivot_lets_the_free_hand_match(domain):
     env = load(domain, "random_route", seed=0, time_limit=5.0)
     env.reset()
@@ -232,7 +234,8 @@ def test_step_quantities_match_their_definitions(domain):
             break
 
 
-@pytest.mark.parametrize("domain, task", [("chain4", "reach"), ("two_arm", "random_route")])
+@pytest.mark.parametrize("domain, task", [("chain4", "reach"), ("two_arm", "random_route"),
+                                          ("four_limb", "random_route")])
 def test_environment_state_restores_bit_for_bit(domain, task):
     env, other = load(domain, task, seed=4, time_limit=0.6), load(domain, task, seed=99, time_limit=0.6)
     actions = np.random.RandomState(0).uniform(-1, 1, (80, env.physics.model.nu))
