@@ -150,6 +150,29 @@ def test_kinematic_climb_is_seeded_and_finishes():
         climb_stances(humanoid(), LADDER, "cem", "kinematic")
 
 
+def test_a_standing_foot_that_slid_stands_where_it_is():
+    """A foot that slid more than foot_slip along its ledge is taken to stand where it is, and
+    the reference re-solves its leg onto that point (the torso and the other limbs as they were)."""
+    agent = humanoid()
+    follower = StanceFollower(KinematicStanceBody(agent, LADDER, StancePoser(agent)), LADDER, "gd",
+                              options=StanceOptions(samples=200))
+    body, poser = follower.body, follower.poser
+    q, root, stood = follower.q.copy(), follower.root.copy(), body.placed["left_foot"].copy()
+    real = body.effector_position
+    for shift, slid in ((0.5 * follower.options.foot_slip, False), (0.01, True)):
+        body.effector_position = lambda node, s=shift: real(node) + (np.array([s, 0.0]) if node == "left_foot" else 0.0)
+        follower._slid()
+        expected = stood + [shift, 0.0] if slid else stood
+        np.testing.assert_allclose(body.placed["left_foot"], expected, atol=1e-12)
+    moved = follower._standing(q, root)  # (the right foot too: standing feet are pressed into their ledges)
+    for foot in agent.feet:
+        np.testing.assert_allclose(poser.point(moved, root, foot), follower.held_targets()[foot], atol=1e-9)
+    legs = [k for foot in agent.feet for k in poser.limbs[foot].links]
+    others = [k for k in range(len(q)) if k not in legs]
+    np.testing.assert_array_equal(moved[others], q[others])
+    assert follower._standing(moved, root) is moved  # on its point: nothing to re-solve
+
+
 @pytest.mark.slow
 def test_physics_climb_under_hand_grips_stands_on_feet():
     data = LADDER.to_dict()
