@@ -30,7 +30,9 @@ LP holds within ``load_margin`` wins.
 **Local phase**: between key poses the torso is interpolated (smootherstep in time; the
 duration from ``torso_speed``, ``turn_speed`` and ``effector_speed``, lengthened until no
 joint moves faster than its rate, the report's dq clamp), the moving effector follows its
-waypoints, and every held limb is solved exactly onto its hold at every tick.
+waypoints, and every held limb is solved exactly onto its hold at every tick. A standing foot
+that slid more than ``foot_slip`` along its ledge stands where it is: its leg is re-solved onto
+that point (else the legs drag it back while the hands hold on: a squeeze that breaks grips).
 
 Bodies: :class:`KinematicStanceBody` (the reference is the body) and
 :class:`PhysicsStanceBody` (MuJoCo: position servos track the reference, ramped over each

@@ -106,7 +106,8 @@ class StancePoser:
         torso = [i for i, c in enumerate(agent.chains) if c.start in junctions and c.end in junctions]
         if len(torso) != 1 or agent.chains[torso[0]].n != 1:
             raise field_error(PlannerError, agent.name, "chains", [c.name for c in agent.chains],
-                              "stances need a figure of a one-link torso between two junctions and 2R limbs")
+                              "stances need a figure of a one-link torso between two junctions and 2R limbs "
+                              "(the humanoid preset is the four-limb figure that climbs them)")
         offsets = np.cumsum([0] + [c.n for c in agent.chains])
         tc = agent.chains[torso[0]]
         self.top, self.bottom = tc.start, tc.end

@@ -150,6 +150,12 @@ def test_kinematic_climb_is_seeded_and_finishes():
         climb_stances(humanoid(), LADDER, "cem", "kinematic")
 
 
+def test_four_limb_is_refused_by_the_stance_climber_in_one_line():
+    with pytest.raises(PlannerError, match=r"one-link torso.*the humanoid preset") as error:
+        climb_stances(load_agent("four_limb"), LADDER, "nprs-gd", "kinematic")
+    assert "\n" not in str(error.value)
+
+
 def test_a_standing_foot_that_slid_stands_where_it_is():
     """A foot that slid more than foot_slip along its ledge is taken to stand where it is, and
     the reference re-solves its leg onto that point (the torso and the other limbs as they were)."""
