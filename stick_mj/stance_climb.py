@@ -31,8 +31,9 @@ LP holds within ``load_margin`` wins.
 duration from ``torso_speed``, ``turn_speed`` and ``effector_speed``, lengthened until no
 joint moves faster than its rate, the report's dq clamp), the moving effector follows its
 waypoints, and every held limb is solved exactly onto its hold at every tick. A standing foot
-that slid more than ``foot_slip`` along its ledge stands where it is: its leg is re-solved onto
-that point (else the legs drag it back while the hands hold on: a squeeze that breaks grips).
+that slides drags the point it stands on along, at most ``foot_slip`` behind it, and its leg is
+re-solved onto that point (else the legs drag it back while the hands hold on: a squeeze that
+breaks grips).
 
 Bodies: :class:`KinematicStanceBody` (the reference is the body) and
 :class:`PhysicsStanceBody` (MuJoCo: position servos track the reference, ramped over each
@@ -97,9 +98,9 @@ class StanceOptions:
     settle_ticks: int = 10
     """Ticks the body settles after balancing, before the statics check."""
     foot_slip: float = 0.005
-    """A standing foot that has slid this far along its ledge from where it stood stands where it
-    is now: the reference follows it, m (else the legs' servos drag it back against the hands'
-    grips: a squeeze between the feet and the hands)."""
+    """A standing foot further than this along its ledge from where it stands drags that point
+    along, this far behind it, m: the reference follows a foot that slides (else the legs' servos
+    drag it back against the hands' grips: a squeeze between the feet and the hands)."""
 
     def __post_init__(self) -> None:
         for name in ("samples", "rounds", "check_best", "move_budget", "dwell_ticks"):
@@ -662,13 +663,15 @@ class StanceFollower:
         return ok
 
     def _slid(self) -> None:
-        """Standing feet that slid more than ``foot_slip`` along their ledges stand where they are."""
+        """A standing foot more than ``foot_slip`` along its ledge from where it stands drags that
+        point along: the point stays ``foot_slip`` behind the foot (the reference moves smoothly)."""
         for e in self.stance:
             placed = self.body.placed.get(e)
             if e in self.body.agent.feet and placed is not None:
                 x = float(self.body.effector_position(e)[0])
-                if abs(x - placed[0]) > self.options.foot_slip:
-                    self.body.placed[e] = np.array([x, placed[1]])
+                slip = self.options.foot_slip
+                if abs(x - placed[0]) > slip:
+                    self.body.placed[e] = np.array([x - math.copysign(slip, x - placed[0]), placed[1]])
 
     def _standing(self, q: np.ndarray, root: np.ndarray) -> np.ndarray:
         """The reference ``q`` with every standing foot's leg re-solved onto where it stands (the

@@ -156,9 +156,10 @@ def test_four_limb_is_refused_by_the_stance_climber_in_one_line():
     assert "\n" not in str(error.value)
 
 
-def test_a_standing_foot_that_slid_stands_where_it_is():
-    """A foot that slid more than foot_slip along its ledge is taken to stand where it is, and
-    the reference re-solves its leg onto that point (the torso and the other limbs as they were)."""
+def test_a_standing_foot_that_slides_drags_where_it_stands():
+    """A foot more than foot_slip along its ledge from where it stands drags that point along
+    (foot_slip behind it), and the reference re-solves its leg onto the point (the torso and the
+    other limbs as they were)."""
     agent = humanoid()
     follower = StanceFollower(KinematicStanceBody(agent, LADDER, StancePoser(agent)), LADDER, "gd",
                               options=StanceOptions(samples=200))
@@ -168,7 +169,7 @@ def test_a_standing_foot_that_slid_stands_where_it_is():
     for shift, slid in ((0.5 * follower.options.foot_slip, False), (0.01, True)):
         body.effector_position = lambda node, s=shift: real(node) + (np.array([s, 0.0]) if node == "left_foot" else 0.0)
         follower._slid()
-        expected = stood + [shift, 0.0] if slid else stood
+        expected = stood + [shift - follower.options.foot_slip, 0.0] if slid else stood  # dragged, foot_slip behind
         np.testing.assert_allclose(body.placed["left_foot"], expected, atol=1e-12)
     moved = follower._standing(q, root)  # (the right foot too: standing feet are pressed into their ledges)
     for foot in agent.feet:
