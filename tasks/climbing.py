@@ -629,6 +629,10 @@ class Climb(base.Task):
 
 STILL_SPEED = 0.05
 """A move of a stance task starts only while the COM moves slower than this, m/s (a body at rest)."""
+FOOTHOLD_DEPTH = 0.005
+"""A moving foot's new hold's ledge comes on once the foot is over it no lower than this below
+its stand point, m (a standing foot is pressed 3 mm into its ledge; a foot that sagged onto the
+hold from the side would otherwise stay in it with its contact off)."""
 START_SHIFT = 0.02
 START_TURN = 0.05
 """Initial pose of a stance task: the start pose's torso moved by up to START_SHIFT m and turned
@@ -646,8 +650,8 @@ class StanceClimb(Climb):
       (:meth:`~stick_mj.stance_climb.StancePlanner.may_start`, the statics LP);
     - a moving **hand grips** its target hold once within ``SLACK`` of it (the other grips stay);
     - a moving **foot's** new hold's ledge lets it touch once the foot is over it (within the
-      ledge's half width, at or above its stand point), its old ledge stops once the foot has
-      left it; the foot **stands** when it touches within twice ``SLACK`` of its stand point
+      ledge's half width, at most :data:`FOOTHOLD_DEPTH` below its stand point), its old ledge
+      stops once the foot has left it; the foot **stands** when it touches within twice ``SLACK`` of its stand point
       (:func:`~stick_mj.stance_climb.foot_stands`).
 
     Progress is moves done; the reward's distance is the moving effector's to where it goes
@@ -765,7 +769,7 @@ class StanceClimb(Climb):
             if (e, move.source) in self._ledges and scene.foot_force(m, d, e) == 0.0:
                 self._ledge(physics, e, move.source, False)
             if (e, move.target) not in self._ledges and abs(foot[0] - point[0]) < LEDGE_HALF_WIDTH \
-                    and foot[1] >= point[1]:
+                    and foot[1] >= point[1] - FOOTHOLD_DEPTH:
                 self._ledge(physics, e, move.target, True)
             elif (e, move.target) in self._ledges and foot_stands(scene, m, d, e, point):
                 if (e, move.source) in self._ledges:

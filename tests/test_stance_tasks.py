@@ -114,7 +114,8 @@ def test_feet_stand_hands_grip_a_foot_move_by_the_stance_policy():
     while not time_step.last():
         time_step = env.step(policy(time_step))
         if model.geom_conaffinity[ledge] & bit and not task.finished:
-            assert physics.effector_position("left_foot")[1] >= task.target_point(physics, "left_foot", "L1")[1] - 0.02
+            stand = task.target_point(physics, "left_foot", "L1")[1]
+            assert physics.effector_position("left_foot")[1] >= stand - climbing.FOOTHOLD_DEPTH - 0.01
     assert task.finished and time_step.discount == 1.0
     assert task.held == {**LADDER_START, "left_foot": "L1"}
     assert set(physics.active_holds()) == {"left_hand", "right_hand"}
