@@ -150,6 +150,36 @@ def test_kinematic_climb_is_seeded_and_finishes():
         climb_stances(humanoid(), LADDER, "cem", "kinematic")
 
 
+def test_four_limb_is_refused_by_the_stance_climber_in_one_line():
+    with pytest.raises(PlannerError, match=r"one-link torso.*the humanoid preset") as error:
+        climb_stances(load_agent("four_limb"), LADDER, "nprs-gd", "kinematic")
+    assert "\n" not in str(error.value)
+
+
+def test_a_standing_foot_that_slides_drags_where_it_stands():
+    """A foot more than foot_slip along its ledge from where it stands drags that point along
+    (foot_slip behind it), and the reference re-solves its leg onto the point (the torso and the
+    other limbs as they were)."""
+    agent = humanoid()
+    follower = StanceFollower(KinematicStanceBody(agent, LADDER, StancePoser(agent)), LADDER, "gd",
+                              options=StanceOptions(samples=200))
+    body, poser = follower.body, follower.poser
+    q, root, stood = follower.q.copy(), follower.root.copy(), body.placed["left_foot"].copy()
+    real = body.effector_position
+    for shift, slid in ((0.5 * follower.options.foot_slip, False), (0.01, True)):
+        body.effector_position = lambda node, s=shift: real(node) + (np.array([s, 0.0]) if node == "left_foot" else 0.0)
+        follower._slid()
+        expected = stood + [shift - follower.options.foot_slip, 0.0] if slid else stood  # dragged, foot_slip behind
+        np.testing.assert_allclose(body.placed["left_foot"], expected, atol=1e-12)
+    moved = follower._standing(q, root)  # (the right foot too: standing feet are pressed into their ledges)
+    for foot in agent.feet:
+        np.testing.assert_allclose(poser.point(moved, root, foot), follower.held_targets()[foot], atol=1e-9)
+    legs = [k for foot in agent.feet for k in poser.limbs[foot].links]
+    others = [k for k in range(len(q)) if k not in legs]
+    np.testing.assert_array_equal(moved[others], q[others])
+    assert follower._standing(moved, root) is moved  # on its point: nothing to re-solve
+
+
 @pytest.mark.slow
 def test_physics_climb_under_hand_grips_stands_on_feet():
     data = LADDER.to_dict()
