@@ -127,7 +127,7 @@ def _scalars(follower: RouteFollower) -> dict[str, float]:
     return out
 
 
-def controller_settings(controller: str, agent, overrides: dict | None = None):
+def controller_settings(controller: str, agent: Agent, overrides: dict | None = None):
     """``controller``'s settings with ``overrides`` put in: a :class:`~stick_mj.planner.Controller`,
     or for ``hang`` the hanging climber's :class:`~stick_mj.hanging.HangOptions`; an unknown
     name or option is a one-line :class:`PlannerError`."""

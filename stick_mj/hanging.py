@@ -18,7 +18,11 @@ This climber plans on the *hanging manifold* instead:
 - **Move.** The shape goes from the current reference to the reaching pose along a minimum-jerk
   profile ``s(t) = 10 t^3 - 15 t^4 + 6 t^5`` no faster than ``rate`` on any joint, the lever
   arm from its current value to the reaching pose's; every tick's reference is the balanced
-  pose, so the servo never fights gravity for the absolute angle and the body never swings.
+  pose, so the servo never fights gravity for the absolute angle and the body never swings
+  (the servo limits only the shape's acceleration, :meth:`~stick_mj.physics.Servo.move`).
+- **Arrive.** Where the hold's friction left the body at another angle and the hand short of
+  its hold, the shape closes the gap (:meth:`HangingFollower._approach`); the hand grasps
+  only once slower than ``grab_speed``.
 
 The grasp, the balance before letting go and the breaks are the backend's
 (:class:`~stick_mj.physics.PhysicsBackend`); on the kinematic backend the same motion is a
