@@ -4,6 +4,7 @@
     .venv/bin/python scripts/bench_physics.py --cases two_arm:nprs-gd --repeat 3
     .venv/bin/python scripts/bench_physics.py --grip hand --headless   # the honest grip's loop, no video
     .venv/bin/python scripts/bench_physics.py --cases two_arm:hang --route staircase --grip hand --headless
+    .venv/bin/python scripts/bench_physics.py --headless --phases   # where a tick's time goes
 
 For each case it climbs the route (default: standard) twice: headless, and with the MP4 video
 (640x480, 30 fps, track camera). It prints simulated time, wall time, the real-time factor
@@ -11,7 +12,10 @@ For each case it climbs the route (default: standard) twice: headless, and with 
 sensitive to other load on a shared machine; the video's encoder runs in a separate ffmpeg
 process and is not in it). BLAS and llvmpipe are pinned to one thread, so the headless run
 uses one core. Each case first climbs the short route once (imports, policy weights, GL
-context: start-up, not climbing); the best of ``--repeat`` runs is reported.
+context: start-up, not climbing); the best of ``--repeat`` runs is reported. ``--phases``
+also times the parts of a tick in the headless run (ms per tick, wall): the mink local phase,
+the physics steps (``mj_step`` with the grip loads and the effort of every step), the checks
+after a tick, and the rest (planner, follower, servo).
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_N
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
+import collections  # noqa: E402
+import contextlib  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -45,6 +51,35 @@ def run(agent_name: str, controller: str, video: bool, route_name: str = "standa
             "frames": s.get("video_frames", 0)}
 
 
+PHASES = {"mink local phase": "local_step", "physics steps": "_physics_step", "checks": "_check"}
+"""Timed parts of a tick: PhysicsBackend methods."""
+
+
+@contextlib.contextmanager
+def timed_phases(totals: collections.Counter):
+    """Time the :data:`PHASES` of every PhysicsBackend while inside (wall seconds into ``totals``)."""
+    from stick_mj.physics import PhysicsBackend
+
+    originals = {name: getattr(PhysicsBackend, name) for name in PHASES.values()}
+
+    def timer(label: str, method):
+        def call(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                totals[label] += time.perf_counter() - start
+        return call
+
+    for label, name in PHASES.items():
+        setattr(PhysicsBackend, name, timer(label, originals[name]))
+    try:
+        yield
+    finally:
+        for name, method in originals.items():
+            setattr(PhysicsBackend, name, method)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", nargs="+", default=["two_arm:cem", "two_arm:nprs-gd", "chain4:nprs-gd"])
@@ -52,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grip", default="weld", choices=["weld", "pin", "hand"], help="grip kind (default limits)")
     ap.add_argument("--headless", action="store_true", help="skip the video runs")
     ap.add_argument("--route", default="standard", help="the route climbed (built-in name or file)")
+    ap.add_argument("--phases", action="store_true", help="also time the parts of a tick (headless)")
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared: figures are noisy under load)")
     print("| case | mode | ticks | sim s | wall s | sim/wall | sim/cpu | ms/tick (wall) | frames |")
@@ -68,6 +104,14 @@ def main(argv: list[str] | None = None) -> int:
                   f"{best['sim'] / best['wall']:.1f}x | {best['sim'] / best['cpu']:.1f}x | "
                   f"{1e3 * best['wall'] / best['ticks']:.2f} | {best['frames']} |"
                   + ("" if best["finished"] else " (did not finish)"), flush=True)
+        if args.phases:
+            totals: collections.Counter = collections.Counter()
+            with timed_phases(totals):
+                r = run(agent, controller, False, args.route, args.grip)
+            rest = r["wall"] - sum(totals.values())
+            parts = ", ".join(f"{label} {1e3 * totals[label] / r['ticks']:.2f}" for label in PHASES)
+            print(f"|   {agent} {controller} ms per tick: {parts}, rest {1e3 * rest / r['ticks']:.2f} "
+                  f"(of {1e3 * r['wall'] / r['ticks']:.2f}) | | | | | | | | |", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 
