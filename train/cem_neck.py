@@ -361,12 +361,12 @@ def _run(args: Args, cem: CEM, rows: list[dict], scorer: Scorer, checkpoint_path
             rows.append({"generation": g, "best": stats.best, "mean": stats.mean, "elite_mean": stats.elite_mean,
                          "mu_score": float(scores[-1]), "sigma": stats.sigma,
                          "seconds": round(time.perf_counter() - start, 4)})
+            state = cem.state_dict()  # before the log shows the generation: a Ctrl-C from now on keeps it
             rerun_log.log(rows[-1])
             csv_log.append(rows[-1])
             csv_log.write()
             bar.update(1)
             bar.set_postfix(best=f"{stats.best:.0f}", mean=f"{stats.mean:.0f}", mu=f"{scores[-1]:.0f}")
-            state = cem.state_dict()
             if cem.generation % args.checkpoint_every == 0:
                 save_checkpoint(checkpoint_path, args, state, rows)
     except KeyboardInterrupt:
