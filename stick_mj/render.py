@@ -30,6 +30,7 @@ from types import TracebackType
 
 import numpy as np
 
+from stick_mj import interrupt
 from stick_mj.atomic import atomic_path
 from stick_mj.exceptions import SceneError, field_error
 
@@ -237,7 +238,12 @@ class VideoRecorder:
             raise RuntimeError("VideoRecorder.capture outside its with-block")
         if not self.due(data.time):
             return False
-        self._writer.append_data(self.frame(data, overlay))
+        image = self.frame(data, overlay)
+        if self.frames:
+            self._writer.append_data(image)
+        else:  # the first frame starts ffmpeg: a Ctrl-C inside that start orphaned an encoder,
+            with interrupt.deferred():  # which wrote the file again after the clean-up removed it
+                self._writer.append_data(image)
         self.frames += 1
         return True
 
