@@ -40,7 +40,7 @@ from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, RouteError, field_error
 from stick_mj.grips import default_limits
 from stick_mj.routes import Route
-from stick_mj.scene import FOOT_OFFSET
+from stick_mj.scene import effector_point
 from stick_mj.stance_climb import StanceOptions, StancePlanner
 
 
@@ -147,14 +147,13 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
     planner = StancePlanner(agent, "nprs-gd", StanceOptions(samples=options.samples, torso_box=0.35, check_best=4),
                             limits.force, limits.torque)
     pos = {h: np.array(p, dtype=float) for h, p in wall.holds.items()}
-    foot = np.array([0.0, FOOT_OFFSET])
     hands = agent.hands
     z_end = pos[end][1]
     arm = max(sum(c.lengths) for c in agent.chains for h in hands if h in (c.start, c.end))
     rng = np.random.default_rng(seed)
 
     def point(e: str, h: str) -> np.ndarray:
-        return pos[h] + foot if e in agent.feet else pos[h]
+        return effector_point(agent, e, pos[h])
 
     def top(state) -> float:
         return max(pos[h][1] for e, h in zip(effectors, state, strict=True) if e in hands)

@@ -102,6 +102,15 @@ LEDGE_HALF_HEIGHT = 0.008
 FOOT_OFFSET = HOLD_RADIUS + HAND_RADIUS
 """A foot standing on a hold's ledge (its top at the peg's top) has its effector this far above
 the hold's centre, m."""
+
+
+def effector_point(agent: Agent, effector: str, hold_position: np.ndarray) -> np.ndarray:
+    """Where ``effector`` goes on a hold whose centre is ``hold_position`` (m): a hand on the hold's
+    centre, a foot standing on its ledge, :data:`FOOT_OFFSET` above it."""
+    point = np.array(hold_position, dtype=float)
+    if effector in agent.feet:
+        point[1] += FOOT_OFFSET
+    return point
 ROOT_JOINTS = ("root/x", "root/z", "root/rot")
 
 
@@ -312,10 +321,6 @@ class Scene:
         (they live in the model, so a reset of the data alone keeps them)."""
         for effector in self.effectors:
             self.release(data, effector, model)
-
-    def stand_point(self, hold: str) -> np.ndarray:
-        """Where a foot standing on ``hold`` has its effector: on top of the peg, m."""
-        return self.hold_position(hold) + np.array([0.0, FOOT_OFFSET])
 
     def set_foothold(self, model: mujoco.MjModel, foot: str, hold: str, on: bool) -> None:
         """Let ``foot`` touch ``hold`` (or not): contact is on only for the holds a foot stands on

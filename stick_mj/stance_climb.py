@@ -54,7 +54,7 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.grips import body_weight, default_limits
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, within, wrap
-from stick_mj.scene import FOOT_FRICTION, FOOT_OFFSET, HAND_RADIUS, Scene, SceneOptions, build_scene
+from stick_mj.scene import FOOT_FRICTION, HAND_RADIUS, Scene, SceneOptions, build_scene, effector_point
 from stick_mj.stances import (
     Stance,
     StanceMove,
@@ -237,7 +237,7 @@ def start_pose(planner: StancePlanner, route: Route, rng: np.random.Generator) -
     the whole stance, every limb on its start hold (hands on the holds, feet on top of them)."""
     agent, poser = planner.agent, planner.poser
     holds = {e: np.array(route.holds[h], dtype=float) for e, h in route.start.items()}
-    points = {e: p + (np.array([0.0, FOOT_OFFSET]) if e in agent.feet else 0.0) for e, p in holds.items()}
+    points = {e: effector_point(agent, e, p) for e, p in holds.items()}
     centre = np.mean(list(points.values()), axis=0)
     guess = (centre + np.array([0.0, 0.25]), -0.5 * math.pi)
     free = {e: np.array([0.0, 0.0]) for e in poser.limbs}
@@ -568,12 +568,9 @@ class StanceFollower:
     def hold(self, hold: str) -> np.ndarray:
         return np.array(self.route.holds[hold], dtype=float)
 
-    def stand_point(self, hold: str) -> np.ndarray:
-        return self.hold(hold) + np.array([0.0, FOOT_OFFSET])
-
     def target_point(self, effector: str, hold: str) -> np.ndarray:
-        """Where ``effector`` goes on ``hold``: a hand to the hold, a foot on top of it."""
-        return self.stand_point(hold) if effector in self.body.agent.feet else self.hold(hold)
+        """Where ``effector`` goes on ``hold``: :func:`~stick_mj.scene.effector_point`."""
+        return effector_point(self.body.agent, effector, self.hold(hold))
 
     def held_targets(self) -> dict[str, np.ndarray]:
         """The reference points of the held effectors: where they were placed (a foot pressed in)."""

@@ -67,7 +67,7 @@ from stick_mj.grips import default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, within, wrong_side
-from stick_mj.scene import AGENT_Y, FOOT_OFFSET, LEDGE_HALF_WIDTH, Scene, SceneOptions, build_scene
+from stick_mj.scene import AGENT_Y, LEDGE_HALF_WIDTH, Scene, SceneOptions, build_scene, effector_point
 from stick_mj.stance_climb import StanceOptions, StancePlanner, foot_stands, start_pose
 from stick_mj.stances import route_stances, stance_moves
 
@@ -746,9 +746,8 @@ class StanceClimb(Climb):
                                                        for h in self._route.holds})
 
     def target_point(self, physics: Physics, effector: str, hold: str) -> np.ndarray:
-        """Where ``effector`` goes on ``hold``: a hand to the hold, a foot on top of it."""
-        return physics.hold_position(hold) + (np.array([0.0, FOOT_OFFSET]) if effector in self.planner.agent.feet
-                                              else 0.0)
+        """Where ``effector`` goes on ``hold`` as this episode placed it (:func:`~stick_mj.scene.effector_point`)."""
+        return effector_point(self.planner.agent, effector, physics.hold_position(hold))
 
     def _ledge(self, physics: Physics, foot: str, hold: str, on: bool) -> None:
         physics.scene.set_foothold(physics.model.ptr, foot, hold, on)
