@@ -66,7 +66,7 @@ from stick_mj.exceptions import RouteError, field_error
 from stick_mj.grips import default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, within, wrong_side
+from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
 from stick_mj.scene import AGENT_Y, LEDGE_HALF_WIDTH, Scene, SceneOptions, build_scene, effector_point
 from stick_mj.stance_climb import StanceOptions, StancePlanner, foot_stands, start_pose
 from stick_mj.stances import route_stances, stance_moves
@@ -205,10 +205,11 @@ class Physics(mujoco.Physics):
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
         physics._sides = {e: pivot_side(scene.agent, e) for e in scene.effectors}
         physics._grab_offset = np.zeros(2 * len(scene.effectors))
+        physics._slots = {e: 2 * k for k, e in enumerate(scene.effectors)}
         physics._index()
         return physics
 
-    _OWN = ("scene", "goal", "_hinges", "_hold", "_act_qpos", "_act_limited", "_rootings", "_sides")
+    _OWN = ("scene", "goal", "_hinges", "_hold", "_act_qpos", "_act_limited", "_rootings", "_sides", "_slots")
 
     def _index(self) -> None:
         """Look up once what every step reads: flat indices into this model's and data's arrays
@@ -331,6 +332,11 @@ class Physics(mujoco.Physics):
 
     def effector_position(self, effector: str) -> np.ndarray:
         return self.scene.effector_position(self.data.ptr, effector)
+
+    def effector_xz(self, effector: str) -> tuple[float, float]:
+        """``effector_position`` as Python floats, from the step's :meth:`frame`."""
+        eff, k = self.frame().effectors, self._slots[effector]
+        return eff[k], eff[k + 1]
 
     def center_of_mass(self) -> np.ndarray:
         """Whole-body centre of mass (``subtree_com`` of the root hand's body, as ``Scene.com``)."""
@@ -730,6 +736,8 @@ class StanceClimb(Climb):
         self.started = False
         """Whether the current move's effector has let go."""
         self._ledges: set[tuple[str, str]] = set()
+        self._target: tuple[int, dict, tuple[float, float] | None] | None = None
+        self._flags: np.ndarray | None = None
 
     @property
     def moves(self):
@@ -748,6 +756,24 @@ class StanceClimb(Climb):
     def target_point(self, physics: Physics, effector: str, hold: str) -> np.ndarray:
         """Where ``effector`` goes on ``hold`` as this episode placed it (:func:`~stick_mj.scene.effector_point`)."""
         return effector_point(self.planner.agent, effector, physics.hold_position(hold))
+
+    def _move_target(self, physics: Physics) -> tuple[float, float] | None:
+        """:meth:`target_point` of the current move as Python floats (None: a move with no target),
+        computed once per move and per move of the holds."""
+        holds = physics._hold_positions()  # a new dict once a hold moved
+        cached = self._target
+        if cached is None or cached[0] != self._progress or cached[1] is not holds:
+            move = self._moves[self._progress]
+            point = None if move.target is None else \
+                tuple(self.target_point(physics, move.effector, move.target).tolist())
+            cached = self._target = (self._progress, holds, point)
+        return cached[2]
+
+    def _held_flags(self, physics: Physics) -> np.ndarray:
+        """The ``grips`` observation: 1.0 for each effector that holds (made once per change of the stance)."""
+        if self._flags is None:
+            self._flags = np.array([float(e in self.held) for e in physics.scene.effectors])
+        return self._flags
 
     def _ledge(self, physics: Physics, foot: str, hold: str, on: bool) -> None:
         physics.scene.set_foothold(physics.model.ptr, foot, hold, on)
@@ -788,7 +814,7 @@ class StanceClimb(Climb):
         d.qpos[:] = scene.qpos_from(scene.canonical, q, root)
         d.qvel[:] = 0.0
         physics.forward()
-        self.held = dict(route.start)
+        self.held, self._flags = dict(route.start), None
         for e, hold in route.start.items():
             if e in self.planner.agent.feet:
                 self._ledge(physics, e, hold, True)
@@ -815,14 +841,15 @@ class StanceClimb(Climb):
                 if support and self.planner.may_start(physics.center_of_mass(), support, holds)[0]:
                     self.started = True
                     self.held.pop(e, None)
+                    self._flags = None
                     if e not in feet:
                         scene.release(d, e, m)
                         physics.forward()
         elif move.target is None:
             self._advance(physics)
         elif e in feet:
-            point = self.target_point(physics, e, move.target)
-            foot = physics.effector_position(e)
+            point = self._move_target(physics)
+            foot = physics.effector_xz(e)
             if (e, move.source) in self._ledges and scene.foot_force(m, d, e) == 0.0:
                 self._ledge(physics, e, move.source, False)
             if (e, move.target) not in self._ledges and abs(foot[0] - point[0]) < LEDGE_HALF_WIDTH \
@@ -833,7 +860,7 @@ class StanceClimb(Climb):
                     self._ledge(physics, e, move.source, False)
                 self.held[e] = move.target
                 self._advance(physics)
-        elif within(physics.effector_position(e), physics.hold_position(move.target), SLACK):
+        elif self.goal_distance(physics) < SLACK:  # (the hand-over-hand tasks' grab rule)
             physics.add_grip(e, move.target)
             physics.forward()
             self.held[e] = move.target
@@ -842,20 +869,23 @@ class StanceClimb(Climb):
 
     def _advance(self, physics: Physics) -> None:
         self._progress += 1
-        self.started = False
+        self.started, self._flags = False, None
         physics.goal = None if self.finished else self._moves[self._progress].target
 
     def goal_distance(self, physics: Physics) -> float:
         """The moving effector's distance to where it goes (inf once finished)."""
-        if self.finished or self._moves[self._progress].target is None:
+        if self.finished:
             return math.inf
-        move = self._moves[self._progress]
-        return float(np.linalg.norm(physics.effector_position(move.effector)
-                                    - self.target_point(physics, move.effector, move.target)))
+        target = self._move_target(physics)
+        if target is None:
+            return math.inf
+        x, z = physics.effector_xz(self._moves[self._progress].effector)
+        dx, dz = x - target[0], z - target[1]
+        return math.sqrt(dx * dx + dz * dz)  # (np.linalg.norm's sum, as the hand-over-hand frame's)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         obs = physics.observation(self._route.sequence[-1])
-        obs["grips"][:] = [float(e in self.held) for e in physics.scene.effectors]
+        obs["grips"][:] = self._held_flags(physics)
         return obs
 
     def get_reward(self, physics: Physics) -> float:
@@ -867,9 +897,12 @@ class StanceClimb(Climb):
     def get_termination(self, physics: Physics) -> float | None:
         if self.finished:
             return 1.0
-        m, d, scene = physics.model.ptr, physics.data.ptr, physics.scene
-        standing = sum(scene.foot_force(m, d, e) > 0.0 for e in self.held if e in self.planner.agent.feet)
-        if fallen(len(physics.active_holds()) + standing, physics.frame().slip, FALL_DISTANCE):
+        frame = physics.frame()
+        supports = len(frame.grips.active)
+        if not supports:  # (the feet's contacts count only when no hand grips)
+            m, d, scene = physics.model.ptr, physics.data.ptr, physics.scene
+            supports = sum(scene.foot_force(m, d, e) > 0.0 for e in self.held if e in self.planner.agent.feet)
+        if fallen(supports, frame.slip, FALL_DISTANCE):
             return 0.0
         return None
 
@@ -889,6 +922,7 @@ class StanceClimb(Climb):
         m = physics.model.ptr
         effectors, holds = physics.scene.effectors, list(self._route.holds)
         self.held = {e: holds[int(k)] for e, k in zip(effectors, state["stance"], strict=True) if k >= 0}
+        self._flags, self._target = None, None
         self.started = bool(state["started"][0])
         m.geom_conaffinity[:] = state["geom_conaffinity"]
         m.body_conaffinity[:] = state["body_conaffinity"]
