@@ -1,7 +1,7 @@
 """Environment speed of the task suite against its MuJoCo bound.
 
     nice -n 10 .venv/bin/python scripts/bench_suite.py [--tasks chain4/reach two_arm/reach] [--steps 10000]
-        [--phases] [--bound-first]
+        [--phases] [--bound-first] [--grip weld|pin|hand]
 
 For each task a uniform random policy steps the environment (``env.step``, and ``env.reset``
 after every last step, as an RL loop sees it). Interleaved call by call, two bounds:
@@ -42,14 +42,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 
+from stick_mj.grips import GRIPS  # noqa: E402
 from tasks import suite  # noqa: E402
 
 
-def bench(domain: str, task: str, steps: int, bound_first: bool = False) -> dict[str, np.ndarray]:
+def bench(domain: str, task: str, steps: int, bound_first: bool = False, grip: str = "weld") -> dict[str, np.ndarray]:
     """Seconds of every call (``step``, ``reset``, ``bound``: same state, ``idle``: idle copy) and
     the constraint rows of the environment's and the idle copy's states (``nefc``, ``idle_nefc``);
-    ``bound_first``: the same-state bound is timed before the environment's step."""
-    env = suite.load(domain, task, task_kwargs={"random": 0})
+    ``bound_first``: the same-state bound is timed before the environment's step; ``grip``: the
+    tasks' grip kind (a limited one runs the breaking rule after every physics step)."""
+    env = suite.load(domain, task, task_kwargs={"random": 0, "grip": grip})
     spec = env.action_spec()
     actions = np.random.RandomState(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape)).astype(spec.dtype)
     physics = env.physics
@@ -91,9 +93,9 @@ def bench(domain: str, task: str, steps: int, bound_first: bool = False) -> dict
 PHASES = ("before_step", "physics.step", "after_step", "get_reward", "get_observation", "get_termination")
 
 
-def phases(domain: str, task: str, steps: int) -> dict[str, float]:
+def phases(domain: str, task: str, steps: int, grip: str = "weld") -> dict[str, float]:
     """Median seconds of each call of a control step (``PHASES``), made in ``control.Environment.step``'s order."""
-    env = suite.load(domain, task, task_kwargs={"random": 0})
+    env = suite.load(domain, task, task_kwargs={"random": 0, "grip": grip})
     spec = env.action_spec()
     actions = np.random.RandomState(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape)).astype(spec.dtype)
     physics, climb = env.physics, env.task
@@ -121,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=10_000, help="random-policy steps per task")
     parser.add_argument("--phases", action="store_true", help="also time each call of a step (medians, us)")
     parser.add_argument("--bound-first", action="store_true", help="time the same-state bound before the env's step")
+    parser.add_argument("--grip", choices=GRIPS, default="weld", help="the tasks' grip kind (default: weld)")
     args = parser.parse_args(argv)
     if args.steps < 1:
         print(f"bench_suite: error: --steps: {args.steps} must be positive", file=sys.stderr)
@@ -135,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'task':24} {'env steps/s':>11} {'bound':>7} {'env/bound':>9} {'p10 env':>8} {'p10 bound':>9} "
           f"{'idle bound':>10} {'env/idle':>8} {'nefc':>5} {'idle nefc':>9} {'reset ms':>8}")
     for domain, task in pairs:
-        t = bench(domain, task, args.steps, args.bound_first)
+        t = bench(domain, task, args.steps, args.bound_first, args.grip)
         # an RL loop's rate: a step plus its share of the resets (one per episode)
         resets = np.median(t["reset"]) * len(t["reset"]) / len(t["step"]) if len(t["reset"]) else 0.0
         env_rate = 1 / (np.median(t["step"]) + resets)
@@ -145,13 +148,14 @@ def main(argv: list[str] | None = None) -> int:
               f"{p10_bound:>9.0f} {idle:>10.0f} {env_rate / idle:>8.0%} {t['nefc'].mean():>5.1f} "
               f"{t['idle_nefc'].mean():>9.1f} {1e3 * np.median(t['reset']) if len(t['reset']) else 0:>8.2f}")
     order = "before" if args.bound_first else "after"
-    print(f"(medians of {args.steps} calls each, timed one by one; bound: the same state's mj_steps, timed {order} "
+    print(f"({args.grip} grips; medians of {args.steps} calls each, timed one by one; "
+          f"bound: the same state's mj_steps, timed {order} "
           f"the env's step; p10: the fastest tenth; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, "
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})")
     if args.phases:
         print(f"\n{'task (us per call)':24} " + " ".join(f"{name:>15}" for name in PHASES))
         for domain, task in pairs:
-            split = phases(domain, task, args.steps)
+            split = phases(domain, task, args.steps, args.grip)
             print(f"{domain + '/' + task:24} " + " ".join(f"{1e6 * split[name]:>15.1f}" for name in PHASES))
     return 0
 

@@ -140,6 +140,16 @@ class GripMonitor:
     """Each hand's grip moment at the last step, N m."""
     breaks = property(lambda self: np.array(self._breaks))
 
+    def get_state(self) -> np.ndarray:
+        """``(4, n_effectors)``: each hand's time over the force limit, breaks, peak force and moment
+        (what :meth:`set_state` needs to continue the breaking rule and the peaks exactly)."""
+        return np.array([self._over, self._breaks, self._peak_force, self._peak_moment], dtype=float)
+
+    def set_state(self, state: np.ndarray) -> None:
+        over, breaks, force, moment = np.asarray(state, dtype=float).tolist()
+        self._over, self._breaks = over, [int(b) for b in breaks]
+        self._peak_force, self._peak_moment = force, moment
+
     def measure(self, data: mujoco.MjData) -> list[int]:
         """Loads of the constraint rows of the last step; returns the effectors (indices) to break.
 
@@ -150,33 +160,35 @@ class GripMonitor:
         force = [0.0] * k
         moment = [0.0] * k
         ne, nf = data.ne, data.nf
-        if ne:
-            f = data.efc_force[:ne].tolist()
-            ids = data.efc_id[:ne].tolist()
+        rows = ne + nf
+        if rows:  # (one read of each array for both kinds of rows: this runs after every physics step)
+            f = data.efc_force[:rows].tolist()
+            ids = data.efc_id[:rows].tolist()
             block = self._block
             for r in range(0, ne, block):
                 e = self._eq_effector[ids[r]]
                 force[e] = math.sqrt(f[r] * f[r] + f[r + 1] * f[r + 1] + f[r + 2] * f[r + 2])
                 if block == 6:
                     moment[e] = math.sqrt(f[r + 3] * f[r + 3] + f[r + 4] * f[r + 4] + f[r + 5] * f[r + 5])
-        if nf:
-            f = data.efc_force[ne:ne + nf].tolist()
-            ids = data.efc_id[ne:ne + nf].tolist()
-            kinds = data.efc_type[ne:ne + nf].tolist()
-            for r in range(nf):
-                if kinds[r] == _FRICTION_TENDON and self._tendon_effector[ids[r]] >= 0:
-                    moment[self._tendon_effector[ids[r]]] = abs(f[r])
+            if nf:
+                kinds = data.efc_type[ne:rows].tolist()
+                tendon = self._tendon_effector
+                for r in range(ne, rows):
+                    if kinds[r - ne] == _FRICTION_TENDON and tendon[ids[r]] >= 0:
+                        moment[tendon[ids[r]]] = abs(f[r])
         self._force, self._moment = force, moment
+        peak_force, peak_moment, over = self._peak_force, self._peak_moment, self._over
+        limits = self.limits
         broken = []
         for e in range(k):
-            if force[e] > self._peak_force[e]:
-                self._peak_force[e] = force[e]
-            if moment[e] > self._peak_moment[e]:
-                self._peak_moment[e] = moment[e]
-            if self.limits is not None:
-                self._over[e] = self._over[e] + self._dt if force[e] > self.limits.force else 0.0
-                if self._over[e] > self.limits.break_window:
-                    self._over[e] = 0.0
+            if force[e] > peak_force[e]:
+                peak_force[e] = force[e]
+            if moment[e] > peak_moment[e]:
+                peak_moment[e] = moment[e]
+            if limits is not None:
+                over[e] = over[e] + self._dt if force[e] > limits.force else 0.0
+                if over[e] > limits.break_window:
+                    over[e] = 0.0
                     self._breaks[e] += 1
                     broken.append(e)
         return broken

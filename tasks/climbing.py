@@ -63,7 +63,7 @@ from dm_env import specs
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
-from stick_mj.grips import default_limits
+from stick_mj.grips import GripMonitor, default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
@@ -189,6 +189,9 @@ class Physics(mujoco.Physics):
 
     scene: Scene
     goal: str | None
+    grip_monitor: GripMonitor | None
+    """The loads of a limited grip (``pin``, ``hand``) and the breaking rule, measured after every
+    physics step (None for ``weld``: nothing breaks); a new one each episode."""
     _version = 0  # counts steps, forwards, resets, hold moves (dm_control's constructor forwards)
     _frame = None
 
@@ -206,6 +209,7 @@ class Physics(mujoco.Physics):
         physics._sides = {e: pivot_side(scene.agent, e) for e in scene.effectors}
         physics._grab_offset = np.zeros(2 * len(scene.effectors))
         physics._slots = {e: 2 * k for k, e in enumerate(scene.effectors)}
+        physics.grip_monitor = scene.grip_monitor() if scene.grip_limits is not None else None
         physics._index()
         return physics
 
@@ -275,14 +279,30 @@ class Physics(mujoco.Physics):
         self._version += 1
         if not self._plain_step or not self.legacy_step:
             return super().step(nstep)
-        m, d, counts = self._m, self._d, self._warnings_list
+        m, d, counts, monitor = self._m, self._d, self._warnings_list, self.grip_monitor
         before = counts()  # dm_control's check_invalid_state without the context manager
         mj.mj_step2(m, d)
-        if nstep > 1:
+        if monitor is not None:  # a limited grip: its loads after every physics step, as in a climb
+            self._break_grips(monitor)
+            for _ in range(nstep - 1):
+                mj.mj_step(m, d)
+                self._break_grips(monitor)
+        elif nstep > 1:
             mj.mj_step(m, d, nstep - 1)
         mj.mj_step1(m, d)
         if counts() != before:
             self._raise_warnings(np.array(before))
+
+    def _break_grips(self, monitor: GripMonitor) -> None:
+        """The grips whose force stayed above ``grip_force`` too long let go (:class:`GripMonitor`)."""
+        effectors = self.scene.effectors
+        for k in monitor.measure(self._d):
+            self.scene.release(self._d, effectors[k], self._m)
+
+    def new_episode_loads(self) -> None:
+        """Start the grip loads and the breaking rule afresh (each episode)."""
+        if self.grip_monitor is not None:
+            self.grip_monitor = self.scene.grip_monitor()
 
     def _raise_warnings(self, before: np.ndarray) -> None:
         """Raise dm_control's PhysicsError (or log it, under ``suppress_physics_errors``) for the
@@ -313,6 +333,10 @@ class Physics(mujoco.Physics):
         for name in self._OWN:
             setattr(new, name, getattr(self, name))
         new._grab_offset = self._grab_offset.copy()
+        new.grip_monitor = None
+        if self.grip_monitor is not None:
+            new.grip_monitor = self.scene.grip_monitor()
+            new.grip_monitor.set_state(self.grip_monitor.get_state())
         new._index()
         return new
 
@@ -628,6 +652,7 @@ class Climb(base.Task):
             physics.set_hold_position(hold, np.asarray(position, dtype=float))
         self._progress = 0
         physics.goal = self._route.sequence[0]
+        physics.new_episode_loads()
         scene, data = physics.scene, physics.data.ptr
         pivot, start_hold = next(iter(self._route.start.items()))
         rooting = physics.rooting(pivot)
@@ -810,6 +835,7 @@ class StanceClimb(Climb):
                 break
         scene.release_all(d, m)
         scene.clear_footholds(m)
+        physics.new_episode_loads()
         self._ledges = set()
         d.qpos[:] = scene.qpos_from(scene.canonical, q, root)
         d.qvel[:] = 0.0
@@ -833,6 +859,11 @@ class StanceClimb(Climb):
         move = self._moves[self._progress]
         e, feet = move.effector, self.planner.agent.feet
         m, d, scene = physics.model.ptr, physics.data.ptr, physics.scene
+        if physics.grip_monitor is not None:  # a hand whose grip broke holds nothing any more
+            active = physics._grips().active
+            for hand in [h for h in self.held if h not in feet and h not in active]:
+                del self.held[hand]
+                self._flags = None
         if not self.started:
             mj.mj_subtreeVel(m, d)
             if float(np.hypot(*d.subtree_linvel[1][[0, 2]])) < STILL_SPEED:
@@ -980,17 +1011,25 @@ class Environment(control.Environment):
         mj.mj_getState(m, d, sim, mj.mjtState.mjSTATE_INTEGRATION)
         _, keys, pos, has_gauss, gauss = task.random.get_state()
         extra = task.extra_state(physics) if isinstance(task, StanceClimb) else {}
+        loads = {} if physics.grip_monitor is None else {"grip_loads": physics.grip_monitor.get_state()}
         return {"sim": sim, "body_pos": m.body_pos.copy(), "eq_data": m.eq_data.copy(), "random_keys": keys.copy(),
+                # a hand grip's moment limit lives in the model: the held hands' tendons and wrists
+                "tendon_frictionloss": m.tendon_frictionloss.copy(),
+                "actuator_forcerange": m.actuator_forcerange.copy(),
                 "random": np.array([pos, has_gauss, gauss], dtype=float), "grab_offset": physics._grab_offset.copy(),
                 "counters": np.array([self._step_count, self._reset_next_step, task._progress], dtype=np.int64),
-                **{f"task/{k}": v for k, v in extra.items()}}
+                **loads, **{f"task/{k}": v for k, v in extra.items()}}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         physics, task = self._physics, self._task
         m, d = physics.model.ptr, physics.data.ptr
         m.body_pos[:] = state["body_pos"]
         m.eq_data[:] = state["eq_data"]
+        m.tendon_frictionloss[:] = state["tendon_frictionloss"]
+        m.actuator_forcerange[:] = state["actuator_forcerange"]
         physics._grab_offset[:] = state["grab_offset"]
+        if physics.grip_monitor is not None:
+            physics.grip_monitor.set_state(state["grip_loads"])
         mj.mj_setState(m, d, np.asarray(state["sim"], dtype=float), mj.mjtState.mjSTATE_INTEGRATION)
         pos, has_gauss, gauss = state["random"]
         task.random.set_state(("MT19937", np.asarray(state["random_keys"], dtype=np.uint32), int(pos),

@@ -22,8 +22,8 @@ HAND_OVER_HAND = ["chain4", "two_arm"]
 """The domains whose hands take turns (tasks.climbing.Climb); four_limb climbs stances."""
 
 
-def load(domain, task, seed=None, time_limit=TIME_LIMIT, **environment_kwargs):
-    return suite.load(domain, task, task_kwargs={"random": seed, "time_limit": time_limit},
+def load(domain, task, seed=None, time_limit=TIME_LIMIT, grip="weld", **environment_kwargs):
+    return suite.load(domain, task, task_kwargs={"random": seed, "time_limit": time_limit, "grip": grip},
                       environment_kwargs=environment_kwargs or None)
 
 
@@ -104,6 +104,42 @@ def test_losing_every_grip_is_a_fall(domain):
         env.physics.scene.release(env.physics.data.ptr, effector)
     time_step = env.step(np.zeros(env.action_spec().shape))
     assert time_step.last() and time_step.discount == 0.0
+
+
+@pytest.mark.parametrize("domain, task", [("two_arm", "reach"), ("chain4", "random_route"),
+                                          ("four_limb", "reach")])
+def test_an_overloaded_hand_grip_breaks_and_the_body_falls(domain, task):
+    """Under the ``hand`` grip the climb's breaking rule runs after every physics step: held still,
+    nothing breaks; pulled down by three body weights, the hands' grips let go after the break
+    window and the episode ends as a fall (discount 0). The weld holds the same load."""
+    for grip in ("hand", "weld"):
+        env = load(domain, task, seed=1, time_limit=5.0, grip=grip)
+        env.reset()
+        physics = env.physics
+        hold_still = physics.ctrl_to_action(physics.data.ctrl.copy())
+        for _ in range(10):
+            assert not env.step(hold_still).last()
+        monitor = physics.grip_monitor
+        if grip == "weld":
+            assert monitor is None
+        else:
+            assert monitor.breaks.sum() == 0 and 0.0 < monitor.peak_force.max() < monitor.limits.force
+        weight = physics.model.body_subtreemass[1] * 9.81
+        steps_of_window = 0.1 / env.control_timestep()
+        share = physics.model.body_mass[1:] / physics.model.body_subtreemass[1]
+        steps = 0
+        while steps < 50:
+            steps += 1
+            physics.data.xfrc_applied[1:, 2] = -3.0 * weight * share
+            time_step = env.step(hold_still)
+            if time_step.last():
+                break
+        if grip == "weld":
+            assert not time_step.last()
+            continue
+        assert time_step.last() and time_step.discount == 0.0
+        assert steps >= steps_of_window  # not before the force stayed over the limit for the window
+        assert monitor.breaks.sum() >= 1 and not physics.active_holds()
 
 
 @pytest.mark.slow
@@ -302,10 +338,12 @@ def test_the_step_reads_one_mjdata_buffer():
             climbing._buffer_view(data, arrays)
 
 
-@pytest.mark.parametrize("domain, task", [("chain4", "reach"), ("two_arm", "random_route"),
-                                          ("four_limb", "random_route")])
-def test_environment_state_restores_bit_for_bit(domain, task):
-    env, other = load(domain, task, seed=4, time_limit=0.6), load(domain, task, seed=99, time_limit=0.6)
+@pytest.mark.parametrize("domain, task, grip", [("chain4", "reach", "weld"), ("two_arm", "random_route", "weld"),
+                                                ("four_limb", "random_route", "weld"), ("two_arm", "reach", "hand"),
+                                                ("four_limb", "reach", "hand")])
+def test_environment_state_restores_bit_for_bit(domain, task, grip):
+    env = load(domain, task, seed=4, time_limit=0.6, grip=grip)
+    other = load(domain, task, seed=99, time_limit=0.6, grip=grip)
     actions = np.random.RandomState(0).uniform(-1, 1, (80, env.physics.model.nu))
     time_step = env.reset()
     for action in actions[:17]:
