@@ -355,3 +355,24 @@ def test_environment_state_restores_bit_for_bit(domain, task, grip):
         assert a.step_type == b.step_type and a.reward == b.reward and a.discount == b.discount
         for key in a.observation:
             np.testing.assert_array_equal(a.observation[key], b.observation[key], err_msg=key)
+
+
+def test_state_under_the_hand_grip_carries_which_hand_holds_its_moment():
+    """The hand grip's moment limit is in the model (the holding hand's tendon friction and wrist
+    range): a state whose other hand holds restores those too, and continues bit for bit."""
+    env, other = load("two_arm", "reach", seed=4, grip="hand"), load("two_arm", "reach", seed=4, grip="hand")
+    env.reset(), other.reset()
+    physics = env.physics
+    pivot = physics.pivot_effector()
+    free = physics.free_effector()
+    hold = physics.active_holds()[pivot]
+    physics.data.qpos[:] = other.physics.data.qpos  # (the same start)
+    physics.grab(free, hold)  # now the other hand holds the start hold alone
+    m, n = physics.model.ptr, other.physics.model.ptr
+    assert not np.array_equal(m.tendon_frictionloss, n.tendon_frictionloss)
+    other.set_state(env.get_state())
+    np.testing.assert_array_equal(n.tendon_frictionloss, m.tendon_frictionloss)
+    np.testing.assert_array_equal(n.actuator_forcerange, m.actuator_forcerange)
+    for action in np.random.RandomState(1).uniform(-1, 1, (10, m.nu)):
+        a, b = env.step(action), other.step(action)
+        np.testing.assert_array_equal(a.observation["joint_angles"], b.observation["joint_angles"])
