@@ -54,7 +54,15 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.grips import body_weight, default_limits
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, within, wrap
-from stick_mj.scene import FOOT_FRICTION, HAND_RADIUS, Scene, SceneOptions, build_scene, effector_point
+from stick_mj.scene import (
+    FOOT_FRICTION,
+    HAND_RADIUS,
+    LEDGE_HALF_WIDTH,
+    Scene,
+    SceneOptions,
+    build_scene,
+    effector_point,
+)
 from stick_mj.stances import (
     Stance,
     StanceMove,
@@ -120,6 +128,25 @@ UP = np.array([0.0, 1.0])
 def foot_normal(foot: np.ndarray, hold: np.ndarray) -> np.ndarray:
     """The unit contact normal of a foot on a hold's ledge: straight up."""
     return UP
+
+
+FOOTHOLD_DEPTH = 0.005
+"""A moving foot's new hold's ledge comes on once the foot is over it no lower than this below
+its stand point, m (a standing foot is pressed 3 mm into its ledge; a foot that sagged onto the
+hold from the side would otherwise stay in it with its contact off)."""
+
+
+def foot_ledges(foot: np.ndarray, point: np.ndarray, touching: bool, source_on: bool, target_on: bool
+                ) -> tuple[bool, bool]:
+    """The ledges of a moving foot at ``foot`` going to the stand point ``point``: ``(the old hold's
+    ledge goes off, the new hold's comes on)``. The old one goes off once the foot touches nothing
+    (it has lifted off it), the new one comes on once the foot is over it: within
+    ``LEDGE_HALF_WIDTH`` of ``point`` across and no lower than :data:`FOOTHOLD_DEPTH` below it.
+    One rule for the climber's own body and the suite's stance tasks (the climber switched them
+    by where its reference path was, before: a sagging leg's foot is centimetres below that)."""
+    off = source_on and not touching
+    on = not target_on and abs(foot[0] - point[0]) < LEDGE_HALF_WIDTH and foot[1] >= point[1] - FOOTHOLD_DEPTH
+    return off, on
 
 
 def foot_stands(scene: Scene, model: mujoco.MjModel, data: mujoco.MjData, foot: str, point: np.ndarray) -> bool:
@@ -315,8 +342,8 @@ class KinematicStanceBody:
         self.placed.pop(effector, None)
         return True
 
-    def touch(self, foot: str, hold: str, on: bool) -> None:
-        return None
+    def move_foot(self, foot: str, source: str | None, target: str, point: np.ndarray) -> None:
+        return None  # no contacts: nothing to switch
 
     def landed(self, foot: str, hold: str, point: np.ndarray) -> bool:
         if within(self.effector_position(foot), point, SLACK):
@@ -374,6 +401,7 @@ class PhysicsStanceBody:
         mujoco.mj_resetData(m, d)
         s.release_all(d, m)
         s.clear_footholds(m)
+        self._ledges: set[tuple[str, str]] = set()
         self.monitor = s.grip_monitor()
         d.qpos[:] = s.qpos_from(s.canonical, q, root)
         mujoco.mj_forward(m, d)
@@ -381,7 +409,7 @@ class PhysicsStanceBody:
         self.on = dict(stance)
         for e, hold in stance.items():
             if e in self.agent.feet:
-                s.set_foothold(m, e, hold, True)
+                self._ledge(e, hold, True)
             else:
                 s.grab(m, d, e, hold)
             self.placed[e] = self.effector_position(e)
@@ -495,11 +523,24 @@ class PhysicsStanceBody:
         self.on.pop(effector, None)
         return True
 
-    def touch(self, foot: str, hold: str, on: bool) -> None:
+    def _ledge(self, foot: str, hold: str, on: bool) -> None:
         self.scene.set_foothold(self.model, foot, hold, on)
+        (self._ledges.add if on else self._ledges.discard)((foot, hold))
+
+    def move_foot(self, foot: str, source: str | None, target: str, point: np.ndarray) -> None:
+        """A moving foot's ledges, by :func:`foot_ledges` (the suite's rule too)."""
+        off, on = foot_ledges(self.effector_position(foot), point,
+                              self.scene.foot_force(self.model, self.data, foot) > 0.0,
+                              (foot, source) in self._ledges, (foot, target) in self._ledges)
+        if off:
+            self._ledge(foot, source, False)
+        if on:
+            self._ledge(foot, target, True)
 
     def landed(self, foot: str, hold: str, point: np.ndarray) -> bool:
-        if foot_stands(self.scene, self.model, self.data, foot, point):
+        if (foot, hold) in self._ledges and foot_stands(self.scene, self.model, self.data, foot, point):
+            for other in [h for f, h in self._ledges if f == foot and h != hold]:  # (the old one, if on)
+                self._ledge(foot, other, False)
             self.placed[foot] = self.effector_position(foot)
             self.on[foot] = hold
             return True
@@ -746,18 +787,14 @@ class StanceFollower:
                                 torso_by=float(marks[1]) if e in agent.feet else 1.0)
 
         def at(k: int) -> None:
-            if e in agent.feet and m.source is not None and s[k] >= marks[0] and m.source in self._touching:
-                self.body.touch(e, m.source, False)
-                self._touching.discard(m.source)
-            if e in agent.feet and s[k] >= marks[1] and m.target not in self._touching:
-                self.body.touch(e, m.target, True)
-                self._touching.add(m.target)
+            if e in agent.feet:
+                self.body.move_foot(e, m.source, m.target, goal)
 
-        self._touching = {m.source} if e in agent.feet and m.source is not None else set()
         if not (yield from self._follow(q, root, rec, on_tick, at)):
             return False
         aim = reach_targets[e].copy()
-        for _ in range(self.options.dwell_ticks):
+        for k in range(self.options.dwell_ticks):
+            at(k)
             placed = self.body.landed(e, m.target, goal) if e in agent.feet else \
                 within(self.body.effector_position(e), goal, SLACK)
             if placed:

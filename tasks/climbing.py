@@ -67,8 +67,8 @@ from stick_mj.grips import GripMonitor, default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
-from stick_mj.scene import AGENT_Y, LEDGE_HALF_WIDTH, Scene, SceneOptions, build_scene, effector_point
-from stick_mj.stance_climb import StanceOptions, StancePlanner, foot_stands, start_pose
+from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene, effector_point
+from stick_mj.stance_climb import StanceOptions, StancePlanner, foot_ledges, foot_stands, start_pose
 from stick_mj.stances import route_stances, stance_moves
 
 UNBOUNDED_SPAN = math.pi
@@ -718,10 +718,6 @@ class Climb(base.Task):
 
 STILL_SPEED = 0.05
 """A move of a stance task starts only while the COM moves slower than this, m/s (a body at rest)."""
-FOOTHOLD_DEPTH = 0.005
-"""A moving foot's new hold's ledge comes on once the foot is over it no lower than this below
-its stand point, m (a standing foot is pressed 3 mm into its ledge; a foot that sagged onto the
-hold from the side would otherwise stay in it with its contact off)."""
 START_SHIFT = 0.02
 START_TURN = 0.05
 """Initial pose of a stance task: the start pose's torso moved by up to START_SHIFT m and turned
@@ -738,9 +734,9 @@ class StanceClimb(Climb):
       the stance holds it within ``load_margin`` of the grip force
       (:meth:`~stick_mj.stance_climb.StancePlanner.may_start`, the statics LP);
     - a moving **hand grips** its target hold once within ``SLACK`` of it (the other grips stay);
-    - a moving **foot's** new hold's ledge lets it touch once the foot is over it (within the
-      ledge's half width, at most :data:`FOOTHOLD_DEPTH` below its stand point), its old ledge
-      stops once the foot has left it; the foot **stands** when it touches within twice ``SLACK`` of its stand point
+    - a moving **foot's** new hold's ledge lets it touch once the foot is over it, its old ledge
+      stops once the foot has left it (:func:`~stick_mj.stance_climb.foot_ledges`, the climber's
+      own rule); the foot **stands** when it touches within twice ``SLACK`` of its stand point
       (:func:`~stick_mj.stance_climb.foot_stands`).
 
     Progress is moves done; the reward's distance is the moving effector's to where it goes
@@ -858,7 +854,7 @@ class StanceClimb(Climb):
             return
         move = self._moves[self._progress]
         e, feet = move.effector, self.planner.agent.feet
-        m, d, scene = physics.model.ptr, physics.data.ptr, physics.scene
+        m, d, scene = physics._m, physics._d, physics.scene
         if physics.grip_monitor is not None:  # a hand whose grip broke holds nothing any more
             active = physics._grips().active
             for hand in [h for h in self.held if h not in feet and h not in active]:
@@ -880,11 +876,11 @@ class StanceClimb(Climb):
             self._advance(physics)
         elif e in feet:
             point = self._move_target(physics)
-            foot = physics.effector_xz(e)
-            if (e, move.source) in self._ledges and scene.foot_force(m, d, e) == 0.0:
+            off, on = foot_ledges(physics.effector_xz(e), point, scene.foot_force(m, d, e) > 0.0,
+                                  (e, move.source) in self._ledges, (e, move.target) in self._ledges)
+            if off:
                 self._ledge(physics, e, move.source, False)
-            if (e, move.target) not in self._ledges and abs(foot[0] - point[0]) < LEDGE_HALF_WIDTH \
-                    and foot[1] >= point[1] - FOOTHOLD_DEPTH:
+            if on:
                 self._ledge(physics, e, move.target, True)
             elif (e, move.target) in self._ledges and foot_stands(scene, m, d, e, point):
                 if (e, move.source) in self._ledges:
@@ -931,7 +927,7 @@ class StanceClimb(Climb):
         frame = physics.frame()
         supports = len(frame.grips.active)
         if not supports:  # (the feet's contacts count only when no hand grips)
-            m, d, scene = physics.model.ptr, physics.data.ptr, physics.scene
+            m, d, scene = physics._m, physics._d, physics.scene
             supports = sum(scene.foot_force(m, d, e) > 0.0 for e in self.held if e in self.planner.agent.feet)
         if fallen(supports, frame.slip, FALL_DISTANCE):
             return 0.0

@@ -172,8 +172,8 @@ class _EnvironmentBody(PhysicsStanceBody):
     def grab(self, hand: str, hold: str) -> None:
         self.placed[hand] = self.effector_position(hand)
 
-    def touch(self, foot: str, hold: str, on: bool) -> None:
-        return None  # the environment switches the footholds
+    def move_foot(self, foot: str, source: str | None, target: str, point: np.ndarray) -> None:
+        return None  # the environment switches the footholds, by the same rule
 
     def landed(self, foot: str, hold: str, point: np.ndarray) -> bool:
         if self.task.held.get(foot) == hold:

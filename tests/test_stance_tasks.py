@@ -9,6 +9,7 @@ from stick_mj.exceptions import PlannerError, RouteError
 from stick_mj.route_planning import LADDER_START, ladder_route, ladder_stances
 from stick_mj.routes import Route, load_route
 from stick_mj.rules import SLACK
+from stick_mj.stance_climb import FOOTHOLD_DEPTH
 from tasks import climbing, four_limb, suite
 from tasks.scripted import PlannerPolicy, StancePolicy, run_episode, scripted_policy
 
@@ -115,7 +116,7 @@ def test_feet_stand_hands_grip_a_foot_move_by_the_stance_policy():
         time_step = env.step(policy(time_step))
         if model.geom_conaffinity[ledge] & bit and not task.finished:
             stand = task.target_point(physics, "left_foot", "L1")[1]
-            assert physics.effector_position("left_foot")[1] >= stand - climbing.FOOTHOLD_DEPTH - 0.01
+            assert physics.effector_position("left_foot")[1] >= stand - FOOTHOLD_DEPTH - 0.01
     assert task.finished and time_step.discount == 1.0
     assert task.held == {**LADDER_START, "left_foot": "L1"}
     assert set(physics.active_holds()) == {"left_hand", "right_hand"}
