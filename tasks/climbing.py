@@ -11,7 +11,10 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   (seen from the start pivot) in ``HANG_CENTRE +- HANG_SPREAD`` (hanging below the hold),
   every other joint uniformly in the middle ``1 - 2 * RANGE_MARGIN`` of its range, hand
   angles in ``+-HAND_SPREAD``; redrawn (at most ``POSE_DRAWS`` times) while the free
-  effector starts within ``MIN_START_DISTANCE`` of the goal. The start effectors then grab
+  effector starts within ``MIN_START_DISTANCE`` of the goal. Under a limited grip (``pin``,
+  ``hand``) each draw is turned rigidly about the start hold until its COM hangs below it
+  (:func:`stick_mj.hanging.balanced`): such a grip holds no swing, and a body released out of
+  balance broke it in 4 of 40 chain4 episodes held still. The start effectors then grab
   their start holds.
 - **Grasping follows the physics rule**: after every control step, if the free effector
   (the first effector, in ``Scene.effectors`` order, with no active grip) is within
@@ -64,6 +67,7 @@ from dm_env import specs
 from stick_mj.agents import Agent
 from stick_mj.exceptions import RouteError, field_error
 from stick_mj.grips import GripMonitor, default_limits
+from stick_mj.hanging import balanced
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
@@ -672,6 +676,8 @@ class Climb(base.Task):
         free = next(e for e in physics.scene.effectors if e not in self._route.start)
         for _ in range(POSE_DRAWS):  # a hanging pose is almost never near the goal
             q = self.random.uniform(lo, hi)
+            if physics.grip_monitor is not None:  # a limited grip holds no swing: the COM starts under the hold
+                q = balanced(rooting, q)
             hands = dict(zip(physics.scene.effectors, self.random.uniform(-HAND_SPREAD, HAND_SPREAD, n_eff),
                              strict=True))
             physics.scene.set_pose(physics.data.ptr, rooting, q, pivot, hands)
