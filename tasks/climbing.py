@@ -868,7 +868,8 @@ class StanceClimb(Climb):
                 self._flags = None
         if not self.started:
             mj.mj_subtreeVel(m, d)
-            if float(np.hypot(*d.subtree_linvel[1][[0, 2]])) < STILL_SPEED:
+            vx, _, vz = d.subtree_linvel[1].tolist()
+            if math.hypot(vx, vz) < STILL_SPEED:
                 support = {k: physics.effector_position(k) for k in self.held if k != e}
                 holds = {k: physics.hold_position(h) for k, h in self.held.items()}
                 if support and self.planner.may_start(physics.center_of_mass(), support, holds)[0]:
