@@ -42,6 +42,10 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   falling ends it with discount 0. The agent *falls* when no grip is active or a gripping
   hand has been dragged more than ``stick_mj.rules.FALL_DISTANCE`` from where it grabbed
   (the grip failed; :func:`stick_mj.rules.slip`, as in the physics backend).
+- **Limited grips break** (``grip="pin"`` or ``"hand"``): after every physics step
+  :attr:`Physics.grip_monitor` (a climb's :class:`~stick_mj.grips.GripMonitor`) reads each
+  grip's constraint force; a grip above ``grip_force`` for longer than its break window lets
+  go, and with no grip left the agent has fallen.
 """
 
 from __future__ import annotations
