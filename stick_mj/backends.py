@@ -91,6 +91,19 @@ class Backend(Protocol):
         """Leave the body's absolute angle to gravity from now on: the holding hands only damp
         (for controllers that plan hanging poses, :mod:`stick_mj.hanging`)."""
 
+    swings: bool
+    """Whether the body has dynamics a controller can pump a swing with (:meth:`wrist_torque`)."""
+
+    def wrist_torque(self, torque: float) -> None:
+        """For the next tick, the pivot's wrist turns the body about the pivot with ``torque`` (N m,
+        positive counterclockwise) instead of only damping, within its actuator's limit (a hanging
+        body, :meth:`let_hang`); only where :attr:`swings`."""
+
+    def catch(self, effector: str, hold: str, speed: float) -> None:
+        """During the next tick, grab ``hold`` with ``effector`` and let go of the pivot at the first
+        instant the hand is within the reach tolerance and slower than ``speed`` (m/s); :meth:`grasp`
+        completes the switch after the tick (a swing's turning point); only where :attr:`swings`."""
+
     def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
         """Grab ``hold`` with ``effector`` where it is now (no snapping), then release
         ``release``; releasing the pivot switches the pivot to ``effector`` (report 3.7).
@@ -172,6 +185,17 @@ class KinematicBackend:
 
     def let_hang(self) -> None:
         """The kinematic body has no gravity: its poses are what the controller plans."""
+
+    swings = False
+    """No dynamics, so no swing: a controller refuses a move that needs one."""
+
+    def wrist_torque(self, torque: float) -> None:
+        raise field_error(PlannerError, self.name, "wrist_torque", torque,
+                          "the kinematic body has no dynamics: a swing cannot be pumped")
+
+    def catch(self, effector: str, hold: str, speed: float) -> None:
+        raise field_error(PlannerError, self.name, "catch", hold,
+                          "the kinematic body has no dynamics: there is no swing to catch")
 
     def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
         self._grips[effector] = hold

@@ -43,7 +43,7 @@ from stick_mj.follower import FollowOptions, RouteFollower
 from stick_mj.grips import body_weight, default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.planner import make_controller
-from stick_mj.reach import search_box, swing_force
+from stick_mj.reach import minimum, search_box, swing_force, swing_objective
 from stick_mj.routes import Route
 from stick_mj.rules import wrap
 
@@ -79,6 +79,13 @@ class HangOptions:
     release_margin: float = 1.0
     """Letting go of the old hold, the swing about the new one loads it with at most this share
     of ``grip_force`` (the reaching pose is chosen so)."""
+    swing: bool = True
+    """Where no hanging pose reaches the hold, swing to it (module docstring, Swing); False: refuse."""
+    pump_share: float = 0.8
+    """The pump's largest wrist torque, a share of ``grip_torque`` (the hold's friction resists up
+    to ``grip_torque``: the rest is a margin for the hand's own inertia)."""
+    pump_band: float = 0.05
+    """The energy error (J) under which the pump's torque falls off linearly to zero."""
 
     def __post_init__(self) -> None:
         checks = {"rate": 0 < self.rate < math.inf, "margin": 0 <= self.margin <= 1,
@@ -86,12 +93,14 @@ class HangOptions:
                   "settle_speed": 0 < self.settle_speed < math.inf,
                   "grab_speed": 0 < self.grab_speed < math.inf,
                   "approach_gain": 0 < self.approach_gain <= 1,
+                  "pump_share": 0 < self.pump_share <= 1, "pump_band": 0 < self.pump_band < math.inf,
+                  "swing": isinstance(self.swing, bool),
                   "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
                   "clearance": 0 <= self.clearance < math.inf,
                   "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
         for name, ok in checks.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not ok:
+            if (isinstance(value, bool) and name != "swing") or not isinstance(value, (int, float)) or not ok:
                 raise field_error(PlannerError, "hang options", name, value, "out of range")
 
 
@@ -142,11 +151,7 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
         {"type": "ineq", "fun": com_rows, "jac": com_rows_jacobian},
     ]
     if letting_go is not None:
-        weight, force = letting_go
-
-        def swing_row(q: np.ndarray) -> np.ndarray:  # finite for the optimiser's differences
-            return np.array([force - min(swing_force(rooting, q, weight, about=goal), 10.0 * force)])
-
+        swing_row = _letting_go_row(rooting, goal, *letting_go)
         constraints.append({"type": "ineq", "fun": swing_row})
     best, best_cost, found = None, math.inf, 0
     for k in range(starts + 1):
@@ -163,6 +168,74 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
         if found and k == 0 or found >= ENOUGH_POSES:
             break  # the current pose's own solution is the nearest in shape; else the nearest of a few
     return best
+
+
+def _letting_go_row(rooting: Rooting, goal: np.ndarray, weight: float, force: float, brake: float = 0.0):
+    """The constraint row ``force - F_goal(q) >= 0``: the swing about the hold at ``goal`` once the
+    pivot lets go within ``force`` (:func:`stick_mj.reach.swing_force`, its wrist braking with
+    ``brake``; capped at ten times ``force``, finite for the optimiser's differences)."""
+    def row(q: np.ndarray) -> np.ndarray:
+        return np.array([force - min(swing_force(rooting, q, weight, about=goal, brake=brake), 10.0 * force)])
+    return row
+
+
+def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, weight: float, force: float,
+               brake: float, rng: np.random.Generator, starts: int) -> np.ndarray | None:
+    """The reaching pose ``R`` of a swing (module docstring, Swing): the least bottom-of-swing force
+    ``F(q)`` of :mod:`stick_mj.reach` with vertex ``vertex`` at ``goal`` (relative to the pivot),
+    ``F(R) <= force`` and, once the pivot lets go, the swing about the hold within ``force`` too
+    (its wrist braking the swing with ``brake``);
+    :func:`stick_mj.reach.minimum` from ``q_from`` (so the nearest minimum in shape comes first),
+    then up to ``starts`` random poses until :data:`ENOUGH_POSES` are found; None when none is."""
+    objective, gradient = swing_objective(rooting, weight)
+    goal = np.asarray(goal, dtype=float)
+    constraints = ({"type": "ineq", "fun": lambda q: np.array([force - objective(q)]),
+                    "jac": lambda q: -gradient(q)[None]},
+                   {"type": "ineq", "fun": _letting_go_row(rooting, goal, weight, force, brake)})
+    _, pose = minimum(rooting, objective, gradient, ORIGIN, goal, vertex, rng, starts, first=q_from,
+                      constraints=constraints, enough=ENOUGH_POSES)
+    return pose
+
+
+@dataclass
+class Swing:
+    """A swing move under way: the reaching pose ``R``, the COM's angle ``angle`` from straight below
+    the pivot and distance ``radius`` in it, and the pump's energy target ``W r (1 - cos angle)``."""
+
+    pose: np.ndarray
+    angle: float
+    radius: float
+    energy_target: float
+    theta: float | None = None
+    """The actual COM's angle about the pivot at the last pump tick (None before the first)."""
+    omega: float = 0.0
+    """Its rate over the last tick, rad/s."""
+    energy: float = 0.0
+    """The body's energy about the bottom of its swing at the last tick, ``I w^2 / 2 + W r (1 - cos theta)``, J."""
+    torque: float = 0.0
+    """The wrist torque the pump asked for at the last tick, N m."""
+    tick: int | None = None
+    """The control tick of the last measurement."""
+    pumping: bool = False
+    """Whether the pump has started (the shape is ``R``'s)."""
+
+
+
+def com_angle(com: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:
+    """``(theta, r)`` of the COM about the pivot: ``theta`` from straight below, positive towards +x."""
+    c = np.asarray(com, dtype=float) - pivot
+    return math.atan2(float(c[0]), -float(c[1])), float(np.hypot(c[0], c[1]))
+
+
+def towards(rooting: Rooting, want: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``want - q`` with the absolute angles on the nearest branch as one body: the turn of the
+    first chain wrapped to ``(-pi, pi]``, the other chains' angles relative to it too (wrapping each
+    on its own can put two chains a whole turn apart, a junction 2 pi away)."""
+    d = np.asarray(want, dtype=float) - q
+    first = rooting.first_joint
+    turn = d[first][0]
+    d[first] = wrap(turn) + wrap(d[first] - turn)
+    return d
 
 
 def min_jerk(t: float) -> float:
@@ -184,6 +257,10 @@ class HangingFollower(RouteFollower):
         """The largest lever arm of the COM about the pivot, m."""
         self.letting_go = (weight, hang.release_margin * limits.force)
         """``(W, the largest grip force of the swing after letting go)``, N."""
+        self.pump_torque = hang.pump_share * limits.torque
+        """The pump's largest wrist torque, N m."""
+        self.swing: Swing | None = None
+        """The swing move under way, if the current move is one."""
         self._path: tuple[np.ndarray, np.ndarray, float, float, int] | None = None
         self._tick = 0
         self._waited = 0
@@ -199,18 +276,37 @@ class HangingFollower(RouteFollower):
         r = self.backend.rooting
         goal = self.targets[0][1]
         q_start, pivot = self.backend.reference_pose()
-        target = hanging_pose(r, r.effector_vertex[self.reacher], goal - pivot, q_start, self.band,
-                              self.hang.clearance, self.rng, self.hang.starts, self.letting_go)
+        vertex = r.effector_vertex[self.reacher]
+        target = hanging_pose(r, vertex, goal - pivot, q_start, self.band, self.hang.clearance, self.rng,
+                              self.hang.starts, self.letting_go)
+        offset_end = None
+        if target is None and self.hang.swing:
+            pose = swing_pose(r, vertex, goal - pivot, q_start, *self.letting_go, self.pump_torque, self.rng,
+                              self.hang.starts)
+            if pose is not None and not self.backend.swings:
+                self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold}: it needs a swing, "
+                                f"and the {self.backend.name} body has no dynamics to pump one")
+                return
+            if pose is not None:
+                angle, radius = com_angle(r.com(pose, ORIGIN), ORIGIN)
+                weight = self.letting_go[0]
+                self.swing = Swing(pose, angle, radius, weight * radius * (1.0 - math.cos(angle)))
+                target, offset_end = balanced(r, pose), 0.0  # R's shape, hanging still: then the pump
         if target is None:
+            swing = (f"; no swing reaches it with its grip forces within {self.letting_go[1]:.1f} N"
+                     if self.hang.swing else "")
             self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold} with the COM's lever "
                             f"arm within {self.band:.4f} m of the pivot and the swing after letting go within "
-                            f"{self.letting_go[1]:.1f} N (stick-mj reach: the moment it needs)")
+                            f"{self.letting_go[1]:.1f} N{swing} (stick-mj reach: the moment it needs)")
             return
         first = r.first_joint
         target[first] = q_start[first] + wrap(target[first] - q_start[first])
-        span = float(np.abs(target - q_start)[~first].max(initial=0.0))
+        d = target - q_start  # the shape's change: its joints, and each chain's turn relative to the first's
+        span = max(float(np.abs(d[~first]).max(initial=0.0)), float(np.abs(d[first] - d[first][0]).max()))
         ticks = max(1, math.ceil(span / (self.hang.rate * self.backend.agent.control_dt)))
-        self._path = (q_start, target, float(r.com(q_start, ORIGIN)[0]), float(r.com(target, ORIGIN)[0]), ticks)
+        if offset_end is None:
+            offset_end = float(r.com(target, ORIGIN)[0])
+        self._path = (q_start, target, float(r.com(q_start, ORIGIN)[0]), offset_end, ticks)
         self._tick = 0
 
     def _settled(self) -> bool:
@@ -228,9 +324,7 @@ class HangingFollower(RouteFollower):
             return np.zeros_like(q_ref)
         if self._path is None and not self._settled():
             # hang balanced in the current shape while the swing dies down
-            dq = balanced(self.backend.rooting, q_ref) - q_ref
-            dq[self.backend.rooting.first_joint] = wrap(dq[self.backend.rooting.first_joint])
-            return dq
+            return towards(self.backend.rooting, balanced(self.backend.rooting, q_ref), q_ref)
         if self._path is None:
             self._plan_path()
             if self._path is None:
@@ -238,13 +332,39 @@ class HangingFollower(RouteFollower):
         r = self.backend.rooting
         q_start, target, offset_start, offset_end, ticks = self._path
         if self._tick >= ticks:
-            return self._approach(q_ref)
+            if self.swing is None:
+                return self._approach(q_ref)
+            self.swing.pumping = True
+            return self._pump(q_ref)
         self._tick += 1
         s = min_jerk(self._tick / ticks)
         want = balanced(r, q_start + s * (target - q_start), offset_start + s * (offset_end - offset_start))
-        dq = want - q_ref
-        dq[r.first_joint] = wrap(dq[r.first_joint])
-        return dq
+        return towards(r, want, q_ref)
+
+    def _measure_swing(self) -> None:
+        """The swing's angle, rate and energy at this control tick (once per tick, by differencing)."""
+        be, r, sw = self.backend, self.backend.rooting, self.swing
+        if sw.tick == self.record.ticks:
+            return
+        theta, radius = com_angle(be.com(), be.effector_position(r.pivot))
+        sw.omega = 0.0 if sw.theta is None else wrap(theta - sw.theta) / be.agent.control_dt
+        sw.theta, sw.tick = theta, self.record.ticks
+        inertia = float(r.inertia(be.actual_pose()[0]))
+        sw.energy = 0.5 * inertia * sw.omega ** 2 + self.letting_go[0] * radius * (1.0 - math.cos(theta))
+
+    def _pump(self, q_ref: np.ndarray) -> np.ndarray:
+        """One tick of the swing's energy pump (module docstring, Swing): the wrist torque
+        ``u = u_max sat((E* - E) / band) sign(w)`` and the reference in ``R``'s shape, turned to the
+        body's actual angle (the wrist, not the servo, turns the body)."""
+        be, r, sw = self.backend, self.backend.rooting, self.swing
+        self._measure_swing()
+        # at rest (the first tick) the pump starts towards the hold
+        direction = math.copysign(1.0, sw.omega if sw.omega else sw.angle)
+        sw.torque = self.pump_torque * float(np.clip((sw.energy_target - sw.energy) / self.hang.pump_band,
+                                                     -1.0, 1.0)) * direction
+        be.wrist_torque(sw.torque)
+        be.catch(self.reacher, self.move.hold, self.hang.grab_speed)
+        return towards(r, balanced(r, sw.pose, sw.radius * math.sin(sw.theta)), q_ref)
 
     def _approach(self, q_ref: np.ndarray) -> np.ndarray:
         """After the path, the hand's last centimetres by shape alone: ``dq = k J_s^+ e`` on the
@@ -267,6 +387,10 @@ class HangingFollower(RouteFollower):
         # a hand takes its hold at rest: slow itself, on a still body (a moving body caught by
         # a hold is a force spike on it); the minimum-jerk path ends at zero speed
         self._speeds.update(self.record.ticks)
+        if self.swing is not None and self.swing.pumping:
+            # a swing's hand passes the hold at speed but for its turning point, where the body is
+            # at rest: the backend grabs within the tick, when slow (module docstring, Swing)
+            return self.backend.grips().get(self.reacher) == self.move.hold
         return self._speeds.hand < self.hang.grab_speed and super()._reached()
 
     release_at_once = True
@@ -276,6 +400,7 @@ class HangingFollower(RouteFollower):
     def _finish_move(self) -> None:
         super()._finish_move()
         self._path = None
+        self.swing = None
         self._waited = 0
         self._speeds = _Speeds(self.backend, self.reacher)
 

@@ -298,6 +298,19 @@ class Servo:
                 ctrl[actuator] = data.qpos[adr]
         return ctrl
 
+    def wrist_actuator(self, effector: str) -> int:
+        return self._wrist[effector][0]
+
+    def wrist_drive(self, rooting: Rooting) -> tuple[int, int, int, float]:
+        """``(actuator, qpos address, dof address, sign)`` of the pivot's wrist in ``rooting``:
+        ``sign`` is the wrist angle's coefficient in the pivot chain's absolute angle (+-1: the
+        hand holds still, so the wrist turns the body)."""
+        actuator, adr = self._wrist[rooting.pivot]
+        m = self.scene.model
+        dof = int(m.jnt_dofadr[m.actuator_trnid[actuator, 0]])
+        row = self.scene.joint_map(rooting).q_of_qpos[int(np.flatnonzero(rooting.first_joint)[0])]
+        return actuator, adr, dof, float(np.sign(row[adr]))
+
     def grab(self, effector: str) -> None:
         """``effector`` grips: its wrist follows the grip again."""
         self.free_wrist.pop(effector, None)
@@ -394,6 +407,9 @@ class PhysicsBackend:
         self._seed = seed
         self._actuated_dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
         self._weight = body_weight(agent)
+        self._pivot_torque: float | None = None
+        self._catch: tuple[str, str, float] | None = None
+        self._velocity = np.zeros(6)
         self.stop_reason = ""
         """Why realise returned False: "diverged" or "fell" ("" while the run goes on)."""
 
@@ -498,22 +514,52 @@ class PhysicsBackend:
         servo.track(self.actual_pose()[0])
         before = self.data.ctrl.copy()
         after = servo.ctrl(self.data)
-        if not smooth:
-            self.data.ctrl[:] = after
-            for _ in range(self.substeps):
-                self._physics_step()
-        else:
+        torque, self._pivot_torque = self._pivot_torque, None
+        pivot_wrist = self.servo.wrist_actuator(self.rooting.pivot)
+        for k in range(1, self.substeps + 1):
             # limited grips: the targets ramp over the tick instead of stepping at its start (a
             # 0.04 rad step is a 16 N m torque step, ~10 body weights on the hold for a few ms)
-            for k in range(1, self.substeps + 1):
-                self.data.ctrl[:] = before + (after - before) * (k / self.substeps)
-                self._physics_step()
+            self.data.ctrl[:] = before + (after - before) * (k / self.substeps) if smooth else after
+            self._torque_wrist(torque)
+            self._physics_step()
+            if self._catch is not None and self._caught():
+                torque = None  # the pivot has let go: its wrist's pump ends with it
+                self.data.ctrl[pivot_wrist] = self.data.qpos[self.servo.wrist_drive(self.rooting)[1]]
+        self._catch = None
+        if torque is not None:  # the next tick's ramp starts from a damping target again
+            self.data.ctrl[pivot_wrist] = after[pivot_wrist]
         # mj_step leaves positions of the state before its last step: bring sites and COM up to date
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
         self._actual = None
         self.ticks += 1
         return self._check()
+
+    def _torque_wrist(self, torque: float | None) -> None:
+        """The pivot wrist's position target that makes its actuator's force ``torque`` on the body
+        (``kp (ctrl - qpos) - kv qvel = s torque``, ``s`` the sign of the wrist in the pivot chain's
+        absolute angle; the forcerange clips it as any force)."""
+        if torque is None:
+            return
+        actuator, adr, dof, sign = self.servo.wrist_drive(self.rooting)
+        o = self.scene.options
+        self.data.ctrl[actuator] = self.data.qpos[adr] + (sign * torque + o.kv * self.data.qvel[dof]) / o.kp
+
+    def _caught(self) -> bool:
+        """The catch of :meth:`catch` at this physics step, if the hand is there and slow enough."""
+        effector, hold, speed = self._catch
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.scene.node_site[effector],
+                                 self._velocity, 0)
+        if float(np.linalg.norm(self._velocity[3:])) >= speed or not self.reached(effector, hold):
+            return False
+        self.scene.grab(self.model, self.data, effector, hold)
+        self._grabbed_at[effector] = self.effector_position(effector)
+        self.servo.grab(effector)
+        pivot = self.rooting.pivot
+        self.scene.release(self.data, pivot, self.model)
+        self.servo.release(pivot, self.data)
+        self._catch = None
+        return True
 
     def _physics_step(self) -> None:
         """One mj_step with the motor noise, then the grips' loads, breaks and the effort."""
@@ -619,6 +665,23 @@ class PhysicsBackend:
         and the grip's moment let it (a position target on a wrist limited to ``grip_torque``
         saturates at a thousandth of a radian and pumps the swing like a relay)."""
         self.servo.hanging = True
+
+    swings = True
+    """A simulated body has dynamics: a hanging body can pump a swing (:meth:`wrist_torque`)."""
+
+    def wrist_torque(self, torque: float) -> None:
+        """For the next tick, the pivot's wrist turns the body about the pivot with ``torque`` (N m,
+        positive counterclockwise: the absolute angles' direction) instead of damping; its actuator's
+        forcerange bounds it (``grip_torque`` under a hand grip, so the hold's friction, which resists
+        up to ``grip_torque``, keeps the hand from turning on it)."""
+        self._pivot_torque = float(torque)
+
+    def catch(self, effector: str, hold: str, speed: float) -> None:
+        """During the next tick, at the first physics step where ``effector`` is within the reach
+        tolerance of ``hold`` and slower than ``speed`` (m/s), grab ``hold`` and let go of the pivot
+        (:meth:`grasp` then completes the switch): a swinging hand is that slow only within
+        milliseconds of its turning point, which a control tick's grasp would miss by up to a tick."""
+        self._catch = (effector, hold, float(speed))
 
     def reached(self, effector: str, hold: str) -> bool:
         """Whether ``effector`` is within the reach tolerance of ``hold`` (never while it still holds)."""

@@ -85,10 +85,15 @@ class MoveReach:
         return "swing" if self.by_swing(limits) else "no"
 
 
-def swing_force(rooting: Rooting, q: np.ndarray, weight: float, about: np.ndarray | None = None) -> float:
+def swing_force(rooting: Rooting, q: np.ndarray, weight: float, about: np.ndarray | None = None,
+                brake: float = 0.0) -> float:
     """``F(q)`` of the module docstring, N (``inf`` for a COM above the hold's horizontal), for a
     swing about the pivot or about the point ``about`` (relative to the pivot: the hold of the
-    other hand, once the pivot lets go; its inertia by the parallel-axis theorem)."""
+    other hand, once the pivot lets go; its inertia by the parallel-axis theorem).
+
+    ``brake``: a moment (N m) resisting the turn all the way down (a damping wrist) takes
+    ``brake * theta`` of the energy, so the bottom force is ``W + 2 m r E_b / I`` with
+    ``E_b = max(W r (1 - cos theta) - brake theta, 0)`` (``brake = 0``: the formula above)."""
     c = rooting.com(q, np.zeros(2))
     mass = weight / GRAVITY
     inertia = float(rooting.inertia(q))
@@ -99,10 +104,12 @@ def swing_force(rooting: Rooting, q: np.ndarray, weight: float, about: np.ndarra
     r2 = float(offset @ offset)
     if r2 == 0.0:
         return weight
-    cos_theta = -float(offset[1]) / math.sqrt(r2)  # theta from straight below the hold
+    r = math.sqrt(r2)
+    cos_theta = -float(offset[1]) / r  # theta from straight below the hold
     if cos_theta < 0.0:
         return math.inf
-    return weight * (1.0 + 2.0 * mass * r2 * (1.0 - cos_theta) / inertia)
+    energy = max(weight * r * (1.0 - cos_theta) - brake * math.acos(min(cos_theta, 1.0)), 0.0)
+    return weight + 2.0 * mass * r * energy / inertia
 
 
 def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tuple[str, str, str, str]]:
@@ -140,22 +147,58 @@ def search_box(rooting: Rooting) -> tuple[np.ndarray, np.ndarray, list[tuple[flo
     return lo, hi, bounds
 
 
-def _minimise(rooting: Rooting, objective, gradient, pivot: np.ndarray, goal: np.ndarray, vertex: int,
-              rng: np.random.Generator, starts: int) -> float:
+def minimum(rooting: Rooting, objective, gradient, pivot: np.ndarray, goal: np.ndarray, vertex: int,
+            rng: np.random.Generator, starts: int, first: np.ndarray | None = None,
+            constraints: tuple[dict, ...] = (), enough: int | None = None) -> tuple[float, np.ndarray | None]:
+    """``(min objective(q), argmin)`` over the poses with vertex ``vertex`` at ``goal`` (joint
+    ranges respected, and SciPy ``constraints`` besides: their rows >= 0): SLSQP from ``first``
+    (when given) and ``starts`` seeded random poses, stopping once ``enough`` poses are found;
+    ``(inf, None)`` when no start finds one."""
     from scipy.optimize import minimize
 
     lo, hi, bounds = search_box(rooting)
     reach = {"type": "eq", "fun": lambda q: rooting.point(q, pivot, vertex) - goal,
              "jac": lambda q: rooting.jacobian(q, vertex)}
-    best = math.inf
-    for _ in range(starts):
-        result = minimize(objective, rng.uniform(lo, hi), jac=gradient, method="SLSQP", bounds=bounds,
-                          constraints=[reach], options={"maxiter": 200, "ftol": 1e-12})
+    best, best_q, found = math.inf, None, 0
+    initial = [] if first is None else [np.asarray(first, dtype=float)]
+    for k in range(len(initial) + starts):
+        q0 = initial[k] if k < len(initial) else rng.uniform(lo, hi)
+        result = minimize(objective, q0, jac=gradient, method="SLSQP", bounds=bounds,
+                          constraints=[reach, *constraints], options={"maxiter": 200, "ftol": 1e-12})
         q = result.x
         if np.linalg.norm(rooting.point(q, pivot, vertex) - goal) <= REACH_TOLERANCE \
-                and not rooting.violations(q, 1e-6).any():
-            best = min(best, float(objective(q)))
-    return best
+                and not rooting.violations(q, 1e-6).any() \
+                and all((np.atleast_1d(c["fun"](q)) >= -1e-6).all() for c in constraints):
+            found += 1
+            if float(objective(q)) < best:
+                best, best_q = float(objective(q)), q
+            if enough is not None and found >= enough:
+                break
+    return best, best_q
+
+
+def swing_objective(rooting: Rooting, weight: float):
+    """``(F, dF/dq)`` of :func:`swing_force` about the pivot, as an optimiser's objective and
+    gradient (``F`` capped at 1e6 N: a finite wall where the COM is above the pivot)."""
+    mass = weight / GRAVITY
+    origin = np.zeros(2)
+
+    def swing(q: np.ndarray) -> float:
+        return min(swing_force(rooting, q, weight), 1e6)
+
+    def swing_gradient(q: np.ndarray) -> np.ndarray:
+        # F = W (1 + 2 m u / I) with u = r^2 (1 - cos theta) = r^2 + c_y r (c: COM offset)
+        c = rooting.com(q, origin)
+        jc = rooting.com_jacobian(q)
+        r = float(np.hypot(*c))
+        if swing(q) >= 1e6 or r == 0.0:
+            return np.zeros(rooting.n)
+        u = r * r + c[1] * r
+        du = 2.0 * c @ jc + jc[1] * r + c[1] * (c @ jc) / r
+        inertia = float(rooting.inertia(q))
+        return weight * 2.0 * mass * (du * inertia - u * rooting.inertia_gradient(q)) / inertia ** 2
+
+    return swing, swing_gradient
 
 
 def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
@@ -196,25 +239,9 @@ def _least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, 
     def lever_gradient(q: np.ndarray) -> np.ndarray:
         return 2.0 * float(rooting.com(q, origin)[0]) * rooting.com_jacobian(q)[0]
 
-    mass = weight / GRAVITY
-
-    def swing(q: np.ndarray) -> float:
-        return min(swing_force(rooting, q, weight), 1e6)  # a finite wall for the optimiser
-
-    def swing_gradient(q: np.ndarray) -> np.ndarray:
-        # F = W (1 + 2 m u / I) with u = r^2 (1 - cos theta) = r^2 + c_y r (c: COM offset)
-        c = rooting.com(q, origin)
-        jc = rooting.com_jacobian(q)
-        r = float(np.hypot(*c))
-        if swing(q) >= 1e6 or r == 0.0:
-            return np.zeros(rooting.n)
-        u = r * r + c[1] * r
-        du = 2.0 * c @ jc + jc[1] * r + c[1] * (c @ jc) / r
-        inertia = float(rooting.inertia(q))
-        return weight * 2.0 * mass * (du * inertia - u * rooting.inertia_gradient(q)) / inertia ** 2
-
-    arm2 = _minimise(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts)
-    force = _minimise(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts)
+    swing, swing_gradient = swing_objective(rooting, weight)
+    arm2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts)
+    force, _ = minimum(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts)
     return (weight * math.sqrt(arm2) if math.isfinite(arm2) else math.inf,
             force if force < 1e6 else math.inf)
 

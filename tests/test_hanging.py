@@ -1,5 +1,6 @@
 """The hanging climber: the balance map, the reaching pose's constraints, and honest physics
-(the reach under a hand grip stays within the grip's force; an impossible move is refused)."""
+(the reach under a hand grip stays within the grip's force; a swing move is pumped by a bounded
+wrist and caught at its turning point; an impossible move is refused)."""
 
 from __future__ import annotations
 
@@ -13,11 +14,12 @@ from hypothesis import strategies as st
 from stick_mj.agents import chain4, two_arm
 from stick_mj.climb import climb
 from stick_mj.exceptions import PlannerError
-from stick_mj.grips import default_limits
-from stick_mj.hanging import HangOptions, balanced, hanging_pose, min_jerk
+from stick_mj.grips import body_weight, default_limits
+from stick_mj.hanging import HangOptions, balanced, com_angle, hanging_pose, min_jerk, swing_pose, towards
 from stick_mj.kinematics import Rooting
 from stick_mj.physics import PhysicsBackend
-from stick_mj.routes import load_route
+from stick_mj.reach import swing_force
+from stick_mj.routes import load_route, route_from_dict
 from stick_mj.scene import SceneOptions
 
 ORIGIN = np.zeros(2)
@@ -87,7 +89,8 @@ def test_a_hanging_servo_limits_the_shape_s_acceleration_not_the_body_s_turn():
 
 @pytest.mark.parametrize("bad", [{"rate": 0.0}, {"margin": 1.5}, {"clearance": -1.0}, {"starts": -1},
                                  {"rate": math.nan}, {"starts": True}, {"approach_gain": 0.0},
-                                 {"approach_gain": 2.0}])
+                                 {"approach_gain": 2.0}, {"pump_share": 1.5}, {"pump_band": 0.0},
+                                 {"swing": 1}])
 def test_bad_options_are_one_line_errors(bad):
     with pytest.raises(PlannerError, match=next(iter(bad))):
         HangOptions(**bad)
@@ -124,3 +127,103 @@ def test_the_hanging_climber_climbs_the_staircase_under_the_hand_grip(make_agent
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
     assert summary["peak_grip_moment"] <= limits.torque + 1e-6
     assert summary["peak_grip_force"] <= limits.force
+
+
+def _route(*holds: tuple[str, float, float]):
+    """A route from the standard start up to ``o`` and on through ``holds``."""
+    return route_from_dict({"name": "test", "holds": {"start": [0.0, -0.1], "o": [0.0, 0.0],
+                                                       **{h: [x, y] for h, x, y in holds}},
+                            "start": {"left_hand": "start"}, "sequence": ["o", *(h for h, _, _ in holds)]})
+
+
+def test_towards_keeps_the_chains_on_one_branch():
+    """A body turned by nearly pi: wrapping each chain's angle alone puts one of them a whole turn
+    the other way (a junction 2 pi off); the body's turn is one turn."""
+    rooting = Rooting(two_arm(), "left_hand")
+    first = rooting.first_joint
+    q = np.array([0.0, 0.3, 0.2, 0.1])
+    want = q + 3.1 * first + np.array([0.0, 0.0, 0.1, 0.0])  # turn 3.1, the second chain 0.1 more
+    d = towards(rooting, want, q)
+    np.testing.assert_allclose(d, [3.1, 0.0, 3.2, 0.0], atol=1e-12)
+
+
+def test_a_braking_wrist_lowers_the_swing_force_by_its_work():
+    """``brake = 0`` is the rigid-swing formula; a brake takes ``brake * theta`` of the energy."""
+    agent = two_arm()
+    rooting = Rooting(agent, "left_hand")
+    weight = body_weight(agent)
+    q = balanced(rooting, np.array([-1.9, 0.6, -1.6, 0.6]), 0.08)
+    theta, r = com_angle(rooting.com(q, ORIGIN), ORIGIN)
+    inertia = float(rooting.inertia(q))
+    mass = weight / 9.81
+    assert swing_force(rooting, q, weight) == pytest.approx(weight * (1 + 2 * mass * r * r * (1 - math.cos(theta))
+                                                                       / inertia))
+    braked = weight + 2 * mass * r * (weight * r * (1 - math.cos(theta)) - 0.2 * theta) / inertia
+    assert swing_force(rooting, q, weight, brake=0.2) == pytest.approx(braked)
+    assert swing_force(rooting, q, weight, brake=100.0) == pytest.approx(weight)  # all of it: at rest below
+
+
+def test_a_swing_pose_reaches_the_hold_within_both_forces():
+    agent = two_arm()
+    rooting = Rooting(agent, "left_hand")
+    vertex = rooting.effector_vertex["right_hand"]
+    weight, limits = body_weight(agent), default_limits(agent)
+    goal = np.array([0.4, 0.0])  # stick-mj reach: a swing, not at rest (0.98 N m)
+    q = swing_pose(rooting, vertex, goal, np.array([-1.9, 0.6, -1.6, 0.6]), weight, limits.force,
+                   0.8 * limits.torque, np.random.default_rng(0), 8)
+    assert q is not None
+    np.testing.assert_allclose(rooting.point(q, ORIGIN, vertex), goal, atol=1e-4)
+    assert swing_force(rooting, q, weight) <= limits.force + 1e-6
+    assert swing_force(rooting, q, weight, about=goal, brake=0.8 * limits.torque) <= limits.force + 1e-6
+    assert abs(rooting.com(q, ORIGIN)[0]) * weight > limits.torque  # out of static reach indeed
+
+
+@pytest.mark.slow
+def test_a_swing_move_is_pumped_and_caught_on_its_hold_within_the_grip_limits():
+    """two_arm: o -> w1 (0.4 m level) is out of static reach but within a swing's. The wrist pumps
+    the swing with at most grip_torque, so the energy rises no faster than ``grip_torque |w|``
+    (and does reach its target); the hand is caught on the hold at the turning point; no grip
+    force or moment passes its limit, nothing breaks or falls."""
+    agent = two_arm()
+    limits = default_limits(agent)
+    pump = []
+
+    def observe(follower):
+        sw = follower.swing
+        if sw is not None and sw.pumping:
+            pump.append((sw.energy, sw.omega, sw.energy_target))
+
+    summary = climb(agent, _route(("w1", 0.4, 0.0)), "hang", scene_options=SceneOptions(grip="hand"),
+                    max_ticks=3000, observer=observe)
+    assert summary["reached_finish"], summary.get("reason")
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
+    assert summary["peak_grip_force"] <= limits.force
+    assert summary["peak_grip_moment"] <= limits.torque + 1e-6
+    assert len(pump) > 50  # it was a swing: the pump ran for a second or more
+    energy, omega, target = np.array(pump).T
+    dt = agent.control_dt
+    supplied = np.cumsum(limits.torque * np.abs(omega) * dt)  # the most a grip_torque wrist can put in
+    gained = energy - energy[0]
+    assert (gained <= supplied * 1.1 + 0.02).all()
+    assert energy.max() >= 0.9 * target[0]
+
+
+def test_a_swing_move_is_refused_on_the_kinematic_body():
+    """The kinematic body has no dynamics: a swing move is refused with that reason."""
+    agent = two_arm()
+    kinematic = climb(agent, _route(("w1", 0.4, 0.0)), "hang", backend="kinematic", max_ticks=2000)
+    assert kinematic["holds_reached"] == 1
+    assert "needs a swing, and the kinematic body has no dynamics" in kinematic["reason"]
+
+
+@pytest.mark.slow
+def test_a_move_no_grip_can_do_is_refused_in_physics():
+    """A hold no swing reaches within grip_force (0.3 m right, 0.3 m up: stick-mj reach says "no")
+    is refused, naming both the hanging pose and the swing."""
+    agent = two_arm()
+    summary = climb(agent, _route(("n", 0.3, 0.3)), "hang", scene_options=SceneOptions(grip="hand"),
+                    max_ticks=2000, controller_overrides={"starts": 4})
+    assert summary["holds_reached"] == 1
+    assert summary["reason"].startswith("stuck: no hanging pose puts right_hand on hold n")
+    assert "no swing reaches it" in summary["reason"]
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
