@@ -24,10 +24,35 @@ This climber plans on the *hanging manifold* instead:
   its hold, the shape closes the gap (:meth:`HangingFollower._approach`); the hand grasps
   only once slower than ``grab_speed``.
 
+**Swing.** Where no hanging pose reaches the hold (``stick-mj reach``'s "swing"), the climber
+swings to it in a fixed shape:
+
+- **The reaching pose** ``R`` (:func:`swing_pose`): the least bottom-of-swing force
+  ``F(q) = W + 2 m r E_b / I`` of :mod:`stick_mj.reach` over the poses with the hand on the hold,
+  ``F(R) <= grip_force``, and the swing about the new hold once the old one is let go within
+  ``grip_force`` too, its energy at the bottom ``E_b = W r' (1 - cos theta') - u_max theta'``
+  (the new pivot's wrist damps, braking the swing with up to ``grip_torque``: measured, the
+  letting-go swing of a 0.4 m move peaks at 22.8 N, where the unbraked bound is 24.9 N).
+- **The shape** goes to ``R``'s on the minimum-jerk path, hanging balanced (lever arm to 0).
+- **The pump.** With the COM at angle ``theta`` from straight below the pivot, distance ``r``,
+  and the body's inertia ``I`` about the pivot, the energy above the bottom of the swing is
+  ``E = I w^2 / 2 + W r (1 - cos theta)``; a rigid swing whose turning point is ``R``'s angle
+  ``theta_R`` has ``E* = W r_R (1 - cos theta_R)``. The pivot's wrist applies (Astrom and
+  Furuta 2000's energy control) ``u = u_max sat((E* - E) / band) sign(w)``, ``u_max =
+  pump_share * grip_torque``: the hand's friction on the hold resists up to ``grip_torque``, so
+  the hand keeps its hold and ``dE/dt = u w <= grip_torque |w|``. ``theta`` and ``w`` are the
+  COM's, by differencing once per tick; the reference keeps ``R``'s shape turned to the body's
+  angle (the wrist, not the servo, turns the body).
+- **The catch** (:meth:`~stick_mj.backends.Backend.catch`): at the turning point the body is
+  at rest, but only for milliseconds (the hand decelerates at ~3 m/s^2): a control tick's
+  ``grab_speed`` test saw 1.7-5 cm/s at every turning point and never grasped, and grasping
+  the tick after the turn met the hand at 6.3 cm/s, a 34.9 N spike. So the backend tests the
+  same rule (within the reach tolerance, slower than ``grab_speed``) at every physics step of
+  the tick and grabs there, letting go of the old hold at once: catches of 13.7-14.4 N.
+
 The grasp, the balance before letting go and the breaks are the backend's
 (:class:`~stick_mj.physics.PhysicsBackend`); on the kinematic backend the same motion is a
-plan that ``stick-mj check`` can judge. A quasi-static climber: moves that need a swing
-(``stick-mj reach``'s "swing") are refused too.
+plan that ``stick-mj check`` can judge, and a swing move is refused (no dynamics to pump).
 """
 
 from __future__ import annotations
@@ -81,6 +106,10 @@ class HangOptions:
     of ``grip_force`` (the reaching pose is chosen so)."""
     swing: bool = True
     """Where no hanging pose reaches the hold, swing to it (module docstring, Swing); False: refuse."""
+    swing_margin: float = 0.97
+    """A swing move's forces (the pumped swing's bottom, the swing after letting go) are planned
+    within this share of ``grip_force``: with ``--motor-noise 0.02`` the swing after letting go
+    peaked 0.5 N (2 %) above its noiseless figure, over the limit at a planned 1.0."""
     pump_share: float = 0.8
     """The pump's largest wrist torque, a share of ``grip_torque`` (the hold's friction resists up
     to ``grip_torque``: the rest is a margin for the hand's own inertia)."""
@@ -89,7 +118,7 @@ class HangOptions:
 
     def __post_init__(self) -> None:
         checks = {"rate": 0 < self.rate < math.inf, "margin": 0 <= self.margin <= 1,
-                  "release_margin": 0 < self.release_margin <= 1,
+                  "release_margin": 0 < self.release_margin <= 1, "swing_margin": 0 < self.swing_margin <= 1,
                   "settle_speed": 0 < self.settle_speed < math.inf,
                   "grab_speed": 0 < self.grab_speed < math.inf,
                   "approach_gain": 0 < self.approach_gain <= 1,
@@ -257,6 +286,8 @@ class HangingFollower(RouteFollower):
         """The largest lever arm of the COM about the pivot, m."""
         self.letting_go = (weight, hang.release_margin * limits.force)
         """``(W, the largest grip force of the swing after letting go)``, N."""
+        self.swing_force = hang.swing_margin * limits.force
+        """The largest planned grip force of a swing move, N."""
         self.pump_torque = hang.pump_share * limits.torque
         """The pump's largest wrist torque, N m."""
         self.swing: Swing | None = None
@@ -281,8 +312,8 @@ class HangingFollower(RouteFollower):
                               self.hang.starts, self.letting_go)
         offset_end = None
         if target is None and self.hang.swing:
-            pose = swing_pose(r, vertex, goal - pivot, q_start, *self.letting_go, self.pump_torque, self.rng,
-                              self.hang.starts)
+            pose = swing_pose(r, vertex, goal - pivot, q_start, self.letting_go[0], self.swing_force,
+                              self.pump_torque, self.rng, self.hang.starts)
             if pose is not None and not self.backend.swings:
                 self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold}: it needs a swing, "
                                 f"and the {self.backend.name} body has no dynamics to pump one")
@@ -293,7 +324,7 @@ class HangingFollower(RouteFollower):
                 self.swing = Swing(pose, angle, radius, weight * radius * (1.0 - math.cos(angle)))
                 target, offset_end = balanced(r, pose), 0.0  # R's shape, hanging still: then the pump
         if target is None:
-            swing = (f"; no swing reaches it with its grip forces within {self.letting_go[1]:.1f} N"
+            swing = (f"; no swing reaches it with its grip forces within {self.swing_force:.1f} N"
                      if self.hang.swing else "")
             self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold} with the COM's lever "
                             f"arm within {self.band:.4f} m of the pivot and the swing after letting go within "

@@ -90,7 +90,7 @@ def test_a_hanging_servo_limits_the_shape_s_acceleration_not_the_body_s_turn():
 @pytest.mark.parametrize("bad", [{"rate": 0.0}, {"margin": 1.5}, {"clearance": -1.0}, {"starts": -1},
                                  {"rate": math.nan}, {"starts": True}, {"approach_gain": 0.0},
                                  {"approach_gain": 2.0}, {"pump_share": 1.5}, {"pump_band": 0.0},
-                                 {"swing": 1}])
+                                 {"swing": 1}, {"swing_margin": 0.0}])
 def test_bad_options_are_one_line_errors(bad):
     with pytest.raises(PlannerError, match=next(iter(bad))):
         HangOptions(**bad)
@@ -180,7 +180,7 @@ def test_a_swing_pose_reaches_the_hold_within_both_forces():
 
 @pytest.mark.slow
 def test_a_swing_move_is_pumped_and_caught_on_its_hold_within_the_grip_limits():
-    """two_arm: o -> w1 (0.4 m level) is out of static reach but within a swing's. The wrist pumps
+    """two_arm: o -> w1 (0.38 m level) is out of static reach but within a swing's. The wrist pumps
     the swing with at most grip_torque, so the energy rises no faster than ``grip_torque |w|``
     (and does reach its target); the hand is caught on the hold at the turning point; no grip
     force or moment passes its limit, nothing breaks or falls."""
@@ -193,7 +193,7 @@ def test_a_swing_move_is_pumped_and_caught_on_its_hold_within_the_grip_limits():
         if sw is not None and sw.pumping:
             pump.append((sw.energy, sw.omega, sw.energy_target))
 
-    summary = climb(agent, _route(("w1", 0.4, 0.0)), "hang", scene_options=SceneOptions(grip="hand"),
+    summary = climb(agent, _route(("w1", 0.38, 0.0)), "hang", scene_options=SceneOptions(grip="hand"),
                     max_ticks=3000, observer=observe)
     assert summary["reached_finish"], summary.get("reason")
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
@@ -211,7 +211,7 @@ def test_a_swing_move_is_pumped_and_caught_on_its_hold_within_the_grip_limits():
 def test_a_swing_move_is_refused_on_the_kinematic_body():
     """The kinematic body has no dynamics: a swing move is refused with that reason."""
     agent = two_arm()
-    kinematic = climb(agent, _route(("w1", 0.4, 0.0)), "hang", backend="kinematic", max_ticks=2000)
+    kinematic = climb(agent, _route(("w1", 0.38, 0.0)), "hang", backend="kinematic", max_ticks=2000)
     assert kinematic["holds_reached"] == 1
     assert "needs a swing, and the kinematic body has no dynamics" in kinematic["reason"]
 
