@@ -31,8 +31,10 @@ swings to it in a fixed shape:
   ``F(q) = W + 2 m r E_b / I`` of :mod:`stick_mj.reach` over the poses with the hand on the hold,
   ``F(R) <= grip_force``, and the swing about the new hold once the old one is let go within
   ``grip_force`` too, its energy at the bottom ``E_b = W r' (1 - cos theta') - u_max theta'``
-  (the new pivot's wrist damps, braking the swing with up to ``grip_torque``: measured, the
-  letting-go swing of a 0.4 m move peaks at 22.8 N, where the unbraked bound is 24.9 N).
+  (the new pivot's wrist damps, braking the swing with up to ``grip_torque``; ``u_max`` below
+  is the brake assumed: on the swing route's 0.38 m steps the bound is 23.5 N, the unbraked
+  one 25.6-26.0 N, and the swing after letting go measured 22.9-23.1 N). Both forces are
+  planned within ``swing_margin * grip_force``.
 - **The shape** goes to ``R``'s on the minimum-jerk path, hanging balanced (lever arm to 0).
 - **The pump.** With the COM at angle ``theta`` from straight below the pivot, distance ``r``,
   and the body's inertia ``I`` about the pivot, the energy above the bottom of the swing is
@@ -44,11 +46,12 @@ swings to it in a fixed shape:
   COM's, by differencing once per tick; the reference keeps ``R``'s shape turned to the body's
   angle (the wrist, not the servo, turns the body).
 - **The catch** (:meth:`~stick_mj.backends.Backend.catch`): at the turning point the body is
-  at rest, but only for milliseconds (the hand decelerates at ~3 m/s^2): a control tick's
-  ``grab_speed`` test saw 1.7-5 cm/s at every turning point and never grasped, and grasping
-  the tick after the turn met the hand at 6.3 cm/s, a 34.9 N spike. So the backend tests the
-  same rule (within the reach tolerance, slower than ``grab_speed``) at every physics step of
-  the tick and grabs there, letting go of the old hold at once: catches of 13.7-14.4 N.
+  at rest, but only for milliseconds (the hand decelerates at ~3 m/s^2). On a 0.4 m step a
+  control tick's ``grab_speed`` test saw 1.7-5 cm/s at each of 14 turning points within 4 mm
+  of the hold and never grasped; grasping the tick after the turn met the hand at 6.3 cm/s, a
+  34.9 N spike. So the backend tests the same rule (within the reach tolerance, slower than
+  ``grab_speed``) at every physics step of the tick and grabs there, letting go of the old
+  hold at once: the hand caught at 0.2-0.8 cm/s, 13.9-14.8 N in the catch's 0.1 s.
 
 The grasp, the balance before letting go and the breaks are the backend's
 (:class:`~stick_mj.physics.PhysicsBackend`); on the kinematic backend the same motion is a
@@ -247,7 +250,6 @@ class Swing:
     """The control tick of the last measurement."""
     pumping: bool = False
     """Whether the pump has started (the shape is ``R``'s)."""
-
 
 
 def com_angle(com: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:

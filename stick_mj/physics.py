@@ -298,8 +298,9 @@ class Servo:
                 ctrl[actuator] = data.qpos[adr]
         return ctrl
 
-    def wrist_actuator(self, effector: str) -> int:
-        return self._wrist[effector][0]
+    def wrist(self, effector: str) -> tuple[int, int]:
+        """``(actuator, qpos address)`` of ``effector``'s wrist."""
+        return self._wrist[effector]
 
     def wrist_drive(self, rooting: Rooting) -> tuple[int, int, int, float]:
         """``(actuator, qpos address, dof address, sign)`` of the pivot's wrist in ``rooting``:
@@ -515,16 +516,19 @@ class PhysicsBackend:
         before = self.data.ctrl.copy()
         after = servo.ctrl(self.data)
         torque, self._pivot_torque = self._pivot_torque, None
-        pivot_wrist = self.servo.wrist_actuator(self.rooting.pivot)
+        pivot_wrist = self.servo.wrist(self.rooting.pivot)[0]
         for k in range(1, self.substeps + 1):
             # limited grips: the targets ramp over the tick instead of stepping at its start (a
             # 0.04 rad step is a 16 N m torque step, ~10 body weights on the hold for a few ms)
             self.data.ctrl[:] = before + (after - before) * (k / self.substeps) if smooth else after
             self._torque_wrist(torque)
             self._physics_step()
-            if self._catch is not None and self._caught():
-                torque = None  # the pivot has let go: its wrist's pump ends with it
-                self.data.ctrl[pivot_wrist] = self.data.qpos[self.servo.wrist_drive(self.rooting)[1]]
+            if self._catch is not None:
+                for actuator, adr in self._caught():
+                    # the pivot has let go (its pump ends with it): for the rest of the tick both
+                    # wrists hold the angles they have (the old pivot's is free, the new one damps)
+                    torque = None
+                    before[actuator] = after[actuator] = self.data.qpos[adr]
         self._catch = None
         if torque is not None:  # the next tick's ramp starts from a damping target again
             self.data.ctrl[pivot_wrist] = after[pivot_wrist]
@@ -545,13 +549,14 @@ class PhysicsBackend:
         o = self.scene.options
         self.data.ctrl[actuator] = self.data.qpos[adr] + (sign * torque + o.kv * self.data.qvel[dof]) / o.kp
 
-    def _caught(self) -> bool:
-        """The catch of :meth:`catch` at this physics step, if the hand is there and slow enough."""
+    def _caught(self) -> list[tuple[int, int]]:
+        """The catch of :meth:`catch` at this physics step, if the hand is there and slow enough:
+        the (actuator, qpos address) of the two wrists whose grips changed ([] if no catch)."""
         effector, hold, speed = self._catch
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.scene.node_site[effector],
                                  self._velocity, 0)
         if float(np.linalg.norm(self._velocity[3:])) >= speed or not self.reached(effector, hold):
-            return False
+            return []
         self.scene.grab(self.model, self.data, effector, hold)
         self._grabbed_at[effector] = self.effector_position(effector)
         self.servo.grab(effector)
@@ -559,7 +564,7 @@ class PhysicsBackend:
         self.scene.release(self.data, pivot, self.model)
         self.servo.release(pivot, self.data)
         self._catch = None
-        return True
+        return [self.servo.wrist(pivot), self.servo.wrist(effector)]
 
     def _physics_step(self) -> None:
         """One mj_step with the motor noise, then the grips' loads, breaks and the effort."""
