@@ -93,8 +93,10 @@ class StanceOptions:
     torso_speed: float = 0.15
     turn_speed: float = 0.5
     effector_speed: float = 0.3
-    lift: float = 0.04
-    """A foot first lifts this far, and comes down onto its new hold from this high, m."""
+    lift: float = 0.06
+    """A foot first lifts this far, and comes down onto its new hold from this high, m (the leg's
+    servo sags: at 4 cm a lifting foot stayed on its old ledge and was dragged 6 cm along it,
+    loading a hand to 73 N, once the ledge stayed solid until the foot left it)."""
     press: float = 0.003
     """The reference puts a standing foot this far into its ledge, so it stays loaded, m."""
     kp: float = 150.0
