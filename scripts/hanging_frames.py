@@ -1,11 +1,14 @@
-"""docs/img/hanging_staircase.png: the hanging climber on the staircase under the hand grip.
+"""docs/img/hanging_staircase.png and hanging_swing.png: the hanging climber under the hand grip.
 
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py [--agent two_arm]
+    MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --swing --out docs/img/hanging_swing.png
 
-One physics climb (``--controller hang --grip hand``, seed 0); a frame at the start and after
-the grasp of every third hold, side by side, one camera on the whole route. Red: the COM (it
-hangs below the holding hand), blue: the holds held. Printed per frame: the time, the holds
-reached and the peak grip force and moment so far against the grip's limits.
+One physics climb (``--controller hang --grip hand``, seed 0), frames side by side, one camera
+on the whole route. Default: the staircase, a frame at the start and after the grasp of every
+third hold. ``--swing``: the ``swing`` route's first swing move, a frame at the pump's start,
+at every turning point of the swing, and at the catch. Red: the COM, blue: the holds
+held. Printed per frame: the time, the holds reached and the peak grip force and moment so far
+against the grip's limits.
 """
 
 from __future__ import annotations
@@ -32,48 +35,67 @@ EVERY = 3
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agent", default="two_arm")
+    parser.add_argument("--swing", action="store_true", help="the swing route's first swing move")
     parser.add_argument("--out", default="docs/img/hanging_staircase.png")
     args = parser.parse_args()
-    route = load_route("staircase")
+    route = load_route("swing" if args.swing else "staircase")
+    # the camera: the whole staircase, or the swing's two holds up close
+    focus, distance = (("o", "w1"), 1.0) if args.swing else (tuple(route.holds), 1.8)
     frames: list[np.ndarray] = []
-    shown: set[int] = set()
-    state: dict = {}
+    captions: list[str] = []
+    state: dict = {"shown": set(), "turns": 0, "omega": 0.0, "done": False}
 
-    def grab(f) -> None:
-        reached = sum(m.reached and not m.matching for m in f.record.moves)
-        last = f.record.moves[-1] if f.record.moves else None
-        just_grasped = f.move is None and last is not None and last.reached and not last.matching
-        if reached in shown or (reached and not just_grasped) or reached % EVERY:
-            return
-        shown.add(reached)
+    def render(f, label: str) -> None:
         be = f.backend
         if "renderer" not in state:
             state["renderer"] = mujoco.Renderer(be.model, HEIGHT, WIDTH)
         renderer = state["renderer"]
         camera = mujoco.MjvCamera()
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        points = np.array(list(route.holds.values()))
+        points = np.array([route.holds[h] for h in focus])
         middle = (points.min(axis=0) + points.max(axis=0)) / 2
         camera.lookat[:] = [middle[0] + 0.1, AGENT_Y, middle[1] - 0.12]
-        camera.distance, camera.azimuth, camera.elevation = 1.8, 90.0, 0.0
-        com = be.com()
+        camera.distance, camera.azimuth, camera.elevation = distance, 90.0, 0.0
         renderer.update_scene(be.data, camera)
         grips = be.grips()
         limits = be.scene.grip_limits
         decorate(renderer.scene, np.array([route.holds[h] for h in route.sequence]),
-                 Overlay(goal=None, com=tuple(com), reached=[route.holds[h] for h in grips.values()]), AGENT_Y)
-        image = renderer.render().copy()
-        frames.append(image)
-        state.setdefault("captions", []).append(
-            f"t {be.time:4.1f} s  {reached}/{len(route.sequence)}  "
-            f"peak F {be.monitor.peak_force.max():.1f}/{limits.force:.1f} N  "
-            f"M {be.monitor.peak_moment.max():.2f}/{limits.torque:.2f} N m")
+                 Overlay(goal=None, com=tuple(be.com()), reached=[route.holds[h] for h in grips.values()]), AGENT_Y)
+        frames.append(renderer.render().copy())
+        captions.append(f"{label}t {be.time:4.1f} s  peak F {be.monitor.peak_force.max():.1f}/{limits.force:.1f} N  "
+                        f"M {be.monitor.peak_moment.max():.2f}/{limits.torque:.2f} N m")
+
+    def every_third_hold(f) -> None:
+        reached = sum(m.reached and not m.matching for m in f.record.moves)
+        last = f.record.moves[-1] if f.record.moves else None
+        just_grasped = f.move is None and last is not None and last.reached and not last.matching
+        if reached in state["shown"] or (reached and not just_grasped) or reached % EVERY:
+            return
+        state["shown"].add(reached)
+        render(f, f"{reached}/{len(route.sequence)}  ")
+
+    def first_swing(f) -> None:
+        swing = getattr(f, "swing", None)
+        if state["done"]:
+            return
+        if swing is None or not swing.pumping:
+            if state["turns"]:  # the swing move ended: the hand has caught its hold
+                render(f, "caught  ")
+                state["done"] = True
+            return
+        if not state["turns"]:
+            render(f, "pump starts  ")
+            state["turns"] = 1
+        elif swing.omega * state["omega"] < 0:  # a turning point
+            state["turns"] += 1
+            render(f, f"turn {state['turns'] - 1}  ")
+        state["omega"] = swing.omega or state["omega"]
 
     summary = climb(load_agent(args.agent), route, "hang", "physics", 0, scene_options=SceneOptions(grip="hand"),
-                    observer=grab)
+                    observer=first_swing if args.swing else every_third_hold)
     strip = np.concatenate(frames, axis=1)
     imageio.imwrite(args.out, strip)
-    for c in state["captions"]:
+    for c in captions:
         print(c)
     print(f"wrote {args.out}: {len(frames)} frames; {summary['holds_reached']}/{summary['holds_total']} holds, "
           f"{summary['grip_breaks']} breaks, {summary['falls']} falls")
