@@ -40,7 +40,7 @@ def main() -> None:
     args = parser.parse_args()
     route = load_route("swing" if args.swing else "staircase")
     # the camera: the whole staircase, or the swing's two holds up close
-    focus, distance = (("o", "w1"), 1.0) if args.swing else (tuple(route.holds), 1.8)
+    focus, distance, shift = (("o", "w1"), 1.15, -0.05) if args.swing else (tuple(route.holds), 1.8, 0.1)
     frames: list[np.ndarray] = []
     captions: list[str] = []
     state: dict = {"shown": set(), "turns": 0, "omega": 0.0, "done": False}
@@ -54,7 +54,7 @@ def main() -> None:
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         points = np.array([route.holds[h] for h in focus])
         middle = (points.min(axis=0) + points.max(axis=0)) / 2
-        camera.lookat[:] = [middle[0] + 0.1, AGENT_Y, middle[1] - 0.12]
+        camera.lookat[:] = [middle[0] + shift, AGENT_Y, middle[1] - 0.12]
         camera.distance, camera.azimuth, camera.elevation = distance, 90.0, 0.0
         renderer.update_scene(be.data, camera)
         grips = be.grips()
