@@ -236,3 +236,20 @@ def test_a_reset_frees_the_moment_and_wrist_limits_of_hands_no_longer_holding():
     assert m.actuator_forcerange[right, 1] == be.scene.options.forcerange
     assert m.tendon_frictionloss[m.tendon("grip/right_hand/moment").id] == 0.0
     assert m.tendon_frictionloss[m.tendon("grip/left_hand/moment").id] == pytest.approx(be.scene.grip_limits.torque)
+
+
+@settings(max_examples=50, deadline=None)
+@given(state=st.lists(st.floats(0.0, 1e3, allow_nan=False), min_size=8, max_size=8))
+def test_grip_loads_state_round_trips(state):
+    """A monitor restored from another's state measures on exactly as that one would."""
+    scene = build_scene(two_arm(), ROUTE, SceneOptions(grip="hand"))
+    array = np.array(state).reshape(4, 2)
+    array[1] = np.floor(array[1])  # (breaks are counts)
+    a, b = scene.grip_monitor(), scene.grip_monitor()
+    a.set_state(array)
+    b.set_state(a.get_state())
+    np.testing.assert_array_equal(a.get_state(), b.get_state())
+    data = mujoco.MjData(scene.model)
+    mujoco.mj_forward(scene.model, data)
+    assert a.measure(data) == b.measure(data)
+    np.testing.assert_array_equal(a.get_state(), b.get_state())

@@ -10,12 +10,14 @@ import sys
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from stick_mj.agents import agent_from_dict, humanoid, load_agent
 from stick_mj.exceptions import AgentError, PlannerError, RouteError
 from stick_mj.grips import body_weight
 from stick_mj.routes import load_route, route_from_dict
-from stick_mj.scene import SceneOptions, build_scene
+from stick_mj.scene import FOOT_OFFSET, SceneOptions, build_scene, effector_point
 from stick_mj.stance_climb import KinematicStanceBody, StanceFollower, StanceOptions, climb_stances
 from stick_mj.stances import StancePoser, hands_only_route, route_stances, stance_moves, static_load
 
@@ -280,3 +282,15 @@ def test_experiment_includes_the_humanoid_on_stance_routes_only():
     assert any("humanoid" in n and "no stances" in n for n in notes)
     with pytest.raises(PlannerError, match="route='short': has no stances"):
         jobs_for(1, "short", ["humanoid nprs-gd (stances)"])
+
+
+COORD = st.floats(-2.0, 2.0, allow_nan=False)
+
+
+@given(x=COORD, z=COORD)
+def test_a_hand_goes_on_the_hold_a_foot_on_its_ledge(x, z):
+    agent = humanoid()
+    for hand in agent.hands:
+        np.testing.assert_array_equal(effector_point(agent, hand, np.array([x, z])), [x, z])
+    for foot in agent.feet:
+        assert effector_point(agent, foot, np.array([x, z])).tolist() == [x, z + FOOT_OFFSET]
