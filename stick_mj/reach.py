@@ -71,18 +71,29 @@ class MoveReach:
     (``inf``: no pose reaches it)."""
     swing_force: float
     """``F*``: the least bottom-of-swing grip force of a swing whose turning point reaches it, N."""
+    hanging_moment: float
+    """``M*`` over the poses whose COM is not above the pivot (a hanging body), N m (``inf``: none
+    reaches it). Above the pivot only the grip's dry friction holds the body up."""
 
     def at_rest(self, limits: GripLimits) -> bool:
         return self.static_moment <= limits.torque
+
+    def hanging(self, limits: GripLimits) -> bool:
+        return self.hanging_moment <= limits.torque
 
     def by_swing(self, limits: GripLimits) -> bool:
         return self.swing_force <= limits.force
 
     def verdict(self, limits: GripLimits) -> str:
-        """``"rest"``, ``"swing"`` or ``"no"``: the easiest way a grip within ``limits`` can do it."""
-        if self.at_rest(limits):
+        """The easiest way a grip within ``limits`` can do it: ``"rest"`` (hanging, the COM not
+        above the pivot), ``"swing"``, ``"inverted"`` (at rest only with the COM above the pivot,
+        balanced on the grip's friction: reaching that pose from a hanging one needs the COM to
+        pass the pivot within the lever-arm band) or ``"no"``."""
+        if self.hanging(limits):
             return "rest"
-        return "swing" if self.by_swing(limits) else "no"
+        if self.by_swing(limits):
+            return "swing"
+        return "inverted" if self.at_rest(limits) else "no"
 
 
 def swing_force(rooting: Rooting, q: np.ndarray, weight: float, about: np.ndarray | None = None,
@@ -209,7 +220,7 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
     Moves of the same geometry (hands, and target relative to pivot) are solved once."""
     weight = body_weight(agent)
     rootings: dict[str, Rooting] = {}
-    solved: dict[tuple, tuple[float, float]] = {}
+    solved: dict[tuple, tuple[float, float, float]] = {}
     out = []
     moves = route_moves(agent, route)
     for index, (reacher, pivot, pivot_hold, hold) in enumerate(moves):
@@ -221,16 +232,16 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
             # one generator per geometry: a move's figures do not depend on the moves before it
             rng = np.random.default_rng([seed, len(solved)])
             solved[key] = _least_load(rooting, rooting.effector_vertex[reacher], g - p, weight, rng, starts)
-        moment, force = solved[key]
-        out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force))
+        moment, force, hanging = solved[key]
+        out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force, hanging))
         if progress is not None:
             progress(index + 1, len(moves))
     return out
 
 
 def _least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, rng: np.random.Generator,
-                starts: int) -> tuple[float, float]:
-    """(M*, F*) for a hold at ``goal`` relative to the pivot."""
+                starts: int) -> tuple[float, float, float]:
+    """(M*, F*, M* of a hanging body) for a hold at ``goal`` relative to the pivot."""
     origin = np.zeros(2)
 
     def lever(q: np.ndarray) -> float:
@@ -242,17 +253,22 @@ def _least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, 
     swing, swing_gradient = swing_objective(rooting, weight)
     arm2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts)
     force, _ = minimum(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts)
+    below = {"type": "ineq", "fun": lambda q: np.array([-rooting.com(q, origin)[1]]),
+             "jac": lambda q: -rooting.com_jacobian(q)[1][None, :]}  # the COM not above the pivot
+    hanging2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts, constraints=(below,))
     return (weight * math.sqrt(arm2) if math.isfinite(arm2) else math.inf,
-            force if force < 1e6 else math.inf)
+            force if force < 1e6 else math.inf,
+            weight * math.sqrt(hanging2) if math.isfinite(hanging2) else math.inf)
 
 
 def table(moves: list[MoveReach], limits: GripLimits) -> str:
     """A Markdown table of :func:`analyse`'s moves under ``limits``."""
-    lines = [f"| move | hand | from -> to | distance m | least moment at rest N m | least swing force N | "
-             f"with {limits.torque:.2f} N m / {limits.force:.1f} N |", "|---|---|---|---|---|---|---|"]
+    lines = [f"| move | hand | from -> to | distance m | least moment at rest N m | hanging N m | "
+             f"least swing force N | with {limits.torque:.2f} N m / {limits.force:.1f} N |",
+             "|---|---|---|---|---|---|---|---|"]
     for m in moves:
         lines.append(f"| {m.index} | {m.effector} | {m.pivot_hold} -> {m.hold} | {m.distance:.3f} | "
-                     f"{m.static_moment:.3f} | {m.swing_force:.1f} | {m.verdict(limits)} |")
+                     f"{m.static_moment:.3f} | {m.hanging_moment:.3f} | {m.swing_force:.1f} | {m.verdict(limits)} |")
     return "\n".join(lines)
 
 
@@ -260,9 +276,9 @@ def report(moves: list[MoveReach], limits: GripLimits) -> dict:
     """JSON-ready figures: every move with its verdict under ``limits``, and the counts."""
     rows = [{**asdict(m), "verdict": m.verdict(limits)} for m in moves]
     for row in rows:  # JSON has no infinity: a move no pose reaches is null
-        for name in ("static_moment", "swing_force"):
+        for name in ("static_moment", "swing_force", "hanging_moment"):
             row[name] = round(row[name], 6) if math.isfinite(row[name]) else None
-    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("rest", "swing", "no")}
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("rest", "swing", "inverted", "no")}
     finite = [m.static_moment for m in moves if math.isfinite(m.static_moment)]
     return {"grip_torque": limits.torque, "grip_force": limits.force, "moves": rows, "counts": counts,
             "largest_static_moment": round(max(finite), 6) if finite else None}

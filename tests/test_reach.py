@@ -113,6 +113,19 @@ def test_verdicts_on_a_long_horizontal_reach_and_a_short_one():
     assert analyse(agent, ROUTE, seed=0, starts=6) == moves  # seeded: the same figures
 
 
+def test_a_reach_up_past_the_pivot_is_only_at_rest_inverted():
+    """0.37 m up and to the side of a two_arm hand (a random wall's first move): every pose that
+    reaches it has the COM above the pivot, holdable only balanced on the grip's friction (no
+    hanging pose, no swing: a swing's turning point is below the pivot's height)."""
+    agent = two_arm()
+    route = route_from_dict({"name": "up", "holds": {"s": [0.0, 0.0], "up": [0.21, 0.31]},
+                             "start": {"left_hand": "s"}, "sequence": ["up"]})
+    (move,) = [m for m in analyse(agent, route, seed=0, starts=6) if m.distance > 0]
+    limits = default_limits(agent)
+    assert move.static_moment <= limits.torque and move.hanging_moment == math.inf
+    assert move.swing_force == math.inf and move.verdict(limits) == "inverted"
+
+
 @pytest.mark.slow
 def test_cli_writes_the_figures_and_rejects_bad_input(tmp_path):
     out = tmp_path / "reach.json"
