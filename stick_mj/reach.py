@@ -2,7 +2,7 @@
 
 A move hangs the body from one hand (the pivot) while the other hand reaches the next hold.
 For each move of a route (the follower's order: hands alternate, and a goal on the wrong side
-of the pivot is matched first, :func:`stick_mj.rules.wrong_side`) this module asks two
+of the pivot is matched first, :func:`stick_mj.rules.wrong_side`) this module asks three
 questions of the agent's kinematics, over every pose ``q`` (joint ranges respected) whose
 reaching hand ``v(q)`` is on the hold ``g``:
 
@@ -14,6 +14,11 @@ of a reaching pose is
 
 With ``M* > grip_torque`` no quasi-static motion can put the hand on the hold: the body turns
 about the pivot until its COM hangs under it (a pin is ``grip_torque = 0``).
+
+**Hanging.** The same minimum over the poses whose COM is not above the pivot
+(``c_y(q) <= p_y``). A move that only an inverted pose holds (``M* <= grip_torque`` above the
+pivot, not below) is balanced on the grip's dry friction, and reaching it from a hanging pose
+takes the COM past the pivot within the lever-arm band: the verdict ``"inverted"``.
 
 **By a swing.** Else the hand can arrive at the turning point of a swing, where the body is at
 rest (the softest catch there is). A rigid body of mass ``m`` swinging about the pivot, its COM
