@@ -668,16 +668,16 @@ class StanceFollower:
             steps = np.abs(wrap(np.diff(np.vstack([self.q[None], q]), axis=0))).max(axis=0)
             worst = float((steps / max_step).max())
             if worst <= 1.0 or ticks >= o.move_budget:
-                return q, root, s
+                return q, root
             duration = min(duration * worst * 1.1, o.move_budget * dt)
-        return q, root, s
+        return q, root
 
-    def _follow(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None, at=None):
+    def _follow(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None, after_tick=None):
         for k in range(len(q)):
             if not (yield from self._tick(q[k], root[k], move, on_tick)):
                 return False
-            if at is not None:
-                at(k)
+            if after_tick is not None:
+                after_tick()
         return True
 
     def _tick(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None):
@@ -754,7 +754,7 @@ class StanceFollower:
         torso_reach, _ = self.planner.torso(torso_now, reach_targets, free, support, holds, self.rng)
         # balance: the current stance, COM over the support without e, close to the reach torso
         torso_bal, _ = self.planner.torso(torso_reach, held, free, support, holds, self.rng)
-        q, root, _ = self._path(torso_bal, held, None, free)
+        q, root = self._path(torso_bal, held, None, free)
         if not (yield from self._follow(q, root, rec, on_tick)):
             return False
         for _ in range(self.options.settle_ticks):
@@ -785,18 +785,18 @@ class StanceFollower:
         seg = np.hypot(*np.diff(np.array(waypoints), axis=0).T)
         marks = np.cumsum(seg) / max(float(seg.sum()), 1e-9)
         # a foot comes down onto its hold with the body still: a moving body would push off it
-        q, root, s = self._path(torso_reach, support, (e, waypoints), free,
-                                torso_by=float(marks[1]) if e in agent.feet else 1.0)
+        q, root = self._path(torso_reach, support, (e, waypoints), free,
+                             torso_by=float(marks[1]) if e in agent.feet else 1.0)
 
-        def at(k: int) -> None:
+        def move_foot() -> None:
             if e in agent.feet:
                 self.body.move_foot(e, m.source, m.target, goal)
 
-        if not (yield from self._follow(q, root, rec, on_tick, at)):
+        if not (yield from self._follow(q, root, rec, on_tick, move_foot)):
             return False
         aim = reach_targets[e].copy()
-        for k in range(self.options.dwell_ticks):
-            at(k)
+        for _ in range(self.options.dwell_ticks):
+            move_foot()
             placed = self.body.landed(e, m.target, goal) if e in agent.feet else \
                 within(self.body.effector_position(e), goal, SLACK)
             if placed:
