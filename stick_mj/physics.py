@@ -517,11 +517,13 @@ class PhysicsBackend:
         after = servo.ctrl(self.data)
         torque, self._pivot_torque = self._pivot_torque, None
         pivot_wrist = self.servo.wrist(self.rooting.pivot)[0]
+        drive = None if torque is None else self.servo.wrist_drive(self.rooting)  # (the tick's pivot)
         for k in range(1, self.substeps + 1):
             # limited grips: the targets ramp over the tick instead of stepping at its start (a
             # 0.04 rad step is a 16 N m torque step, ~10 body weights on the hold for a few ms)
             self.data.ctrl[:] = before + (after - before) * (k / self.substeps) if smooth else after
-            self._torque_wrist(torque)
+            if torque is not None:
+                self._torque_wrist(drive, torque)
             self._physics_step()
             if self._catch is not None:
                 for actuator, adr in self._caught():
@@ -539,13 +541,11 @@ class PhysicsBackend:
         self.ticks += 1
         return self._check()
 
-    def _torque_wrist(self, torque: float | None) -> None:
+    def _torque_wrist(self, drive: tuple[int, int, int, float], torque: float) -> None:
         """The pivot wrist's position target that makes its actuator's force ``torque`` on the body
         (``kp (ctrl - qpos) - kv qvel = s torque``, ``s`` the sign of the wrist in the pivot chain's
-        absolute angle; the forcerange clips it as any force)."""
-        if torque is None:
-            return
-        actuator, adr, dof, sign = self.servo.wrist_drive(self.rooting)
+        absolute angle, ``drive`` = :meth:`Servo.wrist_drive`; the forcerange clips it as any force)."""
+        actuator, adr, dof, sign = drive
         o = self.scene.options
         self.data.ctrl[actuator] = self.data.qpos[adr] + (sign * torque + o.kv * self.data.qvel[dof]) / o.kp
 
