@@ -103,6 +103,8 @@ FOOT_OFFSET = HOLD_RADIUS + HAND_RADIUS
 """A foot standing on a hold's ledge (its top at the peg's top) has its effector this far above
 the hold's centre, m."""
 
+ROOT_JOINTS = ("root/x", "root/z", "root/rot")
+
 
 def effector_point(agent: Agent, effector: str, hold_position: np.ndarray) -> np.ndarray:
     """Where ``effector`` goes on a hold whose centre is ``hold_position`` (m): a hand on the hold's
@@ -111,7 +113,6 @@ def effector_point(agent: Agent, effector: str, hold_position: np.ndarray) -> np
     if effector in agent.feet:
         point[1] += FOOT_OFFSET
     return point
-ROOT_JOINTS = ("root/x", "root/z", "root/rot")
 
 
 @dataclass(frozen=True)
