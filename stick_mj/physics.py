@@ -304,13 +304,15 @@ class Servo:
 
     def wrist_drive(self, rooting: Rooting) -> tuple[int, int, int, float]:
         """``(actuator, qpos address, dof address, sign)`` of the pivot's wrist in ``rooting``:
-        ``sign`` is the wrist angle's coefficient in the pivot chain's absolute angle (+-1: the
-        hand holds still, so the wrist turns the body)."""
+        ``sign`` is how the pivot chain's absolute angle turns per radian of the wrist while the
+        hand holds still: the model's root hand is the wrist's parent, so it is the wrist's
+        coefficient in that angle (+-1); any other hand is the wrist's child (hand angle = link angle
+        + wrist, the wrist absent from the link's angle), so it is -1."""
         actuator, adr = self._wrist[rooting.pivot]
         m = self.scene.model
         dof = int(m.jnt_dofadr[m.actuator_trnid[actuator, 0]])
         row = self.scene.joint_map(rooting).q_of_qpos[int(np.flatnonzero(rooting.first_joint)[0])]
-        return actuator, adr, dof, float(np.sign(row[adr]))
+        return actuator, adr, dof, float(np.sign(row[adr])) if row[adr] else -1.0
 
     def grab(self, effector: str) -> None:
         """``effector`` grips: its wrist follows the grip again."""

@@ -229,24 +229,26 @@ def test_a_move_no_grip_can_do_is_refused_in_physics():
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
 
 
+@pytest.mark.parametrize("pivot", ["left_hand", "right_hand"])
 @pytest.mark.parametrize("make_agent", [two_arm, chain4])
-def test_the_wrist_torque_turns_a_hanging_body_counterclockwise_with_that_force(make_agent):
+def test_the_wrist_torque_turns_a_hanging_body_counterclockwise_with_that_force(make_agent, pivot):
     """``wrist_torque(u)``: the pivot wrist's actuator puts ``u`` on the body (its sign in the
-    pivot chain's absolute angle whichever the wrist's own direction), so a positive torque
-    turns a hanging body's COM towards +x; the kinematic body refuses it."""
+    pivot chain's absolute angle whichever the wrist's own direction, on the model's root hand
+    and on the other one), so a positive torque turns a hanging body's COM towards +x; the
+    kinematic body refuses it."""
     agent = make_agent()
     be = PhysicsBackend(agent, load_route("staircase"), SceneOptions(grip="hand"))
-    rooting = be.rooting_at("left_hand")
-    be.reset("left_hand", balanced(rooting, np.zeros(rooting.n) - 1.5 * rooting.first_joint), {"left_hand": "start"})
+    rooting = be.rooting_at(pivot)
+    be.reset(pivot, balanced(rooting, np.zeros(rooting.n) - 1.5 * rooting.first_joint), {pivot: "start"})
     be.let_hang()
-    start = com_angle(be.com(), be.effector_position("left_hand"))[0]
-    actuator = be.servo.wrist("left_hand")[0]
+    start = com_angle(be.com(), be.effector_position(pivot))[0]
+    actuator = be.servo.wrist(pivot)[0]
     _, _, _, sign = be.servo.wrist_drive(be.rooting)
     for _ in range(10):
         be.wrist_torque(0.3)
         be.realise(np.zeros(rooting.n))
         assert sign * be.data.actuator_force[actuator] == pytest.approx(0.3, abs=0.02)
-    assert com_angle(be.com(), be.effector_position("left_hand"))[0] > start + 0.01
+    assert com_angle(be.com(), be.effector_position(pivot))[0] > start + 0.01
     from stick_mj.backends import KinematicBackend
     with pytest.raises(PlannerError, match="no dynamics"):
         KinematicBackend(agent, load_route("staircase")).wrist_torque(0.3)
