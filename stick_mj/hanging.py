@@ -20,6 +20,15 @@ This climber plans on the *hanging manifold* instead:
   arm from its current value to the reaching pose's; every tick's reference is the balanced
   pose, so the servo never fights gravity for the absolute angle and the body never swings
   (the servo limits only the shape's acceleration, :meth:`~stick_mj.physics.Servo.move`).
+  The pivot's wrist holds the body at the reference's angle
+  (:meth:`HangingFollower._hold_angle`): ``u = W (c_x - p_x) + k_p e - k_d w`` (gravity's moment
+  about the pivot, then a PD law on the angle error ``e`` and the body's rate ``w``, ``k_p = I
+  w_n^2 + W r``, ``k_d = 2 I w_n``), clipped to ``pump_share * grip_torque``. Left to gravity
+  against a damping wrist, the body turned up to 0.8 rad behind a reference whose balanced angle
+  turned fast (the COM a few centimetres from the pivot), and the grasp then kicked the hold
+  with 24.8 N, over ``grip_force``; held, 20.5 N. Where a leg's COM comes within two bands of
+  the pivot, the balanced angle is ill-conditioned (where the COM points turns fast with the
+  shape): the pose keeps the turn it had there (:class:`Leg`), any angle holding a COM that close.
 - **Arrive.** Where the hold's friction left the body at another angle and the hand short of
   its hold, the shape closes the gap (:meth:`HangingFollower._approach`); the hand grasps
   only once slower than ``grab_speed``.
@@ -53,6 +62,23 @@ swings to it in a fixed shape:
   ``grab_speed``) at every physics step of the tick and grabs there, letting go of the old
   hold at once: the hand caught at 0.2-0.8 cm/s, 13.9-14.8 N in the catch's 0.1 s.
 
+**Mantle.** Where no hanging pose and no swing reaches a hold above the pivot (``stick-mj
+reach``'s "inverted": it can be held at rest only with the COM over the pivot, a handstand on
+the hold, balanced by the hold's friction), the climber mantles: it presses up over the hold as
+a climber does on a jug:
+
+1. **Fold** (:func:`fold_pose`): the shape nearest to the current one whose COM is within the
+   band of the pivot; the body goes there hanging balanced. The joint ranges decide whether a
+   body can fold at all: two_arm's elbows fold to pi and its COM reaches the hold itself;
+   chain4's ranges keep its COM 10.5 cm away, so chain4 cannot mantle.
+2. **Turn over the top**: the folded body turns about the hold to stand over it; with the COM
+   within the band, every angle on the way holds.
+3. **Stand** (:func:`hanging_pose` with ``above=True``): the shape goes to the standing pose
+   that reaches the hold, its COM over the pivot within the band and at least ``clearance``
+   above it, each tick's pose turned to stand balanced (the inverted balance is unstable: the
+   wrist's hold above keeps it); the swing about the new hold after letting go is within
+   ``release_margin * grip_force``, as for a hanging pose.
+
 The grasp, the balance before letting go and the breaks are the backend's
 (:class:`~stick_mj.physics.PhysicsBackend`); on the kinematic backend the same motion is a
 plan that ``stick-mj check`` can judge, and a swing move is refused (no dynamics to pump).
@@ -61,7 +87,7 @@ plan that ``stick-mj check`` can judge, and a swing move is refused (no dynamics
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -118,6 +144,11 @@ class HangOptions:
     to ``grip_torque``: the rest is a margin for the hand's own inertia)."""
     pump_band: float = 0.05
     """The energy error (J) under which the pump's torque falls off linearly to zero."""
+    mantle: bool = True
+    """Where neither a hanging pose nor a swing reaches the hold, mantle to it (module docstring,
+    Mantle); False: refuse."""
+    hold_frequency: float = 8.0
+    """The natural frequency of the wrist's hold on the body's angle in a mantle, rad/s."""
 
     def __post_init__(self) -> None:
         checks = {"rate": 0 < self.rate < math.inf, "margin": 0 <= self.margin <= 1,
@@ -126,30 +157,34 @@ class HangOptions:
                   "grab_speed": 0 < self.grab_speed < math.inf,
                   "approach_gain": 0 < self.approach_gain <= 1,
                   "pump_share": 0 < self.pump_share <= 1, "pump_band": 0 < self.pump_band < math.inf,
-                  "swing": isinstance(self.swing, bool),
+                  "swing": isinstance(self.swing, bool), "mantle": isinstance(self.mantle, bool),
+                  "hold_frequency": 0 < self.hold_frequency < math.inf,
                   "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
                   "clearance": 0 <= self.clearance < math.inf,
                   "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
         for name, ok in checks.items():
             value = getattr(self, name)
-            if (isinstance(value, bool) and name != "swing") or not isinstance(value, (int, float)) or not ok:
+            flag = name in ("swing", "mantle")
+            if (isinstance(value, bool) and not flag) or not isinstance(value, (int, float)) or not ok:
                 raise field_error(PlannerError, "hang options", name, value, "out of range")
 
 
-def balanced(rooting: Rooting, q: np.ndarray, offset: float = 0.0) -> np.ndarray:
-    """``q`` turned rigidly about the pivot so the COM hangs below it with lever arm ``offset`` (m)."""
+def balanced(rooting: Rooting, q: np.ndarray, offset: float = 0.0, above: bool = False) -> np.ndarray:
+    """``q`` turned rigidly about the pivot so the COM hangs below it (``above``: stands over it)
+    with lever arm ``offset`` (m)."""
     c = rooting.com(q, ORIGIN)
     r = float(np.hypot(c[0], c[1]))
     o = float(np.clip(offset, -r, r))
-    want = math.atan2(-math.sqrt(max(r * r - o * o, 0.0)), o)
+    want = math.atan2(math.copysign(math.sqrt(max(r * r - o * o, 0.0)), 1.0 if above else -1.0), o)
     return q + wrap(want - math.atan2(c[1], c[0])) * rooting.first_joint
 
 
 def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, band: float,
                  clearance: float, rng: np.random.Generator, starts: int,
-                 letting_go: tuple[float, float] | None = None) -> np.ndarray | None:
+                 letting_go: tuple[float, float] | None = None, above: bool = False) -> np.ndarray | None:
     """The pose nearest in shape to ``q_from`` with vertex ``vertex`` at ``goal`` (relative to the
-    pivot), the COM at least ``clearance`` below the pivot and its lever arm within ``band``: SLSQP
+    pivot), the COM at least ``clearance`` below the pivot (``above``: over it) and its lever arm
+    within ``band``: SLSQP
     from ``q_from``, then (only if that fails) from up to ``starts`` random poses until
     :data:`ENOUGH_POSES` are found, the nearest of them; None when none finds one.
 
@@ -169,13 +204,15 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
         g = 2.0 * (q - q_from) * shape
         return g + 200.0 * float(rooting.com(q, ORIGIN)[0]) * rooting.com_jacobian(q)[0]
 
+    side = 1.0 if above else -1.0
+
     def com_rows(q: np.ndarray) -> np.ndarray:
         c = rooting.com(q, ORIGIN)
-        return np.array([band - c[0], band + c[0], -clearance - c[1]])
+        return np.array([band - c[0], band + c[0], side * c[1] - clearance])
 
     def com_rows_jacobian(q: np.ndarray) -> np.ndarray:
         j = rooting.com_jacobian(q)
-        return np.stack([-j[0], j[0], -j[1]])
+        return np.stack([-j[0], j[0], side * j[1]])
 
     constraints = [
         {"type": "eq", "fun": lambda q: rooting.point(q, ORIGIN, vertex) - goal,
@@ -211,6 +248,41 @@ def _letting_go_row(rooting: Rooting, goal: np.ndarray, weight: float, force: fl
     return row
 
 
+def fold_pose(rooting: Rooting, q_from: np.ndarray, radius: float, rng: np.random.Generator,
+              starts: int) -> np.ndarray | None:
+    """The shape nearest to ``q_from`` whose COM is within ``radius`` (m) of the pivot (the body
+    folded over its hold, module docstring, Mantle): SLSQP from ``q_from``, then (only if that
+    fails) from up to ``starts`` random poses until :data:`ENOUGH_POSES` are found, the nearest;
+    None when none finds one (a chain whose joint ranges keep its mass away from its hand)."""
+    from scipy.optimize import minimize
+
+    shape = ~rooting.first_joint
+    lo, hi, bounds = search_box(rooting)
+
+    def cost(q: np.ndarray) -> float:
+        d = (q - q_from)[shape]
+        return float(d @ d)
+
+    def fold_row(q: np.ndarray) -> np.ndarray:
+        c = rooting.com(q, ORIGIN)
+        return np.array([radius * radius - float(c @ c)])
+
+    constraints = [{"type": "ineq", "fun": fold_row,
+                    "jac": lambda q: -2.0 * (rooting.com(q, ORIGIN) @ rooting.com_jacobian(q))[None]}]
+    best, best_cost, found = None, math.inf, 0
+    for k in range(starts + 1):
+        q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
+        q = minimize(cost, q0, jac=lambda q: 2.0 * (q - q_from) * shape, method="SLSQP", bounds=bounds,
+                     constraints=constraints, options={"maxiter": 300}).x
+        if fold_row(q)[0] >= -1e-9 and not rooting.violations(q, 1e-6).any():
+            found += 1
+            if cost(q) < best_cost:
+                best, best_cost = q, cost(q)
+        if found and k == 0 or found >= ENOUGH_POSES:
+            break
+    return best
+
+
 def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, weight: float, force: float,
                brake: float, rng: np.random.Generator, starts: int) -> np.ndarray | None:
     """The reaching pose ``R`` of a swing (module docstring, Swing): the least bottom-of-swing force
@@ -227,6 +299,45 @@ def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarr
     _, pose = minimum(rooting, objective, gradient, ORIGIN, goal, vertex, rng, starts, first=q_from,
                       constraints=constraints, enough=ENOUGH_POSES)
     return pose
+
+
+@dataclass(frozen=True)
+class Leg:
+    """A stretch of a move's path: the shape from ``q_from`` to ``q_to`` on the minimum-jerk
+    profile over ``ticks``, each tick's pose turned to hang below the pivot (``balance="below"``)
+    or stand over it (``"above"``) with the lever arm from ``offset_from`` to ``offset_to``, or
+    (``None``) turned as planned: the folded body's turn over the top.
+
+    ``balance_span``: outside it the pose keeps the turn of the span's end, rigidly. Near the fold
+    the COM is a centimetre from the pivot, and where it points turns fast with the shape: the
+    balanced angle would spin the body (by 2.5 rad in a few ticks, measured), while any angle
+    holds a COM that close."""
+
+    q_from: np.ndarray
+    q_to: np.ndarray
+    offset_from: float
+    offset_to: float
+    ticks: int
+    balance: str | None
+    balance_span: tuple[float, float] = (0.0, 1.0)
+
+    def shape(self, s: float) -> np.ndarray:
+        """The unturned pose at ``s`` in [0, 1] along the leg."""
+        return self.q_from + s * (self.q_to - self.q_from)
+
+    def pose(self, rooting: Rooting, s: float) -> np.ndarray:
+        """The reference at ``s`` in [0, 1] along the leg (before the minimum-jerk profile)."""
+        shape = self.shape(s)
+        if self.balance is None:
+            return shape
+        above = self.balance == "above"
+        at = min(max(s, self.balance_span[0]), self.balance_span[1])
+        offset = self.offset_from + at * (self.offset_to - self.offset_from)
+        if at == s:
+            return balanced(rooting, shape, offset, above)
+        there = self.shape(at)
+        first = rooting.first_joint
+        return shape + float((balanced(rooting, there, offset, above) - there)[first][0]) * first
 
 
 @dataclass
@@ -294,8 +405,13 @@ class HangingFollower(RouteFollower):
         """The pump's largest wrist torque, N m."""
         self.swing: Swing | None = None
         """The swing move under way, if the current move is one."""
-        self._path: tuple[np.ndarray, np.ndarray, float, float, int] | None = None
+        self._path: list[Leg] | None = None
+        """The move's legs (one; a mantle's three), planned at its first tick with one hold held."""
+        self.mantle = False
+        """Whether the current move is a mantle (module docstring, Mantle)."""
+        self._leg = 0
         self._tick = 0
+        self._angle: tuple[float, int] | None = None  # the body's actual angle at a tick, for its rate
         self._waited = 0
         super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
         backend.let_hang()
@@ -325,22 +441,59 @@ class HangingFollower(RouteFollower):
                 weight = self.letting_go[0]
                 self.swing = Swing(pose, angle, radius, weight * radius * (1.0 - math.cos(angle)))
                 target, offset_end = balanced(r, pose), 0.0  # R's shape, hanging still: then the pump
+        if target is None and self.hang.mantle and goal[1] > pivot[1]:  # a mantle reaches above the hold
+            legs = self._mantle_legs(q_start, vertex, goal - pivot)
+            if legs is not None:
+                self._path, self._leg, self._tick, self.mantle = legs, 0, 0, True
+                return
         if target is None:
             swing = (f"; no swing reaches it with its grip forces within {self.swing_force:.1f} N"
                      if self.hang.swing else "")
+            mantle = "; no mantle either (folded over the hold, or standing over it)" if self.hang.mantle else ""
             self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold} with the COM's lever "
                             f"arm within {self.band:.4f} m of the pivot and the swing after letting go within "
-                            f"{self.letting_go[1]:.1f} N{swing} (stick-mj reach: the moment it needs)")
+                            f"{self.letting_go[1]:.1f} N{swing}{mantle} (stick-mj reach: the moment it needs)")
             return
-        first = r.first_joint
-        target[first] = q_start[first] + wrap(target[first] - q_start[first])
-        d = target - q_start  # the shape's change: its joints, and each chain's turn relative to the first's
+        offset_end = float(r.com(target, ORIGIN)[0]) if offset_end is None else offset_end
+        self._path = [self._leg_to(q_start, target, float(r.com(q_start, ORIGIN)[0]), offset_end, "below")]
+        self._leg, self._tick = 0, 0
+
+    def _leg_to(self, q_from: np.ndarray, q_to: np.ndarray, offset_from: float, offset_to: float,
+                balance: str | None) -> Leg:
+        """A leg from ``q_from`` to ``q_to`` (its turn on the nearest branch), no faster than ``rate``."""
+        first = self.backend.rooting.first_joint
+        q_to = q_to.copy()
+        q_to[first] = q_from[first] + wrap(q_to[first] - q_from[first])
+        d = q_to - q_from  # the shape's change: its joints, and each chain's turn relative to the first's
         span = max(float(np.abs(d[~first]).max(initial=0.0)), float(np.abs(d[first] - d[first][0]).max()))
+        if balance is None:  # the body turns as a whole too
+            span = max(span, abs(float(d[first][0])))
         ticks = max(1, math.ceil(span / (self.hang.rate * self.backend.agent.control_dt)))
-        if offset_end is None:
-            offset_end = float(r.com(target, ORIGIN)[0])
-        self._path = (q_start, target, float(r.com(q_start, ORIGIN)[0]), offset_end, ticks)
-        self._tick = 0
+        leg = Leg(q_from, q_to, offset_from, offset_to, ticks, balance)
+        if balance is None:
+            return leg
+        # the leg's ends whose COM comes within 2 bands of the pivot keep the turn they enter with
+        grid = np.linspace(0.0, 1.0, 101)
+        far = [bool(np.hypot(*self.backend.rooting.com(leg.shape(s), ORIGIN)) >= 2.0 * self.band) for s in grid]
+        if not any(far):
+            return leg
+        lo, hi = far.index(True), len(far) - 1 - far[::-1].index(True)
+        return replace(leg, balance_span=(float(grid[lo]), float(grid[hi])))
+
+    def _mantle_legs(self, q_start: np.ndarray, vertex: int, goal: np.ndarray) -> list[Leg] | None:
+        """The mantle's legs to a standing pose that reaches ``goal`` (relative to the pivot), or None."""
+        r = self.backend.rooting
+        stand = hanging_pose(r, vertex, goal, q_start, self.band, self.hang.clearance, self.rng,
+                             self.hang.starts, self.letting_go, above=True)
+        if stand is None:
+            return None
+        fold = fold_pose(r, q_start, self.band, self.rng, self.hang.starts)
+        if fold is None:
+            return None
+        folding = self._leg_to(q_start, fold, float(r.com(q_start, ORIGIN)[0]), 0.0, "below")
+        standing = self._leg_to(fold, stand, 0.0, float(r.com(stand, ORIGIN)[0]), "above")
+        turning = self._leg_to(folding.pose(r, 1.0), standing.pose(r, 0.0), 0.0, 0.0, None)
+        return [folding, turning, standing]
 
     def _settled(self) -> bool:
         """Whether the swing after letting go has died down: the COM slow and over the pivot
@@ -363,16 +516,43 @@ class HangingFollower(RouteFollower):
             if self._path is None:
                 return np.zeros_like(q_ref)
         r = self.backend.rooting
-        q_start, target, offset_start, offset_end, ticks = self._path
-        if self._tick >= ticks:
+        leg = self._path[self._leg]
+        if self._tick >= leg.ticks and self._leg + 1 < len(self._path):
+            self._leg, self._tick = self._leg + 1, 0
+            leg = self._path[self._leg]
+        if self._tick >= leg.ticks:
             if self.swing is None:
-                return self._approach(q_ref)
+                return self._hold_angle(self._approach(q_ref), q_ref)
             self.swing.pumping = True
             return self._pump(q_ref)
         self._tick += 1
-        s = min_jerk(self._tick / ticks)
-        want = balanced(r, q_start + s * (target - q_start), offset_start + s * (offset_end - offset_start))
-        return towards(r, want, q_ref)
+        return self._hold_angle(towards(r, leg.pose(r, min_jerk(self._tick / leg.ticks)), q_ref), q_ref)
+
+    def _hold_angle(self, dq: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        """``dq``, and the pivot's wrist holds the body at the reference's angle for the tick (module
+        docstring, Move): ``u = W (c_x - p_x) + k_p e - k_d w``, ``e`` the angle error of the
+        reference after ``dq``, ``w`` the body's rate, ``k_p = I w_n^2 + W r`` (``W r`` cancels the
+        toppling of a body over its hold), ``k_d = 2 I w_n``, clipped to the pump's torque; a body
+        without dynamics is where its plan puts it."""
+        be = self.backend
+        if not be.swings:
+            return dq
+        r = be.rooting
+        first = int(np.flatnonzero(r.first_joint)[0])
+        q_actual = be.actual_pose()[0]
+        angle, tick = float(q_actual[first]), self.record.ticks
+        rate = 0.0
+        if self._angle is not None and self._angle[1] == tick - 1:
+            rate = wrap(angle - self._angle[0]) / be.agent.control_dt
+        self._angle = (angle, tick)
+        com, pivot = be.com(), be.effector_position(r.pivot)
+        weight, inertia = self.letting_go[0], float(r.inertia(q_actual))
+        w_n = self.hang.hold_frequency
+        gain = inertia * w_n * w_n + weight * float(np.hypot(*(com - pivot)))
+        error = wrap(float(q_ref[first] + dq[first]) - angle)
+        torque = weight * float(com[0] - pivot[0]) + gain * error - 2.0 * inertia * w_n * rate
+        be.wrist_torque(float(np.clip(torque, -self.pump_torque, self.pump_torque)))
+        return dq
 
     def _measure_swing(self) -> None:
         """The swing's angle, rate and energy at this control tick (once per tick, by differencing)."""
@@ -434,6 +614,8 @@ class HangingFollower(RouteFollower):
         super()._finish_move()
         self._path = None
         self.swing = None
+        self.mantle = False
+        self._angle = None
         self._waited = 0
         self._speeds = _Speeds(self.backend, self.reacher)
 

@@ -15,7 +15,17 @@ from stick_mj.agents import chain4, two_arm
 from stick_mj.climb import climb
 from stick_mj.exceptions import PlannerError
 from stick_mj.grips import body_weight, default_limits
-from stick_mj.hanging import HangOptions, balanced, com_angle, hanging_pose, min_jerk, swing_pose, towards
+from stick_mj.hanging import (
+    HangOptions,
+    Leg,
+    balanced,
+    com_angle,
+    fold_pose,
+    hanging_pose,
+    min_jerk,
+    swing_pose,
+    towards,
+)
 from stick_mj.kinematics import Rooting
 from stick_mj.physics import PhysicsBackend
 from stick_mj.reach import swing_force
@@ -26,15 +36,16 @@ ORIGIN = np.zeros(2)
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(0, 2**31), st.floats(-0.05, 0.05))
-def test_balanced_hangs_the_com_below_the_pivot_with_the_lever_arm_asked(seed, offset):
+@given(st.integers(0, 2**31), st.floats(-0.05, 0.05), st.booleans())
+def test_balanced_hangs_the_com_below_the_pivot_with_the_lever_arm_asked(seed, offset, above):
+    """... or, ``above``, stands it over the pivot (a mantle)."""
     rooting = Rooting(two_arm(), "left_hand")
     q = np.random.default_rng(seed).uniform(-2, 2, rooting.n)
-    b = balanced(rooting, q, offset)
+    b = balanced(rooting, q, offset, above)
     c = rooting.com(b, ORIGIN)
     r = float(np.hypot(*rooting.com(q, ORIGIN)))
     assert c[0] == pytest.approx(np.clip(offset, -r, r), abs=1e-9)
-    assert c[1] <= 1e-12
+    assert (c[1] >= -1e-12) if above else (c[1] <= 1e-12)
     shape = ~rooting.first_joint  # a rigid turn: the shape is untouched
     np.testing.assert_array_equal(b[shape], q[shape])
     assert np.ptp(b[rooting.first_joint] - q[rooting.first_joint]) < 1e-12
@@ -54,6 +65,84 @@ def test_hanging_pose_meets_its_constraints_or_says_none():
     # straight above the pivot at arm's length: the COM cannot hang below
     assert hanging_pose(rooting, vertex, np.array([0.0, 0.6]), np.zeros(rooting.n), band, 0.05,
                         np.random.default_rng(0), 4) is None
+
+
+def test_a_standing_pose_holds_the_com_over_the_pivot_and_reaches_above_it():
+    """``hanging_pose(above=True)``: the hand on a hold 0.4 m straight up (no hanging pose reaches
+    it), the COM at least the clearance over the pivot and within the band of its vertical."""
+    rooting = Rooting(two_arm(), "left_hand")
+    vertex = rooting.effector_vertex["right_hand"]
+    goal, band, clearance = np.array([0.05, 0.4]), 0.01, 0.05
+    rng = np.random.default_rng(0)
+    assert hanging_pose(rooting, vertex, goal, np.zeros(rooting.n), band, clearance, rng, 8) is None
+    q = hanging_pose(rooting, vertex, goal, np.zeros(rooting.n), band, clearance, rng, 8, above=True)
+    assert q is not None
+    np.testing.assert_allclose(rooting.point(q, ORIGIN, vertex), goal, atol=1e-4)
+    c = rooting.com(q, ORIGIN)
+    assert abs(c[0]) <= band + 1e-6 and c[1] >= clearance - 1e-6
+    assert not rooting.violations(q, 1e-6).any()
+
+
+def test_two_arm_folds_its_com_onto_the_hold_and_chain4_cannot():
+    """The mantle's fold: two_arm's elbows fold to pi and bring its COM within 1 cm of the holding
+    hand; chain4's joint ranges keep its COM at least 10 cm away (so it cannot mantle)."""
+    rooting = Rooting(two_arm(), "left_hand")
+    start = np.array([-1.6, 0.5, -1.5, 0.5])
+    q = fold_pose(rooting, start, 0.01, np.random.default_rng(0), 8)
+    assert q is not None
+    assert float(np.hypot(*rooting.com(q, ORIGIN))) <= 0.01 + 1e-6
+    assert not rooting.violations(q, 1e-6).any()
+    chain = Rooting(chain4(), "left_hand")
+    assert fold_pose(chain, np.zeros(chain.n), 0.01, np.random.default_rng(0), 8) is None
+    near = fold_pose(chain, np.zeros(chain.n), 0.11, np.random.default_rng(0), 8)
+    assert near is not None and float(np.hypot(*chain.com(near, ORIGIN))) >= 0.1
+
+
+def test_a_leg_keeps_its_turn_where_the_com_is_too_close_to_the_pivot_to_point_anywhere():
+    """``Leg.pose``: inside ``balance_span`` the balanced pose; outside, the unturned shape turned
+    rigidly as at the span's end (continuous there), never the ill-conditioned balance."""
+    rooting = Rooting(two_arm(), "left_hand")
+    first = rooting.first_joint
+    hang = balanced(rooting, np.array([-1.6, 0.5, -1.5, 0.5]))
+    fold = np.array([-1.0, math.pi, 2.0, math.pi])
+    leg = Leg(hang, fold, 0.0, 0.0, 100, "below", (0.0, 0.8))
+    np.testing.assert_allclose(leg.pose(rooting, 0.5), balanced(rooting, leg.shape(0.5)))
+    at_end = leg.pose(rooting, 0.8)
+    for s in (0.85, 0.9, 1.0):
+        turn = leg.pose(rooting, s) - leg.shape(s)
+        np.testing.assert_allclose(turn, (at_end - leg.shape(0.8))[first][0] * first, atol=1e-12)
+    np.testing.assert_allclose(leg.pose(rooting, 0.8 + 1e-9), at_end, atol=1e-6)
+    raw = Leg(hang, fold, 0.0, 0.0, 100, None)
+    np.testing.assert_array_equal(raw.pose(rooting, 0.3), raw.shape(0.3))
+
+
+@pytest.mark.slow
+def test_a_mantle_stands_over_the_hold_and_reaches_the_one_above_within_the_grip_limits():
+    """two_arm on the ``mantle`` route's first move (0.38 m up: stick-mj reach says "inverted"):
+    it folds over its hold, turns over the top and stands on it, the COM over the hand, reaches
+    the hold above and takes it; no grip force or moment passes its limit, nothing breaks or
+    falls. chain4 cannot fold (its joint ranges) and refuses the move, naming the mantle."""
+    agent = two_arm()
+    limits = default_limits(agent)
+    standing = []
+
+    def observe(follower):
+        be = follower.backend
+        if follower.mantle and len(be.grips()) == 1:
+            standing.append(float(be.com()[1] - be.effector_position(be.rooting.pivot)[1]))
+
+    summary = climb(agent, load_route("mantle"), "hang", scene_options=SceneOptions(grip="hand"),
+                    max_ticks=1100, observer=observe)
+    assert summary["moves"][0]["reached"], summary.get("reason")
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
+    assert summary["peak_grip_force"] <= limits.force
+    assert summary["peak_grip_moment"] <= limits.torque + 1e-6
+    assert min(standing) < -0.1 and max(standing) > 0.05  # from hanging below to standing over it
+    refused = climb(chain4(), load_route("mantle"), "hang", scene_options=SceneOptions(grip="hand"),
+                    max_ticks=1100, controller_overrides={"starts": 4})
+    assert refused["holds_reached"] == 0
+    assert "no mantle either" in refused["reason"]
+    assert refused["grip_breaks"] == 0 and refused["falls"] == 0
 
 
 def test_min_jerk_starts_and_ends_at_rest():
