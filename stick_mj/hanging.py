@@ -222,15 +222,24 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
     if letting_go is not None:
         swing_row = _letting_go_row(rooting, goal, *letting_go)
         constraints.append({"type": "ineq", "fun": swing_row})
+    def meets(q: np.ndarray) -> bool:
+        return (np.linalg.norm(rooting.point(q, ORIGIN, vertex) - goal) <= 1e-4
+                and (com_rows(q) >= -1e-6).all() and not rooting.violations(q, 1e-6).any())
+
     best, best_cost, found = None, math.inf, 0
     for k in range(starts + 1):
         q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
+        if letting_go is not None:
+            # the hand and COM rows alone first (analytic Jacobians, milliseconds): a start that cannot
+            # meet them is dropped, one that does starts the search with the swing's row (whose
+            # Jacobian is by differences, most of the search's time: 4.5 s a failing move before)
+            q0 = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints[:2],
+                          options={"maxiter": 300}).x
+            if not meets(q0):
+                continue
         q = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
                      options={"maxiter": 300}).x
-        ok = (np.linalg.norm(rooting.point(q, ORIGIN, vertex) - goal) <= 1e-4
-              and (com_rows(q) >= -1e-6).all() and not rooting.violations(q, 1e-6).any()
-              and (letting_go is None or swing_row(q)[0] >= -1e-6))
-        if ok:
+        if meets(q) and (letting_go is None or swing_row(q)[0] >= -1e-6):
             found += 1
             if cost(q) < best_cost:
                 best, best_cost = q, cost(q)
