@@ -1,12 +1,15 @@
-"""docs/img/hanging_staircase.png and hanging_swing.png: the hanging climber under the hand grip.
+"""docs/img/hanging_staircase.png, hanging_swing.png, hanging_mantle.png: the hanging climber under the hand grip.
 
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py [--agent two_arm]
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --swing --out docs/img/hanging_swing.png
+    MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --mantle --out docs/img/hanging_mantle.png
 
 One physics climb (``--controller hang --grip hand``, seed 0), frames side by side, one camera
 on the whole route. Default: the staircase, a frame at the start and after the grasp of every
 third hold. ``--swing``: the ``swing`` route's first swing move, a frame at the pump's start,
-at every turning point of the swing, and at the catch. Red: the COM, blue: the holds
+at every turning point of the swing, and at the catch. ``--mantle``: the ``mantle`` route's
+first move, a frame at its start, folded over the hold, turned over the top, half-way up, and
+after the grasp of the hold above. Red: the COM, blue: the holds
 held. Printed per frame: the time, the holds reached and the peak grip force and moment so far
 against the grip's limits.
 """
@@ -36,11 +39,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agent", default="two_arm")
     parser.add_argument("--swing", action="store_true", help="the swing route's first swing move")
+    parser.add_argument("--mantle", action="store_true", help="the mantle route's first move")
     parser.add_argument("--out", default="docs/img/hanging_staircase.png")
     args = parser.parse_args()
-    route = load_route("swing" if args.swing else "staircase")
-    # the camera: the whole staircase, or the swing's two holds up close
-    focus, distance, shift = (("o", "w1"), 1.15, -0.05) if args.swing else (tuple(route.holds), 1.8, 0.1)
+    route = load_route("swing" if args.swing else "mantle" if args.mantle else "staircase")
+    # the camera: the whole staircase, or the move's two holds up close
+    focus, distance, shift = (("o", "w1"), 1.15, -0.05) if args.swing else (("h0", "h1"), 1.6, 0.0) \
+        if args.mantle else (tuple(route.holds), 1.8, 0.1)
     frames: list[np.ndarray] = []
     captions: list[str] = []
     state: dict = {"shown": set(), "turns": 0, "omega": 0.0, "done": False}
@@ -54,7 +59,7 @@ def main() -> None:
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         points = np.array([route.holds[h] for h in focus])
         middle = (points.min(axis=0) + points.max(axis=0)) / 2
-        camera.lookat[:] = [middle[0] + shift, AGENT_Y, middle[1] - 0.12]
+        camera.lookat[:] = [middle[0] + shift, AGENT_Y, middle[1] - (0.3 if args.mantle else 0.12)]
         camera.distance, camera.azimuth, camera.elevation = distance, 90.0, 0.0
         renderer.update_scene(be.data, camera)
         grips = be.grips()
@@ -91,8 +96,24 @@ def main() -> None:
             render(f, f"turn {state['turns'] - 1}  ")
         state["omega"] = swing.omega or state["omega"]
 
+    def first_mantle(f) -> None:
+        if state["done"]:
+            return
+        if not getattr(f, "mantle", False):
+            if state["shown"]:  # the mantle move ended: the hand has taken the hold above
+                render(f, "grasped  ")
+                state["done"] = True
+            return
+        leg, tick = f._leg, f._tick
+        marks = {(0, 1): "hanging  ", (1, 1): "folded  ", (2, 1): "turned over  ",
+                 (2, f._path[2].ticks // 2): "standing up  "}
+        if (leg, tick) in marks and (leg, tick) not in state["shown"]:
+            state["shown"].add((leg, tick))
+            render(f, marks[leg, tick])
+
+    observer = first_swing if args.swing else first_mantle if args.mantle else every_third_hold
     summary = climb(load_agent(args.agent), route, "hang", "physics", 0, scene_options=SceneOptions(grip="hand"),
-                    observer=first_swing if args.swing else every_third_hold)
+                    observer=observer, max_ticks=1500 if args.mantle else None)
     strip = np.concatenate(frames, axis=1)
     imageio.imwrite(args.out, strip)
     for c in captions:
