@@ -116,7 +116,8 @@ class HangOptions:
     """The COM's lever arm stays within ``margin * grip_torque / W`` (1: the grip's limit; the
     holding wrists only damp, so a lever arm is held by the hold's friction alone)."""
     clearance: float = 0.05
-    """The COM stays at least this far below the pivot, m (above it the balance is unstable)."""
+    """The COM stays at least this far below the pivot, m (above it the balance is unstable; in a
+    mantle's standing pose, this far above it); a swing's reaching pose has its COM this far from it."""
     starts: int = 32
     """Most random starts of the reaching-pose search besides the current pose (it stops at the
     third pose found; a single start finds one about a quarter of the time on the staircase, so
@@ -293,17 +294,27 @@ def fold_pose(rooting: Rooting, q_from: np.ndarray, radius: float, rng: np.rando
 
 
 def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, weight: float, force: float,
-               brake: float, rng: np.random.Generator, starts: int) -> np.ndarray | None:
+               brake: float, rng: np.random.Generator, starts: int, radius: float = 0.0) -> np.ndarray | None:
     """The reaching pose ``R`` of a swing (module docstring, Swing): the least bottom-of-swing force
     ``F(q)`` of :mod:`stick_mj.reach` with vertex ``vertex`` at ``goal`` (relative to the pivot),
     ``F(R) <= force`` and, once the pivot lets go, the swing about the hold within ``force`` too
-    (its wrist braking the swing with ``brake``);
+    (its wrist braking the swing with ``brake``), the COM at least ``radius`` (m) from the pivot (a
+    compact body has the least force, but gravity's moment ``W r`` hardly steers it: with the COM 2.9
+    cm from the pivot the pump set the body turning by a radian and the hand passed its hold 1.2 cm
+    away at every turning point, never caught, measured on random wall 3);
     :func:`stick_mj.reach.minimum` from ``q_from`` (so the nearest minimum in shape comes first),
     then up to ``starts`` random poses until :data:`ENOUGH_POSES` are found; None when none is."""
     objective, gradient = swing_objective(rooting, weight)
     goal = np.asarray(goal, dtype=float)
+
+    def radius_row(q: np.ndarray) -> np.ndarray:
+        c = rooting.com(q, ORIGIN)
+        return np.array([float(c @ c) - radius * radius])
+
     constraints = ({"type": "ineq", "fun": lambda q: np.array([force - objective(q)]),
                     "jac": lambda q: -gradient(q)[None]},
+                   {"type": "ineq", "fun": radius_row,
+                    "jac": lambda q: 2.0 * (rooting.com(q, ORIGIN) @ rooting.com_jacobian(q))[None]},
                    {"type": "ineq", "fun": _letting_go_row(rooting, goal, weight, force, brake)})
     _, pose = minimum(rooting, objective, gradient, ORIGIN, goal, vertex, rng, starts, first=q_from,
                       constraints=constraints, enough=ENOUGH_POSES)
@@ -440,7 +451,7 @@ class HangingFollower(RouteFollower):
         offset_end = None
         if target is None and self.hang.swing:
             pose = swing_pose(r, vertex, goal - pivot, q_start, self.letting_go[0], self.swing_force,
-                              self.pump_torque, self.rng, self.hang.starts)
+                              self.pump_torque, self.rng, self.hang.starts, self.hang.clearance)
             if pose is not None and not self.backend.swings:
                 self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold}: it needs a swing, "
                                 f"and the {self.backend.name} body has no dynamics to pump one")

@@ -259,9 +259,14 @@ def test_a_swing_pose_reaches_the_hold_within_both_forces():
     weight, limits = body_weight(agent), default_limits(agent)
     goal = np.array([0.4, 0.0])  # stick-mj reach: a swing, not at rest (0.98 N m)
     q = swing_pose(rooting, vertex, goal, np.array([-1.9, 0.6, -1.6, 0.6]), weight, limits.force,
-                   0.8 * limits.torque, np.random.default_rng(0), 8)
+                   0.8 * limits.torque, np.random.default_rng(0), 8, radius=0.05)
     assert q is not None
     np.testing.assert_allclose(rooting.point(q, ORIGIN, vertex), goal, atol=1e-4)
+    r = float(np.hypot(*rooting.com(q, ORIGIN)))
+    assert r >= 0.05 - 1e-6  # gravity's moment steers the swing
+    # no pose reaches the hold with the COM further out than the least force's pose within the forces
+    assert swing_pose(rooting, vertex, goal, np.array([-1.9, 0.6, -1.6, 0.6]), weight, limits.force,
+                      0.8 * limits.torque, np.random.default_rng(0), 8, radius=r + 0.02) is None
     assert swing_force(rooting, q, weight) <= limits.force + 1e-6
     assert swing_force(rooting, q, weight, about=goal, brake=0.8 * limits.torque) <= limits.force + 1e-6
     assert abs(rooting.com(q, ORIGIN)[0]) * weight > limits.torque  # out of static reach indeed
