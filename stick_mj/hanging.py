@@ -553,9 +553,9 @@ class HangingFollower(RouteFollower):
         docstring, Move): ``u = W (c_x - p_x) + k_p e - k_d w``, ``e`` the angle error of the
         reference after ``dq``, ``w`` the body's rate, ``k_p = I w_n^2 + W r`` (``W r`` cancels the
         toppling of a body over its hold), ``k_d = 2 I w_n``, clipped to the pump's torque; a body
-        without dynamics is where its plan puts it."""
+        without dynamics is where its plan puts it, and a pinned hand (no moment) only damps."""
         be = self.backend
-        if not be.swings:
+        if not be.swings or not self.pump_torque:
             return dq
         r = be.rooting
         first = int(np.flatnonzero(r.first_joint)[0])
