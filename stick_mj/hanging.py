@@ -117,7 +117,7 @@ class HangOptions:
     holding wrists only damp, so a lever arm is held by the hold's friction alone)."""
     clearance: float = 0.05
     """The COM stays at least this far below the pivot, m (above it the balance is unstable; in a
-    mantle's standing pose, this far above it); a swing's reaching pose has its COM this far from it."""
+    mantle's standing pose, this far above it)."""
     starts: int = 32
     """Most random starts of the reaching-pose search besides the current pose (it stops at the
     third pose found; a single start finds one about a quarter of the time on the staircase, so
@@ -136,6 +136,11 @@ class HangOptions:
     of ``grip_force`` (the reaching pose is chosen so)."""
     swing: bool = True
     """Where no hanging pose reaches the hold, swing to it (module docstring, Swing); False: refuse."""
+    swing_radius: float = 0.1
+    """A swing's reaching pose has its COM at least this far from the pivot, m: gravity's moment
+    ``W r`` steers the swing, and with the COM 2.9 and 5 cm from the pivot the pump set a compact
+    body turning by half a radian to a radian each way while its hand passed the hold 1-2 cm away
+    at every turning point, never caught (random walls 3 and 6)."""
     swing_margin: float = 0.97
     """A swing move's forces (the pumped swing's bottom, the swing after letting go) are planned
     within this share of ``grip_force``: with ``--motor-noise 0.02`` the swing after letting go
@@ -162,6 +167,7 @@ class HangOptions:
                   "hold_frequency": 0 < self.hold_frequency < math.inf,
                   "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
                   "clearance": 0 <= self.clearance < math.inf,
+                  "swing_radius": 0 <= self.swing_radius < math.inf,
                   "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -299,9 +305,8 @@ def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarr
     ``F(q)`` of :mod:`stick_mj.reach` with vertex ``vertex`` at ``goal`` (relative to the pivot),
     ``F(R) <= force`` and, once the pivot lets go, the swing about the hold within ``force`` too
     (its wrist braking the swing with ``brake``), the COM at least ``radius`` (m) from the pivot (a
-    compact body has the least force, but gravity's moment ``W r`` hardly steers it: with the COM 2.9
-    cm from the pivot the pump set the body turning by a radian and the hand passed its hold 1.2 cm
-    away at every turning point, never caught, measured on random wall 3);
+    compact body has the least force, but gravity's moment ``W r`` hardly steers it:
+    :attr:`HangOptions.swing_radius`);
     :func:`stick_mj.reach.minimum` from ``q_from`` (so the nearest minimum in shape comes first),
     then up to ``starts`` random poses until :data:`ENOUGH_POSES` are found; None when none is."""
     objective, gradient = swing_objective(rooting, weight)
@@ -451,7 +456,7 @@ class HangingFollower(RouteFollower):
         offset_end = None
         if target is None and self.hang.swing:
             pose = swing_pose(r, vertex, goal - pivot, q_start, self.letting_go[0], self.swing_force,
-                              self.pump_torque, self.rng, self.hang.starts, self.hang.clearance)
+                              self.pump_torque, self.rng, self.hang.starts, self.hang.swing_radius)
             if pose is not None and not self.backend.swings:
                 self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold}: it needs a swing, "
                                 f"and the {self.backend.name} body has no dynamics to pump one")
