@@ -439,8 +439,7 @@ class PhysicsBackend:
         self._grabbed_at = {}
         self._fallen = False
         for effector, hold in grips.items():
-            self.scene.grab(self.model, self.data, effector, hold)
-            self._grabbed_at[effector] = self.effector_position(effector)
+            self._take(effector, hold)
         self.rooting = rooting
         self._actual = None
         # the reference on the actual pose's 2 pi branch: the qpos map may land a whole turn away
@@ -559,14 +558,22 @@ class PhysicsBackend:
                                  self._velocity, 0)
         if float(np.linalg.norm(self._velocity[3:])) >= speed or not self.reached(effector, hold):
             return []
+        self._take(effector, hold)
+        pivot = self.rooting.pivot
+        self._let_go(pivot)
+        self._catch = None
+        return [self.servo.wrist(pivot), self.servo.wrist(effector)]
+
+    def _take(self, effector: str, hold: str) -> None:
+        """``effector`` grips ``hold`` where it is now (the scene's constraint, the servo's wrist)."""
         self.scene.grab(self.model, self.data, effector, hold)
         self._grabbed_at[effector] = self.effector_position(effector)
         self.servo.grab(effector)
-        pivot = self.rooting.pivot
-        self.scene.release(self.data, pivot, self.model)
-        self.servo.release(pivot, self.data)
-        self._catch = None
-        return [self.servo.wrist(pivot), self.servo.wrist(effector)]
+
+    def _let_go(self, effector: str) -> None:
+        """``effector`` lets go of its hold (the scene's constraint and moment limit, the servo's wrist)."""
+        self.scene.release(self.data, effector, self.model)
+        self.servo.release(effector, self.data)
 
     def _physics_step(self) -> None:
         """One mj_step with the motor noise, then the grips' loads, breaks and the effort."""
@@ -576,8 +583,7 @@ class PhysicsBackend:
         mujoco.mj_step(m, d)
         for k in self.monitor.measure(d):
             effector = self.scene.effectors[k]
-            self.scene.release(d, effector, m)
-            self.servo.release(effector, d)
+            self._let_go(effector)
             if self._letting_go == effector:
                 self._letting_go = None
         force, velocity = self._actuator_force, self._actuator_velocity  # views, looked up once
@@ -593,8 +599,7 @@ class PhysicsBackend:
         self._balance += 1
         if offset * self._weight <= 0.5 * limits.torque or self._balance > self.options.balance_ticks:
             effector, self._letting_go = self._letting_go, None
-            self.scene.release(self.data, effector, self.model)
-            self.servo.release(effector, self.data)
+            self._let_go(effector)
             return np.zeros_like(self.servo.q_ref)
         return self.local_step([], float(pivot[0]))
 
@@ -704,15 +709,12 @@ class PhysicsBackend:
         the pivot and the commanded pose is converted to its rooting.
         """
         mujoco.mj_kinematics(self.model, self.data)
-        self.scene.grab(self.model, self.data, effector, hold)
-        self._grabbed_at[effector] = self.effector_position(effector)
-        self.servo.grab(effector)
+        self._take(effector, hold)
         if release is not None and self.scene.grip_limits is not None and self.options.smooth \
                 and self.options.balance_ticks and not at_once:
             self._letting_go, self._balance = release, 0  # let go once balanced (_balance_step)
         elif release is not None:
-            self.scene.release(self.data, release, self.model)
-            self.servo.release(release, self.data)
+            self._let_go(release)
         if release == self.rooting.pivot:
             new = self.rooting_at(effector)
             self.servo.switch(new, self._pose_in(new)[0])
