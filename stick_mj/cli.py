@@ -512,7 +512,8 @@ def run_reach(args: argparse.Namespace) -> int:
     print(reach.table(moves, limits))
     c = figures["counts"]
     print(f"{agent.name} on {route.name}: {c['rest']} of {len(moves)} moves at rest, {c['swing']} by a swing, "
-          f"{c['inverted']} only at rest with the COM above the hold, "
+          f"{c['mantle']} by a mantle (at rest only with the COM above the hold, folded over it to get there), "
+          f"{c['inverted']} only at rest with the COM above the hold and no fold, "
           f"{c['no']} not at all with {limits.torque:.3g} N m / {limits.force:.3g} N; "
           f"the hardest move at rest needs {figures['largest_static_moment']} N m")
     return 0

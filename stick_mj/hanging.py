@@ -63,7 +63,7 @@ swings to it in a fixed shape:
   hold at once: the hand caught at 0.2-0.8 cm/s, 13.9-14.8 N in the catch's 0.1 s.
 
 **Mantle.** Where no hanging pose and no swing reaches a hold above the pivot (``stick-mj
-reach``'s "inverted": it can be held at rest only with the COM over the pivot, a handstand on
+reach``'s "mantle": it can be held at rest only with the COM over the pivot, a handstand on
 the hold, balanced by the hold's friction), the climber mantles: it presses up over the hold as
 a climber does on a jug:
 

@@ -18,7 +18,10 @@ about the pivot until its COM hangs under it (a pin is ``grip_torque = 0``).
 **Hanging.** The same minimum over the poses whose COM is not above the pivot
 (``c_y(q) <= p_y``). A move that only an inverted pose holds (``M* <= grip_torque`` above the
 pivot, not below) is balanced on the grip's dry friction, and reaching it from a hanging pose
-takes the COM past the pivot within the lever-arm band: the verdict ``"inverted"``.
+takes the COM past the pivot within the lever-arm band: only a body folded over its hold gets
+there at rest. Its least fold ``W min_q |c(q) - p|`` (the moment the folded body can need, at any
+angle) within ``grip_torque`` is the verdict ``"mantle"`` (the hanging climber's, :mod:`stick_mj.hanging`);
+beyond it (the joint ranges keep the COM away from the hand), ``"inverted"``.
 
 **By a swing.** Else the hand can arrive at the turning point of a swing, where the body is at
 rest (the softest catch there is). A rigid body of mass ``m`` swinging about the pivot, its COM
@@ -79,6 +82,9 @@ class MoveReach:
     hanging_moment: float
     """``M*`` over the poses whose COM is not above the pivot (a hanging body), N m (``inf``: none
     reaches it). Above the pivot only the grip's dry friction holds the body up."""
+    fold_moment: float
+    """``W min_q |c(q) - p|`` over every pose: the most moment the body folded over the pivot's
+    hold needs at any angle, N m (whatever the hold to reach)."""
 
     def at_rest(self, limits: GripLimits) -> bool:
         return self.static_moment <= limits.torque
@@ -89,16 +95,22 @@ class MoveReach:
     def by_swing(self, limits: GripLimits) -> bool:
         return self.swing_force <= limits.force
 
+    def folds(self, limits: GripLimits) -> bool:
+        return self.fold_moment <= limits.torque
+
     def verdict(self, limits: GripLimits) -> str:
         """The easiest way a grip within ``limits`` can do it: ``"rest"`` (hanging, the COM not
-        above the pivot), ``"swing"``, ``"inverted"`` (at rest only with the COM above the pivot,
-        balanced on the grip's friction: reaching that pose from a hanging one needs the COM to
-        pass the pivot within the lever-arm band) or ``"no"``."""
+        above the pivot), ``"swing"``, ``"mantle"`` (at rest only with the COM above the pivot,
+        balanced on the grip's friction, and the body can fold over its hold to get there),
+        ``"inverted"`` (the same, but the body cannot fold: reaching that pose from a hanging one
+        needs the COM to pass the pivot within the lever-arm band) or ``"no"``."""
         if self.hanging(limits):
             return "rest"
         if self.by_swing(limits):
             return "swing"
-        return "inverted" if self.at_rest(limits) else "no"
+        if not self.at_rest(limits):
+            return "no"
+        return "mantle" if self.folds(limits) else "inverted"
 
 
 def swing_force(rooting: Rooting, q: np.ndarray, weight: float, about: np.ndarray | None = None,
@@ -225,11 +237,14 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
     Moves of the same geometry (hands, and target relative to pivot) are solved once."""
     weight = body_weight(agent)
     rootings: dict[str, Rooting] = {}
+    folds: dict[str, float] = {}
     solved: dict[tuple, tuple[float, float, float]] = {}
     out = []
     moves = route_moves(agent, route)
     for index, (reacher, pivot, pivot_hold, hold) in enumerate(moves):
         rooting = rootings.setdefault(pivot, Rooting(agent, pivot))
+        if pivot not in folds:  # its own generator: the other figures do not depend on it
+            folds[pivot] = weight * least_fold(rooting, np.random.default_rng([seed, 1 << 20, len(folds)]), starts)
         p = np.asarray(route.position(pivot_hold), dtype=float)
         g = np.asarray(route.position(hold), dtype=float)
         key = (reacher, pivot, *np.round(g - p, 9))
@@ -238,10 +253,36 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
             rng = np.random.default_rng([seed, len(solved)])
             solved[key] = _least_load(rooting, rooting.effector_vertex[reacher], g - p, weight, rng, starts)
         moment, force, hanging = solved[key]
-        out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force, hanging))
+        out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force, hanging,
+                             folds[pivot]))
         if progress is not None:
             progress(index + 1, len(moves))
     return out
+
+
+def least_fold(rooting: Rooting, rng: np.random.Generator, starts: int) -> float:
+    """``min_q |c(q)|``: how close the body can bring its COM to the pivot, joint ranges respected
+    (SLSQP from ``starts`` seeded random poses and the zero pose), m."""
+    from scipy.optimize import minimize
+
+    lo, hi, bounds = search_box(rooting)
+    origin = np.zeros(2)
+
+    def distance2(q: np.ndarray) -> float:
+        c = rooting.com(q, origin)
+        return float(c @ c)
+
+    def distance2_gradient(q: np.ndarray) -> np.ndarray:
+        return 2.0 * rooting.com(q, origin) @ rooting.com_jacobian(q)
+
+    best = math.inf
+    for k in range(starts + 1):
+        q0 = rooting.clamp(np.zeros(rooting.n)) if k == 0 else rng.uniform(lo, hi)
+        q = minimize(distance2, q0, jac=distance2_gradient, method="SLSQP", bounds=bounds,
+                     options={"maxiter": 200, "ftol": 1e-14}).x
+        if not rooting.violations(q, 1e-6).any():
+            best = min(best, distance2(q))
+    return math.sqrt(best)
 
 
 def _least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, rng: np.random.Generator,
@@ -281,9 +322,9 @@ def report(moves: list[MoveReach], limits: GripLimits) -> dict:
     """JSON-ready figures: every move with its verdict under ``limits``, and the counts."""
     rows = [{**asdict(m), "verdict": m.verdict(limits)} for m in moves]
     for row in rows:  # JSON has no infinity: a move no pose reaches is null
-        for name in ("static_moment", "swing_force", "hanging_moment"):
+        for name in ("static_moment", "swing_force", "hanging_moment", "fold_moment"):
             row[name] = round(row[name], 6) if math.isfinite(row[name]) else None
-    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("rest", "swing", "inverted", "no")}
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("rest", "swing", "mantle", "inverted", "no")}
     finite = [m.static_moment for m in moves if math.isfinite(m.static_moment)]
     return {"grip_torque": limits.torque, "grip_force": limits.force, "moves": rows, "counts": counts,
             "largest_static_moment": round(max(finite), 6) if finite else None}

@@ -118,7 +118,7 @@ def test_a_leg_keeps_its_turn_where_the_com_is_too_close_to_the_pivot_to_point_a
 
 @pytest.mark.slow
 def test_a_mantle_stands_over_the_hold_and_reaches_the_one_above_within_the_grip_limits():
-    """two_arm on the ``mantle`` route's first move (0.38 m up: stick-mj reach says "inverted"):
+    """two_arm on the ``mantle`` route's first move (0.38 m up: stick-mj reach says "mantle"):
     it folds over its hold, turns over the top and stands on it, the COM over the hand, reaches
     the hold above and takes it; no grip force or moment passes its limit, nothing breaks or
     falls. chain4 cannot fold (its joint ranges) and refuses the move, naming the mantle."""

@@ -21,7 +21,7 @@ from stick_mj.grips import GRAVITY, GripLimits, body_weight, default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.physics import PhysicsBackend
 from stick_mj.planner import make_controller
-from stick_mj.reach import analyse, route_moves, swing_force
+from stick_mj.reach import analyse, least_fold, route_moves, swing_force
 from stick_mj.routes import load_route, route_from_dict
 from stick_mj.scene import SceneOptions, build_scene
 
@@ -113,17 +113,36 @@ def test_verdicts_on_a_long_horizontal_reach_and_a_short_one():
     assert analyse(agent, ROUTE, seed=0, starts=6) == moves  # seeded: the same figures
 
 
-def test_a_reach_up_past_the_pivot_is_only_at_rest_inverted():
+def test_a_reach_up_past_the_pivot_is_a_mantle_for_a_body_that_folds_and_else_inverted():
     """0.37 m up and to the side of a two_arm hand (a random wall's first move): every pose that
     reaches it has the COM above the pivot, holdable only balanced on the grip's friction (no
-    hanging pose, no swing: a swing's turning point is below the pivot's height)."""
-    agent = two_arm()
+    hanging pose, no swing: a swing's turning point is below the pivot's height). two_arm folds
+    its COM onto its hand (elbows to pi), so it can mantle there; chain4's joint ranges keep its
+    COM 10.5 cm from its hand: at rest only, inverted, and no way up to it."""
     route = route_from_dict({"name": "up", "holds": {"s": [0.0, 0.0], "up": [0.21, 0.31]},
                              "start": {"left_hand": "s"}, "sequence": ["up"]})
+    agent = two_arm()
     (move,) = [m for m in analyse(agent, route, seed=0, starts=6) if m.distance > 0]
     limits = default_limits(agent)
     assert move.static_moment <= limits.torque and move.hanging_moment == math.inf
-    assert move.swing_force == math.inf and move.verdict(limits) == "inverted"
+    assert move.swing_force == math.inf and move.fold_moment <= 1e-3 and move.verdict(limits) == "mantle"
+    chain = chain4()
+    (move,) = [m for m in analyse(chain, route, seed=0, starts=6) if m.distance > 0]
+    limits = default_limits(chain)
+    assert move.fold_moment == pytest.approx(body_weight(chain) * 0.1047, rel=0.01)
+    assert move.verdict(limits) in ("inverted", "no") and move.verdict(limits) != "mantle"
+
+
+def test_the_least_fold_is_the_hanging_climbers_fold():
+    """``least_fold``: two_arm brings its COM onto its hand, chain4 no nearer than 10.5 cm; the
+    climber's ``fold_pose`` finds a fold within 1 cm exactly where the least fold is that close."""
+    from stick_mj.hanging import fold_pose
+    for agent, nearest in ((two_arm(), 0.0), (chain4(), 0.1047)):
+        rooting = Rooting(agent, "left_hand")
+        fold = least_fold(rooting, np.random.default_rng(0), 8)
+        assert fold == pytest.approx(nearest, abs=1e-3)
+        q = fold_pose(rooting, np.zeros(rooting.n), 0.01, np.random.default_rng(0), 8)
+        assert (q is not None) == (fold <= 0.01)
 
 
 @pytest.mark.slow
