@@ -466,7 +466,8 @@ class HangingFollower(RouteFollower):
                 weight = self.letting_go[0]
                 self.swing = Swing(pose, angle, radius, weight * radius * (1.0 - math.cos(angle)))
                 target, offset_end = balanced(r, pose), 0.0  # R's shape, hanging still: then the pump
-        if target is None and self.hang.mantle and goal[1] > pivot[1]:  # a mantle reaches above the hold
+        # a mantle reaches above the hold, and a grip that holds no moment cannot stand a body over it
+        if target is None and self.hang.mantle and goal[1] > pivot[1] and self.band > 0:
             legs = self._mantle_legs(q_start, vertex, goal - pivot)
             if legs is not None:
                 self._path, self._leg, self._tick, self.mantle = legs, 0, 0, True
@@ -618,7 +619,19 @@ class HangingFollower(RouteFollower):
         jacobian = r.jacobian(q_actual, r.effector_vertex[self.reacher])[:, shape]
         dq = np.zeros_like(q_ref)
         limit = self.hang.rate * self.backend.agent.control_dt
-        dq[shape] = np.clip(self.hang.approach_gain * np.linalg.lstsq(jacobian, error, rcond=None)[0], -limit, limit)
+        step = np.clip(self.hang.approach_gain * np.linalg.lstsq(jacobian, error, rcond=None)[0], -limit, limit)
+        dq[shape] = step
+        blocked = ((q_ref + dq > r.hi) & (dq > 0)) | ((q_ref + dq < r.lo) & (dq < 0))
+        if blocked.any():
+            # a joint at its range that the step pushes further stays where it is; the others, the
+            # other chains' turns relative to the pivot's chain included, make up for it (the
+            # clamped step left the hand 2.7-3.4 cm off at 5 N m, held at the planned angle by the
+            # wrist, and the move timed out)
+            free = ~blocked
+            free[int(np.flatnonzero(r.first_joint)[0])] = False
+            full = r.jacobian(q_actual, r.effector_vertex[self.reacher])[:, free]
+            dq = np.zeros_like(q_ref)
+            dq[free] = np.clip(self.hang.approach_gain * np.linalg.lstsq(full, error, rcond=None)[0], -limit, limit)
         return dq
 
     def _reached(self) -> bool:
