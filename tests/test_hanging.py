@@ -346,3 +346,27 @@ def test_the_wrist_torque_turns_a_hanging_body_counterclockwise_with_that_force(
     from stick_mj.backends import KinematicBackend
     with pytest.raises(PlannerError, match="no dynamics"):
         KinematicBackend(agent, load_route("staircase")).wrist_torque(0.3)
+
+
+@pytest.mark.slow
+def test_the_last_centimetres_go_round_a_joint_at_its_range():
+    """two_arm's first move on the standard route (0.1 m straight up) at ``grip_torque`` 5 N m:
+    the path ends with the reaching arm's elbow at its range, the wrist holding the planned angle;
+    the approach moves the other joints (the chains' relative turn included) and the hand takes
+    its hold (the clamped step left it 2.7 cm off, and the move timed out)."""
+    summary = climb(two_arm(), load_route("standard"), "hang",
+                    scene_options=SceneOptions(grip="hand", grip_torque=5.0), max_ticks=600)
+    assert summary["holds_reached"] >= 1, summary.get("reason")
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
+
+
+@pytest.mark.slow
+def test_a_grip_without_moment_refuses_a_mantle():
+    """At ``grip_torque = 0`` (a pin's moment) nothing can stand over a hold: the standard route's
+    ``o -> left1`` (a mantle at the default grip) is refused with its reason, nothing breaks or
+    falls (mantling there, the body fell off its hold)."""
+    summary = climb(two_arm(), load_route("standard"), "hang", scene_options=SceneOptions(grip="hand", grip_torque=0.0),
+                    max_ticks=2000, controller_overrides={"starts": 4})
+    assert summary["holds_reached"] == 1
+    assert summary["reason"].startswith("stuck: no hanging pose puts left_hand on hold left1")
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
