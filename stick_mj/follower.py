@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from stick_mj import interrupt
 from stick_mj.backends import Backend
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.neck_goals import NeckGoal, default_neck_goal
@@ -242,6 +243,7 @@ class RouteFollower:
         wall = time.perf_counter()
         try:
             while True:
+                interrupt.check()  # a signal whose own exception was swallowed still stops the climb
                 if not self.queue:
                     rec.reached_finish = True
                     break

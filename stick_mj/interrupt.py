@@ -42,6 +42,15 @@ def _handler(signum: int, frame) -> None:
         raise Interrupted(signum)
 
 
+def check() -> None:
+    """Raise :class:`Interrupted` if a signal has arrived (outside :func:`deferred` blocks): for
+    a work loop to call at each step. The handler's own raise can be lost: landing in a callback
+    whose exceptions Python ignores (a weakref callback of the import system, "Exception ignored
+    in ... _get_module_lock"), it was swallowed and a climb ran on after its SIGINT."""
+    if _received and not _depth[0]:
+        raise Interrupted(_received[0])
+
+
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
     """Within the block a first SIGINT or SIGTERM waits; it is raised as :class:`Interrupted`

@@ -163,3 +163,19 @@ def test_a_signal_while_the_temporary_file_is_made_leaves_no_file(tmp_path, monk
     with interrupt.handled(), pytest.raises(interrupt.Interrupted):
         write_text(tmp_path / "out.txt", "never written")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_signal_whose_exception_was_swallowed_still_stops_a_climb():
+    """The handler's raise can land where Python ignores exceptions (a weakref callback of the
+    import system): the signal is on record and the climb's next tick raises it."""
+    from stick_mj import interrupt
+    from stick_mj.agents import chain4
+    from stick_mj.climb import climb
+    from stick_mj.routes import load_route
+
+    with interrupt.handled():
+        interrupt._received.append(signal.SIGINT)  # as if its raise had been swallowed
+        with pytest.raises(KeyboardInterrupt):
+            climb(chain4(), load_route("short"), backend="kinematic", max_ticks=50)
+    with interrupt.handled():  # a new run starts with no signal on record
+        assert climb(chain4(), load_route("short"), backend="kinematic", max_ticks=5)["ticks"] == 5
