@@ -97,7 +97,7 @@ from stick_mj.follower import FollowOptions, RouteFollower
 from stick_mj.grips import body_weight, default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.planner import make_controller
-from stick_mj.reach import minimum, search_box, swing_force, swing_objective
+from stick_mj.reach import com_distance2, minimum, search_box, swing_force, swing_objective
 from stick_mj.routes import Route
 from stick_mj.rules import wrap
 
@@ -279,12 +279,12 @@ def fold_pose(rooting: Rooting, q_from: np.ndarray, radius: float, rng: np.rando
         d = (q - q_from)[shape]
         return float(d @ d)
 
-    def fold_row(q: np.ndarray) -> np.ndarray:
-        c = rooting.com(q, ORIGIN)
-        return np.array([radius * radius - float(c @ c)])
+    distance2, distance2_gradient = com_distance2(rooting)
 
-    constraints = [{"type": "ineq", "fun": fold_row,
-                    "jac": lambda q: -2.0 * (rooting.com(q, ORIGIN) @ rooting.com_jacobian(q))[None]}]
+    def fold_row(q: np.ndarray) -> np.ndarray:
+        return np.array([radius * radius - distance2(q)])
+
+    constraints = [{"type": "ineq", "fun": fold_row, "jac": lambda q: -distance2_gradient(q)[None]}]
     best, best_cost, found = None, math.inf, 0
     for k in range(starts + 1):
         q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
@@ -312,14 +312,11 @@ def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarr
     objective, gradient = swing_objective(rooting, weight)
     goal = np.asarray(goal, dtype=float)
 
-    def radius_row(q: np.ndarray) -> np.ndarray:
-        c = rooting.com(q, ORIGIN)
-        return np.array([float(c @ c) - radius * radius])
-
+    distance2, distance2_gradient = com_distance2(rooting)
     constraints = ({"type": "ineq", "fun": lambda q: np.array([force - objective(q)]),
                     "jac": lambda q: -gradient(q)[None]},
-                   {"type": "ineq", "fun": radius_row,
-                    "jac": lambda q: 2.0 * (rooting.com(q, ORIGIN) @ rooting.com_jacobian(q))[None]},
+                   {"type": "ineq", "fun": lambda q: np.array([distance2(q) - radius * radius]),
+                    "jac": lambda q: distance2_gradient(q)[None]},
                    {"type": "ineq", "fun": _letting_go_row(rooting, goal, weight, force, brake)})
     _, pose = minimum(rooting, objective, gradient, ORIGIN, goal, vertex, rng, starts, first=q_from,
                       constraints=constraints, enough=ENOUGH_POSES)
@@ -616,7 +613,8 @@ class HangingFollower(RouteFollower):
         shape = ~r.first_joint
         q_actual = self.backend.actual_pose()[0]
         error = self.targets[0][1] - self.backend.effector_position(self.reacher)
-        jacobian = r.jacobian(q_actual, r.effector_vertex[self.reacher])[:, shape]
+        full = r.jacobian(q_actual, r.effector_vertex[self.reacher])
+        jacobian = full[:, shape]
         dq = np.zeros_like(q_ref)
         limit = self.hang.rate * self.backend.agent.control_dt
         step = np.clip(self.hang.approach_gain * np.linalg.lstsq(jacobian, error, rcond=None)[0], -limit, limit)
@@ -629,9 +627,9 @@ class HangingFollower(RouteFollower):
             # wrist, and the move timed out)
             free = ~blocked
             free[int(np.flatnonzero(r.first_joint)[0])] = False
-            full = r.jacobian(q_actual, r.effector_vertex[self.reacher])[:, free]
             dq = np.zeros_like(q_ref)
-            dq[free] = np.clip(self.hang.approach_gain * np.linalg.lstsq(full, error, rcond=None)[0], -limit, limit)
+            dq[free] = np.clip(self.hang.approach_gain * np.linalg.lstsq(full[:, free], error, rcond=None)[0],
+                               -limit, limit)
         return dq
 
     def _reached(self) -> bool:

@@ -260,12 +260,9 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
     return out
 
 
-def least_fold(rooting: Rooting, rng: np.random.Generator, starts: int) -> float:
-    """``min_q |c(q)|``: how close the body can bring its COM to the pivot, joint ranges respected
-    (SLSQP from ``starts`` seeded random poses and the zero pose), m."""
-    from scipy.optimize import minimize
-
-    lo, hi, bounds = search_box(rooting)
+def com_distance2(rooting: Rooting):
+    """``(|c(q)|^2, its gradient)``: the squared distance of the COM from the pivot, as an
+    optimiser's objective or constraint row and its Jacobian."""
     origin = np.zeros(2)
 
     def distance2(q: np.ndarray) -> float:
@@ -274,6 +271,17 @@ def least_fold(rooting: Rooting, rng: np.random.Generator, starts: int) -> float
 
     def distance2_gradient(q: np.ndarray) -> np.ndarray:
         return 2.0 * rooting.com(q, origin) @ rooting.com_jacobian(q)
+
+    return distance2, distance2_gradient
+
+
+def least_fold(rooting: Rooting, rng: np.random.Generator, starts: int) -> float:
+    """``min_q |c(q)|``: how close the body can bring its COM to the pivot, joint ranges respected
+    (SLSQP from ``starts`` seeded random poses and the zero pose), m."""
+    from scipy.optimize import minimize
+
+    lo, hi, bounds = search_box(rooting)
+    distance2, distance2_gradient = com_distance2(rooting)
 
     best = math.inf
     for k in range(starts + 1):
