@@ -40,11 +40,11 @@ def add_grip_options(p: argparse.ArgumentParser, noise: bool = True) -> None:
     """The grip model's flags (docs/physics.md, Grips); None = the agent's human-derived default."""
     p.add_argument("--grip", default="weld", choices=["weld", "pin", "hand"],
                    help="how a hand holds a hold: weld (any force and moment), pin (force, no moment), "
-                        "hand (force up to --grip-force, moment up to --grip-torque) (default: weld)")
+                        "hand (force up to --grip-force, moment up to --grip-torque)")
     add_grip_limit_options(p)
     if noise:
         p.add_argument("--motor-noise", type=io.float_flag(0.0, 1e3), default=0.0,
-                       help="std of a Gaussian torque on every actuated joint, N m, seeded (default: 0)")
+                       help="std of a Gaussian torque on every actuated joint, N m, seeded")
 
 
 def add_grip_limit_options(p: argparse.ArgumentParser) -> None:
