@@ -554,8 +554,16 @@ class PhysicsBackend:
         """The catch of :meth:`catch` at this physics step, if the hand is there and slow enough:
         the (actuator, qpos address) of the two wrists whose grips changed ([] if no catch)."""
         effector, hold, speed = self._catch
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.scene.node_site[effector],
-                                 self._velocity, 0)
+        m, d = self.model, self.data
+        if not self.reached(effector, hold):  # (mj_step left the positions of the step before: a pre-filter)
+            return []
+        # the hand's speed now: mj_step's velocities are those of the state before the step, and near
+        # the turning point the hand's speed changes by ~1 cm/s per step (a catch judged 0.6 cm/s on
+        # them was 1.1 cm/s and put 25.7 N on a 24.3 N hold for a step)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.scene.node_site[effector], self._velocity, 0)
         if float(np.linalg.norm(self._velocity[3:])) >= speed or not self.reached(effector, hold):
             return []
         self._take(effector, hold)

@@ -12,6 +12,7 @@ from stick_mj.agents import chain4, two_arm
 from stick_mj.exceptions import PlannerError
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
 from stick_mj.routes import route_from_dict
+from stick_mj.scene import SceneOptions
 
 ROUTE = route_from_dict({
     "name": "two-holds",
@@ -149,3 +150,24 @@ def test_a_climb_starting_on_the_non_root_hand_tracks_its_reference(make):
     summary = climb(make(), route, controller="nprs-gd", backend="physics", seed=0)
     assert summary["reached_finish"] and summary["falls"] == 0
     assert summary["max_tracking_error_rad"] < 0.5
+
+
+@pytest.mark.parametrize("speed, catches", [(0.02, False), (0.005, True)])
+def test_a_catch_is_judged_on_the_hands_speed_now(speed, catches):
+    """:meth:`PhysicsBackend.catch` grabs only a hand slower than its speed *now*: the velocities
+    mj_step leaves are those of the state before the step (here: at rest, stale), and a catch judged
+    on them put 25.7 N on a 24.3 N hold (random wall 6)."""
+    agent = two_arm()
+    at = backend(agent).effector_position("right_hand")
+    route = route_from_dict({"name": "catch", "holds": {"start": [0.0, -0.1], "c": [float(at[0]), float(at[1])]},
+                             "start": {"left_hand": "start"}, "sequence": ["c"]})
+    be = PhysicsBackend(agent, route, SceneOptions(grip="hand"))
+    be.reset("left_hand", HANG["two_arm"], {"left_hand": "start"})
+    m, d = be.model, be.data
+    jacobian = np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jacobian, None, be.scene.node_site["right_hand"])
+    along = np.array([1.0, 0.0, 0.0])  # the hand moving across the hold at `speed`
+    d.qvel[:] = np.linalg.lstsq(jacobian, speed * along, rcond=None)[0]  # d.cvel still says at rest
+    be.catch("right_hand", "c", 0.01)
+    assert bool(be._caught()) is catches
+    assert (be.grips().get("right_hand") == "c") is catches
