@@ -199,7 +199,23 @@ class Rooting:
     def link_vectors(self, q: np.ndarray) -> np.ndarray:
         """Link vectors ``e_l``, ``(..., n, 2)``."""
         theta = self.link_angles(q)
-        return np.stack([np.cos(theta), np.sin(theta)], axis=-1) * self.lengths[:, None]
+        out = np.empty(theta.shape + (2,), dtype=np.result_type(theta, self.lengths))
+        np.multiply(np.cos(theta), self.lengths, out=out[..., 0])
+        np.multiply(np.sin(theta), self.lengths, out=out[..., 1])
+        return out
+
+    def _single(self, q: np.ndarray) -> bool:
+        """Whether :meth:`_row_point` gives the batched path's exact floats for ``q``: one float64
+        pose (in float32, einsum sums in another order)."""
+        return self.dtype == np.float64 and isinstance(q, np.ndarray) and q.ndim == 1 and q.dtype == np.float64
+
+    def _row_point(self, row: np.ndarray, q: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+        """``pivot + sum_l row_l e_l`` for one pose: the link vectors' components as two dot
+        products (the same sums, in the same order, as the batched einsum; a fifth of its time,
+        and the pose searches of the hanging climber call this ~10^5 times a move)."""
+        theta = q @ self.C.T
+        return np.asarray(pivot, dtype=self.dtype) + np.array(
+            [row @ (np.cos(theta) * self.lengths), row @ (np.sin(theta) * self.lengths)])
 
     def vertices(self, q: np.ndarray, pivot: np.ndarray) -> np.ndarray:
         """Every vertex position, ``(..., n_vertices, 2)``; vertex 0 is the pivot."""
@@ -207,10 +223,14 @@ class Rooting:
 
     def point(self, q: np.ndarray, pivot: np.ndarray, vertex: int) -> np.ndarray:
         """One vertex position, ``(..., 2)``."""
+        if self._single(q):
+            return self._row_point(self.P[vertex], q, pivot)
         return np.asarray(pivot, dtype=self.dtype) + np.einsum("l,...ld->...d", self.P[vertex], self.link_vectors(q))
 
     def com(self, q: np.ndarray, pivot: np.ndarray) -> np.ndarray:
         """Whole-body centre of mass, ``(..., 2)``."""
+        if self._single(q):
+            return self._row_point(self.com_weights, q, pivot)
         return np.asarray(pivot, dtype=self.dtype) + np.einsum(
             "l,...ld->...d", self.com_weights, self.link_vectors(q)
         )
@@ -230,7 +250,9 @@ class Rooting:
 
     def _jacobian(self, weights: np.ndarray, q: np.ndarray) -> np.ndarray:
         theta = self.link_angles(q)
-        perp = np.stack([-np.sin(theta), np.cos(theta)], axis=-2) * self.lengths  # (..., 2, n)
+        perp = np.empty(theta.shape[:-1] + (2, theta.shape[-1]), dtype=np.result_type(theta, self.lengths))
+        np.multiply(-np.sin(theta), self.lengths, out=perp[..., 0, :])
+        np.multiply(np.cos(theta), self.lengths, out=perp[..., 1, :])  # (..., 2, n)
         return (perp * weights) @ self.C  # (..., 2, n): sum_l w_l perp_l C_lj
 
     def jacobian(self, q: np.ndarray, vertex: int) -> np.ndarray:

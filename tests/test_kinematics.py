@@ -132,3 +132,24 @@ def test_float32_option():
     np.testing.assert_allclose(v32, r64.vertices(q, np.zeros(2)), atol=1e-5)
     ex, ey, X, Y = r32.row_fk(q.astype(np.float32), r32.P)
     assert X.dtype == np.float32
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(1, 6),
+    q=st.lists(st.floats(-4, 4), min_size=6, max_size=6),
+    px=st.floats(-2, 2),
+    py=st.floats(-2, 2),
+)
+def test_one_pose_and_a_batch_give_the_same_floats(n, q, px, py):
+    """The single-pose fast path of ``com`` / ``point`` (the hanging climber's pose searches call
+    it ~10^5 times a move) sums in the batched einsum's order: bitwise the same results, so a
+    climb does not depend on which path a caller took."""
+    for agent in (chain_n(n), two_arm()):
+        r = Rooting(agent, agent.effectors[-1])
+        q0, pivot = np.array(q[: r.n]), np.array([px, py])
+        assert np.array_equal(r.com(q0, pivot), r.com(q0[None], pivot)[0])
+        for vertex in range(len(r.P)):
+            assert np.array_equal(r.point(q0, pivot, vertex), r.point(q0[None], pivot, vertex)[0])
+            assert np.array_equal(r.jacobian(q0, vertex), r.jacobian(q0[None], vertex)[0])
+        assert np.array_equal(r.link_vectors(q0), r.link_vectors(q0[None])[0])
