@@ -21,9 +21,10 @@ This climber plans on the *hanging manifold* instead:
   pose, so the servo never fights gravity for the absolute angle and the body never swings
   (the servo limits only the shape's acceleration, :meth:`~stick_mj.physics.Servo.move`).
   The pivot's wrist holds the body at the reference's angle
-  (:meth:`HangingFollower._hold_angle`): ``u = W (c_x - p_x) + k_p e - k_d w`` (gravity's moment
-  about the pivot, then a PD law on the angle error ``e`` and the body's rate ``w``, ``k_p = I
-  w_n^2 + W r``, ``k_d = 2 I w_n``), clipped to ``pump_share * grip_torque``. Left to gravity
+  (:meth:`HangingFollower._hold_angle`): ``u = W (c_x - p_x) + k_p e + k_d (w_ref - w)``
+  (gravity's moment about the pivot, then a PD law on the angle error ``e`` and the rate error,
+  ``w_ref`` the reference's turn rate, ``w`` the body's, ``k_p = I w_n^2 + W r``, ``k_d = 2 I
+  w_n``; ``w_ref = 0`` where the leg keeps its turn, below), clipped to ``pump_share * grip_torque``. Left to gravity
   against a damping wrist, the body turned up to 0.8 rad behind a reference whose balanced angle
   turned fast (the COM a few centimetres from the pivot), and the grasp then kicked the hold
   with 24.8 N, over ``grip_force``; held, 20.5 N. Where a leg's COM comes within two bands of
@@ -343,6 +344,11 @@ class Leg:
     balance: str | None
     balance_span: tuple[float, float] = (0.0, 1.0)
 
+    def frozen(self, s: float) -> bool:
+        """Whether the pose at ``s`` keeps the turn of its balance span's end (the COM too close to
+        the pivot for the balanced angle to mean anything: any angle holds there)."""
+        return self.balance is not None and not self.balance_span[0] <= s <= self.balance_span[1]
+
     def shape(self, s: float) -> np.ndarray:
         """The unturned pose at ``s`` in [0, 1] along the leg."""
         return self.q_from + s * (self.q_to - self.q_from)
@@ -549,12 +555,14 @@ class HangingFollower(RouteFollower):
             self.swing.pumping = True
             return self._pump(q_ref)
         self._tick += 1
-        return self._hold_angle(towards(r, leg.pose(r, min_jerk(self._tick / leg.ticks)), q_ref), q_ref)
+        at = min_jerk(self._tick / leg.ticks)
+        return self._hold_angle(towards(r, leg.pose(r, at), q_ref), q_ref, follow=not leg.frozen(at))
 
-    def _hold_angle(self, dq: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+    def _hold_angle(self, dq: np.ndarray, q_ref: np.ndarray, follow: bool = False) -> np.ndarray:
         """``dq``, and the pivot's wrist holds the body at the reference's angle for the tick (module
-        docstring, Move): ``u = W (c_x - p_x) + k_p e - k_d w``, ``e`` the angle error of the
-        reference after ``dq``, ``w`` the body's rate, ``k_p = I w_n^2 + W r`` (``W r`` cancels the
+        docstring, Move): ``u = W (c_x - p_x) + k_p e + k_d (w_ref - w)``, ``e`` the angle error of
+        the reference after ``dq``, ``w`` the body's rate, ``w_ref`` the reference's (``follow``;
+        else 0), ``k_p = I w_n^2 + W r`` (``W r`` cancels the
         toppling of a body over its hold), ``k_d = 2 I w_n``, clipped to the pump's torque; a body
         without dynamics is where its plan puts it, and a pinned hand (no moment) only damps."""
         be = self.backend
@@ -573,7 +581,13 @@ class HangingFollower(RouteFollower):
         w_n = self.hang.hold_frequency
         gain = inertia * w_n * w_n + weight * float(np.hypot(*(com - pivot)))
         error = wrap(float(q_ref[first] + dq[first]) - angle)
-        torque = weight * float(com[0] - pivot[0]) + gain * error - 2.0 * inertia * w_n * rate
+        # ``follow``: the damping acts on the rate's error, as the reference turns: damping the body's
+        # own rate lagged a reference turning at w_ref by 2 w_ref / w_n (1.5 cm of lever arm standing
+        # up at 0.3 rad/s under a 0.25 N m grip, and it toppled). Not where the leg keeps its turn:
+        # the reference turns there with the shape's interpolation (2.5 rad/s through the fold),
+        # and a body spun up to follow it overshot by 0.5 rad where the balance took over again
+        rate_error = (float(dq[first]) / be.agent.control_dt if follow else 0.0) - rate
+        torque = weight * float(com[0] - pivot[0]) + gain * error + 2.0 * inertia * w_n * rate_error
         be.wrist_torque(float(np.clip(torque, -self.pump_torque, self.pump_torque)))
         return dq
 

@@ -370,3 +370,26 @@ def test_a_grip_without_moment_refuses_a_mantle():
     assert summary["holds_reached"] == 1
     assert summary["reason"].startswith("stuck: no hanging pose puts left_hand on hold left1")
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
+
+
+@pytest.mark.slow
+def test_a_small_grip_moment_stands_a_mantle_without_toppling():
+    """At ``grip_torque = 0.25`` N m the wrist can correct a lever arm of 1.2 cm. Standing up over
+    ``left1`` (the standard route's mantle), a wrist that damped the body's own rate let it lag the
+    turning reference by 1.5 cm, then 6.7 cm: it toppled and fell. Damping the rate's error, the
+    lever arm stays within the correctable band and the hand takes ``left1``."""
+    lever = []
+
+    def observe(follower):
+        be = follower.backend
+        if follower.mantle and follower._leg == 2 and len(be.grips()) == 1:
+            lever.append(abs(float(be.com()[0] - be.effector_position(be.rooting.pivot)[0])))
+
+    route = route_from_dict({"name": "test", "holds": {"start": [0.0, -0.1], "o": [0.0, 0.0],
+                                                       "left1": [-0.190983, 0.587785]},
+                             "start": {"left_hand": "start"}, "sequence": ["o", "left1"]})
+    summary = climb(two_arm(), route, "hang", scene_options=SceneOptions(grip="hand", grip_torque=0.25),
+                    max_ticks=3000, observer=observe)
+    assert summary["reached_finish"], summary.get("reason")
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
+    assert lever and max(lever) < 0.8 * 0.25 / body_weight(two_arm())
