@@ -29,7 +29,10 @@ This climber plans on the *hanging manifold* instead:
   turned fast (the COM a few centimetres from the pivot), and the grasp then kicked the hold
   with 24.8 N, over ``grip_force``; held, 20.5 N. Where a leg's COM comes within two bands of
   the pivot, the balanced angle is ill-conditioned (where the COM points turns fast with the
-  shape): the pose keeps the turn it had there (:class:`Leg`), any angle holding a COM that close.
+  shape): the pose keeps the turn it had there (:class:`Leg`), any angle holding a COM that close,
+  and meets the balanced angle at the span's edge with its rate. A leg lasts long enough for its
+  turn's acceleration to need at most ``turn_share * grip_torque`` at the wrist
+  (:meth:`HangingFollower._turn_ticks`).
 - **Arrive.** Where the hold's friction left the body at another angle and the hand short of
   its hold, the shape closes the gap (:meth:`HangingFollower._approach`); the hand grasps
   only once slower than ``grab_speed``.
@@ -154,6 +157,9 @@ class HangOptions:
     mantle: bool = True
     """Where neither a hanging pose nor a swing reaches the hold, mantle to it (module docstring,
     Mantle); False: refuse."""
+    turn_share: float = 0.25
+    """A leg's turn is timed so its acceleration needs at most this share of ``grip_torque`` at the
+    wrist (the rest: gravity's moment within the lever-arm band, 0.3, and the feedback)."""
     hold_frequency: float = 8.0
     """The natural frequency of the wrist's hold on the body's angle in a mantle, rad/s."""
 
@@ -165,7 +171,7 @@ class HangOptions:
                   "approach_gain": 0 < self.approach_gain <= 1,
                   "pump_share": 0 < self.pump_share <= 1, "pump_band": 0 < self.pump_band < math.inf,
                   "swing": isinstance(self.swing, bool), "mantle": isinstance(self.mantle, bool),
-                  "hold_frequency": 0 < self.hold_frequency < math.inf,
+                  "hold_frequency": 0 < self.hold_frequency < math.inf, "turn_share": 0 < self.turn_share <= 1,
                   "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
                   "clearance": 0 <= self.clearance < math.inf,
                   "swing_radius": 0 <= self.swing_radius < math.inf,
@@ -331,10 +337,11 @@ class Leg:
     or stand over it (``"above"``) with the lever arm from ``offset_from`` to ``offset_to``, or
     (``None``) turned as planned: the folded body's turn over the top.
 
-    ``balance_span``: outside it the pose keeps the turn of the span's end, rigidly. Near the fold
-    the COM is a centimetre from the pivot, and where it points turns fast with the shape: the
-    balanced angle would spin the body (by 2.5 rad in a few ticks, measured), while any angle
-    holds a COM that close."""
+    ``balance_span``: outside it the body's angle goes from the turn of the span's end, kept
+    rigidly, at the leg's end to the balanced angle at the span's edge on a cubic that meets it
+    with its rate. Near the fold the COM is a centimetre from the pivot, and where it points
+    turns fast with the shape: the balanced angle would spin the body (by 2.5 rad in a few ticks,
+    measured), while any angle holds a COM that close."""
 
     q_from: np.ndarray
     q_to: np.ndarray
@@ -363,9 +370,29 @@ class Leg:
         offset = self.offset_from + at * (self.offset_to - self.offset_from)
         if at == s:
             return balanced(rooting, shape, offset, above)
-        there = self.shape(at)
+        # outside the span the body's angle goes from the leg's end to the span's edge on a cubic
+        # that meets the balanced angle there with its rate: a rigid turn kept from the edge (the
+        # shape's turn carried on at the interpolation's rate) stopped or started it there at once,
+        # an acceleration a perfect tracker needs 0.9 N m of grip moment for (stick-mj check)
         first = rooting.first_joint
-        return shape + float((balanced(rooting, there, offset, above) - there)[first][0]) * first
+        k = int(np.flatnonzero(first)[0])
+        lo, hi = self.balance_span
+        end = 0.0 if s < lo else 1.0
+        inward = min(1e-3, 0.5 * (hi - lo)) * (1.0 if s < lo else -1.0)
+
+        def angle(x: float) -> float:  # the balanced angle at x in the span
+            there = self.shape(x)
+            return float(balanced(rooting, there, self.offset_from + x * (self.offset_to - self.offset_from),
+                                  above)[k])
+
+        edge = angle(at)
+        rate = (angle(at + inward) - edge) / inward if inward else 0.0
+        start = float(self.shape(end)[k]) + edge - float(self.shape(at)[k])  # the kept turn's angle at the end
+        u, width = (s - end) / (at - end), at - end  # 0 at the leg's end, 1 at the edge
+        secant = edge - start
+        turned = ((2 * u ** 3 - 3 * u ** 2 + 1) * start + (u ** 3 - 2 * u ** 2 + u) * secant
+                  + (-2 * u ** 3 + 3 * u ** 2) * edge + (u ** 3 - u ** 2) * rate * width)
+        return shape + (turned - float(shape[k])) * first
 
 
 @dataclass
@@ -499,15 +526,42 @@ class HangingFollower(RouteFollower):
             span = max(span, abs(float(d[first][0])))
         ticks = max(1, math.ceil(span / (self.hang.rate * self.backend.agent.control_dt)))
         leg = Leg(q_from, q_to, offset_from, offset_to, ticks, balance)
-        if balance is None:
-            return leg
-        # the leg's ends whose COM comes within 2 bands of the pivot keep the turn they enter with
-        grid = np.linspace(0.0, 1.0, 101)
-        far = [bool(np.hypot(*self.backend.rooting.com(leg.shape(s), ORIGIN)) >= 2.0 * self.band) for s in grid]
-        if not any(far):
-            return leg
-        lo, hi = far.index(True), len(far) - 1 - far[::-1].index(True)
-        return replace(leg, balance_span=(float(grid[lo]), float(grid[hi])))
+        if balance is not None:
+            # the leg's ends whose COM comes within 2 bands of the pivot keep the turn they enter with
+            grid = np.linspace(0.0, 1.0, 101)
+            far = [bool(np.hypot(*self.backend.rooting.com(leg.shape(s), ORIGIN)) >= 2.0 * self.band) for s in grid]
+            if any(far):
+                lo, hi = far.index(True), len(far) - 1 - far[::-1].index(True)
+                leg = replace(leg, balance_span=(float(grid[lo]), float(grid[hi])))
+        return replace(leg, ticks=max(leg.ticks, self._turn_ticks(leg)))
+
+    def _turn_ticks(self, leg: Leg) -> int:
+        """The fewest ticks in which the body's turn along ``leg`` (the reference's absolute angle
+        ``theta(s)`` on the minimum-jerk profile) needs no more than ``turn_share * grip_torque`` of
+        the wrist for its acceleration, ``I |theta'' s'^2 + theta' s''| <= turn_share grip_torque``, and
+        turns no faster than the body's joints may (``rates``): the balanced angle turns fast where
+        the COM passes near the pivot, and a wrist asked for more falls behind (a perfect tracker
+        of such a leg needs 0.8-3.9 N m of grip moment, stick-mj check). Duration ``T``: the
+        minimum-jerk ``s'`` scales as ``1 / T`` and ``s''`` as ``1 / T^2``."""
+        r = self.backend.rooting
+        k = int(np.flatnonzero(r.first_joint)[0])
+        grid = np.linspace(0.0, 1.0, 201)
+        poses = [leg.pose(r, x) for x in grid]
+        theta = np.unwrap([float(p[k]) for p in poses])
+        slope = np.gradient(theta, grid)
+        curve = np.gradient(slope, grid)
+        tau = grid
+        s = 10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5
+        speed = 30 * tau ** 2 * (1 - tau) ** 2  # s' T
+        push = 60 * tau * (1 - tau) * (1 - 2 * tau)  # s'' T^2
+        slope_t, curve_t = np.interp(s, grid, slope), np.interp(s, grid, curve)
+        inertia = np.interp(s, grid, [float(r.inertia(p)) for p in poses])
+        duration = float(np.abs(slope_t * speed).max()) / float(r.rates[k])
+        budget = self.hang.turn_share * self.pump_torque / self.hang.pump_share
+        if budget > 0:
+            duration = max(duration, math.sqrt(float((inertia * np.abs(curve_t * speed ** 2 + slope_t * push)).max())
+                                               / budget))
+        return math.ceil(duration / self.backend.agent.control_dt - 1e-9)
 
     def _mantle_legs(self, q_start: np.ndarray, vertex: int, goal: np.ndarray) -> list[Leg] | None:
         """The mantle's legs to a standing pose that reaches ``goal`` (relative to the pivot), or None."""

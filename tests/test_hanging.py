@@ -99,8 +99,10 @@ def test_two_arm_folds_its_com_onto_the_hold_and_chain4_cannot():
 
 
 def test_a_leg_keeps_its_turn_where_the_com_is_too_close_to_the_pivot_to_point_anywhere():
-    """``Leg.pose``: inside ``balance_span`` the balanced pose; outside, the unturned shape turned
-    rigidly as at the span's end (continuous there), never the ill-conditioned balance."""
+    """``Leg.pose``: inside ``balance_span`` the balanced pose; outside, the shape turned rigidly
+    (never the ill-conditioned balance), from the turn of the span's end kept at the leg's end
+    to the balanced angle at the edge, meeting it there with its rate (no step in the body's
+    turn rate, which a wrist cannot make)."""
     rooting = Rooting(two_arm(), "left_hand")
     first = rooting.first_joint
     hang = balanced(rooting, np.array([-1.6, 0.5, -1.5, 0.5]))
@@ -110,8 +112,14 @@ def test_a_leg_keeps_its_turn_where_the_com_is_too_close_to_the_pivot_to_point_a
     at_end = leg.pose(rooting, 0.8)
     for s in (0.85, 0.9, 1.0):
         turn = leg.pose(rooting, s) - leg.shape(s)
-        np.testing.assert_allclose(turn, (at_end - leg.shape(0.8))[first][0] * first, atol=1e-12)
-    np.testing.assert_allclose(leg.pose(rooting, 0.8 + 1e-9), at_end, atol=1e-6)
+        np.testing.assert_allclose(turn, turn[first][0] * first, atol=1e-12)  # rigid
+    kept = (at_end - leg.shape(0.8))[first][0]
+    np.testing.assert_allclose(leg.pose(rooting, 1.0), leg.shape(1.0) + kept * first, atol=1e-12)
+    h = 1e-5
+    np.testing.assert_allclose(leg.pose(rooting, 0.8 + h), at_end, atol=1e-4)
+    inside = (leg.pose(rooting, 0.8)[0] - leg.pose(rooting, 0.8 - h)[0]) / h
+    outside = (leg.pose(rooting, 0.8 + h)[0] - leg.pose(rooting, 0.8)[0]) / h
+    assert outside == pytest.approx(inside, rel=0.02, abs=0.02)
     raw = Leg(hang, fold, 0.0, 0.0, 100, None)
     np.testing.assert_array_equal(raw.pose(rooting, 0.3), raw.shape(0.3))
 
@@ -393,3 +401,35 @@ def test_a_small_grip_moment_stands_a_mantle_without_toppling():
     assert summary["reached_finish"], summary.get("reason")
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
     assert lever and max(lever) < 0.8 * 0.25 / body_weight(two_arm())
+
+
+@pytest.mark.slow
+def test_a_kinematic_mantle_needs_no_more_grip_moment_than_the_hand_has(tmp_path):
+    """The mantle's fold, turn over the top and stand, timed so the body's turn needs at most
+    ``turn_share`` of ``grip_torque`` at the wrist: a perfect tracker of the kinematic plan
+    (stick-mj check's inverse dynamics) puts no more than ``grip_torque`` on the hold until the
+    grasp (after it the body must swing to its new balance, which a kinematic plan cannot show).
+    Before the timing, the balanced angle turned at up to 2.5 rad/s through the fold and a
+    perfect tracker needed 0.8-3.9 N m."""
+    from stick_mj.climb import ClimbOutputs
+    from stick_mj.plan import read_plan
+    from stick_mj.plausibility import ideal_torques, planned_trajectory
+    from stick_mj.scene import build_scene
+
+    route = route_from_dict({"name": "test", "holds": {"start": [0.0, -0.1], "o": [0.0, 0.0], "up": [0.0, 0.38]},
+                             "start": {"left_hand": "start"}, "sequence": ["o", "up"]})
+    path = tmp_path / "plan.json"
+    summary = climb(two_arm(), route, "hang", backend="kinematic", outputs=ClimbOutputs(plan=path), max_ticks=3000)
+    assert summary["reached_finish"], summary.get("reason")
+    plan = read_plan(path)
+    scene = build_scene(plan.agent, plan.route, SceneOptions(grip="hand"))
+    q, qpos = planned_trajectory(plan, scene)
+    moment = ideal_torques(plan, scene, qpos)[2].max(axis=1)
+    mantle = plan.moves()[1]  # o -> up (move 0 is start -> o)
+    assert mantle.hold == "up" and mantle.end_tick - mantle.start_tick > 100
+    # the mantle's path starts once the body has turned to its balance about o (a few clamped
+    # ticks); the moment's acceleration is a central difference, so one tick after that
+    turning = np.abs(np.diff(q[:, 0]))[mantle.start_tick:] > 1e-3
+    begins = mantle.start_tick + int(np.argmin(turning)) + 1
+    assert begins < mantle.start_tick + 10
+    assert moment[begins:mantle.end_tick - 1].max() <= scene.grip_limits.torque
