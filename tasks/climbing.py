@@ -768,7 +768,7 @@ class StanceClimb(Climb):
         """Whether the current move's effector has let go."""
         self._ledges: set[tuple[str, str]] = set()
         self._target: tuple[int, dict, tuple[float, float] | None] | None = None
-        self._flags: np.ndarray | None = None
+        self._flags: tuple[tuple[bool, ...], np.ndarray] | None = None  # (stance, observation)
 
     @property
     def moves(self):
@@ -801,10 +801,11 @@ class StanceClimb(Climb):
         return cached[2]
 
     def _held_flags(self, physics: Physics) -> np.ndarray:
-        """The ``grips`` observation: 1.0 for each effector that holds (made once per change of the stance)."""
-        if self._flags is None:
-            self._flags = np.array([float(e in self.held) for e in physics.scene.effectors])
-        return self._flags
+        """The ``grips`` observation: 1.0 for each effector that holds (an array made once per stance)."""
+        held = tuple(e in self.held for e in physics.scene.effectors)
+        if self._flags is None or self._flags[0] != held:
+            self._flags = (held, np.array(held, dtype=float))
+        return self._flags[1]
 
     def _ledge(self, physics: Physics, foot: str, hold: str, on: bool) -> None:
         physics.scene.set_foothold(physics.model.ptr, foot, hold, on)
@@ -846,7 +847,7 @@ class StanceClimb(Climb):
         d.qpos[:] = scene.qpos_from(scene.canonical, q, root)
         d.qvel[:] = 0.0
         physics.forward()
-        self.held, self._flags = dict(route.start), None
+        self.held = dict(route.start)
         for e, hold in route.start.items():
             if e in self.planner.agent.feet:
                 self._ledge(physics, e, hold, True)
@@ -869,7 +870,6 @@ class StanceClimb(Climb):
             active = physics._grips().active
             for hand in [h for h in self.held if h not in feet and h not in active]:
                 del self.held[hand]
-                self._flags = None
         if not self.started:
             mj.mj_subtreeVel(m, d)
             vx, _, vz = d.subtree_linvel[1].tolist()
@@ -879,7 +879,6 @@ class StanceClimb(Climb):
                 if support and self.planner.may_start(physics.center_of_mass(), support, holds)[0]:
                     self.started = True
                     self.held.pop(e, None)
-                    self._flags = None
                     if e not in feet:
                         scene.release(d, e, m)
                         physics.forward()
@@ -907,7 +906,7 @@ class StanceClimb(Climb):
 
     def _advance(self, physics: Physics) -> None:
         self._progress += 1
-        self.started, self._flags = False, None
+        self.started = False
         physics.goal = None if self.finished else self._moves[self._progress].target
 
     def goal_distance(self, physics: Physics) -> float:
@@ -960,7 +959,7 @@ class StanceClimb(Climb):
         m = physics.model.ptr
         effectors, holds = physics.scene.effectors, list(self._route.holds)
         self.held = {e: holds[int(k)] for e, k in zip(effectors, state["stance"], strict=True) if k >= 0}
-        self._flags, self._target = None, None
+        self._target = None
         self.started = bool(state["started"][0])
         m.geom_conaffinity[:] = state["geom_conaffinity"]
         m.body_conaffinity[:] = state["body_conaffinity"]
