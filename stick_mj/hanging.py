@@ -669,11 +669,7 @@ class HangingFollower(RouteFollower):
         sw.torque = self.pump_torque * float(np.clip((sw.energy_target - sw.energy) / self.hang.pump_band,
                                                      -1.0, 1.0)) * direction
         be.wrist_torque(sw.torque)
-        if sw.energy <= sw.energy_target:
-            # a turning point past the planned one is not caught: the swing after letting go starts
-            # from no higher than planned (caught anywhere in the hand's reach tolerance, a chain4
-            # turned 0.02 rad further out and its swing about the new hold peaked 0.5 N over the plan)
-            be.catch(self.reacher, self.move.hold, self.hang.grab_speed)
+        be.catch(self.reacher, self.move.hold, self.hang.grab_speed)
         return towards(r, balanced(r, sw.pose, sw.radius * math.sin(sw.theta)), q_ref)
 
     def _approach(self, q_ref: np.ndarray) -> np.ndarray:
