@@ -64,9 +64,7 @@ swings to it in a fixed shape:
   of the hold and never grasped; grasping the tick after the turn met the hand at 6.3 cm/s, a
   34.9 N spike. So the backend tests the same rule (within the reach tolerance, slower than
   ``grab_speed``) at every physics step of the tick and grabs there, letting go of the old
-  hold at once: the hand caught at 0.2-0.8 cm/s, 13.9-14.8 N in the catch's 0.1 s. Only a
-  turning point no further out than ``R``'s is caught (the energy at most ``E*``), so the swing
-  after letting go starts no higher than planned.
+  hold at once: the hand caught at 0.2-0.8 cm/s, 13.9-14.8 N in the catch's 0.1 s.
 
 **Mantle.** Where no hanging pose and no swing reaches a hold above the pivot (``stick-mj
 reach``'s "mantle": it can be held at rest only with the COM over the pivot, a handstand on
