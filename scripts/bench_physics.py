@@ -99,6 +99,10 @@ def main(argv: list[str] | None = None) -> int:
             best = min((run(agent, controller, video, args.route, args.grip) for _ in range(args.repeat)),
                        key=lambda r: r["wall"])
             mode = "video 640x480@30" if video else "headless"
+            if not best["ticks"]:  # refused at its first move (e.g. chain4 on the mantle route): nothing to time
+                print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | 0 | - | {best['wall']:.2f} "
+                      f"| - | - | - | {best['frames']} | (refused before its first tick)", flush=True)
+                continue
             print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | {best['ticks']} | {best['sim']:.1f} | "
                   f"{best['wall']:.2f} | "
                   f"{best['sim'] / best['wall']:.1f}x | {best['sim'] / best['cpu']:.1f}x | "
