@@ -52,8 +52,8 @@ below it has fallen off the wall.
 
 Actuators: a position actuator on every hinge except ``root/rot`` (wrists, interior joints,
 junctions), named after its joint, ``ctrlrange`` = the joint's range where finite. The
-defaults are sized for 0.2 m / 0.4 kg links: holding the whole two_arm body (1.8 kg)
-sideways needs about 1.8 * 9.81 * 0.4 = 7 N m at the pivot wrist, so ``kp = 400 N m/rad``
+defaults are sized for 0.2 m / 0.4 kg links: holding the whole two_arm body (1.7 kg)
+sideways needs about 1.7 * 9.81 * 0.4 = 6.7 N m at the pivot wrist, so ``kp = 400 N m/rad``
 keeps the static tracking error near 0.02 rad and ``forcerange = 30 N m`` leaves room for
 acceleration. ``kv = 10 N m s/rad`` gives the whole-body swing (moment of inertia about a
 hand ~0.37 kg m^2) a damping ratio of ~0.4 and overdamps single distal links, at a tracking
