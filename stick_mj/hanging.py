@@ -516,7 +516,8 @@ class HangingFollower(RouteFollower):
 
     def _leg_to(self, q_from: np.ndarray, q_to: np.ndarray, offset_from: float, offset_to: float,
                 balance: str | None) -> Leg:
-        """A leg from ``q_from`` to ``q_to`` (its turn on the nearest branch), no faster than ``rate``."""
+        """A leg from ``q_from`` to ``q_to`` (its turn on the nearest branch), no faster than ``rate``
+        and no shorter than its turn needs (:meth:`_turn_ticks`)."""
         first = self.backend.rooting.first_joint
         q_to = q_to.copy()
         q_to[first] = q_from[first] + wrap(q_to[first] - q_from[first])
