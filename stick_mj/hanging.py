@@ -161,7 +161,7 @@ class HangOptions:
     """A leg's turn is timed so its acceleration needs at most this share of ``grip_torque`` at the
     wrist (the rest: gravity's moment within the lever-arm band, 0.3, and the feedback)."""
     hold_frequency: float = 8.0
-    """The natural frequency of the wrist's hold on the body's angle in a mantle, rad/s."""
+    """The natural frequency of the wrist's hold on the body's angle along a move's legs, rad/s."""
 
     def __post_init__(self) -> None:
         checks = {"rate": 0 < self.rate < math.inf, "margin": 0 <= self.margin <= 1,
@@ -356,6 +356,10 @@ class Leg:
         the pivot for the balanced angle to mean anything: any angle holds there)."""
         return self.balance is not None and not self.balance_span[0] <= s <= self.balance_span[1]
 
+    def offset(self, s: float) -> float:
+        """The lever arm at ``s`` in [0, 1] along the leg, m."""
+        return self.offset_from + s * (self.offset_to - self.offset_from)
+
     def shape(self, s: float) -> np.ndarray:
         """The unturned pose at ``s`` in [0, 1] along the leg."""
         return self.q_from + s * (self.q_to - self.q_from)
@@ -366,10 +370,8 @@ class Leg:
         if self.balance is None:
             return shape
         above = self.balance == "above"
-        at = min(max(s, self.balance_span[0]), self.balance_span[1])
-        offset = self.offset_from + at * (self.offset_to - self.offset_from)
-        if at == s:
-            return balanced(rooting, shape, offset, above)
+        if not self.frozen(s):
+            return balanced(rooting, shape, self.offset(s), above)
         # outside the span the body's angle goes from the leg's end to the span's edge on a cubic
         # that meets the balanced angle there with its rate: a rigid turn kept from the edge (the
         # shape's turn carried on at the interpolation's rate) stopped or started it there at once,
@@ -377,13 +379,11 @@ class Leg:
         first = rooting.first_joint
         k = int(np.flatnonzero(first)[0])
         lo, hi = self.balance_span
-        end = 0.0 if s < lo else 1.0
+        at, end = (lo, 0.0) if s < lo else (hi, 1.0)  # the span's edge, the leg's end
         inward = min(1e-3, 0.5 * (hi - lo)) * (1.0 if s < lo else -1.0)
 
         def angle(x: float) -> float:  # the balanced angle at x in the span
-            there = self.shape(x)
-            return float(balanced(rooting, there, self.offset_from + x * (self.offset_to - self.offset_from),
-                                  above)[k])
+            return float(balanced(rooting, self.shape(x), self.offset(x), above)[k])
 
         edge = angle(at)
         rate = (angle(at + inward) - edge) / inward if inward else 0.0
@@ -551,9 +551,9 @@ class HangingFollower(RouteFollower):
         theta = np.unwrap([float(p[k]) for p in poses])
         slope = np.gradient(theta, grid)
         curve = np.gradient(slope, grid)
-        tau = grid
-        s = 10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5
-        speed = 30 * tau ** 2 * (1 - tau) ** 2  # s' T
+        tau = grid  # the profile's time, 0 to 1
+        s = np.array([min_jerk(t) for t in tau])
+        speed = 30 * tau ** 2 * (1 - tau) ** 2  # s' T, of min_jerk
         push = 60 * tau * (1 - tau) * (1 - 2 * tau)  # s'' T^2
         slope_t, curve_t = np.interp(s, grid, slope), np.interp(s, grid, curve)
         inertia = np.interp(s, grid, [float(r.inertia(p)) for p in poses])
