@@ -73,13 +73,15 @@ def test_chain_com_row_of_single_chain_is_whole_body():
     np.testing.assert_allclose(r.chain_com_row(0), r.com_weights, atol=1e-12)
 
 
+def chain_poses(angle: float) -> dict:
+    """Hypothesis strategies of a chain of 1-6 links (``n``), a pose's first six angles within
+    ``+-angle`` (``q``, the test takes as many as its rooting has) and a pivot (``px``, ``py``)."""
+    return {"n": st.integers(1, 6), "q": st.lists(st.floats(-angle, angle), min_size=6, max_size=6),
+            "px": st.floats(-2, 2), "py": st.floats(-2, 2)}
+
+
 @settings(max_examples=40, deadline=None)
-@given(
-    n=st.integers(1, 6),
-    q=st.lists(st.floats(-3, 3), min_size=6, max_size=6),
-    px=st.floats(-2, 2),
-    py=st.floats(-2, 2),
-)
+@given(**chain_poses(3.0))
 def test_switch_twice_gives_back_vertices_and_clamps(n, q, px, py):
     for agent in (chain_n(n), two_arm()):
         a = Rooting(agent, agent.effectors[0])
@@ -135,12 +137,7 @@ def test_float32_option():
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    n=st.integers(1, 6),
-    q=st.lists(st.floats(-4, 4), min_size=6, max_size=6),
-    px=st.floats(-2, 2),
-    py=st.floats(-2, 2),
-)
+@given(**chain_poses(4.0))
 def test_one_pose_and_a_batch_give_the_same_floats(n, q, px, py):
     """The single-pose fast path of ``com`` / ``point`` (the hanging climber's pose searches call
     it ~10^5 times a move) sums in the batched einsum's order: bitwise the same results, so a
