@@ -108,6 +108,12 @@ from stick_mj.rules import wrap
 ORIGIN = np.zeros(2)
 ENOUGH_POSES = 3
 """The reaching-pose search's random starts stop once this many poses are found."""
+SEARCH_ITERATIONS = 120
+"""The most SLSQP iterations of one start of a pose search. On random walls 0-7 (two_arm) every
+start that converged took at most 109; the starts that found nothing ran on to the old limit of
+300 and took 58 % of the planning time. With 120 the climbs of walls 0-7 and the swing,
+staircase, mantle, short and traverse routes (both agents) are the same, summaries identical,
+in 26 % less time in all."""
 
 
 @dataclass(frozen=True)
@@ -248,11 +254,11 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
             # meet them is dropped, one that does starts the search with the swing's row (whose
             # Jacobian is by differences, most of the search's time: 4.5 s a failing move before)
             q0 = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints[:2],
-                          options={"maxiter": 300}).x
+                          options={"maxiter": SEARCH_ITERATIONS}).x
             if not meets(q0):
                 continue
         q = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
-                     options={"maxiter": 300}).x
+                     options={"maxiter": SEARCH_ITERATIONS}).x
         if meets(q) and (letting_go is None or swing_row(q)[0] >= -1e-6):
             found += 1
             if cost(q) < best_cost:
@@ -296,7 +302,7 @@ def fold_pose(rooting: Rooting, q_from: np.ndarray, radius: float, rng: np.rando
     for k in range(starts + 1):
         q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
         q = minimize(cost, q0, jac=lambda q: 2.0 * (q - q_from) * shape, method="SLSQP", bounds=bounds,
-                     constraints=constraints, options={"maxiter": 300}).x
+                     constraints=constraints, options={"maxiter": SEARCH_ITERATIONS}).x
         if fold_row(q)[0] >= -1e-9 and not rooting.violations(q, 1e-6).any():
             found += 1
             if cost(q) < best_cost:
