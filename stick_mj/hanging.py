@@ -715,7 +715,21 @@ class HangingFollower(RouteFollower):
             # a swing's hand passes the hold at speed but for its turning point, where the body is
             # at rest: the backend grabs within the tick, when slow (module docstring, Swing)
             return self.backend.grips().get(self.reacher) == self.move.hold
-        return self._speeds.hand < self.hang.grab_speed and super()._reached()
+        return self._speeds.hand < self.hang.grab_speed and super()._reached() and self._lets_go_within()
+
+    def _lets_go_within(self) -> bool:
+        """Whether the swing about the reaching hand, once the pivot lets go of the pose the body
+        has now, loads the hand's hold within ``release_margin * grip_force``
+        (:func:`stick_mj.reach.swing_force`, braked as planned). The plan holds its own pose to
+        that, but a hand can come within the reach tolerance before the plan ends, in a pose that
+        swings harder: on the swing route chain4's hand took ``w2`` three ticks early, and the swing
+        after letting go (24.5 N by the bound) peaked at 23.9 N, at 24.4 N with motor noise, over
+        the 24.3 N grip; the move goes on to its planned pose instead."""
+        be = self.backend
+        q, pivot = be.actual_pose()
+        about = be.effector_position(self.reacher) - pivot
+        weight, force = self.letting_go
+        return swing_force(be.rooting, q, weight, about=about, brake=self.pump_torque) <= force
 
     release_at_once = True
     """Two holds make a stiff closed chain (a servo's hundredth of a radian is tens of newtons on

@@ -310,6 +310,32 @@ def test_a_swing_move_is_pumped_and_caught_on_its_hold_within_the_grip_limits():
     assert energy.max() >= 0.9 * target[0]
 
 
+@pytest.mark.slow
+def test_a_hand_takes_its_hold_only_where_letting_go_swings_within_the_grip(monkeypatch):
+    """chain4 on the swing route: its hand came within the reach tolerance of ``w2`` three ticks
+    before its planned pose, in a pose whose swing after letting go (24.5 N by the braked bound)
+    passed the grip's 24.3 N. Every grasp that lets go of the pivot now lets go into a swing within
+    ``grip_force``, and the peak force stays under it."""
+    agent = chain4()
+    limits, weight = default_limits(agent), body_weight(agent)
+    brake = HangOptions().pump_share * limits.torque
+    bounds = []
+    grasp = PhysicsBackend.grasp
+
+    def judged(backend, effector, hold, release, at_once=False):
+        if release is not None:
+            q, pivot = backend.actual_pose()
+            about = backend.effector_position(effector) - pivot
+            bounds.append(swing_force(backend.rooting, q, weight, about=about, brake=brake))
+        grasp(backend, effector, hold, release, at_once)
+
+    monkeypatch.setattr(PhysicsBackend, "grasp", judged)
+    summary = climb(agent, load_route("swing"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=900)
+    assert summary["holds_reached"] >= 3, summary.get("reason")  # past w2
+    assert len(bounds) >= 5 and max(bounds) <= limits.force
+    assert summary["peak_grip_force"] <= limits.force and summary["grip_breaks"] == 0
+
+
 def test_a_swing_move_is_refused_on_the_kinematic_body():
     """The kinematic body has no dynamics: a swing move is refused with that reason."""
     agent = two_arm()
