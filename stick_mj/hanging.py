@@ -35,7 +35,8 @@ This climber plans on the *hanging manifold* instead:
   (:meth:`HangingFollower._turn_ticks`).
 - **Arrive.** Where the hold's friction left the body at another angle and the hand short of
   its hold, the shape closes the gap (:meth:`HangingFollower._approach`); the hand grasps
-  only once slower than ``grab_speed``.
+  only once slower than ``grab_speed``, and only in a pose whose swing after letting go is within
+  ``grip_force`` (:meth:`HangingFollower._lets_go_within`: a hand can arrive before its plan's pose).
 
 **Swing.** Where no hanging pose reaches the hold (``stick-mj reach``'s "swing"), the climber
 swings to it in a fixed shape:
