@@ -84,6 +84,19 @@ a climber does on a jug:
    wrist's hold above keeps it); the swing about the new hold after letting go is within
    ``release_margin * grip_force``, as for a hanging pose.
 
+**Transfer.** A mantle's standing pose holds the COM over the pivot, so where the hold above is
+off to one side, letting go swings the body about it (28-33 N on random walls 3-5, over
+``grip_force``) and every standing pose is refused. The climber then stands in a pose whose
+joints keep ``transfer_slack`` inside their ranges, takes the new hold *without* letting go of
+the old one, and moves its COM towards the new hold's vertical with both hands on
+(:meth:`HangingFollower._transfer_step`): each tick's reference solves, by Gauss-Newton from the
+last one, the closure (the reaching hand on its hold) and the COM's ``x``, whose rate falls to
+zero as the larger grip force nears ``transfer_load * grip_force``. It lets go of the old hold
+as soon as the swing after letting go is within ``grip_force``. Two holds make the chain stiff
+(a servo's hundredth of a radian is tens of newtons on them), so the reference's rate changes
+slowly and never steps: stopping at once pulled 25 -> 34 N, backing off 64 N and broke both
+grips; a chain whose elbows were straight (at their range) had no motion left and broke them too.
+
 The grasp, the balance before letting go and the breaks are the backend's
 (:class:`~stick_mj.physics.PhysicsBackend`); on the kinematic backend the same motion is a
 plan that ``stick-mj check`` can judge, and a swing move is refused (no dynamics to pump).
@@ -167,6 +180,18 @@ class HangOptions:
     turn_share: float = 0.25
     """A leg's turn is timed so its acceleration needs at most this share of ``grip_torque`` at the
     wrist (the rest: gravity's moment within the lever-arm band, 0.3, and the feedback)."""
+    transfer: bool = True
+    """Where a mantle's standing pose would let go into a swing over ``grip_force``, hold both holds
+    and move the COM towards the new one before letting go (module docstring, Transfer)."""
+    transfer_speed: float = 0.05
+    """The COM's mean horizontal speed during a transfer, m/s."""
+    transfer_load: float = 0.85
+    """A transfer moves on while both grips' forces stay under this share of ``grip_force``, and
+    waits above it (refused after ``settle_ticks`` of waiting)."""
+    transfer_slack: float = 0.15
+    """A transfer's standing pose keeps its joints this far inside their ranges, rad: a joint at its
+    range is locked, and a chain locked rigid between two holds has no motion left but stretching
+    (two_arm's elbows straight on random wall 4: its servo's errors broke both grips)."""
     hold_frequency: float = 8.0
     """The natural frequency of the wrist's hold on the body's angle along a move's legs, rad/s."""
 
@@ -178,6 +203,9 @@ class HangOptions:
                   "approach_gain": 0 < self.approach_gain <= 1,
                   "pump_share": 0 < self.pump_share <= 1, "pump_band": 0 < self.pump_band < math.inf,
                   "swing": isinstance(self.swing, bool), "mantle": isinstance(self.mantle, bool),
+                  "transfer": isinstance(self.transfer, bool), "transfer_speed": 0 < self.transfer_speed < math.inf,
+                  "transfer_slack": 0 <= self.transfer_slack < math.inf,
+                  "transfer_load": 0 < self.transfer_load <= 1,
                   "hold_frequency": 0 < self.hold_frequency < math.inf, "turn_share": 0 < self.turn_share <= 1,
                   "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
                   "clearance": 0 <= self.clearance < math.inf,
@@ -185,7 +213,7 @@ class HangOptions:
                   "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
         for name, ok in checks.items():
             value = getattr(self, name)
-            flag = name in ("swing", "mantle")
+            flag = name in ("swing", "mantle", "transfer")
             if (isinstance(value, bool) and not flag) or not isinstance(value, (int, float)) or not ok:
                 raise field_error(PlannerError, "hang options", name, value, "out of range")
 
@@ -202,7 +230,8 @@ def balanced(rooting: Rooting, q: np.ndarray, offset: float = 0.0, above: bool =
 
 def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, band: float,
                  clearance: float, rng: np.random.Generator, starts: int,
-                 letting_go: tuple[float, float] | None = None, above: bool = False) -> np.ndarray | None:
+                 letting_go: tuple[float, float] | None = None, above: bool = False,
+                 inset: float = 0.0) -> np.ndarray | None:
     """The pose nearest in shape to ``q_from`` with vertex ``vertex`` at ``goal`` (relative to the
     pivot), the COM at least ``clearance`` below the pivot (``above``: over it) and its lever arm
     within ``band``: SLSQP
@@ -210,11 +239,12 @@ def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.nda
     :data:`ENOUGH_POSES` are found, the nearest of them; None when none finds one.
 
     ``letting_go = (weight, force)``: also, once the pivot lets go and the body swings about the
-    hold at ``goal``, the swing's grip force (:func:`stick_mj.reach.swing_force`) stays within ``force``."""
+    hold at ``goal``, the swing's grip force (:func:`stick_mj.reach.swing_force`) stays within ``force``.
+    ``inset``: the joints stay this far (rad) inside their ranges."""
     from scipy.optimize import minimize
 
     shape = ~rooting.first_joint
-    lo, hi, bounds = search_box(rooting)
+    lo, hi, bounds = search_box(rooting, inset)
     goal = np.asarray(goal, dtype=float)
 
     def cost(q: np.ndarray) -> float:
@@ -425,6 +455,23 @@ class Swing:
     """Whether the pump has started (the shape is ``R``'s)."""
 
 
+@dataclass
+class Transfer:
+    """A two-hand transfer under way: the reaching hand's hold ``closure`` relative to the pivot,
+    the reference COM's x from ``com_from`` to ``com_to`` (relative to the pivot) over ``ticks``."""
+
+    closure: np.ndarray
+    com_from: float
+    com_to: float
+    ticks: int
+    progress: float = 0.0
+    """How far along its path the COM's reference is, 0 to 1."""
+    rate: float = 0.0
+    """Its progress per tick."""
+    held: int = 0
+    """Ticks the transfer has (all but) waited for its holds' load."""
+
+
 def com_angle(com: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:
     """``(theta, r)`` of the COM about the pivot: ``theta`` from straight below, positive towards +x."""
     c = np.asarray(com, dtype=float) - pivot
@@ -475,6 +522,9 @@ class HangingFollower(RouteFollower):
         self._tick = 0
         self._angle: tuple[float, int] | None = None  # the body's actual angle at a tick, for its rate
         self._waited = 0
+        self._transfer: Transfer | None = None
+        """The two-hand transfer under way (both holds held), if any."""
+        self._transfer_planned = False
         super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
         backend.let_hang()
         self._speeds = _Speeds(backend, self.reacher)  # the start pose may swing too: the first move waits as well
@@ -576,6 +626,11 @@ class HangingFollower(RouteFollower):
         r = self.backend.rooting
         stand = hanging_pose(r, vertex, goal, q_start, self.band, self.hang.clearance, self.rng,
                              self.hang.starts, self.letting_go, above=True)
+        self._transfer_planned = False
+        if stand is None and self.hang.transfer:
+            stand = hanging_pose(r, vertex, goal, q_start, self.band, self.hang.clearance, self.rng,
+                                 self.hang.starts, None, above=True, inset=self.hang.transfer_slack)
+            self._transfer_planned = stand is not None
         if stand is None:
             return None
         fold = fold_pose(r, q_start, self.band, self.rng, self.hang.starts)
@@ -597,6 +652,8 @@ class HangingFollower(RouteFollower):
 
     def _step(self) -> np.ndarray:
         q_ref = self.backend.reference_pose()[0]
+        if self._transfer is not None:
+            return self._transfer_step(q_ref)
         if len(self.backend.grips()) > 1:  # the old hold is still held: the backend balances, then lets go
             return np.zeros_like(q_ref)
         if self._path is None and not self._settled():
@@ -716,7 +773,54 @@ class HangingFollower(RouteFollower):
             # a swing's hand passes the hold at speed but for its turning point, where the body is
             # at rest: the backend grabs within the tick, when slow (module docstring, Swing)
             return self.backend.grips().get(self.reacher) == self.move.hold
-        return self._speeds.hand < self.hang.grab_speed and super()._reached() and self._lets_go_within()
+        if self._transfer is not None:
+            if self._lets_go_within():
+                return True
+            if self._transfer.progress >= 1.0 or self._transfer.held > self.hang.settle_ticks:
+                self.refusal = (f"the two-hand transfer onto {self.move.hold} ended with the swing after letting go "
+                                f"over {self.letting_go[1]:.1f} N")
+            return False
+        arrived = self._speeds.hand < self.hang.grab_speed and super()._reached()
+        if arrived and self._transfer_planned and not self._lets_go_within():
+            self._start_transfer()
+            return False
+        return arrived and self._lets_go_within()
+
+    def _start_transfer(self) -> None:
+        """Take the hold without letting go of the pivot's: both hands hold while the COM moves under the new one."""
+        be, r = self.backend, self.backend.rooting
+        be.grasp(self.reacher, self.move.hold, release=None)
+        pivot = be.effector_position(r.pivot)
+        closure = be.effector_position(self.reacher) - pivot
+        q_ref = be.reference_pose()[0]
+        com_from = float(r.com(q_ref, ORIGIN)[0])
+        ticks = max(1, math.ceil(abs(float(closure[0]) - com_from) / (self.hang.transfer_speed * be.agent.control_dt)))
+        self._transfer = Transfer(closure, com_from, float(closure[0]), ticks)
+
+    def _transfer_step(self, q_ref: np.ndarray) -> np.ndarray:
+        """One tick of the transfer: the reference's COM a step further towards the new hold's
+        vertical at a rate that falls to zero as the larger grip force nears ``transfer_load *
+        grip_force`` (and changes by at most a share of its nominal value per tick: a step in the
+        reference's rate pulled 25 -> 34 N on the closed chain), the reaching hand kept on its hold
+        (Gauss-Newton on the closure and the COM's x, least-norm steps)."""
+        r, tr = self.backend.rooting, self._transfer
+        monitor = getattr(self.backend, "monitor", None)
+        load = 0.0 if monitor is None else float(monitor.force.max(initial=0.0))
+        limit = self.hang.transfer_load * self.letting_go[1]
+        nominal = 1.0 / tr.ticks
+        want = nominal * float(np.clip((limit - load) / (0.2 * limit), 0.0, 1.0))
+        step = nominal / 25.0  # half a second from rest to the nominal rate
+        tr.rate = float(np.clip(want, tr.rate - step, tr.rate + step))
+        tr.progress = min(tr.progress + tr.rate, 1.0)
+        tr.held += tr.rate < 0.1 * nominal
+        x = tr.com_from + tr.progress * (tr.com_to - tr.com_from)
+        vertex = r.effector_vertex[self.reacher]
+        q = q_ref.copy()
+        for _ in range(3):
+            error = np.concatenate([tr.closure - r.point(q, ORIGIN, vertex), [x - float(r.com(q, ORIGIN)[0])]])
+            jacobian = np.vstack([r.jacobian(q, vertex), r.com_jacobian(q)[0]])
+            q = r.clamp(q + np.linalg.lstsq(jacobian, error, rcond=None)[0])
+        return towards(r, q, q_ref)
 
     def _lets_go_within(self) -> bool:
         """Whether the swing about the reaching hand, once the pivot lets go of the pose the body
@@ -734,7 +838,8 @@ class HangingFollower(RouteFollower):
 
     release_at_once = True
     """Two holds make a stiff closed chain (a servo's hundredth of a radian is tens of newtons on
-    them): the old hold is let go at once, and the small swing about the new one settles."""
+    them): the old hold is let go at once, and the small swing about the new one settles (but for
+    a transfer, module docstring)."""
 
     def _finish_move(self) -> None:
         super()._finish_move()
@@ -743,6 +848,7 @@ class HangingFollower(RouteFollower):
         self.mantle = False
         self._angle = None
         self._waited = 0
+        self._transfer, self._transfer_planned = None, False
         self._speeds = _Speeds(self.backend, self.reacher)
 
 

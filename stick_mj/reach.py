@@ -165,13 +165,20 @@ def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tu
     return moves
 
 
-def search_box(rooting: Rooting) -> tuple[np.ndarray, np.ndarray, list[tuple[float | None, float | None]]]:
+def search_box(rooting: Rooting, inset: float = 0.0) -> tuple[np.ndarray, np.ndarray,
+                                                              list[tuple[float | None, float | None]]]:
     """Where random starts are drawn (``lo``, ``hi``: an unbounded joint in [-pi, pi]) and the
-    joint ranges as SciPy bounds (None where unbounded)."""
-    lo = np.where(np.isfinite(rooting.lo), rooting.lo, -math.pi)
-    hi = np.where(np.isfinite(rooting.hi), rooting.hi, math.pi)
+    joint ranges as SciPy bounds (None where unbounded), each range narrowed by ``inset`` (rad)
+    at its finite ends (never past its middle)."""
+    bounded = np.isfinite(rooting.lo) & np.isfinite(rooting.hi)
+    middle = np.zeros(rooting.n)
+    middle[bounded] = 0.5 * (rooting.lo[bounded] + rooting.hi[bounded])
+    joint_lo = np.minimum(rooting.lo + inset, middle)
+    joint_hi = np.maximum(rooting.hi - inset, middle)
+    lo = np.where(np.isfinite(joint_lo), joint_lo, -math.pi)
+    hi = np.where(np.isfinite(joint_hi), joint_hi, math.pi)
     bounds = [(float(a) if math.isfinite(a) else None, float(b) if math.isfinite(b) else None)
-              for a, b in zip(rooting.lo, rooting.hi, strict=True)]
+              for a, b in zip(joint_lo, joint_hi, strict=True)]
     return lo, hi, bounds
 
 

@@ -185,6 +185,8 @@ def test_a_hanging_servo_limits_the_shape_s_acceleration_not_the_body_s_turn():
 
 
 @pytest.mark.parametrize("bad", [{"rate": 0.0}, {"margin": 1.5}, {"clearance": -1.0}, {"starts": -1},
+                                 {"transfer": 1}, {"transfer_speed": 0.0}, {"transfer_load": 1.5},
+                                 {"transfer_slack": math.nan},
                                  {"rate": math.nan}, {"starts": True}, {"approach_gain": 0.0},
                                  {"approach_gain": 2.0}, {"pump_share": 1.5}, {"pump_band": 0.0},
                                  {"swing": 1}, {"swing_margin": 0.0}])
@@ -334,6 +336,31 @@ def test_a_hand_takes_its_hold_only_where_letting_go_swings_within_the_grip(monk
     assert summary["holds_reached"] >= 3, summary.get("reason")  # past w2
     assert len(bounds) >= 5 and max(bounds) <= limits.force
     assert summary["peak_grip_force"] <= limits.force and summary["grip_breaks"] == 0
+
+
+@pytest.mark.slow
+def test_a_mantle_to_a_hold_off_to_the_side_transfers_with_both_hands_on():
+    """Standing over ``o``, the hold 0.25 m right and 0.35 m up (random wall 4's mantle) swings the
+    body 28-33 N about it once ``o`` is let go: refused without the transfer. With it, both holds
+    are held while the COM moves over, the old hold is let go into a swing within ``grip_force``,
+    and no grip force or moment passes its limit."""
+    agent = two_arm()
+    limits = default_limits(agent)
+    both = []
+
+    def observe(follower):
+        if follower._transfer is not None and len(follower.backend.grips()) == 2:
+            both.append(follower.backend.time)
+
+    route = _route(("m", 0.25, 0.345))
+    refused = climb(agent, route, "hang", scene_options=SceneOptions(grip="hand"), max_ticks=3000,
+                    controller_overrides={"transfer": False})
+    assert refused["holds_reached"] == 1 and "no mantle either" in refused["reason"]
+    summary = climb(agent, route, "hang", scene_options=SceneOptions(grip="hand"), max_ticks=3000, observer=observe)
+    assert summary["reached_finish"], summary.get("reason")
+    assert len(both) > 10  # a transfer: both hands on for a while
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0
+    assert summary["peak_grip_force"] <= limits.force and summary["peak_grip_moment"] <= limits.torque + 1e-6
 
 
 def test_a_swing_move_is_refused_on_the_kinematic_body():
