@@ -3,13 +3,16 @@
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py [--agent two_arm]
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --swing --out docs/img/hanging_swing.png
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --mantle --out docs/img/hanging_mantle.png
+    MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --transfer --out docs/img/hanging_transfer.png
 
 One physics climb (``--controller hang --grip hand``, seed 0), frames side by side, one camera
 on the whole route. Default: the staircase, a frame at the start and after the grasp of every
 third hold. ``--swing``: the ``swing`` route's first swing move, a frame at the pump's start,
 at every turning point of the swing, and at the catch. ``--mantle``: the ``mantle`` route's
 first move, a frame at its start, folded over the hold, turned over the top, half-way up, and
-after the grasp of the hold above. Red: the COM, blue: the holds
+after the grasp of the hold above. ``--transfer``: random wall 4's mantle (0.25 m right and
+0.35 m up from ``o``), a frame standing over ``o``, at the grasp of the new hold with both hands
+on, half-way through the transfer, and after letting go of ``o``. Red: the COM, blue: the holds
 held. Printed per frame: the time, the holds reached and the peak grip force and moment so far
 against the grip's limits.
 """
@@ -28,10 +31,12 @@ import numpy as np  # noqa: E402
 from stick_mj.agents import load_agent  # noqa: E402
 from stick_mj.climb import climb  # noqa: E402
 from stick_mj.render import Overlay, decorate  # noqa: E402
-from stick_mj.routes import load_route  # noqa: E402
+from stick_mj.routes import load_route, route_from_dict  # noqa: E402
 from stick_mj.scene import AGENT_Y, SceneOptions  # noqa: E402
 
 HEIGHT, WIDTH = 330, 440
+TRANSFER = route_from_dict({"name": "transfer", "holds": {"start": [0.0, -0.1], "o": [0.0, 0.0], "m": [0.25, 0.345]},
+                            "start": {"left_hand": "start"}, "sequence": ["o", "m"]})
 EVERY = 3
 
 
@@ -40,12 +45,14 @@ def main() -> None:
     parser.add_argument("--agent", default="two_arm")
     parser.add_argument("--swing", action="store_true", help="the swing route's first swing move")
     parser.add_argument("--mantle", action="store_true", help="the mantle route's first move")
+    parser.add_argument("--transfer", action="store_true", help="a mantle off to the side: the two-hand transfer")
     parser.add_argument("--out", default="docs/img/hanging_staircase.png")
     args = parser.parse_args()
-    route = load_route("swing" if args.swing else "mantle" if args.mantle else "staircase")
+    name = "swing" if args.swing else "mantle" if args.mantle else "staircase"
+    route = TRANSFER if args.transfer else load_route(name)
     # the camera: the whole staircase, or the move's two holds up close
     focus, distance, shift = (("o", "w1"), 1.15, -0.05) if args.swing else (("h0", "h1"), 1.6, 0.0) \
-        if args.mantle else (tuple(route.holds), 1.8, 0.1)
+        if args.mantle else (("o", "m"), 1.3, 0.0) if args.transfer else (tuple(route.holds), 1.8, 0.1)
     frames: list[np.ndarray] = []
     captions: list[str] = []
     state: dict = {"shown": set(), "turns": 0, "omega": 0.0, "done": False}
@@ -59,7 +66,7 @@ def main() -> None:
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         points = np.array([route.holds[h] for h in focus])
         middle = (points.min(axis=0) + points.max(axis=0)) / 2
-        camera.lookat[:] = [middle[0] + shift, AGENT_Y, middle[1] - (0.3 if args.mantle else 0.12)]
+        camera.lookat[:] = [middle[0] + shift, AGENT_Y, middle[1] - (0.3 if args.mantle else 0.1 if args.transfer else 0.12)]
         camera.distance, camera.azimuth, camera.elevation = distance, 90.0, 0.0
         renderer.update_scene(be.data, camera)
         grips = be.grips()
@@ -111,9 +118,29 @@ def main() -> None:
             state["shown"].add((leg, tick))
             render(f, marks[leg, tick])
 
-    observer = first_swing if args.swing else first_mantle if args.mantle else every_third_hold
+    def transfer(f) -> None:
+        tr = getattr(f, "_transfer", None)
+        if state["done"]:
+            return
+        if tr is None:
+            if state["shown"]:  # the transfer ended: the old hold let go
+                render(f, "let go  ")
+                state["done"] = True
+            elif getattr(f, "mantle", False) and (f._leg, f._tick) == (0, 1) and not state["turns"]:
+                state["turns"] = 1
+                render(f, "hanging  ")
+            return
+        if not state["shown"]:
+            state["start"] = f.backend.time
+        since = int((f.backend.time - state["start"]) / 0.5 + 1e-9)
+        if since not in state["shown"] and since <= 2:
+            state["shown"].add(since)
+            render(f, "both hands on  " if not since else f"+{0.5 * since:.1f} s  ")
+
+    observer = first_swing if args.swing else first_mantle if args.mantle else transfer if args.transfer \
+        else every_third_hold
     summary = climb(load_agent(args.agent), route, "hang", "physics", 0, scene_options=SceneOptions(grip="hand"),
-                    observer=observer, max_ticks=1500 if args.mantle else None)
+                    observer=observer, max_ticks=1500 if args.mantle or args.transfer else None)
     strip = np.concatenate(frames, axis=1)
     imageio.imwrite(args.out, strip)
     for c in captions:
