@@ -66,7 +66,8 @@ def main() -> None:
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         points = np.array([route.holds[h] for h in focus])
         middle = (points.min(axis=0) + points.max(axis=0)) / 2
-        camera.lookat[:] = [middle[0] + shift, AGENT_Y, middle[1] - (0.3 if args.mantle else 0.1 if args.transfer else 0.12)]
+        below = 0.3 if args.mantle else 0.1 if args.transfer else 0.12
+        camera.lookat[:] = [middle[0] + shift, AGENT_Y, middle[1] - below]
         camera.distance, camera.azimuth, camera.elevation = distance, 90.0, 0.0
         renderer.update_scene(be.data, camera)
         grips = be.grips()

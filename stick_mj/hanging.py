@@ -458,18 +458,22 @@ class Swing:
 @dataclass
 class Transfer:
     """A two-hand transfer under way: the reaching hand's hold ``closure`` relative to the pivot,
-    the reference COM's x from ``com_from`` to ``com_to`` (relative to the pivot) over ``ticks``."""
+    the COM's x from ``com_from`` to ``com_to`` (relative to the pivot) over ``ticks`` at the nominal rate."""
 
     closure: np.ndarray
     com_from: float
     com_to: float
     ticks: int
+    pose: np.ndarray
+    """The path's last pose (the closure and the COM's x solved), where the next tick's solve starts."""
     progress: float = 0.0
     """How far along its path the COM's reference is, 0 to 1."""
     rate: float = 0.0
     """Its progress per tick."""
     held: int = 0
     """Ticks the transfer has (all but) waited for its holds' load."""
+    ramp: int = 0
+    """Ticks of the pivot wrist's torque being let go of."""
 
 
 def com_angle(com: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:
@@ -524,6 +528,7 @@ class HangingFollower(RouteFollower):
         self._waited = 0
         self._transfer: Transfer | None = None
         """The two-hand transfer under way (both holds held), if any."""
+        self._wrist_held = 0.0  # the pivot wrist's last torque holding the body's angle, N m
         self._transfer_planned = False
         super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
         backend.let_hang()
@@ -707,7 +712,8 @@ class HangingFollower(RouteFollower):
         # and a body spun up to follow it overshot by 0.5 rad where the balance took over again
         rate_error = (float(dq[first]) / be.agent.control_dt if follow else 0.0) - rate
         torque = weight * float(com[0] - pivot[0]) + gain * error + 2.0 * inertia * w_n * rate_error
-        be.wrist_torque(float(np.clip(torque, -self.pump_torque, self.pump_torque)))
+        self._wrist_held = float(np.clip(torque, -self.pump_torque, self.pump_torque))
+        be.wrist_torque(self._wrist_held)
         return dq
 
     def _measure_swing(self) -> None:
@@ -774,6 +780,9 @@ class HangingFollower(RouteFollower):
             # at rest: the backend grabs within the tick, when slow (module docstring, Swing)
             return self.backend.grips().get(self.reacher) == self.move.hold
         if self._transfer is not None:
+            if len(self.backend.grips()) < 2:
+                self.refusal = f"a grip let go during the two-hand transfer onto {self.move.hold}"
+                return False
             if self._lets_go_within():
                 return True
             if self._transfer.progress >= 1.0 or self._transfer.held > self.hang.settle_ticks:
@@ -792,10 +801,13 @@ class HangingFollower(RouteFollower):
         be.grasp(self.reacher, self.move.hold, release=None)
         pivot = be.effector_position(r.pivot)
         closure = be.effector_position(self.reacher) - pivot
-        q_ref = be.reference_pose()[0]
-        com_from = float(r.com(q_ref, ORIGIN)[0])
+        # the path starts from the body as it is, on the holds as they are: from the reference (a
+        # hundredth of a radian away, more where the wrist held a far lever arm) the closure's
+        # solution chased the servo's lag along the chain's free motion, 2 rad/s, and broke a grip
+        q_actual = be.actual_pose()[0]
+        com_from = float(r.com(q_actual, ORIGIN)[0])
         ticks = max(1, math.ceil(abs(float(closure[0]) - com_from) / (self.hang.transfer_speed * be.agent.control_dt)))
-        self._transfer = Transfer(closure, com_from, float(closure[0]), ticks)
+        self._transfer = Transfer(closure, com_from, float(closure[0]), ticks, q_actual.copy())
 
     def _transfer_step(self, q_ref: np.ndarray) -> np.ndarray:
         """One tick of the transfer: the reference's COM a step further towards the new hold's
@@ -804,6 +816,12 @@ class HangingFollower(RouteFollower):
         reference's rate pulled 25 -> 34 N on the closed chain), the reaching hand kept on its hold
         (Gauss-Newton on the closure and the COM's x, least-norm steps)."""
         r, tr = self.backend.rooting, self._transfer
+        if self.backend.swings and self._wrist_held:
+            # the standing pose's wrist torque, let go of over half a second: cut at once, the
+            # step loaded the closed chain (125 N, a grip broke, under a 30 N m grip)
+            self._wrist_held *= max(0.0, 1.0 - 1.0 / 25.0 * (1.0 + tr.ramp))
+            tr.ramp += 1
+            self.backend.wrist_torque(self._wrist_held)
         monitor = getattr(self.backend, "monitor", None)
         load = 0.0 if monitor is None else float(monitor.force.max(initial=0.0))
         limit = self.hang.transfer_load * self.letting_go[1]
@@ -815,11 +833,23 @@ class HangingFollower(RouteFollower):
         tr.held += tr.rate < 0.1 * nominal
         x = tr.com_from + tr.progress * (tr.com_to - tr.com_from)
         vertex = r.effector_vertex[self.reacher]
-        q = q_ref.copy()
+        q = tr.pose.copy()
         for _ in range(3):
             error = np.concatenate([tr.closure - r.point(q, ORIGIN, vertex), [x - float(r.com(q, ORIGIN)[0])]])
             jacobian = np.vstack([r.jacobian(q, vertex), r.com_jacobian(q)[0]])
             q = r.clamp(q + np.linalg.lstsq(jacobian, error, rcond=None)[0])
+        # no joint faster than ``rate``: where the COM's x hardly moves with the chain's free motion
+        # the solve turns the joints fast (0.03 rad a tick for a millimetre, under a 30 N m grip,
+        # and a grip broke); the COM's progress waits for them
+        change = towards(r, q, tr.pose)
+        fastest = float(np.abs(change).max(initial=0.0))
+        limit = self.hang.rate * self.backend.agent.control_dt
+        if fastest > limit:
+            share = limit / fastest
+            q = tr.pose + share * change
+            tr.progress -= (1.0 - share) * tr.rate
+            tr.rate *= share
+        tr.pose = q
         return towards(r, q, q_ref)
 
     def _lets_go_within(self) -> bool:
