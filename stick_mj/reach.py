@@ -169,12 +169,12 @@ def search_box(rooting: Rooting, inset: float = 0.0) -> tuple[np.ndarray, np.nda
                                                               list[tuple[float | None, float | None]]]:
     """Where random starts are drawn (``lo``, ``hi``: an unbounded joint in [-pi, pi]) and the
     joint ranges as SciPy bounds (None where unbounded), each range narrowed by ``inset`` (rad)
-    at its finite ends (never past its middle)."""
-    bounded = np.isfinite(rooting.lo) & np.isfinite(rooting.hi)
-    middle = np.zeros(rooting.n)
-    middle[bounded] = 0.5 * (rooting.lo[bounded] + rooting.hi[bounded])
-    joint_lo = np.minimum(rooting.lo + inset, middle)
-    joint_hi = np.maximum(rooting.hi - inset, middle)
+    at its finite ends (a range finite at both ends never past its middle)."""
+    joint_lo, joint_hi = rooting.lo + inset, rooting.hi - inset
+    both = np.isfinite(rooting.lo) & np.isfinite(rooting.hi)
+    middle = 0.5 * (rooting.lo[both] + rooting.hi[both])
+    joint_lo[both] = np.minimum(joint_lo[both], middle)
+    joint_hi[both] = np.maximum(joint_hi[both], middle)
     lo = np.where(np.isfinite(joint_lo), joint_lo, -math.pi)
     hi = np.where(np.isfinite(joint_hi), joint_hi, math.pi)
     bounds = [(float(a) if math.isfinite(a) else None, float(b) if math.isfinite(b) else None)

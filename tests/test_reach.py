@@ -157,3 +157,18 @@ def test_cli_writes_the_figures_and_rejects_bad_input(tmp_path):
     assert "moves at rest" in done.stdout.splitlines()[-1]
     bad = subprocess.run([*cli, "reach", "--agent", "four_limb"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "effectors" in bad.stderr
+
+
+def test_search_box_narrows_finite_range_ends_by_the_inset_never_past_a_range_s_middle():
+    """inset 0: the joint ranges themselves, a one-sided range included (its bound kept, not
+    moved to 0); an inset moves each finite end inward, a narrow two-sided range to its middle."""
+    from types import SimpleNamespace
+
+    from stick_mj.reach import search_box
+
+    rooting = SimpleNamespace(lo=np.array([-np.inf, 0.5, 0.0, 0.0]), hi=np.array([np.inf, np.inf, 3.0, 0.2]), n=4)
+    assert search_box(rooting)[2] == [(None, None), (0.5, None), (0.0, 3.0), (0.0, 0.2)]
+    lo, hi, bounds = search_box(rooting, 0.15)
+    assert bounds == [(None, None), (0.65, None), (0.15, 2.85), (0.1, 0.1)]
+    np.testing.assert_allclose(lo, [-math.pi, 0.65, 0.15, 0.1])
+    np.testing.assert_allclose(hi, [math.pi, math.pi, 2.85, 0.1])
