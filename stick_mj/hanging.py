@@ -458,11 +458,11 @@ class Swing:
 @dataclass
 class Transfer:
     """A two-hand transfer under way: the reaching hand's hold ``closure`` relative to the pivot,
-    the COM's x from ``com_from`` to ``com_to`` (relative to the pivot) over ``ticks`` at the nominal rate."""
+    the COM's x from ``com_from`` to the hold's (``closure[0]``, both relative to the pivot) over
+    ``ticks`` at the nominal rate."""
 
     closure: np.ndarray
     com_from: float
-    com_to: float
     ticks: int
     pose: np.ndarray
     """The path's last pose (the closure and the COM's x solved), where the next tick's solve starts."""
@@ -789,11 +789,13 @@ class HangingFollower(RouteFollower):
                 self.refusal = (f"the two-hand transfer onto {self.move.hold} ended with the swing after letting go "
                                 f"over {self.letting_go[1]:.1f} N")
             return False
-        arrived = self._speeds.hand < self.hang.grab_speed and super()._reached()
-        if arrived and self._transfer_planned and not self._lets_go_within():
-            self._start_transfer()
+        if not (self._speeds.hand < self.hang.grab_speed and super()._reached()):
             return False
-        return arrived and self._lets_go_within()
+        if self._lets_go_within():
+            return True
+        if self._transfer_planned:
+            self._start_transfer()
+        return False
 
     def _start_transfer(self) -> None:
         """Take the hold without letting go of the pivot's: both hands hold while the COM moves under the new one."""
@@ -807,7 +809,7 @@ class HangingFollower(RouteFollower):
         q_actual = be.actual_pose()[0]
         com_from = float(r.com(q_actual, ORIGIN)[0])
         ticks = max(1, math.ceil(abs(float(closure[0]) - com_from) / (self.hang.transfer_speed * be.agent.control_dt)))
-        self._transfer = Transfer(closure, com_from, float(closure[0]), ticks, q_actual.copy())
+        self._transfer = Transfer(closure, com_from, ticks, q_actual.copy())
 
     def _transfer_step(self, q_ref: np.ndarray) -> np.ndarray:
         """One tick of the transfer: the reference's COM a step further towards the new hold's
@@ -816,22 +818,23 @@ class HangingFollower(RouteFollower):
         reference's rate pulled 25 -> 34 N on the closed chain), the reaching hand kept on its hold
         (Gauss-Newton on the closure and the COM's x, least-norm steps)."""
         r, tr = self.backend.rooting, self._transfer
+        half_second = max(1, round(0.5 / self.backend.agent.control_dt))  # ticks
         if self.backend.swings and self._wrist_held:
             # the standing pose's wrist torque, let go of over half a second: cut at once, the
             # step loaded the closed chain (125 N, a grip broke, under a 30 N m grip)
-            self._wrist_held *= max(0.0, 1.0 - 1.0 / 25.0 * (1.0 + tr.ramp))
+            self._wrist_held *= max(0.0, 1.0 - (1.0 + tr.ramp) / half_second)
             tr.ramp += 1
             self.backend.wrist_torque(self._wrist_held)
         monitor = getattr(self.backend, "monitor", None)
         load = 0.0 if monitor is None else float(monitor.force.max(initial=0.0))
-        limit = self.hang.transfer_load * self.letting_go[1]
+        most_load = self.hang.transfer_load * self.letting_go[1]
         nominal = 1.0 / tr.ticks
-        want = nominal * float(np.clip((limit - load) / (0.2 * limit), 0.0, 1.0))
-        step = nominal / 25.0  # half a second from rest to the nominal rate
+        want = nominal * float(np.clip((most_load - load) / (0.2 * most_load), 0.0, 1.0))
+        step = nominal / half_second  # from rest to the nominal rate in half a second
         tr.rate = float(np.clip(want, tr.rate - step, tr.rate + step))
         tr.progress = min(tr.progress + tr.rate, 1.0)
         tr.held += tr.rate < 0.1 * nominal
-        x = tr.com_from + tr.progress * (tr.com_to - tr.com_from)
+        x = tr.com_from + tr.progress * (float(tr.closure[0]) - tr.com_from)
         vertex = r.effector_vertex[self.reacher]
         q = tr.pose.copy()
         for _ in range(3):
@@ -843,9 +846,9 @@ class HangingFollower(RouteFollower):
         # and a grip broke); the COM's progress waits for them
         change = towards(r, q, tr.pose)
         fastest = float(np.abs(change).max(initial=0.0))
-        limit = self.hang.rate * self.backend.agent.control_dt
-        if fastest > limit:
-            share = limit / fastest
+        most_turn = self.hang.rate * self.backend.agent.control_dt
+        if fastest > most_turn:
+            share = most_turn / fastest
             q = tr.pose + share * change
             tr.progress -= (1.0 - share) * tr.rate
             tr.rate *= share
