@@ -519,12 +519,16 @@ class PhysicsBackend:
         torque, self._pivot_torque = self._pivot_torque, None
         pivot_wrist = self.servo.wrist(self.rooting.pivot)[0]
         drive = None if torque is None else self.servo.wrist_drive(self.rooting)  # (the tick's pivot)
+        # the wrist's torque ramps over the tick from what it puts on the body now, as the targets
+        # do: stepped at its start, the hold of a body 0.28 m off the new hold (4.6 N m, at a
+        # release under a 30 N m grip) put 27 N on a 24.3 N hold for a step
+        start = None if drive is None else drive[3] * float(self.data.actuator_force[drive[0]])
         for k in range(1, self.substeps + 1):
             # limited grips: the targets ramp over the tick instead of stepping at its start (a
             # 0.04 rad step is a 16 N m torque step, ~10 body weights on the hold for a few ms)
             self.data.ctrl[:] = before + (after - before) * (k / self.substeps) if smooth else after
             if torque is not None:
-                self._torque_wrist(drive, torque)
+                self._torque_wrist(drive, start + (torque - start) * (k / self.substeps) if smooth else torque)
             self._physics_step()
             if self._catch is not None:
                 for actuator, adr in self._caught():
@@ -533,8 +537,11 @@ class PhysicsBackend:
                     torque = None
                     before[actuator] = after[actuator] = self.data.qpos[adr]
         self._catch = None
-        if torque is not None:  # the next tick's ramp starts from a damping target again
-            self.data.ctrl[pivot_wrist] = after[pivot_wrist]
+        if torque is not None:
+            # the next tick's ramp starts from a damping target again, the wrist's angle now: the
+            # tick-start angle is a spring's worth behind a turning wrist (a 7 N m step on the
+            # closed chain of a transfer under a 30 N m grip, 29.7 N on a 24.3 N hold)
+            self.data.ctrl[pivot_wrist] = servo.ctrl(self.data)[pivot_wrist]
         # mj_step leaves positions of the state before its last step: bring sites and COM up to date
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)

@@ -95,6 +95,13 @@ GRIP_TIMECONST = 0.005
 """Grip constraint time constant, s: stiffer than MuJoCo's 0.02 so a swinging body stays on
 the hold (it must stay above 2 timesteps for stability)."""
 GRIP_SOLIMP = [0.95, 0.99, 0.001, 0.5, 2.0]
+GRIP_SOLIMP_FRICTION = [0.99, 0.99, 0.001, 0.5, 2.0]
+"""Impedance of a ``hand`` grip's moment (its tendon's dry friction). MuJoCo's friction is soft:
+below ``frictionloss`` it gives way at a rate proportional to the load, ``v ~ f R / b`` (``R``
+the regulariser, ``(1 - d) / d`` times the hand's inverse inertia, the wrist's armature
+mostly; ``b`` the time constant's damping). With MuJoCo's defaults the hand crept on its hold
+at 3.5 rad/s under 5 N m of a 30 N m grip; with ``d = 0.99`` and the grip's time constant,
+0.02 rad/s (median of a climb), and a hand turns on its hold when its moment is at the limit."""
 FOOT_FRICTION = 1.0
 """Sliding friction of a foot on a hold (rubber on resin is about 1)."""
 LEDGE_HALF_WIDTH = 0.04
@@ -678,7 +685,8 @@ def _add_grips(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOp
                 tendon.wrap_joint(joint, coef)
     if options.grip == "hand":
         for e in agent.effectors:  # frictionloss is set while the hand holds (Scene.grab)
-            tendon = spec.add_tendon(name=f"grip/{e}/moment", frictionloss=0.0)
+            tendon = spec.add_tendon(name=f"grip/{e}/moment", frictionloss=0.0,
+                                     solref_friction=[GRIP_TIMECONST, 1.0], solimp_friction=GRIP_SOLIMP_FRICTION)
             for joint in moment_joints[e]:
                 tendon.wrap_joint(joint, 1.0)
 

@@ -85,6 +85,19 @@ def test_a_hand_holds_a_small_offset_and_turns_under_a_large_one():
     assert summary["peak_grip_moment_ratio"] == pytest.approx(1.0, abs=1e-6)  # it slipped at the limit
 
 
+def test_a_hand_under_its_moment_limit_does_not_creep_on_its_hold():
+    """Dry friction below ``grip_torque`` keeps the hand's angle on the hold (MuJoCo's default
+    friction softness let it creep: 0.55 rad in a second at 2 N m of a 5 N m grip)."""
+    weight = body_weight(chain4())
+    be = hanging(tilted(math.asin(2.0 / (weight * 0.4))), grip="hand", grip_torque=5.0)
+    moment = be.model.tendon("grip/left_hand/moment").id
+    start = float(be.data.ten_length[moment])
+    for _ in range(50):
+        be.realise(np.zeros(4))
+    assert be.monitor.moment[0] == pytest.approx(2.0, rel=0.1)  # the hold carries the body's moment
+    assert abs(float(be.data.ten_length[moment]) - start) < 0.02
+
+
 def test_a_pinned_body_off_the_vertical_swings_and_a_weld_does_not():
     be = hanging(tilted(0.3), grip="pin")
     start = first_link_angle(be)
