@@ -16,7 +16,7 @@ from pathlib import Path
 
 from stick_mj import interrupt
 from stick_mj import io_policy as io
-from stick_mj.exceptions import SceneError, StickMjError, one_line
+from stick_mj.exceptions import SceneError, StickMjError, field_error, one_line
 
 EXIT_CODES = """exit codes:
   0    success (climb: the finish was reached; check: the plan is plausible)
@@ -47,17 +47,42 @@ def add_grip_options(p: argparse.ArgumentParser, noise: bool = True) -> None:
                        help="std of a Gaussian torque on every actuated joint, N m, seeded")
 
 
+def _grip_limit_flag(name: str):
+    """argparse ``type=`` of ``--grip-torque`` / ``--grip-force``: :func:`stick_mj.grips.limit_problem`'s rule."""
+    def parse(text: str) -> float:
+        from stick_mj.grips import limit_problem  # (mujoco: not at the CLI's start)
+
+        value = io.parse_number(text)
+        problem = limit_problem(name, text if value is None else value)
+        if problem:
+            raise argparse.ArgumentTypeError(f"{text!r}: {problem}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
 def add_grip_limit_options(p: argparse.ArgumentParser) -> None:
     """``--grip-torque`` and ``--grip-force``: a limited grip's moment and force (None: the defaults)."""
-    p.add_argument("--grip-torque", type=io.float_flag(0.0, 1e3), default=None,
+    p.add_argument("--grip-torque", type=_grip_limit_flag("grip_torque"), default=None,
                    help="largest moment a hand grip puts on the body, N m (default: from human figures)")
-    p.add_argument("--grip-force", type=io.float_flag(0.0, 1e6, lo_open=True), default=None,
+    p.add_argument("--grip-force", type=_grip_limit_flag("grip_force"), default=None,
                    help="a pin or hand grip loaded above this for 0.1 s breaks, N (default: from human figures)")
 
 
 def grip_scene_options(args: argparse.Namespace) -> dict:
-    """SceneOptions keywords of :func:`add_grip_options`' flags."""
+    """SceneOptions keywords of :func:`add_grip_options`' flags; a limit the grip has not is an
+    error (a weld takes any moment and force, a pin no moment), not an option dropped."""
+    check_grip_limits(args.grip, args.grip_torque, args.grip_force)
     return {"grip": args.grip, "grip_torque": args.grip_torque, "grip_force": args.grip_force}
+
+
+def check_grip_limits(grip: str, torque: float | None, force: float | None) -> None:
+    """``--grip-torque`` only with a ``hand`` grip, ``--grip-force`` with ``pin`` or ``hand``."""
+    for flag, value, grips in (("--grip-torque", torque, ("hand",)), ("--grip-force", force, ("pin", "hand"))):
+        if value is not None and grip not in grips:
+            raise field_error(SceneError, flag, flag[2:].replace("-", "_"), value,
+                              f"applies to --grip {' or '.join(grips)} only (this run's: --grip {grip})")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -231,6 +256,11 @@ def run_climb(args: argparse.Namespace) -> int:
     from stick_mj.scene import SceneOptions
 
     scene_options = SceneOptions(**grip_scene_options(args))
+    if args.backend == "kinematic":  # a plan's poses: no physics to grip, nor motors to be noisy
+        for flag, value, default in (("--grip", args.grip, "weld"), ("--motor-noise", args.motor_noise, 0.0)):
+            if value != default:
+                raise field_error(PlannerError, flag, flag[2:].replace("-", "_"), value,
+                                  "needs --backend physics (the kinematic backend has no grips or motors)")
     physics_options = PhysicsOptions(motor_noise=args.motor_noise)
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
     video_options.check()
@@ -416,6 +446,7 @@ def run_experiment(args: argparse.Namespace) -> int:
 
             route = args.route or "standard"
             load_route(route)  # a bad route fails here, not in every worker
+            check_grip_limits(args.grip or "weld", args.grip_torque, args.grip_force)
             settings = Settings(grip=args.grip or "weld", grip_torque=args.grip_torque, grip_force=args.grip_force,
                                 motor_noise=args.motor_noise or 0.0, overrides=parse_overrides(args.set or []),
                                 move_budget=args.move_budget or 1000)
@@ -618,6 +649,22 @@ INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--
           "wall": "wall"}
 
 
+def _mujoco_warnings_to_stderr() -> None:
+    """MuJoCo's warnings (e.g. a step gone unstable) as one line each on stderr, once per text:
+    its default handler also writes MUJOCO_LOG.TXT into the working folder, an output nobody asked
+    for (the runs read ``data.warning`` themselves and end with reason ``diverged``)."""
+    import mujoco  # (after MUJOCO_GL is settled)
+
+    seen: set[str] = set()
+
+    def warn(text: str) -> None:
+        if text not in seen:
+            seen.add(text)
+            print(f"stick-mj: MuJoCo warning: {one_line(text)}", file=sys.stderr)
+
+    mujoco.set_mju_user_warning(warn)
+
+
 def main(argv: list[str] | None = None) -> int:
     with interrupt.handled():
         try:
@@ -636,6 +683,7 @@ def main(argv: list[str] | None = None) -> int:
                 io.check_gl(SceneError)
             else:
                 io.neutral_gl()
+            _mujoco_warnings_to_stderr()
             return COMMANDS[args.command][1](args)
         except StickMjError as exc:
             print(f"stick-mj: error: {one_line(str(exc))}", file=sys.stderr)

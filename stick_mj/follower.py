@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stick_mj import interrupt
+from stick_mj.agents import Agent
 from stick_mj.backends import Backend
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.neck_goals import NeckGoal, default_neck_goal
@@ -123,6 +124,18 @@ TIMING_FIELDS = ("wall_time_s",)
 TickCallback = Callable[["RouteFollower"], None]
 
 
+def check_followable(agent: Agent, route: Route) -> None:
+    """A :class:`PlannerError` (or :class:`~stick_mj.exceptions.RouteError`) unless the route
+    follower can climb ``route`` with ``agent``: one held effector at the start, two effectors."""
+    route.check_agent(agent)
+    if len(route.start) != 1:
+        raise field_error(PlannerError, route.source, "start", route.start,
+                          "the route follower starts from exactly one held effector")
+    if len(agent.effectors) != 2:
+        raise field_error(PlannerError, agent.name, "effectors", agent.effectors,
+                          "the route follower alternates two effectors (one holding, one reaching)")
+
+
 class RouteFollower:
     """Climb a route with a controller on a backend (report 3.7, 3.8; module docstring).
 
@@ -140,13 +153,7 @@ class RouteFollower:
     def __init__(self, backend: Backend, route: Route, controller: Controller, seed: int,
                  options: FollowOptions = FollowOptions()):
         agent = backend.agent
-        route.check_agent(agent)
-        if len(route.start) != 1:
-            raise field_error(PlannerError, route.source, "start", route.start,
-                              "the route follower starts from exactly one held effector")
-        if len(agent.effectors) != 2:
-            raise field_error(PlannerError, agent.name, "effectors", agent.effectors,
-                              "the route follower alternates two effectors (one holding, one reaching)")
+        check_followable(agent, route)
         self.backend = backend
         self.route = route
         self.controller = controller

@@ -65,6 +65,26 @@ BREAK_WINDOW = 0.1
 """How long a grip's force may stay above ``grip_force`` before it breaks, s."""
 
 
+TORQUE_RANGE = (0.0, 1e3)
+"""``grip_torque``, N m: 0 (a pin's moment) or from :data:`SMALLEST_LIMIT` to 1000."""
+FORCE_RANGE = (1e-9, 1e6)
+"""``grip_force``, N."""
+SMALLEST_LIMIT = 1e-9
+"""The least positive limit: a subnormal one overflows the maths it divides (a turn's duration
+under a ``grip_torque`` of 1e-320 was infinite ticks)."""
+
+
+def limit_problem(name: str, value: object) -> str | None:
+    """Why ``value`` is not a valid ``grip_torque`` or ``grip_force`` (None: it is): the one rule
+    of the library, the CLI flags and the sweep files."""
+    lo, hi = TORQUE_RANGE if name == "grip_torque" else FORCE_RANGE
+    zero = " 0 or" if lo == 0 else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not (value == lo == 0 or SMALLEST_LIMIT <= value <= hi):
+        return f"must be{zero} a number in [{SMALLEST_LIMIT:g}, {hi:g}] {'N m' if name == 'grip_torque' else 'N'}"
+    return None
+
+
 @dataclass(frozen=True)
 class GripLimits:
     """What one hand can put on its hold: moment ``torque`` (N m) and force ``force`` (N)."""
@@ -74,13 +94,13 @@ class GripLimits:
     break_window: float = BREAK_WINDOW
 
     def __post_init__(self) -> None:
-        for name in ("torque", "force", "break_window"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
-                raise field_error(SceneError, "grip limits", f"grip_{name}" if name != "break_window" else name,
-                                  value, "must be a finite number >= 0")
-        if self.force == 0:
-            raise field_error(SceneError, "grip limits", "grip_force", self.force, "must be positive")
+        for name in ("torque", "force"):
+            problem = limit_problem(f"grip_{name}", getattr(self, name))
+            if problem:
+                raise field_error(SceneError, "grip limits", f"grip_{name}", getattr(self, name), problem)
+        w = self.break_window
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 <= w < math.inf:
+            raise field_error(SceneError, "grip limits", "break_window", w, "must be a finite number >= 0")
 
 
 def body_weight(agent: Agent) -> float:

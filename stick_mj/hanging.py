@@ -117,7 +117,7 @@ from stick_mj.kinematics import Rooting
 from stick_mj.planner import make_controller
 from stick_mj.reach import com_distance2, minimum, search_box, swing_force, swing_objective
 from stick_mj.routes import Route
-from stick_mj.rules import wrap
+from stick_mj.rules import SLACK, wrap
 
 ORIGIN = np.zeros(2)
 ENOUGH_POSES = 3
@@ -543,6 +543,11 @@ class HangingFollower(RouteFollower):
         goal = self.targets[0][1]
         q_start, pivot = self.backend.reference_pose()
         vertex = r.effector_vertex[self.reacher]
+        distance = float(np.linalg.norm(goal - pivot))
+        if distance > r.reach(vertex) + SLACK:  # (no pose search: it would take seconds to find nothing)
+            self.refusal = (f"hold {self.move.hold} is {distance:.3f} m from the pivot, beyond the body's reach "
+                            f"({r.reach(vertex):.3f} m from {r.pivot} to {self.reacher})")
+            return
         target = hanging_pose(r, vertex, goal - pivot, q_start, self.band, self.hang.clearance, self.rng,
                               self.hang.starts, self.letting_go)
         offset_end = None

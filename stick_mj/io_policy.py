@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import stat
 import warnings
 from collections.abc import Iterable, Mapping
@@ -109,8 +110,8 @@ def check_number(value: object, error: type[StickMjError], source: str, field: s
 
 # --- input files ----------------------------------------------------------------------------
 
-_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
-          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISREG, "a regular file"), (stat.S_ISFIFO, "a FIFO"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
 
 
 def _kind(mode: int) -> str:
@@ -346,16 +347,24 @@ def int_flag(lo: int, hi: int):
     return parse
 
 
+_DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+
+
+def parse_number(text: str) -> float | None:
+    """``text`` as a decimal number written in ASCII (``0.5``, ``-2``, ``1e-3``), else None:
+    Python's ``float`` also reads ``1_0``, ``" 0.5"``, other scripts' digits, ``inf`` and ``nan``."""
+    if not _DECIMAL.fullmatch(text):
+        return None
+    return float(text) + 0.0  # (-0 is 0)
+
+
 def float_flag(lo: float, hi: float, lo_open: bool = False):
     """argparse ``type=``: a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
     interval = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
 
     def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r}: must be a number in {interval}") from None
-        if not (lo < value if lo_open else lo <= value) or not value <= hi:
+        value = parse_number(text)
+        if value is None or not (lo < value if lo_open else lo <= value) or not value <= hi:
             raise argparse.ArgumentTypeError(f"{text!r}: must be a number in {interval}")
         return value
 

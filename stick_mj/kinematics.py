@@ -217,6 +217,11 @@ class Rooting:
         return np.asarray(pivot, dtype=self.dtype) + np.array(
             [row @ (np.cos(theta) * self.lengths), row @ (np.sin(theta) * self.lengths)])
 
+    def reach(self, vertex: int) -> float:
+        """The farthest ``vertex`` can be from the pivot, m: ``sum_l |P_vl| L_l``, every link on
+        its path in line (joint ranges aside)."""
+        return float(np.abs(self.P[vertex]) @ self.lengths)
+
     def vertices(self, q: np.ndarray, pivot: np.ndarray) -> np.ndarray:
         """Every vertex position, ``(..., n_vertices, 2)``; vertex 0 is the pivot."""
         return np.asarray(pivot, dtype=self.dtype)[..., None, :] + self.P @ self.link_vectors(q)

@@ -247,7 +247,9 @@ class _Replayer:
         out.tracking_error[t] = np.abs(wrap(q_actual - self.q_plan[t]))
         out.position_error[t] = np.linalg.norm(canonical.vertices(q_actual, root_actual) - self.planned_vertices[t],
                                                axis=-1).max()
-        out.force_ratio[t] = np.abs(data.actuator_force) / self.forcerange
+        # (an actuator of no force, a wrist under a grip_torque of 0, has no ratio: 0, not NaN)
+        out.force_ratio[t] = np.divide(np.abs(data.actuator_force), self.forcerange,
+                                       out=np.zeros(self.model.nu), where=self.forcerange > 0)
         grips = scene.active_grips(data).items()
         out.hold_drift[t] = slip([scene.effector_position(data, e) - scene.hold_position(h) for e, h in grips],
                                  [self.offsets[e] for e, _ in grips])
@@ -345,8 +347,8 @@ def summarise(plan: Plan, scene: Scene, replay: Replay, thresholds: Thresholds) 
         over = np.argwhere(replay.grip_moment > scene.grip_limits.torque)
         if over.size:
             t, k = over[0]
-            reasons.append(f"grip moment {replay.grip_moment[t, k]:.2f} N m on {scene.effectors[k]} at tick {t} "
-                           f"exceeds grip_torque {scene.grip_limits.torque:.2f} N m "
+            reasons.append(f"grip moment {replay.grip_moment[t, k]:.3g} N m on {scene.effectors[k]} at tick {t} "
+                           f"exceeds grip_torque {scene.grip_limits.torque:.3g} N m "
                            f"({len(np.unique(over[:, 0]))} ticks over)")
     for t, effector, hold, gap in replay.missed_grabs:
         reasons.append(f"missed grab at tick {t}: {effector} was {gap:.3f} m from {hold} "

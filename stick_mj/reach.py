@@ -85,12 +85,14 @@ class MoveReach:
     fold_moment: float
     """``W min_q |c(q) - p|`` over every pose: the most moment the body folded over the pivot's
     hold needs at any angle, N m (whatever the hold to reach)."""
+    weight: float
+    """``W``: the force on the pivot's hold of a body at rest, N."""
 
     def at_rest(self, limits: GripLimits) -> bool:
-        return self.static_moment <= limits.torque
+        return self.static_moment <= limits.torque and self.weight <= limits.force
 
     def hanging(self, limits: GripLimits) -> bool:
-        return self.hanging_moment <= limits.torque
+        return self.hanging_moment <= limits.torque and self.weight <= limits.force
 
     def by_swing(self, limits: GripLimits) -> bool:
         return self.swing_force <= limits.force
@@ -261,7 +263,7 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
             solved[key] = _least_load(rooting, rooting.effector_vertex[reacher], g - p, weight, rng, starts)
         moment, force, hanging = solved[key]
         out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force, hanging,
-                             folds[pivot]))
+                             folds[pivot], weight))
         if progress is not None:
             progress(index + 1, len(moves))
     return out

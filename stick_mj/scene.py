@@ -80,7 +80,7 @@ import numpy as np
 
 from stick_mj.agents import Agent
 from stick_mj.exceptions import SceneError, field_error
-from stick_mj.grips import GRIPS, LIMITED_GRIPS, GripLimits, GripMonitor, resolve_limits
+from stick_mj.grips import GRIPS, LIMITED_GRIPS, GripLimits, GripMonitor, limit_problem, resolve_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
 from stick_mj.rules import nearest_branch
@@ -150,10 +150,9 @@ class SceneOptions:
                 raise field_error(SceneError, "scene options", name, value, "must be a positive finite number")
         for name in ("grip_torque", "grip_force"):
             value = getattr(self, name)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
-                                      or not 0 <= value < math.inf or (name == "grip_force" and value == 0)):
-                raise field_error(SceneError, "scene options", name, value,
-                                  "must be a finite number >= 0 (grip_force > 0)")
+            problem = None if value is None else limit_problem(name, value)
+            if problem:
+                raise field_error(SceneError, "scene options", name, value, problem)
         for name in ("width", "height"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:

@@ -157,14 +157,19 @@ def foot_stands(scene: Scene, model: mujoco.MjModel, data: mujoco.MjData, foot: 
     return scene.foot_force(model, data, foot) > 0.0 and within(scene.effector_position(data, foot), point, 2 * SLACK)
 
 
+def check_stance_controller(controller: str) -> None:
+    """A one-line :class:`PlannerError` unless the stance planner knows ``controller``."""
+    if controller not in STANCE_CONTROLLERS:
+        raise field_error(PlannerError, "--controller", "controller", controller,
+                          f"the stance planner knows {', '.join(STANCE_CONTROLLERS)}")
+
+
 class StancePlanner:
     """The global phase and the statics of one figure (module docstring)."""
 
     def __init__(self, agent: Agent, controller: str, options: StanceOptions, grip_force: float,
                  grip_torque: float):
-        if controller not in STANCE_CONTROLLERS:
-            raise field_error(PlannerError, "--controller", "controller", controller,
-                              f"the stance planner knows {', '.join(STANCE_CONTROLLERS)}")
+        check_stance_controller(controller)
         self.agent = agent
         self.poser = StancePoser(agent)
         self.controller = controller

@@ -54,6 +54,7 @@ from stick_mj.experiment import (
     parse_row,
     write_tables,
 )
+from stick_mj.grips import limit_problem
 from stick_mj.io_policy import (
     SEED_RANGE,
     SEEDS_RANGE,
@@ -71,8 +72,6 @@ INFO_FIELDS = ("command", "notes")
 """Keys of a sweep file besides the grid: ``sweep.json`` keeps the command that wrote it and
 its notes (configurations left out)."""
 NOISE_RANGE = (0.0, 1e3)
-TORQUE_RANGE = (0.0, 1e3)
-FORCE_RANGE = (1e-9, 1e6)
 
 
 @dataclass(frozen=True)
@@ -158,8 +157,11 @@ def _config_objects(item: dict, source: str, field: str) -> list[Config]:
     return [Config(a, c, note, offset) for a in axes["agent"] for c in axes["controller"]]
 
 
-def _optional_number(value: object, source: str, field: str, lo: float, hi: float, unit: str) -> float | None:
-    return None if value is None else check_number(value, SweepError, source, field, lo, hi, unit)
+def _grip_limit(value: object, source: str, field: str, name: str) -> float | None:
+    problem = None if value is None else limit_problem(name, value)
+    if problem:
+        raise field_error(SweepError, source, field, value, problem)
+    return None if value is None else float(value)
 
 
 def _whole(value: object, source: str, field: str, lo: int, hi: int) -> int:
@@ -217,9 +219,9 @@ def sweep_from_dict(data: object, source: str) -> Sweep:
         routes=tuple(check_name(v, SweepError, source, p) for p, v in _values(data, "route", source, ("standard",))),
         backends=tuple(backends), seeds=seeds,
         grips=tuple(check_name(v, SweepError, source, p) for p, v in _values(data, "grip", source, ("weld",))),
-        grip_torques=tuple(_optional_number(v, source, p, *TORQUE_RANGE, "N m")
+        grip_torques=tuple(_grip_limit(v, source, p, "grip_torque")
                            for p, v in _values(data, "grip_torque", source, (None,))),
-        grip_forces=tuple(_optional_number(v, source, p, *FORCE_RANGE, "N")
+        grip_forces=tuple(_grip_limit(v, source, p, "grip_force")
                           for p, v in _values(data, "grip_force", source, (None,))),
         motor_noises=tuple(check_number(v, SweepError, source, p, *NOISE_RANGE, "N m")
                            for p, v in _values(data, "motor_noise", source, (0.0,))),
@@ -247,7 +249,9 @@ def check_sweep(sweep: Sweep, source: str) -> None:
     run is in it twice; else a one-line :class:`SweepError`, before any run starts."""
     from stick_mj.agents import load_agent
     from stick_mj.climb import controller_settings
+    from stick_mj.follower import check_followable
     from stick_mj.routes import load_route
+    from stick_mj.stance_climb import check_stance_controller
 
     def named(field: str, call):
         try:
@@ -257,14 +261,19 @@ def check_sweep(sweep: Sweep, source: str) -> None:
         except StickMjError as exc:
             raise SweepError(one_line(f"{source}: {field}: {exc}")) from None
 
-    for i, route in enumerate(sweep.routes):
-        named(f"route[{i}]", lambda r=route: load_route(r))
+    routes = [named(f"route[{i}]", lambda r=route: load_route(r)) for i, route in enumerate(sweep.routes)]
     for g, t, f in itertools.product(sweep.grips, sweep.grip_torques, sweep.grip_forces):
         named("grip", lambda g=g, t=t, f=f: Settings(g, t, f).scene_options())
     agents = {}
     for i, c in enumerate(sweep.configs):
         agent = agents.get(c.agent) or named(f"configs[{i}].agent", lambda c=c: load_agent(c.agent))
         agents[c.agent] = agent
+        for j, route in enumerate(routes):  # what the run would refuse before its first tick (run_job's dispatch)
+            if agent.feet:
+                named(f"configs[{i}].controller", lambda c=c: check_stance_controller(c.controller))
+            else:
+                named(f"configs[{i}].controller", lambda c=c, a=agent: controller_settings(c.controller, a))
+                named(f"configs[{i}] on route[{j}]", lambda a=agent, r=route: check_followable(a, r))
         for k, o in enumerate(sweep.overrides):
             named(f"overrides[{k}] for {c.label}",
                   lambda c=c, a=agent, o=o: controller_settings(c.controller, a, dict(o)))

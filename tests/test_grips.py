@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from stick_mj.agents import chain4, two_arm
 from stick_mj.exceptions import PlannerError, SceneError
-from stick_mj.grips import GripLimits, body_weight, default_limits, resolve_limits
+from stick_mj.grips import SMALLEST_LIMIT, GripLimits, body_weight, default_limits, limit_problem, resolve_limits
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
 from stick_mj.routes import route_from_dict
 from stick_mj.scene import SceneOptions, build_scene
@@ -61,6 +61,19 @@ def test_bad_grip_values_are_one_line_errors(bad):
         GripLimits(torque=0.1, force=0.0)
     with pytest.raises(PlannerError, match="motor_noise"):
         PhysicsOptions(motor_noise=-0.1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(value=st.floats(allow_nan=True, allow_infinity=True) | st.integers(-10, 10 ** 7))
+def test_one_rule_for_grip_limits(value):
+    """0 or a number from SMALLEST_LIMIT to the range's top: the library's, the CLI's and the sweep files' rule."""
+    torque_ok = value == 0 or SMALLEST_LIMIT <= value <= 1e3
+    force_ok = SMALLEST_LIMIT <= value <= 1e6
+    assert (limit_problem("grip_torque", value) is None) == torque_ok
+    assert (limit_problem("grip_force", value) is None) == force_ok
+    if not torque_ok:
+        with pytest.raises(SceneError, match="grip_torque"):
+            SceneOptions(grip="hand", grip_torque=value)
 
 
 def test_a_hand_holds_a_small_offset_and_turns_under_a_large_one():
@@ -179,7 +192,7 @@ def test_effort_is_zero_at_rest_and_grows_with_motion():
 
 
 @settings(max_examples=10, deadline=None)
-@given(torque=st.floats(0.0, 1.0), tilt=st.floats(-1.2, 1.2))
+@given(torque=st.just(0.0) | st.floats(SMALLEST_LIMIT, 1.0), tilt=st.floats(-1.2, 1.2))
 def test_the_grip_moment_never_exceeds_grip_torque(torque, tilt):
     be = hanging(tilted(tilt), grip="hand", grip_torque=torque)
     for _ in range(10):

@@ -5,6 +5,7 @@ wrist and caught at its turning point; an impossible move is refused)."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -361,6 +362,14 @@ def test_a_mantle_to_a_hold_off_to_the_side_transfers_with_both_hands_on():
     assert len(both) > 10  # a transfer: both hands on for a while
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
     assert summary["peak_grip_force"] <= limits.force and summary["peak_grip_moment"] <= limits.torque + 1e-6
+
+
+def test_a_hold_beyond_the_body_is_refused_without_a_pose_search():
+    agent = two_arm()
+    start = time.perf_counter()
+    summary = climb(agent, _route(("far", 50.0, 50.0)), "hang", backend="kinematic", max_ticks=2000)
+    assert summary["holds_reached"] == 1 and "beyond the body's reach (0.800 m" in summary["reason"]
+    assert time.perf_counter() - start < 10  # (the pose searches took 17 s to find nothing)
 
 
 def test_a_swing_move_is_refused_on_the_kinematic_body():

@@ -84,6 +84,20 @@ def _weights(path: Path, scale: float = 1.0, meta: dict | None = None) -> str:
 # (name, set-up(scratch) -> argv, word the one line must contain). argv[0] "train" runs the
 # training script's main; everything else is stick-mj.
 CASES = [
+    # grip flags: one rule (stick_mj.grips.limit_problem), and no option silently dropped
+    ("grip torque subnormal", lambda d: ["climb", "--grip", "hand", "--grip-torque", "1e-320"], "--grip-torque"),
+    ("grip torque with an underscore", lambda d: ["climb", "--grip", "hand", "--grip-torque", "1_0"], "'1_0'"),
+    ("grip torque of a weld", lambda d: ["climb", "--grip-torque", "0.3"], "applies to --grip hand only"),
+    ("grip torque of a pin", lambda d: ["climb", "--grip", "pin", "--grip-torque", "1"], "--grip-torque"),
+    ("grip force of a weld sweep", lambda d: ["experiment", "--out", "o", "--grip-force", "30"], "--grip-force"),
+    ("grip force below the sweep's", lambda d: ["experiment", "--out", "o", "--grip", "hand", "--seeds", "1",
+                                                "--grip-force", "1e-10"], "--grip-force"),
+    ("a grip on the kinematic backend", lambda d: ["climb", "--backend", "kinematic", "--grip", "hand"],
+     "needs --backend physics"),
+    ("motor noise on the kinematic backend", lambda d: ["climb", "--backend", "kinematic", "--motor-noise", "1"],
+     "--motor-noise"),
+    ("experiment out a file", lambda d: (_write(d / "of", "x"), ["experiment", "--out", "of"])[1],
+     "is a regular file, not a folder"),
     # outputs
     ("output a character device", lambda d: ["model", "--agent", "chain4", "--route", "short", "-o", "/dev/full"],
      "/dev/full"),
@@ -422,6 +436,16 @@ def test_number_flags_parse_in_range_or_name_the_flag(command_flag, value):
               "--workers": io.WORKERS_RANGE, "--seeds": io.SEEDS_RANGE}
     lo, hi = bounds.get(flag, (0.0, 1e6))
     assert lo <= parsed <= hi and (flag in bounds or parsed > 0)
+
+
+@pytest.mark.parametrize("text, value", [("0.5", 0.5), ("-2", -2.0), ("1e-3", 1e-3), (".5", 0.5), ("3.", 3.0),
+                                         ("-0", 0.0), ("1_0", None), (" 0.5", None), ("\u0663", None),
+                                         ("inf", None), ("nan", None), ("0x1", None), ("", None)])
+def test_numbers_are_ascii_decimals(text, value):
+    from stick_mj.io_policy import parse_number
+
+    parsed = parse_number(text)
+    assert parsed == value and (parsed is None or math.copysign(1, parsed) == math.copysign(1, value))
 
 
 def test_a_rejected_flag_says_which(capsys):

@@ -46,6 +46,13 @@ def test_slow_hanging_plan_is_plausible():
     assert overall["peak_force_ratio"] == pytest.approx(overall["ideal_torque_ratio"], rel=0.2)
 
 
+def test_a_hand_grip_of_no_moment_gives_finite_figures():
+    """A wrist limited to a grip_torque of 0 has no force ratio (it was 0 / 0: NaN in the summary)."""
+    summary = check_plan(swing_plan(30, 0.0), SceneOptions(grip="hand", grip_torque=0.0))
+    json.dumps(summary, allow_nan=False)  # strict JSON: no NaN, no Infinity
+    assert summary["verdict"] == "implausible"
+
+
 def test_static_torques_match_the_lever_arm_of_the_com():
     """Holding still: the pivot wrist carries W * (com_x - pivot_x); a pin cannot carry it at all."""
     plan = swing_plan(30, 0.0)

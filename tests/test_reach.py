@@ -109,6 +109,7 @@ def test_verdicts_on_a_long_horizontal_reach_and_a_short_one():
     assert far.verdict(default_limits(agent)) == "no"
     assert far.verdict(GripLimits(torque=5.0, force=100.0)) == "rest"
     assert far.verdict(GripLimits(torque=0.5, force=100.0)) == "swing"
+    assert near.verdict(GripLimits(torque=5.0, force=0.5 * body_weight(agent))) == "no"  # not even hanging still
     assert near.static_moment < far.static_moment
     assert analyse(agent, ROUTE, seed=0, starts=6) == moves  # seeded: the same figures
 

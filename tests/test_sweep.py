@@ -158,6 +158,10 @@ def test_the_flags_are_a_shorthand_for_the_same_runs(tmp_path):
     ({"overrides": ["blend_power=0.5"]}, "overrides[0]='blend_power=0.5'"),
     ({"configs": [{"agent": "two_arm", "controller": "gd", "neck_offset": [1]}]}, "neck_offset=[1]"),
     ({"configs": [{"agent": "two_arm", "controller": "hang"}], "overrides": {"rate": 0}}, "rate=0"),
+    ({"grip": "hand", "grip_torque": 1e-320}, "grip_torque=1e-320"),
+    ({"grip": "hand", "grip_force": 1e-10}, "grip_force=1e-10"),
+    ({"configs": [{"agent": "two_arm", "controller": "hangg"}]}, "configs[0].controller"),
+    ({"configs": [{"agent": "humanoid", "controller": "hang"}], "route": "ladder"}, "configs[0].controller"),
     ({"configs": [{"agent": "two_arm", "controller": "hang"}], "overrides": {"blend_power": 0.5}}, "blend_power"),
 ])
 def test_a_bad_sweep_file_is_one_line_naming_file_field_and_value(tmp_path, data, field):
@@ -167,6 +171,17 @@ def test_a_bad_sweep_file_is_one_line_naming_file_field_and_value(tmp_path, data
         load_sweep(path)
     message = str(info.value)
     assert message.startswith(str(path)) and field in message and "\n" not in message
+
+
+def test_a_route_the_follower_cannot_start_is_refused_before_any_run(tmp_path):
+    route = tmp_path / "two.json"
+    route.write_text(json.dumps({"name": "two", "holds": {"a": [0, 0], "b": [0.3, 0], "c": [0.3, 0.3]},
+                                 "start": {"left_hand": "a", "right_hand": "b"}, "sequence": ["c"]}))
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({"configs": [{"agent": "two_arm", "controller": "hang"}], "route": str(route),
+                                "seeds": 1}))
+    with pytest.raises(SweepError, match=r"configs\[0\] on route\[0\].*exactly one held effector"):
+        load_sweep(path)
 
 
 def test_a_sweep_file_that_is_not_json_is_one_line(tmp_path):
