@@ -673,6 +673,15 @@ class HangingFollower(RouteFollower):
             self._plan_path()
             if self._path is None:
                 return np.zeros_like(q_ref)
+            ticks = self.move.ticks + sum(leg.ticks for leg in self._path)
+            if ticks > self.options.move_budget:
+                # (a turn the wrist can drive only slowly: under a grip_torque of 1e-300 the move
+                # waited out the budget without a word of why)
+                self.refusal = (f"the path to hold {self.move.hold} takes {ticks} ticks, over the move budget of "
+                                f"{self.options.move_budget} (no joint faster than {self.hang.rate} rad/s, and "
+                                f"the body's turns within the wrist's {self.pump_torque:.3g} N m)")
+                self._path = None
+                return np.zeros_like(q_ref)
         r = self.backend.rooting
         leg = self._path[self._leg]
         if self._tick >= leg.ticks and self._leg + 1 < len(self._path):

@@ -52,7 +52,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from stick_mj.agents import Agent
-from stick_mj.exceptions import AgentError, field_error
+from stick_mj.follower import check_followable
 from stick_mj.grips import GRAVITY, GripLimits, body_weight
 from stick_mj.kinematics import Rooting
 from stick_mj.routes import Route
@@ -145,9 +145,7 @@ def swing_force(rooting: Rooting, q: np.ndarray, weight: float, about: np.ndarra
 def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tuple[str, str, str, str]]:
     """The route's moves as ``(reaching effector, pivot effector, pivot hold, target hold)``, in the
     route follower's order: hands alternate and a goal on the wrong side of the pivot is matched."""
-    if len(agent.effectors) != 2:
-        raise field_error(AgentError, agent.name, "effectors", len(agent.effectors),
-                          "the reach analysis needs two effectors (the hands alternate)")
+    check_followable(agent, route)  # the follower's moves, or none: one start hold, two hands
     pivot = next(iter(route.start))
     holding = {pivot: route.start[pivot]}
     sides = {e: pivot_side(agent, e) for e in agent.effectors}

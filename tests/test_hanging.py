@@ -372,6 +372,15 @@ def test_a_hold_beyond_the_body_is_refused_without_a_pose_search():
     assert time.perf_counter() - start < 10  # (the pose searches took 17 s to find nothing)
 
 
+def test_a_path_longer_than_the_move_budget_is_refused_with_why():
+    """Under a grip of next to no moment the wrist turns the body so slowly that the path outlasts
+    the move's budget: refused at once, saying so (it waited out the budget without a reason)."""
+    summary = climb(two_arm(), load_route("staircase"), "hang",
+                    scene_options=SceneOptions(grip="hand", grip_torque=1e-9))
+    assert summary["holds_reached"] == 0 and "over the move budget of 1000" in summary["reason"]
+    assert summary["ticks"] < 100
+
+
 def test_a_swing_move_is_refused_on_the_kinematic_body():
     """The kinematic body has no dynamics: a swing move is refused with that reason."""
     agent = two_arm()

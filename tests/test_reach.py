@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from stick_mj.agents import chain4, two_arm
 from stick_mj.backends import KinematicBackend
+from stick_mj.exceptions import PlannerError
 from stick_mj.follower import RouteFollower
 from stick_mj.grips import GRAVITY, GripLimits, body_weight, default_limits
 from stick_mj.kinematics import Rooting
@@ -173,3 +174,10 @@ def test_search_box_narrows_finite_range_ends_by_the_inset_never_past_a_range_s_
     assert bounds == [(None, None), (0.65, None), (0.15, 2.85), (0.1, 0.1)]
     np.testing.assert_allclose(lo, [-math.pi, 0.65, 0.15, 0.1])
     np.testing.assert_allclose(hi, [math.pi, math.pi, 2.85, 0.1])
+
+
+def test_a_route_the_follower_cannot_start_has_no_moves():
+    route = route_from_dict({"name": "two", "holds": {"a": [0, 0], "b": [0.3, 0], "c": [0.3, 0.3]},
+                             "start": {"left_hand": "a", "right_hand": "b"}, "sequence": ["c"]})
+    with pytest.raises(PlannerError, match="exactly one held effector"):
+        route_moves(two_arm(), route)
