@@ -77,6 +77,16 @@ def grip_scene_options(args: argparse.Namespace) -> dict:
     return {"grip": args.grip, "grip_torque": args.grip_torque, "grip_force": args.grip_force}
 
 
+def default_controller(agent, grip: str) -> str:
+    """``climb``'s controller when none is given: under a ``pin`` or ``hand`` grip the hanging
+    climber (the report's controllers command the body's absolute angle, which a grip of bounded
+    moment cannot hold: they break grips and fall, docs/physics.md's grip curve); else ``cem``
+    for an agent of two chains (the report's neck policy), ``nprs-gd`` otherwise."""
+    if grip in ("pin", "hand"):
+        return "hang"
+    return "cem" if len(agent.chains) == 2 else "nprs-gd"
+
+
 def check_grip_limits(grip: str, torque: float | None, force: float | None) -> None:
     """``--grip-torque`` only with a ``hand`` grip, ``--grip-force`` with ``pin`` or ``hand``."""
     for flag, value, grips in (("--grip-torque", torque, ("hand",)), ("--grip-force", force, ("pin", "hand"))):
@@ -210,7 +220,8 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
                    help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd, "
                         "hang (the hanging climber for honest grips, docs/physics.md), "
                         "ppo (a policy trained by `python -m train.ppo`, with --policy) "
-                        "(default: cem for an agent of two chains, nprs-gd otherwise)")
+                        "(default: hang under --grip pin or hand; else cem for an agent of two chains, "
+                        "nprs-gd otherwise)")
     p.add_argument("--policy", default=None, metavar="FILE",
                    help="with --controller ppo: the trained policy (.safetensors; physics only, summary and video)")
     p.add_argument("--backend", default="physics", choices=["physics", "kinematic"],
@@ -281,7 +292,7 @@ def run_climb(args: argparse.Namespace) -> int:
     outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
                            video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
-    controller = args.controller or ("cem" if len(agent.chains) == 2 else "nprs-gd")
+    controller = args.controller or default_controller(agent, args.grip)
     summary = climb(agent, route, controller, args.backend, args.seed, args.max_ticks, outputs,
                     scene_options=scene_options, physics_options=physics_options)
     if not args.quiet:
@@ -369,7 +380,7 @@ def run_view(args: argparse.Namespace) -> int:
     agent = load_agent(args.agent)
     route = load_route(args.route)
     options = ViewOptions(speed=args.speed, camera=args.camera, paused=args.paused, show_ui=args.ui)
-    controller = args.controller or ("cem" if len(agent.chains) == 2 else "nprs-gd")
+    controller = args.controller or default_controller(agent, "weld")
     view(agent, route, controller, args.seed, args.max_ticks, options)
     return 0
 

@@ -48,6 +48,16 @@ def test_short_route_in_physics_with_every_output(tmp_path: Path):
     assert com["Points2D:positions"][0][0][1] < -0.1  # true height: hanging below the start hold (z = -0.1)
 
 
+@pytest.mark.parametrize("grip, controller", [("hand", "hang"), ("pin", "hang"), ("weld", "cem")])
+def test_the_default_controller_is_the_one_for_the_grip(tmp_path: Path, grip, controller):
+    """Under a grip of bounded moment the hanging climber; the report's neck policy on a weld."""
+    path = tmp_path / "s.json"
+    run = subprocess.run([*CLI, "climb", "--route", "staircase", "--grip", grip, "--max-ticks", "5", "--quiet",
+                          "--summary", str(path)], env=ENV, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 1, run.stderr  # (max_ticks: not finished)
+    assert json.loads(path.read_text())["controller"] == controller
+
+
 @pytest.mark.slow
 def test_same_seed_same_summary(tmp_path: Path):
     out = []
