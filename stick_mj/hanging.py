@@ -115,7 +115,7 @@ from stick_mj.follower import FollowOptions, RouteFollower
 from stick_mj.grips import body_weight, default_limits
 from stick_mj.kinematics import Rooting
 from stick_mj.planner import make_controller
-from stick_mj.reach import com_distance2, minimum, search_box, swing_force, swing_objective
+from stick_mj.reach import below_pivot, com_distance2, minimum, search_box, swing_force, swing_objective
 from stick_mj.routes import Route
 from stick_mj.rules import SLACK, wrap
 
@@ -160,11 +160,13 @@ class HangOptions:
     of ``grip_force`` (the reaching pose is chosen so)."""
     swing: bool = True
     """Where no hanging pose reaches the hold, swing to it (module docstring, Swing); False: refuse."""
-    swing_radius: float = 0.1
+    swing_radius: float = 0.07
     """A swing's reaching pose has its COM at least this far from the pivot, m: gravity's moment
     ``W r`` steers the swing, and with the COM 2.9 and 5 cm from the pivot the pump set a compact
     body turning by half a radian to a radian each way while its hand passed the hold 1-2 cm away
-    at every turning point, never caught (random walls 3 and 6)."""
+    at every turning point, never caught (random walls 3 and 6). (0.1 until 2026-12-20: the short
+    route's hold ``a``, whose only swing pose has the COM 7.8 cm out, was refused; at 0.07 it is
+    caught, 22.3 N.)"""
     swing_margin: float = 0.97
     """A swing move's forces (the pumped swing's bottom, the swing after letting go) are planned
     within this share of ``grip_force``: with ``--motor-noise 0.02`` the swing after letting go
@@ -361,7 +363,8 @@ def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarr
                     "jac": lambda q: -gradient(q)[None]},
                    {"type": "ineq", "fun": lambda q: np.array([distance2(q) - radius * radius]),
                     "jac": lambda q: distance2_gradient(q)[None]},
-                   {"type": "ineq", "fun": _letting_go_row(rooting, goal, weight, force, brake)})
+                   {"type": "ineq", "fun": _letting_go_row(rooting, goal, weight, force, brake)},
+                   below_pivot(rooting))
     _, pose = minimum(rooting, objective, gradient, ORIGIN, goal, vertex, rng, starts, first=q_from,
                       constraints=constraints, enough=ENOUGH_POSES)
     return pose

@@ -212,6 +212,15 @@ def minimum(rooting: Rooting, objective, gradient, pivot: np.ndarray, goal: np.n
     return best, best_q
 
 
+def below_pivot(rooting: Rooting) -> dict:
+    """SciPy's inequality row ``-c_y(q) >= 0``: the COM not above the pivot's horizontal. A swing
+    past it cannot stay taut (``F`` is infinite there, :func:`swing_objective`'s flat wall): with
+    the row the optimiser has a gradient out of the wall (from most random starts it had none, and
+    a 22 N swing of the short route was found from 1 start in 256)."""
+    return {"type": "ineq", "fun": lambda q: np.array([-rooting.com(q, np.zeros(2))[1]]),
+            "jac": lambda q: -rooting.com_jacobian(q)[1][None, :]}
+
+
 def swing_objective(rooting: Rooting, weight: float):
     """``(F, dF/dq)`` of :func:`swing_force` about the pivot, as an optimiser's objective and
     gradient (``F`` capped at 1e6 N: a finite wall where the COM is above the pivot)."""
@@ -312,10 +321,9 @@ def _least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, 
         return 2.0 * float(rooting.com(q, origin)[0]) * rooting.com_jacobian(q)[0]
 
     swing, swing_gradient = swing_objective(rooting, weight)
+    below = below_pivot(rooting)
     arm2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts)
-    force, _ = minimum(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts)
-    below = {"type": "ineq", "fun": lambda q: np.array([-rooting.com(q, origin)[1]]),
-             "jac": lambda q: -rooting.com_jacobian(q)[1][None, :]}  # the COM not above the pivot
+    force, _ = minimum(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts, constraints=(below,))
     hanging2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts, constraints=(below,))
     return (weight * math.sqrt(arm2) if math.isfinite(arm2) else math.inf,
             force if force < 1e6 else math.inf,

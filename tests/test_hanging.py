@@ -197,22 +197,20 @@ def test_bad_options_are_one_line_errors(bad):
 
 
 @pytest.mark.slow
-def test_a_hanging_reach_under_a_hand_grip_is_honest_and_an_impossible_move_is_refused():
-    """two_arm on the short route: start -> o is a hanging reach (within the grip's force, no
-    break, no fall); o -> a needs a lever arm the hand grip cannot hold at rest: refused."""
+def test_the_short_route_under_a_hand_grip_swings_to_a_hold_the_kinematic_body_cannot_reach():
+    """two_arm on the short route: start -> o is a hanging reach; o -> a needs a lever arm the
+    hand grip cannot hold at rest and a swing whose COM is 7.8 cm from the pivot (refused with
+    swing_radius 0.1; the swing search found it from 1 start in 256 before the below-pivot row):
+    done within both limits. The kinematic body, which has no dynamics, refuses the swing."""
     agent = two_arm()
-    few = {"starts": 6}  # a refusal tries every start: fewer keep the test short
-    summary = climb(agent, load_route("short"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=2000,
-                    controller_overrides=few)
+    summary = climb(agent, load_route("short"), "hang", scene_options=SceneOptions(grip="hand"))
     limits = default_limits(agent)
-    assert summary["holds_reached"] >= 1
+    assert summary["reached_finish"], summary.get("reason")
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
     assert summary["peak_grip_force"] <= limits.force
     assert summary["peak_grip_moment"] <= limits.torque + 1e-6
-    assert summary["reason"].startswith("stuck: no hanging pose")
-    # the same climber on the kinematic body: the same first move, the same refusal
-    kinematic = climb(agent, load_route("short"), "hang", backend="kinematic", max_ticks=2000, controller_overrides=few)
-    assert kinematic["holds_reached"] >= 1 and kinematic["reason"].startswith("stuck: no hanging pose")
+    kinematic = climb(agent, load_route("short"), "hang", backend="kinematic", max_ticks=2000)
+    assert kinematic["holds_reached"] >= 1 and "needs a swing, and the kinematic body" in kinematic["reason"]
 
 
 @pytest.mark.slow
