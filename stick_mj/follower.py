@@ -212,6 +212,10 @@ class RouteFollower:
         self.record.moves.append(self.move)
         self._plan_move(goal)
 
+    def _move_budget(self) -> int:
+        """Ticks the current move may take before it counts as stuck (``move_budget``)."""
+        return self.options.move_budget
+
     def _plan_move(self, goal: np.ndarray) -> None:
         """Set the planner's task for the new move towards ``goal`` and replan."""
         p = self.planner
@@ -261,9 +265,9 @@ class RouteFollower:
                     if on_move is not None:
                         on_move(self)
                     continue
-                if self.move.ticks >= o.move_budget:
+                if self.move.ticks >= self._move_budget():
                     self.move.stuck = True
-                    rec.reason = f"stuck: hold {self.move.hold} not reached in {o.move_budget} ticks"
+                    rec.reason = f"stuck: hold {self.move.hold} not reached in {self._move_budget()} ticks"
                     break
                 if o.max_ticks is not None and rec.ticks >= o.max_ticks:
                     rec.reason = f"max_ticks: {o.max_ticks} ticks used"

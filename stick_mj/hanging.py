@@ -654,6 +654,13 @@ class HangingFollower(RouteFollower):
         turning = self._leg_to(folding.pose(r, 1.0), standing.pose(r, 0.0), 0.0, 0.0, None)
         return [folding, turning, standing]
 
+    def _move_budget(self) -> int:
+        """``move_budget`` plus the ticks spent waiting for the swing after letting go to die down
+        (at most ``settle_ticks``): a bounded pause before the move is planned, not a move that is
+        stuck (random wall 5's mantle to ``h4``, 19.6 s of legs and approaches after a 3 s wait, ran
+        out of its 20 s 0.1 s before its transfer ended)."""
+        return self.options.move_budget + self._waited
+
     def _settled(self) -> bool:
         """Whether the swing after letting go has died down: the COM slow and over the pivot
         within the lever-arm band (a swing starts at rest, away from it), or the waiting has lasted."""
@@ -677,11 +684,11 @@ class HangingFollower(RouteFollower):
             if self._path is None:
                 return np.zeros_like(q_ref)
             ticks = self.move.ticks + sum(leg.ticks for leg in self._path)
-            if ticks > self.options.move_budget:
+            if ticks > self._move_budget():
                 # (a turn the wrist can drive only slowly: under a grip_torque of 1e-300 the move
                 # waited out the budget without a word of why)
                 self.refusal = (f"the path to hold {self.move.hold} takes {ticks} ticks, over the move budget of "
-                                f"{self.options.move_budget} (no joint faster than {self.hang.rate} rad/s, and "
+                                f"{self._move_budget()} (no joint faster than {self.hang.rate} rad/s, and "
                                 f"the body's turns within the wrist's {self.pump_torque:.3g} N m)")
                 self._path = None
                 return np.zeros_like(q_ref)

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from stick_mj.agents import chain4, two_arm
 from stick_mj.climb import climb
 from stick_mj.exceptions import PlannerError
+from stick_mj.follower import FollowOptions
 from stick_mj.grips import body_weight, default_limits
 from stick_mj.hanging import (
     HangOptions,
@@ -375,8 +376,18 @@ def test_a_path_longer_than_the_move_budget_is_refused_with_why():
     the move's budget: refused at once, saying so (it waited out the budget without a reason)."""
     summary = climb(two_arm(), load_route("staircase"), "hang",
                     scene_options=SceneOptions(grip="hand", grip_torque=1e-9))
-    assert summary["holds_reached"] == 0 and "over the move budget of 1000" in summary["reason"]
+    assert summary["holds_reached"] == 0 and "over the move budget of" in summary["reason"]
     assert summary["ticks"] < 100
+
+
+@pytest.mark.slow
+def test_the_wait_for_a_swing_to_die_down_is_not_counted_against_the_move():
+    """On the traverse each swing's catch leaves the body swinging, and the next move waits up to
+    settle_ticks (151 ticks of 237 on t1's matching move): a budget that every move's own ticks
+    fit (230) but not with that wait finishes, where it was 'stuck' at t1."""
+    summary = climb(two_arm(), load_route("traverse"), "hang", scene_options=SceneOptions(grip="hand"),
+                    follow_options=FollowOptions(move_budget=230))
+    assert summary["reached_finish"], summary.get("reason")
 
 
 def test_a_swing_move_is_refused_on_the_kinematic_body():
