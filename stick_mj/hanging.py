@@ -160,13 +160,15 @@ class HangOptions:
     of ``grip_force`` (the reaching pose is chosen so)."""
     swing: bool = True
     """Where no hanging pose reaches the hold, swing to it (module docstring, Swing); False: refuse."""
-    swing_radius: float = 0.07
+    swing_radius: float = 0.1
     """A swing's reaching pose has its COM at least this far from the pivot, m: gravity's moment
     ``W r`` steers the swing, and with the COM 2.9 and 5 cm from the pivot the pump set a compact
     body turning by half a radian to a radian each way while its hand passed the hold 1-2 cm away
-    at every turning point, never caught (random walls 3 and 6). (0.1 until 2026-12-20: the short
-    route's hold ``a``, whose only swing pose has the COM 7.8 cm out, was refused; at 0.07 it is
-    caught, 22.3 N.)"""
+    at every turning point, never caught (random walls 3 and 6; with 7 cm the first moves of both
+    timed out too)."""
+    swing_radius_least: float = 0.07
+    """... but where no swing pose keeps ``swing_radius``, one that keeps this will do, m: the
+    short route's hold ``a`` has only swing poses with the COM 7.8 cm out (caught, 22.3 N)."""
     swing_margin: float = 0.97
     """A swing move's forces (the pumped swing's bottom, the swing after letting go) are planned
     within this share of ``grip_force``: with ``--motor-noise 0.02`` the swing after letting go
@@ -212,6 +214,7 @@ class HangOptions:
                   "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
                   "clearance": 0 <= self.clearance < math.inf,
                   "swing_radius": 0 <= self.swing_radius < math.inf,
+                  "swing_radius_least": 0 <= self.swing_radius_least <= self.swing_radius,
                   "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -553,25 +556,21 @@ class HangingFollower(RouteFollower):
             return
         target = hanging_pose(r, vertex, goal - pivot, q_start, self.band, self.hang.clearance, self.rng,
                               self.hang.starts, self.letting_go)
-        offset_end = None
         if target is None and self.hang.swing:
-            pose = swing_pose(r, vertex, goal - pivot, q_start, self.letting_go[0], self.swing_force,
-                              self.pump_torque, self.rng, self.hang.starts, self.hang.swing_radius)
-            if pose is not None and not self.backend.swings:
-                self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold}: it needs a swing, "
-                                f"and the {self.backend.name} body has no dynamics to pump one")
-                return
-            if pose is not None:
-                angle, radius = com_angle(r.com(pose, ORIGIN), ORIGIN)
-                weight = self.letting_go[0]
-                self.swing = Swing(pose, angle, radius, weight * radius * (1.0 - math.cos(angle)))
-                target, offset_end = balanced(r, pose), 0.0  # R's shape, hanging still: then the pump
+            target = self._swing_to(q_start, vertex, goal - pivot, self.hang.swing_radius)
         # a mantle reaches above the hold, and a grip that holds no moment cannot stand a body over it
-        if target is None and self.hang.mantle and goal[1] > pivot[1] and self.band > 0:
+        if target is None and not self.refusal and self.hang.mantle and goal[1] > pivot[1] and self.band > 0:
             legs = self._mantle_legs(q_start, vertex, goal - pivot)
             if legs is not None:
                 self._path, self._leg, self._tick, self.mantle = legs, 0, 0, True
                 return
+        if target is None and not self.refusal and self.hang.swing \
+                and self.hang.swing_radius_least < self.hang.swing_radius:
+            # a compact swing, gravity steering it less: where neither a swing the COM steers nor a
+            # mantle does (its pump failed to catch where a mantle would have: random wall 6)
+            target = self._swing_to(q_start, vertex, goal - pivot, self.hang.swing_radius_least)
+        if self.refusal:
+            return
         if target is None:
             swing = (f"; no swing reaches it with its grip forces within {self.swing_force:.1f} N"
                      if self.hang.swing else "")
@@ -580,9 +579,26 @@ class HangingFollower(RouteFollower):
                             f"arm within {self.band:.4f} m of the pivot and the swing after letting go within "
                             f"{self.letting_go[1]:.1f} N{swing}{mantle} (stick-mj reach: the moment it needs)")
             return
-        offset_end = float(r.com(target, ORIGIN)[0]) if offset_end is None else offset_end
+        offset_end = 0.0 if self.swing is not None else float(r.com(target, ORIGIN)[0])
         self._path = [self._leg_to(q_start, target, float(r.com(q_start, ORIGIN)[0]), offset_end, "below")]
         self._leg, self._tick = 0, 0
+
+    def _swing_to(self, q_start: np.ndarray, vertex: int, goal: np.ndarray, radius: float) -> np.ndarray | None:
+        """The balanced pose a swing to ``goal`` (relative to the pivot) starts from, its reaching
+        pose's COM at least ``radius`` from the pivot (:func:`swing_pose`; :attr:`swing` set), or
+        None: none found, or (:attr:`refusal` set) the body has no dynamics to pump one."""
+        r = self.backend.rooting
+        pose = swing_pose(r, vertex, goal, q_start, self.letting_go[0], self.swing_force, self.pump_torque,
+                          self.rng, self.hang.starts, radius)
+        if pose is None:
+            return None
+        if not self.backend.swings:
+            self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold}: it needs a swing, "
+                            f"and the {self.backend.name} body has no dynamics to pump one")
+            return None
+        angle, com_radius = com_angle(r.com(pose, ORIGIN), ORIGIN)
+        self.swing = Swing(pose, angle, com_radius, self.letting_go[0] * com_radius * (1.0 - math.cos(angle)))
+        return balanced(r, pose)  # R's shape, hanging still: then the pump
 
     def _leg_to(self, q_from: np.ndarray, q_to: np.ndarray, offset_from: float, offset_to: float,
                 balance: str | None) -> Leg:

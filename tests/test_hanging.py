@@ -201,7 +201,8 @@ def test_bad_options_are_one_line_errors(bad):
 def test_the_short_route_under_a_hand_grip_swings_to_a_hold_the_kinematic_body_cannot_reach():
     """two_arm on the short route: start -> o is a hanging reach; o -> a needs a lever arm the
     hand grip cannot hold at rest and a swing whose COM is 7.8 cm from the pivot (refused with
-    swing_radius 0.1; the swing search found it from 1 start in 256 before the below-pivot row):
+    swing_radius 0.1, taken at swing_radius_least 0.07; the swing search found it from 1 start in
+    256 before the below-pivot row):
     done within both limits. The kinematic body, which has no dynamics, refuses the swing."""
     agent = two_arm()
     summary = climb(agent, load_route("short"), "hang", scene_options=SceneOptions(grip="hand"))
