@@ -65,23 +65,20 @@ BREAK_WINDOW = 0.1
 """How long a grip's force may stay above ``grip_force`` before it breaks, s."""
 
 
-TORQUE_RANGE = (0.0, 1e3)
-"""``grip_torque``, N m: 0 (a pin's moment) or from :data:`SMALLEST_LIMIT` to 1000."""
-FORCE_RANGE = (1e-9, 1e6)
-"""``grip_force``, N."""
 SMALLEST_LIMIT = 1e-9
 """The least positive limit: a subnormal one overflows the maths it divides (a turn's duration
 under a ``grip_torque`` of 1e-320 was infinite ticks)."""
+_LIMIT_RULES = {"grip_torque": (True, 1e3, "N m"), "grip_force": (False, 1e6, "N")}
+"""Per limit: whether 0 is allowed (a pin's moment), the largest value, the unit."""
 
 
 def limit_problem(name: str, value: object) -> str | None:
     """Why ``value`` is not a valid ``grip_torque`` or ``grip_force`` (None: it is): the one rule
     of the library, the CLI flags and the sweep files."""
-    lo, hi = TORQUE_RANGE if name == "grip_torque" else FORCE_RANGE
-    zero = " 0 or" if lo == 0 else ""
+    zero, most, unit = _LIMIT_RULES[name]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not (value == lo == 0 or SMALLEST_LIMIT <= value <= hi):
-        return f"must be{zero} a number in [{SMALLEST_LIMIT:g}, {hi:g}] {'N m' if name == 'grip_torque' else 'N'}"
+            or not ((zero and value == 0) or SMALLEST_LIMIT <= value <= most):
+        return f"must be{' 0 or' if zero else ''} a number in [{SMALLEST_LIMIT:g}, {most:g}] {unit}"
     return None
 
 

@@ -268,11 +268,12 @@ def check_sweep(sweep: Sweep, source: str) -> None:
     for i, c in enumerate(sweep.configs):
         agent = agents.get(c.agent) or named(f"configs[{i}].agent", lambda c=c: load_agent(c.agent))
         agents[c.agent] = agent
-        for j, route in enumerate(routes):  # what the run would refuse before its first tick (run_job's dispatch)
-            if agent.feet:
-                named(f"configs[{i}].controller", lambda c=c: check_stance_controller(c.controller))
-            else:
-                named(f"configs[{i}].controller", lambda c=c, a=agent: controller_settings(c.controller, a))
+        # what a run would refuse before its first tick (run_job's dispatch)
+        if agent.feet:
+            named(f"configs[{i}].controller", lambda c=c: check_stance_controller(c.controller))
+        else:
+            named(f"configs[{i}].controller", lambda c=c, a=agent: controller_settings(c.controller, a))
+            for j, route in enumerate(routes):
                 named(f"configs[{i}] on route[{j}]", lambda a=agent, r=route: check_followable(a, r))
         for k, o in enumerate(sweep.overrides):
             named(f"overrides[{k}] for {c.label}",
