@@ -43,12 +43,14 @@ wrist actuator asks for.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from stick_mj import native
 from stick_mj.agents import Agent
 from stick_mj.exceptions import SceneError, field_error
 
@@ -122,93 +124,61 @@ def resolve_limits(agent: Agent, torque: float | None, force: float | None) -> G
     return GripLimits(torque=base.torque if torque is None else torque, force=base.force if force is None else force)
 
 
-_FRICTION_TENDON = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
-
-
 class GripMonitor:
     """Per-step loads of the active grips, their peaks, and the breaking rule.
 
     ``effector_of_eq[i]`` is the effector index of equality ``i``; ``tendon_effector[j]`` the
     effector index of moment tendon ``j`` (or -1). ``limits`` None: loads are only measured.
+    The loads and the rule are computed in C (:mod:`stick_mj.native`), by :meth:`measure` or
+    inside the substeps of :class:`stick_mj.physics_step.PhysicsStep`.
     """
 
     def __init__(self, effectors: tuple[str, ...], effector_of_eq: np.ndarray, tendon_effector: np.ndarray,
                  weld: bool, limits: GripLimits | None, timestep: float):
         self.effectors = effectors
-        # per-step work is a handful of Python floats: numpy's per-call cost would exceed mj_step's
-        self._eq_effector = [int(e) for e in effector_of_eq]
-        self._tendon_effector = [int(e) for e in tendon_effector]
-        self._block = 6 if weld else 3  # constraint rows per active grip (weld: 3 force + 3 moment)
         self.limits = limits
-        self._dt = timestep
         k = len(effectors)
-        self._peak_force = [0.0] * k
-        self._peak_moment = [0.0] * k
-        self._over = [0.0] * k  # seconds each hand's force has been above the limit without a break
-        self._breaks = [0] * k
-        self._force = [0.0] * k
-        self._moment = [0.0] * k
+        self._state = np.zeros((6, k))  # overload time, breaks, peak force, peak moment, force, moment
+        self._eq_effector = np.ascontiguousarray(effector_of_eq, dtype=np.intc)
+        self._tendon_effector = np.ascontiguousarray(tendon_effector, dtype=np.intc)
+        self._broken = np.zeros(max(k, 1), dtype=np.intc)
+        pointer = ctypes.POINTER
+        self.grips = native.Grips(
+            k, int(weld), self._eq_effector.ctypes.data_as(pointer(ctypes.c_int)),
+            self._tendon_effector.ctypes.data_as(pointer(ctypes.c_int)), int(limits is not None),
+            limits.force if limits is not None else 0.0, timestep,
+            limits.break_window if limits is not None else 0.0,
+            self._state.ctypes.data_as(pointer(ctypes.c_double)), self._broken.ctypes.data_as(pointer(ctypes.c_int)), 0)
+        """The C view of the rule's layout and state (its arrays are this monitor's)."""
 
-    peak_force = property(lambda self: np.array(self._peak_force))
-    peak_moment = property(lambda self: np.array(self._peak_moment))
-    force = property(lambda self: np.array(self._force))
+    peak_force = property(lambda self: self._state[2].copy())
+    peak_moment = property(lambda self: self._state[3].copy())
+    force = property(lambda self: self._state[4].copy())
     """Each hand's grip force at the last step, N."""
-    moment = property(lambda self: np.array(self._moment))
+    moment = property(lambda self: self._state[5].copy())
     """Each hand's grip moment at the last step, N m."""
-    breaks = property(lambda self: np.array(self._breaks))
+    breaks = property(lambda self: self._state[1].astype(int))
 
     def get_state(self) -> np.ndarray:
         """``(4, n_effectors)``: each hand's time over the force limit, breaks, peak force and moment
         (what :meth:`set_state` needs to continue the breaking rule and the peaks exactly)."""
-        return np.array([self._over, self._breaks, self._peak_force, self._peak_moment], dtype=float)
+        return self._state[:4].copy()
 
     def set_state(self, state: np.ndarray) -> None:
-        over, breaks, force, moment = np.asarray(state, dtype=float).tolist()
-        self._over, self._breaks = over, [int(b) for b in breaks]
-        self._peak_force, self._peak_moment = force, moment
+        self._state[:4] = np.asarray(state, dtype=float)
 
-    def measure(self, data: mujoco.MjData) -> list[int]:
-        """Loads of the constraint rows of the last step; returns the effectors (indices) to break.
+    def broken(self) -> list[int]:
+        """The effectors (indices) whose grips broke at the last step measured."""
+        return self._broken[:self.grips.nbroken].tolist()
+
+    def measure(self, data: mujoco.MjData, model: mujoco.MjModel) -> list[int]:
+        """Loads of the constraint rows of ``data``'s last step; returns the effectors (indices) to break.
 
         MuJoCo orders the rows equality first (``data.ne`` of them, one block per active
         grip), then friction (``data.nf``: the hands' moment tendons).
         """
-        k = len(self.effectors)
-        force = [0.0] * k
-        moment = [0.0] * k
-        ne, nf = data.ne, data.nf
-        rows = ne + nf
-        if rows:  # (one read of each array for both kinds of rows: this runs after every physics step)
-            f = data.efc_force[:rows].tolist()
-            ids = data.efc_id[:rows].tolist()
-            block = self._block
-            for r in range(0, ne, block):
-                e = self._eq_effector[ids[r]]
-                force[e] = math.sqrt(f[r] * f[r] + f[r + 1] * f[r + 1] + f[r + 2] * f[r + 2])
-                if block == 6:
-                    moment[e] = math.sqrt(f[r + 3] * f[r + 3] + f[r + 4] * f[r + 4] + f[r + 5] * f[r + 5])
-            if nf:
-                kinds = data.efc_type[ne:rows].tolist()
-                tendon = self._tendon_effector
-                for r in range(ne, rows):
-                    if kinds[r - ne] == _FRICTION_TENDON and tendon[ids[r]] >= 0:
-                        moment[tendon[ids[r]]] = abs(f[r])
-        self._force, self._moment = force, moment
-        peak_force, peak_moment, over = self._peak_force, self._peak_moment, self._over
-        limits = self.limits
-        broken = []
-        for e in range(k):
-            if force[e] > peak_force[e]:
-                peak_force[e] = force[e]
-            if moment[e] > peak_moment[e]:
-                peak_moment[e] = moment[e]
-            if limits is not None:
-                over[e] = over[e] + self._dt if force[e] > limits.force else 0.0
-                if over[e] > limits.break_window:
-                    over[e] = 0.0
-                    self._breaks[e] += 1
-                    broken.append(e)
-        return broken
+        native.library().stick_measure(model._address, data._address, ctypes.byref(self.grips))
+        return self.broken()
 
     def summary(self) -> dict:
         """``peak_grip_moment`` / ``peak_grip_force`` (also per hand, and over the limits), breaks."""

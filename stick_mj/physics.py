@@ -61,6 +61,7 @@ from stick_mj.backends import Rootings, check_start
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.grips import body_weight
 from stick_mj.kinematics import Rooting
+from stick_mj.physics_step import PhysicsStep
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, nearest_branch, slip, within, wrap
 from stick_mj.scene import AGENT_Y, ROOT_JOINTS, Scene, SceneOptions, build_scene
@@ -369,10 +370,6 @@ class PhysicsMetrics:
     diverged: bool = False
     divergence: str = ""
     fell: bool = False
-    work: float = 0.0
-    """Mechanical work of the actuators, sum of |force * velocity| dt, J."""
-    torque_sq: float = 0.0
-    """Sum of squared actuator forces times dt, N^2 m^2 s."""
 
 
 class PhysicsBackend:
@@ -406,9 +403,9 @@ class PhysicsBackend:
         self._limited_adr = self.model.jnt_qposadr[self._limited]
         self._limited_range = self.model.jnt_range[self._limited]
         self._warnings = [int(w) for w in _WARNINGS]
-        m = self.model
         self._seed = seed
-        self._actuated_dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
+        self._ramp = (np.arange(1, self.substeps + 1) / self.substeps)[:, None]
+        """The share of the tick's target change at each physics step (the limited grips' ramp)."""
         self._weight = body_weight(agent)
         self._pivot_torque: float | None = None
         self._catch: tuple[str, str, float] | None = None
@@ -426,11 +423,12 @@ class PhysicsBackend:
         rooting = self.rooting_at(pivot)
         check_start(self.route, pivot, grips)
         mujoco.mj_resetData(self.model, self.data)
-        self._actuator_force, self._actuator_velocity = self.data.actuator_force, self.data.actuator_velocity
-        self._timestep = float(self.model.opt.timestep)
         self.scene.release_all(self.data, self.model)
         self.monitor = self.scene.grip_monitor()
-        self._rng = np.random.default_rng(self._seed)
+        self.stepper = PhysicsStep(self.scene, self.model, self.data, monitor=self.monitor,
+                                   motor_noise=self.options.motor_noise, rng=np.random.default_rng(self._seed),
+                                   effort=True,
+                                   on_break=self._broke)
         self._letting_go: str | None = None
         self._balance = 0
         self.stop_reason = ""
@@ -523,19 +521,11 @@ class PhysicsBackend:
         # do: stepped at its start, the hold of a body 0.28 m off the new hold (4.6 N m, at a
         # release under a 30 N m grip) put 27 N on a 24.3 N hold for a step
         start = None if drive is None else drive[3] * float(self.data.actuator_force[drive[0]])
-        for k in range(1, self.substeps + 1):
-            # limited grips: the targets ramp over the tick instead of stepping at its start (a
-            # 0.04 rad step is a 16 N m torque step, ~10 body weights on the hold for a few ms)
-            self.data.ctrl[:] = before + (after - before) * (k / self.substeps) if smooth else after
-            if torque is not None:
-                self._torque_wrist(drive, start + (torque - start) * (k / self.substeps) if smooth else torque)
-            self._physics_step()
-            if self._catch is not None:
-                for actuator, adr in self._caught():
-                    # the pivot has let go (its pump ends with it): for the rest of the tick both
-                    # wrists hold the angles they have (the old pivot's is free, the new one damps)
-                    torque = None
-                    before[actuator] = after[actuator] = self.data.qpos[adr]
+        if torque is None and self._catch is None:  # nothing happens between the physics steps: one call
+            self.stepper.run(self.substeps, before + (after - before) * self._ramp if smooth
+                             else np.broadcast_to(after, (self.substeps, len(after))))
+        else:
+            torque = self._torque_or_catch(before, after, torque, drive, start, smooth)
         self._catch = None
         if torque is not None:
             # the next tick's ramp starts from a damping target again, the wrist's angle now: the
@@ -548,6 +538,26 @@ class PhysicsBackend:
         self._actual = None
         self.ticks += 1
         return self._check()
+
+    def _torque_or_catch(self, before: np.ndarray, after: np.ndarray, torque: float | None,
+                         drive: tuple[int, int, int, float] | None, start: float | None,
+                         smooth: bool) -> float | None:
+        """A tick whose physics steps are interleaved with the pivot wrist's torque or a catch; the
+        torque still driven at its end (None once a catch has ended the pump)."""
+        for k in range(1, self.substeps + 1):
+            # limited grips: the targets ramp over the tick instead of stepping at its start (a
+            # 0.04 rad step is a 16 N m torque step, ~10 body weights on the hold for a few ms)
+            self.data.ctrl[:] = before + (after - before) * (k / self.substeps) if smooth else after
+            if torque is not None:
+                self._torque_wrist(drive, start + (torque - start) * (k / self.substeps) if smooth else torque)
+            self.stepper.run(1)
+            if self._catch is not None:
+                for actuator, adr in self._caught():
+                    # the pivot has let go (its pump ends with it): for the rest of the tick both
+                    # wrists hold the angles they have (the old pivot's is free, the new one damps)
+                    torque = None
+                    before[actuator] = after[actuator] = self.data.qpos[adr]
+        return torque
 
     def _torque_wrist(self, drive: tuple[int, int, int, float], torque: float) -> None:
         """The pivot wrist's position target that makes its actuator's force ``torque`` on the body
@@ -590,21 +600,11 @@ class PhysicsBackend:
         self.scene.release(self.data, effector, self.model)
         self.servo.release(effector, self.data)
 
-    def _physics_step(self) -> None:
-        """One mj_step with the motor noise, then the grips' loads, breaks and the effort."""
-        m, d, o = self.model, self.data, self.options
-        if o.motor_noise:
-            d.qfrc_applied[self._actuated_dofs] = o.motor_noise * self._rng.standard_normal(m.nu)
-        mujoco.mj_step(m, d)
-        for k in self.monitor.measure(d):
-            effector = self.scene.effectors[k]
-            self._let_go(effector)
-            if self._letting_go == effector:
-                self._letting_go = None
-        force, velocity = self._actuator_force, self._actuator_velocity  # views, looked up once
-        mt = self.metrics
-        mt.work += float(np.abs(force * velocity).sum()) * self._timestep  # joint transmissions, gear 1: qdot
-        mt.torque_sq += float(force @ force) * self._timestep
+    def _broke(self, effector: str) -> None:
+        """A grip broke and let go (:class:`PhysicsStep`): the servo's wrist holds its angle."""
+        self.servo.release(effector, self.data)
+        if self._letting_go == effector:
+            self._letting_go = None
 
     def _balance_step(self) -> np.ndarray:
         """Both holds held: let go of the old one once the COM is over the new pivot, else move it there."""
@@ -679,8 +679,8 @@ class PhysicsBackend:
             "physics_timestep_s": float(self.model.opt.timestep),
             "grip": self.scene.options.grip,
             **self.monitor.summary(),
-            "effort_work_j": round(mt.work, 6),
-            "effort_torque_sq": round(mt.torque_sq, 6),
+            "effort_work_j": round(self.stepper.work, 6),
+            "effort_torque_sq": round(self.stepper.torque_sq, 6),
             "motor_noise": self.options.motor_noise,
         }
         if mt.diverged:

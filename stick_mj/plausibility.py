@@ -54,6 +54,7 @@ import mujoco
 import numpy as np
 
 from stick_mj.exceptions import CheckError, field_error
+from stick_mj.physics_step import PhysicsStep
 from stick_mj.plan import Move, Plan
 from stick_mj.rules import slip, wrap
 from stick_mj.scene import ROOT_JOINTS, Scene, SceneOptions, build_scene
@@ -188,8 +189,10 @@ class _Replayer:
         self.offsets: dict[str, np.ndarray] = {}  # effector -> (effector - hold) when it grabbed
         self.monitor = scene.grip_monitor()
         self.motor_noise = motor_noise
-        self.rng = np.random.default_rng(seed)
-        self.actuated = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+        self.stepper = PhysicsStep(scene, model, self.data, monitor=self.monitor, motor_noise=motor_noise,
+                                   rng=np.random.default_rng(seed), on_break=self.broke)
+        self.tick = 0
+        """The tick being replayed (what a grip's break is reported at)."""
 
     def start(self, t: int) -> bool:
         """The planned state of tick ``t`` with the grips the plan holds after its events;
@@ -214,8 +217,8 @@ class _Replayer:
         scene, data, out = self.scene, self.data, self.out
         for t in range(move.start_tick + 1, move.end_tick + 1):
             data.ctrl[:] = scene.ctrl_for(data, self.canonical, self.q_plan[t])
-            for _ in range(self.substeps):
-                self.physics_step(t)
+            self.tick = t
+            self.stepper.run(self.substeps)
             if not np.isfinite(data.qpos).all() or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
                 out.diverged = t
                 return "diverged"
@@ -227,17 +230,10 @@ class _Replayer:
                 return "fell"
         return None
 
-    def physics_step(self, t: int) -> None:
-        """One physics step with the motor noise; grips that break are let go."""
-        scene, data = self.scene, self.data
-        if self.motor_noise:
-            data.qfrc_applied[self.actuated] = self.motor_noise * self.rng.standard_normal(self.model.nu)
-        mujoco.mj_step(self.model, data)
-        for k in self.monitor.measure(data):
-            effector = scene.effectors[k]
-            scene.release(data, effector)
-            self.offsets.pop(effector, None)
-            self.out.grip_breaks.append((t, effector))
+    def broke(self, effector: str) -> None:
+        """``effector``'s grip broke (and let go) during the tick being replayed."""
+        self.offsets.pop(effector, None)
+        self.out.grip_breaks.append((self.tick, effector))
 
     def measure(self, t: int) -> None:
         """Tick ``t``'s tracking and position errors, actuator load and hold drift."""

@@ -52,6 +52,7 @@ import numpy as np
 from stick_mj.agents import Agent
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.grips import body_weight, default_limits
+from stick_mj.physics_step import PhysicsStep
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, within, wrap
 from stick_mj.scene import (
@@ -379,6 +380,7 @@ class PhysicsStanceBody:
         self.motor_noise = motor_noise
         self._rng = np.random.default_rng(seed)
         self._dofs = self.model.jnt_dofadr[self.model.actuator_trnid[:, 0]]
+        self._ramp = (np.arange(1, self.substeps + 1) / self.substeps)[:, None]
         self.stop_reason = ""
         self.ticks = 0
         self.placed: dict[str, np.ndarray] = {}
@@ -410,6 +412,8 @@ class PhysicsStanceBody:
         s.clear_footholds(m)
         self._ledges: set[tuple[str, str]] = set()
         self.monitor = s.grip_monitor()
+        self._stepper = PhysicsStep(s, m, d, monitor=self.monitor, motor_noise=self.motor_noise, rng=self._rng,
+                                    on_break=self._broke)
         d.qpos[:] = s.qpos_from(s.canonical, q, root)
         mujoco.mj_forward(m, d)
         self.placed = {}
@@ -471,21 +475,16 @@ class PhysicsStanceBody:
         return tau[self._dofs] / self._kp
 
     def realise(self, q: np.ndarray, root: np.ndarray) -> bool:
-        m, d, s = self.model, self.data, self.scene
-        before = d.ctrl.copy()
+        before = self.data.ctrl.copy()
         after = self._targets(q)
-        for k in range(1, self.substeps + 1):
-            d.ctrl[:] = before + (after - before) * (k / self.substeps)
-            if self.motor_noise:
-                d.qfrc_applied[self._dofs] = self.motor_noise * self._rng.standard_normal(m.nu)
-            mujoco.mj_step(m, d)
-            for k_e in self.monitor.measure(d):
-                e = s.effectors[k_e]
-                s.release(d, e, m)
-                self.placed.pop(e, None)
-                self.on.pop(e, None)
-                self.stop_reason = f"grip broke: {e}"
+        self._stepper.run(self.substeps, before + (after - before) * self._ramp)
         return self.observe(q)
+
+    def _broke(self, effector: str) -> None:
+        """``effector``'s grip broke and let go (:class:`PhysicsStep`)."""
+        self.placed.pop(effector, None)
+        self.on.pop(effector, None)
+        self.stop_reason = f"grip broke: {effector}"
 
     def observe(self, q: np.ndarray) -> bool:
         """After a tick's physics steps: the peaks, range violations and tracking error against

@@ -73,6 +73,7 @@ from stick_mj.exceptions import RouteError, field_error
 from stick_mj.grips import GripMonitor, default_limits
 from stick_mj.hanging import balanced
 from stick_mj.kinematics import Rooting
+from stick_mj.physics_step import PhysicsStep
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
 from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene, effector_point
@@ -279,6 +280,7 @@ class Physics(mujoco.Physics):
                            memoryview(self._gathered[positions:positions + 2 * n_eff]).tolist)
         self._grips_key, self._grip = None, None
         self._frame = self._holds = None
+        self._new_stepper()
 
     def step(self, nstep: int = 1) -> None:
         """dm_control's legacy step (``mj_step2``, ``nstep - 1`` ``mj_step`` s, ``mj_step1``, so
@@ -287,30 +289,27 @@ class Physics(mujoco.Physics):
         self._version += 1
         if not self._plain_step or not self.legacy_step:
             return super().step(nstep)
-        m, d, counts, monitor = self._m, self._d, self._warnings_list, self.grip_monitor
+        m, d, counts = self._m, self._d, self._warnings_list
         before = counts()  # dm_control's check_invalid_state without the context manager
-        mj.mj_step2(m, d)
-        if monitor is not None:  # a limited grip: its loads after every physics step, as in a climb
-            self._break_grips(monitor)
-            for _ in range(nstep - 1):
-                mj.mj_step(m, d)
-                self._break_grips(monitor)
-        elif nstep > 1:
-            mj.mj_step(m, d, nstep - 1)
+        if self.grip_monitor is not None:  # a limited grip: its loads after every physics step, as in a climb
+            self._stepper.run(nstep, split=True)
+        else:
+            mj.mj_step2(m, d)
+            if nstep > 1:
+                mj.mj_step(m, d, nstep - 1)
         mj.mj_step1(m, d)
         if counts() != before:
             self._raise_warnings(np.array(before))
-
-    def _break_grips(self, monitor: GripMonitor) -> None:
-        """The grips whose force stayed above ``grip_force`` too long let go (:class:`GripMonitor`)."""
-        effectors = self.scene.effectors
-        for k in monitor.measure(self._d):
-            self.scene.release(self._d, effectors[k], self._m)
 
     def new_episode_loads(self) -> None:
         """Start the grip loads and the breaking rule afresh (each episode)."""
         if self.grip_monitor is not None:
             self.grip_monitor = self.scene.grip_monitor()
+        self._new_stepper()
+
+    def _new_stepper(self) -> None:
+        """The one physics step (:class:`PhysicsStep`) of this model, data and grip monitor."""
+        self._stepper = PhysicsStep(self.scene, self._m, self._d, monitor=self.grip_monitor)
 
     def _raise_warnings(self, before: np.ndarray) -> None:
         """Raise dm_control's PhysicsError (or log it, under ``suppress_physics_errors``) for the

@@ -277,5 +277,5 @@ def test_grip_loads_state_round_trips(state):
     np.testing.assert_array_equal(a.get_state(), b.get_state())
     data = mujoco.MjData(scene.model)
     mujoco.mj_forward(scene.model, data)
-    assert a.measure(data) == b.measure(data)
+    assert a.measure(data, scene.model) == b.measure(data, scene.model)
     np.testing.assert_array_equal(a.get_state(), b.get_state())

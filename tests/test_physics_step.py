@@ -1,0 +1,156 @@
+"""The one physics step (C loop) against the same physics stepped one mj_step at a time from Python."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stick_mj.agents import chain4, two_arm
+from stick_mj.grips import body_weight
+from stick_mj.physics_step import PhysicsStep
+from stick_mj.routes import route_from_dict
+from stick_mj.scene import SceneOptions, build_scene
+
+ROUTE = route_from_dict({
+    "name": "two-holds",
+    "holds": {"start": [0.0, 0.0], "a": [0.3, 0.0]},
+    "start": {"left_hand": "start"},
+    "sequence": ["a"],
+})
+SUBSTEPS = 10
+
+
+def reference_loads(scene, data) -> tuple[list[float], list[float]]:
+    """Each hand's grip force and moment from the last step's rows, written out in Python."""
+    k = len(scene.effectors)
+    force, moment = [0.0] * k, [0.0] * k
+    index = {e: i for i, e in enumerate(scene.effectors)}
+    of_eq = {scene.grip_id(e, h): index[e] for e in scene.effectors for h in scene.holds}
+    of_tendon = {scene.model.tendon(f"grip/{e}/moment").id: index[e] for e in scene.effectors} \
+        if scene.options.grip == "hand" else {}
+    block = 6 if scene.options.grip == "weld" else 3
+    f = data.efc_force
+    for r in range(0, data.ne, block):
+        e = of_eq[int(data.efc_id[r])]
+        force[e] = math.sqrt(f[r] * f[r] + f[r + 1] * f[r + 1] + f[r + 2] * f[r + 2])
+        if block == 6:
+            moment[e] = math.sqrt(f[r + 3] * f[r + 3] + f[r + 4] * f[r + 4] + f[r + 5] * f[r + 5])
+    for r in range(data.ne, data.ne + data.nf):
+        if data.efc_type[r] == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON and int(data.efc_id[r]) in of_tendon:
+            moment[of_tendon[int(data.efc_id[r])]] = abs(f[r])
+    return force, moment
+
+
+class ReferenceRule:
+    """The breaking rule, one physics step at a time: a grip whose force stays above the limit for
+    longer than the break window breaks."""
+
+    def __init__(self, scene):
+        self.limits, self.dt = scene.grip_limits, float(scene.model.opt.timestep)
+        k = len(scene.effectors)
+        self.over, self.breaks = [0.0] * k, [0] * k
+        self.peak_force, self.peak_moment = [0.0] * k, [0.0] * k
+
+    def measure(self, force: list[float], moment: list[float]) -> list[int]:
+        broken = []
+        for e in range(len(force)):
+            self.peak_force[e] = max(self.peak_force[e], force[e])
+            self.peak_moment[e] = max(self.peak_moment[e], moment[e])
+            self.over[e] = self.over[e] + self.dt if force[e] > self.limits.force else 0.0
+            if self.over[e] > self.limits.break_window:
+                self.over[e] = 0.0
+                self.breaks[e] += 1
+                broken.append(e)
+        return broken
+
+
+def hanging_pair(agent, grip: str, grip_force: float):
+    """Two identical simulations of ``agent`` hanging from both holds of ``ROUTE``."""
+    out = []
+    for _ in range(2):
+        scene = build_scene(agent, ROUTE, SceneOptions(grip=grip, grip_force=grip_force))
+        data = mujoco.MjData(scene.model)
+        q = np.zeros(scene.canonical.n)
+        q[0] = -0.3
+        scene.set_pose(data, scene.canonical, q, scene.hold_position("start"))
+        mujoco.mj_forward(scene.model, data)
+        scene.grab(scene.model, data, "left_hand", "start")
+        scene.grab(scene.model, data, "right_hand", "a")
+        mujoco.mj_forward(scene.model, data)
+        out.append((scene, data))
+    return out
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), agent=st.sampled_from(["two_arm", "chain4"]),
+       grip=st.sampled_from(["hand", "pin"]), share=st.floats(0.3, 1.2), noise=st.sampled_from([0.0, 0.05]))
+def test_the_c_loop_breaks_the_same_grips_at_the_same_steps_as_python(seed, agent, grip, share, noise):
+    """Random pulls on the body (a new one every tick, some above the grips' limit, some below: a
+    chattering load): the C loop and a Python loop of single mj_steps with the rule written out
+    break the same grips at the same physics steps and end in the same state, bit for bit."""
+    body = {"two_arm": two_arm, "chain4": chain4}[agent]()
+    limit = share * body_weight(body)
+    (scene, data), (ref_scene, ref_data) = hanging_pair(body, grip, limit)
+    model, ref_model = scene.model, ref_scene.model
+    monitor = scene.grip_monitor()
+    breaks: list[tuple[int, str]] = []
+    tick = [0]
+    stepper = PhysicsStep(scene, model, data, monitor=monitor, motor_noise=noise, rng=np.random.default_rng(seed),
+                          effort=True, on_break=lambda e: breaks.append((tick[0], e)))
+    rule, ref_rng, ref_breaks = ReferenceRule(ref_scene), np.random.default_rng(seed), []
+    work = torque_sq = 0.0
+    pulls = np.random.default_rng(seed + 1)
+    dofs = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+    root = model.body("hand/right_hand").id
+    for t in range(60):
+        pull = pulls.uniform(-3.0, 3.0, 2) * limit
+        target = pulls.uniform(-0.3, 0.3, model.nu)
+        before = data.ctrl.copy()
+        ramp = before + (target - before) * (np.arange(1, SUBSTEPS + 1) / SUBSTEPS)[:, None]
+        data.xfrc_applied[root, [0, 2]] = pull
+        ref_data.xfrc_applied[root, [0, 2]] = pull
+        tick[0] = t
+        stepper.run(SUBSTEPS, ramp)
+        for k in range(SUBSTEPS):
+            ref_data.ctrl[:] = ramp[k]
+            if noise:
+                ref_data.qfrc_applied[dofs] = noise * ref_rng.standard_normal(model.nu)
+            mujoco.mj_step(ref_model, ref_data)
+            for e in rule.measure(*reference_loads(ref_scene, ref_data)):
+                ref_scene.release(ref_data, ref_scene.effectors[e], ref_model)
+                ref_breaks.append((t, ref_scene.effectors[e]))
+            force, velocity = ref_data.actuator_force, ref_data.actuator_velocity
+            work += float(np.abs(force * velocity).sum()) * model.opt.timestep
+            torque_sq += float(force @ force) * model.opt.timestep
+    assert breaks == ref_breaks
+    assert monitor.breaks.tolist() == rule.breaks
+    assert monitor.peak_force.tolist() == rule.peak_force and monitor.peak_moment.tolist() == rule.peak_moment
+    assert stepper.work == work and stepper.torque_sq == torque_sq
+    for field in ("qpos", "qvel", "eq_active", "qfrc_applied"):
+        np.testing.assert_array_equal(getattr(data, field), getattr(ref_data, field), err_msg=field)
+
+
+def test_random_pulls_do_break_grips():
+    """The pulls of the test above are strong enough to break grips (it compares breaks, not none)."""
+    body = two_arm()
+    (scene, data), _ = hanging_pair(body, "hand", 0.6 * body_weight(body))
+    monitor = scene.grip_monitor()
+    stepper = PhysicsStep(scene, scene.model, data, monitor=monitor)
+    data.xfrc_applied[scene.model.body("hand/right_hand").id, [0, 2]] = [0.0, -2.0 * body_weight(body)]
+    for _ in range(20):
+        stepper.run(SUBSTEPS)
+    assert monitor.breaks.sum() >= 1 and not data.eq_active.any()
+
+
+def test_ctrl_of_the_wrong_shape_is_refused():
+    (scene, data), _ = hanging_pair(two_arm(), "hand", 10.0)
+    stepper = PhysicsStep(scene, scene.model, data, monitor=scene.grip_monitor())
+    with pytest.raises(ValueError, match="shape"):
+        stepper.run(SUBSTEPS, np.zeros((SUBSTEPS - 1, scene.model.nu)))
+    with pytest.raises(ValueError, match="random generator"):
+        PhysicsStep(scene, scene.model, data, monitor=None, motor_noise=0.1)
