@@ -2,12 +2,18 @@
 
 ```python
 import gymnasium as gym
-import tasks.gymnasium_env  # registers stick_mj/<domain>-<task>-v0 for every task of the suite
 
-env = gym.make("stick_mj/chain4-reach-v0")
+env = gym.make("tasks.gymnasium_env:stick_mj/chain4-reach-v0")  # gymnasium imports the module named first
 obs, info = env.reset(seed=0)        # the same seed, the same episode (the task's random is reseeded)
 obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 ```
+
+Gymnasium 1.x has no plugin entry points (1.0 removed the ``gymnasium.envs`` group that 0.26-0.29
+loaded on ``import gymnasium``): an id is found once its module is imported, which the
+``module:id`` form above does; after ``import tasks.gymnasium_env`` the plain
+``stick_mj/chain4-reach-v0`` works too. Each spec has ``max_episode_steps``, the task's default
+time limit in control steps (500 for ``reach``); a ``task_kwargs`` time limit ends the episode
+in the environment itself, so pass ``max_episode_steps`` with a longer one.
 
 Observations are a ``Dict`` of float64 ``Box`` es (``grips`` in [0, 1], the rest unbounded, as
 the dm_control specs say; ``gymnasium.wrappers.FlattenObservation`` makes one vector);
@@ -19,19 +25,17 @@ it is right). ``info["finished"]`` tells the finish apart. Needs the optional ``
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium
 from shimmy.dm_control_compatibility import DmControlCompatibilityV0
 
 from tasks import suite
+from tasks.benchmark import env_id
 
 RENDER = {"height": 240, "width": 320, "camera_id": "track"}
 """Default ``render_kwargs`` of ``render_mode="rgb_array"``."""
-
-
-def env_id(domain: str, task: str) -> str:
-    return f"stick_mj/{domain}-{task}-v0"
 
 
 class SuiteEnv(DmControlCompatibilityV0):
@@ -61,12 +65,18 @@ class SuiteEnv(DmControlCompatibilityV0):
         return obs, reward, terminated, truncated, info
 
 
+def max_episode_steps(domain: str, task: str) -> int:
+    """The task's default time limit in control steps: the step at which its environment
+    ends an episode (``control.Environment``'s step limit; building it takes ~50 ms)."""
+    return math.ceil(suite.load(domain, task)._step_limit)
+
+
 def register() -> None:
     """Register ``stick_mj/<domain>-<task>-v0`` for every task (idempotent)."""
     for domain, task in suite.ALL_TASKS:
         if env_id(domain, task) not in gymnasium.registry:
-            gymnasium.register(env_id(domain, task), entry_point=SuiteEnv,
-                               kwargs={"domain": domain, "task": task})
+            gymnasium.register(env_id(domain, task), entry_point=SuiteEnv, kwargs={"domain": domain, "task": task},
+                               max_episode_steps=max_episode_steps(domain, task))
 
 
 register()

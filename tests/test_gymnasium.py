@@ -61,3 +61,40 @@ def test_finish_is_truncated_and_reported():
     physics.forward()
     _, reward, terminated, truncated, info = env.step(physics.ctrl_to_action(physics.data.ctrl).astype(np.float32))
     assert reward == 1.0 and truncated and not terminated and info["finished"] is True
+
+
+@pytest.mark.parametrize("domain, task", TASKS)
+def test_spec_has_the_tasks_episode_length(domain, task):
+    spec = gymnasium.spec(bridge.env_id(domain, task))
+    env = suite.load(domain, task)
+    assert spec.max_episode_steps == round(env._step_limit) > 0
+
+
+def test_an_episode_lasts_max_episode_steps():
+    env = gymnasium.make("stick_mj/two_arm-reach-v0")
+    env.reset(seed=5)
+    steps, done = 0, False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.zeros(5, np.float32))
+        steps, done = steps + 1, terminated or truncated
+    assert steps == env.spec.max_episode_steps == 500 and truncated and not terminated
+
+
+def test_module_prefixed_id_needs_no_import_and_headless_render_needs_no_mujoco_gl(tmp_path):
+    """gymnasium.make('tasks.gymnasium_env:stick_mj/...') in a fresh interpreter that imported
+    nothing of ours, with neither MUJOCO_GL nor a display set: it renders (tasks/__init__.py)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import gymnasium as gym\n"
+            "env = gym.make('tasks.gymnasium_env:stick_mj/chain4-reach-v0', render_mode='rgb_array')\n"
+            "env.reset(seed=0)\n"
+            "print(env.spec.max_episode_steps, env.render().shape)\n")
+    environ = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    environ["PYTHONPATH"] = root
+    done = subprocess.run([sys.executable, "-c", code], env=environ, cwd=tmp_path, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["500", "(240,", "320,", "3)"]

@@ -171,8 +171,12 @@ def test_ctrl_c_saves_a_checkpoint_and_resume_finishes_the_same(tmp_path):
 
 
 @pytest.mark.parametrize(("flags", "message"), [
-    (["--holding", "up"], "--holding='up': must be left or right"),
-    (["--elite-frac", "0"], "--elite-frac=0.0"),
+    (["--holding", "up"], "--holding: 'up': must be one of left, right"),
+    (["--elite-frac", "0"], "--elite-frac: '0': must be a number in (0, 1]"),
+    (["--seed", "1_0"], "--seed: '1_0': must be a whole number from 0 to 4294967295"),
+    (["--seed", "-1"], "--seed: '-1'"),
+    (["--initial-std", "nan"], "--initial-std: 'nan'"),
+    (["--workers", "1e3"], "--workers: '1e3': must be a whole number"),
     (["--resume"], "no checkpoint to resume from"),
 ])
 def test_bad_arguments_give_one_line_errors(tmp_path, capsys, flags, message):

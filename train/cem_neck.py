@@ -22,6 +22,11 @@ from __future__ import annotations
 
 import os
 
+import train
+
+if __name__ == "__main__":  # before the imports below: a signal while numpy and MuJoCo load
+    train.exit_on_signals()
+
 # one BLAS thread per process: the parallelism is the worker processes
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -32,7 +37,7 @@ import json  # noqa: E402
 import multiprocessing  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
 from multiprocessing.connection import Connection  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -42,13 +47,14 @@ from stick_mj import interrupt  # noqa: E402
 from stick_mj.agents import load_agent  # noqa: E402
 from stick_mj.atomic import write_text  # noqa: E402
 from stick_mj.cem import CEM  # noqa: E402
-from stick_mj.exceptions import PolicyError, StickMjError, field_error, one_line  # noqa: E402
+from stick_mj.exceptions import PolicyError, field_error  # noqa: E402
 from stick_mj.interrupt import worker_signals  # noqa: E402
 from stick_mj.io_policy import SEED_RANGE, WORKERS_RANGE, make_output_dir  # noqa: E402
 from stick_mj.jsonfile import read_json  # noqa: E402
 from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator  # noqa: E402
 from stick_mj.policy import ACTIVATIONS, HOLDING_SIDES, NeckPolicy, arm_lengths, n_params  # noqa: E402
 from train import arguments  # noqa: E402
+from train.arguments import Range, arg  # noqa: E402
 
 CHECKPOINT_FORMAT = "stick_mj.cem_checkpoint/1"
 INITS = ("uniform", "zeros")
@@ -59,33 +65,27 @@ LOG_FIELDS = ("generation", "best", "mean", "elite_mean", "mu_score", "sigma", "
 class Args:
     """Training arguments. Defaults: report Table 1 and the original's episode (``examples/reach_ohc_nn_ceo.rs``)."""
 
-    holding: str = field(default="left", metadata={"help": "which hand holds the pivot: left or right"})
-    generations: int = field(default=500, metadata={"help": "CEM generations"})
-    batch_size: int = field(default=50, metadata={"help": "candidates per generation"})
-    episodes: int = field(default=20, metadata={"help": "episodes per candidate per generation (shared goals)"})
-    ticks: int = field(default=200, metadata={"help": "planner ticks per episode"})
-    elite_frac: float = field(default=0.25, metadata={"help": "fraction of the batch kept as elites"})
-    initial_std: float = field(default=1.0, metadata={"help": "initial sigma of every parameter"})
-    noise_factor: float = field(default=1.0, metadata={"help": "extra sigma noise_factor / (generation + 1)"})
-    samples: int = field(default=10_000, metadata={"help": "NPRS samples per arm (shared by the batch)"})
-    activation: str = field(default="leaky_relu", metadata={"help": "leaky_relu (0.1, the original) or relu"})
-    init: str = field(default="uniform", metadata={"help": "initial mean: uniform (the original's U[0, 1)) or zeros"})
-    agent: str = field(default="two_arm", metadata={"help": "agent preset or JSON file (a two-arm couple)"})
-    workers: int = field(default=os.cpu_count() or 1, metadata={"help": "worker processes (default: all cores)"})
-    seed: int = field(default=0, metadata={"help": "seed of the optimiser, the goals and the planner"})
-    out: Path = field(default=Path("runs/cem_neck"), metadata={"help": "directory for weights, logs, checkpoints"})
-    resume: bool = field(default=False, metadata={"help": "continue from OUT/checkpoint.json"})
-    checkpoint_every: int = field(default=25, metadata={"help": "generations between checkpoints"})
-    validation_episodes: int = field(default=200, metadata={"help": "held-out episodes scoring the final mean"})
-    progress: bool = field(default=True, metadata={"help": "show a progress bar (--no-progress to hide)"})
+    holding: str = arg("left", "which hand holds the pivot: left or right", choices=HOLDING_SIDES)
+    generations: int = arg(500, "CEM generations", range=Range(1, 1_000_000))
+    batch_size: int = arg(50, "candidates per generation", range=Range(2, 10_000))
+    episodes: int = arg(20, "episodes per candidate per generation (shared goals)", range=Range(1, 10_000))
+    ticks: int = arg(200, "planner ticks per episode", range=Range(1, 100_000))
+    elite_frac: float = arg(0.25, "fraction of the batch kept as elites", range=Range(0, 1, lo_open=True))
+    initial_std: float = arg(1.0, "initial sigma of every parameter", range=Range(0, 1e3, lo_open=True))
+    noise_factor: float = arg(1.0, "extra sigma noise_factor / (generation + 1)", range=Range(0, 1e3))
+    samples: int = arg(10_000, "NPRS samples per arm (shared by the batch)", range=Range(1, 1_000_000))
+    activation: str = arg("leaky_relu", "leaky_relu (0.1, the original) or relu", choices=tuple(ACTIVATIONS))
+    init: str = arg("uniform", "initial mean: uniform (the original's U[0, 1)) or zeros", choices=INITS)
+    agent: str = arg("two_arm", "agent preset or JSON file (a two-arm couple)")
+    workers: int = arg(min(os.cpu_count() or 1, WORKERS_RANGE[1]), "worker processes (default: all cores)",
+                       range=Range(*WORKERS_RANGE))
+    seed: int = arg(0, "seed of the optimiser, the goals and the planner", range=Range(*SEED_RANGE))
+    out: Path = arg(Path("runs/cem_neck"), "directory for weights, logs, checkpoints")
+    resume: bool = arg(False, "continue from OUT/checkpoint.json")
+    checkpoint_every: int = arg(25, "generations between checkpoints", range=Range(1, 1_000_000))
+    validation_episodes: int = arg(200, "held-out episodes scoring the final mean", range=Range(1, 100_000))
+    progress: bool = arg(True, "show a progress bar (--no-progress to hide)")
 
-
-INT_RANGES = {"generations": (1, 1_000_000), "batch_size": (2, 10_000), "episodes": (1, 10_000),
-              "ticks": (1, 100_000), "samples": (1, 1_000_000), "workers": WORKERS_RANGE,
-              "seed": SEED_RANGE, "checkpoint_every": (1, 1_000_000), "validation_episodes": (1, 100_000)}
-"""Ranges of the whole-number arguments (closed)."""
-FLOAT_RANGES = {"elite_frac": (0.0, 1.0, True), "initial_std": (0.0, 1e3, True), "noise_factor": (0.0, 1e3, False)}
-"""Ranges of the real arguments: (lo, hi, whether lo is excluded)."""
 
 # arguments a resumed run may change; every other one must match the checkpoint
 RESUMABLE = {"generations", "workers", "out", "resume", "checkpoint_every", "progress"}
@@ -97,26 +97,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[Args, set[str]]:
 
 
 def check_args(args: Args) -> None:
-    def bad(name: str, why: str) -> StickMjError:
-        return field_error(PolicyError, "train.cem_neck", "--" + name.replace("_", "-"), getattr(args, name), why)
-
-    if args.holding not in HOLDING_SIDES:
-        raise bad("holding", "must be left or right")
-    if args.init not in INITS:
-        raise bad("init", f"must be one of {', '.join(INITS)}")
-    if args.activation not in ACTIVATIONS:
-        raise bad("activation", f"must be one of {', '.join(ACTIVATIONS)}")
-    for name, (lo, hi) in INT_RANGES.items():
-        value = getattr(args, name)
-        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            raise bad(name, f"must be a whole number from {lo} to {hi}")
-    for name, (lo, hi, lo_open) in FLOAT_RANGES.items():
-        value = getattr(args, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value <= hi \
-                or not (lo < value if lo_open else lo <= value):
-            raise bad(name, f"must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]")
-    if not isinstance(args.agent, str):
-        raise bad("agent", "must be a preset name or a file")
+    """Every argument within its documented range and choices (:mod:`train.arguments`)."""
+    arguments.check(args, "train.cem_neck")
 
 
 def args_to_json(args: Args) -> dict:
@@ -388,19 +370,18 @@ def _run(args: Args, cem: CEM, rows: list[dict], scorer: Scorer, checkpoint_path
 
 
 def main(argv: list[str] | None = None) -> int:
-    with interrupt.handled():  # SIGTERM as Ctrl-C: checkpoint saved, workers stopped
-        try:
-            args, given = parse_args(argv)
-            start = time.perf_counter()
-            policy = train(args, given)
-        except StickMjError as exc:
-            print(f"train.cem_neck: error: {one_line(str(exc))}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt as exc:
-            return interrupt.exit_code(exc)
-    print(f"wrote {args.out / (policy.holding + '.safetensors')}: validation score {policy.score:.1f} "
-          f"in {time.perf_counter() - start:.1f} s")
-    return 0
+    start = time.perf_counter()
+
+    def job() -> tuple[Args, NeckPolicy]:
+        args, given = parse_args(argv)
+        return args, train(args, given)
+
+    code, done = arguments.run("train.cem_neck", job)  # SIGTERM as Ctrl-C: checkpoint saved, workers stopped
+    if done is not None:
+        args, policy = done
+        print(f"wrote {args.out / (policy.holding + '.safetensors')}: validation score {policy.score:.1f} "
+              f"in {time.perf_counter() - start:.1f} s")
+    return code
 
 
 if __name__ == "__main__":

@@ -14,111 +14,156 @@ Episode ends follow dm_env's discounts: a fall (discount 0) ends the return; the
 1, the absorbing state of maximal reward, see docs/tasks.md) bootstraps with its exact value
 ``1 / (1 - gamma)`` (scaled: 1).
 
-Outputs in ``--out``: ``log.csv`` (one row per iteration), ``curve.png`` (the learning curve),
-``checkpoint.pt`` (every ``checkpoint_every`` iterations, at the end and on Ctrl-C: the
-networks, the optimiser, the observation statistics, the random generators and every
-environment's full state, so a resumed run continues bit for bit; tensors and plain values
-only, loaded with ``weights_only=True``) and ``policy.safetensors``, the actor with its
+``--out`` is the run's folder: one run per folder (a folder that is not empty is refused unless
+``--resume`` continues the run in it), its parent must exist. Outputs in it: ``log.csv`` (one
+row per iteration), ``curve.png`` (the learning curve), TensorBoard's event files (CleanRL's
+scalars: ``charts/episodic_return``, ``charts/episodic_length``, ``charts/SPS``,
+``charts/learning_rate``, ``losses/*``; and ``charts/success_rate``, ``charts/holds``),
+``videos/episode-K.mp4`` with ``--capture-video``, ``checkpoint.pt`` (every
+``checkpoint_every`` iterations, at the end and on Ctrl-C or SIGTERM: the networks, the
+optimiser, the observation statistics, the random generators and every environment's full state,
+so a resumed run continues bit for bit; tensors and plain values only, loaded with
+``weights_only=True``) and ``policy.safetensors``, the actor with its
 success rate over ``eval_episodes`` held-out episodes (seeds ``eval_seed``, ``eval_seed + 1``,
 ...; training environments draw from ``RandomState([seed, 1, i])``).
 """
 
 from __future__ import annotations
 
-import copy
-import csv
-import io
-import math
-import os
-import sys
-import time
-from dataclasses import dataclass, field
-from pathlib import Path
+import train
 
-import numpy as np
-import torch
-from torch import nn
+if __name__ == "__main__":  # before the imports below: a signal while torch and MuJoCo load
+    train.exit_on_signals()
 
-from stick_mj.atomic import atomic_path, write_text
-from stick_mj.exceptions import PolicyError, StickMjError, field_error
-from stick_mj.grips import GRIPS
-from tasks import suite
-from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp
-from train import arguments
+import copy  # noqa: E402
+import csv  # noqa: E402
+import io  # noqa: E402
+import math  # noqa: E402
+import os  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-CHECKPOINT_FORMAT = "stick_mj.ppo_checkpoint/1"
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from torch import nn  # noqa: E402
+
+from stick_mj import interrupt  # noqa: E402
+from stick_mj.atomic import atomic_path, write_text  # noqa: E402
+from stick_mj.exceptions import OutputError, PolicyError, StickMjError, field_error, one_line  # noqa: E402
+from stick_mj.grips import GRIPS  # noqa: E402
+from stick_mj.io_policy import SEED_RANGE, check_gl, check_output, check_output_dir, make_output_dir  # noqa: E402
+from tasks import suite  # noqa: E402
+from tasks.benchmark import parse_env_id  # noqa: E402
+from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp  # noqa: E402
+from train import arguments  # noqa: E402
+from train.arguments import Range, arg  # noqa: E402
+
+CHECKPOINT_FORMAT = "stick_mj.ppo_checkpoint/2"
 LOG_FIELDS = ("iteration", "steps", "episodes", "success", "holds", "episode_reward", "episode_length", "value_loss",
               "policy_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate", "seconds")
+CHECKPOINT_KEYS = {"format", "args", "iteration", "agent", "optimizer", "obs_mean", "obs_var", "obs_count",
+                   "torch_rng", "envs", "log", "seconds"}
+RUN_FILES = ("checkpoint.pt", "log.csv", "curve.png", "policy.safetensors")
+"""The files of a run in ``--out`` (beside TensorBoard's event files and ``videos/``)."""
+MAX_BATCH = 2**20
+"""Most steps of one batch (``num_envs * num_steps``): its buffers stay below ~1 GB."""
+VIDEO_SIZE = (320, 240)
+SEED = Range(*SEED_RANGE)
+MANY = 1_000_000
 
 
 @dataclass
 class Args:
     """Training arguments (CleanRL's PPO defaults where they fit a 500-step reach)."""
 
-    domain: str = field(default="chain4", metadata={"help": "suite domain: chain4, two_arm, four_limb"})
-    task: str = field(default="reach", metadata={"help": "suite task: reach, random_route, standard_route"})
-    total_steps: int = field(default=3_000_000, metadata={"help": "environment steps to train for"})
-    max_minutes: float = field(default=0.0, metadata={"help": "stop after this much training time (0: no limit)"})
-    time_limit: float = field(default=0.0, metadata={"help": "training episodes' time limit, s (0: the task's)"})
-    grip: str = field(default="weld", metadata={"help": "the task's grip: weld, pin or the honest hand"})
-    num_envs: int = field(default=8, metadata={"help": "environments stepped in turn"})
-    num_steps: int = field(default=256, metadata={"help": "steps per environment per iteration"})
-    learning_rate: float = field(default=3e-4, metadata={"help": "Adam step size (annealed linearly to 0)"})
-    gamma: float = field(default=0.99, metadata={"help": "discount"})
-    gae_lambda: float = field(default=0.95, metadata={"help": "GAE lambda"})
-    num_minibatches: int = field(default=8, metadata={"help": "minibatches per epoch"})
-    update_epochs: int = field(default=10, metadata={"help": "epochs over each batch"})
-    clip_coef: float = field(default=0.2, metadata={"help": "PPO ratio clip"})
-    ent_coef: float = field(default=0.0, metadata={"help": "entropy bonus"})
-    vf_coef: float = field(default=0.5, metadata={"help": "value loss weight"})
-    max_grad_norm: float = field(default=0.5, metadata={"help": "gradient norm clip"})
-    target_kl: float = field(default=0.0, metadata={"help": "stop an update's epochs past this KL (0: never)"})
-    hidden: int = field(default=64, metadata={"help": "width of the two hidden layers of actor and critic"})
-    init_log_std: float = field(default=-0.5, metadata={"help": "initial log standard deviation of the actions"})
-    seed: int = field(default=1, metadata={"help": "seed of the networks, the sampling and the environments"})
-    out: Path = field(default=Path("runs/ppo"), metadata={"help": "directory for the policy, log and checkpoint"})
-    resume: bool = field(default=False, metadata={"help": "continue from OUT/checkpoint.pt"})
-    checkpoint_every: int = field(default=10, metadata={"help": "iterations between checkpoints"})
-    eval_episodes: int = field(default=100, metadata={"help": "held-out episodes scoring the final policy"})
-    eval_seed: int = field(default=10_000, metadata={"help": "seed of the first held-out episode"})
-    threads: int = field(default=1, metadata={"help": "torch threads"})
-    progress: bool = field(default=True, metadata={"help": "show a progress bar (--no-progress to hide)"})
+    env_id: str = arg("", "a Gymnasium id, stick_mj/<domain>-<task>-v0, instead of --domain and --task")
+    domain: str = arg("chain4", "suite domain", choices=tuple(sorted(suite.DOMAINS)))
+    task: str = arg("reach", "the domain's task", choices=tuple(sorted({t for _, t in suite.ALL_TASKS})))
+    total_steps: int = arg(3_000_000, "environment steps to train for", range=Range(1, 10**10))
+    max_minutes: float = arg(0.0, "stop after this much training time (0: no limit)", range=Range(0, 10**6))
+    time_limit: float = arg(0.0, "training episodes' time limit, s (0: the task's)", range=Range(0, 10**4))
+    grip: str = arg("weld", "the task's grip: weld, pin or the honest hand", choices=tuple(GRIPS))
+    num_envs: int = arg(8, "environments stepped in turn", range=Range(1, 1024))
+    num_steps: int = arg(256, "steps per environment per iteration", range=Range(1, MAX_BATCH))
+    learning_rate: float = arg(3e-4, "Adam step size (annealed linearly to 0)", range=Range(0, 1, lo_open=True))
+    gamma: float = arg(0.99, "discount", range=Range(0, 1, lo_open=True, hi_open=True))
+    gae_lambda: float = arg(0.95, "GAE lambda", range=Range(0, 1, lo_open=True))
+    num_minibatches: int = arg(8, "minibatches per epoch", range=Range(1, MAX_BATCH))
+    update_epochs: int = arg(10, "epochs over each batch", range=Range(1, 1000))
+    clip_coef: float = arg(0.2, "PPO ratio clip", range=Range(0, 10, lo_open=True))
+    ent_coef: float = arg(0.0, "entropy bonus", range=Range(0, 100))
+    vf_coef: float = arg(0.5, "value loss weight", range=Range(0, 100))
+    max_grad_norm: float = arg(0.5, "gradient norm clip", range=Range(0, 1e6, lo_open=True))
+    target_kl: float = arg(0.0, "stop an update's epochs past this KL (0: never)", range=Range(0, 100))
+    hidden: int = arg(64, "width of the two hidden layers of actor and critic", range=Range(1, 4096))
+    init_log_std: float = arg(-0.5, "initial log standard deviation of the actions", range=Range(-10, 2))
+    seed: int = arg(1, "seed of the networks, the sampling and the environments", range=SEED)
+    out: Path = arg(Path("runs/ppo"), "the run's folder (new or empty; one level is created)")
+    resume: bool = arg(False, "continue the run in OUT from OUT/checkpoint.pt")
+    checkpoint_every: int = arg(10, "iterations between checkpoints", range=Range(1, MANY))
+    eval_episodes: int = arg(100, "held-out episodes scoring the final policy", range=Range(1, 100_000))
+    eval_seed: int = arg(10_000, "seed of the first held-out episode", range=SEED)
+    threads: int = arg(1, "torch threads", range=Range(1, 256))
+    capture_video: bool = arg(False, "record episodes 0, 1, 8, 27, ... of the first env to OUT/videos")
+    progress: bool = arg(True, "show a progress bar (--no-progress to hide)")
 
 
 RESUMABLE = {"total_steps", "max_minutes", "out", "resume", "checkpoint_every", "eval_episodes", "threads",
-             "progress"}
+             "capture_video", "progress"}
 """Arguments a resumed run may change; every other one must match the checkpoint."""
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[Args, set[str]]:
-    """The dataclass from the command line, and the names of the flags that were given."""
-    return arguments.parse(Args, "python -m train.ppo", __doc__.split("\n\n")[0], argv)
+    """The dataclass from the command line, and the names of the flags that were given; an
+    ``--env-id`` becomes its ``--domain`` and ``--task``."""
+    args, given = arguments.parse(Args, "python -m train.ppo", __doc__.split("\n\n")[0], argv)
+    if args.env_id:
+        named = parse_env_id(args.env_id)
+        if named is None:
+            raise field_error(PolicyError, "train.ppo", "--env-id", args.env_id,
+                              "names no task (ids: stick_mj/<domain>-<task>-v0 of python -m tasks.gymnasium_env)")
+        for name, value in zip(("domain", "task"), named, strict=True):
+            if name in given and getattr(args, name) != value:
+                raise field_error(PolicyError, "train.ppo", "--" + name, getattr(args, name),
+                                  f"contradicts --env-id {args.env_id}")
+            setattr(args, name, value)
+        args.env_id = ""
+        given = (given - {"env_id"}) | {"domain", "task"}
+    return args, given
 
 
 def check_args(args: Args) -> None:
+    """Every argument within its documented range (:mod:`train.arguments`) and the rules between them."""
     def bad(name: str, why: str) -> StickMjError:
         return field_error(PolicyError, "train.ppo", "--" + name.replace("_", "-"), getattr(args, name), why)
 
+    arguments.check(args, "train.ppo")
     if (args.domain, args.task) not in suite.ALL_TASKS:
         names = ", ".join(map("/".join, suite.ALL_TASKS))
         raise bad("task", f"is not a task of domain {args.domain!r} (tasks: {names})")
-    if args.grip not in GRIPS:
-        raise bad("grip", f"must be one of {', '.join(GRIPS)}")
-    for name in ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden",
-                 "checkpoint_every", "eval_episodes", "threads"):
-        if getattr(args, name) < 1:
-            raise bad(name, "must be at least 1")
-    if (args.num_envs * args.num_steps) % args.num_minibatches:
-        raise bad("num_minibatches", f"must divide the batch of {args.num_envs * args.num_steps} steps")
-    for name in ("learning_rate", "clip_coef", "max_grad_norm"):
-        if not getattr(args, name) > 0:
-            raise bad(name, "must be positive")
-    for name in ("gamma", "gae_lambda"):
-        if not 0 < getattr(args, name) < 1 + (name == "gae_lambda"):
-            raise bad(name, "must be in (0, 1)" if name == "gamma" else "must be in (0, 1]")
-    for name in ("max_minutes", "time_limit", "ent_coef", "vf_coef", "target_kl"):
-        if not getattr(args, name) >= 0:
-            raise bad(name, "must be non-negative")
+    batch = args.num_envs * args.num_steps
+    if batch > MAX_BATCH:
+        raise bad("num_steps", f"makes a batch of {batch} steps with --num-envs {args.num_envs}: at most {MAX_BATCH}")
+    if batch % args.num_minibatches:
+        raise bad("num_minibatches", f"must divide the batch of {batch} steps")
+    if args.eval_seed + args.eval_episodes - 1 > SEED.hi:
+        raise bad("eval_seed", f"plus --eval-episodes {args.eval_episodes} passes the largest seed {SEED.hi}")
+
+
+def prepare_out(args: Args) -> None:
+    """The run folder: new or empty unless resumed (a run's folder holds one run), its parent
+    existing; the run's files in it regular files; created (one level)."""
+    out = str(args.out)
+    check_output_dir(args.out, "--out")
+    if not args.resume and args.out.is_dir() and any(args.out.iterdir()):
+        raise field_error(OutputError, "--out", "path", out,
+                          "is not empty (a run folder holds one run: give a new folder, or --resume to continue it)")
+    for name in RUN_FILES:
+        if (args.out / name).exists() or (args.out / name).is_symlink():
+            check_output(args.out / name, "--out")
+    make_output_dir(args.out, "--out")
 
 
 # --- the agent ------------------------------------------------------------------------------
@@ -146,6 +191,55 @@ class Agent(nn.Module):
 
 # --- environments ---------------------------------------------------------------------------
 
+def video_episode(k: int) -> bool:
+    """Whether episode ``k`` of the first environment is recorded: 0, 1, 8, 27, ... (cubes) below
+    1,000, then every 1,000th (gymnasium's ``capped_cubic_video_schedule``, as CleanRL records)."""
+    return round(k ** (1 / 3)) ** 3 == k if k < 1000 else k % 1000 == 0
+
+
+class EpisodeVideos:
+    """MP4s of the first environment's scheduled episodes, ``OUT/videos/episode-K.mp4``, by the
+    project's recorder (:class:`stick_mj.render.VideoRecorder`, atomic: an episode cut short by
+    the end of training or an interrupt leaves no file)."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.recorder = None
+
+    def start(self, env, episode: int) -> None:
+        from stick_mj.render import VideoOptions, VideoRecorder
+        from stick_mj.scene import AGENT_Y
+
+        if not video_episode(episode):
+            return
+        physics, route = env.physics, env.task.route
+        points = [physics.hold_position(h) for h in (next(iter(route.start.values())), *route.sequence)]
+        make_output_dir(self.folder, "--capture-video")
+        options = VideoOptions(width=VIDEO_SIZE[0], height=VIDEO_SIZE[1])
+        self.recorder = VideoRecorder(self.folder / f"episode-{episode}.mp4", physics.model.ptr, np.array(points),
+                                      options, plane_y=AGENT_Y)
+        self.recorder.__enter__()
+        self.capture(env, episode)
+
+    def capture(self, env, episode: int) -> None:
+        from stick_mj.render import Overlay
+
+        if self.recorder is None or not self.recorder.due(env.physics.data.time):
+            return
+        physics, task = env.physics, env.task
+        goal = physics.goal_position()
+        self.recorder.capture(physics.data.ptr, Overlay(
+            goal=None if goal is None else tuple(goal), com=tuple(physics.center_of_mass()),
+            text=[f"episode {episode}", f"t {physics.data.time:5.2f} s   holds {task.progress}"]))
+
+    def end(self, keep: bool) -> None:
+        """Close the episode's file: written if ``keep``, else discarded."""
+        recorder, self.recorder = self.recorder, None
+        if recorder is not None:
+            cut = None if keep else KeyboardInterrupt()
+            recorder.__exit__(None if keep else KeyboardInterrupt, cut, None)
+
+
 class Envs:
     """``num_envs`` suite environments stepped in turn; a finished episode restarts at once."""
 
@@ -158,6 +252,8 @@ class Envs:
         self.obs = np.stack([flatten(env.reset().observation, self.keys) for env in self.envs])
         self.episode_reward = np.zeros(args.num_envs)
         self.episode_length = np.zeros(args.num_envs, dtype=np.int64)
+        self.episodes = np.zeros(args.num_envs, dtype=np.int64)
+        self.videos = EpisodeVideos(args.out / "videos") if args.capture_video else None
 
     def step(self, actions: np.ndarray):
         """Step every env: ``(reward, bootstrap, ended, final observations, finished episodes)``.
@@ -177,13 +273,20 @@ class Envs:
             self.episode_reward[i] += ts.reward
             self.episode_length[i] += 1
             obs = flatten(ts.observation, self.keys)
+            if i == 0 and self.videos is not None:
+                self.videos.capture(env, int(self.episodes[0]))
             if ts.last():
                 ended[i], discount[i], finished[i] = True, ts.discount, env.task.finished
                 final[i] = obs
                 done_episodes.append((bool(finished[i]), float(self.episode_reward[i]), int(self.episode_length[i]),
-                                      env.task.progress))
+                                      env.task.progress, i))
                 self.episode_reward[i], self.episode_length[i] = 0.0, 0
+                self.episodes[i] += 1
+                if i == 0 and self.videos is not None:
+                    self.videos.end(keep=True)
                 obs = flatten(env.reset().observation, self.keys)
+                if i == 0 and self.videos is not None:
+                    self.videos.start(env, int(self.episodes[0]))
             self.obs[i] = obs
         return reward, discount, ended, finished, final, done_episodes
 
@@ -194,14 +297,16 @@ class Envs:
 
         return {"envs": [{k: tensor(v) for k, v in env.get_state().items()} for env in self.envs],
                 "obs": tensor(self.obs), "episode_reward": tensor(self.episode_reward),
-                "episode_length": tensor(self.episode_length)}
+                "episode_length": tensor(self.episode_length), "episodes": tensor(self.episodes)}
 
     def set_state(self, state: dict) -> None:
         for env, s in zip(self.envs, state["envs"], strict=True):
             env.set_state({k: v.numpy() for k, v in s.items()})
-        self.obs = state["obs"].numpy().copy()
-        self.episode_reward = state["episode_reward"].numpy().copy()
-        self.episode_length = state["episode_length"].numpy().copy()
+        for name in ("obs", "episode_reward", "episode_length", "episodes"):
+            value = state[name].numpy()
+            if value.shape != getattr(self, name).shape:
+                raise ValueError(f"envs.{name} has the shape {tuple(value.shape)}")
+            setattr(self, name, value.copy())
 
 
 def evaluate(policy: LearnedPolicy, args: Args, episodes: int) -> float:
@@ -225,16 +330,22 @@ def save_checkpoint(path: Path, state: dict) -> None:
 
 
 def load_checkpoint(path: Path) -> dict:
+    """The checkpoint's dictionary with every key of :data:`CHECKPOINT_KEYS` (its arguments are
+    checked by :func:`train.arguments.resumed`, its tensors when they are restored)."""
     source = str(path)
     if not path.is_file():
         raise field_error(PolicyError, source, "file", source, "no checkpoint to resume from")
     try:
         state = torch.load(path, weights_only=True)
     except Exception as exc:  # noqa: BLE001 - torch raises several kinds for a bad file
-        raise field_error(PolicyError, source, "file", source, f"unreadable checkpoint ({exc})") from None
+        why = f"unreadable checkpoint ({one_line(str(exc))})"
+        raise field_error(PolicyError, source, "file", source, why) from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise field_error(PolicyError, source, "format", state.get("format") if isinstance(state, dict) else None,
                           f"expected {CHECKPOINT_FORMAT!r}")
+    if set(state) != CHECKPOINT_KEYS:
+        raise field_error(PolicyError, source, "keys", sorted(set(state) ^ CHECKPOINT_KEYS, key=str),
+                          "missing or unknown")
     return state
 
 
@@ -271,17 +382,53 @@ def plot_curve(path: Path, rows: list[dict], title: str) -> None:
     plt.close(fig)
 
 
+def tensorboard_writer(args: Args, first_step: int):
+    """CleanRL's TensorBoard log in the run folder; a resumed run drops the events its
+    checkpoint does not cover (``purge_step``: those past ``first_step``, the checkpoint's last
+    step, logged by the iteration it interrupted)."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(args.out), purge_step=first_step + 1 if args.resume else None)
+    if not args.resume:
+        table = "\n".join(f"|{k}|{v}|" for k, v in arguments.to_dict(args).items())
+        writer.add_text("hyperparameters", f"|param|value|\n|-|-|\n{table}")
+    return writer
+
+
+def restore(checkpoint: dict, agent: Agent, optimizer, obs_rms: RunningMeanStd, envs: Envs,
+            source: str) -> tuple[int, list, float]:
+    """Load a checkpoint's state, return its iteration, log rows and training seconds; a
+    checkpoint that does not fit this run (shapes, kinds) is one line."""
+    try:
+        agent.load_state_dict(checkpoint["agent"])
+        optimizer.load_state_dict(checkpoint["optimizer"])
+        mean, var = checkpoint["obs_mean"].numpy(), checkpoint["obs_var"].numpy()
+        if mean.shape != obs_rms.mean.shape or var.shape != obs_rms.var.shape:
+            raise ValueError(f"obs_mean and obs_var have the shapes {mean.shape} and {var.shape}")
+        obs_rms.mean, obs_rms.var, obs_rms.count = mean, var, float(checkpoint["obs_count"])
+        torch.set_rng_state(checkpoint["torch_rng"])
+        envs.set_state(checkpoint["envs"])
+        return int(checkpoint["iteration"]), list(checkpoint["log"]), float(checkpoint["seconds"])
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError) as exc:
+        raise field_error(PolicyError, source, "state", type(exc).__name__,
+                          f"does not fit this run: {one_line(str(exc))}") from None
+
+
 # --- the loop ------------------------------------------------------------------------------
 
 def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
     """Run (or resume) one training; write the outputs into ``args.out``; return the policy."""
     given = set() if given is None else given
+    check_output_dir(args.out, "--out")
     checkpoint_path = args.out / "checkpoint.pt"
     checkpoint = None
     if args.resume:
         checkpoint = load_checkpoint(checkpoint_path)
         args = arguments.resumed(args, given, checkpoint["args"], RESUMABLE, str(checkpoint_path))
     check_args(args)
+    if args.capture_video:
+        check_gl(PolicyError)
+    prepare_out(args)
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     envs = Envs(args)
@@ -293,16 +440,9 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
     iterations = math.ceil(args.total_steps / batch)
     iteration, rows, train_seconds = 0, [], 0.0
     if checkpoint is not None:
-        agent.load_state_dict(checkpoint["agent"])
-        optimizer.load_state_dict(checkpoint["optimizer"])
-        obs_rms.mean, obs_rms.var = checkpoint["obs_mean"].numpy(), checkpoint["obs_var"].numpy()
-        obs_rms.count = float(checkpoint["obs_count"])
-        torch.set_rng_state(checkpoint["torch_rng"])
-        envs.set_state(checkpoint["envs"])
-        iteration, rows, train_seconds = int(checkpoint["iteration"]), list(checkpoint["log"]), checkpoint["seconds"]
+        iteration, rows, train_seconds = restore(checkpoint, agent, optimizer, obs_rms, envs, str(checkpoint_path))
     else:
         obs_rms.update(envs.obs)
-    args.out.mkdir(parents=True, exist_ok=True)
 
     def snapshot() -> dict:
         return {"format": CHECKPOINT_FORMAT, "args": arguments.to_dict(args), "iteration": iteration,
@@ -317,15 +457,17 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
     title = f"PPO {args.domain}/{args.task}, seed {args.seed}"
     bar = tqdm(total=iterations * batch, initial=iteration * batch, desc=title, unit="step",
                disable=not args.progress, dynamic_ncols=True)
+    writer = tensorboard_writer(args, iteration * batch)
     obs_buf = torch.zeros((args.num_steps, args.num_envs, n_obs), dtype=torch.float64)
     act_buf = torch.zeros((args.num_steps, args.num_envs, n_act), dtype=torch.float64)
     logp_buf, rew_buf, done_buf, val_buf = (torch.zeros((args.num_steps, args.num_envs), dtype=torch.float64)
                                             for _ in range(4))
     scale = 1.0 - args.gamma  # returns in [0, 1]; the finished state's value is exactly 1
     state = snapshot()
+    if envs.videos is not None and checkpoint is None:  # a resumed run records from the next episode on
+        envs.videos.start(envs.envs[0], 0)
     try:
         while iteration < iterations and not (args.max_minutes and train_seconds >= 60 * args.max_minutes):
-            state = snapshot()  # what Ctrl-C saves: the run as of the last whole iteration
             start = time.perf_counter()
             lr = args.learning_rate * (1.0 - iteration / iterations)
             optimizer.param_groups[0]["lr"] = lr
@@ -336,6 +478,10 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
                     action, logp, _, value = agent.act(x)
                 obs_buf[t], act_buf[t], logp_buf[t], val_buf[t] = x, action, logp, value
                 reward, discount, ended, finished, final, done = envs.step(action.numpy().clip(-1.0, 1.0))
+                global_step = iteration * batch + (t + 1) * args.num_envs
+                for _, episode_reward, length, _, _ in done:
+                    writer.add_scalar("charts/episodic_return", episode_reward, global_step)
+                    writer.add_scalar("charts/episodic_length", length, global_step)
                 episodes += done
                 reward = reward * scale
                 # an ended episode: add the discounted value of its last state (dm_env discounts)
@@ -362,7 +508,7 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
             b_obs, b_act = obs_buf.reshape(batch, n_obs), act_buf.reshape(batch, n_act)
             b_logp, b_adv, b_ret, b_val = (a.reshape(batch) for a in (logp_buf, advantages, returns, val_buf))
             minibatch = batch // args.num_minibatches
-            clip_fracs, approx_kl = [], 0.0
+            clip_fracs, approx_kl, old_approx_kl = [], 0.0, 0.0
             for _ in range(args.update_epochs):
                 order = torch.randperm(batch)
                 for k in range(0, batch, minibatch):
@@ -371,6 +517,7 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
                     log_ratio = new_logp - b_logp[idx]
                     ratio = log_ratio.exp()
                     with torch.no_grad():
+                        old_approx_kl = float((-log_ratio).mean())
                         approx_kl = float(((ratio - 1) - log_ratio).mean())
                         clip_fracs.append(float(((ratio - 1.0).abs() > args.clip_coef).double().mean()))
                     adv = b_adv[idx]
@@ -383,6 +530,8 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
                     loss.backward()
                     nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
                     optimizer.step()
+                    if not all(bool(torch.isfinite(p).all()) for p in agent.parameters()):
+                        raise Diverged(iteration + 1)
                 if args.target_kl and approx_kl > args.target_kl:
                     break
             iteration += 1
@@ -398,23 +547,48 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
                 "entropy": round(entropy.mean().item(), 4), "approx_kl": round(approx_kl, 6),
                 "clip_fraction": round(float(np.mean(clip_fracs)), 4), "learning_rate": lr,
                 "seconds": round(seconds, 3)})
+            var_y = float(b_ret.var())
+            explained = float("nan") if var_y == 0 else 1.0 - float((b_ret - b_val).var()) / var_y
+            step = iteration * batch
+            for name, value in (("charts/learning_rate", lr), ("losses/value_loss", value_loss.item()),
+                                ("losses/policy_loss", policy_loss.item()), ("losses/entropy", entropy.mean().item()),
+                                ("losses/old_approx_kl", old_approx_kl), ("losses/approx_kl", approx_kl),
+                                ("losses/clipfrac", float(np.mean(clip_fracs))),
+                                ("losses/explained_variance", explained), ("charts/SPS", batch / seconds)):
+                writer.add_scalar(name, value, step)
+            if episodes:
+                writer.add_scalar("charts/success_rate", rows[-1]["success"], step)
+                writer.add_scalar("charts/holds", rows[-1]["holds"], step)
+            state = snapshot()  # what Ctrl-C or SIGTERM saves from now on: the run as of this iteration
             bar.update(batch)
             bar.set_postfix(success=rows[-1]["success"], reward=rows[-1]["episode_reward"])
             if iteration % args.checkpoint_every == 0:
-                save_checkpoint(checkpoint_path, snapshot())
+                save_checkpoint(checkpoint_path, state)
                 write_log(args.out / "log.csv", rows)
                 plot_curve(args.out / "curve.png", rows, title)
-    except KeyboardInterrupt:
+                writer.flush()
+    except (KeyboardInterrupt, Diverged) as exc:
         bar.close()
-        save_checkpoint(checkpoint_path, state)
-        write_log(args.out / "log.csv", state["log"])
+        if envs.videos is not None:
+            envs.videos.end(keep=False)
+        with interrupt.deferred():  # a second signal waits for the checkpoint
+            save_checkpoint(checkpoint_path, state)
+            write_log(args.out / "log.csv", state["log"])
+            writer.close()
+        if isinstance(exc, Diverged):
+            raise field_error(PolicyError, "train.ppo", "--learning-rate", args.learning_rate,
+                              f"training diverged in iteration {exc.iteration} (non-finite weights); "
+                              f"the checkpoint of iteration {state['iteration']} is in {checkpoint_path}") from None
         print(f"interrupted: checkpoint at iteration {state['iteration']} in {checkpoint_path}", file=sys.stderr)
         raise
     finally:
         bar.close()
-    save_checkpoint(checkpoint_path, snapshot())
+    if envs.videos is not None:
+        envs.videos.end(keep=False)
+    save_checkpoint(checkpoint_path, state)
     write_log(args.out / "log.csv", rows)
     plot_curve(args.out / "curve.png", rows, title)
+    writer.close()
     actor = mlp([n_obs, args.hidden, args.hidden, n_act], 0.01)
     actor.load_state_dict({k: v.float() for k, v in agent.actor.state_dict().items()})
     sizes = tuple(int(np.prod(s.shape)) for s in envs.envs[0].observation_spec().values())
@@ -428,21 +602,28 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
     return policy
 
 
+class Diverged(Exception):
+    """The networks' weights became non-finite in ``iteration``."""
+
+    def __init__(self, iteration: int):
+        super().__init__(iteration)
+        self.iteration = iteration
+
+
 def main(argv: list[str] | None = None) -> int:
-    try:
+    def job() -> tuple[Args, LearnedPolicy]:
         args, given = parse_args(argv)
-        policy = train(args, given)
-    except StickMjError as exc:
-        print(f"train.ppo: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    info = policy.info
-    print(f"wrote {args.out / 'policy.safetensors'}: {info['steps']} steps in {info['train_minutes']} min, "
-          f"success {info['success']:.0%} over {args.eval_episodes} held-out episodes")
-    return 0
+        return args, train(args, given)
+
+    code, done = arguments.run("train.ppo", job)  # SIGTERM as Ctrl-C: the last whole iteration is checkpointed
+    if done is not None:
+        args, policy = done
+        info = policy.info
+        print(f"wrote {args.out / 'policy.safetensors'}: {info['steps']} steps in {info['train_minutes']} min, "
+              f"success {info['success']:.0%} over {args.eval_episodes} held-out episodes")
+    return code
 
 
 if __name__ == "__main__":
     os.environ.setdefault("MUJOCO_GL", "egl")
-    sys.exit(main())
+    interrupt.exit_now(main())
