@@ -15,10 +15,18 @@ Three kinds (``SceneOptions.grip``):
   ask): below it the hand does not turn on the hold and the wrist can turn the body, above it
   the hand turns (slips) against that moment.
 
-For ``pin`` and ``hand`` the constraint force is limited to ``grip_force``: a grip whose force
-stays above it for longer than ``break_window`` breaks (the equality switches off, the
-hand lets go). The window lets the short spikes of a grab through: a real hand also
-survives a brief overload, not a sustained one.
+For ``pin`` and ``hand`` the constraint force is limited to ``grip_force``. **Breaking** is a
+leaky integrator of the time overloaded: each hand keeps ``o``, with ``do/dt = [F > grip_force]
+- o / break_memory``, and its grip breaks (the equality switches off, the hand lets go) once
+``o > break_memory (1 - exp(-break_window / break_memory))``. A sustained overload therefore
+breaks after ``break_window``, as a plain timer would; a single spike shorter than the window
+is let through (a real hand survives the brief overload of a grab); and overloads that come and
+go add up, fading with the memory: a load that chatters above and below the limit breaks the
+grip once it is above it for more than ``1 - exp(-break_window / break_memory)`` of the time
+(18% with the defaults), instead of never (a timer reset by any step below the limit). Each
+physics step integrates ``o`` exactly for the step's indicator: ``o <- a o + break_memory (1 -
+a) [F > grip_force]``, ``a = exp(-dt / break_memory)``. ``break_memory`` (0.5 s) is a modelling
+choice, not a measured figure: how long a hand takes to recover from an overload.
 
 **Default limits** (:func:`default_limits`), from human figures scaled to the agent:
 
@@ -36,9 +44,11 @@ survives a brief overload, not a sustained one.
 
 **Loads** (:class:`GripMonitor`): after every physics step, from the active grips' rows of
 ``efc_force``: the force is the norm of the translational rows (connect: 3, weld: first 3);
-the moment is the norm of the weld's rotational rows, or the friction row of the hand's
-tendon (zero for a pin). These are what the grip constraint itself transmits, not what a
-wrist actuator asks for.
+the moment is the friction row of the hand's tendon (zero for a pin), or for a weld what its
+rotational rows put on the hand: MuJoCo writes those rows as ``0.5 torquescale`` times the
+orientation error's rate, so the moment is ``0.5 torquescale |e0|`` times their norm (``e0``
+the scalar part of the error quaternion, 1 when the weld holds exactly), half the rows' norm.
+These are what the grip constraint itself transmits, not what a wrist actuator asks for.
 """
 
 from __future__ import annotations
@@ -65,6 +75,8 @@ HUMAN_HAND_WIDTH = 0.085
 HUMAN_ARM_LENGTH = 0.75
 BREAK_WINDOW = 0.1
 """How long a grip's force may stay above ``grip_force`` before it breaks, s."""
+BREAK_MEMORY = 0.5
+"""How long a hand remembers an overload (the time constant of the breaking rule), s."""
 
 
 SMALLEST_LIMIT = 1e-9
@@ -91,6 +103,7 @@ class GripLimits:
     torque: float
     force: float
     break_window: float = BREAK_WINDOW
+    break_memory: float = BREAK_MEMORY
 
     def __post_init__(self) -> None:
         for name in ("torque", "force"):
@@ -100,6 +113,15 @@ class GripLimits:
         w = self.break_window
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 <= w < math.inf:
             raise field_error(SceneError, "grip limits", "break_window", w, "must be a finite number >= 0")
+        tau = self.break_memory
+        if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not 0 < tau < math.inf:
+            raise field_error(SceneError, "grip limits", "break_memory", tau, "must be a positive finite number")
+
+    def break_rule(self, timestep: float) -> tuple[float, float, float]:
+        """The rule's ``(decay, gain, threshold)`` for a physics step of ``timestep`` s (module docstring)."""
+        tau = self.break_memory
+        decay = math.exp(-timestep / tau)
+        return decay, tau * (1.0 - decay), tau * -math.expm1(-self.break_window / tau)
 
 
 def body_weight(agent: Agent) -> float:
@@ -146,8 +168,8 @@ class GripMonitor:
         self.grips = native.Grips(
             k, int(weld), self._eq_effector.ctypes.data_as(pointer(ctypes.c_int)),
             self._tendon_effector.ctypes.data_as(pointer(ctypes.c_int)), int(limits is not None),
-            limits.force if limits is not None else 0.0, timestep,
-            limits.break_window if limits is not None else 0.0,
+            limits.force if limits is not None else 0.0,
+            *(limits.break_rule(timestep) if limits is not None else (0.0, 0.0, 0.0)),
             self._state.ctypes.data_as(pointer(ctypes.c_double)), self._broken.ctypes.data_as(pointer(ctypes.c_int)), 0)
         """The C view of the rule's layout and state (its arrays are this monitor's)."""
 
@@ -160,7 +182,7 @@ class GripMonitor:
     breaks = property(lambda self: self._state[1].astype(int))
 
     def get_state(self) -> np.ndarray:
-        """``(4, n_effectors)``: each hand's time over the force limit, breaks, peak force and moment
+        """``(4, n_effectors)``: each hand's overload ``o`` (the breaking rule's), breaks, peak force and moment
         (what :meth:`set_state` needs to continue the breaking rule and the peaks exactly)."""
         return self._state[:4].copy()
 

@@ -31,7 +31,8 @@ class Grips(ctypes.Structure):
 
     _fields_ = [("k", ctypes.c_int), ("weld", ctypes.c_int), ("eq_effector", _int_p),
                 ("tendon_effector", _int_p), ("limited", ctypes.c_int), ("limit_force", ctypes.c_double),
-                ("dt", ctypes.c_double), ("window", ctypes.c_double), ("state", _double_p), ("broken", _int_p),
+                ("decay", ctypes.c_double), ("gain", ctypes.c_double), ("threshold", ctypes.c_double),
+                ("state", _double_p), ("broken", _int_p),
                 ("nbroken", ctypes.c_int)]
 
 

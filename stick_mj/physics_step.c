@@ -19,18 +19,32 @@ typedef struct {
   const int* tendon_effector;  /* effector of each tendon's friction row, -1: none (ntendon) */
   int limited;                 /* 0: the loads are only measured */
   double limit_force;          /* N */
-  double dt;                   /* s, one physics step */
-  double window;               /* s, how long the force may stay above the limit */
+  double decay;                /* the overload's decay over one physics step, exp(-dt / memory) */
+  double gain;                 /* memory (1 - decay), s: what one overloaded step adds */
+  double threshold;            /* s: a grip breaks once its overload exceeds it */
   double* state;               /* (6, k): overload time, breaks, peak force, peak moment, force, moment */
   int* broken;                 /* out: the effectors that broke at the last step measured */
   int nbroken;                 /* out: how many */
 } grips;
 
+/* The moment a weld's rotational rows f (3) put on the hand: MuJoCo's rows are
+   0.5 torquescale Im(neg(q2) (0, w) q1 relpose) of the angular velocity w, so for the planar
+   grips of the scene (rotation axis and moment both along the wall's normal) the moment is
+   0.5 torquescale |e0| |f|, e0 the scalar part of the orientation error neg(q2) q1 relpose.
+   The grips are body welds (Scene: hand to hold). */
+static double weld_moment(const mjModel* m, const mjData* d, int eq, const mjtNum* f) {
+  const mjtNum* data = m->eq_data + eq * mjNEQDATA;
+  mjtNum q1[4], q2[4], error[4];
+  mju_mulQuat(q1, d->xquat + 4 * m->eq_obj1id[eq], data + 6);
+  mju_negQuat(q2, d->xquat + 4 * m->eq_obj2id[eq]);
+  mju_mulQuat(error, q2, q1);
+  return 0.5 * data[10] * fabs(error[0]) * sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+}
+
 /* The loads of the last step's constraint rows and the breaking rule; the number of breaks.
    MuJoCo orders the rows equality first (d->ne, one block per active grip), then friction
    (d->nf: the hands' moment tendons). */
 int stick_measure(const mjModel* m, const mjData* d, grips* g) {
-  (void)m;
   int k = g->k;
   double* over = g->state;
   double* breaks = g->state + k;
@@ -42,9 +56,9 @@ int stick_measure(const mjModel* m, const mjData* d, grips* g) {
   const mjtNum* f = d->efc_force;
   int ne = d->ne, rows = d->ne + d->nf, block = g->weld ? 6 : 3;
   for (int r = 0; r < ne; r += block) {
-    int e = g->eq_effector[d->efc_id[r]];
+    int eq = d->efc_id[r], e = g->eq_effector[eq];
     force[e] = sqrt(f[r] * f[r] + f[r + 1] * f[r + 1] + f[r + 2] * f[r + 2]);
-    if (g->weld) moment[e] = sqrt(f[r + 3] * f[r + 3] + f[r + 4] * f[r + 4] + f[r + 5] * f[r + 5]);
+    if (g->weld) moment[e] = weld_moment(m, d, eq, f + r + 3);
   }
   for (int r = ne; r < rows; r++) {
     if (d->efc_type[r] == mjCNSTR_FRICTION_TENDON) {
@@ -57,8 +71,9 @@ int stick_measure(const mjModel* m, const mjData* d, grips* g) {
     if (force[e] > peak_force[e]) peak_force[e] = force[e];
     if (moment[e] > peak_moment[e]) peak_moment[e] = moment[e];
     if (g->limited) {
-      over[e] = force[e] > g->limit_force ? over[e] + g->dt : 0.0;
-      if (over[e] > g->window) {
+      /* a leaky integrator of the time overloaded (grips.py): o <- decay o + gain [F > limit] */
+      over[e] = g->decay * over[e] + (force[e] > g->limit_force ? g->gain : 0.0);
+      if (over[e] > g->threshold) {
         over[e] = 0.0;
         breaks[e] += 1.0;
         g->broken[n++] = e;

@@ -279,3 +279,62 @@ def test_grip_loads_state_round_trips(state):
     mujoco.mj_forward(scene.model, data)
     assert a.measure(data, scene.model) == b.measure(data, scene.model)
     np.testing.assert_array_equal(a.get_state(), b.get_state())
+
+
+def _pulsed(grip_force_share: float, on: int, period: int, steps: int) -> tuple[PhysicsBackend, np.ndarray]:
+    """chain4 hanging still from a pin, pulled down by one body weight for ``on`` of every
+    ``period`` physics steps (a load chattering across the limit); the grip force of every step."""
+    weight = body_weight(chain4())
+    be = hanging(DOWN, grip="pin", grip_force=grip_force_share * weight)
+    for _ in range(30):
+        be.realise(np.zeros(4))
+    hand = be.model.body("hand/right_hand").id
+    forces = []
+    for t in range(steps):
+        be.data.xfrc_applied[hand, 2] = -weight if t % period < on else 0.0
+        be.stepper.run(1)
+        forces.append(be.monitor.force[0])
+        if be.monitor.breaks.sum():
+            break
+    return be, np.array(forces) / weight
+
+
+def test_a_chattering_overload_breaks_the_grip():
+    """Pulses of 2 body weights on a 1.5 body-weight grip, each far shorter than the break window,
+    above the limit 40% of the time: the overloads add up and the grip breaks (a timer reset at
+    every step below the limit never would); 10% of the time, it holds."""
+    dt = chain4().control_dt / 10
+    window = default_limits(chain4()).break_window
+    be, forces = _pulsed(1.5, on=6, period=15, steps=1500)
+    over = forces > 1.5
+    runs = np.diff(np.flatnonzero(np.diff(np.r_[0, over.astype(int), 0])))[::2]
+    assert runs.max() * dt < window  # every overload is shorter than the window
+    assert be.monitor.breaks.tolist() == [1, 0]
+    assert 0.3 < over.mean() < 0.5
+    be, forces = _pulsed(1.5, on=3, period=30, steps=1500)
+    assert be.monitor.breaks.sum() == 0 and len(forces) == 1500 and (forces > 1.5).mean() > 0.05
+
+
+def test_one_overload_shorter_than_the_window_is_let_through_and_a_longer_one_breaks():
+    dt = chain4().control_dt / 10
+    steps = round(default_limits(chain4()).break_window / dt)
+    be, _ = _pulsed(1.5, on=steps - 5, period=10 ** 6, steps=steps + 100)
+    assert be.monitor.breaks.sum() == 0
+    be, forces = _pulsed(1.5, on=steps + 5, period=10 ** 6, steps=steps + 100)
+    assert be.monitor.breaks.sum() == 1
+    assert abs((forces > 1.5).sum() - steps) <= 1  # a sustained overload breaks after the window
+
+
+def test_a_weld_reports_the_moment_of_the_body_it_holds_level():
+    """chain4 held out level from a welded hand, at rest: the hold's moment is the body's weight
+    times the COM's horizontal distance from the hold (computed here by hand from the pose), not
+    the norm of the weld's rotational rows (twice it)."""
+    be = hanging(np.array([0.0, 0.0, 0.0, 0.0]), grip="weld")
+    for _ in range(150):
+        be.realise(np.zeros(4))
+    weight = body_weight(chain4())
+    by_hand = weight * abs(float(be.com()[0] - be.scene.hold_position("start")[0]))
+    assert by_hand > 1.0  # a real lever arm
+    assert be.monitor.moment[0] == pytest.approx(by_hand, rel=0.01)
+    rows = be.data.efc_force[:be.data.ne]
+    assert float(np.linalg.norm(rows[3:6])) == pytest.approx(2 * by_hand, rel=0.01)

@@ -26,20 +26,18 @@ SUBSTEPS = 10
 
 
 def reference_loads(scene, data) -> tuple[list[float], list[float]]:
-    """Each hand's grip force and moment from the last step's rows, written out in Python."""
+    """Each hand's grip force and moment from the last step's rows, written out in Python (connect
+    grips: ``pin``, ``hand``; the weld's moment has its own test in test_grips.py)."""
     k = len(scene.effectors)
     force, moment = [0.0] * k, [0.0] * k
     index = {e: i for i, e in enumerate(scene.effectors)}
     of_eq = {scene.grip_id(e, h): index[e] for e in scene.effectors for h in scene.holds}
     of_tendon = {scene.model.tendon(f"grip/{e}/moment").id: index[e] for e in scene.effectors} \
         if scene.options.grip == "hand" else {}
-    block = 6 if scene.options.grip == "weld" else 3
     f = data.efc_force
-    for r in range(0, data.ne, block):
+    for r in range(0, data.ne, 3):
         e = of_eq[int(data.efc_id[r])]
         force[e] = math.sqrt(f[r] * f[r] + f[r + 1] * f[r + 1] + f[r + 2] * f[r + 2])
-        if block == 6:
-            moment[e] = math.sqrt(f[r + 3] * f[r + 3] + f[r + 4] * f[r + 4] + f[r + 5] * f[r + 5])
     for r in range(data.ne, data.ne + data.nf):
         if data.efc_type[r] == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON and int(data.efc_id[r]) in of_tendon:
             moment[of_tendon[int(data.efc_id[r])]] = abs(f[r])
@@ -47,11 +45,12 @@ def reference_loads(scene, data) -> tuple[list[float], list[float]]:
 
 
 class ReferenceRule:
-    """The breaking rule, one physics step at a time: a grip whose force stays above the limit for
-    longer than the break window breaks."""
+    """The breaking rule of stick_mj.grips, one physics step at a time in Python: a leaky integrator
+    of the time each grip's force is above the limit."""
 
     def __init__(self, scene):
-        self.limits, self.dt = scene.grip_limits, float(scene.model.opt.timestep)
+        self.limits = scene.grip_limits
+        self.decay, self.gain, self.threshold = self.limits.break_rule(float(scene.model.opt.timestep))
         k = len(scene.effectors)
         self.over, self.breaks = [0.0] * k, [0] * k
         self.peak_force, self.peak_moment = [0.0] * k, [0.0] * k
@@ -61,8 +60,8 @@ class ReferenceRule:
         for e in range(len(force)):
             self.peak_force[e] = max(self.peak_force[e], force[e])
             self.peak_moment[e] = max(self.peak_moment[e], moment[e])
-            self.over[e] = self.over[e] + self.dt if force[e] > self.limits.force else 0.0
-            if self.over[e] > self.limits.break_window:
+            self.over[e] = self.decay * self.over[e] + (self.gain if force[e] > self.limits.force else 0.0)
+            if self.over[e] > self.threshold:
                 self.over[e] = 0.0
                 self.breaks[e] += 1
                 broken.append(e)
