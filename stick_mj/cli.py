@@ -10,6 +10,7 @@ and output policy of :mod:`stick_mj.io_policy`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -583,8 +584,23 @@ def _start_stance(text: str | None) -> dict[str, str] | None:
         if not sep or not effector or not hold:
             raise field_error(RouteError, "--start-stance", "stance", text,
                               "must be effector=hold pairs, comma-separated")
+        if effector in out:
+            raise field_error(RouteError, "--start-stance", effector, text, "names the effector twice")
         out[effector] = hold
     return out
+
+
+@contextlib.contextmanager
+def _search_progress(desc: str):
+    """A progress line on stderr for a route search (nodes expanded, move tests, the gap left)."""
+    from tqdm import tqdm
+
+    with tqdm(total=None, unit="node", desc=desc, file=sys.stderr, dynamic_ncols=True, delay=0.5) as bar:
+        def progress(stats) -> None:
+            bar.n = stats.expansions  # a new draw of random-wall starts its count again
+            bar.set_postfix_str(f"{stats.edge_tests} move tests, {stats.closest_h:.2f} left")
+
+        yield progress
 
 
 def run_plan_route(args: argparse.Namespace) -> int:
@@ -597,19 +613,29 @@ def run_plan_route(args: argparse.Namespace) -> int:
     agent = load_agent(args.agent)
     wall = route_from_file(args.wall, wall=True)
     start = _start_stance(args.start_stance)
-    from stick_mj.route_planning import plan_route, planned_route_dict
+    from stick_mj.route_planning import planned_route_dict, search_route
 
-    route = plan_route(agent, wall, args.finish, start, seed=args.seed)
+    with _search_progress("plan-route") as progress:
+        plan = search_route(agent, wall, args.finish, start, seed=args.seed, progress=progress)
+    route = plan.route
     write_text(args.out, json.dumps(planned_route_dict(route), indent=1) + "\n")
-    moves = len(route.stances) if route.stances else len(route.sequence)
-    print(f"wrote {args.out}: {moves} moves for {agent.name} to {route.sequence[-1]}")
+    print(f"wrote {args.out}: {_plan_line(agent, plan)} to {route.sequence[-1]}")
     return 0
+
+
+def _plan_line(agent, plan) -> str:
+    route = plan.route
+    moves = len(route.stances) if route.stances else len(route.sequence)
+    worst = "" if plan.worst_load is None else \
+        f", worst planned hand load {plan.worst_load:.2f} of grip_force (margin {1 - plan.worst_load:.2f})"
+    return f"{moves} moves for {agent.name} in {plan.stats.seconds:.1f} s{worst}"
 
 
 def add_random_wall(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("random-wall", help="a random wall of holds with a solution (plan-route checks it)")
     p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), required=True, help="seed of the wall")
-    p.add_argument("--height", type=io.float_flag(0.5, 20.0), default=1.2, help="height of the wall, m")
+    p.add_argument("--height", type=io.float_flag(0.5, 20.0), default=None,
+                   help="height of the wall, m (default: 3 for a figure with feet, 2 for two-effector agents)")
     p.add_argument("--agent", default="humanoid", help=AGENT_HELP)
     p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="wall JSON to write")
 
@@ -621,14 +647,14 @@ def run_random_wall(args: argparse.Namespace) -> int:
     from stick_mj.atomic import write_text
 
     agent = load_agent(args.agent)
-    from stick_mj.route_planning import random_wall
+    from stick_mj.route_planning import random_wall_plan
 
-    wall, route = random_wall(agent, args.seed, args.height)
+    with _search_progress("random-wall") as progress:
+        wall, plan = random_wall_plan(agent, args.seed, args.height, progress=progress)
     data = wall.to_dict()
     data.pop("sequence")
     write_text(args.out, json.dumps(data, indent=1) + "\n")
-    moves = len(route.stances) if route.stances else len(route.sequence)
-    print(f"wrote {args.out}: {len(wall.holds)} holds, solved by plan-route in {moves} moves for {agent.name}")
+    print(f"wrote {args.out}: {len(wall.holds)} holds, solved by plan-route in {_plan_line(agent, plan)}")
     return 0
 
 

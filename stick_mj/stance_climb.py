@@ -89,6 +89,9 @@ class StanceOptions:
     check_best: int = 12
     load_margin: float = 0.8
     """A move starts only when no hand of the remaining stance needs more than this share of grip_force."""
+    reach_share: float = 1.0
+    """The global phase's poses keep every held limb within this share of its length (the route
+    planner asks for less than 1: a margin the servo's sag needs)."""
     friction: float = 0.5 * FOOT_FRICTION
     """Foot friction the statics may count on (half the contact's own: a margin for round holds)."""
     torso_speed: float = 0.15
@@ -118,8 +121,8 @@ class StanceOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise field_error(PlannerError, "stance options", name, value, "must be a whole number >= 1")
-        for name in ("torso_box", "trunk_box", "load_margin", "friction", "torso_speed", "turn_speed",
-                     "effector_speed", "lift"):
+        for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "friction", "torso_speed",
+                     "turn_speed", "effector_speed", "lift"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "stance options", name, value, "must be a positive finite number")
@@ -221,7 +224,7 @@ class StancePlanner:
         upright = -0.5 * math.pi
 
         def score(neck: np.ndarray, angle: np.ndarray):
-            q, root, ok = self.poser.pose(neck, angle, targets, free_relative)
+            q, root, ok = self.poser.pose(neck, angle, targets, free_relative, reach=o.reach_share)
             com = self.poser.com(q, root)
             bends = []
             for e in targets:

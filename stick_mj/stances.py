@@ -140,12 +140,13 @@ class StancePoser:
 
     # vertices of a batch: dict node -> (B, 2), link angles theta (B, n) in the canonical rooting
     def pose(self, neck: np.ndarray, angle: np.ndarray, targets: dict[str, np.ndarray],
-             free_relative: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             free_relative: dict[str, np.ndarray], *, reach: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q (B, n), root position (B, 2), ok (B,))`` of torso poses ``neck (B, 2)``, ``angle (B,)``.
 
         ``targets``: held effectors' points ``(2,)``; ``free_relative``: for each free limb its
         two link angles relative to the trunk ``(2,)`` (canonical directions). ``ok`` is False
-        where a held limb cannot reach or a range or angle limit is broken.
+        where a held limb cannot reach (or reaches further than ``reach`` of its length) or a
+        range or angle limit is broken.
         """
         neck = np.atleast_2d(np.asarray(neck, dtype=float))
         angle = np.atleast_1d(np.asarray(angle, dtype=float))
@@ -161,7 +162,7 @@ class StancePoser:
             if e in targets:
                 t = np.asarray(targets[e], dtype=float) - base
                 d = np.hypot(t[:, 0], t[:, 1])
-                ok &= (d <= l1 + l2 - 1e-6) & (d >= abs(l1 - l2) + 1e-6)
+                ok &= (d <= min(reach * (l1 + l2), l1 + l2 - 1e-6)) & (d >= abs(l1 - l2) + 1e-6)
                 dc = np.clip(d, abs(l1 - l2) + 1e-6, l1 + l2 - 1e-6)
                 alpha = np.arccos(np.clip((l1 * l1 + dc * dc - l2 * l2) / (2 * l1 * dc), -1, 1))
                 direction = np.arctan2(t[:, 1], t[:, 0])
@@ -255,8 +256,6 @@ def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], 
                   np.ndarray]], grip_force: float, grip_torque: float, friction: float
                   ) -> tuple[float, dict[str, np.ndarray]] | None:
     """:func:`static_load`'s ``t`` and the forces ``(fx, fz)`` the holds put on the body, per effector."""
-    from scipy.optimize import linprog
-
     hand_points = list(hands.values())
     foot_items = list(feet.values())
     nh, nf = len(hand_points), len(foot_items)
@@ -269,7 +268,7 @@ def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], 
         c[3 * nh + 3 * k + 2] = 0.05 / weight
     a_eq = np.zeros((3, nv))
     b_eq = np.array([0.0, weight, 0.0])
-    bounds: list[tuple[float | None, float | None]] = []
+    bounds: list[tuple[float, float]] = []
     for k, p in enumerate(hand_points):
         r = np.asarray(p, dtype=float) - com
         a_eq[0, 3 * k] = 1.0
@@ -277,7 +276,7 @@ def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], 
         a_eq[2, 3 * k] = -r[1]
         a_eq[2, 3 * k + 1] = r[0]
         a_eq[2, 3 * k + 2] = 1.0
-        bounds += [(None, None), (None, None), (-grip_torque, grip_torque)]
+        bounds += [(-math.inf, math.inf), (-math.inf, math.inf), (-grip_torque, grip_torque)]
     for k, (p, n) in enumerate(foot_items):
         j = 3 * nh + 3 * k
         r = np.asarray(p, dtype=float) - com
@@ -287,8 +286,8 @@ def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], 
             a_eq[0, col] = u[0]
             a_eq[1, col] = u[1]
             a_eq[2, col] = r[0] * u[1] - r[1] * u[0]
-        bounds += [(0.0, None), (None, None), (0.0, None)]
-    bounds.append((0.0, None))
+        bounds += [(0.0, math.inf), (-math.inf, math.inf), (0.0, math.inf)]
+    bounds.append((0.0, math.inf))
     rows, rhs = [], []
     shrink = grip_force * math.cos(math.pi / 8)
     for k in range(nh):
@@ -312,14 +311,49 @@ def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], 
             row[j + 2] = -1.0
             rows.append(row)
             rhs.append(0.0)
-    result = linprog(c, A_ub=np.array(rows) if rows else None, b_ub=np.array(rhs) if rhs else None, A_eq=a_eq,
-                     b_eq=b_eq, bounds=bounds, method="highs")
-    if result.status != 0:
+    x = _solve_lp(c, np.vstack([np.array(rows).reshape(-1, nv), a_eq]),
+                  np.concatenate([np.full(len(rhs), -math.inf), b_eq]), np.concatenate([rhs, b_eq]),
+                  np.array(bounds))
+    if x is None:
         return None
-    x = result.x
     forces = {e: np.array([x[3 * k], x[3 * k + 1]]) for k, e in enumerate(hands)}
     for k, (e, (_, n)) in enumerate(feet.items()):
         j = 3 * nh + 3 * k
         n = np.asarray(n, dtype=float)
         forces[e] = x[j] * n + x[j + 1] * np.array([-n[1], n[0]])
     return float(x[-1]), forces
+
+
+_HIGHS: dict[int, object] = {}
+
+
+def _solve_lp(cost: np.ndarray, a: np.ndarray, row_lo: np.ndarray, row_hi: np.ndarray, bounds: np.ndarray
+              ) -> np.ndarray | None:
+    """``min cost x`` subject to ``row_lo <= a x <= row_hi`` and ``bounds[:, 0] <= x <= bounds[:, 1]``
+    by HiGHS (one solver per process, reused: scipy's ``linprog`` spent three quarters of each
+    of these small solves checking its arguments); None unless optimal."""
+    import os
+
+    import highspy
+
+    solver = _HIGHS.get(os.getpid())
+    if solver is None:
+        solver = _HIGHS[os.getpid()] = highspy.Highs()
+        solver.setOptionValue("output_flag", False)
+    inf = highspy.kHighsInf
+    nz = a.T != 0
+    _, rows = np.nonzero(nz)
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = a.shape[1], a.shape[0]
+    lp.col_cost_ = cost
+    lp.col_lower_, lp.col_upper_ = np.clip(bounds[:, 0], -inf, inf), np.clip(bounds[:, 1], -inf, inf)
+    lp.row_lower_, lp.row_upper_ = np.clip(row_lo, -inf, inf), np.clip(row_hi, -inf, inf)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = np.concatenate([[0], np.cumsum(nz.sum(axis=1))]).astype(np.int32)
+    lp.a_matrix_.index_ = rows.astype(np.int32)
+    lp.a_matrix_.value_ = a.T[nz]
+    solver.passModel(lp)
+    solver.run()
+    if solver.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return None
+    return np.array(solver.getSolution().col_value)
