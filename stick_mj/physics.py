@@ -63,10 +63,20 @@ from stick_mj.grips import body_weight
 from stick_mj.kinematics import Rooting
 from stick_mj.physics_step import PhysicsStep
 from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, nearest_branch, slip, within, wrap
+from stick_mj.rules import (
+    FALL_DISTANCE,
+    LIMIT_TOLERANCE,
+    MAX_SPEED,
+    SLACK,
+    beyond_limits,
+    divergence,
+    fallen,
+    nearest_branch,
+    slip,
+    within,
+    wrap,
+)
 from stick_mj.scene import AGENT_Y, ROOT_JOINTS, Scene, SceneOptions, build_scene
-
-_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
 
 
 @dataclass(frozen=True)
@@ -91,9 +101,9 @@ class PhysicsOptions:
     """Largest integral correction per joint, rad (anti wind-up)."""
     fall_distance: float = FALL_DISTANCE
     """A held hand farther than this from where it grabbed counts as a fall, m."""
-    limit_tolerance: float = 0.02
+    limit_tolerance: float = LIMIT_TOLERANCE
     """An actual joint beyond its range by more than this is a joint-limit violation, rad."""
-    max_speed: float = 1e3
+    max_speed: float = MAX_SPEED
     """Any |qvel| above this is divergence (rad/s or m/s)."""
     motor_noise: float = 0.0
     """Standard deviation of a Gaussian torque added to every actuated joint, N m, drawn anew at
@@ -402,7 +412,6 @@ class PhysicsBackend:
         self._limited = self.model.jnt_limited.astype(bool) & (self.model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
         self._limited_adr = self.model.jnt_qposadr[self._limited]
         self._limited_range = self.model.jnt_range[self._limited]
-        self._warnings = [int(w) for w in _WARNINGS]
         self._seed = seed
         self._ramp = (np.arange(1, self.substeps + 1) / self.substeps)[:, None]
         """The share of the tick's target change at each physics step (the limited grips' ramp)."""
@@ -620,16 +629,7 @@ class PhysicsBackend:
 
     def _check(self) -> bool:
         d, o = self.data, self.options
-        problem = ""
-        speed = float(np.abs(d.qvel).max(initial=0.0))
-        if not (speed <= o.max_speed and np.isfinite(d.qpos).all()):  # NaN fails the comparison too
-            problem = "non-finite state" if not np.isfinite(speed) or not np.isfinite(d.qpos).all() \
-                else f"speed above {o.max_speed}"
-        else:
-            for w in self._warnings:
-                if d.warning[w].number:
-                    problem = f"MuJoCo warning {mujoco.mjtWarning(w).name}"
-                    break
+        problem = divergence(d, o.max_speed)
         if problem:
             self.stop_reason = "diverged"
             self.metrics.diverged = True
@@ -647,10 +647,7 @@ class PhysicsBackend:
         mt.saturated_ticks += ratio > 0.999
         q, _ = self.actual_pose()
         mt.max_tracking_error = max(mt.max_tracking_error, float(np.abs(self.servo.q_ref - q).max()))
-        qj = d.qpos[self._limited_adr]
-        tol = o.limit_tolerance
-        if ((qj < self._limited_range[:, 0] - tol) | (qj > self._limited_range[:, 1] + tol)).any():
-            mt.joint_limit_violations += 1
+        mt.joint_limit_violations += beyond_limits(d.qpos[self._limited_adr], self._limited_range, o.limit_tolerance)
         grips = self.grips()
         dragged = slip([self.effector_position(e) for e in grips], [self._grabbed_at[e] for e in grips])
         off = fallen(len(grips), dragged, o.fall_distance)

@@ -9,11 +9,12 @@ or grip. :func:`check_plan` asks whether real actuators could have done what a p
    targets (:meth:`Scene.ctrl_for`), the physics advances ``control_dt`` under gravity, and
    the plan's events of tick ``t`` are applied: a grab succeeds only if the physical
    effector is within ``grab_tolerance`` of the hold (otherwise it is a *missed grab* and
-   the hand stays free); a release lets go. Losing every grip is a *fall* and ends the
-   move. Starting each move from the plan judges every move on its own: replayed in one
-   go (``continuous``), the tracking error at each grab moves the next pivot off the
-   planned one, and these offsets add up along the route although no single move is at
-   fault.
+   the hand stays free); a release lets go. A *fall* (:func:`stick_mj.rules.fallen`: every
+   grip lost, or a gripping hand dragged more than ``FALL_DISTANCE`` from where it grabbed)
+   ends the move, as does divergence (:func:`stick_mj.rules.divergence`). Starting each move
+   from the plan judges every move on its own: replayed in one go (``continuous``), the
+   tracking error at each grab moves the next pivot off the planned one, and these offsets
+   add up along the route although no single move is at fault.
 2. **Measure**, per tick: the tracking error ``|wrap(q_actual - q_plan)|`` of every
    canonical joint (rad) and the largest vertex distance between the actual and the
    planned body (m); each actuator's ``|force| / forcerange`` (1 = saturated); for every
@@ -56,7 +57,7 @@ import numpy as np
 from stick_mj.exceptions import CheckError, field_error
 from stick_mj.physics_step import PhysicsStep
 from stick_mj.plan import Move, Plan
-from stick_mj.rules import slip, wrap
+from stick_mj.rules import divergence, fallen, slip, wrap
 from stick_mj.scene import ROOT_JOINTS, Scene, SceneOptions, build_scene
 
 SATURATED = 0.99
@@ -93,7 +94,7 @@ class Replay:
     unsupported: np.ndarray  # (T + 1,) relative to the body weight (and weight * length)
     grip_moment: np.ndarray  # (T + 1, n_effectors) perfect-tracker moment on each held hand, N m
     replayed: int  # ticks simulated
-    falls: list[int] = field(default_factory=list)  # ticks at which every grip was lost
+    falls: list[int] = field(default_factory=list)  # ticks of the falls (stick_mj.rules.fallen)
     missed_grabs: list[tuple[int, str, str, float]] = field(default_factory=list)  # tick, effector, hold, distance
     diverged: int | None = None  # tick at which the simulation diverged
     grip_breaks: list[tuple[int, str]] = field(default_factory=list)  # tick, effector
@@ -219,13 +220,13 @@ class _Replayer:
             data.ctrl[:] = scene.ctrl_for(data, self.canonical, self.q_plan[t])
             self.tick = t
             self.stepper.run(self.substeps)
-            if not np.isfinite(data.qpos).all() or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            if divergence(data):
                 out.diverged = t
                 return "diverged"
             self.measure(t)
             out.replayed += 1
             self.apply_events(t)
-            if not scene.active_grips(data):
+            if fallen(len(scene.active_grips(data)), out.hold_drift[t]):
                 out.falls.append(t)
                 return "fell"
         return None

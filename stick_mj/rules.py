@@ -13,6 +13,11 @@
   than ``FALL_DISTANCE`` from where it grabbed (the grip gave way): its :func:`slip`,
   measured from the grab point, not the hold's centre (a hand grabs up to ``SLACK`` off
   it), on every path.
+- **Divergence**: a simulation has diverged when its state is not finite, any speed
+  ``|qvel|`` exceeds ``MAX_SPEED``, or MuJoCo has warned of a bad acceleration, velocity or
+  position since the reset (:func:`divergence`), on every simulated path.
+- **Joint limits**: an actual joint beyond its range by more than ``LIMIT_TOLERANCE`` is a
+  violation (:func:`beyond_limits`).
 - **Angles** of absolute joints are only defined modulo 2 pi: :func:`wrap` is the principal
   value in ``[-pi, pi)``, :func:`nearest_branch` the ``angle + 2 pi k`` nearest a reference.
 """
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 
 from stick_mj.agents import Agent
@@ -32,6 +38,12 @@ matching threshold (a goal within it of the pivot's x never makes the hands matc
 FALL_DISTANCE = 0.05
 """A gripping hand farther than this from where it grabbed has lost its hold, m."""
 TWO_PI = 2.0 * math.pi
+MAX_SPEED = 1e3
+"""Any ``|qvel|`` above this is divergence, rad/s or m/s."""
+LIMIT_TOLERANCE = 0.02
+"""An actual joint beyond its range by more than this is a joint-limit violation, rad."""
+DIVERGENCE_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                              mujoco.mjtWarning.mjWARN_BADQPOS))
 
 
 def within(a: np.ndarray, b: np.ndarray, tolerance: float = SLACK) -> bool:
@@ -77,6 +89,25 @@ def fallen(grips: int, slip: float, fall_distance: float = FALL_DISTANCE) -> boo
     """Whether the agent is off the wall: ``grips`` active grips, ``slip`` the largest
     distance of a gripping hand from where it grabbed (m, :func:`slip`)."""
     return grips == 0 or slip > fall_distance
+
+
+def divergence(data: mujoco.MjData, max_speed: float = MAX_SPEED) -> str:
+    """Why the simulation ``data`` has diverged, or "" when it has not (module docstring)."""
+    finite = bool(np.isfinite(data.qpos).all())
+    speed = float(np.abs(data.qvel).max(initial=0.0))
+    if not finite or not np.isfinite(speed):
+        return "non-finite state"
+    if speed > max_speed:
+        return f"speed above {max_speed}"
+    for w in DIVERGENCE_WARNINGS:
+        if data.warning[w].number:
+            return f"MuJoCo warning {mujoco.mjtWarning(w).name}"
+    return ""
+
+
+def beyond_limits(values: np.ndarray, ranges: np.ndarray, tolerance: float = LIMIT_TOLERANCE) -> bool:
+    """Whether any of ``values`` lies outside its ``(low, high)`` row of ``ranges`` by more than ``tolerance``."""
+    return bool(((values < ranges[:, 0] - tolerance) | (values > ranges[:, 1] + tolerance)).any())
 
 
 def wrap(x: np.ndarray | float) -> np.ndarray | float:

@@ -54,7 +54,7 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.grips import body_weight, default_limits
 from stick_mj.physics_step import PhysicsStep
 from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, within, wrap
+from stick_mj.rules import SLACK, beyond_limits, divergence, fallen, slip, within, wrap
 from stick_mj.scene import (
     FOOT_FRICTION,
     HAND_RADIUS,
@@ -498,21 +498,19 @@ class PhysicsStanceBody:
         self.ticks += 1
         for foot in self.agent.feet:
             self.peak_foot_force = max(self.peak_foot_force, s.foot_force(m, d, foot))
-        qj = d.qpos[self._limited_adr]
-        bad = ((qj < self._limited_range[:, 0] - 0.02) | (qj > self._limited_range[:, 1] + 0.02)).any()
+        bad = beyond_limits(d.qpos[self._limited_adr], self._limited_range)
         if len(self._tendon_ids):
-            tl = d.ten_length[self._tendon_ids]
-            bad |= bool(((tl < self._tendon_range[:, 0] - 0.02) | (tl > self._tendon_range[:, 1] + 0.02)).any())
+            bad |= beyond_limits(d.ten_length[self._tendon_ids], self._tendon_range)
         self.violations += int(bad)
         force = np.abs(d.actuator_force)
         self.peak_force = max(self.peak_force, float(force.max()))
         self.saturated += bool((force >= 0.999 * self._forcerange).any())
         actual = s.joint_map(s.canonical).q(d.qpos)
         self.max_error = max(self.max_error, float(np.abs(wrap(q - actual)).max()))
-        if not np.isfinite(d.qpos).all() or float(np.abs(d.qvel).max()) > 1e3:
+        if divergence(d):
             self.stop_reason = "diverged"
-        elif self.com()[1] < s.floor_z or any(
-                np.linalg.norm(self.effector_position(e) - p) > FALL_DISTANCE for e, p in self.placed.items()):
+        elif self.com()[1] < s.floor_z or fallen(len(self.placed), slip(
+                [self.effector_position(e) for e in self.placed], list(self.placed.values()))):
             self.falls += 1
             self.stop_reason = "fell"
         return not self.stop_reason

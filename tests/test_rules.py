@@ -1,7 +1,8 @@
-"""The climbing rules: reach, side of the pivot, matching, fall, 2 pi branches."""
+"""The climbing rules: reach, side of the pivot, matching, fall, divergence, joint limits, 2 pi branches."""
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 from hypothesis import given
@@ -9,6 +10,9 @@ from hypothesis import strategies as st
 
 from stick_mj import rules
 from stick_mj.agents import chain4, four_limb, two_arm
+from stick_mj.routes import load_route
+from stick_mj.rules import LIMIT_TOLERANCE, MAX_SPEED, beyond_limits, divergence
+from stick_mj.scene import build_scene
 
 angles = st.floats(-50.0, 50.0, allow_nan=False)
 
@@ -104,3 +108,25 @@ def test_a_grab_off_the_hold_centre_is_no_fall_in_the_suite_or_in_physics(agent)
     for _ in range(5):
         assert body.realise(np.zeros(body.rooting.n))
     assert body.grips() == {"left_hand": "start", "right_hand": "a"} and body.metrics.falls == 0
+
+
+def test_divergence_is_one_rule_of_the_state():
+    scene = build_scene(two_arm(), load_route("standard"))
+    data = mujoco.MjData(scene.model)
+    mujoco.mj_forward(scene.model, data)
+    assert divergence(data) == ""
+    data.qvel[0] = 2 * MAX_SPEED
+    assert divergence(data) == f"speed above {MAX_SPEED}"
+    assert divergence(data, max_speed=3 * MAX_SPEED) == ""
+    data.qvel[0] = 0.0
+    data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 1
+    assert divergence(data) == "MuJoCo warning mjWARN_BADQACC"
+    data.qpos[1] = np.nan
+    assert divergence(data) == "non-finite state"
+
+
+def test_joint_limits_allow_the_tolerance_and_no_more():
+    ranges = np.array([[-1.0, 1.0], [0.0, 2.0]])
+    assert not beyond_limits(np.array([1.0 + 0.5 * LIMIT_TOLERANCE, -0.5 * LIMIT_TOLERANCE]), ranges)
+    assert beyond_limits(np.array([0.0, 2.0 + 1.5 * LIMIT_TOLERANCE]), ranges)
+    assert beyond_limits(np.array([-1.0 - 1.5 * LIMIT_TOLERANCE, 1.0]), ranges)
