@@ -203,6 +203,11 @@ class Physics(mujoco.Physics):
     physics step (None for ``weld``: nothing breaks); a new one each episode."""
     _version = 0  # counts steps, forwards, resets, hold moves (dm_control's constructor forwards)
     _frame = None
+    motor_noise = 0.0
+    """Standard deviation of a Gaussian torque on every actuated joint at every physics step,
+    N m (:class:`~stick_mj.physics_step.PhysicsStep`), drawn from ``noise_random``; taken up by
+    the next episode (:meth:`new_episode_loads`)."""
+    noise_random: np.random.RandomState | None = None
 
     @classmethod
     def from_scene(cls, scene: Scene) -> Physics:
@@ -291,8 +296,8 @@ class Physics(mujoco.Physics):
             return super().step(nstep)
         m, d, counts = self._m, self._d, self._warnings_list
         before = counts()  # dm_control's check_invalid_state without the context manager
-        if self.grip_monitor is not None:  # a limited grip: its loads after every physics step, as in a climb
-            self._stepper.run(nstep, split=True)
+        if self.grip_monitor is not None or self._stepper.motor_noise:  # a limited grip's loads (as in a
+            self._stepper.run(nstep, split=True)  # climb) or motor noise: after every physics step
         else:
             mj.mj_step2(m, d)
             if nstep > 1:
@@ -309,7 +314,8 @@ class Physics(mujoco.Physics):
 
     def _new_stepper(self) -> None:
         """The one physics step (:class:`PhysicsStep`) of this model, data and grip monitor."""
-        self._stepper = PhysicsStep(self.scene, self._m, self._d, monitor=self.grip_monitor)
+        self._stepper = PhysicsStep(self.scene, self._m, self._d, monitor=self.grip_monitor,
+                                    motor_noise=self.motor_noise, rng=self.noise_random)
 
     def _raise_warnings(self, before: np.ndarray) -> None:
         """Raise dm_control's PhysicsError (or log it, under ``suppress_physics_errors``) for the
@@ -611,6 +617,15 @@ class Climb(base.Task):
     @property
     def route(self) -> Route:
         return self._route
+
+    @property
+    def layout(self) -> Callable[[np.random.RandomState], dict] | None:
+        """Where each episode puts the holds (``None``: the route file's positions)."""
+        return self._layout
+
+    @layout.setter
+    def layout(self, layout: Callable[[np.random.RandomState], dict] | None) -> None:
+        self._layout = layout
 
     @property
     def visualize_reward(self) -> bool:
@@ -1017,13 +1032,21 @@ class Environment(control.Environment):
         _, keys, pos, has_gauss, gauss = task.random.get_state()
         extra = task.extra_state(physics) if isinstance(task, StanceClimb) else {}
         loads = {} if physics.grip_monitor is None else {"grip_loads": physics.grip_monitor.get_state()}
+        limits = physics.scene.grip_limits
+        # what an episode's randomised physics may change (tasks.benchmark): masses, gravity,
+        # friction, the grip's limits, the motor noise
+        varied = {"body_mass": m.body_mass.copy(), "body_inertia": m.body_inertia.copy(),
+                  "body_subtreemass": m.body_subtreemass.copy(),
+                  "gravity": m.opt.gravity.copy(), "geom_friction": m.geom_friction.copy(),
+                  "motor_noise": np.array([physics.motor_noise]),
+                  "grip_limits": np.array([] if limits is None else [limits.torque, limits.force])}
         return {"sim": sim, "body_pos": m.body_pos.copy(), "eq_data": m.eq_data.copy(), "random_keys": keys.copy(),
                 # a hand grip's moment limit lives in the model: the held hands' tendons and wrists
                 "tendon_frictionloss": m.tendon_frictionloss.copy(),
                 "actuator_forcerange": m.actuator_forcerange.copy(),
                 "random": np.array([pos, has_gauss, gauss], dtype=float), "grab_offset": physics._grab_offset.copy(),
                 "counters": np.array([self._step_count, self._reset_next_step, task._progress], dtype=np.int64),
-                **loads, **{f"task/{k}": v for k, v in extra.items()}}
+                **loads, **varied, **{f"task/{k}": v for k, v in extra.items()}}
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         physics, task = self._physics, self._task
@@ -1033,6 +1056,15 @@ class Environment(control.Environment):
         m.tendon_frictionloss[:] = state["tendon_frictionloss"]
         m.actuator_forcerange[:] = state["actuator_forcerange"]
         physics._grab_offset[:] = state["grab_offset"]
+        m.body_mass[:], m.body_inertia[:] = state["body_mass"], state["body_inertia"]
+        m.body_subtreemass[:] = state["body_subtreemass"]
+        m.opt.gravity[:], m.geom_friction[:] = state["gravity"], state["geom_friction"]
+        physics.motor_noise = float(state["motor_noise"][0])
+        if physics.scene.grip_limits is not None:
+            torque, force = (float(x) for x in state["grip_limits"])
+            physics.scene.grip_limits = dataclasses.replace(physics.scene.grip_limits, torque=torque, force=force)
+        physics.noise_random = task.random if physics.motor_noise else None
+        physics.new_episode_loads()  # the monitor of these limits, the stepper of this noise
         if physics.grip_monitor is not None:
             physics.grip_monitor.set_state(state["grip_loads"])
         mj.mj_setState(m, d, np.asarray(state["sim"], dtype=float), mj.mjtState.mjSTATE_INTEGRATION)

@@ -372,3 +372,16 @@ def test_a_signal_at_any_time_is_its_exit_code_and_no_traceback(tmp_path, delay)
     if (tmp_path / "run").exists():
         assert {p.name for p in (tmp_path / "run").iterdir()} <= {"checkpoint.pt", "log.csv", "curve.png"} | {
             p.name for p in (tmp_path / "run").glob("events.out.tfevents.*")}
+
+
+def test_benchmark_training_scores_on_the_test_split(tmp_path, capsys):
+    assert ppo.main([*TINY, "--benchmark", "--domain", "two_arm", "--physics", "random", "--levels", "5",
+                     "--eval-episodes", "2", "--out", str(tmp_path / "run")]) == 0
+    policy = LearnedPolicy.load(tmp_path / "run" / "policy.safetensors")
+    args = policy.info["args"]
+    assert args["grip"] == "hand" and args["benchmark"] and args["levels"] == 5
+    assert policy.info["eval_levels"] == [2**31, 2**31 + 1]
+    assert ppo.main([*TINY, "--levels", "5", "--out", str(tmp_path / "x")]) == 2
+    assert "--levels=5: needs --benchmark" in capsys.readouterr().err
+    assert ppo.main([*TINY, "--benchmark", "--task", "standard_route", "--out", str(tmp_path / "x")]) == 2
+    assert "is not a benchmark task" in capsys.readouterr().err

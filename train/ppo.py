@@ -54,7 +54,7 @@ from stick_mj.atomic import atomic_path, write_text  # noqa: E402
 from stick_mj.exceptions import OutputError, PolicyError, StickMjError, field_error, one_line  # noqa: E402
 from stick_mj.grips import GRIPS  # noqa: E402
 from stick_mj.io_policy import SEED_RANGE, check_gl, check_output, check_output_dir, make_output_dir  # noqa: E402
-from tasks import suite  # noqa: E402
+from tasks import benchmark, suite  # noqa: E402
 from tasks.benchmark import parse_env_id  # noqa: E402
 from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp  # noqa: E402
 from train import arguments  # noqa: E402
@@ -80,7 +80,13 @@ class Args:
 
     env_id: str = arg("", "a Gymnasium id, stick_mj/<domain>-<task>-v0, instead of --domain and --task")
     domain: str = arg("chain4", "suite domain", choices=tuple(sorted(suite.DOMAINS)))
-    task: str = arg("reach", "the domain's task", choices=tuple(sorted({t for _, t in suite.ALL_TASKS})))
+    task: str = arg("reach", "the domain's task (with --benchmark, of tasks.benchmark.LADDER)",
+                    choices=tuple(sorted({t for _, t in suite.ALL_TASKS} | set(benchmark.LADDER))))
+    benchmark: bool = arg(False, "train on the train split of the benchmark's TASK, score on its test split "
+                                 "(--grip hand unless given)")
+    levels: int = arg(0, "with --benchmark: train on the first LEVELS levels (0: all 2^31)", range=Range(0, 2**31))
+    physics: str = arg("nominal", "with --benchmark: nominal or random physics (tasks.benchmark.PhysicsRanges)",
+                       choices=("nominal", "random"))
     total_steps: int = arg(3_000_000, "environment steps to train for", range=Range(1, 10**10))
     max_minutes: float = arg(0.0, "stop after this much training time (0: no limit)", range=Range(0, 10**6))
     time_limit: float = arg(0.0, "training episodes' time limit, s (0: the task's)", range=Range(0, 10**4))
@@ -131,6 +137,9 @@ def parse_args(argv: list[str] | None = None) -> tuple[Args, set[str]]:
             setattr(args, name, value)
         args.env_id = ""
         given = (given - {"env_id"}) | {"domain", "task"}
+    if args.benchmark and "grip" not in given:  # the benchmark's grip is the honest hand
+        args.grip = "hand"
+        given = given | {"grip"}
     return args, given
 
 
@@ -140,9 +149,14 @@ def check_args(args: Args) -> None:
         return field_error(PolicyError, "train.ppo", "--" + name.replace("_", "-"), getattr(args, name), why)
 
     arguments.check(args, "train.ppo")
-    if (args.domain, args.task) not in suite.ALL_TASKS:
-        names = ", ".join(map("/".join, suite.ALL_TASKS))
-        raise bad("task", f"is not a task of domain {args.domain!r} (tasks: {names})")
+    tasks = benchmark.TASKS if args.benchmark else suite.ALL_TASKS
+    if (args.domain, args.task) not in tasks:
+        names = ", ".join(map("/".join, tasks))
+        raise bad("task", f"is not a {'benchmark ' * args.benchmark}task of domain {args.domain!r} (tasks: {names})")
+    if not args.benchmark:
+        for name, default in (("levels", 0), ("physics", "nominal")):
+            if getattr(args, name) != default:
+                raise bad(name, "needs --benchmark")
     batch = args.num_envs * args.num_steps
     if batch > MAX_BATCH:
         raise bad("num_steps", f"makes a batch of {batch} steps with --num-envs {args.num_envs}: at most {MAX_BATCH}")
@@ -240,13 +254,23 @@ class EpisodeVideos:
             recorder.__exit__(None if keep else KeyboardInterrupt, cut, None)
 
 
+def make_env(args: Args, random, *, training: bool, level: int | None = None):
+    """An environment of the run's task: the suite's, or the benchmark's (``training``: on its
+    train split, with the run's time limit; else on test ``level`` with the task's)."""
+    limit = args.time_limit if training and args.time_limit else None
+    if args.benchmark:
+        return benchmark.load(args.domain, args.task, split="train" if training else "test", random=random,
+                              level=level, levels=args.levels or None, grip=args.grip, time_limit=limit,
+                              physics=benchmark.PhysicsRanges() if args.physics == "random" else None)
+    options = {"random": random, "grip": args.grip} | ({} if limit is None else {"time_limit": limit})
+    return suite.load(args.domain, args.task, task_kwargs=options)
+
+
 class Envs:
     """``num_envs`` suite environments stepped in turn; a finished episode restarts at once."""
 
     def __init__(self, args: Args):
-        limit = {"time_limit": args.time_limit} if args.time_limit else {}
-        self.envs = [suite.load(args.domain, args.task, task_kwargs={
-                         "random": np.random.RandomState([args.seed, 1, i]), "grip": args.grip, **limit})
+        self.envs = [make_env(args, np.random.RandomState([args.seed, 1, i]), training=True)
                      for i in range(args.num_envs)]
         self.keys = tuple(self.envs[0].observation_spec())
         self.obs = np.stack([flatten(env.reset().observation, self.keys) for env in self.envs])
@@ -310,11 +334,17 @@ class Envs:
 
 
 def evaluate(policy: LearnedPolicy, args: Args, episodes: int) -> float:
-    """Share of held-out episodes (seeds ``eval_seed`` + k, the task's own time limit) that finish,
-    acting with the mean action."""
+    """Share of held-out episodes that finish, acting with the mean action, with the task's own
+    time limit: seeds ``eval_seed + k``; with ``--benchmark``, the test split's levels
+    ``k = 0, 1, ...`` (:func:`tasks.benchmark.score`'s episodes)."""
+    if args.benchmark:
+        physics = benchmark.PhysicsRanges() if args.physics == "random" else None
+        rows = benchmark.score(lambda env: policy, args.domain, args.task, episodes=episodes, grip=args.grip,
+                               physics=physics)
+        return sum(r["finished"] for r in rows) / episodes
     finished = 0
     for k in range(episodes):
-        env = suite.load(args.domain, args.task, task_kwargs={"random": args.eval_seed + k, "grip": args.grip})
+        env = make_env(args, args.eval_seed + k, training=False)
         time_step = env.reset()
         while not time_step.last():
             time_step = env.step(policy(time_step))
@@ -597,7 +627,10 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
                            {"args": arguments.to_dict(args), "steps": iteration * batch,
                             "train_minutes": round(train_seconds / 60, 2)})
     policy.info["success"] = evaluate(policy, args, args.eval_episodes)
-    policy.info["eval_seeds"] = [args.eval_seed, args.eval_seed + args.eval_episodes - 1]
+    if args.benchmark:
+        policy.info["eval_levels"] = [benchmark.scored_level(0), benchmark.scored_level(args.eval_episodes - 1)]
+    else:
+        policy.info["eval_seeds"] = [args.eval_seed, args.eval_seed + args.eval_episodes - 1]
     policy.save(args.out / "policy.safetensors")
     return policy
 
