@@ -1,8 +1,9 @@
 """The suite against the field's own conformance tests, for every task of ``suite.ALL_TASKS``.
 
 - dm_control's ``suite/suite_test.py`` invariants, reproduced test for test (same names, same
-  random policy, same episode lengths, same checks); the one invariant that does not hold as
-  stated is the "no constant observation" one, which exempts what is constant by design.
+  random policy, same episode lengths, same checks); the "no constant observation" one at
+  dm_control's own settings (2 episodes of 1,000 steps), exempting (as dm_control exempts its
+  touch sensors) the grip flags and one fixed route's goal: :data:`EXEMPT`.
 - dm_env's ``test_utils.EnvironmentTestMixin``, run as it is on every task with a short time
   limit and an action sequence long enough to end episodes.
 """
@@ -24,8 +25,14 @@ ELEMENTS = [("body", "nbody"), ("joint", "njnt"), ("geom", "ngeom"), ("site", "n
             ("light", "nlight"), ("mesh", "nmesh"), ("hfield", "nhfield"), ("texture", "ntex"), ("material", "nmat"),
             ("equality", "neq"), ("tendon", "ntendon"), ("actuator", "nu"), ("sensor", "nsensor"),
             ("numeric", "nnumeric"), ("text", "ntext"), ("tuple", "ntuple")]
-CONSTANT_STEPS = 100
-"""Steps per episode of the constant-observation check (dm_control: 1,000; ours are slower)."""
+CONSTANT_STEPS = 1000
+"""Steps per episode of the constant-observation check: dm_control's (2 episodes of 1,000)."""
+EXEMPT = {"grips": "every task", "goal": {("four_limb", "standard_route")}}
+"""What dm_control's constant-observation check exempts here, as it exempts its touch sensors
+(docs/rl.md, *Conformance*: the measured figures): the grip flags, which uniform random
+actions do not change on six of the nine tasks (they never grip a hold in 2 x 1,000 steps),
+and the goal of the fixed humanoid route, relative to a pivot that does not move until the
+first move is done (it never is, at random)."""
 
 
 def uniform_random_policy(action_spec, random=None):
@@ -176,13 +183,32 @@ def test_observations_dont_contain_constant_elements(domain, task):
     for time_step in make_trajectory(domain, task, 0, num_episodes=2, max_steps_per_episode=CONSTANT_STEPS):
         for name, array in time_step.observation.items():
             observations.setdefault(name, []).append(array)
-    # Random actions essentially never reach a hold, so the grip flags stay as they start
-    # (dm_control exempts its touch sensors for the same reason); on the fixed standard
-    # route the first goal relative to the start hold is the same every episode.
-    exempt = {"grips"} | ({"goal"} if task == "standard_route" else set())
+    exempt = {name for name, tasks in EXEMPT.items() if tasks == "every task" or (domain, task) in tasks}
     constant = [name for name, arrays in observations.items()
                 if name not in exempt and np.any(np.all(np.array(arrays) == arrays[0], axis=0))]
     assert not constant
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("domain, task, steps", [("chain4", "reach", 100), ("two_arm", "reach", 100),
+                                                 ("four_limb", "random_route", 400)])
+def test_the_exempt_observations_vary_when_the_agent_climbs(domain, task, steps):
+    """The exempt elements are not constant by design: the scripted climber changes every one
+    (the grip flags when it grips and lets go, the goal when it moves on)."""
+    from tasks.scripted import scripted_policy
+
+    env = suite.load(domain, task, task_kwargs={"random": 0})
+    policy = scripted_policy(env)
+    time_step = env.reset()
+    seen = {name: [time_step.observation[name]] for name in EXEMPT}
+    for _ in range(steps):
+        if time_step.last():
+            break
+        time_step = env.step(policy(time_step))
+        for name in EXEMPT:
+            seen[name].append(time_step.observation[name])
+    for name, arrays in seen.items():
+        assert not np.any(np.all(np.array(arrays) == arrays[0], axis=0)), name
 
 
 @pytest.mark.parametrize("domain, task", TASKS)

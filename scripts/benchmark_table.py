@@ -1,0 +1,72 @@
+"""The benchmark's baseline table (docs/rl.md): methods scored on the same test levels.
+
+    .venv/bin/python scripts/benchmark_table.py two_arm/reach [chain4/holds5 ...] [--episodes 100]
+        [--policy runs/x/policy.safetensors ...] [--grip hand] [--physics nominal|random]
+
+Each task (``domain/task`` of :data:`tasks.benchmark.TASKS`) is played on test levels
+``0 .. episodes - 1`` (:func:`tasks.benchmark.score`: level ``2^31 + k``, seed ``k``) by the
+scripted climber of its domain (``tasks.scripted.scripted_policy``: the planner, nprs-gd with
+the mink local phase, for chain4 and two_arm; the stance climber for four_limb; seed 0) and
+by every ``--policy`` of that domain and task. One markdown row per method: the
+episodes finished, holds reached per episode (mean, and how many episodes reached at least 5),
+the median steps of the finished episodes and the wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from stick_mj.exceptions import StickMjError  # noqa: E402
+from stick_mj.grips import GRIPS  # noqa: E402
+from tasks import benchmark  # noqa: E402
+from tasks.learned import LearnedPolicy  # noqa: E402
+from tasks.scripted import scripted_policy  # noqa: E402
+
+
+def row(name: str, rows: list[dict], seconds: float) -> str:
+    finished = sum(r["finished"] for r in rows)
+    holds = [r["holds"] for r in rows]
+    steps = [r["steps"] for r in rows if r["finished"]]
+    median = f"{np.median(steps):.0f}" if steps else "-"
+    return (f"| {name} | {len(rows)} | **{finished} / {len(rows)}** | {np.mean(holds):.2f} | "
+            f"{sum(h >= 5 for h in holds)} | {median} | {seconds:.0f} s |")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("tasks", nargs="+", help="domain/task of the benchmark")
+    parser.add_argument("--episodes", type=int, default=100, help="test levels scored (from the first)")
+    parser.add_argument("--policy", action="append", default=[], help="a policy file of train.ppo --benchmark")
+    parser.add_argument("--grip", choices=GRIPS, default="hand")
+    parser.add_argument("--physics", choices=("nominal", "random"), default="nominal")
+    parser.add_argument("--no-scripted", action="store_true", help="only the policies")
+    args = parser.parse_args(argv)
+    physics = benchmark.PhysicsRanges() if args.physics == "random" else None
+    try:
+        policies = [(p, LearnedPolicy.load(p)) for p in args.policy]
+        print("| method | episodes | finished | holds (mean) | episodes >= 5 holds | median steps | time |")
+        print("|---|---|---|---|---|---|---|")
+        for name in args.tasks:
+            domain, _, task = name.partition("/")
+            methods = [] if args.no_scripted else [("scripted", lambda env: scripted_policy(env, seed=0))]
+            mine = [(p, pol) for p, pol in policies if (pol.domain, pol.task) == (domain, task)]
+            methods += [(p, lambda env, pol=pol: pol) for p, pol in mine]
+            for label, make in methods:
+                start = time.perf_counter()
+                rows = benchmark.score(make, domain, task, episodes=args.episodes, grip=args.grip, physics=physics)
+                print(row(f"{name} {label}", rows, time.perf_counter() - start), flush=True)
+    except StickMjError as exc:
+        print(f"benchmark_table: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
