@@ -32,8 +32,9 @@ uniform in ``[0, motor_noise]`` N m (its draws come from the episode's seed). A 
 therefore has the same physics for every policy scored on it. The ranges are documented in
 docs/rl.md and checked (:meth:`PhysicsRanges.check`).
 
-``stick_mj/<domain>-<task>-v0`` names ``suite.load(domain, task)``; :func:`parse_env_id` is
-the one reader of such an id (``train.ppo --env-id``, :mod:`tasks.gymnasium_env`).
+``stick_mj/<domain>-<task>-v0`` names ``suite.load(domain, task)`` and
+``stick_mj/<domain>-<task>-<split>-v0`` a benchmark task on a split (:mod:`tasks.gymnasium_env`
+registers both); :func:`parse_env_id` is the one reader of such ids (``train.ppo --env-id``).
 """
 
 from __future__ import annotations
@@ -203,12 +204,24 @@ def env_id(domain: str, task: str) -> str:
     return f"{NAMESPACE}/{domain}-{task}-v{VERSION}"
 
 
-def parse_env_id(text: str) -> tuple[str, str] | None:
-    """``(domain, task)`` of an id of :func:`env_id`, with or without gymnasium's module prefix
-    (``tasks.gymnasium_env:stick_mj/...``); None if it names no task of the suite."""
+def benchmark_id(domain: str, task: str, split: str) -> str:
+    """The Gymnasium id of a benchmark task on a split, ``stick_mj/two_arm-reach-train-v0``."""
+    return f"{NAMESPACE}/{domain}-{task}-{split}-v{VERSION}"
+
+
+_BENCHMARK_ID = re.compile(rf"{NAMESPACE}/([a-z0-9_]+)-([a-z0-9_]+)-({'|'.join(SPLITS)})-v{VERSION}")
+
+
+def parse_env_id(text: str) -> tuple[str, str, str | None] | None:
+    """``(domain, task, split)`` of an id of :func:`env_id` (split None) or :func:`benchmark_id`,
+    with or without gymnasium's module prefix (``tasks.gymnasium_env:stick_mj/...``); None if
+    it names no task."""
     text = text.removeprefix("tasks.gymnasium_env:")
     match = _ID.fullmatch(text)
-    if match is None or (match[1], match[2]) not in suite.ALL_TASKS:
-        return None
-    return match[1], match[2]
+    if match is not None and (match[1], match[2]) in suite.ALL_TASKS:
+        return match[1], match[2], None
+    match = _BENCHMARK_ID.fullmatch(text)
+    if match is not None and (match[1], match[2]) in TASKS:
+        return match[1], match[2], match[3]
+    return None
 

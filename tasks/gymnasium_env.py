@@ -31,8 +31,8 @@ from typing import Any
 import gymnasium
 from shimmy.dm_control_compatibility import DmControlCompatibilityV0
 
-from tasks import suite
-from tasks.benchmark import env_id
+from tasks import benchmark, suite
+from tasks.benchmark import benchmark_id, env_id
 
 RENDER = {"height": 240, "width": 320, "camera_id": "track"}
 """Default ``render_kwargs`` of ``render_mode="rgb_array"``."""
@@ -44,8 +44,8 @@ class SuiteEnv(DmControlCompatibilityV0):
 
     def __init__(self, domain: str, task: str, task_kwargs: dict | None = None,
                  environment_kwargs: dict | None = None, render_mode: str | None = None,
-                 render_kwargs: dict | None = None):
-        env = suite.load(domain, task, task_kwargs, environment_kwargs)
+                 render_kwargs: dict | None = None, *, env=None):
+        env = env if env is not None else suite.load(domain, task, task_kwargs, environment_kwargs)
         kwargs = dict(RENDER, **(render_kwargs or {})) if render_mode == "rgb_array" else render_kwargs
         super().__init__(env, render_mode=render_mode, render_kwargs=kwargs)
 
@@ -65,6 +65,26 @@ class SuiteEnv(DmControlCompatibilityV0):
         return obs, reward, terminated, truncated, info
 
 
+class BenchmarkEnv(SuiteEnv):
+    """A benchmark task (:mod:`tasks.benchmark`) on one split's levels; ``reset(options={"level":
+    L})`` plays level ``L`` (e.g. ``benchmark.scored_level(k)``), ``info["level"]`` says which."""
+
+    def __init__(self, domain: str, task: str, split: str, grip: str = "hand", physics: bool = False,
+                 levels: int | None = None, render_mode: str | None = None, render_kwargs: dict | None = None):
+        env = benchmark.load(domain, task, split=split, grip=grip, levels=levels,
+                             physics=benchmark.PhysicsRanges() if physics else None)
+        super().__init__(domain, task, render_mode=render_mode, render_kwargs=render_kwargs, env=env)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        layout = self._env.task.layout
+        layout.fixed = None if options is None else options.get("level")
+        if layout.fixed is not None and not layout.start <= layout.fixed < layout.stop:
+            raise ValueError(f"level {layout.fixed} is not a level of the {layout.split} split")
+        obs, info = super().reset(seed=seed, options=options)
+        info["level"] = layout.level
+        return obs, info
+
+
 def max_episode_steps(domain: str, task: str) -> int:
     """The task's default time limit in control steps: the step at which its environment
     ends an episode (``control.Environment``'s step limit; building it takes ~50 ms)."""
@@ -72,11 +92,19 @@ def max_episode_steps(domain: str, task: str) -> int:
 
 
 def register() -> None:
-    """Register ``stick_mj/<domain>-<task>-v0`` for every task (idempotent)."""
+    """Register ``stick_mj/<domain>-<task>-v0`` for every task of the suite and
+    ``stick_mj/<domain>-<task>-<split>-v0`` for every benchmark task and split (idempotent)."""
     for domain, task in suite.ALL_TASKS:
         if env_id(domain, task) not in gymnasium.registry:
             gymnasium.register(env_id(domain, task), entry_point=SuiteEnv, kwargs={"domain": domain, "task": task},
                                max_episode_steps=max_episode_steps(domain, task))
+    for domain, task in benchmark.TASKS:
+        suite_task, options = benchmark.LADDER[task][domain]
+        steps = math.ceil(suite.load(domain, suite_task, task_kwargs=options)._step_limit)
+        for split in benchmark.SPLITS:
+            if benchmark_id(domain, task, split) not in gymnasium.registry:
+                gymnasium.register(benchmark_id(domain, task, split), entry_point=BenchmarkEnv,
+                                   kwargs={"domain": domain, "task": task, "split": split}, max_episode_steps=steps)
 
 
 register()

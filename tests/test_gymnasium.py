@@ -98,3 +98,25 @@ def test_module_prefixed_id_needs_no_import_and_headless_render_needs_no_mujoco_
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["500", "(240,", "320,", "3)"]
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_benchmark_ids_pass_the_env_checker_and_name_their_levels(split):
+    from tasks import benchmark
+
+    env = gymnasium.make(f"stick_mj/two_arm-holds5-{split}-v0", render_mode="rgb_array",
+                         render_kwargs={"height": 48, "width": 64})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env.unwrapped)
+    assert env.spec.max_episode_steps == 2000 and env.unwrapped.dm_env.physics.scene.options.grip == "hand"
+    start, stop = benchmark.SPLITS[split]
+    _, info = env.reset(seed=1)
+    assert start <= info["level"] < stop
+    level = start + 7
+    first, info = env.reset(seed=1, options={"level": level})
+    again, _ = env.reset(seed=2, options={"level": level})
+    assert info["level"] == level
+    np.testing.assert_array_equal(first["goal"], again["goal"])  # a level is one wall whatever the seed
+    with pytest.raises(ValueError, match="is not a level of the"):
+        env.reset(options={"level": stop})

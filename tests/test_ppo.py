@@ -385,3 +385,12 @@ def test_benchmark_training_scores_on_the_test_split(tmp_path, capsys):
     assert "--levels=5: needs --benchmark" in capsys.readouterr().err
     assert ppo.main([*TINY, "--benchmark", "--task", "standard_route", "--out", str(tmp_path / "x")]) == 2
     assert "is not a benchmark task" in capsys.readouterr().err
+
+
+def test_env_id_of_the_benchmark(tmp_path, capsys):
+    assert ppo.main([*TINY, "--env-id", "stick_mj/chain4-holds5-train-v0", "--eval-episodes", "1",
+                     "--out", str(tmp_path / "run")]) == 0
+    args = LearnedPolicy.load(tmp_path / "run" / "policy.safetensors").info["args"]
+    assert (args["domain"], args["task"], args["benchmark"], args["grip"]) == ("chain4", "holds5", True, "hand")
+    assert ppo.main([*TINY, "--env-id", "stick_mj/chain4-holds5-test-v0", "--out", str(tmp_path / "x")]) == 2
+    assert "is a test split" in capsys.readouterr().err

@@ -78,7 +78,8 @@ MANY = 1_000_000
 class Args:
     """Training arguments (CleanRL's PPO defaults where they fit a 500-step reach)."""
 
-    env_id: str = arg("", "a Gymnasium id, stick_mj/<domain>-<task>-v0, instead of --domain and --task")
+    env_id: str = arg("", "a Gymnasium id instead of --domain and --task: stick_mj/<domain>-<task>-v0 (the "
+                          "suite's) or stick_mj/<domain>-<task>-train-v0 (the benchmark's)")
     domain: str = arg("chain4", "suite domain", choices=tuple(sorted(suite.DOMAINS)))
     task: str = arg("reach", "the domain's task (with --benchmark, of tasks.benchmark.LADDER)",
                     choices=tuple(sorted({t for _, t in suite.ALL_TASKS} | set(benchmark.LADDER))))
@@ -129,14 +130,18 @@ def parse_args(argv: list[str] | None = None) -> tuple[Args, set[str]]:
         named = parse_env_id(args.env_id)
         if named is None:
             raise field_error(PolicyError, "train.ppo", "--env-id", args.env_id,
-                              "names no task (ids: stick_mj/<domain>-<task>-v0 of python -m tasks.gymnasium_env)")
-        for name, value in zip(("domain", "task"), named, strict=True):
+                              "names no task (ids: stick_mj/<domain>-<task>-v0, stick_mj/<domain>-<task>-train-v0)")
+        domain, task, split = named
+        if split == "test":
+            raise field_error(PolicyError, "train.ppo", "--env-id", args.env_id,
+                              "is a test split: train on the train split (its scores are on the test split)")
+        for name, value in (("domain", domain), ("task", task), ("benchmark", split is not None)):
             if name in given and getattr(args, name) != value:
                 raise field_error(PolicyError, "train.ppo", "--" + name, getattr(args, name),
                                   f"contradicts --env-id {args.env_id}")
             setattr(args, name, value)
         args.env_id = ""
-        given = (given - {"env_id"}) | {"domain", "task"}
+        given = (given - {"env_id"}) | {"domain", "task", "benchmark"}
     if args.benchmark and "grip" not in given:  # the benchmark's grip is the honest hand
         args.grip = "hand"
         given = given | {"grip"}
