@@ -36,12 +36,13 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
                 raise _failed(target, exc) from None
             tmp_path = Path(tmp)
         os.close(fd)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get ordinary permissions
         yield tmp_path
         check_output(target)  # the target may have changed kind during the run
+        umask = os.umask(0)
+        os.umask(umask)
         try:
+            # after the writer: mkstemp makes 0600, and a writer that replaces the file (safetensors) 0600 again
+            os.chmod(tmp_path, 0o666 & ~umask)
             os.replace(tmp_path, target)
         except OSError as exc:
             raise _failed(target, exc) from None

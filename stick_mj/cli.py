@@ -200,6 +200,7 @@ def run_check(args: argparse.Namespace) -> int:
     def given(cls: type) -> dict:
         return {f.name: getattr(args, f.name) for f in fields(cls) if getattr(args, f.name, None) is not None}
 
+    check_grip_limits(args.grip, args.grip_torque, args.grip_force)
     thresholds = Thresholds(**given(Thresholds))
     options = SceneOptions(**given(SceneOptions))
     plan = read_plan(args.plan)
@@ -217,7 +218,7 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--agent", default=None,
                    help=AGENT_HELP + " (default: two_arm; with --controller ppo: the policy's)")
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
-    p.add_argument("--controller", default=None,
+    p.add_argument("--controller", type=io.name_flag, default=None,
                    help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd, "
                         "hang (the hanging climber for honest grips, docs/physics.md), "
                         "ppo (a policy trained by `python -m train.ppo`, with --policy) "
@@ -284,16 +285,16 @@ def run_climb(args: argparse.Namespace) -> int:
                 raise field_error(PlannerError, f"--{flag}", flag, str(getattr(args, flag)),
                                   f"not available for the stance climber of {agent.name}")
         route.check_agent(agent)
-        summary = run_stance_climb(agent, route, args.controller or "nprs-gd", args.backend, args.seed,
-                                   args.max_ticks, args.summary, args.video, video_options, scene_options,
-                                   args.motor_noise)
+        controller = "nprs-gd" if args.controller is None else args.controller
+        summary = run_stance_climb(agent, route, controller, args.backend, args.seed, args.max_ticks, args.summary,
+                                   args.video, video_options, scene_options, args.motor_noise)
         if not args.quiet:
             print(format_summary(summary))
         return 0 if summary["reached_finish"] else 1
     outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
                            video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
-    controller = args.controller or default_controller(agent, args.grip)
+    controller = default_controller(agent, args.grip) if args.controller is None else args.controller
     summary = climb(agent, route, controller, args.backend, args.seed, args.max_ticks, outputs,
                     scene_options=scene_options, physics_options=physics_options)
     if not args.quiet:
@@ -337,17 +338,18 @@ def add_view(sub: argparse._SubParsersAction) -> None:
                                    + keys_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--agent", default="two_arm", help=AGENT_HELP)
     p.add_argument("--route", default="standard", help="built-in route name or route JSON file")
-    p.add_argument("--controller", default=None,
+    p.add_argument("--controller", type=io.name_flag, default=None,
                    help="cem, gd, relax-gd, nprs-gd, csrs-gd (default: cem for an agent of two chains, nprs-gd "
                         "otherwise; with --task: the scripted planner policy's controller, default nprs-gd)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random choice")
-    p.add_argument("--max-ticks", type=int, default=None, help="stop the route after this many control ticks")
+    p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), default=0, help="seed of every random choice")
+    p.add_argument("--max-ticks", type=io.int_flag(*io.TICKS_RANGE), default=None,
+                   help="stop the route after this many control ticks")
     p.add_argument("--camera", default="track", choices=["track", "route"], help="the camera at the start")
-    p.add_argument("--speed", type=float, default=1.0,
+    p.add_argument("--speed", type=io.float_flag(min(SPEEDS), max(SPEEDS)), default=1.0,
                    help=f"simulated seconds per wall second, one of {', '.join(f'{s:g}' for s in SPEEDS)}")
     p.add_argument("--paused", action="store_true", help="start paused (Space runs)")
     p.add_argument("--ui", action="store_true", help="show MuJoCo's side panels (Tab / Shift-Tab in the viewer)")
-    p.add_argument("--task", default=None, metavar="DOMAIN/TASK",
+    p.add_argument("--task", type=io.name_flag, default=None, metavar="DOMAIN/TASK",
                    help="instead: dm_control's viewer on a suite task (e.g. two_arm/reach), the planner acting")
     p.add_argument("--policy", default=None, metavar="FILE",
                    help="with --task: a trained policy (.safetensors from `python -m train.ppo`) acts instead")
@@ -373,7 +375,7 @@ def run_view(args: argparse.Namespace) -> int:
         if (domain, task) not in suite.ALL_TASKS:
             known = ", ".join(f"{d}/{t}" for d, t in suite.ALL_TASKS)
             raise field_error(ViewerError, "--task", "task", args.task, f"unknown (known: {known})")
-        view_task(domain, task, args.controller or "nprs-gd", args.seed, args.policy)
+        view_task(domain, task, "nprs-gd" if args.controller is None else args.controller, args.seed, args.policy)
         return 0
     from stick_mj.agents import load_agent
     from stick_mj.routes import load_route
@@ -381,7 +383,7 @@ def run_view(args: argparse.Namespace) -> int:
     agent = load_agent(args.agent)
     route = load_route(args.route)
     options = ViewOptions(speed=args.speed, camera=args.camera, paused=args.paused, show_ui=args.ui)
-    controller = args.controller or default_controller(agent, "weld")
+    controller = default_controller(agent, "weld") if args.controller is None else args.controller
     view(agent, route, controller, args.seed, args.max_ticks, options)
     return 0
 
@@ -482,14 +484,19 @@ def add_eval_policy(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval-policy", help="neck policies on held-out hand goals vs baselines (kinematic or physics)")
     p.add_argument("--weights", type=Path, nargs="+", help="networks to evaluate (default: the shipped left and right)")
     p.add_argument("--agent", default="two_arm", help="agent preset or file the networks drive")
-    p.add_argument("--episodes", type=int, default=1000, help="held-out goals per network (kinematic)")
-    p.add_argument("--seed", type=int, default=2026, help="seed of the held-out goals (no training uses it)")
-    p.add_argument("--ticks", type=int, default=200, help="planner ticks per episode (kinematic)")
+    p.add_argument("--episodes", type=io.int_flag(*io.EPISODES_RANGE), default=1000,
+                   help="held-out goals per network (kinematic)")
+    p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), default=2026,
+                   help="seed of the held-out goals (no training uses it)")
+    p.add_argument("--ticks", type=io.int_flag(*io.EPISODE_TICKS_RANGE), default=200,
+                   help="planner ticks per episode (kinematic)")
     p.add_argument("--physics", action="store_true",
                    help="climb each goal in MuJoCo physics instead (shipped networks, two_arm)")
-    p.add_argument("--goals", type=int, default=100, help="held-out goals per side (physics)")
-    p.add_argument("--budget", type=int, default=200, help="ticks the goal move may take (physics)")
-    p.add_argument("--offset", type=float, nargs=2, default=(0.3, -0.1), help="fixed-offset baseline (left), m")
+    p.add_argument("--goals", type=io.int_flag(*io.GOALS_RANGE), default=100, help="held-out goals per side (physics)")
+    p.add_argument("--budget", type=io.int_flag(*io.TICKS_RANGE), default=200,
+                   help="ticks the goal move may take (physics)")
+    p.add_argument("--offset", type=io.float_flag(-io.OFFSET_LIMIT, io.OFFSET_LIMIT), nargs=2, default=(0.3, -0.1),
+                   help="fixed-offset baseline (left), m")
     p.add_argument("--sources", nargs="+", default=["policy", "heuristic", "offset"],
                    choices=["policy", "heuristic", "offset"], help="neck-goal sources to run (physics)")
 
@@ -500,11 +507,6 @@ def run_eval_policy(args: argparse.Namespace) -> int:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")  # the rollouts are many small matrix products
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from stick_mj.exceptions import PolicyError, field_error
-
-    for name in ("episodes", "ticks", "goals", "budget"):
-        if getattr(args, name) < 1:
-            raise field_error(PolicyError, f"--{name}", name, getattr(args, name), "must be at least 1")
     from stick_mj import policy_eval
     from stick_mj.policy import POLICIES_DIR
 
@@ -702,37 +704,48 @@ def _mujoco_warnings_to_stderr() -> None:
     mujoco.set_mju_user_warning(warn)
 
 
-def main(argv: list[str] | None = None) -> int:
-    with interrupt.handled():
-        try:
-            args = build_parser().parse_args(argv)
-        except SystemExit as exc:  # usage errors (2), --help and --version (0)
-            return int(exc.code or 0)
-        try:
-            from stick_mj.routes import builtin_route_file
+def _main(argv: list[str] | None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # usage errors (2), --help and --version (0)
+        return int(exc.code or 0)
+    from stick_mj.routes import builtin_route_file
 
-            inputs = {flag: Path(getattr(args, dest)) for dest, flag in INPUTS.items()
-                      if getattr(args, dest, None) is not None}
-            if getattr(args, "route", None) is not None:
-                inputs["--route"] = builtin_route_file(args.route) or inputs["--route"]
-            io.check_distinct(io.outputs_of(args), inputs)
-            if getattr(args, "video", None) is not None:
-                io.check_gl(SceneError)
-            else:
-                io.neutral_gl()
-            _mujoco_warnings_to_stderr()
-            return COMMANDS[args.command][1](args)
+    inputs = {flag: [Path(p) for p in (value if isinstance(value, list) else [value])]
+              for dest, flag in INPUTS.items() if (value := getattr(args, dest, None)) is not None}
+    if getattr(args, "route", None) is not None:
+        inputs["--route"] = [builtin_route_file(args.route) or Path(args.route)]
+    io.check_distinct(io.outputs_of(args), inputs)
+    if getattr(args, "video", None) is not None:
+        io.check_gl(SceneError)
+    else:
+        io.neutral_gl()
+    _mujoco_warnings_to_stderr()
+    return COMMANDS[args.command][1](args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    with interrupt.handled():  # from the parsing on: the parser's set-up imports modules too
+        try:
+            return _main(argv)
         except StickMjError as exc:
             print(f"stick-mj: error: {one_line(str(exc))}", file=sys.stderr)
             return 2
         except KeyboardInterrupt as exc:
             print("stick-mj: interrupted", file=sys.stderr)
             return interrupt.exit_code(exc)
+        except Exception:
+            if not interrupt.received():
+                raise
+            # the signal's exception became another in an import (mujoco: "initialization failed")
+            print("stick-mj: interrupted", file=sys.stderr)
+            return interrupt.exit_code()
 
 
 def entry() -> None:
     """The console script: :func:`main`, then exit with its code. Standard output that cannot
     be written (a full disk, a closed pipe) is one line and exit code 2, as any output."""
+    interrupt.exit_at_once("stick-mj")  # (``python -m stick_mj`` did so before importing this module)
     try:
         code = main()
         sys.stdout.flush()

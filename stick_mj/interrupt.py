@@ -15,7 +15,9 @@ import contextlib
 import os
 import signal
 import sys
+import threading
 from collections.abc import Iterator
+from types import FrameType
 
 _received: list[int] = []
 
@@ -33,13 +35,40 @@ _deferring: list[int] = []
 _depth = [0]
 
 
-def _handler(signum: int, frame) -> None:
-    _received.append(signum)
-    if len(_received) == 1:
-        if _depth[0]:
-            _deferring.append(signum)
-            return
-        raise Interrupted(signum)
+_retrying: list[int] = []
+"""The first signal, when its raise waits for Python to leave code that would lose it (:func:`_loses`)."""
+RETRY_SECONDS = 0.002
+
+
+def _loses(frame: FrameType | None) -> bool:
+    """Whether an exception raised in ``frame`` would be lost or turned into another: the import
+    system's own code (a failed C extension's import becomes "ImportError: initialization
+    failed", a weakref callback's exception is printed as "Exception ignored in ..." and
+    dropped) and ``__del__`` methods (printed and dropped too)."""
+    if frame is None:
+        return False
+    code = frame.f_code
+    return code.co_filename.startswith("<frozen importlib") or code.co_name == "__del__" or \
+        os.path.basename(code.co_filename) in ("weakref.py", "_weakrefset.py")
+
+
+def _handler(signum: int, frame: FrameType | None) -> None:
+    if _retrying:
+        signum = _retrying.pop()
+    else:
+        _received.append(signum)
+        if len(_received) > 1:
+            return  # a second signal during the clean-up: on record, the clean-up goes on
+    if _depth[0]:
+        _deferring.append(signum)
+        return
+    if _loses(frame):  # raise it a moment later, in ordinary code (another thread sends it again)
+        _retrying.append(signum)
+        timer = threading.Timer(RETRY_SECONDS, signal.pthread_kill, (threading.main_thread().ident, signum))
+        timer.daemon = True
+        timer.start()
+        return
+    raise Interrupted(signum)
 
 
 def check() -> None:
@@ -72,12 +101,33 @@ def handled() -> Iterator[None]:
     the previous handlers come back after it."""
     _received.clear()
     _deferring.clear()
+    _retrying.clear()
     previous = {signum: signal.signal(signum, _handler) for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
         for signum, old in previous.items():
             signal.signal(signum, old)
+
+
+def received() -> bool:
+    """Whether a signal has arrived within :func:`handled` (its exception may have become another)."""
+    return bool(_received)
+
+
+def exit_at_once(prog: str) -> None:
+    """Until :func:`handled`: SIGINT and SIGTERM end the process at once with 130 / 143 and the
+    line ``PROG: interrupted``. For a command's first lines, before its imports (a signal
+    there raised in the middle of them: a traceback, or mujoco's "initialization failed"),
+    when nothing is there to clean up yet; :func:`handled` comes back to it after its block."""
+    line = f"{prog}: interrupted\n".encode()
+
+    def stop(signum: int, frame: FrameType | None) -> None:
+        os.write(2, line)
+        os._exit(128 + signum)
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, stop)
 
 
 def exit_code(exc: BaseException | None = None) -> int:

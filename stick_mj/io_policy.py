@@ -74,6 +74,14 @@ WORKERS_RANGE = (1, 1024)
 FPS_RANGE = (1, 240)
 TICKS_RANGE = (1, 10_000_000)
 SEEDS_RANGE = (1, 100_000)
+EPISODES_RANGE = (1, 100_000)
+"""``eval-policy --episodes``: held-out goals per network (one batched rollout of that many)."""
+EPISODE_TICKS_RANGE = (1, 100_000)
+"""``eval-policy --ticks``: planner ticks per kinematic episode."""
+GOALS_RANGE = (1, 10_000)
+"""``eval-policy --goals``: held-out goals per side, one physics climb each."""
+OFFSET_LIMIT = 10.0
+"""``eval-policy --offset``: each coordinate in [-10, 10] m (the longest link)."""
 
 GL_WORKING = ("egl (offscreen, the default; Mesa's software renderer works), osmesa (needs libOSMesa), "
               "glx (needs an X display)")
@@ -251,9 +259,9 @@ def _identity(path: Path) -> str | tuple[int, int]:
     return st.st_dev, st.st_ino
 
 
-def check_distinct(outputs: Mapping[str, Iterable[Path]], inputs: Mapping[str, Path] | None = None) -> None:
+def check_distinct(outputs: Mapping[str, Iterable[Path]], inputs: Mapping[str, Iterable[Path]] | None = None) -> None:
     """Raise :class:`OutputError` if two outputs (flag -> the files it writes) name the same
-    file, or an output names one of the ``inputs`` (flag -> file)."""
+    file, or an output names one of the ``inputs`` (flag -> the files it reads)."""
     seen: dict[str | tuple[int, int], str] = {}
     for flag, paths in outputs.items():
         for p in paths:
@@ -261,8 +269,8 @@ def check_distinct(outputs: Mapping[str, Iterable[Path]], inputs: Mapping[str, P
             if key in seen and seen[key] != flag:
                 raise field_error(OutputError, flag, "path", str(p), f"is also the output of {seen[key]}")
             seen[key] = flag
-    for flag, p in (inputs or {}).items():
-        if p is not None and path_exists(p) and _identity(Path(p)) in seen:
+    for flag, p in ((flag, p) for flag, paths in (inputs or {}).items() for p in paths):
+        if path_exists(p) and _identity(Path(p)) in seen:
             raise field_error(OutputError, seen[_identity(Path(p))], "path", str(p),
                               f"is the input file of {flag}: an output would overwrite it")
 
@@ -331,21 +339,32 @@ def outputs_of(namespace: argparse.Namespace | Mapping) -> dict[str, list[Path]]
 # --- command-line numbers -----------------------------------------------------------------
 
 
+_WHOLE = re.compile(r"[+-]?[0-9]{1,30}")
+
+
 def int_flag(lo: int, hi: int):
     """argparse ``type=``: a whole number in ``[lo, hi]``."""
 
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number from {lo} to {hi}") from None
-        if not lo <= value <= hi:
+        # ASCII digits only: Python's int also reads 1_0, " 5" and other scripts' digits
+        if not _WHOLE.fullmatch(text) or not lo <= (value := int(text)) <= hi:
             raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number from {lo} to {hi}")
         return value
 
     parse.__name__ = "whole number"
     return parse
 
+
+def name_flag(text: str) -> str:
+    """argparse ``type=`` of a name flag (``--controller``, ``--task``): :func:`check_name`'s rule,
+    so an empty value is refused rather than read as the default."""
+    try:
+        return check_name(text, OutputError, "flag", "value")
+    except OutputError as exc:
+        raise argparse.ArgumentTypeError(f"{text[:80]!r}: {str(exc).rsplit(': ', 1)[1]}") from None
+
+
+name_flag.__name__ = "name"
 
 _DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
 

@@ -306,13 +306,13 @@ class NeckPolicy:
         )
 
 
-def read_weights(path: str | Path) -> tuple[dict[str, str], dict[str, torch.Tensor]]:
+def read_weights(path: str | Path, limit: int = MAX_WEIGHTS_BYTES) -> tuple[dict[str, str], dict[str, torch.Tensor]]:
     """``(metadata, tensors)`` of a safetensors file; a PolicyError naming the file if it is
-    missing, not a regular file of sane size (stick_mj.io_policy) or unreadable."""
+    missing, not a regular file of at most ``limit`` bytes (stick_mj.io_policy) or unreadable."""
     from safetensors import safe_open
 
     source = str(path)
-    read_input(path, PolicyError, source, limit=MAX_WEIGHTS_BYTES)  # a regular file of sane size
+    read_input(path, PolicyError, source, limit=limit)  # a regular file of sane size
     try:
         with safe_open(source, framework="pt") as f:
             meta = f.metadata() or {}

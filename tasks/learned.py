@@ -29,11 +29,22 @@ from torch import nn
 
 from stick_mj.atomic import atomic_path
 from stick_mj.exceptions import PolicyError, field_error
+from stick_mj.io_policy import MAX_INPUT_BYTES, WEIGHT_LIMIT, check_name
 from stick_mj.policy import read_weights
 
 FORMAT = "stick_mj.suite_policy/1"
 OBS_CLIP = 10.0
 OBS_EPS = 1e-8
+MAX_LAYERS = 16
+"""Most hidden layers of a policy file's actor."""
+MAX_WIDTH = 4096
+"""Largest hidden layer, observation part (one key's size) or action of a policy file."""
+MAX_KEYS = 64
+"""Most observation keys of a policy file."""
+OBS_LIMIT = 1e6
+"""``obs_mean`` lies in [-10^6, 10^6] and ``obs_var`` in [0, 10^12]."""
+MAX_INFO_DEPTH = 32
+"""Deepest nesting of a policy file's ``info`` metadata (training arguments, success rate)."""
 
 
 def flatten(observation: dict, keys: tuple[str, ...]) -> np.ndarray:
@@ -129,29 +140,80 @@ class LearnedPolicy:
 
     @classmethod
     def load(cls, path: str | Path) -> LearnedPolicy:
+        """Read and validate a policy file: the metadata's shape, sizes and the tensors' shapes
+        are checked before the network is built (a size in the metadata allocates nothing),
+        then every value is finite and in range (docs/io-policy.md)."""
         source = str(path)
-        meta, tensors = read_weights(path)
+        meta, tensors = read_weights(path, limit=MAX_INPUT_BYTES)
+
+        def bad(field_name: str, value: object, why: str) -> PolicyError:
+            return field_error(PolicyError, source, field_name, value, why)
+
         if meta.get("format") != FORMAT:
-            raise field_error(PolicyError, source, "metadata.format", meta.get("format"), f"expected {FORMAT!r}")
-        parsed = {}
-        for key in ("keys", "sizes", "hidden", "info"):
-            try:
-                parsed[key] = json.loads(meta[key])
-            except (KeyError, json.JSONDecodeError):
-                raise field_error(PolicyError, source, f"metadata.{key}", meta.get(key),
-                                  "missing or not JSON") from None
-        keys, sizes, hidden = tuple(parsed["keys"]), tuple(parsed["sizes"]), tuple(parsed["hidden"])
-        if len(keys) != len(sizes) or not all(isinstance(n, int) and n > 0 for n in (*sizes, *hidden)):
-            raise field_error(PolicyError, source, "metadata.sizes", list(sizes), "must be one positive size per key")
-        weights = {k.removeprefix("actor."): v for k, v in tensors.items() if k.startswith("actor.")}
-        n_act = weights.get(f"{2 * len(hidden)}.bias", torch.empty(0)).numel()
-        actor = mlp([sum(sizes), *hidden, max(n_act, 1)], 0.01)
-        try:
-            actor.load_state_dict(weights)
-            mean, var = tensors["obs_mean"].numpy(), tensors["obs_var"].numpy()
-        except (RuntimeError, KeyError) as exc:
-            raise field_error(PolicyError, source, "tensors", sorted(tensors),
-                              f"do not fit the network ({exc})") from None
-        if mean.shape != (sum(sizes),) or var.shape != mean.shape:
-            raise field_error(PolicyError, source, "tensors.obs_mean", list(mean.shape), f"expected [{sum(sizes)}]")
-        return cls(meta.get("domain", ""), meta.get("task", ""), keys, sizes, hidden, actor, mean, var, parsed["info"])
+            raise bad("metadata.format", meta.get("format"), f"expected {FORMAT!r}")
+        domain, task = (check_name(meta.get(k), PolicyError, source, f"metadata.{k}") for k in ("domain", "task"))
+        parsed = {key: _meta_json(meta, key, source) for key in ("keys", "sizes", "hidden", "info")}
+        keys, sizes, hidden, info = (parsed[k] for k in ("keys", "sizes", "hidden", "info"))
+        if not isinstance(keys, list) or not 0 < len(keys) <= MAX_KEYS or len(set(map(str, keys))) != len(keys):
+            raise bad("metadata.keys", keys, f"must be a list of 1 to {MAX_KEYS} distinct names")
+        for k in keys:
+            check_name(k, PolicyError, source, "metadata.keys[]")
+        if not isinstance(sizes, list) or len(sizes) != len(keys) or not all(map(_is_width, sizes)):
+            raise bad("metadata.sizes", sizes, f"must be one size from 1 to {MAX_WIDTH} per key")
+        if not isinstance(hidden, list) or not 0 < len(hidden) <= MAX_LAYERS or not all(map(_is_width, hidden)):
+            raise bad("metadata.hidden", hidden, f"must be 1 to {MAX_LAYERS} layer sizes from 1 to {MAX_WIDTH}")
+        if not isinstance(info, dict):
+            raise bad("metadata.info", info, "must be a JSON object")
+        n_obs = sum(sizes)
+        last = tensors.get(f"actor.{2 * len(hidden)}.bias")
+        n_act = last.shape[0] if last is not None and last.dim() == 1 else 0
+        if not 0 < n_act <= MAX_WIDTH:
+            raise bad(f"tensors.actor.{2 * len(hidden)}.bias", None if last is None else list(last.shape),
+                      f"must be the actions, 1 to {MAX_WIDTH}")
+        widths = [n_obs, *hidden, n_act]
+        shapes = {"obs_mean": (n_obs,), "obs_var": (n_obs,)}
+        for k, (i, o) in enumerate(zip(widths[:-1], widths[1:], strict=True)):
+            shapes |= {f"actor.{2 * k}.weight": (o, i), f"actor.{2 * k}.bias": (o,)}
+        if set(tensors) != set(shapes):
+            raise bad("tensors", sorted(tensors), f"do not fit the network {widths} (expected {sorted(shapes)})")
+        for name, shape in shapes.items():
+            t = tensors[name]
+            if tuple(t.shape) != shape or not t.is_floating_point():
+                raise bad(f"tensors.{name}", list(t.shape), f"must be floats of shape {list(shape)}")
+        limits = {"obs_mean": (-OBS_LIMIT, OBS_LIMIT), "obs_var": (0.0, OBS_LIMIT**2)}
+        for name, t in tensors.items():
+            lo, hi = limits.get(name, (-WEIGHT_LIMIT, WEIGHT_LIMIT))
+            values = t.double().flatten()
+            wrong = ~(torch.isfinite(values) & (values >= lo) & (values <= hi))
+            if bool(wrong.any()):
+                raise bad(f"tensors.{name}", values[wrong][0].item(), f"must be finite and in [{lo:g}, {hi:g}]")
+        actor = mlp(widths, 0.01)
+        actor.load_state_dict({k.removeprefix("actor."): v for k, v in tensors.items() if k.startswith("actor.")})
+        return cls(domain, task, tuple(keys), tuple(sizes), tuple(hidden), actor, tensors["obs_mean"].double().numpy(),
+                   tensors["obs_var"].double().numpy(), info)
+
+
+def _is_width(n: object) -> bool:
+    return isinstance(n, int) and not isinstance(n, bool) and 0 < n <= MAX_WIDTH
+
+
+def _depth(value: object) -> int:
+    """How deep lists and objects nest in ``value`` (0: a scalar), level by level: no recursion."""
+    depth, level = 0, [value]
+    while containers := [x for x in level if isinstance(x, dict | list)]:
+        depth += 1
+        level = [v for x in containers for v in (x.values() if isinstance(x, dict) else x)]
+    return depth
+
+
+def _meta_json(meta: dict[str, str], key: str, source: str) -> object:
+    """The JSON value of metadata entry ``key``, nested at most :data:`MAX_INFO_DEPTH` deep."""
+    text = meta.get(key)
+    try:
+        value = json.loads(text)
+    except (TypeError, ValueError, RecursionError):  # missing, malformed (JSONDecodeError), nested past json's limit
+        raise field_error(PolicyError, source, f"metadata.{key}", text, "missing, not JSON or nested too deeply") \
+            from None
+    if _depth(value) > MAX_INFO_DEPTH:
+        raise field_error(PolicyError, source, f"metadata.{key}", text, f"is nested more than {MAX_INFO_DEPTH} deep")
+    return value
