@@ -77,7 +77,7 @@ class PlanOptions:
     load_cost: float = 0.3
     move_cost: float = 0.05
     samples: int = 300
-    max_move: float = 0.32
+    max_move: float = 0.26
     """Longest move of one limb of a figure, m: the quasi-static stance climber's comfortable step."""
     reach_share: float = 0.7
     """Two-effector agents: the longest hop, as a share of the agent's length."""
@@ -86,6 +86,16 @@ class PlanOptions:
     starts a move at up to 0.8: the rest is the plan's margin)."""
     reach_share_limb: float = 0.97
     """A figure's held limb in a planned pose reaches at most this share of its length."""
+    rise: tuple[float, float] = (0.55, 0.95)
+    """A figure's every hand this much above its every foot, m (hold to hold): the stance climber's
+    comfortable stances (the ladder's are 0.6-0.9 m)."""
+    spread: tuple[float, float] = (0.2, 0.45)
+    """Across from the left hand to the right one, and from the left foot to the right one, m
+    (``agent.hands`` and ``agent.feet`` are left first): limbs do not cross."""
+    alternate_feet: bool = True
+    """A figure moves no foot right after a foot (a hand moves between): a foot's balance puts the
+    COM over the other foot, a hand's over the middle of the feet, so the COM crosses at most half
+    the feet's spread in one balance (two feet in a row, the whole: hands squeezed to a break)."""
     weight: float = 3.0
     """A figure's heuristic weight (1: A*, a cheapest route; w: at most w times the cheapest)."""
     max_expansions: int = 20_000
@@ -96,6 +106,14 @@ class PlanOptions:
     def __post_init__(self) -> None:
         for name, (lo, hi) in _PLAN_RANGES.items():
             check_number(getattr(self, name), PlannerError, "plan options", name, lo, hi)
+        for name in ("rise", "spread"):
+            value = getattr(self, name)
+            if not isinstance(value, tuple) or len(value) != 2:
+                raise field_error(PlannerError, "plan options", name, value, "must be a (low, high) pair, m")
+            for k, x in enumerate(value):
+                check_number(x, PlannerError, "plan options", f"{name}[{k}]", -10.0, 10.0, "m")
+            if value[0] > value[1]:
+                raise field_error(PlannerError, "plan options", name, value, "must be (low, high) with low <= high")
         for name in ("samples", "max_expansions", "max_tests"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -415,23 +433,31 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
     near = {h: [(k, float(np.hypot(*(pos[k] - p)))) for k in pos if k != h and np.hypot(*(pos[k] - p)) <= step]
             for h, p in pos.items()}
 
-    def successors(state):
+    def shape_ok(held: dict[str, str]) -> bool:
+        """The climber's comfortable stance (:class:`PlanOptions` ``rise``, ``spread``)."""
+        if len(set(held.values())) < len(held):
+            return False
+        rise = [pos[held[k]][1] - pos[held[f]][1] for k in hands for f in feet]
+        if min(rise) < options.rise[0] or max(rise) > options.rise[1]:
+            return False
+        return all(options.spread[0] <= pos[held[b]][0] - pos[held[a]][0] <= options.spread[1]
+                   for a, b in (hands, feet))
+
+    def successors(node):
+        state, after_foot = node
         held = dict(zip(effectors, state, strict=True))
-        feet_z = max(pos[held[f]][1] for f in feet)
-        hands_z = min(pos[held[k]][1] for k in hands)
         for i, e in enumerate(effectors):
+            if e in feet and after_foot and options.alternate_feet:
+                continue
             for h, length in near[held[e]]:
-                z = pos[h][1]
-                if e in hands and z < feet_z + 0.3 or e in feet and z > hands_z - 0.3:
-                    continue
-                if e in feet and any(held[f] == h for f in feet):
+                if not shape_ok({**held, e: h}):
                     continue
                 p = point(e, h)
                 if any(np.hypot(*(p - point(j, held[j]))) > spans[(e, j)] for j in effectors if j != e):
                     continue
-                yield state[:i] + (h,) + state[i + 1:], length + mc
+                yield (state[:i] + (h,) + state[i + 1:], e in feet), length + mc
 
-    first = tuple(stance[e] for e in effectors)
+    first = (tuple(stance[e] for e in effectors), False)
     start_pts = {e: point(e, h) for e, h in stance.items()}
     centre = np.mean(list(start_pts.values()), axis=0)
     wide = StancePlanner(agent, "csrs-gd", StanceOptions(torso_box=0.5, trunk_box=0.8, load_margin=options.load_margin,
@@ -449,12 +475,14 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
         short = min(float(np.hypot(*(pos[end] - pos[held[k]]))) for k in hands)
         return f"furthest stance {', '.join(f'{k}={v}' for k, v in held.items())}, its nearest hand {short:.3f} m short"
 
-    path, closest, stats = _bounded(wall, options, describe, lambda: astar(
-        first, lambda s: end in (h for e, h in zip(effectors, s, strict=True) if e in hands), successors, heuristic,
-        check=check, weight=options.weight, max_expansions=options.max_expansions, max_tests=options.max_tests,
-        max_seconds=options.max_seconds, progress=progress))
+    path, closest, stats = _bounded(wall, options, lambda n: describe(n[0]), lambda: astar(
+        first, lambda n: end in (h for e, h in zip(effectors, n[0], strict=True) if e in hands), successors,
+        lambda n: heuristic(n[0]), check=lambda a, b: check(a[0], b[0]), weight=options.weight,
+        max_expansions=options.max_expansions, max_tests=options.max_tests, max_seconds=options.max_seconds,
+        progress=progress))
     if path is None:
-        raise NoRoute(f"{wall.source}: no stance sequence to {end}: {describe(closest)}")
+        raise NoRoute(f"{wall.source}: no stance sequence to {end}: {describe(closest[0])}")
+    path = [n[0] for n in path]
     stances = tuple(dict(zip(effectors, s, strict=True)) for s in path[1:])
     sequence = tuple(b[i] for a, b in zip(path, path[1:], strict=False) for i in range(len(b)) if a[i] != b[i])
     route = Route(f"{wall.name}_planned", dict(wall.holds), dict(stance), sequence, source=wall.source,
@@ -534,7 +562,7 @@ class WallOptions:
     """How a figure's random wall is drawn (m, holds per m^2; docs/humanoid.md, Random walls)."""
 
     width: float = 1.2
-    density: float = 28.0
+    density: float = 36.0
     spacing: float = 0.12
     """Least distance between two holds, m."""
     gaps: int = 2

@@ -111,6 +111,12 @@ class StanceOptions:
     """Ticks a hand may take after its path to come within the reach tolerance of its hold."""
     settle_ticks: int = 10
     """Ticks the body settles after balancing, before the statics check."""
+    back_off: float = 0.75
+    """A hand's grip force above this share of grip_force while the body balances for a move stops
+    the balance: the body retraces its path and balances again from a new global-phase draw, at most
+    ``retries`` times, then the move is refused (a squeeze between the feet and the hands grew to a
+    break by pushing on: random 3 m walls)."""
+    retries: int = 2
     foot_slip: float = 0.005
     """A standing foot further than this along its ledge from where it stands drags that point
     along, this far behind it, m: the reference follows a foot that slides (else the legs' servos
@@ -121,7 +127,9 @@ class StanceOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise field_error(PlannerError, "stance options", name, value, "must be a whole number >= 1")
-        for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "friction", "torso_speed",
+        if isinstance(self.retries, bool) or not isinstance(self.retries, int) or not 0 <= self.retries <= 100:
+            raise field_error(PlannerError, "stance options", "retries", self.retries, "must be a whole number 0-100")
+        for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction", "torso_speed",
                      "turn_speed", "effector_speed", "lift"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
@@ -299,10 +307,12 @@ class MoveRecord:
     ticks: int = 0
     hand_load: float | None = None
     """The statics LP's largest hand-force share of the remaining stance when the move started."""
+    retries: int = 0
+    """Balances backed off (:attr:`StanceOptions.back_off`)."""
 
     def to_dict(self) -> dict:
         return {"effector": self.effector, "from": self.source, "hold": self.target, "reached": self.reached,
-                "stuck": self.stuck, "ticks": self.ticks,
+                "stuck": self.stuck, "ticks": self.ticks, "retries": self.retries,
                 "hand_load": None if self.hand_load is None else round(self.hand_load, 6)}
 
 
@@ -361,6 +371,10 @@ class KinematicStanceBody:
             self.placed[foot] = self.effector_position(foot)
             return True
         return False
+
+    def grip_share(self) -> float:
+        """The largest grip force of a hand as a share of its limit (none here)."""
+        return 0.0
 
     def summary_fields(self) -> dict:
         return {"joint_limit_violations": 0}
@@ -553,6 +567,11 @@ class PhysicsStanceBody:
             return True
         return False
 
+    def grip_share(self) -> float:
+        """The largest grip force of a hand at the last step as a share of ``grip_force`` (0 under a weld)."""
+        limits = self.scene.grip_limits
+        return 0.0 if limits is None else float(self.monitor.force.max(initial=0.0)) / limits.force
+
     def summary_fields(self) -> dict:
         return {
             "joint_limit_violations": self.violations,
@@ -677,12 +696,21 @@ class StanceFollower:
             duration = min(duration * worst * 1.1, o.move_budget * dt)
         return q, root
 
-    def _follow(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None, after_tick=None):
+    def _follow(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None, after_tick=None,
+                back_off: bool = False):
+        """Follow the path; False when the climb ends. With ``back_off``, a hand's grip share above
+        :attr:`StanceOptions.back_off` retraces the path followed so far and returns that share."""
         for k in range(len(q)):
             if not (yield from self._tick(q[k], root[k], move, on_tick)):
                 return False
             if after_tick is not None:
                 after_tick()
+            share = self.body.grip_share()
+            if back_off and share > self.options.back_off:
+                for j in range(k - 1, -1, -1):
+                    if not (yield from self._tick(q[j], root[j], move, on_tick)):
+                        return False
+                return share
         return True
 
     def _tick(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None):
@@ -759,9 +787,21 @@ class StanceFollower:
         torso_reach, _ = self.planner.torso(torso_now, reach_targets, free, support, holds, self.rng)
         # balance: the current stance, COM over the support without e, close to the reach torso
         torso_bal, _ = self.planner.torso(torso_reach, held, free, support, holds, self.rng)
-        q, root = self._path(torso_bal, held, None, free)
-        if not (yield from self._follow(q, root, rec, on_tick)):
-            return False
+        while True:
+            q, root = self._path(torso_bal, held, None, free)
+            done = yield from self._follow(q, root, rec, on_tick, back_off=True)
+            if done is True:
+                break
+            if done is False:
+                return False
+            if rec.retries >= self.options.retries:
+                rec.stuck = True
+                self.run_record.reason = (f"stuck: balancing for {e} to {m.target} loaded a hand to {done:.2f} of "
+                                          f"grip_force, backed off {rec.retries + 1} times")
+                return False
+            rec.retries += 1
+            torso_bal, _ = self.planner.torso(self.poser.torso_of(self.q, self.root), held, free, support, holds,
+                                              self.rng)
         for _ in range(self.options.settle_ticks):
             if not (yield from self._tick(self.q, self.root, rec, on_tick)):
                 return False

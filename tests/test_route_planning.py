@@ -125,7 +125,7 @@ def test_a_wall_with_no_chain_of_holds_is_refused_before_any_search(tmp_path):
     """Issue 30, item 2: ``random-wall --seed 3`` with holds L6 and L7 deleted ran ~10 minutes; a
     1,000-hold wall packed into 1 m x 1 m with the finish 50 m up, ~11 hours."""
     wall = route_from_dict(_ladder_wall(10, ("L6", "L7", "R6", "R7")), "gap.json", wall=True)
-    with pytest.raises(NoRoute, match=r"gap.json: no stance sequence to .*: no chain of holds at most 0.32 m apart"):
+    with pytest.raises(NoRoute, match=r"gap.json: no stance sequence to .*: no chain of holds at most 0.26 m apart"):
         plan_route(humanoid(), wall)
     rng = np.random.default_rng(0)
     packed = {f"p{k}": [round(float(x), 4), round(float(z), 4)] for k, (x, z) in enumerate(rng.uniform(0, 1, (995, 2)))}
@@ -199,9 +199,17 @@ def test_a_random_climbing_wall_is_three_metres_planned_with_margin_and_seeded(t
     stance_moves(stances)  # one limb at a time
     assert route.sequence[-1] == max(holds, key=lambda h: holds[h][1])
     assert len(plan.loads) == len(route.stances) and plan.worst_load <= PlanOptions().load_margin
+    moved = []
+    o = PlanOptions()
     for a, b in zip(stances, stances[1:], strict=False):
         (e,) = [k for k in a if a[k] != b[k]]
-        assert np.hypot(*(holds[b[e]] - holds[a[e]])) <= PlanOptions().max_move + 1e-9
+        moved.append(e)
+        assert np.hypot(*(holds[b[e]] - holds[a[e]])) <= o.max_move + 1e-9
+        rise = [holds[b[k]][1] - holds[b[f]][1] for k in agent.hands for f in agent.feet]
+        assert o.rise[0] <= min(rise) and max(rise) <= o.rise[1]
+        for left, right in (agent.hands, agent.feet):
+            assert o.spread[0] <= holds[b[right]][0] - holds[b[left]][0] <= o.spread[1]
+    assert not any(a in agent.feet and b in agent.feet for a, b in zip(moved, moved[1:], strict=False))
     assert random_wall_plan(agent, 7)[0] == wall  # seeded
     again = search_route(agent, wall)  # plan-route (its defaults) finds the same route on the wall
     assert again.route.stances == route.stances

@@ -294,3 +294,19 @@ def test_a_hand_goes_on_the_hold_a_foot_on_its_ledge(x, z):
         np.testing.assert_array_equal(effector_point(agent, hand, np.array([x, z])), [x, z])
     for foot in agent.feet:
         assert effector_point(agent, foot, np.array([x, z])).tolist() == [x, z + FOOT_OFFSET]
+
+
+def test_a_balance_that_loads_a_hand_past_back_off_retraces_and_the_move_is_refused():
+    """A squeeze between the feet and the hands grew to a break when the balance pushed on (random
+    3 m walls): above ``back_off`` of grip_force the body retraces, balances again, then gives up."""
+    options = StanceOptions(back_off=0.02, retries=2)
+    summary, follower = climb_stances(humanoid(), LADDER, "nprs-gd", "physics", 0,
+                                      scene_options=SceneOptions(grip="hand"), options=options)
+    first = summary["moves"][0]
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0 and not summary["reached_finish"]
+    assert first["retries"] == 2 and first["stuck"] and not first["reached"]
+    assert summary["reason"].startswith("stuck: balancing for right_hand to R6 loaded a hand to")
+    assert "backed off 3 times" in summary["reason"]
+    calm, _ = climb_stances(humanoid(), LADDER, "nprs-gd", "physics", 0, max_ticks=400,
+                            scene_options=SceneOptions(grip="hand"))
+    assert calm["moves"][0]["reached"] and calm["moves"][0]["retries"] == 0
