@@ -51,16 +51,20 @@ def run(agent_name: str, controller: str, video: bool, route_name: str = "standa
             "frames": s.get("video_frames", 0)}
 
 
-PHASES = {"mink local phase": "local_step", "physics steps": "_physics_step", "checks": "_check"}
-"""Timed parts of a tick: PhysicsBackend methods."""
+PHASES = {"mink local phase": ("physics", "PhysicsBackend", "local_step"),
+          "physics steps": ("physics_step", "PhysicsStep", "run"),
+          "checks": ("physics", "PhysicsBackend", "_check")}
+"""Timed parts of a tick: (module of stick_mj, class, method)."""
 
 
 @contextlib.contextmanager
 def timed_phases(totals: collections.Counter):
-    """Time the :data:`PHASES` of every PhysicsBackend while inside (wall seconds into ``totals``)."""
-    from stick_mj.physics import PhysicsBackend
+    """Time the :data:`PHASES` while inside (wall seconds into ``totals``)."""
+    import importlib
 
-    originals = {name: getattr(PhysicsBackend, name) for name in PHASES.values()}
+    owners = {label: getattr(importlib.import_module(f"stick_mj.{module}"), cls)
+              for label, (module, cls, _) in PHASES.items()}
+    originals = {label: getattr(owners[label], name) for label, (_, _, name) in PHASES.items()}
 
     def timer(label: str, method):
         def call(*args, **kwargs):
@@ -71,13 +75,40 @@ def timed_phases(totals: collections.Counter):
                 totals[label] += time.perf_counter() - start
         return call
 
-    for label, name in PHASES.items():
-        setattr(PhysicsBackend, name, timer(label, originals[name]))
+    for label, (_, _, name) in PHASES.items():
+        setattr(owners[label], name, timer(label, originals[label]))
     try:
         yield
     finally:
-        for name, method in originals.items():
-            setattr(PhysicsBackend, name, method)
+        for label, (_, _, name) in PHASES.items():
+            setattr(owners[label], name, originals[label])
+
+
+def bare_rate(agent_name: str, route_name: str, grip: str, steps: int = 5000) -> float:
+    """The bound: simulated seconds per wall second of bare ``mj_step`` s on the climb's own scene,
+    from the start pose hanging by the start grips with the actuators holding it (no controller)."""
+    import mujoco
+    import numpy as np
+
+    from stick_mj.agents import load_agent
+    from stick_mj.physics import PhysicsBackend
+    from stick_mj.planner import initial_pose
+    from stick_mj.routes import load_route
+    from stick_mj.scene import SceneOptions
+
+    agent, route = load_agent(agent_name), load_route(route_name)
+    backend = PhysicsBackend(agent, route, SceneOptions(grip=grip))
+    pivot = next(iter(route.start))
+    backend.reset(pivot, initial_pose(backend.rooting_at(pivot)), dict(route.start))
+    m, d = backend.model, backend.data
+    best = np.inf
+    for _ in range(3):
+        state = mujoco.MjData(m)
+        mujoco.mj_copyData(state, m, d)
+        start = time.perf_counter()
+        mujoco.mj_step(m, state, steps)
+        best = min(best, time.perf_counter() - start)
+    return steps * m.opt.timestep / best
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,8 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--phases", action="store_true", help="also time the parts of a tick (headless)")
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared: figures are noisy under load)")
-    print("| case | mode | ticks | sim s | wall s | sim/wall | sim/cpu | ms/tick (wall) | frames |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| case | mode | ticks | sim s | wall s | sim/wall | sim/cpu | ms/tick (wall) | frames | bare mj_step "
+          "| share |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for case in args.cases:
         agent, controller = case.split(":", 1)
         run(agent, controller, not args.headless, "short", args.grip)  # warm-up: imports, weights, GL context
@@ -101,12 +133,14 @@ def main(argv: list[str] | None = None) -> int:
             mode = "video 640x480@30" if video else "headless"
             if not best["ticks"]:  # refused at its first move (e.g. chain4 on the mantle route): nothing to time
                 print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | 0 | - | {best['wall']:.2f} "
-                      f"| - | - | - | {best['frames']} | (refused before its first tick)", flush=True)
+                      f"| - | - | - | {best['frames']} | | | (refused before its first tick)", flush=True)
                 continue
+            bare = bare_rate(agent, args.route, args.grip)  # the bound, timed right after the climb
             print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | {best['ticks']} | {best['sim']:.1f} | "
                   f"{best['wall']:.2f} | "
                   f"{best['sim'] / best['wall']:.1f}x | {best['sim'] / best['cpu']:.1f}x | "
-                  f"{1e3 * best['wall'] / best['ticks']:.2f} | {best['frames']} |"
+                  f"{1e3 * best['wall'] / best['ticks']:.2f} | {best['frames']} | {bare:.0f}x | "
+                  f"{best['sim'] / best['wall'] / bare:.2f} |"
                   + ("" if best["finished"] else " (did not finish)"), flush=True)
         if args.phases:
             totals: collections.Counter = collections.Counter()
@@ -115,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             rest = r["wall"] - sum(totals.values())
             parts = ", ".join(f"{label} {1e3 * totals[label] / r['ticks']:.2f}" for label in PHASES)
             print(f"|   {agent} {controller} ms per tick: {parts}, rest {1e3 * rest / r['ticks']:.2f} "
-                  f"(of {1e3 * r['wall'] / r['ticks']:.2f}) | | | | | | | | |", flush=True)
+                  f"(of {1e3 * r['wall'] / r['ticks']:.2f}) | | | | | | | | | | |", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -68,7 +68,7 @@ def library() -> ctypes.CDLL:
         with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
             built = Path(tmp) / target.name
             command = [*compiler, "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-I", str(include), str(SOURCE),
-                       "-o", str(built), str(libmujoco), f"-Wl,-rpath,{libmujoco.parent}", "-lm"]
+                       "-o", str(built), str(libmujoco), f"-Wl,-rpath,{libmujoco.parent}", "-lm", "-pthread"]
             try:
                 subprocess.run(command, check=True, capture_output=True, text=True)
             except (OSError, subprocess.CalledProcessError) as error:
@@ -83,4 +83,7 @@ def library() -> ctypes.CDLL:
                                 ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
                                 ctypes.c_void_p]
     lib.stick_steps.restype = ctypes.c_int
+    lib.stick_steps_batch.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                                      ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+    lib.stick_steps_batch.restype = None
     return lib

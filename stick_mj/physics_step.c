@@ -8,6 +8,7 @@
    Compiled with -ffp-contract=off: every load is the same IEEE expression as in Python's math. */
 
 #include <math.h>
+#include <pthread.h>
 #include <string.h>
 
 #include <mujoco/mujoco.h>
@@ -111,4 +112,46 @@ int stick_steps(const mjModel* m, mjData* d, grips* g, int nstep, int split, con
     if (g && stick_measure(m, d, g)) return i + 1;
   }
   return nstep;
+}
+
+/* stick_steps of n simulations at once, on up to nthread threads (simulation i on thread
+   i % nthread), each then finished by mj_step1 when finish and no grip of it broke (dm_control's
+   legacy step); done[i] is the steps simulation i did (nstep, or fewer at a break). */
+typedef struct {
+  int first, stride, n, nstep, split, finish;
+  const mjModel** m;
+  mjData** d;
+  grips** g;
+  int* done;
+} batch;
+
+static void* run_batch(void* arg) {
+  batch* b = (batch*)arg;
+  for (int i = b->first; i < b->n; i += b->stride) {
+    b->done[i] = stick_steps(b->m[i], b->d[i], b->g[i], b->nstep, b->split, NULL, NULL, NULL, 0, NULL, NULL);
+    if (b->finish && b->done[i] == b->nstep && !(b->g[i] && b->g[i]->nbroken)) mj_step1(b->m[i], b->d[i]);
+  }
+  return NULL;
+}
+
+void stick_steps_batch(int n, const mjModel** m, mjData** d, grips** g, int nstep, int split, int finish,
+                       int* done, int nthread) {
+  enum { MAX_THREADS = 64 };
+  if (nthread < 1) nthread = 1;
+  if (nthread > MAX_THREADS) nthread = MAX_THREADS;
+  if (nthread > n) nthread = n;
+  batch work[MAX_THREADS];
+  pthread_t threads[MAX_THREADS];
+  for (int t = 0; t < nthread; t++) {
+    work[t] = (batch){t, nthread, n, nstep, split, finish, m, d, g, done};
+  }
+  int started = 0;
+  for (int t = 1; t < nthread; t++) {
+    if (pthread_create(&threads[t], NULL, run_batch, &work[t]) != 0) break;
+    started = t;
+  }
+  /* the caller's thread takes its own share, and any share a thread could not be started for */
+  run_batch(&work[0]);
+  for (int t = started + 1; t < nthread; t++) run_batch(&work[t]);
+  for (int t = 1; t <= started; t++) pthread_join(threads[t], NULL);
 }

@@ -81,16 +81,52 @@ class PhysicsStep:
             if self._effort:
                 self._sum_effort(force[:k], velocity[:k])
             done += k
-            if self._grips is not None and self.monitor.grips.nbroken:
-                for e in self.monitor.broken():
-                    effector = self.scene.effectors[e]
-                    self.scene.release(self.data, effector, self.model)
-                    if self.on_break is not None:
-                        self.on_break(effector)
+            self._let_go_broken()
+
+    def _let_go_broken(self) -> bool:
+        """Let go of the grips that broke at the last step the C loop measured; whether any did."""
+        if self._grips is None or not self.monitor.grips.nbroken:
+            return False
+        for e in self.monitor.broken():
+            effector = self.scene.effectors[e]
+            self.scene.release(self.data, effector, self.model)
+            if self.on_break is not None:
+                self.on_break(effector)
+        return True
+
+    def resume(self, done: int, n: int) -> None:
+        """After :func:`run_batch` did ``done`` of this simulation's ``n`` steps (fewer: a grip broke):
+        let go of what broke, do the rest, and finish the step with ``mj_step1`` if the batch did not."""
+        broke = self._let_go_broken()
+        if done < n:
+            self.run(n - done)
+        if done < n or broke:
+            mujoco.mj_step1(self.model, self.data)
+
+    def batch_entry(self) -> tuple[int, int, int]:
+        """The (model, data, grips) addresses :func:`run_batch` passes to C (grips 0: none)."""
+        return (*self._address, 0 if self.monitor is None else ctypes.addressof(self.monitor.grips))
 
     def _sum_effort(self, force: np.ndarray, velocity: np.ndarray) -> None:
-        # step by step, as the totals have always been summed (the same rounding)
+        # summed step by step into the totals, as they always were (the same rounding): a row's
+        # sum of |f v| is the same reduction per row as on its own; f . f stays BLAS's dot
         dt = self._dt
-        for f, v in zip(force, velocity, strict=True):
-            self.work += float(np.abs(f * v).sum()) * dt  # joint transmissions, gear 1: qdot
+        for w, f in zip(np.abs(force * velocity).sum(axis=1).tolist(), force, strict=True):
+            self.work += w * dt  # joint transmissions, gear 1: qdot
             self.torque_sq += float(f @ f) * dt
+
+
+def run_batch(steppers: list[PhysicsStep], n: int, *, threads: int) -> None:
+    """dm_control's legacy step (``mj_step2``, ``n - 1`` ``mj_step`` s, ``mj_step1``) of every
+    simulation of ``steppers`` in one call, on ``threads`` threads (in C, without Python's lock):
+    their actuator targets as they are, no motor noise and no effort; the grips' rule inside as in
+    :meth:`PhysicsStep.run`, a break let go of (and the rest of that simulation's steps done) here."""
+    if any(s.motor_noise or s._effort for s in steppers):
+        raise ValueError("run_batch steps without motor noise or effort")
+    k = len(steppers)
+    entries = np.array([s.batch_entry() for s in steppers], dtype=np.uintp).T.copy()
+    done = np.zeros(k, dtype=np.intc)
+    native.library().stick_steps_batch(k, entries[0].ctypes.data, entries[1].ctypes.data, entries[2].ctypes.data,
+                                       n, 1, 1, done.ctypes.data, threads)
+    for stepper, steps in zip(steppers, done.tolist(), strict=True):
+        stepper.resume(steps, n)

@@ -292,10 +292,10 @@ class Physics(mujoco.Physics):
         the position-dependent fields match ``qpos`` after it) with the pointers looked up once;
         dm_control's own for RK4 models or ``legacy_step = False``."""
         self._version += 1
-        if not self._plain_step or not self.legacy_step:
+        if not self.plain_step():
             return super().step(nstep)
-        m, d, counts = self._m, self._d, self._warnings_list
-        before = counts()  # dm_control's check_invalid_state without the context manager
+        m, d = self._m, self._d
+        before = self._warnings_list()  # dm_control's check_invalid_state without the context manager
         if self.grip_monitor is not None or self._stepper.motor_noise:  # a limited grip's loads (as in a
             self._stepper.run(nstep, split=True)  # climb) or motor noise: after every physics step
         else:
@@ -303,7 +303,26 @@ class Physics(mujoco.Physics):
             if nstep > 1:
                 mj.mj_step(m, d, nstep - 1)
         mj.mj_step1(m, d)
-        if counts() != before:
+        self.check_warnings(before)
+
+    def plain_step(self) -> bool:
+        """Whether :meth:`step` is the legacy step of MuJoCo's own integrators."""
+        return self._plain_step and self.legacy_step
+
+    def batchable(self) -> bool:
+        """Whether :func:`stick_mj.physics_step.run_batch` can make :meth:`step` (a plain step without
+        motor noise) together with other simulations'."""
+        return self.plain_step() and not self._stepper.motor_noise
+
+    def begin_batch_step(self) -> list[int]:
+        """Before a step made by :func:`~stick_mj.physics_step.run_batch` (only if :meth:`batchable`):
+        the warning counts that :meth:`check_warnings` compares after it."""
+        self._version += 1
+        return self._warnings_list()
+
+    def check_warnings(self, before: list[int]) -> None:
+        """dm_control's PhysicsError for the MuJoCo warnings counted since ``before``."""
+        if self._warnings_list() != before:
             self._raise_warnings(np.array(before))
 
     def new_episode_loads(self) -> None:
@@ -316,6 +335,11 @@ class Physics(mujoco.Physics):
         """The one physics step (:class:`PhysicsStep`) of this model, data and grip monitor."""
         self._stepper = PhysicsStep(self.scene, self._m, self._d, monitor=self.grip_monitor,
                                     motor_noise=self.motor_noise, rng=self.noise_random)
+
+    @property
+    def stepper(self) -> PhysicsStep:
+        """The physics step of this simulation (its grips' rule inside)."""
+        return self._stepper
 
     def _raise_warnings(self, before: np.ndarray) -> None:
         """Raise dm_control's PhysicsError (or log it, under ``suppress_physics_errors``) for the
@@ -997,9 +1021,20 @@ class Environment(control.Environment):
         order and the same time steps, with the attributes read once."""
         if self._reset_next_step:
             return self.reset()
+        self._task.before_step(action, self._physics)
+        self._physics.step(self._n_sub_steps)
+        return self.after_physics()
+
+    @property
+    def n_sub_steps(self) -> int:
+        """Physics steps per control step."""
+        return self._n_sub_steps
+
+    def after_physics(self) -> dm_env.TimeStep:
+        """The rest of :meth:`step` once the physics has stepped (the task's ``before_step`` and
+        ``physics.step`` done by the caller: :class:`tasks.vector_env.SuiteVectorEnv` steps the
+        physics of many environments in one call)."""
         task, physics = self._task, self._physics
-        task.before_step(action, physics)
-        physics.step(self._n_sub_steps)
         task.after_step(physics)
         reward = task.get_reward(physics)
         observation = task.get_observation(physics)

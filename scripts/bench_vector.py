@@ -1,0 +1,95 @@
+"""The vectorised suite environment against the same environments stepped one after the other.
+
+    nice -n 10 .venv/bin/python scripts/bench_vector.py [--task two_arm/reach] [--envs 8] [--threads 2]
+        [--steps 1000] [--grip weld|pin|hand] [--rounds 3]
+
+Uniform random actions (seed 0) step ``--envs`` environments of one task ``--steps`` times, three
+ways, alternated round by round (``--rounds``; the best round of each is printed):
+
+- *vector*: :class:`tasks.vector_env.SuiteVectorEnv` with ``--threads`` threads;
+- *sync*: Gymnasium's ``SyncVectorEnv`` of the same :class:`tasks.gymnasium_env.SuiteEnv` s (the
+  sequential vector env of the Gymnasium API);
+- *loop*: the ``SuiteEnv`` s stepped one by one in a Python loop (resetting after a last step).
+
+Figures are environment steps per second (``envs x steps / wall``) and their ratios to *sync* and
+*loop*; the target is vector >= 1.6x the sequential rate on 2 cores. The load average is printed
+(the machine is shared: a busy core takes from the threads' gain).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium  # noqa: E402
+import numpy as np  # noqa: E402
+
+from stick_mj.grips import GRIPS  # noqa: E402
+from tasks import suite  # noqa: E402
+from tasks.gymnasium_env import SuiteEnv  # noqa: E402
+from tasks.vector_env import SuiteVectorEnv  # noqa: E402
+
+
+def rates(domain: str, task: str, envs: int, threads: int, steps: int, grip: str) -> dict[str, float]:
+    """Environment steps per second of each way (module docstring), one round."""
+    kwargs = {"grip": grip}
+    vector = SuiteVectorEnv(domain, task, envs, threads=threads, task_kwargs=kwargs)
+    sync = gymnasium.vector.SyncVectorEnv([lambda: SuiteEnv(domain, task, kwargs) for _ in range(envs)])
+    singles = [SuiteEnv(domain, task, kwargs) for _ in range(envs)]
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, envs, *vector.single_action_space.shape)
+                                               ).astype(np.float32)
+    out = {}
+    clock = time.perf_counter
+    for name, env in (("vector", vector), ("sync", sync)):
+        env.reset(seed=0)
+        start = clock()
+        for action in actions:
+            env.step(action)
+        out[name] = envs * steps / (clock() - start)
+    for i, env in enumerate(singles):
+        env.reset(seed=i)
+    start = clock()
+    for action in actions:
+        for env, a in zip(singles, action, strict=True):
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+    out["loop"] = envs * steps / (clock() - start)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="two_arm/reach", help="domain/task")
+    parser.add_argument("--envs", type=int, default=8)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=1000, help="vector steps per round")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--grip", choices=GRIPS, default="hand", help="the tasks' grip kind (default: hand)")
+    args = parser.parse_args(argv)
+    domain, _, task = args.task.partition("/")
+    if (domain, task) not in suite.ALL_TASKS:
+        print(f"bench_vector: error: --task: {args.task!r} is not a task (domain/task)", file=sys.stderr)
+        return 2
+    for name in ("envs", "threads", "steps", "rounds"):
+        if getattr(args, name) < 1:
+            print(f"bench_vector: error: --{name}: {getattr(args, name)} must be positive", file=sys.stderr)
+            return 2
+    load = os.getloadavg()[0]
+    rounds = [rates(domain, task, args.envs, args.threads, args.steps, args.grip) for _ in range(args.rounds)]
+    best = {name: max(r[name] for r in rounds) for name in rounds[0]}
+    print(f"{args.task} x {args.envs}, {args.grip} grips, {args.threads} threads, {args.steps} steps, "
+          f"best of {args.rounds} rounds (env steps/s)")
+    print(f"vector {best['vector']:.0f}  sync {best['sync']:.0f}  loop {best['loop']:.0f}  "
+          f"vector/sync {best['vector'] / best['sync']:.2f}x  vector/loop {best['vector'] / best['loop']:.2f}x")
+    print(f"(load average {load:.1f} before, {os.getloadavg()[0]:.1f} after, on {os.cpu_count()} cores, "
+          f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
