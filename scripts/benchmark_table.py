@@ -46,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", action="append", default=[], help="a policy file of train.ppo --benchmark")
     parser.add_argument("--grip", choices=GRIPS, default="hand")
     parser.add_argument("--physics", choices=("nominal", "random"), default="nominal")
+    parser.add_argument("--actions", choices=benchmark.ACTIONS, default="absolute",
+                        help="the scripted climber's actions (a policy plays with those it was trained with)")
     parser.add_argument("--no-scripted", action="store_true", help="only the policies")
     args = parser.parse_args(argv)
     physics = benchmark.PhysicsRanges() if args.physics == "random" else None
@@ -55,12 +57,14 @@ def main(argv: list[str] | None = None) -> int:
         print("|---|---|---|---|---|---|---|")
         for name in args.tasks:
             domain, _, task = name.partition("/")
-            methods = [] if args.no_scripted else [("scripted", lambda env: scripted_policy(env, seed=0))]
+            methods = [] if args.no_scripted else [(f"scripted ({args.actions} actions)", args.actions,
+                                                    lambda env: scripted_policy(env, seed=0))]
             mine = [(p, pol) for p, pol in policies if (pol.domain, pol.task) == (domain, task)]
-            methods += [(p, lambda env, pol=pol: pol) for p, pol in mine]
-            for label, make in methods:
+            methods += [(p, pol.info["args"].get("actions", "absolute"), lambda env, pol=pol: pol) for p, pol in mine]
+            for label, actions, make in methods:
                 start = time.perf_counter()
-                rows = benchmark.score(make, domain, task, episodes=args.episodes, grip=args.grip, physics=physics)
+                rows = benchmark.score(make, domain, task, episodes=args.episodes, grip=args.grip, physics=physics,
+                                       actions=actions)
                 print(row(f"{name} {label}", rows, time.perf_counter() - start), flush=True)
     except StickMjError as exc:
         print(f"benchmark_table: error: {exc}", file=sys.stderr)

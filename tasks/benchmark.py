@@ -23,6 +23,13 @@ whole wall: 20 holds in 160 s for the two-hand agents, the humanoid's 12-move la
 says (``weld`` and ``pin`` are kept as options). A fixed route (``standard_route``) has no
 held-out version and is not part of it.
 
+**Actions** are the suite's (``absolute``: a bounded joint's range) or, with
+``actions="relative"``, every joint's target is its angle plus ``0.2 a`` rad: a zero action
+asks for no change (the servo then only damps), and an action's noise moves the targets by
+small steps. The suite's mapping puts an unbounded joint's (wrists, neck) target at its angle
+``+ pi a``: exploration noise of 0.05 already whips the body enough to break the hand grip
+within 6-8 steps (two_arm reach, 8 test levels), where relative actions last 43-269 steps.
+
 **Randomised physics** (:class:`PhysicsRanges`, ``physics=PhysicsRanges()``; ``None``: the
 nominal physics): per level, each drawn from ``RandomState([level, 1])``: every body's mass
 and inertia times one factor in ``1 +- mass``; ``|g|`` times ``1 +- gravity``; every geom's
@@ -55,6 +62,9 @@ _ID = re.compile(rf"{NAMESPACE}/([a-z0-9_]+)-([a-z0-9_]+)-v{VERSION}")
 
 SPLITS = {"train": (0, 2**31), "test": (2**31, 2**32)}
 """Each split's levels, ``[start, stop)``: disjoint, and within the seeds ``RandomState`` takes."""
+ACTIONS = ("absolute", "relative")
+RELATIVE_SPAN = 0.2
+"""rad: with ``actions="relative"`` a joint's target is its angle + ``RELATIVE_SPAN * a``."""
 PHYSICS_STREAM = 1
 """``RandomState([level, PHYSICS_STREAM])`` draws a level's physics (``RandomState(level)`` its holds)."""
 
@@ -155,14 +165,18 @@ class Levels:
 
 
 def load(domain: str, task: str, *, split: str, random=None, level: int | None = None, levels: int | None = None,
-         grip: str = "hand", physics: PhysicsRanges | None = None, time_limit: float | None = None
-         ) -> control.Environment:
+         grip: str = "hand", physics: PhysicsRanges | None = None, time_limit: float | None = None,
+         actions: str = "absolute") -> control.Environment:
     """The benchmark task ``task`` (:data:`LADDER`) of ``domain`` on the levels of ``split``.
 
     ``level``: every episode on that level (scoring); else each draws one (of the split's
     first ``levels``, if given) from the task's ``random``. ``physics``: the randomised
     physics' ranges (None: nominal). ``time_limit`` replaces the task's (training episodes).
+    ``actions``: ``absolute`` (the suite's mapping) or ``relative`` (every target the joint's
+    angle + :data:`RELATIVE_SPAN` ``* a``).
     """
+    if actions not in ACTIONS:
+        raise field_error(RouteError, "benchmark", "actions", actions, f"must be one of {', '.join(ACTIONS)}")
     if task not in LADDER or domain not in LADDER[task]:
         names = ", ".join(f"{d}/{t}" for d, t in TASKS)
         raise field_error(RouteError, "benchmark", "task", f"{domain}/{task}", f"is not a benchmark task ({names})")
@@ -172,17 +186,20 @@ def load(domain: str, task: str, *, split: str, random=None, level: int | None =
         options["time_limit"] = time_limit
     env = suite.load(domain, suite_task, task_kwargs=options)
     env.task.layout = Levels(env.task.layout, env.physics, split, levels=levels, level=level, ranges=physics)
+    if actions == "relative":
+        env.physics.relative_actions(RELATIVE_SPAN)
     return env
 
 
 def score(make_policy, domain: str, task: str, *, episodes: int = 100, grip: str = "hand",
-          physics: PhysicsRanges | None = None, first: int = 0) -> list[dict]:
+          physics: PhysicsRanges | None = None, first: int = 0, actions: str = "absolute") -> list[dict]:
     """Score a policy on test levels ``first .. first + episodes - 1``: episode ``k`` on
     :func:`scored_level` ``(k)`` with seed ``k``; ``make_policy(env)`` gives the policy of one
     episode's environment. One row per episode: level, finished, holds reached, steps."""
     rows = []
     for k in range(first, first + episodes):
-        env = load(domain, task, split="test", random=k, level=scored_level(k), grip=grip, physics=physics)
+        env = load(domain, task, split="test", random=k, level=scored_level(k), grip=grip, physics=physics,
+                   actions=actions)
         policy = make_policy(env)
         time_step, steps = env.reset(), 0
         while not time_step.last():

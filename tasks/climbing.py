@@ -208,6 +208,10 @@ class Physics(mujoco.Physics):
     N m (:class:`~stick_mj.physics_step.PhysicsStep`), drawn from ``noise_random``; taken up by
     the next episode (:meth:`new_episode_loads`)."""
     noise_random: np.random.RandomState | None = None
+    action_span: float | None = None
+    """None: an action maps onto a bounded joint's range (module docstring); else every joint's
+    target is its angle plus ``action_span * a`` rad (relative actions, tasks.benchmark; set it
+    with :meth:`relative_actions`)."""
 
     @classmethod
     def from_scene(cls, scene: Scene) -> Physics:
@@ -227,7 +231,8 @@ class Physics(mujoco.Physics):
         physics._index()
         return physics
 
-    _OWN = ("scene", "goal", "_hinges", "_hold", "_act_qpos", "_act_limited", "_rootings", "_sides", "_slots")
+    _OWN = ("scene", "goal", "_hinges", "_hold", "_act_qpos", "_act_limited", "_rootings", "_sides", "_slots",
+            "action_span")
 
     def _index(self) -> None:
         """Look up once what every step reads: flat indices into this model's and data's arrays
@@ -255,10 +260,13 @@ class Physics(mujoco.Physics):
         self._com_xz = 3 + xz  # subtree_com of body 1, the root hand: the whole agent
         # action a -> ctrl = offset + gain * a: the range's middle + half-width (bounded joints),
         # the current angle + UNBOUNDED_SPAN (unbounded ones, offset filled in every step)
+        # (with ``action_span``, every target is relative: its joint's angle + action_span * a)
         lo, hi = m.actuator_ctrlrange.T
-        self._ctrl_mid = np.where(self._act_limited, 0.5 * (lo + hi), 0.0)
-        self._ctrl_gain = np.where(self._act_limited, 0.5 * (hi - lo), UNBOUNDED_SPAN)
-        self._unbounded = np.flatnonzero(~self._act_limited)
+        absolute = self._act_limited & (self.action_span is None)
+        self._ctrl_mid = np.where(absolute, 0.5 * (lo + hi), 0.0)
+        self._ctrl_gain = np.where(absolute, 0.5 * (hi - lo), UNBOUNDED_SPAN if self.action_span is None
+                                   else self.action_span)
+        self._unbounded = np.flatnonzero(~absolute)
         self._unbounded_qpos = self._act_qpos[self._unbounded]
         # the qpos address each target adds (an unbounded joint's angle) or nqpos, the 0.0 appended
         added = np.full(m.nu, m.nq)
@@ -556,6 +564,12 @@ class Physics(mujoco.Physics):
         start, end = 2 * len(self._hinges), len(self._gather)
         subtrahend[start:end] = [px, pz] * ((end - start) // 2)
         return subtrahend
+
+    def relative_actions(self, span: float | None) -> None:
+        """Make every actuator target relative to its joint's angle, ``span`` rad at ``a = 1``
+        (None: the default mapping); MuJoCo clamps a bounded joint's target to its range."""
+        self.action_span = span
+        self._index()
 
     def ctrl_to_action(self, ctrl: np.ndarray) -> np.ndarray:
         """The normalised action closest to the actuator targets ``ctrl`` (clipped to [-1, 1])."""

@@ -132,3 +132,22 @@ def test_score_runs_the_scored_levels_in_order():
     rows = benchmark.score(lambda env: (lambda ts: np.zeros(5, np.float32)), "two_arm", "reach", episodes=2)
     assert [r["level"] for r in rows] == [scored_level(0), scored_level(1)]
     assert all(r["steps"] <= 500 and r["holds"] == int(r["finished"]) for r in rows)
+
+
+def test_relative_actions_move_every_target_from_its_joints_angle():
+    env = load("two_arm", "reach", split="test", random=0, level=scored_level(0), actions="relative")
+    env.reset()
+    physics = env.physics
+    qpos = physics.data.qpos[physics._act_qpos].copy()
+    action = np.array([0.0, 1.0, -1.0, 0.5, 2.0])
+    physics.set_action(action)
+    np.testing.assert_allclose(physics.data.ctrl, qpos + benchmark.RELATIVE_SPAN * np.clip(action, -1, 1))
+    np.testing.assert_allclose(physics.ctrl_to_action(physics.data.ctrl), np.clip(action, -1, 1))
+    copied = physics.copy()
+    assert copied.action_span == benchmark.RELATIVE_SPAN
+    absolute = load("two_arm", "reach", split="test", random=0, level=scored_level(0))
+    absolute.reset()
+    absolute.physics.set_action(np.zeros(5))
+    assert not np.allclose(absolute.physics.data.ctrl, absolute.physics.data.qpos[absolute.physics._act_qpos])
+    with pytest.raises(RouteError, match="actions='delta'"):
+        load("two_arm", "reach", split="test", actions="delta")

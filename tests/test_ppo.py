@@ -394,3 +394,8 @@ def test_env_id_of_the_benchmark(tmp_path, capsys):
     assert (args["domain"], args["task"], args["benchmark"], args["grip"]) == ("chain4", "holds5", True, "hand")
     assert ppo.main([*TINY, "--env-id", "stick_mj/chain4-holds5-test-v0", "--out", str(tmp_path / "x")]) == 2
     assert "is a test split" in capsys.readouterr().err
+
+
+def test_relative_actions_need_the_benchmark(tmp_path, capsys):
+    assert ppo.main([*TINY, "--actions", "relative", "--out", str(tmp_path / "x")]) == 2
+    assert "--actions='relative': needs --benchmark" in capsys.readouterr().err

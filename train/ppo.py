@@ -55,7 +55,7 @@ from stick_mj.exceptions import OutputError, PolicyError, StickMjError, field_er
 from stick_mj.grips import GRIPS  # noqa: E402
 from stick_mj.io_policy import SEED_RANGE, check_gl, check_output, check_output_dir, make_output_dir  # noqa: E402
 from tasks import benchmark, suite  # noqa: E402
-from tasks.benchmark import parse_env_id  # noqa: E402
+from tasks.benchmark import ACTIONS, parse_env_id  # noqa: E402
 from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp  # noqa: E402
 from train import arguments  # noqa: E402
 from train.arguments import Range, arg  # noqa: E402
@@ -88,6 +88,8 @@ class Args:
     levels: int = arg(0, "with --benchmark: train on the first LEVELS levels (0: all 2^31)", range=Range(0, 2**31))
     physics: str = arg("nominal", "with --benchmark: nominal or random physics (tasks.benchmark.PhysicsRanges)",
                        choices=("nominal", "random"))
+    actions: str = arg("absolute", "with --benchmark: absolute (the suite's) or relative actions (the joint's "
+                                   "angle + 0.2 a rad)", choices=ACTIONS)
     total_steps: int = arg(3_000_000, "environment steps to train for", range=Range(1, 10**10))
     max_minutes: float = arg(0.0, "stop after this much training time (0: no limit)", range=Range(0, 10**6))
     time_limit: float = arg(0.0, "training episodes' time limit, s (0: the task's)", range=Range(0, 10**4))
@@ -159,7 +161,7 @@ def check_args(args: Args) -> None:
         names = ", ".join(map("/".join, tasks))
         raise bad("task", f"is not a {'benchmark ' * args.benchmark}task of domain {args.domain!r} (tasks: {names})")
     if not args.benchmark:
-        for name, default in (("levels", 0), ("physics", "nominal")):
+        for name, default in (("levels", 0), ("physics", "nominal"), ("actions", "absolute")):
             if getattr(args, name) != default:
                 raise bad(name, "needs --benchmark")
     batch = args.num_envs * args.num_steps
@@ -266,7 +268,8 @@ def make_env(args: Args, random, *, training: bool, level: int | None = None):
     if args.benchmark:
         return benchmark.load(args.domain, args.task, split="train" if training else "test", random=random,
                               level=level, levels=args.levels or None, grip=args.grip, time_limit=limit,
-                              physics=benchmark.PhysicsRanges() if args.physics == "random" else None)
+                              physics=benchmark.PhysicsRanges() if args.physics == "random" else None,
+                              actions=args.actions)
     options = {"random": random, "grip": args.grip} | ({} if limit is None else {"time_limit": limit})
     return suite.load(args.domain, args.task, task_kwargs=options)
 
@@ -345,7 +348,7 @@ def evaluate(policy: LearnedPolicy, args: Args, episodes: int) -> float:
     if args.benchmark:
         physics = benchmark.PhysicsRanges() if args.physics == "random" else None
         rows = benchmark.score(lambda env: policy, args.domain, args.task, episodes=episodes, grip=args.grip,
-                               physics=physics)
+                               physics=physics, actions=args.actions)
         return sum(r["finished"] for r in rows) / episodes
     finished = 0
     for k in range(episodes):
