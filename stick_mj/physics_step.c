@@ -116,7 +116,9 @@ int stick_steps(const mjModel* m, mjData* d, grips* g, int nstep, int split, con
 
 /* stick_steps of n simulations at once, on up to nthread threads (simulation i on thread
    i % nthread), each then finished by mj_step1 when finish and no grip of it broke (dm_control's
-   legacy step); done[i] is the steps simulation i did (nstep, or fewer at a break). */
+   legacy step); done[i] is the steps simulation i did (nstep, or fewer at a break). The threads
+   beyond the caller's are a pool started on first use and kept (a thread started per call costs
+   more than a climber's control step); a forked child starts its own. */
 typedef struct {
   int first, stride, n, nstep, split, finish;
   const mjModel** m;
@@ -125,33 +127,81 @@ typedef struct {
   int* done;
 } batch;
 
-static void* run_batch(void* arg) {
-  batch* b = (batch*)arg;
+static void run_batch(const batch* b) {
   for (int i = b->first; i < b->n; i += b->stride) {
     b->done[i] = stick_steps(b->m[i], b->d[i], b->g[i], b->nstep, b->split, NULL, NULL, NULL, 0, NULL, NULL);
     if (b->finish && b->done[i] == b->nstep && !(b->g[i] && b->g[i]->nbroken)) mj_step1(b->m[i], b->d[i]);
   }
+}
+
+enum { MAX_THREADS = 64 };
+
+static struct {
+  pthread_mutex_t lock;
+  pthread_cond_t work, idle;
+  int started;      /* pool threads running (thread t handles share t + 1) */
+  long generation;  /* counts the jobs handed out */
+  int active;       /* pool threads taking part in the current job */
+  int pending;      /* of them, still working */
+  batch job[MAX_THREADS];
+} pool = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER, 0, 0, 0, 0, {{0}}};
+
+static pthread_mutex_t calls = PTHREAD_MUTEX_INITIALIZER;  /* one batch at a time (callers on threads) */
+
+static void* pool_thread(void* arg) {
+  int share = (int)(long)arg;
+  long seen = 0;
+  pthread_mutex_lock(&pool.lock);
+  for (;;) {
+    while (pool.generation == seen) pthread_cond_wait(&pool.work, &pool.lock);
+    seen = pool.generation;
+    if (share > pool.active) continue;
+    batch job = pool.job[share];
+    pthread_mutex_unlock(&pool.lock);
+    run_batch(&job);
+    pthread_mutex_lock(&pool.lock);
+    if (--pool.pending == 0) pthread_cond_signal(&pool.idle);
+  }
   return NULL;
+}
+
+static void pool_after_fork(void) {
+  /* the child has only the forking thread: no pool, fresh synchronisation */
+  pthread_mutex_init(&calls, NULL);
+  pthread_mutex_init(&pool.lock, NULL);
+  pthread_cond_init(&pool.work, NULL);
+  pthread_cond_init(&pool.idle, NULL);
+  pool.started = 0;
+  pool.generation = 0;
+  pool.active = pool.pending = 0;
 }
 
 void stick_steps_batch(int n, const mjModel** m, mjData** d, grips** g, int nstep, int split, int finish,
                        int* done, int nthread) {
-  enum { MAX_THREADS = 64 };
+  static int fork_handler = 0;
   if (nthread < 1) nthread = 1;
   if (nthread > MAX_THREADS) nthread = MAX_THREADS;
   if (nthread > n) nthread = n;
-  batch work[MAX_THREADS];
-  pthread_t threads[MAX_THREADS];
-  for (int t = 0; t < nthread; t++) {
-    work[t] = (batch){t, nthread, n, nstep, split, finish, m, d, g, done};
+  pthread_mutex_lock(&calls);
+  pthread_mutex_lock(&pool.lock);
+  if (!fork_handler) fork_handler = pthread_atfork(NULL, NULL, pool_after_fork) == 0;
+  while (pool.started < nthread - 1) {
+    pthread_t thread;
+    if (pthread_create(&thread, NULL, pool_thread, (void*)(long)(pool.started + 1)) != 0) break;
+    pthread_detach(thread);
+    pool.started++;
   }
-  int started = 0;
-  for (int t = 1; t < nthread; t++) {
-    if (pthread_create(&threads[t], NULL, run_batch, &work[t]) != 0) break;
-    started = t;
-  }
-  /* the caller's thread takes its own share, and any share a thread could not be started for */
-  run_batch(&work[0]);
-  for (int t = started + 1; t < nthread; t++) run_batch(&work[t]);
-  for (int t = 1; t <= started; t++) pthread_join(threads[t], NULL);
+  int helpers = pool.started < nthread - 1 ? pool.started : nthread - 1;
+  int shares = helpers + 1;
+  for (int t = 0; t < shares; t++) pool.job[t] = (batch){t, shares, n, nstep, split, finish, m, d, g, done};
+  pool.active = helpers;
+  pool.pending = helpers;
+  pool.generation++;
+  pthread_cond_broadcast(&pool.work);
+  pthread_mutex_unlock(&pool.lock);
+  run_batch(&pool.job[0]);  /* the caller's own share */
+  pthread_mutex_lock(&pool.lock);
+  while (pool.pending > 0) pthread_cond_wait(&pool.idle, &pool.lock);
+  pthread_mutex_unlock(&pool.lock);
+  pthread_mutex_unlock(&calls);
 }

@@ -55,10 +55,16 @@ class PhysicsStep:
         self._address = (model._address, data._address)
         self._grips = None if monitor is None else ctypes.byref(monitor.grips)
         self._record: tuple[np.ndarray, np.ndarray] | None = None
+        self._plain = not motor_noise and not effort
 
     def run(self, n: int, ctrl: np.ndarray | None = None, *, split: bool = False) -> None:
         """``n`` physics steps; ``ctrl`` ``(n, nu)``: the actuator targets of each (None: as they are);
         ``split``: the first step is ``mj_step2`` (the rest of a step ``mj_step1`` began)."""
+        if ctrl is None and self._plain:  # the suite's step: nothing to prepare, usually nothing breaks
+            done = self._steps(*self._address, self._grips, n, int(split), None, None, None, 0, None, None)
+            if self._let_go_broken() and done < n:
+                self.run(n - done)
+            return
         nu = self.model.nu
         if ctrl is not None:
             ctrl = np.ascontiguousarray(ctrl, dtype=np.float64)
