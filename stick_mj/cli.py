@@ -89,8 +89,12 @@ def default_controller(agent, grip: str) -> str:
 
 
 def check_grip_limits(grip: str, torque: float | None, force: float | None) -> None:
-    """``--grip-torque`` only with a ``hand`` grip, ``--grip-force`` with ``pin`` or ``hand``."""
-    for flag, value, grips in (("--grip-torque", torque, ("hand",)), ("--grip-force", force, ("pin", "hand"))):
+    """``--grip-torque`` only with a ``hand`` grip, ``--grip-force`` with ``pin`` or ``hand``
+    (:data:`stick_mj.grips.GRIPS_OF_LIMIT`)."""
+    from stick_mj.grips import GRIPS_OF_LIMIT
+
+    for flag, value in (("--grip-torque", torque), ("--grip-force", force)):
+        grips = GRIPS_OF_LIMIT[flag[2:].replace("-", "_")]
         if value is not None and grip not in grips:
             raise field_error(SceneError, flag, flag[2:].replace("-", "_"), value,
                               f"applies to --grip {' or '.join(grips)} only (this run's: --grip {grip})")
@@ -685,7 +689,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 INPUTS = {"agent": "--agent", "route": "--route", "plan": "plan", "weights": "--weights", "policy": "--policy",
-          "wall": "wall"}
+          "wall": "wall", "sweep": "--sweep"}
 
 
 def _mujoco_warnings_to_stderr() -> None:

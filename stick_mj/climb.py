@@ -35,7 +35,7 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.follower import FollowOptions, RouteFollower
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
 from stick_mj.plan import PlanRecorder, write_plan
-from stick_mj.planner import CONTROLLERS, make_controller
+from stick_mj.planner import CONTROLLERS, check_option, make_controller
 from stick_mj.render import Overlay, VideoOptions, VideoRecorder
 from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, SceneOptions, build_scene
@@ -127,6 +127,10 @@ def _scalars(follower: RouteFollower) -> dict[str, float]:
     return out
 
 
+HANG_OPTION_LIMIT = 1e6
+"""A hang controller option (a speed, share, distance or count) lies in [0, 10^6]."""
+
+
 def controller_settings(controller: str, agent: Agent, overrides: dict | None = None):
     """``controller``'s settings with ``overrides`` put in: a :class:`~stick_mj.planner.Controller`,
     or for ``hang`` the hanging climber's :class:`~stick_mj.hanging.HangOptions`; an unknown
@@ -136,11 +140,15 @@ def controller_settings(controller: str, agent: Agent, overrides: dict | None = 
 
         from stick_mj.hanging import HangOptions
 
+        defaults = HangOptions()
         known = {f.name for f in fields(HangOptions)}
-        for key in overrides or {}:
+        for key, value in (overrides or {}).items():
             if key not in known:
-                raise field_error(PlannerError, "--set", key, overrides[key],
+                raise field_error(PlannerError, "--set", key, value,
                                   f"not an option of the hang controller (known: {', '.join(sorted(known))})")
+            check_option("controller hang", key, value, getattr(defaults, key))
+            if not isinstance(value, bool) and not 0 <= value <= HANG_OPTION_LIMIT:
+                raise field_error(PlannerError, "controller hang", key, value, f"must be in [0, {HANG_OPTION_LIMIT:g}]")
         return HangOptions(**(overrides or {}))
     if controller not in CONTROLLERS:
         raise field_error(PlannerError, "--controller", "controller", controller,

@@ -44,7 +44,6 @@ import numpy as np
 from stick_mj.atomic import atomic_path, write_text
 from stick_mj.exceptions import PlannerError, SweepError, field_error, one_line
 from stick_mj.io_policy import make_output_dir
-from stick_mj.rules import wrap
 
 BACKENDS = ("kinematic", "physics")
 TABLE_NAMES = ("table.csv", "table.md", "experiments.png")
@@ -161,6 +160,15 @@ _FLOAT_FIELDS = frozenset({"mean_ticks_per_move", "com_below_pivot_m", "wall_tim
                            "peak_grip_force", "peak_force_ratio", "max_tracking_error_rad", "grip_torque", "grip_force",
                            "motor_noise"})
 _BOOL_FIELDS = frozenset({"reached_finish", "plausible"})
+_IDENTITY_CELLS = ("key", "label", "agent", "controller", "backend", "seed", "grip", "route", "motor_noise",
+                   "move_budget")
+"""Cells every row has (a failed run's too)."""
+_OK_CELLS = ("reached_finish", "holds_reached", "holds_total", "ticks", "moves_reached", "stuck_moves", "falls",
+             "joint_limit_violations", "cartwheels", "com_below_pivot_m", "wall_time_s")
+"""Cells a finished run's row has besides those (the tables are made of them)."""
+MAX_CELL_CHARS = 1000
+"""Longest text cell of ``runs.csv`` (a failed run's ``error`` is cut at 300 characters)."""
+_SIGNED_FLOATS = frozenset({"com_below_pivot_m"})
 TABLE_FIELDS = ("label", "backend", "runs", "success_rate", "holds_reached", "holds_total", "mean_ticks_per_move",
                 "p95_ticks_per_move", "stuck_moves", "falls", "joint_limit_violations", "cartwheels",
                 "com_below_pivot_m", "plausible_rate", "wall_time_s")
@@ -179,6 +187,8 @@ class RunObserver:
         self._last = 0.0
 
     def __call__(self, follower) -> None:
+        from stick_mj.rules import wrap  # (mujoco: not imported by the command line's parser, which imports this)
+
         backend = follower.backend
         q, pivot = backend.reference_pose()
         if self.recorder is not None:
@@ -317,29 +327,58 @@ def format_row(row: dict) -> dict[str, str]:
 
 
 def parse_row(cells: dict[str, str], source: str) -> dict:
-    """A ``runs.csv`` row read back into the values :func:`run_job` made (empty: None);
-    a cell that is not of its column's type is a one-line :class:`SweepError`."""
+    """A ``runs.csv`` row read back into the values :func:`run_job` made (empty: None); a cell
+    that is not of its column's type (an ASCII decimal, non-negative but for
+    ``com_below_pivot_m``; printable text), a cell missing that the row's status needs or
+    holds reached past the route's holds is a one-line :class:`SweepError`."""
     row: dict = {}
     for k in RUN_FIELDS:
         text = cells[k]
         try:
-            if k == "move_ticks":
-                row[k] = [int(t) for t in text.split()]
-            elif text == "":
-                row[k] = None
-            elif k in _INT_FIELDS:
-                row[k] = int(text)
-            elif k in _FLOAT_FIELDS:
-                row[k] = float(text)
-            elif k in _BOOL_FIELDS:
-                row[k] = {"True": True, "False": False}[text]
-            else:
-                row[k] = text
-        except (ValueError, KeyError):
+            row[k] = _cell(k, text)
+        except ValueError:
             raise field_error(SweepError, source, k, text, "is not a value of this column") from None
-    if row["status"] not in ("ok", "failed") or row["key"] is None:
-        raise field_error(SweepError, source, "status", row["status"], "must be ok or failed, with a key")
+    if row["status"] not in ("ok", "failed"):
+        raise field_error(SweepError, source, "status", row["status"], "must be ok or failed")
+    if row["backend"] not in BACKENDS:
+        raise field_error(SweepError, source, "backend", row["backend"], f"must be one of {', '.join(BACKENDS)}")
+    for k in _IDENTITY_CELLS + (_OK_CELLS if row["status"] == "ok" else ()):
+        if row[k] is None:
+            raise field_error(SweepError, source, k, "", f"is empty in a row of status {row['status']}")
+    if row["holds_total"] == 0 or (row["status"] == "ok" and not row["holds_reached"] <= row["holds_total"]):
+        raise field_error(SweepError, source, "holds_reached", f"{row['holds_reached']}/{row['holds_total']}",
+                          "must be from 0 to holds_total, which is at least 1")
     return row
+
+
+def _cell(k: str, text: str) -> object:
+    """One cell's value (ValueError: not of its column)."""
+    from stick_mj.io_policy import parse_number
+
+    if k == "move_ticks":
+        return [_count(t) for t in text.split(" ")] if text else []
+    if text == "":
+        return None
+    if k in _INT_FIELDS:
+        return _count(text)
+    if k in _FLOAT_FIELDS:
+        value = parse_number(text)
+        if value is None or (value < 0 and k not in _SIGNED_FLOATS):
+            raise ValueError(text)
+        return value
+    if k in _BOOL_FIELDS:
+        if text not in ("True", "False"):
+            raise ValueError(text)
+        return text == "True"
+    if not text.isprintable() or len(text) > MAX_CELL_CHARS:
+        raise ValueError(text)
+    return text
+
+
+def _count(text: str) -> int:
+    if not (text.isascii() and text.isdigit() and len(text) <= 19):
+        raise ValueError(text)
+    return int(text)
 
 
 def parse_overrides(items: Sequence[str]) -> tuple[tuple[str, object], ...]:

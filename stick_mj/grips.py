@@ -67,6 +67,9 @@ from stick_mj.exceptions import SceneError, field_error
 GRIPS = ("weld", "pin", "hand")
 LIMITED_GRIPS = ("pin", "hand")
 """Grip kinds whose force is limited (they break above ``grip_force``)."""
+GRIPS_OF_LIMIT = {"grip_torque": ("hand",), "grip_force": LIMITED_GRIPS}
+"""The grips that have each limit (a weld takes any moment and force, a pin any moment): a
+limit given for another grip is an error (flags, sweep files), not an option dropped."""
 
 GRAVITY = 9.81
 HOLD_FORCE_BODY_WEIGHTS = 1000.0 / (70.0 * GRAVITY)

@@ -116,6 +116,20 @@ class Controller:
 CONTROLLERS = ("gd", "relax-gd", "nprs-gd", "csrs-gd", "cem")
 
 
+def check_option(source: str, key: str, value: object, default: object) -> None:
+    """A controller option's value must be like its default: the same type for a flag or a
+    name, a finite number for a number (whole for a whole one); else a one-line PlannerError."""
+    if isinstance(default, bool) or isinstance(default, str):
+        ok = type(value) is type(default)
+    elif isinstance(default, (int, float)):
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+        ok = ok and (isinstance(value, numbers.Integral) or not isinstance(default, int))
+    else:
+        ok = isinstance(value, type(default))
+    if not ok:
+        raise field_error(PlannerError, source, key, value, f"must be like {default!r}")
+
+
 def make_controller(name: str, agent: Agent | None = None, **overrides: object) -> Controller:
     """A controller by name with the original's defaults for ``agent``, fields overridden."""
     if name == "gd":
@@ -140,18 +154,9 @@ def make_controller(name: str, agent: Agent | None = None, **overrides: object) 
         if key not in options:
             known = ", ".join(sorted(options))
             raise field_error(PlannerError, "controller", key, value, f"unknown option (known: {known})")
-        default = getattr(c, key)
         if key == "end_step" and value is None:
             continue
-        if isinstance(default, bool) or isinstance(default, str):
-            ok = type(value) is type(default)
-        elif isinstance(default, (int, float)):
-            ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-            ok = ok and (isinstance(value, numbers.Integral) or not isinstance(default, int))
-        else:
-            ok = isinstance(value, type(default))
-        if not ok:
-            raise field_error(PlannerError, f"controller {name}", key, value, f"must be like {default!r}")
+        check_option(f"controller {name}", key, value, getattr(c, key))
     c = replace(c, **overrides)
     _check(c)
     return c

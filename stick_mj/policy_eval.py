@@ -144,7 +144,10 @@ def evaluate_physics(goals: int, seed: int, budget: int, offset: tuple[float, fl
 
 def evaluate_weights(paths: Sequence[Path], agent: str, episodes: int, seed: int, ticks: int,
                      out: Print = print) -> None:
-    """:func:`evaluate_kinematic` for each weights file."""
+    """:func:`evaluate_kinematic` for each weights file (all of them read and checked first)."""
     body = load_agent(agent)
-    for path in paths:
-        evaluate_kinematic(NeckPolicy.load(path), body, episodes, seed, ticks, out)
+    policies = [NeckPolicy.load(path) for path in paths]
+    for policy in policies:
+        policy.check_agent(body)
+    for policy in policies:
+        evaluate_kinematic(policy, body, episodes, seed, ticks, out)

@@ -33,6 +33,7 @@ import fcntl
 import io
 import itertools
 import json
+import math
 import os
 import sys
 import time
@@ -54,7 +55,7 @@ from stick_mj.experiment import (
     parse_row,
     write_tables,
 )
-from stick_mj.grips import limit_problem
+from stick_mj.grips import GRIPS_OF_LIMIT, limit_problem
 from stick_mj.io_policy import (
     SEED_RANGE,
     SEEDS_RANGE,
@@ -72,6 +73,15 @@ INFO_FIELDS = ("command", "notes")
 """Keys of a sweep file besides the grid: ``sweep.json`` keeps the command that wrote it and
 its notes (configurations left out)."""
 NOISE_RANGE = (0.0, 1e3)
+MAX_RUNS = 100_000
+"""Most runs of a grid (with the command's flags too): checked on the axes' lengths, before any
+run is made (a grid of 10^8 grew memory at 60 MB/s); 10^5 climbs are a day on 100 cores."""
+MAX_VALUES = 1000
+"""Longest list of a sweep file's field (``seeds``: at most 100,000 seeds)."""
+MAX_NOTE_CHARS = 10_000
+"""Longest ``command`` or note of a sweep file (``sweep.json`` keeps them)."""
+MAX_RUNS_BYTES = 2**28
+"""Largest ``runs.csv`` read (``--resume``, ``--report``): 256 MiB, some 500 bytes a row of :data:`MAX_RUNS`."""
 
 
 @dataclass(frozen=True)
@@ -123,8 +133,9 @@ def _values(data: dict, field: str, source: str, default: tuple) -> list[tuple[s
         return [(field, v) for v in default]
     value = data[field]
     if isinstance(value, list):
-        if not value:
-            raise field_error(SweepError, source, field, value, "must not be an empty list")
+        if not 0 < len(value) <= MAX_VALUES:
+            raise field_error(SweepError, source, field, f"[{len(value)} values]",
+                              f"must be a list of 1 to {MAX_VALUES} values")
         return [(f"{field}[{i}]", v) for i, v in enumerate(value)]
     return [(field, value)]
 
@@ -148,6 +159,9 @@ def _config_objects(item: dict, source: str, field: str) -> list[Config]:
         if key not in item:
             raise field_error(SweepError, source, field, item, f"needs {key!r}")
         axes[key] = [check_name(v, SweepError, source, path) for path, v in _values(item, key, source, ())]
+    if len(axes["agent"]) * len(axes["controller"]) > MAX_RUNS:
+        raise field_error(SweepError, source, field, f"{len(axes['agent'])} x {len(axes['controller'])}",
+                          f"more than {MAX_RUNS} configurations")
     note = check_name(item["note"], SweepError, source, f"{field}.note") if item.get("note") else ""
     offset = item.get("neck_offset")
     if offset is not None:
@@ -189,10 +203,13 @@ def sweep_from_dict(data: object, source: str) -> Sweep:
     for key in data:
         if key not in GRID_FIELDS + INFO_FIELDS:
             raise field_error(SweepError, source, key, data[key], f"unknown field (known: {', '.join(GRID_FIELDS)})")
+    _check_info(data, source)
     configs: list[Config] = []
     raw = data.get("configs", [c.label for c in CONFIGS])
     if not isinstance(raw, list) or not raw:
         raise field_error(SweepError, source, "configs", raw, "must be a non-empty list")
+    if len(raw) > MAX_VALUES:
+        raise field_error(SweepError, source, "configs", f"[{len(raw)} values]", f"must be at most {MAX_VALUES}")
     for i, item in enumerate(raw):
         if isinstance(item, str):
             configs += _report_configs([item], source, f"configs[{i}]")
@@ -202,6 +219,9 @@ def sweep_from_dict(data: object, source: str) -> Sweep:
             raise field_error(SweepError, source, f"configs[{i}]", item, "must be a configuration label or an object")
     seeds_raw = data.get("seeds", 20)
     if isinstance(seeds_raw, list):
+        if len(seeds_raw) > SEEDS_RANGE[1]:
+            raise field_error(SweepError, source, "seeds", f"[{len(seeds_raw)} seeds]",
+                              f"must be at most {SEEDS_RANGE[1]} seeds")
         seeds = tuple(_whole(v, source, f"seeds[{i}]", *SEED_RANGE) for i, v in enumerate(seeds_raw))
         if not seeds or len(set(seeds)) != len(seeds):
             raise field_error(SweepError, source, "seeds", seeds_raw, "must be distinct seeds, at least one")
@@ -239,6 +259,29 @@ def sweep_from_dict(data: object, source: str) -> Sweep:
     return sweep
 
 
+def _check_info(data: dict, source: str) -> None:
+    """``command`` a line of text, ``notes`` a list of them (``sweep.json``'s information)."""
+    command, notes = data.get("command", ""), data.get("notes", [])
+    for field, text in [("command", command)] + [(f"notes[{i}]", n) for i, n in
+                                                  enumerate(notes if isinstance(notes, list) else [])]:
+        if not isinstance(text, str) or not text.isprintable() or len(text) > MAX_NOTE_CHARS:
+            raise field_error(SweepError, source, field, text,
+                              f"must be printable text of at most {MAX_NOTE_CHARS} characters")
+    if not isinstance(notes, list) or len(notes) > MAX_VALUES:
+        raise field_error(SweepError, source, "notes", notes, f"must be a list of at most {MAX_VALUES} notes")
+
+
+def check_size(sweep: Sweep, source: str) -> None:
+    """At most :data:`MAX_RUNS` runs, counted on the axes (no run is made to count them)."""
+    axes = {"configs": sweep.configs, "route": sweep.routes, "backend": sweep.backends, "seeds": sweep.seeds,
+            "grip": sweep.grips, "grip_torque": sweep.grip_torques, "grip_force": sweep.grip_forces,
+            "motor_noise": sweep.motor_noises, "overrides": sweep.overrides, "move_budget": sweep.move_budgets}
+    runs = math.prod(len(v) for v in axes.values())
+    if runs > MAX_RUNS:
+        sizes = " x ".join(f"{len(v)} {k}" for k, v in axes.items() if len(v) > 1)
+        raise field_error(SweepError, source, "grid", sizes, f"is {runs} runs, more than the {MAX_RUNS} allowed")
+
+
 def load_sweep(path: str | Path) -> Sweep:
     """The sweep of the JSON file ``path`` (:func:`sweep_from_dict`)."""
     return sweep_from_dict(read_json(path, SweepError, str(path)), str(path))
@@ -253,6 +296,8 @@ def check_sweep(sweep: Sweep, source: str) -> None:
     from stick_mj.routes import load_route
     from stick_mj.stance_climb import check_stance_controller
 
+    check_size(sweep, source)
+
     def named(field: str, call):
         try:
             return call()
@@ -264,6 +309,10 @@ def check_sweep(sweep: Sweep, source: str) -> None:
     routes = [named(f"route[{i}]", lambda r=route: load_route(r)) for i, route in enumerate(sweep.routes)]
     for g, t, f in itertools.product(sweep.grips, sweep.grip_torques, sweep.grip_forces):
         named("grip", lambda g=g, t=t, f=f: Settings(g, t, f).scene_options())
+        for name, value in (("grip_torque", t), ("grip_force", f)):
+            if value is not None and g not in GRIPS_OF_LIMIT[name]:
+                raise field_error(SweepError, source, name, value, f"applies to grip "
+                                  f"{' or '.join(GRIPS_OF_LIMIT[name])} only (the grid pairs it with grip {g})")
     agents = {}
     for i, c in enumerate(sweep.configs):
         agent = agents.get(c.agent) or named(f"configs[{i}].agent", lambda c=c: load_agent(c.agent))
@@ -271,6 +320,10 @@ def check_sweep(sweep: Sweep, source: str) -> None:
         # what a run would refuse before its first tick (run_job's dispatch)
         if agent.feet:
             named(f"configs[{i}].controller", lambda c=c: check_stance_controller(c.controller))
+            for j, route in enumerate(routes):
+                if not route.stances:
+                    raise field_error(SweepError, source, f"configs[{i}] on route[{j}]", route.name,
+                                      f"has no stances for {c.agent} to climb")
         else:
             named(f"configs[{i}].controller", lambda c=c, a=agent: controller_settings(c.controller, a))
             for j, route in enumerate(routes):
@@ -330,6 +383,7 @@ def report_sweep(seeds: int, route: str, controllers: Sequence[str] | None = Non
     s = settings
     sweep = Sweep(tuple(chosen), (route,), tuple(dict.fromkeys(backends)), tuple(range(seeds)), (s.grip,),
                   (s.grip_torque,), (s.grip_force,), (s.motor_noise,), (s.overrides,), (s.move_budget,))
+    check_size(sweep, "--seeds")
     return sweep, notes
 
 
@@ -340,10 +394,11 @@ def _header() -> bytes:
     return (",".join(RUN_FIELDS) + "\n").encode()
 
 
-def read_runs(data: bytes, source: str) -> tuple[list[dict], int]:
+def read_runs(data: bytes, source: str, keys: frozenset[str] | None = None) -> tuple[list[dict], int]:
     """The rows of a ``runs.csv``'s bytes and the length of its whole lines (a last line
-    without its line break is a write cut short by a crash: not a row). A wrong header or a
-    malformed line is a one-line :class:`SweepError` naming the file and the line."""
+    without its line break is a write cut short by a crash: not a row). A wrong header, a
+    malformed line or (given the grid's ``keys``) a run of another grid is a one-line
+    :class:`SweepError` naming the file and the line."""
     whole = data.rfind(b"\n") + 1
     if not data:
         return [], 0
@@ -360,6 +415,9 @@ def read_runs(data: bytes, source: str) -> tuple[list[dict], int]:
         if len(cells) != len(RUN_FIELDS):
             raise field_error(SweepError, f"{source}:{n}", "cells", len(cells), f"must be {len(RUN_FIELDS)}")
         rows.append(parse_row(dict(zip(RUN_FIELDS, cells, strict=True)), f"{source}:{n}"))
+        if keys is not None and rows[-1]["key"] not in keys:
+            raise field_error(SweepError, f"{source}:{n}", "key", rows[-1]["key"],
+                              "is not a run of this sweep (runs.csv of another grid?)")
     return rows, whole
 
 
@@ -369,7 +427,7 @@ class RunsLog:
     New (or empty): its header is written. Existing with runs: only with ``resume``, which
     cuts a partial last line off; :attr:`rows` are the runs already there."""
 
-    def __init__(self, path: Path, resume: bool):
+    def __init__(self, path: Path, resume: bool, keys: frozenset[str] | None = None):
         self.path = check_output(path)
         source = str(path)
         try:
@@ -382,8 +440,13 @@ class RunsLog:
             except BlockingIOError:
                 raise field_error(SweepError, source, "path", source, "is in use by another sweep") from None
             size = os.fstat(self.fd).st_size
-            data = os.pread(self.fd, size, 0)
-            self.rows, whole = read_runs(data, source)
+            if size > MAX_RUNS_BYTES:
+                raise field_error(SweepError, source, "file", source,
+                                  f"is {size} bytes, more than the {MAX_RUNS_BYTES} allowed")
+            data = b""
+            while len(data) < size and (chunk := os.pread(self.fd, size - len(data), len(data))):
+                data += chunk  # (one read returns at most 2 GiB; the rest was cut as a broken last line)
+            self.rows, whole = read_runs(data, source, keys)
             if self.rows and not resume:
                 raise field_error(SweepError, source, "runs", len(self.rows), "runs.csv has runs already: "
                                   "pass --resume to go on with them, or choose another --out")
@@ -467,7 +530,7 @@ def run_sweep(sweep: Sweep, out: Path, engine: str = "local", workers: int | Non
         # Ray first: a cluster that cannot be joined leaves the output folder as it was
         ray = stack.enter_context(engines.ray_cluster(address, workers)) if engine == "ray" else None
         out = make_output_dir(out)
-        log = RunsLog(out / "runs.csv", resume)
+        log = RunsLog(out / "runs.csv", resume, frozenset(j.key for j in jobs))
         stack.callback(log.close)
         description = {"command": command, "notes": list(notes), **sweep.to_json()}
         write_text(out / "sweep.json", json.dumps(description, indent=1) + "\n")
@@ -495,18 +558,19 @@ def run_sweep(sweep: Sweep, out: Path, engine: str = "local", workers: int | Non
 
 def report(out: Path) -> tuple[list[dict], list[Path]]:
     """table.csv, table.md and experiments.png from ``out/runs.csv`` (rows in the grid order
-    of ``out/sweep.json``; rows not in it after them) and the rows."""
+    of ``out/sweep.json``, which must have them all) and the rows."""
     from stick_mj.io_policy import read_input
 
     source = str(out / "runs.csv")
-    rows, _ = read_runs(read_input(out / "runs.csv", SweepError, source), source)
     description = read_json(out / "sweep.json", SweepError)
     sweep = sweep_from_dict(description, str(out / "sweep.json"))
     order = {j.key: n for n, j in enumerate(sweep.jobs())}
+    rows, _ = read_runs(read_input(out / "runs.csv", SweepError, source, limit=MAX_RUNS_BYTES), source,
+                        frozenset(order))
     first: dict[str, dict] = {}
     for r in rows:
         first.setdefault(r["key"], r)  # a key twice (files joined by hand): its first row
-    unique = sorted(first.values(), key=lambda r: order.get(r["key"], len(order)))
+    unique = sorted(first.values(), key=lambda r: order[r["key"]])
     command = description.get("command") or "stick-mj experiment"
     runs = f"{len(unique)} runs" if len(unique) == len(order) else f"{len(unique)} of {len(order)} runs"
     notes = description.get("notes") or []

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import test_hostile
 import torch
+from test_hostile import _write
 
 REPO = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "stick_mj"]
@@ -51,6 +52,54 @@ def _nan_weight() -> dict:
     w = read_weights(PPO, limit=2**26)[1]["actor.0.weight"].clone()
     w[3, 2] = float("nan")
     return {"actor.0.weight": w}
+
+
+TINY = {"configs": ["chain4 gd"], "route": "short", "backend": "kinematic", "seeds": 2, "move_budget": 3}
+"""A sweep of two quick runs."""
+
+
+def _sweep(d: Path, **fields) -> str:
+    return _write(d / "s.json", TINY | fields)
+
+
+RESUME = ["experiment", "--sweep", "s.json", "--out", "o", "--resume", "--quiet"]
+
+
+def _runs(d: Path, cells: dict | None = None, description: dict | None = None, sweep: dict = TINY) -> Path:
+    """``d/o`` as a sweep left it: sweep.json and runs.csv with the first run's row (a plausible
+    finished run, its ``cells`` replaced by these texts)."""
+    from stick_mj.experiment import RUN_FIELDS, format_row
+    from stick_mj.sweep import sweep_from_dict
+
+    grid = sweep_from_dict(sweep, "s.json")
+    job = grid.jobs()[0]
+    row = {"key": job.key, **{k: v for k, v in job.identity().items() if k != "neck_offset"}, "status": "ok",
+           "reached_finish": False, "holds_reached": 0, "holds_total": 2, "ticks": 3, "moves_reached": 0,
+           "stuck_moves": 1, "falls": 0, "joint_limit_violations": 0, "cartwheels": 0, "com_below_pivot_m": 0.1,
+           "wall_time_s": 0.5, "move_ticks": []}
+    text = format_row(row) | (cells or {})
+    (d / "o").mkdir()
+    line = ",".join(f'"{v}"' if "," in v else v for v in text.values())
+    (d / "o" / "runs.csv").write_text(",".join(RUN_FIELDS) + "\n" + line + "\n")
+    _write(d / "o" / "sweep.json", {"command": "", "notes": [], **grid.to_json()} | (description or {}))
+    return d / "o"
+
+
+def _resume(d: Path, **kwargs) -> list[str]:
+    _runs(d, **kwargs)
+    _sweep(d)
+    return RESUME
+
+
+def _report(d: Path, **kwargs) -> list[str]:
+    _runs(d, **kwargs)
+    return ["experiment", "--report", "o"]
+
+
+def _huge_runs(d: Path, flag: str) -> list[str]:
+    os.truncate(_runs(d) / "runs.csv", 2**28 + 1)  # sparse: no disk used
+    _sweep(d)
+    return RESUME if flag == "--resume" else ["experiment", "--report", "o"]
 
 
 CASES = [
@@ -98,6 +147,55 @@ CASES = [
     ("policy info a list", lambda d: _ppo(d, meta={"info": [1]}), "metadata.info"),
     ("policy domain missing", lambda d: _ppo(d, meta={"domain": None}), "metadata.domain"),
     ("policy a tensor missing", lambda d: _ppo(d, tensors={"obs_var": None}), "tensors"),
+    # sweep files: a bound on the grid, and everything a run would refuse refused before any run
+    ("sweep grid of 10^8 runs", lambda d: ["experiment", "--sweep", _sweep(d, seeds=100_000, motor_noise=[
+        i / 10 for i in range(1000)]), "--out", "o"], "grid"),
+    ("sweep seeds list of 2,000,000", lambda d: ["experiment", "--sweep", _sweep(d, seeds=list(range(2_000_000))),
+                                                 "--out", "o"], "seeds"),
+    ("sweep list of 10,000 values", lambda d: ["experiment", "--sweep", _sweep(d, move_budget=list(range(
+        1, 10_001))), "--out", "o"], "move_budget"),
+    ("sweep agents x controllers of 10^6", lambda d: ["experiment", "--sweep", _sweep(d, configs=[{
+        "agent": [f"chain:{i % 64 + 1}" for i in range(1000)], "controller": ["gd"] * 1000}]), "--out", "o"],
+     "configurations"),
+    ("sweep hang option of the wrong type", lambda d: ["experiment", "--sweep", _sweep(
+        d, configs=[{"agent": "two_arm", "controller": "hang"}], grip="hand", overrides={"rate": "fast"}),
+        "--out", "o"], "rate"),
+    ("sweep hang option negative", lambda d: ["experiment", "--sweep", _sweep(
+        d, configs=[{"agent": "two_arm", "controller": "hang"}], grip="hand", overrides={"starts": -3}),
+        "--out", "o"], "starts"),
+    ("experiment hang option of the wrong type", lambda d: ["experiment", "--controllers", "chain4 gd", "--out", "o",
+                                                            "--set", "blend_power='x'"], "blend_power"),
+    ("sweep humanoid on a route without stances", lambda d: ["experiment", "--sweep", _sweep(
+        d, configs=["humanoid nprs-gd (stances)"]), "--out", "o"], "no stances"),
+    ("sweep grip torque of a weld", lambda d: ["experiment", "--sweep", _sweep(d, grip_torque=0.5), "--out", "o"],
+     "grip_torque"),
+    ("sweep grip force of a weld", lambda d: ["experiment", "--sweep", _sweep(d, grip_force=30), "--out", "o"],
+     "grip_force"),
+    ("sweep grip torque of a pin in the grid", lambda d: ["experiment", "--sweep", _sweep(
+        d, grip=["hand", "pin"], grip_torque=0.5), "--out", "o"], "grip pin"),
+    ("sweep notes a number", lambda d: ["experiment", "--sweep", _sweep(d, notes=5), "--out", "o"], "notes"),
+    ("sweep command with a line break", lambda d: ["experiment", "--sweep", _sweep(d, command="a\nb"), "--out", "o"],
+     "command"),
+    ("sweep file inside its own output", lambda d: ((d / "o").mkdir(), _write(d / "o" / "sweep.json", TINY),
+                                                    ["experiment", "--sweep", "o/sweep.json", "--out", "o"])[2],
+     "input file"),
+    # --resume and --report: runs.csv and sweep.json as a sweep wrote them, or refused naming the line
+    ("resume a row ok without reached_finish", lambda d: _resume(d, cells={"reached_finish": ""}), "reached_finish"),
+    ("resume a row ok without holds_reached", lambda d: _resume(d, cells={"holds_reached": ""}), "holds_reached"),
+    ("report holds_total 0", lambda d: _report(d, cells={"holds_total": "0"}), "holds_total"),
+    ("report holds reached past the total", lambda d: _report(d, cells={"holds_reached": "5"}), "holds_total"),
+    ("report wall time nan", lambda d: _report(d, cells={"wall_time_s": "nan"}), "wall_time_s"),
+    ("report a count with an underscore", lambda d: _report(d, cells={"ticks": "1_0"}), "ticks"),
+    ("report a negative count", lambda d: _report(d, cells={"falls": "-1"}), "falls"),
+    ("report NUL in a label", lambda d: _report(d, cells={"label": "chain4\0gd"}), "label"),
+    ("report an unknown backend", lambda d: _report(d, cells={"backend": "dream"}), "backend"),
+    ("report sweep.json notes a number", lambda d: _report(d, description={"notes": 5}), "notes"),
+    ("resume the runs.csv of another sweep", lambda d: _resume(d, sweep=TINY | {"move_budget": 4}),
+     "not a run of this sweep"),
+    ("report the runs.csv of another sweep", lambda d: (_runs(d, sweep=TINY | {"move_budget": 4}), _write(
+        d / "o" / "sweep.json", TINY), ["experiment", "--report", "o"])[2], "not a run of this sweep"),
+    ("resume a runs.csv over 256 MiB", lambda d: _huge_runs(d, "--resume"), "bytes"),
+    ("report a runs.csv over 256 MiB", lambda d: _huge_runs(d, "--report"), "bytes"),
     ("policy a tensor of integers", lambda d: _ppo(d, tensors={"obs_var": torch.ones(22, dtype=torch.int64)}),
      "obs_var"),
 ]
@@ -144,3 +242,13 @@ def test_a_policy_file_loads_as_saved(tmp_path):
     with torch.no_grad():
         x = torch.as_tensor(z, dtype=torch.float32)
         assert torch.equal(again.actor(x), policy.actor(x))
+
+
+def test_the_runs_of_the_cases_resume_and_report(tmp_path, monkeypatch):
+    """The cases' runs.csv, unchanged, is a sweep's: resumed (the second run runs) and reported."""
+    from stick_mj.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(_resume(tmp_path)) == 0
+    assert (tmp_path / "o" / "runs.csv").read_text().count("\n") == 3
+    assert main(["experiment", "--report", "o", "--quiet"]) == 0
