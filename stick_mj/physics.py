@@ -153,6 +153,31 @@ def _grip_task(model: mujoco.MjModel, cost: float):
     return GripTask(model, cost=cost, equalities=None)
 
 
+def _joint_limits(model: mujoco.MjModel, rate: dict[str, float]):
+    """mink's ConfigurationLimit and VelocityLimit of ``model`` as one limit: the rows ``solve_ik``
+    stacks from the two, in their order and computed as they compute them, the constant matrix
+    built once (the planar scene has no ball joints)."""
+    import mink
+
+    position, velocity = mink.ConfigurationLimit(model), mink.VelocityLimit(model, rate)
+    indices, gain, nv = position.indices, position.gain, model.nv
+
+    class JointLimits(mink.Limit):
+        G = np.vstack([position.projection_matrix, -position.projection_matrix,
+                       velocity.projection_matrix, -velocity.projection_matrix])
+
+        def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
+            q = configuration.q
+            to_upper, from_lower = np.empty(nv), np.empty(nv)
+            mujoco.mj_differentiatePos(model, to_upper, 1.0, q, position.upper)
+            mujoco.mj_differentiatePos(model, from_lower, 1.0, position.lower, q)
+            rate = dt * velocity.limit
+            return mink.Constraint(G=self.G, h=np.hstack([gain * to_upper[indices], gain * from_lower[indices],
+                                                          rate, rate]))
+
+    return JointLimits()
+
+
 class MinkLocalPhase:
     """The local phase in physics: one mink differential-IK step on the scene's own model."""
 
@@ -172,7 +197,7 @@ class MinkLocalPhase:
         hinges = [m.joint(j).name for j in range(m.njnt)
                   if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and m.joint(j).name not in ROOT_JOINTS]
         rate = {name: self._rate(scene.agent, name) for name in hinges}
-        self.limits = [mink.ConfigurationLimit(m), mink.VelocityLimit(m, rate)]
+        self.limits = [_joint_limits(m, rate)]
         def cost(node: str) -> float:
             return options.frame_cost if node in scene.agent.effectors else options.junction_cost
 
@@ -180,6 +205,7 @@ class MinkLocalPhase:
                                                  orientation_cost=0.0)
                             for node in scene.agent.nodes}
         self.com_task = mink.ComTask(cost=[options.com_cost, 0.0, options.com_cost])
+        self._targets: dict[str, tuple[float, float]] = {}
         self.grip_task = _grip_task(m, options.grip_cost)
         self.dt = scene.agent.control_dt
         self.failures = 0
@@ -216,7 +242,10 @@ class MinkLocalPhase:
         tasks = [self.grip_task, self.com_task] if self.options.com_cost else [self.grip_task]
         for node, goal in targets:
             task = self.frame_tasks[node]
-            task.set_target(mink.SE3.from_translation(np.array([goal[0], AGENT_Y, goal[1]])))
+            xz = (float(goal[0]), float(goal[1]))
+            if self._targets.get(node) != xz:  # a goal stays put for a move: its SE3 is built once
+                task.set_target(mink.SE3.from_translation(np.array([goal[0], AGENT_Y, goal[1]])))
+                self._targets[node] = xz
             tasks.append(task)
         pivot_z = float(cfg.data.site_xpos[self.scene.node_site[rooting.pivot], 2])
         self.com_task.set_target(np.array([com_target_x, AGENT_Y, pivot_z - self.scene.agent.total_length]))
