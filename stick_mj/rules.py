@@ -93,14 +93,14 @@ def fallen(grips: int, slip: float, fall_distance: float = FALL_DISTANCE) -> boo
 
 def divergence(data: mujoco.MjData, max_speed: float = MAX_SPEED) -> str:
     """Why the simulation ``data`` has diverged, or "" when it has not (module docstring)."""
-    finite = bool(np.isfinite(data.qpos).all())
     speed = float(np.abs(data.qvel).max(initial=0.0))
-    if not finite or not np.isfinite(speed):
+    if not (math.isfinite(speed) and np.isfinite(data.qpos).all()):
         return "non-finite state"
     if speed > max_speed:
         return f"speed above {max_speed}"
+    counts = data.warning.number  # (one array of the counters: an element each is a wrapper object)
     for w in DIVERGENCE_WARNINGS:
-        if data.warning[w].number:
+        if counts[w]:
             return f"MuJoCo warning {mujoco.mjtWarning(w).name}"
     return ""
 
