@@ -20,6 +20,8 @@ from pathlib import Path
 
 import mujoco
 
+from stick_mj.exceptions import StickMjError
+
 SOURCE = Path(__file__).with_name("physics_step.c")
 
 _double_p = ctypes.POINTER(ctypes.c_double)
@@ -36,8 +38,9 @@ class Grips(ctypes.Structure):
                 ("nbroken", ctypes.c_int)]
 
 
-class NativeBuildError(RuntimeError):
-    """``physics_step.c`` could not be compiled (no C compiler, or MuJoCo's headers missing)."""
+class NativeBuildError(StickMjError, RuntimeError):
+    """``physics_step.c`` could not be compiled (no C compiler, or MuJoCo's headers missing): the
+    CLI reports it in one line, as any failed run."""
 
 
 def _mujoco_paths() -> tuple[Path, Path]:
@@ -45,13 +48,22 @@ def _mujoco_paths() -> tuple[Path, Path]:
     root = Path(mujoco.__file__).parent
     libraries = sorted(root.glob("libmujoco.so*")) + sorted(root.glob("libmujoco*.dylib"))
     if not (root / "include" / "mujoco" / "mujoco.h").is_file() or not libraries:
-        raise NativeBuildError(f"stick_mj: MuJoCo's headers or library not found under {root}")
+        raise NativeBuildError(f"MuJoCo's headers or library not found under {root}")
     return root / "include", libraries[0]
 
 
 def _cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/stick_mj`` (default ``~/.cache/stick_mj``), or one in the temporary
+    directory when that cannot be made (a read-only home)."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "stick_mj"
+    for folder in (Path(base) / "stick_mj", Path(tempfile.gettempdir()) / f"stick_mj-{os.getuid()}"):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(folder, os.W_OK):
+            return folder
+    raise NativeBuildError(f"no writable cache directory for {SOURCE.name} (tried {base} and the temp dir)")
 
 
 @functools.cache
@@ -64,7 +76,6 @@ def library() -> ctypes.CDLL:
                          + " ".join(compiler).encode()).hexdigest()[:16]
     target = _cache_dir() / f"physics_step-{key}.so"
     if not target.is_file():
-        target.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
             built = Path(tmp) / target.name
             command = [*compiler, "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-I", str(include), str(SOURCE),
@@ -73,7 +84,7 @@ def library() -> ctypes.CDLL:
                 subprocess.run(command, check=True, capture_output=True, text=True)
             except (OSError, subprocess.CalledProcessError) as error:
                 why = getattr(error, "stderr", "") or str(error)
-                raise NativeBuildError(f"stick_mj: cannot build {SOURCE.name} with {compiler[0]}: "
+                raise NativeBuildError(f"cannot build {SOURCE.name} with {compiler[0]}: "
                                        f"{' '.join(why.split())[:300]}") from None
             os.replace(built, target)  # atomic: a concurrent build of the same key writes the same file
     lib = ctypes.CDLL(str(target))

@@ -153,3 +153,18 @@ def test_ctrl_of_the_wrong_shape_is_refused():
         stepper.run(SUBSTEPS, np.zeros((SUBSTEPS - 1, scene.model.nu)))
     with pytest.raises(ValueError, match="random generator"):
         PhysicsStep(scene, scene.model, data, monitor=None, motor_noise=0.1)
+
+
+def test_a_missing_compiler_is_a_one_line_error_of_the_cli(tmp_path):
+    """Without a C compiler (and no cached build) a climb stops with one line and exit 2."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    env = dict(os.environ, CC=str(tmp_path / "no-cc"), XDG_CACHE_HOME=str(tmp_path), PYTHONPATH=str(root))
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "climb", "--quiet", "--max-ticks", "2"], env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2
+    assert run.stderr.count("\n") == 1 and "cannot build physics_step.c" in run.stderr
