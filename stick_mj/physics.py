@@ -76,7 +76,7 @@ from stick_mj.rules import (
     within,
     wrap,
 )
-from stick_mj.scene import AGENT_Y, ROOT_JOINTS, Scene, SceneOptions, build_scene
+from stick_mj.scene import AGENT_Y, ROOT_JOINTS, Scene, SceneOptions, build_scene, mj_name, mj_part
 
 
 @dataclass(frozen=True)
@@ -201,7 +201,7 @@ class MinkLocalPhase:
         def cost(node: str) -> float:
             return options.frame_cost if node in scene.agent.effectors else options.junction_cost
 
-        self.frame_tasks = {node: mink.FrameTask(node, "site", position_cost=[cost(node), 0.0, cost(node)],
+        self.frame_tasks = {node: mink.FrameTask(mj_part(node), "site", position_cost=[cost(node), 0.0, cost(node)],
                                                  orientation_cost=0.0)
                             for node in scene.agent.nodes}
         self.com_task = mink.ComTask(cost=[options.com_cost, 0.0, options.com_cost])
@@ -274,7 +274,7 @@ class Servo:
         self.options = options
         self.local = local
         m = scene.model
-        self._wrist = {e: (m.actuator(f"wrist/{e}").id, int(m.jnt_qposadr[m.joint(f"wrist/{e}").id]))
+        self._wrist = {e: (m.actuator(mj_name("wrist", e)).id, int(m.jnt_qposadr[m.joint(mj_name("wrist", e)).id]))
                        for e in scene.effectors}
         self.rooting: Rooting | None = None
         self.q_ref: np.ndarray | None = None

@@ -58,7 +58,7 @@ from stick_mj.exceptions import CheckError, field_error
 from stick_mj.physics_step import PhysicsStep
 from stick_mj.plan import Move, Plan
 from stick_mj.rules import divergence, fallen, slip, wrap
-from stick_mj.scene import ROOT_JOINTS, Scene, SceneOptions, build_scene
+from stick_mj.scene import ROOT_JOINTS, Scene, SceneOptions, build_scene, mj_name
 
 SATURATED = 0.99
 """An actuator counts as saturated at this fraction of its forcerange."""
@@ -310,7 +310,7 @@ def ideal_torques(plan: Plan, scene: Scene, qpos: np.ndarray) -> tuple[np.ndarra
         if grips:
             blocks = []
             for effector, _ in grips:
-                mujoco.mj_jacBody(model, data, jac[:3], jac[3:], model.body(f"hand/{effector}").id)
+                mujoco.mj_jacBody(model, data, jac[:3], jac[3:], model.body(mj_name("hand", effector)).id)
                 blocks.append(jac[rows].copy())
             J = np.vstack(blocks)
             f = np.linalg.lstsq(J[:, root].T, tau[root], rcond=None)[0]

@@ -111,6 +111,31 @@ FOOT_OFFSET = HOLD_RADIUS + HAND_RADIUS
 the hold's centre, m."""
 
 ROOT_JOINTS = ("root/x", "root/z", "root/rot")
+_KIND_WORDS = frozenset({"hand", "hold", "foothold", "grip", "wrist", "root", "limit"})
+"""The first parts of the scene's MuJoCo names (``hand/E``, ``wrist/E``, ``grip/E/H``, ...)."""
+
+
+def mj_part(name: str) -> str:
+    """An agent's or route's name as one part of a MuJoCo name: ``%`` and ``/`` written as
+    ``%25`` and ``%2F``, and a name that is one of the kind words (``hold``, ``wrist``, ...) its
+    first letter as well. Parts decode back to their names and hold no ``/``, and a chain's
+    part is never a kind word, so the scene's names (``kind/part/...``, ``chain/link{m}``,
+    ``chain/q{m}``) cannot meet: a chain ``hold`` beside a hold ``link0``, or effectors ``a``
+    and ``a/b`` with holds ``b/c`` and ``c``, made one name twice. Names without ``%`` or
+    ``/`` that are not kind words are themselves."""
+    text = name.replace("%", "%25").replace("/", "%2F")
+    return f"%{ord(text[0]):02X}{text[1:]}" if text in _KIND_WORDS else text
+
+
+def mj_name(kind: str, *names: str) -> str:
+    """The MuJoCo name of ``kind``'s element of ``names`` (:func:`mj_part`): ``mj_name("grip",
+    effector, hold)`` is ``grip/{effector}/{hold}`` for plain names."""
+    return "/".join((kind, *map(mj_part, names)))
+
+
+def link_name(chain: str, m: int) -> str:
+    """Link ``m`` of ``chain``: its body and geom (``{chain}/link{m}`` for a plain name)."""
+    return f"{mj_part(chain)}/link{m}"
 
 
 def effector_point(agent: Agent, effector: str, hold_position: np.ndarray) -> np.ndarray:
@@ -182,7 +207,7 @@ class Scene:
         self._maps: dict[str, _RootingMap] = {}
         self._joint_maps: dict[str, JointMap] = {}
         self._index_grips()
-        self.node_site = {node: self.model.site(node).id for node in agent.nodes}
+        self.node_site = {node: self.model.site(mj_part(node)).id for node in agent.nodes}
         self.floor_z = float(min(z for _, z in route.holds.values()) - agent.total_length)
         """Height of the floor, m: one agent length below the lowest hold."""
 
@@ -228,7 +253,7 @@ class Scene:
         # actuator targets = (hinge values of [theta_target, phi_now])[act_hinge], as two products
         self._act_theta = self._hinge_theta[act_hinge]
         self._act_qpos = self._hinge_phi[act_hinge] @ self._phi_rows
-        self._wrist_actuators = np.array([m.actuator(f"wrist/{e}").id for e in self.effectors])
+        self._wrist_actuators = np.array([m.actuator(mj_name("wrist", e)).id for e in self.effectors])
         self._wrist_of = dict(zip(self.effectors, self._wrist_actuators.tolist(), strict=True))
 
     def _index_grips(self) -> None:
@@ -236,22 +261,22 @@ class Scene:
         (effector, hold) in :meth:`ctrl_for`), the bodies they join and the grip limits."""
         m, options = self.model, self.options
         self._grip_ids = {
-            (e, h): m.equality(f"grip/{e}/{h}").id for e in self.effectors for h in self.holds
+            (e, h): m.equality(mj_name("grip", e, h)).id for e in self.effectors for h in self.holds
         }
         if list(self._grip_ids.values()) != list(range(m.neq)):
             raise SceneError(f"{self.agent.name}: grip constraints are not in effector-major order")
         self._grips_of = {e: np.array([self._grip_ids[e, h] for h in self.holds]) for e in self.effectors}
         self._grip_pair = {i: pair for pair, i in self._grip_ids.items()}
-        self._hand_body = {e: m.body(f"hand/{e}").id for e in self.effectors}
-        self._hold_body = {h: m.body(f"hold/{h}").id for h in self.holds}
-        self._foot_geom = {f: m.geom(f"hand/{f}").id for f in self.agent.feet}
-        self._hold_geom = {h: m.geom(f"foothold/{h}").id for h in self.holds} if self.agent.feet else {}
+        self._hand_body = {e: m.body(mj_name("hand", e)).id for e in self.effectors}
+        self._hold_body = {h: m.body(mj_name("hold", h)).id for h in self.holds}
+        self._foot_geom = {f: m.geom(mj_name("hand", f)).id for f in self.agent.feet}
+        self._hold_geom = {h: m.geom(mj_name("foothold", h)).id for h in self.holds} if self.agent.feet else {}
         self.grip_limits: GripLimits | None = None
         """The limits of a ``pin`` or ``hand`` grip (None for ``weld``: unlimited)."""
         if options.grip in LIMITED_GRIPS:
             torque = 0.0 if options.grip == "pin" else options.grip_torque
             self.grip_limits = resolve_limits(self.agent, torque, options.grip_force)
-        self._moment_tendon = {e: m.tendon(f"grip/{e}/moment").id for e in self.effectors} \
+        self._moment_tendon = {e: m.tendon(mj_name("grip", e) + "/moment").id for e in self.effectors} \
             if options.grip == "hand" else {}
 
     def grip_monitor(self) -> GripMonitor:
@@ -584,16 +609,16 @@ class _AgentBuilder:
 
     def hand(self, parent: mujoco.MjsBody, effector: str, pos: list[float]) -> mujoco.MjsBody:
         mass = self.agent.hand_mass
-        body = parent.add_body(name=f"hand/{effector}", pos=pos)
+        body = parent.add_body(name=mj_name("hand", effector), pos=pos)
         body.explicitinertial = True
         body.mass = mass
         body.ipos = [0, 0, 0]
         body.inertia = [0.4 * mass * HAND_RADIUS**2] * 3
         # a foot stands on its holds by contact (Scene.set_foothold): its own contype bit, no affinity
-        body.add_geom(name=f"hand/{effector}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[HAND_RADIUS, 0, 0],
+        body.add_geom(name=mj_name("hand", effector), type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[HAND_RADIUS, 0, 0],
                       material="hand", contype=self.foot_bit.get(effector, 0), conaffinity=0,
                       friction=[FOOT_FRICTION, 0.005, 0.0001])
-        body.add_site(name=effector, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1], group=3)
+        body.add_site(name=mj_part(effector), size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1], group=3)
         return body
 
     def add_root(self) -> mujoco.MjsBody:
@@ -622,33 +647,33 @@ class _AgentBuilder:
                 link = oc.dofs.start + m
                 body = self.add_link(parent, chain.name, m, pos, chain.lengths[m], chain.masses[m])
                 if m == 0 and parent_link < 0:  # first link on the root hand: the root wrist
-                    joint = f"wrist/{agent.root}"
+                    joint = mj_name("wrist", agent.root)
                     self.hinge(body, joint, link, phi_index[agent.root], -math.inf, math.inf)
                 elif m == 0:  # a junction: relative to the parent chain's last link
-                    joint = f"{chain.name}/q0"
+                    joint = f"{mj_part(chain.name)}/q0"
                     self.hinge(body, joint, link, parent_link, -math.inf, math.inf)
                 else:
-                    joint = f"{chain.name}/q{m}"
+                    joint = f"{mj_part(chain.name)}/q{m}"
                     self.hinge(body, joint, link, link - 1, *chain.ranges[m])
                 self.angle_joints[body.name] = self.angle_joints[parent.name] + [joint]
-                body.add_geom(name=f"{chain.name}/link{m}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                body.add_geom(name=link_name(chain.name, m), type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                               fromto=[0, 0, 0, chain.lengths[m], 0, 0], size=[LINK_RADIUS, 0, 0], material="link",
                               contype=0, conaffinity=0)
                 parent, pos, parent_link = body, [chain.lengths[m], 0, 0], link
             end_of[oc.end] = (parent, pos, parent_link)
             if oc.end in phi_index:
                 tip = self.hand(parent, oc.end, pos)
-                self.hinge(tip, f"wrist/{oc.end}", phi_index[oc.end], parent_link, -math.inf, math.inf)
-                self.moment_joints[oc.end] = self.angle_joints[parent.name] + [f"wrist/{oc.end}"]
+                self.hinge(tip, mj_name("wrist", oc.end), phi_index[oc.end], parent_link, -math.inf, math.inf)
+                self.moment_joints[oc.end] = self.angle_joints[parent.name] + [mj_name("wrist", oc.end)]
             else:
-                parent.add_site(name=oc.end, pos=pos, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1],
+                parent.add_site(name=mj_part(oc.end), pos=pos, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1],
                                 group=3)
 
     @staticmethod
     def add_link(parent: mujoco.MjsBody, chain: str, m: int, pos: list[float], length: float,
                  mass: float) -> mujoco.MjsBody:
         """Link ``m`` of ``chain``: its frame at the start vertex, the rod's explicit inertial."""
-        body = parent.add_body(name=f"{chain}/link{m}", pos=pos)
+        body = parent.add_body(name=link_name(chain, m), pos=pos)
         body.explicitinertial = True
         body.mass = mass
         body.ipos = [0.5 * length, 0, 0]
@@ -664,8 +689,8 @@ def _add_grips(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOp
     angle; frictionloss is set while it holds)."""
     for e in agent.effectors:
         for h in route.holds:
-            eq = spec.add_equality(name=f"grip/{e}/{h}", objtype=mujoco.mjtObj.mjOBJ_BODY,
-                                   name1=f"hand/{e}", name2=f"hold/{h}", active=False,
+            eq = spec.add_equality(name=mj_name("grip", e, h), objtype=mujoco.mjtObj.mjOBJ_BODY,
+                                   name1=mj_name("hand", e), name2=mj_name("hold", h), active=False,
                                    solref=[GRIP_TIMECONST, 1.0], solimp=GRIP_SOLIMP)
             eq.type = mujoco.mjtEq.mjEQ_WELD if options.grip == "weld" else mujoco.mjtEq.mjEQ_CONNECT
             data = np.zeros(len(eq.data))
@@ -675,16 +700,16 @@ def _add_grips(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOp
         coefs: dict[str, float] = {}
         for side, sign in (("a", -1.0), ("b", 1.0)):
             chain, link = getattr(limit, side)
-            for joint in angle_joints[f"{chain}/link{link}"]:
+            for joint in angle_joints[link_name(chain, link)]:
                 coefs[joint] = coefs.get(joint, 0.0) + sign
-        tendon = spec.add_tendon(name=f"limit/{limit.name}", limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        tendon = spec.add_tendon(name=mj_name("limit", limit.name), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                                  range=[limit.lo, limit.hi])
         for joint, coef in coefs.items():
             if coef:
                 tendon.wrap_joint(joint, coef)
     if options.grip == "hand":
         for e in agent.effectors:  # frictionloss is set while the hand holds (Scene.grab)
-            tendon = spec.add_tendon(name=f"grip/{e}/moment", frictionloss=0.0,
+            tendon = spec.add_tendon(name=mj_name("grip", e) + "/moment", frictionloss=0.0,
                                      solref_friction=[GRIP_TIMECONST, 1.0], solimp_friction=GRIP_SOLIMP_FRICTION)
             for joint in moment_joints[e]:
                 tendon.wrap_joint(joint, 1.0)
@@ -763,13 +788,13 @@ def _add_wall_and_holds(spec: mujoco.MjSpec, agent: Agent, route: Route, options
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[centre[0], 0.5 * AGENT_Y, floor_z - 0.01],
                    size=[2 * half[0], -AGENT_Y, 0.01], rgba=[0.35, 0.3, 0.25, 1], contype=0, conaffinity=0)
     for h, (x, z) in route.holds.items():
-        body = world.add_body(name=f"hold/{h}", pos=[x, AGENT_Y, z])
-        body.add_geom(name=f"hold/{h}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        body = world.add_body(name=mj_name("hold", h), pos=[x, AGENT_Y, z])
+        body.add_geom(name=mj_name("hold", h), type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                       fromto=[0, -0.3 * HOLD_RADIUS, 0, 0, -AGENT_Y, 0], size=[HOLD_RADIUS, 0, 0],
                       material="hold", contype=0, conaffinity=0)
-        body.add_site(name=f"hold/{h}", size=[0.5 * HOLD_RADIUS, 0, 0], rgba=[0.2, 0.9, 0.3, 1], group=3)
+        body.add_site(name=mj_name("hold", h), size=[0.5 * HOLD_RADIUS, 0, 0], rgba=[0.2, 0.9, 0.3, 1], group=3)
         if agent.feet:  # a flat ledge on top of the peg to stand on (Scene.set_foothold switches its contacts)
-            body.add_geom(name=f"foothold/{h}", type=mujoco.mjtGeom.mjGEOM_BOX,
+            body.add_geom(name=mj_name("foothold", h), type=mujoco.mjtGeom.mjGEOM_BOX,
                           pos=[0, 0.5 * (-AGENT_Y - 0.3 * HOLD_RADIUS), HOLD_RADIUS - LEDGE_HALF_HEIGHT],
                           size=[LEDGE_HALF_WIDTH, 0.5 * (-AGENT_Y + 0.3 * HOLD_RADIUS), LEDGE_HALF_HEIGHT],
                           material="hold", contype=0, conaffinity=0)

@@ -63,6 +63,7 @@ from stick_mj.scene import (
     SceneOptions,
     build_scene,
     effector_point,
+    mj_name,
 )
 from stick_mj.stances import (
     Stance,
@@ -443,8 +444,8 @@ class PhysicsStanceBody:
             self.placed[e] = self.effector_position(e)
         self._bias = np.zeros(len(q))
         # ankles stay stiff at the angle they start with: a foot that turned would roll on its hold
-        self._ankles = {m.actuator(f"wrist/{foot}").id: float(d.qpos[m.jnt_qposadr[m.joint(f"wrist/{foot}").id]])
-                        for foot in self.agent.feet}
+        ankles = [mj_name("wrist", foot) for foot in self.agent.feet]
+        self._ankles = {m.actuator(w).id: float(d.qpos[m.jnt_qposadr[m.joint(w).id]]) for w in ankles}
         d.ctrl[:] = self._targets(q)
         mujoco.mj_forward(m, d)
         self.ticks = 0

@@ -54,7 +54,7 @@ from stick_mj.keymap import GOAL_STEP, KEYS, SPEEDS
 from stick_mj.physics import PhysicsBackend, PhysicsOptions
 from stick_mj.render import CAMERAS, Overlay, decorate
 from stick_mj.routes import Route
-from stick_mj.scene import AGENT_Y, SceneOptions
+from stick_mj.scene import AGENT_Y, SceneOptions, mj_name
 
 SYNC_PERIOD = 1 / 20
 """Least wall time between two viewer syncs, s: a sync waits for the viewer's thread, which draws
@@ -384,8 +384,8 @@ class LiveClimb:
         if click == self._last_click:
             return None
         self._last_click = click
-        holds = self.backend.scene.holds
-        if body != 0 and self.model.body(body).name.removeprefix("hold/") not in holds:
+        holds = {mj_name("hold", h) for h in self.backend.scene.holds}
+        if body != 0 and self.model.body(body).name not in holds:
             self._log(f"selected {self.model.body(body).name} t={self.time:.3f}")
             return None  # a body of the agent: selected for dragging
         if body == 0 and not np.any(pert.localpos):

@@ -76,7 +76,7 @@ from stick_mj.kinematics import Rooting
 from stick_mj.physics_step import PhysicsStep
 from stick_mj.routes import Route
 from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
-from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene, effector_point
+from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene, effector_point, mj_name
 from stick_mj.stance_climb import StanceOptions, StancePlanner, foot_ledges, foot_stands, start_pose
 from stick_mj.stances import route_stances, stance_moves
 
@@ -220,7 +220,7 @@ class Physics(mujoco.Physics):
         physics.goal = None
         m = scene.model
         physics._hinges = np.array([j for j in range(m.njnt) if m.jnt_type[j] == mj.mjtJoint.mjJNT_HINGE])
-        physics._hold = {h: m.body(f"hold/{h}").id for h in scene.holds}
+        physics._hold = {h: m.body(mj_name("hold", h)).id for h in scene.holds}
         physics._act_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
         physics._act_limited = m.actuator_ctrllimited.astype(bool)
         physics._rootings = {e: Rooting(scene.agent, e) for e in scene.effectors}
@@ -1154,7 +1154,7 @@ def colour_by_reward(scene: Scene, target: str) -> None:
     for geom in spec.geoms:
         if geom.material in ("link", "hand"):
             geom.material = "self" if geom.material == "link" else "effector"
-    spec.geom(f"hold/{target}").material = "target"
+    spec.geom(mj_name("hold", target)).material = "target"
     scene.model = spec.compile()
 
 

@@ -51,6 +51,7 @@ from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.neck_goals import NeckGoal, default_neck_goal
 from stick_mj.physics import MinkLocalPhase, PhysicsOptions, Servo
 from stick_mj.planner import Planner, make_controller
+from stick_mj.scene import mj_name
 from stick_mj.stance_climb import PhysicsStanceBody, StanceFollower, StanceOptions
 from tasks.climbing import Physics, StanceClimb
 
@@ -152,8 +153,8 @@ class _EnvironmentBody(PhysicsStanceBody):
         d, s = self.data, self.scene
         self.on, self.placed = dict(self.task.held), {e: self.effector_position(e) for e in self.task.held}
         self._bias = np.zeros(len(q))
-        self._ankles = {self.model.actuator(f"wrist/{foot}").id:
-                        float(d.qpos[self.model.jnt_qposadr[self.model.joint(f"wrist/{foot}").id]])
+        self._ankles = {self.model.actuator(mj_name("wrist", foot)).id:
+                        float(d.qpos[self.model.jnt_qposadr[self.model.joint(mj_name("wrist", foot)).id]])
                         for foot in self.agent.feet}
         self.ticks = 0
         return s.pose(d, s.canonical)

@@ -18,6 +18,8 @@ import numpy as np
 import pytest
 import test_hostile
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_hostile import _write
 
 REPO = Path(__file__).resolve().parent.parent
@@ -252,3 +254,43 @@ def test_the_runs_of_the_cases_resume_and_report(tmp_path, monkeypatch):
     assert main(_resume(tmp_path)) == 0
     assert (tmp_path / "o" / "runs.csv").read_text().count("\n") == 3
     assert main(["experiment", "--report", "o", "--quiet"]) == 0
+
+
+CHAIN = {"lengths": [0.2, 0.2, 0.2, 0.2], "masses": [0.4, 0.4, 0.4, 0.4]}
+
+
+@pytest.mark.parametrize("chain, effectors, holds", [
+    ("hold", ("left_hand", "right_hand"), ("link0", "b")),  # body hold/link0 twice
+    ("body", ("a", "a/b"), ("c", "b/c")),  # equality grip/a/b/c twice
+    ("wrist", ("q1", "x%2Fy"), ("x/y", "hold")),  # joint wrist/q1 twice; an escape-like name
+])
+def test_names_that_pass_validation_make_a_scene(chain, effectors, holds, tmp_path, monkeypatch):
+    """MuJoCo's names are made collision-free (stick_mj.scene.mj_part), not refused."""
+    from xml.etree import ElementTree
+
+    from stick_mj.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    agent = {"name": "c", "control_dt": 0.02, "hand_mass": 0.05,
+             "chains": [{"name": chain, "start": effectors[0], "end": effectors[1], **CHAIN}]}
+    route = {"name": "r", "holds": {holds[0]: [0.0, 0.0], holds[1]: [0.3, 0.1]}, "start": {effectors[0]: holds[0]},
+             "sequence": [holds[1]]}
+    _write(tmp_path / "a.json", agent)
+    _write(tmp_path / "r.json", route)
+    assert main(["model", "--agent", "a.json", "--route", "r.json", "-o", "m.xml", "--grip", "hand"]) == 0
+    names: dict[str, list[str]] = {}
+    for element in ElementTree.parse(tmp_path / "m.xml").iter():
+        if "name" in element.attrib:
+            names.setdefault(element.tag, []).append(element.get("name"))
+    assert all(len(set(v)) == len(v) for v in names.values()), names
+    assert main(["climb", "--agent", "a.json", "--route", "r.json", "--max-ticks", "5", "--quiet"]) == 1
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.text(st.sampled_from("ab/%25Fhold"), min_size=1, max_size=8), min_size=2, max_size=2,
+                unique=True))
+def test_name_parts_are_distinct_and_hold_no_separator(pair):
+    from stick_mj.scene import _KIND_WORDS, mj_part
+
+    a, b = map(mj_part, pair)
+    assert a != b and "/" not in a + b and a not in _KIND_WORDS and b not in _KIND_WORDS
