@@ -66,6 +66,7 @@ from stick_mj.exceptions import PlannerError, RouteError, field_error
 from stick_mj.grips import default_limits
 from stick_mj.io_policy import check_number
 from stick_mj.routes import Route
+from stick_mj.rules import wrap
 from stick_mj.scene import effector_point
 from stick_mj.stance_climb import StanceOptions, StancePlanner
 
@@ -124,6 +125,12 @@ _PLAN_RANGES = {"load_cost": (0.0, 1e3), "move_cost": (0.0, 1e3), "max_move": (1
                 "load_margin": (1e-3, 1.0), "reach_share_limb": (0.5, 1.0), "weight": (1.0, 100.0),
                 "max_seconds": (1e-3, 1e6)}
 """The plan options' ranges (m, s, shares)."""
+
+
+PATH_SAMPLES = 24
+PATH_STEP = 0.5
+"""A planned move's reach path is sampled at 24 poses; a joint turning more than 0.5 rad between
+two of them is a limb flipping to its other side (the climber refuses such a path)."""
 
 
 class NoRoute(PlannerError):
@@ -383,16 +390,16 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
     def travel(d: float) -> float:
         return d + mc * math.ceil(d / step - 1e-9) if d > 0 else 0.0
 
+    # effector points as floats: the search's cheap geometry is scalar (numpy's per-call cost was
+    # most of an expansion)
+    xz = {(e, h): tuple(float(c) for c in point(e, h)) for e in effectors for h in pos}
+    fx, fz = (float(c) for c in pos[end])
+    foot_offset = float(point(feet[0], end)[1] - pos[end][1])  # rise and spread compare holds, not points
+
     def heuristic(state) -> float:
-        pts = {e: point(e, h) for e, h in zip(effectors, state, strict=True)}
-        best = math.inf
-        for k in hands:
-            total = travel(float(np.hypot(*(pos[end] - pts[k]))))
-            for j in effectors:
-                if j != k:
-                    total += travel(max(0.0, float(np.hypot(*(pos[end] - pts[j]))) - spans[(j, k)]))
-            best = min(best, total)
-        return best
+        to_end = {e: math.hypot(xz[e, h][0] - fx, xz[e, h][1] - fz) for e, h in zip(effectors, state, strict=True)}
+        return min(travel(to_end[k]) + sum(travel(max(0.0, to_end[j] - spans[(j, k)])) for j in effectors if j != k)
+                   for k in hands)
 
     def pose_load(guess, targets: dict, support: dict, holds: dict):
         torso, t = planner.torso(guess, targets, {}, support, holds, rng)
@@ -422,13 +429,29 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
         held = dict(zip(effectors, nxt, strict=True))
         pts = {k: point(k, v) for k, v in held.items()}
         support = {k: p for k, p in pts.items() if k != e}
-        _, t_new = pose_load(torso, pts, support, {k: pos[v] for k, v in held.items()})
-        if t_new is None:
+        reach, t_new = pose_load(torso, pts, support, {k: pos[v] for k, v in held.items()})
+        if t_new is None or not smooth_reach(torso, reach, support, e, point(e, state[i]), pts[e]):
             return None
         t = max(t_old, t_new)
         edge_load[(state, nxt)] = t
         length = float(np.hypot(*(pos[nxt[i]] - pos[state[i]])))
         return length + options.load_cost * t + mc
+
+    lift = np.array([0.0, planner.options.lift])
+    u = np.linspace(0.0, 1.0, PATH_SAMPLES)
+
+    def smooth_reach(torso0, torso1, support: dict, e: str, start, goal) -> bool:
+        """Whether the climber's reach path (the torso from the balance pose to the reach pose, the
+        limb along its waypoints: a foot up, over and down) keeps every held limb on its hold within
+        reach and the ranges, and no limb flips to its other elbow or knee side on the way."""
+        way = np.array([start, start + lift, goal + lift, goal] if e in feet else [start, goal])
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(way, axis=0).T))])
+        along = u * cum[-1]
+        targets = {**{k: np.broadcast_to(p, (len(u), 2)) for k, p in support.items()},
+                   e: np.stack([np.interp(along, cum, way[:, k]) for k in range(2)], axis=-1)}
+        neck = torso0[0] + u[:, None] * (np.asarray(torso1[0]) - torso0[0])
+        q, _, ok = planner.poser.pose(neck, torso0[1] + u * (torso1[1] - torso0[1]), targets, {})
+        return float(np.abs(wrap(np.diff(q, axis=0))).max()) <= PATH_STEP
 
     near = {h: [(k, float(np.hypot(*(pos[k] - p)))) for k in pos if k != h and np.hypot(*(pos[k] - p)) <= step]
             for h, p in pos.items()}
@@ -437,10 +460,10 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
         """The climber's comfortable stance (:class:`PlanOptions` ``rise``, ``spread``)."""
         if len(set(held.values())) < len(held):
             return False
-        rise = [pos[held[k]][1] - pos[held[f]][1] for k in hands for f in feet]
+        rise = [xz[k, held[k]][1] - xz[f, held[f]][1] + foot_offset for k in hands for f in feet]
         if min(rise) < options.rise[0] or max(rise) > options.rise[1]:
             return False
-        return all(options.spread[0] <= pos[held[b]][0] - pos[held[a]][0] <= options.spread[1]
+        return all(options.spread[0] <= xz[b, held[b]][0] - xz[a, held[a]][0] <= options.spread[1]
                    for a, b in (hands, feet))
 
     def successors(node):
@@ -452,8 +475,9 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
             for h, length in near[held[e]]:
                 if not shape_ok({**held, e: h}):
                     continue
-                p = point(e, h)
-                if any(np.hypot(*(p - point(j, held[j]))) > spans[(e, j)] for j in effectors if j != e):
+                p = xz[e, h]
+                if any(math.hypot(p[0] - xz[j, held[j]][0], p[1] - xz[j, held[j]][1]) > spans[(e, j)]
+                       for j in effectors if j != e):
                     continue
                 yield (state[:i] + (h,) + state[i + 1:], e in feet), length + mc
 

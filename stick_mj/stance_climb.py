@@ -107,7 +107,7 @@ class StanceOptions:
     kp: float = 150.0
     """The servo's stiffness, N m/rad (the scene's 400 is too stiff for a closed chain: it squeezes
     the body between its holds when it lags; the statics feed-forward carries the weight)."""
-    move_budget: int = 1000
+    move_budget: int = 2000
     dwell_ticks: int = 150
     """Ticks a hand may take after its path to come within the reach tolerance of its hold."""
     settle_ticks: int = 10
@@ -138,6 +138,14 @@ class StanceOptions:
 
 
 UP = np.array([0.0, 1.0])
+
+REACH_VIAS = (0.08, 0.15)
+"""Sideways offsets of a reach's via point, m (:meth:`StanceFollower._reach_path`)."""
+
+JUMP = 3.0
+"""A reference step above this many times a joint's rate in one tick is a jump (a limb flipping
+to its other elbow or knee side): a path with one is not followed, a dwell's aim with one is not
+taken (a flipped arm's reference put 400-600 N on the grips of 3 m random walls)."""
 
 
 def foot_normal(foot: np.ndarray, hold: np.ndarray) -> np.ndarray:
@@ -660,8 +668,11 @@ class StanceFollower:
     def _path(self, torso_to: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
               moving: tuple[str, list[np.ndarray]] | None, free_relative: dict[str, np.ndarray],
               torso_by: float = 1.0):
-        """Reference poses, one per tick, from the current pose to the torso ``torso_to``; the
-        torso arrives when the moving effector is ``torso_by`` of the way along its path."""
+        """Reference poses ``(q, root, jump)``, one per tick, from the current pose to the torso
+        ``torso_to``; the torso arrives when the moving effector is ``torso_by`` of the way along its
+        path. ``jump``: the largest step of a joint in one tick as a share of its rate, after the
+        path has been slowed down to keep it under 1 (above :data:`JUMP`, a limb flips to its other
+        elbow or knee side somewhere on the path: no duration makes that smooth)."""
         o, dt = self.options, self.body.agent.control_dt
         neck0, angle0 = self.poser.torso_of(self.q, self.root)
         neck1, angle1 = np.asarray(torso_to[0], dtype=float), float(torso_to[1])
@@ -693,9 +704,61 @@ class StanceFollower:
             steps = np.abs(wrap(np.diff(np.vstack([self.q[None], q]), axis=0))).max(axis=0)
             worst = float((steps / max_step).max())
             if worst <= 1.0 or ticks >= o.move_budget:
-                return q, root
+                return q, root, worst
             duration = min(duration * worst * 1.1, o.move_budget * dt)
-        return q, root
+        return q, root, worst
+
+    VIAS = ((0.0, -0.06), (0.0, -0.12), (-0.06, -0.06), (0.06, -0.06), (0.0, 0.06))
+    """Offsets of the via torso (neck x, z from the middle of the way, m) tried when the straight
+    path jumps a limb: a limb folded or stretched to its range half way (an arm at its 150 degree
+    elbow where the neck passes its hand) has room when the torso goes round, mostly lower."""
+
+    def _path_via(self, torso_to: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
+                  free_relative: dict[str, np.ndarray]):
+        """:meth:`_path` of a balance; when it jumps a limb, the first path through a via torso
+        (:attr:`VIAS`) whose two halves do not."""
+        q, root, jump = self._path(torso_to, targets, None, free_relative)
+        if jump <= JUMP:
+            return q, root, jump
+        neck0, angle0 = self.poser.torso_of(self.q, self.root)
+        middle = 0.5 * (neck0 + np.asarray(torso_to[0], dtype=float))
+        start = self.q, self.root
+        for dx, dz in self.VIAS:
+            via = (middle + np.array([dx, dz]), 0.5 * (angle0 + float(torso_to[1])))
+            q1, root1, jump1 = self._path(via, targets, None, free_relative)
+            if jump1 > JUMP:
+                continue
+            self.q, self.root = q1[-1], root1[-1]
+            q2, root2, jump2 = self._path(torso_to, targets, None, free_relative)
+            self.q, self.root = start
+            if jump2 <= JUMP:
+                return np.vstack([q1, q2]), np.vstack([root1, root2]), max(jump1, jump2)
+        return q, root, jump
+
+    def _reach_path(self, e: str, start: np.ndarray, goal: np.ndarray, aim: np.ndarray,
+                    torso_to: tuple[np.ndarray, float], support: dict[str, np.ndarray],
+                    free_relative: dict[str, np.ndarray]):
+        """The reach path ``(q, root, jump)`` of ``e`` from ``start`` to ``aim`` (a foot: up, over
+        and down onto it, the torso arriving once it has lifted, since a moving body would push off
+        its new hold); when the straight way jumps a limb, the first way through a via point
+        :data:`REACH_VIAS` m to either side of the middle that does not (else the least jump)."""
+        feet = self.body.agent.feet
+        lift = np.array([0.0, self.options.lift])
+        d = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
+        side = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9)
+        middle = 0.5 * (np.asarray(start, dtype=float) + goal)
+        best = None
+        for offset in (0.0, *(sign * r for r in REACH_VIAS for sign in (1.0, -1.0))):
+            via = [] if offset == 0.0 else [middle + offset * side + (lift if e in feet else 0.0)]
+            way = [start, start + lift, *via, goal + lift, aim] if e in feet else [start, *via, goal]
+            seg = np.hypot(*np.diff(np.array(way), axis=0).T)
+            marks = np.cumsum(seg) / max(float(seg.sum()), 1e-9)
+            path = self._path(torso_to, support, (e, way), free_relative,
+                              torso_by=float(marks[-2]) if e in feet else 1.0)
+            if path[2] <= JUMP:
+                return path
+            best = path if best is None or path[2] < best[2] else best
+        return best
 
     def _follow(self, q: np.ndarray, root: np.ndarray, move: MoveRecord, on_tick=None, after_tick=None,
                 back_off: bool = False):
@@ -789,16 +852,18 @@ class StanceFollower:
         # balance: the current stance, COM over the support without e, close to the reach torso
         torso_bal, _ = self.planner.torso(torso_reach, held, free, support, holds, self.rng)
         while True:
-            q, root = self._path(torso_bal, held, None, free)
-            done = yield from self._follow(q, root, rec, on_tick, back_off=True)
+            q, root, jump = self._path_via(torso_bal, held, free)
+            done = (yield from self._follow(q, root, rec, on_tick, back_off=True)) if jump <= JUMP else None
             if done is True:
                 break
             if done is False:
                 return False
             if rec.retries >= self.options.retries:
                 rec.stuck = True
-                self.run_record.reason = (f"stuck: balancing for {e} to {m.target} loaded a hand to {done:.2f} of "
-                                          f"grip_force, backed off {rec.retries + 1} times")
+                what = f"a limb jumps on the path ({jump:.1f} x a joint's rate in a tick)" if done is None else \
+                    f"loaded a hand to {done:.2f} of grip_force"
+                self.run_record.reason = (f"stuck: balancing for {e} to {m.target}: {what}, "
+                                          f"{rec.retries + 1} tries")
                 return False
             rec.retries += 1
             torso_bal, _ = self.planner.torso(self.poser.torso_of(self.q, self.root), held, free, support, holds,
@@ -813,26 +878,24 @@ class StanceFollower:
             share = "cannot" if rec.hand_load is None else f"needs {rec.hand_load:.2f} of grip_force to"
             self.run_record.reason = f"stuck: the stance without {e} {share} hold the body (move to {m.target})"
             return False
-        # reach: let go (a body that lets go by its own rule may take some ticks), travel, place
+        # reach: the path first (one that jumps a limb is refused before the limb lets go), then let
+        # go (a body that lets go by its own rule may take some ticks), travel, place
+        if m.target is not None:
+            goal = self.target_point(e, m.target)
+            q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, reach_targets[e], torso_reach,
+                                             support, free)
+            if jump > JUMP:
+                rec.stuck = True
+                self.run_record.reason = (f"stuck: the path of {e} to {m.target} jumps a limb ({jump:.1f} x a "
+                                          f"joint's rate in a tick) by every way tried: refused before letting go")
+                return False
         while m.source is not None and not self.body.release(e, m.source):
             if not (yield from self._tick(self.q, self.root, rec, on_tick)):
                 return False
-        start_point = self.body.effector_position(e)
         self.stance.pop(e, None)
         if m.target is None:
             rec.reached = True
             return True
-        goal = self.target_point(e, m.target)
-        if e in agent.feet:
-            lift = np.array([0.0, self.options.lift])
-            waypoints = [start_point, start_point + lift, goal + lift, reach_targets[e]]
-        else:
-            waypoints = [start_point, goal]
-        seg = np.hypot(*np.diff(np.array(waypoints), axis=0).T)
-        marks = np.cumsum(seg) / max(float(seg.sum()), 1e-9)
-        # a foot comes down onto its hold with the body still: a moving body would push off it
-        q, root = self._path(torso_reach, support, (e, waypoints), free,
-                             torso_by=float(marks[1]) if e in agent.feet else 1.0)
 
         def move_foot() -> None:
             if e in agent.feet:
@@ -852,7 +915,9 @@ class StanceFollower:
             if e in agent.feet:
                 aim[1] = min(aim[1], reach_targets[e][1])
             neck, angle = self.poser.torso_of(self.q, self.root)
-            qq, rr, _ = self.poser.pose(neck[None], np.array([angle]), {**support, e: aim}, free)
+            qq, rr, ok = self.poser.pose(neck[None], np.array([angle]), {**support, e: aim}, free)
+            if not ok[0] or (np.abs(wrap(qq[0] - self.q)) > JUMP * self.poser.rooting.max_step).any():
+                qq, rr = self.q[None], self.root[None]  # an aim the limb takes only by a jump: hold still
             if not (yield from self._tick(qq[0], rr[0], rec, on_tick)):
                 return False
         else:

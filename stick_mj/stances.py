@@ -259,11 +259,16 @@ def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], 
     hand_points = list(hands.values())
     foot_items = list(feet.values())
     nh, nf = len(hand_points), len(foot_items)
-    # variables: per hand fx, fz, m; per foot fn, ft, a >= |ft|; then t. Minimising t first and
-    # the feet's tangential forces second keeps the forces inside their cones, not on the edge
-    nv = 3 * nh + 3 * nf + 1
+    # variables: per hand fx, fz, m; per foot fn, ft, a >= |ft|; then t; then per hand bx >= |fx|,
+    # bz >= |fz|. Minimising t first and the feet's tangential and the hands' forces second keeps
+    # the feet's forces inside their cones, not on the edge, and leaves no squeeze: without the
+    # hands' term every split of an internal force between hands and feet under the same t was
+    # optimal, and the solver's pick (which changed with the solver) went into the feed-forward
+    tcol = 3 * nh + 3 * nf
+    nv = tcol + 1 + 2 * nh
     c = np.zeros(nv)
-    c[-1] = 1.0
+    c[tcol] = 1.0
+    c[tcol + 1:] = 0.005 / weight
     for k in range(nf):
         c[3 * nh + 3 * k + 2] = 0.05 / weight
     a_eq = np.zeros((3, nv))
@@ -288,14 +293,23 @@ def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], 
             a_eq[2, col] = r[0] * u[1] - r[1] * u[0]
         bounds += [(0.0, math.inf), (-math.inf, math.inf), (0.0, math.inf)]
     bounds.append((0.0, math.inf))
+    bounds += [(0.0, math.inf)] * (2 * nh)
     rows, rhs = [], []
+    for k in range(nh):
+        for axis in range(2):
+            for sign in (1.0, -1.0):
+                row = np.zeros(nv)
+                row[3 * k + axis] = sign
+                row[tcol + 1 + 2 * k + axis] = -1.0
+                rows.append(row)
+                rhs.append(0.0)
     shrink = grip_force * math.cos(math.pi / 8)
     for k in range(nh):
         for i in range(8):
             row = np.zeros(nv)
             row[3 * k] = math.cos(i * math.pi / 4)
             row[3 * k + 1] = math.sin(i * math.pi / 4)
-            row[-1] = -shrink
+            row[tcol] = -shrink
             rows.append(row)
             rhs.append(0.0)
     for k in range(nf):
@@ -321,7 +335,7 @@ def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], 
         j = 3 * nh + 3 * k
         n = np.asarray(n, dtype=float)
         forces[e] = x[j] * n + x[j + 1] * np.array([-n[1], n[0]])
-    return float(x[-1]), forces
+    return float(x[tcol]), forces
 
 
 _HIGHS: dict[int, object] = {}

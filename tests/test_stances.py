@@ -305,8 +305,8 @@ def test_a_balance_that_loads_a_hand_past_back_off_retraces_and_the_move_is_refu
     first = summary["moves"][0]
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0 and not summary["reached_finish"]
     assert first["retries"] == 2 and first["stuck"] and not first["reached"]
-    assert summary["reason"].startswith("stuck: balancing for right_hand to R6 loaded a hand to")
-    assert "backed off 3 times" in summary["reason"]
+    assert summary["reason"].startswith("stuck: balancing for right_hand to R6: loaded a hand to")
+    assert summary["reason"].endswith("of grip_force, 3 tries")
     calm, _ = climb_stances(humanoid(), LADDER, "nprs-gd", "physics", 0, max_ticks=400,
                             scene_options=SceneOptions(grip="hand"))
     assert calm["moves"][0]["reached"] and calm["moves"][0]["retries"] == 0
