@@ -8,6 +8,14 @@ reached) into the RGB frame with PIL. Frames are taken at a fixed video rate fro
 simulation clock: frame k is the state at the first control tick with ``time >= k / fps``,
 so a run of duration T gives ``floor(T * fps) + 1`` frames whatever the control rate.
 
+**Framing** (:class:`Framing`): the scene's ``track`` camera tracks the agent's COM from a fixed
+distance, three agent lengths (6.4 m for the humanoid, whose length counts all four limbs: it
+was ~100 px tall in a 640x480 frame). The recorder renders ``track`` as a free camera instead,
+aimed at the middle of the agent's bodies at the distance that fits their extent plus
+``frame_margin`` on each side into the frame, both eased towards their new values with a time
+constant of ``frame_ease`` s (a figure that stretches an arm does not jolt the view). The route's
+lines are drawn at ``route_alpha`` (faded: the climber is what the frame is about).
+
 The MP4 goes through imageio's FFMPEG plugin, whose ``imageio-ffmpeg`` wheel ships its own
 encoder binary (no system ffmpeg), with the index (``moov`` atom) moved in front of the
 frames (``-movflags +faststart``: a browser starts playing before the whole file has
@@ -64,6 +72,12 @@ class VideoOptions:
     """Draw textures (the wall's checker); off, the wall is a plain colour: half the frame's cost."""
     slices: int = 8
     """Slices of spheres and capsules (stacks: half as many); MuJoCo's default 28 costs ~40% more."""
+    frame_margin: float = 0.25
+    """The ``track`` view's room around the agent's bodies on each side, m (module docstring)."""
+    frame_ease: float = 0.5
+    """Time constant of the ``track`` view's easing, s."""
+    route_alpha: float = 0.35
+    """Opacity of the route's lines."""
 
     def check(self) -> None:
         for name, least in (("width", 1), ("height", 1), ("fps", 1), ("multisample", 0), ("slices", 3)):
@@ -74,6 +88,10 @@ class VideoOptions:
             raise field_error(SceneError, "video", "size", (self.width, self.height), "H.264 needs even sizes")
         if self.camera not in CAMERAS:
             raise field_error(SceneError, "video", "camera", self.camera, f"must be one of {', '.join(CAMERAS)}")
+        for name, lo, hi in (("frame_margin", 0.0, 100.0), ("frame_ease", 0.0, 100.0), ("route_alpha", 0.0, 1.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+                raise field_error(SceneError, "video", name, value, f"must be a number in [{lo:g}, {hi:g}]")
 
 
 @dataclass(frozen=True)
@@ -89,7 +107,7 @@ class Overlay:
 
 
 def decorate(scn, route_points: np.ndarray, overlay: Overlay, plane_y: float, marker_radius: float = 0.02,
-             line_width: float = 2.0) -> None:
+             line_width: float = 2.0, route_alpha: float = 1.0) -> None:
     """Add the route, reached holds, goal, COM and ``overlay.marks`` to an ``MjvScene`` as decoration geoms.
 
     Wall-plane points (x, z) become world points ``(x, plane_y - dy, z)``: slightly in front
@@ -120,7 +138,8 @@ def decorate(scn, route_points: np.ndarray, overlay: Overlay, plane_y: float, ma
         g = new_geom()
         if g is None:
             break
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), ROUTE_RGBA)
+        rgba = ROUTE_RGBA * np.array([1, 1, 1, route_alpha], dtype=np.float32)
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
         mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, line_width, world(a, 0.005), world(b, 0.005))
     for p in overlay.reached:
         sphere(p, 0.6 * marker_radius, REACHED_RGBA)
@@ -129,6 +148,46 @@ def decorate(scn, route_points: np.ndarray, overlay: Overlay, plane_y: float, ma
     sphere(overlay.com, marker_radius, COM_RGBA)
     for p, scale, rgba in overlay.marks:
         sphere(p, scale * marker_radius, rgba)
+
+
+class Framing:
+    """The ``track`` view as a free camera that keeps the agent's bodies filling the frame
+    (module docstring): the bodies of the tree the scene's ``track`` camera rides on."""
+
+    def __init__(self, model, camera: int, options: VideoOptions):
+        import mujoco
+
+        self._mujoco = mujoco
+        root = int(model.body_rootid[model.cam_bodyid[camera]])
+        self.bodies = np.flatnonzero(model.body_rootid == root)
+        self.tan = math.tan(math.radians(float(model.cam_fovy[camera])) / 2)
+        self.aspect = options.width / options.height
+        self.options = options
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.camera.azimuth, self.camera.elevation = 90.0, 0.0  # looking +y at the wall, z up
+        self._state: tuple[float, np.ndarray, float] | None = None  # time, look-at point, distance
+
+    def target(self, data) -> tuple[np.ndarray, float]:
+        """The look-at point (the middle of the bodies' box) and the distance that fits the box."""
+        xpos = data.xpos[self.bodies]
+        lo, hi = xpos.min(axis=0), xpos.max(axis=0)
+        m = self.options.frame_margin
+        half_w, half_h = 0.5 * (hi[0] - lo[0]) + m, 0.5 * (hi[2] - lo[2]) + m
+        return 0.5 * (lo + hi), max(half_h / self.tan, half_w / (self.tan * self.aspect))
+
+    def update(self, data):
+        """The camera for ``data``'s state, eased from the last (the first frame: at once)."""
+        look, distance = self.target(data)
+        if self._state is not None:
+            t0, look0, distance0 = self._state
+            ease = self.options.frame_ease
+            k = 1.0 if ease == 0 else 1.0 - math.exp(-max(0.0, float(data.time) - t0) / ease)
+            look, distance = look0 + k * (look - look0), distance0 + k * (distance - distance0)
+        self._state = (float(data.time), look, distance)
+        self.camera.lookat[:] = look
+        self.camera.distance = distance
+        return self.camera
 
 
 def expected_frames(duration: float, fps: int) -> int:
@@ -170,6 +229,11 @@ class VideoRecorder:
         self.route_points = np.asarray(route_points, dtype=float).reshape(-1, 2)
         has_camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, options.camera) >= 0
         self._camera = options.camera if has_camera else -1  # -1: MuJoCo's free camera
+        self._framing = None
+        if has_camera and options.camera == "track":
+            cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "track")
+            if int(model.cam_mode[cam]) == int(mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM):  # the scene's, on the agent
+                self._framing = Framing(model, cam, options)
         self._offwidth, self._offheight = int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
         if options.width > self._offwidth or options.height > self._offheight:
             raise field_error(
@@ -226,6 +290,10 @@ class VideoRecorder:
         finally:
             self._renderer.close()
 
+    def close(self) -> None:
+        """Free the renderer of a recorder used only for :meth:`frame` (outside a with-block)."""
+        self._renderer.close()
+
     # --- frames -----------------------------------------------------------------------------
 
     def due(self, time: float) -> bool:
@@ -251,7 +319,8 @@ class VideoRecorder:
         """One RGB frame ``(height, width, 3)`` uint8 of ``data`` with the overlay."""
         mujoco = self._mujoco
         r = self._renderer
-        r.update_scene(data, camera=self._camera, scene_option=self._scene_option)
+        camera = self._camera if self._framing is None else self._framing.update(data)
+        r.update_scene(data, camera=camera, scene_option=self._scene_option)
         scn = r.scene
         if not self.options.textures and self._wall >= 0:
             for k in range(scn.ngeom):
@@ -262,7 +331,8 @@ class VideoRecorder:
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = self.options.skybox
-        decorate(scn, self.route_points, overlay, self.plane_y, self.options.marker_radius, self.options.line_width)
+        decorate(scn, self.route_points, overlay, self.plane_y, self.options.marker_radius, self.options.line_width,
+                 self.options.route_alpha)
         image = r.render()
         if overlay.text:
             image = self._text(image, overlay.text)

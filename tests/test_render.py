@@ -111,3 +111,45 @@ def test_bad_options_are_one_line_errors(sim, tmp_path, options):
     with pytest.raises(SceneError) as info:
         VideoRecorder(tmp_path / "v.mp4", model, ROUTE, options)
     assert "\n" not in str(info.value) and "video" in str(info.value)
+
+
+def test_the_track_view_frames_the_agent_and_eases():
+    """The scene's track camera sat three agent lengths away (6.4 m for the humanoid: ~100 px of a
+    480 px frame); the recorder's track view fits the agent's bodies plus the margin instead."""
+    from stick_mj.agents import humanoid
+    from stick_mj.render import Framing
+    from stick_mj.routes import load_route
+    from stick_mj.scene import build_scene
+
+    scene = build_scene(humanoid(), load_route("ladder"))
+    model = scene.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = scene.qpos_from(scene.canonical, *_ladder_start())
+    mujoco.mj_forward(model, data)
+    options = VideoOptions()
+    cam = model.camera("track").id
+    framing = Framing(model, cam, options)
+    look, distance = framing.target(data)
+    xpos = data.xpos[framing.bodies]
+    half_w = 0.5 * np.ptp(xpos[:, 0]) + options.frame_margin
+    half_h = 0.5 * np.ptp(xpos[:, 2]) + options.frame_margin
+    tan = np.tan(np.radians(model.cam_fovy[cam]) / 2)
+    assert half_h <= distance * tan + 1e-9 and half_w <= distance * tan * 640 / 480 + 1e-9
+    assert min(distance * tan - half_h, distance * tan * 640 / 480 - half_w) < 1e-9  # one side fits exactly
+    assert distance < 0.5 * np.linalg.norm(model.cam_pos[cam])  # well inside the old 6.4 m
+    first = framing.update(data)
+    assert first.distance == pytest.approx(distance) and np.allclose(first.lookat, look)
+    data.xpos[framing.bodies] += [0.5, 0.0, 0.0]  # the agent moves: the view follows, eased
+    data.time += options.frame_ease
+    eased = framing.update(data).lookat[0]
+    assert look[0] + 0.5 * (1 - np.exp(-1)) == pytest.approx(eased)
+
+
+def _ladder_start():
+    """The ladder's start pose of the humanoid ``(q, root)`` (the stance climber's)."""
+    from stick_mj.agents import humanoid
+    from stick_mj.routes import load_route
+    from stick_mj.stance_climb import StanceOptions, StancePlanner, start_pose
+
+    planner = StancePlanner(humanoid(), "nprs-gd", StanceOptions(), 63.4, 1.39)
+    return start_pose(planner, load_route("ladder"), np.random.default_rng(0))
