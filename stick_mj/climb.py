@@ -41,6 +41,22 @@ from stick_mj.routes import Route
 from stick_mj.scene import AGENT_Y, SceneOptions, build_scene
 
 BACKENDS = ("physics", "kinematic")
+
+
+def _hang_options():
+    from stick_mj.hanging import HangOptions
+
+    return HangOptions
+
+
+def _mpc_options():
+    from stick_mj.mpc import MpcOptions
+
+    return MpcOptions
+
+
+CLIMBERS = {"hang": _hang_options, "mpc": _mpc_options}
+"""The climbers beside the report's controllers: name -> their options' dataclass (imported on use)."""
 @dataclass(frozen=True)
 class ClimbOutputs:
     """Where the results go (None: not written) and how the run talks to the terminal."""
@@ -127,32 +143,35 @@ def _scalars(follower: RouteFollower) -> dict[str, float]:
     return out
 
 
-HANG_OPTION_LIMIT = 1e6
-"""A hang controller option (a speed, share, distance or count) lies in [0, 10^6]."""
+CLIMBER_OPTION_LIMIT = 1e6
+"""A climber's option (a speed, share, distance, weight or count) lies in [0, 10^6]."""
 
 
 def controller_settings(controller: str, agent: Agent, overrides: dict | None = None):
     """``controller``'s settings with ``overrides`` put in: a :class:`~stick_mj.planner.Controller`,
     or for ``hang`` the hanging climber's :class:`~stick_mj.hanging.HangOptions`; an unknown
     name or option is a one-line :class:`PlannerError`."""
-    if controller == "hang":
+    if controller in CLIMBERS:
         from dataclasses import fields
 
-        from stick_mj.hanging import HangOptions
-
-        defaults = HangOptions()
-        known = {f.name for f in fields(HangOptions)}
+        options = CLIMBERS[controller]()
+        defaults = options()
+        known = {f.name for f in fields(options)}
         for key, value in (overrides or {}).items():
             if key not in known:
                 raise field_error(PlannerError, "--set", key, value,
-                                  f"not an option of the hang controller (known: {', '.join(sorted(known))})")
-            check_option("controller hang", key, value, getattr(defaults, key))
-            if not isinstance(value, bool) and not 0 <= value <= HANG_OPTION_LIMIT:
-                raise field_error(PlannerError, "controller hang", key, value, f"must be in [0, {HANG_OPTION_LIMIT:g}]")
-        return HangOptions(**(overrides or {}))
+                                  f"not an option of the {controller} controller (known: {', '.join(sorted(known))})")
+            default = getattr(defaults, key)
+            if default is None:  # (an optional number: the options' own check)
+                continue
+            check_option(f"controller {controller}", key, value, default)
+            if not isinstance(value, bool) and not 0 <= value <= CLIMBER_OPTION_LIMIT:
+                raise field_error(PlannerError, f"controller {controller}", key, value,
+                                  f"must be in [0, {CLIMBER_OPTION_LIMIT:g}]")
+        return options(**(overrides or {}))
     if controller not in CONTROLLERS:
         raise field_error(PlannerError, "--controller", "controller", controller,
-                          f"unknown (known: {', '.join((*CONTROLLERS, 'hang'))})")
+                          f"unknown (known: {', '.join((*CONTROLLERS, *CLIMBERS))})")
     return make_controller(controller, agent, **(overrides or {}))
 
 
@@ -174,6 +193,10 @@ def make_follower(body, route: Route, controller: str, seed: int, max_ticks: int
         from stick_mj.hanging import HangingFollower
 
         return HangingFollower(body, route, seed, follow, ctl)
+    if controller == "mpc":
+        from stick_mj.mpc import MpcFollower
+
+        return MpcFollower(body, route, seed, follow, ctl)
     return RouteFollower(body, route, ctl, seed, follow)
 
 

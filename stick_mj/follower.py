@@ -241,6 +241,10 @@ class RouteFollower:
         """Whether the reaching hand may grasp its hold now (within the reach tolerance)."""
         return self.backend.reached(self.reacher, self.move.hold)
 
+    def _realise(self, step: np.ndarray) -> bool:
+        """Play one tick of what :meth:`_step` returned on the body (here the reference's ``dq``)."""
+        return self.backend.realise(step)
+
     def _finish_move(self) -> None:
         self.backend.grasp(self.reacher, self.move.hold, release=self.pivot, at_once=self.release_at_once)
         self.move.reached = True
@@ -277,7 +281,7 @@ class RouteFollower:
                     self.move.stuck = True
                     rec.reason = f"stuck: {self.refusal}"
                     break
-                ok = self.backend.realise(dq)
+                ok = self._realise(dq)
                 self.move.ticks += 1
                 rec.ticks += 1
                 if on_tick is not None:

@@ -597,6 +597,31 @@ class PhysicsBackend:
                     before[actuator] = after[actuator] = self.data.qpos[adr]
         return torque
 
+    def drive(self, ctrl: np.ndarray, reference: np.ndarray) -> bool:
+        """One control tick of actuator targets planned per physics step, ``ctrl`` (substeps, nu),
+        e.g. by the model-predictive climber, instead of the servo's; ``reference`` (the current
+        rooting's q) is the pose the plan expects at the tick's end, what :meth:`reference_pose`
+        reports and the tracking error is measured against. False once the run cannot go on."""
+        if self.metrics.diverged or self.metrics.fell:
+            return False
+        ctrl = np.asarray(ctrl, dtype=float)
+        if ctrl.shape != (self.substeps, self.model.nu):
+            raise PlannerError(f"drive: ctrl of shape {ctrl.shape}, not ({self.substeps}, {self.model.nu})")
+        self.servo.q_ref = np.asarray(reference, dtype=float).copy()
+        self.stepper.run(self.substeps, ctrl)
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        self._actual = None
+        self.ticks += 1
+        return self._check()
+
+    def effector_speed(self, effector: str) -> float:
+        """The effector's speed now, m/s (velocities of the current state)."""
+        m, d = self.model, self.data
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.scene.node_site[effector], self._velocity, 0)
+        return float(np.linalg.norm(self._velocity[3:]))
+
     def _torque_wrist(self, drive: tuple[int, int, int, float], torque: float) -> None:
         """The pivot wrist's position target that makes its actuator's force ``torque`` on the body
         (``kp (ctrl - qpos) - kv qvel = s torque``, ``s`` the sign of the wrist in the pivot chain's

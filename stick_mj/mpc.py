@@ -1,0 +1,290 @@
+"""The model-predictive climber (``--controller mpc``): predictive sampling over the MuJoCo model itself.
+
+Each move of the route (the follower's: next hold, matching hands) is one optimisation problem
+re-solved every ``replan_ticks`` control ticks. The decision is the actuators' targets over a
+``horizon``: ``knots`` knots, linear in between, the first at the targets the body has now.
+The nominal plan (the last best, shifted in time) and ``samples - 1`` others are rolled out
+from the body's state in MuJoCo (:class:`~stick_mj.rollouts.Rollouts`, grips carried, all
+cores): Gaussian perturbations of the nominal, the body held still, and a ramp to the pose the
+report's global phase proposes for the move (NPRS with the COM over the pivot); the cheapest
+becomes the nominal (MuJoCo MPC's predictive sampling). Nothing is scripted: swings, pumps,
+pulling up and climbing down come out of the cost and the physics.
+
+**Cost** of a rollout, summed over its physics steps ``s`` (mean) and at its end (docs/mpc.md):
+
+- reach: ``w_reach d_s + w_end d_T``, ``d`` the moving effector's distance to its hold;
+- arrival: ``w_arrive v_s^2 exp(-d_s / 0.05 m)``, the effector's speed ``v`` near the hold (a
+  hand is caught slowly);
+- grips: ``w_grip max_s relu(F_s - (1 - margin) F_max)^2 / F_max^2`` over the held grips, and
+  ``w_break`` if a grip's force ever passes ``F_max``;
+- smoothness: ``w_smooth`` times the squared knot-to-knot change of the targets.
+
+**Grasp and let go.** The moving hand takes its hold when within the reach slack and slower
+than ``catch_speed`` (a hand closing on a hold; the body's own grasp rule). Both hands then
+hold; at every replan each candidate is also rolled out with the old hold let go at once, and
+the old hold is let go (the pivot switch) as soon as a candidate keeps the new grip within
+``(1 - margin) F_max`` over the whole horizon; until then the cheapest plan is the one whose
+let-go rollout is safest. The moment a hand can put on its hold is bounded by the grip itself
+(:mod:`stick_mj.grips`), so the rollouts already obey it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from stick_mj.exceptions import PlannerError, field_error
+from stick_mj.follower import FollowOptions, RouteFollower
+from stick_mj.planner import make_controller
+from stick_mj.routes import Route
+from stick_mj.rollouts import RolloutResult, Rollouts
+
+NOISE_SCALES = np.array([1.0, 0.3, 0.1])
+"""Perturbation scales of the samples, as fractions of ``noise`` (round robin)."""
+ARRIVAL_LENGTH = 0.05
+"""Distance over which the arrival term fades in, m."""
+
+
+@dataclass(frozen=True)
+class MpcOptions:
+    """Parameters of the model-predictive climber (units: s, m, N, rad)."""
+
+    horizon: float = 0.5
+    """How far ahead a plan looks, s."""
+    knots: int = 4
+    """Knots of the targets' spline over the horizon (linear between them)."""
+    samples: int = 32
+    """Rollouts per replan (the nominal, the still body, the global phase's ramp, perturbations)."""
+    replan_ticks: int = 2
+    """Control ticks between replans."""
+    noise: float = 0.3
+    """Standard deviation of a knot's perturbation, rad (actuator targets)."""
+    margin: float = 0.1
+    """Share of a grip's force limit a plan keeps free."""
+    catch_speed: float = 0.1
+    """A hand takes its hold only slower than this, m/s."""
+    w_reach: float = 1.0
+    w_end: float = 2.0
+    w_arrive: float = 0.5
+    w_grip: float = 1000.0
+    w_break: float = 1000.0
+    w_smooth: float = 0.01
+    threads: int = 2
+    """Rollout threads."""
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "noise", "catch_speed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise field_error(PlannerError, "mpc options", name, value, "must be a positive finite number")
+        for name in ("margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break", "w_smooth"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+                raise field_error(PlannerError, "mpc options", name, value, "must be >= 0 and finite")
+        if not self.margin < 1:
+            raise field_error(PlannerError, "mpc options", "margin", self.margin, "must be below 1")
+        for name, least in (("knots", 2), ("samples", 4), ("replan_ticks", 1), ("threads", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= 4096:
+                raise field_error(PlannerError, "mpc options", name, value, f"must be a whole number in [{least}, 4096]")
+
+
+class MpcFollower(RouteFollower):
+    """The route follower whose every tick is played from a model-predictive plan (module docstring)."""
+
+    release_at_once = True
+
+    def __init__(self, backend, route: Route, seed: int, options: FollowOptions | None = None,
+                 mpc: MpcOptions | None = None):
+        if getattr(backend, "name", "") != "physics":
+            raise field_error(PlannerError, "--controller", "controller", "mpc",
+                              "plans in MuJoCo: it needs the physics backend")
+        self.mpc = mpc or MpcOptions()
+        controller = make_controller("nprs-gd", backend.agent, com_target="pivot")
+        super().__init__(backend, route, controller, seed, options or FollowOptions())
+        self.scene = backend.scene
+        o, m = self.mpc, backend.model
+        self.substeps = backend.substeps
+        self.dt = float(m.opt.timestep)
+        self.horizon_steps = max(self.substeps, round(o.horizon / self.dt))
+        self.knot_steps = np.linspace(0, self.horizon_steps, o.knots)
+        self.rollouts = Rollouts(self.scene, samples=o.samples, threads=o.threads)
+        self.limits = self.scene.grip_limits
+        lo, hi = m.actuator_ctrlrange.T
+        limited = m.actuator_ctrllimited.astype(bool)
+        self._lo = np.where(limited, lo, -np.inf)
+        self._hi = np.where(limited, hi, np.inf)
+        self._wrists = {e: self.backend.servo.wrist(e) for e in self.scene.effectors}
+        self._actuated_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
+        self._effector_index = {e: k for k, e in enumerate(self.scene.effectors)}
+        self.nominal: np.ndarray | None = None  # (knots, nu): the plan's targets at its knots
+        self._since_plan = 0
+        self._plan_step = 0  # physics steps into the nominal played so far
+        self._expected: np.ndarray | None = None  # (horizon_steps, nq): the nominal's rollout
+        self.holding_both = False
+        self._let_go = False
+
+    # --- the follower's hooks ------------------------------------------------------------------
+
+    def _plan_move(self, goal: np.ndarray) -> None:
+        super()._plan_move(goal)  # the global phase's pose for the move: one seed of the rollouts
+        self.goal = np.asarray(goal, dtype=float)
+        self.holding_both = False
+        self._let_go = False
+        self._since_plan = self.mpc.replan_ticks  # plan now
+
+    def _reached(self) -> bool:
+        """The move is done: the old hold was let go (the pivot switched to the new one)."""
+        return self._let_go
+
+    def _finish_move(self) -> None:
+        self.move.reached = True
+        self.queue.pop(0)
+        self.move = None
+        self.planner.since_switch[...] = 0
+        self._let_go = self.holding_both = False
+        self._since_plan = self.mpc.replan_ticks
+
+    def _switch(self) -> None:
+        """Let go of the old hold now: the new one becomes the pivot (the grasp re-takes it where the hand is)."""
+        self.backend.grasp(self.reacher, self.move.hold, release=self.pivot, at_once=True)
+        self._let_go = True
+
+    def _step(self) -> np.ndarray:
+        b = self.backend
+        grips = b.grips()
+        if self.holding_both and grips.get(self.reacher) != self.move.hold:
+            self.holding_both = False  # the new grip broke: reach again
+        elif self.holding_both and self.pivot not in grips:
+            self._switch()  # the old grip broke while both held: the new hold is the pivot now
+        reachable = not self.holding_both and b.reached(self.reacher, self.move.hold) \
+            and b.effector_speed(self.reacher) < self.mpc.catch_speed
+        if self._since_plan >= self.mpc.replan_ticks or reachable:
+            self._replan(try_grasp=reachable)
+        self._since_plan += 1
+        start = self._plan_step
+        self._plan_step += self.substeps
+        return self._targets(self.nominal, np.arange(start + 1, start + self.substeps + 1))
+
+    def _realise(self, step: np.ndarray) -> bool:
+        r = self.backend.rooting
+        index = min(self._plan_step, self.horizon_steps) - 1
+        reference = self.scene.joint_map(r).q(self._expected[index])
+        return self.backend.drive(step, reference)
+
+    # --- planning --------------------------------------------------------------------------------
+
+    def _targets(self, knots: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """The spline's targets ``(len(steps), nu)`` at physics steps ``steps`` from the plan's start."""
+        s = np.clip(steps, 0, self.horizon_steps)
+        return np.stack([np.interp(s, self.knot_steps, knots[:, a]) for a in range(knots.shape[1])], axis=1)
+
+    def _candidates(self) -> np.ndarray:
+        """``(samples, knots, nu)``: the nominal shifted, the body held still, the global phase's
+        ramp, and perturbations of the first (and of the ramp)."""
+        o, d = self.mpc, self.backend.data
+        now = d.ctrl.copy()
+        for e, (actuator, adr) in self._wrists.items():
+            if e not in self.backend.grips():  # a free hand's wrist keeps its angle (it only turns the hand)
+                now[actuator] = d.qpos[adr]
+        still = np.repeat(now[None], o.knots, axis=0)
+        if self.nominal is None:  # the joints' angles as they are: no servo pulls against a new grip
+            still[:] = d.qpos[self._actuated_qpos]
+            nominal = still.copy()
+        else:
+            nominal = self._targets(self.nominal, self._plan_step + self.knot_steps)
+        nominal[0] = now
+        seed_pose = self.planner.q_star[0]
+        ramp_to = self.scene.ctrl_for(d, self.backend.rooting, seed_pose)
+        ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
+        free = np.zeros(len(now), dtype=bool)
+        for e, (actuator, _) in self._wrists.items():
+            if e not in self.backend.grips():
+                free[actuator] = True
+        ramp[:, free] = now[free]
+        n = o.samples
+        # three scales of perturbation: coarse ones find a new motion, fine ones converge on the hold
+        scale = o.noise * NOISE_SCALES[np.arange(n) % len(NOISE_SCALES)]
+        noise = self.rng.standard_normal((n, o.knots, len(now))) * scale[:, None, None]
+        noise[:, 0] = 0.0
+        noise[:, :, free] = 0.0
+        base = np.empty((n, o.knots, len(now)))
+        base[:] = nominal
+        base[n // 2 + n // 4:] = ramp
+        out = base + noise
+        out[0], out[1], out[2] = nominal, still, ramp
+        return np.clip(out, self._lo, self._hi)
+
+    def _cost(self, r: RolloutResult, knots: np.ndarray, held: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Each rollout's cost and its worst grip force over the limit's safe share (<= 1: safe)."""
+        o = self.mpc
+        k = self._effector_index[self.reacher]
+        distance = np.linalg.norm(r.effector[:, :, k] - self.goal, axis=-1)
+        cost = o.w_reach * distance.mean(axis=1) + o.w_end * distance[:, -1]
+        cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
+        worst = np.zeros(len(cost))
+        if self.limits is not None and held:
+            f_max = self.limits.force
+            safe = (1.0 - o.margin) * f_max
+            force = r.grip_force[:, :, [self._effector_index[e] for e in held]]
+            over = np.maximum(force - safe, 0.0) / f_max
+            cost += o.w_grip * (over ** 2).max(axis=(1, 2))  # the peak: a grip breaks at its worst moment
+            cost += o.w_break * (force > f_max).any(axis=(1, 2))
+            worst = force.max(axis=(1, 2)) / safe
+        cost += o.w_smooth * (np.diff(knots, axis=1) ** 2).sum(axis=(1, 2))
+        return cost, worst
+
+    def _controls(self, candidates: np.ndarray) -> np.ndarray:
+        steps = np.arange(1, self.horizon_steps + 1)
+        return np.stack([self._targets(c, steps) for c in candidates])
+
+    def _replan(self, *, try_grasp: bool = False) -> None:
+        """Roll the candidates out and keep the cheapest. ``try_grasp``: the hand is at its hold:
+        take it now if some plan keeps every grip within its margin once it holds."""
+        b = self.backend
+        self.rollouts.sync(b.model)
+        candidates = self._candidates()
+        controls = self._controls(candidates)
+        held = list(b.grips())
+        if try_grasp:
+            grabbed = self.rollouts.grabbed(b.data, self.reacher, self.move.hold)
+            holding = self.rollouts.run(grabbed, controls)
+            cost, worst = self._cost(holding, candidates, [*held, self.reacher])
+            if worst.min() <= 1.0:
+                b.grasp(self.reacher, self.move.hold, release=None)
+                self.holding_both = True
+                self._adopt(candidates, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))))
+                return
+            self.rollouts.sync(b.model)
+        kept = self.rollouts.run(b.data, controls)
+        cost, _ = self._cost(kept, candidates, held)
+        best = int(np.argmin(cost))
+        chosen = kept
+        if self.holding_both and not self._let_go:
+            old = self.pivot
+            free = self.rollouts.run(self.rollouts.released(b.data, old), controls)
+            after, worst = self._cost(free, candidates, [e for e in held if e != old])
+            if worst.min() <= 1.0:  # some plan lets go within the margin: let go now, with it
+                best = int(np.argmin(np.where(worst <= 1.0, after, np.inf)))
+                chosen = free
+                self._switch()
+            else:
+                best = int(np.argmin(cost + after + self.mpc.w_grip * worst ** 2))
+        self._adopt(candidates, chosen, best)
+
+    def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int) -> None:
+        self.nominal = candidates[best]
+        self._expected = rollouts.qpos[best]
+        self._plan_step = 0
+        self._since_plan = 0
+
+    def run(self, on_tick=None, on_move=None):
+        """The follower's run, with the planning's figures in the summary (rollout steps in all
+        and per simulated second, and the wall time spent in rollouts)."""
+        rec = super().run(on_tick, on_move)
+        sim = max(self.backend.time, 1e-9)
+        rec.backend_fields["mpc_rollout_steps"] = int(self.rollouts.steps)
+        rec.backend_fields["mpc_rollout_steps_per_sim_s"] = round(self.rollouts.steps / sim, 1)
+        return rec
