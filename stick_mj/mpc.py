@@ -5,8 +5,9 @@ re-solved every ``replan_ticks`` control ticks. The decision is the actuators' t
 ``horizon``: ``knots`` knots, linear in between, the first at the targets the body has now.
 The nominal plan (the last best, shifted in time) and ``samples - 1`` others are rolled out
 from the body's state in MuJoCo (:class:`~stick_mj.rollouts.Rollouts`, grips carried, all
-cores): Gaussian perturbations of the nominal, the body held still, and a ramp to the pose the
-report's global phase proposes for the move (NPRS with the COM over the pivot); the cheapest
+cores): Gaussian perturbations of the nominal, the body held still, and a ramp to a pose proposed for
+the move (the hanging climber's: the hand on the hold, the COM below the pivot within the grip's
+moment; else the report's global phase, NPRS with the COM over the pivot); the cheapest
 becomes the nominal (MuJoCo MPC's predictive sampling). Nothing is scripted: swings, pumps,
 pulling up and climbing down come out of the cost and the physics.
 
@@ -37,21 +38,27 @@ import numpy as np
 
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.follower import FollowOptions, RouteFollower
+from stick_mj.grips import body_weight
+from stick_mj.hanging import hanging_pose
 from stick_mj.planner import make_controller
 from stick_mj.routes import Route
 from stick_mj.rollouts import RolloutResult, Rollouts
 
 NOISE_SCALES = np.array([1.0, 0.3, 0.1])
 """Perturbation scales of the samples, as fractions of ``noise`` (round robin)."""
-ARRIVAL_LENGTH = 0.05
+ARRIVAL_LENGTH = 0.02
 """Distance over which the arrival term fades in, m."""
+SEED_CLEARANCE = 0.02
+"""The hanging seed's COM at least this far below the pivot, m."""
+SEED_STARTS = 8
+"""Random starts of the hanging seed's pose search."""
 
 
 @dataclass(frozen=True)
 class MpcOptions:
     """Parameters of the model-predictive climber (units: s, m, N, rad)."""
 
-    horizon: float = 0.5
+    horizon: float = 0.6
     """How far ahead a plan looks, s."""
     knots: int = 4
     """Knots of the targets' spline over the horizon (linear between them)."""
@@ -129,8 +136,11 @@ class MpcFollower(RouteFollower):
     # --- the follower's hooks ------------------------------------------------------------------
 
     def _plan_move(self, goal: np.ndarray) -> None:
-        super()._plan_move(goal)  # the global phase's pose for the move: one seed of the rollouts
+        super()._plan_move(goal)  # the report's global phase (NPRS): a pose for the move
         self.goal = np.asarray(goal, dtype=float)
+        self.seed_pose = self._hanging_seed() if self.limits is not None else None
+        if self.seed_pose is None:
+            self.seed_pose = self.planner.q_star[0].copy()
         self.holding_both = False
         self._let_go = False
         self._since_plan = self.mpc.replan_ticks  # plan now
@@ -176,28 +186,39 @@ class MpcFollower(RouteFollower):
 
     # --- planning --------------------------------------------------------------------------------
 
+    def _hanging_seed(self) -> np.ndarray | None:
+        """The hanging climber's pose for the move (the hand on the hold, the COM below the pivot
+        within the grip's moment), or None when it has none: then the global phase's pose seeds."""
+        r = self.backend.rooting
+        q, pivot = self.backend.actual_pose()
+        vertex = r.effector_vertex[self.reacher]
+        if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
+            return None
+        band = 0.5 * self.limits.torque / body_weight(self.backend.agent)
+        return hanging_pose(r, vertex, self.goal - pivot, q, band, SEED_CLEARANCE, self.rng, SEED_STARTS)
+
     def _targets(self, knots: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """The spline's targets ``(len(steps), nu)`` at physics steps ``steps`` from the plan's start."""
         s = np.clip(steps, 0, self.horizon_steps)
         return np.stack([np.interp(s, self.knot_steps, knots[:, a]) for a in range(knots.shape[1])], axis=1)
 
-    def _candidates(self) -> np.ndarray:
-        """``(samples, knots, nu)``: the nominal shifted, the body held still, the global phase's
-        ramp, and perturbations of the first (and of the ramp)."""
+    def _candidates(self, *, relaxed: bool = False) -> np.ndarray:
+        """``(samples, knots, nu)``: the nominal shifted, the body held still, the ramp to the
+        move's seed pose, and perturbations of the first (and of the ramp). ``relaxed``: the
+        nominal is the joints' angles as they are (no servo pulls: what a grasp starts from)."""
         o, d = self.mpc, self.backend.data
         now = d.ctrl.copy()
         for e, (actuator, adr) in self._wrists.items():
             if e not in self.backend.grips():  # a free hand's wrist keeps its angle (it only turns the hand)
                 now[actuator] = d.qpos[adr]
         still = np.repeat(now[None], o.knots, axis=0)
-        if self.nominal is None:  # the joints' angles as they are: no servo pulls against a new grip
+        if self.nominal is None or relaxed:  # the joints' angles as they are: no servo pulls against a new grip
             still[:] = d.qpos[self._actuated_qpos]
             nominal = still.copy()
         else:
             nominal = self._targets(self.nominal, self._plan_step + self.knot_steps)
         nominal[0] = now
-        seed_pose = self.planner.q_star[0]
-        ramp_to = self.scene.ctrl_for(d, self.backend.rooting, seed_pose)
+        ramp_to = self.scene.ctrl_for(d, self.backend.rooting, self.seed_pose)
         ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
         free = np.zeros(len(now), dtype=bool)
         for e, (actuator, _) in self._wrists.items():
@@ -249,13 +270,14 @@ class MpcFollower(RouteFollower):
         controls = self._controls(candidates)
         held = list(b.grips())
         if try_grasp:
+            relaxed = self._candidates(relaxed=True)
             grabbed = self.rollouts.grabbed(b.data, self.reacher, self.move.hold)
-            holding = self.rollouts.run(grabbed, controls)
-            cost, worst = self._cost(holding, candidates, [*held, self.reacher])
+            holding = self.rollouts.run(grabbed, self._controls(relaxed))
+            cost, worst = self._cost(holding, relaxed, [*held, self.reacher])
             if worst.min() <= 1.0:
                 b.grasp(self.reacher, self.move.hold, release=None)
                 self.holding_both = True
-                self._adopt(candidates, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))))
+                self._adopt(relaxed, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))))
                 return
             self.rollouts.sync(b.model)
         kept = self.rollouts.run(b.data, controls)

@@ -1,0 +1,70 @@
+"""The model-predictive climber: options, what it refuses, and honest climbs in MuJoCo."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from stick_mj.agents import two_arm
+from stick_mj.backends import KinematicBackend
+from stick_mj.climb import climb, controller_settings
+from stick_mj.exceptions import PlannerError
+from stick_mj.follower import FollowOptions
+from stick_mj.mpc import MpcFollower, MpcOptions
+from stick_mj.routes import load_route
+from stick_mj.scene import SceneOptions
+
+ENV = {**os.environ, "MUJOCO_GL": "egl"}
+CLI = [sys.executable, "-m", "stick_mj.cli"]
+
+
+@pytest.mark.parametrize("field, value", [("horizon", 0.0), ("samples", 3), ("knots", 1), ("margin", 1.0),
+                                          ("noise", float("nan")), ("replan_ticks", True), ("w_grip", -1.0)])
+def test_bad_options_are_one_line_errors(field, value):
+    with pytest.raises(PlannerError, match=field):
+        MpcOptions(**{field: value})
+
+
+def test_options_come_from_the_climb_settings():
+    assert controller_settings("mpc", two_arm(), {"samples": 8}) == MpcOptions(samples=8)
+    with pytest.raises(PlannerError, match="not an option of the mpc controller"):
+        controller_settings("mpc", two_arm(), {"speed": 1})
+
+
+def test_the_kinematic_body_is_refused():
+    route = load_route("short")
+    with pytest.raises(PlannerError, match="physics backend"):
+        MpcFollower(KinematicBackend(two_arm(), route), route, 0)
+
+
+@pytest.mark.slow
+def test_two_arm_climbs_under_the_hand_grip_within_its_limits():
+    """The short route's first holds under the honest grip, every grip within its force limit, and
+    the same seed gives the same summary."""
+    kwargs = dict(seed=0, max_ticks=400, scene_options=SceneOptions(grip="hand"),
+                  follow_options=FollowOptions(), controller_overrides={"samples": 16})
+    a = climb(two_arm(), load_route("short"), "mpc", **kwargs)
+    assert a["holds_reached"] >= 2, a["reason"]
+    assert a["grip_breaks"] == 0 and a["falls"] == 0
+    assert a["peak_grip_force"] <= a["grip_force"]
+    assert a["mpc_rollout_steps"] > 0
+    b = climb(two_arm(), load_route("short"), "mpc", **kwargs)
+    assert {k: v for k, v in a.items() if k != "wall_time_s"} == {k: v for k, v in b.items() if k != "wall_time_s"}
+
+
+@pytest.mark.slow
+def test_cli_climbs_with_mpc_and_writes_its_summary(tmp_path):
+    summary = tmp_path / "s.json"
+    run = subprocess.run([*CLI, "climb", "--route", "short", "--grip", "hand", "--controller", "mpc",
+                          "--max-ticks", "30", "--quiet", "--summary", str(summary)],
+                         env=ENV, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 1, run.stderr  # 30 ticks do not finish the route
+    s = json.loads(summary.read_text())
+    assert s["controller"] == "mpc" and s["ticks"] == 30 and s["mpc_rollout_steps"] > 0
+    bad = subprocess.run([*CLI, "climb", "--controller", "mpc", "--backend", "kinematic", "--quiet"],
+                         env=ENV, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "physics" in bad.stderr

@@ -1,0 +1,99 @@
+"""Rollouts: a batch of rollouts from a body's state is the body's own future, grips included."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from stick_mj.agents import two_arm
+from stick_mj.physics import PhysicsBackend
+from stick_mj.planner import initial_pose
+from stick_mj.rollouts import Rollouts
+from stick_mj.routes import load_route
+from stick_mj.scene import SceneOptions
+
+
+def _hanging(grip: str = "hand", ticks: int = 10) -> PhysicsBackend:
+    route = load_route("short")
+    body = PhysicsBackend(two_arm(), route, SceneOptions(grip=grip))
+    pivot = next(iter(route.start))
+    body.reset(pivot, initial_pose(body.rooting_at(pivot)), dict(route.start))
+    for _ in range(ticks):
+        body.realise(np.zeros(body.rooting.n))
+    return body
+
+
+def _random_ctrl(body: PhysicsBackend, samples: int, steps: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    ramp = np.linspace(0.0, 1.0, steps)[None, :, None]
+    return body.data.ctrl[None, None] + 0.4 * rng.standard_normal((samples, 1, body.model.nu)) * ramp
+
+
+def _step_body(body: PhysicsBackend, data: mujoco.MjData, ctrl: np.ndarray):
+    """Step a copy of the body's state with ``ctrl`` (steps, nu); per-step grip forces of its monitor."""
+    monitor = body.scene.grip_monitor()
+    forces = []
+    for row in ctrl:
+        data.ctrl[:] = row
+        mujoco.mj_step(body.model, data)
+        monitor.measure(data)
+        forces.append(monitor.force)
+    return np.array(forces)
+
+
+@pytest.mark.parametrize("grip", ["hand", "weld"])
+def test_a_rollout_is_the_body_stepped_with_the_same_targets(grip):
+    body = _hanging(grip)
+    rollouts = Rollouts(body.scene, samples=6, threads=2)
+    rollouts.sync(body.model)
+    ctrl = _random_ctrl(body, 6, 120, seed=1)
+    result = rollouts.run(body.data, ctrl)
+    for i in (0, 5):
+        data = mujoco.MjData(body.model)
+        mujoco.mj_copyData(data, body.model, body.data)
+        forces = _step_body(body, data, ctrl[i])
+        np.testing.assert_array_equal(result.qpos[i, -1], data.qpos)
+        np.testing.assert_allclose(result.grip_force[i], forces, atol=1e-9)
+    assert result.grip_force[:, :, 0].min() > 0 and result.grip_force[:, :, 1].max() == 0  # only the pivot holds
+    assert rollouts.steps == 6 * 120
+
+
+def test_grabbed_and_released_roll_out_what_follows_a_grasp_and_a_let_go():
+    body = _hanging("hand")
+    rollouts = Rollouts(body.scene, samples=4, threads=1)
+    rollouts.sync(body.model)
+    hold, reacher = "o", "right_hand"
+    ctrl = _random_ctrl(body, 4, 60, seed=2)
+    grabbed = rollouts.run(rollouts.grabbed(body.data, reacher, hold), ctrl)
+    # the body itself after the same grasp (the grip's anchor, friction and wrist limit in its model)
+    data = mujoco.MjData(body.model)
+    mujoco.mj_copyData(data, body.model, body.data)
+    body.scene.grab(body.model, data, reacher, hold)
+    forces = _step_body(body, data, ctrl[3])
+    np.testing.assert_array_equal(grabbed.qpos[3, -1], data.qpos)
+    np.testing.assert_allclose(grabbed.grip_force[3], forces, atol=1e-9)
+    assert grabbed.grip_force[3, :, 1].max() > 0
+    # and after letting go of the pivot: a free fall, no grip force at all
+    rollouts.sync(body.model)
+    released = rollouts.run(rollouts.released(body.data, "left_hand"), ctrl)
+    assert released.grip_force.max() == 0
+    assert released.com[0, -1, 1] < released.com[0, 0, 1] - 0.5 * 9.81 * 0.1 ** 2  # falling
+
+
+def test_effectors_and_com_are_the_scenes():
+    body = _hanging("hand")
+    rollouts = Rollouts(body.scene, samples=2, threads=1)
+    rollouts.sync(body.model)
+    ctrl = np.repeat(body.data.ctrl[None, None], 2, 0).repeat(5, 1)
+    result = rollouts.run(body.data, ctrl)
+    # derived fields are those of each step's start: the first record is the state now
+    np.testing.assert_allclose(result.effector[0, 0, 0], body.effector_position("left_hand"), atol=1e-12)
+    np.testing.assert_allclose(result.com[0, 0], body.com(), atol=1e-12)
+
+
+def test_a_batch_of_the_wrong_size_is_refused():
+    body = _hanging("hand", ticks=0)
+    rollouts = Rollouts(body.scene, samples=3, threads=1)
+    with pytest.raises(ValueError, match="3"):
+        rollouts.run(body.data, np.zeros((2, 4, body.model.nu)))
