@@ -38,8 +38,8 @@ import numpy as np
 
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.follower import FollowOptions, RouteFollower
-from stick_mj.grips import body_weight
-from stick_mj.hanging import hanging_pose
+from stick_mj.grips import GRAVITY, body_weight
+from stick_mj.hanging import HangOptions, hanging_pose, swing_pose
 from stick_mj.planner import make_controller
 from stick_mj.routes import Route
 from stick_mj.rollouts import RolloutResult, Rollouts
@@ -50,6 +50,8 @@ ARRIVAL_LENGTH = 0.02
 """Distance over which the arrival term fades in, m."""
 SEED_CLEARANCE = 0.02
 """The hanging seed's COM at least this far below the pivot, m."""
+AMPLITUDE_SCALE = 0.1
+"""The swing's amplitude shortfall is measured in this many radians."""
 SEED_STARTS = 8
 """Random starts of the hanging seed's pose search."""
 
@@ -78,18 +80,27 @@ class MpcOptions:
     w_grip: float = 1000.0
     w_break: float = 1000.0
     w_smooth: float = 0.01
+    w_energy: float = 1.0
+    """Weight of the swing's energy shortfall (moves out of reach at rest: the body pumps a swing)."""
     threads: int = 2
     """Rollout threads."""
+    plan_timestep: float | None = None
+    """The rollouts' physics timestep, s (None: the body's; a coarser one is faster and less exact)."""
 
     def __post_init__(self) -> None:
         for name in ("horizon", "noise", "catch_speed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "mpc options", name, value, "must be a positive finite number")
-        for name in ("margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break", "w_smooth"):
+        for name in ("margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break", "w_smooth", "w_energy"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
                 raise field_error(PlannerError, "mpc options", name, value, "must be >= 0 and finite")
+        if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
+                                               or not isinstance(self.plan_timestep, (int, float))
+                                               or not 1e-4 <= self.plan_timestep <= 0.01):
+            raise field_error(PlannerError, "mpc options", "plan_timestep", self.plan_timestep,
+                              "must be None or a number in [0.0001, 0.01] s")
         if not self.margin < 1:
             raise field_error(PlannerError, "mpc options", "margin", self.margin, "must be below 1")
         for name, least in (("knots", 2), ("samples", 4), ("replan_ticks", 1), ("threads", 1)):
@@ -114,10 +125,11 @@ class MpcFollower(RouteFollower):
         self.scene = backend.scene
         o, m = self.mpc, backend.model
         self.substeps = backend.substeps
-        self.dt = float(m.opt.timestep)
-        self.horizon_steps = max(self.substeps, round(o.horizon / self.dt))
-        self.knot_steps = np.linspace(0, self.horizon_steps, o.knots)
-        self.rollouts = Rollouts(self.scene, samples=o.samples, threads=o.threads)
+        self.body_dt = float(m.opt.timestep)
+        self.plan_dt = o.plan_timestep or self.body_dt
+        self.horizon_steps = max(1, round(o.horizon / self.plan_dt))
+        self.knot_times = np.linspace(0.0, self.horizon_steps * self.plan_dt, o.knots)
+        self.rollouts = Rollouts(self.scene, samples=o.samples, threads=o.threads, timestep=self.plan_dt)
         self.limits = self.scene.grip_limits
         lo, hi = m.actuator_ctrlrange.T
         limited = m.actuator_ctrllimited.astype(bool)
@@ -128,7 +140,7 @@ class MpcFollower(RouteFollower):
         self._effector_index = {e: k for k, e in enumerate(self.scene.effectors)}
         self.nominal: np.ndarray | None = None  # (knots, nu): the plan's targets at its knots
         self._since_plan = 0
-        self._plan_step = 0  # physics steps into the nominal played so far
+        self._plan_time = 0.0  # seconds of the nominal played so far
         self._expected: np.ndarray | None = None  # (horizon_steps, nq): the nominal's rollout
         self.holding_both = False
         self._let_go = False
@@ -139,6 +151,9 @@ class MpcFollower(RouteFollower):
         super()._plan_move(goal)  # the report's global phase (NPRS): a pose for the move
         self.goal = np.asarray(goal, dtype=float)
         self.seed_pose = self._hanging_seed() if self.limits is not None else None
+        self.swing_amplitude: float | None = None
+        if self.seed_pose is None and self.limits is not None:
+            self.seed_pose, self.swing_amplitude = self._swing_seed()
         if self.seed_pose is None:
             self.seed_pose = self.planner.q_star[0].copy()
         self.holding_both = False
@@ -174,17 +189,35 @@ class MpcFollower(RouteFollower):
         if self._since_plan >= self.mpc.replan_ticks or reachable:
             self._replan(try_grasp=reachable)
         self._since_plan += 1
-        start = self._plan_step
-        self._plan_step += self.substeps
-        return self._targets(self.nominal, np.arange(start + 1, start + self.substeps + 1))
+        times = self._plan_time + self.body_dt * np.arange(1, self.substeps + 1)
+        self._plan_time = float(times[-1])
+        return self._targets(self.nominal, times)
 
     def _realise(self, step: np.ndarray) -> bool:
         r = self.backend.rooting
-        index = min(self._plan_step, self.horizon_steps) - 1
+        index = min(max(round(self._plan_time / self.plan_dt), 1), self.horizon_steps) - 1
         reference = self.scene.joint_map(r).q(self._expected[index])
         return self.backend.drive(step, reference)
 
     # --- planning --------------------------------------------------------------------------------
+
+    def _swing_seed(self) -> tuple[np.ndarray | None, float | None]:
+        """For a hold out of reach at rest: the turning-point pose of the least-force swing that puts
+        the hand on it (the hanging climber's :func:`~stick_mj.hanging.swing_pose`) and the swing's
+        amplitude there (the COM's angle from straight below the pivot, rad), or ``(None, None)``."""
+        r = self.backend.rooting
+        q, pivot = self.backend.actual_pose()
+        vertex = r.effector_vertex[self.reacher]
+        if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
+            return None, None
+        weight = body_weight(self.backend.agent)
+        hang = HangOptions()  # the hanging climber's swing: its force share, wrist brake and COM radius
+        pose = swing_pose(r, vertex, self.goal - pivot, q, weight, hang.swing_margin * self.limits.force,
+                          hang.pump_share * self.limits.torque, self.rng, hang.starts, hang.swing_radius)
+        if pose is None:
+            return None, None
+        c = r.com(pose, np.zeros(2))
+        return pose, float(np.arctan2(abs(c[0]), -c[1]))
 
     def _hanging_seed(self) -> np.ndarray | None:
         """The hanging climber's pose for the move (the hand on the hold, the COM below the pivot
@@ -197,10 +230,10 @@ class MpcFollower(RouteFollower):
         band = 0.5 * self.limits.torque / body_weight(self.backend.agent)
         return hanging_pose(r, vertex, self.goal - pivot, q, band, SEED_CLEARANCE, self.rng, SEED_STARTS)
 
-    def _targets(self, knots: np.ndarray, steps: np.ndarray) -> np.ndarray:
-        """The spline's targets ``(len(steps), nu)`` at physics steps ``steps`` from the plan's start."""
-        s = np.clip(steps, 0, self.horizon_steps)
-        return np.stack([np.interp(s, self.knot_steps, knots[:, a]) for a in range(knots.shape[1])], axis=1)
+    def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """The spline's targets ``(len(times), nu)`` at ``times`` (s) from the plan's start."""
+        t = np.clip(times, 0.0, self.knot_times[-1])
+        return np.stack([np.interp(t, self.knot_times, knots[:, a]) for a in range(knots.shape[1])], axis=1)
 
     def _candidates(self, *, relaxed: bool = False) -> np.ndarray:
         """``(samples, knots, nu)``: the nominal shifted, the body held still, the ramp to the
@@ -216,7 +249,7 @@ class MpcFollower(RouteFollower):
             still[:] = d.qpos[self._actuated_qpos]
             nominal = still.copy()
         else:
-            nominal = self._targets(self.nominal, self._plan_step + self.knot_steps)
+            nominal = self._targets(self.nominal, self._plan_time + self.knot_times)
         nominal[0] = now
         ramp_to = self.scene.ctrl_for(d, self.backend.rooting, self.seed_pose)
         ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
@@ -243,8 +276,13 @@ class MpcFollower(RouteFollower):
         o = self.mpc
         k = self._effector_index[self.reacher]
         distance = np.linalg.norm(r.effector[:, :, k] - self.goal, axis=-1)
-        cost = o.w_reach * distance.mean(axis=1) + o.w_end * distance[:, -1]
+        # the closest approach over the horizon, not the mean: a swing that brings the hand nearer
+        # at its next turning point is progress (pumping), though the hand is farther on average
+        cost = o.w_reach * distance.min(axis=1) + o.w_end * distance[:, -1]
         cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
+        if self.swing_amplitude is not None:  # pump: the swing's largest amplitude in the horizon, up to the target
+            short = np.maximum(self.swing_amplitude - self._amplitude(r).max(axis=1), 0.0) / AMPLITUDE_SCALE
+            cost += o.w_energy * short
         worst = np.zeros(len(cost))
         if self.limits is not None and held:
             f_max = self.limits.force
@@ -257,9 +295,19 @@ class MpcFollower(RouteFollower):
         cost += o.w_smooth * (np.diff(knots, axis=1) ** 2).sum(axis=(1, 2))
         return cost, worst
 
+    def _amplitude(self, r: RolloutResult) -> np.ndarray:
+        """``(samples, steps)``: the angle from straight below the pivot at which the COM, swinging as a
+        point on its radius with its energy now, turns: ``cos a = -(m v^2 / 2 + W z) / (W r)``."""
+        weight = body_weight(self.backend.agent)
+        rel = r.com - self.backend.effector_position(self.pivot)
+        radius = np.maximum(np.linalg.norm(rel, axis=-1), 1e-6)
+        velocity = np.diff(r.com, axis=1, prepend=r.com[:, :1]) / self.plan_dt
+        energy = 0.5 * weight / GRAVITY * (velocity ** 2).sum(axis=-1) + weight * rel[..., 1]
+        return np.arccos(np.clip(-energy / (weight * radius), -1.0, 1.0))
+
     def _controls(self, candidates: np.ndarray) -> np.ndarray:
-        steps = np.arange(1, self.horizon_steps + 1)
-        return np.stack([self._targets(c, steps) for c in candidates])
+        times = self.plan_dt * np.arange(1, self.horizon_steps + 1)
+        return np.stack([self._targets(c, times) for c in candidates])
 
     def _replan(self, *, try_grasp: bool = False) -> None:
         """Roll the candidates out and keep the cheapest. ``try_grasp``: the hand is at its hold:
@@ -299,7 +347,7 @@ class MpcFollower(RouteFollower):
     def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int) -> None:
         self.nominal = candidates[best]
         self._expected = rollouts.qpos[best]
-        self._plan_step = 0
+        self._plan_time = 0.0
         self._since_plan = 0
 
     def run(self, on_tick=None, on_move=None):

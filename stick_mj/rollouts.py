@@ -35,18 +35,25 @@ _SYNCED = ("eq_data", "tendon_frictionloss", "actuator_forcerange", "geom_conaff
 class RolloutResult:
     """Per rollout ``i`` and physics step ``s`` (after the step): ``effector[i, s, k]`` the planar
     position of effector ``k`` (the scene's order), ``effector_speed[i, s, k]`` its speed (m/s, from
-    the positions), ``com[i, s]``, ``grip_force[i, s, k]`` (N; 0 for a free hand), ``qpos[i, s]``."""
+    the positions), ``com[i, s]``, ``grip_force[i, s, k]`` (N; 0 for a free hand), ``qpos[i, s]``,
+    ``kinetic[i, s]``."""
 
     effector: np.ndarray
     effector_speed: np.ndarray
     com: np.ndarray
     grip_force: np.ndarray
     qpos: np.ndarray
+    kinetic: np.ndarray
+    """The body's kinetic energy, J (samples, steps)."""
 
 
-def planning_model(scene: Scene) -> mujoco.MjModel:
-    """``scene``'s model with an accelerometer on the root hand (module docstring)."""
+def planning_model(scene: Scene, timestep: float | None = None) -> mujoco.MjModel:
+    """``scene``'s model with an accelerometer on the root hand (module docstring), stepped at
+    ``timestep`` (None: the scene's)."""
     spec = scene.spec.copy()
+    if timestep is not None:
+        spec.option.timestep = timestep
+    spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_ENERGY)  # the kinetic energy, per step
     spec.add_sensor(name="rollouts/accelerometer", type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
                     objtype=mujoco.mjtObj.mjOBJ_SITE, objname=scene.agent.root)
     return spec.compile()
@@ -55,10 +62,10 @@ def planning_model(scene: Scene) -> mujoco.MjModel:
 class Rollouts:
     """Batched rollouts of ``scene`` (module docstring) on ``threads`` threads."""
 
-    def __init__(self, scene: Scene, *, samples: int, threads: int = 2):
+    def __init__(self, scene: Scene, *, samples: int, threads: int = 2, timestep: float | None = None):
         self.scene = scene
         self.samples = samples
-        self.model = planning_model(scene)
+        self.model = planning_model(scene, timestep)
         self.batch = mujoco.batch.Batch(self.model, samples, nthread=threads, persistent=True)
         self._qpos, self._qvel, self._act, self._eq = (self.batch.bind(k) for k in ("qpos", "qvel", "act", "eq_active"))
         self._warm, self._ctrl = self.batch.bind("qacc_warmstart"), self.batch.bind("ctrl")
@@ -111,7 +118,7 @@ class Rollouts:
         self._ctrl[:] = data.ctrl
         self._eq[:] = data.eq_active
         out = self.batch.rollout(steps, control=ctrl, control_spec=_CTRL,
-                                 record=("site_xpos", "subtree_com", "cfrc_ext", "qpos"))
+                                 record=("site_xpos", "subtree_com", "cfrc_ext", "qpos", "energy"))
         self.steps += n * steps
         # derived fields are recorded as of each step's start state (mj_step's forward pass)
         effector = out["site_xpos"][:, :, self._sites][..., [0, 2]]
@@ -119,4 +126,4 @@ class Rollouts:
         speed = np.concatenate([moved[:, :1], moved], axis=1) if steps > 1 else np.zeros(effector.shape[:-1])
         force = np.linalg.norm(out["cfrc_ext"][:, :, self._hands, 3:], axis=-1)
         return RolloutResult(effector=effector, effector_speed=speed, com=out["subtree_com"][:, :, 1][..., [0, 2]],
-                             grip_force=force, qpos=out["qpos"])
+                             grip_force=force, qpos=out["qpos"], kinetic=out["energy"][:, :, 1])
