@@ -38,7 +38,7 @@ import numpy as np
 
 from stick_mj.exceptions import PlannerError, field_error
 from stick_mj.follower import FollowOptions, RouteFollower
-from stick_mj.grips import GRAVITY, body_weight
+from stick_mj.grips import body_weight
 from stick_mj.hanging import HangOptions, hanging_pose, swing_pose
 from stick_mj.planner import make_controller
 from stick_mj.routes import Route
@@ -280,9 +280,15 @@ class MpcFollower(RouteFollower):
         # at its next turning point is progress (pumping), though the hand is farther on average
         cost = o.w_reach * distance.min(axis=1) + o.w_end * distance[:, -1]
         cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
-        if self.swing_amplitude is not None:  # pump: the swing's largest amplitude in the horizon, up to the target
+        if self.swing_amplitude is not None:
+            # pump: the swing's largest angle in the horizon, up to the target's, in the swing pose's
+            # shape (a body changing shape moves its COM without swinging)
             short = np.maximum(self.swing_amplitude - self._amplitude(r).max(axis=1), 0.0) / AMPLITUDE_SCALE
-            cost += o.w_energy * short
+            rooting = self.backend.rooting
+            shape = ~rooting.first_joint
+            q = r.qpos @ self.scene.joint_map(rooting).q_of_qpos.T
+            off = ((q[..., shape] - self.seed_pose[shape]) ** 2).sum(axis=-1).mean(axis=1)
+            cost += o.w_energy * (short + off)
         worst = np.zeros(len(cost))
         if self.limits is not None and held:
             f_max = self.limits.force
@@ -296,14 +302,9 @@ class MpcFollower(RouteFollower):
         return cost, worst
 
     def _amplitude(self, r: RolloutResult) -> np.ndarray:
-        """``(samples, steps)``: the angle from straight below the pivot at which the COM, swinging as a
-        point on its radius with its energy now, turns: ``cos a = -(m v^2 / 2 + W z) / (W r)``."""
-        weight = body_weight(self.backend.agent)
+        """``(samples, steps)``: the COM's angle from straight below the pivot, rad (unsigned)."""
         rel = r.com - self.backend.effector_position(self.pivot)
-        radius = np.maximum(np.linalg.norm(rel, axis=-1), 1e-6)
-        velocity = np.diff(r.com, axis=1, prepend=r.com[:, :1]) / self.plan_dt
-        energy = 0.5 * weight / GRAVITY * (velocity ** 2).sum(axis=-1) + weight * rel[..., 1]
-        return np.arccos(np.clip(-energy / (weight * radius), -1.0, 1.0))
+        return np.abs(np.arctan2(rel[..., 0], -rel[..., 1]))
 
     def _controls(self, candidates: np.ndarray) -> np.ndarray:
         times = self.plan_dt * np.arange(1, self.horizon_steps + 1)
@@ -357,4 +358,5 @@ class MpcFollower(RouteFollower):
         sim = max(self.backend.time, 1e-9)
         rec.backend_fields["mpc_rollout_steps"] = int(self.rollouts.steps)
         rec.backend_fields["mpc_rollout_steps_per_sim_s"] = round(self.rollouts.steps / sim, 1)
+        rec.backend_fields["mpc_rollout_wall_s"] = round(self.rollouts.seconds, 3)
         return rec

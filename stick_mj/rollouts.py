@@ -18,6 +18,7 @@ grip monitor's), and qpos.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import mujoco
@@ -74,6 +75,8 @@ class Rollouts:
         self._hands = np.array([m.body(f"hand/{e}").id for e in scene.effectors])
         self.steps = 0
         """Physics steps rolled out so far (every rollout's)."""
+        self.seconds = 0.0
+        """Wall time spent in :meth:`run`, s."""
 
     def sync(self, model: mujoco.MjModel) -> None:
         """Copy the grip and foothold fields of the body's ``model`` into the planning model."""
@@ -107,6 +110,7 @@ class Rollouts:
 
     def run(self, data: mujoco.MjData, ctrl: np.ndarray) -> RolloutResult:
         """Roll ``ctrl`` (samples, steps, nu) out from ``data``'s state (its grips included)."""
+        start = time.perf_counter()
         ctrl = np.asarray(ctrl, dtype=float)
         n, steps = ctrl.shape[:2]
         if n != self.samples:
@@ -125,5 +129,6 @@ class Rollouts:
         moved = np.linalg.norm(np.diff(effector, axis=1), axis=-1) / self.model.opt.timestep
         speed = np.concatenate([moved[:, :1], moved], axis=1) if steps > 1 else np.zeros(effector.shape[:-1])
         force = np.linalg.norm(out["cfrc_ext"][:, :, self._hands, 3:], axis=-1)
+        self.seconds += time.perf_counter() - start
         return RolloutResult(effector=effector, effector_speed=speed, com=out["subtree_com"][:, :, 1][..., [0, 2]],
                              grip_force=force, qpos=out["qpos"], kinetic=out["energy"][:, :, 1])

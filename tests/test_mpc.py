@@ -53,7 +53,8 @@ def test_two_arm_climbs_under_the_hand_grip_within_its_limits():
     assert a["peak_grip_force"] <= a["grip_force"]
     assert a["mpc_rollout_steps"] > 0
     b = climb(two_arm(), load_route("short"), "mpc", **kwargs)
-    assert {k: v for k, v in a.items() if k != "wall_time_s"} == {k: v for k, v in b.items() if k != "wall_time_s"}
+    clock = ("wall_time_s", "mpc_rollout_wall_s")
+    assert {k: v for k, v in a.items() if k not in clock} == {k: v for k, v in b.items() if k not in clock}
 
 
 @pytest.mark.slow

@@ -37,7 +37,7 @@ def _step_body(body: PhysicsBackend, data: mujoco.MjData, ctrl: np.ndarray):
     for row in ctrl:
         data.ctrl[:] = row
         mujoco.mj_step(body.model, data)
-        monitor.measure(data)
+        monitor.measure(data, body.model)
         forces.append(monitor.force)
     return np.array(forces)
 
