@@ -225,6 +225,7 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", type=io.name_flag, default=None,
                    help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd, "
                         "hang (the hanging climber for honest grips, docs/physics.md), "
+                        "mpc (the model-predictive climber: plans in MuJoCo itself, physics only, docs/mpc.md), "
                         "ppo (a policy trained by `python -m train.ppo`, with --policy) "
                         "(default: hang under --grip pin or hand; else cem for an agent of two chains, "
                         "nprs-gd otherwise)")

@@ -41,8 +41,8 @@ from stick_mj.follower import FollowOptions, RouteFollower
 from stick_mj.grips import body_weight
 from stick_mj.hanging import HangOptions, hanging_pose, swing_pose
 from stick_mj.planner import make_controller
-from stick_mj.routes import Route
 from stick_mj.rollouts import RolloutResult, Rollouts
+from stick_mj.routes import Route
 
 NOISE_SCALES = np.array([1.0, 0.3, 0.1])
 """Perturbation scales of the samples, as fractions of ``noise`` (round robin)."""
@@ -106,7 +106,8 @@ class MpcOptions:
         for name, least in (("knots", 2), ("samples", 4), ("replan_ticks", 1), ("threads", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= 4096:
-                raise field_error(PlannerError, "mpc options", name, value, f"must be a whole number in [{least}, 4096]")
+                raise field_error(PlannerError, "mpc options", name, value,
+                                  f"must be a whole number in [{least}, 4096]")
 
 
 class MpcFollower(RouteFollower):

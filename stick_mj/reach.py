@@ -34,8 +34,14 @@ pivot, carries at the bottom of a swing whose turning point is ``theta``
 and swings over the pivot (theta > pi / 2) cannot stay taut with a hand's force. The least
 bottom force of a reaching pose is ``F* = min_q F(q)`` subject to ``v(q) = g``; with
 ``F* > grip_force`` a pumped swing in a fixed pose breaks the grip before its turning point
-reaches the hold. (A body that changes shape while it swings can do a little better; ``F*``
-is the figure of the simplest swing, a screening bound, not a proof.)
+reaches the hold. ``F*`` is the figure of the simplest swing, a rigid body released at rest
+from its turning point: **it is not a lower bound**. The swing's energy ``W r (1 - cos theta)`` is
+the rigid body must carry through the bottom to rise to the turning point; a wrist turning the
+body with up to ``grip_torque`` on the way up adds ``grip_torque * theta`` of it after the bottom,
+and a body that changes shape (bending at the bottom, straightening at the top) moves its COM's
+radius: both reach the same turning point with less kinetic energy, so less force, at the bottom.
+A move called ``"no"`` here may still be done by a climber that uses momentum; ``"rest"`` and
+``"swing"`` are sufficient, not necessary.
 
 Both minimisations are smooth, with one equality constraint: SLSQP from ``starts`` seeded
 random poses. The maths uses :class:`~stick_mj.kinematics.Rooting` (FK, COM, inertia); the
@@ -333,7 +339,7 @@ def _least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, 
 def table(moves: list[MoveReach], limits: GripLimits) -> str:
     """A Markdown table of :func:`analyse`'s moves under ``limits``."""
     lines = [f"| move | hand | from -> to | distance m | least moment at rest N m | hanging N m | "
-             f"least swing force N | with {limits.torque:.2f} N m / {limits.force:.1f} N |",
+             f"rigid-swing force N (not a bound) | with {limits.torque:.2f} N m / {limits.force:.1f} N |",
              "|---|---|---|---|---|---|---|---|"]
     for m in moves:
         lines.append(f"| {m.index} | {m.effector} | {m.pivot_hold} -> {m.hold} | {m.distance:.3f} | "

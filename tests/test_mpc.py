@@ -43,16 +43,15 @@ def test_the_kinematic_body_is_refused():
 
 @pytest.mark.slow
 def test_two_arm_climbs_under_the_hand_grip_within_its_limits():
-    """The short route's first holds under the honest grip, every grip within its force limit, and
+    """The staircase's first holds under the honest grip, every grip within its force limit, and
     the same seed gives the same summary."""
-    kwargs = dict(seed=0, max_ticks=400, scene_options=SceneOptions(grip="hand"),
-                  follow_options=FollowOptions(), controller_overrides={"samples": 16})
-    a = climb(two_arm(), load_route("short"), "mpc", **kwargs)
+    kwargs = dict(seed=0, max_ticks=300, scene_options=SceneOptions(grip="hand"), follow_options=FollowOptions())
+    a = climb(two_arm(), load_route("staircase"), "mpc", **kwargs)
     assert a["holds_reached"] >= 2, a["reason"]
     assert a["grip_breaks"] == 0 and a["falls"] == 0
     assert a["peak_grip_force"] <= a["grip_force"]
     assert a["mpc_rollout_steps"] > 0
-    b = climb(two_arm(), load_route("short"), "mpc", **kwargs)
+    b = climb(two_arm(), load_route("staircase"), "mpc", **kwargs)
     clock = ("wall_time_s", "mpc_rollout_wall_s")
     assert {k: v for k, v in a.items() if k not in clock} == {k: v for k, v in b.items() if k not in clock}
 
