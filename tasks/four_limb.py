@@ -18,9 +18,16 @@ Tasks (all tagged ``benchmarking`` and ``hard``):
   at two_arm's scale).
 - ``random_route``: a ladder of ``n_holds`` moves (the standard route's limb order) whose
   holds are jittered every episode, up to 0.04 m across and 0.02 m up.
+- ``random_wall``: the irregular climbing wall of ``stick-mj random-wall --seed wall_seed
+  --height height`` (3 m by default) along the stances plan-route finds on it
+  (:func:`stick_mj.route_planning.random_wall_plan`); the wall is the task's, the same every
+  episode (a new wall is a new model), the initial pose random. Planned once per process and
+  wall (a few seconds).
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 from dm_control.rl import control
@@ -28,7 +35,8 @@ from dm_control.utils import containers
 
 from stick_mj.agents import humanoid
 from stick_mj.exceptions import RouteError, field_error
-from stick_mj.route_planning import LADDER_START, ladder_holds, ladder_route
+from stick_mj.io_policy import SEED_RANGE
+from stick_mj.route_planning import LADDER_START, ladder_holds, ladder_route, random_wall_plan
 from stick_mj.routes import Route, load_route
 from tasks import climbing
 
@@ -38,6 +46,8 @@ REACH_TIME_LIMIT = 20.0
 ROUTE_TIME_LIMIT = 300.0
 RANDOM_ROUTE_TIME_LIMIT = 100.0
 RANDOM_ROUTE_HOLDS = 4
+RANDOM_WALL_TIME_LIMIT = 600.0
+"""A 3 m wall's 55-65 moves at ~1.2 s each, with room."""
 REACH_RISE = (0.08, 0.18)
 REACH_SIDE = 0.05
 """Where reach's goal is drawn: this far above the right hand's start hold (m), and across."""
@@ -102,3 +112,23 @@ def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, envir
 
     return climbing.environment(humanoid(), template, layout, time_limit, random, environment_kwargs, Physics,
                                 grip=grip)
+
+
+@functools.lru_cache(maxsize=8)
+def planned_wall(wall_seed: int, height: float) -> Route:
+    """The planned route of the random wall ``wall_seed`` (cached: the conformance tests load a task
+    many times)."""
+    return random_wall_plan(humanoid(), wall_seed, height)[1].route
+
+
+@SUITE.add("benchmarking", "hard", "no_reward_visualization")
+def random_wall(time_limit: float = RANDOM_WALL_TIME_LIMIT, random=None, environment_kwargs=None, grip: str = "weld",
+                wall_seed: int = 0, height: float = 3.0) -> control.Environment:
+    """Climb the random climbing wall ``wall_seed`` along its planned stances; only the initial pose is random."""
+    lo, hi = SEED_RANGE
+    if isinstance(wall_seed, bool) or not isinstance(wall_seed, int) or not lo <= wall_seed <= hi:
+        raise field_error(RouteError, "random_wall", "wall_seed", wall_seed, f"must be a whole number {lo}-{hi}")
+    if isinstance(height, bool) or not isinstance(height, (int, float)) or not 0.5 <= height <= 20.0:
+        raise field_error(RouteError, "random_wall", "height", height, "must be 0.5-20 m")
+    return climbing.environment(humanoid(), planned_wall(wall_seed, float(height)), None, time_limit, random,
+                                environment_kwargs, Physics, grip=grip)
