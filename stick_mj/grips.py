@@ -192,6 +192,11 @@ class GripMonitor:
     def set_state(self, state: np.ndarray) -> None:
         self._state[:4] = np.asarray(state, dtype=float)
 
+    def clear(self) -> None:
+        """Start afresh: no overload, no break, no peak, no load."""
+        self._state[:] = 0.0
+        self.grips.nbroken = 0
+
     def broken(self) -> list[int]:
         """The effectors (indices) whose grips broke at the last step measured."""
         return self._broken[:self.grips.nbroken].tolist()

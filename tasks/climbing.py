@@ -334,10 +334,16 @@ class Physics(mujoco.Physics):
             self._raise_warnings(np.array(before))
 
     def new_episode_loads(self) -> None:
-        """Start the grip loads and the breaking rule afresh (each episode)."""
-        if self.grip_monitor is not None:
+        """Start the grip loads and the breaking rule afresh (each episode), under the scene's grip
+        limits and this physics' motor noise as they are now (a task may change them)."""
+        monitor, stepper = self.grip_monitor, self._stepper
+        if monitor is not None and monitor.limits == self.scene.grip_limits:
+            monitor.clear()  # the same rule: a new monitor would only cost its set-up
+        elif monitor is not None:
             self.grip_monitor = self.scene.grip_monitor()
-        self._new_stepper()
+        if stepper.monitor is not self.grip_monitor or stepper.motor_noise != self.motor_noise \
+                or stepper.rng is not self.noise_random:
+            self._new_stepper()
 
     def _new_stepper(self) -> None:
         """The one physics step (:class:`PhysicsStep`) of this model, data and grip monitor."""

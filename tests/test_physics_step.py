@@ -168,3 +168,26 @@ def test_a_missing_compiler_is_a_one_line_error_of_the_cli(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 2
     assert run.stderr.count("\n") == 1 and "cannot build physics_step.c" in run.stderr
+
+
+def test_each_suite_episode_starts_its_grip_loads_afresh_under_the_limits_of_then():
+    import dataclasses
+
+    from tasks import suite
+
+    env = suite.load("two_arm", "reach", task_kwargs={"random": 0, "grip": "hand"})
+    env.reset()
+    physics = env.physics
+    spec = env.action_spec()
+    actions = np.random.default_rng(0).uniform(spec.minimum, spec.maximum, (200, *spec.shape))
+    for action in actions:  # random actions break grips within an episode or two
+        if env.step(action).last():
+            break
+    monitor = physics.grip_monitor
+    assert monitor.breaks.sum() + monitor.peak_force.max() > 0
+    env.reset()
+    assert physics.grip_monitor is monitor and not monitor.get_state().any()
+    assert physics.stepper.monitor is monitor
+    physics.scene.grip_limits = dataclasses.replace(physics.scene.grip_limits, force=5.0)
+    env.reset()
+    assert physics.grip_monitor.limits.force == 5.0 and physics.stepper.monitor is physics.grip_monitor
