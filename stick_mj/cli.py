@@ -2,7 +2,7 @@
 
 Each subcommand is a pair ``add_<name>(subparsers)`` / ``run_<name>(args) -> int``. Any
 :class:`~stick_mj.exceptions.StickMjError` becomes one line on stderr and exit code 2;
-Ctrl-C (SIGINT) exits with 130 and SIGTERM with 143 after the command has cleaned up its
+Ctrl-C (SIGINT) exits with 130, SIGTERM with 143 and SIGHUP with 129 after the command has cleaned up its
 partial outputs and stopped its child processes. Paths, files and numbers follow the input
 and output policy of :mod:`stick_mj.io_policy`.
 """
@@ -24,7 +24,8 @@ EXIT_CODES = """exit codes:
   1    the run ended but did not succeed (climb: finish not reached; check: implausible;
        experiment: a run failed)
   2    bad input: usage, a file, a field or a value (one line on stderr names it)
-  130  interrupted by Ctrl-C (SIGINT); 143: stopped by SIGTERM. No partial output is left."""
+  130  interrupted by Ctrl-C (SIGINT); 143: stopped by SIGTERM; 129: by SIGHUP. No partial
+       output is left."""
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):

@@ -21,6 +21,7 @@ import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
 
+from stick_mj import interrupt
 from stick_mj.exceptions import SweepError, field_error
 from stick_mj.experiment import Job, failure_row, run_or_fail
 from stick_mj.interrupt import worker_signals
@@ -55,7 +56,7 @@ def preload() -> None:
     import stick_mj.policy  # noqa: F401
 
 
-STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+STOP_SIGNALS = set(interrupt.SIGNALS)
 
 
 def _child(job: Job, conn: multiprocessing.connection.Connection) -> None:
@@ -96,10 +97,11 @@ def run_local(jobs: Sequence[Job], on_row: OnRow, workers: int | None = None, ma
                     signal.pthread_sigmask(signal.SIG_SETMASK, mask)
                 send.close()
                 running[i] = (process, receive)
+            interrupt.check()  # a signal whose own exception was swallowed (stick_mj.interrupt.check)
             owner = {}
             for i, (process, receive) in running.items():
                 owner[receive], owner[process.sentinel] = i, i
-            for ready in multiprocessing.connection.wait(list(owner)):
+            for ready in multiprocessing.connection.wait(list(owner), timeout=0.5):
                 i = owner[ready]
                 if i not in running:
                     continue  # its pipe and its sentinel were both ready
@@ -207,6 +209,7 @@ def run_ray(jobs: Sequence[Job], on_row: OnRow, ray, max_retries: int = 3) -> No
                 inflight[run.remote(jobs[i])] = i
             if not inflight:
                 break
+            interrupt.check()
             ready, _ = ray.wait(list(inflight), num_returns=1, timeout=0.5)
             for ref in ready:
                 i = inflight.pop(ref)

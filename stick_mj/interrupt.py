@@ -1,12 +1,12 @@
-"""SIGINT and SIGTERM, handled alike: the command unwinds as on Ctrl-C and leaves no trace.
+"""SIGINT, SIGTERM and SIGHUP, handled alike: the command unwinds as on Ctrl-C and leaves no trace.
 
-:func:`handled` makes both signals raise :class:`Interrupted` (a ``KeyboardInterrupt``, so every
-clean-up written for Ctrl-C, temporary files, workers, encoders, runs for a scheduler's or
-``timeout``'s SIGTERM too). Only the first signal raises: a second one during the clean-up is
-remembered but does not cut it short. :func:`exit_code` is ``128 + signal``: 130 for SIGINT,
-143 for SIGTERM; :func:`exit_now` ends the process with it. Worker processes call
-:func:`worker_signals`: they ignore SIGINT (the parent handles Ctrl-C and stops them) and die
-on SIGTERM.
+:func:`handled` makes the three signals raise :class:`Interrupted` (a ``KeyboardInterrupt``, so
+every clean-up written for Ctrl-C, temporary files, workers, encoders, runs for a scheduler's or
+``timeout``'s SIGTERM and a closed terminal's SIGHUP too). Only the first signal raises: a second
+one during the clean-up is remembered but does not cut it short. :func:`exit_code` is ``128 +
+signal``: 130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP; :func:`exit_now` ends the process with
+it. Worker processes call :func:`worker_signals`: they ignore SIGINT (the parent handles Ctrl-C and
+stops them) and die on SIGTERM and SIGHUP.
 """
 
 from __future__ import annotations
@@ -19,11 +19,13 @@ import threading
 from collections.abc import Iterator
 from types import FrameType
 
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""The signals a command stops on (a terminal's hang-up included: its workers must not be left)."""
 _received: list[int] = []
 
 
 class Interrupted(KeyboardInterrupt):
-    """A SIGINT or SIGTERM arrived (``signum``)."""
+    """One of :data:`SIGNALS` arrived (``signum``)."""
 
     def __init__(self, signum: int):
         super().__init__(signal.Signals(signum).name)
@@ -97,12 +99,12 @@ def deferred() -> Iterator[None]:
 
 @contextlib.contextmanager
 def handled() -> Iterator[None]:
-    """Within the block, SIGINT and SIGTERM of this (main) process raise :class:`Interrupted`;
+    """Within the block, :data:`SIGNALS` to this (main) process raise :class:`Interrupted`;
     the previous handlers come back after it."""
     _received.clear()
     _deferring.clear()
     _retrying.clear()
-    previous = {signum: signal.signal(signum, _handler) for signum in (signal.SIGINT, signal.SIGTERM)}
+    previous = {signum: signal.signal(signum, _handler) for signum in SIGNALS}
     try:
         yield
     finally:
@@ -116,7 +118,7 @@ def received() -> bool:
 
 
 def exit_at_once(prog: str) -> None:
-    """Until :func:`handled`: SIGINT and SIGTERM end the process at once with 130 / 143 and the
+    """Until :func:`handled`: :data:`SIGNALS` end the process at once with ``128 + signal`` and the
     line ``PROG: interrupted``. For a command's first lines, before its imports (a signal
     there raised in the middle of them: a traceback, or mujoco's "initialization failed"),
     when nothing is there to clean up yet; :func:`handled` comes back to it after its block."""
@@ -126,7 +128,7 @@ def exit_at_once(prog: str) -> None:
         os.write(2, line)
         os._exit(128 + signum)
 
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in SIGNALS:
         signal.signal(signum, stop)
 
 
@@ -138,16 +140,26 @@ def exit_code(exc: BaseException | None = None) -> int:
 
 
 def worker_signals() -> None:
-    """In a worker process: ignore SIGINT, die on SIGTERM (undo :func:`handled` after a fork)."""
+    """In a worker process: ignore SIGINT, die on SIGTERM and SIGHUP (undo :func:`handled` after a
+    fork), with no signal on record (the parent's, forked with it, made every run of a sweep
+    raise in its first :func:`check`: the parent handles its own signals)."""
+    _received.clear()
+    _deferring.clear()
+    _retrying.clear()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
 def exit_now(code: int) -> None:
     """Exit with ``code``; after an interrupt (``code >= 128``: every output and worker is
     already cleaned up) without the interpreter's teardown, which takes a second or more once
-    torch is imported, so a stopped command ends at once."""
+    torch is imported, so a stopped command ends at once. Else the command has ended: the
+    signals are ignored during that teardown (Python's would restore their default actions
+    first, so one there was death by the signal), and the exit code is the command's."""
     if code < 128:
+        for signum in SIGNALS:
+            signal.signal(signum, signal.SIG_IGN)
         sys.exit(code)
     sys.stdout.flush()
     sys.stderr.flush()

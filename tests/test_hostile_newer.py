@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import json
 import os
+import random
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -256,7 +259,8 @@ def test_the_runs_of_the_cases_resume_and_report(tmp_path, monkeypatch):
     assert main(["experiment", "--report", "o", "--quiet"]) == 0
 
 
-CHAIN = {"lengths": [0.2, 0.2, 0.2, 0.2], "masses": [0.4, 0.4, 0.4, 0.4]}
+CHAIN = {"lengths": [0.2, 0.2, 0.2, 0.2], "masses": [0.4, 0.4, 0.4, 0.4],
+         "ranges": [[None, None], [0.0, 1.5], [-1.5, 3.1], [0.0, 1.5]]}
 
 
 @pytest.mark.parametrize("chain, effectors, holds", [
@@ -294,3 +298,69 @@ def test_name_parts_are_distinct_and_hold_no_separator(pair):
 
     a, b = map(mj_part, pair)
     assert a != b and "/" not in a + b and a not in _KIND_WORDS and b not in _KIND_WORDS
+
+
+# --- signals at random times --------------------------------------------------------------
+
+SIGNAL_COMMANDS = {
+    "eval-policy": lambda d: ["eval-policy", "--episodes", "3000"],
+    "view": lambda d: ["view", "--max-ticks", "50"],
+    "experiment --sweep": lambda d: ["experiment", "--sweep", _sweep(d, seeds=6), "--out", "e", "--workers", "2"],
+    "experiment --resume": lambda d: _resume(d, sweep=TINY | {"seeds": 6})[:-1],
+    "experiment --report": lambda d: _report(d),
+    "climb --controller ppo": lambda d: ["climb", "--controller", "ppo", "--policy", str(PPO), "--route", "short",
+                                         "--max-ticks", "2000", "--summary", "s.json", "--video", "v.mp4"],
+    "reach": lambda d: ["reach", "--route", "short", "--json", "r.json"],
+}
+SAMPLES = 2  # per command: the times are seeded draws from 0 to 2 s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(SIGNAL_COMMANDS))
+def test_a_signal_at_any_time_is_its_exit_code_and_leaves_nothing(name, tmp_path):
+    """SIGINT to the process group (a terminal's Ctrl-C), SIGTERM or SIGHUP to the process, at a
+    seeded random time from 0 to 2 s: exit 128 + signal with the one line ``stick-mj:
+    interrupted`` (or the command's own exit code, if it ended first), no temporary file, no process
+    left. A signal in the interpreter's own start, before stick-mj's first line, gets Python's
+    defaults: death by the signal, or Python's KeyboardInterrupt in its start-up code."""
+    from test_signals import _group
+
+    rng = random.Random(f"{name} {SAMPLES}")
+    for k in range(SAMPLES):
+        folder = tmp_path / str(k)
+        folder.mkdir()
+        argv = SIGNAL_COMMANDS[name](folder)
+        sig = rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+        delay = rng.uniform(0.0, 2.0)
+        before = set(os.listdir(folder))
+        proc = subprocess.Popen([*CLI, *argv], cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True, env={**os.environ, "MUJOCO_GL": "egl", "DISPLAY": ""})
+        try:
+            time.sleep(delay)
+            ended_first = proc.poll() is not None
+            if not ended_first:
+                os.killpg(proc.pid, sig) if sig == signal.SIGINT else proc.send_signal(sig)
+            _, err = proc.communicate(timeout=120)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        case = f"{name}: {sig.name} at {delay:.2f} s, rc {proc.returncode}: {err[-1500:]}"
+        deadline = time.monotonic() + 10
+        while _group(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _group(proc.pid) == [], f"a process is left: {case}"
+        assert [p for p in folder.rglob("*") if p.name.startswith(".")] == [], case
+        if ended_first or proc.returncode in (0, 1, 2):  # it ended first (the signal met its teardown)
+            assert proc.returncode in (0, 1, 2) and "Traceback" not in err, case
+            continue
+        if proc.returncode in (-sig, 1) and "/stick_mj/" not in err:
+            assert delay < 0.5, case  # Python's own start
+            continue
+        assert proc.returncode == 128 + sig, case
+        assert err.strip().splitlines()[-1] == "stick-mj: interrupted", case
+        assert "Traceback" not in err and "Exception ignored" not in err, case
+        made = set(os.listdir(folder)) - before
+        assert made <= {"e", "o"}, case  # no summary, video or JSON of a stopped run
+        for runs in folder.glob("*/runs.csv"):
+            assert runs.read_text().endswith("\n"), case  # whole lines only
