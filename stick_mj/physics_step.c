@@ -179,6 +179,7 @@ static void pool_after_fork(void) {
 void stick_steps_batch(int n, const mjModel** m, mjData** d, grips** g, int nstep, int split, int finish,
                        int* done, int nthread) {
   static int fork_handler = 0;
+  if (n < 1) return;
   if (nthread < 1) nthread = 1;
   if (nthread > MAX_THREADS) nthread = MAX_THREADS;
   if (nthread > n) nthread = n;

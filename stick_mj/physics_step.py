@@ -130,6 +130,8 @@ def run_batch(steppers: list[PhysicsStep], n: int, *, threads: int) -> None:
     if any(s.motor_noise or s._effort for s in steppers):
         raise ValueError("run_batch steps without motor noise or effort")
     k = len(steppers)
+    if not k:
+        return
     entries = np.array([s.batch_entry() for s in steppers], dtype=np.uintp).T.copy()
     done = np.zeros(k, dtype=np.intc)
     native.library().stick_steps_batch(k, entries[0].ctypes.data, entries[1].ctypes.data, entries[2].ctypes.data,

@@ -191,3 +191,13 @@ def test_each_suite_episode_starts_its_grip_loads_afresh_under_the_limits_of_the
     physics.scene.grip_limits = dataclasses.replace(physics.scene.grip_limits, force=5.0)
     env.reset()
     assert physics.grip_monitor.limits.force == 5.0 and physics.stepper.monitor is physics.grip_monitor
+
+
+def test_a_batch_of_no_simulations_steps_nothing():
+    from stick_mj import native
+    from stick_mj.physics_step import run_batch
+
+    run_batch([], 10, threads=2)
+    done = np.zeros(1, dtype=np.intc)
+    native.library().stick_steps_batch(0, None, None, None, 10, 1, 1, done.ctypes.data, 2)
+    assert done[0] == 0
