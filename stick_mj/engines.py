@@ -18,7 +18,9 @@ import contextlib
 import multiprocessing
 import multiprocessing.connection
 import os
+import shutil
 import signal
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 
 from stick_mj import interrupt
@@ -154,9 +156,15 @@ def ray_cluster(address: str | None = None, workers: int | None = None) -> Itera
     ``address``, else the cluster at ``address`` (``auto``: the one ``ray start`` made on this
     machine; ``HOST:PORT``); ``ray.shutdown()`` after the block (which stops a local instance).
 
-    SIGINT is blocked while Ray starts, and Ray's processes inherit the mask: a terminal's
-    Ctrl-C reaches only this process (once unblocked), whose ``ray.shutdown()`` stops them in
-    order (hit by it, the raylet dies first and its agents live on)."""
+    A local instance binds its services to the loopback address only, keeps its session folders
+    in a temporary folder of its own (removed after the shutdown: every run left its
+    ``session_*`` logs in Ray's) and starts its processes in sessions of their own, so a signal
+    to this command's process group (a terminal's Ctrl-C or hang-up, ``kill -- -PGID``) reaches
+    only this process, whose ``ray.shutdown()`` then stops them in order (hit by it, the raylet
+    died first, the driver aborted with 134 and the agents lived on). ``ray.init`` puts handlers
+    of its own on SIGTERM (``sys.exit(15)``, and its C++ core worker's, which wrote ``*** SIGTERM
+    received`` and exited 1): within it this command's handlers stay (a signal waits until Ray is
+    up, then stops it), and after it they are put back."""
     import logging
 
     if workers is not None and workers < 1:
@@ -169,22 +177,55 @@ def ray_cluster(address: str | None = None, workers: int | None = None) -> Itera
     if address not in (None, "auto"):
         _reachable(address)
     options = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
+    temp = None
     try:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        try:
-            if address is None:
-                # "local": a new instance even where RAY_ADDRESS or a running `ray start` would be joined
-                ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, **options)
-            else:
-                ray.init(address=address, **options)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise field_error(SweepError, "--address", "address", address, f"cannot join the Ray cluster: "
-                              f"{' '.join(str(exc).split())[:200]}") from None
-        finally:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        with _ray_start(ray, local=address is None):
+            try:
+                if address is None:
+                    temp = tempfile.mkdtemp(prefix="stick_mj-ray-", dir="/tmp")  # short: Ray's socket paths
+                    # "local": a new instance even where RAY_ADDRESS or a running `ray start` would be joined
+                    ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, _node_ip_address=LOOPBACK,
+                             _temp_dir=temp, **options)
+                else:
+                    ray.init(address=address, **options)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise field_error(SweepError, "--address", "address", address, f"cannot join the Ray cluster: "
+                                  f"{' '.join(str(exc).split())[:200]}") from None
         yield ray
     finally:
         ray.shutdown()
+        if temp is not None:
+            shutil.rmtree(temp, ignore_errors=True)
+
+
+LOOPBACK = "127.0.0.1"
+
+
+@contextlib.contextmanager
+def _ray_start(ray, local: bool) -> Iterator[None]:
+    """Around ``ray.init``: this command's signal handlers stay (a first signal waits for the
+    block's end, :func:`stick_mj.interrupt.deferred`), Ray's are not installed or are undone; the
+    processes Ray starts lead sessions of their own; a ``local`` instance's address stays the
+    loopback one, which its servers then bind to (Ray turns 127.0.0.1 into this machine's
+    address, and binds every interface for that): :func:`ray_cluster`."""
+    from ray._private import services, utils
+
+    class OwnSession(services.ConsolePopen):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, start_new_session=True, **kwargs)
+
+    handlers = {signum: signal.getsignal(signum) for signum in interrupt.SIGNALS}
+    saved = services.ConsolePopen, services.resolve_ip_for_localhost, utils.set_sigterm_handler
+    services.ConsolePopen, utils.set_sigterm_handler = OwnSession, lambda handler: None
+    if local:
+        services.resolve_ip_for_localhost = lambda host: host
+    with interrupt.deferred():
+        try:
+            yield
+        finally:
+            services.ConsolePopen, services.resolve_ip_for_localhost, utils.set_sigterm_handler = saved
+            for signum, handler in handlers.items():
+                signal.signal(signum, handler)  # (the C++ core worker set its own beneath Python's)
 
 
 def run_ray(jobs: Sequence[Job], on_row: OnRow, ray, max_retries: int = 3) -> None:

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_hostile
+import test_sweep
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -364,3 +365,72 @@ def test_a_signal_at_any_time_is_its_exit_code_and_leaves_nothing(name, tmp_path
         assert made <= {"e", "o"}, case  # no summary, video or JSON of a stopped run
         for runs in folder.glob("*/runs.csv"):
             assert runs.read_text().endswith("\n"), case  # whole lines only
+
+
+# --- Ray: a local instance under signals ------------------------------------------------------
+
+ray_serial = test_sweep.ray_serial  # the fixture: one Ray test at a time on this machine
+
+
+def _marked(mark: str) -> list[tuple[int, str]]:
+    """Live processes whose environment holds ``mark`` (Ray's lead sessions of their own): (pid, command)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if not entry.name.isdigit() or mark.encode() not in (entry / "environ").read_bytes():
+                continue
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if state != "Z":
+            out.append((int(entry.name), command))
+    return out
+
+
+def _listening(pids: set[int]) -> list[str]:
+    """The local addresses the processes ``pids`` listen on (TCP)."""
+    out = subprocess.run(["ss", "-Hltnp"], capture_output=True, text=True).stdout
+    return [line.split()[3] for line in out.splitlines() if any(f"pid={p}," in line for p in pids)]
+
+
+@pytest.mark.slow
+@pytest.mark.ray
+@pytest.mark.parametrize("when", ["starting", "running"])
+def test_ray_engine_stopped_by_sigterm_to_its_group_leaves_nothing(when, tmp_path, ray_serial):
+    """SIGTERM to the command's process group while Ray starts or while its runs run: exit 143,
+    one line, no Ray noise on stderr, no Ray process left, no session folder left; a local
+    instance listens on the loopback address only."""
+    import uuid
+
+    mark = uuid.uuid4().hex
+    temp = set(Path("/tmp").glob("stick_mj-ray-*"))
+    proc = subprocess.Popen([*CLI, "experiment", "--sweep", _sweep(tmp_path, seeds=40), "--out", "e", "--engine",
+                             "ray", "--workers", "2", "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env={**os.environ, "MUJOCO_GL": "egl", "RAY_USAGE_STATS_ENABLED": "0", "MARK": mark})
+    try:
+        deadline = time.monotonic() + 180
+        if when == "starting":
+            while not any("gcs_server" in c for _, c in _marked(mark)):
+                assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1]
+                time.sleep(0.05)
+        else:
+            while not any(c.startswith("ray::run_or_fail") for _, c in _marked(mark)):
+                assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1]
+                time.sleep(0.2)
+            addresses = _listening({p for p, _ in _marked(mark)} | {proc.pid})
+            assert addresses and all(a.startswith(("127.0.0.1:", "[::ffff:127.0.0.1]:")) for a in addresses), addresses
+        os.killpg(proc.pid, signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == "stick-mj: interrupted" and "***" not in err and "Traceback" not in err, err
+    deadline = time.monotonic() + 10
+    while _marked(mark) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _marked(mark) == []
+    assert set(Path("/tmp").glob("stick_mj-ray-*")) <= temp
