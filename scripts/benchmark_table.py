@@ -25,6 +25,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from stick_mj.exceptions import StickMjError  # noqa: E402
 from stick_mj.grips import GRIPS  # noqa: E402
+from stick_mj.io_policy import int_flag  # noqa: E402
 from tasks import benchmark  # noqa: E402
 from tasks.learned import LearnedPolicy  # noqa: E402
 from tasks.scripted import scripted_policy  # noqa: E402
@@ -42,7 +43,7 @@ def row(name: str, rows: list[dict], seconds: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tasks", nargs="+", help="domain/task of the benchmark")
-    parser.add_argument("--episodes", type=int, default=100, help="test levels scored (from the first)")
+    parser.add_argument("--episodes", type=int_flag(1, 100_000), default=100, help="test levels scored")
     parser.add_argument("--policy", action="append", default=[], help="a policy file of train.ppo --benchmark")
     parser.add_argument("--grip", choices=GRIPS, default="hand")
     parser.add_argument("--physics", choices=("nominal", "random"), default="nominal")

@@ -346,8 +346,8 @@ def int_flag(lo: int, hi: int):
     """argparse ``type=``: a whole number in ``[lo, hi]``."""
 
     def parse(text: str) -> int:
-        # ASCII digits only: Python's int also reads 1_0, " 5" and other scripts' digits
-        if not _WHOLE.fullmatch(text) or not lo <= (value := int(text)) <= hi:
+        value = parse_whole(text)
+        if value is None or not lo <= value <= hi:
             raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number from {lo} to {hi}")
         return value
 
@@ -367,6 +367,12 @@ def name_flag(text: str) -> str:
 name_flag.__name__ = "name"
 
 _DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+
+
+def parse_whole(text: str) -> int | None:
+    """``text`` as a whole number written in ASCII digits (at most 30), else None: Python's
+    ``int`` also reads ``1_0``, ``" 5"`` and other scripts' digits."""
+    return int(text) if _WHOLE.fullmatch(text) else None
 
 
 def parse_number(text: str) -> float | None:

@@ -198,3 +198,18 @@ def test_resume_rejects_a_changed_training_argument(tmp_path):
     (tmp_path / "checkpoint.json").write_text("{not json")
     with pytest.raises(PolicyError, match="unreadable checkpoint"):
         train(args, {"resume", "out"})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.05, 0.3, 1.0, 2.0])
+def test_a_signal_at_any_time_is_its_exit_code_and_no_traceback(tmp_path, delay):
+    """SIGTERM from the first moment on (while numpy and MuJoCo import, during the workers'
+    start, in training): exit 143 (-15 if it came before the interpreter ran any of the script)
+    and one line at most, never a traceback; the folder holds no temporary file."""
+    proc = _script(*_flags(TINY | dict(generations=10_000, workers=2)), "--out", str(tmp_path / "run"))
+    time.sleep(delay)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode in (143, -signal.SIGTERM) and "Traceback" not in err, err
+    if (tmp_path / "run").exists():
+        assert not [p.name for p in (tmp_path / "run").iterdir() if p.name.startswith(".")]

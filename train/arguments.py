@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import re
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,7 +23,7 @@ from typing import Any
 
 from stick_mj import interrupt
 from stick_mj.exceptions import PolicyError, StickMjError, field_error, one_line
-from stick_mj.io_policy import parse_number
+from stick_mj.io_policy import parse_number, parse_whole
 
 
 @dataclass(frozen=True)
@@ -49,9 +48,6 @@ class Range:
 def arg(default: Any, help: str, *, range: Range | None = None, choices: tuple[str, ...] | None = None):
     """A dataclass field of a training script's arguments."""
     return dataclasses.field(default=default, metadata={"help": help, "range": range, "choices": choices})
-
-
-_WHOLE = re.compile(r"[+-]?[0-9]+")
 
 
 def _reason(f: dataclasses.Field, value: object) -> str | None:
@@ -79,8 +75,8 @@ def _flag_type(f: dataclasses.Field) -> Callable[[str], Any]:
 
     def parse(text: str) -> Any:
         value: Any = text  # text that is not a number fails the number's check
-        if kind == "int" and _WHOLE.fullmatch(text):
-            value = int(text)
+        if kind == "int" and parse_whole(text) is not None:
+            value = parse_whole(text)
         elif kind == "float" and parse_number(text) is not None:
             value = parse_number(text)
         why = _reason(f, value)
