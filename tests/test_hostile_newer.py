@@ -26,6 +26,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_hostile import _write
 
+from stick_mj import io_policy as io
+
 REPO = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "stick_mj"]
 LEFT = str(REPO / "assets" / "policies" / "left.safetensors")
@@ -123,6 +125,23 @@ CASES = [
     ("view max ticks 0", lambda d: ["view", "--max-ticks", "0"], "--max-ticks"),
     ("view speed nan", lambda d: ["view", "--speed", "nan"], "--speed"),
     ("view speed of a space", lambda d: ["view", "--speed", " 1"], "--speed"),
+    ("reach starts 0", lambda d: ["reach", "--starts", "0"], "--starts"),
+    ("reach starts 1e3", lambda d: ["reach", "--starts", "1e3"], "--starts"),
+    ("reach seed 2^32", lambda d: ["reach", "--seed", str(2**32)], "--seed"),
+    ("reach grip torque nan", lambda d: ["reach", "--grip-torque", "nan"], "--grip-torque"),
+    ("reach json to a folder", lambda d: ((d / "j").mkdir(), ["reach", "--json", "j"])[1], "--json"),
+    ("experiment address without ray", lambda d: ["experiment", "--sweep", _sweep(d), "--out", "o", "--address",
+                                                  "127.0.0.1:1"], "needs --engine ray"),
+    ("experiment ray address not HOST:PORT", lambda d: ["experiment", "--sweep", _sweep(d), "--out", "o", "--engine",
+                                                        "ray", "--address", "nowhere"], "HOST:PORT"),
+    ("experiment ray workers 0", lambda d: ["experiment", "--sweep", _sweep(d), "--out", "o", "--engine", "ray",
+                                            "--workers", "0"], "--workers"),
+    ("ppo on the kinematic backend", lambda d: ["climb", "--controller", "ppo", "--policy", str(PPO), "--backend",
+                                                "kinematic"], "--backend"),
+    ("ppo with a rerun log", lambda d: ["climb", "--controller", "ppo", "--policy", str(PPO), "--rerun", "x.rrd"],
+     "--rerun"),
+    ("ppo policy of another agent", lambda d: ["climb", "--controller", "ppo", "--policy", str(PPO), "--agent",
+                                               "two_arm"], "--agent two_arm"),
     # a name flag given empty is an error, not the default
     ("climb controller empty", lambda d: ["climb", "--controller", ""], "--controller"),
     ("view controller empty", lambda d: ["view", "--controller", ""], "--controller"),
@@ -210,6 +229,34 @@ CASES = [
 @pytest.mark.parametrize("setup, word", [pytest.param(s, w, id=n) for n, s, w in CASES])
 def test_hostile_input_is_one_line_exit_2(setup, word, tmp_path, monkeypatch, capsys):
     test_hostile.test_hostile_input_is_one_line_exit_2(setup, word, tmp_path, monkeypatch, capsys)
+
+
+flag_values = st.one_of(st.integers(min_value=-10**30, max_value=10**30).map(str),
+                        st.floats(allow_nan=True).map(repr), st.text(max_size=8))
+NUMBER_FLAGS = {("eval-policy", "--episodes"): io.EPISODES_RANGE, ("eval-policy", "--ticks"): io.EPISODE_TICKS_RANGE,
+                ("eval-policy", "--goals"): io.GOALS_RANGE, ("eval-policy", "--budget"): io.TICKS_RANGE,
+                ("eval-policy", "--seed"): io.SEED_RANGE, ("view", "--seed"): io.SEED_RANGE,
+                ("view", "--max-ticks"): io.TICKS_RANGE, ("reach", "--seed"): io.SEED_RANGE,
+                ("reach", "--starts"): (1, 1000), ("eval-policy", "--offset"): (-io.OFFSET_LIMIT, io.OFFSET_LIMIT),
+                ("view", "--speed"): (1 / 16, 8.0)}
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(sorted(NUMBER_FLAGS)), flag_values)
+def test_newer_number_flags_parse_in_range_or_name_the_flag(command_flag, value):
+    from stick_mj.cli import build_parser
+
+    command, flag = command_flag
+    argv = [command, f"{flag}={value}"] + (["0"] if flag == "--offset" else [])
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:
+        assert exc.code == 2
+        return
+    parsed = getattr(args, flag[2:].replace("-", "_"))
+    parsed = parsed[0] if isinstance(parsed, list) else parsed
+    lo, hi = NUMBER_FLAGS[command_flag]
+    assert isinstance(parsed, (int, float)) and not isinstance(parsed, bool) and lo <= parsed <= hi
 
 
 def test_eval_policy_evaluates_the_weights_it_is_given(tmp_path):
