@@ -8,7 +8,8 @@ For each wall seed: ``random_wall_plan`` (the wall ``stick-mj random-wall --seed
 the route ``plan-route`` finds on it, timed), then one physics climb of that route per climb
 seed under ``--grip`` (default ``hand``). Appends one row per climb to ``OUT/climbs.csv``
 (``--workers`` processes, at most 2), and prints the per-wall table of docs/humanoid.md and
-the totals (finished, breaks, falls per climb seed).
+the totals (finished, breaks, falls per climb seed). ``--draw PNG``: instead, draw the first
+four walls and their planned routes (each limb's holds in move order), no climb.
 """
 
 from __future__ import annotations
@@ -62,8 +63,14 @@ def main() -> int:
     p.add_argument("--motor-noise", type=float, default=0.0)
     p.add_argument("--grip", default="hand")
     p.add_argument("--workers", type=int, choices=(1, 2), default=2)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, default=None, help="folder of climbs.csv")
+    p.add_argument("--draw", type=Path, default=None, help="draw the first four walls' plans into this PNG")
     args = p.parse_args()
+    if args.draw is not None:
+        draw([_plan(seed)[:2] for seed in args.walls[:4]], args.draw)
+        return 0
+    if args.out is None:
+        p.error("--out is required unless --draw")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "climbs.csv"
     new = not path.exists()
@@ -82,6 +89,38 @@ def main() -> int:
                   file=sys.stderr, flush=True)
     print(table(rows))
     return 0
+
+
+def draw(plans: list, path: Path) -> None:
+    """The walls (grey holds), their start stance (black rings) and each limb's planned holds in move order."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from stick_mj.stances import route_stances
+
+    colours = {"left_hand": "tab:orange", "right_hand": "tab:red", "left_foot": "tab:blue", "right_foot": "tab:green"}
+    fig, axes = plt.subplots(1, len(plans), figsize=(2.6 * len(plans), 6.0), squeeze=False)
+    for ax, (wall, plan) in zip(axes[0], plans, strict=True):
+        xz = np.array(list(wall.holds.values()))
+        ax.scatter(xz[:, 0], xz[:, 1], s=10, c="0.7")
+        stances = route_stances(plan.route)
+        for limb, colour in colours.items():
+            trail = [stances[0][limb]] + [b[limb] for a, b in zip(stances, stances[1:], strict=False)
+                                          if a[limb] != b[limb]]
+            pts = np.array([wall.holds[h] for h in trail])
+            ax.plot(pts[:, 0], pts[:, 1], "o-", c=colour, ms=3, lw=1, label=limb.replace("_", " "))
+        start = np.array([wall.holds[h] for h in stances[0].values()])
+        ax.scatter(start[:, 0], start[:, 1], s=60, facecolors="none", edgecolors="k")
+        worst = plan.worst_load
+        ax.set_title(f"{wall.name}: {len(plan.route.stances)} moves\nworst load {worst:.2f}", fontsize=8)
+        ax.set_aspect("equal")
+    axes[0][0].legend(fontsize=6, loc="lower right")
+    fig.suptitle("humanoid: random 3 m walls and their planned routes", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
 
 
 def table(rows: list[dict]) -> str:

@@ -57,7 +57,7 @@ import heapq
 import math
 import time
 from collections.abc import Callable, Hashable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -87,6 +87,9 @@ class PlanOptions:
     starts a move at up to 0.8: the rest is the plan's margin)."""
     reach_share_limb: float = 0.97
     """A figure's held limb in a planned pose reaches at most this share of its length."""
+    fold_margin: float = 0.25
+    """A figure's held elbow in a planned pose stays this far from its most folded, rad (an arm
+    folded to its limit flips to its other side on the climber's next path)."""
     rise: tuple[float, float] = (0.55, 0.95)
     """A figure's every hand this much above its every foot, m (hold to hold): the stance climber's
     comfortable stances (the ladder's are 0.6-0.9 m)."""
@@ -122,7 +125,8 @@ class PlanOptions:
 
 
 _PLAN_RANGES = {"load_cost": (0.0, 1e3), "move_cost": (0.0, 1e3), "max_move": (1e-3, 10.0), "reach_share": (1e-3, 1.0),
-                "load_margin": (1e-3, 1.0), "reach_share_limb": (0.5, 1.0), "weight": (1.0, 100.0),
+                "load_margin": (1e-3, 1.0), "reach_share_limb": (0.5, 1.0), "fold_margin": (0.0, 1.0),
+                "weight": (1.0, 100.0),
                 "max_seconds": (1e-3, 1e6)}
 """The plan options' ranges (m, s, shares)."""
 
@@ -377,7 +381,8 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
     limits = default_limits(agent)
     planner = StancePlanner(agent, "nprs-gd", StanceOptions(samples=options.samples, torso_box=0.35, check_best=4,
                                                             load_margin=options.load_margin,
-                                                            reach_share=options.reach_share_limb),
+                                                            reach_share=options.reach_share_limb,
+                                                            fold_margin=options.fold_margin),
                             limits.force, limits.torque)
     spans = limb_spans(agent)
     rng = np.random.default_rng(seed)
@@ -484,9 +489,8 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
     first = (tuple(stance[e] for e in effectors), False)
     start_pts = {e: point(e, h) for e, h in stance.items()}
     centre = np.mean(list(start_pts.values()), axis=0)
-    wide = StancePlanner(agent, "csrs-gd", StanceOptions(torso_box=0.5, trunk_box=0.8, load_margin=options.load_margin,
-                                                         reach_share=options.reach_share_limb),
-                         limits.force, limits.torque)
+    wide = StancePlanner(agent, "csrs-gd", replace(planner.options, samples=2000, torso_box=0.5, trunk_box=0.8,
+                                                   check_best=12), limits.force, limits.torque)
     _, start_load = wide.torso((centre + np.array([0.0, 0.25]), upright), start_pts, {}, start_pts,
                                {e: pos[h] for e, h in stance.items()}, rng)
     if start_load is None or start_load > options.load_margin:

@@ -93,6 +93,11 @@ class StanceOptions:
     reach_share: float = 1.0
     """The global phase's poses keep every held limb within this share of its length (the route
     planner asks for less than 1: a margin the servo's sag needs)."""
+    fold_margin: float = 0.0
+    """The global phase's poses keep every held elbow this far (rad) from its most folded (150
+    degrees). The route planner asks for 0.25 (an arm folded to its limit flipped to its other
+    side on the next path: random 3 m walls, a 2.9 rad jump of the shoulder); the climber's own
+    default is 0 (0.1-0.25 on elbows, or knees, left a foot short of its hold on the ladder)."""
     friction: float = 0.5 * FOOT_FRICTION
     """Foot friction the statics may count on (half the contact's own: a margin for round holds)."""
     torso_speed: float = 0.15
@@ -130,14 +135,20 @@ class StanceOptions:
                 raise field_error(PlannerError, "stance options", name, value, "must be a whole number >= 1")
         if isinstance(self.retries, bool) or not isinstance(self.retries, int) or not 0 <= self.retries <= 100:
             raise field_error(PlannerError, "stance options", "retries", self.retries, "must be a whole number 0-100")
-        for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction", "torso_speed",
-                     "turn_speed", "effector_speed", "lift"):
+        if isinstance(self.fold_margin, bool) or not isinstance(self.fold_margin, (int, float)) or \
+                not 0 <= self.fold_margin < 1:
+            raise field_error(PlannerError, "stance options", "fold_margin", self.fold_margin, "must be 0-1 rad")
+        for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction",
+                     "torso_speed", "turn_speed", "effector_speed", "lift"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "stance options", name, value, "must be a positive finite number")
 
 
 UP = np.array([0.0, 1.0])
+
+CAREFUL_FOLD = 0.25
+"""The held elbows' margin from their most folded (rad) of :attr:`StanceFollower.careful`."""
 
 REACH_VIAS = (0.08, 0.15)
 """Sideways offsets of a reach's via point, m (:meth:`StanceFollower._reach_path`)."""
@@ -241,7 +252,8 @@ class StancePlanner:
         upright = -0.5 * math.pi
 
         def score(neck: np.ndarray, angle: np.ndarray):
-            q, root, ok = self.poser.pose(neck, angle, targets, free_relative, reach=o.reach_share)
+            q, root, ok = self.poser.pose(neck, angle, targets, free_relative, reach=o.reach_share,
+                                          fold=o.fold_margin)
             com = self.poser.com(q, root)
             bends = []
             for e in targets:
@@ -623,6 +635,10 @@ class StanceFollower:
         if scene is not None and scene.grip_limits is not None:
             limits = scene.grip_limits
         self.planner = StancePlanner(agent, controller, options, limits.force, limits.torque)
+        self.careful = StancePlanner(agent, controller, replace(options, fold_margin=max(options.fold_margin,
+                                                                                         CAREFUL_FOLD)),
+                                     limits.force, limits.torque)
+        """The global phase once a path has jumped a limb: held elbows kept from their most folded."""
         self.poser = self.planner.poser
         if hasattr(body, "statics"):
             body.statics = self.planner
@@ -748,13 +764,16 @@ class StanceFollower:
         side = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9)
         middle = 0.5 * (np.asarray(start, dtype=float) + goal)
         best = None
-        for offset in (0.0, *(sign * r for r in REACH_VIAS for sign in (1.0, -1.0))):
+        offsets = (0.0, *(sign * r for r in REACH_VIAS for sign in (1.0, -1.0)))
+        for early, offset in ((early, offset) for early in (False, True) for offset in offsets):
             via = [] if offset == 0.0 else [middle + offset * side + (lift if e in feet else 0.0)]
             way = [start, start + lift, *via, goal + lift, aim] if e in feet else [start, *via, goal]
             seg = np.hypot(*np.diff(np.array(way), axis=0).T)
             marks = np.cumsum(seg) / max(float(seg.sum()), 1e-9)
-            path = self._path(torso_to, support, (e, way), free_relative,
-                              torso_by=float(marks[-2]) if e in feet else 1.0)
+            # early: the torso arrives first (once a foot has lifted, half way for a hand), which
+            # gives a rising limb room: a folded knee or elbow flipped where the limb led
+            by = (marks[0] if early else marks[-2]) if e in feet else (0.5 if early else 1.0)
+            path = self._path(torso_to, support, (e, way), free_relative, torso_by=float(by))
             if path[2] <= JUMP:
                 return path
             best = path if best is None or path[2] < best[2] else best
@@ -866,8 +885,8 @@ class StanceFollower:
                                           f"{rec.retries + 1} tries")
                 return False
             rec.retries += 1
-            torso_bal, _ = self.planner.torso(self.poser.torso_of(self.q, self.root), held, free, support, holds,
-                                              self.rng)
+            planner = self.careful if done is None else self.planner  # a jump: an arm folded to its limit
+            torso_bal, _ = planner.torso(self.poser.torso_of(self.q, self.root), held, free, support, holds, self.rng)
         for _ in range(self.options.settle_ticks):
             if not (yield from self._tick(self.q, self.root, rec, on_tick)):
                 return False
@@ -884,6 +903,11 @@ class StanceFollower:
             goal = self.target_point(e, m.target)
             q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, reach_targets[e], torso_reach,
                                              support, free)
+            if jump > JUMP:  # a reach pose that keeps the arms from their most folded, from here
+                torso_reach, _ = self.careful.torso(self.poser.torso_of(self.q, self.root), reach_targets, free,
+                                                    support, holds, self.rng)
+                q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, reach_targets[e],
+                                                 torso_reach, support, free)
             if jump > JUMP:
                 rec.stuck = True
                 self.run_record.reason = (f"stuck: the path of {e} to {m.target} jumps a limb ({jump:.1f} x a "

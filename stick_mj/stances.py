@@ -140,13 +140,14 @@ class StancePoser:
 
     # vertices of a batch: dict node -> (B, 2), link angles theta (B, n) in the canonical rooting
     def pose(self, neck: np.ndarray, angle: np.ndarray, targets: dict[str, np.ndarray],
-             free_relative: dict[str, np.ndarray], *, reach: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             free_relative: dict[str, np.ndarray], *, reach: float = 1.0, fold: float = 0.0
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q (B, n), root position (B, 2), ok (B,))`` of torso poses ``neck (B, 2)``, ``angle (B,)``.
 
         ``targets``: held effectors' points ``(2,)``; ``free_relative``: for each free limb its
         two link angles relative to the trunk ``(2,)`` (canonical directions). ``ok`` is False
-        where a held limb cannot reach (or reaches further than ``reach`` of its length) or a
-        range or angle limit is broken.
+        where a held limb cannot reach (or reaches further than ``reach`` of its length, or a held
+        arm folds to within ``fold`` rad of its most folded) or a range or angle limit is broken.
         """
         neck = np.atleast_2d(np.asarray(neck, dtype=float))
         angle = np.atleast_1d(np.asarray(angle, dtype=float))
@@ -175,6 +176,9 @@ class StancePoser:
                 pick = sides[1][3] & ~sides[0][3]
                 th1, th2, good = (np.where(pick, sides[1][k], sides[0][k]) for k in range(3))
                 ok &= good
+                if fold and e not in self.agent.feet:  # the elbow kept fold rad short of its most folded
+                    bend = np.abs(np.remainder(th2 - th1 + math.pi, 2 * math.pi) - math.pi)
+                    ok &= bend <= max(abs(limb.interior[0]), abs(limb.interior[1])) - fold
             else:
                 rel = free_relative[e]
                 th1, th2 = angle + rel[0], angle + rel[1]
