@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-FIELDS = ("wall_seed", "climb_seed", "motor_noise", "grip", "holds", "planned_moves", "plan_s", "worst_load",
+FIELDS = ("wall_seed", "climb_seed", "motor_noise", "grip", "holds", "planned_moves", "plan_s", "plan_cpu_s",
+          "random_wall_s", "load1", "worst_load",
           "reached_finish", "holds_reached", "holds_total", "falls", "grip_breaks", "peak_grip_force",
           "peak_foot_force", "reason")
 
@@ -32,12 +34,18 @@ def _seeds(text: str) -> list[int]:
 
 
 def _plan(seed: int) -> tuple:
+    """The wall, its plan and the timings: random-wall's wall time (its draws), and plan-route's
+    search on the kept wall in wall and CPU time (the CPU time does not grow with the machine's load)."""
     from stick_mj.agents import humanoid
-    from stick_mj.route_planning import random_wall_plan
+    from stick_mj.route_planning import random_wall_plan, search_route
 
     t0 = time.perf_counter()
     wall, plan = random_wall_plan(humanoid(), seed)
-    return wall, plan, time.perf_counter() - t0
+    drawn = time.perf_counter() - t0
+    c0, t0 = time.process_time(), time.perf_counter()
+    search_route(humanoid(), wall)
+    return wall, plan, {"random_wall_s": round(drawn, 2), "plan_s": round(time.perf_counter() - t0, 2),
+                        "plan_cpu_s": round(time.process_time() - c0, 2), "load1": round(os.getloadavg()[0], 1)}
 
 
 def _climb(job: tuple[int, int, float, str]) -> dict:
@@ -46,13 +54,12 @@ def _climb(job: tuple[int, int, float, str]) -> dict:
     from stick_mj.stance_climb import climb_stances
 
     wall_seed, climb_seed, noise, grip = job
-    wall, plan, plan_s = _plan(wall_seed)
+    wall, plan, timing = _plan(wall_seed)
     summary, _ = climb_stances(humanoid(), plan.route, "nprs-gd", "physics", climb_seed,
                                scene_options=SceneOptions(grip=grip), motor_noise=noise)
     row = {f: summary.get(f, "") for f in FIELDS}
     row.update(wall_seed=wall_seed, climb_seed=climb_seed, motor_noise=noise, grip=grip, holds=len(wall.holds),
-               planned_moves=len(plan.route.stances), plan_s=round(plan_s, 2),
-               worst_load=round(plan.worst_load, 3))
+               planned_moves=len(plan.route.stances), worst_load=round(plan.worst_load, 3), **timing)
     return row
 
 
@@ -125,10 +132,11 @@ def draw(plans: list, path: Path) -> None:
 
 def table(rows: list[dict]) -> str:
     """The per-wall table (one row per wall and climb seed) and the totals per climb seed."""
-    out = ["| wall | climb seed | motor noise | plan s | moves | worst planned load | peak grip N | peak foot N "
-           "| finished | moves done | reason |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| wall | climb seed | motor noise | plan s (CPU s, load) | moves | worst planned load | peak grip N "
+           "| peak foot N | finished | moves done | reason |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (r["climb_seed"], r["wall_seed"])):
-        out.append(f"| {r['wall_seed']} | {r['climb_seed']} | {r['motor_noise']} | {r['plan_s']} | "
+        out.append(f"| {r['wall_seed']} | {r['climb_seed']} | {r['motor_noise']} | {r['plan_s']} "
+                   f"({r['plan_cpu_s']}, {r['load1']}) | "
                    f"{r['planned_moves']} | {r['worst_load']} | {float(r['peak_grip_force']):.1f} | "
                    f"{float(r['peak_foot_force']):.1f} | {r['reached_finish']} | {r['holds_reached']} | "
                    f"{r['reason'] or ''} |")
