@@ -105,7 +105,9 @@ class PlanOptions:
     max_expansions: int = 20_000
     max_tests: int = 4000
     """Lazy edge tests (the search's work: a figure's test runs the global phase twice, ~5 ms)."""
-    max_seconds: float = 10.0
+    max_seconds: float = 60.0
+    """Wall time, s: a safety net (the work bounds above make a search the same on any machine; at a
+    load of 12 on 2 cores a 3 m wall's search of ~2 s of CPU took 10-20 s)."""
 
     def __post_init__(self) -> None:
         for name, (lo, hi) in _PLAN_RANGES.items():
