@@ -140,7 +140,7 @@ def test_a_wall_with_no_chain_of_holds_is_refused_before_any_search(tmp_path):
 
 def test_a_search_bound_is_a_one_line_error_naming_it():
     wall = route_from_dict(_ladder_wall(12), "w.json", wall=True)
-    with pytest.raises(SearchLimit, match=r"w.json: the search reached its bound \(3 nodes, 4000 move tests or 10 s\) "
+    with pytest.raises(SearchLimit, match=r"w.json: the search reached its bound \(3 nodes, 4000 move tests or 60 s\) "
                                           r"after 3 nodes and \d+ move tests in .* s: furthest stance left_hand="):
         plan_route(humanoid(), wall, options=PlanOptions(max_expansions=3))
     with pytest.raises(SearchLimit, match=r"after \d+ nodes and 5 move tests"):
