@@ -4,9 +4,12 @@
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --swing --out docs/img/hanging_swing.png
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --mantle --out docs/img/hanging_mantle.png
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --transfer --out docs/img/hanging_transfer.png
+    MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --controller mpc --route descent \
+        --out docs/img/mpc_descent.png
 
-One physics climb (``--controller hang --grip hand``, seed 0), frames side by side, one camera
-on the whole route. Default: the staircase, a frame at the start and after the grasp of every
+One physics climb (``--controller hang --grip hand``, seed 0; ``--controller mpc``: the
+model-predictive climber), frames side by side, one camera on the whole route. Default: the
+staircase (``--route``), a frame at the start and after the grasp of every
 third hold. ``--swing``: the ``swing`` route's first swing move, a frame at the pump's start,
 at every turning point of the swing, and at the catch. ``--mantle``: the ``mantle`` route's
 first move, a frame at its start, folded over the hold, turned over the top, half-way up, and
@@ -46,9 +49,12 @@ def main() -> None:
     parser.add_argument("--swing", action="store_true", help="the swing route's first swing move")
     parser.add_argument("--mantle", action="store_true", help="the mantle route's first move")
     parser.add_argument("--transfer", action="store_true", help="a mantle off to the side: the two-hand transfer")
+    parser.add_argument("--route", default="staircase", help="the default strip's route")
+    parser.add_argument("--controller", default="hang", choices=["hang", "mpc"],
+                        help="the climber (the swing, mantle and transfer strips are the hanging climber's)")
     parser.add_argument("--out", default="docs/img/hanging_staircase.png")
     args = parser.parse_args()
-    name = "swing" if args.swing else "mantle" if args.mantle else "staircase"
+    name = "swing" if args.swing else "mantle" if args.mantle else args.route
     route = TRANSFER if args.transfer else load_route(name)
     # the camera: the whole staircase, or the move's two holds up close
     focus, distance, shift = (("o", "w1"), 1.15, -0.05) if args.swing else (("h0", "h1"), 1.6, 0.0) \
@@ -140,7 +146,8 @@ def main() -> None:
 
     observer = first_swing if args.swing else first_mantle if args.mantle else transfer if args.transfer \
         else every_third_hold
-    summary = climb(load_agent(args.agent), route, "hang", "physics", 0, scene_options=SceneOptions(grip="hand"),
+    controller = "hang" if args.swing or args.mantle or args.transfer else args.controller
+    summary = climb(load_agent(args.agent), route, controller, "physics", 0, scene_options=SceneOptions(grip="hand"),
                     observer=observer, max_ticks=1500 if args.mantle or args.transfer else None)
     strip = np.concatenate(frames, axis=1)
     imageio.imwrite(args.out, strip)

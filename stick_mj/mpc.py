@@ -113,8 +113,6 @@ class MpcOptions:
 class MpcFollower(RouteFollower):
     """The route follower whose every tick is played from a model-predictive plan (module docstring)."""
 
-    release_at_once = True
-
     def __init__(self, backend, route: Route, seed: int, options: FollowOptions | None = None,
                  mpc: MpcOptions | None = None):
         if getattr(backend, "name", "") != "physics":
@@ -174,8 +172,8 @@ class MpcFollower(RouteFollower):
         self._since_plan = self.mpc.replan_ticks
 
     def _switch(self) -> None:
-        """Let go of the old hold now: the new one becomes the pivot (the grasp re-takes it where the hand is)."""
-        self.backend.grasp(self.reacher, self.move.hold, release=self.pivot, at_once=True)
+        """Let go of the old hold now: the new one becomes the pivot."""
+        self.backend.hand_over(self.reacher)
         self._let_go = True
 
     def _step(self) -> np.ndarray:

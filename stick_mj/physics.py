@@ -782,8 +782,21 @@ class PhysicsBackend:
         elif release is not None:
             self._let_go(release)
         if release == self.rooting.pivot:
-            new = self.rooting_at(effector)
-            self.servo.switch(new, self._pose_in(new)[0])
-            self.rooting = new
+            self._switch_to(effector)
         mujoco.mj_forward(self.model, self.data)
         self._actual = None
+
+    def hand_over(self, effector: str) -> None:
+        """The pivot lets go and ``effector``, which holds already, becomes the pivot (its grip as it
+        is: a grasp would re-take the hold where the hand is now, and a loaded grip's anchor is
+        where the hand was when it took the hold, the constraint's give apart)."""
+        self._let_go(self.rooting.pivot)
+        self._switch_to(effector)
+        mujoco.mj_forward(self.model, self.data)
+        self._actual = None
+
+    def _switch_to(self, effector: str) -> None:
+        """The pivot switch: ``effector`` becomes the pivot, the reference converted to its rooting."""
+        new = self.rooting_at(effector)
+        self.servo.switch(new, self._pose_in(new)[0])
+        self.rooting = new
