@@ -1,32 +1,12 @@
 """The model-predictive climber (``--controller mpc``): predictive sampling over the MuJoCo model itself.
 
-Each move of the route (the follower's: next hold, matching hands) is one optimisation problem
-re-solved every ``replan_ticks`` control ticks. The decision is the actuators' targets over a
-``horizon``: ``knots`` knots, linear in between, the first at the targets the body has now.
-The nominal plan (the last best, shifted in time) and ``samples - 1`` others are rolled out
-from the body's state in MuJoCo (:class:`~stick_mj.rollouts.Rollouts`, grips carried, all
-cores): Gaussian perturbations of the nominal, the body held still, and a ramp to a pose proposed for
-the move (the hanging climber's: the hand on the hold, the COM below the pivot within the grip's
-moment; else the report's global phase, NPRS with the COM over the pivot); the cheapest
-becomes the nominal (MuJoCo MPC's predictive sampling). Nothing is scripted: swings, pumps,
-pulling up and climbing down come out of the cost and the physics.
-
-**Cost** of a rollout, summed over its physics steps ``s`` (mean) and at its end (docs/mpc.md):
-
-- reach: ``w_reach d_s + w_end d_T``, ``d`` the moving effector's distance to its hold;
-- arrival: ``w_arrive v_s^2 exp(-d_s / 0.05 m)``, the effector's speed ``v`` near the hold (a
-  hand is caught slowly);
-- grips: ``w_grip max_s relu(F_s - (1 - margin) F_max)^2 / F_max^2`` over the held grips, and
-  ``w_break`` if a grip's force ever passes ``F_max``;
-- smoothness: ``w_smooth`` times the squared knot-to-knot change of the targets.
-
-**Grasp and let go.** The moving hand takes its hold when within the reach slack and slower
-than ``catch_speed`` (a hand closing on a hold; the body's own grasp rule). Both hands then
-hold; at every replan each candidate is also rolled out with the old hold let go at once, and
-the old hold is let go (the pivot switch) as soon as a candidate keeps the new grip within
-``(1 - margin) F_max`` over the whole horizon; until then the cheapest plan is the one whose
-let-go rollout is safest. The moment a hand can put on its hold is bounded by the grip itself
-(:mod:`stick_mj.grips`), so the rollouts already obey it.
+Each move of the route (the follower's: next hold, matching hands) is re-planned every
+``replan_ticks`` control ticks: the actuators' targets over a ``horizon`` as a spline of
+``knots`` knots, the nominal (the last best, shifted) and ``samples - 1`` others (the body held
+still, a ramp to a seed pose from the existing planners, Gaussian perturbations) rolled out from
+the body's state (:class:`~stick_mj.rollouts.Rollouts`, grips carried, all cores); the cheapest is
+played. A grasp is taken, and the old hold let go, only when a rollout of what follows keeps every
+grip within its margin. The cost, the seeds and the figures: docs/mpc.md.
 """
 
 from __future__ import annotations
