@@ -44,9 +44,9 @@ class MpcOptions:
     """How far ahead a plan looks, s."""
     knots: int = 4
     """Knots of the targets' spline over the horizon (linear between them)."""
-    samples: int = 32
+    samples: int = 24
     """Rollouts per replan (the nominal, the still body, the global phase's ramp, perturbations)."""
-    replan_ticks: int = 2
+    replan_ticks: int = 3
     """Control ticks between replans."""
     noise: float = 0.3
     """Standard deviation of a knot's perturbation, rad (actuator targets)."""
