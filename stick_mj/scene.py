@@ -58,8 +58,11 @@ keeps the static tracking error near 0.02 rad and ``forcerange = 30 N m`` leaves
 acceleration. ``kv = 10 N m s/rad`` gives the whole-body swing (moment of inertia about a
 hand ~0.37 kg m^2) a damping ratio of ~0.4 and overdamps single distal links, at a tracking
 lag of kv / kp * 2 rad/s = 0.05 rad at the full joint rate; ``implicitfast`` integrates it
-implicitly. ``armature = 0.002 kg m^2`` on every hinge keeps the nearly inertia-free hands
-stable (``kp * timestep^2 / armature = 0.8``).
+implicitly. ``armature = 0.002 kg m^2`` on every actuated hinge (a motor's rotor inertia) keeps
+the nearly inertia-free hands stable (``kp * timestep^2 / armature = 0.8``: a hand spinning
+against its body turns its wrist, whose armature it carries). The unactuated root hinge has none:
+0.002 kg m^2 there is ~160 times the hand's own inertia, a flywheel on the wall that let a
+spinning root hand turn the body.
 
 Joint mapping: planner coordinates ``(q, pivot)`` of any :class:`Rooting` go to qpos via
 the canonical rooting (:meth:`Rooting.convert`): with the canonical absolute link angles
@@ -95,7 +98,7 @@ GRIP_TIMECONST = 0.005
 """Grip constraint time constant, s: stiffer than MuJoCo's 0.02 so a swinging body stays on
 the hold (it must stay above 2 timesteps for stability)."""
 GRIP_SOLIMP = [0.95, 0.99, 0.001, 0.5, 2.0]
-GRIP_SOLIMP_FRICTION = [0.99, 0.99, 0.001, 0.5, 2.0]
+GRIP_SOLIMP_FRICTION = [0.998, 0.998, 0.001, 0.5, 2.0]
 """Impedance of a ``hand`` grip's moment (its tendon's dry friction). MuJoCo's friction is soft:
 below ``frictionloss`` it gives way at a rate proportional to the load, ``v ~ f R / b`` (``R``
 the regulariser, ``(1 - d) / d`` times the hand's inverse inertia, the wrist's armature
@@ -590,8 +593,9 @@ class _AgentBuilder:
     def hinge(self, body: mujoco.MjsBody, name: str, plus: int, minus: int, lo: float, hi: float,
               actuated: bool = True) -> None:
         options = self.options
+        # armature is a motor's rotor inertia: an unactuated hinge (the root hand on the wall) has none
         joint = body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
-                               armature=options.armature)
+                               armature=options.armature if actuated else 0.0)
         if math.isfinite(lo) and math.isfinite(hi):
             joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
             joint.range = [lo, hi]

@@ -27,7 +27,7 @@
       <inertial pos="0.0 0.0 0.0" mass="0.05" diaginertia="1.2500000000000006e-05 1.2500000000000006e-05 1.2500000000000006e-05" />
       <joint name="root/x" type="slide" axis="1 0 0" />
       <joint name="root/z" type="slide" />
-      <joint name="root/rot" armature="0.002" axis="0 -1 0" />
+      <joint name="root/rot" axis="0 -1 0" />
       <geom name="hand/left_hand" size="0.025" contype="0" conaffinity="0" material="hand" />
       <site name="left_hand" size="0.0125" group="3" rgba="1 0.9 0.2 1" />
       <camera name="track" quat="0.7071067811865476 0.7071067811865475 0.0 0.0" pos="0.4 -2.4000000000000004 0.0" mode="trackcom" />
