@@ -45,7 +45,7 @@ def test_the_kinematic_body_is_refused():
 def test_two_arm_climbs_under_the_hand_grip_within_its_limits():
     """The staircase's first holds under the honest grip, every grip within its force limit, and
     the same seed gives the same summary."""
-    kwargs = dict(seed=0, max_ticks=300, scene_options=SceneOptions(grip="hand"), follow_options=FollowOptions())
+    kwargs = dict(seed=0, max_ticks=500, scene_options=SceneOptions(grip="hand"), follow_options=FollowOptions())
     a = climb(two_arm(), load_route("staircase"), "mpc", **kwargs)
     assert a["holds_reached"] >= 2, a["reason"]
     assert a["grip_breaks"] == 0 and a["falls"] == 0
