@@ -359,8 +359,8 @@ def name_flag(text: str) -> str:
     """argparse ``type=`` of a name flag (``--controller``, ``--task``): :func:`check_name`'s rule,
     so an empty value is refused rather than read as the default."""
     try:
-        return check_name(text, OutputError, "flag", "value")
-    except OutputError as exc:
+        return check_name(text, StickMjError, "flag", "value")
+    except StickMjError as exc:
         raise argparse.ArgumentTypeError(f"{text[:80]!r}: {str(exc).rsplit(': ', 1)[1]}") from None
 
 
