@@ -22,7 +22,7 @@ import numpy as np
 
 from stick_mj.agents import load_agent
 from stick_mj.climb import climb
-from stick_mj.route_planning import random_wall
+from stick_mj.route_planning import default_height, random_wall
 from stick_mj.scene import SceneOptions
 from stick_mj.stance_climb import climb_stances
 
@@ -35,13 +35,13 @@ def main() -> int:
     p.add_argument("--agent", default="two_arm")
     p.add_argument("--walls", type=int, default=20)
     p.add_argument("--first", type=int, default=0)
-    p.add_argument("--height", type=float, default=None, help="wall height, m (default: 2 two_arm, 1.2 humanoid)")
+    p.add_argument("--height", type=float, default=None, help="wall height, m (default: route_planning.default_height)")
     p.add_argument("--grip", default=None, help="default: hand for the humanoid, weld for two-effector agents")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
     agent = load_agent(args.agent)
     grip = args.grip or ("hand" if agent.feet else "weld")
-    height = args.height or (1.2 if agent.feet else 2.0)
+    height = args.height or default_height(agent)
     args.out.mkdir(parents=True, exist_ok=True)
     csv_path = args.out / "walls.csv"
     new = not csv_path.exists()
