@@ -405,15 +405,15 @@ def test_relative_actions_need_the_benchmark(tmp_path, capsys):
 
 def test_shipped_benchmark_policy_on_its_test_levels():
     """assets/policies/ppo_bench_two_arm_reach_relative.safetensors (docs/rl.md): trained on the
-    benchmark's train split under the hand grip with relative actions, 7 of the 100 test levels
-    (k = 46, 53, 69, 74, 80, 83, 97); of k = 40..59 it finishes 46 and 53; one flip allowed for
-    another machine's rounding."""
+    benchmark's train split under the hand grip with relative actions (2,000,896 steps), 11 of
+    the 100 test levels (k = 6, 12, 36, 38, 46, 69, 72, 74, 80, 83, 97); of k = 0..19 it finishes
+    6 and 12; one flip allowed for another machine's rounding."""
     from stick_mj.policy import POLICIES_DIR
     from tasks import benchmark
 
     policy = LearnedPolicy.load(POLICIES_DIR / "ppo_bench_two_arm_reach_relative.safetensors")
     args = policy.info["args"]
     assert (args["benchmark"], args["grip"], args["actions"]) == (True, "hand", "relative")
-    assert policy.info["success"] == pytest.approx(0.07) and policy.info["eval_levels"] == [2**31, 2**31 + 99]
-    rows = benchmark.score(lambda env: policy, "two_arm", "reach", episodes=20, first=40, actions="relative")
+    assert policy.info["success"] == pytest.approx(0.11) and policy.info["eval_levels"] == [2**31, 2**31 + 99]
+    rows = benchmark.score(lambda env: policy, "two_arm", "reach", episodes=20, actions="relative")
     assert sum(r["finished"] for r in rows) >= 1
