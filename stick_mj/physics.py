@@ -161,17 +161,20 @@ def _joint_limits(model: mujoco.MjModel, rate: dict[str, float]):
 
     position, velocity = mink.ConfigurationLimit(model), mink.VelocityLimit(model, rate)
     indices, gain, nv = position.indices, position.gain, model.nv
+    bounded = position.projection_matrix is not None  # None: no joint has a range (an agent file without ranges)
 
     class JointLimits(mink.Limit):
-        G = np.vstack([position.projection_matrix, -position.projection_matrix,
+        G = np.vstack([*((position.projection_matrix, -position.projection_matrix) if bounded else ()),
                        velocity.projection_matrix, -velocity.projection_matrix])
 
         def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
+            rate = dt * velocity.limit
+            if not bounded:
+                return mink.Constraint(G=self.G, h=np.hstack([rate, rate]))
             q = configuration.q
             to_upper, from_lower = np.empty(nv), np.empty(nv)
             mujoco.mj_differentiatePos(model, to_upper, 1.0, q, position.upper)
             mujoco.mj_differentiatePos(model, from_lower, 1.0, position.lower, q)
-            rate = dt * velocity.limit
             return mink.Constraint(G=self.G, h=np.hstack([gain * to_upper[indices], gain * from_lower[indices],
                                                           rate, rate]))
 

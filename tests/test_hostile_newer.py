@@ -338,6 +338,19 @@ def test_names_that_pass_validation_make_a_scene(chain, effectors, holds, tmp_pa
     assert main(["climb", "--agent", "a.json", "--route", "r.json", "--max-ticks", "5", "--quiet"]) == 1
 
 
+def test_an_agent_without_joint_ranges_climbs_in_physics(tmp_path, monkeypatch):
+    """Ranges are optional in an agent file: mink's position limit then has no rows (its matrix
+    is None, and the physics backend's one limit negated it: a TypeError)."""
+    from stick_mj.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    agent = {"name": "c", "control_dt": 0.02, "hand_mass": 0.05,
+             "chains": [{"name": "body", "start": "left_hand", "end": "right_hand", "lengths": [0.2] * 4,
+                         "masses": [0.4] * 4}]}
+    _write(tmp_path / "a.json", agent)
+    assert main(["climb", "--agent", "a.json", "--route", "short", "--max-ticks", "5", "--quiet"]) in (0, 1)
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.lists(st.text(st.sampled_from("ab/%25Fhold"), min_size=1, max_size=8), min_size=2, max_size=2,
                 unique=True))
