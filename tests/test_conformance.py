@@ -27,12 +27,14 @@ ELEMENTS = [("body", "nbody"), ("joint", "njnt"), ("geom", "ngeom"), ("site", "n
             ("numeric", "nnumeric"), ("text", "ntext"), ("tuple", "ntuple")]
 CONSTANT_STEPS = 1000
 """Steps per episode of the constant-observation check: dm_control's (2 episodes of 1,000)."""
-EXEMPT = {"grips": "every task", "goal": {("four_limb", "standard_route"), ("four_limb", "random_wall")}}
+EXEMPT = {"grips": "every task",
+          "goal": {("four_limb", "standard_route"), ("four_limb", "random_wall"), ("chain4", "standard_route")}}
 """What dm_control's constant-observation check exempts here, as it exempts its touch sensors
 (docs/rl.md, *Conformance*: the measured figures): the grip flags, which uniform random
 actions do not change on six of the nine tasks (they never grip a hold in 2 x 1,000 steps),
-and the goal of the fixed humanoid routes (the ladder, a random wall's), relative to a pivot that
-does not move until the first move is done (it never is, at random)."""
+and the goal of the fixed humanoid routes (the ladder, a random wall's) and of chain4's standard
+route, relative to a pivot that does not move until the first move is done (it never is, at
+random: chain4's random hand matched the start hold only while the root hinge had an armature)."""
 
 
 def uniform_random_policy(action_spec, random=None):
