@@ -407,7 +407,8 @@ def test_shipped_benchmark_policy_on_its_test_levels():
     """assets/policies/ppo_bench_two_arm_reach_relative.safetensors (docs/rl.md): trained on the
     benchmark's train split under the hand grip with relative actions (2,000,896 steps), 11 of
     the 100 test levels (k = 6, 12, 36, 38, 46, 69, 72, 74, 80, 83, 97); of k = 0..19 it finishes
-    6 and 12; one flip allowed for another machine's rounding."""
+    6 and 12; one flip allowed for another machine's rounding. (After 298a4b3 changed the scene's
+    root hinge it scores 6 of the 100; the floor holds.)"""
     from stick_mj.policy import POLICIES_DIR
     from tasks import benchmark
 
