@@ -48,8 +48,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
-from stick_mj.agents import load_agent  # noqa: E402
-from stick_mj.policy import arm_lengths, n_params  # noqa: E402
+from stick_mj.planning.neck_policy import arm_lengths, n_params  # noqa: E402
+from stick_mj.world.agents import load_agent  # noqa: E402
 from train.cem_neck import Args, Scorer, initial_cem, make_evaluator, train  # noqa: E402
 
 
@@ -154,7 +154,7 @@ def plot(one: np.ndarray, two: np.ndarray, block: int, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from stick_mj.atomic import atomic_path
+    from stick_mj.infra.atomic import atomic_path
 
     g = np.arange(len(one))
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, height_ratios=[2, 1])

@@ -19,12 +19,12 @@ import time
 import mujoco
 import numpy as np
 
-from stick_mj.agents import load_agent
-from stick_mj.climb import climb, make_backend
-from stick_mj.follower import FollowOptions
-from stick_mj.mpc import MpcFollower, MpcOptions
-from stick_mj.routes import load_route
-from stick_mj.scene import SceneOptions
+from stick_mj.climbers.follower import FollowOptions
+from stick_mj.climbers.mpc import MpcFollower, MpcOptions
+from stick_mj.commands.climb import climb, make_backend
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import load_agent
+from stick_mj.world.routes import load_route
 
 
 def raw_rate(agent_name: str, route_name: str, options: MpcOptions, repeats: int = 5) -> float:

@@ -36,10 +36,10 @@ from pathlib import Path  # noqa: E402
 
 
 def run(agent_name: str, controller: str, video: bool, route_name: str = "standard", grip: str = "weld") -> dict:
-    from stick_mj.agents import load_agent
-    from stick_mj.climb import ClimbOutputs, climb
-    from stick_mj.routes import load_route
-    from stick_mj.scene import SceneOptions
+    from stick_mj.commands.climb import ClimbOutputs, climb
+    from stick_mj.simulation.scene import SceneOptions
+    from stick_mj.world.agents import load_agent
+    from stick_mj.world.routes import load_route
 
     agent, route = load_agent(agent_name), load_route(route_name)
     with tempfile.TemporaryDirectory() as tmp:
@@ -90,11 +90,11 @@ def bare_rate(agent_name: str, route_name: str, grip: str, steps: int = 5000) ->
     import mujoco
     import numpy as np
 
-    from stick_mj.agents import load_agent
-    from stick_mj.physics import PhysicsBackend
-    from stick_mj.planner import initial_pose
-    from stick_mj.routes import load_route
-    from stick_mj.scene import SceneOptions
+    from stick_mj.planning.planner import initial_pose
+    from stick_mj.simulation.physics_body import PhysicsBackend
+    from stick_mj.simulation.scene import SceneOptions
+    from stick_mj.world.agents import load_agent
+    from stick_mj.world.routes import load_route
 
     agent, route = load_agent(agent_name), load_route(route_name)
     backend = PhysicsBackend(agent, route, SceneOptions(grip=grip))

@@ -24,10 +24,10 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from stick_mj.agents import chain4, two_arm  # noqa: E402
-from stick_mj.kinematics import Rooting  # noqa: E402
-from stick_mj.neck_goals import default_neck_goal  # noqa: E402
-from stick_mj.planner import Planner, initial_pose, make_controller  # noqa: E402
+from stick_mj.planning.neck_goals import default_neck_goal  # noqa: E402
+from stick_mj.planning.planner import Planner, initial_pose, make_controller  # noqa: E402
+from stick_mj.world.agents import chain4, two_arm  # noqa: E402
+from stick_mj.world.kinematics import Rooting  # noqa: E402
 
 
 def two_arm_batch(controller: str, batch: int, dtype: type, seed: int = 0) -> Planner:

@@ -14,10 +14,10 @@ import time
 import mujoco
 import numpy as np
 
-from stick_mj.agents import load_agent
-from stick_mj.kinematics import Rooting
-from stick_mj.routes import load_route
-from stick_mj.scene import SceneOptions, build_scene
+from stick_mj.simulation.scene import SceneOptions, build_scene
+from stick_mj.world.agents import load_agent
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import load_route
 
 
 def per_call(fn, calls: int) -> float:

@@ -42,7 +42,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 
-from stick_mj.grips import GRIPS  # noqa: E402
+from stick_mj.world.grips import GRIPS  # noqa: E402
 from tasks import suite  # noqa: E402
 
 

@@ -32,8 +32,8 @@ def main() -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from stick_mj.engines import ray_cluster
-    from stick_mj.sweep import report_sweep, run_sweep
+    from stick_mj.commands.engines import ray_cluster
+    from stick_mj.commands.sweep import report_sweep, run_sweep
 
     sweep, notes = report_sweep(args.seeds, "standard")
     for note in notes:

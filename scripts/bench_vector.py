@@ -28,7 +28,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium  # noqa: E402
 import numpy as np  # noqa: E402
 
-from stick_mj.grips import GRIPS  # noqa: E402
+from stick_mj.world.grips import GRIPS  # noqa: E402
 from tasks import suite  # noqa: E402
 from tasks.gymnasium_env import SuiteEnv  # noqa: E402
 from tasks.vector_env import SuiteVectorEnv  # noqa: E402

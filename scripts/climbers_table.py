@@ -3,7 +3,7 @@
     .venv/bin/python scripts/climbers_table.py --routes staircase swing --agents two_arm chain4 \
         --climbers mpc hang --seeds 0 1 --grip hand --workers 1
 
-Each run is ``stick_mj.climb.climb`` in physics under the grip asked (``--set KEY=VALUE`` are the
+Each run is ``stick_mj.commands.climb.climb`` in physics under the grip asked (``--set KEY=VALUE`` are the
 climbers' options, e.g. ``samples=16``); routes are built-in names or files. One line per run as
 it ends, then a markdown table: holds reached (mean over seeds), finished, grip breaks, falls,
 peak grip force against the limit, and real-time factor (simulated over wall seconds).
@@ -16,10 +16,10 @@ import json
 import multiprocessing
 import time
 
-from stick_mj.agents import load_agent
-from stick_mj.climb import climb
-from stick_mj.routes import load_route
-from stick_mj.scene import SceneOptions
+from stick_mj.commands.climb import climb
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import load_agent
+from stick_mj.world.routes import load_route
 
 
 def _run(job: tuple) -> tuple:

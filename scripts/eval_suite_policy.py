@@ -22,8 +22,8 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from stick_mj.exceptions import StickMjError  # noqa: E402
-from stick_mj.grips import GRIPS  # noqa: E402
+from stick_mj.infra.exceptions import StickMjError  # noqa: E402
+from stick_mj.world.grips import GRIPS  # noqa: E402
 from tasks import suite  # noqa: E402
 from tasks.learned import LearnedPolicy  # noqa: E402
 from tasks.scripted import run_episode, scripted_policy  # noqa: E402

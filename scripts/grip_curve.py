@@ -34,13 +34,13 @@ FIELDS = ("study", "climber", "agent", "controller", "grip_torque", "seed", "hol
 
 
 def run(study: str, climber: str, agent_name: str, controller: str, torque: float | None, seed: int) -> dict:
-    from stick_mj.agents import load_agent
-    from stick_mj.climb import climb
-    from stick_mj.physics import PhysicsOptions
-    from stick_mj.planner import make_controller
-    from stick_mj.routes import load_route
-    from stick_mj.sampling import SampleWeights
-    from stick_mj.scene import SceneOptions
+    from stick_mj.commands.climb import climb
+    from stick_mj.planning.planner import make_controller
+    from stick_mj.planning.sampling import SampleWeights
+    from stick_mj.simulation.physics_body import PhysicsOptions
+    from stick_mj.simulation.scene import SceneOptions
+    from stick_mj.world.agents import load_agent
+    from stick_mj.world.routes import load_route
 
     agent = load_agent(agent_name)
     overrides = {"com_target": "pivot"} if climber == "balanced" else {}

@@ -31,11 +31,11 @@ import imageio.v2 as imageio  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from stick_mj.agents import load_agent  # noqa: E402
-from stick_mj.climb import climb  # noqa: E402
-from stick_mj.render import Overlay, decorate  # noqa: E402
-from stick_mj.routes import load_route, route_from_dict  # noqa: E402
-from stick_mj.scene import AGENT_Y, SceneOptions  # noqa: E402
+from stick_mj.commands.climb import climb  # noqa: E402
+from stick_mj.simulation.scene import AGENT_Y, SceneOptions  # noqa: E402
+from stick_mj.visual.video import Overlay, decorate  # noqa: E402
+from stick_mj.world.agents import load_agent  # noqa: E402
+from stick_mj.world.routes import load_route, route_from_dict  # noqa: E402
 
 HEIGHT, WIDTH = 330, 440
 TRANSFER = route_from_dict({"name": "transfer", "holds": {"start": [0.0, -0.1], "o": [0.0, 0.0], "m": [0.25, 0.345]},

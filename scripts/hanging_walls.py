@@ -12,10 +12,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from stick_mj.agents import load_agent
-from stick_mj.climb import climb
-from stick_mj.route_planning import random_wall
-from stick_mj.scene import SceneOptions
+from stick_mj.commands.climb import climb
+from stick_mj.planning.route_search import random_wall
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import load_agent
 
 
 def main() -> None:

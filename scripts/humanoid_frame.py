@@ -16,11 +16,11 @@ import imageio.v2 as imageio  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from stick_mj.agents import humanoid  # noqa: E402
-from stick_mj.render import Overlay, decorate  # noqa: E402
-from stick_mj.routes import load_route  # noqa: E402
-from stick_mj.scene import AGENT_Y, SceneOptions  # noqa: E402
-from stick_mj.stance_climb import climb_stances  # noqa: E402
+from stick_mj.climbers.stance import climb_stances  # noqa: E402
+from stick_mj.simulation.scene import AGENT_Y, SceneOptions  # noqa: E402
+from stick_mj.visual.video import Overlay, decorate  # noqa: E402
+from stick_mj.world.agents import humanoid  # noqa: E402
+from stick_mj.world.routes import load_route  # noqa: E402
 
 TICK = 560
 

@@ -5,7 +5,7 @@
 
 The wall of ``stick-mj random-wall --seed WALL`` and the route plan-route finds on it, climbed
 in physics under the ``hand`` grip; ``--frames`` frames evenly spaced over the climb, taken by
-the video's ``track`` view (stick_mj.render.Framing: the body filling the frame, the route
+the video's ``track`` view (stick_mj.visual.video.Framing: the body filling the frame, the route
 faded), side by side, each captioned with its time and moves done. Prints the climb's outcome.
 """
 
@@ -19,11 +19,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from stick_mj.agents import humanoid  # noqa: E402
-from stick_mj.render import Overlay, VideoOptions, VideoRecorder, save_png  # noqa: E402
-from stick_mj.route_planning import random_wall_plan  # noqa: E402
-from stick_mj.scene import AGENT_Y, SceneOptions  # noqa: E402
-from stick_mj.stance_climb import climb_stances  # noqa: E402
+from stick_mj.climbers.stance import climb_stances  # noqa: E402
+from stick_mj.planning.route_search import random_wall_plan  # noqa: E402
+from stick_mj.simulation.scene import AGENT_Y, SceneOptions  # noqa: E402
+from stick_mj.visual.video import Overlay, VideoOptions, VideoRecorder, save_png  # noqa: E402
+from stick_mj.world.agents import humanoid  # noqa: E402
 
 
 def main() -> int:

@@ -17,12 +17,12 @@ import statistics
 import sys
 from pathlib import Path
 
-from stick_mj.agents import humanoid, two_arm
-from stick_mj.climb import climb
-from stick_mj.routes import load_route
-from stick_mj.scene import SceneOptions
-from stick_mj.stance_climb import climb_stances
-from stick_mj.stances import hands_only_route
+from stick_mj.climbers.stance import climb_stances
+from stick_mj.commands.climb import climb
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import humanoid, two_arm
+from stick_mj.world.routes import load_route
+from stick_mj.world.stances import hands_only_route
 
 FIELDS = ("agent", "controller", "grip", "seed", "reached_finish", "holds_reached", "holds_total", "falls",
           "grip_breaks", "peak_grip_moment", "peak_grip_force", "grip_torque", "grip_force", "max_simultaneous_holds",

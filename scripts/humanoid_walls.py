@@ -36,8 +36,8 @@ def _seeds(text: str) -> list[int]:
 def _plan(seed: int) -> tuple:
     """The wall, its plan and the timings: random-wall's wall time (its draws), and plan-route's
     search on the kept wall in wall and CPU time (the CPU time does not grow with the machine's load)."""
-    from stick_mj.agents import humanoid
-    from stick_mj.route_planning import random_wall_plan, search_route
+    from stick_mj.planning.route_search import random_wall_plan, search_route
+    from stick_mj.world.agents import humanoid
 
     t0 = time.perf_counter()
     wall, plan = random_wall_plan(humanoid(), seed)
@@ -49,9 +49,9 @@ def _plan(seed: int) -> tuple:
 
 
 def _climb(job: tuple[int, int, float, str]) -> dict:
-    from stick_mj.agents import humanoid
-    from stick_mj.scene import SceneOptions
-    from stick_mj.stance_climb import climb_stances
+    from stick_mj.climbers.stance import climb_stances
+    from stick_mj.simulation.scene import SceneOptions
+    from stick_mj.world.agents import humanoid
 
     wall_seed, climb_seed, noise, grip = job
     wall, plan, timing = _plan(wall_seed)
@@ -106,7 +106,7 @@ def draw(plans: list, path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from stick_mj.stances import route_stances
+    from stick_mj.world.stances import route_stances
 
     colours = {"left_hand": "tab:orange", "right_hand": "tab:red", "left_foot": "tab:blue", "right_foot": "tab:green"}
     fig, axes = plt.subplots(1, len(plans), figsize=(2.6 * len(plans), 6.0), squeeze=False)

@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from stick_mj.agents import load_agent
-from stick_mj.climb import climb
-from stick_mj.route_planning import default_height, random_wall
-from stick_mj.scene import SceneOptions
-from stick_mj.stance_climb import climb_stances
+from stick_mj.climbers.stance import climb_stances
+from stick_mj.commands.climb import climb
+from stick_mj.planning.route_search import default_height, random_wall
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import load_agent
 
 FIELDS = ("agent", "wall_seed", "grip", "holds", "planned_moves", "plan_s", "reached_finish", "holds_reached",
           "holds_total", "falls", "grip_breaks", "peak_grip_moment", "peak_grip_force", "reason")

@@ -11,10 +11,10 @@ import math
 
 import numpy as np
 
-from stick_mj.agents import load_agent
-from stick_mj.plan import Plan, PlanEvent
-from stick_mj.plausibility import check_plan
-from stick_mj.routes import load_route
+from stick_mj.analysis.plan_files import Plan, PlanEvent
+from stick_mj.analysis.plausibility import check_plan
+from stick_mj.world.agents import load_agent
+from stick_mj.world.routes import load_route
 
 HANG = [-math.pi / 2, 0.3, 0.4, 0.3]
 SWINGS = [(0.5, 3.0), (1.0, 1.5), (2.0, 0.6), (2.0, 0.3), (3.0, 0.18)]  # (amplitude rad, duration s)

@@ -16,11 +16,11 @@ import imageio.v3 as iio
 import mujoco
 import numpy as np
 
-from stick_mj.agents import load_agent
-from stick_mj.atomic import write_bytes
-from stick_mj.kinematics import Rooting
-from stick_mj.routes import load_route
-from stick_mj.scene import build_scene
+from stick_mj.infra.atomic import write_bytes
+from stick_mj.simulation.scene import build_scene
+from stick_mj.world.agents import load_agent
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import load_route
 
 
 def main() -> None:

@@ -20,7 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from xvfb import Lines, VirtualDisplay  # noqa: E402
 
-from stick_mj.render import save_png  # noqa: E402
+from stick_mj.visual.video import save_png  # noqa: E402
 
 
 def main() -> None:
@@ -32,7 +32,7 @@ def main() -> None:
     args = ap.parse_args()
     with VirtualDisplay(args.width, args.height) as xd:
         start = time.perf_counter()
-        proc = subprocess.Popen([sys.executable, "-m", "stick_mj.cli", "view", "--paused"], env=xd.env(),
+        proc = subprocess.Popen([sys.executable, "-m", "stick_mj", "view", "--paused"], env=xd.env(),
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             lines = Lines(proc)

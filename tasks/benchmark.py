@@ -53,7 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 from dm_control.rl import control
 
-from stick_mj.exceptions import RouteError, field_error
+from stick_mj.infra.exceptions import RouteError, field_error
 from tasks import suite
 
 NAMESPACE = "stick_mj"

@@ -1,6 +1,6 @@
 """Climbing logic shared by every domain of the task suite (dm_control style).
 
-An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
+An environment is a :class:`stick_mj.simulation.scene.Scene` wrapped in a dm_control
 :class:`Physics` plus a :class:`Climb` task. Its parts:
 
 - **Holds.** The scene is compiled once from a *template* route; each episode the task's
@@ -13,7 +13,7 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   angles in ``+-HAND_SPREAD``; redrawn (at most ``POSE_DRAWS`` times) while the free
   effector starts within ``MIN_START_DISTANCE`` of the goal. Under a limited grip (``pin``,
   ``hand``) each draw is turned rigidly about the start hold until its COM hangs below it
-  (:func:`stick_mj.hanging.balanced`): such a grip holds no swing, and a body released out of
+  (:func:`stick_mj.climbers.hanging.balanced`): such a grip holds no swing, and a body released out of
   balance broke it in 4 of 40 chain4 episodes held still. The start effectors then grab
   their start holds.
 - **Grasping follows the physics rule**: after every control step, if the free effector
@@ -40,10 +40,10 @@ An environment is a :class:`stick_mj.scene.Scene` wrapped in a dm_control
   treated as absorbing at the maximal reward, so bootstrapping from it is right; a
   discount of 0 would make finishing worth less than hovering next to the last hold);
   falling ends it with discount 0. The agent *falls* when no grip is active or a gripping
-  hand has been dragged more than ``stick_mj.rules.FALL_DISTANCE`` from where it grabbed
-  (the grip failed; :func:`stick_mj.rules.slip`, as in the physics backend).
+  hand has been dragged more than ``stick_mj.world.rules.FALL_DISTANCE`` from where it grabbed
+  (the grip failed; :func:`stick_mj.world.rules.slip`, as in the physics backend).
 - **Limited grips break** (``grip="pin"`` or ``"hand"``): after every physics step
-  :attr:`Physics.grip_monitor` (a climb's :class:`~stick_mj.grips.GripMonitor`) reads each
+  :attr:`Physics.grip_monitor` (a climb's :class:`~stick_mj.world.grips.GripMonitor`) reads each
   grip's constraint force; a grip above ``grip_force`` for longer than its break window lets
   go, and with no grip left the agent has fallen.
 """
@@ -68,17 +68,17 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
-from stick_mj.agents import Agent
-from stick_mj.exceptions import RouteError, field_error
-from stick_mj.grips import GripMonitor, default_limits
-from stick_mj.hanging import balanced
-from stick_mj.kinematics import Rooting
-from stick_mj.physics_step import PhysicsStep
-from stick_mj.routes import Route
-from stick_mj.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
-from stick_mj.scene import AGENT_Y, Scene, SceneOptions, build_scene, effector_point, mj_name
-from stick_mj.stance_climb import StanceOptions, StancePlanner, foot_ledges, foot_stands, start_pose
-from stick_mj.stances import route_stances, stance_moves
+from stick_mj.climbers.hanging import balanced
+from stick_mj.climbers.stance import StanceOptions, StancePlanner, foot_ledges, foot_stands, start_pose
+from stick_mj.infra.exceptions import RouteError, field_error
+from stick_mj.simulation.physics_step import PhysicsStep
+from stick_mj.simulation.scene import AGENT_Y, Scene, SceneOptions, build_scene, effector_point, mj_name
+from stick_mj.world.agents import Agent
+from stick_mj.world.grips import GripMonitor, default_limits
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import Route
+from stick_mj.world.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side
+from stick_mj.world.stances import route_stances, stance_moves
 
 UNBOUNDED_SPAN = math.pi
 """Half-width of the target window of an unbounded joint around its current angle, rad."""
@@ -205,7 +205,7 @@ class Physics(mujoco.Physics):
     _frame = None
     motor_noise = 0.0
     """Standard deviation of a Gaussian torque on every actuated joint at every physics step,
-    N m (:class:`~stick_mj.physics_step.PhysicsStep`), drawn from ``noise_random``; taken up by
+    N m (:class:`~stick_mj.simulation.physics_step.PhysicsStep`), drawn from ``noise_random``; taken up by
     the next episode (:meth:`new_episode_loads`)."""
     noise_random: np.random.RandomState | None = None
     action_span: float | None = None
@@ -318,12 +318,12 @@ class Physics(mujoco.Physics):
         return self._plain_step and self.legacy_step
 
     def batchable(self) -> bool:
-        """Whether :func:`stick_mj.physics_step.run_batch` can make :meth:`step` (a plain step without
+        """Whether :func:`stick_mj.simulation.physics_step.run_batch` can make :meth:`step` (a plain step without
         motor noise) together with other simulations'."""
         return self.plain_step() and not self._stepper.motor_noise
 
     def begin_batch_step(self) -> list[int]:
-        """Before a step made by :func:`~stick_mj.physics_step.run_batch` (only if :meth:`batchable`):
+        """Before a step made by :func:`~stick_mj.simulation.physics_step.run_batch` (only if :meth:`batchable`):
         the warning counts that :meth:`check_warnings` compares after it."""
         self._version += 1
         return self._warnings_list()
@@ -500,7 +500,7 @@ class Physics(mujoco.Physics):
 
     def grip_slip(self) -> float:
         """How far the gripping hands have moved on their holds since they grabbed
-        (:func:`stick_mj.rules.slip`; 0 when nothing is held)."""
+        (:func:`stick_mj.world.rules.slip`; 0 when nothing is held)."""
         return self.frame().slip
 
     def grab(self, effector: str, hold: str) -> None:
@@ -793,19 +793,19 @@ by up to START_TURN rad, every limb still on its start hold."""
 
 
 class StanceClimb(Climb):
-    """Climb a route's stances (:mod:`stick_mj.stances`): one limb at a time, hands on grips,
+    """Climb a route's stances (:mod:`stick_mj.world.stances`): one limb at a time, hands on grips,
     feet standing on holds by contact. The environment applies the stance climber's rules
-    (:mod:`stick_mj.stance_climb`), so an agent only outputs joint targets:
+    (:mod:`stick_mj.climbers.stance`), so an agent only outputs joint targets:
 
     - **a move starts** (its effector lets go: a hand's grip goes off, a foot stops counting as
       standing) once the body is at rest (COM slower than :data:`STILL_SPEED`) and the rest of
       the stance holds it within ``load_margin`` of the grip force
-      (:meth:`~stick_mj.stance_climb.StancePlanner.may_start`, the statics LP);
+      (:meth:`~stick_mj.climbers.stance.StancePlanner.may_start`, the statics LP);
     - a moving **hand grips** its target hold once within ``SLACK`` of it (the other grips stay);
     - a moving **foot's** new hold's ledge lets it touch once the foot is over it, its old ledge
-      stops once the foot has left it (:func:`~stick_mj.stance_climb.foot_ledges`, the climber's
+      stops once the foot has left it (:func:`~stick_mj.climbers.stance.foot_ledges`, the climber's
       own rule); the foot **stands** when it touches within twice ``SLACK`` of its stand point
-      (:func:`~stick_mj.stance_climb.foot_stands`).
+      (:func:`~stick_mj.climbers.stance.foot_stands`).
 
     Progress is moves done; the reward's distance is the moving effector's to where it goes
     (a foot: its stand point on the hold). The ``grips`` observation flags every effector
@@ -830,7 +830,7 @@ class StanceClimb(Climb):
 
     @property
     def moves(self):
-        """The route's one-limb moves (:class:`~stick_mj.stances.StanceMove`)."""
+        """The route's one-limb moves (:class:`~stick_mj.world.stances.StanceMove`)."""
         return self._moves
 
     @property
@@ -843,7 +843,8 @@ class StanceClimb(Climb):
                                                        for h in self._route.holds})
 
     def target_point(self, physics: Physics, effector: str, hold: str) -> np.ndarray:
-        """Where ``effector`` goes on ``hold`` as this episode placed it (:func:`~stick_mj.scene.effector_point`)."""
+        """Where ``effector`` goes on ``hold`` as this episode placed it
+        (:func:`~stick_mj.simulation.scene.effector_point`)."""
         return effector_point(self.planner.agent, effector, physics.hold_position(hold))
 
     def _move_target(self, physics: Physics) -> tuple[float, float] | None:
@@ -1172,7 +1173,7 @@ def environment(agent: Agent, route: Route, layout: Callable[[np.random.RandomSt
     """An :class:`Environment` stepping at the agent's control rate (``agent.control_dt``).
 
     ``grip``: the grip kind of the scene (``weld``, ``pin`` or the honest ``hand``, whose moment
-    on the hold is bounded: stick_mj.grips; its default limits), unless ``scene_options`` say.
+    on the hold is bounded: stick_mj.world.grips; its default limits), unless ``scene_options`` say.
     A route with ``stances`` is a :class:`StanceClimb` (its servos at the stance climber's
     ``StanceOptions.kp``), else a :class:`Climb`.
 

@@ -1,6 +1,6 @@
 """The four_limb domain: the human-like stick figure climbing on four limbs (docs/humanoid.md).
 
-The figure is ``stick_mj.agents.humanoid`` (torso, two 2R arms at the neck, two 2R legs at
+The figure is ``stick_mj.world.agents.humanoid`` (torso, two 2R arms at the neck, two 2R legs at
 the hip, human proportions and joint ranges; 1 m tall) and the rules are the stance
 climber's (:class:`tasks.climbing.StanceClimb`): every task is a route of *stances*, one
 limb moving at a time; hands hold by grips, feet stand on holds by contact (they push and
@@ -20,7 +20,7 @@ Tasks (all tagged ``benchmarking`` and ``hard``):
   holds are jittered every episode, up to 0.04 m across and 0.02 m up.
 - ``random_wall``: the irregular climbing wall of ``stick-mj random-wall --seed wall_seed
   --height height`` (3 m by default) along the stances plan-route finds on it
-  (:func:`stick_mj.route_planning.random_wall_plan`); the wall is the task's, the same every
+  (:func:`stick_mj.planning.route_search.random_wall_plan`); the wall is the task's, the same every
   episode (a new wall is a new model), the initial pose random. Planned once per process and
   wall (a few seconds).
 """
@@ -33,11 +33,11 @@ import numpy as np
 from dm_control.rl import control
 from dm_control.utils import containers
 
-from stick_mj.agents import humanoid
-from stick_mj.exceptions import RouteError, field_error
-from stick_mj.io_policy import SEED_RANGE
-from stick_mj.route_planning import LADDER_START, ladder_holds, ladder_route, random_wall_plan
-from stick_mj.routes import Route, load_route
+from stick_mj.infra.exceptions import RouteError, field_error
+from stick_mj.infra.io_policy import SEED_RANGE
+from stick_mj.planning.route_search import LADDER_START, ladder_holds, ladder_route, random_wall_plan
+from stick_mj.world.agents import humanoid
+from stick_mj.world.routes import Route, load_route
 from tasks import climbing
 
 SUITE = containers.TaggedTasks()

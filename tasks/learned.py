@@ -12,7 +12,7 @@ MLP (``tanh`` hidden layers) gives the mean action; the policy acts with that me
 sampling), clipped to [-1, 1]. Weights are safetensors (no pickle) with string metadata:
 the format tag, domain, task, observation keys and sizes, hidden sizes, the training
 arguments and the held-out success rate; :meth:`LearnedPolicy.load` checks all of it and
-raises a one-line :class:`~stick_mj.exceptions.PolicyError` for a missing, corrupt or
+raises a one-line :class:`~stick_mj.infra.exceptions.PolicyError` for a missing, corrupt or
 mismatched file.
 """
 
@@ -27,10 +27,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from stick_mj.atomic import atomic_path
-from stick_mj.exceptions import PolicyError, field_error
-from stick_mj.io_policy import MAX_INPUT_BYTES, WEIGHT_LIMIT, check_name
-from stick_mj.policy import read_weights
+from stick_mj.infra.atomic import atomic_path
+from stick_mj.infra.exceptions import PolicyError, field_error
+from stick_mj.infra.io_policy import MAX_INPUT_BYTES, WEIGHT_LIMIT, check_name
+from stick_mj.planning.neck_policy import read_weights
 
 FORMAT = "stick_mj.suite_policy/1"
 OBS_CLIP = 10.0

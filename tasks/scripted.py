@@ -1,7 +1,7 @@
 """A scripted policy: the report's planner acting in a suite environment.
 
 :class:`PlannerPolicy` maps a ``TimeStep`` to a normalised action with the same loop as the
-physics backend (:class:`stick_mj.physics.PhysicsBackend`), but acting through the
+physics backend (:class:`stick_mj.simulation.physics_body.PhysicsBackend`), but acting through the
 environment's actions instead of stepping the simulation itself:
 
 1. the policy keeps a *reference* pose ``q_ref`` in the current pivot's rooting (the
@@ -9,10 +9,10 @@ environment's actions instead of stepping the simulation itself:
    pose (:meth:`tasks.climbing.Physics.planner_pose`);
 2. when the pivot or the target hold changes, *replan*: the controller's global phase (NPRS
    for ``nprs-gd``) solves ``q*`` for the free effector's target (and, for an agent with a
-   neck, the neck goal of a :data:`~stick_mj.neck_goals.NeckGoal`);
+   neck, the neck goal of a :data:`~stick_mj.planning.neck_goals.NeckGoal`);
 3. every step, one planner tick moves ``q_ref`` (the report's blend of ``q* - q_ref`` and the
    local phase, dq- and q-clamped). The local phase is the backend's mink step
-   (:class:`stick_mj.physics.MinkLocalPhase`, ``local="mink"``, default; started from
+   (:class:`stick_mj.simulation.physics_body.MinkLocalPhase`, ``local="mink"``, default; started from
    ``q_ref`` placed at the actual pivot with the actual hand angles, as
    ``PhysicsBackend.local_step``) or the planner's kinematic gradient step (``local="gd"``);
 4. the servo: ``bias <- clip(bias + k_i (q_ref - q), +-max_bias)`` (the backend's integral
@@ -25,18 +25,18 @@ Grasping is the environment's job (a free hand within the reach tolerance of its
 the policy never touches the grips. When the goal is on the wrong side of the pivot the
 policy first *matches hands* (report 3.8): its target is the pivot's own hold, which the
 environment lets the free hand grab (see :mod:`tasks.climbing`). The neck goal of
-``two_arm`` is the controller's (:attr:`stick_mj.planner.Controller.neck_goal`: for
+``two_arm`` is the controller's (:attr:`stick_mj.planning.planner.Controller.neck_goal`: for
 ``controller="cem"``, the report's 3.9 controller, the CEM-trained networks with the
 heuristic for matching moves, exactly as ``stick-mj climb --controller cem``), else the
-geometric :func:`~stick_mj.neck_goals.default_neck_goal` the route follower uses; a
+geometric :func:`~stick_mj.planning.neck_goals.default_neck_goal` the route follower uses; a
 ``neck_goal`` passed here overrides both.
 
-:class:`StancePolicy` is the stance climber (:mod:`stick_mj.stance_climb`) acting in a stance
+:class:`StancePolicy` is the stance climber (:mod:`stick_mj.climbers.stance`) acting in a stance
 task (:class:`tasks.climbing.StanceClimb`, the four_limb domain): the same
-:class:`~stick_mj.stance_climb.StanceFollower` (its global phase, paths, statics check and
+:class:`~stick_mj.climbers.stance.StanceFollower` (its global phase, paths, statics check and
 placing) and the same servo with its statics feed-forward
-(:class:`~stick_mj.stance_climb.PhysicsStanceBody`), driven one environment step per tick
-through :meth:`~stick_mj.stance_climb.StanceFollower.climb`; the environment steps the
+(:class:`~stick_mj.climbers.stance.PhysicsStanceBody`), driven one environment step per tick
+through :meth:`~stick_mj.climbers.stance.StanceFollower.climb`; the environment steps the
 simulation and applies the grips and footholds by the same rules, so the policy only waits
 for a limb to be let go of and reads where it stands. :func:`scripted_policy` picks the
 policy a task needs.
@@ -47,12 +47,12 @@ from __future__ import annotations
 import dm_env
 import numpy as np
 
-from stick_mj.exceptions import PlannerError, field_error
-from stick_mj.neck_goals import NeckGoal, default_neck_goal
-from stick_mj.physics import MinkLocalPhase, PhysicsOptions, Servo
-from stick_mj.planner import Planner, make_controller
-from stick_mj.scene import mj_name
-from stick_mj.stance_climb import PhysicsStanceBody, StanceFollower, StanceOptions
+from stick_mj.climbers.stance import PhysicsStanceBody, StanceFollower, StanceOptions
+from stick_mj.infra.exceptions import PlannerError, field_error
+from stick_mj.planning.neck_goals import NeckGoal, default_neck_goal
+from stick_mj.planning.planner import Planner, make_controller
+from stick_mj.simulation.physics_body import MinkLocalPhase, PhysicsOptions, Servo
+from stick_mj.simulation.scene import mj_name
 from tasks.climbing import Physics, StanceClimb
 
 LOCAL_PHASES = ("mink", "gd")

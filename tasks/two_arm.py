@@ -22,8 +22,8 @@ import numpy as np
 from dm_control.rl import control
 from dm_control.utils import containers
 
-from stick_mj.agents import two_arm
-from stick_mj.routes import load_route
+from stick_mj.world.agents import two_arm
+from stick_mj.world.routes import load_route
 from tasks import climbing
 
 SUITE = containers.TaggedTasks()

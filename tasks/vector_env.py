@@ -10,7 +10,7 @@ obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample(
 
 Each sub-environment is a :class:`tasks.gymnasium_env.SuiteEnv` (its spaces, its seeding, its
 observations and its ``info["finished"]``); a step runs every task's ``before_step``, then the
-physics of all of them in one call of :func:`stick_mj.physics_step.run_batch` (the substeps and
+physics of all of them in one call of :func:`stick_mj.simulation.physics_step.run_batch` (the substeps and
 the grips' breaking rule in C, on ``threads`` threads without Python's lock), then each task's
 ``after_step``, reward, observation and termination. The same seeds give the same episodes as
 the sub-environments stepped one by one (``tests/test_vector_env.py``). Autoreset is Gymnasium's
@@ -27,7 +27,7 @@ from dm_env import StepType
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
-from stick_mj.physics_step import run_batch
+from stick_mj.simulation.physics_step import run_batch
 from tasks.gymnasium_env import SuiteEnv
 
 

@@ -5,8 +5,8 @@ import math
 
 import pytest
 
-from stick_mj.agents import agent_from_dict, load_agent
-from stick_mj.exceptions import AgentError
+from stick_mj.infra.exceptions import AgentError
+from stick_mj.world.agents import agent_from_dict, load_agent
 
 
 def test_presets_have_the_reports_shape():

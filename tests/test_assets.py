@@ -5,11 +5,11 @@ from pathlib import Path
 import mujoco
 import pytest
 
-from stick_mj.agents import load_agent
-from stick_mj.climb import climb
-from stick_mj.export import start_mjcf
-from stick_mj.routes import builtin_routes, load_route
-from stick_mj.scene import SceneOptions, build_scene
+from stick_mj.commands.climb import climb
+from stick_mj.commands.export import start_mjcf
+from stick_mj.simulation.scene import SceneOptions, build_scene
+from stick_mj.world.agents import load_agent
+from stick_mj.world.routes import builtin_routes, load_route
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 
@@ -44,7 +44,7 @@ def test_exported_mjcf_is_up_to_date(path):
 def test_atomic_outputs_have_ordinary_permissions(tmp_path):
     import os
 
-    from stick_mj.atomic import write_text
+    from stick_mj.infra.atomic import write_text
 
     umask = os.umask(0o022)
     try:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from stick_mj.exceptions import RouteError
+from stick_mj.infra.exceptions import RouteError
 from tasks import benchmark
 from tasks.benchmark import SPLITS, PhysicsRanges, load, scored_level
 

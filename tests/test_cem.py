@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from stick_mj.cem import CEM
+from stick_mj.planning.cem import CEM
 
 
 def test_table1_elite_count():

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from stick_mj.recording import SIM_TIME, TIMELINE, read_entities, read_rows
-from stick_mj.render import expected_frames, frame_count
+from stick_mj.visual.rerun_log import SIM_TIME, TIMELINE, read_entities, read_rows
+from stick_mj.visual.video import expected_frames, frame_count
 
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
-CLI = [sys.executable, "-m", "stick_mj.cli"]
+CLI = [sys.executable, "-m", "stick_mj"]
 
 
 @pytest.mark.slow
@@ -98,7 +98,7 @@ def test_ctrl_c_leaves_no_partial_files(tmp_path: Path):
     (["--agent", "chain4", "--controller", "cem"], "two-arm"), (["--fps", "0"], "fps"),
 ])
 def test_bad_input_is_one_line_exit_2(args, word, capsys):
-    from stick_mj.cli import main
+    from stick_mj.commands.cli import main
 
     assert main(["climb", "--quiet", *args]) == 2
     err = capsys.readouterr().err
@@ -112,10 +112,10 @@ def test_kinematic_video_shows_the_wall(tmp_path: Path, camera: str):
     import imageio.v2 as imageio
     import numpy as np
 
-    from stick_mj.agents import load_agent
-    from stick_mj.climb import ClimbOutputs, climb
-    from stick_mj.render import VideoOptions
-    from stick_mj.routes import load_route
+    from stick_mj.commands.climb import ClimbOutputs, climb
+    from stick_mj.visual.video import VideoOptions
+    from stick_mj.world.agents import load_agent
+    from stick_mj.world.routes import load_route
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     video = tmp_path / "k.mp4"

@@ -9,9 +9,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from stick_mj.exceptions import PlannerError
-from stick_mj.experiment import Job, RunObserver, aggregate, markdown_table, run_job
-from stick_mj.sweep import report_sweep
+from stick_mj.commands.experiment import Job, RunObserver, aggregate, markdown_table, run_job
+from stick_mj.commands.sweep import report_sweep
+from stick_mj.infra.exceptions import PlannerError
 
 
 def jobs_for(*args, **kwargs):
@@ -80,7 +80,7 @@ def test_same_seed_same_row():
 
 @pytest.mark.slow
 def test_experiment_cli_tiny_config(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "stick_mj.cli", "experiment", "--seeds", "2", "--route", "short",
+    out = subprocess.run([sys.executable, "-m", "stick_mj", "experiment", "--seeds", "2", "--route", "short",
                           "--controllers", "chain4 nprs-gd", "two_arm nprs-gd (fixed neck offset)", "--workers", "2",
                           "--out", str(tmp_path), "--quiet"],
                          capture_output=True, text=True)
@@ -92,14 +92,14 @@ def test_experiment_cli_tiny_config(tmp_path):
     table = (tmp_path / "table.md").read_text()
     assert table.startswith("`stick-mj experiment --seeds 2") and table.count("\n| ") == 1 + 4
     assert (tmp_path / "experiments.png").read_bytes()[:4] == b"\x89PNG"
-    bad = subprocess.run([sys.executable, "-m", "stick_mj.cli", "experiment", "--seeds", "2", "--out", str(tmp_path),
+    bad = subprocess.run([sys.executable, "-m", "stick_mj", "experiment", "--seeds", "2", "--out", str(tmp_path),
                           "--controllers", "nope"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
 
 def test_workers_must_be_positive():
-    from stick_mj.engines import ray_cluster, run_local
-    from stick_mj.exceptions import SweepError
+    from stick_mj.commands.engines import ray_cluster, run_local
+    from stick_mj.infra.exceptions import SweepError
 
     with pytest.raises(SweepError, match="workers=0"):
         run_local([], print, workers=0)
@@ -108,7 +108,7 @@ def test_workers_must_be_positive():
 
 
 def test_settings_reach_every_run_and_bad_ones_fail_before_any_run():
-    from stick_mj.experiment import Settings, parse_overrides
+    from stick_mj.commands.experiment import Settings, parse_overrides
 
     assert parse_overrides(["blend_power=0.5", "end_step=None", "com_target=pivot"]) == (
         ("blend_power", 0.5), ("end_step", None), ("com_target", "pivot"))

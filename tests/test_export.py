@@ -9,9 +9,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from stick_mj.agents import load_agent
-from stick_mj.routes import load_route
-from stick_mj.scene import build_scene
+from stick_mj.simulation.scene import build_scene
+from stick_mj.world.agents import load_agent
+from stick_mj.world.routes import load_route
 
 
 def hand_drift(model: mujoco.MjModel, data: mujoco.MjData, steps: int = 1000) -> float:
@@ -25,7 +25,7 @@ def hand_drift(model: mujoco.MjModel, data: mujoco.MjData, steps: int = 1000) ->
 @pytest.mark.parametrize("agent,grip", [("two_arm", "weld"), ("two_arm", "pin"), ("chain4", "weld")])
 def test_exported_mjcf_hangs_on_its_start_hold_from_its_keyframe(tmp_path, agent, grip):
     out = tmp_path / "scene.xml"
-    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "model", "--agent", agent, "--route", "standard",
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "model", "--agent", agent, "--route", "standard",
                           "--grip", grip, "-o", str(out)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert "keyframe 'start'" in run.stdout and "(1 active)" in run.stdout

@@ -10,12 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import chain4, two_arm
-from stick_mj.exceptions import PlannerError, SceneError
-from stick_mj.grips import SMALLEST_LIMIT, GripLimits, body_weight, default_limits, limit_problem, resolve_limits
-from stick_mj.physics import PhysicsBackend, PhysicsOptions
-from stick_mj.routes import route_from_dict
-from stick_mj.scene import SceneOptions, build_scene
+from stick_mj.infra.exceptions import PlannerError, SceneError
+from stick_mj.simulation.physics_body import PhysicsBackend, PhysicsOptions
+from stick_mj.simulation.scene import SceneOptions, build_scene
+from stick_mj.world.agents import chain4, two_arm
+from stick_mj.world.grips import SMALLEST_LIMIT, GripLimits, body_weight, default_limits, limit_problem, resolve_limits
+from stick_mj.world.routes import route_from_dict
 
 ROUTE = route_from_dict({
     "name": "one-hold",
@@ -148,7 +148,7 @@ def test_an_overloaded_grip_breaks_and_the_body_falls_to_the_floor():
 
 
 def test_a_fall_ends_the_climb_with_reason_fell():
-    from stick_mj.climb import climb
+    from stick_mj.commands.climb import climb
 
     summary = climb(chain4(), ROUTE, "nprs-gd", "physics", seed=0,
                     scene_options=SceneOptions(grip="hand", grip_force=0.5 * body_weight(chain4())))
@@ -215,8 +215,8 @@ def test_hand_scene_has_one_moment_tendon_per_effector_on_the_link_angle():
 
 
 def test_the_rerun_recording_plots_the_grip_load(tmp_path):
-    from stick_mj.climb import ClimbOutputs, climb
-    from stick_mj.recording import read_entities
+    from stick_mj.commands.climb import ClimbOutputs, climb
+    from stick_mj.visual.rerun_log import read_entities
 
     path = tmp_path / "grip.rrd"
     summary = climb(chain4(), ROUTE, "nprs-gd", "physics", seed=0, max_ticks=20,

@@ -12,12 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import chain4, two_arm
-from stick_mj.climb import climb
-from stick_mj.exceptions import PlannerError
-from stick_mj.follower import FollowOptions
-from stick_mj.grips import body_weight, default_limits
-from stick_mj.hanging import (
+from stick_mj.analysis.reach import swing_force
+from stick_mj.climbers.follower import FollowOptions
+from stick_mj.climbers.hanging import (
     HangOptions,
     Leg,
     balanced,
@@ -28,11 +25,14 @@ from stick_mj.hanging import (
     swing_pose,
     towards,
 )
-from stick_mj.kinematics import Rooting
-from stick_mj.physics import PhysicsBackend
-from stick_mj.reach import swing_force
-from stick_mj.routes import load_route, route_from_dict
-from stick_mj.scene import SceneOptions
+from stick_mj.commands.climb import climb
+from stick_mj.infra.exceptions import PlannerError
+from stick_mj.simulation.physics_body import PhysicsBackend
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import chain4, two_arm
+from stick_mj.world.grips import body_weight, default_limits
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import load_route, route_from_dict
 
 ORIGIN = np.zeros(2)
 
@@ -432,7 +432,7 @@ def test_the_wrist_torque_turns_a_hanging_body_counterclockwise_with_that_force(
         be.realise(np.zeros(rooting.n))
         assert sign * be.data.actuator_force[actuator] == pytest.approx(0.3, abs=0.02)
     assert com_angle(be.com(), be.effector_position(pivot))[0] > start + 0.01
-    from stick_mj.backends import KinematicBackend
+    from stick_mj.simulation.bodies import KinematicBackend
     with pytest.raises(PlannerError, match="no dynamics"):
         KinematicBackend(agent, load_route("staircase")).wrist_torque(0.3)
 
@@ -492,10 +492,10 @@ def test_a_kinematic_mantle_needs_no_more_grip_moment_than_the_hand_has(tmp_path
     grasp (after it the body must swing to its new balance, which a kinematic plan cannot show).
     Before the timing, the balanced angle turned at up to 2.5 rad/s through the fold and a
     perfect tracker needed 0.8-3.9 N m."""
-    from stick_mj.climb import ClimbOutputs
-    from stick_mj.plan import read_plan
-    from stick_mj.plausibility import ideal_torques, planned_trajectory
-    from stick_mj.scene import build_scene
+    from stick_mj.analysis.plan_files import read_plan
+    from stick_mj.analysis.plausibility import ideal_torques, planned_trajectory
+    from stick_mj.commands.climb import ClimbOutputs
+    from stick_mj.simulation.scene import build_scene
 
     route = route_from_dict({"name": "test", "holds": {"start": [0.0, -0.1], "o": [0.0, 0.0], "up": [0.0, 0.38]},
                              "start": {"left_hand": "start"}, "sequence": ["o", "up"]})

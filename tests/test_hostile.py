@@ -1,7 +1,7 @@
 """Hostile and careless inputs: each is one line on stderr naming the file or flag, exit code 2,
 no traceback, nothing created or changed outside the scratch folder, within seconds.
 
-The named cases run in-process through :func:`stick_mj.cli.main` (and the training script's
+The named cases run in-process through :func:`stick_mj.commands.cli.main` (and the training script's
 ``main``); a few go through the real command line. Hypothesis drives the file readers and
 the number flags with arbitrary values.
 """
@@ -21,9 +21,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import agent_from_dict, chain4, load_agent
-from stick_mj.exceptions import AgentError, OutputError, RouteError, StickMjError
-from stick_mj.io_policy import (
+from stick_mj.infra.exceptions import AgentError, OutputError, RouteError, StickMjError
+from stick_mj.infra.io_policy import (
     CONTROL_DT_RANGE,
     COORDINATE_LIMIT,
     LENGTH_RANGE,
@@ -32,7 +31,8 @@ from stick_mj.io_policy import (
     RATE_RANGE,
     check_output,
 )
-from stick_mj.routes import load_route, route_from_dict
+from stick_mj.world.agents import agent_from_dict, chain4, load_agent
+from stick_mj.world.routes import load_route, route_from_dict
 from train.cem_neck import main as train_main  # imported here: torch's import is not the case's time
 
 REPO = Path(__file__).resolve().parent.parent
@@ -44,7 +44,7 @@ AGENT = chain4().to_dict()
 
 
 def _plan() -> dict:
-    from stick_mj.plan import Plan, PlanEvent
+    from stick_mj.analysis.plan_files import Plan, PlanEvent
 
     agent, route = chain4(), route_from_dict(ROUTE)
     import numpy as np
@@ -73,7 +73,7 @@ def _with(base: dict, path: str, value) -> dict:
 def _weights(path: Path, scale: float = 1.0, meta: dict | None = None) -> str:
     from safetensors.torch import save_file
 
-    from stick_mj.policy import default_policy
+    from stick_mj.planning.neck_policy import default_policy
 
     policy = default_policy("left")
     tensors = {k: (v * scale).contiguous() for k, v in policy.module().state_dict().items()}
@@ -84,7 +84,7 @@ def _weights(path: Path, scale: float = 1.0, meta: dict | None = None) -> str:
 # (name, set-up(scratch) -> argv, word the one line must contain). argv[0] "train" runs the
 # training script's main; everything else is stick-mj.
 CASES = [
-    # grip flags: one rule (stick_mj.grips.limit_problem), and no option silently dropped
+    # grip flags: one rule (stick_mj.world.grips.limit_problem), and no option silently dropped
     ("grip torque subnormal", lambda d: ["climb", "--grip", "hand", "--grip-torque", "1e-320"], "--grip-torque"),
     ("grip torque with an underscore", lambda d: ["climb", "--grip", "hand", "--grip-torque", "1_0"], "'1_0'"),
     ("grip torque of a weld", lambda d: ["climb", "--grip-torque", "0.3"], "applies to --grip hand only"),
@@ -284,7 +284,7 @@ def _devices() -> dict[str, int]:
 def _run(argv: list[str]) -> int:
     if argv[0] == "train":
         return train_main(argv[1:])
-    from stick_mj.cli import main
+    from stick_mj.commands.cli import main
 
     return main(argv)
 
@@ -347,7 +347,7 @@ def test_version_help_and_module_entry(capsys):
 
     out = subprocess.run([*CLI, "--version"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == f"stick-mj {__version__}"
-    from stick_mj.cli import build_parser
+    from stick_mj.commands.cli import build_parser
 
     parser = build_parser()
     with pytest.raises(SystemExit) as exit_info:
@@ -419,8 +419,8 @@ NUMBER_FLAGS = [("climb", "--seed"), ("climb", "--fps"), ("climb", "--max-ticks"
 @settings(max_examples=200, deadline=None)
 @given(st.sampled_from(NUMBER_FLAGS), flag_values)
 def test_number_flags_parse_in_range_or_name_the_flag(command_flag, value):
-    from stick_mj import io_policy as io
-    from stick_mj.cli import build_parser
+    from stick_mj.commands.cli import build_parser
+    from stick_mj.infra import io_policy as io
 
     command, flag = command_flag
     required = {"experiment": ["--out", "e"], "check": ["p.json"], "plot-policy": ["--weights", "w", "--out", "p"]}
@@ -442,14 +442,14 @@ def test_number_flags_parse_in_range_or_name_the_flag(command_flag, value):
                                          ("-0", 0.0), ("1_0", None), (" 0.5", None), ("\u0663", None),
                                          ("inf", None), ("nan", None), ("0x1", None), ("", None)])
 def test_numbers_are_ascii_decimals(text, value):
-    from stick_mj.io_policy import parse_number
+    from stick_mj.infra.io_policy import parse_number
 
     parsed = parse_number(text)
     assert parsed == value and (parsed is None or math.copysign(1, parsed) == math.copysign(1, value))
 
 
 def test_a_rejected_flag_says_which(capsys):
-    from stick_mj.cli import main
+    from stick_mj.commands.cli import main
 
     assert main(["climb", "--fps=1.5"]) == 2
     err = capsys.readouterr().err

@@ -26,7 +26,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_hostile import _write
 
-from stick_mj import io_policy as io
+from stick_mj.infra import io_policy as io
 
 REPO = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "stick_mj"]
@@ -38,7 +38,7 @@ def _suite_policy(path: Path, meta: dict | None = None, tensors: dict | None = N
     """The shipped chain4 reach policy with metadata entries and tensors replaced (``None``: removed)."""
     from safetensors.torch import save_file
 
-    from stick_mj.policy import read_weights
+    from stick_mj.planning.neck_policy import read_weights
 
     old_meta, old_tensors = read_weights(PPO, limit=2**26)
     new_meta = {k: v for k, v in (old_meta | {k: v if isinstance(v, str) or v is None else json.dumps(v)
@@ -55,7 +55,7 @@ def _ppo(d: Path, **kwargs) -> list[str]:
 
 
 def _nan_weight() -> dict:
-    from stick_mj.policy import read_weights
+    from stick_mj.planning.neck_policy import read_weights
 
     w = read_weights(PPO, limit=2**26)[1]["actor.0.weight"].clone()
     w[3, 2] = float("nan")
@@ -76,8 +76,8 @@ RESUME = ["experiment", "--sweep", "s.json", "--out", "o", "--resume", "--quiet"
 def _runs(d: Path, cells: dict | None = None, description: dict | None = None, sweep: dict = TINY) -> Path:
     """``d/o`` as a sweep left it: sweep.json and runs.csv with the first run's row (a plausible
     finished run, its ``cells`` replaced by these texts)."""
-    from stick_mj.experiment import RUN_FIELDS, format_row
-    from stick_mj.sweep import sweep_from_dict
+    from stick_mj.commands.experiment import RUN_FIELDS, format_row
+    from stick_mj.commands.sweep import sweep_from_dict
 
     grid = sweep_from_dict(sweep, "s.json")
     job = grid.jobs()[0]
@@ -244,7 +244,7 @@ NUMBER_FLAGS = {("eval-policy", "--episodes"): io.EPISODES_RANGE, ("eval-policy"
 @settings(max_examples=200, deadline=None)
 @given(st.sampled_from(sorted(NUMBER_FLAGS)), flag_values)
 def test_newer_number_flags_parse_in_range_or_name_the_flag(command_flag, value):
-    from stick_mj.cli import build_parser
+    from stick_mj.commands.cli import build_parser
 
     command, flag = command_flag
     argv = [command, f"{flag}={value}"] + (["0"] if flag == "--offset" else [])
@@ -270,7 +270,7 @@ def test_eval_policy_evaluates_the_weights_it_is_given(tmp_path):
 
 def test_a_policy_file_gets_ordinary_permissions(tmp_path):
     """safetensors replaces the temporary file it is given: the output was 0600, not 0666 & ~umask."""
-    from stick_mj.policy import default_policy
+    from stick_mj.planning.neck_policy import default_policy
     from tasks.learned import LearnedPolicy
 
     umask = os.umask(0o022)
@@ -299,7 +299,7 @@ def test_a_policy_file_loads_as_saved(tmp_path):
 
 def test_the_runs_of_the_cases_resume_and_report(tmp_path, monkeypatch):
     """The cases' runs.csv, unchanged, is a sweep's: resumed (the second run runs) and reported."""
-    from stick_mj.cli import main
+    from stick_mj.commands.cli import main
 
     monkeypatch.chdir(tmp_path)
     assert main(_resume(tmp_path)) == 0
@@ -317,10 +317,10 @@ CHAIN = {"lengths": [0.2, 0.2, 0.2, 0.2], "masses": [0.4, 0.4, 0.4, 0.4],
     ("wrist", ("q1", "x%2Fy"), ("x/y", "hold")),  # joint wrist/q1 twice; an escape-like name
 ])
 def test_names_that_pass_validation_make_a_scene(chain, effectors, holds, tmp_path, monkeypatch):
-    """MuJoCo's names are made collision-free (stick_mj.scene.mj_part), not refused."""
+    """MuJoCo's names are made collision-free (stick_mj.simulation.scene.mj_part), not refused."""
     from xml.etree import ElementTree
 
-    from stick_mj.cli import main
+    from stick_mj.commands.cli import main
 
     monkeypatch.chdir(tmp_path)
     agent = {"name": "c", "control_dt": 0.02, "hand_mass": 0.05,
@@ -341,7 +341,7 @@ def test_names_that_pass_validation_make_a_scene(chain, effectors, holds, tmp_pa
 def test_an_agent_without_joint_ranges_climbs_in_physics(tmp_path, monkeypatch):
     """Ranges are optional in an agent file: mink's position limit then has no rows (its matrix
     is None, and the physics backend's one limit negated it: a TypeError)."""
-    from stick_mj.cli import main
+    from stick_mj.commands.cli import main
 
     monkeypatch.chdir(tmp_path)
     agent = {"name": "c", "control_dt": 0.02, "hand_mass": 0.05,
@@ -355,7 +355,7 @@ def test_an_agent_without_joint_ranges_climbs_in_physics(tmp_path, monkeypatch):
 @given(st.lists(st.text(st.sampled_from("ab/%25Fhold"), min_size=1, max_size=8), min_size=2, max_size=2,
                 unique=True))
 def test_name_parts_are_distinct_and_hold_no_separator(pair):
-    from stick_mj.scene import _KIND_WORDS, mj_part
+    from stick_mj.simulation.scene import _KIND_WORDS, mj_part
 
     a, b = map(mj_part, pair)
     assert a != b and "/" not in a + b and a not in _KIND_WORDS and b not in _KIND_WORDS

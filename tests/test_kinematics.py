@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import chain4, chain_n, two_arm
-from stick_mj.kinematics import Rooting
+from stick_mj.world.agents import chain4, chain_n, two_arm
+from stick_mj.world.kinematics import Rooting
 
 AGENTS = [chain_n(n) for n in range(1, 9)] + [chain4(), two_arm()]
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from stick_mj.agents import chain_n, two_arm
-from stick_mj.kinematics import Rooting
-from stick_mj.loss import Loss, LossWeights, com_discount_weights, make_goals
+from stick_mj.planning.loss import Loss, LossWeights, com_discount_weights, make_goals
+from stick_mj.world.agents import chain_n, two_arm
+from stick_mj.world.kinematics import Rooting
 
 AGENTS = [chain_n(n) for n in range(1, 9)] + [two_arm()]
 

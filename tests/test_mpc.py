@@ -9,17 +9,17 @@ import sys
 
 import pytest
 
-from stick_mj.agents import two_arm
-from stick_mj.backends import KinematicBackend
-from stick_mj.climb import climb, controller_settings
-from stick_mj.exceptions import PlannerError
-from stick_mj.follower import FollowOptions
-from stick_mj.mpc import MpcFollower, MpcOptions
-from stick_mj.routes import load_route
-from stick_mj.scene import SceneOptions
+from stick_mj.climbers.follower import FollowOptions
+from stick_mj.climbers.mpc import MpcFollower, MpcOptions
+from stick_mj.commands.climb import climb, controller_settings
+from stick_mj.infra.exceptions import PlannerError
+from stick_mj.simulation.bodies import KinematicBackend
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import two_arm
+from stick_mj.world.routes import load_route
 
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
-CLI = [sys.executable, "-m", "stick_mj.cli"]
+CLI = [sys.executable, "-m", "stick_mj"]
 
 
 @pytest.mark.parametrize("field, value", [("horizon", 0.0), ("samples", 3), ("knots", 1), ("margin", 1.0),

@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from stick_mj.agents import chain4, two_arm
-from stick_mj.exceptions import PlannerError
-from stick_mj.physics import PhysicsBackend, PhysicsOptions
-from stick_mj.routes import route_from_dict
-from stick_mj.scene import SceneOptions
+from stick_mj.infra.exceptions import PlannerError
+from stick_mj.simulation.physics_body import PhysicsBackend, PhysicsOptions
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import chain4, two_arm
+from stick_mj.world.routes import route_from_dict
 
 ROUTE = route_from_dict({
     "name": "two-holds",
@@ -126,7 +126,7 @@ def test_bad_options_are_one_line_errors():
 
 @pytest.mark.parametrize("allow", [True, False])
 def test_letting_go_of_every_hold_is_a_fall(allow):
-    from stick_mj.scene import SceneOptions
+    from stick_mj.simulation.scene import SceneOptions
 
     be = PhysicsBackend(chain4(), ROUTE, SceneOptions(allow_falls=allow))
     be.reset("left_hand", HANG["chain4"], {"left_hand": "start"})
@@ -143,7 +143,7 @@ def test_letting_go_of_every_hold_is_a_fall(allow):
 @pytest.mark.parametrize("make", [chain4, two_arm])
 def test_a_climb_starting_on_the_non_root_hand_tracks_its_reference(make):
     """The right hand is not the model's root: its rooting's qpos map lands a turn away."""
-    from stick_mj.climb import climb
+    from stick_mj.commands.climb import climb
 
     route = route_from_dict({"name": "right_start", "holds": {"s": [0.0, -0.1], "a": [-0.3, 0.0], "b": [-0.5, 0.2]},
                              "start": {"right_hand": "s"}, "sequence": ["a", "b"]})

@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import chain4, two_arm
-from stick_mj.grips import body_weight
-from stick_mj.physics_step import PhysicsStep
-from stick_mj.routes import route_from_dict
-from stick_mj.scene import SceneOptions, build_scene
+from stick_mj.simulation.physics_step import PhysicsStep
+from stick_mj.simulation.scene import SceneOptions, build_scene
+from stick_mj.world.agents import chain4, two_arm
+from stick_mj.world.grips import body_weight
+from stick_mj.world.routes import route_from_dict
 
 ROUTE = route_from_dict({
     "name": "two-holds",
@@ -45,7 +45,7 @@ def reference_loads(scene, data) -> tuple[list[float], list[float]]:
 
 
 class ReferenceRule:
-    """The breaking rule of stick_mj.grips, one physics step at a time in Python: a leaky integrator
+    """The breaking rule of stick_mj.world.grips, one physics step at a time in Python: a leaky integrator
     of the time each grip's force is above the limit."""
 
     def __init__(self, scene):
@@ -194,8 +194,8 @@ def test_each_suite_episode_starts_its_grip_loads_afresh_under_the_limits_of_the
 
 
 def test_a_batch_of_no_simulations_steps_nothing():
-    from stick_mj import native
-    from stick_mj.physics_step import run_batch
+    from stick_mj.simulation import native
+    from stick_mj.simulation.physics_step import run_batch
 
     run_batch([], 10, threads=2)
     done = np.zeros(1, dtype=np.intc)

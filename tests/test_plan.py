@@ -8,12 +8,20 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import load_agent
-from stick_mj.cli import main
-from stick_mj.exceptions import PlanFileError
-from stick_mj.kinematics import Rooting
-from stick_mj.plan import FORMAT, Plan, PlanEvent, from_pivot_rooted, plan_from_dict, read_plan, write_plan
-from stick_mj.routes import load_route
+from stick_mj.analysis.plan_files import (
+    FORMAT,
+    Plan,
+    PlanEvent,
+    from_pivot_rooted,
+    plan_from_dict,
+    read_plan,
+    write_plan,
+)
+from stick_mj.commands.cli import main
+from stick_mj.infra.exceptions import PlanFileError
+from stick_mj.world.agents import load_agent
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import load_route
 
 
 def hanging_plan(ticks: int = 5) -> Plan:
@@ -160,7 +168,7 @@ def test_the_documented_example_is_a_valid_plan():
 
 
 def test_recorder_turns_grip_changes_into_valid_events():
-    from stick_mj.plan import PlanRecorder
+    from stick_mj.analysis.plan_files import PlanRecorder
 
     agent, route = load_agent("chain4"), load_route("standard")
     rooting = Rooting(agent, "left_hand")
@@ -179,8 +187,8 @@ def test_recorder_turns_grip_changes_into_valid_events():
 
 
 def test_a_file_of_another_kind_is_named_by_its_format(tmp_path):
-    from stick_mj.exceptions import PlanFileError
-    from stick_mj.plan import plan_from_dict
+    from stick_mj.analysis.plan_files import plan_from_dict
+    from stick_mj.infra.exceptions import PlanFileError
 
     with pytest.raises(PlanFileError, match="format=None"):
         plan_from_dict({"name": "short", "holds": {}, "start": {}, "sequence": []}, "route.json")

@@ -7,14 +7,14 @@ import sys
 import numpy as np
 import pytest
 
-from stick_mj.agents import chain4, load_agent, two_arm
-from stick_mj.backends import KinematicBackend
-from stick_mj.exceptions import PlannerError
-from stick_mj.follower import TIMING_FIELDS, FollowOptions, RouteFollower
-from stick_mj.kinematics import Rooting
-from stick_mj.neck_goals import offset_neck_goal
-from stick_mj.planner import CONTROLLERS, Planner, initial_pose, make_controller
-from stick_mj.routes import load_route, route_from_dict
+from stick_mj.climbers.follower import TIMING_FIELDS, FollowOptions, RouteFollower
+from stick_mj.infra.exceptions import PlannerError
+from stick_mj.planning.neck_goals import offset_neck_goal
+from stick_mj.planning.planner import CONTROLLERS, Planner, initial_pose, make_controller
+from stick_mj.simulation.bodies import KinematicBackend
+from stick_mj.world.agents import chain4, load_agent, two_arm
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import load_route, route_from_dict
 
 
 def _chain4_planner(name, B=1, **kw):
@@ -272,7 +272,7 @@ def test_follower_rejects_unsupported_starts_and_agents():
 def test_climb_cli_kinematic_standard_route(tmp_path):
     def run(name):
         out = tmp_path / name
-        cmd = [sys.executable, "-m", "stick_mj.cli", "climb", "--backend", "kinematic", "--agent", "chain4",
+        cmd = [sys.executable, "-m", "stick_mj", "climb", "--backend", "kinematic", "--agent", "chain4",
                "--controller", "nprs-gd", "--route", "standard", "--seed", "0", "--summary", str(out), "--quiet"]
         subprocess.run(cmd, check=True, capture_output=True, timeout=120)
         return json.loads(out.read_text())

@@ -8,12 +8,12 @@ import sys
 import numpy as np
 import pytest
 
-from stick_mj.agents import load_agent
-from stick_mj.kinematics import Rooting
-from stick_mj.plan import Plan, PlanEvent, read_plan, write_plan
-from stick_mj.plausibility import Thresholds, check_plan
-from stick_mj.routes import load_route, route_from_dict
-from stick_mj.scene import SceneOptions
+from stick_mj.analysis.plan_files import Plan, PlanEvent, read_plan, write_plan
+from stick_mj.analysis.plausibility import Thresholds, check_plan
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import load_agent
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import load_route, route_from_dict
 
 HANG = [-math.pi / 2, 0.3, 0.4, 0.3]  # chain4 hanging from its left hand, a little bent
 
@@ -110,7 +110,7 @@ def test_thresholds_are_validated():
 def test_check_cli_writes_summary_with_verdict(tmp_path):
     write_plan(swing_plan(60, 0.3), tmp_path / "slow.json")
     write_plan(swing_plan(15, 2.5), tmp_path / "fast.json")
-    cli = [sys.executable, "-m", "stick_mj.cli", "check"]
+    cli = [sys.executable, "-m", "stick_mj", "check"]
     ok = subprocess.run(cli + [str(tmp_path / "slow.json"), "--summary", str(tmp_path / "s.json")],
                         capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
@@ -126,7 +126,7 @@ def test_kinematic_climb_plan_replays_plausibly(tmp_path, agent):
     """climb --plan writes the kinematic run; its grabs are where the planner reached the holds,
     and the physics replay makes the same grabs."""
     path = tmp_path / "plan.json"
-    out = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--backend", "kinematic", "--agent", agent,
+    out = subprocess.run([sys.executable, "-m", "stick_mj", "climb", "--backend", "kinematic", "--agent", agent,
                           "--route", "short", "--controller", "nprs-gd", "--seed", "1", "--plan", str(path),
                           "--quiet"],
                          capture_output=True, text=True)

@@ -12,9 +12,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import chain4, make_agent, make_chain, two_arm
-from stick_mj.exceptions import PolicyError
-from stick_mj.policy import (
+from stick_mj.infra.exceptions import PolicyError
+from stick_mj.planning.neck_policy import (
     NeckPolicy,
     arm_lengths,
     batched_forward,
@@ -23,6 +22,7 @@ from stick_mj.policy import (
     n_params,
     unflatten,
 )
+from stick_mj.world.agents import chain4, make_agent, make_chain, two_arm
 
 
 def _policy(seed: int = 0, holding: str = "left", activation: str = "relu") -> NeckPolicy:
@@ -143,7 +143,7 @@ def test_mismatched_agent_is_rejected():
     policy = NeckPolicy("left", (0.3, 0.3), (0.2, 0.2), np.zeros(418))
     with pytest.raises(PolicyError, match="trained for other arms"):
         policy.check_agent(two_arm())
-    from stick_mj.agents import load_agent
+    from stick_mj.world.agents import load_agent
 
     uneven = load_agent(str(Path(__file__).resolve().parent.parent / "assets" / "agents" / "uneven_couple.json"))
     with pytest.raises(PolicyError, match="trained for other arms"):  # a 3R arm: other lengths, not a crash
@@ -152,7 +152,7 @@ def test_mismatched_agent_is_rejected():
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "stick_mj.cli", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run([sys.executable, "-m", "stick_mj", *args], capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.slow
@@ -166,7 +166,7 @@ def test_plot_policy_cli_writes_the_figures(tmp_path):
 
 
 def test_plot_policy_cli_rejects_a_bad_weights_file(tmp_path, capsys):
-    from stick_mj.cli import main
+    from stick_mj.commands.cli import main
 
     bad = tmp_path / "bad.safetensors"
     bad.write_text("{}")
@@ -177,7 +177,7 @@ def test_plot_policy_cli_rejects_a_bad_weights_file(tmp_path, capsys):
 
 
 def test_sides_from_planner_signs_and_names():
-    from stick_mj.policy import fixed_offset_source, holding_side
+    from stick_mj.planning.neck_policy import fixed_offset_source, holding_side
 
     assert [holding_side(s) for s in (1, -1, "left", "right_hand")] == ["left", "right", "left", "right"]
     with pytest.raises(PolicyError, match="side"):
@@ -187,7 +187,7 @@ def test_sides_from_planner_signs_and_names():
 
 
 def test_shipped_weights_load_and_serve_both_sides():
-    from stick_mj.policy import default_policy, neck_goal_source
+    from stick_mj.planning.neck_policy import default_policy, neck_goal_source
 
     source = neck_goal_source(agent=two_arm())
     for side, sign in (("left", 1), ("right", -1)):

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import torch
 
-from stick_mj.render import expected_frames, frame_count
+from stick_mj.visual.video import expected_frames, frame_count
 from tasks import suite
 from tasks.learned import LearnedPolicy, mlp
 
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
-CLI = [sys.executable, "-m", "stick_mj.cli", "climb", "--controller", "ppo"]
+CLI = [sys.executable, "-m", "stick_mj", "climb", "--controller", "ppo"]
 SHIPPED = Path(__file__).parents[1] / "assets" / "policies" / "ppo_chain4_reach.safetensors"
 
 
@@ -76,7 +76,7 @@ def test_shipped_reach_policy_grabs_the_hold_of_a_route(tmp_path: Path):
 
 
 def test_bad_policy_input_is_one_line_and_exit_2(tmp_path: Path, capsys):
-    from stick_mj.cli import main
+    from stick_mj.commands.cli import main
 
     corrupt = tmp_path / "corrupt.safetensors"
     corrupt.write_bytes(b"not safetensors")

@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 ENV = {**os.environ, "MUJOCO_GL": "egl"}
-CLI = [sys.executable, "-m", "stick_mj.cli", "eval-policy"]
+CLI = [sys.executable, "-m", "stick_mj", "eval-policy"]
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:

@@ -9,7 +9,7 @@ import torch
 from safetensors import safe_open
 
 import train.ppo as ppo
-from stick_mj.exceptions import PolicyError
+from stick_mj.infra.exceptions import PolicyError
 from tasks import suite
 from tasks.learned import LearnedPolicy
 from tasks.scripted import run_episode
@@ -89,7 +89,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 def test_shipped_chain4_policy_reaches_held_out_holds():
     """assets/policies/ppo_chain4_reach.safetensors (docs/rl.md): 95 of the 100 held-out episodes,
     18 of the first 20 (10005 and 10008 fail); one flip allowed for another machine's rounding."""
-    from stick_mj.policy import POLICIES_DIR
+    from stick_mj.planning.neck_policy import POLICIES_DIR
 
     policy = LearnedPolicy.load(POLICIES_DIR / "ppo_chain4_reach.safetensors")
     assert policy.info["success"] >= 0.9 and policy.info["eval_seeds"] == [10_000, 10_099]
@@ -118,7 +118,7 @@ def test_docs_examples_run(monkeypatch):
 
 def test_shipped_two_arm_policy_reaches_held_out_holds():
     """assets/policies/ppo_two_arm_reach.safetensors (docs/rl.md): 100 of the 100 held-out episodes."""
-    from stick_mj.policy import POLICIES_DIR
+    from stick_mj.planning.neck_policy import POLICIES_DIR
 
     policy = LearnedPolicy.load(POLICIES_DIR / "ppo_two_arm_reach.safetensors")
     assert policy.info["success"] >= 0.8 and policy.domain == "two_arm"
@@ -131,7 +131,7 @@ def test_shipped_route_policy_reaches_the_first_hold():
     """assets/policies/ppo_two_arm_route.safetensors (docs/rl.md): on the standard route it grabs
     the first hold ('o', at step 811 of held-out seed 10000), then stretches its weld past the
     fall distance (step 888)."""
-    from stick_mj.policy import POLICIES_DIR
+    from stick_mj.planning.neck_policy import POLICIES_DIR
 
     policy = LearnedPolicy.load(POLICIES_DIR / "ppo_two_arm_route.safetensors")
     assert (policy.domain, policy.task) == ("two_arm", "standard_route")
@@ -148,7 +148,7 @@ def test_shipped_hand_grip_policy_reaches_held_out_holds():
     (10000, 10004, 10017, 10019) where holding still finishes none. At 18 % a machine's rounding
     can flip several episodes (the previous policy finished 5 of 6 on the host it was trained on,
     0 of 6 on this one), so the floor is 2."""
-    from stick_mj.policy import POLICIES_DIR
+    from stick_mj.planning.neck_policy import POLICIES_DIR
 
     policy = LearnedPolicy.load(POLICIES_DIR / "ppo_two_arm_reach_hand.safetensors")
     assert policy.info["args"]["grip"] == "hand" and policy.info["success"] == pytest.approx(0.18)
@@ -314,7 +314,7 @@ def test_a_second_run_into_a_run_folder_is_refused(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_capture_video_records_the_first_envs_scheduled_episodes(tmp_path):
-    from stick_mj.render import expected_frames, frame_count
+    from stick_mj.visual.video import expected_frames, frame_count
 
     assert ppo.main([*TINY, "--out", str(tmp_path), "--capture-video"]) == 0
     videos = sorted(p.name for p in (tmp_path / "videos").iterdir())
@@ -409,7 +409,7 @@ def test_shipped_benchmark_policy_on_its_test_levels():
     the 100 test levels (k = 6, 12, 36, 38, 46, 69, 72, 74, 80, 83, 97); of k = 0..19 it finishes
     6 and 12; one flip allowed for another machine's rounding. (After 298a4b3 changed the scene's
     root hinge it scores 6 of the 100; the floor holds.)"""
-    from stick_mj.policy import POLICIES_DIR
+    from stick_mj.planning.neck_policy import POLICIES_DIR
     from tasks import benchmark
 
     policy = LearnedPolicy.load(POLICIES_DIR / "ppo_bench_two_arm_reach_relative.safetensors")

@@ -14,17 +14,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import chain4, two_arm
-from stick_mj.backends import KinematicBackend
-from stick_mj.exceptions import PlannerError
-from stick_mj.follower import RouteFollower
-from stick_mj.grips import GRAVITY, GripLimits, body_weight, default_limits
-from stick_mj.kinematics import Rooting
-from stick_mj.physics import PhysicsBackend
-from stick_mj.planner import make_controller
-from stick_mj.reach import analyse, least_fold, route_moves, swing_force
-from stick_mj.routes import load_route, route_from_dict
-from stick_mj.scene import SceneOptions, build_scene
+from stick_mj.analysis.reach import analyse, least_fold, route_moves, swing_force
+from stick_mj.climbers.follower import RouteFollower
+from stick_mj.infra.exceptions import PlannerError
+from stick_mj.planning.planner import make_controller
+from stick_mj.simulation.bodies import KinematicBackend
+from stick_mj.simulation.physics_body import PhysicsBackend
+from stick_mj.simulation.scene import SceneOptions, build_scene
+from stick_mj.world.agents import chain4, two_arm
+from stick_mj.world.grips import GRAVITY, GripLimits, body_weight, default_limits
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import load_route, route_from_dict
 
 # a horizontal reach of 0.618 m (the standard route's left2 -> left3) and a short one up
 ROUTE = route_from_dict({
@@ -138,7 +138,7 @@ def test_a_reach_up_past_the_pivot_is_a_mantle_for_a_body_that_folds_and_else_in
 def test_the_least_fold_is_the_hanging_climbers_fold():
     """``least_fold``: two_arm brings its COM onto its hand, chain4 no nearer than 10.5 cm; the
     climber's ``fold_pose`` finds a fold within 1 cm exactly where the least fold is that close."""
-    from stick_mj.hanging import fold_pose
+    from stick_mj.climbers.hanging import fold_pose
     for agent, nearest in ((two_arm(), 0.0), (chain4(), 0.1047)):
         rooting = Rooting(agent, "left_hand")
         fold = least_fold(rooting, np.random.default_rng(0), 8)
@@ -166,7 +166,7 @@ def test_search_box_narrows_finite_range_ends_by_the_inset_never_past_a_range_s_
     moved to 0); an inset moves each finite end inward, a narrow two-sided range to its middle."""
     from types import SimpleNamespace
 
-    from stick_mj.reach import search_box
+    from stick_mj.analysis.reach import search_box
 
     rooting = SimpleNamespace(lo=np.array([-np.inf, 0.5, 0.0, 0.0]), hi=np.array([np.inf, np.inf, 3.0, 0.2]), n=4)
     assert search_box(rooting)[2] == [(None, None), (0.5, None), (0.0, 3.0), (0.0, 0.2)]

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stick_mj.recording import SIM_TIME, TIMELINE, WALL_TRANSFORM, RunRecording, read_entities, read_rows
+from stick_mj.visual.rerun_log import SIM_TIME, TIMELINE, WALL_TRANSFORM, RunRecording, read_entities, read_rows
 
 HOLDS = {"start": (0.0, -0.1), "h0": (0.0, 0.0), "h1": (0.3, 0.2)}
 ROUTE = np.array([HOLDS["h0"], HOLDS["h1"]])

@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from stick_mj.exceptions import SceneError
-from stick_mj.render import Overlay, VideoOptions, VideoRecorder, expected_frames, frame_count
+from stick_mj.infra.exceptions import SceneError
+from stick_mj.visual.video import Overlay, VideoOptions, VideoRecorder, expected_frames, frame_count
 
 XML = """
 <mujoco>
@@ -116,10 +116,10 @@ def test_bad_options_are_one_line_errors(sim, tmp_path, options):
 def test_the_track_view_frames_the_agent_and_eases():
     """The scene's track camera sat three agent lengths away (6.4 m for the humanoid: ~100 px of a
     480 px frame); the recorder's track view fits the agent's bodies plus the margin instead."""
-    from stick_mj.agents import humanoid
-    from stick_mj.render import Framing
-    from stick_mj.routes import load_route
-    from stick_mj.scene import build_scene
+    from stick_mj.simulation.scene import build_scene
+    from stick_mj.visual.video import Framing
+    from stick_mj.world.agents import humanoid
+    from stick_mj.world.routes import load_route
 
     scene = build_scene(humanoid(), load_route("ladder"))
     model = scene.model
@@ -147,9 +147,9 @@ def test_the_track_view_frames_the_agent_and_eases():
 
 def _ladder_start():
     """The ladder's start pose of the humanoid ``(q, root)`` (the stance climber's)."""
-    from stick_mj.agents import humanoid
-    from stick_mj.routes import load_route
-    from stick_mj.stance_climb import StanceOptions, StancePlanner, start_pose
+    from stick_mj.climbers.stance import StanceOptions, StancePlanner, start_pose
+    from stick_mj.world.agents import humanoid
+    from stick_mj.world.routes import load_route
 
     planner = StancePlanner(humanoid(), "nprs-gd", StanceOptions(), 63.4, 1.39)
     return start_pose(planner, load_route("ladder"), np.random.default_rng(0))

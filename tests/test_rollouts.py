@@ -6,12 +6,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from stick_mj.agents import two_arm
-from stick_mj.physics import PhysicsBackend
-from stick_mj.planner import initial_pose
-from stick_mj.rollouts import Rollouts
-from stick_mj.routes import load_route
-from stick_mj.scene import SceneOptions
+from stick_mj.planning.planner import initial_pose
+from stick_mj.simulation.physics_body import PhysicsBackend
+from stick_mj.simulation.rollouts import Rollouts
+from stick_mj.simulation.scene import SceneOptions
+from stick_mj.world.agents import two_arm
+from stick_mj.world.routes import load_route
 
 
 def _hanging(grip: str = "hand", ticks: int = 10) -> PhysicsBackend:

@@ -13,9 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import humanoid, two_arm
-from stick_mj.exceptions import RouteError
-from stick_mj.route_planning import (
+from stick_mj.infra.exceptions import RouteError
+from stick_mj.planning.route_search import (
     LADDER_START,
     NoRoute,
     PlanOptions,
@@ -29,12 +28,13 @@ from stick_mj.route_planning import (
     random_wall_plan,
     search_route,
 )
-from stick_mj.routes import route_from_dict
-from stick_mj.stances import route_stances, stance_moves
+from stick_mj.world.agents import humanoid, two_arm
+from stick_mj.world.routes import route_from_dict
+from stick_mj.world.stances import route_stances, stance_moves
 
 
 def _cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "stick_mj.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "stick_mj", *args], capture_output=True, text=True,
                           timeout=timeout)
 
 

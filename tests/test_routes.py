@@ -9,10 +9,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stick_mj.agents import load_agent
-from stick_mj.cli import main
-from stick_mj.exceptions import RouteError
-from stick_mj.routes import load_route, route_from_dict
+from stick_mj.commands.cli import main
+from stick_mj.infra.exceptions import RouteError
+from stick_mj.world.agents import load_agent
+from stick_mj.world.routes import load_route, route_from_dict
 
 
 def test_standard_route_is_the_reports_figure_17():
@@ -82,7 +82,7 @@ def test_extra_keys_are_kept():
 def test_cli_error_is_one_line_exit_2(tmp_path):
     path = tmp_path / "bad.json"
     path.write_text('{"name": "r", "holds": {"a": [0, 0]}, "start": {"left_hand": "a"}, "sequence": ["nope"]}')
-    out = subprocess.run([sys.executable, "-m", "stick_mj.cli", "model", "--route", str(path), "-o",
+    out = subprocess.run([sys.executable, "-m", "stick_mj", "model", "--route", str(path), "-o",
                           str(tmp_path / "x.xml")], capture_output=True, text=True)
     assert out.returncode == 2
     assert out.stderr.count("\n") == 1 and "sequence[0]" in out.stderr and "Traceback" not in out.stderr

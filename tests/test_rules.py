@@ -8,11 +8,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stick_mj import rules
-from stick_mj.agents import chain4, four_limb, two_arm
-from stick_mj.routes import load_route
-from stick_mj.rules import LIMIT_TOLERANCE, MAX_SPEED, beyond_limits, divergence
-from stick_mj.scene import build_scene
+from stick_mj.simulation.scene import build_scene
+from stick_mj.world import rules
+from stick_mj.world.agents import chain4, four_limb, two_arm
+from stick_mj.world.routes import load_route
+from stick_mj.world.rules import LIMIT_TOLERANCE, MAX_SPEED, beyond_limits, divergence
 
 angles = st.floats(-50.0, 50.0, allow_nan=False)
 
@@ -79,8 +79,8 @@ def test_a_grab_off_the_hold_centre_is_no_fall_in_the_suite_or_in_physics(agent)
     """Falls are measured from where a hand grabbed, on every path: a hand that grabs a hold
     farther than FALL_DISTANCE from its centre has not slipped (it has, measured from the
     centre), so the suite's episode goes on and the physics backend counts no fall."""
-    from stick_mj.physics import PhysicsBackend
-    from stick_mj.routes import route_from_dict
+    from stick_mj.simulation.physics_body import PhysicsBackend
+    from stick_mj.world.routes import route_from_dict
     from tasks import suite
 
     env = suite.load(agent.name, "reach", task_kwargs={"random": 0, "time_limit": 0.4})

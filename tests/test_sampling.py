@@ -5,16 +5,16 @@ import math
 import numpy as np
 import pytest
 
-from stick_mj.agents import chain4, two_arm
-from stick_mj.kinematics import Rooting
-from stick_mj.loss import make_goals
-from stick_mj.sampling import (
+from stick_mj.planning.loss import make_goals
+from stick_mj.planning.sampling import (
     LEFT_WINDOW,
     RIGHT_WINDOW,
     Sampler,
     SampleWeights,
     window_base,
 )
+from stick_mj.world.agents import chain4, two_arm
+from stick_mj.world.kinematics import Rooting
 
 
 def _cost(sampler, q, pivot, task):

@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from stick_mj.agents import UNBOUNDED, load_agent, make_agent, make_chain
-from stick_mj.exceptions import SceneError
-from stick_mj.kinematics import Rooting
-from stick_mj.routes import load_route
-from stick_mj.scene import SceneOptions, build_scene
+from stick_mj.infra.exceptions import SceneError
+from stick_mj.simulation.scene import SceneOptions, build_scene
+from stick_mj.world.agents import UNBOUNDED, load_agent, make_agent, make_chain
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import load_route
 
 AGENTS = ["chain4", "two_arm", "chain:1", "chain:6"]
 
@@ -327,7 +327,7 @@ def test_bad_options_raise_one_line_errors():
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "stick_mj.cli", *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run([sys.executable, "-m", "stick_mj", *args], capture_output=True, text=True, timeout=60)
 
 
 def test_model_cli_writes_a_loadable_file(tmp_path):

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from stick_mj.plan import write_plan
+from stick_mj.analysis.plan_files import write_plan
 
 REPO = Path(__file__).resolve().parent.parent
 ENV = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
@@ -149,8 +149,8 @@ def test_a_signal_while_the_temporary_file_is_made_leaves_no_file(tmp_path, monk
     signal waits until the name is, then the interrupt unwinds and removes the file."""
     import tempfile
 
-    from stick_mj import interrupt
-    from stick_mj.atomic import write_text
+    from stick_mj.infra import interrupt
+    from stick_mj.infra.atomic import write_text
 
     real = tempfile.mkstemp
 
@@ -168,10 +168,10 @@ def test_a_signal_while_the_temporary_file_is_made_leaves_no_file(tmp_path, monk
 def test_a_signal_whose_exception_was_swallowed_still_stops_a_climb():
     """The handler's raise can land where Python ignores exceptions (a weakref callback of the
     import system): the signal is on record and the climb's next tick raises it."""
-    from stick_mj import interrupt
-    from stick_mj.agents import chain4
-    from stick_mj.climb import climb
-    from stick_mj.routes import load_route
+    from stick_mj.commands.climb import climb
+    from stick_mj.infra import interrupt
+    from stick_mj.world.agents import chain4
+    from stick_mj.world.routes import load_route
 
     with interrupt.handled():
         interrupt._received.append(signal.SIGINT)  # as if its raise had been swallowed

@@ -4,12 +4,12 @@
 import numpy as np
 import pytest
 
-from stick_mj.agents import humanoid
-from stick_mj.exceptions import PlannerError, RouteError
-from stick_mj.route_planning import LADDER_START, ladder_route, ladder_stances
-from stick_mj.routes import Route, load_route
-from stick_mj.rules import SLACK
-from stick_mj.stance_climb import FOOTHOLD_DEPTH
+from stick_mj.climbers.stance import FOOTHOLD_DEPTH
+from stick_mj.infra.exceptions import PlannerError, RouteError
+from stick_mj.planning.route_search import LADDER_START, ladder_route, ladder_stances
+from stick_mj.world.agents import humanoid
+from stick_mj.world.routes import Route, load_route
+from stick_mj.world.rules import SLACK
 from tasks import climbing, four_limb, suite
 from tasks.scripted import PlannerPolicy, StancePolicy, run_episode, scripted_policy
 

@@ -13,13 +13,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stick_mj.agents import agent_from_dict, humanoid, load_agent
-from stick_mj.exceptions import AgentError, PlannerError, RouteError
-from stick_mj.grips import body_weight
-from stick_mj.routes import load_route, route_from_dict
-from stick_mj.scene import FOOT_OFFSET, SceneOptions, build_scene, effector_point
-from stick_mj.stance_climb import KinematicStanceBody, StanceFollower, StanceOptions, climb_stances
-from stick_mj.stances import StancePoser, hands_only_route, route_stances, stance_moves, static_load
+from stick_mj.climbers.stance import KinematicStanceBody, StanceFollower, StanceOptions, climb_stances
+from stick_mj.infra.exceptions import AgentError, PlannerError, RouteError
+from stick_mj.simulation.scene import FOOT_OFFSET, SceneOptions, build_scene, effector_point
+from stick_mj.world.agents import agent_from_dict, humanoid, load_agent
+from stick_mj.world.grips import body_weight
+from stick_mj.world.routes import load_route, route_from_dict
+from stick_mj.world.stances import StancePoser, hands_only_route, route_stances, stance_moves, static_load
 
 LADDER = load_route("ladder")
 
@@ -198,7 +198,7 @@ def test_physics_climb_under_hand_grips_stands_on_feet():
 
 def test_cli_climb_humanoid_and_errors(tmp_path):
     out = tmp_path / "s.json"
-    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--agent", "humanoid", "--route", "ladder",
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "climb", "--agent", "humanoid", "--route", "ladder",
                           "--backend", "kinematic", "--summary", str(out), "--quiet", "--max-ticks", "200"],
                          capture_output=True, text=True)
     assert run.returncode == 1, run.stderr  # the tick cap: not finished
@@ -206,17 +206,17 @@ def test_cli_climb_humanoid_and_errors(tmp_path):
     assert summary["agent"] == "humanoid" and summary["max_simultaneous_holds"] == 4
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(_route([{"left_hand": "b", "right_hand": "c"}])))
-    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--agent", "humanoid", "--route", str(bad)],
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "climb", "--agent", "humanoid", "--route", str(bad)],
                          capture_output=True, text=True)
     assert run.returncode == 2 and run.stderr.count("\n") == 1 and "stances[0]" in run.stderr
-    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "climb", "--agent", "humanoid", "--route", "short"],
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "climb", "--agent", "humanoid", "--route", "short"],
                          capture_output=True, text=True)
     assert run.returncode == 2 and "stances" in run.stderr and "Traceback" not in run.stderr
 
 
 def test_model_exports_the_humanoid_standing(tmp_path):
     path = tmp_path / "h.xml"
-    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "model", "--agent", "humanoid", "--route", "ladder",
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "model", "--agent", "humanoid", "--route", "ladder",
                           "-o", str(path)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     m = mujoco.MjModel.from_xml_path(str(path))
@@ -231,8 +231,8 @@ def test_model_exports_the_humanoid_standing(tmp_path):
 
 
 def test_plan_route_for_two_arm_and_its_errors(tmp_path):
-    from stick_mj.agents import two_arm
-    from stick_mj.route_planning import NoRoute, plan_route, random_wall
+    from stick_mj.planning.route_search import NoRoute, plan_route, random_wall
+    from stick_mj.world.agents import two_arm
 
     wall, route = random_wall(two_arm(), 3, 2.0)
     assert route.sequence[-1] == max(wall.holds, key=lambda h: wall.holds[h][1])
@@ -246,17 +246,17 @@ def test_plan_route_for_two_arm_and_its_errors(tmp_path):
     path = tmp_path / "w.json"
     path.write_text(json.dumps(far.to_dict() | {"holds": {**far.to_dict()["holds"], "c": [0, 1.0]}}))
     out = tmp_path / "r.json"
-    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "plan-route", str(path), "--agent", "two_arm",
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "plan-route", str(path), "--agent", "two_arm",
                           "-o", str(out)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert json.loads(out.read_text())["sequence"] == ["b", "c"]
-    run = subprocess.run([sys.executable, "-m", "stick_mj.cli", "plan-route", str(path), "--agent", "two_arm",
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "plan-route", str(path), "--agent", "two_arm",
                           "--finish", "zz", "-o", str(tmp_path / "x.json")], capture_output=True, text=True)
     assert run.returncode == 2 and "--finish" in run.stderr and not (tmp_path / "x.json").exists()
 
 
 def test_plan_stances_on_the_ladder_moves_one_limb_at_a_time():
-    from stick_mj.route_planning import plan_route
+    from stick_mj.planning.route_search import plan_route
 
     wall = route_from_dict({k: v for k, v in LADDER.to_dict().items() if k not in ("stances", "sequence")},
                            wall=True)
@@ -269,7 +269,7 @@ def test_plan_stances_on_the_ladder_moves_one_limb_at_a_time():
 
 
 def test_experiment_includes_the_humanoid_on_stance_routes_only():
-    from stick_mj.sweep import report_sweep
+    from stick_mj.commands.sweep import report_sweep
 
     def jobs_for(*args):
         sweep, notes = report_sweep(*args)

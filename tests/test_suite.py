@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stick_mj import rules
-from stick_mj.exceptions import PlannerError, RouteError
+from stick_mj.infra.exceptions import PlannerError, RouteError
+from stick_mj.world import rules
 from tasks import chain4, climbing, suite
 from tasks.scripted import PlannerPolicy, run_episode
 

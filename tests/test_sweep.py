@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from stick_mj.engines import died, run_local
-from stick_mj.exceptions import SweepError
-from stick_mj.experiment import CONFIGS, Job, Settings, failure_row
-from stick_mj.sweep import RunsLog, load_sweep, read_runs, report_sweep, run_sweep, sweep_from_dict
+from stick_mj.commands.engines import died, run_local
+from stick_mj.commands.experiment import CONFIGS, Job, Settings, failure_row
+from stick_mj.commands.sweep import RunsLog, load_sweep, read_runs, report_sweep, run_sweep, sweep_from_dict
+from stick_mj.infra.exceptions import SweepError
 
 REPO = Path(__file__).resolve().parent.parent
 ENV = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
@@ -227,7 +227,7 @@ def test_runs_csv_resume_cuts_a_partial_last_line_and_is_locked(tmp_path):
     (None, r"runs.csv:2: seed='zero'"),
 ])
 def test_a_malformed_runs_csv_is_one_line_naming_the_line(tmp_path, text, match):
-    from stick_mj.experiment import RUN_FIELDS, format_row
+    from stick_mj.commands.experiment import RUN_FIELDS, format_row
 
     header = ",".join(RUN_FIELDS) + "\n"
     if text is None:

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stick_mj.agents import two_arm
-from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator
-from stick_mj.policy import NeckPolicy, n_params, region
+from stick_mj.analysis.neck_episodes import EpisodeConfig, NeckEvaluator
+from stick_mj.planning.neck_policy import NeckPolicy, n_params, region
+from stick_mj.world.agents import two_arm
 from train.cem_neck import Args, train
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -58,7 +58,7 @@ def test_a_reachable_pair_of_goals_is_reached_and_paid():
 def test_the_blocked_reward_equals_the_tick_by_tick_reward():
     """The rollout evaluates its reward terms a block of ticks at a time: the same numbers,
     to the bit, as a reward summed tick by tick (the original's loop), whatever the block."""
-    from stick_mj.planner import Planner
+    from stick_mj.planning.planner import Planner
 
     ev = _evaluator(ticks=47, samples=2000)
     hand, q0 = ev.sample(6, np.random.default_rng(1))
@@ -96,7 +96,7 @@ def test_the_blocked_reward_equals_the_tick_by_tick_reward():
 
 @pytest.mark.parametrize("field, value", [("ticks", 0), ("samples", 0), ("block", 0), ("slack", 0.0)])
 def test_an_episode_config_out_of_range_is_a_policy_error(field, value):
-    from stick_mj.exceptions import PolicyError
+    from stick_mj.infra.exceptions import PolicyError
 
     with pytest.raises(PolicyError, match=f"EpisodeConfig: {field}="):
         EpisodeConfig(**{field: value})
@@ -189,7 +189,7 @@ def test_bad_arguments_give_one_line_errors(tmp_path, capsys, flags, message):
 
 
 def test_resume_rejects_a_changed_training_argument(tmp_path):
-    from stick_mj.exceptions import PolicyError
+    from stick_mj.infra.exceptions import PolicyError
 
     train(Args(out=tmp_path, **(TINY | dict(generations=1))))
     with pytest.raises(PolicyError, match="args.batch_size"):

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from xvfb import Lines, VirtualDisplay, missing_tools
 
-CLI = [sys.executable, "-m", "stick_mj.cli"]
+CLI = [sys.executable, "-m", "stick_mj"]
 POLICIES = Path(__file__).resolve().parents[1] / "assets" / "policies"
 PPO_TWO_ARM, NECK_LEFT = POLICIES / "ppo_two_arm_reach.safetensors", POLICIES / "left.safetensors"
 FLOAT = r"(-?\d+\.\d+)"

@@ -8,7 +8,7 @@ import signal
 
 
 def exit_on_signals() -> None:
-    """Until a script's ``main`` installs :func:`stick_mj.interrupt.handled`: SIGINT and SIGTERM
+    """Until a script's ``main`` installs :func:`stick_mj.infra.interrupt.handled`: SIGINT and SIGTERM
     end the process at once with ``128 + signal`` (nothing is written before ``main`` runs), so a
     signal while torch or MuJoCo import is no traceback."""
     for signum in (signal.SIGINT, signal.SIGTERM):

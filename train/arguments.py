@@ -21,9 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from stick_mj import interrupt
-from stick_mj.exceptions import PolicyError, StickMjError, field_error, one_line
-from stick_mj.io_policy import parse_number, parse_whole
+from stick_mj.infra import interrupt
+from stick_mj.infra.exceptions import PolicyError, StickMjError, field_error, one_line
+from stick_mj.infra.io_policy import parse_number, parse_whole
 
 
 @dataclass(frozen=True)

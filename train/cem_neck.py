@@ -6,7 +6,7 @@
 One generation: the optimiser proposes ``batch_size`` parameter vectors; every candidate (and
 the current mean, logged as ``mu_score``) plays the **same** ``episodes`` seeded episodes
 (paired evaluation; the original drew fresh unseeded episodes); all candidates x episodes run
-in lockstep through the batched kinematic planner (:mod:`stick_mj.neck_episodes`), split by candidate over
+in lockstep through the batched kinematic planner (:mod:`stick_mj.analysis.neck_episodes`), split by candidate over
 ``workers`` processes. The episode goals of generation ``g`` come from the seed sequence
 ``(seed, 1, g)`` and the planner's samples from ``(seed, 2, g)``, so they do not depend on the
 number of workers, and a run resumed from a checkpoint (which holds the optimiser's mean,
@@ -43,16 +43,16 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from stick_mj import interrupt  # noqa: E402
-from stick_mj.agents import load_agent  # noqa: E402
-from stick_mj.atomic import write_text  # noqa: E402
-from stick_mj.cem import CEM  # noqa: E402
-from stick_mj.exceptions import PolicyError, field_error  # noqa: E402
-from stick_mj.interrupt import worker_signals  # noqa: E402
-from stick_mj.io_policy import SEED_RANGE, WORKERS_RANGE, make_output_dir  # noqa: E402
-from stick_mj.jsonfile import read_json  # noqa: E402
-from stick_mj.neck_episodes import EpisodeConfig, NeckEvaluator  # noqa: E402
-from stick_mj.policy import ACTIVATIONS, HOLDING_SIDES, NeckPolicy, arm_lengths, n_params  # noqa: E402
+from stick_mj.analysis.neck_episodes import EpisodeConfig, NeckEvaluator  # noqa: E402
+from stick_mj.infra import interrupt  # noqa: E402
+from stick_mj.infra.atomic import write_text  # noqa: E402
+from stick_mj.infra.exceptions import PolicyError, field_error  # noqa: E402
+from stick_mj.infra.interrupt import worker_signals  # noqa: E402
+from stick_mj.infra.io_policy import SEED_RANGE, WORKERS_RANGE, make_output_dir  # noqa: E402
+from stick_mj.infra.jsonfile import read_json  # noqa: E402
+from stick_mj.planning.cem import CEM  # noqa: E402
+from stick_mj.planning.neck_policy import ACTIVATIONS, HOLDING_SIDES, NeckPolicy, arm_lengths, n_params  # noqa: E402
+from stick_mj.world.agents import load_agent  # noqa: E402
 from train import arguments  # noqa: E402
 from train.arguments import Range, arg  # noqa: E402
 

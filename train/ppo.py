@@ -49,11 +49,11 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
-from stick_mj import interrupt  # noqa: E402
-from stick_mj.atomic import atomic_path, write_text  # noqa: E402
-from stick_mj.exceptions import OutputError, PolicyError, StickMjError, field_error, one_line  # noqa: E402
-from stick_mj.grips import GRIPS  # noqa: E402
-from stick_mj.io_policy import SEED_RANGE, check_gl, check_output, check_output_dir, make_output_dir  # noqa: E402
+from stick_mj.infra import interrupt  # noqa: E402
+from stick_mj.infra.atomic import atomic_path, write_text  # noqa: E402
+from stick_mj.infra.exceptions import OutputError, PolicyError, StickMjError, field_error, one_line  # noqa: E402
+from stick_mj.infra.io_policy import SEED_RANGE, check_gl, check_output, check_output_dir, make_output_dir  # noqa: E402
+from stick_mj.world.grips import GRIPS  # noqa: E402
 from tasks import benchmark, suite  # noqa: E402
 from tasks.benchmark import ACTIONS, parse_env_id  # noqa: E402
 from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp  # noqa: E402
@@ -220,7 +220,7 @@ def video_episode(k: int) -> bool:
 
 class EpisodeVideos:
     """MP4s of the first environment's scheduled episodes, ``OUT/videos/episode-K.mp4``, by the
-    project's recorder (:class:`stick_mj.render.VideoRecorder`, atomic: an episode cut short by
+    project's recorder (:class:`stick_mj.visual.video.VideoRecorder`, atomic: an episode cut short by
     the end of training or an interrupt leaves no file)."""
 
     def __init__(self, folder: Path):
@@ -228,8 +228,8 @@ class EpisodeVideos:
         self.recorder = None
 
     def start(self, env, episode: int) -> None:
-        from stick_mj.render import VideoOptions, VideoRecorder
-        from stick_mj.scene import AGENT_Y
+        from stick_mj.simulation.scene import AGENT_Y
+        from stick_mj.visual.video import VideoOptions, VideoRecorder
 
         if not video_episode(episode):
             return
@@ -243,7 +243,7 @@ class EpisodeVideos:
         self.capture(env, episode)
 
     def capture(self, env, episode: int) -> None:
-        from stick_mj.render import Overlay
+        from stick_mj.visual.video import Overlay
 
         if self.recorder is None or not self.recorder.due(env.physics.data.time):
             return

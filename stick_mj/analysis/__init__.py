@@ -1,0 +1,1 @@
+"""Analysis: reach, plausibility of kinematic plans, plan files, neck-policy episodes."""

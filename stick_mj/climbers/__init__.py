@@ -1,0 +1,1 @@
+"""Climbers: the report's route follower, the hanging, stance, model-predictive and PPO climbers."""

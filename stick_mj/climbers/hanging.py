@@ -1,0 +1,946 @@
+"""The hanging climber: moves a bounded grip can hold, because the body always hangs balanced.
+
+Under an honest grip (``hand`` or ``pin``, docs/physics.md) the pivot's hold puts at most
+``grip_torque`` on the body, so the body's absolute angle is not the controller's to choose:
+gravity turns the body about the pivot until the COM's lever arm ``c_x - p_x`` carries no more
+than ``grip_torque / W``. The report's planner commands that angle like any joint, and the
+body swings away from its plan (:mod:`stick_mj.analysis.reach` measures which moves can be done at all).
+This climber plans on the *hanging manifold* instead:
+
+- **Balance.** For a shape (every joint but the chains' absolute angles), :func:`balanced`
+  turns the whole body rigidly about the pivot so that its COM hangs below the pivot with the
+  lever arm ``offset``: ``q + delta * first_joint`` with ``delta`` the angle from the COM's
+  direction ``atan2(c_y, c_x)`` to ``atan2(-sqrt(r^2 - offset^2), offset)``.
+- **Reach.** :func:`hanging_pose` finds the pose nearest in shape to the current one with the
+  reaching hand on the hold, the COM below the pivot and ``|c_x - p_x| <= band`` (``band =
+  margin * grip_torque / W``): SLSQP from the current pose and seeded random starts. No such
+  pose: the move is refused with the moment it would need (``stick-mj reach``).
+- **Move.** The shape goes from the current reference to the reaching pose along a minimum-jerk
+  profile ``s(t) = 10 t^3 - 15 t^4 + 6 t^5`` no faster than ``rate`` on any joint, the lever
+  arm from its current value to the reaching pose's; every tick's reference is the balanced
+  pose, so the servo never fights gravity for the absolute angle and the body never swings
+  (the servo limits only the shape's acceleration, :meth:`~stick_mj.simulation.physics_body.Servo.move`).
+  The pivot's wrist holds the body at the reference's angle
+  (:meth:`HangingFollower._hold_angle`): ``u = W (c_x - p_x) + k_p e + k_d (w_ref - w)``
+  (gravity's moment about the pivot, then a PD law on the angle error ``e`` and the rate error,
+  ``w_ref`` the reference's turn rate, ``w`` the body's, ``k_p = I w_n^2 + W r``, ``k_d = 2 I
+  w_n``; ``w_ref = 0`` where the leg keeps its turn, below), clipped to ``pump_share * grip_torque``. Left to gravity
+  against a damping wrist, the body turned up to 0.8 rad behind a reference whose balanced angle
+  turned fast (the COM a few centimetres from the pivot), and the grasp then kicked the hold
+  with 24.8 N, over ``grip_force``; held, 20.5 N. Where a leg's COM comes within two bands of
+  the pivot, the balanced angle is ill-conditioned (where the COM points turns fast with the
+  shape): the pose keeps the turn it had there (:class:`Leg`), any angle holding a COM that close,
+  and meets the balanced angle at the span's edge with its rate. A leg lasts long enough for its
+  turn's acceleration to need at most ``turn_share * grip_torque`` at the wrist
+  (:meth:`HangingFollower._turn_ticks`).
+- **Arrive.** Where the hold's friction left the body at another angle and the hand short of
+  its hold, the shape closes the gap (:meth:`HangingFollower._approach`); the hand grasps
+  only once slower than ``grab_speed``, and only in a pose whose swing after letting go is within
+  ``grip_force`` (:meth:`HangingFollower._lets_go_within`: a hand can arrive before its plan's pose).
+
+**Swing.** Where no hanging pose reaches the hold (``stick-mj reach``'s "swing"), the climber
+swings to it in a fixed shape:
+
+- **The reaching pose** ``R`` (:func:`swing_pose`): the least bottom-of-swing force
+  ``F(q) = W + 2 m r E_b / I`` of :mod:`stick_mj.analysis.reach` over the poses with the hand on the hold,
+  ``F(R) <= grip_force``, and the swing about the new hold once the old one is let go within
+  ``grip_force`` too, its energy at the bottom ``E_b = W r' (1 - cos theta') - u_max theta'``
+  (the new pivot's wrist damps, braking the swing with up to ``grip_torque``; ``u_max`` below
+  is the brake assumed: on the swing route's 0.38 m steps the bound is 23.5 N, the unbraked
+  one 25.6-26.0 N, and the swing after letting go measured 22.9-23.1 N). Both forces are
+  planned within ``swing_margin * grip_force``.
+- **The shape** goes to ``R``'s on the minimum-jerk path, hanging balanced (lever arm to 0).
+- **The pump.** With the COM at angle ``theta`` from straight below the pivot, distance ``r``,
+  and the body's inertia ``I`` about the pivot, the energy above the bottom of the swing is
+  ``E = I w^2 / 2 + W r (1 - cos theta)``; a rigid swing whose turning point is ``R``'s angle
+  ``theta_R`` has ``E* = W r_R (1 - cos theta_R)``. The pivot's wrist applies (Astrom and
+  Furuta 2000's energy control) ``u = u_max sat((E* - E) / band) sign(w)``, ``u_max =
+  pump_share * grip_torque``: the hand's friction on the hold resists up to ``grip_torque``, so
+  the hand keeps its hold and ``dE/dt = u w <= grip_torque |w|``. ``theta`` and ``w`` are the
+  COM's, by differencing once per tick; the reference keeps ``R``'s shape turned to the body's
+  angle (the wrist, not the servo, turns the body).
+- **The catch** (:meth:`~stick_mj.simulation.bodies.Backend.catch`): at the turning point the body is
+  at rest, but only for milliseconds (the hand decelerates at ~3 m/s^2). On a 0.4 m step a
+  control tick's ``grab_speed`` test saw 1.7-5 cm/s at each of 14 turning points within 4 mm
+  of the hold and never grasped; grasping the tick after the turn met the hand at 6.3 cm/s, a
+  34.9 N spike. So the backend tests the same rule (within the reach tolerance, slower than
+  ``grab_speed``) at every physics step of the tick and grabs there, letting go of the old
+  hold at once: the hand caught at 0.2-0.8 cm/s, 13.9-14.8 N in the catch's 0.1 s.
+
+**Mantle.** Where no hanging pose and no swing reaches a hold above the pivot (``stick-mj
+reach``'s "mantle": it can be held at rest only with the COM over the pivot, a handstand on
+the hold, balanced by the hold's friction), the climber mantles: it presses up over the hold as
+a climber does on a jug:
+
+1. **Fold** (:func:`fold_pose`): the shape nearest to the current one whose COM is within the
+   band of the pivot; the body goes there hanging balanced. The joint ranges decide whether a
+   body can fold at all: two_arm's elbows fold to pi and its COM reaches the hold itself;
+   chain4's ranges keep its COM 10.5 cm away, so chain4 cannot mantle.
+2. **Turn over the top**: the folded body turns about the hold to stand over it; with the COM
+   within the band, every angle on the way holds.
+3. **Stand** (:func:`hanging_pose` with ``above=True``): the shape goes to the standing pose
+   that reaches the hold, its COM over the pivot within the band and at least ``clearance``
+   above it, each tick's pose turned to stand balanced (the inverted balance is unstable: the
+   wrist's hold above keeps it); the swing about the new hold after letting go is within
+   ``release_margin * grip_force``, as for a hanging pose.
+
+**Transfer.** A mantle's standing pose holds the COM over the pivot, so where the hold above is
+off to one side, letting go swings the body about it (28-33 N on random walls 3-5, over
+``grip_force``) and every standing pose is refused. The climber then stands in a pose whose
+joints keep ``transfer_slack`` inside their ranges, takes the new hold *without* letting go of
+the old one, and moves its COM towards the new hold's vertical with both hands on
+(:meth:`HangingFollower._transfer_step`): each tick's reference solves, by Gauss-Newton from the
+last one, the closure (the reaching hand on its hold) and the COM's ``x``, whose rate falls to
+zero as the larger grip force nears ``transfer_load * grip_force``. It lets go of the old hold
+as soon as the swing after letting go is within ``grip_force``. Two holds make the chain stiff
+(a servo's hundredth of a radian is tens of newtons on them), so the reference's rate changes
+slowly and never steps: stopping at once pulled 25 -> 34 N, backing off 64 N and broke both
+grips; a chain whose elbows were straight (at their range) had no motion left and broke them too.
+
+The grasp, the balance before letting go and the breaks are the backend's
+(:class:`~stick_mj.simulation.physics_body.PhysicsBackend`); on the kinematic backend the same motion is a
+plan that ``stick-mj check`` can judge, and a swing move is refused (no dynamics to pump).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from stick_mj.analysis.reach import below_pivot, com_distance2, minimum, search_box, swing_force, swing_objective
+from stick_mj.climbers.follower import FollowOptions, RouteFollower
+from stick_mj.infra.exceptions import PlannerError, field_error
+from stick_mj.planning.planner import make_controller
+from stick_mj.simulation.bodies import Backend
+from stick_mj.world.grips import body_weight, default_limits
+from stick_mj.world.kinematics import Rooting
+from stick_mj.world.routes import Route
+from stick_mj.world.rules import SLACK, wrap
+
+ORIGIN = np.zeros(2)
+ENOUGH_POSES = 3
+"""The reaching-pose search's random starts stop once this many poses are found."""
+SEARCH_ITERATIONS = 120
+"""The most SLSQP iterations of one start of a pose search. On random walls 0-7 (two_arm) every
+start that converged took at most 109; the starts that found nothing ran on to the old limit of
+300 and took 58 % of the planning time. With 120 the climbs of walls 0-7 and the swing,
+staircase, mantle, short and traverse routes (both agents) are the same, summaries identical,
+in 26 % less time in all."""
+
+
+@dataclass(frozen=True)
+class HangOptions:
+    """Parameters of the hanging climber (module docstring)."""
+
+    rate: float = 0.6
+    """Largest joint speed of the shape's motion, rad/s (slow: the body stays quasi-static)."""
+    margin: float = 0.3
+    """The COM's lever arm stays within ``margin * grip_torque / W`` (1: the grip's limit; the
+    holding wrists only damp, so a lever arm is held by the hold's friction alone)."""
+    clearance: float = 0.05
+    """The COM stays at least this far below the pivot, m (above it the balance is unstable; in a
+    mantle's standing pose, this far above it)."""
+    starts: int = 32
+    """Most random starts of the reaching-pose search besides the current pose (it stops at the
+    third pose found; a single start finds one about a quarter of the time on the staircase, so
+    12 starts missed a pose that exists in 1 of 20 seeds)."""
+    grab_speed: float = 0.01
+    """A hand grasps its hold only moving slower than this, m/s: the hold stops the body's motion
+    at the grasp, and at 5 cm/s that catch loaded it 10-12 % over ``grip_force`` for ~10 ms."""
+    approach_gain: float = 0.05
+    """After the path, the share of the hand's remaining error its shape corrects per tick."""
+    settle_speed: float = 0.05
+    """After letting go, the next move starts once the COM moves slower than this, m/s."""
+    settle_ticks: int = 150
+    """... or after this many ticks of waiting."""
+    release_margin: float = 1.0
+    """Letting go of the old hold, the swing about the new one loads it with at most this share
+    of ``grip_force`` (the reaching pose is chosen so)."""
+    swing: bool = True
+    """Where no hanging pose reaches the hold, swing to it (module docstring, Swing); False: refuse."""
+    swing_radius: float = 0.1
+    """A swing's reaching pose has its COM at least this far from the pivot, m: gravity's moment
+    ``W r`` steers the swing, and with the COM 2.9 and 5 cm from the pivot the pump set a compact
+    body turning by half a radian to a radian each way while its hand passed the hold 1-2 cm away
+    at every turning point, never caught (random walls 3 and 6; with 7 cm the first moves of both
+    timed out too)."""
+    swing_radius_least: float = 0.07
+    """... but where no swing pose keeps ``swing_radius``, one that keeps this will do, m: the
+    short route's hold ``a`` has only swing poses with the COM 7.8 cm out (caught, 22.3 N)."""
+    swing_margin: float = 0.97
+    """A swing move's forces (the pumped swing's bottom, the swing after letting go) are planned
+    within this share of ``grip_force``: with ``--motor-noise 0.02`` the swing after letting go
+    peaked 0.5 N (2 %) above its noiseless figure, over the limit at a planned 1.0."""
+    pump_share: float = 0.8
+    """The pump's largest wrist torque, a share of ``grip_torque`` (the hold's friction resists up
+    to ``grip_torque``: the rest is a margin for the hand's own inertia)."""
+    pump_band: float = 0.05
+    """The energy error (J) under which the pump's torque falls off linearly to zero."""
+    mantle: bool = True
+    """Where neither a hanging pose nor a swing reaches the hold, mantle to it (module docstring,
+    Mantle); False: refuse."""
+    turn_share: float = 0.25
+    """A leg's turn is timed so its acceleration needs at most this share of ``grip_torque`` at the
+    wrist (the rest: gravity's moment within the lever-arm band, 0.3, and the feedback)."""
+    transfer: bool = True
+    """Where a mantle's standing pose would let go into a swing over ``grip_force``, hold both holds
+    and move the COM towards the new one before letting go (module docstring, Transfer)."""
+    transfer_speed: float = 0.05
+    """The COM's mean horizontal speed during a transfer, m/s."""
+    transfer_load: float = 0.85
+    """A transfer moves on while both grips' forces stay under this share of ``grip_force``, and
+    waits above it (refused after ``settle_ticks`` of waiting)."""
+    transfer_slack: float = 0.15
+    """A transfer's standing pose keeps its joints this far inside their ranges, rad: a joint at its
+    range is locked, and a chain locked rigid between two holds has no motion left but stretching
+    (two_arm's elbows straight on random wall 4: its servo's errors broke both grips)."""
+    hold_frequency: float = 8.0
+    """The natural frequency of the wrist's hold on the body's angle along a move's legs, rad/s."""
+
+    def __post_init__(self) -> None:
+        checks = {"rate": 0 < self.rate < math.inf, "margin": 0 <= self.margin <= 1,
+                  "release_margin": 0 < self.release_margin <= 1, "swing_margin": 0 < self.swing_margin <= 1,
+                  "settle_speed": 0 < self.settle_speed < math.inf,
+                  "grab_speed": 0 < self.grab_speed < math.inf,
+                  "approach_gain": 0 < self.approach_gain <= 1,
+                  "pump_share": 0 < self.pump_share <= 1, "pump_band": 0 < self.pump_band < math.inf,
+                  "swing": isinstance(self.swing, bool), "mantle": isinstance(self.mantle, bool),
+                  "transfer": isinstance(self.transfer, bool), "transfer_speed": 0 < self.transfer_speed < math.inf,
+                  "transfer_slack": 0 <= self.transfer_slack < math.inf,
+                  "transfer_load": 0 < self.transfer_load <= 1,
+                  "hold_frequency": 0 < self.hold_frequency < math.inf, "turn_share": 0 < self.turn_share <= 1,
+                  "settle_ticks": isinstance(self.settle_ticks, int) and self.settle_ticks >= 0,
+                  "clearance": 0 <= self.clearance < math.inf,
+                  "swing_radius": 0 <= self.swing_radius < math.inf,
+                  "swing_radius_least": 0 <= self.swing_radius_least <= self.swing_radius,
+                  "starts": isinstance(self.starts, int) and not isinstance(self.starts, bool) and self.starts >= 0}
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            flag = name in ("swing", "mantle", "transfer")
+            if (isinstance(value, bool) and not flag) or not isinstance(value, (int, float)) or not ok:
+                raise field_error(PlannerError, "hang options", name, value, "out of range")
+
+
+def balanced(rooting: Rooting, q: np.ndarray, offset: float = 0.0, above: bool = False) -> np.ndarray:
+    """``q`` turned rigidly about the pivot so the COM hangs below it (``above``: stands over it)
+    with lever arm ``offset`` (m)."""
+    c = rooting.com(q, ORIGIN)
+    r = float(np.hypot(c[0], c[1]))
+    o = float(np.clip(offset, -r, r))
+    want = math.atan2(math.copysign(math.sqrt(max(r * r - o * o, 0.0)), 1.0 if above else -1.0), o)
+    return q + wrap(want - math.atan2(c[1], c[0])) * rooting.first_joint
+
+
+def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, band: float,
+                 clearance: float, rng: np.random.Generator, starts: int,
+                 letting_go: tuple[float, float] | None = None, above: bool = False,
+                 inset: float = 0.0) -> np.ndarray | None:
+    """The pose nearest in shape to ``q_from`` with vertex ``vertex`` at ``goal`` (relative to the
+    pivot), the COM at least ``clearance`` below the pivot (``above``: over it) and its lever arm
+    within ``band``: SLSQP
+    from ``q_from``, then (only if that fails) from up to ``starts`` random poses until
+    :data:`ENOUGH_POSES` are found, the nearest of them; None when none finds one.
+
+    ``letting_go = (weight, force)``: also, once the pivot lets go and the body swings about the
+    hold at ``goal``, the swing's grip force (:func:`stick_mj.analysis.reach.swing_force`) stays within ``force``.
+    ``inset``: the joints stay this far (rad) inside their ranges."""
+    from scipy.optimize import minimize
+
+    shape = ~rooting.first_joint
+    lo, hi, bounds = search_box(rooting, inset)
+    goal = np.asarray(goal, dtype=float)
+
+    def cost(q: np.ndarray) -> float:
+        d = (q - q_from)[shape]
+        return float(d @ d) + 100.0 * float(rooting.com(q, ORIGIN)[0]) ** 2
+
+    def cost_gradient(q: np.ndarray) -> np.ndarray:
+        g = 2.0 * (q - q_from) * shape
+        return g + 200.0 * float(rooting.com(q, ORIGIN)[0]) * rooting.com_jacobian(q)[0]
+
+    side = 1.0 if above else -1.0
+
+    def com_rows(q: np.ndarray) -> np.ndarray:
+        c = rooting.com(q, ORIGIN)
+        return np.array([band - c[0], band + c[0], side * c[1] - clearance])
+
+    def com_rows_jacobian(q: np.ndarray) -> np.ndarray:
+        j = rooting.com_jacobian(q)
+        return np.stack([-j[0], j[0], side * j[1]])
+
+    constraints = [
+        {"type": "eq", "fun": lambda q: rooting.point(q, ORIGIN, vertex) - goal,
+         "jac": lambda q: rooting.jacobian(q, vertex)},
+        {"type": "ineq", "fun": com_rows, "jac": com_rows_jacobian},
+    ]
+    if letting_go is not None:
+        swing_row = _letting_go_row(rooting, goal, *letting_go)
+        constraints.append({"type": "ineq", "fun": swing_row})
+    def meets(q: np.ndarray) -> bool:
+        return (np.linalg.norm(rooting.point(q, ORIGIN, vertex) - goal) <= 1e-4
+                and (com_rows(q) >= -1e-6).all() and not rooting.violations(q, 1e-6).any())
+
+    best, best_cost, found = None, math.inf, 0
+    for k in range(starts + 1):
+        q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
+        if letting_go is not None:
+            # the hand and COM rows alone first (analytic Jacobians, milliseconds): a start that cannot
+            # meet them is dropped, one that does starts the search with the swing's row (whose
+            # Jacobian is by differences, most of the search's time: 4.5 s a failing move before)
+            q0 = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints[:2],
+                          options={"maxiter": SEARCH_ITERATIONS}).x
+            if not meets(q0):
+                continue
+        q = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
+                     options={"maxiter": SEARCH_ITERATIONS}).x
+        if meets(q) and (letting_go is None or swing_row(q)[0] >= -1e-6):
+            found += 1
+            if cost(q) < best_cost:
+                best, best_cost = q, cost(q)
+        if found and k == 0 or found >= ENOUGH_POSES:
+            break  # the current pose's own solution is the nearest in shape; else the nearest of a few
+    return best
+
+
+def _letting_go_row(rooting: Rooting, goal: np.ndarray, weight: float, force: float, brake: float = 0.0):
+    """The constraint row ``force - F_goal(q) >= 0``: the swing about the hold at ``goal`` once the
+    pivot lets go within ``force`` (:func:`stick_mj.analysis.reach.swing_force`, its wrist braking with
+    ``brake``; capped at ten times ``force``, finite for the optimiser's differences)."""
+    def row(q: np.ndarray) -> np.ndarray:
+        return np.array([force - min(swing_force(rooting, q, weight, about=goal, brake=brake), 10.0 * force)])
+    return row
+
+
+def fold_pose(rooting: Rooting, q_from: np.ndarray, radius: float, rng: np.random.Generator,
+              starts: int) -> np.ndarray | None:
+    """The shape nearest to ``q_from`` whose COM is within ``radius`` (m) of the pivot (the body
+    folded over its hold, module docstring, Mantle): SLSQP from ``q_from``, then (only if that
+    fails) from up to ``starts`` random poses until :data:`ENOUGH_POSES` are found, the nearest;
+    None when none finds one (a chain whose joint ranges keep its mass away from its hand)."""
+    from scipy.optimize import minimize
+
+    shape = ~rooting.first_joint
+    lo, hi, bounds = search_box(rooting)
+
+    def cost(q: np.ndarray) -> float:
+        d = (q - q_from)[shape]
+        return float(d @ d)
+
+    distance2, distance2_gradient = com_distance2(rooting)
+
+    def fold_row(q: np.ndarray) -> np.ndarray:
+        return np.array([radius * radius - distance2(q)])
+
+    constraints = [{"type": "ineq", "fun": fold_row, "jac": lambda q: -distance2_gradient(q)[None]}]
+    best, best_cost, found = None, math.inf, 0
+    for k in range(starts + 1):
+        q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
+        q = minimize(cost, q0, jac=lambda q: 2.0 * (q - q_from) * shape, method="SLSQP", bounds=bounds,
+                     constraints=constraints, options={"maxiter": SEARCH_ITERATIONS}).x
+        if fold_row(q)[0] >= -1e-9 and not rooting.violations(q, 1e-6).any():
+            found += 1
+            if cost(q) < best_cost:
+                best, best_cost = q, cost(q)
+        if found and k == 0 or found >= ENOUGH_POSES:
+            break
+    return best
+
+
+def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, weight: float, force: float,
+               brake: float, rng: np.random.Generator, starts: int, radius: float = 0.0) -> np.ndarray | None:
+    """The reaching pose ``R`` of a swing (module docstring, Swing): the least bottom-of-swing force
+    ``F(q)`` of :mod:`stick_mj.analysis.reach` with vertex ``vertex`` at ``goal`` (relative to the pivot),
+    ``F(R) <= force`` and, once the pivot lets go, the swing about the hold within ``force`` too
+    (its wrist braking the swing with ``brake``), the COM at least ``radius`` (m) from the pivot (a
+    compact body has the least force, but gravity's moment ``W r`` hardly steers it:
+    :attr:`HangOptions.swing_radius`);
+    :func:`stick_mj.analysis.reach.minimum` from ``q_from`` (so the nearest minimum in shape comes first),
+    then up to ``starts`` random poses until :data:`ENOUGH_POSES` are found; None when none is."""
+    objective, gradient = swing_objective(rooting, weight)
+    goal = np.asarray(goal, dtype=float)
+
+    distance2, distance2_gradient = com_distance2(rooting)
+    constraints = ({"type": "ineq", "fun": lambda q: np.array([force - objective(q)]),
+                    "jac": lambda q: -gradient(q)[None]},
+                   {"type": "ineq", "fun": lambda q: np.array([distance2(q) - radius * radius]),
+                    "jac": lambda q: distance2_gradient(q)[None]},
+                   {"type": "ineq", "fun": _letting_go_row(rooting, goal, weight, force, brake)},
+                   below_pivot(rooting))
+    _, pose = minimum(rooting, objective, gradient, ORIGIN, goal, vertex, rng, starts, first=q_from,
+                      constraints=constraints, enough=ENOUGH_POSES)
+    return pose
+
+
+@dataclass(frozen=True)
+class Leg:
+    """A stretch of a move's path: the shape from ``q_from`` to ``q_to`` on the minimum-jerk
+    profile over ``ticks``, each tick's pose turned to hang below the pivot (``balance="below"``)
+    or stand over it (``"above"``) with the lever arm from ``offset_from`` to ``offset_to``, or
+    (``None``) turned as planned: the folded body's turn over the top.
+
+    ``balance_span``: outside it the body's angle goes from the turn of the span's end, kept
+    rigidly, at the leg's end to the balanced angle at the span's edge on a cubic that meets it
+    with its rate. Near the fold the COM is a centimetre from the pivot, and where it points
+    turns fast with the shape: the balanced angle would spin the body (by 2.5 rad in a few ticks,
+    measured), while any angle holds a COM that close."""
+
+    q_from: np.ndarray
+    q_to: np.ndarray
+    offset_from: float
+    offset_to: float
+    ticks: int
+    balance: str | None
+    balance_span: tuple[float, float] = (0.0, 1.0)
+
+    def frozen(self, s: float) -> bool:
+        """Whether the pose at ``s`` keeps the turn of its balance span's end (the COM too close to
+        the pivot for the balanced angle to mean anything: any angle holds there)."""
+        return self.balance is not None and not self.balance_span[0] <= s <= self.balance_span[1]
+
+    def offset(self, s: float) -> float:
+        """The lever arm at ``s`` in [0, 1] along the leg, m."""
+        return self.offset_from + s * (self.offset_to - self.offset_from)
+
+    def shape(self, s: float) -> np.ndarray:
+        """The unturned pose at ``s`` in [0, 1] along the leg."""
+        return self.q_from + s * (self.q_to - self.q_from)
+
+    def pose(self, rooting: Rooting, s: float) -> np.ndarray:
+        """The reference at ``s`` in [0, 1] along the leg (before the minimum-jerk profile)."""
+        shape = self.shape(s)
+        if self.balance is None:
+            return shape
+        above = self.balance == "above"
+        if not self.frozen(s):
+            return balanced(rooting, shape, self.offset(s), above)
+        # outside the span the body's angle goes from the leg's end to the span's edge on a cubic
+        # that meets the balanced angle there with its rate: a rigid turn kept from the edge (the
+        # shape's turn carried on at the interpolation's rate) stopped or started it there at once,
+        # an acceleration a perfect tracker needs 0.9 N m of grip moment for (stick-mj check)
+        first = rooting.first_joint
+        k = int(np.flatnonzero(first)[0])
+        lo, hi = self.balance_span
+        at, end = (lo, 0.0) if s < lo else (hi, 1.0)  # the span's edge, the leg's end
+        inward = min(1e-3, 0.5 * (hi - lo)) * (1.0 if s < lo else -1.0)
+
+        def angle(x: float) -> float:  # the balanced angle at x in the span
+            return float(balanced(rooting, self.shape(x), self.offset(x), above)[k])
+
+        edge = angle(at)
+        rate = (angle(at + inward) - edge) / inward if inward else 0.0
+        start = float(self.shape(end)[k]) + edge - float(self.shape(at)[k])  # the kept turn's angle at the end
+        u, width = (s - end) / (at - end), at - end  # 0 at the leg's end, 1 at the edge
+        secant = edge - start
+        turned = ((2 * u ** 3 - 3 * u ** 2 + 1) * start + (u ** 3 - 2 * u ** 2 + u) * secant
+                  + (-2 * u ** 3 + 3 * u ** 2) * edge + (u ** 3 - u ** 2) * rate * width)
+        return shape + (turned - float(shape[k])) * first
+
+
+@dataclass
+class Swing:
+    """A swing move under way: the reaching pose ``R``, the COM's angle ``angle`` from straight below
+    the pivot and distance ``radius`` in it, and the pump's energy target ``W r (1 - cos angle)``."""
+
+    pose: np.ndarray
+    angle: float
+    radius: float
+    energy_target: float
+    theta: float | None = None
+    """The actual COM's angle about the pivot at the last pump tick (None before the first)."""
+    omega: float = 0.0
+    """Its rate over the last tick, rad/s."""
+    energy: float = 0.0
+    """The body's energy about the bottom of its swing at the last tick, ``I w^2 / 2 + W r (1 - cos theta)``, J."""
+    torque: float = 0.0
+    """The wrist torque the pump asked for at the last tick, N m."""
+    tick: int | None = None
+    """The control tick of the last measurement."""
+    pumping: bool = False
+    """Whether the pump has started (the shape is ``R``'s)."""
+
+
+@dataclass
+class Transfer:
+    """A two-hand transfer under way: the reaching hand's hold ``closure`` relative to the pivot,
+    the COM's x from ``com_from`` to the hold's (``closure[0]``, both relative to the pivot) over
+    ``ticks`` at the nominal rate."""
+
+    closure: np.ndarray
+    com_from: float
+    ticks: int
+    pose: np.ndarray
+    """The path's last pose (the closure and the COM's x solved), where the next tick's solve starts."""
+    progress: float = 0.0
+    """How far along its path the COM's reference is, 0 to 1."""
+    rate: float = 0.0
+    """Its progress per tick."""
+    held: int = 0
+    """Ticks the transfer has (all but) waited for its holds' load."""
+    ramp: int = 0
+    """Ticks of the pivot wrist's torque being let go of."""
+
+
+def com_angle(com: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:
+    """``(theta, r)`` of the COM about the pivot: ``theta`` from straight below, positive towards +x."""
+    c = np.asarray(com, dtype=float) - pivot
+    return math.atan2(float(c[0]), -float(c[1])), float(np.hypot(c[0], c[1]))
+
+
+def towards(rooting: Rooting, want: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``want - q`` with the absolute angles on the nearest branch as one body: the turn of the
+    first chain wrapped to ``(-pi, pi]``, the other chains' angles relative to it too (wrapping each
+    on its own can put two chains a whole turn apart, a junction 2 pi away)."""
+    d = np.asarray(want, dtype=float) - q
+    first = rooting.first_joint
+    turn = d[first][0]
+    d[first] = wrap(turn) + wrap(d[first] - turn)
+    return d
+
+
+def min_jerk(t: float) -> float:
+    """``10 t^3 - 15 t^4 + 6 t^5`` on ``[0, 1]``: zero speed and acceleration at both ends."""
+    t = min(max(t, 0.0), 1.0)
+    return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+
+
+class HangingFollower(RouteFollower):
+    """The route follower with the hanging climber's moves (module docstring); the route
+    order, matching, grasps and the record are :class:`~stick_mj.climbers.follower.RouteFollower`'s."""
+
+    def __init__(self, backend: Backend, route: Route, seed: int, options: FollowOptions | None = None,
+                 hang: HangOptions | None = None):
+        self.hang = hang = hang or HangOptions()
+        limits = getattr(getattr(backend, "scene", None), "grip_limits", None) or default_limits(backend.agent)
+        weight = body_weight(backend.agent)
+        self.band = hang.margin * limits.torque / weight
+        """The largest lever arm of the COM about the pivot, m."""
+        self.letting_go = (weight, hang.release_margin * limits.force)
+        """``(W, the largest grip force of the swing after letting go)``, N."""
+        self.swing_force = hang.swing_margin * limits.force
+        """The largest planned grip force of a swing move, N."""
+        self.pump_torque = hang.pump_share * limits.torque
+        """The pump's largest wrist torque, N m."""
+        self.swing: Swing | None = None
+        """The swing move under way, if the current move is one."""
+        self._path: list[Leg] | None = None
+        """The move's legs (one; a mantle's three), planned at its first tick with one hold held."""
+        self.mantle = False
+        """Whether the current move is a mantle (module docstring, Mantle)."""
+        self._leg = 0
+        self._tick = 0
+        self._angle: tuple[float, int] | None = None  # the body's actual angle at a tick, for its rate
+        self._waited = 0
+        self._transfer: Transfer | None = None
+        """The two-hand transfer under way (both holds held), if any."""
+        self._wrist_held = 0.0  # the pivot wrist's last torque holding the body's angle, N m
+        self._transfer_planned = False
+        super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
+        backend.let_hang()
+        self._speeds = _Speeds(backend, self.reacher)  # the start pose may swing too: the first move waits as well
+
+    def _plan_move(self, goal: np.ndarray) -> None:
+        self.targets = [(self.reacher, goal)]
+        self._path = None  # planned at the first tick with one hold held (after the backend let go)
+
+    def _plan_path(self) -> None:
+        r = self.backend.rooting
+        goal = self.targets[0][1]
+        q_start, pivot = self.backend.reference_pose()
+        vertex = r.effector_vertex[self.reacher]
+        distance = float(np.linalg.norm(goal - pivot))
+        if distance > r.reach(vertex) + SLACK:  # (no pose search: it would take seconds to find nothing)
+            self.refusal = (f"hold {self.move.hold} is {distance:.3f} m from the pivot, beyond the body's reach "
+                            f"({r.reach(vertex):.3f} m from {r.pivot} to {self.reacher})")
+            return
+        target = hanging_pose(r, vertex, goal - pivot, q_start, self.band, self.hang.clearance, self.rng,
+                              self.hang.starts, self.letting_go)
+        if target is None and self.hang.swing:
+            target = self._swing_to(q_start, vertex, goal - pivot, self.hang.swing_radius)
+        # a mantle reaches above the hold, and a grip that holds no moment cannot stand a body over it
+        if target is None and not self.refusal and self.hang.mantle and goal[1] > pivot[1] and self.band > 0:
+            legs = self._mantle_legs(q_start, vertex, goal - pivot)
+            if legs is not None:
+                self._path, self._leg, self._tick, self.mantle = legs, 0, 0, True
+                return
+        if target is None and not self.refusal and self.hang.swing \
+                and self.hang.swing_radius_least < self.hang.swing_radius:
+            # a compact swing, gravity steering it less: where neither a swing the COM steers nor a
+            # mantle does (its pump failed to catch where a mantle would have: random wall 6)
+            target = self._swing_to(q_start, vertex, goal - pivot, self.hang.swing_radius_least)
+        if self.refusal:
+            return
+        if target is None:
+            swing = (f"; no swing reaches it with its grip forces within {self.swing_force:.1f} N"
+                     if self.hang.swing else "")
+            mantle = "; no mantle either (folded over the hold, or standing over it)" if self.hang.mantle else ""
+            self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold} with the COM's lever "
+                            f"arm within {self.band:.4f} m of the pivot and the swing after letting go within "
+                            f"{self.letting_go[1]:.1f} N{swing}{mantle} (stick-mj reach: the moment it needs)")
+            return
+        offset_end = 0.0 if self.swing is not None else float(r.com(target, ORIGIN)[0])
+        self._path = [self._leg_to(q_start, target, float(r.com(q_start, ORIGIN)[0]), offset_end, "below")]
+        self._leg, self._tick = 0, 0
+
+    def _swing_to(self, q_start: np.ndarray, vertex: int, goal: np.ndarray, radius: float) -> np.ndarray | None:
+        """The balanced pose a swing to ``goal`` (relative to the pivot) starts from, its reaching
+        pose's COM at least ``radius`` from the pivot (:func:`swing_pose`; :attr:`swing` set), or
+        None: none found, or (:attr:`refusal` set) the body has no dynamics to pump one."""
+        r = self.backend.rooting
+        pose = swing_pose(r, vertex, goal, q_start, self.letting_go[0], self.swing_force, self.pump_torque,
+                          self.rng, self.hang.starts, radius)
+        if pose is None:
+            return None
+        if not self.backend.swings:
+            self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold}: it needs a swing, "
+                            f"and the {self.backend.name} body has no dynamics to pump one")
+            return None
+        angle, com_radius = com_angle(r.com(pose, ORIGIN), ORIGIN)
+        self.swing = Swing(pose, angle, com_radius, self.letting_go[0] * com_radius * (1.0 - math.cos(angle)))
+        return balanced(r, pose)  # R's shape, hanging still: then the pump
+
+    def _leg_to(self, q_from: np.ndarray, q_to: np.ndarray, offset_from: float, offset_to: float,
+                balance: str | None) -> Leg:
+        """A leg from ``q_from`` to ``q_to`` (its turn on the nearest branch), no faster than ``rate``
+        and no shorter than its turn needs (:meth:`_turn_ticks`)."""
+        first = self.backend.rooting.first_joint
+        q_to = q_to.copy()
+        q_to[first] = q_from[first] + wrap(q_to[first] - q_from[first])
+        d = q_to - q_from  # the shape's change: its joints, and each chain's turn relative to the first's
+        span = max(float(np.abs(d[~first]).max(initial=0.0)), float(np.abs(d[first] - d[first][0]).max()))
+        if balance is None:  # the body turns as a whole too
+            span = max(span, abs(float(d[first][0])))
+        ticks = max(1, math.ceil(span / (self.hang.rate * self.backend.agent.control_dt)))
+        leg = Leg(q_from, q_to, offset_from, offset_to, ticks, balance)
+        if balance is not None:
+            # the leg's ends whose COM comes within 2 bands of the pivot keep the turn they enter with
+            grid = np.linspace(0.0, 1.0, 101)
+            far = [bool(np.hypot(*self.backend.rooting.com(leg.shape(s), ORIGIN)) >= 2.0 * self.band) for s in grid]
+            if any(far):
+                lo, hi = far.index(True), len(far) - 1 - far[::-1].index(True)
+                leg = replace(leg, balance_span=(float(grid[lo]), float(grid[hi])))
+        return replace(leg, ticks=max(leg.ticks, self._turn_ticks(leg)))
+
+    def _turn_ticks(self, leg: Leg) -> int:
+        """The fewest ticks in which the body's turn along ``leg`` (the reference's absolute angle
+        ``theta(s)`` on the minimum-jerk profile) needs no more than ``turn_share * grip_torque`` of
+        the wrist for its acceleration, ``I |theta'' s'^2 + theta' s''| <= turn_share grip_torque``, and
+        turns no faster than the body's joints may (``rates``): the balanced angle turns fast where
+        the COM passes near the pivot, and a wrist asked for more falls behind (a perfect tracker
+        of such a leg needs 0.8-3.9 N m of grip moment, stick-mj check). Duration ``T``: the
+        minimum-jerk ``s'`` scales as ``1 / T`` and ``s''`` as ``1 / T^2``."""
+        r = self.backend.rooting
+        k = int(np.flatnonzero(r.first_joint)[0])
+        grid = np.linspace(0.0, 1.0, 201)
+        poses = [leg.pose(r, x) for x in grid]
+        theta = np.unwrap([float(p[k]) for p in poses])
+        slope = np.gradient(theta, grid)
+        curve = np.gradient(slope, grid)
+        tau = grid  # the profile's time, 0 to 1
+        s = np.array([min_jerk(t) for t in tau])
+        speed = 30 * tau ** 2 * (1 - tau) ** 2  # s' T, of min_jerk
+        push = 60 * tau * (1 - tau) * (1 - 2 * tau)  # s'' T^2
+        slope_t, curve_t = np.interp(s, grid, slope), np.interp(s, grid, curve)
+        inertia = np.interp(s, grid, [float(r.inertia(p)) for p in poses])
+        duration = float(np.abs(slope_t * speed).max()) / float(r.rates[k])
+        budget = self.hang.turn_share * self.pump_torque / self.hang.pump_share
+        if budget > 0:
+            duration = max(duration, math.sqrt(float((inertia * np.abs(curve_t * speed ** 2 + slope_t * push)).max())
+                                               / budget))
+        return math.ceil(duration / self.backend.agent.control_dt - 1e-9)
+
+    def _mantle_legs(self, q_start: np.ndarray, vertex: int, goal: np.ndarray) -> list[Leg] | None:
+        """The mantle's legs to a standing pose that reaches ``goal`` (relative to the pivot), or None."""
+        r = self.backend.rooting
+        stand = hanging_pose(r, vertex, goal, q_start, self.band, self.hang.clearance, self.rng,
+                             self.hang.starts, self.letting_go, above=True)
+        self._transfer_planned = False
+        if stand is None and self.hang.transfer:
+            stand = hanging_pose(r, vertex, goal, q_start, self.band, self.hang.clearance, self.rng,
+                                 self.hang.starts, None, above=True, inset=self.hang.transfer_slack)
+            self._transfer_planned = stand is not None
+        if stand is None:
+            return None
+        fold = fold_pose(r, q_start, self.band, self.rng, self.hang.starts)
+        if fold is None:
+            return None
+        folding = self._leg_to(q_start, fold, float(r.com(q_start, ORIGIN)[0]), 0.0, "below")
+        standing = self._leg_to(fold, stand, 0.0, float(r.com(stand, ORIGIN)[0]), "above")
+        turning = self._leg_to(folding.pose(r, 1.0), standing.pose(r, 0.0), 0.0, 0.0, None)
+        return [folding, turning, standing]
+
+    def _move_budget(self) -> int:
+        """``move_budget`` plus the ticks spent waiting for the swing after letting go to die down
+        (at most ``settle_ticks``): a bounded pause before the move is planned, not a move that is
+        stuck (random wall 5's mantle to ``h4``, 19.6 s of legs and approaches after a 3 s wait, ran
+        out of its 20 s 0.1 s before its transfer ended)."""
+        return self.options.move_budget + self._waited
+
+    def _settled(self) -> bool:
+        """Whether the swing after letting go has died down: the COM slow and over the pivot
+        within the lever-arm band (a swing starts at rest, away from it), or the waiting has lasted."""
+        be = self.backend
+        self._waited += 1
+        lever = abs(float(be.com()[0] - be.effector_position(be.rooting.pivot)[0]))
+        return (self._speeds.com < self.hang.settle_speed and lever <= self.band) \
+            or self._waited > self.hang.settle_ticks
+
+    def _step(self) -> np.ndarray:
+        q_ref = self.backend.reference_pose()[0]
+        if self._transfer is not None:
+            return self._transfer_step(q_ref)
+        if len(self.backend.grips()) > 1:  # the old hold is still held: the backend balances, then lets go
+            return np.zeros_like(q_ref)
+        if self._path is None and not self._settled():
+            # hang balanced in the current shape while the swing dies down
+            return towards(self.backend.rooting, balanced(self.backend.rooting, q_ref), q_ref)
+        if self._path is None:
+            self._plan_path()
+            if self._path is None:
+                return np.zeros_like(q_ref)
+            ticks = self.move.ticks + sum(leg.ticks for leg in self._path)
+            if ticks > self._move_budget():
+                # (a turn the wrist can drive only slowly: under a grip_torque of 1e-300 the move
+                # waited out the budget without a word of why)
+                self.refusal = (f"the path to hold {self.move.hold} takes {ticks} ticks, over the move budget of "
+                                f"{self._move_budget()} (no joint faster than {self.hang.rate} rad/s, and "
+                                f"the body's turns within the wrist's {self.pump_torque:.3g} N m)")
+                self._path = None
+                return np.zeros_like(q_ref)
+        r = self.backend.rooting
+        leg = self._path[self._leg]
+        if self._tick >= leg.ticks and self._leg + 1 < len(self._path):
+            self._leg, self._tick = self._leg + 1, 0
+            leg = self._path[self._leg]
+        if self._tick >= leg.ticks:
+            if self.swing is None:
+                return self._hold_angle(self._approach(q_ref), q_ref)
+            self.swing.pumping = True
+            return self._pump(q_ref)
+        self._tick += 1
+        at = min_jerk(self._tick / leg.ticks)
+        return self._hold_angle(towards(r, leg.pose(r, at), q_ref), q_ref, follow=not leg.frozen(at))
+
+    def _hold_angle(self, dq: np.ndarray, q_ref: np.ndarray, follow: bool = False) -> np.ndarray:
+        """``dq``, and the pivot's wrist holds the body at the reference's angle for the tick (module
+        docstring, Move): ``u = W (c_x - p_x) + k_p e + k_d (w_ref - w)``, ``e`` the angle error of
+        the reference after ``dq``, ``w`` the body's rate, ``w_ref`` the reference's (``follow``;
+        else 0), ``k_p = I w_n^2 + W r`` (``W r`` cancels the
+        toppling of a body over its hold), ``k_d = 2 I w_n``, clipped to the pump's torque; a body
+        without dynamics is where its plan puts it, and a pinned hand (no moment) only damps."""
+        be = self.backend
+        if not be.swings or not self.pump_torque:
+            return dq
+        r = be.rooting
+        first = int(np.flatnonzero(r.first_joint)[0])
+        q_actual = be.actual_pose()[0]
+        angle, tick = float(q_actual[first]), self.record.ticks
+        rate = 0.0
+        if self._angle is not None and self._angle[1] == tick - 1:
+            rate = wrap(angle - self._angle[0]) / be.agent.control_dt
+        self._angle = (angle, tick)
+        com, pivot = be.com(), be.effector_position(r.pivot)
+        weight, inertia = self.letting_go[0], float(r.inertia(q_actual))
+        w_n = self.hang.hold_frequency
+        gain = inertia * w_n * w_n + weight * float(np.hypot(*(com - pivot)))
+        error = wrap(float(q_ref[first] + dq[first]) - angle)
+        # ``follow``: the damping acts on the rate's error, as the reference turns: damping the body's
+        # own rate lagged a reference turning at w_ref by 2 w_ref / w_n (1.5 cm of lever arm standing
+        # up at 0.3 rad/s under a 0.25 N m grip, and it toppled). Not where the leg keeps its turn:
+        # the reference turns there with the shape's interpolation (2.5 rad/s through the fold),
+        # and a body spun up to follow it overshot by 0.5 rad where the balance took over again
+        rate_error = (float(dq[first]) / be.agent.control_dt if follow else 0.0) - rate
+        torque = weight * float(com[0] - pivot[0]) + gain * error + 2.0 * inertia * w_n * rate_error
+        self._wrist_held = float(np.clip(torque, -self.pump_torque, self.pump_torque))
+        be.wrist_torque(self._wrist_held)
+        return dq
+
+    def _measure_swing(self) -> None:
+        """The swing's angle, rate and energy at this control tick (once per tick, by differencing)."""
+        be, r, sw = self.backend, self.backend.rooting, self.swing
+        if sw.tick == self.record.ticks:
+            return
+        theta, radius = com_angle(be.com(), be.effector_position(r.pivot))
+        sw.omega = 0.0 if sw.theta is None else wrap(theta - sw.theta) / be.agent.control_dt
+        sw.theta, sw.tick = theta, self.record.ticks
+        inertia = float(r.inertia(be.actual_pose()[0]))
+        sw.energy = 0.5 * inertia * sw.omega ** 2 + self.letting_go[0] * radius * (1.0 - math.cos(theta))
+
+    def _pump(self, q_ref: np.ndarray) -> np.ndarray:
+        """One tick of the swing's energy pump (module docstring, Swing): the wrist torque
+        ``u = u_max sat((E* - E) / band) sign(w)`` and the reference in ``R``'s shape, turned to the
+        body's actual angle (the wrist, not the servo, turns the body)."""
+        be, r, sw = self.backend, self.backend.rooting, self.swing
+        self._measure_swing()
+        # at rest (the first tick) the pump starts towards the hold
+        direction = math.copysign(1.0, sw.omega if sw.omega else sw.angle)
+        sw.torque = self.pump_torque * float(np.clip((sw.energy_target - sw.energy) / self.hang.pump_band,
+                                                     -1.0, 1.0)) * direction
+        be.wrist_torque(sw.torque)
+        be.catch(self.reacher, self.move.hold, self.hang.grab_speed)
+        return towards(r, balanced(r, sw.pose, sw.radius * math.sin(sw.theta)), q_ref)
+
+    def _approach(self, q_ref: np.ndarray) -> np.ndarray:
+        """After the path, the hand's last centimetres by shape alone: ``dq = k J_s^+ e`` on the
+        shape joints (``e`` the hand's error, ``J_s`` its Jacobian, both of the actual body). The
+        path ends on the plan's pose, but the hold's friction keeps whatever absolute angle the
+        body settled at within the lever-arm band: the hand can stop a centimetre short. A shape
+        change of that size moves the COM millimetres (within the band), so the body's angle
+        stays; ``k`` makes the hand slow down as it closes in, for the grasp."""
+        r = self.backend.rooting
+        shape = ~r.first_joint
+        q_actual = self.backend.actual_pose()[0]
+        error = self.targets[0][1] - self.backend.effector_position(self.reacher)
+        full = r.jacobian(q_actual, r.effector_vertex[self.reacher])
+        jacobian = full[:, shape]
+        dq = np.zeros_like(q_ref)
+        limit = self.hang.rate * self.backend.agent.control_dt
+        step = np.clip(self.hang.approach_gain * np.linalg.lstsq(jacobian, error, rcond=None)[0], -limit, limit)
+        dq[shape] = step
+        blocked = ((q_ref + dq > r.hi) & (dq > 0)) | ((q_ref + dq < r.lo) & (dq < 0))
+        if blocked.any():
+            # a joint at its range that the step pushes further stays where it is; the others, the
+            # other chains' turns relative to the pivot's chain included, make up for it (the
+            # clamped step left the hand 2.7-3.4 cm off at 5 N m, held at the planned angle by the
+            # wrist, and the move timed out)
+            free = ~blocked
+            free[int(np.flatnonzero(r.first_joint)[0])] = False
+            dq = np.zeros_like(q_ref)
+            dq[free] = np.clip(self.hang.approach_gain * np.linalg.lstsq(full[:, free], error, rcond=None)[0],
+                               -limit, limit)
+        return dq
+
+    def _reached(self) -> bool:
+        # a hand takes its hold at rest: slow itself, on a still body (a moving body caught by
+        # a hold is a force spike on it); the minimum-jerk path ends at zero speed
+        self._speeds.update(self.record.ticks)
+        if self.swing is not None and self.swing.pumping:
+            # a swing's hand passes the hold at speed but for its turning point, where the body is
+            # at rest: the backend grabs within the tick, when slow (module docstring, Swing)
+            return self.backend.grips().get(self.reacher) == self.move.hold
+        if self._transfer is not None:
+            if len(self.backend.grips()) < 2:
+                self.refusal = f"a grip let go during the two-hand transfer onto {self.move.hold}"
+                return False
+            if self._lets_go_within():
+                return True
+            if self._transfer.progress >= 1.0 or self._transfer.held > self.hang.settle_ticks:
+                self.refusal = (f"the two-hand transfer onto {self.move.hold} ended with the swing after letting go "
+                                f"over {self.letting_go[1]:.1f} N")
+            return False
+        if not (self._speeds.hand < self.hang.grab_speed and super()._reached()):
+            return False
+        if self._lets_go_within():
+            return True
+        if self._transfer_planned:
+            self._start_transfer()
+        return False
+
+    def _start_transfer(self) -> None:
+        """Take the hold without letting go of the pivot's: both hands hold while the COM moves under the new one."""
+        be, r = self.backend, self.backend.rooting
+        be.grasp(self.reacher, self.move.hold, release=None)
+        pivot = be.effector_position(r.pivot)
+        closure = be.effector_position(self.reacher) - pivot
+        # the path starts from the body as it is, on the holds as they are: from the reference (a
+        # hundredth of a radian away, more where the wrist held a far lever arm) the closure's
+        # solution chased the servo's lag along the chain's free motion, 2 rad/s, and broke a grip
+        q_actual = be.actual_pose()[0]
+        com_from = float(r.com(q_actual, ORIGIN)[0])
+        ticks = max(1, math.ceil(abs(float(closure[0]) - com_from) / (self.hang.transfer_speed * be.agent.control_dt)))
+        self._transfer = Transfer(closure, com_from, ticks, q_actual.copy())
+
+    def _transfer_step(self, q_ref: np.ndarray) -> np.ndarray:
+        """One tick of the transfer: the reference's COM a step further towards the new hold's
+        vertical at a rate that falls to zero as the larger grip force nears ``transfer_load *
+        grip_force`` (and changes by at most a share of its nominal value per tick: a step in the
+        reference's rate pulled 25 -> 34 N on the closed chain), the reaching hand kept on its hold
+        (Gauss-Newton on the closure and the COM's x, least-norm steps)."""
+        r, tr = self.backend.rooting, self._transfer
+        half_second = max(1, round(0.5 / self.backend.agent.control_dt))  # ticks
+        if self.backend.swings and self._wrist_held:
+            # the standing pose's wrist torque, let go of over half a second: cut at once, the
+            # step loaded the closed chain (125 N, a grip broke, under a 30 N m grip)
+            self._wrist_held *= max(0.0, 1.0 - (1.0 + tr.ramp) / half_second)
+            tr.ramp += 1
+            self.backend.wrist_torque(self._wrist_held)
+        monitor = getattr(self.backend, "monitor", None)
+        load = 0.0 if monitor is None else float(monitor.force.max(initial=0.0))
+        most_load = self.hang.transfer_load * self.letting_go[1]
+        nominal = 1.0 / tr.ticks
+        want = nominal * float(np.clip((most_load - load) / (0.2 * most_load), 0.0, 1.0))
+        step = nominal / half_second  # from rest to the nominal rate in half a second
+        tr.rate = float(np.clip(want, tr.rate - step, tr.rate + step))
+        tr.progress = min(tr.progress + tr.rate, 1.0)
+        tr.held += tr.rate < 0.1 * nominal
+        x = tr.com_from + tr.progress * (float(tr.closure[0]) - tr.com_from)
+        vertex = r.effector_vertex[self.reacher]
+        q = tr.pose.copy()
+        for _ in range(3):
+            error = np.concatenate([tr.closure - r.point(q, ORIGIN, vertex), [x - float(r.com(q, ORIGIN)[0])]])
+            jacobian = np.vstack([r.jacobian(q, vertex), r.com_jacobian(q)[0]])
+            q = r.clamp(q + np.linalg.lstsq(jacobian, error, rcond=None)[0])
+        # no joint faster than ``rate``: where the COM's x hardly moves with the chain's free motion
+        # the solve turns the joints fast (0.03 rad a tick for a millimetre, under a 30 N m grip,
+        # and a grip broke); the COM's progress waits for them
+        change = towards(r, q, tr.pose)
+        fastest = float(np.abs(change).max(initial=0.0))
+        most_turn = self.hang.rate * self.backend.agent.control_dt
+        if fastest > most_turn:
+            share = most_turn / fastest
+            q = tr.pose + share * change
+            tr.progress -= (1.0 - share) * tr.rate
+            tr.rate *= share
+        tr.pose = q
+        return towards(r, q, q_ref)
+
+    def _lets_go_within(self) -> bool:
+        """Whether the swing about the reaching hand, once the pivot lets go of the pose the body
+        has now, loads the hand's hold within ``release_margin * grip_force``
+        (:func:`stick_mj.analysis.reach.swing_force`, braked as planned). The plan holds its own pose to
+        that, but a hand can come within the reach tolerance before the plan ends, in a pose that
+        swings harder: on the swing route chain4's hand took ``w2`` three ticks early, and the swing
+        after letting go (24.5 N by the bound) peaked at 23.9 N, at 24.4 N with motor noise, over
+        the 24.3 N grip; the move goes on to its planned pose instead."""
+        be = self.backend
+        q, pivot = be.actual_pose()
+        about = be.effector_position(self.reacher) - pivot
+        weight, force = self.letting_go
+        return swing_force(be.rooting, q, weight, about=about, brake=self.pump_torque) <= force
+
+    release_at_once = True
+    """Two holds make a stiff closed chain (a servo's hundredth of a radian is tens of newtons on
+    them): the old hold is let go at once, and the small swing about the new one settles (but for
+    a transfer, module docstring)."""
+
+    def _finish_move(self) -> None:
+        super()._finish_move()
+        self._path = None
+        self.swing = None
+        self.mantle = False
+        self._angle = None
+        self._waited = 0
+        self._transfer, self._transfer_planned = None, False
+        self._speeds = _Speeds(self.backend, self.reacher)
+
+
+class _Speeds:
+    """The COM's and the reaching hand's speeds over the last control tick (m/s), by differencing
+    their positions once per tick (any backend: a kinematic plan has no velocities of its own)."""
+
+    def __init__(self, backend: Backend, hand: str):
+        self._backend, self._hand = backend, hand
+        self._com, self._hand_at = backend.com(), backend.effector_position(hand)
+        self._tick: int | None = None
+        self.com = self.hand = 0.0
+
+    def update(self, tick: int) -> None:
+        """Measure at control tick ``tick`` (again within the same tick: no change)."""
+        if tick == self._tick:
+            return
+        be, dt = self._backend, self._backend.agent.control_dt
+        com, hand = be.com(), be.effector_position(self._hand)
+        self.com = float(np.linalg.norm(com - self._com)) / dt
+        self.hand = float(np.linalg.norm(hand - self._hand_at)) / dt
+        self._com, self._hand_at, self._tick = com, hand, tick

@@ -1,0 +1,341 @@
+"""The model-predictive climber (``--controller mpc``): predictive sampling over the MuJoCo model itself.
+
+Each move of the route (the follower's: next hold, matching hands) is re-planned every
+``replan_ticks`` control ticks: the actuators' targets over a ``horizon`` as a spline of
+``knots`` knots, the nominal (the last best, shifted) and ``samples - 1`` others (the body held
+still, a ramp to a seed pose from the existing planners, Gaussian perturbations) rolled out from
+the body's state (:class:`~stick_mj.simulation.rollouts.Rollouts`, grips carried, all cores); the cheapest is
+played. A grasp is taken, and the old hold let go, only when a rollout of what follows keeps every
+grip within its margin. The cost, the seeds and the figures: docs/mpc.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from stick_mj.climbers.follower import FollowOptions, RouteFollower
+from stick_mj.climbers.hanging import HangOptions, hanging_pose, swing_pose
+from stick_mj.infra.exceptions import PlannerError, field_error
+from stick_mj.planning.planner import make_controller
+from stick_mj.simulation.rollouts import RolloutResult, Rollouts
+from stick_mj.world.grips import body_weight
+from stick_mj.world.routes import Route
+
+NOISE_SCALES = np.array([1.0, 0.3, 0.1])
+"""Perturbation scales of the samples, as fractions of ``noise`` (round robin)."""
+ARRIVAL_LENGTH = 0.02
+"""Distance over which the arrival term fades in, m."""
+SEED_CLEARANCE = 0.02
+"""The hanging seed's COM at least this far below the pivot, m."""
+AMPLITUDE_SCALE = 0.1
+"""The swing's amplitude shortfall is measured in this many radians."""
+SEED_STARTS = 8
+"""Random starts of the hanging seed's pose search."""
+
+
+@dataclass(frozen=True)
+class MpcOptions:
+    """Parameters of the model-predictive climber (units: s, m, N, rad)."""
+
+    horizon: float = 0.6
+    """How far ahead a plan looks, s."""
+    knots: int = 4
+    """Knots of the targets' spline over the horizon (linear between them)."""
+    samples: int = 24
+    """Rollouts per replan (the nominal, the still body, the global phase's ramp, perturbations)."""
+    replan_ticks: int = 3
+    """Control ticks between replans."""
+    noise: float = 0.3
+    """Standard deviation of a knot's perturbation, rad (actuator targets)."""
+    margin: float = 0.1
+    """Share of a grip's force limit a plan keeps free."""
+    catch_speed: float = 0.1
+    """A hand takes its hold only slower than this, m/s."""
+    w_reach: float = 1.0
+    w_end: float = 2.0
+    w_arrive: float = 0.5
+    w_grip: float = 1000.0
+    w_break: float = 1000.0
+    w_smooth: float = 0.01
+    w_energy: float = 1.0
+    """Weight of the swing's energy shortfall (moves out of reach at rest: the body pumps a swing)."""
+    threads: int = 2
+    """Rollout threads."""
+    plan_timestep: float | None = None
+    """The rollouts' physics timestep, s (None: the body's; a coarser one is faster and less exact)."""
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "noise", "catch_speed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise field_error(PlannerError, "mpc options", name, value, "must be a positive finite number")
+        for name in ("margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break", "w_smooth", "w_energy"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+                raise field_error(PlannerError, "mpc options", name, value, "must be >= 0 and finite")
+        if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
+                                               or not isinstance(self.plan_timestep, (int, float))
+                                               or not 1e-4 <= self.plan_timestep <= 0.01):
+            raise field_error(PlannerError, "mpc options", "plan_timestep", self.plan_timestep,
+                              "must be None or a number in [0.0001, 0.01] s")
+        if not self.margin < 1:
+            raise field_error(PlannerError, "mpc options", "margin", self.margin, "must be below 1")
+        for name, least in (("knots", 2), ("samples", 4), ("replan_ticks", 1), ("threads", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= 4096:
+                raise field_error(PlannerError, "mpc options", name, value,
+                                  f"must be a whole number in [{least}, 4096]")
+
+
+class MpcFollower(RouteFollower):
+    """The route follower whose every tick is played from a model-predictive plan (module docstring)."""
+
+    def __init__(self, backend, route: Route, seed: int, options: FollowOptions | None = None,
+                 mpc: MpcOptions | None = None):
+        if getattr(backend, "name", "") != "physics":
+            raise field_error(PlannerError, "--controller", "controller", "mpc",
+                              "plans in MuJoCo: it needs the physics backend")
+        self.mpc = mpc or MpcOptions()
+        controller = make_controller("nprs-gd", backend.agent, com_target="pivot")
+        super().__init__(backend, route, controller, seed, options or FollowOptions())
+        self.scene = backend.scene
+        o, m = self.mpc, backend.model
+        self.substeps = backend.substeps
+        self.body_dt = float(m.opt.timestep)
+        self.plan_dt = o.plan_timestep or self.body_dt
+        self.horizon_steps = max(1, round(o.horizon / self.plan_dt))
+        self.knot_times = np.linspace(0.0, self.horizon_steps * self.plan_dt, o.knots)
+        self.rollouts = Rollouts(self.scene, samples=o.samples, threads=o.threads, timestep=self.plan_dt)
+        self.limits = self.scene.grip_limits
+        lo, hi = m.actuator_ctrlrange.T
+        limited = m.actuator_ctrllimited.astype(bool)
+        self._lo = np.where(limited, lo, -np.inf)
+        self._hi = np.where(limited, hi, np.inf)
+        self._wrists = {e: self.backend.servo.wrist(e) for e in self.scene.effectors}
+        self._actuated_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
+        self._effector_index = {e: k for k, e in enumerate(self.scene.effectors)}
+        self.nominal: np.ndarray | None = None  # (knots, nu): the plan's targets at its knots
+        self._since_plan = 0
+        self._plan_time = 0.0  # seconds of the nominal played so far
+        self._expected: np.ndarray | None = None  # (horizon_steps, nq): the nominal's rollout
+        self.holding_both = False
+        self._let_go = False
+
+    # --- the follower's hooks ------------------------------------------------------------------
+
+    def _plan_move(self, goal: np.ndarray) -> None:
+        super()._plan_move(goal)  # the report's global phase (NPRS): a pose for the move
+        self.goal = np.asarray(goal, dtype=float)
+        self.seed_pose = self._hanging_seed() if self.limits is not None else None
+        self.swing_amplitude: float | None = None
+        if self.seed_pose is None and self.limits is not None:
+            self.seed_pose, self.swing_amplitude = self._swing_seed()
+        if self.seed_pose is None:
+            self.seed_pose = self.planner.q_star[0].copy()
+        self.holding_both = False
+        self._let_go = False
+        self._since_plan = self.mpc.replan_ticks  # plan now
+
+    def _reached(self) -> bool:
+        """The move is done: the old hold was let go (the pivot switched to the new one)."""
+        return self._let_go
+
+    def _finish_move(self) -> None:
+        self.move.reached = True
+        self.queue.pop(0)
+        self.move = None
+        self.planner.since_switch[...] = 0
+        self._let_go = self.holding_both = False
+        self._since_plan = self.mpc.replan_ticks
+
+    def _switch(self) -> None:
+        """Let go of the old hold now: the new one becomes the pivot."""
+        self.backend.hand_over(self.reacher)
+        self._let_go = True
+
+    def _step(self) -> np.ndarray:
+        b = self.backend
+        grips = b.grips()
+        if self.holding_both and grips.get(self.reacher) != self.move.hold:
+            self.holding_both = False  # the new grip broke: reach again
+        elif self.holding_both and self.pivot not in grips:
+            self._switch()  # the old grip broke while both held: the new hold is the pivot now
+        reachable = not self.holding_both and b.reached(self.reacher, self.move.hold) \
+            and b.effector_speed(self.reacher) < self.mpc.catch_speed
+        if self._since_plan >= self.mpc.replan_ticks or reachable:
+            self._replan(try_grasp=reachable)
+        self._since_plan += 1
+        times = self._plan_time + self.body_dt * np.arange(1, self.substeps + 1)
+        self._plan_time = float(times[-1])
+        return self._targets(self.nominal, times)
+
+    def _realise(self, step: np.ndarray) -> bool:
+        r = self.backend.rooting
+        index = min(max(round(self._plan_time / self.plan_dt), 1), self.horizon_steps) - 1
+        reference = self.scene.joint_map(r).q(self._expected[index])
+        return self.backend.drive(step, reference)
+
+    # --- planning --------------------------------------------------------------------------------
+
+    def _swing_seed(self) -> tuple[np.ndarray | None, float | None]:
+        """For a hold out of reach at rest: the turning-point pose of the least-force swing that puts
+        the hand on it (the hanging climber's :func:`~stick_mj.climbers.hanging.swing_pose`) and the swing's
+        amplitude there (the COM's angle from straight below the pivot, rad), or ``(None, None)``."""
+        r = self.backend.rooting
+        q, pivot = self.backend.actual_pose()
+        vertex = r.effector_vertex[self.reacher]
+        if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
+            return None, None
+        weight = body_weight(self.backend.agent)
+        hang = HangOptions()  # the hanging climber's swing: its force share, wrist brake and COM radius
+        pose = swing_pose(r, vertex, self.goal - pivot, q, weight, hang.swing_margin * self.limits.force,
+                          hang.pump_share * self.limits.torque, self.rng, hang.starts, hang.swing_radius)
+        if pose is None:
+            return None, None
+        c = r.com(pose, np.zeros(2))
+        return pose, float(np.arctan2(abs(c[0]), -c[1]))
+
+    def _hanging_seed(self) -> np.ndarray | None:
+        """The hanging climber's pose for the move (the hand on the hold, the COM below the pivot
+        within the grip's moment), or None when it has none: then the global phase's pose seeds."""
+        r = self.backend.rooting
+        q, pivot = self.backend.actual_pose()
+        vertex = r.effector_vertex[self.reacher]
+        if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
+            return None
+        band = 0.5 * self.limits.torque / body_weight(self.backend.agent)
+        return hanging_pose(r, vertex, self.goal - pivot, q, band, SEED_CLEARANCE, self.rng, SEED_STARTS)
+
+    def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """The spline's targets ``(len(times), nu)`` at ``times`` (s) from the plan's start."""
+        t = np.clip(times, 0.0, self.knot_times[-1])
+        return np.stack([np.interp(t, self.knot_times, knots[:, a]) for a in range(knots.shape[1])], axis=1)
+
+    def _candidates(self, *, relaxed: bool = False) -> np.ndarray:
+        """``(samples, knots, nu)``: the nominal shifted, the body held still, the ramp to the
+        move's seed pose, and perturbations of the first (and of the ramp). ``relaxed``: the
+        nominal is the joints' angles as they are (no servo pulls: what a grasp starts from)."""
+        o, d = self.mpc, self.backend.data
+        now = d.ctrl.copy()
+        for e, (actuator, adr) in self._wrists.items():
+            if e not in self.backend.grips():  # a free hand's wrist keeps its angle (it only turns the hand)
+                now[actuator] = d.qpos[adr]
+        still = np.repeat(now[None], o.knots, axis=0)
+        if self.nominal is None or relaxed:  # the joints' angles as they are: no servo pulls against a new grip
+            still[:] = d.qpos[self._actuated_qpos]
+            nominal = still.copy()
+        else:
+            nominal = self._targets(self.nominal, self._plan_time + self.knot_times)
+        nominal[0] = now
+        ramp_to = self.scene.ctrl_for(d, self.backend.rooting, self.seed_pose)
+        ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
+        free = np.zeros(len(now), dtype=bool)
+        for e, (actuator, _) in self._wrists.items():
+            if e not in self.backend.grips():
+                free[actuator] = True
+        ramp[:, free] = now[free]
+        n = o.samples
+        # three scales of perturbation: coarse ones find a new motion, fine ones converge on the hold
+        scale = o.noise * NOISE_SCALES[np.arange(n) % len(NOISE_SCALES)]
+        noise = self.rng.standard_normal((n, o.knots, len(now))) * scale[:, None, None]
+        noise[:, 0] = 0.0
+        noise[:, :, free] = 0.0
+        base = np.empty((n, o.knots, len(now)))
+        base[:] = nominal
+        base[n // 2 + n // 4:] = ramp
+        out = base + noise
+        out[0], out[1], out[2] = nominal, still, ramp
+        return np.clip(out, self._lo, self._hi)
+
+    def _cost(self, r: RolloutResult, knots: np.ndarray, held: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Each rollout's cost and its worst grip force over the limit's safe share (<= 1: safe)."""
+        o = self.mpc
+        k = self._effector_index[self.reacher]
+        distance = np.linalg.norm(r.effector[:, :, k] - self.goal, axis=-1)
+        # the closest approach over the horizon, not the mean: a swing that brings the hand nearer
+        # at its next turning point is progress (pumping), though the hand is farther on average
+        cost = o.w_reach * distance.min(axis=1) + o.w_end * distance[:, -1]
+        cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
+        if self.swing_amplitude is not None:
+            # pump: the swing's largest angle in the horizon, up to the target's, in the swing pose's
+            # shape (a body changing shape moves its COM without swinging)
+            short = np.maximum(self.swing_amplitude - self._amplitude(r).max(axis=1), 0.0) / AMPLITUDE_SCALE
+            rooting = self.backend.rooting
+            shape = ~rooting.first_joint
+            q = r.qpos @ self.scene.joint_map(rooting).q_of_qpos.T
+            off = ((q[..., shape] - self.seed_pose[shape]) ** 2).sum(axis=-1).mean(axis=1)
+            cost += o.w_energy * (short + off)
+        worst = np.zeros(len(cost))
+        if self.limits is not None and held:
+            f_max = self.limits.force
+            safe = (1.0 - o.margin) * f_max
+            force = r.grip_force[:, :, [self._effector_index[e] for e in held]]
+            over = np.maximum(force - safe, 0.0) / f_max
+            cost += o.w_grip * (over ** 2).max(axis=(1, 2))  # the peak: a grip breaks at its worst moment
+            cost += o.w_break * (force > f_max).any(axis=(1, 2))
+            worst = force.max(axis=(1, 2)) / safe
+        cost += o.w_smooth * (np.diff(knots, axis=1) ** 2).sum(axis=(1, 2))
+        return cost, worst
+
+    def _amplitude(self, r: RolloutResult) -> np.ndarray:
+        """``(samples, steps)``: the COM's angle from straight below the pivot, rad (unsigned)."""
+        rel = r.com - self.backend.effector_position(self.pivot)
+        return np.abs(np.arctan2(rel[..., 0], -rel[..., 1]))
+
+    def _controls(self, candidates: np.ndarray) -> np.ndarray:
+        times = self.plan_dt * np.arange(1, self.horizon_steps + 1)
+        return np.stack([self._targets(c, times) for c in candidates])
+
+    def _replan(self, *, try_grasp: bool = False) -> None:
+        """Roll the candidates out and keep the cheapest. ``try_grasp``: the hand is at its hold:
+        take it now if some plan keeps every grip within its margin once it holds."""
+        b = self.backend
+        self.rollouts.sync(b.model)
+        candidates = self._candidates()
+        controls = self._controls(candidates)
+        held = list(b.grips())
+        if try_grasp:
+            relaxed = self._candidates(relaxed=True)
+            grabbed = self.rollouts.grabbed(b.data, self.reacher, self.move.hold)
+            holding = self.rollouts.run(grabbed, self._controls(relaxed))
+            cost, worst = self._cost(holding, relaxed, [*held, self.reacher])
+            if worst.min() <= 1.0:
+                b.grasp(self.reacher, self.move.hold, release=None)
+                self.holding_both = True
+                self._adopt(relaxed, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))))
+                return
+            self.rollouts.sync(b.model)
+        kept = self.rollouts.run(b.data, controls)
+        cost, _ = self._cost(kept, candidates, held)
+        best = int(np.argmin(cost))
+        chosen = kept
+        if self.holding_both and not self._let_go:
+            old = self.pivot
+            free = self.rollouts.run(self.rollouts.released(b.data, old), controls)
+            after, worst = self._cost(free, candidates, [e for e in held if e != old])
+            if worst.min() <= 1.0:  # some plan lets go within the margin: let go now, with it
+                best = int(np.argmin(np.where(worst <= 1.0, after, np.inf)))
+                chosen = free
+                self._switch()
+            else:
+                best = int(np.argmin(cost + after + self.mpc.w_grip * worst ** 2))
+        self._adopt(candidates, chosen, best)
+
+    def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int) -> None:
+        self.nominal = candidates[best]
+        self._expected = rollouts.qpos[best]
+        self._plan_time = 0.0
+        self._since_plan = 0
+
+    def run(self, on_tick=None, on_move=None):
+        """The follower's run, with the planning's figures in the summary (rollout steps in all
+        and per simulated second, and the wall time spent in rollouts)."""
+        rec = super().run(on_tick, on_move)
+        sim = max(self.backend.time, 1e-9)
+        rec.backend_fields["mpc_rollout_steps"] = int(self.rollouts.steps)
+        rec.backend_fields["mpc_rollout_steps_per_sim_s"] = round(self.rollouts.steps / sim, 1)
+        rec.backend_fields["mpc_rollout_wall_s"] = round(self.rollouts.seconds, 3)
+        return rec

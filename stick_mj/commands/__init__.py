@@ -1,0 +1,1 @@
+"""Commands: the stick-mj command line and what its subcommands run."""

@@ -1,0 +1,1 @@
+"""Infrastructure: errors, atomic files, JSON reading, the input and output policy, signals."""

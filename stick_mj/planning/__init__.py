@@ -1,0 +1,1 @@
+"""Planning: the report's loss, sampling and planner, neck goals, route and stance planning."""

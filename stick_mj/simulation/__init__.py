@@ -1,0 +1,1 @@
+"""Simulation: the MuJoCo scene, the bodies, the one physics step and rollouts."""

@@ -1,0 +1,1 @@
+"""Visualisation: offscreen video, rerun recordings, plots."""

@@ -1,0 +1,1 @@
+"""The world: agents, routes, kinematics, grips, stances and the climbing rules."""
