@@ -43,7 +43,7 @@ An environment is a :class:`stick_mj.simulation.scene.Scene` wrapped in a dm_con
   hand has been dragged more than ``stick_mj.world.rules.FALL_DISTANCE`` from where it grabbed
   (the grip failed; :func:`stick_mj.world.rules.slip`, as in the physics backend).
 - **Limited grips break** (``grip="pin"`` or ``"hand"``): after every physics step
-  :attr:`Physics.grip_monitor` (a climb's :class:`~stick_mj.world.grips.GripMonitor`) reads each
+  :attr:`Physics.grip_monitor` (a climb's :class:`~stick_mj.simulation.grip_monitor.GripMonitor`) reads each
   grip's constraint force; a grip above ``grip_force`` for longer than its break window lets
   go, and with no grip left the agent has fallen.
 """
@@ -71,10 +71,11 @@ from dm_env import specs
 from stick_mj.climbers.hanging import balanced
 from stick_mj.climbers.stance import StanceOptions, StancePlanner, foot_ledges, foot_stands, start_pose
 from stick_mj.infra.exceptions import RouteError, field_error
+from stick_mj.simulation.grip_monitor import GripMonitor
 from stick_mj.simulation.physics_step import PhysicsStep
 from stick_mj.simulation.scene import AGENT_Y, Scene, SceneOptions, build_scene, effector_point, mj_name
 from stick_mj.world.agents import Agent
-from stick_mj.world.grips import GripMonitor, default_limits
+from stick_mj.world.grips import default_limits
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import Route
 from stick_mj.world.rules import FALL_DISTANCE, SLACK, fallen, pivot_side, planar_slip, wrong_side

@@ -513,7 +513,7 @@ def run_eval_policy(args: argparse.Namespace) -> int:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")  # the rollouts are many small matrix products
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from stick_mj.analysis import neck_policy_eval as policy_eval
+    from stick_mj.commands import eval_policy as policy_eval
     from stick_mj.planning.neck_policy import POLICIES_DIR
 
     if args.physics:

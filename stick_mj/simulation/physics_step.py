@@ -4,7 +4,7 @@ Every path that simulates a climb (the physics backend, the stance climber, the 
 replay, the suite's ``Physics.step``) advances MuJoCo through :meth:`PhysicsStep.run`: ``n``
 physics steps, each after its actuator targets (a row of ``ctrl``, e.g. a ramp over the tick)
 and a fresh draw of motor noise (a Gaussian torque on every actuated joint from the run's
-seed); after each step the grips' loads and their breaking rule (:class:`~stick_mj.world.grips.
+seed); after each step the grips' loads and their breaking rule (:class:`~stick_mj.simulation.grip_monitor.
 GripMonitor`); a grip that breaks lets go (:meth:`Scene.release`) before the next step, and
 the caller hears of it (``on_break``); the actuators' effort (``work``: the sum of
 ``|force * velocity| dt``, ``torque_sq``: of ``force . force dt``) is summed when asked for.
@@ -22,8 +22,8 @@ import mujoco
 import numpy as np
 
 from stick_mj.simulation import native
+from stick_mj.simulation.grip_monitor import GripMonitor
 from stick_mj.simulation.scene import Scene
-from stick_mj.world.grips import GripMonitor
 
 
 class PhysicsStep:

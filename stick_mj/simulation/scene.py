@@ -46,7 +46,7 @@ Grips: one equality constraint ``grip/<effector>/<hold>`` per pair, inactive at 
   holds, and the holding wrist's actuator is limited to ``grip_torque`` (:mod:`stick_mj.world.grips`).
 
 ``pin`` and ``hand`` grips break when their force stays above ``grip_force``
-(:class:`~stick_mj.world.grips.GripMonitor`). A visual floor (no contacts) lies at
+(:class:`~stick_mj.simulation.grip_monitor.GripMonitor`). A visual floor (no contacts) lies at
 :attr:`Scene.floor_z`, one agent length below the lowest hold: a body whose COM drops
 below it has fallen off the wall.
 
@@ -82,8 +82,9 @@ import mujoco
 import numpy as np
 
 from stick_mj.infra.exceptions import SceneError, field_error
+from stick_mj.simulation.grip_monitor import GripMonitor
 from stick_mj.world.agents import Agent
-from stick_mj.world.grips import GRIPS, LIMITED_GRIPS, GripLimits, GripMonitor, limit_problem, resolve_limits
+from stick_mj.world.grips import GRIPS, LIMITED_GRIPS, GripLimits, limit_problem, resolve_limits
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import Route
 from stick_mj.world.rules import nearest_branch
@@ -283,7 +284,7 @@ class Scene:
             if options.grip == "hand" else {}
 
     def grip_monitor(self) -> GripMonitor:
-        """A :class:`~stick_mj.world.grips.GripMonitor` of this scene's grips."""
+        """A :class:`~stick_mj.simulation.grip_monitor.GripMonitor` of this scene's grips."""
         m = self.model
         eff_index = {e: k for k, e in enumerate(self.effectors)}
         of_eq = np.array([eff_index[self._grip_pair[i][0]] for i in range(m.neq)], dtype=np.int64)
