@@ -12,7 +12,9 @@
 - **Fall**: the agent is off the wall when no grip is active, or a gripping hand is more
   than ``FALL_DISTANCE`` from where it grabbed (the grip gave way): its :func:`slip`,
   measured from the grab point, not the hold's centre (a hand grabs up to ``SLACK`` off
-  it), on every path.
+  it), on every path. A body off the wall when its climb ends falls on under physics until it is
+  at rest (every ``|qvel|`` below ``REST_SPEED``, :func:`at_rest`) or its COM is below the floor, for
+  at most ``FALL_TIME`` s, and the fall is counted once.
 - **Divergence**: a simulation has diverged when its state is not finite, any speed
   ``|qvel|`` exceeds ``MAX_SPEED``, or MuJoCo has warned of a bad acceleration, velocity or
   position since the reset (:func:`divergence`), on every simulated path.
@@ -37,6 +39,10 @@ SLACK = 0.01
 matching threshold (a goal within it of the pivot's x never makes the hands match)."""
 FALL_DISTANCE = 0.05
 """A gripping hand farther than this from where it grabbed has lost its hold, m."""
+REST_SPEED = 0.05
+"""A fallen body whose every ``|qvel|`` is below this has come to rest, rad/s or m/s."""
+FALL_TIME = 3.0
+"""How long a fall is simulated on after the climb has ended, at most, s."""
 TWO_PI = 2.0 * math.pi
 MAX_SPEED = 1e3
 """Any ``|qvel|`` above this is divergence, rad/s or m/s."""
@@ -89,6 +95,11 @@ def fallen(grips: int, slip: float, fall_distance: float = FALL_DISTANCE) -> boo
     """Whether the agent is off the wall: ``grips`` active grips, ``slip`` the largest
     distance of a gripping hand from where it grabbed (m, :func:`slip`)."""
     return grips == 0 or slip > fall_distance
+
+
+def at_rest(qvel: np.ndarray, speed: float = REST_SPEED) -> bool:
+    """Whether every ``|qvel|`` is below ``speed``: a fallen body has come to rest."""
+    return float(np.abs(qvel).max(initial=0.0)) < speed
 
 
 def divergence(data: mujoco.MjData, max_speed: float = MAX_SPEED) -> str:
