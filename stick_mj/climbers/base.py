@@ -1,10 +1,12 @@
 """The climber protocol: pull-based, one control tick at a time.
 
 A climber is made on a body and a route (its constructor is its reset: a new climber on the same
-body starts the climb over). Each :meth:`Climber.tick` returns the reference the body plays this
-tick, or a :class:`Stop` with its reason; the one loop (:func:`stick_mj.climbers.loop.run_climb`)
-plays the reference, tells the climber with :meth:`Climber.ticked`, and applies the rules every
-climber shares (the signal check, the tick cap, the move budget, falls and divergence, the summary).
+body starts the climb over). Before each control tick the one loop
+(:func:`stick_mj.climbers.loop.run_climb`) lets it :meth:`~Climber.decide` what happens between
+ticks (grasps, releases, the next move; or a :class:`Stop`), applies the rules every climber shares
+(the move budget, the tick cap), asks :meth:`~Climber.tick` for the reference the body plays this
+tick (or a :class:`Stop` with its reason), has the body play it and tells the climber with
+:meth:`~Climber.ticked`; falls, divergence, signals, observers and the summary are the loop's too.
 So the CLI, the viewer and the suite's scripted policy drive any climber the same way.
 """
 
@@ -38,16 +40,19 @@ class Climber(Protocol):
     def ticks(self) -> int:
         """Control ticks played so far."""
 
+    def decide(self) -> Stop | None:
+        """What happens before the next tick: grasp a reached hold, let go, take the next move; a
+        :class:`Stop` when the climb ends here (the route finished, a move refused), else None."""
+
     def tick(self) -> Reference | Stop:
-        """This tick's reference for the body, or why the climb ends (grasps and releases the
-        climber decides on happen here, before the body plays the tick)."""
+        """This tick's reference for the body, or why the climb ends (a move found impossible)."""
 
     def ticked(self, realised: bool) -> None:
         """The body played this tick's reference (``realised`` False: it can no longer be driven)."""
 
     def over_budget(self) -> str:
         """Why the current move has used up its tick budget (the move is then recorded stuck), or
-        "" while it has not; the loop asks before each tick is played."""
+        "" while it has not; the loop asks after :meth:`decide`, before :meth:`tick`."""
 
     def progress(self) -> tuple[int, int]:
         """``(holds reached, holds in the route)`` so far."""

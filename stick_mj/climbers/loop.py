@@ -1,7 +1,7 @@
 """The one climb loop: any climber on any body, with the rules every climb shares and its observers.
 
-:func:`run_climb` asks the climber for each tick's reference, checks the move budget and the tick
-cap, has the body play it, and ends at the climber's :class:`~stick_mj.climbers.base.Stop`, a body
+:func:`run_climb` lets the climber decide between ticks, checks the move budget and the tick cap,
+asks the climber for the tick's reference, has the body play it, and ends at the climber's :class:`~stick_mj.climbers.base.Stop`, a body
 that can no longer be driven (divergence, :func:`stick_mj.world.rules.divergence`; a fall below the
 floor), the tick cap or a signal (``interrupted``; the loop never raises on Ctrl-C or SIGTERM). A body
 that is off the wall when the climb ends (:func:`stick_mj.world.rules.fallen`) falls on under physics
@@ -13,10 +13,11 @@ break causes is simulated and counted. Observers are told of the start, of every
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 from stick_mj.climbers.base import Climber, Stop
 from stick_mj.infra import interrupt
+from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.simulation.body import Event, Falls
 from stick_mj.world.rules import FALL_TIME
 
@@ -32,6 +33,21 @@ class Observer:
 
     def happened(self, climber: Climber, events: list[Event]) -> None:
         """``events`` happened to the body (in order), since the last tick or decision."""
+
+
+class Callback(Observer):
+    """An observer that calls ``function(climber)`` at the start, after every tick and after every event."""
+
+    def __init__(self, function: Callable[[Climber], None]):
+        self.function = function
+
+    def started(self, climber: Climber) -> None:
+        self.function(climber)
+
+    ticked = started
+
+    def happened(self, climber: Climber, events: list[Event]) -> None:
+        self.function(climber)
 
 
 class _Observers:
@@ -62,6 +78,8 @@ def run_climb(climber: Climber, *, observers: Iterable[Observer] = (), max_ticks
     body's :meth:`~stick_mj.simulation.body.Body.summary_fields`, ``moves`` and, when the route was not
     finished, ``reason`` (``interrupted`` after a signal: the caller decides whether outputs are kept).
     """
+    if max_ticks is not None and (isinstance(max_ticks, bool) or not isinstance(max_ticks, int) or max_ticks < 1):
+        raise field_error(PlannerError, "--max-ticks", "max_ticks", max_ticks, "must be a whole number of at least 1")
     body = climber.body
     watch = _Observers(climber, observers)
     wall = time.perf_counter()
@@ -70,16 +88,20 @@ def run_climb(climber: Climber, *, observers: Iterable[Observer] = (), max_ticks
         watch.started()
         while True:
             interrupt.check()  # a signal whose own exception was swallowed still stops the climb
-            reference = climber.tick()
+            stop = climber.decide()
             watch.drain()
-            if isinstance(reference, Stop):
-                reason = reference.reason
+            if stop is not None:
+                reason = stop.reason
                 break
             reason = climber.over_budget() or None
             if reason is not None:
                 break
             if max_ticks is not None and climber.ticks >= max_ticks:
                 reason = f"max_ticks: {max_ticks} ticks used"
+                break
+            reference = climber.tick()
+            if isinstance(reference, Stop):
+                reason = reference.reason
                 break
             realised = body.apply(reference)
             climber.ticked(realised)
