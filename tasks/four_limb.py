@@ -38,7 +38,7 @@ from stick_mj.infra.io_policy import SEED_RANGE
 from stick_mj.planning.route_search import LADDER_START, ladder_holds, ladder_route, random_wall_plan
 from stick_mj.world.agents import humanoid
 from stick_mj.world.routes import Route, load_route
-from tasks import climbing
+from tasks import climbing, climbing_physics
 
 SUITE = containers.TaggedTasks()
 
@@ -53,7 +53,7 @@ REACH_SIDE = 0.05
 """Where reach's goal is drawn: this far above the right hand's start hold (m), and across."""
 
 
-class Physics(climbing.Physics):
+class Physics(climbing_physics.Physics):
     """four_limb physics: the climbing accessors plus the neck and the hip."""
 
     def neck_position(self) -> np.ndarray:

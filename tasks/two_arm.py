@@ -24,7 +24,7 @@ from dm_control.utils import containers
 
 from stick_mj.world.agents import two_arm
 from stick_mj.world.routes import load_route
-from tasks import climbing
+from tasks import climbing, climbing_physics, layouts
 
 SUITE = containers.TaggedTasks()
 
@@ -32,12 +32,12 @@ REACH_TIME_LIMIT = 10.0
 ROUTE_TIME_LIMIT = 300.0
 RANDOM_ROUTE_TIME_LIMIT = 40.0
 RANDOM_ROUTE_HOLDS = 5
-REACH_REGION = climbing.Region(0.3, 0.7, -math.pi / 3, math.pi / 3)
-ROUTE_REGION = climbing.Region(0.3, 0.6, -math.pi / 6, math.pi / 3)
+REACH_REGION = layouts.Region(0.3, 0.7, -math.pi / 3, math.pi / 3)
+ROUTE_REGION = layouts.Region(0.3, 0.6, -math.pi / 6, math.pi / 3)
 """Holds of a random route go up more than down: a climb, not a traverse."""
 
 
-class Physics(climbing.Physics):
+class Physics(climbing_physics.Physics):
     """two_arm physics: the climbing accessors plus the neck."""
 
     def neck_position(self) -> np.ndarray:
@@ -54,8 +54,8 @@ def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=
           grip: str = "weld") -> control.Environment:
     """Grab one randomly placed reachable hold from the start hold."""
     agent = two_arm()
-    return climbing.environment(agent, climbing.reach_route(agent, REACH_REGION),
-                                climbing.reach_layout(agent, REACH_REGION), time_limit, random,
+    return climbing.environment(agent, layouts.reach_route(agent, REACH_REGION),
+                                layouts.reach_layout(agent, REACH_REGION), time_limit, random,
                                 environment_kwargs, Physics, reward_target="goal", grip=grip)
 
 
@@ -72,6 +72,6 @@ def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, envir
                  n_holds: int = RANDOM_ROUTE_HOLDS) -> control.Environment:
     """Climb a reachable zig-zag of ``n_holds`` holds drawn from the task's seed every episode."""
     agent = two_arm()
-    template = climbing.random_route(agent, ROUTE_REGION, n_holds, np.random.RandomState(0))
-    return climbing.environment(agent, template, climbing.random_route_layout(agent, ROUTE_REGION, n_holds),
+    template = layouts.random_route(agent, ROUTE_REGION, n_holds, np.random.RandomState(0))
+    return climbing.environment(agent, template, layouts.random_route_layout(agent, ROUTE_REGION, n_holds),
                                 time_limit, random, environment_kwargs, Physics, grip=grip)

@@ -9,6 +9,7 @@ import torch
 from safetensors import safe_open
 
 import train.ppo as ppo
+import train.ppo_outputs as ppo_outputs
 from stick_mj.infra.exceptions import PolicyError
 from tasks import suite
 from tasks.learned import LearnedPolicy
@@ -321,8 +322,8 @@ def test_capture_video_records_the_first_envs_scheduled_episodes(tmp_path):
     # 48 steps of env 0 in 15-step episodes: episodes 0, 1, 2 end; 0 and 1 are on the schedule
     assert videos == ["episode-0.mp4", "episode-1.mp4"]
     assert frame_count(tmp_path / "videos" / "episode-0.mp4") == expected_frames(0.3, 30)
-    assert [ppo.video_episode(k) for k in range(10)] == [k in (0, 1, 8) for k in range(10)]
-    assert ppo.video_episode(2000) and not ppo.video_episode(1001)
+    assert [ppo_outputs.video_episode(k) for k in range(10)] == [k in (0, 1, 8) for k in range(10)]
+    assert ppo_outputs.video_episode(2000) and not ppo_outputs.video_episode(1001)
 
 
 def _start(tmp_path, *flags):

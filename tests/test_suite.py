@@ -13,7 +13,7 @@ import pytest
 
 from stick_mj.infra.exceptions import PlannerError, RouteError
 from stick_mj.world import rules
-from tasks import chain4, climbing, suite
+from tasks import chain4, climbing, climbing_physics, suite
 from tasks.scripted import PlannerPolicy, run_episode
 
 TIME_LIMIT = 0.4  # 20 control steps of 0.02 s
@@ -263,7 +263,7 @@ def test_step_quantities_match_their_definitions(domain):
         if free is not None and goal is not None:
             distance = np.linalg.norm(physics.effector_position(free) - physics.hold_position(goal))
             assert physics.goal_distance() == pytest.approx(distance, abs=1e-15)
-            margin = climbing.REWARD_MARGIN * physics.scene.agent.total_length
+            margin = climbing_physics.REWARD_MARGIN * physics.scene.agent.total_length
             assert climbing.reach_tolerance(distance, margin) == pytest.approx(
                 float(rewards.tolerance(distance, bounds=(0.0, climbing.SLACK), margin=margin)), abs=1e-15)
         slips = [np.linalg.norm(physics.effector_position(e) - physics.hold_position(h) - grabbed[e])
@@ -329,13 +329,13 @@ def test_an_invalid_state_raises_what_dm_controls_step_raises(caplog):
 def test_the_step_reads_one_mjdata_buffer():
     physics = load("chain4", "reach").physics
     data, other = physics.data.ptr, physics.copy().data.ptr
-    view, offsets = climbing._buffer_view(data, [data.qvel, data.site_xpos, data.qpos])
+    view, offsets = climbing_physics._buffer_view(data, [data.qvel, data.site_xpos, data.qpos])
     for array, offset in zip([data.qvel, data.site_xpos, data.qpos], offsets, strict=True):
         np.testing.assert_array_equal(view[offset:offset + array.size], array.ravel())
     assert offsets[2] == 0 and not view.flags.writeable
     for arrays in ([data.qpos, other.qpos], [data.qpos, data.eq_active]):  # two MjData; not float64
         with pytest.raises(RuntimeError, match="one float64 buffer"):
-            climbing._buffer_view(data, arrays)
+            climbing_physics._buffer_view(data, arrays)
 
 
 @pytest.mark.parametrize("domain, task, grip", [("chain4", "reach", "weld"), ("two_arm", "random_route", "weld"),

@@ -1,4 +1,4 @@
-"""Train a policy for a suite task with PPO (CleanRL's continuous-action PPO, one file).
+"""Train a policy for a suite task with PPO (CleanRL's continuous-action PPO).
 
     python -m train.ppo --domain chain4 --task reach --out runs/chain4            # train
     python -m train.ppo --domain chain4 --task reach --out runs/chain4 --resume   # continue
@@ -9,23 +9,11 @@ epochs of the clipped PPO objective over ``num_minibatches`` minibatches. Observ
 flattened and normalised by running statistics (:class:`tasks.learned.RunningMeanStd`);
 rewards are scaled by ``1 - gamma`` so returns stay in [0, 1].
 
-Episode ends follow dm_env's discounts: a fall (discount 0) ends the return; the time limit
-(discount 1) bootstraps from the critic's value of the last observation; the finish (discount
-1, the absorbing state of maximal reward, see docs/tasks.md) bootstraps with its exact value
-``1 / (1 - gamma)`` (scaled: 1).
-
-``--out`` is the run's folder: one run per folder (a folder that is not empty is refused unless
-``--resume`` continues the run in it), its parent must exist. Outputs in it: ``log.csv`` (one
-row per iteration), ``curve.png`` (the learning curve), TensorBoard's event files (CleanRL's
-scalars: ``charts/episodic_return``, ``charts/episodic_length``, ``charts/SPS``,
-``charts/learning_rate``, ``losses/*``; and ``charts/success_rate``, ``charts/holds``),
-``videos/episode-K.mp4`` with ``--capture-video``, ``checkpoint.pt`` (every
-``checkpoint_every`` iterations, at the end and on Ctrl-C or SIGTERM: the networks, the
-optimiser, the observation statistics, the random generators and every environment's full state,
-so a resumed run continues bit for bit; tensors and plain values only, loaded with
-``weights_only=True``) and ``policy.safetensors``, the actor with its
-success rate over ``eval_episodes`` held-out episodes (seeds ``eval_seed``, ``eval_seed + 1``,
-...; training environments draw from ``RandomState([seed, 1, i])``).
+Episode ends, the run folder, its outputs (:mod:`train.ppo_outputs`: checkpoint, ``log.csv``,
+``curve.png``, videos; TensorBoard's event files) and resuming bit for bit are docs/rl.md's (*PPO*).
+``policy.safetensors`` is the actor with its success rate over ``eval_episodes`` held-out episodes
+(seeds ``eval_seed``, ``eval_seed + 1``, ...; training environments draw from
+``RandomState([seed, 1, i])``).
 """
 
 from __future__ import annotations
@@ -36,8 +24,6 @@ if __name__ == "__main__":  # before the imports below: a signal while torch and
     train.exit_on_signals()
 
 import copy  # noqa: E402
-import csv  # noqa: E402
-import io  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
 import sys  # noqa: E402
@@ -50,7 +36,6 @@ import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
 from stick_mj.infra import interrupt  # noqa: E402
-from stick_mj.infra.atomic import atomic_path, write_text  # noqa: E402
 from stick_mj.infra.exceptions import OutputError, PolicyError, StickMjError, field_error, one_line  # noqa: E402
 from stick_mj.infra.io_policy import SEED_RANGE, check_gl, check_output, check_output_dir, make_output_dir  # noqa: E402
 from stick_mj.world.grips import GRIPS  # noqa: E402
@@ -59,17 +44,12 @@ from tasks.benchmark import ACTIONS, parse_env_id  # noqa: E402
 from tasks.learned import LearnedPolicy, RunningMeanStd, flatten, mlp  # noqa: E402
 from train import arguments  # noqa: E402
 from train.arguments import Range, arg  # noqa: E402
+from train.ppo_outputs import CHECKPOINT_FORMAT, EpisodeVideos, load_checkpoint, plot_curve, save_checkpoint, write_log  # noqa: E402
 
-CHECKPOINT_FORMAT = "stick_mj.ppo_checkpoint/2"
-LOG_FIELDS = ("iteration", "steps", "episodes", "success", "holds", "episode_reward", "episode_length", "value_loss",
-              "policy_loss", "entropy", "approx_kl", "clip_fraction", "learning_rate", "seconds")
-CHECKPOINT_KEYS = {"format", "args", "iteration", "agent", "optimizer", "obs_mean", "obs_var", "obs_count",
-                   "torch_rng", "envs", "log", "seconds"}
 RUN_FILES = ("checkpoint.pt", "log.csv", "curve.png", "policy.safetensors")
 """The files of a run in ``--out`` (beside TensorBoard's event files and ``videos/``)."""
 MAX_BATCH = 2**20
 """Most steps of one batch (``num_envs * num_steps``): its buffers stay below ~1 GB."""
-VIDEO_SIZE = (320, 240)
 SEED = Range(*SEED_RANGE)
 MANY = 1_000_000
 
@@ -212,55 +192,6 @@ class Agent(nn.Module):
 
 # --- environments ---------------------------------------------------------------------------
 
-def video_episode(k: int) -> bool:
-    """Whether episode ``k`` of the first environment is recorded: 0, 1, 8, 27, ... (cubes) below
-    1,000, then every 1,000th (gymnasium's ``capped_cubic_video_schedule``, as CleanRL records)."""
-    return round(k ** (1 / 3)) ** 3 == k if k < 1000 else k % 1000 == 0
-
-
-class EpisodeVideos:
-    """MP4s of the first environment's scheduled episodes, ``OUT/videos/episode-K.mp4``, by the
-    project's recorder (:class:`stick_mj.visual.video.VideoRecorder`, atomic: an episode cut short by
-    the end of training or an interrupt leaves no file)."""
-
-    def __init__(self, folder: Path):
-        self.folder = folder
-        self.recorder = None
-
-    def start(self, env, episode: int) -> None:
-        from stick_mj.simulation.scene import AGENT_Y
-        from stick_mj.visual.video import VideoOptions, VideoRecorder
-
-        if not video_episode(episode):
-            return
-        physics, route = env.physics, env.task.route
-        points = [physics.hold_position(h) for h in (next(iter(route.start.values())), *route.sequence)]
-        make_output_dir(self.folder, "--capture-video")
-        options = VideoOptions(width=VIDEO_SIZE[0], height=VIDEO_SIZE[1])
-        self.recorder = VideoRecorder(self.folder / f"episode-{episode}.mp4", physics.model.ptr, np.array(points),
-                                      options, plane_y=AGENT_Y)
-        self.recorder.__enter__()
-        self.capture(env, episode)
-
-    def capture(self, env, episode: int) -> None:
-        from stick_mj.visual.video import Overlay
-
-        if self.recorder is None or not self.recorder.due(env.physics.data.time):
-            return
-        physics, task = env.physics, env.task
-        goal = physics.goal_position()
-        self.recorder.capture(physics.data.ptr, Overlay(
-            goal=None if goal is None else tuple(goal), com=tuple(physics.center_of_mass()),
-            text=[f"episode {episode}", f"t {physics.data.time:5.2f} s   holds {task.progress}"]))
-
-    def end(self, keep: bool) -> None:
-        """Close the episode's file: written if ``keep``, else discarded."""
-        recorder, self.recorder = self.recorder, None
-        if recorder is not None:
-            cut = None if keep else KeyboardInterrupt()
-            recorder.__exit__(None if keep else KeyboardInterrupt, cut, None)
-
-
 def make_env(args: Args, random, *, training: bool, level: int | None = None):
     """An environment of the run's task: the suite's, or the benchmark's (``training``: on its
     train split, with the run's time limit; else on test ``level`` with the task's)."""
@@ -358,66 +289,6 @@ def evaluate(policy: LearnedPolicy, args: Args, episodes: int) -> float:
             time_step = env.step(policy(time_step))
         finished += env.task.finished
     return finished / episodes
-
-
-# --- checkpoints, logs, the curve ----------------------------------------------------------
-
-def save_checkpoint(path: Path, state: dict) -> None:
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
-
-
-def load_checkpoint(path: Path) -> dict:
-    """The checkpoint's dictionary with every key of :data:`CHECKPOINT_KEYS` (its arguments are
-    checked by :func:`train.arguments.resumed`, its tensors when they are restored)."""
-    source = str(path)
-    if not path.is_file():
-        raise field_error(PolicyError, source, "file", source, "no checkpoint to resume from")
-    try:
-        state = torch.load(path, weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - torch raises several kinds for a bad file
-        why = f"unreadable checkpoint ({one_line(str(exc))})"
-        raise field_error(PolicyError, source, "file", source, why) from None
-    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-        raise field_error(PolicyError, source, "format", state.get("format") if isinstance(state, dict) else None,
-                          f"expected {CHECKPOINT_FORMAT!r}")
-    if set(state) != CHECKPOINT_KEYS:
-        raise field_error(PolicyError, source, "keys", sorted(set(state) ^ CHECKPOINT_KEYS, key=str),
-                          "missing or unknown")
-    return state
-
-
-def write_log(path: Path, rows: list[dict]) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=LOG_FIELDS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text(path, buffer.getvalue())
-
-
-def plot_curve(path: Path, rows: list[dict], title: str) -> None:
-    """Success rate and episode reward of the episodes that ended in each iteration (iterations
-    in which none ended are left out) against environment steps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ended = [r for r in rows if int(r["episodes"]) > 0]
-    steps = [r["steps"] for r in ended]
-    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
-    ax.plot(steps, [r["success"] for r in ended], ".-", color="tab:blue")
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("success rate", color="tab:blue")
-    ax.set_ylim(-0.02, 1.02)
-    twin = ax.twinx()
-    twin.plot(steps, [r["episode_reward"] for r in ended], ".-", color="tab:orange", alpha=0.7)
-    twin.set_ylabel("episode reward", color="tab:orange")
-    ax.set_title(title)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
 
 
 def tensorboard_writer(args: Args, first_step: int):

@@ -1,82 +1,14 @@
-"""The MuJoCo scene: a wall, the route's holds, the agent on a planar root, grips (MjSpec).
-
-Geometry. World z is up and the wall is the x-z plane: a plane at ``y = 0`` facing -y.
-The agent moves in the plane ``y = AGENT_Y`` just in front of it and the holds are pegs
-sticking out of the wall to that plane, so a planar point ``(x, y)`` of the planner is the
-world point ``(x, AGENT_Y, y)``. No geom collides with anything (the agent is a planar
-kinematic tree; contacts would only add cost), so gravity, actuators and grips are the
-only forces, except the *feet* of an agent that has them (``agent.feet``): every hold then
-carries a flat ledge (``foothold/<id>``) a foot stands on by contact, switched on only for
-the holds a foot stands on or steps onto (:meth:`Scene.set_foothold`). ``agent.angle_limits``
-become limited fixed tendons ``limit/<name>`` (relative link angles: shoulders, hips).
-
-Kinematic tree (canonical rooting ``Rooting(agent, agent.root)``):
-
-- body 1 is the root effector's *hand* (mink's ComTask reads ``subtree_com[1]``), on a
-  planar root: slides ``root/x``, ``root/z`` and hinge ``root/rot`` (the hand's absolute
-  angle).
-- every link is one body whose frame sits at the link's start vertex with the link along
-  its +x axis; its inertial is explicit (the chain's mass at the midpoint, solid-rod
-  inertia), so ``subtree_com[1]`` equals :meth:`Rooting.com` to rounding.
-- link ``m`` of chain ``c`` hangs off the previous link by hinge ``c/q<m>`` (the agent's
-  relative joint ``q_m``, limited where its range is finite). A chain that starts at a
-  junction node (the ``neck`` of ``two_arm``) hangs off the last link of the chain ending
-  there by an unbounded hinge ``c/q0`` (the difference of the two links' absolute angles).
-- every effector has a hand body (point mass ``agent.hand_mass`` at the effector vertex)
-  joined to its link by an actuated hinge ``wrist/<effector>``. A weld grip fixes the
-  hand's pose, so the holding hand's wrist is the report's pivot joint: it still rotates
-  the body and carries the torque that holds it. For the root effector the wrist sits
-  between body 1 and the first link; for the others between the last link and the hand.
-
-All hinge axes are (0, -1, 0), so positive angles are counter-clockwise in the (x, z)
-picture, as in the planner. Sites named after every node (effectors, junctions) sit at
-the vertices; hold bodies ``hold/<id>`` carry a site of the same name.
-
-Grips: one equality constraint ``grip/<effector>/<hold>`` per pair, inactive at start.
-
-- ``weld`` (default): the hand is welded to the hold in the relative pose it has when
-  it grabs (``eq_data[3:6]`` = hold position in the hand frame, ``eq_data[6:10]`` =
-  ``conj(q_hand) * q_hold``), like a hand gripping a jug: it transmits force *and* torque,
-  so the agent can hold poses whose COM is not under the hold.
-- ``pin``: a connect constraint at the effector point (``eq_data[3:6]`` = that point in
-  the hold frame), like a ring on a peg: the body swings freely about the hold and only
-  poses with the COM under the pivot are static.
-- ``hand``: the pin plus a bounded moment: a fixed tendon ``grip/<effector>/moment`` whose
-  length is the hand's absolute angle gets ``frictionloss = grip_torque`` while that hand
-  holds, and the holding wrist's actuator is limited to ``grip_torque`` (:mod:`stick_mj.world.grips`).
-
-``pin`` and ``hand`` grips break when their force stays above ``grip_force``
-(:class:`~stick_mj.simulation.grip_monitor.GripMonitor`). A visual floor (no contacts) lies at
-:attr:`Scene.floor_z`, one agent length below the lowest hold: a body whose COM drops
-below it has fallen off the wall.
-
-Actuators: a position actuator on every hinge except ``root/rot`` (wrists, interior joints,
-junctions), named after its joint, ``ctrlrange`` = the joint's range where finite. The
-defaults are sized for 0.2 m / 0.4 kg links: holding the whole two_arm body (1.7 kg)
-sideways needs about 1.7 * 9.81 * 0.4 = 6.7 N m at the pivot wrist, so ``kp = 400 N m/rad``
-keeps the static tracking error near 0.02 rad and ``forcerange = 30 N m`` leaves room for
-acceleration. ``kv = 10 N m s/rad`` gives the whole-body swing (moment of inertia about a
-hand ~0.37 kg m^2) a damping ratio of ~0.4 and overdamps single distal links, at a tracking
-lag of kv / kp * 2 rad/s = 0.05 rad at the full joint rate; ``implicitfast`` integrates it
-implicitly. ``armature = 0.002 kg m^2`` on every actuated hinge (a motor's rotor inertia) keeps
-the nearly inertia-free hands stable (``kp * timestep^2 / armature = 0.8``: a hand spinning
-against its body turns its wrist, whose armature it carries). The unactuated root hinge has none:
-0.002 kg m^2 there is ~160 times the hand's own inertia, a flywheel on the wall that let a
-spinning root hand turn the body.
-
-Joint mapping: planner coordinates ``(q, pivot)`` of any :class:`Rooting` go to qpos via
-the canonical rooting (:meth:`Rooting.convert`): with the canonical absolute link angles
-``theta`` and hand angles ``phi``, every hinge is a difference of two of them (``root/rot
-= phi_root``, ``wrist/root = theta_0 - phi_root``, interior/junction hinges ``theta_l -
-theta_parent``, other wrists ``phi_e - theta_last``), and back ``theta = A qpos``. The
-angle part of ``convert`` is affine, so it is read off once per pivot and cached.
+"""The MuJoCo scene of an agent on a route: its options, the compiled model and the names of its
+parts, grabbing and letting go of holds, footholds, and the maps between the planner's ``(q,
+pivot)`` and ``qpos``. A planar point ``(x, y)`` of the planner is the world point ``(x, AGENT_Y,
+y)``. The spec itself is built by :mod:`stick_mj.simulation.scene_spec`; the geometry, kinematic
+tree, grips, actuators and joint map, with the reasons for each default, are docs/scene.md's.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
@@ -314,7 +246,9 @@ class Scene:
 
     def to_xml(self) -> str:
         """The scene as an MJCF string, numbers at full precision so it reloads to the same model."""
-        return _full_precision_xml(self.spec, self.model)
+        from stick_mj.simulation.scene_spec import full_precision_xml
+
+        return full_precision_xml(self.spec, self.model)
 
     # --- grips -----------------------------------------------------------------------------
 
@@ -542,277 +476,17 @@ class _RootingMap:
 
 
 def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None) -> Scene:
-    """Build and compile the scene of ``agent`` on ``route`` (see the module docstring)."""
+    """Build and compile the scene of ``agent`` on ``route`` (docs/scene.md)."""
     options = options or SceneOptions()
     route.check_agent(agent)
     if agent.root not in agent.effectors:
         raise field_error(SceneError, agent.name, "chains[0].start", agent.root,
                           "the root node must be an end effector (it carries the planar root)")
-    spec = _new_spec(agent, route, options)
-    body = _AgentBuilder(spec, agent, options)
+    from stick_mj.simulation import scene_spec  # it reads this module's geometry and options: one way at import
+
+    spec = scene_spec.new_spec(agent, route, options)
+    body = scene_spec.AgentBuilder(spec, agent, options)
     body.add_chains(body.add_root())
-    _add_wall_and_holds(spec, agent, route, options)
-    _add_grips(spec, agent, route, options, body.moment_joints, body.angle_joints)
+    scene_spec.add_wall_and_holds(spec, agent, route, options)
+    scene_spec.add_grips(spec, agent, route, options, body.moment_joints, body.angle_joints)
     return Scene(agent, route, options, spec, body.hinges)
-
-
-def _new_spec(agent: Agent, route: Route, options: SceneOptions) -> mujoco.MjSpec:
-    """An empty spec with the scene's compiler, integrator, offscreen size and materials."""
-    spec = mujoco.MjSpec()
-    spec.modelname = f"stick_mj_{agent.name}_{route.name}"
-    spec.compiler.degree = False
-    spec.compiler.autolimits = True
-    spec.option.timestep = options.timestep
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.visual.global_.offwidth = options.width
-    spec.visual.global_.offheight = options.height
-    spec.visual.quality.shadowsize = 0
-    _add_assets(spec)
-    return spec
-
-
-class _AgentBuilder:
-    """Adds the agent's kinematic tree to a spec: hands, links, hinges and their actuators
-    (module docstring, *Kinematic tree*).
-
-    Hinge values are differences ``u[plus] - u[minus]`` of ``u = [theta, phi, 0]``: the
-    canonical absolute link angles, the hand angles and a constant 0.
-    """
-
-    def __init__(self, spec: mujoco.MjSpec, agent: Agent, options: SceneOptions):
-        self.spec, self.agent, self.options = spec, agent, options
-        self.canonical = Rooting(agent, agent.root)
-        n = self.canonical.n
-        self.phi_index = {e: n + k for k, e in enumerate(agent.effectors)}
-        self.zero = n + len(agent.effectors)
-        self.hinges: list[tuple[str, int, int]] = []  # (joint name, plus, minus) with value u[plus] - u[minus]
-        # every hinge turns about (0, -1, 0), so a body's absolute angle is the sum of the hinges above it
-        self.angle_joints: dict[str, list[str]] = {}
-        self.moment_joints: dict[str, list[str]] = {}  # effector -> the hinges summing to its hand's absolute angle
-        self.foot_bit = {foot: 2 << k for k, foot in enumerate(agent.feet)}  # a contype bit per foot
-
-    def hinge(self, body: mujoco.MjsBody, name: str, plus: int, minus: int, lo: float, hi: float,
-              actuated: bool = True) -> None:
-        options = self.options
-        # armature is a motor's rotor inertia: an unactuated hinge (the root hand on the wall) has none
-        joint = body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
-                               armature=options.armature if actuated else 0.0)
-        if math.isfinite(lo) and math.isfinite(hi):
-            joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-            joint.range = [lo, hi]
-        self.hinges.append((name, plus, minus))
-        if actuated:
-            act = self.spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            act.set_to_position(kp=options.kp, kv=options.kv)
-            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.forcerange = [-options.forcerange, options.forcerange]
-            if math.isfinite(lo) and math.isfinite(hi):
-                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-                act.ctrlrange = [lo, hi]
-            else:
-                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-
-    def hand(self, parent: mujoco.MjsBody, effector: str, pos: list[float]) -> mujoco.MjsBody:
-        mass = self.agent.hand_mass
-        body = parent.add_body(name=mj_name("hand", effector), pos=pos)
-        body.explicitinertial = True
-        body.mass = mass
-        body.ipos = [0, 0, 0]
-        body.inertia = [0.4 * mass * HAND_RADIUS**2] * 3
-        # a foot stands on its holds by contact (Scene.set_foothold): its own contype bit, no affinity
-        body.add_geom(name=mj_name("hand", effector), type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[HAND_RADIUS, 0, 0],
-                      material="hand", contype=self.foot_bit.get(effector, 0), conaffinity=0,
-                      friction=[FOOT_FRICTION, 0.005, 0.0001])
-        body.add_site(name=mj_part(effector), size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1], group=3)
-        return body
-
-    def add_root(self) -> mujoco.MjsBody:
-        """Body 1: the root hand on the planar root, with the tracking camera."""
-        agent = self.agent
-        root = self.hand(self.spec.worldbody, agent.root, [0, AGENT_Y, 0])
-        for name, axis in (("root/x", [1, 0, 0]), ("root/z", [0, 0, 1])):
-            root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
-        self.hinge(root, "root/rot", self.phi_index[agent.root], self.zero, -math.inf, math.inf, actuated=False)
-        self.angle_joints[root.name] = ["root/rot"]
-        self.moment_joints[agent.root] = ["root/rot"]
-        track = root.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
-                                pos=[0.5 * agent.total_length, -3.0 * agent.total_length, 0.0],
-                                quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
-        track.fovy = 45.0
-        return root
-
-    def add_chains(self, root: mujoco.MjsBody) -> None:
-        """Every chain's links in canonical order, a hand at each effector and a site at each junction."""
-        agent, phi_index = self.agent, self.phi_index
-        end_of: dict[str, tuple[mujoco.MjsBody, list[float], int]] = {agent.root: (root, [0, 0, 0], -1)}
-        for oc in self.canonical.chains:
-            chain = agent.chains[oc.agent_index]
-            parent, pos, parent_link = end_of[oc.start]
-            for m in range(chain.n):
-                link = oc.dofs.start + m
-                body = self.add_link(parent, chain.name, m, pos, chain.lengths[m], chain.masses[m])
-                if m == 0 and parent_link < 0:  # first link on the root hand: the root wrist
-                    joint = mj_name("wrist", agent.root)
-                    self.hinge(body, joint, link, phi_index[agent.root], -math.inf, math.inf)
-                elif m == 0:  # a junction: relative to the parent chain's last link
-                    joint = f"{mj_part(chain.name)}/q0"
-                    self.hinge(body, joint, link, parent_link, -math.inf, math.inf)
-                else:
-                    joint = f"{mj_part(chain.name)}/q{m}"
-                    self.hinge(body, joint, link, link - 1, *chain.ranges[m])
-                self.angle_joints[body.name] = self.angle_joints[parent.name] + [joint]
-                body.add_geom(name=link_name(chain.name, m), type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                              fromto=[0, 0, 0, chain.lengths[m], 0, 0], size=[LINK_RADIUS, 0, 0], material="link",
-                              contype=0, conaffinity=0)
-                parent, pos, parent_link = body, [chain.lengths[m], 0, 0], link
-            end_of[oc.end] = (parent, pos, parent_link)
-            if oc.end in phi_index:
-                tip = self.hand(parent, oc.end, pos)
-                self.hinge(tip, mj_name("wrist", oc.end), phi_index[oc.end], parent_link, -math.inf, math.inf)
-                self.moment_joints[oc.end] = self.angle_joints[parent.name] + [mj_name("wrist", oc.end)]
-            else:
-                parent.add_site(name=mj_part(oc.end), pos=pos, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1],
-                                group=3)
-
-    @staticmethod
-    def add_link(parent: mujoco.MjsBody, chain: str, m: int, pos: list[float], length: float,
-                 mass: float) -> mujoco.MjsBody:
-        """Link ``m`` of ``chain``: its frame at the start vertex, the rod's explicit inertial."""
-        body = parent.add_body(name=link_name(chain, m), pos=pos)
-        body.explicitinertial = True
-        body.mass = mass
-        body.ipos = [0.5 * length, 0, 0]
-        rod = mass * (3 * LINK_RADIUS**2 + length**2) / 12
-        body.inertia = [0.5 * mass * LINK_RADIUS**2, rod, rod]
-        return body
-
-
-def _add_grips(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOptions,
-               moment_joints: dict[str, list[str]], angle_joints: dict[str, list[str]]) -> None:
-    """One inactive grip constraint per (effector, hold), effector-major; the agent's angle
-    limits as limited tendons; for ``hand`` grips each hand's moment tendon (its absolute
-    angle; frictionloss is set while it holds)."""
-    for e in agent.effectors:
-        for h in route.holds:
-            eq = spec.add_equality(name=mj_name("grip", e, h), objtype=mujoco.mjtObj.mjOBJ_BODY,
-                                   name1=mj_name("hand", e), name2=mj_name("hold", h), active=False,
-                                   solref=[GRIP_TIMECONST, 1.0], solimp=GRIP_SOLIMP)
-            eq.type = mujoco.mjtEq.mjEQ_WELD if options.grip == "weld" else mujoco.mjtEq.mjEQ_CONNECT
-            data = np.zeros(len(eq.data))
-            data[10] = 1.0  # weld torquescale: full torque
-            eq.data = data
-    for limit in agent.angle_limits:  # theta_b - theta_a: the hinges above b minus those above a
-        coefs: dict[str, float] = {}
-        for side, sign in (("a", -1.0), ("b", 1.0)):
-            chain, link = getattr(limit, side)
-            for joint in angle_joints[link_name(chain, link)]:
-                coefs[joint] = coefs.get(joint, 0.0) + sign
-        tendon = spec.add_tendon(name=mj_name("limit", limit.name), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                                 range=[limit.lo, limit.hi])
-        for joint, coef in coefs.items():
-            if coef:
-                tendon.wrap_joint(joint, coef)
-    if options.grip == "hand":
-        for e in agent.effectors:  # frictionloss is set while the hand holds (Scene.grab)
-            tendon = spec.add_tendon(name=mj_name("grip", e) + "/moment", frictionloss=0.0,
-                                     solref_friction=[GRIP_TIMECONST, 1.0], solimp_friction=GRIP_SOLIMP_FRICTION)
-            for joint in moment_joints[e]:
-                tendon.wrap_joint(joint, 1.0)
-
-
-# MJCF attributes rewritten at full precision: (tag, attribute) -> model field (by element name)
-_EXACT = {
-    "body": {"pos": "body_pos", "quat": "body_quat"},
-    "inertial": {"pos": "body_ipos", "mass": "body_mass", "diaginertia": "body_inertia"},
-    "joint": {"range": "jnt_range"},
-    "geom": {"pos": "geom_pos", "quat": "geom_quat", "size": "geom_size"},
-    "site": {"pos": "site_pos"},
-    "camera": {"pos": "cam_pos", "quat": "cam_quat"},
-    "general": {"ctrlrange": "actuator_ctrlrange", "forcerange": "actuator_forcerange",
-                "gainprm": "actuator_gainprm", "biasprm": "actuator_biasprm"},
-}
-_LOOKUP = {"body": "body", "inertial": "body", "joint": "joint", "geom": "geom", "site": "site",
-           "camera": "camera", "general": "actuator"}
-
-
-def _full_precision_xml(spec: mujoco.MjSpec, model: mujoco.MjModel) -> str:
-    """``spec.to_xml()`` with the numbers that shape the model written at full precision.
-
-    MuJoCo writes ``%g`` (6 significant digits), which would move e.g. the end of a 0.8/6 m
-    link by 3e-7 m and a pi/2 limit by 4e-6 rad. Every attribute in ``_EXACT`` that the
-    writer emitted is rewritten from the compiled model (same frames as the MJCF), so the
-    file reloads to the same model.
-    """
-    root = ElementTree.fromstring(spec.to_xml())
-    parent_of = {child: parent for parent in root.iter() for child in parent}
-    for element in root.iter():
-        fields = _EXACT.get(element.tag)
-        if fields is None:
-            continue
-        named = parent_of[element] if element.tag == "inertial" else element
-        name = named.get("name")
-        if name is None:
-            continue
-        index = getattr(model, _LOOKUP[element.tag])(name).id
-        for attribute, field in fields.items():
-            if attribute in element.attrib:
-                count = len(element.get(attribute).split())
-                values = np.atleast_1d(getattr(model, field)[index])[:count]
-                element.set(attribute, " ".join(repr(float(x)) for x in values))
-    return ElementTree.tostring(root, encoding="unicode") + "\n"
-
-
-def _add_assets(spec: mujoco.MjSpec) -> None:
-    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     rgb1=[0.55, 0.7, 0.85], rgb2=[0.1, 0.15, 0.25], width=256, height=256)
-    spec.add_texture(name="wall", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                     rgb1=[0.82, 0.78, 0.72], rgb2=[0.74, 0.70, 0.64], width=256, height=256)
-    wall = spec.add_material(name="wall", texrepeat=[2, 2], texuniform=True, reflectance=0.0)
-    wall.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "wall"
-    spec.add_material(name="link", rgba=[0.2, 0.45, 0.8, 1], specular=0.3)
-    spec.add_material(name="hand", rgba=[0.9, 0.5, 0.2, 1], specular=0.3)
-    spec.add_material(name="hold", rgba=[0.25, 0.6, 0.3, 1], specular=0.2)
-
-
-def _route_frame(agent: Agent, route: Route) -> tuple[np.ndarray, np.ndarray]:
-    """Centre and half-size (planar x, z) of the holds' bounding box plus half the agent's length."""
-    xz = np.array(list(route.holds.values()), dtype=float)
-    margin = 0.5 * agent.total_length
-    lo, hi = xz.min(axis=0) - margin, xz.max(axis=0) + margin
-    return 0.5 * (lo + hi), 0.5 * (hi - lo)
-
-
-def _add_wall_and_holds(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOptions) -> None:
-    centre, half = _route_frame(agent, route)
-    world = spec.worldbody
-    # a plane facing -y (its normal is local z, turned by +90 degrees about x) at y = 0
-    world.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[centre[0], 0, centre[1]],
-                   quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0],
-                   size=[2 * half[0], 2 * half[1], 0.5], material="wall", contype=0, conaffinity=0)
-    floor_z = min(z for _, z in route.holds.values()) - agent.total_length  # Scene.floor_z
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[centre[0], 0.5 * AGENT_Y, floor_z - 0.01],
-                   size=[2 * half[0], -AGENT_Y, 0.01], rgba=[0.35, 0.3, 0.25, 1], contype=0, conaffinity=0)
-    for h, (x, z) in route.holds.items():
-        body = world.add_body(name=mj_name("hold", h), pos=[x, AGENT_Y, z])
-        body.add_geom(name=mj_name("hold", h), type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                      fromto=[0, -0.3 * HOLD_RADIUS, 0, 0, -AGENT_Y, 0], size=[HOLD_RADIUS, 0, 0],
-                      material="hold", contype=0, conaffinity=0)
-        body.add_site(name=mj_name("hold", h), size=[0.5 * HOLD_RADIUS, 0, 0], rgba=[0.2, 0.9, 0.3, 1], group=3)
-        if agent.feet:  # a flat ledge on top of the peg to stand on (Scene.set_foothold switches its contacts)
-            body.add_geom(name=mj_name("foothold", h), type=mujoco.mjtGeom.mjGEOM_BOX,
-                          pos=[0, 0.5 * (-AGENT_Y - 0.3 * HOLD_RADIUS), HOLD_RADIUS - LEDGE_HALF_HEIGHT],
-                          size=[LEDGE_HALF_WIDTH, 0.5 * (-AGENT_Y + 0.3 * HOLD_RADIUS), LEDGE_HALF_HEIGHT],
-                          material="hold", contype=0, conaffinity=0)
-
-    # the route camera frames every hold with margin, looking +y at the wall
-    fovy = 45.0
-    tan = math.tan(math.radians(fovy) / 2)
-    distance = max(half[1] / tan, half[0] / (tan * options.width / options.height))
-    cam = world.add_camera(name="route", pos=[centre[0], AGENT_Y - distance, centre[1]],
-                           quat=[math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])
-    cam.fovy = fovy
-    directional = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
-    world.add_light(name="key", type=directional, pos=[centre[0], -distance, centre[1] + distance],
-                    dir=[0.2, 0.6, -0.6], diffuse=[0.7, 0.7, 0.7], specular=[0.2, 0.2, 0.2], castshadow=False)
-    world.add_light(name="fill", type=directional, pos=[centre[0], -distance, centre[1]],
-                    dir=[-0.3, 1, 0.2], diffuse=[0.3, 0.3, 0.3], specular=[0, 0, 0], castshadow=False)
