@@ -16,7 +16,8 @@ import imageio.v2 as imageio  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from stick_mj.climbers.stance import climb_stances  # noqa: E402
+from stick_mj.climbers.loop import Observer, run_climb  # noqa: E402
+from stick_mj.climbers.stance import make_stance_climber  # noqa: E402
 from stick_mj.simulation.scene import AGENT_Y, SceneOptions  # noqa: E402
 from stick_mj.visual.video import Overlay, decorate  # noqa: E402
 from stick_mj.world.agents import humanoid  # noqa: E402
@@ -29,9 +30,12 @@ def main() -> None:
     route = load_route("ladder")
     image = {}
 
+    class Frame(Observer):
+        def ticked(self, climber) -> None:
+            if climber.ticks == TICK and not image:
+                grab(climber)
+
     def grab(f) -> None:
-        if f.run_record.ticks != TICK or image:
-            return
         body = f.body
         renderer = mujoco.Renderer(body.model, 480, 640)
         camera = mujoco.MjvCamera()
@@ -45,8 +49,8 @@ def main() -> None:
                  AGENT_Y)
         image["frame"] = renderer.render()
 
-    climb_stances(humanoid(), route, "nprs-gd", "physics", 0, max_ticks=TICK + 1,
-                  scene_options=SceneOptions(grip="hand"), on_tick=grab)
+    climber = make_stance_climber(humanoid(), route, seed=0, scene_options=SceneOptions(grip="hand"))
+    run_climb(climber, observers=[Frame()], max_ticks=TICK + 1)
     imageio.imwrite("docs/img/humanoid_frame.png", image["frame"])
     print("wrote docs/img/humanoid_frame.png")
 

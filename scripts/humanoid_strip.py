@@ -19,7 +19,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from stick_mj.climbers.stance import climb_stances  # noqa: E402
+from stick_mj.climbers.loop import Observer, run_climb  # noqa: E402
+from stick_mj.climbers.stance import make_stance_climber  # noqa: E402
 from stick_mj.planning.route_search import random_wall_plan  # noqa: E402
 from stick_mj.simulation.scene import AGENT_Y, SceneOptions  # noqa: E402
 from stick_mj.visual.video import Overlay, VideoOptions, VideoRecorder, save_png  # noqa: E402
@@ -42,22 +43,27 @@ def main() -> int:
     kept: list[tuple[int, np.ndarray]] = []
     state: dict = {}
 
-    def grab(f) -> None:
-        body = f.body
-        if not hasattr(body, "data") or f.run_record.ticks % args.every:
-            return
-        if "recorder" not in state:
-            state["recorder"] = VideoRecorder(args.out.with_suffix(".unused.mp4"), body.model, points, options,
-                                              plane_y=AGENT_Y)
-        move = getattr(f, "current", None)
-        goal = None if move is None or move.target is None else route.holds[move.target]
-        done = sum(m.reached for m in f.run_record.moves)
-        text = [f"t {body.data.time:5.1f} s", f"moves {done}/{len(f.moves)}"]
-        kept.append((f.run_record.ticks, state["recorder"].frame(body.data, Overlay(
-            goal=goal, com=tuple(body.com()), reached=[route.holds[h] for h in f.stance.values()], text=text))))
+    class Strip(Observer):
+        def started(self, climber) -> None:
+            self.ticked(climber)
 
-    summary, _ = climb_stances(agent, route, "nprs-gd", "physics", args.seed, scene_options=SceneOptions(grip="hand"),
-                               on_tick=grab)
+        def ticked(self, climber) -> None:
+            body = climber.body  # (its ticks go on through a fall after the climb)
+            if body.ticks % args.every:
+                return
+            if "recorder" not in state:
+                state["recorder"] = VideoRecorder(args.out.with_suffix(".unused.mp4"), body.model, points, options,
+                                                  plane_y=AGENT_Y)
+            goal = climber.goal()
+            done, total = climber.progress()
+            text = [f"t {body.data.time:5.1f} s", f"moves {done}/{total}"]
+            held = [route.holds[h] for h in {**body.grips(), **body.stands()}.values()]
+            kept.append((body.ticks, state["recorder"].frame(body.data, Overlay(
+                goal=None if goal is None else tuple(goal), com=tuple(body.com()), reached=held, text=text))))
+
+    climber = make_stance_climber(agent, route, seed=args.seed, scene_options=SceneOptions(grip="hand"))
+    summary = run_climb(climber, observers=[Strip()], agent=agent.name, route=route.name, controller="nprs-gd",
+                        backend="physics", seed=args.seed)
     if "recorder" in state:
         state["recorder"].close()
     pick = np.linspace(0, len(kept) - 1, min(args.frames, len(kept))).round().astype(int)

@@ -17,7 +17,8 @@ import statistics
 import sys
 from pathlib import Path
 
-from stick_mj.climbers.stance import climb_stances
+from stick_mj.climbers.loop import run_climb
+from stick_mj.climbers.stance import make_stance_climber
 from stick_mj.commands.climb import climb
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import humanoid, two_arm
@@ -48,7 +49,9 @@ def main() -> int:
     for k, (agent_name, grip, seed) in enumerate(runs):
         options = SceneOptions(grip=grip)
         if agent_name == "humanoid":
-            summary, _ = climb_stances(humanoid(), route, "nprs-gd", "physics", seed, scene_options=options)
+            climber = make_stance_climber(humanoid(), route, seed=seed, scene_options=options)
+            summary = run_climb(climber, agent="humanoid", route=route.name, controller="nprs-gd", backend="physics",
+                                seed=seed)
             controller = "nprs-gd (stances)"
         else:
             summary = climb(two_arm(), hands, "cem", "physics", seed, scene_options=options)

@@ -49,14 +49,17 @@ def _plan(seed: int) -> tuple:
 
 
 def _climb(job: tuple[int, int, float, str]) -> dict:
-    from stick_mj.climbers.stance import climb_stances
+    from stick_mj.climbers.loop import run_climb
+    from stick_mj.climbers.stance import make_stance_climber
     from stick_mj.simulation.scene import SceneOptions
     from stick_mj.world.agents import humanoid
 
     wall_seed, climb_seed, noise, grip = job
     wall, plan, timing = _plan(wall_seed)
-    summary, _ = climb_stances(humanoid(), plan.route, "nprs-gd", "physics", climb_seed,
-                               scene_options=SceneOptions(grip=grip), motor_noise=noise)
+    climber = make_stance_climber(humanoid(), plan.route, seed=climb_seed, scene_options=SceneOptions(grip=grip),
+                                  motor_noise=noise)
+    summary = run_climb(climber, agent="humanoid", route=plan.route.name, controller="nprs-gd", backend="physics",
+                        seed=climb_seed)
     row = {f: summary.get(f, "") for f in FIELDS}
     row.update(wall_seed=wall_seed, climb_seed=climb_seed, motor_noise=noise, grip=grip, holds=len(wall.holds),
                planned_moves=len(plan.route.stances), worst_load=round(plan.worst_load, 3), **timing)

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stick_mj.climbers.stance import climb_stances
+from stick_mj.climbers.loop import Observer, run_climb
+from stick_mj.climbers.stance import make_stance_climber
 from stick_mj.commands.climb import climb
 from stick_mj.planning.route_search import default_height, random_wall
 from stick_mj.simulation.scene import SceneOptions
@@ -28,6 +29,18 @@ from stick_mj.world.agents import load_agent
 
 FIELDS = ("agent", "wall_seed", "grip", "holds", "planned_moves", "plan_s", "reached_finish", "holds_reached",
           "holds_total", "falls", "grip_breaks", "peak_grip_moment", "peak_grip_force", "reason")
+
+
+class ComPath(Observer):
+    """The COM at the start and after every tick of a climb, into ``path``."""
+
+    def __init__(self, path: list):
+        self.path = path
+
+    def started(self, climber) -> None:
+        self.path.append(climber.body.com())
+
+    ticked = started
 
 
 def main() -> int:
@@ -57,8 +70,9 @@ def main() -> int:
             path: list[np.ndarray] = []
             options = SceneOptions(grip=grip)
             if agent.feet:
-                summary, _ = climb_stances(agent, route, "nprs-gd", "physics", seed, scene_options=options,
-                                           on_tick=lambda f, path=path: path.append(f.body.com()))
+                climber = make_stance_climber(agent, route, seed=seed, scene_options=options)
+                summary = run_climb(climber, observers=[ComPath(path)], agent=agent.name, route=route.name,
+                                    controller="nprs-gd", backend="physics", seed=seed)
             else:
                 summary = climb(agent, route, "cem" if len(agent.chains) == 2 else "nprs-gd", "physics", seed,
                                 scene_options=options, observer=lambda f, path=path: path.append(f.backend.com()))

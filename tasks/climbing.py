@@ -22,8 +22,9 @@ from dm_control.suite import base
 from dm_env import specs
 
 from stick_mj.climbers.hanging import balanced
-from stick_mj.climbers.stance import StanceOptions, StancePlanner, foot_ledges, foot_stands, start_pose
+from stick_mj.planning.stance_planner import StanceOptions, StancePlanner, start_pose
 from stick_mj.simulation.scene import Scene, SceneOptions, build_scene, effector_point, mj_name
+from stick_mj.simulation.stance_bodies import foot_ledges, foot_stands
 from stick_mj.world.agents import Agent
 from stick_mj.world.grips import default_limits
 from stick_mj.world.kinematics import Rooting
@@ -212,12 +213,12 @@ class StanceClimb(Climb):
     - **a move starts** (its effector lets go: a hand's grip goes off, a foot stops counting as
       standing) once the body is at rest (COM slower than :data:`STILL_SPEED`) and the rest of
       the stance holds it within ``load_margin`` of the grip force
-      (:meth:`~stick_mj.climbers.stance.StancePlanner.may_start`, the statics LP);
+      (:meth:`~stick_mj.planning.stance_planner.StancePlanner.may_start`, the statics LP);
     - a moving **hand grips** its target hold once within ``SLACK`` of it (the other grips stay);
     - a moving **foot's** new hold's ledge lets it touch once the foot is over it, its old ledge
-      stops once the foot has left it (:func:`~stick_mj.climbers.stance.foot_ledges`, the climber's
+      stops once the foot has left it (:func:`~stick_mj.simulation.stance_bodies.foot_ledges`, the climber's
       own rule); the foot **stands** when it touches within twice ``SLACK`` of its stand point
-      (:func:`~stick_mj.climbers.stance.foot_stands`).
+      (:func:`~stick_mj.simulation.stance_bodies.foot_stands`).
 
     Progress is moves done; the reward's distance is the moving effector's to where it goes
     (a foot: its stand point on the hold). The ``grips`` observation flags every effector

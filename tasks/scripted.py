@@ -35,8 +35,8 @@ geometric :func:`~stick_mj.planning.neck_goals.default_neck_goal` the route foll
 task (:class:`tasks.climbing.StanceClimb`, the four_limb domain): the same
 :class:`~stick_mj.climbers.stance.StanceFollower` (its global phase, paths, statics check and
 placing) and the same servo with its statics feed-forward
-(:class:`~stick_mj.climbers.stance.PhysicsStanceBody`), driven one environment step per tick
-through :meth:`~stick_mj.climbers.stance.StanceFollower.climb`; the environment steps the
+(:class:`~stick_mj.simulation.stance_bodies.PhysicsStanceBody`), driven one environment step per
+tick through the climber protocol (``tick`` / ``ticked``); the environment steps the
 simulation and applies the grips and footholds by the same rules, so the policy only waits
 for a limb to be let go of and reads where it stands. :func:`scripted_policy` picks the
 policy a task needs.
@@ -44,15 +44,19 @@ policy a task needs.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import dm_env
 import numpy as np
 
-from stick_mj.climbers.stance import PhysicsStanceBody, StanceFollower, StanceOptions
+from stick_mj.climbers.base import Stop
+from stick_mj.climbers.stance import StanceFollower, StanceOptions
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.neck_goals import NeckGoal, default_neck_goal
 from stick_mj.planning.planner import Planner, make_controller
 from stick_mj.simulation.physics_body import MinkLocalPhase, PhysicsOptions, Servo
 from stick_mj.simulation.scene import mj_name
+from stick_mj.simulation.stance_bodies import PhysicsStanceBody
 from tasks.climbing import Physics, StanceClimb
 
 LOCAL_PHASES = ("mink", "gd")
@@ -191,36 +195,42 @@ class StancePolicy:
         if not isinstance(env.task, StanceClimb):
             raise field_error(PlannerError, "stance policy", "task", type(env.task).__name__,
                               "needs a stance task (a route with stances)")
-        self.env, self.controller, self.seed, self.options = env, controller, seed, options or StanceOptions()
+        self.env, self.seed = env, seed
+        self.options = replace(options or StanceOptions(), sampler=controller)
         self.follower: StanceFollower | None = None
-        self._steps = None
+        self._climbing = False
         self._reference: np.ndarray | None = None
 
     def reset(self) -> None:
         """Forget the episode: the next call starts a new climb from the body as it is."""
-        self.follower = self._steps = self._reference = None
+        self.follower = self._reference = None
+        self._climbing = False
 
     def _start(self) -> None:
         physics, task = self.env.physics, self.env.task
         route = task.route_now(physics)
         body = _EnvironmentBody(physics, task, route, task.planner.poser)
-        self.follower = StanceFollower(body, route, self.controller, self.seed, self.options)
-        self._steps = self.follower.climb()
-        self._advance(None)
+        self.follower = StanceFollower(body, route, seed=self.seed, options=self.options)
+        self._climbing = True
+        self._advance()
 
-    def _advance(self, ok: bool | None) -> None:
-        try:
-            self._reference = (next(self._steps) if ok is None else self._steps.send(ok))[0]
-        except StopIteration:
-            self._steps = None  # finished or stuck: hold the last reference
+    def _advance(self) -> None:
+        """The climber's next reference; once it stops (finished, stuck, out of its move budget) the
+        last one is held."""
+        reference = self.follower.tick()
+        if isinstance(reference, Stop) or self.follower.over_budget():
+            self._climbing = False
+        else:
+            self._reference = reference.q
 
     def __call__(self, time_step: dm_env.TimeStep | None = None) -> np.ndarray:
         """The action for the environment's current state (a ``FIRST`` step starts a new climb)."""
         if time_step is not None and time_step.first() or self.follower is None:
             self.reset()
             self._start()
-        elif self._steps is not None:
-            self._advance(self.follower.body.observe(self._reference))
+        elif self._climbing:
+            self.follower.ticked(self.follower.body.observe(self._reference))
+            self._advance()
         body = self.follower.body
         return self.env.physics.ctrl_to_action(body.targets(self._reference))
 

@@ -15,8 +15,6 @@ KNOWN_UPWARD = {
         "check_followable is a rule of routes: it belongs in world",
     ("stick_mj.climbers.ppo", "stick_mj.commands.climb"):
         "the PPO climber borrows the climb job's summary and observers until the one climb loop exists",
-    ("stick_mj.planning.route_search", "stick_mj.climbers.stance"):
-        "the stance planner lives in the stance climber until it is split out into planning",
 }
 """Upward imports that exist today, each with the move that removes it (issue 26). The list only shrinks:
 an entry whose import is gone fails the test too, so that it is struck off."""

@@ -147,7 +147,7 @@ def test_the_track_view_frames_the_agent_and_eases():
 
 def _ladder_start():
     """The ladder's start pose of the humanoid ``(q, root)`` (the stance climber's)."""
-    from stick_mj.climbers.stance import StanceOptions, StancePlanner, start_pose
+    from stick_mj.planning.stance_planner import StanceOptions, StancePlanner, start_pose
     from stick_mj.world.agents import humanoid
     from stick_mj.world.routes import load_route
 

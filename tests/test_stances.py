@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -13,15 +14,27 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stick_mj.climbers.stance import KinematicStanceBody, StanceFollower, StanceOptions, climb_stances
+from stick_mj.climbers.loop import run_climb
+from stick_mj.climbers.stance import StanceFollower, StanceOptions, make_stance_climber
 from stick_mj.infra.exceptions import AgentError, PlannerError, RouteError
 from stick_mj.simulation.scene import FOOT_OFFSET, SceneOptions, build_scene, effector_point
+from stick_mj.simulation.stance_bodies import KinematicStanceBody
 from stick_mj.world.agents import agent_from_dict, humanoid, load_agent
 from stick_mj.world.grips import body_weight
 from stick_mj.world.routes import load_route, route_from_dict
 from stick_mj.world.stances import StancePoser, hands_only_route, route_stances, stance_moves, static_load
 
 LADDER = load_route("ladder")
+
+
+def climb_stances(agent, route, sampler="nprs-gd", backend="physics", seed=0, *, max_ticks=None, options=None,
+                  **body) -> tuple[dict, StanceFollower]:
+    """One stance climb through the one loop; its summary and the climber."""
+    options = replace(options or StanceOptions(), sampler=sampler)
+    climber = make_stance_climber(agent, route, backend=backend, seed=seed, options=options, **body)
+    summary = run_climb(climber, max_ticks=max_ticks, agent=agent.name, route=route.name, controller=sampler,
+                        backend=backend, seed=seed)
+    return summary, climber
 
 
 def _route(stances: list, **extra) -> dict:
@@ -163,8 +176,8 @@ def test_a_standing_foot_that_slides_drags_where_it_stands():
     (foot_slip behind it), and the reference re-solves its leg onto the point (the torso and the
     other limbs as they were)."""
     agent = humanoid()
-    follower = StanceFollower(KinematicStanceBody(agent, LADDER, StancePoser(agent)), LADDER, "gd",
-                              options=StanceOptions(samples=200))
+    follower = StanceFollower(KinematicStanceBody(agent, LADDER, StancePoser(agent)), LADDER,
+                              options=StanceOptions(sampler="gd", samples=200))
     body, poser = follower.body, follower.poser
     q, root, stood = follower.q.copy(), follower.root.copy(), body.placed["left_foot"].copy()
     real = body.effector_position
@@ -310,3 +323,77 @@ def test_a_balance_that_loads_a_hand_past_back_off_retraces_and_the_move_is_refu
     calm, _ = climb_stances(humanoid(), LADDER, "nprs-gd", "physics", 0, max_ticks=400,
                             scene_options=SceneOptions(grip="hand"))
     assert calm["moves"][0]["reached"] and calm["moves"][0]["retries"] == 0
+
+
+def test_the_stance_climber_is_a_climber_of_the_one_loop():
+    """Pull-based: each tick a StancePose; the move budget is asked through over_budget (the move
+    is recorded stuck), the tick cap is the loop's, and grasps and releases reach the observers."""
+    from stick_mj.climbers.base import Stop
+    from stick_mj.climbers.loop import Observer
+    from stick_mj.simulation.body import StancePose
+
+    class Events(Observer):
+        def __init__(self):
+            self.kinds = []
+
+        def happened(self, climber, events):
+            self.kinds += [(e.kind, e.effector, e.hold) for e in events]
+
+    options = StanceOptions(samples=200)
+    climber = make_stance_climber(humanoid(), LADDER, backend="kinematic", seed=1, options=options)
+    assert climber.name == "stance" and climber.ticks == 0 and climber.progress() == (0, 12)
+    first = climber.tick()
+    assert isinstance(first, StancePose) and climber.goal() is not None
+    climber.ticked(climber.body.apply(first))
+    assert climber.ticks == 1 and climber.over_budget() == ""
+    seen = Events()
+    summary = run_climb(make_stance_climber(humanoid(), LADDER, backend="kinematic", seed=1, options=options),
+                        observers=[seen], max_ticks=300)
+    assert summary["reason"] == "max_ticks: 300 ticks used" and summary["ticks"] == 300
+    assert seen.kinds[:4] == [("grasp", e, h) for e, h in LADDER.start.items()]
+    assert ("release", "right_hand", "R5") in seen.kinds and ("grasp", "right_hand", "R6") in seen.kinds
+    tight = run_climb(make_stance_climber(humanoid(), LADDER, backend="kinematic", seed=1,
+                                          options=replace(options, move_budget=20)))
+    assert tight["reason"] == "stuck: right_hand to R6 not done in 20 ticks" and tight["ticks"] == 20
+    assert tight["stuck_moves"] == 1 and tight["moves"][0]["stuck"] and tight["moves"][0]["ticks"] == 20
+    done = make_stance_climber(humanoid(), LADDER, backend="kinematic", seed=1, options=replace(options, move_budget=1))
+    done.ticked(done.body.apply(done.tick()))
+    assert done.over_budget() and isinstance(done.tick(), StancePose)  # (the loop stops before playing it)
+
+
+@pytest.mark.slow
+def test_a_broken_grip_falls_on_until_at_rest_and_a_body_off_the_wall_is_one_fall():
+    """A grip that breaks ends the climb; the body then falls on under physics (the loop) until at
+    rest, the remaining stance holding it or not; a body whose supports all let go falls once."""
+    from stick_mj.climbers.loop import Observer
+    from stick_mj.world.rules import FALL_TIME, at_rest
+
+    class Breaks(Observer):
+        def __init__(self):
+            self.events = []
+
+        def happened(self, climber, events):
+            self.events += [e for e in events if e.kind in ("break", "fall")]
+
+    seen = Breaks()
+    pushes_on = StanceOptions(back_off=10.0, load_margin=10.0)  # (no back-off: the grips break)
+    climber = make_stance_climber(humanoid(), LADDER, seed=0, scene_options=SceneOptions(grip="hand", grip_force=3.0),
+                                  options=pushes_on)
+    summary = run_climb(climber, observers=[seen])
+    broke = [e for e in seen.events if e.kind == "break"]
+    assert summary["reason"] == f"grip broke: {broke[0].effector}" and summary["grip_breaks"] == len(broke) == 2
+    body = climber.body
+    assert summary["sim_time_s"] > broke[-1].time + body.agent.control_dt  # simulated on after the break
+    assert at_rest(body.data.qvel) and not body.falling()
+    assert summary["falls"] == 0 and body.stands() == {"left_foot": "L0", "right_foot": "R0"}  # it stands
+    # every support lets go: off the wall (the rule), one fall, falling on to the floor or to rest
+    body.scene.clear_footholds(body.model)
+    for effector, hold in dict(body.on).items():
+        body.release(effector, hold)
+    body.drain_events()
+    played, end = 0, body.time + FALL_TIME
+    while body.time < end and body.apply(body.idle()):
+        played += 1
+    assert body.falls == 1 and [e.kind for e in body.drain_events()] == ["fall"]
+    assert body.stop_reason == "fell" and body.com()[1] < body.scene.floor_z and not body.falling()
+    assert body.apply(body.idle()) is False and body.summary_fields()["falls"] == 1

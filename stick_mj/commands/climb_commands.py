@@ -167,16 +167,12 @@ def run_climb(args: argparse.Namespace) -> int:
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
     video_options.check()
     if agent.feet or route.stances:  # several limbs on holds at once: the stance climber
-        from stick_mj.climbers.stance import run_stance_climb
-
         for flag in ("rerun", "plan"):
             if getattr(args, flag) is not None:
                 raise field_error(PlannerError, f"--{flag}", flag, str(getattr(args, flag)),
                                   f"not available for the stance climber of {agent.name}")
         route.check_agent(agent)
-        controller = "nprs-gd" if args.controller is None else args.controller
-        summary = run_stance_climb(agent, route, controller, args.backend, args.seed, args.max_ticks, args.summary,
-                                   args.video, video_options, scene_options, args.motor_noise)
+        summary = _climb_stances(args, agent, route, scene_options, video_options)
         if not args.quiet:
             print(format_summary(summary))
         return 0 if summary["reached_finish"] else 1
@@ -189,6 +185,37 @@ def run_climb(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(format_summary(summary))
     return 0 if summary["reached_finish"] else 1
+
+
+def _climb_stances(args: argparse.Namespace, agent, route, scene_options, video_options) -> dict:
+    """The stance climber's run of ``climb``: ``--controller`` names its sampler (default nprs-gd);
+    the summary (written atomically with ``--summary``) and the MP4 of ``--video``."""
+    import contextlib
+    import json
+
+    from stick_mj.climbers.loop import run_climb
+    from stick_mj.climbers.stance import StanceOptions, StanceVideo, make_stance_climber
+    from stick_mj.infra.atomic import write_text
+    from stick_mj.planning.stance_planner import check_stance_sampler
+
+    sampler = "nprs-gd" if args.controller is None else args.controller
+    check_stance_sampler(sampler, "--controller", "controller")
+    climber = make_stance_climber(agent, route, backend=args.backend, seed=args.seed, scene_options=scene_options,
+                                  motor_noise=args.motor_noise, options=StanceOptions(sampler=sampler))
+    with contextlib.ExitStack() as stack:
+        video = None if args.video is None else stack.enter_context(
+            StanceVideo(args.video, route, video_options, label=f"{agent.name}  {sampler}  {args.backend}"))
+        summary = run_climb(climber, observers=[] if video is None else [video], max_ticks=args.max_ticks,
+                            agent=agent.name, route=route.name, controller=sampler, backend=args.backend,
+                            seed=args.seed)
+        if summary.get("reason") == "interrupted":
+            raise KeyboardInterrupt  # unwinds the video: no partial file
+        if video is not None and video.recorder is not None:
+            summary["video_frames"] = video.frames
+            summary["video_fps"] = video_options.fps
+    if args.summary is not None:
+        write_text(args.summary, json.dumps(summary, indent=2) + "\n")
+    return summary
 
 
 def _climb_policy(args: argparse.Namespace) -> int:

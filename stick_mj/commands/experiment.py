@@ -282,10 +282,15 @@ def _identity_row(job: Job) -> dict:
 def _stance_job(job: Job, agent, route) -> dict:
     """A figure with feet climbs the route's stances: the row of :func:`run_job` (no cartwheel,
     COM-below-pivot or plausibility metrics: they are the two-effector follower's)."""
-    from stick_mj.climbers.stance import climb_stances
+    from stick_mj.climbers.loop import run_climb
+    from stick_mj.climbers.stance import StanceOptions, make_stance_climber
 
-    summary, _ = climb_stances(agent, route, job.config.controller, job.backend, job.seed,
-                               scene_options=job.settings.scene_options(), motor_noise=job.settings.motor_noise)
+    sampler = job.config.controller
+    climber = make_stance_climber(agent, route, backend=job.backend, seed=job.seed,
+                                  scene_options=job.settings.scene_options(), motor_noise=job.settings.motor_noise,
+                                  options=StanceOptions(sampler=sampler))
+    summary = run_climb(climber, agent=agent.name, route=route.name, controller=sampler, backend=job.backend,
+                        seed=job.seed)
     move_ticks = [m["ticks"] for m in summary["moves"] if m["reached"]]
     row = {f: summary.get(f, "") for f in RUN_FIELDS}
     row.update(_identity_row(job))

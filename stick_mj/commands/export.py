@@ -37,11 +37,12 @@ def _numbers(values) -> str:
 def start_mjcf(agent: Agent, route: Route, options: SceneOptions | None = None) -> str:
     """The scene's MJCF with the start grip active and the start pose as keyframe ``start``."""
     if agent.feet or route.stances:  # several limbs on holds: the stance climber's start
-        from stick_mj.climbers.stance import PhysicsStanceBody, StanceFollower
+        from stick_mj.climbers.stance import StanceFollower
+        from stick_mj.simulation.stance_bodies import PhysicsStanceBody
         from stick_mj.world.stances import StancePoser
 
-        backend = PhysicsStanceBody(agent, route, StancePoser(agent), options)
-        StanceFollower(backend, route, "nprs-gd", seed=0)  # places the figure: pose, grips, footholds, targets
+        backend = PhysicsStanceBody(agent, route, StancePoser(agent), scene_options=options)
+        StanceFollower(backend, route, seed=0)  # places the figure: pose, grips, footholds, targets
     else:
         from stick_mj.commands.climb import make_follower
         from stick_mj.simulation.physics_body import PhysicsBackend

@@ -291,8 +291,8 @@ def check_sweep(sweep: Sweep, source: str) -> None:
     """Every route, agent, controller, grip option and override of ``sweep`` is valid, and no
     run is in it twice; else a one-line :class:`SweepError`, before any run starts."""
     from stick_mj.climbers.follower import check_followable
-    from stick_mj.climbers.stance import check_stance_controller
     from stick_mj.commands.climb import controller_settings
+    from stick_mj.planning.stance_planner import check_stance_sampler
     from stick_mj.world.agents import load_agent
     from stick_mj.world.routes import load_route
 
@@ -319,7 +319,8 @@ def check_sweep(sweep: Sweep, source: str) -> None:
         agents[c.agent] = agent
         # what a run would refuse before its first tick (run_job's dispatch)
         if agent.feet:
-            named(f"configs[{i}].controller", lambda c=c: check_stance_controller(c.controller))
+            named(f"configs[{i}].controller",
+                  lambda c=c: check_stance_sampler(c.controller, "--controller", "controller"))
             for j, route in enumerate(routes):
                 if not route.stances:
                     raise field_error(SweepError, source, f"configs[{i}] on route[{j}]", route.name,

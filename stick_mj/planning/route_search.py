@@ -61,9 +61,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from stick_mj.climbers.stance import StanceOptions, StancePlanner
 from stick_mj.infra.exceptions import PlannerError, RouteError, field_error
 from stick_mj.infra.io_policy import check_number
+from stick_mj.planning.stance_planner import StanceOptions, StancePlanner
 from stick_mj.simulation.scene import effector_point
 from stick_mj.world.agents import Agent
 from stick_mj.world.grips import default_limits

@@ -1,0 +1,242 @@
+"""The stance planner: the global phase and the statics of a figure on several holds at once.
+
+A stance (effector -> hold) is held when every held limb reaches its hold and the statics LP
+(:func:`~stick_mj.world.stances.static_forces`) carries the body's weight at its COM within the
+grip limits: :meth:`StancePlanner.may_start` asks for no hand above ``load_margin`` of
+``grip_force``. The pose of a stance is fixed by the torso (neck position, trunk angle), so the
+global phase (:meth:`StancePlanner.torso`) samples torso poses: ``nprs`` draws ``samples``
+uniformly in a box around the current torso (+-``torso_box`` m, trunk within ``trunk_box`` rad of
+upright), ``csrs`` refines around the best in ``rounds`` shrinking rounds, ``gd`` keeps the current
+torso (only the moving limb moves). Each sample is scored by ``((c_x - x*) / 0.03)^2`` (the COM
+term: ``x*`` is the middle of the feet of the support, or of its hands when no foot holds), the
+bend of the held limbs away from straight and from folded, and its distance from the current
+torso; samples where a held limb cannot reach or a range is broken are dropped; of the best
+``check_best``, the first the statics LP holds within ``load_margin`` wins. The stance climber
+(:mod:`stick_mj.climbers.stance`), the route planner (:mod:`stick_mj.planning.route_search`) and
+the suite's stance tasks use it; docs/humanoid.md explains the maths and the figures.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from stick_mj.infra.exceptions import PlannerError, field_error
+from stick_mj.simulation.scene import FOOT_FRICTION, HAND_RADIUS, effector_point
+from stick_mj.world.agents import Agent
+from stick_mj.world.grips import body_weight
+from stick_mj.world.routes import Route
+from stick_mj.world.stances import StancePoser, static_forces
+
+STANCE_SAMPLERS = ("nprs-gd", "csrs-gd", "gd")
+"""Global phases of the stance planner, by the report's controller names (module docstring)."""
+
+
+@dataclass(frozen=True)
+class StanceOptions:
+    """Parameters of the stance planner and its climber (m, rad, m/s, rad/s, ticks)."""
+
+    sampler: str = "nprs-gd"
+    """The global phase (:data:`STANCE_SAMPLERS`)."""
+    samples: int = 2000
+    rounds: int = 3
+    torso_box: float = 0.3
+    trunk_box: float = 0.6
+    check_best: int = 12
+    load_margin: float = 0.8
+    """A move starts only when no hand of the remaining stance needs more than this share of grip_force."""
+    reach_share: float = 1.0
+    """The global phase's poses keep every held limb within this share of its length (the route
+    planner asks for less than 1: a margin the servo's sag needs)."""
+    fold_margin: float = 0.0
+    """The global phase's poses keep every held elbow this far (rad) from its most folded (150
+    degrees). The route planner asks for 0.25 (an arm folded to its limit flipped to its other
+    side on the next path: random 3 m walls, a 2.9 rad jump of the shoulder); the climber's own
+    default is 0 (0.1-0.25 on elbows, or knees, left a foot short of its hold on the ladder)."""
+    friction: float = 0.5 * FOOT_FRICTION
+    """Foot friction the statics may count on (half the contact's own: a margin for round holds)."""
+    torso_speed: float = 0.15
+    turn_speed: float = 0.5
+    effector_speed: float = 0.3
+    lift: float = 0.06
+    """A foot first lifts this far, and comes down onto its new hold from this high, m (the leg's
+    servo sags: at 4 cm a lifting foot stayed on its old ledge and was dragged 6 cm along it,
+    loading a hand to 73 N, once the ledge stayed solid until the foot left it)."""
+    press: float = 0.003
+    """The reference puts a standing foot this far into its ledge, so it stays loaded, m."""
+    kp: float = 150.0
+    """The servo's stiffness, N m/rad (the scene's 400 is too stiff for a closed chain: it squeezes
+    the body between its holds when it lags; the statics feed-forward carries the weight)."""
+    move_budget: int = 2000
+    dwell_ticks: int = 150
+    """Ticks a hand may take after its path to come within the reach tolerance of its hold."""
+    settle_ticks: int = 10
+    """Ticks the body settles after balancing, before the statics check."""
+    back_off: float = 0.75
+    """A hand's grip force above this share of grip_force while the body balances for a move stops
+    the balance: the body retraces its path and balances again from a new global-phase draw, at most
+    ``retries`` times, then the move is refused (a squeeze between the feet and the hands grew to a
+    break by pushing on: random 3 m walls)."""
+    retries: int = 2
+    foot_slip: float = 0.005
+    """A standing foot further than this along its ledge from where it stands drags that point
+    along, this far behind it, m: the reference follows a foot that slides (else the legs' servos
+    drag it back against the hands' grips: a squeeze between the feet and the hands)."""
+
+    def __post_init__(self) -> None:
+        check_stance_sampler(self.sampler)
+        for name in ("samples", "rounds", "check_best", "move_budget", "dwell_ticks"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise field_error(PlannerError, "stance options", name, value, "must be a whole number >= 1")
+        if isinstance(self.retries, bool) or not isinstance(self.retries, int) or not 0 <= self.retries <= 100:
+            raise field_error(PlannerError, "stance options", "retries", self.retries, "must be a whole number 0-100")
+        if isinstance(self.fold_margin, bool) or not isinstance(self.fold_margin, (int, float)) or \
+                not 0 <= self.fold_margin < 1:
+            raise field_error(PlannerError, "stance options", "fold_margin", self.fold_margin, "must be 0-1 rad")
+        for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction",
+                     "torso_speed", "turn_speed", "effector_speed", "lift"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise field_error(PlannerError, "stance options", name, value, "must be a positive finite number")
+
+
+UP = np.array([0.0, 1.0])
+
+
+def foot_normal(foot: np.ndarray, hold: np.ndarray) -> np.ndarray:
+    """The unit contact normal of a foot on a hold's ledge: straight up."""
+    return UP
+
+
+def check_stance_sampler(sampler: object, source: str = "stance options", field: str = "sampler") -> None:
+    """A one-line :class:`PlannerError` (naming ``source`` and ``field``) unless the stance planner
+    knows ``sampler``."""
+    if sampler not in STANCE_SAMPLERS:
+        raise field_error(PlannerError, source, field, sampler,
+                          f"the stance planner knows {', '.join(STANCE_SAMPLERS)}")
+
+
+class StancePlanner:
+    """The global phase and the statics of one figure (module docstring)."""
+
+    def __init__(self, agent: Agent, sampler: str, options: StanceOptions, grip_force: float,
+                 grip_torque: float):
+        check_stance_sampler(sampler, "stance planner")
+        self.agent = agent
+        self.poser = StancePoser(agent)
+        self.sampler = sampler
+        self.options = options
+        self.weight = body_weight(agent)
+        self.grip_force = grip_force
+        self.grip_torque = grip_torque
+
+    def support_x(self, points: dict[str, np.ndarray]) -> float:
+        """The COM-x target ``x*`` of a support: the middle of its feet, else of its hands."""
+        feet = [p for e, p in points.items() if e in self.agent.feet]
+        use = feet or list(points.values())
+        xs = [float(p[0]) for p in use]
+        return 0.5 * (min(xs) + max(xs))
+
+    def load(self, com: np.ndarray, points: dict[str, np.ndarray], holds: dict[str, np.ndarray]) -> float | None:
+        """The statics LP for the support ``points`` (effector -> where it is; ``holds``: their holds)."""
+        solved = self.forces(com, points, holds)
+        return None if solved is None else solved[0]
+
+    def forces(self, com: np.ndarray, points: dict[str, np.ndarray], holds: dict[str, np.ndarray]
+               ) -> tuple[float, dict[str, np.ndarray]] | None:
+        """:meth:`load` and the support's forces on the body (:func:`~stick_mj.world.stances.static_forces`)."""
+        hands = {e: p for e, p in points.items() if e not in self.agent.feet}
+        feet = {e: (p - HAND_RADIUS * foot_normal(p, holds[e]),
+                    foot_normal(p, holds[e])) for e, p in points.items() if e in self.agent.feet}
+        return static_forces(np.asarray(com, dtype=float), self.weight, hands, feet, self.grip_force,
+                             self.grip_torque, self.options.friction)
+
+    def may_start(self, com: np.ndarray, support: dict[str, np.ndarray], holds: dict[str, np.ndarray]
+                  ) -> tuple[bool, float | None]:
+        """Whether a move may start: the remaining ``support`` (effector -> where it is) holds the
+        body at ``com`` with no hand above ``load_margin`` of ``grip_force``; and the LP's share."""
+        t = self.load(com, support, holds)
+        return t is not None and t <= self.options.load_margin, t
+
+    def torso(self, current: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
+              free_relative: dict[str, np.ndarray], support: dict[str, np.ndarray],
+              holds: dict[str, np.ndarray], rng: np.random.Generator) -> tuple[tuple[np.ndarray, float],
+                                                                               float | None]:
+        """A torso pose for the stance ``targets`` with the COM over ``support`` and its hand load.
+
+        Returns ``((neck, angle), t)``; ``t`` None when no sample is holdable by the support.
+        """
+        o = self.options
+        neck0, angle0 = np.asarray(current[0], dtype=float), float(current[1])
+        x_star = self.support_x(support)
+        upright = -0.5 * math.pi
+
+        def score(neck: np.ndarray, angle: np.ndarray):
+            q, root, ok = self.poser.pose(neck, angle, targets, free_relative, reach=o.reach_share,
+                                          fold=o.fold_margin)
+            com = self.poser.com(q, root)
+            bends = []
+            for e in targets:
+                limb = self.poser.limbs[e]
+                inner = self.poser.rooting.link_angles(q)[:, limb.links[1]] - \
+                    self.poser.rooting.link_angles(q)[:, limb.links[0]]
+                bends.append((np.abs(inner) - 0.9) ** 2)
+            cost = ((com[:, 0] - x_star) / 0.03) ** 2 + 0.5 * np.sum(bends, axis=0)
+            cost += (np.hypot(*(neck - neck0).T) / 0.15) ** 2 + ((angle - angle0) / 0.4) ** 2
+            cost = np.where(ok, cost, np.inf)
+            return cost, com
+
+        if self.sampler == "gd":
+            candidates = (neck0[None], np.array([angle0]))
+        else:
+            n = o.samples
+            neck = neck0 + rng.uniform(-o.torso_box, o.torso_box, (n, 2))
+            angle = upright + rng.uniform(-o.trunk_box, o.trunk_box, n)
+            neck, angle = np.vstack([neck0[None], neck]), np.concatenate([[angle0], angle])
+            if self.sampler == "csrs-gd":
+                radius, turn = o.torso_box, o.trunk_box
+                for _ in range(o.rounds):
+                    cost, _ = score(neck, angle)
+                    best = int(np.argmin(cost))
+                    radius, turn = 0.5 * radius, 0.5 * turn
+                    neck = np.vstack([neck[best][None], neck[best] + rng.uniform(-radius, radius, (n, 2))])
+                    angle = np.concatenate([[angle[best]], angle[best] + rng.uniform(-turn, turn, n)])
+            candidates = (neck, angle)
+        cost, com = score(*candidates)
+        order = np.argsort(cost, kind="stable")[:o.check_best]
+        first = None
+        for i in order:
+            if not np.isfinite(cost[i]):
+                break
+            pose = (candidates[0][i].copy(), float(candidates[1][i]))
+            t = self.load(com[i], support, holds)
+            if first is None:
+                first = (pose, t)
+            if t is not None and t <= o.load_margin:
+                return pose, t
+        if first is None:
+            return (neck0, angle0), None
+        return first
+
+
+def start_pose(planner: StancePlanner, route: Route, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, root)`` of the route's start stance: ``csrs-gd`` over a wide torso box, the COM over
+    the whole stance, every limb on its start hold (hands on the holds, feet on top of them)."""
+    agent, poser = planner.agent, planner.poser
+    holds = {e: np.array(route.holds[h], dtype=float) for e, h in route.start.items()}
+    points = {e: effector_point(agent, e, p) for e, p in holds.items()}
+    centre = np.mean(list(points.values()), axis=0)
+    guess = (centre + np.array([0.0, 0.25]), -0.5 * math.pi)
+    free = {e: np.array([0.0, 0.0]) for e in poser.limbs}
+    wide = StancePlanner(agent, "csrs-gd", replace(planner.options, torso_box=0.5, trunk_box=0.8),
+                         planner.grip_force, planner.grip_torque)
+    (neck, angle), _ = wide.torso(guess, points, free, points, holds, rng)
+    q, root, ok = poser.pose(neck[None], np.array([angle]), points, free)
+    if not ok[0]:
+        raise field_error(PlannerError, route.source, "start", route.start,
+                          "no pose of the figure holds every start hold")
+    return q[0], root[0]
+
