@@ -328,7 +328,6 @@ def test_a_balance_that_loads_a_hand_past_back_off_retraces_and_the_move_is_refu
 def test_the_stance_climber_is_a_climber_of_the_one_loop():
     """Pull-based: each tick a StancePose; the move budget is asked through over_budget (the move
     is recorded stuck), the tick cap is the loop's, and grasps and releases reach the observers."""
-    from stick_mj.climbers.base import Stop
     from stick_mj.climbers.loop import Observer
     from stick_mj.simulation.body import StancePose
 

@@ -79,7 +79,39 @@ class Statics(Protocol):
         distribution holds the body at ``com``."""
 
 
-class KinematicStanceBody:
+class _Supports:
+    """What both stance bodies keep of the effectors that hold: where each was placed, on which
+    hold, and the events of placing and letting go."""
+
+    agent: Agent
+    placed: dict[str, np.ndarray]
+    """Where each supporting effector was placed (the fall rule's slip is measured from it)."""
+    on: dict[str, str]
+    """The hold each supporting effector is on."""
+    _events: list[Event]
+
+    def _place(self, effector: str, hold: str) -> None:
+        self.placed[effector] = self.effector_position(effector)
+        self.on[effector] = hold
+        self._events.append(Event("grasp", effector, hold, self.time))
+
+    def _let_go(self, effector: str, hold: str) -> None:
+        self.placed.pop(effector, None)
+        if self.on.pop(effector, None) is not None:
+            self._events.append(Event("release", effector, hold, self.time))
+
+    def grips(self) -> dict[str, str]:
+        return {e: h for e, h in self.on.items() if e not in self.agent.feet}
+
+    def stands(self) -> dict[str, str]:
+        return {e: h for e, h in self.on.items() if e in self.agent.feet}
+
+    def drain_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+
+class KinematicStanceBody(_Supports):
     """The reference pose is the body: effectors are exactly where the climber puts them."""
 
     name = "kinematic"
@@ -92,9 +124,7 @@ class KinematicStanceBody:
         self.ticks = 0
         self.stop_reason = ""  # the kinematic body can always be driven
         self.placed: dict[str, np.ndarray] = {}
-        """Where each supporting effector was placed (the point a standing foot stands on)."""
         self.on: dict[str, str] = {}
-        """The hold each supporting effector is on."""
         self._events: list[Event] = []
         self.scene: Scene | None = None
         """The scene :meth:`view` writes the pose into (built on first use)."""
@@ -128,22 +158,12 @@ class KinematicStanceBody:
     def com(self) -> np.ndarray:
         return self.poser.com(self.q, self.root)
 
-    def grips(self) -> dict[str, str]:
-        return {e: h for e, h in self.on.items() if e not in self.agent.feet}
-
-    def stands(self) -> dict[str, str]:
-        return {e: h for e, h in self.on.items() if e in self.agent.feet}
-
     def grab(self, hand: str, hold: str) -> None:
-        self.placed[hand] = self.effector_position(hand)
-        self.on[hand] = hold
-        self._events.append(Event("grasp", hand, hold, self.time))
+        self._place(hand, hold)
 
     def release(self, effector: str, hold: str) -> bool:
         """Let ``effector`` go of ``hold``; whether it has (a body may let go by its own rule)."""
-        self.placed.pop(effector, None)
-        if self.on.pop(effector, None) is not None:
-            self._events.append(Event("release", effector, hold, self.time))
+        self._let_go(effector, hold)
         return True
 
     def move_foot(self, foot: str, source: str | None, target: str, point: np.ndarray) -> None:
@@ -151,19 +171,13 @@ class KinematicStanceBody:
 
     def landed(self, foot: str, hold: str, point: np.ndarray) -> bool:
         if within(self.effector_position(foot), point, SLACK):
-            self.placed[foot] = self.effector_position(foot)
-            self.on[foot] = hold
-            self._events.append(Event("grasp", foot, hold, self.time))
+            self._place(foot, hold)
             return True
         return False
 
     def grip_share(self) -> float:
         """The largest grip force of a hand as a share of its limit (none here)."""
         return 0.0
-
-    def drain_events(self) -> list[Event]:
-        events, self._events = self._events, []
-        return events
 
     def summary_fields(self) -> dict:
         return {"joint_limit_violations": 0}
@@ -205,7 +219,7 @@ class StanceBodyOptions:
                                   "must be a finite number, > 0 (motor_noise >= 0)")
 
 
-class PhysicsStanceBody:
+class PhysicsStanceBody(_Supports):
     """The figure in MuJoCo: position servos track the reference; hands grip, feet stand (module docstring)."""
 
     name = "physics"
@@ -227,7 +241,6 @@ class PhysicsStanceBody:
         self.stop_reason = ""
         self.ticks = 0
         self.placed: dict[str, np.ndarray] = {}
-        """Where each supporting effector was placed: the fall rule's slip is measured from it."""
         self.falls = 0
         self.peak_foot_force = 0.0
         self.violations = 0
@@ -246,7 +259,6 @@ class PhysicsStanceBody:
         self.statics: Statics | None = None
         """The planner whose statics LP shares the weight out (set by the climber)."""
         self.on: dict[str, str] = {}
-        """The hold each supporting effector is on."""
         self._events: list[Event] = []
         self._reference: StancePose | None = None
         self._broken = ""  # the grip that broke during this tick
@@ -303,12 +315,6 @@ class PhysicsStanceBody:
 
     def com(self) -> np.ndarray:
         return self.scene.com(self.data)
-
-    def grips(self) -> dict[str, str]:
-        return {e: h for e, h in self.on.items() if e not in self.agent.feet}
-
-    def stands(self) -> dict[str, str]:
-        return {e: h for e, h in self.on.items() if e in self.agent.feet}
 
     def feedforward(self) -> np.ndarray:
         """Actuator target offsets ``tau / kp`` that carry the body's weight as the statics LP
@@ -406,18 +412,14 @@ class PhysicsStanceBody:
     def grab(self, hand: str, hold: str) -> None:
         mujoco.mj_kinematics(self.model, self.data)
         self.scene.grab(self.model, self.data, hand, hold)
-        self.placed[hand] = self.effector_position(hand)
-        self.on[hand] = hold
-        self._events.append(Event("grasp", hand, hold, self.time))
+        self._place(hand, hold)
 
     def release(self, effector: str, hold: str) -> bool:
         """A hand lets go of its grip; a foot stops carrying weight (its contact goes off once it
         has lifted: :meth:`move_foot`)."""
         if effector not in self.agent.feet:
             self.scene.release(self.data, effector, self.model)
-        self.placed.pop(effector, None)
-        if self.on.pop(effector, None) is not None:
-            self._events.append(Event("release", effector, hold, self.time))
+        self._let_go(effector, hold)
         return True
 
     def _ledge(self, foot: str, hold: str, on: bool) -> None:
@@ -438,9 +440,7 @@ class PhysicsStanceBody:
         if (foot, hold) in self._ledges and foot_stands(self.scene, self.model, self.data, foot, point):
             for other in [h for f, h in self._ledges if f == foot and h != hold]:  # (the old one, if on)
                 self._ledge(foot, other, False)
-            self.placed[foot] = self.effector_position(foot)
-            self.on[foot] = hold
-            self._events.append(Event("grasp", foot, hold, self.time))
+            self._place(foot, hold)
             return True
         return False
 
@@ -448,10 +448,6 @@ class PhysicsStanceBody:
         """The largest grip force of a hand at the last step as a share of ``grip_force`` (0 under a weld)."""
         limits = self.scene.grip_limits
         return 0.0 if limits is None else float(self.monitor.force.max(initial=0.0)) / limits.force
-
-    def drain_events(self) -> list[Event]:
-        events, self._events = self._events, []
-        return events
 
     def view(self) -> mujoco.MjData:
         """The simulation's own MjData (kinematics are kept current after every tick)."""
