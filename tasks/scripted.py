@@ -49,7 +49,6 @@ from dataclasses import replace
 import dm_env
 import numpy as np
 
-from stick_mj.climbers.base import Stop
 from stick_mj.climbers.stance import StanceFollower, StanceOptions
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.neck_goals import NeckGoal, default_neck_goal
@@ -217,11 +216,11 @@ class StancePolicy:
     def _advance(self) -> None:
         """The climber's next reference; once it stops (finished, stuck, out of its move budget) the
         last one is held."""
-        reference = self.follower.tick()
-        if isinstance(reference, Stop) or self.follower.over_budget():
+        climber = self.follower
+        if climber.decide() is not None or climber.over_budget():
             self._climbing = False
         else:
-            self._reference = reference.q
+            self._reference = climber.tick().q
 
     def __call__(self, time_step: dm_env.TimeStep | None = None) -> np.ndarray:
         """The action for the environment's current state (a ``FIRST`` step starts a new climb)."""

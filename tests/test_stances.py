@@ -341,6 +341,7 @@ def test_the_stance_climber_is_a_climber_of_the_one_loop():
     options = StanceOptions(samples=200)
     climber = make_stance_climber(humanoid(), LADDER, backend="kinematic", seed=1, options=options)
     assert climber.name == "stance" and climber.ticks == 0 and climber.progress() == (0, 12)
+    assert climber.decide() is None
     first = climber.tick()
     assert isinstance(first, StancePose) and climber.goal() is not None
     climber.ticked(climber.body.apply(first))
@@ -356,8 +357,9 @@ def test_the_stance_climber_is_a_climber_of_the_one_loop():
     assert tight["reason"] == "stuck: right_hand to R6 not done in 20 ticks" and tight["ticks"] == 20
     assert tight["stuck_moves"] == 1 and tight["moves"][0]["stuck"] and tight["moves"][0]["ticks"] == 20
     done = make_stance_climber(humanoid(), LADDER, backend="kinematic", seed=1, options=replace(options, move_budget=1))
+    done.decide()
     done.ticked(done.body.apply(done.tick()))
-    assert done.over_budget() and isinstance(done.tick(), StancePose)  # (the loop stops before playing it)
+    assert done.decide() is None and done.over_budget()  # (the loop stops before the tick)
 
 
 @pytest.mark.slow

@@ -139,6 +139,7 @@ class StanceFollower:
         self._start()
         self._steps = self._climb()
         self._sent: bool | None = None  # what the body said of the last reference (None: none played yet)
+        self._pending: StancePose | None = None
         self._stop: Stop | None = None
 
     # --- the climber protocol ---------------------------------------------------------------
@@ -147,16 +148,23 @@ class StanceFollower:
     def ticks(self) -> int:
         return self._ticks
 
-    def tick(self) -> StancePose | Stop:
-        """The generator of the climb (:meth:`_climb`) run on to its next reference, or why it ended."""
+    def decide(self) -> Stop | None:
+        """The climb (:meth:`_climb`, a generator) run on to the next tick's reference: the grasps,
+        releases, checks and paths between ticks; why it ended, or None."""
         if self._stop is not None:
             return self._stop
         try:
-            return next(self._steps) if self._sent is None else self._steps.send(self._sent)
+            self._pending = next(self._steps) if self._sent is None else self._steps.send(self._sent)
         except StopIteration:
             rec = self.run_record
-            self._stop = Stop(None if rec.reached_finish else rec.reason or self.body.stop_reason or "stopped")
+            self._pending = None
+            self._stop = Stop(None if rec.reached_finish else rec.reason or self.body.stop_reason)
             return self._stop
+        return None
+
+    def tick(self) -> StancePose | Stop:
+        """The reference :meth:`decide` reached."""
+        return self._stop if self._pending is None else self._pending
 
     def ticked(self, realised: bool) -> None:
         """The tick's bookkeeping: a standing foot that slid drags its point, the move's and the
