@@ -358,8 +358,9 @@ class StanceClimb(Climb):
             self._advance(physics)
         elif e in feet:
             point = self._move_target(physics)
-            off, on = foot_ledges(physics.effector_xz(e), point, scene.foot_force(m, d, e) > 0.0,
-                                  (e, move.source) in self._ledges, (e, move.target) in self._ledges)
+            off, on = foot_ledges(physics.effector_xz(e), point, touching=scene.foot_force(m, d, e) > 0.0,
+                                  source_on=(e, move.source) in self._ledges,
+                                  target_on=(e, move.target) in self._ledges)
             if off:
                 self._ledge(physics, e, move.source, False)
             if on:

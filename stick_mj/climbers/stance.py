@@ -66,7 +66,7 @@ REACH_VIAS = (0.08, 0.15)
 JUMP = 3.0
 """A reference step above this many times a joint's rate in one tick is a jump (a limb flipping
 to its other elbow or knee side): a path with one is not followed, a dwell's aim with one is not
-taken (a flipped arm's reference put 400-600 N on the grips of 3 m random walls)."""
+taken (a flipped limb's reference loads the grips many times over, docs/humanoid.md)."""
 
 
 

@@ -52,9 +52,9 @@ class StanceOptions:
     planner asks for less than 1: a margin the servo's sag needs)."""
     fold_margin: float = 0.0
     """The global phase's poses keep every held elbow this far (rad) from its most folded (150
-    degrees). The route planner asks for 0.25 (an arm folded to its limit flipped to its other
-    side on the next path: random 3 m walls, a 2.9 rad jump of the shoulder); the climber's own
-    default is 0 (0.1-0.25 on elbows, or knees, left a foot short of its hold on the ladder)."""
+    degrees): an arm folded to its limit flips to its other side on the next path. The route
+    planner asks for 0.25; the climber's own default is 0, since a margin costs reach
+    (docs/humanoid.md, Route planning)."""
     friction: float = 0.5 * FOOT_FRICTION
     """Foot friction the statics may count on (half the contact's own: a margin for round holds)."""
     torso_speed: float = 0.15
@@ -62,8 +62,7 @@ class StanceOptions:
     effector_speed: float = 0.3
     lift: float = 0.06
     """A foot first lifts this far, and comes down onto its new hold from this high, m (the leg's
-    servo sags: at 4 cm a lifting foot stayed on its old ledge and was dragged 6 cm along it,
-    loading a hand to 73 N, once the ledge stayed solid until the foot left it)."""
+    servo sags: a lower lift leaves the foot on its old ledge, dragged along it, docs/humanoid.md)."""
     press: float = 0.003
     """The reference puts a standing foot this far into its ledge, so it stays loaded, m."""
     kp: float = 150.0
@@ -77,8 +76,8 @@ class StanceOptions:
     back_off: float = 0.75
     """A hand's grip force above this share of grip_force while the body balances for a move stops
     the balance: the body retraces its path and balances again from a new global-phase draw, at most
-    ``retries`` times, then the move is refused (a squeeze between the feet and the hands grew to a
-    break by pushing on: random 3 m walls)."""
+    ``retries`` times, then the move is refused (a squeeze between the feet and the hands grows to a
+    break when the balance pushes on)."""
     retries: int = 2
     foot_slip: float = 0.005
     """A standing foot further than this along its ledge from where it stands drags that point

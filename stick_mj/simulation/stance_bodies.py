@@ -50,7 +50,7 @@ its stand point, m (a standing foot is pressed 3 mm into its ledge; a foot that 
 hold from the side would otherwise stay in it with its contact off)."""
 
 
-def foot_ledges(foot: np.ndarray, point: np.ndarray, touching: bool, source_on: bool, target_on: bool
+def foot_ledges(foot: np.ndarray, point: np.ndarray, *, touching: bool, source_on: bool, target_on: bool
                 ) -> tuple[bool, bool]:
     """The ledges of a moving foot at ``foot`` going to the stand point ``point``: ``(the old hold's
     ledge goes off, the new hold's comes on)``. The old one goes off once the foot touches nothing
@@ -429,8 +429,8 @@ class PhysicsStanceBody(_Supports):
     def move_foot(self, foot: str, source: str | None, target: str, point: np.ndarray) -> None:
         """A moving foot's ledges, by :func:`foot_ledges` (the suite's rule too)."""
         off, on = foot_ledges(self.effector_position(foot), point,
-                              self.scene.foot_force(self.model, self.data, foot) > 0.0,
-                              (foot, source) in self._ledges, (foot, target) in self._ledges)
+                              touching=self.scene.foot_force(self.model, self.data, foot) > 0.0,
+                              source_on=(foot, source) in self._ledges, target_on=(foot, target) in self._ledges)
         if off:
             self._ledge(foot, source, False)
         if on:
