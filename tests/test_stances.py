@@ -398,3 +398,18 @@ def test_a_broken_grip_falls_on_until_at_rest_and_a_body_off_the_wall_is_one_fal
     assert body.falls == 1 and [e.kind for e in body.drain_events()] == ["fall"]
     assert body.stop_reason == "fell" and body.com()[1] < body.scene.floor_z and not body.falling()
     assert body.apply(body.idle()) is False and body.summary_fields()["falls"] == 1
+
+
+@pytest.mark.slow
+def test_cli_climb_humanoid_writes_its_video_through_the_loop(tmp_path):
+    """``climb --video`` of the stance climber: a frame whenever one is due, from the start (the
+    observer's ``started``) to the last tick, the kinematic body's pose written into a scene of its own."""
+    out, video = tmp_path / "s.json", tmp_path / "v.mp4"
+    run = subprocess.run([sys.executable, "-m", "stick_mj", "climb", "--agent", "humanoid", "--route", "ladder",
+                          "--backend", "kinematic", "--max-ticks", "60", "--fps", "25", "--video", str(video),
+                          "--summary", str(out), "--quiet"], capture_output=True, text=True)
+    assert run.returncode == 1, run.stderr  # the tick cap: not finished
+    summary = json.loads(out.read_text())
+    seconds = summary["ticks"] * summary["control_dt_s"]
+    assert summary["video_fps"] == 25 and summary["video_frames"] == math.floor(seconds * 25) + 1
+    assert video.stat().st_size > 0
