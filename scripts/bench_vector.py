@@ -34,12 +34,12 @@ from tasks.gymnasium_env import SuiteEnv  # noqa: E402
 from tasks.vector_env import SuiteVectorEnv  # noqa: E402
 
 
-def rates(domain: str, task: str, envs: int, threads: int, steps: int, grip: str) -> dict[str, float]:
+def rates(domain: str, task: str, *, envs: int, threads: int, steps: int, grip: str) -> dict[str, float]:
     """Environment steps per second of each way (module docstring), one round."""
     kwargs = {"grip": grip}
     vector = SuiteVectorEnv(domain, task, envs, threads=threads, task_kwargs=kwargs)
-    sync = gymnasium.vector.SyncVectorEnv([lambda: SuiteEnv(domain, task, kwargs) for _ in range(envs)])
-    singles = [SuiteEnv(domain, task, kwargs) for _ in range(envs)]
+    sync = gymnasium.vector.SyncVectorEnv([lambda: SuiteEnv(domain, task, task_kwargs=kwargs) for _ in range(envs)])
+    singles = [SuiteEnv(domain, task, task_kwargs=kwargs) for _ in range(envs)]
     actions = np.random.default_rng(0).uniform(-1, 1, (steps, envs, *vector.single_action_space.shape)
                                                ).astype(np.float32)
     out = {}
@@ -80,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench_vector: error: --{name}: {getattr(args, name)} must be positive", file=sys.stderr)
             return 2
     load = os.getloadavg()[0]
-    rounds = [rates(domain, task, args.envs, args.threads, args.steps, args.grip) for _ in range(args.rounds)]
+    rounds = [rates(domain, task, envs=args.envs, threads=args.threads, steps=args.steps,
+                    grip=args.grip) for _ in range(args.rounds)]
     best = {name: max(r[name] for r in rounds) for name in rounds[0]}
     print(f"{args.task} x {args.envs}, {args.grip} grips, {args.threads} threads, {args.steps} steps, "
           f"best of {args.rounds} rounds (env steps/s)")

@@ -33,7 +33,7 @@ FIELDS = ("study", "climber", "agent", "controller", "grip_torque", "seed", "hol
           "grip_breaks", "peak_grip_moment", "peak_grip_force", "grip_force", "sim_time_s", "wall_time_s")
 
 
-def run(study: str, climber: str, agent_name: str, controller: str, torque: float | None, seed: int) -> dict:
+def run(study: str, climber: str, *, agent_name: str, controller: str, torque: float | None, seed: int) -> dict:
     from stick_mj.commands.climb import climb
     from stick_mj.planning.planner import make_controller
     from stick_mj.planning.sampling import SampleWeights
@@ -87,7 +87,8 @@ def main() -> int:
     rows = []
     try:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            futures = [pool.submit(run, *job) for job in jobs]
+            futures = [pool.submit(run, study, c, agent_name=a, controller=ctl, torque=t, seed=s)
+                       for study, c, a, ctl, t, s in jobs]
             for k, future in enumerate(as_completed(futures), 1):
                 rows.append(future.result())
                 print(f"\r{k}/{len(jobs)} runs", end="", file=sys.stderr, flush=True)

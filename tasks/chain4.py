@@ -53,7 +53,7 @@ class Physics(climbing_physics.Physics):
 
 
 @SUITE.add("benchmarking", "easy")
-def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None,
+def reach(*, time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None,
           grip: str = "weld") -> control.Environment:
     """Grab one randomly placed reachable hold from the start hold."""
     agent = chain4()
@@ -63,7 +63,7 @@ def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
+def standard_route(*, time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
                    grip: str = "weld") -> control.Environment:
     """Climb the report's standard route (Figure 17); only the initial pose is random."""
     return climbing.environment(chain4(), load_route("standard"), None, time_limit, random, environment_kwargs,
@@ -71,7 +71,8 @@ def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environmen
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None, grip: str = "weld",
+def random_route(*, time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
+                 grip: str = "weld",
                  n_holds: int = RANDOM_ROUTE_HOLDS) -> control.Environment:
     """Climb a reachable zig-zag of ``n_holds`` holds drawn from the task's seed every episode."""
     agent = chain4()

@@ -225,7 +225,7 @@ class StanceClimb(Climb):
     that holds (a hand gripping, a foot standing). Falling: nothing held or a grip slipped.
     """
 
-    def __init__(self, route: Route, agent: Agent, layout: Callable[[np.random.RandomState], dict] | None = None,
+    def __init__(self, route: Route, agent: Agent, *, layout: Callable[[np.random.RandomState], dict] | None = None,
                  random: int | np.random.RandomState | None = None, reward_colours: bool = False,
                  options: StanceOptions | None = None):
         super().__init__(route, layout, random, reward_colours)
@@ -601,7 +601,7 @@ def environment(agent: Agent, route: Route, layout: Callable[[np.random.RandomSt
         colour_by_reward(scene, reward_target)
     physics = physics_class.from_scene(scene)
     if route.stances:
-        task = StanceClimb(route, agent, layout, random=random, reward_colours=reward_target is not None)
+        task = StanceClimb(route, agent, layout=layout, random=random, reward_colours=reward_target is not None)
     else:
         task = Climb(route, layout, random=random, reward_colours=reward_target is not None)
     kwargs = dict(environment_kwargs or {})

@@ -83,7 +83,7 @@ def reach_layout(random: np.random.RandomState) -> dict:
 
 
 @SUITE.add("benchmarking", "hard")
-def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None,
+def reach(*, time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None,
           grip: str = "weld") -> control.Environment:
     """Move the right hand to one randomly placed hold, the other three limbs holding."""
     return climbing.environment(humanoid(), reach_route(), reach_layout, time_limit, random, environment_kwargs,
@@ -91,7 +91,7 @@ def reach(time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
+def standard_route(*, time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
                    grip: str = "weld") -> control.Environment:
     """Climb the standard humanoid route (ladder.json, 12 moves); only the initial pose is random."""
     return climbing.environment(humanoid(), load_route("ladder"), None, time_limit, random, environment_kwargs,
@@ -99,7 +99,8 @@ def standard_route(time_limit: float = ROUTE_TIME_LIMIT, random=None, environmen
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def random_route(time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None, grip: str = "weld",
+def random_route(*, time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
+                 grip: str = "weld",
                  n_holds: int = RANDOM_ROUTE_HOLDS) -> control.Environment:
     """Climb a ladder of ``n_holds`` moves whose holds are jittered from the task's seed every episode."""
     if isinstance(n_holds, bool) or not isinstance(n_holds, int) or n_holds < 1:
@@ -122,7 +123,7 @@ def planned_wall(wall_seed: int, height: float) -> Route:
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
-def random_wall(time_limit: float = RANDOM_WALL_TIME_LIMIT, random=None, environment_kwargs=None, grip: str = "weld",
+def random_wall(*, time_limit: float = RANDOM_WALL_TIME_LIMIT, random=None, environment_kwargs=None, grip: str = "weld",
                 wall_seed: int = 0, height: float = 3.0) -> control.Environment:
     """Climb the random climbing wall ``wall_seed`` along its planned stances; only the initial pose is random."""
     lo, hi = SEED_RANGE

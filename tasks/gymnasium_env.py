@@ -42,9 +42,9 @@ class SuiteEnv(DmControlCompatibilityV0):
     """shimmy's compatibility env whose ``reset(seed=s)`` reseeds the task (shimmy alone only
     reseeds its own ``np_random``, so two resets with one seed would start differently)."""
 
-    def __init__(self, domain: str, task: str, task_kwargs: dict | None = None,
+    def __init__(self, domain: str, task: str, *, task_kwargs: dict | None = None,
                  environment_kwargs: dict | None = None, render_mode: str | None = None,
-                 render_kwargs: dict | None = None, *, env=None):
+                 render_kwargs: dict | None = None, env=None):
         env = env if env is not None else suite.load(domain, task, task_kwargs, environment_kwargs)
         kwargs = dict(RENDER, **(render_kwargs or {})) if render_mode == "rgb_array" else render_kwargs
         super().__init__(env, render_mode=render_mode, render_kwargs=kwargs)
@@ -69,7 +69,7 @@ class BenchmarkEnv(SuiteEnv):
     """A benchmark task (:mod:`tasks.benchmark`) on one split's levels; ``reset(options={"level":
     L})`` plays level ``L`` (e.g. ``benchmark.scored_level(k)``), ``info["level"]`` says which."""
 
-    def __init__(self, domain: str, task: str, split: str, grip: str = "hand", physics: bool = False,
+    def __init__(self, domain: str, task: str, *, split: str, grip: str = "hand", physics: bool = False,
                  levels: int | None = None, render_mode: str | None = None, render_kwargs: dict | None = None):
         env = benchmark.load(domain, task, split=split, grip=grip, levels=levels,
                              physics=benchmark.PhysicsRanges() if physics else None)

@@ -43,7 +43,8 @@ class SuiteVectorEnv(VectorEnv):
             raise ValueError(f"num_envs={num_envs!r}: must be a whole number >= 1")
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads={threads!r}: must be a whole number >= 1")
-        self.envs = [SuiteEnv(domain, task, task_kwargs, environment_kwargs) for _ in range(num_envs)]
+        self.envs = [SuiteEnv(domain, task, task_kwargs=task_kwargs,
+                              environment_kwargs=environment_kwargs) for _ in range(num_envs)]
         self.num_envs, self.threads = num_envs, threads
         self.autoreset_mode = AutoresetMode.NEXT_STEP
         self.single_observation_space = self.envs[0].observation_space

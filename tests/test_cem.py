@@ -11,11 +11,11 @@ from stick_mj.planning.cem import CEM
 
 
 def test_table1_elite_count():
-    assert CEM(np.zeros(3), 1.0, 0.25, 1.0, 50, seed=0).n_elite == 13
+    assert CEM(np.zeros(3), 1.0, elite_frac=0.25, noise_factor=1.0, batch_size=50, seed=0).n_elite == 13
 
 
 def test_update_rule_on_a_known_batch():
-    cem = CEM(np.zeros(2), 1.0, 0.5, 2.0, 4, seed=0)
+    cem = CEM(np.zeros(2), 1.0, elite_frac=0.5, noise_factor=2.0, batch_size=4, seed=0)
     cem.generation = 3
     thetas = np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
     stats = cem.tell(thetas, np.array([0.0, 3.0, 1.0, 2.0]))
@@ -28,7 +28,7 @@ def test_update_rule_on_a_known_batch():
 
 
 def test_same_seed_same_batches_and_different_seed_differs():
-    a, b, c = (CEM(np.zeros(5), 1.0, 0.25, 1.0, 8, seed=s) for s in (1, 1, 2))
+    a, b, c = (CEM(np.zeros(5), 1.0, elite_frac=0.25, noise_factor=1.0, batch_size=8, seed=s) for s in (1, 1, 2))
     np.testing.assert_array_equal(a.ask(), b.ask())
     assert not np.array_equal(a.ask(), c.ask())
 
@@ -41,9 +41,9 @@ def _run(cem: CEM, generations: int) -> None:
 
 
 def test_checkpoint_round_trip_continues_bit_for_bit():
-    straight = CEM(np.zeros(4), 1.0, 0.25, 1.0, 16, seed=7)
+    straight = CEM(np.zeros(4), 1.0, elite_frac=0.25, noise_factor=1.0, batch_size=16, seed=7)
     _run(straight, 10)
-    first = CEM(np.zeros(4), 1.0, 0.25, 1.0, 16, seed=7)
+    first = CEM(np.zeros(4), 1.0, elite_frac=0.25, noise_factor=1.0, batch_size=16, seed=7)
     _run(first, 4)
     # through JSON, as the training script's checkpoints store it
     state = json.loads(json.dumps({k: v.tolist() if isinstance(v, np.ndarray) else v
@@ -56,7 +56,7 @@ def test_checkpoint_round_trip_continues_bit_for_bit():
 
 
 def test_converges_on_a_quadratic():
-    cem = CEM(np.zeros(5), 2.0, 0.25, 0.5, 50, seed=0)
+    cem = CEM(np.zeros(5), 2.0, elite_frac=0.25, noise_factor=0.5, batch_size=50, seed=0)
     _run(cem, 150)
     np.testing.assert_allclose(cem.mu, np.arange(5.0), atol=0.05)
 

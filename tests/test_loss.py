@@ -42,13 +42,14 @@ def test_fused_descent_equals_terms(agent):
     loss = Loss(r, LossWeights(), task.vertices)
     t = loss.terms(q, pivot, task)
     ky = np.linspace(0.1, 0.5, q.shape[0])
-    d = loss.descent(q, pivot, task, 2.0, None, 0.3, ky)
+    d = loss.descent(q, pivot, task=task, end_gain=2.0, end_step=None, com_x_gain=0.3, com_y_gain=ky)
     np.testing.assert_allclose(d, 2.0 * t.end_descent - 0.3 * t.com_x_grad - ky[:, None] * t.com_y_grad, atol=1e-12)
     # normalised end term has the requested norm
-    d = loss.descent(q, pivot, task, 1.0, 0.01, 0.0, 0.0)
+    d = loss.descent(q, pivot, task=task, end_gain=1.0, end_step=0.01, com_x_gain=0.0, com_y_gain=0.0)
     np.testing.assert_allclose(np.linalg.norm(d, axis=1), 0.01, rtol=1e-9)
     # hinge: no COM-y push while the COM is below the pivot
-    d_h = loss.descent(q, pivot, task, 0.0, None, 0.0, 1.0, com_y_hinge=True)
+    d_h = loss.descent(q, pivot, task=task, end_gain=0.0, end_step=None, com_x_gain=0.0, com_y_gain=1.0,
+                       com_y_hinge=True)
     below = t.com_y < 0
     np.testing.assert_allclose(d_h[below], 0.0)
     np.testing.assert_allclose(d_h[~below], -(t.com_y[~below, None] * t.com_y_grad[~below]), atol=1e-12)

@@ -52,8 +52,9 @@ def test_from_pivot_rooted_keeps_vertices_and_unwraps_the_absolute_angle():
     q_right[:, 0] += 4 * math.pi  # a representation shift the pivot switch can leave behind
     events = [PlanEvent(0, "grab", "left_hand", "start"), PlanEvent(2, "grab", "right_hand", "o"),
               PlanEvent(2, "release", "left_hand", "start")]
-    plan = from_pivot_rooted(agent, route, ["left_hand"] * 3 + ["right_hand"] * 3,
-                             np.vstack([q_left, q_right]), np.vstack([pivot_left, pivot_right]), events)
+    plan = from_pivot_rooted(agent, route, pivots=["left_hand"] * 3 + ["right_hand"] * 3,
+                             qs=np.vstack([q_left, q_right]), pivot_positions=np.vstack([pivot_left,
+                                                                                         pivot_right]), events=events)
     v = canonical.vertices(plan.q, plan.root)
     assert np.allclose(v[:3], v[3:], atol=1e-12)
     assert np.abs(np.diff(plan.q[:, canonical.first_joint], axis=0)).max() < math.pi

@@ -144,7 +144,7 @@ def test_bad_controller_names_and_options():
 # --- route follower ----------------------------------------------------------------------------
 
 
-def _follow(agent="chain4", route="short", controller="nprs-gd", seed=0, **options):
+def _follow(agent="chain4", route="short", *, controller="nprs-gd", seed=0, **options):
     agent, route = load_agent(agent), load_route(route) if isinstance(route, str) else route
     follower = RouteFollower(KinematicBackend(agent, route), route, make_controller(controller, agent), seed,
                              FollowOptions(**options))

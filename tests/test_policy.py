@@ -81,8 +81,8 @@ def test_call_broadcasts_over_goals():
 
 
 def test_arm_lengths_follow_the_pivot():
-    agent = make_agent("uneven", [make_chain("a", "left_hand", "neck", [0.2, 0.3]),
-                                  make_chain("b", "neck", "right_hand", [0.2, 0.2, 0.1])])
+    agent = make_agent("uneven", [make_chain("a", start="left_hand", end="neck", lengths=[0.2, 0.3]),
+                                  make_chain("b", start="neck", end="right_hand", lengths=[0.2, 0.2, 0.1])])
     assert arm_lengths(agent, "left") == ((0.2, 0.3), (0.2, 0.2, 0.1))
     assert arm_lengths(agent, "right") == ((0.1, 0.2, 0.2), (0.3, 0.2))
     with pytest.raises(PolicyError, match="two-arm couple"):

@@ -44,8 +44,8 @@ def test_nprs_respects_window_and_clamps_and_seed():
     r, q, pivot, task = _chain4_case()
     s = Sampler(r, task.vertices)
     side = np.array([1, -1, 1])
-    q1 = s.nprs(q, pivot, task, side, np.random.default_rng(5), 2000)
-    q2 = s.nprs(q, pivot, task, side, np.random.default_rng(5), 2000)
+    q1 = s.nprs(q, pivot, task=task, side=side, rng=np.random.default_rng(5), n_samples=2000)
+    q2 = s.nprs(q, pivot, task=task, side=side, rng=np.random.default_rng(5), n_samples=2000)
     np.testing.assert_array_equal(q1, q2)
     assert not r.violations(q1).any()
     for b in range(3):
@@ -58,17 +58,18 @@ def test_nprs_shared_batch_equals_single_agents_and_beats_random():
     r, q, pivot, task = _chain4_case(B=4, seed=2)
     s = Sampler(r, task.vertices)
     side = np.ones(4, dtype=int)
-    batch = s.nprs(q, pivot, task, side, np.random.default_rng(7), 3000)
+    batch = s.nprs(q, pivot, task=task, side=side, rng=np.random.default_rng(7), n_samples=3000)
     for b in range(4):
         sub = make_goals(r, [("right_hand", task.goals[b : b + 1, 0])], pivot[b : b + 1])
-        one = s.nprs(q[b : b + 1], pivot[b : b + 1], sub, side[b : b + 1], np.random.default_rng(7), 3000)
+        one = s.nprs(q[b : b + 1], pivot[b : b + 1], task=sub, side=side[b : b + 1], rng=np.random.default_rng(7),
+                     n_samples=3000)
         np.testing.assert_allclose(one[0], batch[b], atol=1e-12)
     # the winner is at least as good as any of another seed's samples evaluated independently
-    other = s.nprs(q, pivot, task, side, np.random.default_rng(8), 50)
+    other = s.nprs(q, pivot, task=task, side=side, rng=np.random.default_rng(8), n_samples=50)
     assert np.all(_cost(s, batch, pivot, task) <= _cost(s, other, pivot, task) + 1e-5)
     # with reach only, 3000 samples of a 4R chain get within a few cm of a reachable goal
     reach = Sampler(r, task.vertices, SampleWeights(end=1.0, com_x=0.0, com_y=0.0))
-    best = reach.nprs(q, pivot, task, side, np.random.default_rng(7), 3000)
+    best = reach.nprs(q, pivot, task=task, side=side, rng=np.random.default_rng(7), n_samples=3000)
     d = np.linalg.norm(r.point(best, pivot, r.vertex_of["right_hand"]) - task.goals[:, 0], axis=1)
     assert np.all(d < 0.05)
 
@@ -78,8 +79,8 @@ def test_csrs_never_worse_than_current_and_more_rounds_help():
     s = Sampler(r, task.vertices)
     side = np.ones(3, dtype=int)
     start = r.clamp(q)
-    c1 = s.csrs(start, pivot, task, side, np.random.default_rng(0), 500, radius=3.0, rounds=1)
-    c4 = s.csrs(start, pivot, task, side, np.random.default_rng(0), 500, radius=3.0, rounds=4)
+    c1 = s.csrs(start, pivot, task=task, side=side, rng=np.random.default_rng(0), n_samples=500, radius=3.0, rounds=1)
+    c4 = s.csrs(start, pivot, task=task, side=side, rng=np.random.default_rng(0), n_samples=500, radius=3.0, rounds=4)
     # ranked in float32 (the default fk_dtype): "never worse" up to its rounding
     assert np.all(_cost(s, c1, pivot, task) <= _cost(s, start, pivot, task) + 1e-5)
     assert np.all(_cost(s, c4, pivot, task) <= _cost(s, c1, pivot, task) + 1e-5)
@@ -94,7 +95,7 @@ def test_two_arm_staged_nprs_reaches_both_goals_and_unwraps_neck():
     q = np.array([[-1.5, 1.0, -1.5 + 4 * math.pi, 0.5]] * 2)
     task = make_goals(r, [("neck", neck), ("right_hand", hand)], pivot)
     s = Sampler(r, task.vertices, SampleWeights(end=10.0))
-    qs = s.nprs(q, pivot, task, np.ones(2, dtype=int), np.random.default_rng(0))
+    qs = s.nprs(q, pivot, task=task, side=np.ones(2, dtype=int), rng=np.random.default_rng(0))
     assert np.all(np.linalg.norm(r.point(qs, pivot, r.vertex_of["neck"]) - neck, axis=1) < 0.03)
     assert np.all(np.linalg.norm(r.point(qs, pivot, r.vertex_of["right_hand"]) - hand, axis=1) < 0.03)
     assert np.all(np.abs(qs[:, 2] - q[:, 2]) <= math.pi + 1e-12)  # neck angle nearest the current one
@@ -106,6 +107,7 @@ def test_float32_sampling(dtype):
     pivot = np.zeros((1, 2), dtype=dtype)
     task = make_goals(r, [("right_hand", np.array([[0.3, 0.3]]))], pivot)
     reach = Sampler(r, task.vertices, SampleWeights(end=1.0, com_x=0.0, com_y=0.0))
-    qs = reach.nprs(np.zeros((1, 4), dtype), pivot, task, np.ones(1, int), np.random.default_rng(0), 5000)
+    qs = reach.nprs(np.zeros((1, 4), dtype), pivot, task=task, side=np.ones(1, int), rng=np.random.default_rng(0),
+                    n_samples=5000)
     assert qs.dtype == dtype
     assert np.linalg.norm(r.point(qs, pivot, r.vertex_of["right_hand"]) - [0.3, 0.3]) < 0.05

@@ -43,10 +43,10 @@ def branching_agent():
     """A tree whose breadth-first order (from the root) differs from its declared order,
     with two chains leaving one junction."""
     return make_agent("branching", [
-        make_chain("a", "left_hand", "hip", [0.2, 0.15], ranges=[UNBOUNDED, (-1.0, 1.0)]),
-        make_chain("b", "hip", "knee", [0.25]),
-        make_chain("c", "knee", "right_foot", [0.1, 0.3, 0.2]),
-        make_chain("d", "hip", "right_hand", [0.3, 0.1], masses=[0.9, 0.1]),
+        make_chain("a", start="left_hand", end="hip", lengths=[0.2, 0.15], ranges=[UNBOUNDED, (-1.0, 1.0)]),
+        make_chain("b", start="hip", end="knee", lengths=[0.25]),
+        make_chain("c", start="knee", end="right_foot", lengths=[0.1, 0.3, 0.2]),
+        make_chain("d", start="hip", end="right_hand", lengths=[0.3, 0.1], masses=[0.9, 0.1]),
     ])
 
 
@@ -60,8 +60,8 @@ def test_fk_matches_library_on_a_branching_tree(route):
 
 def test_root_must_be_an_effector(route):
     agent = make_agent("star", [
-        make_chain("a", "hip", "left_hand", [0.2]),
-        make_chain("b", "hip", "right_hand", [0.2]),
+        make_chain("a", start="hip", end="left_hand", lengths=[0.2]),
+        make_chain("b", start="hip", end="right_hand", lengths=[0.2]),
     ])
     with pytest.raises(SceneError, match="root node must be an end effector"):
         build_scene(agent, route)

@@ -119,13 +119,17 @@ def test_statics_lp():
     w, f, t = 40.0, 60.0, 1.0
     up = np.array([0.0, 1.0])
     feet = {"l": (np.array([-0.2, 0.0]), up), "r": (np.array([0.2, 0.0]), up)}
-    assert static_load(np.array([0.0, 0.5]), w, {}, feet, f, t, 0.5) == pytest.approx(0.0)
-    assert static_load(np.array([0.5, 0.5]), w, {}, feet, f, t, 0.5) is None  # COM outside the feet: it tips
+    assert static_load(np.array([0.0, 0.5]), w, hands={}, feet=feet, grip_force=f, grip_torque=t,
+                       friction=0.5) == pytest.approx(0.0)
+    assert static_load(np.array([0.5, 0.5]), w, hands={}, feet=feet, grip_force=f, grip_torque=t,
+                       friction=0.5) is None  # COM outside the feet: it tips
     # hanging from one hand straight above the COM: the octagon's inscribed bound
-    load = static_load(np.array([0.0, 0.0]), w, {"h": np.array([0.0, 0.4])}, {}, f, t, 0.5)
+    load = static_load(np.array([0.0, 0.0]), w, hands={"h": np.array([0.0, 0.4])}, feet={}, grip_force=f,
+                       grip_torque=t, friction=0.5)
     assert load == pytest.approx(w / (f * math.cos(math.pi / 8)))
     # a hand beside the COM holds only what its moment limit allows
-    assert static_load(np.array([0.0, 0.0]), w, {"h": np.array([0.3, 0.4])}, {}, f, t, 0.5) is None
+    assert static_load(np.array([0.0, 0.0]), w, hands={"h": np.array([0.3, 0.4])}, feet={}, grip_force=f,
+                       grip_torque=t, friction=0.5) is None
 
 
 def test_footholds_push_never_pull():

@@ -17,7 +17,7 @@ def test_the_vector_env_steps_as_its_environments_do_one_by_one(grip):
     n, steps = 4, 120
     kwargs = {"grip": grip}
     vector = SuiteVectorEnv("two_arm", "reach", n, threads=2, task_kwargs=kwargs)
-    singles = [SuiteEnv("two_arm", "reach", kwargs) for _ in range(n)]
+    singles = [SuiteEnv("two_arm", "reach", task_kwargs=kwargs) for _ in range(n)]
     obs, _ = vector.reset(seed=3)
     single_obs = [env.reset(seed=3 + i)[0] for i, env in enumerate(singles)]
     for key in obs:

@@ -292,7 +292,8 @@ def initial_cem(args: Args, size: int) -> CEM:
         mu0 = np.random.default_rng([args.seed, 0]).uniform(0.0, 1.0, size)  # the original's U[0, 1)
     else:
         mu0 = np.zeros(size)
-    return CEM(mu0, args.initial_std, args.elite_frac, args.noise_factor, args.batch_size, args.seed)
+    return CEM(mu0, args.initial_std, elite_frac=args.elite_frac, noise_factor=args.noise_factor,
+               batch_size=args.batch_size, seed=args.seed)
 
 
 def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
@@ -316,12 +317,12 @@ def train(args: Args, given: set[str] | None = None) -> NeckPolicy:
 
     scorer = Scorer(args)
     try:
-        return _run(args, cem, rows, scorer, checkpoint_path, hl, rl)
+        return _run(args, cem, rows=rows, scorer=scorer, checkpoint_path=checkpoint_path, hl=hl, rl=rl)
     finally:
         scorer.close()  # also on an error or an interrupt: no worker is left running
 
 
-def _run(args: Args, cem: CEM, rows: list[dict], scorer: Scorer, checkpoint_path: Path,
+def _run(args: Args, cem: CEM, *, rows: list[dict], scorer: Scorer, checkpoint_path: Path,
          hl: tuple[float, ...], rl: tuple[float, ...]) -> NeckPolicy:
     from tqdm import tqdm
 

@@ -304,7 +304,7 @@ def tensorboard_writer(args: Args, first_step: int):
     return writer
 
 
-def restore(checkpoint: dict, agent: Agent, optimizer, obs_rms: RunningMeanStd, envs: Envs,
+def restore(checkpoint: dict, agent: Agent, *, optimizer, obs_rms: RunningMeanStd, envs: Envs,
             source: str) -> tuple[int, list, float]:
     """Load a checkpoint's state, return its iteration, log rows and training seconds; a
     checkpoint that does not fit this run (shapes, kinds) is one line."""
@@ -349,7 +349,8 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
     iterations = math.ceil(args.total_steps / batch)
     iteration, rows, train_seconds = 0, [], 0.0
     if checkpoint is not None:
-        iteration, rows, train_seconds = restore(checkpoint, agent, optimizer, obs_rms, envs, str(checkpoint_path))
+        iteration, rows, train_seconds = restore(checkpoint, agent, optimizer=optimizer, obs_rms=obs_rms, envs=envs,
+                                                 source=str(checkpoint_path))
     else:
         obs_rms.update(envs.obs)
 

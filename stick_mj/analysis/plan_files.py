@@ -155,6 +155,7 @@ def write_plan(plan: Plan, path: str | Path) -> None:
 def from_pivot_rooted(
     agent: Agent,
     route: Route,
+    *,
     pivots: Sequence[str],
     qs: np.ndarray,
     pivot_positions: np.ndarray,
@@ -210,8 +211,9 @@ class PlanRecorder:
         self._grips = dict(grips)
 
     def plan(self, meta: dict | None = None) -> Plan:
-        return from_pivot_rooted(self.agent, self.route, self.pivots, np.array(self.qs), np.array(self.positions),
-                                 self.events, meta)
+        return from_pivot_rooted(self.agent, self.route, pivots=self.pivots, qs=np.array(self.qs),
+                                 pivot_positions=np.array(self.positions),
+                                 events=self.events, meta=meta)
 
 
 # --- reading and validation -------------------------------------------------------------
@@ -256,8 +258,10 @@ def plan_from_dict(data: object, source: str = "<plan>") -> Plan:
     if not isinstance(trajectory, dict):
         raise field_error(PlanFileError, source, "trajectory", trajectory, "must be an object with q and root")
     n = agent.n_links
-    q = _matrix(trajectory.get("q"), n, source, "trajectory.q", f"{n} joint angles (rad)", PLAN_ANGLE_LIMIT)
-    root = _matrix(trajectory.get("root"), 2, source, "trajectory.root", "[x, z] (m)", COORDINATE_LIMIT)
+    q = _matrix(trajectory.get("q"), n, source=source, where="trajectory.q", what=f"{n} joint angles (rad)",
+                limit=PLAN_ANGLE_LIMIT)
+    root = _matrix(trajectory.get("root"), 2, source=source, where="trajectory.root", what="[x, z] (m)",
+                   limit=COORDINATE_LIMIT)
     if len(q) != len(root):
         raise field_error(PlanFileError, source, "trajectory.root", f"{len(root)} rows",
                           f"needs one row per pose ({len(q)}, as trajectory.q)")
@@ -276,7 +280,7 @@ def plan_from_dict(data: object, source: str = "<plan>") -> Plan:
     return Plan(agent, route, float(control_dt), q, root, events, meta, source)
 
 
-def _matrix(rows: object, width: int, source: str, where: str, what: str, limit: float) -> np.ndarray:
+def _matrix(rows: object, width: int, *, source: str, where: str, what: str, limit: float) -> np.ndarray:
     if not isinstance(rows, list):
         raise field_error(PlanFileError, source, where, rows, f"must be a list of rows of {what}")
     for i, row in enumerate(rows):

@@ -101,7 +101,7 @@ class Replay:
     motor_noise: float = 0.0
 
 
-def check_plan(plan: Plan, options: SceneOptions | None = None, thresholds: Thresholds | None = None,
+def check_plan(plan: Plan, options: SceneOptions | None = None, *, thresholds: Thresholds | None = None,
                continuous: bool = False, motor_noise: float = 0.0, seed: int = 0) -> dict:
     """Replay ``plan`` in physics and return the summary (the ``check`` command's JSON).
 
@@ -116,7 +116,8 @@ def check_plan(plan: Plan, options: SceneOptions | None = None, thresholds: Thre
     substeps = max(1, round(plan.control_dt / options.timestep))
     options = SceneOptions(**{**asdict(options), "timestep": plan.control_dt / substeps})
     scene = build_scene(plan.agent, plan.route, options)
-    replay = replay_plan(plan, scene, substeps, thresholds, continuous, motor_noise, seed)
+    replay = replay_plan(plan, scene, substeps=substeps, thresholds=thresholds, continuous=continuous,
+                         motor_noise=motor_noise, seed=seed)
     summary = summarise(plan, scene, replay, thresholds)
     summary["mode"] = "continuous" if continuous else "moves"
     summary["wall_time_s"] = time.perf_counter() - started
@@ -151,7 +152,7 @@ def planned_trajectory(plan: Plan, scene: Scene) -> tuple[np.ndarray, np.ndarray
     return q, scene.qpos_from(canonical, q, plan.root, phi)
 
 
-def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds, continuous: bool = False,
+def replay_plan(plan: Plan, scene: Scene, *, substeps: int, thresholds: Thresholds, continuous: bool = False,
                 motor_noise: float = 0.0, seed: int = 0) -> Replay:
     """Track the plan with the position actuators (module docstring, steps 1-2).
 
@@ -159,7 +160,7 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
     grips, so each move is judged on its own; ``continuous`` replays the plan in one go, and
     the tracking error at each grab then carries over into where the next pivot is.
     """
-    replay = _Replayer(plan, scene, substeps, thresholds, motor_noise, seed)
+    replay = _Replayer(plan, scene, substeps=substeps, thresholds=thresholds, motor_noise=motor_noise, seed=seed)
     for move in plan.moves():
         if (move.index == 0 or not continuous) and not replay.start(move.start_tick):
             if continuous:
@@ -174,7 +175,7 @@ def replay_plan(plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds,
 class _Replayer:
     """One replay of a plan in ``scene``: the simulation, its grips and the measurements."""
 
-    def __init__(self, plan: Plan, scene: Scene, substeps: int, thresholds: Thresholds, motor_noise: float,
+    def __init__(self, plan: Plan, scene: Scene, *, substeps: int, thresholds: Thresholds, motor_noise: float,
                  seed: int):
         self.plan, self.scene, self.substeps, self.thresholds = plan, scene, substeps, thresholds
         self.model, self.canonical = model, canonical = scene.model, scene.canonical

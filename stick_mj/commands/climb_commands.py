@@ -92,7 +92,7 @@ def run_check(args: argparse.Namespace) -> int:
     thresholds = Thresholds(**given(Thresholds))
     options = SceneOptions(**given(SceneOptions))
     plan = read_plan(args.plan)
-    summary = check_plan(plan, options, thresholds, args.continuous, motor_noise=args.motor_noise)
+    summary = check_plan(plan, options, thresholds=thresholds, continuous=args.continuous, motor_noise=args.motor_noise)
     if args.summary:
         import json
 

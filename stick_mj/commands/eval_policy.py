@@ -68,7 +68,7 @@ def _best_offset(ev: NeckEvaluator, holding: str, seed: int) -> tuple[float, flo
     return best[1]
 
 
-def evaluate_kinematic(policy: NeckPolicy, agent: Agent, episodes: int, seed: int, ticks: int,
+def evaluate_kinematic(policy: NeckPolicy, agent: Agent, *, episodes: int, seed: int, ticks: int,
                        out: Print = print) -> None:
     """The network against the tuned fixed offset and the planner's heuristic (module docstring)."""
     policy.check_agent(agent)
@@ -119,7 +119,7 @@ def _probe_source(agent: Agent, side: str, goals: np.ndarray, source: NeckGoal, 
     return reached, ticks, skipped
 
 
-def evaluate_physics(goals: int, seed: int, budget: int, offset: tuple[float, float],
+def evaluate_physics(goals: int, *, seed: int, budget: int, offset: tuple[float, float],
                      sources: Sequence[str] = SOURCES, out: Print = print) -> None:
     """One physics reach per held-out goal and side, per neck-goal source (module docstring)."""
     agent = load_agent("two_arm")
@@ -142,7 +142,7 @@ def evaluate_physics(goals: int, seed: int, budget: int, offset: tuple[float, fl
                 f"  ({time.perf_counter() - start:.0f} s)")
 
 
-def evaluate_weights(paths: Sequence[Path], agent: str, episodes: int, seed: int, ticks: int,
+def evaluate_weights(paths: Sequence[Path], agent: str, *, episodes: int, seed: int, ticks: int,
                      out: Print = print) -> None:
     """:func:`evaluate_kinematic` for each weights file (all of them read and checked first)."""
     body = load_agent(agent)
@@ -150,4 +150,4 @@ def evaluate_weights(paths: Sequence[Path], agent: str, episodes: int, seed: int
     for policy in policies:
         policy.check_agent(body)
     for policy in policies:
-        evaluate_kinematic(policy, body, episodes, seed, ticks, out)
+        evaluate_kinematic(policy, body, episodes=episodes, seed=seed, ticks=ticks, out=out)

@@ -67,10 +67,11 @@ def run_eval_policy(args: argparse.Namespace) -> int:
     from stick_mj.planning.neck_policy import POLICIES_DIR
 
     if args.physics:
-        policy_eval.evaluate_physics(args.goals, args.seed, args.budget, tuple(args.offset), args.sources)
+        policy_eval.evaluate_physics(args.goals, seed=args.seed, budget=args.budget, offset=tuple(args.offset),
+                                     sources=args.sources)
     else:
         weights = args.weights or [POLICIES_DIR / "left.safetensors", POLICIES_DIR / "right.safetensors"]
-        policy_eval.evaluate_weights(weights, args.agent, args.episodes, args.seed, args.ticks)
+        policy_eval.evaluate_weights(weights, args.agent, episodes=args.episodes, seed=args.seed, ticks=args.ticks)
     return 0
 
 

@@ -38,7 +38,7 @@ class CEMStats:
 class CEM:
     """Cross-entropy maximisation of a score over R^P."""
 
-    def __init__(self, mu: np.ndarray, initial_std: float, elite_frac: float, noise_factor: float,
+    def __init__(self, mu: np.ndarray, initial_std: float, *, elite_frac: float, noise_factor: float,
                  batch_size: int, seed: int):
         if batch_size < 2:
             raise ValueError(f"batch_size must be at least 2, not {batch_size}")
@@ -96,7 +96,8 @@ class CEM:
 
     @classmethod
     def from_state_dict(cls, state: dict) -> CEM:
-        cem = cls(state["mu"], 1.0, state["elite_frac"], state["noise_factor"], state["batch_size"], seed=0)
+        cem = cls(state["mu"], 1.0, elite_frac=state["elite_frac"], noise_factor=state["noise_factor"],
+                  batch_size=state["batch_size"], seed=0)
         cem.sigma = np.asarray(state["sigma"], dtype=float).copy()
         cem.generation = int(state["generation"])
         cem.rng.bit_generator.state = copy.deepcopy(state["rng"])

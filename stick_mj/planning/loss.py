@@ -182,6 +182,7 @@ class Loss:
         self,
         q: np.ndarray,
         pivot: np.ndarray,
+        *,
         task: Goals,
         end_gain: float | np.ndarray,
         end_step: float | None,

@@ -195,14 +195,15 @@ def gd_local(planner: Planner) -> np.ndarray:
         k_y = c.com_y_gain / (1.0 + planner.ticks)
     else:
         k_y = c.com_y_gain
-    dq = planner.loss.descent(planner.q, planner.pivot, planner.task, c.end_gain, c.end_step, c.com_x_gain, k_y,
+    dq = planner.loss.descent(planner.q, planner.pivot, task=planner.task, end_gain=c.end_gain, end_step=c.end_step,
+                              com_x_gain=c.com_x_gain, com_y_gain=k_y,
                               com_y_hinge=c.com_y_mode == "hinge", own_chain=c.own_chain,
                               bounds=planner.bounds if c.project_end else None)
     if c.relax_ticks:
         relaxing = planner.since_switch < c.relax_ticks
         if relaxing.any():
-            relax = planner.loss.descent(planner.q, planner.pivot, planner.task, 0.0, None,
-                                         c.relax_com_x_gain, c.relax_com_y_gain)
+            relax = planner.loss.descent(planner.q, planner.pivot, task=planner.task, end_gain=0.0, end_step=None,
+                                         com_x_gain=c.relax_com_x_gain, com_y_gain=c.relax_com_y_gain)
             dq[relaxing] = relax[relaxing]
     return dq
 
@@ -291,11 +292,12 @@ class Planner:
         else:
             sub = Goals(self.task.vertices, self.task.goals[idx], self.task.com_target_x[idx])
             if c.global_phase == "nprs":
-                self.q_star[idx] = self.sampler.nprs(self.q[idx], self.pivot[idx], sub, self.side[idx], rng,
-                                                     c.n_samples)
+                self.q_star[idx] = self.sampler.nprs(self.q[idx], self.pivot[idx], task=sub, side=self.side[idx],
+                                                     rng=rng, n_samples=c.n_samples)
             else:
-                self.q_star[idx] = self.sampler.csrs(self.q[idx], self.pivot[idx], sub, self.side[idx], rng,
-                                                     c.n_samples, c.csrs_radius, c.csrs_rounds, c.csrs_shrink)
+                self.q_star[idx] = self.sampler.csrs(self.q[idx], self.pivot[idx], task=sub, side=self.side[idx],
+                                                     rng=rng, n_samples=c.n_samples, radius=c.csrs_radius,
+                                                     rounds=c.csrs_rounds, shrink=c.csrs_shrink)
         self.ticks[idx] = 0
 
     def blend(self) -> np.ndarray:

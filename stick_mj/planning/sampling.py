@@ -116,7 +116,7 @@ class Sampler:
     # --- NPRS ------------------------------------------------------------------------------
 
     def nprs(
-        self, q: np.ndarray, pivot: np.ndarray, task: Goals, side: np.ndarray, rng: np.random.Generator,
+        self, q: np.ndarray, pivot: np.ndarray, *, task: Goals, side: np.ndarray, rng: np.random.Generator,
         n_samples: int = 10_000,
     ) -> np.ndarray:
         """No-prior random sampling (report 3.4): the best of ``n_samples`` poses per stage.
@@ -142,18 +142,18 @@ class Sampler:
                         continue
                     lo, hi = q0_window(sd)
                     samples[:, 0] = lo + u0 * (hi - lo)
-                    best = self._rank_shared(stage, samples, q_star, pivot, task, agents)
+                    best = self._rank_shared(stage, samples, q_star=q_star, pivot=pivot, task=task, agents=agents)
                     q_star[agents, stage.dofs] = samples[best]
                     q_star[agents, stage.dofs.start] += window_base(q0_cur[agents], sd)
             else:
                 agents = np.arange(q.shape[0])
-                best = self._rank_shared(stage, samples, q_star, pivot, task, agents)
+                best = self._rank_shared(stage, samples, q_star=q_star, pivot=pivot, task=task, agents=agents)
                 q_star[:, stage.dofs] = samples[best]
                 q_star[:, stage.dofs.start] = nearest_branch(samples[best, 0], q0_cur)
         return r.clamp(q_star)  # float32 draws may sit a rounding error outside a range
 
     def _rank_shared(
-        self, stage: _Stage, samples: np.ndarray, q_star: np.ndarray, pivot: np.ndarray, task: Goals,
+        self, stage: _Stage, samples: np.ndarray, *, q_star: np.ndarray, pivot: np.ndarray, task: Goals,
         agents: np.ndarray,
     ) -> np.ndarray:
         """Index of the best shared sample for each of ``agents``."""
@@ -191,7 +191,7 @@ class Sampler:
     # --- CSRS ------------------------------------------------------------------------------
 
     def csrs(
-        self, q: np.ndarray, pivot: np.ndarray, task: Goals, side: np.ndarray, rng: np.random.Generator,
+        self, q: np.ndarray, pivot: np.ndarray, *, task: Goals, side: np.ndarray, rng: np.random.Generator,
         n_samples: int = 10_000, radius: float = 3.0, rounds: int = 3, shrink: float = 0.5,
     ) -> np.ndarray:
         """Current-state random sampling (report 3.5), ``rounds`` rounds around the best."""
@@ -230,7 +230,7 @@ class Sampler:
         X, Y = ex @ stage.target_rows.T, ey @ stage.target_rows.T  # (B, K, T_s)
         cx, cy = ex @ stage.com_row, ey @ stage.com_row  # (B, K)
         base = self._base(stage, q_star, pivot)
-        cost = self._cost(stage, X, Y, cx, cy, base, task, np.arange(cand.shape[0]))
+        cost = self._cost(stage, X, Y=Y, cx=cx, cy=cy, base=base, task=task, agents=np.arange(cand.shape[0]))
         return np.argmin(cost, axis=-1)
 
     # --- shared ----------------------------------------------------------------------------
@@ -242,7 +242,7 @@ class Sampler:
         return self.rooting.point(q_star, pivot, stage.base_vertex).astype(self.fk_dtype)
 
     def _cost(
-        self, stage: _Stage, X: np.ndarray, Y: np.ndarray, cx: np.ndarray, cy: np.ndarray, base: np.ndarray,
+        self, stage: _Stage, X: np.ndarray, *, Y: np.ndarray, cx: np.ndarray, cy: np.ndarray, base: np.ndarray,
         task: Goals, agents: np.ndarray,
     ) -> np.ndarray:
         """S for every (agent, sample) pair, ``(b, K)``; per-agent constants are dropped."""

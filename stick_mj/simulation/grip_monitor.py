@@ -32,7 +32,7 @@ class GripMonitor:
     inside the substeps of :class:`stick_mj.simulation.physics_step.PhysicsStep`.
     """
 
-    def __init__(self, effectors: tuple[str, ...], effector_of_eq: np.ndarray, tendon_effector: np.ndarray,
+    def __init__(self, effectors: tuple[str, ...], *, effector_of_eq: np.ndarray, tendon_effector: np.ndarray,
                  weld: bool, limits: GripLimits | None, timestep: float):
         self.effectors = effectors
         self.limits = limits

@@ -223,8 +223,9 @@ class Scene:
         of_tendon = np.full(m.ntendon, -1, dtype=np.int64)
         for e, t in self._moment_tendon.items():
             of_tendon[t] = eff_index[e]
-        return GripMonitor(self.effectors, of_eq, of_tendon, self.options.grip == "weld", self.grip_limits,
-                           float(m.opt.timestep))
+        return GripMonitor(self.effectors, effector_of_eq=of_eq, tendon_effector=of_tendon,
+                           weld=self.options.grip == "weld", limits=self.grip_limits,
+                           timestep=float(m.opt.timestep))
 
     # --- element look-ups ------------------------------------------------------------------
 
@@ -488,5 +489,6 @@ def build_scene(agent: Agent, route: Route, options: SceneOptions | None = None)
     body = scene_spec.AgentBuilder(spec, agent, options)
     body.add_chains(body.add_root())
     scene_spec.add_wall_and_holds(spec, agent, route, options)
-    scene_spec.add_grips(spec, agent, route, options, body.moment_joints, body.angle_joints)
+    scene_spec.add_grips(spec, agent, route=route, options=options, moment_joints=body.moment_joints,
+                         angle_joints=body.angle_joints)
     return Scene(agent, route, options, spec, body.hinges)

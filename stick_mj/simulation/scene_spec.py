@@ -68,7 +68,7 @@ class AgentBuilder:
         self.moment_joints: dict[str, list[str]] = {}  # effector -> the hinges summing to its hand's absolute angle
         self.foot_bit = {foot: 2 << k for k, foot in enumerate(agent.feet)}  # a contype bit per foot
 
-    def hinge(self, body: mujoco.MjsBody, name: str, plus: int, minus: int, lo: float, hi: float,
+    def hinge(self, body: mujoco.MjsBody, name: str, *, plus: int, minus: int, lo: float, hi: float,
               actuated: bool = True) -> None:
         options = self.options
         # armature is a motor's rotor inertia: an unactuated hinge (the root hand on the wall) has none
@@ -109,7 +109,8 @@ class AgentBuilder:
         root = self.hand(self.spec.worldbody, agent.root, [0, AGENT_Y, 0])
         for name, axis in (("root/x", [1, 0, 0]), ("root/z", [0, 0, 1])):
             root.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
-        self.hinge(root, "root/rot", self.phi_index[agent.root], self.zero, -math.inf, math.inf, actuated=False)
+        self.hinge(root, "root/rot", plus=self.phi_index[agent.root], minus=self.zero, lo=-math.inf, hi=math.inf,
+                   actuated=False)
         self.angle_joints[root.name] = ["root/rot"]
         self.moment_joints[agent.root] = ["root/rot"]
         track = root.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
@@ -127,16 +128,16 @@ class AgentBuilder:
             parent, pos, parent_link = end_of[oc.start]
             for m in range(chain.n):
                 link = oc.dofs.start + m
-                body = self.add_link(parent, chain.name, m, pos, chain.lengths[m], chain.masses[m])
+                body = self.add_link(parent, chain.name, m=m, pos=pos, length=chain.lengths[m], mass=chain.masses[m])
                 if m == 0 and parent_link < 0:  # first link on the root hand: the root wrist
                     joint = mj_name("wrist", agent.root)
-                    self.hinge(body, joint, link, phi_index[agent.root], -math.inf, math.inf)
+                    self.hinge(body, joint, plus=link, minus=phi_index[agent.root], lo=-math.inf, hi=math.inf)
                 elif m == 0:  # a junction: relative to the parent chain's last link
                     joint = f"{mj_part(chain.name)}/q0"
-                    self.hinge(body, joint, link, parent_link, -math.inf, math.inf)
+                    self.hinge(body, joint, plus=link, minus=parent_link, lo=-math.inf, hi=math.inf)
                 else:
                     joint = f"{mj_part(chain.name)}/q{m}"
-                    self.hinge(body, joint, link, link - 1, *chain.ranges[m])
+                    self.hinge(body, joint, plus=link, minus=link - 1, lo=chain.ranges[m][0], hi=chain.ranges[m][1])
                 self.angle_joints[body.name] = self.angle_joints[parent.name] + [joint]
                 body.add_geom(name=link_name(chain.name, m), type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                               fromto=[0, 0, 0, chain.lengths[m], 0, 0], size=[LINK_RADIUS, 0, 0], material="link",
@@ -145,14 +146,15 @@ class AgentBuilder:
             end_of[oc.end] = (parent, pos, parent_link)
             if oc.end in phi_index:
                 tip = self.hand(parent, oc.end, pos)
-                self.hinge(tip, mj_name("wrist", oc.end), phi_index[oc.end], parent_link, -math.inf, math.inf)
+                self.hinge(tip, mj_name("wrist", oc.end), plus=phi_index[oc.end], minus=parent_link, lo=-math.inf,
+                           hi=math.inf)
                 self.moment_joints[oc.end] = self.angle_joints[parent.name] + [mj_name("wrist", oc.end)]
             else:
                 parent.add_site(name=mj_part(oc.end), pos=pos, size=[0.5 * HAND_RADIUS, 0, 0], rgba=[1, 0.9, 0.2, 1],
                                 group=3)
 
     @staticmethod
-    def add_link(parent: mujoco.MjsBody, chain: str, m: int, pos: list[float], length: float,
+    def add_link(parent: mujoco.MjsBody, chain: str, *, m: int, pos: list[float], length: float,
                  mass: float) -> mujoco.MjsBody:
         """Link ``m`` of ``chain``: its frame at the start vertex, the rod's explicit inertial."""
         body = parent.add_body(name=link_name(chain, m), pos=pos)
@@ -164,7 +166,7 @@ class AgentBuilder:
         return body
 
 
-def add_grips(spec: mujoco.MjSpec, agent: Agent, route: Route, options: SceneOptions,
+def add_grips(spec: mujoco.MjSpec, agent: Agent, *, route: Route, options: SceneOptions,
                moment_joints: dict[str, list[str]], angle_joints: dict[str, list[str]]) -> None:
     """One inactive grip constraint per (effector, hold), effector-major; the agent's angle
     limits as limited tendons; for ``hand`` grips each hand's moment tendon (its absolute

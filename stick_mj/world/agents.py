@@ -176,6 +176,7 @@ class Agent:
 
 def make_chain(
     name: str,
+    *,
     start: str,
     end: str,
     lengths: list[float],
@@ -239,6 +240,7 @@ def make_chain(
 def make_agent(
     name: str,
     chains: list[Chain],
+    *,
     control_dt: float = DEFAULT_CONTROL_DT,
     hand_mass: float = DEFAULT_HAND_MASS,
     source: str = "<agent>",
@@ -310,7 +312,7 @@ def chain4() -> Agent:
         "chain4",
         [
             make_chain(
-                "body", "left_hand", "right_hand", [0.2] * 4,
+                "body", start="left_hand", end="right_hand", lengths=[0.2] * 4,
                 ranges=[UNBOUNDED, (0.0, HALF_PI), (-HALF_PI, math.pi), (0.0, HALF_PI)],
             )
         ],
@@ -326,8 +328,10 @@ def two_arm() -> Agent:
     return make_agent(
         "two_arm",
         [
-            make_chain("left_arm", "left_hand", "neck", [0.2, 0.2], ranges=[UNBOUNDED, (0.0, math.pi)]),
-            make_chain("right_arm", "neck", "right_hand", [0.2, 0.2], ranges=[UNBOUNDED, (0.0, math.pi)]),
+            make_chain("left_arm", start="left_hand", end="neck", lengths=[0.2, 0.2],
+                       ranges=[UNBOUNDED, (0.0, math.pi)]),
+            make_chain("right_arm", start="neck", end="right_hand", lengths=[0.2, 0.2],
+                       ranges=[UNBOUNDED, (0.0, math.pi)]),
         ],
     )
 
@@ -338,7 +342,7 @@ def chain_n(n: int) -> Agent:
         f"chain:{n}",
         [
             make_chain(
-                "body", "left_hand", "right_hand", [0.8 / n] * n,
+                "body", start="left_hand", end="right_hand", lengths=[0.8 / n] * n,
                 ranges=[UNBOUNDED] + [(-HALF_PI, HALF_PI)] * (n - 1),
             )
         ],
@@ -354,11 +358,14 @@ def four_limb() -> Agent:
     return make_agent(
         "four_limb",
         [
-            make_chain("left_arm", "left_hand", "neck", [0.2, 0.2], ranges=[UNBOUNDED, (0.0, math.pi)]),
-            make_chain("right_arm", "neck", "right_hand", [0.2, 0.2], ranges=[UNBOUNDED, (0.0, math.pi)]),
-            make_chain("torso", "neck", "hip", [0.25, 0.25], ranges=[UNBOUNDED, (-0.5, 0.5)]),
-            make_chain("left_leg", "hip", "left_foot", [0.25, 0.25], ranges=[UNBOUNDED, (0.0, 2.5)]),
-            make_chain("right_leg", "hip", "right_foot", [0.25, 0.25], ranges=[UNBOUNDED, (-2.5, 0.0)]),
+            make_chain("left_arm", start="left_hand", end="neck", lengths=[0.2, 0.2],
+                       ranges=[UNBOUNDED, (0.0, math.pi)]),
+            make_chain("right_arm", start="neck", end="right_hand", lengths=[0.2, 0.2],
+                       ranges=[UNBOUNDED, (0.0, math.pi)]),
+            make_chain("torso", start="neck", end="hip", lengths=[0.25, 0.25], ranges=[UNBOUNDED, (-0.5, 0.5)]),
+            make_chain("left_leg", start="hip", end="left_foot", lengths=[0.25, 0.25], ranges=[UNBOUNDED, (0.0, 2.5)]),
+            make_chain("right_leg", start="hip", end="right_foot", lengths=[0.25, 0.25],
+                       ranges=[UNBOUNDED, (-2.5, 0.0)]),
         ],
     )
 
@@ -389,14 +396,15 @@ def humanoid(height: float = HUMANOID_HEIGHT) -> Agent:
     mass = LINEAR_DENSITY * links
     elbow, knee = (0.0, 150 * _DEG), (0.0, 150 * _DEG)
     chains = [
-        make_chain("left_arm", "left_hand", "neck", [forearm, upper], ranges=[UNBOUNDED, elbow],
+        make_chain("left_arm", start="left_hand", end="neck", lengths=[forearm, upper], ranges=[UNBOUNDED, elbow],
                    masses=[0.022 * mass, 0.028 * mass]),
-        make_chain("right_arm", "neck", "right_hand", [upper, forearm], ranges=[UNBOUNDED, elbow],
+        make_chain("right_arm", start="neck", end="right_hand", lengths=[upper, forearm], ranges=[UNBOUNDED, elbow],
                    masses=[0.028 * mass, 0.022 * mass]),
-        make_chain("torso", "neck", "hip", [trunk], masses=[0.578 * mass]),
-        make_chain("left_leg", "hip", "left_foot", [thigh, shank], ranges=[UNBOUNDED, knee],
+        make_chain("torso", start="neck", end="hip", lengths=[trunk], masses=[0.578 * mass]),
+        make_chain("left_leg", start="hip", end="left_foot", lengths=[thigh, shank], ranges=[UNBOUNDED, knee],
                    masses=[0.100 * mass, 0.061 * mass]),
-        make_chain("right_leg", "hip", "right_foot", [thigh, shank], ranges=[UNBOUNDED, (-knee[1], 0.0)],
+        make_chain("right_leg", start="hip", end="right_foot", lengths=[thigh, shank],
+                   ranges=[UNBOUNDED, (-knee[1], 0.0)],
                    masses=[0.100 * mass, 0.061 * mass]),
     ]
     # relative angles theta_b - theta_a in the canonical rooting (links as declared above): the
@@ -460,8 +468,8 @@ def agent_from_dict(data: object, source: str = "<agent>") -> Agent:
         if "lengths" not in c:
             raise field_error(AgentError, source, f"chains[{i}].lengths", None, "is required")
         chains.append(
-            make_chain(c["name"], c["start"], c["end"], c["lengths"], c.get("ranges"), c.get("rates"),
-                       c.get("masses"), source)
+            make_chain(c["name"], start=c["start"], end=c["end"], lengths=c["lengths"], ranges=c.get("ranges"),
+                       rates=c.get("rates"), masses=c.get("masses"), source=source)
         )
     name = data.get("name", Path(source).stem)
     limits_data = data.get("angle_limits", [])
@@ -480,6 +488,7 @@ def agent_from_dict(data: object, source: str = "<agent>") -> Agent:
                   for x in a["range"])
         limits.append(AngleLimit(a["name"], tuple(a["a"]), tuple(a["b"]), lo, hi))
     return make_agent(
-        name, chains, data.get("control_dt", DEFAULT_CONTROL_DT), data.get("hand_mass", DEFAULT_HAND_MASS), source,
-        data.get("feet", ()), limits,
+        name, chains, control_dt=data.get("control_dt", DEFAULT_CONTROL_DT),
+        hand_mass=data.get("hand_mass", DEFAULT_HAND_MASS), source=source,
+        feet=data.get("feet", ()), angle_limits=limits,
     )

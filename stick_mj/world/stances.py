@@ -246,7 +246,7 @@ class StancePoser:
 # --- statics ----------------------------------------------------------------------------------
 
 
-def static_load(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], feet: dict[str, tuple[np.ndarray,
+def static_load(com: np.ndarray, weight: float, *, hands: dict[str, np.ndarray], feet: dict[str, tuple[np.ndarray,
                 np.ndarray]], grip_force: float, grip_torque: float, friction: float) -> float | None:
     """The least largest hand-force share ``t`` that holds the body at ``com`` (module docstring).
 
