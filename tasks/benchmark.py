@@ -7,41 +7,13 @@ env = benchmark.load("two_arm", "reach", split="train", random=0)              #
 env = benchmark.load("two_arm", "reach", split="test", level=benchmark.scored_level(7))  # scoring
 ```
 
-**Levels.** A level is a whole number that seeds one wall: where the task's holds are
-(the suite's own generator, :attr:`tasks.climbing.Climb.layout`, drawn from
-``RandomState(level)``) and, with randomised physics, the episode's physics. The ``train``
-split is levels ``0 .. 2^31 - 1`` (or its first ``levels``, Procgen's ``num_levels``), the
-``test`` split levels ``2^31 .. 2^32 - 1``: disjoint by construction, so a score on ``test``
-is on walls no training episode saw. A training episode draws its level from the task's
-``random``; a scored episode names it (``level=``; :func:`scored_level` ``(k)`` is the k-th).
-The initial pose still comes from the task's ``random`` (the episode's seed).
-
-**The ladder** (:data:`LADDER`): ``reach`` (grab one hold: the suite's ``reach``), ``holds5``
-(climb 5 holds: ``random_route`` with 5 holds, the humanoid's a 4-move ladder), ``wall`` (a
-whole wall: 20 holds in 160 s for the two-hand agents, the humanoid's 12-move ladder in
-300 s), for ``chain4``, ``two_arm`` and ``four_limb``. The grip is ``hand`` unless ``grip=``
-says (``weld`` and ``pin`` are kept as options). A fixed route (``standard_route``) has no
-held-out version and is not part of it.
-
-**Actions** are the suite's (``absolute``: a bounded joint's range) or, with
-``actions="relative"``, every joint's target is its angle plus ``0.2 a`` rad: a zero action
-asks for no change (the servo then only damps), and an action's noise moves the targets by
-small steps. The suite's mapping puts an unbounded joint's (wrists, neck) target at its angle
-``+ pi a``: exploration noise of 0.05 already whips the body enough to break the hand grip
-within 6-8 steps (two_arm reach, 8 test levels), where relative actions last 43-269 steps.
-
-**Randomised physics** (:class:`PhysicsRanges`, ``physics=PhysicsRanges()``; ``None``: the
-nominal physics): per level, each drawn from ``RandomState([level, 1])``: every body's mass
-and inertia times one factor in ``1 +- mass``; ``|g|`` times ``1 +- gravity``; every geom's
-sliding friction (the humanoid's feet on footholds) times ``1 +- friction``; the hand grip's
-moment and force limits each times ``1 +- grip``; the motor noise's standard deviation
-uniform in ``[0, motor_noise]`` N m (its draws come from the episode's seed). A test level
-therefore has the same physics for every policy scored on it. The ranges are documented in
-docs/rl.md and checked (:meth:`PhysicsRanges.check`).
-
-``stick_mj/<domain>-<task>-v0`` names ``suite.load(domain, task)`` and
-``stick_mj/<domain>-<task>-<split>-v0`` a benchmark task on a split (:mod:`tasks.gymnasium_env`
-registers both); :func:`parse_env_id` is the one reader of such ids (``train.ppo --env-id``).
+A level seeds one wall (the holds of the suite's own generator, :attr:`tasks.climbing.Climb.layout`,
+drawn from ``RandomState(level)``) and, with :class:`PhysicsRanges`, its physics; the ``train`` and
+``test`` splits are disjoint ranges of levels. :data:`LADDER` is ``reach``, ``holds5`` and ``wall`` per
+domain, under the ``hand`` grip unless ``grip=`` says; ``actions="relative"`` makes every joint's
+target its angle plus ``0.2 a`` rad. :func:`parse_env_id` is the one reader of the Gymnasium ids
+(``stick_mj/<domain>-<task>[-<split>]-v0``). The splits, the ladder, the physics ranges and why
+relative actions: docs/rl.md, *The benchmark*.
 """
 
 from __future__ import annotations
@@ -82,7 +54,7 @@ TASKS = tuple((domain, task) for task in LADDER for domain in sorted(LADDER[task
 
 @dataclass(frozen=True)
 class PhysicsRanges:
-    """How far a level's physics is from the nominal (module docstring); each at most its ``MAX``."""
+    """How far a level's physics is from the nominal (docs/rl.md, *Randomised physics*); each at most its ``MAX``."""
 
     mass: float = 0.2
     gravity: float = 0.1

@@ -43,7 +43,7 @@ class EpisodeConfig:
 
     ticks: int = 200
     samples: int = 10_000
-    dtype: str = "float32"  # planner arithmetic: 3x faster than float64, errors ~1e-6 m << slack
+    dtype: str = "float32"  # planner arithmetic: faster than float64, errors ~1e-6 m << slack (docs/policy.md)
     slack: float = SLACK
     neck_weight: float = 2.0
     hand_weight: float = 10.0

@@ -1,48 +1,14 @@
 """Physical plausibility of a kinematic plan: replay it in MuJoCo and measure (report, Limitations).
 
-The kinematic planner moves joints at their rate limits but knows nothing of mass, torque
-or grip. :func:`check_plan` asks whether real actuators could have done what a plan says:
-
-1. **Replay**, move by move. The scene of the plan's agent and route is built. Each move
-   starts from its planned pose and velocity at its first tick, holding the grips the plan
-   holds then. Every control tick ``t`` the position actuators get the plan's pose ``t`` as
-   targets (:meth:`Scene.ctrl_for`), the physics advances ``control_dt`` under gravity, and
-   the plan's events of tick ``t`` are applied: a grab succeeds only if the physical
-   effector is within ``grab_tolerance`` of the hold (otherwise it is a *missed grab* and
-   the hand stays free); a release lets go. A *fall* (:func:`stick_mj.world.rules.fallen`: every
-   grip lost, or a gripping hand dragged more than ``FALL_DISTANCE`` from where it grabbed)
-   ends the move, as does divergence (:func:`stick_mj.world.rules.divergence`). Starting each move
-   from the plan judges every move on its own: replayed in one go (``continuous``), the
-   tracking error at each grab moves the next pivot off the planned one, and these offsets
-   add up along the route although no single move is at fault.
-2. **Measure**, per tick: the tracking error ``|wrap(q_actual - q_plan)|`` of every
-   canonical joint (rad) and the largest vertex distance between the actual and the
-   planned body (m); each actuator's ``|force| / forcerange`` (1 = saturated); for every
-   active grip the *hold drift*, how far the effector has moved on its hold since it
-   grabbed (m).
-3. **Inverse dynamics** of the plan itself. With the poses ``qpos_t`` (hands level with
-   their links, a held hand frozen in the pose it grabbed in), ``qvel_t`` and ``qacc_t`` by
-   central finite differences, ``mj_inverse`` (grips off) gives the generalized force
-   ``tau = M qacc + c`` the motion needs. The grips of the plan supply ``J_g^T f`` (``J_g``
-   the held hands' planar Jacobian rows: x, z and, for a weld, the rotation), so with
-   ``U`` the unactuated planar-root dofs and ``A`` the actuated ones
-
-       f = lstsq(J_g[:, U]^T, tau_U),   tau_A* = tau_A - J_g[:, A]^T f,   r = tau_U - J_g[:, U]^T f.
-
-   ``tau_A*`` is the torque a perfect tracker would need (reported relative to
-   forcerange); ``r`` is the part of the motion nothing can supply (free flight, or a pose
-   off the vertical of a pinned hold), reported relative to the body weight ``W = M g``
-   (forces) and ``W * total length`` (torques). With several grips ``f`` is the
-   least-norm split (the real one is statically indeterminate).
-
-The **verdict** is ``implausible`` when any of these holds (thresholds in
-:class:`Thresholds`, documented in docs/plausibility.md): max tracking error above
-``max_error``, RMS above ``max_rms_error``, actuators saturated in more than
-``max_saturated_fraction`` of ticks, a perfect tracker needing more than
-``max_ideal_torque_ratio`` of forcerange in more than ``max_saturated_fraction`` of ticks
-(a single tick over it is the finite-difference spike of a velocity step, which the replay
-shows the actuators absorb), unsupported force above ``max_unsupported``, a
-hold drift above ``max_hold_drift``, a missed grab, a fall, or a diverged simulation.
+:func:`check_plan` replays a plan move by move (each from its planned pose, the actuators given the
+planned poses as targets, grabs that miss by more than ``grab_tolerance`` left free, a fall or
+divergence ending the move), measures the tracking error, actuator saturation and each held hand's
+drift on its hold, and computes by inverse dynamics what a perfect tracker would need: with ``U``
+the unactuated planar-root dofs, ``A`` the actuated ones and ``J_g`` the held hands' rows,
+``f = lstsq(J_g[:, U]^T, tau_U)``, ``tau_A* = tau_A - J_g[:, A]^T f`` (the ideal torque) and
+``r = tau_U - J_g[:, U]^T f`` (what nothing can supply). The verdict is ``implausible`` when any
+metric passes its threshold (:class:`Thresholds`) or a grab is missed, the body falls or the
+simulation diverges. The steps, the thresholds and why they are what they are: docs/plausibility.md.
 """
 
 from __future__ import annotations
@@ -154,7 +120,7 @@ def planned_trajectory(plan: Plan, scene: Scene) -> tuple[np.ndarray, np.ndarray
 
 def replay_plan(plan: Plan, scene: Scene, *, substeps: int, thresholds: Thresholds, continuous: bool = False,
                 motor_noise: float = 0.0, seed: int = 0) -> Replay:
-    """Track the plan with the position actuators (module docstring, steps 1-2).
+    """Track the plan with the position actuators (docs/plausibility.md, *What the check does*, steps 1-2).
 
     By default every move starts afresh from its planned pose and velocity with its planned
     grips, so each move is judged on its own; ``continuous`` replays the plan in one go, and
@@ -282,7 +248,7 @@ def ideal_torques(plan: Plan, scene: Scene, qpos: np.ndarray) -> tuple[np.ndarra
     A ``hand`` grip is solved like a weld (force and moment rows), so the moment it would
     have to transmit is known and can be held to ``grip_torque``.
 
-    The inverse dynamics of the module docstring, step 3, on the planned qpos.
+    The inverse dynamics of docs/plausibility.md (*What the check does*, step 3) on the planned qpos.
     """
     model = scene.model
     data = mujoco.MjData(model)

@@ -223,7 +223,7 @@ class Loss:
             ones = self._ones if self._ones.dtype == u.dtype else self._ones.astype(u.dtype)
             norm = np.sqrt((u * u) @ ones)  # faster than a short-axis sum
             u *= end_step / np.maximum(norm, 1e-12)
-        if isinstance(end_gain, np.ndarray) and end_gain.ndim:  # not np.ndim: 15x slower on a float
+        if isinstance(end_gain, np.ndarray) and end_gain.ndim:  # not np.ndim: much slower on a float
             u *= end_gain.astype(u.dtype, copy=False)[..., None]
         elif end_gain != 1.0:  # x * 1.0 == x exactly: skip the pass
             u *= end_gain

@@ -1,65 +1,14 @@
 """Controllers and the batched kinematic planner (report 3.1, 3.3-3.6).
 
-A **controller** has a *global phase* (NPRS or CSRS: a pose ``q*`` solved when a goal is
-set, :mod:`stick_mj.planning.sampling`) and a *local phase* (by default gradient descent on the loss
-of :mod:`stick_mj.planning.loss`). One control tick of a planner does, for every agent ``b``:
-
-    a  = (1 + t_b) ** -blend_power        (0 for controllers without a global phase)
-    dq = a (q* - q) + (1 - a) local(q)     (report 3.6, t_b = ticks since the last replan)
-    dq = clip(dq, -max_step, max_step)      (per-joint dq clamp, report 3.1)
-    q  = clip(q + dq, lo, hi)               (per-joint q clamp, report 3.1)
-
-The default local phase is :func:`gd_local`:
-
-    local = end_gain * u - com_x_gain * d(c_x - x*)^2/dq - k_y * d c_y/dq
-
-with ``u = sum_t J_t^T (g_t - v_t)`` (projected off active joint limits when
-``project_end``, then raw or rescaled to norm ``end_step``) and
-``k_y = com_y_gain / (1 + t)`` (``com_y_mode = "decay"``) or
-``com_y_gain * max(c_y - p_y, 0)`` (``"hinge"``, the original's plain-GD law). For
-``relax_ticks`` ticks after each pivot switch, ``relax-gd`` replaces it by the relaxation
-``-relax_com_x_gain d(c_x - x*)^2/dq - relax_com_y_gain d c_y/dq``.
-
-Controllers by name (:func:`make_controller`; every field can be overridden):
-
-======== ============ ===================================================================
-name     global phase local phase (defaults: the original's route examples, [2020] units)
-======== ============ ===================================================================
-gd       none         end_step 0.03, com_x_gain 0.2, com_y 0.1 hinge
-relax-gd none         as gd, plus 50 relaxation ticks (gains 1 and 5) after each switch
-nprs-gd  NPRS         end_step 0.01, com_x_gain 0.1, com_y 0.1 decay; blend power 0.8
-csrs-gd  CSRS         as nprs-gd; radius 3.0 rad, 3 rounds, shrink 0.5
-cem      NPRS         as nprs-gd, for two-arm agents only, with the CEM-trained neck policy as
-                      the neck-goal source (report 3.9, :func:`~stick_mj.planning.neck_goals.cem_neck_goal`)
-======== ============ ===================================================================
-
-For a single chain the blend power is the original chain examples' 0.8. For an agent of
-several chains (the two-arm couple) the defaults follow the original's couple: the report's
-3.6 schedule ``a = (1 + t)^-0.5``, sampling weight ``w_end = 10`` and ``own_chain`` (each
-arm chases its own goal: the holding arm the neck goal, the reaching arm the hand goal).
-Two deliberate departures, both measured in docs/planner.md: the end term is always
-*projected* off active joint limits and rescaled to ``end_step`` (the original couple used a
-raw ``J^T``, whose pull vanishes near the goal so the COM terms hold the hand 1-2 cm short),
-and the local phase is multiplied by ``1 - a`` in every controller (the original chain law
-added its ``0.01 / |J^T|`` term unblended). With the report's 0.5 a single chain stays
-pinned near an inexact ``q*`` for too long (also measured).
-
-**Batched planner.** :class:`Planner` runs ``B`` agents in lockstep with one rooting (one
-pivot effector for the batch), each with its own pose, pivot position, side, goals and tick
-counter::
-
-    planner = Planner(Rooting(two_arm(), "left_hand"), make_controller("nprs-gd", agent), batch=1000)
-    planner.set_state(q0, pivot)                        # (B, n), (B, 2)
-    planner.set_task([("neck", neck_goal), ("right_hand", hand_goal)])   # goals (B, 2)
-    planner.replan(rng)                                 # global phase for every agent
-    for _ in range(200):
-        q = planner.step()                              # one tick, (B, n)
-
-``local_phase`` is pluggable (a callable ``(planner) -> (B, n)`` returning the local-phase
-dq before blending), so a physics backend can substitute its own IK (e.g. mink).
-
-Route following (report 3.7, 3.8) is :mod:`stick_mj.climbers.follower`; the bodies it climbs with are
-:mod:`stick_mj.simulation.bodies` (kinematic) and :mod:`stick_mj.simulation.physics_body`.
+A controller (:func:`make_controller`: ``gd``, ``relax-gd``, ``nprs-gd``, ``csrs-gd``, ``cem``) has a
+global phase (NPRS or CSRS, a pose ``q*`` solved when a goal is set: :mod:`stick_mj.planning.sampling`)
+and a local phase (by default :func:`gd_local`, descent on :mod:`stick_mj.planning.loss`).
+:class:`Planner` runs ``B`` agents in lockstep with one rooting; each tick it blends
+``dq = a (q* - q) + (1 - a) local(q)`` with ``a = (1 + t)^-blend_power`` (``t`` ticks since the
+last replan), clamps ``dq`` and then ``q`` per joint. ``local_phase`` is pluggable (a physics body
+substitutes its own IK). The update law, the controllers' defaults, the departures from the
+original with their measurements, and the API are docs/planner.md's; route following is
+:mod:`stick_mj.climbers.follower`.
 """
 
 from __future__ import annotations
@@ -81,7 +30,7 @@ from stick_mj.world.kinematics import Rooting
 
 @dataclass(frozen=True)
 class Controller:
-    """A controller's parameters (see the module docstring for the laws)."""
+    """A controller's parameters (the laws: docs/planner.md, *The maths*)."""
 
     name: str
     global_phase: str | None  # "nprs", "csrs" or None
@@ -189,7 +138,7 @@ LocalPhase = Callable[["Planner"], np.ndarray]
 
 
 def gd_local(planner: Planner) -> np.ndarray:
-    """Gradient descent on L (module docstring): the default local phase, ``(B, n)``."""
+    """Gradient descent on L (docs/planner.md, *Update law*): the default local phase, ``(B, n)``."""
     c = planner.controller
     if c.com_y_mode == "decay":
         k_y = c.com_y_gain / (1.0 + planner.ticks)

@@ -1,40 +1,13 @@
 """Global phase: random-sample inverse kinematics, NPRS and CSRS (report 3.3-3.5), batched.
 
-Both solvers rank candidate poses with the original's **sampling loss** (not L itself):
-
-    S(q) = w_end * sum_t |g_t - v_t(q)| + w_com_x * |c_x - x*| + w_com_y * (c_y - p_y)
-
-with defaults ``5 d + 5 com_y + |com_x - mid|`` (the original's chain routes; its couple
-used ``w_end = 10``), ``x*`` the task's COM-x target and ``c_y`` relative to the pivot (see
-:mod:`stick_mj.planning.loss`: it does not change one agent's ranking, it makes values comparable).
-
-**Staged over chains.** The oriented chains are solved one after another, root first, as the
-original couple did (holding arm towards the neck goal, then the reaching arm from the neck
-that solution implies). Stage ``s`` samples only chain ``s``'s joints and ranks them with the
-targets on that chain and **that chain's own COM** (``Rooting.chain_com_row``). Because a
-chain's joint 0 is absolute, the chain's shape relative to its base vertex depends only on
-its own joints; so NPRS draws **one** sample set per stage and per call, computes its
-forward kinematics once, and ranks it for every agent of the batch by broadcasting
-(each agent only adds its own base position and goals). For a single chain (``chain4``)
-there is one stage and ``S`` uses the whole-body COM.
-
-**Sampling ranges.** Joints i >= 1 are drawn uniformly in their ranges (an unbounded one in
-``[-pi, pi]``). The pivot chain's joint 0 is drawn in a window that prevents cartwheels
-(report 3.7): for ``side = +1`` (free hand to the right of the pivot, the original's Left)
-``[b - 5 pi/6, b + pi/3]`` with ``b = 2 pi floor((q_0 + pi) / 2 pi)``; for ``side = -1``
-(the original's Right) ``[b + 2 pi/3, b + 11 pi/6]`` with ``b = 2 pi floor(q_0 / 2 pi)``.
-The window is always the same angles modulo 2 pi, so the shared sample set's FK holds for
-every agent of a side. Other chains' joints 0 (absolute, e.g. the two-arm neck) are drawn on
-the full circle and unwrapped to the 2 pi-equivalent nearest the current angle, so blending
-towards q* never spins a limb round.
-
-**CSRS** (report 3.5, iterated as the report describes; the original did one round): each
-round samples ``q_best + U(-m, m)`` per joint (joint 0 of the pivot chain kept in its window,
-joints i >= 1 clipped to their ranges), keeps the best (the centre is a candidate, so a round
-never gets worse) and shrinks ``m *= shrink``. CSRS samples differ per agent, so its FK is
-per agent: ``(B, K)`` poses per round.
-
-Every call takes a ``numpy.random.Generator``: same seed, same q*.
+Both solvers rank candidate poses with the original's sampling loss
+``S(q) = w_end * sum_t |g_t - v_t(q)| + w_com_x * |c_x - x*| + w_com_y * (c_y - p_y)``, staged over
+the oriented chains root first, each stage with its own chain's COM. NPRS draws one sample set per
+stage and call (joints ``i >= 1`` uniform in their ranges, an unbounded one in ``[-pi, pi]``; the
+pivot chain's joint 0 in the anti-cartwheel window of its side) and ranks it for every agent by
+broadcasting; CSRS iterates ``q_best + U(-m, m)`` per agent, shrinking ``m``. Every call takes a
+``numpy.random.Generator``: same seed, same ``q*``. The windows, the stages and the precision are
+docs/planner.md's (*Global phase*).
 """
 
 from __future__ import annotations
@@ -58,7 +31,7 @@ _CHUNK = 1 << 17  # agent-sample pairs ranked at once: keeps the (B, K) temporar
 
 @dataclass(frozen=True)
 class SampleWeights:
-    """Weights of the sampling loss S (module docstring); defaults of the original's routes."""
+    """Weights of the sampling loss S (docs/planner.md, *Global phase*); defaults of the original's routes."""
 
     end: float = 5.0
     com_x: float = 1.0
@@ -105,7 +78,7 @@ class Sampler:
         self.rooting = rooting
         self.fk_dtype = np.dtype(fk_dtype)
         # samples are drawn, and their FK and ranking done, in fk_dtype (float32 by default:
-        # twice as fast, and its ~1e-7 m errors cannot change which sample is best in any way
+        # faster, docs/planner.md, and its ~1e-7 m errors cannot change which sample is best in any way
         # that matters at a 0.01 m reach tolerance); q* is returned in the rooting's dtype
         same = rooting.dtype == self.fk_dtype
         self._fk = rooting if same else Rooting(rooting.agent, rooting.pivot, dtype=self.fk_dtype)

@@ -35,9 +35,9 @@ GRIP_SOLIMP_FRICTION = [0.998, 0.998, 0.001, 0.5, 2.0]
 """Impedance of a ``hand`` grip's moment (its tendon's dry friction). MuJoCo's friction is soft:
 below ``frictionloss`` it gives way at a rate proportional to the load, ``v ~ f R / b`` (``R``
 the regulariser, ``(1 - d) / d`` times the hand's inverse inertia, the wrist's armature
-mostly; ``b`` the time constant's damping). With MuJoCo's defaults the hand crept on its hold
-at 3.5 rad/s under 5 N m of a 30 N m grip; with ``d = 0.99`` and the grip's time constant,
-0.02 rad/s (median of a climb), and a hand turns on its hold when its moment is at the limit."""
+mostly; ``b`` the time constant's damping). An impedance ``d`` near 1 and the grip's time constant
+make that creep small, so a hand turns on its hold only when its moment is at the limit (the creep
+with MuJoCo's defaults and with these: docs/physics.md, *Grips*)."""
 FOOT_FRICTION = 1.0
 """Sliding friction of a foot on a hold (rubber on resin is about 1)."""
 LEDGE_HALF_WIDTH = 0.04

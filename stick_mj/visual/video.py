@@ -9,8 +9,8 @@ simulation clock: frame k is the state at the first control tick with ``time >= 
 so a run of duration T gives ``floor(T * fps) + 1`` frames whatever the control rate.
 
 **Framing** (:class:`Framing`): the scene's ``track`` camera tracks the agent's COM from a fixed
-distance, three agent lengths (6.4 m for the humanoid, whose length counts all four limbs: it
-was ~100 px tall in a 640x480 frame). The recorder renders ``track`` as a free camera instead,
+distance, three agent lengths (6.4 m for the humanoid, whose length counts all four limbs: a
+small figure in the frame). The recorder renders ``track`` as a free camera instead,
 aimed at the middle of the agent's bodies at the distance that fits their extent plus
 ``frame_margin`` on each side into the frame, both eased towards their new values with a time
 constant of ``frame_ease`` s (a figure that stretches an arm does not jolt the view). The route's
@@ -65,13 +65,13 @@ class VideoOptions:
     line_width: float = 2.0
     """Width of the route lines, pixels."""
     multisample: int = 0
-    """MSAA samples of the offscreen buffer (the model's default 4 triples the cost on llvmpipe)."""
+    """MSAA samples of the offscreen buffer (the model's default 4 is costly on llvmpipe: docs/physics.md)."""
     skybox: bool = False
-    """Draw the model's skybox (the wall fills the frame; the skybox costs ~30%)."""
+    """Draw the model's skybox (the wall fills the frame, so it only costs time)."""
     textures: bool = False
-    """Draw textures (the wall's checker); off, the wall is a plain colour: half the frame's cost."""
+    """Draw textures (the wall's checker); off, the wall is a plain colour, a cheaper frame."""
     slices: int = 8
-    """Slices of spheres and capsules (stacks: half as many); MuJoCo's default 28 costs ~40% more."""
+    """Slices of spheres and capsules (stacks: half as many); MuJoCo's default 28 costs more."""
     frame_margin: float = 0.25
     """The ``track`` view's room around the agent's bodies on each side, m (module docstring)."""
     frame_ease: float = 0.5

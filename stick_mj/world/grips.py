@@ -1,46 +1,14 @@
-"""How a hand holds a hold: grip kinds, their limits, and the loads a grip transmits.
+"""How a hand holds a hold: the grip kinds, their limits and the breaking rule.
 
-Three kinds (``SceneOptions.grip``):
-
-- ``weld``: the hand is welded to the hold (6 constraint rows). It transmits any force and
-  any moment: a motor mount, not a hand. Kept as the reference model of the report's
-  kinematic world (every pose is holdable); its loads are measured, never limited.
-- ``pin``: a connect constraint at the hand (3 rows): force, no moment. The body swings
-  freely about the hold. It is the ``hand`` grip with ``grip_torque = 0``.
-- ``hand`` (the honest grip): a connect constraint plus dry friction on the hand's absolute
-  angle (a fixed tendon with ``frictionloss = grip_torque``), and the holding wrist's
-  actuator limited to ``grip_torque``. MuJoCo solves friction as a constraint whose force is
-  bounded by ``frictionloss``, so the moment the hold puts on the body is at most
-  ``grip_torque`` *by construction* (whatever the wrist's armature and the body's inertia
-  ask): below it the hand does not turn on the hold and the wrist can turn the body, above it
-  the hand turns (slips) against that moment.
-
-For ``pin`` and ``hand`` the constraint force is limited to ``grip_force``. **Breaking** is a
-leaky integrator of the time overloaded: each hand keeps ``o``, with ``do/dt = [F > grip_force]
-- o / break_memory``, and its grip breaks (the equality switches off, the hand lets go) once
-``o > break_memory (1 - exp(-break_window / break_memory))``. A sustained overload therefore
-breaks after ``break_window``, as a plain timer would; a single spike shorter than the window
-is let through (a real hand survives the brief overload of a grab); and overloads that come and
-go add up, fading with the memory: a load that chatters above and below the limit breaks the
-grip once it is above it for more than ``1 - exp(-break_window / break_memory)`` of the time
-(18% with the defaults), instead of never (a timer reset by any step below the limit). Each
-physics step integrates ``o`` exactly for the step's indicator: ``o <- a o + break_memory (1 -
-a) [F > grip_force]``, ``a = exp(-dt / break_memory)``. ``break_memory`` (0.5 s) is a modelling
-choice, not a measured figure: how long a hand takes to recover from an overload.
-
-**Default limits** (:func:`default_limits`), from human figures scaled to the agent:
-
-- force: Naderi et al. 2017 give a hold a force limit of ``f_ideal = 1000 N`` for their
-  humanoid; for a 70 kg climber that is ``1000 / (70 * 9.81) = 1.46`` body weights per hand
-  (dynamometer grip force, ~541 N for men, is ~0.8 of it). The agent's hand gets the same
-  share of its own weight: ``grip_force = 1.46 * m g``.
-- moment: a hand on a hold resists a moment by shifting its force towards one edge of the
-  fingers, so at most ``grip_force * w / 2`` for a contact of width ``w``. A human hand is
-  ~0.085 m wide on a 0.75 m arm (shoulder to fingertip); the agent's limb (its total length
-  over its effectors, 0.4 m for two_arm and chain4) scales that to ``w = 0.085 * 0.4 / 0.75
-  = 0.045 m``, so ``grip_torque = 1.46 m g * 0.0227`` (0.58 N m for two_arm, 0.55 N m for
-  chain4: ~8% of the ~7 N m it takes to hold the body level). No measured figure for the
-  in-plane ("barn-door") moment of a hand was found; this bound is geometric.
+``weld`` transmits any force and moment (the report's kinematic world, loads measured but never
+limited); ``pin`` a force and no moment; ``hand``, the honest grip, a force and a moment bounded by
+``grip_torque`` by construction (dry friction on the hand's angle). The limits come from human
+figures scaled to the agent (:func:`default_limits`). A ``pin`` or ``hand`` grip breaks when its
+overload adds up: each hand integrates ``o <- a o + break_memory (1 - a) [F > grip_force]``,
+``a = exp(-dt / break_memory)``, every physics step, and lets go once ``o > break_memory (1 -
+exp(-break_window / break_memory))`` (:meth:`GripLimits.break_rule`). The loads are measured by
+:class:`stick_mj.simulation.grip_monitor.GripMonitor`. The model, the figures and their sources
+are docs/physics.md's (*Grips: weld, pin and the honest hand*).
 """
 
 from __future__ import annotations
@@ -73,7 +41,7 @@ BREAK_MEMORY = 0.5
 
 SMALLEST_LIMIT = 1e-9
 """The least positive limit: a subnormal one overflows the maths it divides (a turn's duration
-under a ``grip_torque`` of 1e-320 was infinite ticks)."""
+under a ``grip_torque`` of 1e-320 is infinite ticks)."""
 _LIMIT_RULES = {"grip_torque": (True, 1e3, "N m"), "grip_force": (False, 1e6, "N")}
 """Per limit: whether 0 is allowed (a pin's moment), the largest value, the unit."""
 
@@ -110,7 +78,7 @@ class GripLimits:
             raise field_error(SceneError, "grip limits", "break_memory", tau, "must be a positive finite number")
 
     def break_rule(self, timestep: float) -> tuple[float, float, float]:
-        """The rule's ``(decay, gain, threshold)`` for a physics step of ``timestep`` s (module docstring)."""
+        """The rule's ``(decay, gain, threshold)`` for a physics step of ``timestep`` s (the module docstring)."""
         tau = self.break_memory
         decay = math.exp(-timestep / tau)
         return decay, tau * (1.0 - decay), tau * -math.expm1(-self.break_window / tau)
@@ -123,7 +91,9 @@ def body_weight(agent: Agent) -> float:
 
 
 def default_limits(agent: Agent) -> GripLimits:
-    """The human-derived limits of the module docstring, for ``agent``'s size and weight."""
+    """The human-derived limits (docs/physics.md, *Default limits*) for ``agent``'s size and weight:
+    ``grip_force = 1.46 m g``, ``grip_torque = grip_force * w / 2`` with the hand width ``w`` scaled
+    from a human hand (0.085 m on a 0.75 m arm) to the agent's limb."""
     force = HOLD_FORCE_BODY_WEIGHTS * body_weight(agent)
     limb = agent.total_length / len(agent.effectors)
     if agent.feet:  # a figure with legs: the hand's limb is its arm, the chain that ends at the hand
