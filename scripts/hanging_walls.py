@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/hanging_walls.py --walls 8 --agents two_arm chain4 --grip hand
 
-Each wall is ``route_planning.random_wall(agent, seed, height)`` (the planned route of a random
+Each wall is ``walls.random_wall(agent, seed, height)`` (the planned route of a random
 wall, as ``stick-mj random-wall`` makes it), climbed once by ``--controller hang`` in physics
 under the grip asked; one line per climb, then a table of holds reached per wall and agent.
 """
@@ -13,7 +13,7 @@ import argparse
 import time
 
 from stick_mj.commands.climb import climb
-from stick_mj.planning.route_search import random_wall
+from stick_mj.planning.walls import random_wall
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import load_agent
 

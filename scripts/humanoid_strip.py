@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 
 from stick_mj.climbers.loop import Observer, run_climb  # noqa: E402
 from stick_mj.climbers.stance import make_stance_climber  # noqa: E402
-from stick_mj.planning.route_search import random_wall_plan  # noqa: E402
+from stick_mj.planning.walls import random_wall_plan  # noqa: E402
 from stick_mj.simulation.scene import AGENT_Y, SceneOptions  # noqa: E402
 from stick_mj.visual.video import Overlay, VideoOptions, VideoRecorder, save_png  # noqa: E402
 from stick_mj.world.agents import humanoid  # noqa: E402

@@ -36,7 +36,8 @@ def _seeds(text: str) -> list[int]:
 def _plan(seed: int) -> tuple:
     """The wall, its plan and the timings: random-wall's wall time (its draws), and plan-route's
     search on the kept wall in wall and CPU time (the CPU time does not grow with the machine's load)."""
-    from stick_mj.planning.route_search import random_wall_plan, search_route
+    from stick_mj.planning.route_search import search_route
+    from stick_mj.planning.walls import random_wall_plan
     from stick_mj.world.agents import humanoid
 
     t0 = time.perf_counter()

@@ -23,7 +23,7 @@ import numpy as np
 from stick_mj.climbers.loop import Observer, run_climb
 from stick_mj.climbers.stance import make_stance_climber
 from stick_mj.commands.climb import climb
-from stick_mj.planning.route_search import default_height, random_wall
+from stick_mj.planning.walls import default_height, random_wall
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import load_agent
 

@@ -20,7 +20,7 @@ Tasks (all tagged ``benchmarking`` and ``hard``):
   holds are jittered every episode, up to 0.04 m across and 0.02 m up.
 - ``random_wall``: the irregular climbing wall of ``stick-mj random-wall --seed wall_seed
   --height height`` (3 m by default) along the stances plan-route finds on it
-  (:func:`stick_mj.planning.route_search.random_wall_plan`); the wall is the task's, the same every
+  (:func:`stick_mj.planning.walls.random_wall_plan`); the wall is the task's, the same every
   episode (a new wall is a new model), the initial pose random. Planned once per process and
   wall (a few seconds).
 """
@@ -35,7 +35,7 @@ from dm_control.utils import containers
 
 from stick_mj.infra.exceptions import RouteError, field_error
 from stick_mj.infra.io_policy import SEED_RANGE
-from stick_mj.planning.route_search import LADDER_START, ladder_holds, ladder_route, random_wall_plan
+from stick_mj.planning.walls import LADDER_START, ladder_holds, ladder_route, random_wall_plan
 from stick_mj.world.agents import humanoid
 from stick_mj.world.routes import Route, load_route
 from tasks import climbing, climbing_physics

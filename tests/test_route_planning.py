@@ -14,20 +14,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stick_mj.infra.exceptions import RouteError
-from stick_mj.planning.route_search import (
-    LADDER_START,
-    NoRoute,
-    PlanOptions,
-    SearchLimit,
-    WallOptions,
-    astar,
-    hand_chain_gap,
-    ladder_holds,
-    limb_spans,
-    plan_route,
-    random_wall_plan,
-    search_route,
-)
+from stick_mj.planning.graph_search import NoRoute, PlanOptions, SearchLimit, astar
+from stick_mj.planning.route_search import plan_route, search_route
+from stick_mj.planning.stance_search import hand_chain_gap, limb_spans
+from stick_mj.planning.walls import LADDER_START, WallOptions, ladder_holds, random_wall_plan
 from stick_mj.world.agents import humanoid, two_arm
 from stick_mj.world.routes import route_from_dict
 from stick_mj.world.stances import route_stances, stance_moves

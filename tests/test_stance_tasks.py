@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from stick_mj.infra.exceptions import PlannerError, RouteError
-from stick_mj.planning.route_search import LADDER_START, ladder_route, ladder_stances
+from stick_mj.planning.walls import LADDER_START, ladder_route, ladder_stances
 from stick_mj.simulation.stance_bodies import FOOTHOLD_DEPTH
 from stick_mj.world.agents import humanoid
 from stick_mj.world.routes import Route, load_route

@@ -248,7 +248,9 @@ def test_model_exports_the_humanoid_standing(tmp_path):
 
 
 def test_plan_route_for_two_arm_and_its_errors(tmp_path):
-    from stick_mj.planning.route_search import NoRoute, plan_route, random_wall
+    from stick_mj.planning.graph_search import NoRoute
+    from stick_mj.planning.route_search import plan_route
+    from stick_mj.planning.walls import random_wall
     from stick_mj.world.agents import two_arm
 
     wall, route = random_wall(two_arm(), 3, 2.0)

@@ -58,14 +58,23 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from stick_mj.climbers.follower import check_followable
+
+# the hanging climber imports the pose searches from here (stick_mj/climbers/hanging.py)
+from stick_mj.planning.grip_bounds import (  # noqa: F401
+    below_pivot,
+    com_distance2,
+    least_fold,
+    least_load,
+    minimum,
+    search_box,
+    swing_force,
+    swing_objective,
+)
 from stick_mj.world.agents import Agent
-from stick_mj.world.grips import GRAVITY, GripLimits, body_weight
+from stick_mj.world.grips import GripLimits, body_weight
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import Route
 from stick_mj.world.rules import SLACK, pivot_side, wrong_side
-
-REACH_TOLERANCE = 1e-4
-"""How close (m) the optimised hand must be to its hold for the pose to count as reaching."""
 
 
 @dataclass(frozen=True)
@@ -121,32 +130,6 @@ class MoveReach:
         return "mantle" if self.folds(limits) else "inverted"
 
 
-def swing_force(rooting: Rooting, q: np.ndarray, weight: float, about: np.ndarray | None = None,
-                brake: float = 0.0) -> float:
-    """``F(q)`` of the module docstring, N (``inf`` for a COM above the hold's horizontal), for a
-    swing about the pivot or about the point ``about`` (relative to the pivot: the hold of the
-    other hand, once the pivot lets go; its inertia by the parallel-axis theorem).
-
-    ``brake``: a moment (N m) resisting the turn all the way down (a damping wrist) takes
-    ``brake * theta`` of the energy, so the bottom force is ``W + 2 m r E_b / I`` with
-    ``E_b = max(W r (1 - cos theta) - brake theta, 0)`` (``brake = 0``: the formula above)."""
-    c = rooting.com(q, np.zeros(2))
-    mass = weight / GRAVITY
-    inertia = float(rooting.inertia(q))
-    offset = c
-    if about is not None:
-        offset = c - np.asarray(about, dtype=float)
-        inertia += mass * (float(offset @ offset) - float(c @ c))
-    r2 = float(offset @ offset)
-    if r2 == 0.0:
-        return weight
-    r = math.sqrt(r2)
-    cos_theta = -float(offset[1]) / r  # theta from straight below the hold
-    if cos_theta < 0.0:
-        return math.inf
-    energy = max(weight * r * (1.0 - cos_theta) - brake * math.acos(min(cos_theta, 1.0)), 0.0)
-    return weight + 2.0 * mass * r * energy / inertia
-
 
 def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tuple[str, str, str, str]]:
     """The route's moves as ``(reaching effector, pivot effector, pivot hold, target hold)``, in the
@@ -171,86 +154,6 @@ def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tu
     return moves
 
 
-def search_box(rooting: Rooting, inset: float = 0.0) -> tuple[np.ndarray, np.ndarray,
-                                                              list[tuple[float | None, float | None]]]:
-    """Where random starts are drawn (``lo``, ``hi``: an unbounded joint in [-pi, pi]) and the
-    joint ranges as SciPy bounds (None where unbounded), each range narrowed by ``inset`` (rad)
-    at its finite ends (a range finite at both ends never past its middle)."""
-    joint_lo, joint_hi = rooting.lo + inset, rooting.hi - inset
-    both = np.isfinite(rooting.lo) & np.isfinite(rooting.hi)
-    middle = 0.5 * (rooting.lo[both] + rooting.hi[both])
-    joint_lo[both] = np.minimum(joint_lo[both], middle)
-    joint_hi[both] = np.maximum(joint_hi[both], middle)
-    lo = np.where(np.isfinite(joint_lo), joint_lo, -math.pi)
-    hi = np.where(np.isfinite(joint_hi), joint_hi, math.pi)
-    bounds = [(float(a) if math.isfinite(a) else None, float(b) if math.isfinite(b) else None)
-              for a, b in zip(joint_lo, joint_hi, strict=True)]
-    return lo, hi, bounds
-
-
-def minimum(rooting: Rooting, objective, gradient, pivot: np.ndarray, goal: np.ndarray, vertex: int,
-            rng: np.random.Generator, starts: int, first: np.ndarray | None = None,
-            constraints: tuple[dict, ...] = (), enough: int | None = None) -> tuple[float, np.ndarray | None]:
-    """``(min objective(q), argmin)`` over the poses with vertex ``vertex`` at ``goal`` (joint
-    ranges respected, and SciPy ``constraints`` besides: their rows >= 0): SLSQP from ``first``
-    (when given) and ``starts`` seeded random poses, stopping once ``enough`` poses are found;
-    ``(inf, None)`` when no start finds one."""
-    from scipy.optimize import minimize
-
-    lo, hi, bounds = search_box(rooting)
-    reach = {"type": "eq", "fun": lambda q: rooting.point(q, pivot, vertex) - goal,
-             "jac": lambda q: rooting.jacobian(q, vertex)}
-    best, best_q, found = math.inf, None, 0
-    initial = [] if first is None else [np.asarray(first, dtype=float)]
-    for k in range(len(initial) + starts):
-        q0 = initial[k] if k < len(initial) else rng.uniform(lo, hi)
-        result = minimize(objective, q0, jac=gradient, method="SLSQP", bounds=bounds,
-                          constraints=[reach, *constraints], options={"maxiter": 200, "ftol": 1e-12})
-        q = result.x
-        if np.linalg.norm(rooting.point(q, pivot, vertex) - goal) <= REACH_TOLERANCE \
-                and not rooting.violations(q, 1e-6).any() \
-                and all((np.atleast_1d(c["fun"](q)) >= -1e-6).all() for c in constraints):
-            found += 1
-            if float(objective(q)) < best:
-                best, best_q = float(objective(q)), q
-            if enough is not None and found >= enough:
-                break
-    return best, best_q
-
-
-def below_pivot(rooting: Rooting) -> dict:
-    """SciPy's inequality row ``-c_y(q) >= 0``: the COM not above the pivot's horizontal. A swing
-    past it cannot stay taut (``F`` is infinite there, :func:`swing_objective`'s flat wall): with
-    the row the optimiser has a gradient out of the wall (from most random starts it had none, and
-    a 22 N swing of the short route was found from 1 start in 256)."""
-    return {"type": "ineq", "fun": lambda q: np.array([-rooting.com(q, np.zeros(2))[1]]),
-            "jac": lambda q: -rooting.com_jacobian(q)[1][None, :]}
-
-
-def swing_objective(rooting: Rooting, weight: float):
-    """``(F, dF/dq)`` of :func:`swing_force` about the pivot, as an optimiser's objective and
-    gradient (``F`` capped at 1e6 N: a finite wall where the COM is above the pivot)."""
-    mass = weight / GRAVITY
-    origin = np.zeros(2)
-
-    def swing(q: np.ndarray) -> float:
-        return min(swing_force(rooting, q, weight), 1e6)
-
-    def swing_gradient(q: np.ndarray) -> np.ndarray:
-        # F = W (1 + 2 m u / I) with u = r^2 (1 - cos theta) = r^2 + c_y r (c: COM offset)
-        c = rooting.com(q, origin)
-        jc = rooting.com_jacobian(q)
-        r = float(np.hypot(*c))
-        if swing(q) >= 1e6 or r == 0.0:
-            return np.zeros(rooting.n)
-        u = r * r + c[1] * r
-        du = 2.0 * c @ jc + jc[1] * r + c[1] * (c @ jc) / r
-        inertia = float(rooting.inertia(q))
-        return weight * 2.0 * mass * (du * inertia - u * rooting.inertia_gradient(q)) / inertia ** 2
-
-    return swing, swing_gradient
-
-
 def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
             progress: Callable[[int, int], None] | None = None) -> list[MoveReach]:
     """``M*`` and ``F*`` of every move of ``route`` (module docstring), seeded; ``progress`` is
@@ -273,7 +176,7 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
         if key not in solved:
             # one generator per geometry: a move's figures do not depend on the moves before it
             rng = np.random.default_rng([seed, len(solved)])
-            solved[key] = _least_load(rooting, rooting.effector_vertex[reacher], g - p, weight, rng, starts)
+            solved[key] = least_load(rooting, rooting.effector_vertex[reacher], g - p, weight, rng, starts)
         moment, force, hanging = solved[key]
         out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force, hanging,
                              folds[pivot], weight))
@@ -281,59 +184,6 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
             progress(index + 1, len(moves))
     return out
 
-
-def com_distance2(rooting: Rooting):
-    """``(|c(q)|^2, its gradient)``: the squared distance of the COM from the pivot, as an
-    optimiser's objective or constraint row and its Jacobian."""
-    origin = np.zeros(2)
-
-    def distance2(q: np.ndarray) -> float:
-        c = rooting.com(q, origin)
-        return float(c @ c)
-
-    def distance2_gradient(q: np.ndarray) -> np.ndarray:
-        return 2.0 * rooting.com(q, origin) @ rooting.com_jacobian(q)
-
-    return distance2, distance2_gradient
-
-
-def least_fold(rooting: Rooting, rng: np.random.Generator, starts: int) -> float:
-    """``min_q |c(q)|``: how close the body can bring its COM to the pivot, joint ranges respected
-    (SLSQP from ``starts`` seeded random poses and the zero pose), m."""
-    from scipy.optimize import minimize
-
-    lo, hi, bounds = search_box(rooting)
-    distance2, distance2_gradient = com_distance2(rooting)
-
-    best = math.inf
-    for k in range(starts + 1):
-        q0 = rooting.clamp(np.zeros(rooting.n)) if k == 0 else rng.uniform(lo, hi)
-        q = minimize(distance2, q0, jac=distance2_gradient, method="SLSQP", bounds=bounds,
-                     options={"maxiter": 200, "ftol": 1e-14}).x
-        if not rooting.violations(q, 1e-6).any():
-            best = min(best, distance2(q))
-    return math.sqrt(best)
-
-
-def _least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, rng: np.random.Generator,
-                starts: int) -> tuple[float, float, float]:
-    """(M*, F*, M* of a hanging body) for a hold at ``goal`` relative to the pivot."""
-    origin = np.zeros(2)
-
-    def lever(q: np.ndarray) -> float:
-        return float(rooting.com(q, origin)[0] ** 2)
-
-    def lever_gradient(q: np.ndarray) -> np.ndarray:
-        return 2.0 * float(rooting.com(q, origin)[0]) * rooting.com_jacobian(q)[0]
-
-    swing, swing_gradient = swing_objective(rooting, weight)
-    below = below_pivot(rooting)
-    arm2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts)
-    force, _ = minimum(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts, constraints=(below,))
-    hanging2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts, constraints=(below,))
-    return (weight * math.sqrt(arm2) if math.isfinite(arm2) else math.inf,
-            force if force < 1e6 else math.inf,
-            weight * math.sqrt(hanging2) if math.isfinite(hanging2) else math.inf)
 
 
 def table(moves: list[MoveReach], limits: GripLimits) -> str:

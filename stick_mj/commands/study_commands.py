@@ -206,7 +206,7 @@ def run_random_wall(args: argparse.Namespace) -> int:
     from stick_mj.world.agents import load_agent
 
     agent = load_agent(args.agent)
-    from stick_mj.planning.route_search import random_wall_plan
+    from stick_mj.planning.walls import random_wall_plan
 
     with _search_progress("random-wall") as progress:
         wall, plan = random_wall_plan(agent, args.seed, args.height, progress=progress)
