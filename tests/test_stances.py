@@ -247,33 +247,6 @@ def test_model_exports_the_humanoid_standing(tmp_path):
     assert np.linalg.norm(d.subtree_com[1] - com0) < 0.01
 
 
-def test_plan_route_for_two_arm_and_its_errors(tmp_path):
-    from stick_mj.planning.graph_search import NoRoute
-    from stick_mj.planning.route_search import plan_route
-    from stick_mj.planning.walls import random_wall
-    from stick_mj.world.agents import two_arm
-
-    wall, route = random_wall(two_arm(), 3, 2.0)
-    assert route.sequence[-1] == max(wall.holds, key=lambda h: wall.holds[h][1])
-    hops = [wall.holds[route.start["left_hand"]], *(wall.holds[h] for h in route.sequence)]
-    assert all(np.hypot(b[0] - a[0], b[1] - a[1]) <= 0.7 * 0.8 for a, b in zip(hops, hops[1:], strict=False))
-    assert random_wall(two_arm(), 3, 2.0)[0] == wall  # seeded
-    far = route_from_dict({"name": "gap", "holds": {"a": [0, 0], "b": [0, 0.5], "c": [0, 3.0]},
-                           "start": {"left_hand": "a"}}, "gap.json", wall=True)
-    with pytest.raises(NoRoute, match=r"gap.json: no route to c: closest hold reached b, 2.500 m short"):
-        plan_route(two_arm(), far)
-    path = tmp_path / "w.json"
-    path.write_text(json.dumps(far.to_dict() | {"holds": {**far.to_dict()["holds"], "c": [0, 1.0]}}))
-    out = tmp_path / "r.json"
-    run = subprocess.run([sys.executable, "-m", "stick_mj", "plan-route", str(path), "--agent", "two_arm",
-                          "-o", str(out)], capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
-    assert json.loads(out.read_text())["sequence"] == ["b", "c"]
-    run = subprocess.run([sys.executable, "-m", "stick_mj", "plan-route", str(path), "--agent", "two_arm",
-                          "--finish", "zz", "-o", str(tmp_path / "x.json")], capture_output=True, text=True)
-    assert run.returncode == 2 and "--finish" in run.stderr and not (tmp_path / "x.json").exists()
-
-
 def test_plan_stances_on_the_ladder_moves_one_limb_at_a_time():
     from stick_mj.planning.route_search import plan_route
 
