@@ -101,6 +101,15 @@ def test_a_hold_out_of_hanging_reach_is_a_one_line_refusal(tmp_path):
     last = run.stderr.strip().splitlines()[-1]  # after the progress line's updates (its last one unended)
     assert run.returncode == 2 and "stick-mj: error: " in last and "no route to high" in last, run.stderr
     assert "Traceback" not in run.stderr and not (tmp_path / "r.json").exists()
+    # the route's grip limits: a grip whose force share is below the body's weight has no move at all
+    path.write_text(json.dumps(_wall({k: v for k, v in ZIGZAG.items() if k != "high"}).to_dict() | {"sequence": []}))
+    weak = subprocess.run([sys.executable, "-m", "stick_mj", "plan-route", str(path), "--agent", "two_arm",
+                           "--grip-force", "18", "-o", str(tmp_path / "r.json")], capture_output=True, text=True,
+                          timeout=300)
+    assert weak.returncode == 2 and "grip_force 18 N: closest hold reached a" in weak.stderr, weak.stderr
+    fine = subprocess.run([sys.executable, "-m", "stick_mj", "plan-route", str(path), "--agent", "two_arm",
+                           "-o", str(tmp_path / "r.json")], capture_output=True, text=True, timeout=300)
+    assert fine.returncode == 0 and json.loads((tmp_path / "r.json").read_text())["sequence"][-1] == "e", fine.stderr
 
 
 def test_a_random_two_effector_wall_is_seeded_irregular_low_started_and_plan_route_finds_its_route(tmp_path):

@@ -129,6 +129,7 @@ def add_plan_route(sub: argparse._SubParsersAction) -> None:
                    help="effector=hold pairs separated by commas (default: the wall's start)")
     p.add_argument("--finish", default=None, help="the hold to reach (default: the wall's highest)")
     p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), default=0, help="seed of the global phase's samples")
+    add_grip_limit_options(p)  # the limits every planned move is tested against (default: the agent's hand grip)
     p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="route JSON to write")
 
 
@@ -173,9 +174,11 @@ def run_plan_route(args: argparse.Namespace) -> int:
     wall = route_from_file(args.wall, wall=True)
     start = _start_stance(args.start_stance)
     from stick_mj.planning.route_search import planned_route_dict, search_route
+    from stick_mj.world.grips import resolve_limits
 
+    limits = resolve_limits(agent, args.grip_torque, args.grip_force)
     with _search_progress("plan-route") as progress:
-        plan = search_route(agent, wall, args.finish, start, seed=args.seed, progress=progress)
+        plan = search_route(agent, wall, args.finish, start, limits=limits, seed=args.seed, progress=progress)
     route = plan.route
     write_text(args.out, json.dumps(planned_route_dict(route), indent=1) + "\n")
     print(f"wrote {args.out}: {_plan_line(agent, plan)} to {route.sequence[-1]}")
@@ -194,8 +197,9 @@ def add_random_wall(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("random-wall", help="a random wall of holds with a solution (plan-route checks it)")
     p.add_argument("--seed", type=io.int_flag(*io.SEED_RANGE), required=True, help="seed of the wall")
     p.add_argument("--height", type=io.float_flag(0.5, 20.0), default=None,
-                   help="height of the wall, m (default: 3 for a figure with feet, 2 for two-effector agents)")
+                   help="height of the wall, m (default: 3 for a figure with feet, 1.2 for two-effector agents)")
     p.add_argument("--agent", default="humanoid", help=AGENT_HELP)
+    add_grip_limit_options(p)
     p.add_argument("-o", "--out", type=io.output_file("--out"), required=True, help="wall JSON to write")
 
 
@@ -207,9 +211,11 @@ def run_random_wall(args: argparse.Namespace) -> int:
 
     agent = load_agent(args.agent)
     from stick_mj.planning.walls import random_wall_plan
+    from stick_mj.world.grips import resolve_limits
 
+    limits = resolve_limits(agent, args.grip_torque, args.grip_force)
     with _search_progress("random-wall") as progress:
-        wall, plan = random_wall_plan(agent, args.seed, args.height, progress=progress)
+        wall, plan = random_wall_plan(agent, args.seed, args.height, limits=limits, progress=progress)
     data = wall.to_dict()
     data.pop("sequence")
     write_text(args.out, json.dumps(data, indent=1) + "\n")

@@ -23,11 +23,11 @@ def search_route(agent: Agent, wall: Route, finish: str | None = None, start: di
                  options: PlanOptions | None = None, limits: GripLimits | None = None, seed: int = 0,
                  progress: Progress | None = None) -> RoutePlan:
     """:func:`~stick_mj.planning.stance_search.plan_stances` for figures with feet,
-    :func:`~stick_mj.planning.sequence_search.plan_sequence` for two-effector agents (under
-    ``limits``, default the agent's ``hand`` grip)."""
+    :func:`~stick_mj.planning.sequence_search.plan_sequence` for two-effector agents, under the
+    grip ``limits`` (default the agent's ``hand`` grip)."""
     options = options or PlanOptions()
     if agent.feet:
-        return plan_stances(agent, wall, finish, start, options, seed, progress)
+        return plan_stances(agent, wall, finish, start, options=options, limits=limits, seed=seed, progress=progress)
     return plan_sequence(agent, wall, finish, start, options=options, limits=limits, seed=seed, progress=progress)
 
 

@@ -55,7 +55,7 @@ from stick_mj.planning.graph_search import (
 from stick_mj.planning.stance_planner import StanceOptions, StancePlanner
 from stick_mj.simulation.scene import effector_point
 from stick_mj.world.agents import Agent
-from stick_mj.world.grips import default_limits
+from stick_mj.world.grips import GripLimits, default_limits
 from stick_mj.world.routes import Route
 from stick_mj.world.rules import wrap
 
@@ -108,9 +108,11 @@ def limb_spans(agent: Agent) -> dict[tuple[str, str], float]:
 
 
 
-def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: dict[str, str] | None = None,
-                 options: PlanOptions | None = None, seed: int = 0, progress: Progress | None = None) -> RoutePlan:
-    """A figure's route (``start`` + ``stances``) from the start stance to a hand on ``finish``."""
+def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: dict[str, str] | None = None, *,
+                 options: PlanOptions | None = None, limits: GripLimits | None = None, seed: int = 0,
+                 progress: Progress | None = None) -> RoutePlan:
+    """A figure's route (``start`` + ``stances``) from the start stance to a hand on ``finish``, its
+    hands' loads within the grip ``limits`` (default the agent's ``hand`` grip)."""
     options = options or PlanOptions()
     if not agent.feet:
         raise field_error(PlannerError, agent.name, "feet", agent.feet, "plans stances for a figure with feet")
@@ -128,7 +130,7 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
         raise NoRoute(f"{wall.source}: no stance sequence to {end}: no chain of holds at most "
                       f"{options.max_move:g} m apart (a hand's moves) joins it to the start's hands; the nearest "
                       f"such hold is {gap[0]}, {gap[1]:.3f} m short")
-    limits = default_limits(agent)
+    limits = limits or default_limits(agent)
     planner = StancePlanner(agent, "nprs-gd", StanceOptions(samples=options.samples, torso_box=0.35, check_best=4,
                                                             load_margin=options.load_margin,
                                                             reach_share=options.reach_share_limb,

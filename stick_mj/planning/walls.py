@@ -181,11 +181,11 @@ in work, not time, so that a seed gives the same wall on any machine; 60 s is th
 
 def random_wall_plan(agent: Agent, seed: int, height: float | None = None, *, attempts: int = 20,
                      options: PlanOptions = WALL_SEARCH, wall_options: WallOptions | None = None,
-                     progress: Progress | None = None) -> tuple[Route, RoutePlan]:
+                     limits: GripLimits | None = None, progress: Progress | None = None) -> tuple[Route, RoutePlan]:
     """A random wall of holds ``height`` m tall (default :func:`default_height`) that the
-    planner solves, and its plan: at most ``attempts`` draws, each search within ``options``'
-    bounds (``wall_options``: default :class:`WallOptions` for a figure,
-    :func:`sequence_wall_options` for a two-effector agent)."""
+    planner solves under the grip ``limits`` (default the agent's ``hand`` grip), and its plan:
+    at most ``attempts`` draws, each search within ``options``' bounds (``wall_options``: default
+    :class:`WallOptions` for a figure, :func:`sequence_wall_options` for a two-effector agent)."""
     height = default_height(agent) if height is None else height
     if not 0.5 <= height <= 20.0:
         raise field_error(RouteError, "--height", "height", height, "must be 0.5-20 m")
@@ -193,7 +193,7 @@ def random_wall_plan(agent: Agent, seed: int, height: float | None = None, *, at
         raise field_error(PlannerError, agent.name, "effectors", agent.effectors,
                           "random walls start a figure on two hands and two feet")
     if not agent.feet and wall_options is None:
-        wall_options = sequence_wall_options(agent)
+        wall_options = sequence_wall_options(agent, limits)
     rng = np.random.default_rng(seed)
     last = "no draw had a start stance"
     for _ in range(attempts):
@@ -204,7 +204,7 @@ def random_wall_plan(agent: Agent, seed: int, height: float | None = None, *, at
         else:
             wall = sequence_wall(agent, rng, height, f"wall{seed}", wall_options)
         try:  # plan-route's default seed: it finds the same route on the written wall
-            return wall, search_route(agent, wall, options=options, seed=0, progress=progress)
+            return wall, search_route(agent, wall, options=options, limits=limits, seed=0, progress=progress)
         except NoRoute as exc:
             last = str(exc)
             continue
