@@ -21,7 +21,8 @@ import numpy as np
 
 from stick_mj.climbers.follower import FollowOptions
 from stick_mj.climbers.mpc import MpcFollower, MpcOptions
-from stick_mj.commands.climb import climb, make_backend
+from stick_mj.climbers.registry import make_body
+from stick_mj.commands.climb import climb
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import load_agent
 from stick_mj.world.routes import load_route
@@ -30,7 +31,7 @@ from stick_mj.world.routes import load_route
 def raw_rate(agent_name: str, route_name: str, options: MpcOptions, repeats: int = 5) -> float:
     """Physics steps per second of the planning model's batch alone (random targets, no cost)."""
     agent, route = load_agent(agent_name), load_route(route_name)
-    body = make_backend("physics", agent, route, SceneOptions(grip="hand"))
+    body = make_body("physics", agent, route, scene_options=SceneOptions(grip="hand"))
     follower = MpcFollower(body, route, 0, FollowOptions(), options)
     rollouts = follower.rollouts
     rollouts.sync(body.model)

@@ -45,15 +45,15 @@ def run(agent_name: str, controller: str, video: bool, route_name: str = "standa
     with tempfile.TemporaryDirectory() as tmp:
         outputs = ClimbOutputs(video=Path(tmp) / "bench.mp4" if video else None)
         wall, cpu = time.perf_counter(), time.process_time()
-        s = climb(agent, route, controller, "physics", 0, outputs=outputs, scene_options=SceneOptions(grip=grip))
+        s = climb(agent, route, controller, outputs=outputs, scene_options=SceneOptions(grip=grip))
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     return {"sim": s["sim_time_s"], "wall": wall, "cpu": cpu, "ticks": s["ticks"], "finished": s["reached_finish"],
             "frames": s.get("video_frames", 0)}
 
 
-PHASES = {"mink local phase": ("physics", "PhysicsBackend", "local_step"),
+PHASES = {"mink local phase": ("physics", "PhysicsBody", "local_step"),
           "physics steps": ("physics_step", "PhysicsStep", "run"),
-          "checks": ("physics", "PhysicsBackend", "_check")}
+          "checks": ("physics", "PhysicsBody", "_check")}
 """Timed parts of a tick: (module of stick_mj, class, method)."""
 
 
@@ -91,13 +91,13 @@ def bare_rate(agent_name: str, route_name: str, grip: str, steps: int = 5000) ->
     import numpy as np
 
     from stick_mj.planning.planner import initial_pose
-    from stick_mj.simulation.physics_body import PhysicsBackend
+    from stick_mj.simulation.physics_body import PhysicsBody
     from stick_mj.simulation.scene import SceneOptions
     from stick_mj.world.agents import load_agent
     from stick_mj.world.routes import load_route
 
     agent, route = load_agent(agent_name), load_route(route_name)
-    backend = PhysicsBackend(agent, route, SceneOptions(grip=grip))
+    backend = PhysicsBody(agent, route, SceneOptions(grip=grip))
     pivot = next(iter(route.start))
     backend.reset(pivot, initial_pose(backend.rooting_at(pivot)), dict(route.start))
     m, d = backend.model, backend.data

@@ -11,7 +11,8 @@ the ``two_arm-cem`` case byte for byte. ``check`` cases replay the plan their ow
 the weld (the docs' standard-route tables), the hanging climber under the hand grip with and
 without motor noise (its routes), a climb whose grips break, the stance climber on the ladder
 (weld, and hand grips with a break and noise), and the plausibility replay (weld, and a hand
-grip that breaks). Sequential, one core: ~1-2 minutes per tree on an idle machine.
+grip that breaks), the other report controllers on the standard route, the hanging climber on
+every route of its table and the model-predictive climber's first moves. Sequential, one core.
 
 Exit status 0 when every case is identical, 1 when one differs (every difference is printed),
 2 on bad input.
@@ -39,6 +40,13 @@ CASES: dict[str, list[str]] = {
     "humanoid-ladder": ["climb", "--agent", "humanoid", "--route", "ladder", "--max-ticks", "1500"],
     "humanoid-ladder-hand-noise": ["climb", "--agent", "humanoid", "--route", "ladder", "--grip", "hand",
                                    "--grip-force", "30", "--max-ticks", "800", "--motor-noise", "0.05"],
+    **{f"{agent}-{controller}-standard": ["climb", "--agent", agent, "--controller", controller]
+       for agent in ("two_arm", "chain4") for controller in ("gd", "relax-gd", "csrs-gd")},
+    **{f"two_arm-hang-{route}": ["climb", "--grip", "hand", "--route", route]
+       for route in ("staircase", "traverse", "mantle", "short", "edge", "descent")},
+    "chain4-hang-staircase": ["climb", "--grip", "hand", "--agent", "chain4", "--route", "staircase"],
+    "two_arm-mpc-staircase": ["climb", "--grip", "hand", "--controller", "mpc", "--route", "staircase",
+                              "--max-ticks", "400"],
     "check": ["check", PLAN],
     "check-hand-noise": ["check", PLAN, "--grip", "hand", "--grip-force", "20", "--motor-noise", "0.01"],
 }

@@ -49,7 +49,7 @@ def run(study: str, climber: str, *, agent_name: str, controller: str, torque: f
         end = make_controller("nprs-gd" if controller == "cem" else controller, agent).sample_weights.end
         overrides |= {"com_x_gain": 0.0, "com_y_gain": 0.0, "sample_weights": SampleWeights(end, 0.0, 0.0)}
         physics = PhysicsOptions(smooth=climber == "balanced", com_cost=0.0)
-    summary = climb(agent, load_route("standard"), controller, "physics", seed,
+    summary = climb(agent, load_route("standard"), controller, seed=seed,
                     scene_options=SceneOptions(grip="hand", grip_torque=torque),
                     physics_options=physics, controller_overrides=overrides)
     row = {"study": study, "climber": climber, "agent": agent_name, "controller": controller, "seed": seed}

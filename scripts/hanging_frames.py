@@ -31,6 +31,7 @@ import imageio.v2 as imageio  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from stick_mj.climbers.loop import Callback
 from stick_mj.commands.climb import climb  # noqa: E402
 from stick_mj.simulation.scene import AGENT_Y, SceneOptions  # noqa: E402
 from stick_mj.visual.video import Overlay, decorate  # noqa: E402
@@ -64,7 +65,7 @@ def main() -> None:
     state: dict = {"shown": set(), "turns": 0, "omega": 0.0, "done": False}
 
     def render(f, label: str) -> None:
-        be = f.backend
+        be = f.body
         if "renderer" not in state:
             state["renderer"] = mujoco.Renderer(be.model, HEIGHT, WIDTH)
         renderer = state["renderer"]
@@ -138,8 +139,8 @@ def main() -> None:
                 render(f, "hanging  ")
             return
         if not state["shown"]:
-            state["start"] = f.backend.time
-        since = int((f.backend.time - state["start"]) / 0.5 + 1e-9)
+            state["start"] = f.body.time
+        since = int((f.body.time - state["start"]) / 0.5 + 1e-9)
         if since not in state["shown"] and since <= 2:
             state["shown"].add(since)
             render(f, "both hands on  " if not since else f"+{0.5 * since:.1f} s  ")
@@ -147,8 +148,8 @@ def main() -> None:
     observer = first_swing if args.swing else first_mantle if args.mantle else transfer if args.transfer \
         else every_third_hold
     controller = "hang" if args.swing or args.mantle or args.transfer else args.controller
-    summary = climb(load_agent(args.agent), route, controller, "physics", 0, scene_options=SceneOptions(grip="hand"),
-                    observer=observer, max_ticks=1500 if args.mantle or args.transfer else None)
+    summary = climb(load_agent(args.agent), route, controller, scene_options=SceneOptions(grip="hand"),
+                    observers=[Callback(observer)], max_ticks=1500 if args.mantle or args.transfer else None)
     strip = np.concatenate(frames, axis=1)
     imageio.imwrite(args.out, strip)
     for c in captions:

@@ -54,7 +54,7 @@ def main() -> int:
                                 seed=seed)
             controller = "nprs-gd (stances)"
         else:
-            summary = climb(two_arm(), hands, "cem", "physics", seed, scene_options=options)
+            summary = climb(two_arm(), hands, "cem", seed=seed, scene_options=options)
             controller = "cem"
         row = {f: summary.get(f, "") for f in FIELDS}
         row.update(agent=agent_name, controller=controller, grip=grip, seed=seed)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stick_mj.climbers.loop import Observer, run_climb
+from stick_mj.climbers.loop import Callback, Observer, run_climb
 from stick_mj.climbers.stance import make_stance_climber
 from stick_mj.commands.climb import climb
 from stick_mj.planning.walls import default_height, random_wall
@@ -74,8 +74,9 @@ def main() -> int:
                 summary = run_climb(climber, observers=[ComPath(path)], agent=agent.name, route=route.name,
                                     controller="nprs-gd", backend="physics", seed=seed)
             else:
-                summary = climb(agent, route, "cem" if len(agent.chains) == 2 else "nprs-gd", "physics", seed,
-                                scene_options=options, observer=lambda f, path=path: path.append(f.backend.com()))
+                summary = climb(agent, route, "cem" if len(agent.chains) == 2 else "nprs-gd", seed=seed,
+                                scene_options=options,
+                                observers=[Callback(lambda f, path=path: path.append(f.body.com()))])
             row = {f: summary.get(f, "") for f in FIELDS}
             row.update(agent=agent.name, wall_seed=seed, grip=grip, holds=len(wall.holds),
                        planned_moves=len(route.stances) if route.stances else len(route.sequence),

@@ -1,7 +1,7 @@
 """A scripted policy: the report's planner acting in a suite environment.
 
 :class:`PlannerPolicy` maps a ``TimeStep`` to a normalised action with the same loop as the
-physics backend (:class:`stick_mj.simulation.physics_body.PhysicsBackend`), but acting through the
+physics backend (:class:`stick_mj.simulation.physics_body.PhysicsBody`), but acting through the
 environment's actions instead of stepping the simulation itself:
 
 1. the policy keeps a *reference* pose ``q_ref`` in the current pivot's rooting (the
@@ -14,7 +14,7 @@ environment's actions instead of stepping the simulation itself:
    local phase, dq- and q-clamped). The local phase is the backend's mink step
    (:class:`stick_mj.simulation.physics_body.MinkLocalPhase`, ``local="mink"``, default; started from
    ``q_ref`` placed at the actual pivot with the actual hand angles, as
-   ``PhysicsBackend.local_step``) or the planner's kinematic gradient step (``local="gd"``);
+   ``PhysicsBody.local_step``) or the planner's kinematic gradient step (``local="gd"``);
 4. the servo: ``bias <- clip(bias + k_i (q_ref - q), +-max_bias)`` (the backend's integral
    term, ``PhysicsOptions.integral_gain`` / ``max_bias``, which removes the sag of a pure
    position servo under gravity), ``q_cmd = clamp(q_ref + bias)``; :meth:`Scene.ctrl_for`

@@ -41,7 +41,7 @@ def test_bad_selections_are_one_line_errors(kwargs, field):
 def _follower(tick: int, moves: int, *, pivot: str, q0: float, pivot_z: float = 0.0, com_z: float = -0.3):
     backend = SimpleNamespace(reference_pose=lambda: (np.array([q0, 0.0]), np.array([0.0, pivot_z])),
                               com=lambda: np.array([0.0, com_z]), grips=lambda: {pivot: "h"})
-    return SimpleNamespace(backend=backend, pivot=pivot, record=SimpleNamespace(ticks=tick, moves=[None] * moves))
+    return SimpleNamespace(body=backend, pivot=pivot, record=SimpleNamespace(ticks=tick, moves=[None] * moves))
 
 
 @pytest.mark.parametrize("turn, cartwheels", [(1.9 * math.pi, 0), (2.1 * math.pi, 1), (-2.1 * math.pi, 1)])
@@ -49,9 +49,9 @@ def test_a_cartwheel_is_a_move_whose_first_link_turns_more_than_two_pi(turn, car
     observer = RunObserver()
     angles = np.linspace(0.0, turn, 50)
     for t, a in enumerate(angles):
-        observer(_follower(t, 1, pivot="left_hand", q0=float((a + math.pi) % (2 * math.pi) - math.pi)))  # wrapped input
+        observer.ticked(_follower(t, 1, pivot="left_hand", q0=float((a + math.pi) % (2 * math.pi) - math.pi)))
     for t in range(50, 60):  # the next move, from the other hand: no turning
-        observer(_follower(t, 2, pivot="right_hand", q0=0.5))
+        observer.ticked(_follower(t, 2, pivot="right_hand", q0=0.5))
     observer.close()
     assert observer.cartwheels == cartwheels
     assert np.mean(observer.below) == pytest.approx(0.3)

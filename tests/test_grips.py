@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stick_mj.infra.exceptions import PlannerError, SceneError
-from stick_mj.simulation.physics_body import PhysicsBackend, PhysicsOptions
+from stick_mj.simulation.body import JointStep
+from stick_mj.simulation.physics_body import PhysicsBody, PhysicsOptions
 from stick_mj.simulation.scene import SceneOptions, build_scene
 from stick_mj.world.agents import chain4, two_arm
 from stick_mj.world.grips import SMALLEST_LIMIT, GripLimits, body_weight, default_limits, limit_problem, resolve_limits
@@ -26,13 +27,13 @@ ROUTE = route_from_dict({
 DOWN = np.array([-math.pi / 2, 0.0, 0.0, 0.0])  # chain4 hanging straight down: COM under the hold
 
 
-def hanging(q: np.ndarray, **scene: object) -> PhysicsBackend:
-    be = PhysicsBackend(chain4(), ROUTE, SceneOptions(**scene))
+def hanging(q: np.ndarray, **scene: object) -> PhysicsBody:
+    be = PhysicsBody(chain4(), ROUTE, SceneOptions(**scene))
     be.reset("left_hand", q, {"left_hand": "start"})
     return be
 
 
-def first_link_angle(be: PhysicsBackend) -> float:
+def first_link_angle(be: PhysicsBody) -> float:
     return float(be.actual_pose()[0][0])
 
 
@@ -85,13 +86,13 @@ def test_a_hand_holds_a_small_offset_and_turns_under_a_large_one():
     be = hanging(tilted(small), grip="hand")
     start = first_link_angle(be)
     for _ in range(50):
-        be.realise(np.zeros(4))
+        be.apply(JointStep(np.zeros(4)))
     assert abs(first_link_angle(be) - start) < 0.02
     assert be.monitor.peak_moment.max() <= limits.torque + 1e-9
     be = hanging(tilted(large), grip="hand")
     start = first_link_angle(be)
     for _ in range(50):
-        be.realise(np.zeros(4))
+        be.apply(JointStep(np.zeros(4)))
     assert first_link_angle(be) < start - 0.1  # swung down towards hanging
     summary = be.summary_fields()
     assert summary["peak_grip_moment"] <= summary["grip_torque"] + 1e-9
@@ -106,7 +107,7 @@ def test_a_hand_under_its_moment_limit_does_not_creep_on_its_hold():
     moment = be.model.tendon("grip/left_hand/moment").id
     start = float(be.data.ten_length[moment])
     for _ in range(50):
-        be.realise(np.zeros(4))
+        be.apply(JointStep(np.zeros(4)))
     assert be.monitor.moment[0] == pytest.approx(2.0, rel=0.1)  # the hold carries the body's moment
     assert abs(float(be.data.ten_length[moment]) - start) < 0.02
 
@@ -116,13 +117,13 @@ def test_a_pinned_body_off_the_vertical_swings_and_a_weld_does_not():
     start = first_link_angle(be)
     angles = []
     for _ in range(40):
-        be.realise(np.zeros(4))
+        be.apply(JointStep(np.zeros(4)))
         angles.append(first_link_angle(be))
     assert min(angles) < start - 0.25  # through the vertical: no static moment
     assert be.summary_fields()["peak_grip_moment"] == 0.0
     weld = hanging(tilted(0.3), grip="weld")
     for _ in range(40):
-        weld.realise(np.zeros(4))
+        weld.apply(JointStep(np.zeros(4)))
     assert abs(first_link_angle(weld) - (-math.pi / 2 + 0.3)) < 0.05
     assert weld.summary_fields()["peak_grip_moment"] > 1.0  # what it took to hold it
 
@@ -133,7 +134,7 @@ def test_an_overloaded_grip_breaks_and_the_body_falls_to_the_floor():
     ok = True
     ticks = 0
     while ok and ticks < 200:
-        ok = be.realise(np.zeros(4))
+        ok = be.apply(JointStep(np.zeros(4)))
         ticks += 1
     assert not ok and be.stop_reason == "fell"
     summary = be.summary_fields()
@@ -142,7 +143,7 @@ def test_an_overloaded_grip_breaks_and_the_body_falls_to_the_floor():
     # the break came after the documented window, not at the first overloaded step
     assert ticks * chain4().control_dt > be.scene.grip_limits.break_window
     strong = hanging(DOWN, grip="hand", grip_force=2.0 * weight)
-    assert all(strong.realise(np.zeros(4)) for _ in range(100))
+    assert all(strong.apply(JointStep(np.zeros(4))) for _ in range(100))
     assert strong.summary_fields()["grip_breaks"] == 0
     assert strong.summary_fields()["peak_grip_force"] == pytest.approx(weight, rel=0.05)  # hanging still
 
@@ -150,7 +151,7 @@ def test_an_overloaded_grip_breaks_and_the_body_falls_to_the_floor():
 def test_a_fall_ends_the_climb_with_reason_fell():
     from stick_mj.commands.climb import climb
 
-    summary = climb(chain4(), ROUTE, "nprs-gd", "physics", seed=0,
+    summary = climb(chain4(), ROUTE, "nprs-gd", seed=0,
                     scene_options=SceneOptions(grip="hand", grip_force=0.5 * body_weight(chain4())))
     assert summary["reason"] == "fell" and not summary["reached_finish"]
     assert summary["grip_breaks"] >= 1
@@ -160,7 +161,7 @@ def test_grip_loads_match_the_constraint_force_mujoco_reports():
     """The monitor's force is the norm of the grip's own efc rows (here: hanging still = the weight)."""
     be = hanging(DOWN, grip="pin")
     for _ in range(50):
-        be.realise(np.zeros(4))
+        be.apply(JointStep(np.zeros(4)))
     d = be.data
     rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
     assert be.monitor.force[0] == pytest.approx(float(np.linalg.norm(d.efc_force[rows])))
@@ -169,10 +170,10 @@ def test_grip_loads_match_the_constraint_force_mujoco_reports():
 
 def test_motor_noise_changes_the_run_and_the_seed_repeats_it():
     def run(noise: float, seed: int) -> np.ndarray:
-        be = PhysicsBackend(chain4(), ROUTE, SceneOptions(grip="hand"), PhysicsOptions(motor_noise=noise), seed=seed)
+        be = PhysicsBody(chain4(), ROUTE, SceneOptions(grip="hand"), PhysicsOptions(motor_noise=noise), seed=seed)
         be.reset("left_hand", DOWN, {"left_hand": "start"})
         for _ in range(20):
-            be.realise(np.zeros(4))
+            be.apply(JointStep(np.zeros(4)))
         return be.data.qpos.copy()
 
     quiet, a, b, other = run(0.0, 0), run(0.5, 0), run(0.5, 0), run(0.5, 1)
@@ -183,10 +184,10 @@ def test_motor_noise_changes_the_run_and_the_seed_repeats_it():
 def test_effort_is_zero_at_rest_and_grows_with_motion():
     be = hanging(DOWN, grip="weld")
     for _ in range(10):
-        be.realise(np.zeros(4))
+        be.apply(JointStep(np.zeros(4)))
     still = be.summary_fields()["effort_work_j"]
     for _ in range(20):
-        be.realise(np.array([0.0, 0.04, 0.04, 0.04]))
+        be.apply(JointStep(np.array([0.0, 0.04, 0.04, 0.04])))
     moving = be.summary_fields()
     assert moving["effort_work_j"] > still + 0.01 and moving["effort_torque_sq"] > 0
 
@@ -196,7 +197,7 @@ def test_effort_is_zero_at_rest_and_grows_with_motion():
 def test_the_grip_moment_never_exceeds_grip_torque(torque, tilt):
     be = hanging(tilted(tilt), grip="hand", grip_torque=torque)
     for _ in range(10):
-        be.realise(np.array([0.0, 0.03, -0.03, 0.03]))
+        be.apply(JointStep(np.array([0.0, 0.03, -0.03, 0.03])))
     assert be.monitor.peak_moment.max() <= torque + 1e-9
 
 
@@ -219,7 +220,7 @@ def test_the_rerun_recording_plots_the_grip_load(tmp_path):
     from stick_mj.visual.rerun_log import read_entities
 
     path = tmp_path / "grip.rrd"
-    summary = climb(chain4(), ROUTE, "nprs-gd", "physics", seed=0, max_ticks=20,
+    summary = climb(chain4(), ROUTE, "nprs-gd", seed=0, max_ticks=20,
                     outputs=ClimbOutputs(rerun=path), scene_options=SceneOptions(grip="hand"))
     counts = read_entities(path)
     assert counts["/scalars/grip/force"] == counts["/scalars/grip/moment"] == summary["ticks"] + 1
@@ -281,13 +282,13 @@ def test_grip_loads_state_round_trips(state):
     np.testing.assert_array_equal(a.get_state(), b.get_state())
 
 
-def _pulsed(grip_force_share: float, on: int, period: int, steps: int) -> tuple[PhysicsBackend, np.ndarray]:
+def _pulsed(grip_force_share: float, on: int, period: int, steps: int) -> tuple[PhysicsBody, np.ndarray]:
     """chain4 hanging still from a pin, pulled down by one body weight for ``on`` of every
     ``period`` physics steps (a load chattering across the limit); the grip force of every step."""
     weight = body_weight(chain4())
     be = hanging(DOWN, grip="pin", grip_force=grip_force_share * weight)
     for _ in range(30):
-        be.realise(np.zeros(4))
+        be.apply(JointStep(np.zeros(4)))
     hand = be.model.body("hand/right_hand").id
     forces = []
     for t in range(steps):
@@ -331,7 +332,7 @@ def test_a_weld_reports_the_moment_of_the_body_it_holds_level():
     the norm of the weld's rotational rows (twice it)."""
     be = hanging(np.array([0.0, 0.0, 0.0, 0.0]), grip="weld")
     for _ in range(150):
-        be.realise(np.zeros(4))
+        be.apply(JointStep(np.zeros(4)))
     weight = body_weight(chain4())
     by_hand = weight * abs(float(be.com()[0] - be.scene.hold_position("start")[0]))
     assert by_hand > 1.0  # a real lever arm

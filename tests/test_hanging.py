@@ -24,9 +24,11 @@ from stick_mj.climbers.hanging import (
     swing_pose,
     towards,
 )
+from stick_mj.climbers.loop import Callback, Observer
 from stick_mj.commands.climb import climb
 from stick_mj.infra.exceptions import PlannerError
-from stick_mj.simulation.physics_body import PhysicsBackend
+from stick_mj.simulation.body import JointStep, Swinging
+from stick_mj.simulation.physics_body import PhysicsBody
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import chain4, two_arm
 from stick_mj.world.grips import body_weight, default_limits
@@ -136,12 +138,12 @@ def test_a_mantle_stands_over_the_hold_and_reaches_the_one_above_within_the_grip
     standing = []
 
     def observe(follower):
-        be = follower.backend
+        be = follower.body
         if follower.mantle and len(be.grips()) == 1:
             standing.append(float(be.com()[1] - be.effector_position(be.rooting.pivot)[1]))
 
     summary = climb(agent, load_route("mantle"), "hang", scene_options=SceneOptions(grip="hand"),
-                    max_ticks=1100, observer=observe)
+                    max_ticks=1100, observers=[Callback(observe)])
     assert summary["moves"][0]["reached"], summary.get("reason")
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
     assert summary["peak_grip_force"] <= limits.force
@@ -164,8 +166,8 @@ def test_min_jerk_starts_and_ends_at_rest():
 def test_a_hanging_servo_limits_the_shape_s_acceleration_not_the_body_s_turn():
     """Once the body hangs, a turn of every chain by the same angle (gravity's business) passes
     whole; a change of shape is still held to the acceleration limit."""
-    def started() -> PhysicsBackend:
-        be = PhysicsBackend(two_arm(), load_route("staircase"), SceneOptions(grip="hand"))
+    def started() -> PhysicsBody:
+        be = PhysicsBody(two_arm(), load_route("staircase"), SceneOptions(grip="hand"))
         be.reset("left_hand", np.array([-1.9, 0.6, -1.6, 0.6]), {"left_hand": "start"})
         return be
 
@@ -298,7 +300,7 @@ def test_a_swing_move_is_pumped_and_caught_on_its_hold_within_the_grip_limits():
             pump.append((sw.energy, sw.omega, sw.energy_target))
 
     summary = climb(agent, _route(("w1", 0.38, 0.0)), "hang", scene_options=SceneOptions(grip="hand"),
-                    max_ticks=3000, observer=observe)
+                    max_ticks=3000, observers=[Callback(observe)])
     assert summary["reached_finish"], summary.get("reason")
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
     assert summary["peak_grip_force"] <= limits.force
@@ -313,7 +315,7 @@ def test_a_swing_move_is_pumped_and_caught_on_its_hold_within_the_grip_limits():
 
 
 @pytest.mark.slow
-def test_a_hand_takes_its_hold_only_where_letting_go_swings_within_the_grip(monkeypatch):
+def test_a_hand_takes_its_hold_only_where_letting_go_swings_within_the_grip():
     """chain4 on the swing route: its hand came within the reach tolerance of ``w2`` three ticks
     before its planned pose, in a pose whose swing after letting go (24.5 N by the braked bound)
     passed the grip's 24.3 N. Every grasp that lets go of the pivot now lets go into a swing within
@@ -322,17 +324,18 @@ def test_a_hand_takes_its_hold_only_where_letting_go_swings_within_the_grip(monk
     limits, weight = default_limits(agent), body_weight(agent)
     brake = HangOptions().pump_share * limits.torque
     bounds = []
-    grasp = PhysicsBackend.grasp
 
-    def judged(backend, effector, hold, release, at_once=False):
-        if release is not None:
-            q, pivot = backend.actual_pose()
-            about = backend.effector_position(effector) - pivot
-            bounds.append(swing_force(backend.rooting, q, weight, about=about, brake=brake))
-        grasp(backend, effector, hold, release, at_once)
+    class Judge(Observer):
+        """At each let-go, the least grip force of the swing about the hold that is left."""
 
-    monkeypatch.setattr(PhysicsBackend, "grasp", judged)
-    summary = climb(agent, load_route("swing"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=900)
+        def happened(self, climber, events):
+            if any(e.kind == "release" for e in events):
+                body = climber.body
+                q, _ = body.actual_pose()
+                bounds.append(swing_force(body.rooting, q, weight, about=np.zeros(2), brake=brake))
+
+    summary = climb(agent, load_route("swing"), "hang", scene_options=SceneOptions(grip="hand"), max_ticks=900,
+                    observers=[Judge()])
     assert summary["holds_reached"] >= 3, summary.get("reason")  # past w2
     assert len(bounds) >= 5 and max(bounds) <= limits.force
     assert summary["peak_grip_force"] <= limits.force and summary["grip_breaks"] == 0
@@ -349,14 +352,15 @@ def test_a_mantle_to_a_hold_off_to_the_side_transfers_with_both_hands_on():
     both = []
 
     def observe(follower):
-        if follower._transfer is not None and len(follower.backend.grips()) == 2:
-            both.append(follower.backend.time)
+        if follower._transfer is not None and len(follower.body.grips()) == 2:
+            both.append(follower.body.time)
 
     route = _route(("m", 0.25, 0.345))
     refused = climb(agent, route, "hang", scene_options=SceneOptions(grip="hand"), max_ticks=3000,
                     controller_overrides={"transfer": False})
     assert refused["holds_reached"] == 1 and "no mantle either" in refused["reason"]
-    summary = climb(agent, route, "hang", scene_options=SceneOptions(grip="hand"), max_ticks=3000, observer=observe)
+    summary = climb(agent, route, "hang", scene_options=SceneOptions(grip="hand"), max_ticks=3000,
+                    observers=[Callback(observe)])
     assert summary["reached_finish"], summary.get("reason")
     assert len(both) > 10  # a transfer: both hands on for a while
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
@@ -418,7 +422,7 @@ def test_the_wrist_torque_turns_a_hanging_body_counterclockwise_with_that_force(
     and on the other one), so a positive torque turns a hanging body's COM towards +x; the
     kinematic body refuses it."""
     agent = make_agent()
-    be = PhysicsBackend(agent, load_route("staircase"), SceneOptions(grip="hand"))
+    be = PhysicsBody(agent, load_route("staircase"), SceneOptions(grip="hand"))
     rooting = be.rooting_at(pivot)
     be.reset(pivot, balanced(rooting, np.zeros(rooting.n) - 1.5 * rooting.first_joint), {pivot: "start"})
     be.let_hang()
@@ -427,12 +431,11 @@ def test_the_wrist_torque_turns_a_hanging_body_counterclockwise_with_that_force(
     _, _, _, sign = be.servo.wrist_drive(be.rooting)
     for _ in range(10):
         be.wrist_torque(0.3)
-        be.realise(np.zeros(rooting.n))
+        be.apply(JointStep(np.zeros(rooting.n)))
         assert sign * be.data.actuator_force[actuator] == pytest.approx(0.3, abs=0.02)
     assert com_angle(be.com(), be.effector_position(pivot))[0] > start + 0.01
-    from stick_mj.simulation.bodies import KinematicBackend
-    with pytest.raises(PlannerError, match="no dynamics"):
-        KinematicBackend(agent, load_route("staircase")).wrist_torque(0.3)
+    from stick_mj.simulation.bodies import KinematicBody
+    assert isinstance(be, Swinging) and not isinstance(KinematicBody(agent, load_route("staircase")), Swinging)
 
 
 @pytest.mark.slow
@@ -468,7 +471,7 @@ def test_a_small_grip_moment_stands_a_mantle_without_toppling():
     lever = []
 
     def observe(follower):
-        be = follower.backend
+        be = follower.body
         if follower.mantle and follower._leg == 2 and len(be.grips()) == 1:
             lever.append(abs(float(be.com()[0] - be.effector_position(be.rooting.pivot)[0])))
 
@@ -476,7 +479,7 @@ def test_a_small_grip_moment_stands_a_mantle_without_toppling():
                                                        "left1": [-0.190983, 0.587785]},
                              "start": {"left_hand": "start"}, "sequence": ["o", "left1"]})
     summary = climb(two_arm(), route, "hang", scene_options=SceneOptions(grip="hand", grip_torque=0.25),
-                    max_ticks=3000, observer=observe)
+                    max_ticks=3000, observers=[Callback(observe)])
     assert summary["reached_finish"], summary.get("reason")
     assert summary["grip_breaks"] == 0 and summary["falls"] == 0
     assert lever and max(lever) < 0.8 * 0.25 / body_weight(two_arm())

@@ -191,7 +191,7 @@ CASES = [
     ("experiment hang option of the wrong type", lambda d: ["experiment", "--controllers", "chain4 gd", "--out", "o",
                                                             "--set", "blend_power='x'"], "blend_power"),
     ("sweep humanoid on a route without stances", lambda d: ["experiment", "--sweep", _sweep(
-        d, configs=["humanoid nprs-gd (stances)"]), "--out", "o"], "no stances"),
+        d, configs=["humanoid stance (stances)"]), "--out", "o"], "no stances"),
     ("sweep grip torque of a weld", lambda d: ["experiment", "--sweep", _sweep(d, grip_torque=0.5), "--out", "o"],
      "grip_torque"),
     ("sweep grip force of a weld", lambda d: ["experiment", "--sweep", _sweep(d, grip_force=30), "--out", "o"],

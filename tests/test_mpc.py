@@ -11,9 +11,10 @@ import pytest
 
 from stick_mj.climbers.follower import FollowOptions
 from stick_mj.climbers.mpc import MpcFollower, MpcOptions
-from stick_mj.commands.climb import climb, controller_settings
+from stick_mj.climbers.registry import climber_options
+from stick_mj.commands.climb import climb
 from stick_mj.infra.exceptions import PlannerError
-from stick_mj.simulation.bodies import KinematicBackend
+from stick_mj.simulation.bodies import KinematicBody
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import two_arm
 from stick_mj.world.routes import load_route
@@ -30,15 +31,15 @@ def test_bad_options_are_one_line_errors(field, value):
 
 
 def test_options_come_from_the_climb_settings():
-    assert controller_settings("mpc", two_arm(), {"samples": 8}) == MpcOptions(samples=8)
+    assert climber_options("mpc", two_arm(), {"samples": 8}) == MpcOptions(samples=8)
     with pytest.raises(PlannerError, match="not an option of the mpc controller"):
-        controller_settings("mpc", two_arm(), {"speed": 1})
+        climber_options("mpc", two_arm(), {"speed": 1})
 
 
 def test_the_kinematic_body_is_refused():
     route = load_route("short")
     with pytest.raises(PlannerError, match="physics backend"):
-        MpcFollower(KinematicBackend(two_arm(), route), route, 0)
+        MpcFollower(KinematicBody(two_arm(), route), route, 0)
 
 
 @pytest.mark.slow

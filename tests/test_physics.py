@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from stick_mj.infra.exceptions import PlannerError
-from stick_mj.simulation.physics_body import PhysicsBackend, PhysicsOptions
+from stick_mj.simulation.body import JointStep
+from stick_mj.simulation.physics_body import PhysicsBody, PhysicsOptions
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import chain4, two_arm
 from stick_mj.world.routes import route_from_dict
@@ -23,13 +24,13 @@ ROUTE = route_from_dict({
 HANG = {"chain4": np.array([-2.0, 0.0, 2.0, 0.0]), "two_arm": np.array([-1.9, 0.6, -1.6, 0.6])}
 
 
-def backend(agent) -> PhysicsBackend:
-    be = PhysicsBackend(agent, ROUTE)
+def backend(agent) -> PhysicsBody:
+    be = PhysicsBody(agent, ROUTE)
     be.reset("left_hand", HANG[agent.name], {"left_hand": "start"})
     return be
 
 
-def hinge_targets_match(be: PhysicsBackend) -> float:
+def hinge_targets_match(be: PhysicsBody) -> float:
     """Largest |ctrl - hinge position| over the actuators that hold the body (a whole turn shows as ~6.3).
 
     Free hands' wrists are left out: they target 0 and straighten the hand after a release.
@@ -46,7 +47,7 @@ def test_pivot_switches_keep_targets_and_pose(make):
     """Switch the pivot back and forth many times: no target jumps, no motion, always a hold."""
     be = backend(make())
     for _ in range(25):
-        be.realise(np.zeros(be.rooting.n))
+        be.apply(JointStep(np.zeros(be.rooting.n)))
     for k in range(8):
         pivot = be.rooting.pivot
         free = "right_hand" if pivot == "left_hand" else "left_hand"
@@ -63,7 +64,7 @@ def test_pivot_switches_keep_targets_and_pose(make):
         assert np.allclose(fast, slow)  # mink's start, by the joint map
         assert np.abs(servo.q_cmd - q).max() < 0.1 and np.abs(servo.q_ref - q).max() < 0.1  # same 2 pi branch
         for _ in range(10):
-            assert be.realise(np.zeros(be.rooting.n))
+            assert be.apply(JointStep(np.zeros(be.rooting.n)))
             assert hinge_targets_match(be) < 0.2
         assert np.linalg.norm(be.effector_position(free) - hand) < 2e-3  # the new pivot holds
         assert np.abs(be.data.qvel).max() < 1.0
@@ -88,7 +89,7 @@ def test_several_holds_at_once_and_release():
     be.grasp("right_hand", "a", release=None)  # both hands hold
     assert be.grips() == {"left_hand": "start", "right_hand": "a"} and be.rooting.pivot == "left_hand"
     for _ in range(10):
-        assert be.realise(np.zeros(4))
+        assert be.apply(JointStep(np.zeros(4)))
     be.scene.release(be.data, "left_hand")
     assert be.grips() == {"right_hand": "a"}
 
@@ -101,7 +102,7 @@ def test_mink_local_phase_moves_the_free_hand_to_its_goal():
     for _ in range(150):
         q, p = be.reference_pose()
         dq = r.clamp_step(be.local_step([("right_hand", goal)], 0.5 * (p[0] + goal[0])))
-        be.realise(dq)
+        be.apply(JointStep(dq))
         if be.reached("right_hand", "a"):
             break
     assert start > 0.3 and be.reached("right_hand", "a")
@@ -112,9 +113,9 @@ def test_mink_local_phase_moves_the_free_hand_to_its_goal():
 def test_divergence_is_reported_not_raised():
     be = backend(chain4())
     be.data.qvel[:] = np.nan
-    assert be.realise(np.zeros(4)) is False
+    assert be.apply(JointStep(np.zeros(4))) is False
     assert be.metrics.diverged and "BADQVEL" in be.metrics.divergence  # MuJoCo reset the state and warned
-    assert be.realise(np.zeros(4)) is False  # stays stopped
+    assert be.apply(JointStep(np.zeros(4))) is False  # stays stopped
 
 
 def test_bad_options_are_one_line_errors():
@@ -128,11 +129,11 @@ def test_bad_options_are_one_line_errors():
 def test_letting_go_of_every_hold_is_a_fall(allow):
     from stick_mj.simulation.scene import SceneOptions
 
-    be = PhysicsBackend(chain4(), ROUTE, SceneOptions(allow_falls=allow))
+    be = PhysicsBody(chain4(), ROUTE, SceneOptions(allow_falls=allow))
     be.reset("left_hand", HANG["chain4"], {"left_hand": "start"})
     be.scene.release(be.data, "left_hand")
     z0 = be.com()[1]
-    ok = [be.realise(np.zeros(4)) for _ in range(10)]
+    ok = [be.apply(JointStep(np.zeros(4))) for _ in range(10)]
     assert be.metrics.falls == 1
     if allow:
         assert all(ok) and be.com()[1] < z0 - 0.1  # free fall: ~0.2 m in 0.2 s
@@ -154,14 +155,14 @@ def test_a_climb_starting_on_the_non_root_hand_tracks_its_reference(make):
 
 @pytest.mark.parametrize("speed, catches", [(0.02, False), (0.005, True)])
 def test_a_catch_is_judged_on_the_hands_speed_now(speed, catches):
-    """:meth:`PhysicsBackend.catch` grabs only a hand slower than its speed *now*: the velocities
+    """:meth:`PhysicsBody.catch` grabs only a hand slower than its speed *now*: the velocities
     mj_step leaves are those of the state before the step (here: at rest, stale), and a catch judged
     on them put 25.7 N on a 24.3 N hold (random wall 6)."""
     agent = two_arm()
     at = backend(agent).effector_position("right_hand")
     route = route_from_dict({"name": "catch", "holds": {"start": [0.0, -0.1], "c": [float(at[0]), float(at[1])]},
                              "start": {"left_hand": "start"}, "sequence": ["c"]})
-    be = PhysicsBackend(agent, route, SceneOptions(grip="hand"))
+    be = PhysicsBody(agent, route, SceneOptions(grip="hand"))
     be.reset("left_hand", HANG["two_arm"], {"left_hand": "start"})
     m, d = be.model, be.data
     jacobian = np.zeros((3, m.nv))

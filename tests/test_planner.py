@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from stick_mj.climbers.follower import TIMING_FIELDS, FollowOptions, RouteFollower
+from stick_mj.climbers.loop import Callback, run_climb
 from stick_mj.infra.exceptions import PlannerError
 from stick_mj.planning.neck_goals import offset_neck_goal
 from stick_mj.planning.planner import CONTROLLERS, Planner, initial_pose, make_controller
-from stick_mj.simulation.bodies import KinematicBackend
+from stick_mj.simulation.bodies import KinematicBody
 from stick_mj.world.agents import chain4, load_agent, two_arm
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import load_route, route_from_dict
@@ -144,34 +145,33 @@ def test_bad_controller_names_and_options():
 # --- route follower ----------------------------------------------------------------------------
 
 
-def _follow(agent="chain4", route="short", *, controller="nprs-gd", seed=0, **options):
+def _follow(agent="chain4", route="short", *, controller="nprs-gd", seed=0, max_ticks=None, **options):
     agent, route = load_agent(agent), load_route(route) if isinstance(route, str) else route
-    follower = RouteFollower(KinematicBackend(agent, route), route, make_controller(controller, agent), seed,
+    follower = RouteFollower(KinematicBody(agent, route), route, make_controller(controller, agent), seed,
                              FollowOptions(**options))
-    return follower, follower.run()
+    return follower, run_climb(follower, max_ticks=max_ticks, agent=agent.name)
 
 
 @pytest.mark.parametrize("agent", ["chain4", "two_arm"])
 def test_short_route_is_climbed_within_clamps(agent):
-    follower, rec = _follow(agent)
-    s = rec.summary(agent=agent)
+    follower, s = _follow(agent)
     assert s["reached_finish"] and "reason" not in s
     assert s["holds_reached"] == s["holds_total"] == 3
     assert s["joint_limit_violations"] == 0 and s["stuck_moves"] == 0
     assert s["ticks"] == sum(m["ticks"] for m in s["moves"])
-    assert s["sim_time_s"] == pytest.approx(s["ticks"] * follower.backend.agent.control_dt)
+    assert s["sim_time_s"] == pytest.approx(s["ticks"] * follower.body.agent.control_dt)
     # the last hold is held by the last mover, within slack and not snapped onto it
     last = follower.record.moves[-1]
-    assert follower.backend.grips()[last.effector] == last.hold
-    assert follower.backend.rooting.pivot == last.effector
-    d = np.linalg.norm(follower.backend.effector_position(last.effector) - follower.route.position(last.hold))
+    assert follower.body.grips()[last.effector] == last.hold
+    assert follower.body.rooting.pivot == last.effector
+    d = np.linalg.norm(follower.body.effector_position(last.effector) - follower.route.position(last.hold))
     assert 0 < d < 0.01
 
 
 def test_same_seed_same_summary_and_seeds_differ():
-    a = _follow(seed=3)[1].summary()
-    b = _follow(seed=3)[1].summary()
-    c = _follow(seed=4)[1].summary()
+    a = _follow(seed=3)[1]
+    b = _follow(seed=3)[1]
+    c = _follow(seed=4)[1]
     for s in (a, b, c):
         for key in TIMING_FIELDS:
             s.pop(key)
@@ -189,17 +189,16 @@ def test_matching_hands_when_goal_is_across_the_pivot():
     # pivot (fine); b is then left of the left-hand pivot: the right hand must match first
     route = _route({"o": [0.0, 0.0], "a": [-0.3, 0.2], "b": [-0.6, 0.3]}, ["o", "a", "b"])
     follower, rec = _follow(route=route)
-    assert rec.reached_finish
-    kinds = [(m.hold, m.effector, m.matching) for m in rec.moves]
+    assert rec["reached_finish"]
+    kinds = [(m.hold, m.effector, m.matching) for m in follower.record.moves]
     assert kinds == [("o", "right_hand", False), ("a", "left_hand", False), ("a", "right_hand", True),
                      ("b", "left_hand", False)]
-    assert rec.summary()["holds_reached"] == 3 and rec.summary()["matches"] == 1
+    assert rec["holds_reached"] == 3 and rec["matches"] == 1
 
 
 def test_stuck_move_ends_the_run_with_reason():
     far = _route({"o": [0.0, 0.0], "far": [0.0, 5.0]}, ["o", "far"])
-    _, rec = _follow(route=far, move_budget=120)
-    s = rec.summary()
+    _, s = _follow(route=far, move_budget=120)
     assert not s["reached_finish"] and s["stuck_moves"] == 1
     assert s["reason"].startswith("stuck: hold far")
     assert s["moves"][-1] == {"hold": "far", "effector": "left_hand", "matching": False, "reached": False,
@@ -207,23 +206,23 @@ def test_stuck_move_ends_the_run_with_reason():
 
 
 def test_max_ticks_and_interrupt_end_cleanly():
-    _, rec = _follow(max_ticks=10)
-    assert rec.ticks == 10 and rec.reason.startswith("max_ticks")
+    _, s = _follow(max_ticks=10)
+    assert s["ticks"] == 10 and s["reason"].startswith("max_ticks")
     agent, route = chain4(), load_route("short")
-    follower = RouteFollower(KinematicBackend(agent, route), route, make_controller("gd", agent), 0)
+    follower = RouteFollower(KinematicBody(agent, route), route, make_controller("gd", agent), 0)
 
     def interrupt(f):
         if f.record.ticks == 5:
             raise KeyboardInterrupt
 
-    rec = follower.run(on_tick=interrupt)
-    assert rec.reason == "interrupted" and rec.ticks == 5 and not rec.reached_finish
+    s = run_climb(follower, observers=[Callback(interrupt)])
+    assert s["reason"] == "interrupted" and s["ticks"] == 5 and not s["reached_finish"]
 
 
 def test_backend_local_step_replaces_gradient_descent():
     calls = []
 
-    class Frozen(KinematicBackend):
+    class Frozen(KinematicBody):
         def local_step(self, targets, com_target_x, relaxing):
             calls.append((targets, com_target_x))
             return np.zeros(self.rooting.n)
@@ -231,10 +230,10 @@ def test_backend_local_step_replaces_gradient_descent():
     agent, route = chain4(), load_route("short")
     follower = RouteFollower(Frozen(agent, route), route, make_controller("gd", agent), 0,
                              FollowOptions(move_budget=5))
-    rec = follower.run()
-    assert len(calls) == 5 and rec.stuck_moves == 1  # gd has no global phase: nothing moves
+    s = run_climb(follower)
+    assert len(calls) == 5 and s["stuck_moves"] == 1  # gd has no global phase: nothing moves
     assert calls[0][0][0][0] == "right_hand"
-    np.testing.assert_allclose(follower.backend.q, [-np.pi / 2, 0, 0, 0])
+    np.testing.assert_allclose(follower.body.q, [-np.pi / 2, 0, 0, 0])
 
 
 def test_neck_goal_source_is_pluggable_and_heuristic_geometry():
@@ -245,7 +244,7 @@ def test_neck_goal_source_is_pluggable_and_heuristic_geometry():
         return offset_neck_goal(0.3)(pivot, hand_goal, side)
 
     _, rec = _follow("two_arm", neck_goal=neck)
-    assert rec.reached_finish and seen[:2] == [1, -1]
+    assert rec["reached_finish"] and seen[:2] == [1, -1]
     h = offset_neck_goal(0.3)
     p, g = np.array([0.0, 0.0]), np.array([0.4, 0.2])
     n = h(p, g, 1)
@@ -262,10 +261,10 @@ def test_follower_rejects_unsupported_starts_and_agents():
     two = route_from_dict({"name": "t", "holds": {"s": [0.0, 0.0], "t": [0.1, 0.0]},
                            "start": {"left_hand": "s", "right_hand": "t"}, "sequence": ["t"]})
     with pytest.raises(PlannerError, match="exactly one held effector"):
-        RouteFollower(KinematicBackend(chain4(), two), two, make_controller("gd"), 0)
+        RouteFollower(KinematicBody(chain4(), two), two, make_controller("gd"), 0)
     four, short = load_agent("four_limb"), load_route("short")
     with pytest.raises(PlannerError, match="alternates two effectors"):
-        RouteFollower(KinematicBackend(four, short), short, make_controller("gd", four), 0)
+        RouteFollower(KinematicBody(four, short), short, make_controller("gd", four), 0)
 
 
 @pytest.mark.slow

@@ -16,10 +16,12 @@ from hypothesis import strategies as st
 
 from stick_mj.analysis.reach import analyse, least_fold, route_moves, swing_force
 from stick_mj.climbers.follower import RouteFollower
+from stick_mj.climbers.loop import run_climb
 from stick_mj.infra.exceptions import PlannerError
 from stick_mj.planning.planner import make_controller
-from stick_mj.simulation.bodies import KinematicBackend
-from stick_mj.simulation.physics_body import PhysicsBackend
+from stick_mj.simulation.bodies import KinematicBody
+from stick_mj.simulation.body import JointStep
+from stick_mj.simulation.physics_body import PhysicsBody
 from stick_mj.simulation.scene import SceneOptions, build_scene
 from stick_mj.world.agents import chain4, two_arm
 from stick_mj.world.grips import GRAVITY, GripLimits, body_weight, default_limits
@@ -71,10 +73,10 @@ def test_a_swinging_pose_loads_its_pin_as_the_swing_formula_says():
     weight = body_weight(agent)
     predicted = swing_force(Rooting(agent, "left_hand"), q, weight)
     assert weight < predicted < 1.46 * weight
-    be = PhysicsBackend(agent, ROUTE, SceneOptions(grip="pin", grip_force=10 * weight))
+    be = PhysicsBody(agent, ROUTE, SceneOptions(grip="pin", grip_force=10 * weight))
     be.reset("left_hand", q, {"left_hand": "start"})
     for _ in range(40):  # a swing's half period is about 0.6 s
-        assert be.realise(np.zeros(4))
+        assert be.apply(JointStep(np.zeros(4)))
     assert be.monitor.summary()["peak_grip_force"] == pytest.approx(predicted, rel=0.05)
 
 
@@ -93,11 +95,10 @@ def test_swing_force_of_the_hanging_pose_is_the_weight_and_over_the_pivot_is_inf
 def test_route_moves_are_the_followers_moves():
     route = load_route("standard")
     agent = two_arm()
-    follower = RouteFollower(KinematicBackend(agent, route), route, make_controller("nprs-gd", agent), seed=0)
-    record = follower.run()
-    assert record.reached_finish
+    follower = RouteFollower(KinematicBody(agent, route), route, make_controller("nprs-gd", agent), seed=0)
+    assert run_climb(follower)["reached_finish"]
     moves = route_moves(agent, route)
-    assert [(m.effector, m.hold) for m in record.moves] == [(e, h) for e, _, _, h in moves]
+    assert [(m.effector, m.hold) for m in follower.record.moves] == [(e, h) for e, _, _, h in moves]
 
 
 def test_verdicts_on_a_long_horizontal_reach_and_a_short_one():

@@ -7,30 +7,31 @@ import numpy as np
 import pytest
 
 from stick_mj.planning.planner import initial_pose
-from stick_mj.simulation.physics_body import PhysicsBackend
+from stick_mj.simulation.body import JointStep
+from stick_mj.simulation.physics_body import PhysicsBody
 from stick_mj.simulation.rollouts import Rollouts
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import two_arm
 from stick_mj.world.routes import load_route
 
 
-def _hanging(grip: str = "hand", ticks: int = 10) -> PhysicsBackend:
+def _hanging(grip: str = "hand", ticks: int = 10) -> PhysicsBody:
     route = load_route("short")
-    body = PhysicsBackend(two_arm(), route, SceneOptions(grip=grip))
+    body = PhysicsBody(two_arm(), route, SceneOptions(grip=grip))
     pivot = next(iter(route.start))
     body.reset(pivot, initial_pose(body.rooting_at(pivot)), dict(route.start))
     for _ in range(ticks):
-        body.realise(np.zeros(body.rooting.n))
+        body.apply(JointStep(np.zeros(body.rooting.n)))
     return body
 
 
-def _random_ctrl(body: PhysicsBackend, samples: int, steps: int, seed: int) -> np.ndarray:
+def _random_ctrl(body: PhysicsBody, samples: int, steps: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     ramp = np.linspace(0.0, 1.0, steps)[None, :, None]
     return body.data.ctrl[None, None] + 0.4 * rng.standard_normal((samples, 1, body.model.nu)) * ramp
 
 
-def _step_body(body: PhysicsBackend, data: mujoco.MjData, ctrl: np.ndarray):
+def _step_body(body: PhysicsBody, data: mujoco.MjData, ctrl: np.ndarray):
     """Step a copy of the body's state with ``ctrl`` (steps, nu); per-step grip forces of its monitor."""
     monitor = body.scene.grip_monitor()
     forces = []

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from stick_mj.simulation.body import JointStep
 from stick_mj.simulation.scene import build_scene
 from stick_mj.world import rules
 from stick_mj.world.agents import chain4, four_limb, two_arm
@@ -79,7 +80,7 @@ def test_a_grab_off_the_hold_centre_is_no_fall_in_the_suite_or_in_physics(agent)
     """Falls are measured from where a hand grabbed, on every path: a hand that grabs a hold
     farther than FALL_DISTANCE from its centre has not slipped (it has, measured from the
     centre), so the suite's episode goes on and the physics backend counts no fall."""
-    from stick_mj.simulation.physics_body import PhysicsBackend
+    from stick_mj.simulation.physics_body import PhysicsBody
     from stick_mj.world.routes import route_from_dict
     from tasks import suite
 
@@ -99,14 +100,14 @@ def test_a_grab_off_the_hold_centre_is_no_fall_in_the_suite_or_in_physics(agent)
 
     route = route_from_dict({"name": "two", "holds": {"start": [0.0, -0.1], "a": [0.3, 0.2]},
                              "start": {"left_hand": "start"}, "sequence": ["a"]})
-    body = PhysicsBackend(agent, route)
+    body = PhysicsBody(agent, route)
     body.reset("left_hand", np.array([-1.6, 0.6, -1.6, 0.6] if agent.name == "two_arm" else [-2.0, 0, 2.0, 0]),
                {"left_hand": "start"})
     gap = np.linalg.norm(body.effector_position("right_hand") - body.scene.hold_position("a"))
     assert gap > 2 * rules.FALL_DISTANCE
     body.grasp("right_hand", "a", release=None)
     for _ in range(5):
-        assert body.realise(np.zeros(body.rooting.n))
+        assert body.apply(JointStep(np.zeros(body.rooting.n)))
     assert body.grips() == {"left_hand": "start", "right_hand": "a"} and body.metrics.falls == 0
 
 

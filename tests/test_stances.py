@@ -267,13 +267,13 @@ def test_experiment_includes_the_humanoid_on_stance_routes_only():
         sweep, notes = report_sweep(*args)
         return list(sweep.jobs()), notes
 
-    jobs, notes = jobs_for(2, "ladder", ["humanoid nprs-gd (stances)"], ["kinematic"])
+    jobs, notes = jobs_for(2, "ladder", ["humanoid stance (stances)"], ["kinematic"])
     assert [(j.config.agent, j.seed) for j in jobs] == [("humanoid", 0), ("humanoid", 1)]
     jobs, notes = jobs_for(1, "short", ["nprs-gd"], ["kinematic"])
     assert "humanoid" not in {j.config.agent for j in jobs}
     assert any("humanoid" in n and "no stances" in n for n in notes)
     with pytest.raises(PlannerError, match="route='short': has no stances"):
-        jobs_for(1, "short", ["humanoid nprs-gd (stances)"])
+        jobs_for(1, "short", ["humanoid stance (stances)"])
 
 
 COORD = st.floats(-2.0, 2.0, allow_nan=False)

@@ -1,34 +1,32 @@
-"""Route following (report 3.7, 3.8): climb a route's sequence on a backend.
+"""Route following (report 3.7, 3.8): the report's climber, a route's sequence on a rooted body.
 
-:class:`RouteFollower` climbs a route's sequence on a :class:`~stick_mj.simulation.bodies.Backend`
-(the body: :class:`~stick_mj.simulation.bodies.KinematicBackend`, or
-:class:`~stick_mj.simulation.physics_body.PhysicsBackend` in MuJoCo). The follower owns route progress, goal
+:class:`RouteFollower` is a :class:`~stick_mj.climbers.base.Climber` of a body with one pivot at a
+time (:class:`~stick_mj.simulation.bodies.RootedBody`: the kinematic body, or
+:class:`~stick_mj.simulation.physics_body.PhysicsBody` in MuJoCo). It owns route progress, goal
 selection, matching hands, the pivot-switch decision, the blend (through a one-agent
-:class:`~stick_mj.planning.planner.Planner` per pivot), stuck detection (a per-move tick budget) and
-the :class:`RunRecord` / summary; the backend owns the state, realises each tick's clamped
-``dq``, grasps and releases. A tree agent's holding-chain tip (the two-arm neck) gets its
-goal from a pluggable :data:`~stick_mj.planning.neck_goals.NeckGoal` (the controller's,
-:attr:`~stick_mj.planning.planner.Controller.neck_goal`, unless the options give one)::
+:class:`~stick_mj.planning.planner.Planner` per pivot), the move budget and the run record; the body
+owns the state, plays each tick's clamped ``dq`` (a :class:`~stick_mj.simulation.body.JointStep`),
+grasps and releases. A tree agent's holding-chain tip (the two-arm neck) gets its goal from a
+pluggable :data:`~stick_mj.planning.neck_goals.NeckGoal`. The climb itself is
+:func:`stick_mj.climbers.loop.run_climb`::
 
-    follower = RouteFollower(KinematicBackend(agent, route), route, make_controller("nprs-gd", agent), seed=0)
-    record = follower.run(on_tick=None, on_move=None)     # never loops forever, never raises on Ctrl-C
-    summary = record.summary(agent=agent.name, route=route.name, controller="nprs-gd", backend="kinematic", seed=0)
+    follower = RouteFollower(KinematicBody(agent, route), route, make_controller("nprs-gd", agent), seed=0)
+    summary = run_climb(follower, agent=agent.name, route=route.name, controller="nprs-gd", seed=0)
 """
 
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from stick_mj.infra import interrupt
+from stick_mj.climbers.base import Stop
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.neck_goals import NeckGoal, default_neck_goal
 from stick_mj.planning.planner import Controller, Planner, gd_local, initial_pose
-from stick_mj.simulation.bodies import Backend
+from stick_mj.simulation.bodies import RootedBody
+from stick_mj.simulation.body import JointStep, Reference
 from stick_mj.world.agents import Agent
 from stick_mj.world.routes import Route
 from stick_mj.world.rules import SLACK, pivot_side, wrong_side
@@ -40,8 +38,6 @@ class FollowOptions:
 
     move_budget: int = 1000
     """Ticks one move may take before it is recorded stuck and the run ends."""
-    max_ticks: int | None = None
-    """Total tick cap (None: only the per-move budget, which bounds every run)."""
     match_threshold: float = SLACK
     """Matching-hands threshold (report 3.8): goals within this of the pivot's x never match, m."""
     neck_goal: NeckGoal | None = None
@@ -52,10 +48,6 @@ class FollowOptions:
     def __post_init__(self) -> None:
         if isinstance(self.move_budget, bool) or not isinstance(self.move_budget, int) or self.move_budget < 1:
             raise field_error(PlannerError, "follow options", "move_budget", self.move_budget, "must be an int >= 1")
-        if self.max_ticks is not None and (isinstance(self.max_ticks, bool) or not isinstance(self.max_ticks, int)
-                                           or self.max_ticks < 1):
-            raise field_error(PlannerError, "follow options", "max_ticks", self.max_ticks,
-                              "must be None or an int >= 1")
         if not (isinstance(self.match_threshold, (int, float)) and 0 < self.match_threshold < math.inf):
             raise field_error(PlannerError, "follow options", "match_threshold", self.match_threshold,
                               "must be positive and finite")
@@ -86,9 +78,6 @@ class RunRecord:
     ticks: int = 0
     reached_finish: bool = False
     reason: str | None = None
-    sim_time_s: float = 0.0
-    wall_time_s: float = 0.0
-    backend_fields: dict = field(default_factory=dict)
 
     @property
     def holds_reached(self) -> int:
@@ -98,31 +87,15 @@ class RunRecord:
     def stuck_moves(self) -> int:
         return sum(m.stuck for m in self.moves)
 
-    def summary(self, **meta: object) -> dict:
-        """The summary JSON object; ``meta`` (agent, route, controller, backend, seed) first."""
-        out = dict(meta)
-        out.update(
-            reached_finish=self.reached_finish,
-            holds_total=self.holds_total,
-            holds_reached=self.holds_reached,
-            matches=sum(m.matching and m.reached for m in self.moves),
-            ticks=self.ticks,
-            sim_time_s=round(self.sim_time_s, 6),
-            wall_time_s=round(self.wall_time_s, 3),
-            stuck_moves=self.stuck_moves,
-        )
-        out.update(self.backend_fields)
-        out["moves"] = [m.to_dict() for m in self.moves]
-        if self.reason is not None:
-            out["reason"] = self.reason
-        return out
+    def fields(self) -> dict:
+        """The climber's fields of the run summary (:meth:`~stick_mj.climbers.base.Climber.record`)."""
+        return {"reached_finish": self.reached_finish, "holds_total": self.holds_total,
+                "holds_reached": self.holds_reached, "matches": sum(m.matching and m.reached for m in self.moves),
+                "stuck_moves": self.stuck_moves, "moves": [m.to_dict() for m in self.moves]}
 
 
 TIMING_FIELDS = ("wall_time_s",)
 """Summary fields that differ between runs with the same seed."""
-
-TickCallback = Callable[["RouteFollower"], None]
-
 
 def check_followable(agent: Agent, route: Route) -> None:
     """A :class:`PlannerError` (or :class:`~stick_mj.infra.exceptions.RouteError`) unless the route
@@ -150,11 +123,12 @@ class RouteFollower:
     release_at_once = False
     """Whether a grasp lets go of the old hold at once (else as the backend balances it)."""
 
-    def __init__(self, backend: Backend, route: Route, controller: Controller, seed: int,
+    def __init__(self, body: RootedBody, route: Route, controller: Controller, seed: int,
                  options: FollowOptions = FollowOptions()):
-        agent = backend.agent
+        agent = body.agent
         check_followable(agent, route)
-        self.backend = backend
+        self.name = controller.name
+        self.body = body
         self.route = route
         self.controller = controller
         self.options = options
@@ -169,32 +143,32 @@ class RouteFollower:
         """Why the controller cannot do the current move ("" while it can)."""
         self.targets: list[tuple[str, np.ndarray]] = []
         pivot = next(iter(route.start))
-        backend.reset(pivot, initial_pose(backend.rooting_at(pivot)), dict(route.start))
+        body.reset(pivot, initial_pose(body.rooting_at(pivot)), dict(route.start))
 
     @property
     def pivot(self) -> str:
-        return self.backend.rooting.pivot
+        return self.body.rooting.pivot
 
     @property
     def reacher(self) -> str:
-        return next(e for e in self.backend.agent.effectors if e != self.pivot)
+        return next(e for e in self.body.agent.effectors if e != self.pivot)
 
     @property
     def planner(self) -> Planner:
         pivot = self.pivot
         if pivot not in self._planners:
-            self._planners[pivot] = Planner(self.backend.rooting, self.controller, local_phase=self._local_phase)
+            self._planners[pivot] = Planner(self.body.rooting, self.controller, local_phase=self._local_phase)
         return self._planners[pivot]
 
     def _local_phase(self, planner: Planner) -> np.ndarray:
         """The backend's own local step when it has one (physics: mink), else gradient descent on L."""
         relaxing = bool(planner.since_switch[0] < self.controller.relax_ticks)
-        dq = self.backend.local_step(self.targets, float(planner.task.com_target_x[0]), relaxing)
+        dq = self.body.local_step(self.targets, float(planner.task.com_target_x[0]), relaxing)
         return gd_local(planner) if dq is None else dq[None]
 
     def _observe(self) -> Planner:
         p = self.planner
-        q, pivot = self.backend.reference_pose()
+        q, pivot = self.body.reference_pose()
         p.set_state(q[None], pivot[None], self.sides[self.pivot])
         return p
 
@@ -205,7 +179,7 @@ class RouteFollower:
         goal = np.asarray(self.route.position(hold), dtype=float)
         matching = wrong_side(self.sides[self.pivot], goal[0], pivot_pos[0], self.options.match_threshold)
         if matching:
-            hold = self.backend.grips()[self.pivot]
+            hold = self.body.grips()[self.pivot]
             goal = np.asarray(self.route.position(hold), dtype=float)
             self.queue.insert(0, hold)
         self.move = Move(hold, self.reacher, bool(matching))
@@ -221,7 +195,7 @@ class RouteFollower:
         p = self.planner
         pivot_pos = p.pivot[0]
         targets = [(self.reacher, goal)]
-        tip = self.backend.rooting.chains[0].end
+        tip = self.body.rooting.chains[0].end
         if tip != self.reacher:
             targets.insert(0, (tip, self.neck_goal(pivot_pos, goal, self.sides[self.pivot])))
         self.targets = targets
@@ -239,59 +213,62 @@ class RouteFollower:
 
     def _reached(self) -> bool:
         """Whether the reaching hand may grasp its hold now (within the reach tolerance)."""
-        return self.backend.reached(self.reacher, self.move.hold)
+        return self.body.reached(self.reacher, self.move.hold)
 
-    def _realise(self, step: np.ndarray) -> bool:
-        """Play one tick of what :meth:`_step` returned on the body (here the reference's ``dq``)."""
-        return self.backend.realise(step)
+    def _reference(self, step: np.ndarray) -> Reference:
+        """What the body plays of what :meth:`_step` returned (here the reference's ``dq``)."""
+        return JointStep(step)
 
     def _finish_move(self) -> None:
-        self.backend.grasp(self.reacher, self.move.hold, release=self.pivot, at_once=self.release_at_once)
+        self.body.grasp(self.reacher, self.move.hold, release=self.pivot, at_once=self.release_at_once)
         self.move.reached = True
         self.queue.pop(0)
         self.move = None
         self.planner.since_switch[...] = 0
 
-    def run(self, on_tick: TickCallback | None = None, on_move: TickCallback | None = None) -> RunRecord:
-        """Follow the route to the end, a stuck move, the tick cap or Ctrl-C; never raises on those."""
-        rec, o = self.record, self.options
-        wall = time.perf_counter()
-        try:
-            while True:
-                interrupt.check()  # a signal whose own exception was swallowed still stops the climb
-                if not self.queue:
-                    rec.reached_finish = True
-                    break
-                if self.move is None:
-                    self._start_move()
-                if self._reached():
-                    self._finish_move()
-                    if on_move is not None:
-                        on_move(self)
-                    continue
-                if self.move.ticks >= self._move_budget():
-                    self.move.stuck = True
-                    rec.reason = f"stuck: hold {self.move.hold} not reached in {self._move_budget()} ticks"
-                    break
-                if o.max_ticks is not None and rec.ticks >= o.max_ticks:
-                    rec.reason = f"max_ticks: {o.max_ticks} ticks used"
-                    break
-                dq = self._step()
-                if self.refusal:
-                    self.move.stuck = True
-                    rec.reason = f"stuck: {self.refusal}"
-                    break
-                ok = self._realise(dq)
-                self.move.ticks += 1
-                rec.ticks += 1
-                if on_tick is not None:
-                    on_tick(self)
-                if not ok:
-                    rec.reason = self.backend.stop_reason or "diverged"
-                    break
-        except KeyboardInterrupt:
-            rec.reason = "interrupted"
-        rec.sim_time_s = self.backend.time
-        rec.wall_time_s = time.perf_counter() - wall
-        rec.backend_fields = self.backend.summary_fields()
-        return rec
+    # --- the climber protocol (stick_mj.climbers.base.Climber) ---------------------------------
+
+    @property
+    def ticks(self) -> int:
+        return self.record.ticks
+
+    def decide(self) -> Stop | None:
+        """Grasp a reached hold (the pivot switch) and take the next move."""
+        while True:
+            if not self.queue:
+                self.record.reached_finish = True
+                return Stop()
+            if self.move is None:
+                self._start_move()
+            if not self._reached():
+                return None
+            self._finish_move()
+
+    def tick(self) -> Reference | Stop:
+        """One planner tick (a controller that cannot do the move refuses it: a stop)."""
+        step = self._step()
+        if self.refusal:
+            self.move.stuck = True
+            self.record.reason = f"stuck: {self.refusal}"
+            return Stop(self.record.reason)
+        return self._reference(step)
+
+    def ticked(self, realised: bool) -> None:
+        self.move.ticks += 1
+        self.record.ticks += 1
+
+    def over_budget(self) -> str:
+        budget = self._move_budget()
+        if self.move is None or self.move.ticks < budget:
+            return ""
+        self.move.stuck = True
+        return f"stuck: hold {self.move.hold} not reached in {budget} ticks"
+
+    def progress(self) -> tuple[int, int]:
+        return self.record.holds_reached, self.record.holds_total
+
+    def goal(self) -> np.ndarray | None:
+        return None if self.move is None else np.asarray(self.route.position(self.move.hold), dtype=float)
+
+    def summary_fields(self) -> dict:
+        return self.record.fields()

@@ -59,7 +59,7 @@ swings to it in a fixed shape:
   the hand keeps its hold and ``dE/dt = u w <= grip_torque |w|``. ``theta`` and ``w`` are the
   COM's, by differencing once per tick; the reference keeps ``R``'s shape turned to the body's
   angle (the wrist, not the servo, turns the body).
-- **The catch** (:meth:`~stick_mj.simulation.bodies.Backend.catch`): at the turning point the body is
+- **The catch** (:meth:`~stick_mj.simulation.bodies.RootedBody.catch`): at the turning point the body is
   at rest, but only for milliseconds (the hand decelerates at ~3 m/s^2). On a 0.4 m step a
   control tick's ``grab_speed`` test saw 1.7-5 cm/s at each of 14 turning points within 4 mm
   of the hold and never grasped; grasping the tick after the turn met the hand at 6.3 cm/s, a
@@ -98,7 +98,7 @@ slowly and never steps: stopping at once pulled 25 -> 34 N, backing off 64 N and
 grips; a chain whose elbows were straight (at their range) had no motion left and broke them too.
 
 The grasp, the balance before letting go and the breaks are the backend's
-(:class:`~stick_mj.simulation.physics_body.PhysicsBackend`); on the kinematic backend the same motion is a
+(:class:`~stick_mj.simulation.physics_body.PhysicsBody`); on the kinematic backend the same motion is a
 plan that ``stick-mj check`` can judge, and a swing move is refused (no dynamics to pump).
 """
 
@@ -113,7 +113,8 @@ from stick_mj.analysis.reach import below_pivot, com_distance2, minimum, search_
 from stick_mj.climbers.follower import FollowOptions, RouteFollower
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.planner import make_controller
-from stick_mj.simulation.bodies import Backend
+from stick_mj.simulation.bodies import RootedBody
+from stick_mj.simulation.body import Simulated, Swinging
 from stick_mj.world.grips import body_weight, default_limits
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import Route
@@ -509,11 +510,11 @@ class HangingFollower(RouteFollower):
     """The route follower with the hanging climber's moves (module docstring); the route
     order, matching, grasps and the record are :class:`~stick_mj.climbers.follower.RouteFollower`'s."""
 
-    def __init__(self, backend: Backend, route: Route, seed: int, options: FollowOptions | None = None,
+    def __init__(self, body: RootedBody, route: Route, seed: int, options: FollowOptions | None = None,
                  hang: HangOptions | None = None):
         self.hang = hang = hang or HangOptions()
-        limits = getattr(getattr(backend, "scene", None), "grip_limits", None) or default_limits(backend.agent)
-        weight = body_weight(backend.agent)
+        limits = (body.scene.grip_limits if isinstance(body, Simulated) else None) or default_limits(body.agent)
+        weight = body_weight(body.agent)
         self.band = hang.margin * limits.torque / weight
         """The largest lever arm of the COM about the pivot, m."""
         self.letting_go = (weight, hang.release_margin * limits.force)
@@ -536,18 +537,20 @@ class HangingFollower(RouteFollower):
         """The two-hand transfer under way (both holds held), if any."""
         self._wrist_held = 0.0  # the pivot wrist's last torque holding the body's angle, N m
         self._transfer_planned = False
-        super().__init__(backend, route, make_controller("gd", backend.agent), seed, options or FollowOptions())
-        backend.let_hang()
-        self._speeds = _Speeds(backend, self.reacher)  # the start pose may swing too: the first move waits as well
+        super().__init__(body, route, make_controller("gd", body.agent), seed, options or FollowOptions())
+        self.name = "hang"
+        if isinstance(body, Swinging):
+            body.let_hang()
+        self._speeds = _Speeds(body, self.reacher)  # the start pose may swing too: the first move waits as well
 
     def _plan_move(self, goal: np.ndarray) -> None:
         self.targets = [(self.reacher, goal)]
         self._path = None  # planned at the first tick with one hold held (after the backend let go)
 
     def _plan_path(self) -> None:
-        r = self.backend.rooting
+        r = self.body.rooting
         goal = self.targets[0][1]
-        q_start, pivot = self.backend.reference_pose()
+        q_start, pivot = self.body.reference_pose()
         vertex = r.effector_vertex[self.reacher]
         distance = float(np.linalg.norm(goal - pivot))
         if distance > r.reach(vertex) + SLACK:  # (no pose search: it would take seconds to find nothing)
@@ -587,14 +590,14 @@ class HangingFollower(RouteFollower):
         """The balanced pose a swing to ``goal`` (relative to the pivot) starts from, its reaching
         pose's COM at least ``radius`` from the pivot (:func:`swing_pose`; :attr:`swing` set), or
         None: none found, or (:attr:`refusal` set) the body has no dynamics to pump one."""
-        r = self.backend.rooting
+        r = self.body.rooting
         pose = swing_pose(r, vertex, goal, q_start, self.letting_go[0], self.swing_force, self.pump_torque,
                           self.rng, self.hang.starts, radius)
         if pose is None:
             return None
-        if not self.backend.swings:
+        if not isinstance(self.body, Swinging):
             self.refusal = (f"no hanging pose puts {self.reacher} on hold {self.move.hold}: it needs a swing, "
-                            f"and the {self.backend.name} body has no dynamics to pump one")
+                            f"and the {self.body.name} body has no dynamics to pump one")
             return None
         angle, com_radius = com_angle(r.com(pose, ORIGIN), ORIGIN)
         self.swing = Swing(pose, angle, com_radius, self.letting_go[0] * com_radius * (1.0 - math.cos(angle)))
@@ -604,19 +607,19 @@ class HangingFollower(RouteFollower):
                 balance: str | None) -> Leg:
         """A leg from ``q_from`` to ``q_to`` (its turn on the nearest branch), no faster than ``rate``
         and no shorter than its turn needs (:meth:`_turn_ticks`)."""
-        first = self.backend.rooting.first_joint
+        first = self.body.rooting.first_joint
         q_to = q_to.copy()
         q_to[first] = q_from[first] + wrap(q_to[first] - q_from[first])
         d = q_to - q_from  # the shape's change: its joints, and each chain's turn relative to the first's
         span = max(float(np.abs(d[~first]).max(initial=0.0)), float(np.abs(d[first] - d[first][0]).max()))
         if balance is None:  # the body turns as a whole too
             span = max(span, abs(float(d[first][0])))
-        ticks = max(1, math.ceil(span / (self.hang.rate * self.backend.agent.control_dt)))
+        ticks = max(1, math.ceil(span / (self.hang.rate * self.body.agent.control_dt)))
         leg = Leg(q_from, q_to, offset_from, offset_to, ticks, balance)
         if balance is not None:
             # the leg's ends whose COM comes within 2 bands of the pivot keep the turn they enter with
             grid = np.linspace(0.0, 1.0, 101)
-            far = [bool(np.hypot(*self.backend.rooting.com(leg.shape(s), ORIGIN)) >= 2.0 * self.band) for s in grid]
+            far = [bool(np.hypot(*self.body.rooting.com(leg.shape(s), ORIGIN)) >= 2.0 * self.band) for s in grid]
             if any(far):
                 lo, hi = far.index(True), len(far) - 1 - far[::-1].index(True)
                 leg = replace(leg, balance_span=(float(grid[lo]), float(grid[hi])))
@@ -630,7 +633,7 @@ class HangingFollower(RouteFollower):
         the COM passes near the pivot, and a wrist asked for more falls behind (a perfect tracker
         of such a leg needs 0.8-3.9 N m of grip moment, stick-mj check). Duration ``T``: the
         minimum-jerk ``s'`` scales as ``1 / T`` and ``s''`` as ``1 / T^2``."""
-        r = self.backend.rooting
+        r = self.body.rooting
         k = int(np.flatnonzero(r.first_joint)[0])
         grid = np.linspace(0.0, 1.0, 201)
         poses = [leg.pose(r, x) for x in grid]
@@ -648,11 +651,11 @@ class HangingFollower(RouteFollower):
         if budget > 0:
             duration = max(duration, math.sqrt(float((inertia * np.abs(curve_t * speed ** 2 + slope_t * push)).max())
                                                / budget))
-        return math.ceil(duration / self.backend.agent.control_dt - 1e-9)
+        return math.ceil(duration / self.body.agent.control_dt - 1e-9)
 
     def _mantle_legs(self, q_start: np.ndarray, vertex: int, goal: np.ndarray) -> list[Leg] | None:
         """The mantle's legs to a standing pose that reaches ``goal`` (relative to the pivot), or None."""
-        r = self.backend.rooting
+        r = self.body.rooting
         stand = hanging_pose(r, vertex, goal, q_start, self.band, self.hang.clearance, self.rng,
                              self.hang.starts, self.letting_go, above=True)
         self._transfer_planned = False
@@ -680,21 +683,21 @@ class HangingFollower(RouteFollower):
     def _settled(self) -> bool:
         """Whether the swing after letting go has died down: the COM slow and over the pivot
         within the lever-arm band (a swing starts at rest, away from it), or the waiting has lasted."""
-        be = self.backend
+        be = self.body
         self._waited += 1
         lever = abs(float(be.com()[0] - be.effector_position(be.rooting.pivot)[0]))
         return (self._speeds.com < self.hang.settle_speed and lever <= self.band) \
             or self._waited > self.hang.settle_ticks
 
     def _step(self) -> np.ndarray:
-        q_ref = self.backend.reference_pose()[0]
+        q_ref = self.body.reference_pose()[0]
         if self._transfer is not None:
             return self._transfer_step(q_ref)
-        if len(self.backend.grips()) > 1:  # the old hold is still held: the backend balances, then lets go
+        if len(self.body.grips()) > 1:  # the old hold is still held: the backend balances, then lets go
             return np.zeros_like(q_ref)
         if self._path is None and not self._settled():
             # hang balanced in the current shape while the swing dies down
-            return towards(self.backend.rooting, balanced(self.backend.rooting, q_ref), q_ref)
+            return towards(self.body.rooting, balanced(self.body.rooting, q_ref), q_ref)
         if self._path is None:
             self._plan_path()
             if self._path is None:
@@ -708,7 +711,7 @@ class HangingFollower(RouteFollower):
                                 f"the body's turns within the wrist's {self.pump_torque:.3g} N m)")
                 self._path = None
                 return np.zeros_like(q_ref)
-        r = self.backend.rooting
+        r = self.body.rooting
         leg = self._path[self._leg]
         if self._tick >= leg.ticks and self._leg + 1 < len(self._path):
             self._leg, self._tick = self._leg + 1, 0
@@ -729,8 +732,8 @@ class HangingFollower(RouteFollower):
         else 0), ``k_p = I w_n^2 + W r`` (``W r`` cancels the
         toppling of a body over its hold), ``k_d = 2 I w_n``, clipped to the pump's torque; a body
         without dynamics is where its plan puts it, and a pinned hand (no moment) only damps."""
-        be = self.backend
-        if not be.swings or not self.pump_torque:
+        be = self.body
+        if not isinstance(be, Swinging) or not self.pump_torque:
             return dq
         r = be.rooting
         first = int(np.flatnonzero(r.first_joint)[0])
@@ -758,7 +761,7 @@ class HangingFollower(RouteFollower):
 
     def _measure_swing(self) -> None:
         """The swing's angle, rate and energy at this control tick (once per tick, by differencing)."""
-        be, r, sw = self.backend, self.backend.rooting, self.swing
+        be, r, sw = self.body, self.body.rooting, self.swing
         if sw.tick == self.record.ticks:
             return
         theta, radius = com_angle(be.com(), be.effector_position(r.pivot))
@@ -771,7 +774,7 @@ class HangingFollower(RouteFollower):
         """One tick of the swing's energy pump (module docstring, Swing): the wrist torque
         ``u = u_max sat((E* - E) / band) sign(w)`` and the reference in ``R``'s shape, turned to the
         body's actual angle (the wrist, not the servo, turns the body)."""
-        be, r, sw = self.backend, self.backend.rooting, self.swing
+        be, r, sw = self.body, self.body.rooting, self.swing
         self._measure_swing()
         # at rest (the first tick) the pump starts towards the hold
         direction = math.copysign(1.0, sw.omega if sw.omega else sw.angle)
@@ -788,14 +791,14 @@ class HangingFollower(RouteFollower):
         body settled at within the lever-arm band: the hand can stop a centimetre short. A shape
         change of that size moves the COM millimetres (within the band), so the body's angle
         stays; ``k`` makes the hand slow down as it closes in, for the grasp."""
-        r = self.backend.rooting
+        r = self.body.rooting
         shape = ~r.first_joint
-        q_actual = self.backend.actual_pose()[0]
-        error = self.targets[0][1] - self.backend.effector_position(self.reacher)
+        q_actual = self.body.actual_pose()[0]
+        error = self.targets[0][1] - self.body.effector_position(self.reacher)
         full = r.jacobian(q_actual, r.effector_vertex[self.reacher])
         jacobian = full[:, shape]
         dq = np.zeros_like(q_ref)
-        limit = self.hang.rate * self.backend.agent.control_dt
+        limit = self.hang.rate * self.body.agent.control_dt
         step = np.clip(self.hang.approach_gain * np.linalg.lstsq(jacobian, error, rcond=None)[0], -limit, limit)
         dq[shape] = step
         blocked = ((q_ref + dq > r.hi) & (dq > 0)) | ((q_ref + dq < r.lo) & (dq < 0))
@@ -818,9 +821,9 @@ class HangingFollower(RouteFollower):
         if self.swing is not None and self.swing.pumping:
             # a swing's hand passes the hold at speed but for its turning point, where the body is
             # at rest: the backend grabs within the tick, when slow (module docstring, Swing)
-            return self.backend.grips().get(self.reacher) == self.move.hold
+            return self.body.grips().get(self.reacher) == self.move.hold
         if self._transfer is not None:
-            if len(self.backend.grips()) < 2:
+            if len(self.body.grips()) < 2:
                 self.refusal = f"a grip let go during the two-hand transfer onto {self.move.hold}"
                 return False
             if self._lets_go_within():
@@ -839,7 +842,7 @@ class HangingFollower(RouteFollower):
 
     def _start_transfer(self) -> None:
         """Take the hold without letting go of the pivot's: both hands hold while the COM moves under the new one."""
-        be, r = self.backend, self.backend.rooting
+        be, r = self.body, self.body.rooting
         be.grasp(self.reacher, self.move.hold, release=None)
         pivot = be.effector_position(r.pivot)
         closure = be.effector_position(self.reacher) - pivot
@@ -857,15 +860,15 @@ class HangingFollower(RouteFollower):
         grip_force`` (and changes by at most a share of its nominal value per tick: a step in the
         reference's rate pulled 25 -> 34 N on the closed chain), the reaching hand kept on its hold
         (Gauss-Newton on the closure and the COM's x, least-norm steps)."""
-        r, tr = self.backend.rooting, self._transfer
-        half_second = max(1, round(0.5 / self.backend.agent.control_dt))  # ticks
-        if self.backend.swings and self._wrist_held:
+        r, tr = self.body.rooting, self._transfer
+        half_second = max(1, round(0.5 / self.body.agent.control_dt))  # ticks
+        if isinstance(self.body, Swinging) and self._wrist_held:
             # the standing pose's wrist torque, let go of over half a second: cut at once, the
             # step loaded the closed chain (125 N, a grip broke, under a 30 N m grip)
             self._wrist_held *= max(0.0, 1.0 - (1.0 + tr.ramp) / half_second)
             tr.ramp += 1
-            self.backend.wrist_torque(self._wrist_held)
-        monitor = getattr(self.backend, "monitor", None)
+            self.body.wrist_torque(self._wrist_held)
+        monitor = getattr(self.body, "monitor", None)
         load = 0.0 if monitor is None else float(monitor.force.max(initial=0.0))
         most_load = self.hang.transfer_load * self.letting_go[1]
         nominal = 1.0 / tr.ticks
@@ -886,7 +889,7 @@ class HangingFollower(RouteFollower):
         # and a grip broke); the COM's progress waits for them
         change = towards(r, q, tr.pose)
         fastest = float(np.abs(change).max(initial=0.0))
-        most_turn = self.hang.rate * self.backend.agent.control_dt
+        most_turn = self.hang.rate * self.body.agent.control_dt
         if fastest > most_turn:
             share = most_turn / fastest
             q = tr.pose + share * change
@@ -903,7 +906,7 @@ class HangingFollower(RouteFollower):
         swings harder: on the swing route chain4's hand took ``w2`` three ticks early, and the swing
         after letting go (24.5 N by the bound) peaked at 23.9 N, at 24.4 N with motor noise, over
         the 24.3 N grip; the move goes on to its planned pose instead."""
-        be = self.backend
+        be = self.body
         q, pivot = be.actual_pose()
         about = be.effector_position(self.reacher) - pivot
         weight, force = self.letting_go
@@ -922,16 +925,16 @@ class HangingFollower(RouteFollower):
         self._angle = None
         self._waited = 0
         self._transfer, self._transfer_planned = None, False
-        self._speeds = _Speeds(self.backend, self.reacher)
+        self._speeds = _Speeds(self.body, self.reacher)
 
 
 class _Speeds:
     """The COM's and the reaching hand's speeds over the last control tick (m/s), by differencing
     their positions once per tick (any backend: a kinematic plan has no velocities of its own)."""
 
-    def __init__(self, backend: Backend, hand: str):
-        self._backend, self._hand = backend, hand
-        self._com, self._hand_at = backend.com(), backend.effector_position(hand)
+    def __init__(self, body: RootedBody, hand: str):
+        self._body, self._hand = body, hand
+        self._com, self._hand_at = body.com(), body.effector_position(hand)
         self._tick: int | None = None
         self.com = self.hand = 0.0
 
@@ -939,7 +942,7 @@ class _Speeds:
         """Measure at control tick ``tick`` (again within the same tick: no change)."""
         if tick == self._tick:
             return
-        be, dt = self._backend, self._backend.agent.control_dt
+        be, dt = self._body, self._body.agent.control_dt
         com, hand = be.com(), be.effector_position(self._hand)
         self.com = float(np.linalg.norm(com - self._com)) / dt
         self.hand = float(np.linalg.norm(hand - self._hand_at)) / dt

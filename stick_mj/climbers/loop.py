@@ -1,12 +1,13 @@
 """The one climb loop: any climber on any body, with the rules every climb shares and its observers.
 
 :func:`run_climb` lets the climber decide between ticks, checks the move budget and the tick cap,
-asks the climber for the tick's reference, has the body play it, and ends at the climber's :class:`~stick_mj.climbers.base.Stop`, a body
-that can no longer be driven (divergence, :func:`stick_mj.world.rules.divergence`; a fall below the
-floor), the tick cap or a signal (``interrupted``; the loop never raises on Ctrl-C or SIGTERM). A body
-that is off the wall when the climb ends (:func:`stick_mj.world.rules.fallen`) falls on under physics
-until it comes to rest (:func:`stick_mj.world.rules.at_rest`) or leaves the wall, so every fall a
-break causes is simulated and counted. Observers are told of the start, of every tick and of every
+asks the climber for the tick's reference, has the body play it, and ends at the climber's
+:class:`~stick_mj.climbers.base.Stop`, a body that can no longer be driven (divergence,
+:func:`stick_mj.world.rules.divergence`; a fall below the floor), the tick cap or a signal
+(``interrupted``; the loop never raises on Ctrl-C or SIGTERM). A body that is off the wall when the
+climb ends (:func:`stick_mj.world.rules.fallen`) falls on under physics until it comes to rest
+(:func:`stick_mj.world.rules.at_rest`) or leaves the wall, so every fall a break causes is simulated
+and counted. Observers are told of the start, of every tick and of every
 :class:`~stick_mj.simulation.body.Event` (grasp, release, break, fall).
 """
 

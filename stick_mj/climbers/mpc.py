@@ -20,6 +20,7 @@ from stick_mj.climbers.follower import FollowOptions, RouteFollower
 from stick_mj.climbers.hanging import HangOptions, hanging_pose, swing_pose
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.planner import make_controller
+from stick_mj.simulation.body import ActuatorPlan, Driven, Simulated
 from stick_mj.simulation.rollouts import RolloutResult, Rollouts
 from stick_mj.world.grips import body_weight
 from stick_mj.world.routes import Route
@@ -93,17 +94,18 @@ class MpcOptions:
 class MpcFollower(RouteFollower):
     """The route follower whose every tick is played from a model-predictive plan (module docstring)."""
 
-    def __init__(self, backend, route: Route, seed: int, options: FollowOptions | None = None,
+    def __init__(self, body, route: Route, seed: int, options: FollowOptions | None = None,
                  mpc: MpcOptions | None = None):
-        if getattr(backend, "name", "") != "physics":
+        if not isinstance(body, (Simulated, Driven)):
             raise field_error(PlannerError, "--controller", "controller", "mpc",
                               "plans in MuJoCo: it needs the physics backend")
         self.mpc = mpc or MpcOptions()
-        controller = make_controller("nprs-gd", backend.agent, com_target="pivot")
-        super().__init__(backend, route, controller, seed, options or FollowOptions())
-        self.scene = backend.scene
-        o, m = self.mpc, backend.model
-        self.substeps = backend.substeps
+        controller = make_controller("nprs-gd", body.agent, com_target="pivot")
+        super().__init__(body, route, controller, seed, options or FollowOptions())
+        self.name = "mpc"
+        self.scene = body.scene
+        o, m = self.mpc, body.model
+        self.substeps = body.substeps
         self.body_dt = float(m.opt.timestep)
         self.plan_dt = o.plan_timestep or self.body_dt
         self.horizon_steps = max(1, round(o.horizon / self.plan_dt))
@@ -114,7 +116,7 @@ class MpcFollower(RouteFollower):
         limited = m.actuator_ctrllimited.astype(bool)
         self._lo = np.where(limited, lo, -np.inf)
         self._hi = np.where(limited, hi, np.inf)
-        self._wrists = {e: self.backend.servo.wrist(e) for e in self.scene.effectors}
+        self._wrists = {e: self.body.servo.wrist(e) for e in self.scene.effectors}
         self._actuated_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
         self._effector_index = {e: k for k, e in enumerate(self.scene.effectors)}
         self.nominal: np.ndarray | None = None  # (knots, nu): the plan's targets at its knots
@@ -153,11 +155,11 @@ class MpcFollower(RouteFollower):
 
     def _switch(self) -> None:
         """Let go of the old hold now: the new one becomes the pivot."""
-        self.backend.hand_over(self.reacher)
+        self.body.hand_over(self.reacher)
         self._let_go = True
 
     def _step(self) -> np.ndarray:
-        b = self.backend
+        b = self.body
         grips = b.grips()
         if self.holding_both and grips.get(self.reacher) != self.move.hold:
             self.holding_both = False  # the new grip broke: reach again
@@ -172,11 +174,10 @@ class MpcFollower(RouteFollower):
         self._plan_time = float(times[-1])
         return self._targets(self.nominal, times)
 
-    def _realise(self, step: np.ndarray) -> bool:
-        r = self.backend.rooting
+    def _reference(self, step: np.ndarray) -> ActuatorPlan:
+        r = self.body.rooting
         index = min(max(round(self._plan_time / self.plan_dt), 1), self.horizon_steps) - 1
-        reference = self.scene.joint_map(r).q(self._expected[index])
-        return self.backend.drive(step, reference)
+        return ActuatorPlan(step, self.scene.joint_map(r).q(self._expected[index]))
 
     # --- planning --------------------------------------------------------------------------------
 
@@ -184,12 +185,12 @@ class MpcFollower(RouteFollower):
         """For a hold out of reach at rest: the turning-point pose of the least-force swing that puts
         the hand on it (the hanging climber's :func:`~stick_mj.climbers.hanging.swing_pose`) and the swing's
         amplitude there (the COM's angle from straight below the pivot, rad), or ``(None, None)``."""
-        r = self.backend.rooting
-        q, pivot = self.backend.actual_pose()
+        r = self.body.rooting
+        q, pivot = self.body.actual_pose()
         vertex = r.effector_vertex[self.reacher]
         if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
             return None, None
-        weight = body_weight(self.backend.agent)
+        weight = body_weight(self.body.agent)
         hang = HangOptions()  # the hanging climber's swing: its force share, wrist brake and COM radius
         pose = swing_pose(r, vertex, self.goal - pivot, q, weight, hang.swing_margin * self.limits.force,
                           hang.pump_share * self.limits.torque, self.rng, hang.starts, hang.swing_radius)
@@ -201,12 +202,12 @@ class MpcFollower(RouteFollower):
     def _hanging_seed(self) -> np.ndarray | None:
         """The hanging climber's pose for the move (the hand on the hold, the COM below the pivot
         within the grip's moment), or None when it has none: then the global phase's pose seeds."""
-        r = self.backend.rooting
-        q, pivot = self.backend.actual_pose()
+        r = self.body.rooting
+        q, pivot = self.body.actual_pose()
         vertex = r.effector_vertex[self.reacher]
         if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
             return None
-        band = 0.5 * self.limits.torque / body_weight(self.backend.agent)
+        band = 0.5 * self.limits.torque / body_weight(self.body.agent)
         return hanging_pose(r, vertex, self.goal - pivot, q, band, SEED_CLEARANCE, self.rng, SEED_STARTS)
 
     def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -218,10 +219,10 @@ class MpcFollower(RouteFollower):
         """``(samples, knots, nu)``: the nominal shifted, the body held still, the ramp to the
         move's seed pose, and perturbations of the first (and of the ramp). ``relaxed``: the
         nominal is the joints' angles as they are (no servo pulls: what a grasp starts from)."""
-        o, d = self.mpc, self.backend.data
+        o, d = self.mpc, self.body.data
         now = d.ctrl.copy()
         for e, (actuator, adr) in self._wrists.items():
-            if e not in self.backend.grips():  # a free hand's wrist keeps its angle (it only turns the hand)
+            if e not in self.body.grips():  # a free hand's wrist keeps its angle (it only turns the hand)
                 now[actuator] = d.qpos[adr]
         still = np.repeat(now[None], o.knots, axis=0)
         if self.nominal is None or relaxed:  # the joints' angles as they are: no servo pulls against a new grip
@@ -230,11 +231,11 @@ class MpcFollower(RouteFollower):
         else:
             nominal = self._targets(self.nominal, self._plan_time + self.knot_times)
         nominal[0] = now
-        ramp_to = self.scene.ctrl_for(d, self.backend.rooting, self.seed_pose)
+        ramp_to = self.scene.ctrl_for(d, self.body.rooting, self.seed_pose)
         ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
         free = np.zeros(len(now), dtype=bool)
         for e, (actuator, _) in self._wrists.items():
-            if e not in self.backend.grips():
+            if e not in self.body.grips():
                 free[actuator] = True
         ramp[:, free] = now[free]
         n = o.samples
@@ -263,7 +264,7 @@ class MpcFollower(RouteFollower):
             # pump: the swing's largest angle in the horizon, up to the target's, in the swing pose's
             # shape (a body changing shape moves its COM without swinging)
             short = np.maximum(self.swing_amplitude - self._amplitude(r).max(axis=1), 0.0) / AMPLITUDE_SCALE
-            rooting = self.backend.rooting
+            rooting = self.body.rooting
             shape = ~rooting.first_joint
             q = r.qpos @ self.scene.joint_map(rooting).q_of_qpos.T
             off = ((q[..., shape] - self.seed_pose[shape]) ** 2).sum(axis=-1).mean(axis=1)
@@ -282,7 +283,7 @@ class MpcFollower(RouteFollower):
 
     def _amplitude(self, r: RolloutResult) -> np.ndarray:
         """``(samples, steps)``: the COM's angle from straight below the pivot, rad (unsigned)."""
-        rel = r.com - self.backend.effector_position(self.pivot)
+        rel = r.com - self.body.effector_position(self.pivot)
         return np.abs(np.arctan2(rel[..., 0], -rel[..., 1]))
 
     def _controls(self, candidates: np.ndarray) -> np.ndarray:
@@ -292,7 +293,7 @@ class MpcFollower(RouteFollower):
     def _replan(self, *, try_grasp: bool = False) -> None:
         """Roll the candidates out and keep the cheapest. ``try_grasp``: the hand is at its hold:
         take it now if some plan keeps every grip within its margin once it holds."""
-        b = self.backend
+        b = self.body
         self.rollouts.sync(b.model)
         candidates = self._candidates()
         controls = self._controls(candidates)
@@ -330,12 +331,10 @@ class MpcFollower(RouteFollower):
         self._plan_time = 0.0
         self._since_plan = 0
 
-    def run(self, on_tick=None, on_move=None):
-        """The follower's run, with the planning's figures in the summary (rollout steps in all
-        and per simulated second, and the wall time spent in rollouts)."""
-        rec = super().run(on_tick, on_move)
-        sim = max(self.backend.time, 1e-9)
-        rec.backend_fields["mpc_rollout_steps"] = int(self.rollouts.steps)
-        rec.backend_fields["mpc_rollout_steps_per_sim_s"] = round(self.rollouts.steps / sim, 1)
-        rec.backend_fields["mpc_rollout_wall_s"] = round(self.rollouts.seconds, 3)
-        return rec
+    def summary_fields(self) -> dict:
+        """The follower's fields, with the planning's figures (rollout steps in all and per simulated
+        second, and the wall time spent in rollouts)."""
+        sim = max(self.body.time, 1e-9)
+        return {**super().summary_fields(), "mpc_rollout_steps": int(self.rollouts.steps),
+                "mpc_rollout_steps_per_sim_s": round(self.rollouts.steps / sim, 1),
+                "mpc_rollout_wall_s": round(self.rollouts.seconds, 3)}

@@ -28,29 +28,25 @@ the legs drag it back while the hands hold on: a squeeze that breaks grips). The
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Generator
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
 from stick_mj.climbers.base import Stop
-from stick_mj.climbers.loop import Observer
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.stance_planner import StanceOptions, StancePlanner, foot_normal, start_pose
 from stick_mj.simulation.body import StancePose
-from stick_mj.simulation.scene import AGENT_Y, SceneOptions, effector_point
+from stick_mj.simulation.scene import SceneOptions, effector_point
 from stick_mj.simulation.stance_bodies import KinematicStanceBody, PhysicsStanceBody, StanceBodyOptions
-from stick_mj.visual.video import Overlay, VideoOptions, VideoRecorder
 from stick_mj.world.agents import Agent
 from stick_mj.world.grips import default_limits
 from stick_mj.world.routes import Route
 from stick_mj.world.rules import SLACK, within, wrap
 from stick_mj.world.stances import Stance, StanceMove, StancePoser, max_simultaneous_holds, route_stances, stance_moves
 
-__all__ = ["StanceFollower", "StanceOptions", "StanceVideo", "make_stance_body", "make_stance_climber"]
+__all__ = ["StanceFollower", "StanceOptions", "make_stance_body", "make_stance_climber"]
 
 Ticks = Generator[StancePose, bool, "bool | float | None"]
 """A part of the climb: yields each tick's reference, is sent whether the body realised it, and
@@ -195,7 +191,7 @@ class StanceFollower:
         return self.hold(move.target)
 
     def summary_fields(self) -> dict:
-        """``reached_finish``, ``holds_total`` (moves), ``holds_reached``, ``matches`` (moves onto a
+        """``sampler``, ``reached_finish``, ``holds_total`` (moves), ``holds_reached``, ``matches`` (moves onto a
         hold another limb holds), ``max_simultaneous_holds``, ``stuck_moves`` and ``moves``."""
         rec = self.run_record
         reached = [m for m in rec.moves if m.reached]
@@ -208,7 +204,8 @@ class StanceFollower:
             if m.target is not None:
                 st[m.effector] = m.target
             held.append(st)
-        return {"reached_finish": rec.reached_finish, "holds_total": len(self.moves), "holds_reached": len(reached),
+        return {"sampler": self.options.sampler, "reached_finish": rec.reached_finish, "holds_total": len(self.moves),
+                "holds_reached": len(reached),
                 "matches": matches, "max_simultaneous_holds": max_simultaneous_holds(held),
                 "stuck_moves": sum(m.stuck for m in rec.moves), "moves": [m.to_dict() for m in rec.moves]}
 
@@ -529,42 +526,3 @@ def make_stance_climber(agent: Agent, route: Route, *, backend: str = "physics",
     body = make_stance_body(agent, route, backend=backend, seed=seed, scene_options=scene_options,
                             motor_noise=motor_noise, options=options)
     return StanceFollower(body, route, seed=seed, options=options)
-
-
-class StanceVideo(Observer, contextlib.AbstractContextManager):
-    """An MP4 of a climb, written atomically when the ``with`` block ends without an exception: a
-    frame whenever one is due, with the goal, the COM, the held holds and ``label``."""
-
-    def __init__(self, path: Path, route: Route, options: VideoOptions, *, label: str):
-        self.path, self.route, self.options, self.label = path, route, options, label
-        self.recorder: VideoRecorder | None = None
-        self._stack = contextlib.ExitStack()
-
-    @property
-    def frames(self) -> int:
-        return 0 if self.recorder is None else self.recorder.frames
-
-    def __exit__(self, *exc) -> bool | None:
-        return self._stack.__exit__(*exc)
-
-    def started(self, climber) -> None:
-        self._capture(climber)
-
-    def ticked(self, climber) -> None:
-        self._capture(climber)
-
-    def _capture(self, climber) -> None:
-        body, route = climber.body, self.route
-        data = body.view()
-        if self.recorder is None:
-            points = np.array([route.holds[h] for h in route.sequence], dtype=float)
-            self.recorder = self._stack.enter_context(VideoRecorder(self.path, body.scene.model, points, self.options,
-                                                                    plane_y=AGENT_Y))
-        if self.recorder.due(data.time):
-            done, total = climber.progress()
-            held = [route.holds[h] for h in {**body.grips(), **body.stands()}.values()]
-            goal = climber.goal()
-            text = [self.label, f"ticks {climber.ticks}   t {data.time:6.2f} s",
-                    f"moves {done}/{total}   holds held {len(held)}"]
-            self.recorder.capture(data, Overlay(goal=None if goal is None else tuple(goal), com=tuple(body.com()),
-                                                reached=held, text=text))

@@ -50,16 +50,6 @@ def grip_scene_options(args: argparse.Namespace) -> dict:
     return {"grip": args.grip, "grip_torque": args.grip_torque, "grip_force": args.grip_force}
 
 
-def default_controller(agent, grip: str) -> str:
-    """``climb``'s controller when none is given: under a ``pin`` or ``hand`` grip the hanging
-    climber (the report's controllers command the body's absolute angle, which a grip of bounded
-    moment cannot hold: they break grips and fall, docs/physics.md's grip curve); else ``cem``
-    for an agent of two chains (the report's neck policy), ``nprs-gd`` otherwise."""
-    if grip in ("pin", "hand"):
-        return "hang"
-    return "cem" if len(agent.chains) == 2 else "nprs-gd"
-
-
 def check_grip_limits(grip: str, torque: float | None, force: float | None) -> None:
     """``--grip-torque`` only with a ``hand`` grip, ``--grip-force`` with ``pin`` or ``hand``
     (:data:`stick_mj.world.grips.GRIPS_OF_LIMIT`)."""

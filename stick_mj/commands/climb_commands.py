@@ -12,7 +12,6 @@ from stick_mj.commands.cli_flags import (
     AGENT_HELP,
     add_grip_options,
     check_grip_limits,
-    default_controller,
     grip_scene_options,
 )
 from stick_mj.infra import io_policy as io
@@ -110,9 +109,12 @@ def add_climb(sub: argparse._SubParsersAction) -> None:
                    help="cem (two-arm agents: NPRS-GD with the CEM neck policy), gd, relax-gd, nprs-gd, csrs-gd, "
                         "hang (the hanging climber for honest grips, docs/physics.md), "
                         "mpc (the model-predictive climber: plans in MuJoCo itself, physics only, docs/mpc.md), "
+                        "stance (a figure with feet on a route's stances: several limbs on holds, one moves), "
                         "ppo (a policy trained by `python -m train.ppo`, with --policy) "
-                        "(default: hang under --grip pin or hand; else cem for an agent of two chains, "
-                        "nprs-gd otherwise)")
+                        "(default: stance for stances; hang under --grip pin or hand; else cem for an agent of "
+                        "two chains, nprs-gd otherwise)")
+    p.add_argument("--sampler", default=None, choices=["nprs-gd", "csrs-gd", "gd"],
+                   help="with the stance climber: its global phase over torso poses (default nprs-gd)")
     p.add_argument("--policy", default=None, metavar="FILE",
                    help="with --controller ppo: the trained policy (.safetensors; physics only, summary and video)")
     p.add_argument("--backend", default="physics", choices=["physics", "kinematic"],
@@ -152,6 +154,7 @@ def run_climb(args: argparse.Namespace) -> int:
         return _climb_policy(args)
     agent = load_agent(args.agent or "two_arm")
     route = load_route(args.route)
+    from stick_mj.climbers.registry import default_climber
     from stick_mj.commands.climb import ClimbOutputs, climb, format_summary  # after validation: errors come fast
     from stick_mj.infra.exceptions import PlannerError, field_error
     from stick_mj.simulation.physics_body import PhysicsOptions
@@ -166,56 +169,22 @@ def run_climb(args: argparse.Namespace) -> int:
     physics_options = PhysicsOptions(motor_noise=args.motor_noise)
     video_options = VideoOptions(fps=args.fps, camera=args.camera)
     video_options.check()
-    if agent.feet or route.stances:  # several limbs on holds at once: the stance climber
-        for flag in ("rerun", "plan"):
-            if getattr(args, flag) is not None:
-                raise field_error(PlannerError, f"--{flag}", flag, str(getattr(args, flag)),
-                                  f"not available for the stance climber of {agent.name}")
-        route.check_agent(agent)
-        summary = _climb_stances(args, agent, route, scene_options, video_options)
-        if not args.quiet:
-            print(format_summary(summary))
-        return 0 if summary["reached_finish"] else 1
     outputs = ClimbOutputs(summary=args.summary, video=args.video, rerun=args.rerun, plan=args.plan,
                            video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
-    controller = default_controller(agent, args.grip) if args.controller is None else args.controller
-    summary = climb(agent, route, controller, args.backend, args.seed, args.max_ticks, outputs,
-                    scene_options=scene_options, physics_options=physics_options)
+    controller = default_climber(agent, route, args.grip) if args.controller is None else args.controller
+    overrides = None
+    if args.sampler is not None:
+        if controller != "stance":
+            raise field_error(PlannerError, "--sampler", "sampler", args.sampler,
+                              f"is an option of the stance climber, not of {controller}")
+        overrides = {"sampler": args.sampler}
+    summary = climb(agent, route, controller, backend=args.backend, seed=args.seed, max_ticks=args.max_ticks,
+                    outputs=outputs, scene_options=scene_options, physics_options=physics_options,
+                    controller_overrides=overrides)
     if not args.quiet:
         print(format_summary(summary))
     return 0 if summary["reached_finish"] else 1
-
-
-def _climb_stances(args: argparse.Namespace, agent, route, scene_options, video_options) -> dict:
-    """The stance climber's run of ``climb``: ``--controller`` names its sampler (default nprs-gd);
-    the summary (written atomically with ``--summary``) and the MP4 of ``--video``."""
-    import contextlib
-    import json
-
-    from stick_mj.climbers.loop import run_climb
-    from stick_mj.climbers.stance import StanceOptions, StanceVideo, make_stance_climber
-    from stick_mj.infra.atomic import write_text
-    from stick_mj.planning.stance_planner import check_stance_sampler
-
-    sampler = "nprs-gd" if args.controller is None else args.controller
-    check_stance_sampler(sampler, "--controller", "controller")
-    climber = make_stance_climber(agent, route, backend=args.backend, seed=args.seed, scene_options=scene_options,
-                                  motor_noise=args.motor_noise, options=StanceOptions(sampler=sampler))
-    with contextlib.ExitStack() as stack:
-        video = None if args.video is None else stack.enter_context(
-            StanceVideo(args.video, route, video_options, label=f"{agent.name}  {sampler}  {args.backend}"))
-        summary = run_climb(climber, observers=[] if video is None else [video], max_ticks=args.max_ticks,
-                            agent=agent.name, route=route.name, controller=sampler, backend=args.backend,
-                            seed=args.seed)
-        if summary.get("reason") == "interrupted":
-            raise KeyboardInterrupt  # unwinds the video: no partial file
-        if video is not None and video.recorder is not None:
-            summary["video_frames"] = video.frames
-            summary["video_fps"] = video_options.fps
-    if args.summary is not None:
-        write_text(args.summary, json.dumps(summary, indent=2) + "\n")
-    return summary
 
 
 def _climb_policy(args: argparse.Namespace) -> int:
@@ -230,8 +199,8 @@ def _climb_policy(args: argparse.Namespace) -> int:
             raise field_error(PolicyError, flag, flag.lstrip("-").replace("-", "_"), str(value),
                               "is not available with --controller ppo")
     route = load_route(args.route)
-    from stick_mj.climbers.ppo import climb_with_policy, load_route_policy
-    from stick_mj.commands.climb import ClimbOutputs, format_summary
+    from stick_mj.climbers.ppo import CONTROLLER, load_route_policy, make_policy_climber
+    from stick_mj.commands.climb import ClimbOutputs, format_summary, run_with_outputs, save_summary
     from stick_mj.simulation.scene import SceneOptions
 
     policy = load_route_policy(args.policy, args.agent)
@@ -239,8 +208,10 @@ def _climb_policy(args: argparse.Namespace) -> int:
     video_options.check()
     outputs = ClimbOutputs(summary=args.summary, video=args.video, video_options=video_options,
                            progress=not args.quiet and sys.stderr.isatty())
-    summary = climb_with_policy(policy, route, args.seed, args.max_ticks, outputs,
-                                SceneOptions(**grip_scene_options(args)), source=str(args.policy))
+    climber = make_policy_climber(policy, route, seed=args.seed, max_ticks=args.max_ticks,
+                                  scene_options=SceneOptions(**grip_scene_options(args)), source=str(args.policy))
+    summary = save_summary(run_with_outputs(climber, outputs, agent=climber.body.agent.name, route=route.name,
+                                            controller=CONTROLLER, backend="physics", seed=args.seed), outputs)
     if not args.quiet:
         print(format_summary(summary))
     return 0 if summary["reached_finish"] else 1
@@ -299,7 +270,9 @@ def run_view(args: argparse.Namespace) -> int:
     agent = load_agent(args.agent)
     route = load_route(args.route)
     options = ViewOptions(speed=args.speed, camera=args.camera, paused=args.paused, show_ui=args.ui)
-    controller = default_controller(agent, "weld") if args.controller is None else args.controller
+    from stick_mj.climbers.registry import default_climber
+
+    controller = default_climber(agent, route, "weld") if args.controller is None else args.controller
     view(agent, route, controller, args.seed, args.max_ticks, options)
     return 0
 

@@ -101,13 +101,14 @@ def _probe_source(agent: Agent, side: str, goals: np.ndarray, source: NeckGoal, 
                   ) -> tuple[list[bool], list[int], int]:
     """Climb every goal with one neck-goal source: ``(reached per move, ticks of reached moves, skipped)``."""
     from stick_mj.climbers.follower import FollowOptions
+    from stick_mj.climbers.loop import Callback
     from stick_mj.commands.climb import climb
 
     reached, ticks, skipped = [], [], 0
     for i, g in enumerate(goals):
         route = _probe_route(side, (float(g[0]), float(g[1])))
         record = []
-        climb(agent, route, backend="physics", seed=i, observer=lambda f, r=record: r.append(f.record),
+        climb(agent, route, backend="physics", seed=i, observers=[Callback(lambda f, r=record: r.append(f.record))],
               follow_options=FollowOptions(move_budget=budget, neck_goal=source))
         if len(record[-1].moves) < len(route.sequence):
             skipped += 1  # the preparatory move failed: the goal move never started

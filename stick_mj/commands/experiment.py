@@ -80,7 +80,7 @@ CONFIGS = (
     Config("two_arm", "cem"),
     Config("two_arm", "nprs-gd", "neck heuristic"),
     Config("two_arm", "nprs-gd", "fixed neck offset", FIXED_NECK_OFFSET),
-    Config("humanoid", "nprs-gd", "stances"),
+    Config("humanoid", "stance", "stances"),
 )
 """The report's section 4: the 4R chain with its four controllers, the 2x2R couple with the
 CEM neck policy; as baselines the couple with NPRS-GD and the planner's geometric neck-goal
@@ -186,16 +186,18 @@ class RunObserver:
         self._angle = self._lo = self._hi = 0.0
         self._last = 0.0
 
-    def __call__(self, follower) -> None:
+    def started(self, follower) -> None:
+        """(an observer of the climb loop, :class:`~stick_mj.climbers.loop.Observer`: at the start,
+        after every tick and after every event)"""
         from stick_mj.world.rules import wrap  # (mujoco: not imported by the command line's parser, which imports this)
 
-        backend = follower.backend
-        q, pivot = backend.reference_pose()
+        body = follower.body
+        q, pivot = body.reference_pose()
         if self.recorder is not None:
-            self.recorder.observe(follower.record.ticks, follower.pivot, q, pivot, backend.grips())
+            self.recorder.observe(follower.record.ticks, follower.pivot, q, pivot, body.grips())
         if follower.record.ticks != self._tick:
             self._tick = follower.record.ticks
-            self.below.append(float(pivot[1] - backend.com()[1]))
+            self.below.append(float(pivot[1] - body.com()[1]))
         move = (len(follower.record.moves), follower.pivot)
         first = float(q[0])  # the pivot's first joint: its first link's absolute angle
         if move != self._move:
@@ -205,6 +207,11 @@ class RunObserver:
             self._angle += float(wrap(first - self._last))
             self._lo, self._hi = min(self._lo, self._angle), max(self._hi, self._angle)
         self._last = first
+
+    ticked = started
+
+    def happened(self, follower, events) -> None:
+        self.started(follower)
 
     def _finish_move(self) -> None:
         if self._hi - self._lo > 2 * math.pi:
@@ -220,13 +227,14 @@ def run_job(job: Job) -> dict:
     from stick_mj.analysis.plan_files import PlanRecorder
     from stick_mj.analysis.plausibility import check_plan
     from stick_mj.climbers.follower import FollowOptions
+    from stick_mj.climbers.registry import climbs_stances
     from stick_mj.commands.climb import climb
     from stick_mj.planning.neck_policy import fixed_offset_source
     from stick_mj.world.agents import load_agent
     from stick_mj.world.routes import load_route
 
     agent, route = load_agent(job.config.agent), load_route(job.route)
-    if agent.feet:
+    if climbs_stances(agent, route):
         return _stance_job(job, agent, route)
     kinematic = job.backend == "kinematic"
     observer = RunObserver(PlanRecorder(agent, route) if kinematic else None)
@@ -237,8 +245,8 @@ def run_job(job: Job) -> dict:
     if job.config.neck_offset is not None:
         follow = FollowOptions(move_budget=settings.move_budget, neck_goal=fixed_offset_source(job.config.neck_offset))
     scene_options = settings.scene_options()
-    summary = climb(agent, route, job.config.controller, job.backend, job.seed, follow_options=follow,
-                    observer=observer, scene_options=scene_options,
+    summary = climb(agent, route, job.config.controller, backend=job.backend, seed=job.seed, follow_options=follow,
+                    observers=[observer], scene_options=scene_options,
                     physics_options=PhysicsOptions(motor_noise=settings.motor_noise),
                     controller_overrides=dict(settings.overrides))
     observer.close()
@@ -283,14 +291,16 @@ def _stance_job(job: Job, agent, route) -> dict:
     """A figure with feet climbs the route's stances: the row of :func:`run_job` (no cartwheel,
     COM-below-pivot or plausibility metrics: they are the two-effector follower's)."""
     from stick_mj.climbers.loop import run_climb
-    from stick_mj.climbers.stance import StanceOptions, make_stance_climber
+    from stick_mj.climbers.registry import make_climb
+    from stick_mj.simulation.physics_body import PhysicsOptions
 
-    sampler = job.config.controller
-    climber = make_stance_climber(agent, route, backend=job.backend, seed=job.seed,
-                                  scene_options=job.settings.scene_options(), motor_noise=job.settings.motor_noise,
-                                  options=StanceOptions(sampler=sampler))
-    summary = run_climb(climber, agent=agent.name, route=route.name, controller=sampler, backend=job.backend,
-                        seed=job.seed)
+    settings = job.settings
+    climber = make_climb(job.config.controller, agent, route, backend=job.backend, seed=job.seed,
+                         scene_options=settings.scene_options(),
+                         physics_options=PhysicsOptions(motor_noise=settings.motor_noise),
+                         overrides=dict(settings.overrides))
+    summary = run_climb(climber, agent=agent.name, route=route.name, controller=job.config.controller,
+                        backend=job.backend, seed=job.seed)
     move_ticks = [m["ticks"] for m in summary["moves"] if m["reached"]]
     row = {f: summary.get(f, "") for f in RUN_FIELDS}
     row.update(_identity_row(job))

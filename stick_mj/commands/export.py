@@ -11,7 +11,7 @@
   hold sites (``site1`` / ``site2``; they coincide at the start);
 - a keyframe ``start``: the start pose (``qpos``) and the position actuators' targets that
   hold it (``ctrl``), as the physics backend has them after placing the agent at the route's
-  start (:func:`stick_mj.commands.climb.make_follower`, the hanging pose of
+  start (:func:`stick_mj.climbers.registry.make_climber`, the hanging pose of
   :func:`~stick_mj.planning.planner.initial_pose`).
 
 ``mj_resetDataKeyframe(model, data, model.key("start").id)`` (``simulate``: Simulation >
@@ -36,7 +36,9 @@ def _numbers(values) -> str:
 
 def start_mjcf(agent: Agent, route: Route, options: SceneOptions | None = None) -> str:
     """The scene's MJCF with the start grip active and the start pose as keyframe ``start``."""
-    if agent.feet or route.stances:  # several limbs on holds: the stance climber's start
+    from stick_mj.climbers.registry import climbs_stances, make_body, make_climber
+
+    if climbs_stances(agent, route):  # several limbs on holds: the stance climber's start
         from stick_mj.climbers.stance import StanceFollower
         from stick_mj.simulation.stance_bodies import PhysicsStanceBody
         from stick_mj.world.stances import StancePoser
@@ -44,11 +46,8 @@ def start_mjcf(agent: Agent, route: Route, options: SceneOptions | None = None) 
         backend = PhysicsStanceBody(agent, route, StancePoser(agent), scene_options=options)
         StanceFollower(backend, route, seed=0)  # places the figure: pose, grips, footholds, targets
     else:
-        from stick_mj.commands.climb import make_follower
-        from stick_mj.simulation.physics_body import PhysicsBackend
-
-        backend = PhysicsBackend(agent, route, options)
-        make_follower(backend, route, "nprs-gd", seed=0)  # places the agent at the start: pose, grip, targets
+        backend = make_body("physics", agent, route, scene_options=options)
+        make_climber("nprs-gd", backend, route, seed=0)  # places the agent at the start: pose, grip, targets
     scene, model, data = backend.scene, backend.model, backend.data
     root = ElementTree.fromstring(scene.to_xml())
     for element in root.iter("geom"):  # the footholds the start stance stands on touch their feet

@@ -291,8 +291,7 @@ def check_sweep(sweep: Sweep, source: str) -> None:
     """Every route, agent, controller, grip option and override of ``sweep`` is valid, and no
     run is in it twice; else a one-line :class:`SweepError`, before any run starts."""
     from stick_mj.climbers.follower import check_followable
-    from stick_mj.commands.climb import controller_settings
-    from stick_mj.planning.stance_planner import check_stance_sampler
+    from stick_mj.climbers.registry import check_climber, climber_options, climbs_stances
     from stick_mj.world.agents import load_agent
     from stick_mj.world.routes import load_route
 
@@ -317,21 +316,15 @@ def check_sweep(sweep: Sweep, source: str) -> None:
     for i, c in enumerate(sweep.configs):
         agent = agents.get(c.agent) or named(f"configs[{i}].agent", lambda c=c: load_agent(c.agent))
         agents[c.agent] = agent
-        # what a run would refuse before its first tick (run_job's dispatch)
-        if agent.feet:
-            named(f"configs[{i}].controller",
-                  lambda c=c: check_stance_sampler(c.controller, "--controller", "controller"))
-            for j, route in enumerate(routes):
-                if not route.stances:
-                    raise field_error(SweepError, source, f"configs[{i}] on route[{j}]", route.name,
-                                      f"has no stances for {c.agent} to climb")
-        else:
-            named(f"configs[{i}].controller", lambda c=c, a=agent: controller_settings(c.controller, a))
-            for j, route in enumerate(routes):
+        # what a run would refuse before its first tick (the registry's checks)
+        named(f"configs[{i}].controller", lambda c=c, a=agent: climber_options(c.controller, a))
+        for j, route in enumerate(routes):
+            named(f"configs[{i}] on route[{j}]", lambda c=c, a=agent, r=route: check_climber(c.controller, a, r))
+            if not climbs_stances(agent, route):
                 named(f"configs[{i}] on route[{j}]", lambda a=agent, r=route: check_followable(a, r))
         for k, o in enumerate(sweep.overrides):
             named(f"overrides[{k}] for {c.label}",
-                  lambda c=c, a=agent, o=o: controller_settings(c.controller, a, dict(o)))
+                  lambda c=c, a=agent, o=o: climber_options(c.controller, a, dict(o)))
     keys: dict[str, Job] = {}
     for job in sweep.jobs():
         if job.key in keys:
@@ -345,7 +338,6 @@ def report_sweep(seeds: int, route: str, controllers: Sequence[str] | None = Non
     left out. ``controllers`` filters by controller name or configuration label; without it a
     configuration whose controller cannot be made (no shipped networks) is left out with a
     note, with it that is an error."""
-    from stick_mj.planning.planner import make_controller
     from stick_mj.world.agents import load_agent
 
     if seeds < 1:
@@ -360,26 +352,22 @@ def report_sweep(seeds: int, route: str, controllers: Sequence[str] | None = Non
         if b not in BACKENDS:
             raise field_error(PlannerError, "--backends", "backend", b, f"must be one of {', '.join(BACKENDS)}")
     configs = _report_configs(controllers, "--controllers", "controller") if controllers else list(CONFIGS)
+    from stick_mj.climbers.registry import check_climber, climber_options
     from stick_mj.world.routes import load_route
 
-    has_stances = bool(load_route(route).stances)
+    route_file = load_route(route)
     notes, chosen = [], []
     for c in configs:
         try:
             agent = load_agent(c.agent)
-            if agent.feet and not has_stances:
-                error = field_error(PlannerError, "--route", "route", route, f"has no stances for {c.agent} to climb")
-                if controllers and c.label in controllers:
-                    raise error
-                notes.append(f"left out {c.label}: {error}")
-                continue
-            make_controller(c.controller, agent)  # cem: the shipped networks must load
+            check_climber(c.controller, agent, route_file)
+            climber_options(c.controller, agent)  # cem: the shipped networks must load
         except StickMjError as exc:
             if controllers:
                 raise
             notes.append(f"left out {c.label}: {exc}")
             continue
-        make_controller(c.controller, agent, **dict(settings.overrides))  # a bad --set fails here, for any config
+        climber_options(c.controller, agent, dict(settings.overrides))  # a bad --set fails here, for any config
         chosen.append(c)
     s = settings
     sweep = Sweep(tuple(chosen), (route,), tuple(dict.fromkeys(backends)), tuple(range(seeds)), (s.grip,),

@@ -1,13 +1,14 @@
 """Watch and steer a climb live in MuJoCo's own viewer (``stick-mj view``).
 
 :class:`LiveClimb` runs the climb of ``stick-mj climb`` (the same
-:func:`~stick_mj.commands.climb.make_follower` on a :class:`~stick_mj.simulation.physics_body.PhysicsBackend`) in
+:func:`~stick_mj.climbers.registry.make_climber` on a :class:`~stick_mj.simulation.physics_body.PhysicsBody`) in
 ``mujoco.viewer.launch_passive`` on the scene's own model and MjData: this thread steps the
-physics, the viewer's thread draws it. The route follower's loop is driven through its
-``on_tick`` callback, which paces the simulation against the wall clock (real time times a
-speed factor), syncs the viewer and handles the keys; pausing blocks inside the callback, so
-nothing of the follower is duplicated. When the route is over (finished, stuck, diverged)
-the body keeps being servoed to its last reference pose, so it can still be pulled about.
+physics, the viewer's thread draws it. The climb is the one loop
+(:func:`~stick_mj.climbers.loop.run_climb`) with the viewer as one of its observers, which paces
+the simulation against the wall clock (real time times a speed factor), syncs the viewer and
+handles the keys; pausing blocks inside the observer, so nothing of the loop is duplicated. When the
+route is over (finished, stuck, diverged) the body keeps being servoed to its last reference pose, so
+it can still be pulled about.
 
 **Free-goal mode** (the original's manual examples): the free hand's goal is a point the user
 moves (WASD, ``GOAL_STEP`` per press) or puts on the wall with a left double-click; for a
@@ -47,11 +48,14 @@ import mujoco
 import numpy as np
 
 from stick_mj.climbers.follower import RouteFollower
-from stick_mj.commands.climb import _goal, _reached_points, make_follower, route_points
+from stick_mj.climbers.loop import Observer, run_climb
+from stick_mj.climbers.registry import make_climber
 from stick_mj.commands.keymap import GOAL_STEP, KEYS, SPEEDS
 from stick_mj.infra.exceptions import ViewerError, field_error
-from stick_mj.simulation.physics_body import PhysicsBackend, PhysicsOptions
+from stick_mj.simulation.body import JointStep
+from stick_mj.simulation.physics_body import PhysicsBody, PhysicsOptions
 from stick_mj.simulation.scene import AGENT_Y, SceneOptions, mj_name
+from stick_mj.visual.observers import Grasped, route_points
 from stick_mj.visual.video import CAMERAS, Overlay, decorate
 from stick_mj.world.agents import Agent
 from stick_mj.world.routes import Route
@@ -123,6 +127,16 @@ class _Leave(Exception):
     """Raised from the tick callback to leave the follower's loop (reset, free-goal mode, closing)."""
 
 
+class _Watch(Observer):
+    """The viewer as an observer of the climb loop: after every tick, pace, sync and handle the keys."""
+
+    def __init__(self, live: LiveClimb):
+        self.live = live
+
+    def ticked(self, climber) -> None:
+        self.live._on_tick()
+
+
 class LiveClimb:
     """A climb in the passive viewer: pause, step, reset, speed, camera, free goals, perturbations."""
 
@@ -132,8 +146,8 @@ class LiveClimb:
         options.check()
         self.agent, self.route, self.controller, self.seed, self.max_ticks = agent, route, controller, seed, max_ticks
         self.options = options
-        self.backend = PhysicsBackend(agent, route, scene_options, physics_options)
-        self.model, self.data = self.backend.model, self.backend.data
+        self.backend = PhysicsBody(agent, route, scene_options, physics_options)
+        self.model, self.data = self.body.model, self.body.data
         self.points = route_points(route)
         self._log = log or (lambda line: print(f"view: {line}", flush=True))
         self._keys: queue.SimpleQueue[int] = queue.SimpleQueue()
@@ -158,8 +172,8 @@ class LiveClimb:
     # --- the climb ---------------------------------------------------------------------------
 
     def _restart(self) -> None:
-        self.follower: RouteFollower = make_follower(self.backend, self.route, self.controller, self.seed,
-                                                     self.max_ticks)
+        self.follower: RouteFollower = make_climber(self.controller, self.backend, self.route, seed=self.seed)
+        self.grasped = Grasped(self.route)
         self.climbing = True
         self.ended = ""
         self.ticks = 0
@@ -170,13 +184,13 @@ class LiveClimb:
 
     def _tip(self) -> str:
         """The node the holding chain ends at (the neck of a tree agent, else the free hand)."""
-        return self.follower.backend.rooting.chains[0].end
+        return self.follower.body.rooting.chains[0].end
 
     def _set_free_targets(self) -> None:
         """Re-solve the planner for the free goals (a new task and its global phase)."""
         f = self.follower
         p = f.planner
-        q, pivot = f.backend.reference_pose()
+        q, pivot = f.body.reference_pose()
         p.set_state(q[None], pivot[None], f.sides[f.pivot])
         targets = [(f.reacher, self.hand_goal.copy())]
         if self._tip() != f.reacher:
@@ -194,8 +208,8 @@ class LiveClimb:
             if not self.free:
                 self._route_targets = list(f.targets) if f.move is not None else None
                 self._neck_manual = False
-                goal = _goal(f)
-                self.hand_goal = np.array(goal if goal is not None else f.backend.effector_position(f.reacher))
+                goal = f.goal()
+                self.hand_goal = np.array(goal if goal is not None else f.body.effector_position(f.reacher))
             if hand_goal is not None:
                 self.hand_goal = np.asarray(hand_goal, dtype=float)
             self.free = True
@@ -206,7 +220,7 @@ class LiveClimb:
             self.hand_goal = self.neck_goal = None
             if self._route_targets is not None and f.move is not None:  # the route's move gets its goal back
                 p = f.planner
-                q, pivot = f.backend.reference_pose()
+                q, pivot = f.body.reference_pose()
                 p.set_state(q[None], pivot[None], f.sides[f.pivot])
                 f.targets = self._route_targets
                 p.set_task([(node, g[None]) for node, g in f.targets])
@@ -231,7 +245,7 @@ class LiveClimb:
 
     @property
     def time(self) -> float:
-        return self.backend.time
+        return self.body.time
 
     def _own_tick(self) -> None:
         """One tick outside the route: a planner tick towards the free goals, or holding the pose."""
@@ -241,9 +255,9 @@ class LiveClimb:
             q, pivot = b.reference_pose()
             p.set_state(q[None], pivot[None], f.sides[f.pivot])
             p.step()
-            ok = b.realise(p.q[0] - q)
+            ok = b.apply(JointStep(p.q[0] - q))
         else:
-            ok = b.realise(np.zeros(b.rooting.n))
+            ok = b.apply(b.idle())
         self.ticks += ok
 
     # --- the loop ------------------------------------------------------------------------------
@@ -277,15 +291,16 @@ class LiveClimb:
             while viewer.is_running():
                 if self.climbing and not self.free:
                     try:
-                        rec = self.follower.run(on_tick=self._on_tick)
+                        summary = run_climb(self.follower, observers=[self.grasped, _Watch(self)],
+                                            max_ticks=self.max_ticks)
                     except _Leave:
                         continue
-                    if rec.reason == "interrupted":
-                        raise KeyboardInterrupt  # Ctrl-C, caught by the follower: close the viewer
+                    if summary.get("reason") == "interrupted":
+                        raise KeyboardInterrupt  # Ctrl-C, caught by the loop: close the viewer
                     self.climbing = False
-                    self.ended = "finished" if rec.reached_finish else (rec.reason or "ended")
-                    self._log(f"climb ended: {self.ended} t={self.time:.3f} holds {rec.holds_reached}/"
-                              f"{rec.holds_total}")
+                    self.ended = "finished" if summary["reached_finish"] else (summary.get("reason") or "ended")
+                    self._log(f"climb ended: {self.ended} t={self.time:.3f} holds {summary['holds_reached']}/"
+                              f"{summary['holds_total']}")
                 else:
                     try:
                         self._wait_and_handle()
@@ -299,7 +314,7 @@ class LiveClimb:
             for thread in ui_threads:  # the window is gone before GLFW terminates at exit (else a crash)
                 thread.join(timeout=10)
 
-    def _on_tick(self, follower: RouteFollower) -> None:
+    def _on_tick(self) -> None:
         self.ticks += 1
         self._after_tick()
         if self.free or not self.viewer.is_running():
@@ -373,7 +388,7 @@ class LiveClimb:
 
     def _hand(self) -> str:
         f = self.follower
-        x, z = f.backend.effector_position(f.reacher)
+        x, z = f.body.effector_position(f.reacher)
         return f"{f.reacher} ({x:.3f}, {z:.3f})"
 
     def _wall_click(self) -> np.ndarray | None:
@@ -384,7 +399,7 @@ class LiveClimb:
         if click == self._last_click:
             return None
         self._last_click = click
-        holds = {mj_name("hold", h) for h in self.backend.scene.holds}
+        holds = {mj_name("hold", h) for h in self.body.scene.holds}
         if body != 0 and self.model.body(body).name not in holds:
             self._log(f"selected {self.model.body(body).name} t={self.time:.3f}")
             return None  # a body of the agent: selected for dragging
@@ -440,12 +455,12 @@ class LiveClimb:
 
     def _overlay(self) -> Overlay:
         f = self.follower
-        goal = self.hand_goal if self.free else _goal(f)
-        marks = [(self.route.position(h), 1.0, GRIP_RGBA) for h in f.backend.grips().values()]
+        goal = self.hand_goal if self.free else f.goal()
+        marks = [(self.route.position(h), 1.0, GRIP_RGBA) for h in f.body.grips().values()]
         if self.free and self.neck_goal is not None:
             marks.append((tuple(self.neck_goal), 1.2, NECK_RGBA))
-        return Overlay(goal=None if goal is None else tuple(goal), com=tuple(f.backend.com()),
-                       reached=_reached_points(f), marks=marks)
+        return Overlay(goal=None if goal is None else tuple(goal), com=tuple(f.body.com()),
+                       reached=self.grasped.points, marks=marks)
 
     def _texts(self) -> list:
         f = self.follower

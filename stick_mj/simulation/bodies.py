@@ -1,19 +1,21 @@
-"""The bodies a route is climbed with: the :class:`Backend` protocol and the kinematic body.
+"""Rooted bodies (one pivot at a time, as the route follower drives them) and the kinematic one.
 
-The route follower (:mod:`stick_mj.climbers.follower`) owns everything that is not the body: route
-progress, goal selection, matching hands, when to switch pivots, the blend schedule (through
-a :class:`~stick_mj.planning.planner.Planner`), stuck detection, the run record and the summary. A
-*backend* owns the body's state and realises joint displacements; the kinematic one is
-here, the physics one is :class:`stick_mj.simulation.physics_body.PhysicsBackend`.
+:class:`RootedBody` is the :class:`~stick_mj.simulation.body.Body` the report's route follower and
+its descendants (:mod:`stick_mj.climbers`) climb with: the body owns the state and plays joint
+displacements (:class:`~stick_mj.simulation.body.JointStep`); the kinematic one is here, the
+physics one is :class:`stick_mj.simulation.physics_body.PhysicsBody`.
 """
 
 from __future__ import annotations
 
 from typing import Protocol
 
+import mujoco
 import numpy as np
 
 from stick_mj.infra.exceptions import PlannerError, field_error
+from stick_mj.simulation.body import Body, Event, JointStep, Reference
+from stick_mj.simulation.scene import SceneOptions, build_scene
 from stick_mj.world.agents import Agent
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import Route
@@ -38,27 +40,18 @@ def check_start(route: Route, pivot: str, grips: dict[str, str]) -> None:
         raise field_error(PlannerError, route.source, "start", grips, f"the pivot {pivot} must hold")
 
 
-class Backend(Protocol):
-    """What the route follower needs from a body (kinematic or simulated).
+class RootedBody(Body, Protocol):
+    """A body with one pivot at a time, as the route follower drives it (report 3.7).
 
-    Coordinates are the current pivot's rooting (``backend.rooting``); positions are in the
-    wall plane.
+    Coordinates are the current pivot's rooting (``body.rooting``); positions are in the wall plane.
     """
 
-    name: str
-    agent: Agent
     rooting: Rooting
-    stop_reason: str
-    """Why :meth:`realise` returned False (e.g. ``diverged``, ``fell``); "" while it has not."""
 
     def rooting_at(self, pivot: str) -> Rooting: ...
 
     def reset(self, pivot: str, q: np.ndarray, grips: dict[str, str]) -> None:
         """Place pose ``q`` (pivot's rooting) with the pivot on its hold; grab ``grips``."""
-
-    @property
-    def time(self) -> float:
-        """Simulated time, s."""
 
     def reference_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``(q (n,), pivot position (2,))`` the controllers act on, in the current rooting: the
@@ -67,56 +60,25 @@ class Backend(Protocol):
     def actual_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``(q, pivot)`` of the body as it is (kinematic: the reference pose itself)."""
 
-    def effector_position(self, node: str) -> np.ndarray: ...
-
-    def com(self) -> np.ndarray: ...
-
-    def grips(self) -> dict[str, str]:
-        """Effector -> hold id of every active grip (any number may be active)."""
-
     def local_step(self, targets: list[tuple[str, np.ndarray]], com_target_x: float,
                    relaxing: bool) -> np.ndarray | None:
         """The body's own local phase ``dq_local (n,)`` towards ``targets`` (``(node, goal (2,))``
         pairs), or None for the planner's gradient descent on L (physics substitutes mink).
         ``relaxing``: the controller relaxes this tick (``relax-gd`` after a switch)."""
 
-    def realise(self, dq: np.ndarray) -> bool:
-        """Move the body by the (already clamped) ``dq`` for one control tick; False if the
-        body can no longer be driven (e.g. diverged): the run then ends."""
-
     def reached(self, effector: str, hold: str) -> bool:
         """Whether ``effector`` is within the reach tolerance of ``hold``."""
-
-    def let_hang(self) -> None:
-        """Leave the body's absolute angle to gravity from now on: the holding hands only damp
-        (for controllers that plan hanging poses, :mod:`stick_mj.climbers.hanging`)."""
-
-    swings: bool
-    """Whether the body has dynamics a controller can pump a swing with (:meth:`wrist_torque`)."""
-
-    def wrist_torque(self, torque: float) -> None:
-        """For the next tick, the pivot's wrist turns the body about the pivot with ``torque`` (N m,
-        positive counterclockwise) instead of only damping, within its actuator's limit (a hanging
-        body, :meth:`let_hang`); only where :attr:`swings`."""
-
-    def catch(self, effector: str, hold: str, speed: float) -> None:
-        """During the next tick, grab ``hold`` with ``effector`` and let go of the pivot at the first
-        instant the hand is within the reach tolerance and slower than ``speed`` (m/s); :meth:`grasp`
-        completes the switch after the tick (a swing's turning point); only where :attr:`swings`."""
 
     def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
         """Grab ``hold`` with ``effector`` where it is now (no snapping), then release
         ``release``; releasing the pivot switches the pivot to ``effector`` (report 3.7).
-        ``at_once``: let go now, even where the backend would first balance over the new hold."""
-
-    def summary_fields(self) -> dict:
-        """Backend-specific summary fields; must include ``joint_limit_violations``."""
+        ``at_once``: let go now, even where the body would first balance over the new hold."""
 
 
-class KinematicBackend:
+class KinematicBody:
     """The report's purely kinematic body: q integrates the clamped update exactly.
 
-    ``realise(dq)`` sets ``q := clip(q + clip(dq, -max_step, max_step), lo, hi)`` (the clamps
+    ``apply(JointStep(dq))`` sets ``q := clip(q + clip(dq, -max_step, max_step), lo, hi)`` (the clamps
     are idempotent on the planner's already clamped update); a grasp is allowed when
     ``|end - hold| < slack`` and nothing snaps: the new pivot is where the hand is. The pivot
     switch is :meth:`Rooting.convert`. A joint-limit violation is a commanded step that had
@@ -125,10 +87,11 @@ class KinematicBackend:
 
     name = "kinematic"
 
-    def __init__(self, agent: Agent, route: Route, slack: float = SLACK):
+    def __init__(self, agent: Agent, route: Route, *, slack: float = SLACK, scene_options: SceneOptions | None = None):
         self.agent = agent
         self.route = route
         self.slack = slack
+        self.scene_options = scene_options
         self._rootings = Rootings(agent)
         self.rooting: Rooting = self.rooting_at(agent.effectors[0])
         self.q = np.zeros(self.rooting.n)
@@ -137,6 +100,10 @@ class KinematicBackend:
         self.ticks = 0
         self.violations = 0
         self.stop_reason = ""  # the kinematic body can always be driven
+        self._events: list[Event] = []
+        self.scene = None
+        """The scene its :meth:`view` writes the pose into (built on first use)."""
+        self._view: mujoco.MjData | None = None
 
     def rooting_at(self, pivot: str) -> Rooting:
         return self._rootings[pivot]
@@ -149,6 +116,7 @@ class KinematicBackend:
         self._grips = dict(grips)
         self.ticks = 0
         self.violations = 0
+        self._events = [Event("grasp", e, h, 0.0) for e, h in grips.items()]
 
     @property
     def time(self) -> float:
@@ -172,9 +140,15 @@ class KinematicBackend:
                    relaxing: bool) -> None:
         return None  # the planner's own gradient descent on L
 
-    def realise(self, dq: np.ndarray) -> bool:
+    def stands(self) -> dict[str, str]:
+        return {}
+
+    def apply(self, reference: Reference) -> bool:
+        if not isinstance(reference, JointStep):
+            raise field_error(PlannerError, self.name, "reference", type(reference).__name__,
+                              "the kinematic body plays joint steps only")
         r = self.rooting
-        q = self.q + r.clamp_step(np.asarray(dq, dtype=float))
+        q = self.q + r.clamp_step(np.asarray(reference.dq, dtype=float))
         self.violations += int(r.violations(q).any())
         self.q = r.clamp(q)
         self.ticks += 1
@@ -183,28 +157,34 @@ class KinematicBackend:
     def reached(self, effector: str, hold: str) -> bool:
         return within(self.effector_position(effector), self.route.position(hold), self.slack)
 
-    def let_hang(self) -> None:
-        """The kinematic body has no gravity: its poses are what the controller plans."""
-
-    swings = False
-    """No dynamics, so no swing: a controller refuses a move that needs one."""
-
-    def wrist_torque(self, torque: float) -> None:
-        raise field_error(PlannerError, self.name, "wrist_torque", torque,
-                          "the kinematic body has no dynamics: a swing cannot be pumped")
-
-    def catch(self, effector: str, hold: str, speed: float) -> None:
-        raise field_error(PlannerError, self.name, "catch", hold,
-                          "the kinematic body has no dynamics: there is no swing to catch")
-
     def grasp(self, effector: str, hold: str, release: str | None, at_once: bool = False) -> None:
         self._grips[effector] = hold
+        self._events.append(Event("grasp", effector, hold, self.time))
         if release is not None:
-            self._grips.pop(release, None)
+            gone = self._grips.pop(release, None)
+            if gone is not None:
+                self._events.append(Event("release", release, gone, self.time))
         if release == self.rooting.pivot:
             new = self.rooting_at(effector)
             self.q, self.pivot = self.rooting.convert(self.q, self.pivot, new)
             self.rooting = new
 
+    def drain_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
     def summary_fields(self) -> dict:
         return {"joint_limit_violations": self.violations}
+
+    def view(self) -> mujoco.MjData:
+        """The pose written into a scene of its own (built on first use), for a video or a viewer."""
+        if self._view is None:
+            self.scene = build_scene(self.agent, self.route, self.scene_options)
+            self._view = mujoco.MjData(self.scene.model)
+        data = self._view
+        self.scene.set_pose(data, self.rooting, self.q, self.pivot)
+        data.time = self.time
+        mujoco.mj_kinematics(self.scene.model, data)
+        mujoco.mj_comPos(self.scene.model, data)
+        mujoco.mj_camlight(self.scene.model, data)  # cameras and lights follow the pose
+        return data

@@ -19,14 +19,14 @@ default) is:
 2. **blend** (report 3.6, done by the planner's controller): ``dq = clamp(alpha (q* - q_ref)
    + (1 - alpha) dq_local)`` with ``alpha = (1 + ticks)^-p`` (the controller's blend power);
    ``q_ref <- clamp(q_ref + dq)``.
-3. **servo** (:meth:`PhysicsBackend.realise`): position actuators get ``q_cmd = clamp(q_ref +
+3. **servo** (:meth:`PhysicsBody.realise`): position actuators get ``q_cmd = clamp(q_ref +
    b)`` (:meth:`Scene.ctrl_for`), where the integral term ``b <- clip(b + k_i (q_ref - q),
    +-max_bias)`` removes the steady sag under gravity of a pure position servo; then
    ``mj_step`` advances ``control_dt / timestep`` physics steps (500 Hz by default). Driving
    the planner loop from the *actual* pose instead (mink steps added to the command while
    the body lags) makes a limit cycle: the body overshoots and swings about the hold.
 
-**Grasp** (:meth:`PhysicsBackend.grasp`): when the *actual* free effector is within the reach
+**Grasp** (:meth:`PhysicsBody.grasp`): when the *actual* free effector is within the reach
 tolerance of its goal hold, that (effector, hold) weld is activated with the relative pose
 the hand has now (no jump), then the previous pivot is released: the report's pivot switch
 (3.7) done physically. ``q_ref`` and ``q_cmd`` are converted to the new rooting
@@ -58,6 +58,7 @@ import numpy as np
 
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.simulation.bodies import Rootings, check_start
+from stick_mj.simulation.body import ActuatorPlan, Event, JointStep, Reference
 from stick_mj.simulation.physics_step import PhysicsStep
 from stick_mj.simulation.scene import AGENT_Y, ROOT_JOINTS, Scene, SceneOptions, build_scene, mj_name, mj_part
 from stick_mj.world.agents import Agent
@@ -69,6 +70,7 @@ from stick_mj.world.rules import (
     LIMIT_TOLERANCE,
     MAX_SPEED,
     SLACK,
+    at_rest,
     beyond_limits,
     divergence,
     fallen,
@@ -269,7 +271,7 @@ class Servo:
     it into actuator targets, a free hand keeping the wrist angle it let go with
     (:meth:`Scene.ctrl_for` would straighten it, a whole-forcerange kick on the nearly
     massless hand at every release). :meth:`local_step` is the mink local phase started from
-    the reference. Used by :class:`PhysicsBackend` and the suite's scripted policy alike.
+    the reference. Used by :class:`PhysicsBody` and the suite's scripted policy alike.
     """
 
     def __init__(self, scene: Scene, options: PhysicsOptions, local: MinkLocalPhase | None = None):
@@ -290,7 +292,7 @@ class Servo:
         self.last_dq: np.ndarray | None = None
         """The reference's last step (its rate times the tick), for the acceleration limit."""
         self.hanging = False
-        """Holding wrists only follow (damp), as on a pin: :meth:`PhysicsBackend.let_hang`."""
+        """Holding wrists only follow (damp), as on a pin: :meth:`PhysicsBody.let_hang`."""
 
     def reset(self, rooting: Rooting, q_ref: np.ndarray, data: mujoco.MjData, grips: dict[str, str]) -> None:
         """Start from the reference ``q_ref`` with no integral term; free hands keep their wrists."""
@@ -304,7 +306,7 @@ class Servo:
     def move(self, dq: np.ndarray, max_change: float | None = None) -> None:
         """``q_ref <- clamp(q_ref + dq)``; ``max_change`` bounds how much the step may differ
         from the last one (an acceleration limit of ``max_change / tick^2``). A hanging body's
-        angle is gravity's (:meth:`PhysicsBackend.let_hang`): there only its shape is limited, the
+        angle is gravity's (:meth:`PhysicsBody.let_hang`): there only its shape is limited, the
         joints relative to the pivot's chain, whose turn is left as the controller asks (clipped
         per joint, a turn would bend the body's junctions)."""
         if max_change is not None:
@@ -414,7 +416,7 @@ class PhysicsMetrics:
     fell: bool = False
 
 
-class PhysicsBackend:
+class PhysicsBody:
     """The state of a climb in MuJoCo: a scene, its MjData, the commanded pose and metrics."""
 
     name = "physics"
@@ -435,6 +437,8 @@ class PhysicsBackend:
         self.local = MinkLocalPhase(self.scene, self.options)
         self.servo = Servo(self.scene, self.options, self.local)
         self.metrics = PhysicsMetrics()
+        self.monitor = self.scene.grip_monitor()
+        """The grips' loads, peaks and breaks (a new one at every :meth:`reset`)."""
         self.rooting: Rooting | None = None
         self._actual: tuple[np.ndarray, np.ndarray] | None = None
         self.ticks = 0
@@ -476,6 +480,8 @@ class PhysicsBackend:
         self.scene.set_pose(self.data, rooting, np.asarray(q, dtype=float), self.scene.hold_position(grips[pivot]))
         mujoco.mj_forward(self.model, self.data)
         self._grabbed_at = {}
+        self._held: dict[str, str] = {}
+        self._events: list[Event] = []
         self._fallen = False
         for effector, hold in grips.items():
             self._take(effector, hold)
@@ -538,7 +544,17 @@ class PhysicsBackend:
             targets = []
         return self.servo.local_step(self.data, self.effector_position(self.rooting.pivot), targets, com_target_x)
 
-    def realise(self, dq: np.ndarray) -> bool:
+    def apply(self, reference: Reference) -> bool:
+        """Play one control tick of ``reference``: a :class:`JointStep` through the servo
+        (:meth:`_step_reference`), an :class:`ActuatorPlan` as it is (:meth:`_drive`)."""
+        if isinstance(reference, JointStep):
+            return self._step_reference(reference.dq)
+        if isinstance(reference, ActuatorPlan):
+            return self._drive(reference.ctrl, reference.reference)
+        raise field_error(PlannerError, self.name, "reference", type(reference).__name__,
+                          "the physics body plays joint steps and actuator plans")
+
+    def _step_reference(self, dq: np.ndarray) -> bool:
         """Move the reference by ``dq``, servo the body to it for one control tick.
 
         While an old hold is still held after a grab (limited grips: :attr:`PhysicsOptions.balance_ticks`)
@@ -600,7 +616,7 @@ class PhysicsBackend:
                     before[actuator] = after[actuator] = self.data.qpos[adr]
         return torque
 
-    def drive(self, ctrl: np.ndarray, reference: np.ndarray) -> bool:
+    def _drive(self, ctrl: np.ndarray, reference: np.ndarray) -> bool:
         """One control tick of actuator targets planned per physics step, ``ctrl`` (substeps, nu),
         e.g. by the model-predictive climber, instead of the servo's; ``reference`` (the current
         rooting's q) is the pose the plan expects at the tick's end, what :meth:`reference_pose`
@@ -657,17 +673,21 @@ class PhysicsBackend:
 
     def _take(self, effector: str, hold: str) -> None:
         """``effector`` grips ``hold`` where it is now (the scene's constraint, the servo's wrist)."""
+        self._events.append(Event("grasp", effector, hold, self.time))
+        self._held[effector] = hold
         self.scene.grab(self.model, self.data, effector, hold)
         self._grabbed_at[effector] = self.effector_position(effector)
         self.servo.grab(effector)
 
     def _let_go(self, effector: str) -> None:
         """``effector`` lets go of its hold (the scene's constraint and moment limit, the servo's wrist)."""
+        self._events.append(Event("release", effector, self._held.pop(effector, ""), self.time))
         self.scene.release(self.data, effector, self.model)
         self.servo.release(effector, self.data)
 
     def _broke(self, effector: str) -> None:
         """A grip broke and let go (:class:`PhysicsStep`): the servo's wrist holds its angle."""
+        self._events.append(Event("break", effector, self._held.pop(effector, ""), self.time))
         self.servo.release(effector, self.data)
         if self._letting_go == effector:
             self._letting_go = None
@@ -710,6 +730,7 @@ class PhysicsBackend:
         off = fallen(len(grips), dragged, o.fall_distance)
         if off and not self._fallen:
             mt.falls += 1
+            self._events.append(Event("fall", "", "", self.time))
         self._fallen = off
         if not grips and not self.scene.options.allow_falls:
             self.stop_reason = "diverged"
@@ -717,6 +738,26 @@ class PhysicsBackend:
             mt.divergence = f"tick {self.ticks}: no hold is held and the scene does not allow falling"
             return False
         return True
+
+    def stands(self) -> dict[str, str]:
+        return {}
+
+    def drain_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+    def view(self) -> mujoco.MjData:
+        """The simulation's own MjData (kinematics are kept current after every tick)."""
+        return self.data
+
+    def falling(self) -> bool:
+        """Off the wall (:func:`~stick_mj.world.rules.fallen`, counted in :attr:`metrics`), above the
+        floor, not at rest, and still simulated."""
+        mt = self.metrics
+        return self._fallen and not (mt.fell or mt.diverged) and not at_rest(self.data.qvel)
+
+    def idle(self) -> JointStep:
+        return JointStep(np.zeros_like(self.servo.q_ref))
 
     def summary_fields(self) -> dict:
         """The physics fields of the run summary (see the module docstring, Metrics)."""
