@@ -7,24 +7,23 @@ domain's ``Physics``, the route's holds where the file puts them, the initial po
 rest: a free hand within the reach tolerance of its goal grabs it (pivot switch), matching hands
 across the pivot, the fall rule. One tick is one control step (``agent.control_dt``).
 
-The run ends when the route is finished, the agent falls (no grip, or a gripping hand dragged
-off its hold) or the time limit passes: ``max_ticks`` control steps, by default the domain's
-``ROUTE_TIME_LIMIT``. The summary has the fields of a planner climb's that apply
-(``reached_finish``, ``holds_total``, ``holds_reached``, ``matches``, ``ticks``,
-``sim_time_s``, ``wall_time_s``, ``falls``, ``moves``, ``reason``) plus ``policy``.
+:class:`PolicyClimber` on a :class:`SuiteBody` is a climber of the one loop
+(:func:`stick_mj.climbers.loop.run_climb`). The climb ends when the route is finished, the agent
+falls (no grip, or a gripping hand dragged off its hold) or the time limit passes: ``max_ticks``
+control steps, by default the domain's ``ROUTE_TIME_LIMIT``. The summary has the fields of a
+planner climb's that apply plus ``policy``.
 """
 
 from __future__ import annotations
 
-import contextlib
-import sys
-import time
 from pathlib import Path
 
-from stick_mj.commands.climb import ClimbOutputs, route_points, write_summary
+import numpy as np
+
+from stick_mj.climbers.base import Stop
 from stick_mj.infra.exceptions import PolicyError, field_error
-from stick_mj.simulation.scene import AGENT_Y, SceneOptions
-from stick_mj.visual.video import Overlay, VideoRecorder
+from stick_mj.simulation.body import Event, PolicyAction, Reference
+from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import load_agent
 from stick_mj.world.routes import Route
 from tasks import climbing, suite
@@ -55,76 +54,128 @@ def load_route_policy(path: str | Path, agent: str | None = None) -> LearnedPoli
     return policy
 
 
-def climb_with_policy(policy: LearnedPolicy, route: Route, seed: int = 0, max_ticks: int | None = None,
-                      outputs: ClimbOutputs | None = None, scene_options: SceneOptions | None = None,
-                      source: str = "<policy>") -> dict:
-    """Run the policy on the route; return the summary (also written to ``outputs.summary``).
+class SuiteBody:
+    """A body in a suite environment of its domain: it plays a learned policy's actions as
+    environment steps, and the task applies the grips, the matching of hands and the fall rule
+    (so the policy acts on what it was trained on). A :class:`~stick_mj.simulation.body.Body`."""
 
-    Outputs are atomic: Ctrl-C leaves neither video nor summary and re-raises KeyboardInterrupt.
-    """
-    outputs = outputs or ClimbOutputs()
+    name = "physics"
+
+    def __init__(self, env: climbing.Environment, route: Route):
+        self.env, self.route = env, route
+        physics = env.physics
+        self.physics, self.task = physics, env.task
+        self.agent = physics.scene.agent
+        self.scene, self.model = physics.scene, physics.model.ptr
+        self.stop_reason = ""
+        self.time_step = env.reset()
+        self._grips = physics.active_holds()
+        self._events = [Event("grasp", e, h, 0.0) for e, h in self._grips.items()]
+        self.fell = False
+
+    @property
+    def time(self) -> float:
+        return float(self.physics.data.time)
+
+    def effector_position(self, node: str) -> np.ndarray:
+        return self.physics.effector_position(node)
+
+    def com(self) -> np.ndarray:
+        return self.physics.center_of_mass()
+
+    def grips(self) -> dict[str, str]:
+        return self.physics.active_holds()
+
+    def stands(self) -> dict[str, str]:
+        return {}
+
+    def apply(self, reference: Reference) -> bool:
+        """One environment step of the action; False once the episode ended by a fall or its time
+        limit (a finished route ends it too, which the climber reports)."""
+        if not isinstance(reference, PolicyAction):
+            raise field_error(PolicyError, "suite body", "reference", type(reference).__name__,
+                              "a suite environment plays policy actions only")
+        self.time_step = self.env.step(reference.action)
+        grips = self.physics.active_holds()
+        self._events += [Event("release", e, h, self.time) for e, h in self._grips.items() if grips.get(e) != h]
+        self._events += [Event("grasp", e, h, self.time) for e, h in grips.items() if self._grips.get(e) != h]
+        self._grips = grips
+        if not self.time_step.last() or self.task.finished:
+            return True
+        self.fell = self.time_step.discount == 0.0
+        self.stop_reason = "fell" if self.fell else "time limit"
+        if self.fell:
+            self._events.append(Event("fall", "", "", self.time))
+        return False
+
+    def drain_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+    def summary_fields(self) -> dict:
+        return {"falls": int(self.fell), "grip": self.scene.options.grip}
+
+    def view(self):
+        return self.physics.data.ptr
+
+
+class PolicyClimber:
+    """A learned suite policy as a :class:`~stick_mj.climbers.base.Climber` of a :class:`SuiteBody`."""
+
+    name = CONTROLLER
+
+    def __init__(self, policy: LearnedPolicy, body: SuiteBody, route: Route, *, source: str):
+        self.policy, self.body, self.route, self.source = policy, body, route, source
+        self._ticks = self.matches = 0
+        self.moves: list[dict] = []
+        self._progress, self._pivot = body.task.progress, body.physics.pivot_effector()
+
+    @property
+    def ticks(self) -> int:
+        return self._ticks
+
+    def decide(self) -> Stop | None:
+        return Stop() if self.body.task.finished else None
+
+    def tick(self) -> PolicyAction:
+        task, physics = self.body.task, self.body.physics
+        self._progress, self._pivot = task.progress, physics.pivot_effector()
+        return PolicyAction(self.policy(self.body.time_step))
+
+    def ticked(self, realised: bool) -> None:
+        self._ticks += 1
+        task, physics = self.body.task, self.body.physics
+        if task.progress > self._progress:
+            self.moves.append({"hold": self.route.sequence[self._progress], "reached": True, "tick": self._ticks})
+        elif physics.pivot_effector() not in (self._pivot, None):
+            self.matches += 1  # a grab that is not the goal's: the free hand matched the pivot's hold
+
+    def over_budget(self) -> str:
+        return ""  # the episode's time limit bounds the climb
+
+    def progress(self) -> tuple[int, int]:
+        return self.body.task.progress, len(self.route.sequence)
+
+    def goal(self) -> np.ndarray | None:
+        return self.body.physics.goal_position()
+
+    def summary_fields(self) -> dict:
+        task = self.body.task
+        moves = list(self.moves)
+        if not task.finished:
+            moves.append({"hold": self.body.physics.goal, "reached": False, "tick": self._ticks})
+        return {"policy": self.source, "reached_finish": task.finished, "holds_total": len(self.route.sequence),
+                "holds_reached": task.progress, "matches": self.matches, "moves": moves}
+
+
+def make_policy_climber(policy: LearnedPolicy, route: Route, *, seed: int = 0, max_ticks: int | None = None,
+                        scene_options: SceneOptions | None = None, source: str = "<policy>") -> PolicyClimber:
+    """The policy on the route in its domain's environment; ``max_ticks`` control steps are the
+    episode's time limit (default: the domain's ``ROUTE_TIME_LIMIT``)."""
     if max_ticks is not None and max_ticks < 1:
         raise field_error(PolicyError, "--max-ticks", "max_ticks", max_ticks, "must be at least 1")
     agent = load_agent(policy.domain)
     limit = None if max_ticks is None else max_ticks * agent.control_dt
     env = route_environment(policy, route, seed, limit, scene_options)
     policy.check_env(env, source)
-    physics, task = env.physics, env.task
-    points = route_points(route)
-    moves: list[dict] = []
-    frames, matches, reason = 0, 0, "time limit"
-    start = time.perf_counter()
-    with contextlib.ExitStack() as stack:
-        video = bar = None
-        if outputs.video is not None:
-            video = stack.enter_context(VideoRecorder(outputs.video, physics.model.ptr, points,
-                                                      outputs.video_options, plane_y=AGENT_Y))
-        if outputs.progress:
-            from tqdm import tqdm
-
-            bar = stack.enter_context(tqdm(total=len(route.sequence), unit="hold", desc="climb", file=sys.stderr,
-                                           dynamic_ncols=True))
-
-        def capture(ticks: int) -> None:
-            if video is None or not video.due(physics.data.time):
-                return
-            goal = physics.goal_position()
-            reached = [tuple(physics.hold_position(h)) for h in route.sequence[:task.progress]]
-            text = [f"{agent.name}  {CONTROLLER}  physics", f"ticks {ticks}   t {physics.data.time:6.2f} s",
-                    f"holds {task.progress}/{len(route.sequence)}   goal {physics.goal or '-'}"]
-            video.capture(physics.data.ptr, Overlay(goal=None if goal is None else tuple(goal),
-                                                    com=tuple(physics.center_of_mass()), reached=reached, text=text))
-
-        time_step = env.reset()
-        ticks = 0
-        capture(ticks)
-        while not time_step.last():
-            progress, pivot = task.progress, physics.pivot_effector()
-            time_step = env.step(policy(time_step))
-            ticks += 1
-            if task.progress > progress:
-                moves.append({"hold": route.sequence[progress], "reached": True, "tick": ticks})
-                if bar is not None:
-                    bar.update(task.progress - progress)
-            elif physics.pivot_effector() not in (pivot, None):
-                matches += 1  # a grab that is not the goal's: the free hand matched the pivot's hold
-            capture(ticks)
-        if task.finished:
-            reason = "finished"
-        elif time_step.discount == 0.0:
-            reason = "fell"
-        if not task.finished:
-            moves.append({"hold": physics.goal, "reached": False, "tick": ticks})
-        if video is not None:
-            frames = video.frames
-
-    summary = {"agent": agent.name, "route": route.name, "controller": CONTROLLER, "policy": source,
-               "backend": "physics", "seed": seed, "reached_finish": task.finished,
-               "holds_total": len(route.sequence), "holds_reached": task.progress, "matches": matches,
-               "ticks": ticks, "sim_time_s": round(float(physics.data.time), 6),
-               "wall_time_s": round(time.perf_counter() - start, 3), "falls": int(reason == "fell"),
-               "grip": physics.scene.options.grip, "control_dt_s": agent.control_dt, "moves": moves}
-    if reason != "finished":
-        summary["reason"] = reason
-    return write_summary(summary, outputs, frames)
-
+    return PolicyClimber(policy, SuiteBody(env, route), route, source=source)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from stick_mj.analysis.plan_files import PlanRecorder, write_plan
+from stick_mj.climbers.base import Climber
 from stick_mj.climbers.follower import FollowOptions
 from stick_mj.climbers.loop import Observer, run_climb
 from stick_mj.climbers.registry import check_climber, make_climb
@@ -76,37 +77,45 @@ def climb(
                          physics_options=physics_options, follow_options=follow_options,
                          overrides=controller_overrides)
     plan = PlanRecorder(agent, route) if outputs.plan is not None else None
-    with contextlib.ExitStack() as stack:
-        watching = [*([plan] if plan is not None else []), *observers]
-        video = None
-        if outputs.video is not None:
-            video = VideoObserver(stack, outputs.video, climber, label=f"{agent.name}  {controller}  {backend}",
-                                  options=outputs.video_options)
-            watching.append(video)
-        if outputs.rerun is not None:
-            watching.append(RerunObserver(stack, outputs.rerun, climber,
-                                          recording_id=f"{agent.name}-{route.name}-{seed}"))
-        if outputs.progress:
-            watching.append(ProgressObserver(stack, climber))
-        summary = run_climb(climber, observers=watching, max_ticks=max_ticks, agent=agent.name, route=route.name,
-                            controller=controller, backend=backend, seed=seed)
-        if summary.get("reason") == "interrupted":
-            raise KeyboardInterrupt  # unwinds the outputs: no partial files
-        frames = video.video.frames if video is not None else 0
+    summary = run_with_outputs(climber, outputs, observers=[*([plan] if plan is not None else []), *observers],
+                               max_ticks=max_ticks, agent=agent.name, route=route.name, controller=controller,
+                               backend=backend, seed=seed)
     if plan is not None:
         meta = {k: summary[k] for k in ("controller", "backend", "seed", "reached_finish", "holds_reached")}
         write_plan(plan.plan(meta | {"reason": summary.get("reason")}), outputs.plan)
-    return write_summary(summary, outputs, frames)
+    return save_summary(summary, outputs)
 
 
-def write_summary(summary: dict, outputs: ClimbOutputs, frames: int) -> dict:
-    """``summary`` with the video's frame count and rate (if there is a video), written to
-    ``outputs.summary`` (if given)."""
-    if outputs.video is not None:
-        summary["video_frames"] = frames
-        summary["video_fps"] = outputs.video_options.fps
+def save_summary(summary: dict, outputs: ClimbOutputs) -> dict:
+    """``summary``, written to ``outputs.summary`` as JSON (atomically) when that is given."""
     if outputs.summary is not None:
         write_text(outputs.summary, json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def run_with_outputs(climber: Climber, outputs: ClimbOutputs, *, observers: Iterable[Observer] = (),
+                     max_ticks: int | None = None, **meta: object) -> dict:
+    """:func:`~stick_mj.climbers.loop.run_climb` with the video, rerun log and progress bar of
+    ``outputs`` (the summary is the caller's to write); the summary has the video's frame count and
+    rate. An interrupted climb raises KeyboardInterrupt once the outputs are unwound (no file left)."""
+    with contextlib.ExitStack() as stack:
+        watching = list(observers)
+        video = None
+        if outputs.video is not None:
+            label = f"{meta.get('agent', '')}  {meta.get('controller', '')}  {meta.get('backend', '')}"
+            video = VideoObserver(stack, outputs.video, climber, label=label, options=outputs.video_options)
+            watching.append(video)
+        if outputs.rerun is not None:
+            watching.append(RerunObserver(stack, outputs.rerun, climber,
+                                          recording_id=f"{meta.get('agent')}-{meta.get('route')}-{meta.get('seed')}"))
+        if outputs.progress:
+            watching.append(ProgressObserver(stack, climber))
+        summary = run_climb(climber, observers=watching, max_ticks=max_ticks, **meta)
+        if summary.get("reason") == "interrupted":
+            raise KeyboardInterrupt  # unwinds the outputs: no partial files
+        if video is not None:
+            summary["video_frames"] = video.video.frames
+            summary["video_fps"] = outputs.video_options.fps
     return summary
 
 

@@ -146,7 +146,7 @@ class LiveClimb:
         options.check()
         self.agent, self.route, self.controller, self.seed, self.max_ticks = agent, route, controller, seed, max_ticks
         self.options = options
-        self.backend = PhysicsBody(agent, route, scene_options, physics_options)
+        self.body = PhysicsBody(agent, route, scene_options, physics_options)
         self.model, self.data = self.body.model, self.body.data
         self.points = route_points(route)
         self._log = log or (lambda line: print(f"view: {line}", flush=True))
@@ -172,7 +172,7 @@ class LiveClimb:
     # --- the climb ---------------------------------------------------------------------------
 
     def _restart(self) -> None:
-        self.follower: RouteFollower = make_climber(self.controller, self.backend, self.route, seed=self.seed)
+        self.follower: RouteFollower = make_climber(self.controller, self.body, self.route, seed=self.seed)
         self.grasped = Grasped(self.route)
         self.climbing = True
         self.ended = ""
@@ -249,7 +249,7 @@ class LiveClimb:
 
     def _own_tick(self) -> None:
         """One tick outside the route: a planner tick towards the free goals, or holding the pose."""
-        f, b = self.follower, self.backend
+        f, b = self.follower, self.body
         if self.free:
             p = f.planner
             q, pivot = b.reference_pose()

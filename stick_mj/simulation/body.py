@@ -51,7 +51,15 @@ class StancePose:
     root: np.ndarray
 
 
-Reference = JointStep | ActuatorPlan | StancePose
+@dataclass(frozen=True)
+class PolicyAction:
+    """A suite environment's normalised action, as a learned policy gives it (the environment
+    applies it for a control tick)."""
+
+    action: np.ndarray
+
+
+Reference = JointStep | ActuatorPlan | StancePose | PolicyAction
 """What a climber asks a body to play for one control tick."""
 
 EventKind = Literal["grasp", "release", "break", "fall"]
