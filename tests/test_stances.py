@@ -269,10 +269,10 @@ def test_experiment_includes_the_humanoid_on_stance_routes_only():
 
     jobs, notes = jobs_for(2, "ladder", ["humanoid stance (stances)"], ["kinematic"])
     assert [(j.config.agent, j.seed) for j in jobs] == [("humanoid", 0), ("humanoid", 1)]
-    jobs, notes = jobs_for(1, "short", ["nprs-gd"], ["kinematic"])
+    jobs, notes = jobs_for(1, "short", ["nprs-gd", "stance"], ["kinematic"])
     assert "humanoid" not in {j.config.agent for j in jobs}
     assert any("humanoid" in n and "no stances" in n for n in notes)
-    with pytest.raises(PlannerError, match="route='short': has no stances"):
+    with pytest.raises(PlannerError, match="short has no stances for humanoid"):
         jobs_for(1, "short", ["humanoid stance (stances)"])
 
 

@@ -161,7 +161,7 @@ def test_the_flags_are_a_shorthand_for_the_same_runs(tmp_path):
     ({"grip": "hand", "grip_torque": 1e-320}, "grip_torque=1e-320"),
     ({"grip": "hand", "grip_force": 1e-10}, "grip_force=1e-10"),
     ({"configs": [{"agent": "two_arm", "controller": "hangg"}]}, "configs[0].controller"),
-    ({"configs": [{"agent": "humanoid", "controller": "hang"}], "route": "ladder"}, "configs[0].controller"),
+    ({"configs": [{"agent": "humanoid", "controller": "hang"}], "route": "ladder"}, "configs[0] on route[0]"),
     ({"configs": [{"agent": "two_arm", "controller": "hang"}], "overrides": {"blend_power": 0.5}}, "blend_power"),
 ])
 def test_a_bad_sweep_file_is_one_line_naming_file_field_and_value(tmp_path, data, field):

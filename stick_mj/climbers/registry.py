@@ -105,13 +105,12 @@ def check_climber(name: str, agent: Agent, route: Route, body: str = "physics") 
     if body not in spec.bodies:
         raise field_error(PlannerError, "--controller", "controller", name,
                           f"climbs with the {' or '.join(spec.bodies)} body, not {body}")
-    stances = climbs_stances(agent, route)
-    if stances and not spec.stances:
-        raise field_error(PlannerError, "--controller", "controller", name,
-                          f"climbs a hold sequence; {agent.name} on {route.name} climbs stances: use stance")
-    if spec.stances and not stances:
+    if spec.stances and not route.stances:
         raise field_error(PlannerError, "--controller", "controller", name,
                           f"climbs stances: {route.source} has no stances for {agent.name} to climb")
+    if not spec.stances and climbs_stances(agent, route):
+        raise field_error(PlannerError, "--controller", "controller", name,
+                          f"climbs a hold sequence; {agent.name} on {route.name} climbs stances: use stance")
     return spec
 
 

@@ -361,6 +361,12 @@ def report_sweep(seeds: int, route: str, controllers: Sequence[str] | None = Non
         try:
             agent = load_agent(c.agent)
             check_climber(c.controller, agent, route_file)
+        except StickMjError as exc:
+            if controllers and c.label in controllers:
+                raise
+            notes.append(f"left out {c.label}: {exc}")
+            continue
+        try:
             climber_options(c.controller, agent)  # cem: the shipped networks must load
         except StickMjError as exc:
             if controllers:
