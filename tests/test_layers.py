@@ -13,8 +13,6 @@ import layers  # noqa: E402
 KNOWN_UPWARD = {
     ("stick_mj.analysis.reach", "stick_mj.climbers.follower"):
         "check_followable is a rule of routes: it belongs in world",
-    ("stick_mj.climbers.ppo", "stick_mj.commands.climb"):
-        "the PPO climber borrows the climb job's summary and observers until the one climb loop exists",
 }
 """Upward imports that exist today, each with the move that removes it (issue 26). The list only shrinks:
 an entry whose import is gone fails the test too, so that it is struck off."""

@@ -36,11 +36,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stick_mj.climbers.loop import Observer
 from stick_mj.infra.atomic import write_text
 from stick_mj.infra.exceptions import AgentError, PlanFileError, RouteError, field_error
 from stick_mj.infra.io_policy import COORDINATE_LIMIT, PLAN_ANGLE_LIMIT
@@ -48,9 +46,6 @@ from stick_mj.infra.jsonfile import read_json
 from stick_mj.world.agents import Agent, agent_from_dict
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import Route, route_from_dict
-
-if TYPE_CHECKING:
-    from stick_mj.climbers.follower import RouteFollower
 
 FORMAT = "stick_mj.plan/1"
 UNITS = {"angle": "rad", "length": "m", "time": "s"}
@@ -183,9 +178,10 @@ def from_pivot_rooted(
     return plan
 
 
-class PlanRecorder(Observer):
-    """Collects a plan from a climb, one observation per tick (``climb --plan``); as an observer of
-    the climb loop, of a route follower's climb (its body's reference pose and grips).
+class PlanRecorder:
+    """Collects a plan from a climb, one observation per tick (``climb --plan``); an observer of the
+    climb loop (:class:`stick_mj.climbers.loop.Observer`'s methods) of a route follower's climb: its
+    body's reference pose and grips.
 
     :meth:`observe` takes the tick number, the pivot, the pose ``(q, pivot position)`` in
     the pivot's rooting and the active grips ``{effector: hold}``. The first observation of a
@@ -216,12 +212,12 @@ class PlanRecorder(Observer):
         self.events += [PlanEvent(tick, "release", e, h) for e, h in gone if e not in moved]
         self._grips = dict(grips)
 
-    def started(self, climber: RouteFollower) -> None:
+    def started(self, climber) -> None:
         self.observe(climber.ticks, climber.pivot, *climber.body.reference_pose(), climber.body.grips())
 
     ticked = started
 
-    def happened(self, climber: RouteFollower, events: list) -> None:
+    def happened(self, climber, events: list) -> None:
         self.started(climber)
 
     def plan(self, meta: dict | None = None) -> Plan:

@@ -3,8 +3,8 @@
 :func:`climb` asks the registry (:mod:`stick_mj.climbers.registry`) for the body (``physics``: the
 agent under gravity in MuJoCo; ``kinematic``: the report's exact kinematic body) and the climber,
 and runs them through the one loop (:func:`stick_mj.climbers.loop.run_climb`) with its observers:
-the video (:class:`~stick_mj.visual.observers.VideoObserver`), the rerun log
-(:class:`~stick_mj.visual.observers.RerunObserver`), the kinematic plan
+the video (:class:`~stick_mj.climbers.observers.VideoObserver`), the rerun log
+(:class:`~stick_mj.climbers.observers.RerunObserver`), the kinematic plan
 (:class:`~stick_mj.analysis.plan_files.PlanRecorder`), a progress bar and the caller's own.
 
 Outputs are atomic: an interrupted run (Ctrl-C) leaves neither a video, a recording, a plan nor a
@@ -23,12 +23,12 @@ from stick_mj.analysis.plan_files import PlanRecorder, write_plan
 from stick_mj.climbers.base import Climber
 from stick_mj.climbers.follower import FollowOptions
 from stick_mj.climbers.loop import Observer, run_climb
+from stick_mj.climbers.observers import ProgressObserver, RerunObserver, VideoObserver
 from stick_mj.climbers.registry import check_climber, make_climb
 from stick_mj.infra.atomic import write_text
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.simulation.physics_body import PhysicsOptions
 from stick_mj.simulation.scene import SceneOptions
-from stick_mj.visual.observers import ProgressObserver, RerunObserver, VideoObserver
 from stick_mj.visual.video import VideoOptions
 from stick_mj.world.agents import Agent
 from stick_mj.world.routes import Route

@@ -49,13 +49,13 @@ import numpy as np
 
 from stick_mj.climbers.follower import RouteFollower
 from stick_mj.climbers.loop import Observer, run_climb
+from stick_mj.climbers.observers import Grasped, route_points
 from stick_mj.climbers.registry import make_climber
 from stick_mj.commands.keymap import GOAL_STEP, KEYS, SPEEDS
 from stick_mj.infra.exceptions import ViewerError, field_error
 from stick_mj.simulation.body import JointStep
 from stick_mj.simulation.physics_body import PhysicsBody, PhysicsOptions
 from stick_mj.simulation.scene import AGENT_Y, SceneOptions, mj_name
-from stick_mj.visual.observers import Grasped, route_points
 from stick_mj.visual.video import CAMERAS, Overlay, decorate
 from stick_mj.world.agents import Agent
 from stick_mj.world.routes import Route
