@@ -37,8 +37,8 @@ def run(study: str, climber: str, *, agent_name: str, controller: str, torque: f
     from stick_mj.commands.climb import climb
     from stick_mj.planning.planner import make_controller
     from stick_mj.planning.sampling import SampleWeights
-    from stick_mj.simulation.physics_body import PhysicsOptions
     from stick_mj.simulation.scene import SceneOptions
+    from stick_mj.simulation.servo import PhysicsOptions
     from stick_mj.world.agents import load_agent
     from stick_mj.world.routes import load_route
 

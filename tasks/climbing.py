@@ -21,7 +21,7 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
-from stick_mj.climbers.hanging import balanced
+from stick_mj.climbers.hanging_poses import balanced
 from stick_mj.planning.stance_planner import StanceOptions, StancePlanner, start_pose
 from stick_mj.simulation.scene import Scene, SceneOptions, build_scene, effector_point, mj_name
 from stick_mj.simulation.stance_bodies import foot_ledges, foot_stands

@@ -12,8 +12,9 @@ from hypothesis import strategies as st
 
 from stick_mj.infra.exceptions import PlannerError, SceneError
 from stick_mj.simulation.body import JointStep
-from stick_mj.simulation.physics_body import PhysicsBody, PhysicsOptions
+from stick_mj.simulation.physics_body import PhysicsBody
 from stick_mj.simulation.scene import SceneOptions, build_scene
+from stick_mj.simulation.servo import PhysicsOptions
 from stick_mj.world.agents import chain4, two_arm
 from stick_mj.world.grips import SMALLEST_LIMIT, GripLimits, body_weight, default_limits, limit_problem, resolve_limits
 from stick_mj.world.routes import route_from_dict

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from stick_mj.analysis.reach import swing_force
 from stick_mj.climbers.follower import FollowOptions
-from stick_mj.climbers.hanging import (
-    HangOptions,
+from stick_mj.climbers.hanging import HangOptions
+from stick_mj.climbers.hanging_poses import (
     Leg,
     balanced,
     com_angle,

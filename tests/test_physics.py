@@ -10,8 +10,9 @@ import pytest
 
 from stick_mj.infra.exceptions import PlannerError
 from stick_mj.simulation.body import JointStep
-from stick_mj.simulation.physics_body import PhysicsBody, PhysicsOptions
+from stick_mj.simulation.physics_body import PhysicsBody
 from stick_mj.simulation.scene import SceneOptions
+from stick_mj.simulation.servo import PhysicsOptions
 from stick_mj.world.agents import chain4, two_arm
 from stick_mj.world.routes import route_from_dict
 

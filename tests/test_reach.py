@@ -139,7 +139,7 @@ def test_a_reach_up_past_the_pivot_is_a_mantle_for_a_body_that_folds_and_else_in
 def test_the_least_fold_is_the_hanging_climbers_fold():
     """``least_fold``: two_arm brings its COM onto its hand, chain4 no nearer than 10.5 cm; the
     climber's ``fold_pose`` finds a fold within 1 cm exactly where the least fold is that close."""
-    from stick_mj.climbers.hanging import fold_pose
+    from stick_mj.climbers.hanging_poses import fold_pose
     for agent, nearest in ((two_arm(), 0.0), (chain4(), 0.1047)):
         rooting = Rooting(agent, "left_hand")
         fold = least_fold(rooting, np.random.default_rng(0), 8)

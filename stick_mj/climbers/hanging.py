@@ -1,105 +1,12 @@
-"""The hanging climber: moves a bounded grip can hold, because the body always hangs balanced.
+"""The hanging climber (``--controller hang``): moves a bounded grip can hold, the body hanging balanced.
 
-Under an honest grip (``hand`` or ``pin``, docs/physics.md) the pivot's hold puts at most
-``grip_torque`` on the body, so the body's absolute angle is not the controller's to choose:
-gravity turns the body about the pivot until the COM's lever arm ``c_x - p_x`` carries no more
-than ``grip_torque / W``. The report's planner commands that angle like any joint, and the
-body swings away from its plan (:mod:`stick_mj.analysis.reach` measures which moves can be done at all).
-This climber plans on the *hanging manifold* instead:
-
-- **Balance.** For a shape (every joint but the chains' absolute angles), :func:`balanced`
-  turns the whole body rigidly about the pivot so that its COM hangs below the pivot with the
-  lever arm ``offset``: ``q + delta * first_joint`` with ``delta`` the angle from the COM's
-  direction ``atan2(c_y, c_x)`` to ``atan2(-sqrt(r^2 - offset^2), offset)``.
-- **Reach.** :func:`hanging_pose` finds the pose nearest in shape to the current one with the
-  reaching hand on the hold, the COM below the pivot and ``|c_x - p_x| <= band`` (``band =
-  margin * grip_torque / W``): SLSQP from the current pose and seeded random starts. No such
-  pose: the move is refused with the moment it would need (``stick-mj reach``).
-- **Move.** The shape goes from the current reference to the reaching pose along a minimum-jerk
-  profile ``s(t) = 10 t^3 - 15 t^4 + 6 t^5`` no faster than ``rate`` on any joint, the lever
-  arm from its current value to the reaching pose's; every tick's reference is the balanced
-  pose, so the servo never fights gravity for the absolute angle and the body never swings
-  (the servo limits only the shape's acceleration, :meth:`~stick_mj.simulation.physics_body.Servo.move`).
-  The pivot's wrist holds the body at the reference's angle
-  (:meth:`HangingFollower._hold_angle`): ``u = W (c_x - p_x) + k_p e + k_d (w_ref - w)``
-  (gravity's moment about the pivot, then a PD law on the angle error ``e`` and the rate error,
-  ``w_ref`` the reference's turn rate, ``w`` the body's, ``k_p = I w_n^2 + W r``, ``k_d = 2 I
-  w_n``; ``w_ref = 0`` where the leg keeps its turn, below), clipped to ``pump_share * grip_torque``. Left to gravity
-  against a damping wrist, the body turned up to 0.8 rad behind a reference whose balanced angle
-  turned fast (the COM a few centimetres from the pivot), and the grasp then kicked the hold
-  with 24.8 N, over ``grip_force``; held, 20.5 N. Where a leg's COM comes within two bands of
-  the pivot, the balanced angle is ill-conditioned (where the COM points turns fast with the
-  shape): the pose keeps the turn it had there (:class:`Leg`), any angle holding a COM that close,
-  and meets the balanced angle at the span's edge with its rate. A leg lasts long enough for its
-  turn's acceleration to need at most ``turn_share * grip_torque`` at the wrist
-  (:meth:`HangingFollower._turn_ticks`).
-- **Arrive.** Where the hold's friction left the body at another angle and the hand short of
-  its hold, the shape closes the gap (:meth:`HangingFollower._approach`); the hand grasps
-  only once slower than ``grab_speed``, and only in a pose whose swing after letting go is within
-  ``grip_force`` (:meth:`HangingFollower._lets_go_within`: a hand can arrive before its plan's pose).
-
-**Swing.** Where no hanging pose reaches the hold (``stick-mj reach``'s "swing"), the climber
-swings to it in a fixed shape:
-
-- **The reaching pose** ``R`` (:func:`swing_pose`): the least bottom-of-swing force
-  ``F(q) = W + 2 m r E_b / I`` of :mod:`stick_mj.analysis.reach` over the poses with the hand on the hold,
-  ``F(R) <= grip_force``, and the swing about the new hold once the old one is let go within
-  ``grip_force`` too, its energy at the bottom ``E_b = W r' (1 - cos theta') - u_max theta'``
-  (the new pivot's wrist damps, braking the swing with up to ``grip_torque``; ``u_max`` below
-  is the brake assumed: on the swing route's 0.38 m steps the bound is 23.5 N, the unbraked
-  one 25.6-26.0 N, and the swing after letting go measured 22.9-23.1 N). Both forces are
-  planned within ``swing_margin * grip_force``.
-- **The shape** goes to ``R``'s on the minimum-jerk path, hanging balanced (lever arm to 0).
-- **The pump.** With the COM at angle ``theta`` from straight below the pivot, distance ``r``,
-  and the body's inertia ``I`` about the pivot, the energy above the bottom of the swing is
-  ``E = I w^2 / 2 + W r (1 - cos theta)``; a rigid swing whose turning point is ``R``'s angle
-  ``theta_R`` has ``E* = W r_R (1 - cos theta_R)``. The pivot's wrist applies (Astrom and
-  Furuta 2000's energy control) ``u = u_max sat((E* - E) / band) sign(w)``, ``u_max =
-  pump_share * grip_torque``: the hand's friction on the hold resists up to ``grip_torque``, so
-  the hand keeps its hold and ``dE/dt = u w <= grip_torque |w|``. ``theta`` and ``w`` are the
-  COM's, by differencing once per tick; the reference keeps ``R``'s shape turned to the body's
-  angle (the wrist, not the servo, turns the body).
-- **The catch** (:meth:`~stick_mj.simulation.bodies.RootedBody.catch`): at the turning point the body is
-  at rest, but only for milliseconds (the hand decelerates at ~3 m/s^2). On a 0.4 m step a
-  control tick's ``grab_speed`` test saw 1.7-5 cm/s at each of 14 turning points within 4 mm
-  of the hold and never grasped; grasping the tick after the turn met the hand at 6.3 cm/s, a
-  34.9 N spike. So the backend tests the same rule (within the reach tolerance, slower than
-  ``grab_speed``) at every physics step of the tick and grabs there, letting go of the old
-  hold at once: the hand caught at 0.2-0.8 cm/s, 13.9-14.8 N in the catch's 0.1 s.
-
-**Mantle.** Where no hanging pose and no swing reaches a hold above the pivot (``stick-mj
-reach``'s "mantle": it can be held at rest only with the COM over the pivot, a handstand on
-the hold, balanced by the hold's friction), the climber mantles: it presses up over the hold as
-a climber does on a jug:
-
-1. **Fold** (:func:`fold_pose`): the shape nearest to the current one whose COM is within the
-   band of the pivot; the body goes there hanging balanced. The joint ranges decide whether a
-   body can fold at all: two_arm's elbows fold to pi and its COM reaches the hold itself;
-   chain4's ranges keep its COM 10.5 cm away, so chain4 cannot mantle.
-2. **Turn over the top**: the folded body turns about the hold to stand over it; with the COM
-   within the band, every angle on the way holds.
-3. **Stand** (:func:`hanging_pose` with ``above=True``): the shape goes to the standing pose
-   that reaches the hold, its COM over the pivot within the band and at least ``clearance``
-   above it, each tick's pose turned to stand balanced (the inverted balance is unstable: the
-   wrist's hold above keeps it); the swing about the new hold after letting go is within
-   ``release_margin * grip_force``, as for a hanging pose.
-
-**Transfer.** A mantle's standing pose holds the COM over the pivot, so where the hold above is
-off to one side, letting go swings the body about it (28-33 N on random walls 3-5, over
-``grip_force``) and every standing pose is refused. The climber then stands in a pose whose
-joints keep ``transfer_slack`` inside their ranges, takes the new hold *without* letting go of
-the old one, and moves its COM towards the new hold's vertical with both hands on
-(:meth:`HangingFollower._transfer_step`): each tick's reference solves, by Gauss-Newton from the
-last one, the closure (the reaching hand on its hold) and the COM's ``x``, whose rate falls to
-zero as the larger grip force nears ``transfer_load * grip_force``. It lets go of the old hold
-as soon as the swing after letting go is within ``grip_force``. Two holds make the chain stiff
-(a servo's hundredth of a radian is tens of newtons on them), so the reference's rate changes
-slowly and never steps: stopping at once pulled 25 -> 34 N, backing off 64 N and broke both
-grips; a chain whose elbows were straight (at their range) had no motion left and broke them too.
-
-The grasp, the balance before letting go and the breaks are the backend's
-(:class:`~stick_mj.simulation.physics_body.PhysicsBody`); on the kinematic backend the same motion is a
-plan that ``stick-mj check`` can judge, and a swing move is refused (no dynamics to pump).
+Under an honest grip the holding hand puts at most ``grip_torque`` on the body, so the body's
+absolute angle is gravity's, not the controller's. :class:`HangingFollower` plans on the *hanging
+manifold* (every reference pose turned so that its COM hangs below the pivot within the grip's
+moment, :mod:`stick_mj.climbers.hanging_poses`), with the pivot's wrist holding the body's angle;
+where no hanging pose reaches, it swings (the wrist pumps within the grip, the hand is caught at
+the turning point), mantles (fold over the hold, turn over the top, stand on it) or transfers with
+both hands on. The method, its maths and its figures: docs/physics.md (the hanging climber).
 """
 
 from __future__ import annotations
@@ -109,26 +16,28 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from stick_mj.analysis.reach import below_pivot, com_distance2, minimum, search_box, swing_force, swing_objective
+from stick_mj.analysis.reach import swing_force
 from stick_mj.climbers.follower import FollowOptions, RouteFollower
+from stick_mj.climbers.hanging_poses import (
+    ORIGIN,
+    Leg,
+    Swing,
+    Transfer,
+    balanced,
+    com_angle,
+    fold_pose,
+    hanging_pose,
+    min_jerk,
+    swing_pose,
+    towards,
+)
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.planner import make_controller
 from stick_mj.simulation.bodies import RootedBody
 from stick_mj.simulation.body import Simulated, Swinging
 from stick_mj.world.grips import body_weight, default_limits
-from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import Route
 from stick_mj.world.rules import SLACK, wrap
-
-ORIGIN = np.zeros(2)
-ENOUGH_POSES = 3
-"""The reaching-pose search's random starts stop once this many poses are found."""
-SEARCH_ITERATIONS = 120
-"""The most SLSQP iterations of one start of a pose search. On random walls 0-7 (two_arm) every
-start that converged took at most 109; the starts that found nothing ran on to the old limit of
-300 and took 58 % of the planning time. With 120 the climbs of walls 0-7 and the swing,
-staircase, mantle, short and traverse routes (both agents) are the same, summaries identical,
-in 26 % less time in all."""
 
 
 @dataclass(frozen=True)
@@ -222,288 +131,6 @@ class HangOptions:
             flag = name in ("swing", "mantle", "transfer")
             if (isinstance(value, bool) and not flag) or not isinstance(value, (int, float)) or not ok:
                 raise field_error(PlannerError, "hang options", name, value, "out of range")
-
-
-def balanced(rooting: Rooting, q: np.ndarray, offset: float = 0.0, above: bool = False) -> np.ndarray:
-    """``q`` turned rigidly about the pivot so the COM hangs below it (``above``: stands over it)
-    with lever arm ``offset`` (m)."""
-    c = rooting.com(q, ORIGIN)
-    r = float(np.hypot(c[0], c[1]))
-    o = float(np.clip(offset, -r, r))
-    want = math.atan2(math.copysign(math.sqrt(max(r * r - o * o, 0.0)), 1.0 if above else -1.0), o)
-    return q + wrap(want - math.atan2(c[1], c[0])) * rooting.first_joint
-
-
-def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, band: float,
-                 clearance: float, rng: np.random.Generator, starts: int,
-                 letting_go: tuple[float, float] | None = None, above: bool = False,
-                 inset: float = 0.0) -> np.ndarray | None:
-    """The pose nearest in shape to ``q_from`` with vertex ``vertex`` at ``goal`` (relative to the
-    pivot), the COM at least ``clearance`` below the pivot (``above``: over it) and its lever arm
-    within ``band``: SLSQP
-    from ``q_from``, then (only if that fails) from up to ``starts`` random poses until
-    :data:`ENOUGH_POSES` are found, the nearest of them; None when none finds one.
-
-    ``letting_go = (weight, force)``: also, once the pivot lets go and the body swings about the
-    hold at ``goal``, the swing's grip force (:func:`stick_mj.analysis.reach.swing_force`) stays within ``force``.
-    ``inset``: the joints stay this far (rad) inside their ranges."""
-    from scipy.optimize import minimize
-
-    shape = ~rooting.first_joint
-    lo, hi, bounds = search_box(rooting, inset)
-    goal = np.asarray(goal, dtype=float)
-
-    def cost(q: np.ndarray) -> float:
-        d = (q - q_from)[shape]
-        return float(d @ d) + 100.0 * float(rooting.com(q, ORIGIN)[0]) ** 2
-
-    def cost_gradient(q: np.ndarray) -> np.ndarray:
-        g = 2.0 * (q - q_from) * shape
-        return g + 200.0 * float(rooting.com(q, ORIGIN)[0]) * rooting.com_jacobian(q)[0]
-
-    side = 1.0 if above else -1.0
-
-    def com_rows(q: np.ndarray) -> np.ndarray:
-        c = rooting.com(q, ORIGIN)
-        return np.array([band - c[0], band + c[0], side * c[1] - clearance])
-
-    def com_rows_jacobian(q: np.ndarray) -> np.ndarray:
-        j = rooting.com_jacobian(q)
-        return np.stack([-j[0], j[0], side * j[1]])
-
-    constraints = [
-        {"type": "eq", "fun": lambda q: rooting.point(q, ORIGIN, vertex) - goal,
-         "jac": lambda q: rooting.jacobian(q, vertex)},
-        {"type": "ineq", "fun": com_rows, "jac": com_rows_jacobian},
-    ]
-    if letting_go is not None:
-        swing_row = _letting_go_row(rooting, goal, *letting_go)
-        constraints.append({"type": "ineq", "fun": swing_row})
-    def meets(q: np.ndarray) -> bool:
-        return (np.linalg.norm(rooting.point(q, ORIGIN, vertex) - goal) <= 1e-4
-                and (com_rows(q) >= -1e-6).all() and not rooting.violations(q, 1e-6).any())
-
-    best, best_cost, found = None, math.inf, 0
-    for k in range(starts + 1):
-        q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
-        if letting_go is not None:
-            # the hand and COM rows alone first (analytic Jacobians, milliseconds): a start that cannot
-            # meet them is dropped, one that does starts the search with the swing's row (whose
-            # Jacobian is by differences, most of the search's time: 4.5 s a failing move before)
-            q0 = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints[:2],
-                          options={"maxiter": SEARCH_ITERATIONS}).x
-            if not meets(q0):
-                continue
-        q = minimize(cost, q0, jac=cost_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
-                     options={"maxiter": SEARCH_ITERATIONS}).x
-        if meets(q) and (letting_go is None or swing_row(q)[0] >= -1e-6):
-            found += 1
-            if cost(q) < best_cost:
-                best, best_cost = q, cost(q)
-        if found and k == 0 or found >= ENOUGH_POSES:
-            break  # the current pose's own solution is the nearest in shape; else the nearest of a few
-    return best
-
-
-def _letting_go_row(rooting: Rooting, goal: np.ndarray, weight: float, force: float, brake: float = 0.0):
-    """The constraint row ``force - F_goal(q) >= 0``: the swing about the hold at ``goal`` once the
-    pivot lets go within ``force`` (:func:`stick_mj.analysis.reach.swing_force`, its wrist braking with
-    ``brake``; capped at ten times ``force``, finite for the optimiser's differences)."""
-    def row(q: np.ndarray) -> np.ndarray:
-        return np.array([force - min(swing_force(rooting, q, weight, about=goal, brake=brake), 10.0 * force)])
-    return row
-
-
-def fold_pose(rooting: Rooting, q_from: np.ndarray, radius: float, rng: np.random.Generator,
-              starts: int) -> np.ndarray | None:
-    """The shape nearest to ``q_from`` whose COM is within ``radius`` (m) of the pivot (the body
-    folded over its hold, module docstring, Mantle): SLSQP from ``q_from``, then (only if that
-    fails) from up to ``starts`` random poses until :data:`ENOUGH_POSES` are found, the nearest;
-    None when none finds one (a chain whose joint ranges keep its mass away from its hand)."""
-    from scipy.optimize import minimize
-
-    shape = ~rooting.first_joint
-    lo, hi, bounds = search_box(rooting)
-
-    def cost(q: np.ndarray) -> float:
-        d = (q - q_from)[shape]
-        return float(d @ d)
-
-    distance2, distance2_gradient = com_distance2(rooting)
-
-    def fold_row(q: np.ndarray) -> np.ndarray:
-        return np.array([radius * radius - distance2(q)])
-
-    constraints = [{"type": "ineq", "fun": fold_row, "jac": lambda q: -distance2_gradient(q)[None]}]
-    best, best_cost, found = None, math.inf, 0
-    for k in range(starts + 1):
-        q0 = np.asarray(q_from, dtype=float) if k == 0 else rng.uniform(lo, hi)
-        q = minimize(cost, q0, jac=lambda q: 2.0 * (q - q_from) * shape, method="SLSQP", bounds=bounds,
-                     constraints=constraints, options={"maxiter": SEARCH_ITERATIONS}).x
-        if fold_row(q)[0] >= -1e-9 and not rooting.violations(q, 1e-6).any():
-            found += 1
-            if cost(q) < best_cost:
-                best, best_cost = q, cost(q)
-        if found and k == 0 or found >= ENOUGH_POSES:
-            break
-    return best
-
-
-def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, weight: float, force: float,
-               brake: float, rng: np.random.Generator, starts: int, radius: float = 0.0) -> np.ndarray | None:
-    """The reaching pose ``R`` of a swing (module docstring, Swing): the least bottom-of-swing force
-    ``F(q)`` of :mod:`stick_mj.analysis.reach` with vertex ``vertex`` at ``goal`` (relative to the pivot),
-    ``F(R) <= force`` and, once the pivot lets go, the swing about the hold within ``force`` too
-    (its wrist braking the swing with ``brake``), the COM at least ``radius`` (m) from the pivot (a
-    compact body has the least force, but gravity's moment ``W r`` hardly steers it:
-    :attr:`HangOptions.swing_radius`);
-    :func:`stick_mj.analysis.reach.minimum` from ``q_from`` (so the nearest minimum in shape comes first),
-    then up to ``starts`` random poses until :data:`ENOUGH_POSES` are found; None when none is."""
-    objective, gradient = swing_objective(rooting, weight)
-    goal = np.asarray(goal, dtype=float)
-
-    distance2, distance2_gradient = com_distance2(rooting)
-    constraints = ({"type": "ineq", "fun": lambda q: np.array([force - objective(q)]),
-                    "jac": lambda q: -gradient(q)[None]},
-                   {"type": "ineq", "fun": lambda q: np.array([distance2(q) - radius * radius]),
-                    "jac": lambda q: distance2_gradient(q)[None]},
-                   {"type": "ineq", "fun": _letting_go_row(rooting, goal, weight, force, brake)},
-                   below_pivot(rooting))
-    _, pose = minimum(rooting, objective, gradient, ORIGIN, goal, vertex, rng, starts, first=q_from,
-                      constraints=constraints, enough=ENOUGH_POSES)
-    return pose
-
-
-@dataclass(frozen=True)
-class Leg:
-    """A stretch of a move's path: the shape from ``q_from`` to ``q_to`` on the minimum-jerk
-    profile over ``ticks``, each tick's pose turned to hang below the pivot (``balance="below"``)
-    or stand over it (``"above"``) with the lever arm from ``offset_from`` to ``offset_to``, or
-    (``None``) turned as planned: the folded body's turn over the top.
-
-    ``balance_span``: outside it the body's angle goes from the turn of the span's end, kept
-    rigidly, at the leg's end to the balanced angle at the span's edge on a cubic that meets it
-    with its rate. Near the fold the COM is a centimetre from the pivot, and where it points
-    turns fast with the shape: the balanced angle would spin the body (by 2.5 rad in a few ticks,
-    measured), while any angle holds a COM that close."""
-
-    q_from: np.ndarray
-    q_to: np.ndarray
-    offset_from: float
-    offset_to: float
-    ticks: int
-    balance: str | None
-    balance_span: tuple[float, float] = (0.0, 1.0)
-
-    def frozen(self, s: float) -> bool:
-        """Whether the pose at ``s`` keeps the turn of its balance span's end (the COM too close to
-        the pivot for the balanced angle to mean anything: any angle holds there)."""
-        return self.balance is not None and not self.balance_span[0] <= s <= self.balance_span[1]
-
-    def offset(self, s: float) -> float:
-        """The lever arm at ``s`` in [0, 1] along the leg, m."""
-        return self.offset_from + s * (self.offset_to - self.offset_from)
-
-    def shape(self, s: float) -> np.ndarray:
-        """The unturned pose at ``s`` in [0, 1] along the leg."""
-        return self.q_from + s * (self.q_to - self.q_from)
-
-    def pose(self, rooting: Rooting, s: float) -> np.ndarray:
-        """The reference at ``s`` in [0, 1] along the leg (before the minimum-jerk profile)."""
-        shape = self.shape(s)
-        if self.balance is None:
-            return shape
-        above = self.balance == "above"
-        if not self.frozen(s):
-            return balanced(rooting, shape, self.offset(s), above)
-        # outside the span the body's angle goes from the leg's end to the span's edge on a cubic
-        # that meets the balanced angle there with its rate: a rigid turn kept from the edge (the
-        # shape's turn carried on at the interpolation's rate) stopped or started it there at once,
-        # an acceleration a perfect tracker needs 0.9 N m of grip moment for (stick-mj check)
-        first = rooting.first_joint
-        k = int(np.flatnonzero(first)[0])
-        lo, hi = self.balance_span
-        at, end = (lo, 0.0) if s < lo else (hi, 1.0)  # the span's edge, the leg's end
-        inward = min(1e-3, 0.5 * (hi - lo)) * (1.0 if s < lo else -1.0)
-
-        def angle(x: float) -> float:  # the balanced angle at x in the span
-            return float(balanced(rooting, self.shape(x), self.offset(x), above)[k])
-
-        edge = angle(at)
-        rate = (angle(at + inward) - edge) / inward if inward else 0.0
-        start = float(self.shape(end)[k]) + edge - float(self.shape(at)[k])  # the kept turn's angle at the end
-        u, width = (s - end) / (at - end), at - end  # 0 at the leg's end, 1 at the edge
-        secant = edge - start
-        turned = ((2 * u ** 3 - 3 * u ** 2 + 1) * start + (u ** 3 - 2 * u ** 2 + u) * secant
-                  + (-2 * u ** 3 + 3 * u ** 2) * edge + (u ** 3 - u ** 2) * rate * width)
-        return shape + (turned - float(shape[k])) * first
-
-
-@dataclass
-class Swing:
-    """A swing move under way: the reaching pose ``R``, the COM's angle ``angle`` from straight below
-    the pivot and distance ``radius`` in it, and the pump's energy target ``W r (1 - cos angle)``."""
-
-    pose: np.ndarray
-    angle: float
-    radius: float
-    energy_target: float
-    theta: float | None = None
-    """The actual COM's angle about the pivot at the last pump tick (None before the first)."""
-    omega: float = 0.0
-    """Its rate over the last tick, rad/s."""
-    energy: float = 0.0
-    """The body's energy about the bottom of its swing at the last tick, ``I w^2 / 2 + W r (1 - cos theta)``, J."""
-    torque: float = 0.0
-    """The wrist torque the pump asked for at the last tick, N m."""
-    tick: int | None = None
-    """The control tick of the last measurement."""
-    pumping: bool = False
-    """Whether the pump has started (the shape is ``R``'s)."""
-
-
-@dataclass
-class Transfer:
-    """A two-hand transfer under way: the reaching hand's hold ``closure`` relative to the pivot,
-    the COM's x from ``com_from`` to the hold's (``closure[0]``, both relative to the pivot) over
-    ``ticks`` at the nominal rate."""
-
-    closure: np.ndarray
-    com_from: float
-    ticks: int
-    pose: np.ndarray
-    """The path's last pose (the closure and the COM's x solved), where the next tick's solve starts."""
-    progress: float = 0.0
-    """How far along its path the COM's reference is, 0 to 1."""
-    rate: float = 0.0
-    """Its progress per tick."""
-    held: int = 0
-    """Ticks the transfer has (all but) waited for its holds' load."""
-    ramp: int = 0
-    """Ticks of the pivot wrist's torque being let go of."""
-
-
-def com_angle(com: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:
-    """``(theta, r)`` of the COM about the pivot: ``theta`` from straight below, positive towards +x."""
-    c = np.asarray(com, dtype=float) - pivot
-    return math.atan2(float(c[0]), -float(c[1])), float(np.hypot(c[0], c[1]))
-
-
-def towards(rooting: Rooting, want: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``want - q`` with the absolute angles on the nearest branch as one body: the turn of the
-    first chain wrapped to ``(-pi, pi]``, the other chains' angles relative to it too (wrapping each
-    on its own can put two chains a whole turn apart, a junction 2 pi away)."""
-    d = np.asarray(want, dtype=float) - q
-    first = rooting.first_joint
-    turn = d[first][0]
-    d[first] = wrap(turn) + wrap(d[first] - turn)
-    return d
-
-
-def min_jerk(t: float) -> float:
-    """``10 t^3 - 15 t^4 + 6 t^5`` on ``[0, 1]``: zero speed and acceleration at both ends."""
-    t = min(max(t, 0.0), 1.0)
-    return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
 
 
 class HangingFollower(RouteFollower):

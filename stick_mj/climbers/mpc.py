@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stick_mj.climbers.follower import FollowOptions, RouteFollower
-from stick_mj.climbers.hanging import HangOptions, hanging_pose, swing_pose
+from stick_mj.climbers.hanging import HangOptions
+from stick_mj.climbers.hanging_poses import hanging_pose, swing_pose
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.planner import make_controller
 from stick_mj.simulation.body import ActuatorPlan, Driven, Simulated

@@ -27,8 +27,8 @@ from stick_mj.climbers.observers import ProgressObserver, RerunObserver, VideoOb
 from stick_mj.climbers.registry import check_climber, make_climb
 from stick_mj.infra.atomic import write_text
 from stick_mj.infra.exceptions import PlannerError, field_error
-from stick_mj.simulation.physics_body import PhysicsOptions
 from stick_mj.simulation.scene import SceneOptions
+from stick_mj.simulation.servo import PhysicsOptions
 from stick_mj.visual.video import VideoOptions
 from stick_mj.world.agents import Agent
 from stick_mj.world.routes import Route

@@ -157,8 +157,8 @@ def run_climb(args: argparse.Namespace) -> int:
     from stick_mj.climbers.registry import default_climber
     from stick_mj.commands.climb import ClimbOutputs, climb, format_summary  # after validation: errors come fast
     from stick_mj.infra.exceptions import PlannerError, field_error
-    from stick_mj.simulation.physics_body import PhysicsOptions
     from stick_mj.simulation.scene import SceneOptions
+    from stick_mj.simulation.servo import PhysicsOptions
 
     scene_options = SceneOptions(**grip_scene_options(args))
     if args.backend == "kinematic":  # a plan's poses: no physics to grip, nor motors to be noisy

@@ -238,7 +238,7 @@ def run_job(job: Job) -> dict:
         return _stance_job(job, agent, route)
     kinematic = job.backend == "kinematic"
     observer = RunObserver(PlanRecorder(agent, route) if kinematic else None)
-    from stick_mj.simulation.physics_body import PhysicsOptions
+    from stick_mj.simulation.servo import PhysicsOptions
 
     settings = job.settings
     follow = FollowOptions(move_budget=settings.move_budget)
@@ -292,7 +292,7 @@ def _stance_job(job: Job, agent, route) -> dict:
     COM-below-pivot or plausibility metrics: they are the two-effector follower's)."""
     from stick_mj.climbers.loop import run_climb
     from stick_mj.climbers.registry import make_climb
-    from stick_mj.simulation.physics_body import PhysicsOptions
+    from stick_mj.simulation.servo import PhysicsOptions
 
     settings = job.settings
     climber = make_climb(job.config.controller, agent, route, backend=job.backend, seed=job.seed,
