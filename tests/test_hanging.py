@@ -58,16 +58,16 @@ def test_hanging_pose_meets_its_constraints_or_says_none():
     rooting = Rooting(two_arm(), "left_hand")
     vertex = rooting.effector_vertex["right_hand"]
     band = 0.02
-    q = hanging_pose(rooting, vertex, np.array([0.1, -0.2]), np.zeros(rooting.n), band, 0.05,
-                     np.random.default_rng(0), 4)
+    q = hanging_pose(rooting, vertex, np.array([0.1, -0.2]), q_from=np.zeros(rooting.n), band=band, clearance=0.05,
+                     rng=np.random.default_rng(0), starts=4)
     assert q is not None
     np.testing.assert_allclose(rooting.point(q, ORIGIN, vertex), [0.1, -0.2], atol=1e-4)
     c = rooting.com(q, ORIGIN)
     assert abs(c[0]) <= band + 1e-6 and c[1] <= -0.05 + 1e-6
     assert not rooting.violations(q, 1e-6).any()
     # straight above the pivot at arm's length: the COM cannot hang below
-    assert hanging_pose(rooting, vertex, np.array([0.0, 0.6]), np.zeros(rooting.n), band, 0.05,
-                        np.random.default_rng(0), 4) is None
+    assert hanging_pose(rooting, vertex, np.array([0.0, 0.6]), q_from=np.zeros(rooting.n), band=band, clearance=0.05,
+                        rng=np.random.default_rng(0), starts=4) is None
 
 
 def test_a_standing_pose_holds_the_com_over_the_pivot_and_reaches_above_it():
@@ -77,8 +77,9 @@ def test_a_standing_pose_holds_the_com_over_the_pivot_and_reaches_above_it():
     vertex = rooting.effector_vertex["right_hand"]
     goal, band, clearance = np.array([0.05, 0.4]), 0.01, 0.05
     rng = np.random.default_rng(0)
-    assert hanging_pose(rooting, vertex, goal, np.zeros(rooting.n), band, clearance, rng, 8) is None
-    q = hanging_pose(rooting, vertex, goal, np.zeros(rooting.n), band, clearance, rng, 8, above=True)
+    kw = {"q_from": np.zeros(rooting.n), "band": band, "clearance": clearance, "rng": rng, "starts": 8}
+    assert hanging_pose(rooting, vertex, goal, **kw) is None
+    q = hanging_pose(rooting, vertex, goal, **kw, above=True)
     assert q is not None
     np.testing.assert_allclose(rooting.point(q, ORIGIN, vertex), goal, atol=1e-4)
     c = rooting.com(q, ORIGIN)
@@ -91,13 +92,13 @@ def test_two_arm_folds_its_com_onto_the_hold_and_chain4_cannot():
     hand; chain4's joint ranges keep its COM at least 10 cm away (so it cannot mantle)."""
     rooting = Rooting(two_arm(), "left_hand")
     start = np.array([-1.6, 0.5, -1.5, 0.5])
-    q = fold_pose(rooting, start, 0.01, np.random.default_rng(0), 8)
+    q = fold_pose(rooting, start, radius=0.01, rng=np.random.default_rng(0), starts=8)
     assert q is not None
     assert float(np.hypot(*rooting.com(q, ORIGIN))) <= 0.01 + 1e-6
     assert not rooting.violations(q, 1e-6).any()
     chain = Rooting(chain4(), "left_hand")
-    assert fold_pose(chain, np.zeros(chain.n), 0.01, np.random.default_rng(0), 8) is None
-    near = fold_pose(chain, np.zeros(chain.n), 0.11, np.random.default_rng(0), 8)
+    assert fold_pose(chain, np.zeros(chain.n), radius=0.01, rng=np.random.default_rng(0), starts=8) is None
+    near = fold_pose(chain, np.zeros(chain.n), radius=0.11, rng=np.random.default_rng(0), starts=8)
     assert near is not None and float(np.hypot(*chain.com(near, ORIGIN))) >= 0.1
 
 
@@ -270,15 +271,15 @@ def test_a_swing_pose_reaches_the_hold_within_both_forces():
     vertex = rooting.effector_vertex["right_hand"]
     weight, limits = body_weight(agent), default_limits(agent)
     goal = np.array([0.4, 0.0])  # stick-mj reach: a swing, not at rest (0.98 N m)
-    q = swing_pose(rooting, vertex, goal, np.array([-1.9, 0.6, -1.6, 0.6]), weight, limits.force,
-                   0.8 * limits.torque, np.random.default_rng(0), 8, radius=0.05)
+    kw = {"q_from": np.array([-1.9, 0.6, -1.6, 0.6]), "weight": weight, "force": limits.force,
+          "brake": 0.8 * limits.torque, "starts": 8}
+    q = swing_pose(rooting, vertex, goal, **kw, rng=np.random.default_rng(0), radius=0.05)
     assert q is not None
     np.testing.assert_allclose(rooting.point(q, ORIGIN, vertex), goal, atol=1e-4)
     r = float(np.hypot(*rooting.com(q, ORIGIN)))
     assert r >= 0.05 - 1e-6  # gravity's moment steers the swing
     # no pose reaches the hold with the COM further out than the least force's pose within the forces
-    assert swing_pose(rooting, vertex, goal, np.array([-1.9, 0.6, -1.6, 0.6]), weight, limits.force,
-                      0.8 * limits.torque, np.random.default_rng(0), 8, radius=r + 0.02) is None
+    assert swing_pose(rooting, vertex, goal, **kw, rng=np.random.default_rng(0), radius=r + 0.02) is None
     assert swing_force(rooting, q, weight) <= limits.force + 1e-6
     assert swing_force(rooting, q, weight, about=goal, brake=0.8 * limits.torque) <= limits.force + 1e-6
     assert abs(rooting.com(q, ORIGIN)[0]) * weight > limits.torque  # out of static reach indeed

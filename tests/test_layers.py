@@ -10,12 +10,9 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 import layers  # noqa: E402
 
-KNOWN_UPWARD = {
-    ("stick_mj.analysis.reach", "stick_mj.climbers.follower"):
-        "check_followable is a rule of routes: it belongs in world",
-}
-"""Upward imports that exist today, each with the move that removes it (issue 26). The list only shrinks:
-an entry whose import is gone fails the test too, so that it is struck off."""
+KNOWN_UPWARD: dict[tuple[str, str], str] = {}
+"""Upward imports that exist, each with the move that removes it: none are left (issue 26). The list only
+shrinks: an entry whose import is gone fails the test too, so that it is struck off."""
 
 
 def test_every_package_module_is_in_a_layer():

@@ -144,7 +144,7 @@ def test_the_least_fold_is_the_hanging_climbers_fold():
         rooting = Rooting(agent, "left_hand")
         fold = least_fold(rooting, np.random.default_rng(0), 8)
         assert fold == pytest.approx(nearest, abs=1e-3)
-        q = fold_pose(rooting, np.zeros(rooting.n), 0.01, np.random.default_rng(0), 8)
+        q = fold_pose(rooting, np.zeros(rooting.n), radius=0.01, rng=np.random.default_rng(0), starts=8)
         assert (q is not None) == (fold <= 0.01)
 
 

@@ -57,8 +57,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from stick_mj.climbers.follower import check_followable
-
 # the hanging climber imports the pose searches from here (stick_mj/climbers/hanging.py)
 from stick_mj.planning.grip_bounds import (  # noqa: F401
     below_pivot,
@@ -73,7 +71,7 @@ from stick_mj.planning.grip_bounds import (  # noqa: F401
 from stick_mj.world.agents import Agent
 from stick_mj.world.grips import GripLimits, body_weight
 from stick_mj.world.kinematics import Rooting
-from stick_mj.world.routes import Route
+from stick_mj.world.routes import Route, check_followable
 from stick_mj.world.rules import SLACK, pivot_side, wrong_side
 
 

@@ -27,8 +27,7 @@ from stick_mj.planning.neck_goals import NeckGoal, default_neck_goal
 from stick_mj.planning.planner import Controller, Planner, gd_local, initial_pose
 from stick_mj.simulation.bodies import RootedBody
 from stick_mj.simulation.body import JointStep, Reference
-from stick_mj.world.agents import Agent
-from stick_mj.world.routes import Route
+from stick_mj.world.routes import Route, check_followable
 from stick_mj.world.rules import SLACK, pivot_side, wrong_side
 
 
@@ -96,18 +95,6 @@ class RunRecord:
 
 TIMING_FIELDS = ("wall_time_s",)
 """Summary fields that differ between runs with the same seed."""
-
-def check_followable(agent: Agent, route: Route) -> None:
-    """A :class:`PlannerError` (or :class:`~stick_mj.infra.exceptions.RouteError`) unless the route
-    follower can climb ``route`` with ``agent``: one held effector at the start, two effectors."""
-    route.check_agent(agent)
-    if len(route.start) != 1:
-        raise field_error(PlannerError, route.source, "start", route.start,
-                          "the route follower starts from exactly one held effector")
-    if len(agent.effectors) != 2:
-        raise field_error(PlannerError, agent.name, "effectors", agent.effectors,
-                          "the route follower alternates two effectors (one holding, one reaching)")
-
 
 class RouteFollower:
     """Climb a route with a controller on a backend (report 3.7, 3.8; module docstring).

@@ -184,8 +184,8 @@ class HangingFollower(RouteFollower):
             self.refusal = (f"hold {self.move.hold} is {distance:.3f} m from the pivot, beyond the body's reach "
                             f"({r.reach(vertex):.3f} m from {r.pivot} to {self.reacher})")
             return
-        target = hanging_pose(r, vertex, goal - pivot, q_start, self.band, self.hang.clearance, self.rng,
-                              self.hang.starts, self.letting_go)
+        target = hanging_pose(r, vertex, goal - pivot, q_from=q_start, band=self.band, clearance=self.hang.clearance,
+                              rng=self.rng, starts=self.hang.starts, letting_go=self.letting_go)
         if target is None and self.hang.swing:
             target = self._swing_to(q_start, vertex, goal - pivot, self.hang.swing_radius)
         # a mantle reaches above the hold, and a grip that holds no moment cannot stand a body over it
@@ -218,8 +218,8 @@ class HangingFollower(RouteFollower):
         pose's COM at least ``radius`` from the pivot (:func:`swing_pose`; :attr:`swing` set), or
         None: none found, or (:attr:`refusal` set) the body has no dynamics to pump one."""
         r = self.body.rooting
-        pose = swing_pose(r, vertex, goal, q_start, self.letting_go[0], self.swing_force, self.pump_torque,
-                          self.rng, self.hang.starts, radius)
+        pose = swing_pose(r, vertex, goal, q_from=q_start, weight=self.letting_go[0], force=self.swing_force,
+                          brake=self.pump_torque, rng=self.rng, starts=self.hang.starts, radius=radius)
         if pose is None:
             return None
         if not isinstance(self.body, Swinging):
@@ -283,16 +283,16 @@ class HangingFollower(RouteFollower):
     def _mantle_legs(self, q_start: np.ndarray, vertex: int, goal: np.ndarray) -> list[Leg] | None:
         """The mantle's legs to a standing pose that reaches ``goal`` (relative to the pivot), or None."""
         r = self.body.rooting
-        stand = hanging_pose(r, vertex, goal, q_start, self.band, self.hang.clearance, self.rng,
-                             self.hang.starts, self.letting_go, above=True)
+        stand = hanging_pose(r, vertex, goal, q_from=q_start, band=self.band, clearance=self.hang.clearance,
+                             rng=self.rng, starts=self.hang.starts, letting_go=self.letting_go, above=True)
         self._transfer_planned = False
         if stand is None and self.hang.transfer:
-            stand = hanging_pose(r, vertex, goal, q_start, self.band, self.hang.clearance, self.rng,
-                                 self.hang.starts, None, above=True, inset=self.hang.transfer_slack)
+            stand = hanging_pose(r, vertex, goal, q_from=q_start, band=self.band, clearance=self.hang.clearance,
+                                 rng=self.rng, starts=self.hang.starts, above=True, inset=self.hang.transfer_slack)
             self._transfer_planned = stand is not None
         if stand is None:
             return None
-        fold = fold_pose(r, q_start, self.band, self.rng, self.hang.starts)
+        fold = fold_pose(r, q_start, radius=self.band, rng=self.rng, starts=self.hang.starts)
         if fold is None:
             return None
         folding = self._leg_to(q_start, fold, float(r.com(q_start, ORIGIN)[0]), 0.0, "below")
@@ -375,11 +375,10 @@ class HangingFollower(RouteFollower):
         w_n = self.hang.hold_frequency
         gain = inertia * w_n * w_n + weight * float(np.hypot(*(com - pivot)))
         error = wrap(float(q_ref[first] + dq[first]) - angle)
-        # ``follow``: the damping acts on the rate's error, as the reference turns: damping the body's
-        # own rate lagged a reference turning at w_ref by 2 w_ref / w_n (1.5 cm of lever arm standing
-        # up at 0.3 rad/s under a 0.25 N m grip, and it toppled). Not where the leg keeps its turn:
-        # the reference turns there with the shape's interpolation (2.5 rad/s through the fold),
-        # and a body spun up to follow it overshot by 0.5 rad where the balance took over again
+        # ``follow``: the damping acts on the rate's error, as the reference turns (damping the body's
+        # own rate lags a turning reference by 2 w_ref / w_n). Not where the leg keeps its turn: the
+        # reference turns there with the shape's interpolation, and a body spun up to follow it
+        # overshoots where the balance takes over again (docs/physics.md, measured reasons)
         rate_error = (float(dq[first]) / be.agent.control_dt if follow else 0.0) - rate
         torque = weight * float(com[0] - pivot[0]) + gain * error + 2.0 * inertia * w_n * rate_error
         self._wrist_held = float(np.clip(torque, -self.pump_torque, self.pump_torque))
@@ -431,9 +430,8 @@ class HangingFollower(RouteFollower):
         blocked = ((q_ref + dq > r.hi) & (dq > 0)) | ((q_ref + dq < r.lo) & (dq < 0))
         if blocked.any():
             # a joint at its range that the step pushes further stays where it is; the others, the
-            # other chains' turns relative to the pivot's chain included, make up for it (the
-            # clamped step left the hand 2.7-3.4 cm off at 5 N m, held at the planned angle by the
-            # wrist, and the move timed out)
+            # other chains' turns relative to the pivot's chain included, make up for it (a clamped
+            # step leaves the hand off its hold, held there by the wrist, until the move times out)
             free = ~blocked
             free[int(np.flatnonzero(r.first_joint)[0])] = False
             dq = np.zeros_like(q_ref)
@@ -473,9 +471,8 @@ class HangingFollower(RouteFollower):
         be.grasp(self.reacher, self.move.hold, release=None)
         pivot = be.effector_position(r.pivot)
         closure = be.effector_position(self.reacher) - pivot
-        # the path starts from the body as it is, on the holds as they are: from the reference (a
-        # hundredth of a radian away, more where the wrist held a far lever arm) the closure's
-        # solution chased the servo's lag along the chain's free motion, 2 rad/s, and broke a grip
+        # the path starts from the body as it is, on the holds as they are: from the reference (the
+        # servo's lag away) the closure's solution chases that lag along the chain's free motion
         q_actual = be.actual_pose()[0]
         com_from = float(r.com(q_actual, ORIGIN)[0])
         ticks = max(1, math.ceil(abs(float(closure[0]) - com_from) / (self.hang.transfer_speed * be.agent.control_dt)))
@@ -485,18 +482,17 @@ class HangingFollower(RouteFollower):
         """One tick of the transfer: the reference's COM a step further towards the new hold's
         vertical at a rate that falls to zero as the larger grip force nears ``transfer_load *
         grip_force`` (and changes by at most a share of its nominal value per tick: a step in the
-        reference's rate pulled 25 -> 34 N on the closed chain), the reaching hand kept on its hold
+        reference's rate loads the closed chain), the reaching hand kept on its hold
         (Gauss-Newton on the closure and the COM's x, least-norm steps)."""
         r, tr = self.body.rooting, self._transfer
         half_second = max(1, round(0.5 / self.body.agent.control_dt))  # ticks
         if isinstance(self.body, Swinging) and self._wrist_held:
-            # the standing pose's wrist torque, let go of over half a second: cut at once, the
-            # step loaded the closed chain (125 N, a grip broke, under a 30 N m grip)
+            # the standing pose's wrist torque, let go of over half a second: cut at once, the step
+            # loads the closed chain past a grip's force
             self._wrist_held *= max(0.0, 1.0 - (1.0 + tr.ramp) / half_second)
             tr.ramp += 1
             self.body.wrist_torque(self._wrist_held)
-        monitor = getattr(self.body, "monitor", None)
-        load = 0.0 if monitor is None else float(monitor.force.max(initial=0.0))
+        load = float(self.body.monitor.force.max(initial=0.0)) if isinstance(self.body, Simulated) else 0.0
         most_load = self.hang.transfer_load * self.letting_go[1]
         nominal = 1.0 / tr.ticks
         want = nominal * float(np.clip((most_load - load) / (0.2 * most_load), 0.0, 1.0))
@@ -512,8 +508,7 @@ class HangingFollower(RouteFollower):
             jacobian = np.vstack([r.jacobian(q, vertex), r.com_jacobian(q)[0]])
             q = r.clamp(q + np.linalg.lstsq(jacobian, error, rcond=None)[0])
         # no joint faster than ``rate``: where the COM's x hardly moves with the chain's free motion
-        # the solve turns the joints fast (0.03 rad a tick for a millimetre, under a 30 N m grip,
-        # and a grip broke); the COM's progress waits for them
+        # the solve turns the joints fast; the COM's progress waits for them
         change = towards(r, q, tr.pose)
         fastest = float(np.abs(change).max(initial=0.0))
         most_turn = self.hang.rate * self.body.agent.control_dt

@@ -37,7 +37,7 @@ def balanced(rooting: Rooting, q: np.ndarray, offset: float = 0.0, above: bool =
     return q + wrap(want - math.atan2(c[1], c[0])) * rooting.first_joint
 
 
-def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, band: float,
+def hanging_pose(rooting: Rooting, vertex: int, goal: np.ndarray, *, q_from: np.ndarray, band: float,
                  clearance: float, rng: np.random.Generator, starts: int,
                  letting_go: tuple[float, float] | None = None, above: bool = False,
                  inset: float = 0.0) -> np.ndarray | None:
@@ -117,7 +117,7 @@ def _letting_go_row(rooting: Rooting, goal: np.ndarray, weight: float, force: fl
     return row
 
 
-def fold_pose(rooting: Rooting, q_from: np.ndarray, radius: float, rng: np.random.Generator,
+def fold_pose(rooting: Rooting, q_from: np.ndarray, *, radius: float, rng: np.random.Generator,
               starts: int) -> np.ndarray | None:
     """The shape nearest to ``q_from`` whose COM is within ``radius`` (m) of the pivot (the body
     folded over its hold, module docstring, Mantle): SLSQP from ``q_from``, then (only if that
@@ -152,8 +152,9 @@ def fold_pose(rooting: Rooting, q_from: np.ndarray, radius: float, rng: np.rando
     return best
 
 
-def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, q_from: np.ndarray, weight: float, force: float,
-               brake: float, rng: np.random.Generator, starts: int, radius: float = 0.0) -> np.ndarray | None:
+def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, *, q_from: np.ndarray, weight: float,
+               force: float, brake: float, rng: np.random.Generator, starts: int,
+               radius: float = 0.0) -> np.ndarray | None:
     """The reaching pose ``R`` of a swing (module docstring, Swing): the least bottom-of-swing force
     ``F(q)`` of :mod:`stick_mj.analysis.reach` with vertex ``vertex`` at ``goal`` (relative to the pivot),
     ``F(R) <= force`` and, once the pivot lets go, the swing about the hold within ``force`` too
@@ -220,9 +221,8 @@ class Leg:
         if not self.frozen(s):
             return balanced(rooting, shape, self.offset(s), above)
         # outside the span the body's angle goes from the leg's end to the span's edge on a cubic
-        # that meets the balanced angle there with its rate: a rigid turn kept from the edge (the
-        # shape's turn carried on at the interpolation's rate) stopped or started it there at once,
-        # an acceleration a perfect tracker needs 0.9 N m of grip moment for (stick-mj check)
+        # that meets the balanced angle there with its rate: a rigid turn kept from the edge stops
+        # or starts there at once, an acceleration beyond what the grip's moment can give
         first = rooting.first_joint
         k = int(np.flatnonzero(first)[0])
         lo, hi = self.balance_span

@@ -193,8 +193,9 @@ class MpcFollower(RouteFollower):
             return None, None
         weight = body_weight(self.body.agent)
         hang = HangOptions()  # the hanging climber's swing: its force share, wrist brake and COM radius
-        pose = swing_pose(r, vertex, self.goal - pivot, q, weight, hang.swing_margin * self.limits.force,
-                          hang.pump_share * self.limits.torque, self.rng, hang.starts, hang.swing_radius)
+        pose = swing_pose(r, vertex, self.goal - pivot, q_from=q, weight=weight,
+                          force=hang.swing_margin * self.limits.force, brake=hang.pump_share * self.limits.torque,
+                          rng=self.rng, starts=hang.starts, radius=hang.swing_radius)
         if pose is None:
             return None, None
         c = r.com(pose, np.zeros(2))
@@ -209,7 +210,8 @@ class MpcFollower(RouteFollower):
         if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
             return None
         band = 0.5 * self.limits.torque / body_weight(self.body.agent)
-        return hanging_pose(r, vertex, self.goal - pivot, q, band, SEED_CLEARANCE, self.rng, SEED_STARTS)
+        return hanging_pose(r, vertex, self.goal - pivot, q_from=q, band=band, clearance=SEED_CLEARANCE, rng=self.rng,
+                            starts=SEED_STARTS)
 
     def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
         """The spline's targets ``(len(times), nu)`` at ``times`` (s) from the plan's start."""

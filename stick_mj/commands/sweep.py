@@ -290,10 +290,9 @@ def load_sweep(path: str | Path) -> Sweep:
 def check_sweep(sweep: Sweep, source: str) -> None:
     """Every route, agent, controller, grip option and override of ``sweep`` is valid, and no
     run is in it twice; else a one-line :class:`SweepError`, before any run starts."""
-    from stick_mj.climbers.follower import check_followable
     from stick_mj.climbers.registry import check_climber, climber_options, climbs_stances
     from stick_mj.world.agents import load_agent
-    from stick_mj.world.routes import load_route
+    from stick_mj.world.routes import check_followable, load_route
 
     check_size(sweep, source)
 

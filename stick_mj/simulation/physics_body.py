@@ -203,8 +203,7 @@ class PhysicsBody:
         pivot_wrist = self.servo.wrist(self.rooting.pivot)[0]
         drive = None if torque is None else self.servo.wrist_drive(self.rooting)  # (the tick's pivot)
         # the wrist's torque ramps over the tick from what it puts on the body now, as the targets
-        # do: stepped at its start, the hold of a body 0.28 m off the new hold (4.6 N m, at a
-        # release under a 30 N m grip) put 27 N on a 24.3 N hold for a step
+        # do: a torque stepped at the tick's start is a force spike on the hold
         start = None if drive is None else drive[3] * float(self.data.actuator_force[drive[0]])
         if torque is None and self._catch is None:  # nothing happens between the physics steps: one call
             self.stepper.run(self.substeps, before + (after - before) * self._ramp if smooth
@@ -214,8 +213,8 @@ class PhysicsBody:
         self._catch = None
         if torque is not None:
             # the next tick's ramp starts from a damping target again, the wrist's angle now: the
-            # tick-start angle is a spring's worth behind a turning wrist (a 7 N m step on the
-            # closed chain of a transfer under a 30 N m grip, 29.7 N on a 24.3 N hold)
+            # tick-start angle is a spring's worth behind a turning wrist (a torque step on a closed
+            # chain)
             self.data.ctrl[pivot_wrist] = servo.ctrl(self.data)[pivot_wrist]
         # mj_step leaves positions of the state before its last step: bring sites and COM up to date
         mujoco.mj_kinematics(self.model, self.data)
@@ -230,8 +229,8 @@ class PhysicsBody:
         """A tick whose physics steps are interleaved with the pivot wrist's torque or a catch; the
         torque still driven at its end (None once a catch has ended the pump)."""
         for k in range(1, self.substeps + 1):
-            # limited grips: the targets ramp over the tick instead of stepping at its start (a
-            # 0.04 rad step is a 16 N m torque step, ~10 body weights on the hold for a few ms)
+            # limited grips: the targets ramp over the tick instead of stepping at its start (a step
+            # of the target is a torque step of kp times it, several body weights on the hold)
             self.data.ctrl[:] = before + (after - before) * (k / self.substeps) if smooth else after
             if torque is not None:
                 self._torque_wrist(drive, start + (torque - start) * (k / self.substeps) if smooth else torque)
@@ -285,8 +284,7 @@ class PhysicsBody:
         if not self.reached(effector, hold):  # (mj_step left the positions of the step before: a pre-filter)
             return []
         # the hand's speed now: mj_step's velocities are those of the state before the step, and near
-        # the turning point the hand's speed changes by ~1 cm/s per step (a catch judged 0.6 cm/s on
-        # them was 1.1 cm/s and put 25.7 N on a 24.3 N hold for a step)
+        # the turning point the hand's speed changes by about the catch's threshold per step
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)

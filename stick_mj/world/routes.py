@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from stick_mj.infra.exceptions import RouteError, field_error
+from stick_mj.infra.exceptions import PlannerError, RouteError, field_error
 from stick_mj.infra.io_policy import COORDINATE_LIMIT, MAX_HOLDS, MAX_SEQUENCE, check_name, check_number, path_exists
 from stick_mj.infra.jsonfile import read_json
 from stick_mj.world.agents import Agent
@@ -200,3 +200,15 @@ def _check_stances(data: object, start: dict[str, str], holds: dict, source: str
         out.append(stance)
         before = stance
     return tuple(out)
+
+
+def check_followable(agent: Agent, route: Route) -> None:
+    """A :class:`PlannerError` (or :class:`~stick_mj.infra.exceptions.RouteError`) unless the route
+    follower can climb ``route`` with ``agent``: one held effector at the start, two effectors."""
+    route.check_agent(agent)
+    if len(route.start) != 1:
+        raise field_error(PlannerError, route.source, "start", route.start,
+                          "the route follower starts from exactly one held effector")
+    if len(agent.effectors) != 2:
+        raise field_error(PlannerError, agent.name, "effectors", agent.effectors,
+                          "the route follower alternates two effectors (one holding, one reaching)")
