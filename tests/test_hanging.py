@@ -353,7 +353,7 @@ def test_a_mantle_to_a_hold_off_to_the_side_transfers_with_both_hands_on():
     both = []
 
     def observe(follower):
-        if follower._transfer is not None and len(follower.body.grips()) == 2:
+        if follower.transferring and len(follower.body.grips()) == 2:
             both.append(follower.body.time)
 
     route = _route(("m", 0.25, 0.345))
@@ -473,7 +473,7 @@ def test_a_small_grip_moment_stands_a_mantle_without_toppling():
 
     def observe(follower):
         be = follower.body
-        if follower.mantle and follower._leg == 2 and len(be.grips()) == 1:
+        if follower.mantle and follower.leg == 2 and len(be.grips()) == 1:
             lever.append(abs(float(be.com()[0] - be.effector_position(be.rooting.pivot)[0])))
 
     route = route_from_dict({"name": "test", "holds": {"start": [0.0, -0.1], "o": [0.0, 0.0],

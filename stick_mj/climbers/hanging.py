@@ -170,6 +170,16 @@ class HangingFollower(RouteFollower):
             body.let_hang()
         self._speeds = _Speeds(body, self.reacher)  # the start pose may swing too: the first move waits as well
 
+    @property
+    def transferring(self) -> bool:
+        """Whether a two-hand transfer is under way (both holds held while the COM moves over)."""
+        return self._transfer is not None
+
+    @property
+    def leg(self) -> int:
+        """The current leg of the move's path (a mantle's: 0 fold, 1 turn over the top, 2 stand)."""
+        return self._leg
+
     def _plan_move(self, goal: np.ndarray) -> None:
         self.targets = [(self.reacher, goal)]
         self._path = None  # planned at the first tick with one hold held (after the backend let go)
