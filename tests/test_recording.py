@@ -21,8 +21,9 @@ def log_some(rec: RunRecording, ticks: int) -> None:
     rng = np.random.default_rng(0)
     for k in range(ticks):
         goal = None if k == ticks - 1 else HOLDS["h1"]
-        rec.log_tick(k, rng.random((4, 2)), LINKS, (0.1, 0.2 + 0.01 * k), goal, [HOLDS["start"]],
-                     {"loss/end": 1.0 / (1 + k), "distance_to_goal": 0.3, "blend_alpha": (1 + k) ** -0.5},
+        rec.log_tick(k, vertices=rng.random((4, 2)), links=LINKS, com=(0.1, 0.2 + 0.01 * k), goal=goal,
+                     grips=[HOLDS["start"]],
+                     scalars={"loss/end": 1.0 / (1 + k), "distance_to_goal": 0.3, "blend_alpha": (1 + k) ** -0.5},
                      sim_time=0.02 * k)
 
 

@@ -125,8 +125,8 @@ class RerunObserver(Observer):
         r = f.body.rooting
         q, pivot = f.body.reference_pose()
         links = list(zip(r.link_start.tolist(), r.link_end.tolist(), strict=True))
-        self.recording.log_tick(f.ticks, r.vertices(q, pivot), links, f.body.com(), f.goal(),
-                                [f.route.position(h) for h in f.body.grips().values()], follower_scalars(f),
-                                f.body.time)
+        self.recording.log_tick(f.ticks, vertices=r.vertices(q, pivot), links=links, com=f.body.com(), goal=f.goal(),
+                                grips=[f.route.position(h) for h in f.body.grips().values()],
+                                scalars=follower_scalars(f), sim_time=f.body.time)
 
     started = ticked

@@ -357,8 +357,9 @@ def run_experiment(args: argparse.Namespace) -> int:
         for note in notes:
             print(f"stick-mj experiment: {note}", file=sys.stderr)
         command = "stick-mj experiment " + shlex.join(sys.argv[2:] if sys.argv[1:2] == ["experiment"] else [])
-        rows, paths = run_sweep(sweep, args.out, args.engine, args.workers, args.address, args.max_retries,
-                                args.resume, progress=not args.quiet, command=command.strip(), notes=notes)
+        rows, paths = run_sweep(sweep, args.out, engine=args.engine, workers=args.workers, address=args.address,
+                                max_retries=args.max_retries, resume=args.resume, progress=not args.quiet,
+                                command=command.strip(), notes=notes)
         out = args.out
     failed = sum(r["status"] == "failed" for r in rows)
     if not args.quiet:

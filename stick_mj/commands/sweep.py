@@ -506,7 +506,7 @@ def _duration(seconds: float) -> str:
         f"{seconds // 60}m{seconds % 60:02d}s"
 
 
-def run_sweep(sweep: Sweep, out: Path, engine: str = "local", workers: int | None = None,
+def run_sweep(sweep: Sweep, out: Path, *, engine: str = "local", workers: int | None = None,
               address: str | None = None, max_retries: int = 3, resume: bool = False, progress: bool = True,
               command: str = "", notes: Sequence[str] = ()) -> tuple[list[dict], list[Path]]:
     """Run the runs of ``sweep`` that ``out/runs.csv`` does not have yet (all, unless

@@ -103,6 +103,7 @@ class RunRecording:
     def log_tick(
         self,
         tick: int,
+        *,
         vertices: np.ndarray,
         links: Sequence[tuple[int, int]],
         com: Sequence[float],
