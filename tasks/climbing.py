@@ -579,9 +579,9 @@ def colour_by_reward(scene: Scene, target: str) -> None:
     scene.model = spec.compile()
 
 
-def environment(agent: Agent, route: Route, layout: Callable[[np.random.RandomState], dict] | None,
-                time_limit: float, random: int | np.random.RandomState | None,
-                environment_kwargs: dict | None, physics_class: type[Physics] = Physics,
+def environment(agent: Agent, route: Route, *, time_limit: float, random: int | np.random.RandomState | None,
+                layout: Callable[[np.random.RandomState], dict] | None = None,
+                environment_kwargs: dict | None = None, physics_class: type[Physics] = Physics,
                 scene_options: SceneOptions | None = None, reward_target: str | None = None,
                 grip: str = "weld") -> Environment:
     """An :class:`Environment` stepping at the agent's control rate (``agent.control_dt``).

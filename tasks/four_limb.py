@@ -86,16 +86,17 @@ def reach_layout(random: np.random.RandomState) -> dict:
 def reach(*, time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwargs=None,
           grip: str = "weld") -> control.Environment:
     """Move the right hand to one randomly placed hold, the other three limbs holding."""
-    return climbing.environment(humanoid(), reach_route(), reach_layout, time_limit, random, environment_kwargs,
-                                Physics, reward_target="goal", grip=grip)
+    return climbing.environment(humanoid(), reach_route(), layout=reach_layout, time_limit=time_limit, random=random,
+                                environment_kwargs=environment_kwargs, physics_class=Physics, reward_target="goal",
+                                grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def standard_route(*, time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
                    grip: str = "weld") -> control.Environment:
     """Climb the standard humanoid route (ladder.json, 12 moves); only the initial pose is random."""
-    return climbing.environment(humanoid(), load_route("ladder"), None, time_limit, random, environment_kwargs,
-                                Physics, grip=grip)
+    return climbing.environment(humanoid(), load_route("ladder"), time_limit=time_limit, random=random,
+                                environment_kwargs=environment_kwargs, physics_class=Physics, grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
@@ -111,8 +112,8 @@ def random_route(*, time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, en
     def layout(random: np.random.RandomState) -> dict:
         return {h: tuple(p) for h, p in ladder_holds(rows, random).items()}
 
-    return climbing.environment(humanoid(), template, layout, time_limit, random, environment_kwargs, Physics,
-                                grip=grip)
+    return climbing.environment(humanoid(), template, layout=layout, time_limit=time_limit, random=random,
+                                environment_kwargs=environment_kwargs, physics_class=Physics, grip=grip)
 
 
 @functools.lru_cache(maxsize=8)
@@ -131,5 +132,5 @@ def random_wall(*, time_limit: float = RANDOM_WALL_TIME_LIMIT, random=None, envi
         raise field_error(RouteError, "random_wall", "wall_seed", wall_seed, f"must be a whole number {lo}-{hi}")
     if isinstance(height, bool) or not isinstance(height, (int, float)) or not 0.5 <= height <= 20.0:
         raise field_error(RouteError, "random_wall", "height", height, "must be 0.5-20 m")
-    return climbing.environment(humanoid(), planned_wall(wall_seed, float(height)), None, time_limit, random,
-                                environment_kwargs, Physics, grip=grip)
+    return climbing.environment(humanoid(), planned_wall(wall_seed, float(height)), time_limit=time_limit,
+                                random=random, environment_kwargs=environment_kwargs, physics_class=Physics, grip=grip)

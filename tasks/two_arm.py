@@ -55,16 +55,17 @@ def reach(*, time_limit: float = REACH_TIME_LIMIT, random=None, environment_kwar
     """Grab one randomly placed reachable hold from the start hold."""
     agent = two_arm()
     return climbing.environment(agent, layouts.reach_route(agent, REACH_REGION),
-                                layouts.reach_layout(agent, REACH_REGION), time_limit, random,
-                                environment_kwargs, Physics, reward_target="goal", grip=grip)
+                                layout=layouts.reach_layout(agent, REACH_REGION), time_limit=time_limit, random=random,
+                                environment_kwargs=environment_kwargs, physics_class=Physics, reward_target="goal",
+                                grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
 def standard_route(*, time_limit: float = ROUTE_TIME_LIMIT, random=None, environment_kwargs=None,
                    grip: str = "weld") -> control.Environment:
     """Climb the report's standard route (Figure 17); only the initial pose is random."""
-    return climbing.environment(two_arm(), load_route("standard"), None, time_limit, random, environment_kwargs,
-                                Physics, grip=grip)
+    return climbing.environment(two_arm(), load_route("standard"), time_limit=time_limit, random=random,
+                                environment_kwargs=environment_kwargs, physics_class=Physics, grip=grip)
 
 
 @SUITE.add("benchmarking", "hard", "no_reward_visualization")
@@ -74,5 +75,6 @@ def random_route(*, time_limit: float = RANDOM_ROUTE_TIME_LIMIT, random=None, en
     """Climb a reachable zig-zag of ``n_holds`` holds drawn from the task's seed every episode."""
     agent = two_arm()
     template = layouts.random_route(agent, ROUTE_REGION, n_holds, np.random.RandomState(0))
-    return climbing.environment(agent, template, layouts.random_route_layout(agent, ROUTE_REGION, n_holds),
-                                time_limit, random, environment_kwargs, Physics, grip=grip)
+    return climbing.environment(agent, template, layout=layouts.random_route_layout(agent, ROUTE_REGION, n_holds),
+                                time_limit=time_limit, random=random, environment_kwargs=environment_kwargs,
+                                physics_class=Physics, grip=grip)

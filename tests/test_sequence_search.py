@@ -55,14 +55,16 @@ def test_the_move_test_passes_a_short_hanging_move_and_fails_a_far_one_and_a_wea
     vertex = rooting.effector_vertex["right_hand"]
     limits, weight = default_limits(agent), body_weight(agent)
     shares = {"torque_share": 0.5, "force_share": 0.8, "clearance": 0.02, "starts": 6}
-    near = move_test(rooting, vertex, np.array([0.1, 0.05]), weight, limits, np.random.default_rng(0), **shares)
+    near = move_test(rooting, vertex, goal=np.array([0.1, 0.05]), weight=weight, limits=limits,
+                     rng=np.random.default_rng(0), **shares)
     assert near.doable and near.moment <= 0.5 * limits.torque + 1e-6
     assert weight - 1e-6 <= near.letgo_force <= 0.8 * limits.force + 1e-6  # a swing carries at least the weight
-    far = move_test(rooting, vertex, np.array([0.0, 0.5]), weight, limits, np.random.default_rng(0), **shares)
+    far = move_test(rooting, vertex, goal=np.array([0.0, 0.5]), weight=weight, limits=limits,
+                    rng=np.random.default_rng(0), **shares)
     assert not far.doable  # 0.5 m straight up: no hanging pose reaches it
     weak = GripLimits(torque=limits.torque, force=1.2 * weight)  # 0.8 of it is below the weight
-    assert not move_test(rooting, vertex, np.array([0.1, 0.05]), weight, weak, np.random.default_rng(0),
-                         **shares).doable
+    assert not move_test(rooting, vertex, goal=np.array([0.1, 0.05]), weight=weight, limits=weak,
+                         rng=np.random.default_rng(0), **shares).doable
 
 
 ZIGZAG = {"a": [0.0, 0.0], "b": [0.12, 0.08], "c": [0.0, 0.16], "d": [0.12, 0.24], "e": [0.0, 0.32],

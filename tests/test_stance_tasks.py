@@ -106,7 +106,7 @@ def test_feet_stand_hands_grip_a_foot_move_by_the_stance_policy():
     by contact (no grip), its old ledge off, every hand still gripping."""
     route = Route("foot", ladder_route(0).holds, dict(LADDER_START), ("L1",), source="<foot>",
                   stances=({**LADDER_START, "left_foot": "L1"},))
-    env = climbing.environment(humanoid(), route, None, 8.0, 0, None, four_limb.Physics)
+    env = climbing.environment(humanoid(), route, time_limit=8.0, random=0, physics_class=four_limb.Physics)
     policy = StancePolicy(env, seed=0)
     time_step, physics, task = env.reset(), env.physics, env.task
     model = physics.model.ptr

@@ -174,7 +174,8 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
         if key not in solved:
             # one generator per geometry: a move's figures do not depend on the moves before it
             rng = np.random.default_rng([seed, len(solved)])
-            solved[key] = least_load(rooting, rooting.effector_vertex[reacher], g - p, weight, rng, starts)
+            solved[key] = least_load(rooting, rooting.effector_vertex[reacher], goal=g - p, weight=weight, rng=rng,
+                                     starts=starts)
         moment, force, hanging = solved[key]
         out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force, hanging,
                              folds[pivot], weight))

@@ -173,8 +173,8 @@ def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, *, q_from: np.nd
                     "jac": lambda q: distance2_gradient(q)[None]},
                    {"type": "ineq", "fun": _letting_go_row(rooting, goal, weight, force, brake)},
                    below_pivot(rooting))
-    _, pose = minimum(rooting, objective, gradient, ORIGIN, goal, vertex, rng, starts, first=q_from,
-                      constraints=constraints, enough=ENOUGH_POSES)
+    _, pose = minimum(rooting, objective, gradient=gradient, pivot=ORIGIN, goal=goal, vertex=vertex, rng=rng,
+                      starts=starts, first=q_from, constraints=constraints, enough=ENOUGH_POSES)
     return pose
 
 

@@ -39,7 +39,8 @@ def route_environment(policy: LearnedPolicy, route: Route, seed: int, time_limit
     agent = load_agent(policy.domain)
     route.check_agent(agent)
     limit = domain.ROUTE_TIME_LIMIT if time_limit is None else time_limit
-    return climbing.environment(agent, route, None, limit, seed, None, domain.Physics, scene_options)
+    return climbing.environment(agent, route, time_limit=limit, random=seed, physics_class=domain.Physics,
+                                scene_options=scene_options)
 
 
 def load_route_policy(path: str | Path, agent: str | None = None) -> LearnedPolicy:

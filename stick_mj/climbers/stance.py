@@ -305,7 +305,7 @@ class StanceFollower:
                 return np.vstack([q1, q2]), np.vstack([root1, root2]), max(jump1, jump2)
         return q, root, jump
 
-    def _reach_path(self, e: str, start: np.ndarray, goal: np.ndarray, aim: np.ndarray,
+    def _reach_path(self, e: str, start: np.ndarray, goal: np.ndarray, *, aim: np.ndarray,
                     torso_to: tuple[np.ndarray, float], support: dict[str, np.ndarray],
                     free_relative: dict[str, np.ndarray]):
         """The reach path ``(q, root, jump)`` of ``e`` from ``start`` to ``aim`` (a foot: up, over
@@ -405,9 +405,11 @@ class StanceFollower:
         if m.target is not None:
             goal = self.target_point(e, m.target)
             reach_targets[e] = goal - (self.options.press * np.array([0.0, 1.0]) if e in agent.feet else 0.0)
-        torso_reach, _ = self.planner.torso(torso_now, reach_targets, free, support, holds, self.rng)
+        torso_reach, _ = self.planner.torso(torso_now, reach_targets, free_relative=free, support=support, holds=holds,
+                                            rng=self.rng)
         # balance: the current stance, COM over the support without e, close to the reach torso
-        torso_bal, _ = self.planner.torso(torso_reach, held, free, support, holds, self.rng)
+        torso_bal, _ = self.planner.torso(torso_reach, held, free_relative=free, support=support, holds=holds,
+                                          rng=self.rng)
         while True:
             q, root, jump = self._path_via(torso_bal, held, free)
             done = (yield from self._follow(q, root, back_off=True)) if jump <= JUMP else None
@@ -424,7 +426,8 @@ class StanceFollower:
                 return False
             rec.retries += 1
             planner = self.careful if done is None else self.planner  # a jump: an arm folded to its limit
-            torso_bal, _ = planner.torso(self.poser.torso_of(self.q, self.root), held, free, support, holds, self.rng)
+            torso_bal, _ = planner.torso(self.poser.torso_of(self.q, self.root), held, free_relative=free,
+                                         support=support, holds=holds, rng=self.rng)
         for _ in range(self.options.settle_ticks):
             if not (yield from self._tick(self.q, self.root)):
                 return False
@@ -439,13 +442,13 @@ class StanceFollower:
         # go (a body that lets go by its own rule may take some ticks), travel, place
         if m.target is not None:
             goal = self.target_point(e, m.target)
-            q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, reach_targets[e], torso_reach,
-                                             support, free)
+            q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
+                                             torso_to=torso_reach, support=support, free_relative=free)
             if jump > JUMP:  # a reach pose that keeps the arms from their most folded, from here
-                torso_reach, _ = self.careful.torso(self.poser.torso_of(self.q, self.root), reach_targets, free,
-                                                    support, holds, self.rng)
-                q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, reach_targets[e],
-                                                 torso_reach, support, free)
+                torso_reach, _ = self.careful.torso(self.poser.torso_of(self.q, self.root), reach_targets,
+                                                    free_relative=free, support=support, holds=holds, rng=self.rng)
+                q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
+                                                 torso_to=torso_reach, support=support, free_relative=free)
             if jump > JUMP:
                 rec.stuck = True
                 self.run_record.reason = (f"stuck: the path of {e} to {m.target} jumps a limb ({jump:.1f} x a "

@@ -167,7 +167,8 @@ def _config_objects(item: dict, source: str, field: str) -> list[Config]:
     if offset is not None:
         if not isinstance(offset, list) or len(offset) != 2:
             raise field_error(SweepError, source, f"{field}.neck_offset", offset, "must be [x, z] in m or null")
-        offset = tuple(check_number(v, SweepError, source, f"{field}.neck_offset", -10.0, 10.0, "m") for v in offset)
+        offset = tuple(check_number(v, SweepError, source=source, field=f"{field}.neck_offset", bounds=(-10.0, 10.0),
+                                    unit="m") for v in offset)
     return [Config(a, c, note, offset) for a in axes["agent"] for c in axes["controller"]]
 
 
@@ -243,7 +244,7 @@ def sweep_from_dict(data: object, source: str) -> Sweep:
                            for p, v in _values(data, "grip_torque", source, (None,))),
         grip_forces=tuple(_grip_limit(v, source, p, "grip_force")
                           for p, v in _values(data, "grip_force", source, (None,))),
-        motor_noises=tuple(check_number(v, SweepError, source, p, *NOISE_RANGE, "N m")
+        motor_noises=tuple(check_number(v, SweepError, source=source, field=p, bounds=NOISE_RANGE, unit="N m")
                            for p, v in _values(data, "motor_noise", source, (0.0,))),
         overrides=tuple(_overrides(v, source, p) for p, v in override_sets),
         move_budgets=tuple(_whole(v, source, p, *TICKS_RANGE)

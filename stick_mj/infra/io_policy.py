@@ -102,9 +102,11 @@ def check_name(value: object, error: type[StickMjError], source: str, field: str
     return value
 
 
-def check_number(value: object, error: type[StickMjError], source: str, field: str,
-                 lo: float, hi: float, unit: str = "") -> float:
-    """``float(value)`` if it is a JSON number in ``[lo, hi]``; else a one-line ``error``."""
+def check_number(value: object, error: type[StickMjError], *, source: str, field: str,
+                 bounds: tuple[float, float], unit: str = "") -> float:
+    """``float(value)`` if it is a JSON number in the closed interval ``bounds = (lo, hi)``; else a
+    one-line ``error`` naming ``source``, ``field`` and the interval (in ``unit``)."""
+    lo, hi = bounds
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise field_error(error, source, field, value, "must be a number")
     try:

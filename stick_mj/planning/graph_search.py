@@ -80,13 +80,14 @@ class PlanOptions:
 
     def __post_init__(self) -> None:
         for name, (lo, hi) in _PLAN_RANGES.items():
-            check_number(getattr(self, name), PlannerError, "plan options", name, lo, hi)
+            check_number(getattr(self, name), PlannerError, source="plan options", field=name, bounds=(lo, hi))
         for name in ("rise", "spread"):
             value = getattr(self, name)
             if not isinstance(value, tuple) or len(value) != 2:
                 raise field_error(PlannerError, "plan options", name, value, "must be a (low, high) pair, m")
             for k, x in enumerate(value):
-                check_number(x, PlannerError, "plan options", f"{name}[{k}]", -10.0, 10.0, "m")
+                check_number(x, PlannerError, source="plan options", field=f"{name}[{k}]", bounds=(-10.0, 10.0),
+                             unit="m")
             if value[0] > value[1]:
                 raise field_error(PlannerError, "plan options", name, value, "must be (low, high) with low <= high")
         for name in ("samples", "max_expansions", "max_tests", "move_starts"):

@@ -86,7 +86,7 @@ def search_box(rooting: Rooting, inset: float = 0.0) -> tuple[np.ndarray, np.nda
     return lo, hi, bounds
 
 
-def minimum(rooting: Rooting, objective, gradient, pivot: np.ndarray, goal: np.ndarray, vertex: int,
+def minimum(rooting: Rooting, objective, *, gradient, pivot: np.ndarray, goal: np.ndarray, vertex: int,
             rng: np.random.Generator, starts: int, first: np.ndarray | None = None,
             constraints: tuple[dict, ...] = (), enough: int | None = None) -> tuple[float, np.ndarray | None]:
     """``(min objective(q), argmin)`` over the poses with vertex ``vertex`` at ``goal`` (joint
@@ -191,7 +191,7 @@ def least_fold(rooting: Rooting, rng: np.random.Generator, starts: int) -> float
     return math.sqrt(best)
 
 
-def least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, rng: np.random.Generator,
+def least_load(rooting: Rooting, vertex: int, *, goal: np.ndarray, weight: float, rng: np.random.Generator,
                 starts: int) -> tuple[float, float, float]:
     """(M*, F*, M* of a hanging body) for a hold at ``goal`` relative to the pivot."""
     origin = np.zeros(2)
@@ -204,9 +204,12 @@ def least_load(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, r
 
     swing, swing_gradient = swing_objective(rooting, weight)
     below = below_pivot(rooting)
-    arm2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts)
-    force, _ = minimum(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts, constraints=(below,))
-    hanging2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts, constraints=(below,))
+    arm2, _ = minimum(rooting, lever, gradient=lever_gradient, pivot=origin, goal=goal, vertex=vertex, rng=rng,
+                      starts=starts)
+    force, _ = minimum(rooting, swing, gradient=swing_gradient, pivot=origin, goal=goal, vertex=vertex, rng=rng,
+                       starts=starts, constraints=(below,))
+    hanging2, _ = minimum(rooting, lever, gradient=lever_gradient, pivot=origin, goal=goal, vertex=vertex, rng=rng,
+                          starts=starts, constraints=(below,))
     return (weight * math.sqrt(arm2) if math.isfinite(arm2) else math.inf,
             force if force < 1e6 else math.inf,
             weight * math.sqrt(hanging2) if math.isfinite(hanging2) else math.inf)
@@ -226,8 +229,8 @@ class MoveTest:
         return math.isfinite(self.moment) and math.isfinite(self.letgo_force)
 
 
-def move_test(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, limits: GripLimits,
-              rng: np.random.Generator, *, torque_share: float, force_share: float, clearance: float,
+def move_test(rooting: Rooting, vertex: int, *, goal: np.ndarray, weight: float, limits: GripLimits,
+              rng: np.random.Generator, torque_share: float, force_share: float, clearance: float,
               starts: int) -> MoveTest:
     """The move test of the module docstring for a hold at ``goal`` (relative to the pivot) reached
     by vertex ``vertex``: each pose from up to ``starts`` seeded random starts, the first found kept
@@ -246,19 +249,19 @@ def move_test(rooting: Rooting, vertex: int, goal: np.ndarray, weight: float, li
 
     within = {"type": "ineq", "fun": lambda q: np.array([band * band - lever(q)]),
               "jac": lambda q: -lever_gradient(q)[None]}
-    arm2, _ = minimum(rooting, lever, lever_gradient, origin, goal, vertex, rng, starts,
-                      constraints=(within, below_pivot(rooting, clearance=clearance)), enough=1)
+    arm2, _ = minimum(rooting, lever, gradient=lever_gradient, pivot=origin, goal=goal, vertex=vertex, rng=rng,
+                      starts=starts, constraints=(within, below_pivot(rooting, clearance=clearance)), enough=1)
     if not math.isfinite(arm2):
         return MoveTest(math.inf, math.inf)
     swing, swing_gradient = swing_objective(rooting, weight, goal)
     cap = {"type": "ineq", "fun": lambda q: np.array([force_share * limits.force - swing(q)]),
            "jac": lambda q: -swing_gradient(q)[None]}
-    force, _ = minimum(rooting, swing, swing_gradient, origin, goal, vertex, rng, starts,
-                       constraints=(cap, below_pivot(rooting, goal, clearance)), enough=1)
+    force, _ = minimum(rooting, swing, gradient=swing_gradient, pivot=origin, goal=goal, vertex=vertex, rng=rng,
+                       starts=starts, constraints=(cap, below_pivot(rooting, goal, clearance)), enough=1)
     return MoveTest(weight * math.sqrt(arm2), force if force < 1e6 else math.inf)
 
 
-def hanging_extent(rooting: Rooting, vertex: int, direction: np.ndarray, band: float, clearance: float,
+def hanging_extent(rooting: Rooting, vertex: int, *, direction: np.ndarray, band: float, clearance: float,
                    rng: np.random.Generator, starts: int) -> float:
     """``max_q d . v(q)`` over the poses hanging as :func:`move_test`'s reaching pose does (the COM
     at least ``clearance`` below the pivot, its lever arm within ``band``), m: how far along the

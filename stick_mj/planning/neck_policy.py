@@ -272,11 +272,11 @@ class NeckPolicy:
             if not (isinstance(v, list) and 0 < len(v) <= MAX_LINKS):
                 raise field_error(PolicyError, source, f"metadata.{key}", v, "must be a list of positive lengths")
             for i, x in enumerate(v):
-                check_number(x, PolicyError, source, f"metadata.{key}[{i}]", *LENGTH_RANGE, "m")
+                check_number(x, PolicyError, source=source, field=f"metadata.{key}[{i}]", bounds=LENGTH_RANGE, unit="m")
         if values["seed"] is not None and (isinstance(values["seed"], bool) or not isinstance(values["seed"], int)):
             raise field_error(PolicyError, source, "metadata.seed", values["seed"], "must be a whole number or null")
         if values["score"] is not None:
-            check_number(values["score"], PolicyError, source, "metadata.score", -1e300, 1e300)
+            check_number(values["score"], PolicyError, source=source, field="metadata.score", bounds=(-1e300, 1e300))
         n_in = len(values["holding_lengths"]) + len(values["reaching_lengths"]) + 2
         net = NeckMLP(n_in, activation)
         expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}

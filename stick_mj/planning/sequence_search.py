@@ -83,8 +83,9 @@ class MoveTests:
             reacher = next(e for e in self.agent.effectors if e != pivot)
             k = self.agent.effectors.index(pivot)
             self._extents[pivot] = {
-                name: hanging_extent(r, r.effector_vertex[reacher], np.array(d), self.band, self.options.clearance,
-                                     self._rng(1 << 20, k, i), EXTENT_STARTS)
+                name: hanging_extent(r, r.effector_vertex[reacher], direction=np.array(d), band=self.band,
+                                     clearance=self.options.clearance, rng=self._rng(1 << 20, k, i),
+                                     starts=EXTENT_STARTS)
                 for i, (name, d) in enumerate(DIRECTIONS.items())}
         return self._extents[pivot]
 
@@ -108,10 +109,10 @@ class MoveTests:
                 o = self.options
                 k = self.agent.effectors.index(pivot)
                 rng = self._rng(k, int(round(dx * 1e4)) + 10 ** 6, int(round(dz * 1e4)) + 10 ** 6)
-                self.results[key] = move_test(r, r.effector_vertex[reacher], np.array([dx, dz]), self.weight,
-                                              self.limits, rng, torque_share=o.torque_share,
-                                              force_share=o.force_share, clearance=o.clearance,
-                                              starts=o.move_starts)
+                self.results[key] = move_test(r, r.effector_vertex[reacher], goal=np.array([dx, dz]),
+                                              weight=self.weight, limits=self.limits, rng=rng,
+                                              torque_share=o.torque_share, force_share=o.force_share,
+                                              clearance=o.clearance, starts=o.move_starts)
         return self.results[key]
 
 

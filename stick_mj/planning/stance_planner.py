@@ -150,8 +150,8 @@ class StancePlanner:
         hands = {e: p for e, p in points.items() if e not in self.agent.feet}
         feet = {e: (p - HAND_RADIUS * foot_normal(p, holds[e]),
                     foot_normal(p, holds[e])) for e, p in points.items() if e in self.agent.feet}
-        return static_forces(np.asarray(com, dtype=float), self.weight, hands, feet, self.grip_force,
-                             self.grip_torque, self.options.friction)
+        return static_forces(np.asarray(com, dtype=float), self.weight, hands=hands, feet=feet,
+                             grip_force=self.grip_force, grip_torque=self.grip_torque, friction=self.options.friction)
 
     def may_start(self, com: np.ndarray, support: dict[str, np.ndarray], holds: dict[str, np.ndarray]
                   ) -> tuple[bool, float | None]:
@@ -160,7 +160,7 @@ class StancePlanner:
         t = self.load(com, support, holds)
         return t is not None and t <= self.options.load_margin, t
 
-    def torso(self, current: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
+    def torso(self, current: tuple[np.ndarray, float], targets: dict[str, np.ndarray], *,
               free_relative: dict[str, np.ndarray], support: dict[str, np.ndarray],
               holds: dict[str, np.ndarray], rng: np.random.Generator) -> tuple[tuple[np.ndarray, float],
                                                                                float | None]:
@@ -232,7 +232,7 @@ def start_pose(planner: StancePlanner, route: Route, rng: np.random.Generator) -
     free = {e: np.array([0.0, 0.0]) for e in poser.limbs}
     wide = StancePlanner(agent, "csrs-gd", replace(planner.options, torso_box=0.5, trunk_box=0.8),
                          planner.grip_force, planner.grip_torque)
-    (neck, angle), _ = wide.torso(guess, points, free, points, holds, rng)
+    (neck, angle), _ = wide.torso(guess, points, free_relative=free, support=points, holds=holds, rng=rng)
     q, root, ok = poser.pose(neck[None], np.array([angle]), points, free)
     if not ok[0]:
         raise field_error(PlannerError, route.source, "start", route.start,

@@ -159,7 +159,7 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
                    for k in hands)
 
     def pose_load(guess, targets: dict, support: dict, holds: dict):
-        torso, t = planner.torso(guess, targets, {}, support, holds, rng)
+        torso, t = planner.torso(guess, targets, free_relative={}, support=support, holds=holds, rng=rng)
         return torso, (None if t is None or t > options.load_margin else t)
 
     balance_cache: dict = {}
@@ -187,7 +187,7 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
         pts = {k: point(k, v) for k, v in held.items()}
         support = {k: p for k, p in pts.items() if k != e}
         reach, t_new = pose_load(torso, pts, support, {k: pos[v] for k, v in held.items()})
-        if t_new is None or not smooth_reach(torso, reach, support, e, point(e, state[i]), pts[e]):
+        if t_new is None or not smooth_reach(torso, reach, support=support, e=e, start=point(e, state[i]), goal=pts[e]):
             return None
         t = max(t_old, t_new)
         edge_load[(state, nxt)] = t
@@ -197,7 +197,7 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
     lift = np.array([0.0, planner.options.lift])
     u = np.linspace(0.0, 1.0, PATH_SAMPLES)
 
-    def smooth_reach(torso0, torso1, support: dict, e: str, start, goal) -> bool:
+    def smooth_reach(torso0, torso1, *, support: dict, e: str, start, goal) -> bool:
         """Whether the climber's reach path (the torso from the balance pose to the reach pose, the
         limb along its waypoints: a foot up, over and down) keeps every held limb on its hold within
         reach and the ranges, and no limb flips to its other elbow or knee side on the way."""
@@ -243,8 +243,8 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
     centre = np.mean(list(start_pts.values()), axis=0)
     wide = StancePlanner(agent, "csrs-gd", replace(planner.options, samples=2000, torso_box=0.5, trunk_box=0.8,
                                                    check_best=12), limits.force, limits.torque)
-    _, start_load = wide.torso((centre + np.array([0.0, 0.25]), upright), start_pts, {}, start_pts,
-                               {e: pos[h] for e, h in stance.items()}, rng)
+    _, start_load = wide.torso((centre + np.array([0.0, 0.25]), upright), start_pts, free_relative={},
+                               support=start_pts, holds={e: pos[h] for e, h in stance.items()}, rng=rng)
     if start_load is None or start_load > options.load_margin:
         share = "cannot" if start_load is None else f"needs {start_load:.2f} of grip_force to"
         raise NoRoute(f"{wall.source}: the start stance {', '.join(f'{k}={v}' for k, v in stance.items())} "

@@ -209,7 +209,7 @@ class PhysicsBody:
             self.stepper.run(self.substeps, before + (after - before) * self._ramp if smooth
                              else np.broadcast_to(after, (self.substeps, len(after))))
         else:
-            torque = self._torque_or_catch(before, after, torque, drive, start, smooth)
+            torque = self._torque_or_catch(before, after, torque=torque, drive=drive, start=start, smooth=smooth)
         self._catch = None
         if torque is not None:
             # the next tick's ramp starts from a damping target again, the wrist's angle now: the
@@ -223,7 +223,7 @@ class PhysicsBody:
         self.ticks += 1
         return self._check()
 
-    def _torque_or_catch(self, before: np.ndarray, after: np.ndarray, torque: float | None,
+    def _torque_or_catch(self, before: np.ndarray, after: np.ndarray, *, torque: float | None,
                          drive: tuple[int, int, int, float] | None, start: float | None,
                          smooth: bool) -> float | None:
         """A tick whose physics steps are interleaved with the pivot wrist's torque or a catch; the

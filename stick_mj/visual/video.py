@@ -106,7 +106,7 @@ class Overlay:
     """Further markers: (point, radius in marker radii, RGBA)."""
 
 
-def decorate(scn, route_points: np.ndarray, overlay: Overlay, plane_y: float, marker_radius: float = 0.02,
+def decorate(scn, route_points: np.ndarray, overlay: Overlay, plane_y: float, *, marker_radius: float = 0.02,
              line_width: float = 2.0, route_alpha: float = 1.0) -> None:
     """Add the route, reached holds, goal, COM and ``overlay.marks`` to an ``MjvScene`` as decoration geoms.
 
@@ -331,8 +331,8 @@ class VideoRecorder:
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = self.options.skybox
-        decorate(scn, self.route_points, overlay, self.plane_y, self.options.marker_radius, self.options.line_width,
-                 self.options.route_alpha)
+        decorate(scn, self.route_points, overlay, self.plane_y, marker_radius=self.options.marker_radius,
+                 line_width=self.options.line_width, route_alpha=self.options.route_alpha)
         image = r.render()
         if overlay.text:
             image = self._text(image, overlay.text)

@@ -194,7 +194,7 @@ def make_chain(
         raise field_error(AgentError, source, f"{where}.lengths", lengths, "a chain needs at least one link")
     if n > MAX_LINKS:
         raise field_error(AgentError, source, f"{where}.lengths", f"{n} links", f"an agent has at most {MAX_LINKS}")
-    lengths = [check_number(x, AgentError, source, f"{where}.lengths[{i}]", *LENGTH_RANGE, "m")
+    lengths = [check_number(x, AgentError, source=source, field=f"{where}.lengths[{i}]", bounds=LENGTH_RANGE, unit="m")
                for i, x in enumerate(lengths)]
     if ranges is None:
         ranges = [UNBOUNDED] * n
@@ -208,8 +208,8 @@ def make_chain(
             raise field_error(AgentError, source, f"{where}.ranges[{i}]", r, "must be [lo, hi] or null")
         lo, hi = (
             bound if bound is None or (isinstance(bound, float) and math.isinf(bound))
-            else check_number(bound, AgentError, source, f"{where}.ranges[{i}][{k}]", -ANGLE_LIMIT, ANGLE_LIMIT,
-                              "rad (or null: unbounded)")
+            else check_number(bound, AgentError, source=source, field=f"{where}.ranges[{i}][{k}]",
+                              bounds=(-ANGLE_LIMIT, ANGLE_LIMIT), unit="rad (or null: unbounded)")
             for k, bound in enumerate(r)
         )
         lo = -math.inf if lo is None else lo
@@ -226,13 +226,13 @@ def make_chain(
         rates = [DEFAULT_RATE] * n
     if len(rates) != n:
         raise field_error(AgentError, source, f"{where}.rates", rates, f"needs {n} entries, one per joint")
-    rates = [check_number(x, AgentError, source, f"{where}.rates[{i}]", *RATE_RANGE, "rad/s")
+    rates = [check_number(x, AgentError, source=source, field=f"{where}.rates[{i}]", bounds=RATE_RANGE, unit="rad/s")
              for i, x in enumerate(rates)]
     if masses is None:
         masses = [LINEAR_DENSITY * length for length in lengths]
     if len(masses) != n:
         raise field_error(AgentError, source, f"{where}.masses", masses, f"needs {n} entries, one per link")
-    masses = [check_number(x, AgentError, source, f"{where}.masses[{i}]", *MASS_RANGE, "kg")
+    masses = [check_number(x, AgentError, source=source, field=f"{where}.masses[{i}]", bounds=MASS_RANGE, unit="kg")
               for i, x in enumerate(masses)]
     return Chain(name, start, end, tuple(lengths), tuple(checked_ranges), tuple(rates), tuple(masses))
 
@@ -251,8 +251,9 @@ def make_agent(
     if not chains:
         raise field_error(AgentError, source, "chains", [], "an agent needs at least one chain")
     check_name(name, AgentError, source, "name")
-    control_dt = check_number(control_dt, AgentError, source, "control_dt", *CONTROL_DT_RANGE, "s")
-    hand_mass = check_number(hand_mass, AgentError, source, "hand_mass", *MASS_RANGE, "kg")
+    control_dt = check_number(control_dt, AgentError, source=source, field="control_dt", bounds=CONTROL_DT_RANGE,
+                              unit="s")
+    hand_mass = check_number(hand_mass, AgentError, source=source, field="hand_mass", bounds=MASS_RANGE, unit="kg")
     links = sum(c.n for c in chains)
     if links > MAX_LINKS:
         raise field_error(AgentError, source, "chains", f"{links} links", f"an agent has at most {MAX_LINKS}")
@@ -293,8 +294,8 @@ def make_agent(
                 raise field_error(AgentError, source, f"angle_limits[{i}].{side}", [chain, link],
                                   "must be [chain name, link index] of a link of the agent")
         for key in ("lo", "hi"):
-            check_number(getattr(limit, key), AgentError, source, f"angle_limits[{i}].range", -ANGLE_LIMIT,
-                         ANGLE_LIMIT, "rad")
+            check_number(getattr(limit, key), AgentError, source=source, field=f"angle_limits[{i}].range",
+                         bounds=(-ANGLE_LIMIT, ANGLE_LIMIT), unit="rad")
         if not limit.lo < limit.hi:
             raise field_error(AgentError, source, f"angle_limits[{i}].range", [limit.lo, limit.hi],
                               "lo must be below hi")
@@ -390,7 +391,7 @@ def humanoid(height: float = HUMANOID_HEIGHT) -> Agent:
     climber's turned-out "frog" knee), shoulders abduct -10..190 degrees from the arm hanging
     down, hips abduct -20..110 degrees (turned out), all as angles between links.
     """
-    h = check_number(height, AgentError, "humanoid", "height", 0.2, 5.0, "m")
+    h = check_number(height, AgentError, source="humanoid", field="height", bounds=(0.2, 5.0), unit="m")
     forearm, upper, trunk, thigh, shank = 0.2 * h, 0.186 * h, 0.288 * h, 0.245 * h, 0.285 * h
     links = 2 * (forearm + upper) + trunk + 2 * (thigh + shank)
     mass = LINEAR_DENSITY * links
@@ -484,7 +485,8 @@ def agent_from_dict(data: object, source: str = "<agent>") -> Agent:
         for key in ("a", "b", "range"):
             if not isinstance(a.get(key), list) or len(a[key]) != 2:
                 raise field_error(AgentError, source, f"{where}.{key}", a.get(key), "must be a list of two")
-        lo, hi = (check_number(x, AgentError, source, f"{where}.range", -ANGLE_LIMIT, ANGLE_LIMIT, "rad")
+        lo, hi = (check_number(x, AgentError, source=source, field=f"{where}.range", bounds=(-ANGLE_LIMIT, ANGLE_LIMIT),
+                               unit="rad")
                   for x in a["range"])
         limits.append(AngleLimit(a["name"], tuple(a["a"]), tuple(a["b"]), lo, hi))
     return make_agent(

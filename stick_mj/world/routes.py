@@ -128,7 +128,8 @@ def route_from_dict(data: object, source: str = "<route>", wall: bool = False) -
         for axis, x in zip("xz", pos, strict=True):
             if isinstance(x, float) and not math.isfinite(x):
                 raise field_error(RouteError, source, f"{where}.{axis}", x, "must be finite")
-            check_number(x, RouteError, source, f"{where}.{axis}", -COORDINATE_LIMIT, COORDINATE_LIMIT, "m")
+            check_number(x, RouteError, source=source, field=f"{where}.{axis}",
+                         bounds=(-COORDINATE_LIMIT, COORDINATE_LIMIT), unit="m")
         holds[hold_id] = (float(pos[0]), float(pos[1]))
 
     start_data = data["start"]

@@ -252,11 +252,12 @@ def static_load(com: np.ndarray, weight: float, *, hands: dict[str, np.ndarray],
 
     ``hands``: grip points; ``feet``: ``(contact point, unit normal)``. None: not holdable.
     """
-    solved = static_forces(com, weight, hands, feet, grip_force, grip_torque, friction)
+    solved = static_forces(com, weight, hands=hands, feet=feet, grip_force=grip_force, grip_torque=grip_torque,
+                           friction=friction)
     return None if solved is None else solved[0]
 
 
-def static_forces(com: np.ndarray, weight: float, hands: dict[str, np.ndarray], feet: dict[str, tuple[np.ndarray,
+def static_forces(com: np.ndarray, weight: float, *, hands: dict[str, np.ndarray], feet: dict[str, tuple[np.ndarray,
                   np.ndarray]], grip_force: float, grip_torque: float, friction: float
                   ) -> tuple[float, dict[str, np.ndarray]] | None:
     """:func:`static_load`'s ``t`` and the forces ``(fx, fz)`` the holds put on the body, per effector."""
