@@ -4,29 +4,13 @@
     .venv/bin/python scripts/bench_cem.py --skip-full      # speed-up only
     .venv/bin/python scripts/bench_cem.py --skip-full --plot docs/img/cem_speedup.png
 
-Three measurements, all with the Table-1 generation (batch 50 and the mean, 20 episodes, 200
-ticks, 10,000 NPRS samples):
-
-1. **Cost model**, one process: seconds to score K networks (K = 1, 26, 51 in turn; minimum of 9).
-   A score call costs ``F + s K``: ``F`` is paid by every process each generation (200 ticks
-   of numpy calls whatever the batch, the NPRS sample set), ``s`` per network. Splitting 51
-   networks 26 + 25 over two idle cores can at best give ``(F + 51 s) / (F + 26 s)``.
-2. **Speed-up, paired blocks**: the training loop (ask, score, tell) runs a block of
-   generations with a 1-worker scorer, then the same generations' candidates are scored again
-   by a 2-worker scorer (their scores must be bit-identical: the split does not change them);
-   blocks alternate so both see the same machine. Other tenants of this VM's host make the
-   figures bursty (a block can be 30% slower for no reason of ours), hence paired blocks and
-   three statistics: the speed-up of the medians, of the 10th percentiles (the generations
-   least disturbed) and the median of the per-generation ratios.
-3. **Full runs**: the whole Table-1 training (500 generations) with 1 and with 2 workers,
-   in turn, twice (``--full-repeats``), timed end to end including start-up and the final
-   validation; the speed-up of the fastest run of each, and of each pair.
-
-Before the paired blocks a **concurrency probe** times one 26-network score alone and then
-in two independent processes at once. On two idle cores both take as long as one alone; on
-this VM there are periods (minutes long) when two busy processes each run ~25% slower while
-one alone does not, and then no split can give much over 1.3x. The load average is printed
-as it goes: when the cores are already busy a second worker cannot speed anything up.
+With the Table-1 generation (batch 50 and the mean, 20 episodes, 200 ticks, 10,000 NPRS
+samples): a **cost model** (a score call of K networks costs ``F + s K``, so splitting 51 over
+two cores gives at most ``(F + 51 s) / (F + 26 s)``), a **concurrency probe** (one score alone,
+then two processes at once), **paired blocks** of generations scored by a 1-worker and then a
+2-worker scorer (bit-identical scores; speed-ups of the medians, the 10th percentiles and the
+per-generation ratios) and **full runs** of the 500-generation training with 1 and 2 workers
+in turn. How each is taken and why, and the figures: docs/policy.md, "Speed".
 """
 
 from __future__ import annotations

@@ -3,30 +3,14 @@
     nice -n 10 .venv/bin/python scripts/bench_suite.py [--tasks chain4/reach two_arm/reach] [--steps 10000]
         [--phases] [--bound-first] [--grip weld|pin|hand]
 
-For each task a uniform random policy steps the environment (``env.step``, and ``env.reset``
-after every last step, as an RL loop sees it). Interleaved call by call, two bounds:
-
-- *same state* (the target's): before every step the environment's MjData is copied into a
-  shadow MjData, given the actuator targets of the step's action, and the control step's
-  ``n_sub_steps`` ``mj_step`` s run on it in one call: exactly the physics the environment has
-  to do at that state (the constraint rows and solver iterations of the climber it steps);
-- *idle copy* (the figure used before): a copy of the physics made before the first reset,
-  stepped on its own with zero actuator targets; its trajectory differs from the
-  environment's, and so does the cost of its steps (printed: the mean constraint rows ``nefc``
-  of both).
-
-The calls go copy, environment step, same-state bound, idle copy; ``--bound-first`` times the
-same-state bound before the environment's step instead (the call right after the environment's
-step finds the model warm in the caches the other simulations emptied: the order decides which
-of the two pays for them). Every call is timed on its own and the figures are medians (and the
-fastest tenth), which a shared machine's preemptions move far less than a total; the env rate
-counts each step plus its share of the resets. env / bound is the share of MuJoCo's speed the
-environment keeps (target >= 80% of the same-state bound). One core.
-
-``--phases`` also splits a step into the calls ``control.Environment.step`` makes (the task's
-``before_step``, ``physics.step``, ``after_step``, ``get_reward``, ``get_observation``,
-``get_termination``), each timed on its own (medians), run the same way outside the
-environment: where the time beyond MuJoCo's goes.
+For each task a uniform random policy steps the environment; interleaved call by call, the
+*same-state* bound runs the step's ``n_sub_steps`` ``mj_step`` s on a shadow copy of the
+environment's MjData with the step's actuator targets (the physics the environment cannot
+avoid), and the *idle copy* steps a copy made before the first reset with zero targets (the
+figure used before). Medians of calls timed one by one, on one core; env / bound is the share
+of MuJoCo's speed the environment keeps (target >= 80% of the same-state bound). ``--phases``
+times the calls of ``control.Environment.step`` one by one. The call order, ``--bound-first``
+and the figures: docs/rl.md, "Env speed".
 """
 
 from __future__ import annotations

@@ -8,21 +8,13 @@ rub, never pull); a move starts once the rest of the stance holds the body. Its 
 the wrists and ankles, the neck and hip junctions (unbounded) and the elbows and knees
 (bounded); the shoulders and hips are limited by angle-limit tendons.
 
-Tasks (all tagged ``benchmarking`` and ``hard``):
-
-- ``reach``: from the ladder's start stance (hands on L5, R5 at 0.75 m, feet on L0, R0),
-  move the right hand to one hold drawn every episode 0.08-0.18 m above its start hold and
-  up to 0.05 m to either side (one move).
-- ``standard_route``: the standard humanoid route (assets/routes/ladder.json: two columns of
-  holds 0.4 m apart and 0.15 m up, 12 moves; the report's standard route has hand holds only,
-  at two_arm's scale).
-- ``random_route``: a ladder of ``n_holds`` moves (the standard route's limb order) whose
-  holds are jittered every episode, up to 0.04 m across and 0.02 m up.
-- ``random_wall``: the irregular climbing wall of ``stick-mj random-wall --seed wall_seed
-  --height height`` (3 m by default) along the stances plan-route finds on it
-  (:func:`stick_mj.planning.walls.random_wall_plan`); the wall is the task's, the same every
-  episode (a new wall is a new model), the initial pose random. Planned once per process and
-  wall (a few seconds).
+Tasks (all tagged ``benchmarking`` and ``hard``): ``reach`` (one move of the right hand from the
+ladder's start stance to a goal drawn every episode), ``standard_route`` (the ladder,
+assets/routes/ladder.json, 12 moves), ``random_route`` (a ladder of ``n_holds`` moves jittered
+every episode) and ``random_wall`` (the wall of ``stick-mj random-wall --seed wall_seed --height
+height`` along the stances plan-route finds on it, :func:`stick_mj.planning.walls.random_wall_plan`,
+planned once per process and wall). Their holds, goals, jitters and time limits: the four_limb
+table of docs/tasks.md.
 """
 
 from __future__ import annotations

@@ -1,31 +1,13 @@
-"""Kinematic plan files: what a kinematic climb did, tick by tick, for replay in physics.
+"""Kinematic plan files (``stick_mj.plan/1``): what a kinematic climb did, tick by tick, for replay in physics.
 
-A plan is JSON (format ``stick_mj.plan/1``; full description and an example in
-docs/plausibility.md)::
-
-    {"format": "stick_mj.plan/1",
-     "units": {"angle": "rad", "length": "m", "time": "s"},
-     "agent": {...},               # the agent file form (Agent.to_dict)
-     "route": {...},               # the route file form (Route.to_dict): the holds
-     "control_dt": 0.02,           # seconds between consecutive poses
-     "trajectory": {"q":    [[q_0, ..., q_{n-1}], ...],   # T + 1 poses, canonical joints
-                    "root": [[x, z], ...]},               # T + 1 canonical root positions
-     "events": [{"tick": 0, "type": "grab", "effector": "left_hand", "hold": "start"}, ...],
-     "meta": {...}}                # free-form: controller, seed, ...
-
-Pose ``t`` is the configuration at time ``t * control_dt`` in the *canonical* coordinates
-``kinematics.Rooting(agent, agent.root)``: joint 0 of each chain is the absolute angle of
-its first link from world +x, the others are relative angles, and ``root`` is the position
-of the canonical root effector in the wall plane (x, z). The pose is complete whatever the
-pivot is; the pivot is the effector whose grip is active. Events at tick ``t`` happen once
-pose ``t`` is reached, in the order listed; the grips active at tick 0 are the plan's start
-grips. A *move* ends at each grab after tick 0 (its hold is the grabbed hold); ticks after
-the last grab form an unfinished move.
-
-:func:`from_pivot_rooted` turns the planner's per-tick pivot-rooted ``q`` into canonical
-poses with :meth:`Rooting.convert` and unwraps the absolute angles, which the pivot switch
-shifts by multiples of 2 pi (a bookkeeping jump, not a motion). :class:`PlanRecorder` builds
-a plan from a climb's per-tick observations (``stick-mj climb --plan``).
+A plan is the agent, the route, ``control_dt``, ``T + 1`` poses in the canonical coordinates
+``kinematics.Rooting(agent, agent.root)`` (complete whatever the pivot is) and the grab and
+release events; a move ends at each grab after tick 0. :func:`read_plan` and
+:func:`plan_from_dict` validate a plan (one-line errors), :func:`write_plan` writes one,
+:func:`from_pivot_rooted` turns the planner's per-tick pivot-rooted ``q`` into canonical poses
+(unwrapping the absolute angles, which a pivot switch shifts by multiples of 2 pi) and
+:class:`PlanRecorder` builds a plan from a climb (``stick-mj climb --plan``). The fields, the
+coordinates, the events and an example: docs/plausibility.md, "The plan file".
 """
 
 from __future__ import annotations

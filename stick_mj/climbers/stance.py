@@ -1,29 +1,17 @@
-"""The stance climber: a figure on several holds at once, one limb moving at a time.
+"""The stance climber: a figure on several holds at once (the humanoid), one limb moving at a time.
 
-The report's planner generalised to a figure on two to four holds (the humanoid). A route's
-``stances`` (:mod:`stick_mj.world.routes`) are climbed move by move; a move takes one effector
-``e`` from its hold to the next:
-
-1. **balance**: the global phase (:meth:`~stick_mj.planning.stance_planner.StancePlanner.torso`)
-   picks a torso pose for the current stance with the COM over the support of the stance
-   *without* ``e``; the body moves there with every held effector kept on its hold (the poser's
-   closed-form limbs, :class:`~stick_mj.world.stances.StancePoser`);
-2. **check**: the move starts only when the remaining stance can hold the body still within the
-   grip limits (:meth:`~stick_mj.planning.stance_planner.StancePlanner.may_start`);
-3. **reach**: ``e`` lets go (a hand releases its grip, a foot lifts off) and travels to the new
-   hold (a foot: up, over the new hold, down onto it), while the torso goes to the global phase's
-   pose for the new stance;
-4. **place**: a hand grips once within the reach tolerance; a foot stands once it touches its hold.
-
-**Local phase**: between key poses the torso is interpolated (smootherstep in time; the duration
-from ``torso_speed``, ``turn_speed`` and ``effector_speed``, lengthened until no joint moves faster
-than its rate, the report's dq clamp), the moving effector follows its waypoints, and every held
-limb is solved exactly onto its hold at every tick. A standing foot that slides drags the point it
-stands on along, at most ``foot_slip`` behind it, and its leg is re-solved onto that point (else
-the legs drag it back while the hands hold on: a squeeze that breaks grips). The climber is a
-:class:`~stick_mj.climbers.base.Climber`: each tick's reference is a
-:class:`~stick_mj.simulation.body.StancePose` for one of the bodies of
-:mod:`stick_mj.simulation.stance_bodies`; docs/humanoid.md has the figures.
+A route's ``stances`` (:mod:`stick_mj.world.routes`) are climbed move by move, each taking one
+effector ``e`` from its hold to the next: **balance** (the global phase,
+:meth:`~stick_mj.planning.stance_planner.StancePlanner.torso`, puts the COM over the stance's
+support without ``e``), **check** (:meth:`~stick_mj.planning.stance_planner.StancePlanner.may_start`:
+the rest of the stance holds the body within the grip limits), **reach** (``e`` lets go and
+travels; a foot up, over and down) and **place**. Between key poses the local phase interpolates
+the torso and solves every held limb exactly onto its hold
+(:class:`~stick_mj.world.stances.StancePoser`). The climber is a
+:class:`~stick_mj.climbers.base.Climber`; each tick's reference is a
+:class:`~stick_mj.simulation.body.StancePose` for a body of :mod:`stick_mj.simulation.stance_bodies`.
+The rules of each step, the local phase's speeds, the sliding foot and the figures:
+docs/humanoid.md, "The stance climber".
 """
 
 from __future__ import annotations

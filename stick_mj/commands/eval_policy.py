@@ -1,30 +1,14 @@
 """Quality of the neck policies on held-out seeded hand goals, against baselines (``stick-mj eval-policy``).
 
-**Kinematic** (:func:`evaluate_kinematic`): for each network, ``episodes`` hand goals drawn
-uniformly in its side's training region and start poses (seed ``seed``, which no training
-uses: training draws from the seed sequences ``(seed, 0..4, ...)``), the network's neck
-goals, the planner's NPRS and ``ticks`` ticks of nprs-gd, exactly as in training
-(:mod:`stick_mj.analysis.neck_episodes`). Success is the hand coming within the reach tolerance
-(0.01 m) at some tick, which is when the route follower would switch. It is reported over
-all goals and over the goals the arms can reach at all (``|goal - pivot| < L - slack``; the
-region's corners lie beyond ``L``). Baselines: the neck goal at a fixed offset from the
-pivot (mirrored for the right hand), the best offset of a grid chosen on a separate tuning
-set of goals (seed + 1); and the planner's geometric heuristic
-:func:`~stick_mj.planning.neck_goals.default_neck_goal` (the apex of the isosceles triangle of side
-0.3 m under the pivot-goal line), the route follower's default.
-
-**Physics** (:func:`evaluate_physics`): for each side, the first ``goals`` held-out goals
-(same seed) become routes ending at a goal hold reached from a pivot hold at (0, 0).
-Left-holding: the left hand starts on the pivot hold and the right hand reaches the goal.
-Right-holding: the physics backend starts every climb holding with the left hand, so the
-left hand starts on a hold at (-0.3, 0), the right hand first grabs the pivot hold (a
-left-holding move) and then the left hand reaches the goal with the right hand holding;
-only that second move is scored. Each is climbed by :func:`stick_mj.commands.climb.climb` on the
-physics backend with the nprs-gd controller, the neck goal coming from the trained network,
-from the planner's heuristic or from a fixed offset. Goals across the pivot (``side * x <
-slack``) would make the follower match hands first, which tests matching rather than the
-neck goal: they are skipped and counted. Success is the hand grabbing the goal hold within
-``budget`` ticks.
+:func:`evaluate_kinematic` plays each network's neck goals in the training episode itself
+(:mod:`stick_mj.analysis.neck_episodes`: start pose, NPRS, ``ticks`` ticks of nprs-gd) on
+``episodes`` goals of a seed no training uses, success being the hand within the reach tolerance
+at some tick, over all goals and over those the arms can reach; the baselines are the best fixed
+neck offset (tuned on a separate set, seed + 1) and the planner's heuristic
+:func:`~stick_mj.planning.neck_goals.default_neck_goal`. :func:`evaluate_physics` climbs the first
+``goals`` of them as one-move routes on the physics backend with nprs-gd, success being the grab
+within ``budget`` ticks (goals across the pivot skipped: they test matching). How the episodes,
+the right-holding routes and the baselines are built, and the results: docs/policy.md, "Quality".
 """
 
 from __future__ import annotations
@@ -90,7 +74,7 @@ def evaluate_kinematic(policy: NeckPolicy, agent: Agent, *, episodes: int, seed:
 
 
 def _probe_route(side: str, goal: tuple[float, float]) -> Route:
-    """The route of one physics probe (module docstring)."""
+    """The route of one physics probe (docs/policy.md, "Quality": the right-holding probe's two moves)."""
     if side == "left":
         return Route("probe", {"pivot": (0.0, 0.0), "goal": goal}, {"left_hand": "pivot"}, ("goal",))
     return Route("probe", {"first": (-0.3, 0.0), "pivot": (0.0, 0.0), "goal": goal},

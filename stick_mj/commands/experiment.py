@@ -1,31 +1,12 @@
 """The report's experiments (report section 4) as one command: controllers x backends x seeds.
 
-``stick-mj experiment --seeds 20 --out DIR`` climbs a route (default: the standard route)
-with every configuration of :data:`CONFIGS` in every backend for seeds ``0 .. S-1`` (a grid
-of :mod:`stick_mj.commands.sweep`, run by an engine of :mod:`stick_mj.commands.engines`) and writes
-
-- ``DIR/runs.csv``: one row per run (its key, configuration, backend, seed, grip options and
-  the metrics below), appended as runs finish;
-- ``DIR/table.csv`` and ``DIR/table.md``: one row per configuration and backend (and grip
-  option, route, ... where the grid varies them), made from ``runs.csv``;
-- ``DIR/experiments.png``: success rate and ticks per move per configuration.
-
-This module is one run and its row (:func:`run_job`, :func:`run_or_fail`), the row's text
-form in ``runs.csv`` (:func:`format_row`, :func:`parse_row`) and the tables made from rows.
-
-Metrics of a run (from its summary and a per-tick observer):
-
-- success: the finish hold was reached; holds reached (of the route's total);
-- ticks per move: control ticks of every *reached* move (mean and 95th percentile pooled over
-  all runs of a configuration); stuck moves (a move over its tick budget ends the run);
-- falls (physics only: the agent lost every grip or slid off a hold) and joint-limit
-  violations (the backends' own counts);
-- cartwheels: moves in which the pivot's first link (the unbounded absolute joint, report
-  3.7, Figure 7) turns through more than 2 pi, i.e. ``max - min`` of its unwrapped angle;
-- COM below the pivot: the mean over ticks of ``pivot_z - com_z`` (m; positive = hanging);
-- plausible (kinematic runs only): the run's plan passes ``stick-mj check``
-  (:mod:`stick_mj.analysis.plausibility`, default thresholds);
-- wall time per run (s; not deterministic, everything else is: same seed, same numbers).
+``stick-mj experiment --seeds 20 --out DIR`` climbs a route with every configuration of
+:data:`CONFIGS` in every backend for seeds ``0 .. S-1`` (a grid of :mod:`stick_mj.commands.sweep`,
+run by an engine of :mod:`stick_mj.commands.engines`). This module is one run and its row
+(:func:`run_job`, :func:`run_or_fail`, a per-tick observer for the metrics), the row's text form in
+``runs.csv`` (:func:`format_row`, :func:`parse_row`) and the tables made from rows. The files it
+writes and what each metric of a row means (success, ticks per move, stuck moves, falls,
+cartwheels, COM below the pivot, plausible plans, wall time): docs/experiments.md.
 """
 
 from __future__ import annotations

@@ -1,28 +1,13 @@
 """Sweeps: a grid of runs (configurations x routes x grip options x motor noise x controller
 overrides x move budgets x backends x seeds), its append-only ``runs.csv``, resume and report.
 
-A sweep is described by a JSON file (``stick-mj experiment --sweep FILE``) or by the
-command's flags (``--seeds``, ``--controllers``, ... : :func:`report_sweep`, the report's
-grid). Every field but ``configs`` and ``seeds`` takes one value or a list of values; the
-grid is the product of the lists::
-
-    {"configs": ["chain4 nprs-gd", {"agent": ["chain4", "chain:5"], "controller": "csrs-gd"},
-                 {"agent": "two_arm", "controller": "nprs-gd", "note": "offset", "neck_offset": [0.3, -0.1]}],
-     "route": "standard", "backend": ["kinematic", "physics"], "seeds": 20,
-     "grip": "hand", "grip_torque": [0.25, 0.5, null], "grip_force": null, "motor_noise": [0.0, 0.2],
-     "overrides": [{}, {"blend_power": 0.5}], "move_budget": 1000}
-
-``configs`` lists report configurations by label or controller name (as ``--controllers``;
-default: all of :data:`~stick_mj.commands.experiment.CONFIGS`) or objects whose ``agent`` and
-``controller`` may be lists (their product); ``seeds`` is a count N (seeds 0 .. N-1) or a
-list of distinct seeds; ``null`` grip limits are the agent's defaults.
-
-A run is named by its key (:attr:`~stick_mj.commands.experiment.Job.key`) and seeded by its own seed,
-never by its place in a queue. As runs end their rows are appended to ``DIR/runs.csv`` (one
-line each, flushed to disk); ``--resume`` skips the runs whose key is there (a partial last
-line, from a crash mid-write, is cut off first), so an interrupted or crashed sweep goes on
-where it stopped. The tables and the figure are made from ``runs.csv`` alone (with
-``DIR/sweep.json``, the description, for their order and header): ``--report DIR`` redoes them.
+A sweep is a JSON file (``stick-mj experiment --sweep FILE``, read by :func:`load_sweep`) or the
+command's flags (:func:`report_sweep`, the report's grid); the grid is the product of its lists.
+A run is named by its key (:attr:`~stick_mj.commands.experiment.Job.key`) and seeded by its own
+seed, never by its place in a queue; its row is appended to ``DIR/runs.csv`` as it ends, so
+``--resume`` goes on where an interrupted sweep stopped, and the tables and the figure are made
+from ``runs.csv`` alone (``--report DIR``). The file's fields, resume, failures and the engines:
+docs/experiments.md, "Sweeps: grids, resume, Ray".
 """
 
 from __future__ import annotations

@@ -1,28 +1,15 @@
 """The input and output policy every command follows (docs/io-policy.md).
 
-Outputs
-    An output is a regular file or a path that does not exist yet. A device, FIFO, socket,
-    folder or **symbolic link** at an output path is refused, so nothing but the named file
-    is ever replaced (a link is not followed: give its target). The parent folder must exist;
-    an output *folder* (``experiment --out``, ``plot-policy --out``, training's ``--out``) is
-    created, one level, when its files are written. Outputs of one command must be distinct
-    files, and none may be one of the command's input files. Files are written beside the
-    target and renamed onto it (:mod:`stick_mj.infra.atomic`).
-
-Inputs
-    An input file must be a regular file (a FIFO or device would block or never end) of at
-    most :data:`MAX_INPUT_BYTES`. Ids and names are printable strings of at most
-    :data:`MAX_NAME_CHARS` characters (no NUL, no line breaks). Every number of an agent,
-    route, plan or weights file has a documented range (the ``*_RANGE`` constants), checked
-    when the file is read, before any work starts.
-
-Command-line numbers
-    :func:`int_flag` and :func:`float_flag` are argparse ``type=`` functions: a value out of
-    range is one line naming the flag and the value, exit code 2.
-
-Rendering
-    :func:`check_gl` checks ``MUJOCO_GL`` where a command renders; :func:`neutral_gl` makes a
-    command that never renders independent of it.
+An output is a regular file or a path that does not exist yet (a device, FIFO, socket, folder or
+symbolic link there is refused, never followed), written beside its target and renamed onto it
+(:mod:`stick_mj.infra.atomic`); an input is a regular file of at most :data:`MAX_INPUT_BYTES`,
+opened without blocking; ids and names are printable strings of at most :data:`MAX_NAME_CHARS`
+characters (:func:`check_name`), and every number of an agent, route, plan or weights file has a
+range, a ``*_RANGE`` constant, checked when the file is read (:func:`check_number`).
+:func:`int_flag` and :func:`float_flag` are argparse ``type=`` functions (a value out of range is
+one line naming the flag, exit 2); :func:`check_gl` checks ``MUJOCO_GL`` where a command renders
+and :func:`neutral_gl` makes one that never renders independent of it. Every rule, with its
+reason and its error message: docs/io-policy.md.
 """
 
 from __future__ import annotations

@@ -2,27 +2,18 @@
 (:mod:`stick_mj.analysis.reach`, whose docstring states the least moment at rest ``M*``, the
 rigid-swing force ``F*`` and the fold) and plan-route's move test for two-effector agents.
 
-Every figure is a minimum over the poses ``q`` (joint ranges respected) whose reaching hand
-``v(q)`` is on the hold ``g`` (relative to the pivot), by SLSQP from seeded random starts
-(:func:`minimum`), so each is an upper bound of the true minimum.
-
-**The move test** (:func:`move_test`, plan-route's edge test, docs/mpc.md): a move is doable
-hanging, with margins ``torque_share`` and ``force_share`` of the grip's limits ``T`` and
-``F`` (``W`` the body's weight, ``m = W / g``), when both poses below exist:
-
-- **reach**: ``v(q) = g``, the COM at least ``clearance`` below the pivot and its lever arm
-  ``|c_x(q)| <= torque_share T / W``: the body hangs from the pivot, at rest, with the hand on
-  the new hold (and ``W <= force_share F``);
-- **let go**: ``v(q) = g`` and, once the pivot lets go and the body swings rigidly about the new
-  hold from rest, its bottom-of-swing force ``F_g(q) = W (1 + 2 m r_g^2 (1 - cos theta_g) /
-  I_g) <= force_share F`` (``r_g``, ``theta_g``: the COM's distance and angle from straight
-  below the new hold, ``I_g = I + m (r_g^2 - |c|^2)`` by the parallel-axis theorem), the COM at
-  least ``clearance`` below the new hold (over it a swing cannot stay taut).
-
-Between the two the body holds with both hands (a closed chain whose loads the two grips share),
-so the two poses need not be one; that the body can go from one to the other with both hands on
-is the climber's to find (the MPC climber checks its let-go by rollouts). Both are rigid bounds of
-motions at rest: sufficient for those, not a guarantee that any climber does the move.
+Every figure is a minimum over the poses ``q`` (joint ranges respected) whose reaching hand is on
+the hold (relative to the pivot), by SLSQP from seeded random starts (:func:`minimum`), so each is
+an upper bound of the true minimum. :func:`move_test`, plan-route's edge test, asks for two such
+poses under the margins ``torque_share`` and ``force_share`` of the grip's limits ``T`` and ``F``
+(``W`` the body's weight, ``m = W / g``): one hanging at rest from the pivot with the hand on the
+new hold (the COM at least ``clearance`` below the pivot, its lever arm within
+``torque_share T / W``, and ``W <= force_share F``), and one whose rigid swing about the new hold
+once the pivot lets go, ``F_g = W (1 + 2 m r_g^2 (1 - cos theta_g) / I_g)`` with ``I_g`` by the
+parallel-axis theorem, stays within ``force_share F``. Both are bounds of rigid motions from rest:
+sufficient for those, no guarantee that a climber does the move (between the two the body holds
+with both hands, and going from one to the other is the climber's to find). The test's margins,
+its starts and its walls: docs/mpc.md, "Random walls and plan-route for two-effector agents".
 """
 
 from __future__ import annotations
@@ -218,7 +209,7 @@ def least_load(rooting: Rooting, vertex: int, *, goal: np.ndarray, weight: float
 
 @dataclass(frozen=True)
 class MoveTest:
-    """What :func:`move_test` found (module docstring): the reaching pose's moment at the pivot
+    """What :func:`move_test` found (module docstring; docs/mpc.md): the reaching pose's moment at the pivot
     (N m) and the let-go pose's swing force about the new hold (N); ``inf`` where no pose was found."""
 
     moment: float

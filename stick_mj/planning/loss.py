@@ -1,31 +1,18 @@
 """The planner's loss and its exact gradient (report 3.2).
 
 For a batch of agents seen from one :class:`~stick_mj.world.kinematics.Rooting`, with pivot ``p``
-and a *task* of targets ``(vertex v_t, goal g_t)``:
+and targets ``(vertex v_t, goal g_t)``::
 
     L(q) = end_gain * sum_t |g_t - v_t(q)|^2 + com_x_gain * (c_x(q) - x*)^2 + com_y_gain * (c_y(q) - p_y)
 
-(the report's alpha, beta and gamma; the controllers of :mod:`stick_mj.planning.planner` carry the
-same three gains under the same names).
-
-- ``c`` is the **discounted** centre of mass ``p + sum_l w'_l e_l`` with
-  ``w' = Rooting.discounted_com_weights(d)`` and ``d_l = com_discount ** depth_l``
-  (``depth_l`` = links between the pivot and link ``l``). ``com_discount = 1`` is the exact
-  whole-body COM; below 1 the links far from the pivot care less about the COM and more
-  about reaching (report 3.2, Notes). The gradient is that of the discounted COM itself, so
-  it is exact for any N and any tree (the original's recursion was wrong for N >= 3).
-- ``x*`` is the COM-x target, by default the **midpoint** ``(p_x + g_x) / 2`` of the pivot and
-  the reaching goal (the last target), as the original code does. The report prints
-  ``(goal_x - pivot_x) / 2``; that minus sign is a typo (the text says "towards the midpoint").
-- ``c_y`` is measured **relative to the pivot**. This does not change any gradient or any
-  ranking of one agent's samples, but makes loss values comparable between agents at
-  different heights (the original's raw ``com_y`` biased its CEM training against high goals).
-
-The update laws of :mod:`stick_mj.planning.planner` use the three gradient terms separately, so
-:meth:`Loss.terms` returns them unscaled: ``J^T (g - v)`` summed over targets (the descent
-direction of the end term, ``-1/2 dL_end/dq``), ``d (c_x - x*)^2 / dq`` and ``d c_y / dq``.
-
-Shapes: ``q`` is ``(B, n)``, ``pivot`` ``(B, 2)``, goals ``(B, T, 2)``, COM-x target ``(B,)``.
+with ``c`` the centre of mass discounted by ``com_discount ** depth`` (1: the exact COM), ``x*``
+by default the midpoint of the pivot and the reaching goal, and ``c_y`` relative to the pivot.
+:meth:`Loss.terms` returns the three gradient terms unscaled (``J^T (g - v)`` summed over
+targets, ``d (c_x - x*)^2 / dq``, ``d c_y / dq``), as the update laws of
+:mod:`stick_mj.planning.planner` use them separately. Shapes: ``q`` ``(B, n)``, ``pivot``
+``(B, 2)``, goals ``(B, T, 2)``, COM-x target ``(B,)``. Why each term is as it is (the discount,
+the report's sign typo, the pivot-relative height) and where the original differs:
+docs/planner.md.
 """
 
 from __future__ import annotations

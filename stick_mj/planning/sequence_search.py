@@ -1,32 +1,17 @@
 """A two-effector agent's route (``stick-mj plan-route`` for two_arm, chain4, chain:N): a sequence
 of holds whose every move a bounded grip can do hanging.
 
-**Nodes and edges.** A node is a hold and the effector holding it alone (the route follower's
-state between moves). From hold ``P`` held by ``p`` the other effector ``e`` reaches; the
-follower's order decides what a hold ``G`` of the sequence costs (:mod:`stick_mj.world.rules`):
-
-- ``G = P``: a *match*, the move ``(e: P -> P)``; next node ``(P, e)``;
-- ``G`` on the wrong side of the pivot (``wrong_side``): the follower matches first, then the old
-  pivot's hand reaches, the moves ``(e: P -> P)`` and ``(p: P -> G)``; next node ``(G, p)``;
-- else the move ``(e: P -> G)``; next node ``(G, e)``.
-
-Holds farther than ``reach_share`` of the agent's length are not listed. A listed edge's cost is
-its length plus ``load_cost`` times its horizontal part plus ``move_cost`` per move; it is an edge
-only if every one of its moves passes the **move test**, lazily (when the search takes the edge
-off its frontier): :func:`~stick_mj.planning.grip_bounds.move_test` with ``torque_share``,
-``force_share`` and ``clearance`` of :class:`~stick_mj.planning.graph_search.PlanOptions` under
-the route's grip limits: a pose hanging at rest from the pivot with the hand on the new hold
-(the COM's lever arm within ``torque_share`` of ``grip_torque``) and a pose whose rigid swing
-about the new hold, once the old one is let go, stays within ``force_share`` of ``grip_force``.
-Swings, mantles and transfers beyond these are not edges: the MPC climber does none of them
-(docs/mpc.md). A move's result depends only on its geometry (the hands, the hold relative to the
-pivot) and is cached, each seeded from the plan's seed and that geometry. Before any test, a
-move farther up or across than a hanging body's hand gets
-(:func:`~stick_mj.planning.grip_bounds.hanging_extent`, plus ``EXTENT_SLACK``) is dropped.
-
-**Heuristic**: ``max(0, z_finish - z)``, admissible (an edge costs at least its rise); the
-frontier is ordered by ``g + sequence_weight h`` (a route at most that many times the cheapest).
-Goal: the finish hold, held by either hand.
+Weighted A* (:func:`~stick_mj.planning.graph_search.astar`, ordered by ``g + sequence_weight h``
+with ``h = max(0, z_finish - z)``, admissible) over nodes *(hold, the effector holding it alone)*,
+the route follower's state between moves; the follower's order (:mod:`stick_mj.world.rules`) makes
+a hold of the sequence a move, a match, or a match and then the old pivot's reach. An edge costs its
+length plus ``load_cost`` times its horizontal part plus ``move_cost`` per move, and is an edge only
+if every move passes :func:`~stick_mj.planning.grip_bounds.move_test` (lazily, when the search takes
+it; :class:`MoveTests` caches each result by the move's geometry and seeds it from the plan's seed
+and that geometry); holds beyond ``reach_share`` of the agent's length or past the hanging hand's
+extent (:func:`~stick_mj.planning.grip_bounds.hanging_extent` plus ``EXTENT_SLACK``) are not
+listed. The nodes, the costs, the edge test's margins and the walls: docs/mpc.md, "Random walls
+and plan-route for two-effector agents".
 """
 
 from __future__ import annotations

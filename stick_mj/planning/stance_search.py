@@ -1,35 +1,17 @@
 """A figure's route (``stick-mj plan-route`` for agents with feet, the humanoid): stances by A*.
 
-A node is a stance with every limb on a hold (a tuple of hold ids in ``agent.effectors``
-order, and whether the last move was a foot's); an edge moves one limb to another hold. Its
-cost is the move's length plus ``load_cost`` times the statics LP's hand-force share plus
-``move_cost``. Goal: a hand on the finish hold. The search is
-:func:`~stick_mj.planning.graph_search.astar` (docs/humanoid.md, Route planning).
-
-**The edge test of a figure** has two parts. Cheap, when a node's edges are listed: the moving
-limb goes at most ``max_move`` (the quasi-static climber's comfortable step) to a hold no limb
-of the stance's other side holds (a foot not onto the other foot's hold), hands stay 0.3 m
-above the feet and feet 0.3 m below the hands, and every pair of limbs stays within the
-length of the tree path between them (the figure cannot be longer than its links). Expensive,
-*lazily*: only when the search takes an edge off its frontier (lazy weighted A*: most listed
-edges never are), the stance planner's global phase (:class:`~stick_mj.planning.stance_planner.StancePlanner`,
-``samples`` torso poses) must find the two poses a move of the stance climber goes through:
-the **balance** pose of the old stance with the COM over the three other limbs (once per
-stance and limb, whatever the new hold) and the **reach** pose of the new stance, each
-within the figure's joint ranges and angle limits, every held limb at most ``reach_share_limb``
-of its length from its junction, and held by those three limbs with no hand above
-``load_margin`` of the grip force (the statics LP). An edge that fails is dropped; the
-node may still be reached through another.
-
-**Heuristic** (admissible: it never exceeds the cost left): a hand ``k`` must travel to the
-finish, at least its straight distance ``d_k``, and every other limb ``j`` must end within
-the tree path length ``R_jk`` of that hand, so it travels at least ``max(0, |p_j - p_F| -
-R_jk)``; each limb needs at least ``ceil(distance / max_move)`` moves of ``move_cost``. The
-heuristic is the least over the hands of the sum. The search orders its frontier by ``g + weight h`` (``weight`` 1 is
-A*, which returns a cheapest route; a figure's default ``weight`` of 1.5 returns a route at most
-
-Before any search, a finish no chain of holds at most ``max_move`` apart (a hand's moves) joins
-to the start's hands is refused at once (:class:`~stick_mj.planning.graph_search.NoRoute`).
+A node is a stance with every limb on a hold (hold ids in ``agent.effectors`` order, and whether
+the last move was a foot's); an edge moves one limb, its cost the move's length plus
+``load_cost`` times the statics LP's hand-force share plus ``move_cost``; the goal is a hand on
+the finish hold. :func:`~stick_mj.planning.graph_search.astar` orders its frontier by
+``g + weight h``. An edge has a cheap test when a node's edges are listed (the step, the stance's
+comfort, the limbs' spans: :func:`limb_spans`) and an expensive one only when the search takes it
+(the stance planner's balance and reach poses, held within ``load_margin`` by the statics LP, and a
+reach path that flips no limb). The heuristic is admissible: per hand, its distance to the finish
+and every other limb's distance beyond its tree-path span from that hand, in moves of ``max_move``
+at ``move_cost`` each; the least over the hands. A finish no chain of hand moves joins to the start
+is refused before any search (:func:`hand_chain_gap`). The tests, the heuristic, the bounds and
+the figures: docs/humanoid.md, "Route planning".
 """
 
 from __future__ import annotations

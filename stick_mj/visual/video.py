@@ -1,29 +1,13 @@
 """Offscreen video of a climb (report Fig. 17): MuJoCo's renderer through EGL, MP4 by imageio.
 
-A :class:`VideoRecorder` renders the scene's own MjModel from one of its cameras (``track``
-follows the agent, ``route`` shows the whole wall), adds what the model does not contain as
-decoration geoms of the render scene (the route as line segments between consecutive holds,
-the current goal and the centre of mass as markers), and prints an overlay (ticks, holds
-reached) into the RGB frame with PIL. Frames are taken at a fixed video rate from the
-simulation clock: frame k is the state at the first control tick with ``time >= k / fps``,
-so a run of duration T gives ``floor(T * fps) + 1`` frames whatever the control rate.
-
-**Framing** (:class:`Framing`): the scene's ``track`` camera tracks the agent's COM from a fixed
-distance, three agent lengths (6.4 m for the humanoid, whose length counts all four limbs: a
-small figure in the frame). The recorder renders ``track`` as a free camera instead,
-aimed at the middle of the agent's bodies at the distance that fits their extent plus
-``frame_margin`` on each side into the frame, both eased towards their new values with a time
-constant of ``frame_ease`` s (a figure that stretches an arm does not jolt the view). The route's
-lines are drawn at ``route_alpha`` (faded: the climber is what the frame is about).
-
-The MP4 goes through imageio's FFMPEG plugin, whose ``imageio-ffmpeg`` wheel ships its own
-encoder binary (no system ffmpeg), with the index (``moov`` atom) moved in front of the
-frames (``-movflags +faststart``: a browser starts playing before the whole file has
-arrived), into a temporary file that is renamed onto the target only
-when the recorder closes without an error (:mod:`stick_mj.infra.atomic`): an interrupted run leaves
-no partial video. Shadows, reflections, the skybox, textures and multisampling are off by
-default (the wall is a plain colour) and round shapes have fewer facets: on a software
-(llvmpipe) EGL context these cost several times the rest of the frame.
+A :class:`VideoRecorder` renders the scene's own MjModel from one of its cameras (``track``, a
+free camera :class:`Framing` eases onto the agent's extent; ``route``, the whole wall), adds the
+route, the goal and the COM as decoration geoms (:func:`decorate`) and an overlay of ticks and
+holds into the frame. Frame k is the state at the first control tick with ``time >= k / fps``
+(:func:`expected_frames`: ``floor(T * fps) + 1`` whatever the control rate). The MP4 is written
+beside its target and renamed onto it once the recorder closes without an error
+(:mod:`stick_mj.infra.atomic`). The framing, the encoder and its ``+faststart`` index, and the
+render options that are off by default for a software EGL context: docs/physics.md, "Video and rerun".
 """
 
 from __future__ import annotations
@@ -73,7 +57,7 @@ class VideoOptions:
     slices: int = 8
     """Slices of spheres and capsules (stacks: half as many); MuJoCo's default 28 costs more."""
     frame_margin: float = 0.25
-    """The ``track`` view's room around the agent's bodies on each side, m (module docstring)."""
+    """The ``track`` view's room around the agent's bodies on each side, m (docs/physics.md, Framing)."""
     frame_ease: float = 0.5
     """Time constant of the ``track`` view's easing, s."""
     route_alpha: float = 0.35
@@ -152,7 +136,7 @@ def decorate(scn, route_points: np.ndarray, overlay: Overlay, plane_y: float, *,
 
 class Framing:
     """The ``track`` view as a free camera that keeps the agent's bodies filling the frame
-    (module docstring): the bodies of the tree the scene's ``track`` camera rides on."""
+    (docs/physics.md, Framing): the bodies of the tree the scene's ``track`` camera rides on."""
 
     def __init__(self, model, camera: int, options: VideoOptions):
         import mujoco
