@@ -43,11 +43,8 @@ NO_REWARD_VIZ = _get_tasks("no_reward_visualization")
 """Tasks whose bodies are not recoloured by the reward (all, so far: no ``visualize_reward``)."""
 REWARD_VIZ = tuple(sorted(set(ALL_TASKS) - set(NO_REWARD_VIZ)))
 
-TASKS_BY_DOMAIN: dict[str, tuple[str, ...]] = {}
-for _domain, _task in ALL_TASKS:
-    TASKS_BY_DOMAIN.setdefault(_domain, ())
-    TASKS_BY_DOMAIN[_domain] += (_task,)
-TASKS_BY_DOMAIN = collections.OrderedDict(TASKS_BY_DOMAIN)
+TASKS_BY_DOMAIN = collections.OrderedDict((domain, tuple(t for d, t in ALL_TASKS if d == domain))
+                                          for domain in dict.fromkeys(d for d, _ in ALL_TASKS))
 
 
 def load(domain_name: str, task_name: str, task_kwargs: dict | None = None,

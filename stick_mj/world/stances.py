@@ -26,6 +26,7 @@ hand needs, None when no forces hold the body.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -343,22 +344,28 @@ def static_forces(com: np.ndarray, weight: float, *, hands: dict[str, np.ndarray
     return float(x[tcol]), forces
 
 
-_HIGHS: dict[int, object] = {}
+@functools.cache
+def _highs(pid: int):
+    """The HiGHS solver of process ``pid``, made once and reused by every solve of that process:
+    scipy's ``linprog`` spent three quarters of each of these small solves checking its
+    arguments, and a solver per solve pays HiGHS's set-up again. Keyed by the process id because
+    a forked worker inherits this cache: it must make its own solver, not drive its parent's."""
+    import highspy
+
+    solver = highspy.Highs()
+    solver.setOptionValue("output_flag", False)
+    return solver
 
 
 def _solve_lp(cost: np.ndarray, a: np.ndarray, row_lo: np.ndarray, row_hi: np.ndarray, bounds: np.ndarray
               ) -> np.ndarray | None:
     """``min cost x`` subject to ``row_lo <= a x <= row_hi`` and ``bounds[:, 0] <= x <= bounds[:, 1]``
-    by HiGHS (one solver per process, reused: scipy's ``linprog`` spent three quarters of each
-    of these small solves checking its arguments); None unless optimal."""
+    by HiGHS (the process's solver, :func:`_highs`); None unless optimal."""
     import os
 
     import highspy
 
-    solver = _HIGHS.get(os.getpid())
-    if solver is None:
-        solver = _HIGHS[os.getpid()] = highspy.Highs()
-        solver.setOptionValue("output_flag", False)
+    solver = _highs(os.getpid())
     inf = highspy.kHighsInf
     nz = a.T != 0
     _, rows = np.nonzero(nz)
