@@ -138,7 +138,9 @@ def test_relative_actions_move_every_target_from_its_joints_angle():
     env = load("two_arm", "reach", split="test", random=0, level=scored_level(0), actions="relative")
     env.reset()
     physics = env.physics
-    qpos = physics.data.qpos[physics._act_qpos].copy()
+    m = physics.model.ptr
+    actuated = m.jnt_qposadr[m.actuator_trnid[:, 0]]  # each actuator's joint's qpos address
+    qpos = physics.data.qpos[actuated].copy()
     action = np.array([0.0, 1.0, -1.0, 0.5, 2.0])
     physics.set_action(action)
     np.testing.assert_allclose(physics.data.ctrl, qpos + benchmark.RELATIVE_SPAN * np.clip(action, -1, 1))
@@ -148,6 +150,6 @@ def test_relative_actions_move_every_target_from_its_joints_angle():
     absolute = load("two_arm", "reach", split="test", random=0, level=scored_level(0))
     absolute.reset()
     absolute.physics.set_action(np.zeros(5))
-    assert not np.allclose(absolute.physics.data.ctrl, absolute.physics.data.qpos[absolute.physics._act_qpos])
+    assert not np.allclose(absolute.physics.data.ctrl, absolute.physics.data.qpos[actuated])
     with pytest.raises(RouteError, match="actions='delta'"):
         load("two_arm", "reach", split="test", actions="delta")

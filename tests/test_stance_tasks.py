@@ -6,6 +6,7 @@ import pytest
 
 from stick_mj.infra.exceptions import PlannerError, RouteError
 from stick_mj.planning.walls import LADDER_START, ladder_route, ladder_stances
+from stick_mj.simulation.scene import mj_name
 from stick_mj.simulation.stance_bodies import FOOTHOLD_DEPTH
 from stick_mj.world.agents import humanoid
 from stick_mj.world.routes import Route, load_route
@@ -110,8 +111,8 @@ def test_feet_stand_hands_grip_a_foot_move_by_the_stance_policy():
     policy = StancePolicy(env, seed=0)
     time_step, physics, task = env.reset(), env.physics, env.task
     model = physics.model.ptr
-    bit = int(model.geom_contype[physics.scene._foot_geom["left_foot"]])
-    ledge = physics.scene._hold_geom["L1"]
+    bit = int(model.geom_contype[model.geom(mj_name("hand", "left_foot")).id])
+    ledge = model.geom(mj_name("foothold", "L1")).id
     while not time_step.last():
         time_step = env.step(policy(time_step))
         if model.geom_conaffinity[ledge] & bit and not task.finished:
@@ -121,7 +122,7 @@ def test_feet_stand_hands_grip_a_foot_move_by_the_stance_policy():
     assert task.held == {**LADDER_START, "left_foot": "L1"}
     assert set(physics.active_holds()) == {"left_hand", "right_hand"}
     assert physics.scene.foot_force(model, physics.data.ptr, "left_foot") > 0.0
-    assert not model.geom_conaffinity[physics.scene._hold_geom["L0"]] & bit
+    assert not model.geom_conaffinity[model.geom(mj_name("foothold", "L0")).id] & bit
 
 
 def test_stance_policy_reaches_and_starts_afresh_every_episode():
