@@ -54,6 +54,11 @@ def reach_tolerance(distance: float, margin: float) -> float:
     return math.exp(-0.5 * x * x)
 
 
+def placed_route(route: Route, physics: Physics) -> Route:
+    """``route`` with its holds where the episode put them (read from the simulation)."""
+    return dataclasses.replace(route, holds={h: tuple(physics.hold_position(h).tolist()) for h in route.holds})
+
+
 class Climb(base.Task):
     """Reach the route's holds in order, starting from its start grips.
 
@@ -252,8 +257,7 @@ class StanceClimb(Climb):
 
     def route_now(self, physics: Physics) -> Route:
         """The route with the holds where this episode put them."""
-        return dataclasses.replace(self._route, holds={h: tuple(physics.hold_position(h).tolist())
-                                                       for h in self._route.holds})
+        return placed_route(self._route, physics)
 
     def target_point(self, physics: Physics, effector: str, hold: str) -> np.ndarray:
         """Where ``effector`` goes on ``hold`` as this episode placed it

@@ -16,6 +16,7 @@ from dm_control import mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control
 
+from stick_mj.simulation.body import Event
 from stick_mj.simulation.grip_monitor import GripMonitor
 from stick_mj.simulation.physics_step import PhysicsStep
 from stick_mj.simulation.scene import AGENT_Y, Scene, mj_name
@@ -498,3 +499,46 @@ class _Frame:
         for x, hx, hz, ox, oz in g.slip_terms:
             moves += [eff[x] - hx - ox, eff[x + 1] - hz - oz]
         self.slip = planar_slip(moves)
+
+
+class SuiteBodyState:
+    """The state half of a :class:`~stick_mj.simulation.body.Body` in a suite environment, read off
+    its :class:`Physics` (``self.physics``): time, positions, grips, the MjData to render, and the
+    environment's grasps and releases, seen between two reads (:meth:`note_grips`), as events."""
+
+    physics: Physics
+
+    def start_events(self) -> None:
+        """The grips held now are the climb's first events (grasps at the current time)."""
+        self._grips = self.physics.active_holds()
+        self._events = [Event("grasp", e, h, self.time) for e, h in self._grips.items()]
+
+    def note_grips(self) -> None:
+        """Events of the grips the environment took or let go of since the last call."""
+        grips, t = self.physics.active_holds(), self.time
+        self._events += [Event("release", e, h, t) for e, h in self._grips.items() if grips.get(e) != h]
+        self._events += [Event("grasp", e, h, t) for e, h in grips.items() if self._grips.get(e) != h]
+        self._grips = grips
+
+    @property
+    def time(self) -> float:
+        return float(self.physics.data.time)
+
+    def effector_position(self, node: str) -> np.ndarray:
+        return self.physics.effector_position(node)
+
+    def com(self) -> np.ndarray:
+        return self.physics.center_of_mass()
+
+    def grips(self) -> dict[str, str]:
+        return self.physics.active_holds()
+
+    def stands(self) -> dict[str, str]:
+        return {}
+
+    def drain_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+    def view(self) -> mj.MjData:
+        return self.physics.data.ptr

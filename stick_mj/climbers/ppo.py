@@ -27,6 +27,7 @@ from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import load_agent
 from stick_mj.world.routes import Route
 from tasks import climbing, suite
+from tasks.climbing_physics import SuiteBodyState
 from tasks.learned import LearnedPolicy
 
 CONTROLLER = "ppo"
@@ -55,7 +56,7 @@ def load_route_policy(path: str | Path, agent: str | None = None) -> LearnedPoli
     return policy
 
 
-class SuiteBody:
+class SuiteBody(SuiteBodyState):
     """A body in a suite environment of its domain: it plays a learned policy's actions as
     environment steps, and the task applies the grips, the matching of hands and the fall rule
     (so the policy acts on what it was trained on). A :class:`~stick_mj.simulation.body.Body`."""
@@ -70,25 +71,8 @@ class SuiteBody:
         self.scene, self.model = physics.scene, physics.model.ptr
         self.stop_reason = ""
         self.time_step = env.reset()
-        self._grips = physics.active_holds()
-        self._events = [Event("grasp", e, h, 0.0) for e, h in self._grips.items()]
+        self.start_events()
         self.fell = False
-
-    @property
-    def time(self) -> float:
-        return float(self.physics.data.time)
-
-    def effector_position(self, node: str) -> np.ndarray:
-        return self.physics.effector_position(node)
-
-    def com(self) -> np.ndarray:
-        return self.physics.center_of_mass()
-
-    def grips(self) -> dict[str, str]:
-        return self.physics.active_holds()
-
-    def stands(self) -> dict[str, str]:
-        return {}
 
     def apply(self, reference: Reference) -> bool:
         """One environment step of the action; False once the episode ended by a fall or its time
@@ -97,10 +81,7 @@ class SuiteBody:
             raise field_error(PolicyError, "suite body", "reference", type(reference).__name__,
                               "a suite environment plays policy actions only")
         self.time_step = self.env.step(reference.action)
-        grips = self.physics.active_holds()
-        self._events += [Event("release", e, h, self.time) for e, h in self._grips.items() if grips.get(e) != h]
-        self._events += [Event("grasp", e, h, self.time) for e, h in grips.items() if self._grips.get(e) != h]
-        self._grips = grips
+        self.note_grips()
         if not self.time_step.last() or self.task.finished:
             return True
         self.fell = self.time_step.discount == 0.0
@@ -109,15 +90,8 @@ class SuiteBody:
             self._events.append(Event("fall", "", "", self.time))
         return False
 
-    def drain_events(self) -> list[Event]:
-        events, self._events = self._events, []
-        return events
-
     def summary_fields(self) -> dict:
         return {"falls": int(self.fell), "grip": self.scene.options.grip}
-
-    def view(self):
-        return self.physics.data.ptr
 
 
 class PolicyClimber:
