@@ -5,9 +5,9 @@ any report controller of the registry, :func:`~stick_mj.climbers.registry.make_c
 through the climber protocol (``decide`` / ``over_budget`` / ``tick`` / ``ticked``, what the one
 climb loop does) on :class:`EnvironmentRootedBody`, a rooted body over the environment's
 :class:`~tasks.climbing.Physics`: the climber's goal selection, matching hands, neck goals, replans
-and blend are the follower's own, the body's servo (:class:`~stick_mj.simulation.physics_body.Servo`:
+and blend are the follower's own, the body's servo (:class:`~stick_mj.simulation.servo.Servo`:
 ``bias <- clip(bias + k_i (q_ref - q), +-max_bias)``, ``q_cmd = clamp(q_ref + bias)``) and local phase
-(:class:`~stick_mj.simulation.physics_body.MinkLocalPhase`, ``local="mink"``; ``local="gd"``: the
+(:class:`~stick_mj.simulation.servo.MinkLocalPhase`, ``local="mink"``; ``local="gd"``: the
 planner's gradient step) are the physics body's. Playing a tick's reference only records the servo's
 actuator targets; :meth:`tasks.climbing_physics.Physics.ctrl_to_action` makes them the action, and the
 environment steps the simulation when the action is played. Grasping is the environment's rule (a
@@ -45,8 +45,8 @@ from stick_mj.climbers.stance import StanceFollower, StanceOptions
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.neck_goals import NeckGoal
 from stick_mj.simulation.body import JointStep, Reference
-from stick_mj.simulation.physics_body import MinkLocalPhase, PhysicsOptions, Servo
 from stick_mj.simulation.scene import mj_name
+from stick_mj.simulation.servo import MinkLocalPhase, PhysicsOptions, Servo
 from stick_mj.simulation.stance_bodies import PhysicsStanceBody
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.routes import Route

@@ -17,9 +17,15 @@ import sys
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
+from fake_viewer import FakeViewer
 from xvfb import Lines, VirtualDisplay, missing_tools
+
+from stick_mj.commands.viewer import LiveClimb, ViewOptions
+from stick_mj.world.agents import load_agent
+from stick_mj.world.routes import load_route
 
 CLI = [sys.executable, "-m", "stick_mj"]
 POLICIES = Path(__file__).resolve().parents[1] / "assets" / "policies"
@@ -207,3 +213,52 @@ def test_unknown_task_is_one_line_exit_2():
     run = subprocess.run([*CLI, "view", "--task", "two_arm/dance"], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
     assert "--task: task='two_arm/dance': unknown" in run.stderr
+
+
+def test_free_goals_are_refused_in_one_line_for_a_climber_other_than_the_route_follower():
+    """The stance climber live: G, WASD and a double-click on the wall log one refusal line each and
+    the climb goes on to its tick cap."""
+    lines: list[str] = []
+    live = LiveClimb(load_agent("humanoid"), load_route("ladder"), "stance", max_ticks=20,
+                     options=ViewOptions(speed=8.0), log=lines.append)
+    for key in "GWD":
+        live._keys.put(ord(key))
+    viewer = FakeViewer(live.model, until=lambda: not live.climbing)
+    viewer.perturb.select, viewer.perturb.localpos[:] = 0, (0.3, 0.0, 0.2)  # a double-click on the wall
+    live.run(viewer)
+    refusals = [line for line in lines if line.startswith("free-goal mode is the route follower's")]
+    assert len(refusals) == 4 and all("not the stance climber's" in line for line in refusals), lines
+    assert not live.free and live.ticks == 20 and live.summary["ticks"] == 20
+    assert not any(line.startswith("free-goal on") for line in lines)
+
+
+@pytest.mark.parametrize("name, agent, route", [("stance", "humanoid", "ladder"), ("hang", "two_arm", "short")])
+def test_a_viewer_reset_starts_the_climb_over_on_the_same_body(name, agent, route):
+    """MuJoCo's reset (Backspace) behind the climb's back, for a climber other than the route
+    follower: the climb starts over on the same MjData, from the route's start."""
+    lines: list[str] = []
+    live = LiveClimb(load_agent(agent), load_route(route), name, max_ticks=40, options=ViewOptions(speed=8.0),
+                     log=lines.append)
+    data, first = live.data, live.climber
+
+    def reset(k: int) -> None:
+        if k == 2:
+            mujoco.mj_resetData(live.model, data)  # what the viewer's reset does
+
+    viewer = FakeViewer(live.model, until=lambda: not live.climbing, on_sync=reset)
+    live.run(viewer)
+    assert any(line.startswith("viewer reset at t=") for line in lines), lines
+    assert live.climber is not first and live.climber.body.data is data is live.data
+    assert live.summary["ticks"] == 40
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--controller", "ppo"], "watch it with `stick-mj view --task DOMAIN/TASK --policy FILE`"),
+    (["--controller", "stance"], "climbs stances: short has no stances for two_arm"),
+])
+def test_a_climber_the_live_viewer_cannot_run_is_one_line_exit_2_before_the_display(args, text):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    run = subprocess.run([*CLI, "view", "--route", "short", *args], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert text in run.stderr and "DISPLAY" not in run.stderr

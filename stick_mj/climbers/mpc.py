@@ -131,7 +131,7 @@ class MpcFollower(RouteFollower):
 
     def _plan_move(self, goal: np.ndarray) -> None:
         super()._plan_move(goal)  # the report's global phase (NPRS): a pose for the move
-        self.goal = np.asarray(goal, dtype=float)
+        self.goal_point = np.asarray(goal, dtype=float)
         self.seed_pose = self._hanging_seed() if self.limits is not None else None
         self.swing_amplitude: float | None = None
         if self.seed_pose is None and self.limits is not None:
@@ -189,11 +189,11 @@ class MpcFollower(RouteFollower):
         r = self.body.rooting
         q, pivot = self.body.actual_pose()
         vertex = r.effector_vertex[self.reacher]
-        if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
+        if float(np.linalg.norm(self.goal_point - pivot)) > r.reach(vertex):
             return None, None
         weight = body_weight(self.body.agent)
         hang = HangOptions()  # the hanging climber's swing: its force share, wrist brake and COM radius
-        pose = swing_pose(r, vertex, self.goal - pivot, q_from=q, weight=weight,
+        pose = swing_pose(r, vertex, self.goal_point - pivot, q_from=q, weight=weight,
                           force=hang.swing_margin * self.limits.force, brake=hang.pump_share * self.limits.torque,
                           rng=self.rng, starts=hang.starts, radius=hang.swing_radius)
         if pose is None:
@@ -207,11 +207,11 @@ class MpcFollower(RouteFollower):
         r = self.body.rooting
         q, pivot = self.body.actual_pose()
         vertex = r.effector_vertex[self.reacher]
-        if float(np.linalg.norm(self.goal - pivot)) > r.reach(vertex):
+        if float(np.linalg.norm(self.goal_point - pivot)) > r.reach(vertex):
             return None
         band = 0.5 * self.limits.torque / body_weight(self.body.agent)
-        return hanging_pose(r, vertex, self.goal - pivot, q_from=q, band=band, clearance=SEED_CLEARANCE, rng=self.rng,
-                            starts=SEED_STARTS)
+        return hanging_pose(r, vertex, self.goal_point - pivot, q_from=q, band=band, clearance=SEED_CLEARANCE,
+                            rng=self.rng, starts=SEED_STARTS)
 
     def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
         """The spline's targets ``(len(times), nu)`` at ``times`` (s) from the plan's start."""
@@ -258,7 +258,7 @@ class MpcFollower(RouteFollower):
         """Each rollout's cost and its worst grip force over the limit's safe share (<= 1: safe)."""
         o = self.mpc
         k = self._effector_index[self.reacher]
-        distance = np.linalg.norm(r.effector[:, :, k] - self.goal, axis=-1)
+        distance = np.linalg.norm(r.effector[:, :, k] - self.goal_point, axis=-1)
         # the closest approach over the horizon, not the mean: a swing that brings the hand nearer
         # at its next turning point is progress (pumping), though the hand is farther on average
         cost = o.w_reach * distance.min(axis=1) + o.w_end * distance[:, -1]

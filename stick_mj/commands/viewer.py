@@ -1,7 +1,9 @@
 """Watch and steer a climb live in MuJoCo's own viewer (``stick-mj view``).
 
-:class:`LiveClimb` runs the climb of ``stick-mj climb`` (the same
-:func:`~stick_mj.climbers.registry.make_climber` on a :class:`~stick_mj.simulation.physics_body.PhysicsBody`) in
+:class:`LiveClimb` runs the climb of ``stick-mj climb``, any climber of the registry on the physics
+body it climbs with (:func:`~stick_mj.climbers.registry.make_climb`: the route follower's report
+controllers, the hanging and model-predictive climbers on a
+:class:`~stick_mj.simulation.physics_body.PhysicsBody`, the stance climber on its stance body), in
 ``mujoco.viewer.launch_passive`` on the scene's own model and MjData: this thread steps the
 physics, the viewer's thread draws it. The climb is the one loop
 (:func:`~stick_mj.climbers.loop.run_climb`) with the viewer as one of its observers, which paces
@@ -10,7 +12,8 @@ handles the keys; pausing blocks inside the observer, so nothing of the loop is 
 route is over (finished, stuck, diverged) the body keeps being servoed to its last reference pose, so
 it can still be pulled about.
 
-**Free-goal mode** (the original's manual examples): the free hand's goal is a point the user
+**Free-goal mode** (the original's manual examples; the route follower's report controllers only,
+other climbers log a one-line refusal and climb on): the free hand's goal is a point the user
 moves (WASD, ``GOAL_STEP`` per press) or puts on the wall with a left double-click; for a
 tree agent IJKL move the neck goal (the planner's neck-goal source places it until the user
 moves it). Every change re-solves the planner (a new task and its global phase, as a new
@@ -47,15 +50,17 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from stick_mj.climbers.base import Climber
 from stick_mj.climbers.follower import RouteFollower
 from stick_mj.climbers.loop import Observer, run_climb
 from stick_mj.climbers.observers import Grasped, route_points
-from stick_mj.climbers.registry import make_climber
+from stick_mj.climbers.registry import check_climber, make_climb, make_climber
 from stick_mj.commands.keymap import GOAL_STEP, KEYS, SPEEDS
 from stick_mj.infra.exceptions import ViewerError, field_error
+from stick_mj.planning.planner import CONTROLLERS
 from stick_mj.simulation.body import JointStep
-from stick_mj.simulation.physics_body import PhysicsBody, PhysicsOptions
 from stick_mj.simulation.scene import AGENT_Y, SceneOptions, mj_name
+from stick_mj.simulation.servo import PhysicsOptions
 from stick_mj.visual.video import CAMERAS, Overlay, decorate
 from stick_mj.world.agents import Agent
 from stick_mj.world.routes import Route
@@ -75,6 +80,16 @@ _CAMERA, _FREE = ord("C"), ord("G")
 _HANDLED = {_SPACE, _PERIOD, _MINUS, _EQUAL, _CAMERA, _FREE, *_MOVES, *_NECK_MOVES}
 FLAG_GUARD = 1.0
 """Seconds around one of our keys during which the viewer's flags bound to our letters are held, s."""
+
+
+def check_viewable(controller: str, agent: Agent, route: Route) -> None:
+    """A one-line error unless ``controller`` is a climber of the registry that climbs ``route`` with
+    ``agent`` (``ppo`` is watched in a suite task instead)."""
+    if controller == "ppo":
+        raise field_error(ViewerError, "--controller", "controller", controller,
+                          "a learned policy acts in a suite task: watch it with `stick-mj view --task DOMAIN/TASK "
+                          "--policy FILE` (dm_control's viewer)")
+    check_climber(controller, agent, route)
 
 
 def check_display() -> None:
@@ -124,7 +139,7 @@ class ViewOptions:
 
 
 class _Leave(Exception):
-    """Raised from the tick callback to leave the follower's loop (reset, free-goal mode, closing)."""
+    """Raised from the tick callback to leave the climb loop (reset, free-goal mode, closing)."""
 
 
 class _Watch(Observer):
@@ -144,9 +159,12 @@ class LiveClimb:
                  options: ViewOptions = ViewOptions(), scene_options: SceneOptions | None = None,
                  physics_options: PhysicsOptions | None = None, log: Callable[[str], None] | None = None):
         options.check()
+        check_viewable(controller, agent, route)
         self.agent, self.route, self.controller, self.seed, self.max_ticks = agent, route, controller, seed, max_ticks
         self.options = options
-        self.body = PhysicsBody(agent, route, scene_options, physics_options)
+        climber = make_climb(controller, agent, route, seed=seed, scene_options=scene_options,
+                             physics_options=physics_options)
+        self.body = climber.body
         self.model, self.data = self.body.model, self.body.data
         self.points = route_points(route)
         self._log = log or (lambda line: print(f"view: {line}", flush=True))
@@ -157,6 +175,8 @@ class LiveClimb:
         self.camera = options.camera
         self.ticks = 0
         """Control ticks realised since the last reset (route, free-goal and holding ticks)."""
+        self.summary: dict | None = None
+        """The summary of the last climb that ended (:func:`~stick_mj.climbers.loop.run_climb`'s)."""
         self.free = False
         self.hand_goal: np.ndarray | None = None
         self.neck_goal: np.ndarray | None = None
@@ -167,12 +187,13 @@ class LiveClimb:
         self._pulled = 0
         self._pull_peak = 0.0
         self._synced = 0.0
-        self._restart()
+        self._restart(climber)
 
     # --- the climb ---------------------------------------------------------------------------
 
-    def _restart(self) -> None:
-        self.follower: RouteFollower = make_climber(self.controller, self.body, self.route, seed=self.seed)
+    def _restart(self, climber: Climber | None = None) -> None:
+        """Start the climb over on the same body (or start ``climber``, new at the route's start)."""
+        self.climber = climber or make_climber(self.controller, self.body, self.route, seed=self.seed)
         self.grasped = Grasped(self.route)
         self.climbing = True
         self.ended = ""
@@ -181,6 +202,20 @@ class LiveClimb:
         self.hand_goal = self.neck_goal = None
         self._route_targets = None
         self._resync()
+
+    @property
+    def follower(self) -> RouteFollower:
+        """The climber as the route follower of the free-goal mode (:meth:`free_goals`)."""
+        return self.climber
+
+    def free_goals(self) -> bool:
+        """Whether the climber has the free-goal mode (the route follower's report controllers); else
+        the refusal is logged in one line."""
+        if self.controller in CONTROLLERS:
+            return True
+        self._log(f"free-goal mode is the route follower's (controllers {', '.join(CONTROLLERS)}), "
+                  f"not the {self.controller} climber's t={self.time:.3f}")
+        return False
 
     def _tip(self) -> str:
         """The node the holding chain ends at (the neck of a tree agent, else the free hand)."""
@@ -203,6 +238,8 @@ class LiveClimb:
 
     def set_free(self, on: bool, hand_goal: np.ndarray | None = None) -> None:
         """Enter or leave free-goal mode (entering: the goal is ``hand_goal`` or the current one)."""
+        if on and not self.free_goals():
+            return
         f = self.follower
         if on:
             if not self.free:
@@ -231,6 +268,8 @@ class LiveClimb:
         """Move the free hand's (``"hand"``) or the neck's goal one step; enters free-goal mode."""
         if not self.free:
             self.set_free(True)
+        if not self.free:  # (refused: not a route follower)
+            return
         step = GOAL_STEP * np.asarray(direction, dtype=float)
         if which == "neck":
             if self.neck_goal is None:
@@ -249,8 +288,9 @@ class LiveClimb:
 
     def _own_tick(self) -> None:
         """One tick outside the route: a planner tick towards the free goals, or holding the pose."""
-        f, b = self.follower, self.body
+        b = self.body
         if self.free:
+            f = self.follower
             p = f.planner
             q, pivot = b.reference_pose()
             p.set_state(q[None], pivot[None], f.sides[f.pivot])
@@ -266,10 +306,10 @@ class LiveClimb:
         """Open the viewer (or use ``viewer``, a ``mujoco.viewer.Handle``) and run until it is closed."""
         ui_threads: set[threading.Thread] = set()
         if viewer is None:
-            import mujoco.viewer
+            from mujoco import viewer as passive  # (not `import mujoco.viewer`: it would make `mujoco` local here)
 
             before = set(threading.enumerate())
-            viewer = mujoco.viewer.launch_passive(self.model, self.data, key_callback=self._keys.put,
+            viewer = passive.launch_passive(self.model, self.data, key_callback=self._keys.put,
                                                   show_left_ui=self.options.show_ui,
                                                   show_right_ui=self.options.show_ui)
             ui_threads = set(threading.enumerate()) - before
@@ -291,13 +331,13 @@ class LiveClimb:
             while viewer.is_running():
                 if self.climbing and not self.free:
                     try:
-                        summary = run_climb(self.follower, observers=[self.grasped, _Watch(self)],
+                        summary = run_climb(self.climber, observers=[self.grasped, _Watch(self)],
                                             max_ticks=self.max_ticks)
                     except _Leave:
                         continue
                     if summary.get("reason") == "interrupted":
                         raise KeyboardInterrupt  # Ctrl-C, caught by the loop: close the viewer
-                    self.climbing = False
+                    self.climbing, self.summary = False, summary
                     self.ended = "finished" if summary["reached_finish"] else (summary.get("reason") or "ended")
                     self._log(f"climb ended: {self.ended} t={self.time:.3f} holds {summary['holds_reached']}/"
                               f"{summary['holds_total']}")
@@ -375,21 +415,26 @@ class LiveClimb:
             self._set_camera()
             self._log(f"camera {self.camera}")
         elif key == _FREE:
+            was = self.free
             self.set_free(not self.free)
-            if not self.free and self.climbing:
-                raise _Leave  # back into the follower's loop
+            if was and not self.free and self.climbing:
+                raise _Leave  # back into the climb loop
         elif key in _MOVES:
             self.move_goal("hand", _MOVES[key])
         elif key in _NECK_MOVES:
             self.move_goal("neck", _NECK_MOVES[key])
         if self.free and self.climbing and key in (_FREE, *_MOVES, *_NECK_MOVES):
-            raise _Leave  # out of the follower's loop: free-goal ticks do not grasp
+            raise _Leave  # out of the climb loop: free-goal ticks do not grasp
         return False
 
     def _hand(self) -> str:
-        f = self.follower
-        x, z = f.body.effector_position(f.reacher)
-        return f"{f.reacher} ({x:.3f}, {z:.3f})"
+        """The reaching hand of a route follower and where it is (else the centre of mass)."""
+        c = self.climber
+        if isinstance(c, RouteFollower):
+            x, z = c.body.effector_position(c.reacher)
+            return f"{c.reacher} ({x:.3f}, {z:.3f})"
+        x, z = c.body.com()
+        return f"com ({x:.3f}, {z:.3f})"
 
     def _wall_click(self) -> np.ndarray | None:
         """The wall point (x, z) of a new left double-click on the wall or a hold, else None."""
@@ -454,23 +499,27 @@ class LiveClimb:
             self._resync()
 
     def _overlay(self) -> Overlay:
-        f = self.follower
-        goal = self.hand_goal if self.free else f.goal()
-        marks = [(self.route.position(h), 1.0, GRIP_RGBA) for h in f.body.grips().values()]
+        c = self.climber
+        goal = self.hand_goal if self.free else c.goal()
+        held = [*c.body.grips().values(), *c.body.stands().values()]
+        marks = [(self.route.position(h), 1.0, GRIP_RGBA) for h in held]
         if self.free and self.neck_goal is not None:
             marks.append((tuple(self.neck_goal), 1.2, NECK_RGBA))
-        return Overlay(goal=None if goal is None else tuple(goal), com=tuple(f.body.com()),
+        return Overlay(goal=None if goal is None else tuple(goal), com=tuple(c.body.com()),
                        reached=self.grasped.points, marks=marks)
 
     def _texts(self) -> list:
-        f = self.follower
-        rec = f.record
+        c = self.climber
+        reached, total = c.progress()
         state = "paused" if self.paused else "running"
         mode = "free goal" if self.free else ("route" if self.climbing else f"route {self.ended}")
-        hold = f.move.hold if f.move is not None and not self.free else "-"
+        goal = None if self.free else c.goal()
+        hold = "-" if goal is None else f"({goal[0]:.2f}, {goal[1]:.2f})"
+        if isinstance(c, RouteFollower) and c.move is not None and not self.free:
+            hold = c.move.hold
         left = "\n".join([f"{self.agent.name}  {self.controller}", "time", "speed", "holds", "goal", "mode"])
         right = "\n".join([state, f"{self.time:.2f} s  ({self.ticks} ticks)", f"{self.speed:g}x",
-                           f"{rec.holds_reached}/{rec.holds_total}", hold, mode])
+                           f"{reached}/{total}", hold, mode])
         keys, actions = "\n".join(KEYS), "\n".join(KEYS.values())
         grid = mujoco.mjtGridPos
         return [(None, grid.mjGRID_TOPLEFT, left, right),
@@ -511,6 +560,7 @@ def view(agent: Agent, route: Route, controller: str, seed: int = 0, max_ticks: 
          options: ViewOptions = ViewOptions()) -> None:
     """``stick-mj view``: the live climb until the window is closed (needs a display)."""
     options.check()
+    check_viewable(controller, agent, route)
     check_display()
     LiveClimb(agent, route, controller, seed, max_ticks, options).run()
 
