@@ -97,7 +97,7 @@ TIMING_FIELDS = ("wall_time_s",)
 """Summary fields that differ between runs with the same seed."""
 
 class RouteFollower:
-    """Climb a route with a controller on a backend (report 3.7, 3.8; module docstring).
+    """Climb a route with a controller on a rooted body (report 3.7, 3.8; module docstring).
 
     Each tick: if the free effector has reached its goal hold, grasp it and release the
     pivot (the pivot switch) and take the next hold; a new goal on the wrong side of the

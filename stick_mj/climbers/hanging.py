@@ -42,7 +42,7 @@ from stick_mj.world.rules import SLACK, wrap
 
 @dataclass(frozen=True)
 class HangOptions:
-    """Parameters of the hanging climber (module docstring)."""
+    """Parameters of the hanging climber (docs/physics.md, the hanging climber)."""
 
     rate: float = 0.6
     """Largest joint speed of the shape's motion, rad/s (slow: the body stays quasi-static)."""
@@ -69,7 +69,7 @@ class HangOptions:
     """Letting go of the old hold, the swing about the new one loads it with at most this share
     of ``grip_force`` (the reaching pose is chosen so)."""
     swing: bool = True
-    """Where no hanging pose reaches the hold, swing to it (module docstring, Swing); False: refuse."""
+    """Where no hanging pose reaches the hold, swing to it (docs/physics.md, Swing moves); False: refuse."""
     swing_radius: float = 0.1
     """A swing's reaching pose has its COM at least this far from the pivot, m: gravity's moment
     ``W r`` steers the swing, and with the COM 2.9 and 5 cm from the pivot the pump set a compact
@@ -89,14 +89,14 @@ class HangOptions:
     pump_band: float = 0.05
     """The energy error (J) under which the pump's torque falls off linearly to zero."""
     mantle: bool = True
-    """Where neither a hanging pose nor a swing reaches the hold, mantle to it (module docstring,
+    """Where neither a hanging pose nor a swing reaches the hold, mantle to it (docs/physics.md, the hanging climber,
     Mantle); False: refuse."""
     turn_share: float = 0.25
     """A leg's turn is timed so its acceleration needs at most this share of ``grip_torque`` at the
     wrist (the rest: gravity's moment within the lever-arm band, 0.3, and the feedback)."""
     transfer: bool = True
     """Where a mantle's standing pose would let go into a swing over ``grip_force``, hold both holds
-    and move the COM towards the new one before letting go (module docstring, Transfer)."""
+    and move the COM towards the new one before letting go (docs/physics.md, the hanging climber: Transfer)."""
     transfer_speed: float = 0.05
     """The COM's mean horizontal speed during a transfer, m/s."""
     transfer_load: float = 0.85
@@ -134,7 +134,7 @@ class HangOptions:
 
 
 class HangingFollower(RouteFollower):
-    """The route follower with the hanging climber's moves (module docstring); the route
+    """The route follower with the hanging climber's moves (docs/physics.md, the hanging climber); the route
     order, matching, grasps and the record are :class:`~stick_mj.climbers.follower.RouteFollower`'s."""
 
     def __init__(self, body: RootedBody, route: Route, seed: int, options: FollowOptions | None = None,
@@ -155,7 +155,7 @@ class HangingFollower(RouteFollower):
         self._path: list[Leg] | None = None
         """The move's legs (one; a mantle's three), planned at its first tick with one hold held."""
         self.mantle = False
-        """Whether the current move is a mantle (module docstring, Mantle)."""
+        """Whether the current move is a mantle (docs/physics.md, the hanging climber: Mantle)."""
         self._leg = 0
         self._tick = 0
         self._angle: tuple[float, int] | None = None  # the body's actual angle at a tick, for its rate
@@ -407,7 +407,7 @@ class HangingFollower(RouteFollower):
         sw.energy = 0.5 * inertia * sw.omega ** 2 + self.letting_go[0] * radius * (1.0 - math.cos(theta))
 
     def _pump(self, q_ref: np.ndarray) -> np.ndarray:
-        """One tick of the swing's energy pump (module docstring, Swing): the wrist torque
+        """One tick of the swing's energy pump (docs/physics.md, the hanging climber: Swing): the wrist torque
         ``u = u_max sat((E* - E) / band) sign(w)`` and the reference in ``R``'s shape, turned to the
         body's actual angle (the wrist, not the servo, turns the body)."""
         be, r, sw = self.body, self.body.rooting, self.swing
@@ -455,7 +455,7 @@ class HangingFollower(RouteFollower):
         self._speeds.update(self.record.ticks)
         if self.swing is not None and self.swing.pumping:
             # a swing's hand passes the hold at speed but for its turning point, where the body is
-            # at rest: the backend grabs within the tick, when slow (module docstring, Swing)
+            # at rest: the backend grabs within the tick, when slow (docs/physics.md, the hanging climber: Swing)
             return self.body.grips().get(self.reacher) == self.move.hold
         if self._transfer is not None:
             if len(self.body.grips()) < 2:
@@ -547,7 +547,7 @@ class HangingFollower(RouteFollower):
     release_at_once = True
     """Two holds make a stiff closed chain (a servo's hundredth of a radian is tens of newtons on
     them): the old hold is let go at once, and the small swing about the new one settles (but for
-    a transfer, module docstring)."""
+    a transfer, docs/physics.md)."""
 
     def _finish_move(self) -> None:
         super()._finish_move()

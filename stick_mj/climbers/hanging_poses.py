@@ -120,7 +120,7 @@ def _letting_go_row(rooting: Rooting, goal: np.ndarray, weight: float, force: fl
 def fold_pose(rooting: Rooting, q_from: np.ndarray, *, radius: float, rng: np.random.Generator,
               starts: int) -> np.ndarray | None:
     """The shape nearest to ``q_from`` whose COM is within ``radius`` (m) of the pivot (the body
-    folded over its hold, module docstring, Mantle): SLSQP from ``q_from``, then (only if that
+    folded over its hold, docs/physics.md, the hanging climber: Mantle): SLSQP from ``q_from``, then (only if that
     fails) from up to ``starts`` random poses until :data:`ENOUGH_POSES` are found, the nearest;
     None when none finds one (a chain whose joint ranges keep its mass away from its hand)."""
     from scipy.optimize import minimize
@@ -155,7 +155,7 @@ def fold_pose(rooting: Rooting, q_from: np.ndarray, *, radius: float, rng: np.ra
 def swing_pose(rooting: Rooting, vertex: int, goal: np.ndarray, *, q_from: np.ndarray, weight: float,
                force: float, brake: float, rng: np.random.Generator, starts: int,
                radius: float = 0.0) -> np.ndarray | None:
-    """The reaching pose ``R`` of a swing (module docstring, Swing): the least bottom-of-swing force
+    """The reaching pose ``R`` of a swing (docs/physics.md, the hanging climber: Swing): the least bottom-of-swing force
     ``F(q)`` of :mod:`stick_mj.analysis.reach` with vertex ``vertex`` at ``goal`` (relative to the pivot),
     ``F(R) <= force`` and, once the pivot lets go, the swing about the hold within ``force`` too
     (its wrist braking the swing with ``brake``), the COM at least ``radius`` (m) from the pivot (a

@@ -134,7 +134,7 @@ class PhysicsBody:
         return float(self.data.time)
 
     def reference_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """The reference ``(q_ref, pivot)``: what the controllers act on (module docstring);
+        """The reference ``(q_ref, pivot)``: what the controllers act on (docs/physics.md, the control loop);
         :meth:`actual_pose` is the body's."""
         return self.servo.q_ref.copy(), self.effector_position(self.rooting.pivot)
 
@@ -386,7 +386,7 @@ class PhysicsBody:
         return JointStep(np.zeros_like(self.servo.q_ref))
 
     def summary_fields(self) -> dict:
-        """The physics fields of the run summary (see the module docstring, Metrics)."""
+        """The physics fields of the run summary (docs/physics.md, Summary)."""
         mt = self.metrics
         out = {
             "joint_limit_violations": mt.joint_limit_violations,

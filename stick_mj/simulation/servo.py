@@ -207,7 +207,7 @@ class MinkLocalPhase:
 
 
 class Servo:
-    """The reference pose ``q_ref`` and the position servo that tracks it (module docstring).
+    """The reference pose ``q_ref`` and the position servo that tracks it (docs/physics.md, the control loop).
 
     The controllers move ``q_ref``; :meth:`track` adds the integral term ``b <- clip(b +
     k_i (q_ref - q), +-max_bias)`` and gives ``q_cmd = clamp(q_ref + b)``; :meth:`ctrl` turns
