@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from stick_mj.climbers.base import Stop
@@ -26,6 +27,7 @@ from stick_mj.simulation.body import Event, PolicyAction, Reference
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import load_agent
 from stick_mj.world.routes import Route
+from stick_mj.world.rules import beyond_limits
 from tasks import climbing, suite
 from tasks.climbing_physics import SuiteBodyState
 from tasks.learned import LearnedPolicy
@@ -73,6 +75,10 @@ class SuiteBody(SuiteBodyState):
         self.time_step = env.reset()
         self.start_events()
         self.fell = False
+        m = self.model
+        limited = m.jnt_limited.astype(bool) & (m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+        self._limited_adr, self._limited_range = m.jnt_qposadr[limited], m.jnt_range[limited]
+        self.violations = 0
 
     def apply(self, reference: Reference) -> bool:
         """One environment step of the action; False once the episode ended by a fall or its time
@@ -81,6 +87,7 @@ class SuiteBody(SuiteBodyState):
             raise field_error(PolicyError, "suite body", "reference", type(reference).__name__,
                               "a suite environment plays policy actions only")
         self.time_step = self.env.step(reference.action)
+        self.violations += beyond_limits(self.physics.data.qpos[self._limited_adr], self._limited_range)
         self.note_grips()
         if not self.time_step.last() or self.task.finished:
             return True
@@ -91,7 +98,7 @@ class SuiteBody(SuiteBodyState):
         return False
 
     def summary_fields(self) -> dict:
-        return {"falls": int(self.fell), "grip": self.scene.options.grip}
+        return {"joint_limit_violations": self.violations, "falls": int(self.fell), "grip": self.scene.options.grip}
 
 
 class PolicyClimber:
