@@ -372,12 +372,30 @@ SIGNAL_COMMANDS = {
     "climb --controller ppo": lambda d: ["climb", "--controller", "ppo", "--policy", str(PPO), "--route", "short",
                                          "--max-ticks", "2000", "--summary", "s.json", "--video", "v.mp4"],
     "reach": lambda d: ["reach", "--route", "short", "--json", "r.json"],
+    "random-wall": lambda d: ["random-wall", "--seed", "3", "--height", "3", "-o", "w.json"],
+    "plan-route": lambda d: ["plan-route", str(_wall(d)), "-o", "r.json"],
 }
+TRAIN_COMMANDS = {
+    "train.ppo": lambda d: [sys.executable, "-m", "train.ppo", "--out", "o", "--total-steps", "100000",
+                            "--num-envs", "2"],
+    "train.cem_neck": lambda d: [sys.executable, "-m", "train.cem_neck", "--out", "o", "--generations", "100000",
+                                 "--batch-size", "6", "--episodes", "3", "--ticks", "15", "--samples", "300",
+                                 "--workers", "2", "--no-progress"],
+}
+"""The training scripts: a signal at work leaves a checkpoint of the last whole iteration in ``o``."""
+
+
+def _wall(folder: Path) -> Path:
+    """A 3 m climbing wall for plan-route (random-wall's, drawn once per test)."""
+    wall = folder / "wall.json"
+    subprocess.run([*CLI, "random-wall", "--seed", "3", "--height", "3", "-o", str(wall)], check=True,
+                   capture_output=True, env={**os.environ, "MUJOCO_GL": "egl"}, timeout=300)
+    return wall
 SAMPLES = 2  # per command: the times are seeded draws from 0 to 2 s
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(SIGNAL_COMMANDS))
+@pytest.mark.parametrize("name", [*SIGNAL_COMMANDS, *TRAIN_COMMANDS])
 def test_a_signal_at_any_time_is_its_exit_code_and_leaves_nothing(name, tmp_path):
     """SIGINT to the process group (a terminal's Ctrl-C), SIGTERM or SIGHUP to the process, at a
     seeded random time from 0 to 2 s: exit 128 + signal with the one line ``stick-mj:
@@ -390,11 +408,11 @@ def test_a_signal_at_any_time_is_its_exit_code_and_leaves_nothing(name, tmp_path
     for k in range(SAMPLES):
         folder = tmp_path / str(k)
         folder.mkdir()
-        argv = SIGNAL_COMMANDS[name](folder)
+        command = [*CLI, *SIGNAL_COMMANDS[name](folder)] if name in SIGNAL_COMMANDS else TRAIN_COMMANDS[name](folder)
         sig = rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
         delay = rng.uniform(0.0, 2.0)
         before = set(os.listdir(folder))
-        proc = subprocess.Popen([*CLI, *argv], cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        proc = subprocess.Popen(command, cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 start_new_session=True, env={**os.environ, "MUJOCO_GL": "egl", "DISPLAY": ""})
         try:
             time.sleep(delay)
@@ -415,14 +433,17 @@ def test_a_signal_at_any_time_is_its_exit_code_and_leaves_nothing(name, tmp_path
         if ended_first or proc.returncode in (0, 1, 2):  # it ended first (the signal met its teardown)
             assert proc.returncode in (0, 1, 2) and "Traceback" not in err, case
             continue
-        if proc.returncode in (-sig, 1) and "/stick_mj/" not in err:
+        if proc.returncode in (-sig, 1) and "/stick_mj/" not in err and "/train/" not in err:
             assert delay < 0.5, case  # Python's own start
             continue
         assert proc.returncode == 128 + sig, case
-        assert err.strip().splitlines()[-1] == "stick-mj: interrupted", case
+        last = err.strip().splitlines()[-1]
+        assert last.endswith(": interrupted") or last.startswith("interrupted: checkpoint at "), case
         assert "Traceback" not in err and "Exception ignored" not in err, case
         made = set(os.listdir(folder)) - before
-        assert made <= {"e", "o"}, case  # no summary, video or JSON of a stopped run
+        assert made <= {"e", "o"}, case  # no summary, video, wall or route of a stopped run
+        if last.startswith("interrupted: checkpoint at "):
+            assert any((folder / "o").rglob("checkpoint*")), case
         for runs in folder.glob("*/runs.csv"):
             assert runs.read_text().endswith("\n"), case  # whole lines only
 

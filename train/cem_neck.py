@@ -25,7 +25,7 @@ import os
 import train
 
 if __name__ == "__main__":  # before the imports below: a signal while numpy and MuJoCo load
-    train.exit_on_signals()
+    train.exit_on_signals("train.cem_neck")
 
 # one BLAS thread per process: the parallelism is the worker processes
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -21,7 +21,7 @@ from __future__ import annotations
 import train
 
 if __name__ == "__main__":  # before the imports below: a signal while torch and MuJoCo load
-    train.exit_on_signals()
+    train.exit_on_signals("train.ppo")
 
 import copy  # noqa: E402
 import math  # noqa: E402
