@@ -15,7 +15,8 @@ uses one core. Each case first climbs the short route once (imports, policy weig
 context: start-up, not climbing); the best of ``--repeat`` runs is reported. ``--phases``
 also times the parts of a tick in the headless run (ms per tick, wall): the mink local phase,
 the physics steps (``mj_step`` with the grip loads and the effort of every step), the checks
-after a tick, and the rest (planner, follower, servo).
+after a tick, and the rest (planner, follower, servo). ``in rollouts``: the model-predictive
+climber's (``mpc``) share of the wall time in its rollouts.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ def run(agent_name: str, controller: str, video: bool, route_name: str = "standa
         s = climb(agent, route, controller, outputs=outputs, scene_options=SceneOptions(grip=grip))
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     return {"sim": s["sim_time_s"], "wall": wall, "cpu": cpu, "ticks": s["ticks"], "finished": s["reached_finish"],
-            "frames": s.get("video_frames", 0)}
+            "frames": s.get("video_frames", 0), "rollouts": s.get("mpc_rollout_wall_s")}
 
 
 PHASES = {"mink local phase": ("physics", "PhysicsBody", "local_step"),
@@ -122,8 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared: figures are noisy under load)")
     print("| case | mode | ticks | sim s | wall s | sim/wall | sim/cpu | ms/tick (wall) | frames | bare mj_step "
-          "| share |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| share | in rollouts |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for case in args.cases:
         agent, controller = case.split(":", 1)
         run(agent, controller, not args.headless, "short", args.grip)  # warm-up: imports, weights, GL context
@@ -133,14 +134,15 @@ def main(argv: list[str] | None = None) -> int:
             mode = "video 640x480@30" if video else "headless"
             if not best["ticks"]:  # refused at its first move (e.g. chain4 on the mantle route): nothing to time
                 print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | 0 | - | {best['wall']:.2f} "
-                      f"| - | - | - | {best['frames']} | | | (refused before its first tick)", flush=True)
+                      f"| - | - | - | {best['frames']} | | | | (refused before its first tick)", flush=True)
                 continue
             bare = bare_rate(agent, args.route, args.grip)  # the bound, timed right after the climb
             print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | {best['ticks']} | {best['sim']:.1f} | "
                   f"{best['wall']:.2f} | "
                   f"{best['sim'] / best['wall']:.1f}x | {best['sim'] / best['cpu']:.1f}x | "
                   f"{1e3 * best['wall'] / best['ticks']:.2f} | {best['frames']} | {bare:.0f}x | "
-                  f"{best['sim'] / best['wall'] / bare:.2f} |"
+                  f"{best['sim'] / best['wall'] / bare:.2f} | "
+                  f"{'-' if best['rollouts'] is None else format(best['rollouts'] / best['wall'], '.0%')} |"
                   + ("" if best["finished"] else " (did not finish)"), flush=True)
         if args.phases:
             totals: collections.Counter = collections.Counter()
@@ -149,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
             rest = r["wall"] - sum(totals.values())
             parts = ", ".join(f"{label} {1e3 * totals[label] / r['ticks']:.2f}" for label in PHASES)
             print(f"|   {agent} {controller} ms per tick: {parts}, rest {1e3 * rest / r['ticks']:.2f} "
-                  f"(of {1e3 * r['wall'] / r['ticks']:.2f}) | | | | | | | | | | |", flush=True)
+                  f"(of {1e3 * r['wall'] / r['ticks']:.2f}) | | | | | | | | | | | |", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import os
 import time
 
 from stick_mj.commands.climb import climb
@@ -29,6 +30,11 @@ def _run(job: tuple) -> tuple:
     s = climb(agent, route, climber, seed=seed, scene_options=SceneOptions(grip=grip),
               controller_overrides=overrides.get(climber) or None)
     return job, s, time.perf_counter() - start
+
+
+def _rollout_rate(s: dict) -> str:
+    """The MPC climber's rollout steps per simulated second, for its runs' lines."""
+    return f", {s['mpc_rollout_steps_per_sim_s']:.0f} rollout steps per sim s" if "mpc_rollout_steps" in s else ""
 
 
 def _overrides(pairs: list[str], climbers: list[str]) -> dict:
@@ -62,7 +68,8 @@ def main() -> None:
             print(f"{route} {agent} {climber} seed {seed}: {s['holds_reached']}/{s['holds_total']} holds, "
                   f"{s['grip_breaks']} breaks, {s['falls']} falls, peak {s['peak_grip_force']:.2f} / "
                   f"{s.get('grip_force', float('nan')):.2f} N, {s['sim_time_s']:.1f} s simulated in {wall:.1f} s "
-                  f"({s['sim_time_s'] / wall:.2f}x); {s.get('reason') or 'finished'}", flush=True)
+                  f"({s['sim_time_s'] / wall:.2f}x, load {os.getloadavg()[0]:.1f}{_rollout_rate(s)}); "
+                  f"{s.get('reason') or 'finished'}", flush=True)
     print()
     print("| route | agent | climber | holds (mean) | finished | breaks | falls | peak grip force / limit N "
           "| real time |")

@@ -67,7 +67,8 @@ class MpcOptions:
     threads: int = 2
     """Rollout threads."""
     plan_timestep: float | None = None
-    """The rollouts' physics timestep, s (None: the body's; a coarser one is faster and less exact)."""
+    """The planning rollouts' physics timestep, s (None: the body's; a coarser one is faster and less
+    exact). The grasp's and the let-go's checks always roll out at the body's timestep."""
 
     def __post_init__(self) -> None:
         for name in ("horizon", "noise", "catch_speed"):
@@ -112,6 +113,9 @@ class MpcFollower(RouteFollower):
         self.horizon_steps = max(1, round(o.horizon / self.plan_dt))
         self.knot_times = np.linspace(0.0, self.horizon_steps * self.plan_dt, o.knots)
         self.rollouts = Rollouts(self.scene, samples=o.samples, threads=o.threads, timestep=self.plan_dt)
+        # the checks that take a hold or let one go are exact: the body's own timestep
+        self.checks = self.rollouts if self.plan_dt == self.body_dt else \
+            Rollouts(self.scene, samples=o.samples, threads=o.threads)
         self.limits = self.scene.grip_limits
         lo, hi = m.actuator_ctrlrange.T
         limited = m.actuator_ctrllimited.astype(bool)
@@ -123,7 +127,8 @@ class MpcFollower(RouteFollower):
         self.nominal: np.ndarray | None = None  # (knots, nu): the plan's targets at its knots
         self._since_plan = 0
         self._plan_time = 0.0  # seconds of the nominal played so far
-        self._expected: np.ndarray | None = None  # (horizon_steps, nq): the nominal's rollout
+        self._expected: np.ndarray | None = None  # (steps, nq): the nominal's rollout
+        self._expected_dt = self.plan_dt  # its timestep, s
         self.holding_both = False
         self._let_go = False
 
@@ -177,7 +182,7 @@ class MpcFollower(RouteFollower):
 
     def _reference(self, step: np.ndarray) -> ActuatorPlan:
         r = self.body.rooting
-        index = min(max(round(self._plan_time / self.plan_dt), 1), self.horizon_steps) - 1
+        index = min(max(round(self._plan_time / self._expected_dt), 1), len(self._expected)) - 1
         return ActuatorPlan(step, self.scene.joint_map(r).q(self._expected[index]))
 
     # --- planning --------------------------------------------------------------------------------
@@ -214,9 +219,16 @@ class MpcFollower(RouteFollower):
                             rng=self.rng, starts=SEED_STARTS)
 
     def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
-        """The spline's targets ``(len(times), nu)`` at ``times`` (s) from the plan's start."""
-        t = np.clip(times, 0.0, self.knot_times[-1])
-        return np.stack([np.interp(t, self.knot_times, knots[:, a]) for a in range(knots.shape[1])], axis=1)
+        """The spline's targets ``(..., len(times), nu)`` at ``times`` (s) from the plan's start, of
+        ``knots`` ``(..., knots, nu)``: ``k_j + (k_{j+1} - k_j) (t - t_j) / (t_{j+1} - t_j)`` on
+        ``t_j <= t < t_{j+1}``, ``t`` clipped to the horizon (``np.interp``'s arithmetic)."""
+        kt = self.knot_times
+        t = np.clip(times, 0.0, kt[-1])
+        j = np.minimum(np.searchsorted(kt, t, side="right") - 1, len(kt) - 2)
+        slope = (knots[..., j + 1, :] - knots[..., j, :]) / (kt[j + 1] - kt[j])[:, None]
+        out = slope * (t - kt[j])[:, None] + knots[..., j, :]
+        out[..., t == kt[-1], :] = knots[..., -1:, :]  # the last knot exactly, as np.interp gives it
+        return out
 
     def _candidates(self, *, relaxed: bool = False) -> np.ndarray:
         """``(samples, knots, nu)``: the nominal shifted, the body held still, the ramp to the
@@ -289,48 +301,52 @@ class MpcFollower(RouteFollower):
         rel = r.com - self.body.effector_position(self.pivot)
         return np.abs(np.arctan2(rel[..., 0], -rel[..., 1]))
 
-    def _controls(self, candidates: np.ndarray) -> np.ndarray:
-        times = self.plan_dt * np.arange(1, self.horizon_steps + 1)
-        return np.stack([self._targets(c, times) for c in candidates])
+    def _controls(self, candidates: np.ndarray, rollouts: Rollouts) -> np.ndarray:
+        """``(samples, steps, nu)``: the candidates' targets at every physics step of ``rollouts``."""
+        dt = float(rollouts.model.opt.timestep)
+        times = dt * np.arange(1, round(self.knot_times[-1] / dt) + 1)
+        return self._targets(candidates, times)
 
     def _replan(self, *, try_grasp: bool = False) -> None:
         """Roll the candidates out and keep the cheapest. ``try_grasp``: the hand is at its hold:
         take it now if some plan keeps every grip within its margin once it holds."""
         b = self.body
         self.rollouts.sync(b.model)
+        if self.checks is not self.rollouts:
+            self.checks.sync(b.model)
         candidates = self._candidates()
-        controls = self._controls(candidates)
         held = list(b.grips())
         if try_grasp:
             relaxed = self._candidates(relaxed=True)
-            grabbed = self.rollouts.grabbed(b.data, self.reacher, self.move.hold)
-            holding = self.rollouts.run(grabbed, self._controls(relaxed))
+            grabbed = self.checks.grabbed(b.data, self.reacher, self.move.hold)
+            holding = self.checks.run(grabbed, self._controls(relaxed, self.checks))
             cost, worst = self._cost(holding, relaxed, [*held, self.reacher])
             if worst.min() <= 1.0:
                 b.grasp(self.reacher, self.move.hold, release=None)
                 self.holding_both = True
-                self._adopt(relaxed, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))))
+                self._adopt(relaxed, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))), self.checks)
                 return
-            self.rollouts.sync(b.model)
-        kept = self.rollouts.run(b.data, controls)
+            self.checks.sync(b.model)
+        kept = self.rollouts.run(b.data, self._controls(candidates, self.rollouts))
         cost, _ = self._cost(kept, candidates, held)
         best = int(np.argmin(cost))
-        chosen = kept
+        chosen, source = kept, self.rollouts
         if self.holding_both and not self._let_go:
             old = self.pivot
-            free = self.rollouts.run(self.rollouts.released(b.data, old), controls)
+            free = self.checks.run(self.checks.released(b.data, old), self._controls(candidates, self.checks))
             after, worst = self._cost(free, candidates, [e for e in held if e != old])
             if worst.min() <= 1.0:  # some plan lets go within the margin: let go now, with it
                 best = int(np.argmin(np.where(worst <= 1.0, after, np.inf)))
-                chosen = free
+                chosen, source = free, self.checks
                 self._switch()
             else:
                 best = int(np.argmin(cost + after + self.mpc.w_grip * worst ** 2))
-        self._adopt(candidates, chosen, best)
+        self._adopt(candidates, chosen, best, source)
 
-    def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int) -> None:
+    def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int, source: Rollouts) -> None:
         self.nominal = candidates[best]
         self._expected = rollouts.qpos[best]
+        self._expected_dt = float(source.model.opt.timestep)
         self._plan_time = 0.0
         self._since_plan = 0
 
@@ -338,6 +354,9 @@ class MpcFollower(RouteFollower):
         """The follower's fields, with the planning's figures (rollout steps in all and per simulated
         second, and the wall time spent in rollouts)."""
         sim = max(self.body.time, 1e-9)
-        return {**super().summary_fields(), "mpc_rollout_steps": int(self.rollouts.steps),
-                "mpc_rollout_steps_per_sim_s": round(self.rollouts.steps / sim, 1),
-                "mpc_rollout_wall_s": round(self.rollouts.seconds, 3)}
+        batches = {id(r): r for r in (self.rollouts, self.checks)}.values()
+        steps = sum(r.steps for r in batches)
+        return {**super().summary_fields(), "mpc_rollout_steps": int(steps),
+                "mpc_check_steps": int(self.checks.steps) if self.checks is not self.rollouts else 0,
+                "mpc_rollout_steps_per_sim_s": round(steps / sim, 1),
+                "mpc_rollout_wall_s": round(sum(r.seconds for r in batches), 3)}
