@@ -77,10 +77,11 @@ def main() -> None:
     print(f"  rollouts: {s['mpc_rollout_steps']} steps ({s['mpc_rollout_steps_per_sim_s']:.0f} per simulated s; "
           f"{checks / sim:.0f} of them the grasp's and let-go's checks at the body's timestep), "
           f"{s['mpc_rollout_wall_s']:.2f} s = {s['mpc_rollout_wall_s'] / wall:.0%} of the wall time")
-    print(f"  rollout rate {rollout_rate:.0f} steps/s against the batch's raw {raw:.0f} steps/s"
-          + (f" (checks' batch {raw_check:.0f})" if checks else f" ({rollout_rate / raw:.0%})")
-          + f"; load average now {os.getloadavg()[0]:.2f}")
-    print(f"  real time at the raw rates with no other cost: {sim / (plan / raw + checks / raw_check):.2f}x")
+    bound = plan / raw + checks / raw_check  # the rollouts' wall time at the raw rates, s
+    print(f"  rollout rate {rollout_rate:.0f} steps/s; the raw rates {raw:.0f} steps/s (planning) and "
+          f"{raw_check:.0f} (checks): the rollouts ran at {bound / s['mpc_rollout_wall_s']:.0%} of them; "
+          f"load average now {os.getloadavg()[0]:.2f}")
+    print(f"  real time at the raw rates with no other cost: {sim / bound:.2f}x")
 
 if __name__ == "__main__":
     main()

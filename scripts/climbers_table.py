@@ -56,6 +56,7 @@ def main() -> None:
     parser.add_argument("--grip", default="hand", choices=["weld", "pin", "hand"])
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="mpc options (JSON values)")
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--json", metavar="FILE", help="also write every run's summary (a list of JSON objects)")
     args = parser.parse_args()
     overrides = _overrides(args.set, args.climbers)
     jobs = [(a, r, c, s, args.grip, overrides) for r in args.routes for a in args.agents for c in args.climbers
@@ -70,6 +71,10 @@ def main() -> None:
                   f"{s.get('grip_force', float('nan')):.2f} N, {s['sim_time_s']:.1f} s simulated in {wall:.1f} s "
                   f"({s['sim_time_s'] / wall:.2f}x, load {os.getloadavg()[0]:.1f}{_rollout_rate(s)}); "
                   f"{s.get('reason') or 'finished'}", flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump([{"wall_s": wall, **s} for s, wall in rows.values()], f, indent=1,
+                      default=str)
     print()
     print("| route | agent | climber | holds (mean) | finished | breaks | falls | peak grip force / limit N "
           "| real time |")

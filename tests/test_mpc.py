@@ -7,11 +7,12 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from stick_mj.climbers.follower import FollowOptions
 from stick_mj.climbers.mpc import MpcFollower, MpcOptions
-from stick_mj.climbers.registry import climber_options
+from stick_mj.climbers.registry import climber_options, make_body
 from stick_mj.commands.climb import climb
 from stick_mj.infra.exceptions import PlannerError
 from stick_mj.simulation.bodies import KinematicBody
@@ -40,6 +41,25 @@ def test_the_kinematic_body_is_refused():
     route = load_route("short")
     with pytest.raises(PlannerError, match="physics backend"):
         MpcFollower(KinematicBody(two_arm(), route), route, 0)
+
+
+def test_a_coarse_planning_step_keeps_the_checks_exact():
+    """The plan rolls out at ``plan_timestep``, the grasp's and let-go's checks at the body's step;
+    the knots' spline is ``np.interp``'s, for every candidate at once."""
+    route = load_route("staircase")
+    body = make_body("physics", two_arm(), route, scene_options=SceneOptions(grip="hand"))
+    follower = MpcFollower(body, route, 0, FollowOptions(), MpcOptions(plan_timestep=0.004, samples=6))
+    assert follower.rollouts.model.opt.timestep == 0.004
+    assert follower.checks.model.opt.timestep == body.model.opt.timestep == 0.002
+    knots = np.random.default_rng(0).standard_normal((6, follower.mpc.knots, body.model.nu))
+    plan, check = follower._controls(knots, follower.rollouts), follower._controls(knots, follower.checks)
+    assert plan.shape == (6, 150, body.model.nu) and check.shape == (6, 300, body.model.nu)
+    assert np.array_equal(plan, check[:, 1::2])  # the same spline at every other step
+    times = 0.002 * np.arange(1, 301)
+    interp = [[np.interp(times, follower.knot_times, k[:, a]) for a in range(body.model.nu)] for k in knots]
+    assert np.array_equal(check, np.transpose(interp, (0, 2, 1)))
+    same = MpcFollower(body, route, 0, FollowOptions(), MpcOptions(samples=6))
+    assert same.checks is same.rollouts  # at the body's step one batch does both
 
 
 @pytest.mark.slow

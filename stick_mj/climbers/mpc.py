@@ -129,6 +129,7 @@ class MpcFollower(RouteFollower):
         self._plan_time = 0.0  # seconds of the nominal played so far
         self._expected: np.ndarray | None = None  # (steps, nq): the nominal's rollout
         self._expected_dt = self.plan_dt  # its timestep, s
+        self._check_steps = 0  # rollout steps of the grasp's and let-go's checks
         self.holding_both = False
         self._let_go = False
 
@@ -319,7 +320,7 @@ class MpcFollower(RouteFollower):
         if try_grasp:
             relaxed = self._candidates(relaxed=True)
             grabbed = self.checks.grabbed(b.data, self.reacher, self.move.hold)
-            holding = self.checks.run(grabbed, self._controls(relaxed, self.checks))
+            holding = self._check(grabbed, relaxed)
             cost, worst = self._cost(holding, relaxed, [*held, self.reacher])
             if worst.min() <= 1.0:
                 b.grasp(self.reacher, self.move.hold, release=None)
@@ -333,7 +334,7 @@ class MpcFollower(RouteFollower):
         chosen, source = kept, self.rollouts
         if self.holding_both and not self._let_go:
             old = self.pivot
-            free = self.checks.run(self.checks.released(b.data, old), self._controls(candidates, self.checks))
+            free = self._check(self.checks.released(b.data, old), candidates)
             after, worst = self._cost(free, candidates, [e for e in held if e != old])
             if worst.min() <= 1.0:  # some plan lets go within the margin: let go now, with it
                 best = int(np.argmin(np.where(worst <= 1.0, after, np.inf)))
@@ -343,6 +344,12 @@ class MpcFollower(RouteFollower):
                 best = int(np.argmin(cost + after + self.mpc.w_grip * worst ** 2))
         self._adopt(candidates, chosen, best, source)
 
+    def _check(self, data, candidates: np.ndarray) -> RolloutResult:
+        """The candidates rolled out exactly (the body's timestep) from ``data``: a grasp's or a let-go's check."""
+        controls = self._controls(candidates, self.checks)
+        self._check_steps += controls.shape[0] * controls.shape[1]
+        return self.checks.run(data, controls)
+
     def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int, source: Rollouts) -> None:
         self.nominal = candidates[best]
         self._expected = rollouts.qpos[best]
@@ -351,12 +358,12 @@ class MpcFollower(RouteFollower):
         self._since_plan = 0
 
     def summary_fields(self) -> dict:
-        """The follower's fields, with the planning's figures (rollout steps in all and per simulated
-        second, and the wall time spent in rollouts)."""
+        """The follower's fields, with the planning's figures (rollout steps in all, of them the
+        grasp's and let-go's checks, and per simulated second, and the wall time spent in rollouts)."""
         sim = max(self.body.time, 1e-9)
         batches = {id(r): r for r in (self.rollouts, self.checks)}.values()
         steps = sum(r.steps for r in batches)
         return {**super().summary_fields(), "mpc_rollout_steps": int(steps),
-                "mpc_check_steps": int(self.checks.steps) if self.checks is not self.rollouts else 0,
+                "mpc_check_steps": self._check_steps,
                 "mpc_rollout_steps_per_sim_s": round(steps / sim, 1),
                 "mpc_rollout_wall_s": round(sum(r.seconds for r in batches), 3)}
