@@ -304,26 +304,6 @@ def test_a_balance_that_loads_a_hand_past_back_off_retraces_and_the_move_is_refu
     assert calm["moves"][0]["reached"] and calm["moves"][0]["retries"] == 0
 
 
-def test_a_reach_that_jumps_a_limb_draws_other_reach_poses_before_it_is_refused():
-    """Development wall 1 (``random-wall --seed 1``), climb seed 0, hand grip: the reach of the left
-    hand in move 24 jumps a limb by every way to its first two reach poses (the climber refused it
-    there with one new pose); with ``reach_draws`` more it goes on, a later pose's path is smooth."""
-    from stick_mj.planning.walls import random_wall_plan
-
-    _, plan = random_wall_plan(humanoid(), 1)
-    grip = SceneOptions(grip="hand")
-    one, _ = climb_stances(humanoid(), plan.route, options=StanceOptions(reach_draws=1), scene_options=grip)
-    stuck = one["moves"][-1]
-    assert not stuck["reached"] and stuck["stuck"] and stuck["reach_draws"] == 1
-    assert "jumps a limb" in one["reason"] and one["reason"].endswith("by every way to 2 reach poses: refused "
-                                                                      "before letting go")
-    assert one["grip_breaks"] == 0 and one["falls"] == 0
-    n = len(one["moves"])
-    more, _ = climb_stances(humanoid(), plan.route, max_ticks=sum(m["ticks"] for m in one["moves"]) + 1000,
-                            scene_options=grip)
-    assert more["moves"][n - 1]["reached"] and more["moves"][n - 1]["reach_draws"] > 1
-
-
 def test_the_stance_climber_is_a_climber_of_the_one_loop():
     """Pull-based: each tick a StancePose; the move budget is asked through over_budget (the move
     is recorded stuck), the tick cap is the loop's, and grasps and releases reach the observers."""

@@ -66,13 +66,10 @@ class MoveRecord:
     """The statics LP's largest hand-force share of the remaining stance when the move started."""
     retries: int = 0
     """Balances backed off (:attr:`StanceOptions.back_off`)."""
-    draws: int = 0
-    """Reach poses drawn after the first, whose every way jumped a limb (:attr:`StanceOptions.reach_draws`)."""
 
     def to_dict(self) -> dict:
         return {"effector": self.effector, "from": self.source, "hold": self.target, "reached": self.reached,
                 "stuck": self.stuck, "ticks": self.ticks, "retries": self.retries,
-                "reach_draws": self.draws,
                 "hand_load": None if self.hand_load is None else round(self.hand_load, 6)}
 
 
@@ -435,19 +432,15 @@ class StanceFollower:
             goal = self.target_point(e, m.target)
             q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
                                              torso_to=torso_reach, support=support, free_relative=free)
-            while jump > JUMP and rec.draws < self.options.reach_draws:
-                # other reach poses from here, every other one keeping the arms from their most folded
-                planner = self.careful if rec.draws % 2 == 0 else self.planner
-                rec.draws += 1
-                torso_reach, _ = planner.torso(self.poser.torso_of(self.q, self.root), reach_targets,
-                                               free_relative=free, support=support, holds=holds, rng=self.rng)
+            if jump > JUMP:  # a reach pose that keeps the arms from their most folded, from here
+                torso_reach, _ = self.careful.torso(self.poser.torso_of(self.q, self.root), reach_targets,
+                                                    free_relative=free, support=support, holds=holds, rng=self.rng)
                 q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
                                                  torso_to=torso_reach, support=support, free_relative=free)
             if jump > JUMP:
                 rec.stuck = True
                 self.run_record.reason = (f"stuck: the path of {e} to {m.target} jumps a limb ({jump:.1f} x a "
-                                          f"joint's rate in a tick) by every way to {rec.draws + 1} reach poses: "
-                                          "refused before letting go")
+                                          f"joint's rate in a tick) by every way tried: refused before letting go")
                 return False
         while m.source is not None and not self.body.release(e, m.source):
             if not (yield from self._tick(self.q, self.root)):

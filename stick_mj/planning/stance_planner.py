@@ -79,9 +79,6 @@ class StanceOptions:
     ``retries`` times, then the move is refused (a squeeze between the feet and the hands grows to a
     break when the balance pushes on)."""
     retries: int = 2
-    reach_draws: int = 6
-    """New reach poses the climber draws when every way to the first one jumps a limb, before it
-    refuses the move (the global phase's draws differ in which limb passes its range on the way)."""
     foot_slip: float = 0.005
     """A standing foot further than this along its ledge from where it stands drags that point
     along, this far behind it, m: the reference follows a foot that slides (else the legs' servos
@@ -89,7 +86,7 @@ class StanceOptions:
 
     def __post_init__(self) -> None:
         check_stance_sampler(self.sampler)
-        for name in ("samples", "rounds", "check_best", "move_budget", "dwell_ticks", "reach_draws"):
+        for name in ("samples", "rounds", "check_best", "move_budget", "dwell_ticks"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise field_error(PlannerError, "stance options", name, value, "must be a whole number >= 1")
