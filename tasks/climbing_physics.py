@@ -16,7 +16,7 @@ from dm_control import mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control
 
-from stick_mj.simulation.body import Event
+from stick_mj.simulation.body import Event, EventLog
 from stick_mj.simulation.grip_monitor import GripMonitor
 from stick_mj.simulation.physics_step import PhysicsStep
 from stick_mj.simulation.scene import AGENT_Y, Scene, mj_name
@@ -501,7 +501,7 @@ class _Frame:
         self.slip = planar_slip(moves)
 
 
-class SuiteBodyState:
+class SuiteBodyState(EventLog):
     """The state half of a :class:`~stick_mj.simulation.body.Body` in a suite environment, read off
     its :class:`Physics` (``self.physics``): time, positions, grips, the MjData to render, and the
     environment's grasps and releases, seen between two reads (:meth:`note_grips`), as events."""
@@ -535,10 +535,6 @@ class SuiteBodyState:
 
     def stands(self) -> dict[str, str]:
         return {}
-
-    def drain_events(self) -> list[Event]:
-        events, self._events = self._events, []
-        return events
 
     def view(self) -> mj.MjData:
         return self.physics.data.ptr

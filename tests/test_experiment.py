@@ -49,9 +49,9 @@ def test_a_cartwheel_is_a_move_whose_first_link_turns_more_than_two_pi(turn, car
     observer = RunObserver()
     angles = np.linspace(0.0, turn, 50)
     for t, a in enumerate(angles):
-        observer.ticked(_follower(t, 1, pivot="left_hand", q0=float((a + math.pi) % (2 * math.pi) - math.pi)))
+        observer(_follower(t, 1, pivot="left_hand", q0=float((a + math.pi) % (2 * math.pi) - math.pi)))
     for t in range(50, 60):  # the next move, from the other hand: no turning
-        observer.ticked(_follower(t, 2, pivot="right_hand", q0=0.5))
+        observer(_follower(t, 2, pivot="right_hand", q0=0.5))
     observer.close()
     assert observer.cartwheels == cartwheels
     assert np.mean(observer.below) == pytest.approx(0.3)

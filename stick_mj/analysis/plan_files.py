@@ -161,9 +161,8 @@ def from_pivot_rooted(
 
 
 class PlanRecorder:
-    """Collects a plan from a climb, one observation per tick (``climb --plan``); an observer of the
-    climb loop (:class:`stick_mj.climbers.loop.Observer`'s methods) of a route follower's climb: its
-    body's reference pose and grips.
+    """Collects a plan from a climb, one observation per tick (``climb --plan``; :meth:`record` a
+    route follower's climb).
 
     :meth:`observe` takes the tick number, the pivot, the pose ``(q, pivot position)`` in
     the pivot's rooting and the active grips ``{effector: hold}``. The first observation of a
@@ -194,13 +193,11 @@ class PlanRecorder:
         self.events += [PlanEvent(tick, "release", e, h) for e, h in gone if e not in moved]
         self._grips = dict(grips)
 
-    def started(self, climber) -> None:
+    def record(self, climber) -> None:
+        """:meth:`observe` a route follower's climb as it is now (its body's reference pose and
+        grips): at the start, after every tick and after every event, as a
+        :class:`stick_mj.climbers.loop.Callback` calls it."""
         self.observe(climber.ticks, climber.pivot, *climber.body.reference_pose(), climber.body.grips())
-
-    ticked = started
-
-    def happened(self, climber, events: list) -> None:
-        self.started(climber)
 
     def plan(self, meta: dict | None = None) -> Plan:
         return from_pivot_rooted(self.agent, self.route, pivots=self.pivots, qs=np.array(self.qs),

@@ -22,7 +22,7 @@ from pathlib import Path
 from stick_mj.analysis.plan_files import PlanRecorder, write_plan
 from stick_mj.climbers.base import Climber
 from stick_mj.climbers.follower import FollowOptions
-from stick_mj.climbers.loop import Observer, run_climb
+from stick_mj.climbers.loop import Callback, Observer, run_climb
 from stick_mj.climbers.observers import ProgressObserver, RerunObserver, VideoObserver
 from stick_mj.climbers.registry import check_climber, make_climb
 from stick_mj.infra.atomic import write_text
@@ -77,7 +77,8 @@ def climb(
                          physics_options=physics_options, follow_options=follow_options,
                          overrides=controller_overrides)
     plan = PlanRecorder(agent, route) if outputs.plan is not None else None
-    summary = run_with_outputs(climber, outputs, observers=[*([plan] if plan is not None else []), *observers],
+    summary = run_with_outputs(climber, outputs,
+                               observers=[*([Callback(plan.record)] if plan is not None else []), *observers],
                                max_ticks=max_ticks, agent=agent.name, route=route.name, controller=controller,
                                backend=backend, seed=seed)
     if plan is not None:

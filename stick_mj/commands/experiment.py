@@ -167,9 +167,8 @@ class RunObserver:
         self._angle = self._lo = self._hi = 0.0
         self._last = 0.0
 
-    def started(self, follower) -> None:
-        """(an observer of the climb loop, :class:`~stick_mj.climbers.loop.Observer`: at the start,
-        after every tick and after every event)"""
+    def __call__(self, follower) -> None:
+        """At the start, after every tick and after every event (a :class:`~stick_mj.climbers.loop.Callback`)."""
         from stick_mj.world.rules import wrap  # (mujoco: not imported by the command line's parser, which imports this)
 
         body = follower.body
@@ -189,11 +188,6 @@ class RunObserver:
             self._lo, self._hi = min(self._lo, self._angle), max(self._hi, self._angle)
         self._last = first
 
-    ticked = started
-
-    def happened(self, follower, events) -> None:
-        self.started(follower)
-
     def _finish_move(self) -> None:
         if self._hi - self._lo > 2 * math.pi:
             self.cartwheels += 1
@@ -208,6 +202,7 @@ def run_job(job: Job) -> dict:
     from stick_mj.analysis.plan_files import PlanRecorder
     from stick_mj.analysis.plausibility import check_plan
     from stick_mj.climbers.follower import FollowOptions
+    from stick_mj.climbers.loop import Callback
     from stick_mj.climbers.registry import climbs_stances
     from stick_mj.commands.climb import climb
     from stick_mj.planning.neck_policy import fixed_offset_source
@@ -227,7 +222,7 @@ def run_job(job: Job) -> dict:
         follow = FollowOptions(move_budget=settings.move_budget, neck_goal=fixed_offset_source(job.config.neck_offset))
     scene_options = settings.scene_options()
     summary = climb(agent, route, job.config.controller, backend=job.backend, seed=job.seed, follow_options=follow,
-                    observers=[observer], scene_options=scene_options,
+                    observers=[Callback(observer)], scene_options=scene_options,
                     physics_options=PhysicsOptions(motor_noise=settings.motor_noise),
                     controller_overrides=dict(settings.overrides))
     observer.close()

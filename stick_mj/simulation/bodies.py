@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from stick_mj.infra.exceptions import PlannerError, field_error
-from stick_mj.simulation.body import Body, Event, JointStep, Reference
+from stick_mj.simulation.body import Body, Event, EventLog, JointStep, Reference
 from stick_mj.simulation.scene import SceneOptions, build_scene
 from stick_mj.world.agents import Agent
 from stick_mj.world.kinematics import Rooting
@@ -75,7 +75,7 @@ class RootedBody(Body, Protocol):
         ``at_once``: let go now, even where the body would first balance over the new hold."""
 
 
-class KinematicBody:
+class KinematicBody(EventLog):
     """The report's purely kinematic body: q integrates the clamped update exactly.
 
     ``apply(JointStep(dq))`` sets ``q := clip(q + clip(dq, -max_step, max_step), lo, hi)`` (the clamps
@@ -168,10 +168,6 @@ class KinematicBody:
             new = self.rooting_at(effector)
             self.q, self.pivot = self.rooting.convert(self.q, self.pivot, new)
             self.rooting = new
-
-    def drain_events(self) -> list[Event]:
-        events, self._events = self._events, []
-        return events
 
     def summary_fields(self) -> dict:
         return {"joint_limit_violations": self.violations}

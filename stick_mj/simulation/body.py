@@ -77,6 +77,18 @@ class Event:
     time: float
 
 
+class EventLog:
+    """What a body reports happening, kept until drained: every body's :meth:`Body.drain_events`
+    over its ``_events`` list (which the body fills and resets)."""
+
+    _events: list[Event]
+
+    def drain_events(self) -> list[Event]:
+        """What happened since the last call, oldest first (the list is emptied)."""
+        events, self._events = self._events, []
+        return events
+
+
 class Body(Protocol):
     """What a simulated or kinematic body offers any climber and the climb loop."""
 

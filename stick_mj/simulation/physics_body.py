@@ -18,7 +18,7 @@ import numpy as np
 
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.simulation.bodies import Rootings, check_start
-from stick_mj.simulation.body import ActuatorPlan, Event, JointStep, Reference
+from stick_mj.simulation.body import ActuatorPlan, Event, EventLog, JointStep, Reference
 from stick_mj.simulation.physics_step import PhysicsStep
 from stick_mj.simulation.scene import SceneOptions, build_scene
 from stick_mj.simulation.servo import MinkLocalPhase, PhysicsOptions, Servo
@@ -44,7 +44,7 @@ class PhysicsMetrics:
     fell: bool = False
 
 
-class PhysicsBody:
+class PhysicsBody(EventLog):
     """The state of a climb in MuJoCo: a scene, its MjData, the commanded pose and metrics."""
 
     name = "physics"
@@ -367,10 +367,6 @@ class PhysicsBody:
 
     def stands(self) -> dict[str, str]:
         return {}
-
-    def drain_events(self) -> list[Event]:
-        events, self._events = self._events, []
-        return events
 
     def view(self) -> mujoco.MjData:
         """The simulation's own MjData (kinematics are kept current after every tick)."""

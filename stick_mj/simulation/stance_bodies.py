@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from stick_mj.infra.exceptions import PlannerError, field_error
-from stick_mj.simulation.body import Event, StancePose
+from stick_mj.simulation.body import Event, EventLog, StancePose
 from stick_mj.simulation.physics_step import PhysicsStep
 from stick_mj.simulation.scene import LEDGE_HALF_WIDTH, Scene, SceneOptions, build_scene, mj_name
 from stick_mj.world.agents import Agent
@@ -79,7 +79,7 @@ class Statics(Protocol):
         distribution holds the body at ``com``."""
 
 
-class _Supports:
+class _Supports(EventLog):
     """What both stance bodies keep of the effectors that hold: where each was placed, on which
     hold, and the events of placing and letting go."""
 
@@ -88,7 +88,6 @@ class _Supports:
     """Where each supporting effector was placed (the fall rule's slip is measured from it)."""
     on: dict[str, str]
     """The hold each supporting effector is on."""
-    _events: list[Event]
 
     def _place(self, effector: str, hold: str) -> None:
         self.placed[effector] = self.effector_position(effector)
@@ -105,10 +104,6 @@ class _Supports:
 
     def stands(self) -> dict[str, str]:
         return {e: h for e, h in self.on.items() if e in self.agent.feet}
-
-    def drain_events(self) -> list[Event]:
-        events, self._events = self._events, []
-        return events
 
 
 class KinematicStanceBody(_Supports):
