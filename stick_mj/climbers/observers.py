@@ -68,9 +68,9 @@ class VideoObserver(Grasped):
         self._frame(climber)
 
     def _frame(self, climber: Climber) -> None:
-        data = climber.body.view()
-        if self.video.due(data.time):
-            self.video.capture(data, overlay(climber, self.label, self.points))
+        # the view's time is the body's: a kinematic body writes its pose into its view only for a frame
+        if self.video.due(climber.body.time):
+            self.video.capture(climber.body.view(), overlay(climber, self.label, self.points))
 
 
 class ProgressObserver(Observer):
