@@ -522,7 +522,7 @@ def test_sighup_stops_an_experiment_and_its_workers(tmp_path):
     """A closed terminal's SIGHUP is handled as SIGTERM: exit 129, the workers stopped (they ran on)."""
     from test_signals import _children, _stop
 
-    cmd = [*CLI, "experiment", "--sweep", _sweep(tmp_path, seeds=8), "--out", "e", "--workers", "2"]
+    cmd = [*CLI, "experiment", "--sweep", _sweep(tmp_path, seeds=60), "--out", "e", "--workers", "2"]
     rc, err, _ = _stop(cmd, tmp_path, lambda p: len(_children(p.pid)) >= 2, signal.SIGHUP)
     assert rc == 129, err
     assert err.strip().splitlines()[-1] == "stick-mj: interrupted"
