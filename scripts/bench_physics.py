@@ -52,9 +52,9 @@ def run(agent_name: str, controller: str, video: bool, route_name: str = "standa
             "frames": s.get("video_frames", 0), "rollouts": s.get("mpc_rollout_wall_s")}
 
 
-PHASES = {"mink local phase": ("physics", "PhysicsBody", "local_step"),
-          "physics steps": ("physics_step", "PhysicsStep", "run"),
-          "checks": ("physics", "PhysicsBody", "_check")}
+PHASES = {"mink local phase": ("simulation.physics_body", "PhysicsBody", "local_step"),
+          "physics steps": ("simulation.physics_step", "PhysicsStep", "run"),
+          "checks": ("simulation.physics_body", "PhysicsBody", "_check")}
 """Timed parts of a tick: (module of stick_mj, class, method)."""
 
 

@@ -74,6 +74,7 @@ class Climb(base.Task):
         self._n_holds, self._last_hold = len(route.sequence), route.sequence[-1]
         self._reward_colours = reward_colours
         self._observation_spec: collections.OrderedDict | None = None
+        self._box: tuple | None = None
         super().__init__(random=random)
 
     @property
@@ -146,14 +147,24 @@ class Climb(base.Task):
         physics.set_control(scene.ctrl_for(data, rooting, q))
         super().initialize_episode(physics)
 
+    def _pose_box(self, physics: Physics, rooting: Rooting) -> tuple[np.ndarray, np.ndarray, str]:
+        """The box the initial pose is drawn from (each joint's range inset by ``RANGE_MARGIN`` of
+        it, the unbounded first joints the hanging window) and the free effector: the same every
+        episode of a rooting, so computed once."""
+        cached = self._box
+        if cached is None or cached[0] is not rooting:
+            first = rooting.first_joint  # the only unbounded joints: they get the hanging window
+            lo, hi = np.where(first, 0.0, rooting.lo), np.where(first, 0.0, rooting.hi)
+            lo, hi = lo + RANGE_MARGIN * (hi - lo), hi - RANGE_MARGIN * (hi - lo)
+            lo = np.where(first, HANG_CENTRE - HANG_SPREAD, lo)
+            hi = np.where(first, HANG_CENTRE + HANG_SPREAD, hi)
+            free = next(e for e in physics.scene.effectors if e not in self._route.start)
+            cached = self._box = (rooting, lo, hi, free)
+        return cached[1:]
+
     def _initial_pose(self, physics: Physics, rooting: Rooting, pivot: np.ndarray) -> np.ndarray:
-        first = rooting.first_joint  # the only unbounded joints: they get the hanging window
-        lo, hi = np.where(first, 0.0, rooting.lo), np.where(first, 0.0, rooting.hi)
-        lo, hi = lo + RANGE_MARGIN * (hi - lo), hi - RANGE_MARGIN * (hi - lo)
-        lo = np.where(first, HANG_CENTRE - HANG_SPREAD, lo)
-        hi = np.where(first, HANG_CENTRE + HANG_SPREAD, hi)
+        lo, hi, free = self._pose_box(physics, rooting)
         n_eff = len(physics.scene.effectors)
-        free = next(e for e in physics.scene.effectors if e not in self._route.start)
         for _ in range(POSE_DRAWS):  # a hanging pose is almost never near the goal
             q = self.random.uniform(lo, hi)
             if physics.grip_monitor is not None:  # a limited grip holds no swing: the COM starts under the hold
@@ -454,6 +465,23 @@ class Environment(control.Environment):
     dm_control uses a task's ``observation_spec`` as it is even with ``flat_observation``;
     the climbing task's spec is per key (for the grip bounds), so the flat one is built here.
     """
+
+    def reset(self) -> dm_env.TimeStep:
+        """``control.Environment.reset``: the same calls in the same order, without the context
+        manager of ``physics.reset_context``."""
+        self._reset_next_step = False
+        self._step_count = 0
+        task, physics = self._task, self._physics
+        try:
+            physics.reset()
+        except control.PhysicsError:  # (as reset_context: the task's initialisation follows)
+            pass
+        task.initialize_episode(physics)
+        physics.after_reset()
+        observation = task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
+        return _time_step((dm_env.StepType.FIRST, None, None, observation))
 
     def step(self, action: np.ndarray) -> dm_env.TimeStep:
         """``control.Environment.step``: the same calls of the task and the physics in the same

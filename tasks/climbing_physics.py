@@ -33,6 +33,8 @@ REWARD_MARGIN = 0.5
 
 OBSERVATION_KEYS = ("joint_angles", "joint_velocities", "effectors", "com", "goal", "grips")
 
+_NO_ACTUATION = int(mj.mjtDisableBit.mjDSBL_ACTUATION)
+
 
 def _buffer_view(data: mj.MjData, arrays: list[np.ndarray]) -> tuple[np.ndarray, list[int]]:
     """A read-only float64 view over the span of ``data``'s buffer that holds ``arrays`` (float64
@@ -63,6 +65,7 @@ class Physics(mujoco.Physics):
     physics step (None for ``weld``: nothing breaks); a new one each episode."""
     _version = 0  # counts steps, forwards, resets, hold moves (dm_control's constructor forwards)
     _frame = None
+    _m = None  # the model's and data's pointers, set by _index
     motor_noise = 0.0
     """Standard deviation of a Gaussian torque on every actuated joint at every physics step,
     N m (:class:`~stick_mj.simulation.physics_step.PhysicsStep`), drawn from ``noise_random``; taken up by
@@ -227,12 +230,38 @@ class Physics(mujoco.Physics):
             logging.warning(message)
 
     def forward(self) -> None:
+        """``mj_forward`` and dm_control's check of the warnings it raised, without its context manager."""
         self._version += 1
-        super().forward()
+        if self._m is None:  # (dm_control's constructor forwards before the look-ups exist)
+            return super().forward()
+        before = self._warnings_list()
+        mj.mj_forward(self._m, self._d)
+        self.check_warnings(before)
 
     def reset(self, keyframe_id: int | None = None) -> None:
+        """dm_control's reset (``mj_resetData``, then a forward with the actuation disabled), its
+        context managers spelled out."""
         self._version += 1
-        super().reset(keyframe_id)
+        if keyframe_id is not None or self._m is None:
+            return super().reset(keyframe_id)
+        mj.mj_resetData(self._m, self._d)
+        self._forward_unactuated()
+
+    def after_reset(self) -> None:
+        """dm_control's: a forward with the actuation disabled."""
+        if self._m is None:
+            return super().after_reset()
+        self._forward_unactuated()
+
+    def _forward_unactuated(self) -> None:
+        """:meth:`forward` under dm_control's ``model.disable('actuation')``: the flag set, then restored."""
+        opt = self._m.opt
+        flags = opt.disableflags
+        opt.disableflags = flags | _NO_ACTUATION
+        try:
+            self.forward()
+        finally:
+            opt.disableflags = flags
 
     def copy(self, share_model: bool = False) -> Physics:
         """A copy (dm_control's), keeping the climbing attributes; the grip cache starts empty.

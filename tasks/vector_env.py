@@ -11,8 +11,9 @@ obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample(
 Each sub-environment is a :class:`tasks.gymnasium_env.SuiteEnv` (its spaces, its seeding, its
 observations and its ``info["finished"]``); a step runs every task's ``before_step``, then the
 physics of all of them in one call of :func:`stick_mj.simulation.physics_step.run_batch` (the substeps and
-the grips' breaking rule in C, on ``threads`` threads without Python's lock), then each task's
-``after_step``, reward, observation and termination. The same seeds give the same episodes as
+the grips' breaking rule in C, on ``threads`` threads without Python's lock; meanwhile Python resets
+the sub-environments whose episode ended at the last step), then each task's ``after_step``,
+reward, observation and termination. The same seeds give the same episodes as
 the sub-environments stepped one by one (``tests/test_vector_env.py``). Autoreset is Gymnasium's
 default ``NEXT_STEP``: the step after an episode's last one resets that sub-environment (its
 action ignored, reward 0) — also what ``control.Environment`` does.
@@ -20,6 +21,7 @@ action ignored, reward 0) — also what ``control.Environment`` does.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -76,16 +78,19 @@ class SuiteVectorEnv(VectorEnv):
         rewards, terminated, truncated = np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         finished, stepped = np.zeros(n, dtype=bool), ~self._autoreset
         batch = self._observations
-        stepping = []
-        for i, (env, action) in enumerate(zip(self._dm, actions, strict=True)):
-            if self._autoreset[i]:
+        stepping, resetting = [], np.flatnonzero(self._autoreset).tolist()
+        for env, action, reset in zip(self._dm, actions, self._autoreset.tolist(), strict=True):
+            if not reset:
+                env.task.before_step(action, env.physics)
+                stepping.append(env)
+
+        def resets() -> None:  # (while the others' physics runs on the pool's threads)
+            for i in resetting:
                 obs, _ = self.envs[i].reset()
                 for key, value in obs.items():
                     batch[key][i] = value
-            else:
-                env.task.before_step(action, env.physics)
-                stepping.append(env)
-        self._step_physics(stepping)
+
+        self._step_physics(stepping, meanwhile=resets)
         for i in np.flatnonzero(stepped).tolist():
             env = self._dm[i]
             step_type, reward, discount, obs = env.after_physics()
@@ -99,20 +104,23 @@ class SuiteVectorEnv(VectorEnv):
         observations = {key: value.copy() for key, value in batch.items()}  # (the caller may keep them)
         return observations, rewards, terminated, truncated, {"finished": finished, "_finished": stepped}
 
-    def _step_physics(self, envs: list) -> None:
-        """``physics.step(n_sub_steps)`` of every environment of ``envs``, in one call where they allow it."""
+    def _step_physics(self, envs: list, *, meanwhile: Callable[[], None]) -> None:
+        """``physics.step(n_sub_steps)`` of every environment of ``envs``, in one call where they allow
+        it; ``meanwhile`` (work on the other environments) runs while the first such call steps."""
         batched = [env for env in envs if env.physics.batchable()]
         for env in envs:
             if not env.physics.batchable():
                 env.physics.step(env.n_sub_steps)
-        if not batched:
-            return
+        later: Callable[[], None] | None = meanwhile
         for n_sub_steps in sorted({env.n_sub_steps for env in batched}):
             group = [env.physics for env in batched if env.n_sub_steps == n_sub_steps]
             before = [physics.begin_batch_step() for physics in group]
-            run_batch([physics.stepper for physics in group], n_sub_steps, threads=self.threads)
+            run_batch([physics.stepper for physics in group], n_sub_steps, threads=self.threads, meanwhile=later)
+            later = None
             for physics, counts in zip(group, before, strict=True):
                 physics.check_warnings(counts)
+        if later is not None:
+            later()
 
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:

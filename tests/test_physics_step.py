@@ -201,3 +201,40 @@ def test_a_batch_of_no_simulations_steps_nothing():
     done = np.zeros(1, dtype=np.intc)
     native.library().stick_steps_batch(0, None, None, None, 10, 1, 1, done.ctypes.data, 2)
     assert done[0] == 0
+
+
+def test_a_batch_in_the_background_steps_as_in_the_foreground_while_python_works():
+    """run_batch(meanwhile=...) hands every share to the pool threads and runs ``meanwhile`` on the
+    caller's thread: the same states as the batch of the calling thread, and a ``meanwhile`` that
+    raises still waits for the batch (the next batch does not block)."""
+    from stick_mj.simulation.physics_step import run_batch
+    from tasks import suite
+
+    def environments():
+        out = [suite.load("two_arm", "reach", task_kwargs={"random": i, "grip": "hand"}) for i in range(3)]
+        for env in out:
+            env.reset()
+        return out
+
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (30, 3, environments()[0].action_spec().shape[0]))
+    states = []
+    for background in (False, True):
+        envs, called = environments(), []
+        for step in actions:
+            for env, action in zip(envs, step, strict=True):
+                env.physics.set_action(action)
+            run_batch([env.physics.stepper for env in envs], 10, threads=2,
+                      meanwhile=(lambda: called.append(1)) if background else None)
+        states.append([np.concatenate([env.physics.data.qpos, env.physics.data.qvel]) for env in envs])
+        assert len(called) == (len(actions) if background else 0)
+    for a, b in zip(*states, strict=True):
+        assert a.tobytes() == b.tobytes()
+
+    def fail():
+        raise RuntimeError("meanwhile failed")
+
+    envs = environments()
+    with pytest.raises(RuntimeError, match="meanwhile failed"):
+        run_batch([env.physics.stepper for env in envs], 10, threads=2, meanwhile=fail)
+    run_batch([env.physics.stepper for env in envs], 10, threads=2)

@@ -97,4 +97,8 @@ def library() -> ctypes.CDLL:
     lib.stick_steps_batch.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
                                       ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
     lib.stick_steps_batch.restype = None
+    lib.stick_steps_batch_start.argtypes = lib.stick_steps_batch.argtypes
+    lib.stick_steps_batch_start.restype = ctypes.c_int
+    lib.stick_steps_batch_wait.argtypes = []
+    lib.stick_steps_batch_wait.restype = None
     return lib

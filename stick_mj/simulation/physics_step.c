@@ -114,11 +114,14 @@ int stick_steps(const mjModel* m, mjData* d, grips* g, int nstep, int split, con
   return nstep;
 }
 
-/* stick_steps of n simulations at once, on up to nthread threads (simulation i on thread
-   i % nthread), each then finished by mj_step1 when finish and no grip of it broke (dm_control's
-   legacy step); done[i] is the steps simulation i did (nstep, or fewer at a break). The threads
-   beyond the caller's are a pool started on first use and kept (a thread started per call costs
-   more than a climber's control step); a forked child starts its own. */
+/* stick_steps of n simulations at once, on up to nthread threads (simulation i in share i % nthread),
+   each then finished by mj_step1 when finish and no grip of it broke (dm_control's legacy step);
+   done[i] is the steps simulation i did (nstep, or fewer at a break). The threads are a pool
+   started on first use and kept (a thread started per call costs more than a climber's control
+   step); a forked child starts its own. stick_steps_batch takes the first share on the calling
+   thread and returns when all are done; stick_steps_batch_start hands every share to the pool and
+   returns at once (the caller, e.g. Python with its lock released, does other work meanwhile:
+   the simulations of the batch must not be touched), stick_steps_batch_wait waits for it. */
 typedef struct {
   int first, stride, n, nstep, split, finish;
   const mjModel** m;
@@ -139,11 +142,11 @@ enum { MAX_THREADS = 64 };
 static struct {
   pthread_mutex_t lock;
   pthread_cond_t work, idle;
-  int started;      /* pool threads running (thread t handles share t + 1) */
+  int started;      /* pool threads running (pool thread t = 1, 2, ... runs job[t]) */
   long generation;  /* counts the jobs handed out */
   int active;       /* pool threads taking part in the current job */
   int pending;      /* of them, still working */
-  batch job[MAX_THREADS];
+  batch job[MAX_THREADS + 1];  /* job[0]: the caller's share (stick_steps_batch) */
 } pool = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER, 0, 0, 0, 0, {{0}}};
 
 static pthread_mutex_t calls = PTHREAD_MUTEX_INITIALIZER;  /* one batch at a time (callers on threads) */
@@ -176,33 +179,69 @@ static void pool_after_fork(void) {
   pool.active = pool.pending = 0;
 }
 
-void stick_steps_batch(int n, const mjModel** m, mjData** d, grips** g, int nstep, int split, int finish,
-                       int* done, int nthread) {
+/* Hand the batch's shares to the pool (all of them, or all but job[0] when the caller takes it);
+   called with `calls` held. The number of pool threads at work. */
+static int hand_out(int n, const mjModel** m, mjData** d, grips** g, int nstep, int split, int finish, int* done,
+                    int nthread, int caller) {
   static int fork_handler = 0;
-  if (n < 1) return;
   if (nthread < 1) nthread = 1;
   if (nthread > MAX_THREADS) nthread = MAX_THREADS;
   if (nthread > n) nthread = n;
-  pthread_mutex_lock(&calls);
+  int wanted = caller ? nthread - 1 : nthread;
   pthread_mutex_lock(&pool.lock);
   if (!fork_handler) fork_handler = pthread_atfork(NULL, NULL, pool_after_fork) == 0;
-  while (pool.started < nthread - 1) {
+  while (pool.started < wanted) {
     pthread_t thread;
     if (pthread_create(&thread, NULL, pool_thread, (void*)(long)(pool.started + 1)) != 0) break;
     pthread_detach(thread);
     pool.started++;
   }
-  int helpers = pool.started < nthread - 1 ? pool.started : nthread - 1;
-  int shares = helpers + 1;
-  for (int t = 0; t < shares; t++) pool.job[t] = (batch){t, shares, n, nstep, split, finish, m, d, g, done};
+  int helpers = pool.started < wanted ? pool.started : wanted;
+  int shares = helpers + (caller || !helpers);  /* no pool thread at all: the caller does it all */
+  for (int t = 0; t < shares; t++) {
+    /* share t to the caller's job[0] (caller) or pool thread t + 1 */
+    int slot = caller || !helpers ? t : t + 1;
+    pool.job[slot] = (batch){t, shares, n, nstep, split, finish, m, d, g, done};
+  }
   pool.active = helpers;
   pool.pending = helpers;
   pool.generation++;
   pthread_cond_broadcast(&pool.work);
   pthread_mutex_unlock(&pool.lock);
-  run_batch(&pool.job[0]);  /* the caller's own share */
+  return helpers;
+}
+
+static void wait_pool(void) {
   pthread_mutex_lock(&pool.lock);
   while (pool.pending > 0) pthread_cond_wait(&pool.idle, &pool.lock);
   pthread_mutex_unlock(&pool.lock);
+}
+
+void stick_steps_batch(int n, const mjModel** m, mjData** d, grips** g, int nstep, int split, int finish,
+                       int* done, int nthread) {
+  if (n < 1) return;
+  pthread_mutex_lock(&calls);
+  hand_out(n, m, d, g, nstep, split, finish, done, nthread, 1);
+  run_batch(&pool.job[0]);  /* the caller's own share */
+  wait_pool();
+  pthread_mutex_unlock(&calls);
+}
+
+/* 1: the batch was handed to the pool (call stick_steps_batch_wait); 0: it is already done (n < 1,
+   or no pool thread could be started: done here). */
+int stick_steps_batch_start(int n, const mjModel** m, mjData** d, grips** g, int nstep, int split, int finish,
+                            int* done, int nthread) {
+  if (n < 1) return 0;
+  pthread_mutex_lock(&calls);
+  if (!hand_out(n, m, d, g, nstep, split, finish, done, nthread, 0)) {
+    run_batch(&pool.job[0]);
+    pthread_mutex_unlock(&calls);
+    return 0;
+  }
+  return 1;
+}
+
+void stick_steps_batch_wait(void) {
+  wait_pool();
   pthread_mutex_unlock(&calls);
 }

@@ -122,19 +122,36 @@ class PhysicsStep:
             self.torque_sq += float(f @ f) * dt
 
 
-def run_batch(steppers: list[PhysicsStep], n: int, *, threads: int) -> None:
+def run_batch(steppers: list[PhysicsStep], n: int, *, threads: int,
+              meanwhile: Callable[[], None] | None = None) -> None:
     """dm_control's legacy step (``mj_step2``, ``n - 1`` ``mj_step`` s, ``mj_step1``) of every
     simulation of ``steppers`` in one call, on ``threads`` threads (in C, without Python's lock):
     their actuator targets as they are, no motor noise and no effort; the grips' rule inside as in
-    :meth:`PhysicsStep.run`, a break let go of (and the rest of that simulation's steps done) here."""
+    :meth:`PhysicsStep.run`, a break let go of (and the rest of that simulation's steps done) here.
+
+    ``meanwhile``: called on this thread while the pool's threads step them (all ``threads`` of
+    them in the pool, Python's lock free for it): work on other simulations only; the batch is
+    waited for even when it raises."""
     if any(s.motor_noise or s._effort for s in steppers):
         raise ValueError("run_batch steps without motor noise or effort")
     k = len(steppers)
     if not k:
+        if meanwhile is not None:
+            meanwhile()
         return
     entries = np.array([s.batch_entry() for s in steppers], dtype=np.uintp).T.copy()
     done = np.zeros(k, dtype=np.intc)
-    native.library().stick_steps_batch(k, entries[0].ctypes.data, entries[1].ctypes.data, entries[2].ctypes.data,
-                                       n, 1, 1, done.ctypes.data, threads)
+    lib = native.library()
+    args = (k, entries[0].ctypes.data, entries[1].ctypes.data, entries[2].ctypes.data, n, 1, 1, done.ctypes.data,
+            threads)
+    if meanwhile is None:
+        lib.stick_steps_batch(*args)
+    else:
+        started = lib.stick_steps_batch_start(*args)
+        try:
+            meanwhile()
+        finally:
+            if started:
+                lib.stick_steps_batch_wait()
     for stepper, steps in zip(steppers, done.tolist(), strict=True):
         stepper.resume(steps, n)
