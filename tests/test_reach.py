@@ -92,6 +92,47 @@ def test_swing_force_of_the_hanging_pose_is_the_weight_and_over_the_pivot_is_inf
     assert GRAVITY == pytest.approx(9.81)
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.sampled_from(["chain4", "two_arm"]), st.integers(0, 2**31), st.sampled_from([0.0, 0.3, 0.55, 2.0]))
+def test_the_wrist_swing_gradient_matches_finite_differences(name, seed, brake):
+    """The swing objective's gradient, with and without the wrist's work, on hanging poses (where
+    F is finite and the brake leaves energy: elsewhere F is flat)."""
+    from stick_mj.analysis.reach import swing_objective
+
+    agent = {"chain4": chain4, "two_arm": two_arm}[name]()
+    rooting = Rooting(agent, "left_hand")
+    weight = body_weight(agent)
+    swing, gradient = swing_objective(rooting, weight, brake=brake)
+    q = rooting.clamp(np.random.default_rng(seed).uniform(-1.0, 1.0, rooting.n) + np.r_[-math.pi / 2,
+                                                                                      np.zeros(rooting.n - 1)])
+    value = swing(q)
+    if not weight + 1e-3 < value < 1e5:
+        return
+    eps = 1e-7
+    fd = [(swing(q + eps * e) - swing(q - eps * e)) / (2 * eps) for e in np.eye(rooting.n)]
+    np.testing.assert_allclose(gradient(q), fd, rtol=1e-4, atol=1e-5)
+    assert value == swing_force(rooting, q, weight, brake=brake)
+    assert value <= swing_force(rooting, q, weight)  # the wrist's work only lowers the bottom force
+
+
+def test_the_wrist_s_work_brings_a_rigid_swing_past_its_limit_within_it():
+    """A 0.5 m sideways move of two_arm (the standard route's square sides): the rigid swing to it
+    needs ~24.5 N against the 24.3 N limit, with the 0.55 N m wrist's work ~21.6 N: a "wrist swing";
+    with no wrist moment to work with, "no"; the other figures do not depend on the wrist."""
+    route = route_from_dict({"name": "side", "holds": {"s": [0.0, 0.0], "t": [0.5, 0.0]},
+                             "start": {"left_hand": "s"}, "sequence": ["t"]})
+    agent = two_arm()
+    limits = default_limits(agent)
+    (plain,) = [m for m in analyse(agent, route, seed=0, starts=6) if m.distance > 0]
+    (move,) = [m for m in analyse(agent, route, seed=0, starts=6, wrist=limits.torque) if m.distance > 0]
+    assert (move.static_moment, move.swing_force, move.hanging_moment) == \
+        (plain.static_moment, plain.swing_force, plain.hanging_moment)
+    assert limits.force < move.swing_force < 1.02 * limits.force
+    assert move.wrist_swing_force < 0.92 * limits.force
+    assert move.verdict(limits) == "wrist swing" and plain.verdict(limits) == "no"
+    assert move.verdict(GripLimits(torque=0.5 * limits.torque, force=limits.force)) == "no"  # more work than allowed
+
+
 def test_route_moves_are_the_followers_moves():
     route = load_route("standard")
     agent = two_arm()
@@ -158,8 +199,48 @@ def test_cli_writes_the_figures_and_rejects_bad_input(tmp_path):
     figures = json.loads(out.read_text())
     assert sum(figures["counts"].values()) == len(figures["moves"]) == len(route_moves(two_arm(), load_route("short")))
     assert "moves at rest" in done.stdout.splitlines()[-1]
+    summary = tmp_path / "climb.json"
+    ran = subprocess.run([*cli, "climb", "--route", "short", "--grip", "hand", "--max-ticks", "400", "--quiet",
+                          "--summary", str(summary)], capture_output=True, text=True, timeout=300)
+    assert ran.returncode == 1 and summary.is_file(), ran.stderr  # 1: the climb stopped short of the finish
+    done = subprocess.run([*cli, "reach", "--route", "short", "--starts", "3", "--climbed", str(summary), "--json",
+                           str(out)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    cells = json.loads(out.read_text())["climbs"]["hang"]
+    assert len(cells) == len(figures["moves"]) and cells[0].startswith("done")
+    assert done.stdout.splitlines()[-1].startswith("hang did ")
+    bad = subprocess.run([*cli, "reach", "--route", "staircase", "--climbed", str(summary)], capture_output=True,
+                         text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "route='short'" in bad.stderr
     bad = subprocess.run([*cli, "reach", "--agent", "four_limb"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "effectors" in bad.stderr
+
+
+def test_a_climb_summary_becomes_a_column_of_what_it_did_on_each_move(tmp_path):
+    """The real climb's moves land on the table's, in order; the move it stopped on says why; a
+    summary of another agent, route, grip or limits is refused in one line naming the field."""
+    from stick_mj.analysis.reach import check_climb, climbed
+    from stick_mj.commands.climb import climb
+    from stick_mj.infra.exceptions import SummaryError
+
+    agent, route = two_arm(), load_route("staircase")
+    summary = climb(agent, route, "hang", seed=0, scene_options=SceneOptions(grip="hand"), max_ticks=400)
+    limits = default_limits(agent)
+    moves = analyse(agent, route, seed=0, starts=2)
+    name, cells = climbed(moves, check_climb(summary, agent=agent, route=route, limits=limits, source="s.json"),
+                          route=route, source="s.json")
+    done = [m for m in summary["moves"] if m["reached"]]
+    assert name == "hang" and 0 < len(done) < len(moves)
+    assert cells[:len(done)] == [f"done ({m['ticks']} ticks)" for m in done]
+    assert cells[len(done)].startswith("stopped (max_ticks, ") and set(cells[len(done) + 1:]) == {"-"}
+    bad_fields = (("agent", "chain4", "agent"), ("route", "short", "route"), ("grip", "weld", "grip"),
+                  ("grip_torque", 0.3, "grip_torque"), ("moves", [{"effector": "left_hand"}], r"moves\[0\]"),
+                  ("moves", [{**done[0], "hold": "s5"}, done[0]], r"moves\[1\]"))
+    for field, value, match in bad_fields:
+        with pytest.raises(SummaryError, match=match) as error:
+            checked = check_climb({**summary, field: value}, agent=agent, route=route, limits=limits, source="s.json")
+            climbed(moves, checked, route=route, source="s.json")
+        assert str(error.value).startswith("s.json: ") and "\n" not in str(error.value)
 
 
 def test_search_box_narrows_finite_range_ends_by_the_inset_never_past_a_range_s_middle():

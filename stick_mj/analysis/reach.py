@@ -40,8 +40,12 @@ the rigid body must carry through the bottom to rise to the turning point; a wri
 body with up to ``grip_torque`` on the way up adds ``grip_torque * theta`` of it after the bottom,
 and a body that changes shape (bending at the bottom, straightening at the top) moves its COM's
 radius: both reach the same turning point with less kinetic energy, so less force, at the bottom.
-A move called ``"no"`` here may still be done by a climber that uses momentum; ``"rest"`` and
-``"swing"`` are sufficient, not necessary.
+The first is counted (``analyse(..., wrist=grip_torque)``): with the wrist's work
+``F_w(q) = W + 2 m r (W r (1 - cos theta) - tau theta)^+ / I`` (``tau`` the moment limit), whose
+least is the verdict ``"wrist swing"`` when it is within ``grip_force`` and ``F*`` is not; the
+second is not. A move called ``"no"`` here may still be done by a climber that uses momentum (a
+shape-changing swing, several swings); ``"rest"``, ``"swing"`` and ``"wrist swing"`` are
+sufficient, not necessary.
 
 Both minimisations are smooth, with one equality constraint: SLSQP from ``starts`` seeded
 random poses. The maths uses :class:`~stick_mj.world.kinematics.Rooting` (FK, COM, inertia); the
@@ -56,6 +60,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
+
+from stick_mj.infra.exceptions import SummaryError, field_error
 
 # the hanging climber imports the pose searches from here (stick_mj/climbers/hanging.py)
 from stick_mj.planning.grip_bounds import (  # noqa: F401
@@ -100,6 +106,11 @@ class MoveReach:
     hold needs at any angle, N m (whatever the hold to reach)."""
     weight: float
     """``W``: the force on the pivot's hold of a body at rest, N."""
+    wrist_swing_force: float = math.inf
+    """``F*`` of a rigid swing whose wrist works with up to ``wrist`` N m against the fall (the same
+    energy as working for the rise after the bottom), N."""
+    wrist: float = 0.0
+    """The wrist moment whose work ``wrist_swing_force`` counts, N m (0: not computed)."""
 
     def at_rest(self, limits: GripLimits) -> bool:
         return self.static_moment <= limits.torque and self.weight <= limits.force
@@ -110,12 +121,18 @@ class MoveReach:
     def by_swing(self, limits: GripLimits) -> bool:
         return self.swing_force <= limits.force
 
+    def by_wrist_swing(self, limits: GripLimits) -> bool:
+        """The rigid swing with the wrist's work within the force limit, counting no more work than
+        the moment limit allows."""
+        return 0.0 < self.wrist <= limits.torque + 1e-12 and self.wrist_swing_force <= limits.force
+
     def folds(self, limits: GripLimits) -> bool:
         return self.fold_moment <= limits.torque
 
     def verdict(self, limits: GripLimits) -> str:
         """The easiest way a grip within ``limits`` can do it: ``"rest"`` (hanging, the COM not
-        above the pivot), ``"swing"``, ``"mantle"`` (at rest only with the COM above the pivot,
+        above the pivot), ``"swing"``, ``"wrist swing"`` (a swing only with the wrist's work),
+        ``"mantle"`` (at rest only with the COM above the pivot,
         balanced on the grip's friction, and the body can fold over its hold to get there),
         ``"inverted"`` (the same, but the body cannot fold: reaching that pose from a hanging one
         needs the COM to pass the pivot within the lever-arm band) or ``"no"``."""
@@ -123,6 +140,8 @@ class MoveReach:
             return "rest"
         if self.by_swing(limits):
             return "swing"
+        if self.by_wrist_swing(limits):
+            return "wrist swing"
         if not self.at_rest(limits):
             return "no"
         return "mantle" if self.folds(limits) else "inverted"
@@ -153,9 +172,10 @@ def route_moves(agent: Agent, route: Route, threshold: float = SLACK) -> list[tu
 
 
 def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
-            progress: Callable[[int, int], None] | None = None) -> list[MoveReach]:
-    """``M*`` and ``F*`` of every move of ``route`` (module docstring), seeded; ``progress`` is
-    called with (moves done, moves) after each move.
+            progress: Callable[[int, int], None] | None = None, *, wrist: float = 0.0) -> list[MoveReach]:
+    """``M*`` and ``F*`` of every move of ``route`` (module docstring), seeded, and with ``wrist`` >
+    0 the swing's ``F*`` counting the work of a wrist of that moment; ``progress`` is called with
+    (moves done, moves) after each move.
 
     Moves of the same geometry (hands, and target relative to pivot) are solved once."""
     weight = body_weight(agent)
@@ -175,34 +195,92 @@ def analyse(agent: Agent, route: Route, seed: int = 0, starts: int = 8,
             # one generator per geometry: a move's figures do not depend on the moves before it
             rng = np.random.default_rng([seed, len(solved)])
             solved[key] = least_load(rooting, rooting.effector_vertex[reacher], goal=g - p, weight=weight, rng=rng,
-                                     starts=starts)
-        moment, force, hanging = solved[key]
+                                     starts=starts, wrist=wrist)
+        moment, force, hanging, wrist_force = solved[key]
         out.append(MoveReach(index, reacher, pivot_hold, hold, float(np.linalg.norm(g - p)), moment, force, hanging,
-                             folds[pivot], weight))
+                             folds[pivot], weight, wrist_force if wrist > 0.0 else math.inf, wrist))
         if progress is not None:
             progress(index + 1, len(moves))
     return out
 
 
 
-def table(moves: list[MoveReach], limits: GripLimits) -> str:
-    """A Markdown table of :func:`analyse`'s moves under ``limits``."""
+def table(moves: list[MoveReach], limits: GripLimits, climbs: dict[str, list[str]] | None = None) -> str:
+    """A Markdown table of :func:`analyse`'s moves under ``limits``, with a column per climb of
+    ``climbs`` (its name: a cell per move, :func:`climbed`)."""
+    climbs = climbs or {}
     lines = [f"| move | hand | from -> to | distance m | least moment at rest N m | hanging N m | "
-             f"rigid-swing force N (not a bound) | with {limits.torque:.2f} N m / {limits.force:.1f} N |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"rigid-swing force N (not a bound) | with the wrist's work N | "
+             f"with {limits.torque:.2f} N m / {limits.force:.1f} N |"
+             + "".join(f" {name} did |" for name in climbs),
+             "|---|---|---|---|---|---|---|---|---|" + "---|" * len(climbs)]
     for m in moves:
+        wrist = f"{m.wrist_swing_force:.1f}" if m.wrist > 0.0 else "-"
         lines.append(f"| {m.index} | {m.effector} | {m.pivot_hold} -> {m.hold} | {m.distance:.3f} | "
-                     f"{m.static_moment:.3f} | {m.hanging_moment:.3f} | {m.swing_force:.1f} | {m.verdict(limits)} |")
+                     f"{m.static_moment:.3f} | {m.hanging_moment:.3f} | {m.swing_force:.1f} | {wrist} | "
+                     f"{m.verdict(limits)} |"
+                     + "".join(f" {cells[m.index]} |" for cells in climbs.values()))
     return "\n".join(lines)
+
+
+def check_climb(summary: object, *, agent: Agent, route: Route, limits: GripLimits, source: str) -> dict:
+    """``summary`` (of ``stick-mj climb --summary``, read from ``source``) if it is a climb of
+    ``agent`` on ``route`` under a bounded grip with ``limits`` whose moves are well formed, else a
+    one-line :class:`SummaryError`: a climb under other limits answers another question."""
+    if not isinstance(summary, dict):
+        raise field_error(SummaryError, source, "(file)", type(summary).__name__, "a climb summary is a JSON object")
+    for name, want in (("agent", agent.name), ("route", route.name)):
+        if summary.get(name) != want:
+            raise field_error(SummaryError, source, name, summary.get(name), f"the table is of {name} {want!r}")
+    if summary.get("grip") not in ("pin", "hand"):
+        raise field_error(SummaryError, source, "grip", summary.get("grip"),
+                          "a climb under a bounded grip (pin or hand) is needed: the table asks what the grip allows")
+    for name, want in (("grip_torque", limits.torque), ("grip_force", limits.force)):
+        got = summary.get(name)
+        if not isinstance(got, (int, float)) or isinstance(got, bool) or not math.isclose(got, want, rel_tol=1e-6,
+                                                                                          abs_tol=1e-9):
+            raise field_error(SummaryError, source, name, got, f"the table's limit is {want:.6g} (give the climb's "
+                              f"limits with --{name.replace('_', '-')})")
+    if not isinstance(summary.get("moves"), list):
+        raise field_error(SummaryError, source, "moves", summary.get("moves"), "a list of the climb's moves is needed")
+    for k, move in enumerate(summary["moves"]):
+        if not (isinstance(move, dict) and isinstance(move.get("effector"), str) and isinstance(move.get("hold"), str)
+                and isinstance(move.get("reached"), bool) and isinstance(move.get("ticks"), int)):
+            raise field_error(SummaryError, source, f"moves[{k}]", move,
+                              "a move is an object with effector, hold, reached and ticks")
+    return summary
+
+
+def climbed(moves: list[MoveReach], summary: dict, *, route: Route, source: str) -> tuple[str, list[str]]:
+    """What the climb of ``summary`` (:func:`check_climb`) did on each of ``moves``: the climb's
+    name (its controller) and one cell per move.
+
+    The climb's moves (in the route follower's order, as ``moves``) are matched to ``moves`` in
+    order by (reaching hand, hold): a move it finished is ``"done (N ticks)"``, the move it stopped
+    on ``"stopped (R, N ticks)"`` (``R`` the head of the climb's stop reason), a move it never
+    started ``"-"``."""
+    reason = str(summary.get("reason") or "").split(":")[0].strip() or "stopped"
+    cells = ["-"] * len(moves)
+    at = 0
+    for k, move in enumerate(summary["moves"]):
+        while at < len(moves) and (moves[at].effector, moves[at].hold) != (move["effector"], move["hold"]):
+            at += 1
+        if at == len(moves):
+            raise field_error(SummaryError, source, f"moves[{k}]", f"{move['effector']} -> {move['hold']}",
+                              f"not a move of route {route.name!r} in the follower's order after the ones before it")
+        cells[at] = f"done ({move['ticks']} ticks)" if move["reached"] else f"stopped ({reason}, {move['ticks']} ticks)"
+        at += 1
+    return str(summary.get("controller", "climb")), cells
 
 
 def report(moves: list[MoveReach], limits: GripLimits) -> dict:
     """JSON-ready figures: every move with its verdict under ``limits``, and the counts."""
     rows = [{**asdict(m), "verdict": m.verdict(limits)} for m in moves]
     for row in rows:  # JSON has no infinity: a move no pose reaches is null
-        for name in ("static_moment", "swing_force", "hanging_moment", "fold_moment"):
+        for name in ("static_moment", "swing_force", "hanging_moment", "fold_moment", "wrist_swing_force"):
             row[name] = round(row[name], 6) if math.isfinite(row[name]) else None
-    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("rest", "swing", "mantle", "inverted", "no")}
+    counts = {v: sum(r["verdict"] == v for r in rows)
+              for v in ("rest", "swing", "wrist swing", "mantle", "inverted", "no")}
     finite = [m.static_moment for m in moves if math.isfinite(m.static_moment)]
     return {"grip_torque": limits.torque, "grip_force": limits.force, "moves": rows, "counts": counts,
             "largest_static_moment": round(max(finite), 6) if finite else None}

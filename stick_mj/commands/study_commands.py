@@ -83,6 +83,9 @@ def add_reach(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=io.int_flag(0, 2**32 - 1), default=0, help="seed of the optimiser's starts")
     p.add_argument("--starts", type=io.int_flag(1, 1000), default=8, help="random starts per optimisation")
     p.add_argument("--json", type=io.output_file("--json"), default=None, help="write the figures as JSON")
+    p.add_argument("--climbed", action="append", default=[], metavar="SUMMARY",
+                   help="a column of what a climb did on each move: its `stick-mj climb --summary` file (of the "
+                        "same agent, route and grip limits; repeat for several climbs)")
 
 
 def run_reach(args: argparse.Namespace) -> int:
@@ -92,6 +95,8 @@ def run_reach(args: argparse.Namespace) -> int:
 
     from stick_mj.analysis import reach
     from stick_mj.infra.atomic import write_text
+    from stick_mj.infra.exceptions import SummaryError
+    from stick_mj.infra.jsonfile import read_json
     from stick_mj.world.agents import load_agent
     from stick_mj.world.grips import resolve_limits
     from stick_mj.world.routes import load_route
@@ -101,23 +106,34 @@ def run_reach(args: argparse.Namespace) -> int:
     route.check_agent(agent)
     limits = resolve_limits(agent, args.grip_torque, args.grip_force)
     reach.route_moves(agent, route)  # a wrong agent is an error before the progress bar
+    summaries = [(path, reach.check_climb(read_json(path, SummaryError, f"--climbed {path}"), agent=agent, route=route,
+                                          limits=limits, source=f"--climbed {path}")) for path in args.climbed]
     with tqdm(total=None, unit="move", desc="reach", file=sys.stderr, dynamic_ncols=True) as bar:
         def progress(done: int, total: int) -> None:
             bar.total = total
             bar.update(done - bar.n)
 
-        moves = reach.analyse(agent, route, seed=args.seed, starts=args.starts, progress=progress)
+        moves = reach.analyse(agent, route, seed=args.seed, starts=args.starts, progress=progress, wrist=limits.torque)
+    climbs: dict[str, list[str]] = {}
+    for path, summary in summaries:
+        name, cells = reach.climbed(moves, summary, route=route, source=f"--climbed {path}")
+        climbs[name if name not in climbs else f"{name} ({path})"] = cells
     figures = reach.report(moves, limits)
     if args.json is not None:
         write_text(args.json, json.dumps({"agent": agent.name, "route": route.name, "seed": args.seed,
-                                          "starts": args.starts, **figures}, indent=2) + "\n")
-    print(reach.table(moves, limits))
+                                          "starts": args.starts, **figures, "climbs": climbs}, indent=2) + "\n")
+    print(reach.table(moves, limits, climbs))
     c = figures["counts"]
     print(f"{agent.name} on {route.name}: {c['rest']} of {len(moves)} moves at rest, {c['swing']} by a swing, "
+          f"{c['wrist swing']} by a swing only with the wrist's work, "
           f"{c['mantle']} by a mantle (at rest only with the COM above the hold, folded over it to get there), "
           f"{c['inverted']} only at rest with the COM above the hold and no fold, "
           f"{c['no']} not at all with {limits.torque:.3g} N m / {limits.force:.3g} N; "
           f"the hardest move at rest needs {figures['largest_static_moment']} N m")
+    for name, cells in climbs.items():
+        done = [m for m, cell in zip(moves, cells, strict=True) if cell.startswith("done")]
+        print(f"{name} did {len(done)} of the {len(moves)} moves, "
+              f"{sum(m.verdict(limits) == 'no' for m in done)} of them called 'no' above")
     return 0
 
 

@@ -34,6 +34,10 @@ class PlanFileError(StickMjError, ValueError):
     """A kinematic plan file is malformed."""
 
 
+class SummaryError(StickMjError, ValueError):
+    """A climb summary file (``stick-mj climb --summary``) is malformed or does not fit its use."""
+
+
 class CheckError(StickMjError, ValueError):
     """A plausibility-check option is invalid."""
 

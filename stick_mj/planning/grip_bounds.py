@@ -118,20 +118,21 @@ def below_pivot(rooting: Rooting, about: np.ndarray | None = None, clearance: fl
             "jac": lambda q: -rooting.com_jacobian(q)[1][None, :]}
 
 
-def swing_objective(rooting: Rooting, weight: float, about: np.ndarray | None = None):
+def swing_objective(rooting: Rooting, weight: float, about: np.ndarray | None = None, *, brake: float = 0.0):
     """``(F, dF/dq)`` of :func:`swing_force` about the pivot (``about``: about that point, relative
-    to the pivot), as an optimiser's objective and gradient (``F`` capped at 1e6 N: a finite wall
-    where the COM is above the point)."""
+    to the pivot), with its ``brake`` (the wrist's work), as an optimiser's objective and gradient
+    (``F`` capped at 1e6 N: a finite wall where the COM is above the point)."""
     mass = weight / GRAVITY
     origin = np.zeros(2)
     point = origin if about is None else np.asarray(about, dtype=float)
 
     def swing(q: np.ndarray) -> float:
-        return min(swing_force(rooting, q, weight, about), 1e6)
+        return min(swing_force(rooting, q, weight, about, brake=brake), 1e6)
 
     def swing_gradient(q: np.ndarray) -> np.ndarray:
-        # F = W (1 + 2 m u / I_a) with u = r^2 (1 - cos theta) = r^2 + o_y r (o = c - a: the COM's
-        # offset from the point) and I_a = I + m (|o|^2 - |c|^2) (parallel axes)
+        # F = W + 2 m (W u - b r theta) / I_a with u = r^2 (1 - cos theta) = r^2 + o_y r (o = c - a:
+        # the COM's offset from the point), theta = atan2(|o_x|, -o_y) and I_a = I + m (|o|^2 - |c|^2)
+        # (parallel axes); F = W (flat) where the brake takes all the energy
         c = rooting.com(q, origin)
         o = c - point
         jc = rooting.com_jacobian(q)
@@ -139,14 +140,21 @@ def swing_objective(rooting: Rooting, weight: float, about: np.ndarray | None = 
         if swing(q) >= 1e6 or r == 0.0:
             return np.zeros(rooting.n)
         u = r * r + o[1] * r
-        du = 2.0 * o @ jc + jc[1] * r + o[1] * (o @ jc) / r
+        dr = (o @ jc) / r
+        du = 2.0 * o @ jc + jc[1] * r + o[1] * dr
         inertia = float(rooting.inertia(q)) + mass * (float(o @ o) - float(c @ c))
         d_inertia = rooting.inertia_gradient(q) + 2.0 * mass * (o - c) @ jc
-        return weight * 2.0 * mass * (du * inertia - u * d_inertia) / inertia ** 2
+        if brake == 0.0:  # the rigid swing's own expression, to the bit
+            return weight * 2.0 * mass * (du * inertia - u * d_inertia) / inertia ** 2
+        theta = math.atan2(abs(o[0]), -o[1])
+        energy = weight * u - brake * r * theta
+        if energy <= 0.0:
+            return np.zeros(rooting.n)
+        d_theta = (-o[1] * math.copysign(1.0, o[0]) * jc[0] + abs(o[0]) * jc[1]) / (r * r)
+        d_energy = weight * du - brake * (dr * theta + r * d_theta)
+        return 2.0 * mass * (d_energy * inertia - energy * d_inertia) / inertia ** 2
 
     return swing, swing_gradient
-
-
 
 
 def com_distance2(rooting: Rooting):
@@ -183,8 +191,9 @@ def least_fold(rooting: Rooting, rng: np.random.Generator, starts: int) -> float
 
 
 def least_load(rooting: Rooting, vertex: int, *, goal: np.ndarray, weight: float, rng: np.random.Generator,
-                starts: int) -> tuple[float, float, float]:
-    """(M*, F*, M* of a hanging body) for a hold at ``goal`` relative to the pivot."""
+               starts: int, wrist: float = 0.0) -> tuple[float, float, float, float]:
+    """(M*, F*, M* of a hanging body, F* with the work of a wrist of moment ``wrist``) for a hold at
+    ``goal`` relative to the pivot (the last ``F*`` when ``wrist`` is 0)."""
     origin = np.zeros(2)
 
     def lever(q: np.ndarray) -> float:
@@ -201,9 +210,15 @@ def least_load(rooting: Rooting, vertex: int, *, goal: np.ndarray, weight: float
                        starts=starts, constraints=(below,))
     hanging2, _ = minimum(rooting, lever, gradient=lever_gradient, pivot=origin, goal=goal, vertex=vertex, rng=rng,
                           starts=starts, constraints=(below,))
+    wrist_force = force
+    if wrist > 0.0:
+        wrist_swing, wrist_gradient = swing_objective(rooting, weight, brake=wrist)
+        wrist_force, _ = minimum(rooting, wrist_swing, gradient=wrist_gradient, pivot=origin, goal=goal,
+                                 vertex=vertex, rng=rng, starts=starts, constraints=(below,))
     return (weight * math.sqrt(arm2) if math.isfinite(arm2) else math.inf,
             force if force < 1e6 else math.inf,
-            weight * math.sqrt(hanging2) if math.isfinite(hanging2) else math.inf)
+            weight * math.sqrt(hanging2) if math.isfinite(hanging2) else math.inf,
+            wrist_force if wrist_force < 1e6 else math.inf)
 
 
 
