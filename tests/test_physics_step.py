@@ -221,11 +221,12 @@ def test_a_batch_in_the_background_steps_as_in_the_foreground_while_python_works
     states = []
     for background in (False, True):
         envs, called = environments(), []
+        meanwhile = (lambda called=called: called.append(1)) if background else None
         for step in actions:
             for env, action in zip(envs, step, strict=True):
                 env.physics.set_action(action)
             run_batch([env.physics.stepper for env in envs], 10, threads=2,
-                      meanwhile=(lambda: called.append(1)) if background else None)
+                      meanwhile=meanwhile)
         states.append([np.concatenate([env.physics.data.qpos, env.physics.data.qvel]) for env in envs])
         assert len(called) == (len(actions) if background else 0)
     for a, b in zip(*states, strict=True):
