@@ -12,8 +12,9 @@ Each sub-environment is a :class:`tasks.gymnasium_env.SuiteEnv` (its spaces, its
 observations and its ``info["finished"]``); a step runs every task's ``before_step``, then the
 physics of all of them in one call of :func:`stick_mj.simulation.physics_step.run_batch` (the substeps and
 the grips' breaking rule in C, on ``threads`` threads without Python's lock; meanwhile Python resets
-the sub-environments whose episode ended at the last step), then each task's ``after_step``,
-reward, observation and termination. The same seeds give the same episodes as
+the sub-environments whose episode ended at the last step), and each task's ``after_step``,
+reward, observation and termination as soon as its own physics has stepped (while the threads
+step the others' physics: Python's share of a step overlaps C's). The same seeds give the same episodes as
 the sub-environments stepped one by one (``tests/test_vector_env.py``). Autoreset is Gymnasium's
 default ``NEXT_STEP``: the step after an episode's last one resets that sub-environment (its
 action ignored, reward 0) — also what ``control.Environment`` does.
@@ -90,8 +91,7 @@ class SuiteVectorEnv(VectorEnv):
                 for key, value in obs.items():
                     batch[key][i] = value
 
-        self._step_physics(stepping, meanwhile=resets)
-        for i in np.flatnonzero(stepped).tolist():
+        def after(i: int) -> None:  # (as soon as environment i's physics has stepped)
             env = self._dm[i]
             step_type, reward, discount, obs = env.after_physics()
             for key, value in obs.items():
@@ -100,25 +100,35 @@ class SuiteVectorEnv(VectorEnv):
             if step_type == StepType.LAST:  # shimmy's rule: a discount above 0 is a truncation
                 truncated[i], terminated[i] = discount > 0, discount <= 0
             finished[i] = env.task.finished
+
+        self._step_physics(stepping, np.flatnonzero(stepped).tolist(), meanwhile=resets, then=after)
         self._autoreset = terminated | truncated
         observations = {key: value.copy() for key, value in batch.items()}  # (the caller may keep them)
         return observations, rewards, terminated, truncated, {"finished": finished, "_finished": stepped}
 
-    def _step_physics(self, envs: list, *, meanwhile: Callable[[], None]) -> None:
-        """``physics.step(n_sub_steps)`` of every environment of ``envs``, in one call where they allow
-        it; ``meanwhile`` (work on the other environments) runs while the first such call steps."""
-        batched = [env for env in envs if env.physics.batchable()]
-        for env in envs:
+    def _step_physics(self, envs: list, indices: list[int], *, meanwhile: Callable[[], None],
+                      then: Callable[[int], None]) -> None:
+        """``physics.step(n_sub_steps)`` of every environment of ``envs`` (sub-environments
+        ``indices``), in one call where they allow it; ``meanwhile`` (work on the other environments)
+        runs while the first such call steps, ``then(index)`` once an environment has stepped."""
+        batched = [(env, i) for env, i in zip(envs, indices, strict=True) if env.physics.batchable()]
+        for env, i in zip(envs, indices, strict=True):
             if not env.physics.batchable():
                 env.physics.step(env.n_sub_steps)
+                then(i)
         later: Callable[[], None] | None = meanwhile
-        for n_sub_steps in sorted({env.n_sub_steps for env in batched}):
-            group = [env.physics for env in batched if env.n_sub_steps == n_sub_steps]
-            before = [physics.begin_batch_step() for physics in group]
-            run_batch([physics.stepper for physics in group], n_sub_steps, threads=self.threads, meanwhile=later)
+        for n_sub_steps in sorted({env.n_sub_steps for env, _ in batched}):
+            group = [(env.physics, i) for env, i in batched if env.n_sub_steps == n_sub_steps]
+            before = [physics.begin_batch_step() for physics, _ in group]
+
+            def ended(j: int, group: list = group, before: list = before) -> None:
+                physics, i = group[j]
+                physics.check_warnings(before[j])
+                then(i)
+
+            run_batch([physics.stepper for physics, _ in group], n_sub_steps, threads=self.threads, meanwhile=later,
+                      then=ended)
             later = None
-            for physics, counts in zip(group, before, strict=True):
-                physics.check_warnings(counts)
         if later is not None:
             later()
 

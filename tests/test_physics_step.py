@@ -239,3 +239,33 @@ def test_a_batch_in_the_background_steps_as_in_the_foreground_while_python_works
     with pytest.raises(RuntimeError, match="meanwhile failed"):
         run_batch([env.physics.stepper for env in envs], 10, threads=2, meanwhile=fail)
     run_batch([env.physics.stepper for env in envs], 10, threads=2)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), share=st.floats(0.05, 0.4), start=st.floats(0.0, 0.09))
+def test_the_rule_over_recorded_forces_breaks_where_the_step_by_step_rule_does(seed, share, start):
+    """GripMonitor.first_breaks (the rollouts' rule, in C) on chattering forces, from a given
+    overload: each grip first breaks at the step where the rule written out in Python breaks it."""
+    scene = build_scene(two_arm(), ROUTE, SceneOptions(grip="hand", grip_force=50.0))
+    rng = np.random.default_rng(seed)
+    n, steps, k = 6, 120, len(scene.effectors)
+    over = rng.random((n, steps, k)) < share  # overloaded on about `share` of the steps
+    force = np.where(over, 50.0 + rng.uniform(1e-9, 20.0, over.shape), rng.uniform(0.0, 50.0, over.shape))
+    force[0, :, 0] = 50.0  # at the limit is not over it
+    overload = np.array([start, 0.0])
+    first = scene.grip_monitor().first_breaks(force, overload)
+    for i in range(n):
+        rule = ReferenceRule(scene)
+        rule.over = overload.tolist()
+        expected = [-1] * k
+        for s in range(steps):
+            for e in rule.measure(force[i, s].tolist(), [0.0] * k):
+                if expected[e] < 0:
+                    expected[e] = s
+        assert first[i].tolist() == expected
+    assert first[0, 0] == -1
+    # a sustained overload breaks at the first step past the 0.1 s window: step 50, the 51st of 2 ms
+    dt = float(scene.model.opt.timestep)
+    assert scene.grip_monitor().first_breaks(np.full((1, steps, k), 60.0)).tolist() == [[round(0.1 / dt)] * k]
+    unlimited = build_scene(two_arm(), ROUTE, SceneOptions(grip="weld")).grip_monitor()
+    assert (unlimited.first_breaks(force) == -1).all()

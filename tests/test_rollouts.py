@@ -12,6 +12,7 @@ from stick_mj.simulation.physics_body import PhysicsBody
 from stick_mj.simulation.rollouts import Rollouts
 from stick_mj.simulation.scene import SceneOptions
 from stick_mj.world.agents import two_arm
+from stick_mj.world.grips import body_weight
 from stick_mj.world.routes import load_route
 
 
@@ -98,3 +99,38 @@ def test_a_batch_of_the_wrong_size_is_refused():
     rollouts = Rollouts(body.scene, samples=3, threads=1)
     with pytest.raises(ValueError, match="3"):
         rollouts.run(body.data, np.zeros((2, 4, body.model.nu)))
+
+
+def test_the_breaking_rule_breaks_a_rollouts_grips_where_the_body_would():
+    """A hand grip a little above the hanging load: random swings break it in some rollouts, at
+    the physics step at which the body's own monitor (stepped one mj_step at a time, from the
+    body's overload) breaks it, and nowhere in the others."""
+    route = load_route("short")
+    limit = 1.1 * body_weight(two_arm())
+    body = PhysicsBody(two_arm(), route, SceneOptions(grip="hand", grip_force=limit))
+    pivot = next(iter(route.start))
+    body.reset(pivot, initial_pose(body.rooting_at(pivot)), dict(route.start))
+    for _ in range(10):
+        body.apply(JointStep(np.zeros(body.rooting.n)))
+    samples, steps = 8, 150
+    rollouts = Rollouts(body.scene, samples=samples, threads=2)
+    rollouts.sync(body.model)
+    ctrl = _random_ctrl(body, samples, steps, seed=3)
+    ctrl += 1.5 * np.random.default_rng(4).standard_normal((samples, 1, body.model.nu)) * np.linspace(0, 1, steps)[
+        None, :, None]
+    overload = body.monitor.get_state()[0]
+    result = rollouts.run(body.data, ctrl, overload)
+    expected = np.full((samples, len(body.scene.effectors)), -1)
+    for i in range(samples):
+        monitor = body.scene.grip_monitor()
+        monitor.set_state(body.monitor.get_state())
+        data = mujoco.MjData(body.model)
+        mujoco.mj_copyData(data, body.model, body.data)
+        for s, row in enumerate(ctrl[i]):
+            data.ctrl[:] = row
+            mujoco.mj_step(body.model, data)
+            for e in monitor.measure(data, body.model):
+                if expected[i, e] < 0:
+                    expected[i, e] = s
+    np.testing.assert_array_equal(result.breaks, expected)
+    assert 0 < (result.breaks >= 0).any(axis=1).sum() < samples  # some rollouts break, some do not

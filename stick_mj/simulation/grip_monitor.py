@@ -84,6 +84,23 @@ class GripMonitor:
         native.library().stick_measure(model._address, data._address, ctypes.byref(self.grips))
         return self.broken()
 
+    def first_breaks(self, force: np.ndarray, overload: np.ndarray | None = None) -> np.ndarray:
+        """The breaking rule over recorded forces (rollouts): ``force`` ``(n, steps, n_effectors)``, N, of
+        ``n`` simulations that each start from ``overload`` (each hand's, :meth:`get_state`'s first row;
+        None: none); ``(n, n_effectors)``: the step at which each grip first breaks, -1 never (always
+        for unlimited grips). The rule of the physics steps, in C."""
+        force = np.ascontiguousarray(force, dtype=np.float64)
+        n, steps, k = force.shape
+        if k != len(self.effectors):
+            raise ValueError(f"forces of {k} effectors for a monitor of {len(self.effectors)}")
+        start = np.zeros(k) if overload is None else np.ascontiguousarray(overload, dtype=np.float64)
+        if start.shape != (k,):
+            raise ValueError(f"overload of shape {start.shape}, not {(k,)}")
+        first = np.empty((n, k), dtype=np.intc)
+        native.library().stick_first_breaks(ctypes.byref(self.grips), n, steps, force.ctypes.data, start.ctypes.data,
+                                            first.ctypes.data)
+        return first
+
     def summary(self) -> dict:
         """``peak_grip_moment`` / ``peak_grip_force`` (also per hand, and over the limits), breaks."""
         out: dict = {

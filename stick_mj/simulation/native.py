@@ -90,6 +90,9 @@ def library() -> ctypes.CDLL:
     lib = ctypes.CDLL(str(target))
     lib.stick_measure.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(Grips)]
     lib.stick_measure.restype = ctypes.c_int
+    lib.stick_first_breaks.argtypes = [ctypes.POINTER(Grips), ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
+                                       ctypes.c_void_p, ctypes.c_void_p]
+    lib.stick_first_breaks.restype = None
     lib.stick_steps.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int,
                                 ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
                                 ctypes.c_void_p]
@@ -101,4 +104,6 @@ def library() -> ctypes.CDLL:
     lib.stick_steps_batch_start.restype = ctypes.c_int
     lib.stick_steps_batch_wait.argtypes = []
     lib.stick_steps_batch_wait.restype = None
+    lib.stick_steps_batch_wait_one.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    lib.stick_steps_batch_wait_one.restype = None
     return lib

@@ -9,6 +9,7 @@
 
 #include <math.h>
 #include <pthread.h>
+#include <sched.h>
 #include <string.h>
 
 #include <mujoco/mujoco.h>
@@ -42,6 +43,37 @@ static double weld_moment(const mjModel* m, const mjData* d, int eq, const mjtNu
   return 0.5 * data[10] * fabs(error[0]) * sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
 }
 
+/* The breaking rule: a grip's overload over (s) after a physics step at force f; 1 when it breaks
+   (its overload then starts afresh). A leaky integrator of the time overloaded (grips.py):
+   o <- decay o + gain [f > limit]. */
+static int overloaded(const grips* g, double* over, double f) {
+  *over = g->decay * *over + (f > g->limit_force ? g->gain : 0.0);
+  if (*over > g->threshold) {
+    *over = 0.0;
+    return 1;
+  }
+  return 0;
+}
+
+/* The breaking rule over recorded forces (rollouts): force (n, nstep, k) of n simulations that start
+   from the overloads over0 (k); first (n, k): the step at which each grip first breaks, -1 never. */
+void stick_first_breaks(const grips* g, int n, int nstep, const double* force, const double* over0, int* first) {
+  int k = g->k;
+  for (int i = 0; i < n; i++) {
+    for (int e = 0; e < k; e++) {
+      double over = over0[e];
+      first[i * k + e] = -1;
+      if (!g->limited) continue;
+      for (int s = 0; s < nstep; s++) {
+        if (overloaded(g, &over, force[(i * nstep + s) * k + e])) {
+          first[i * k + e] = s;
+          break;
+        }
+      }
+    }
+  }
+}
+
 /* The loads of the last step's constraint rows and the breaking rule; the number of breaks.
    MuJoCo orders the rows equality first (d->ne, one block per active grip), then friction
    (d->nf: the hands' moment tendons). */
@@ -71,14 +103,9 @@ int stick_measure(const mjModel* m, const mjData* d, grips* g) {
   for (int e = 0; e < k; e++) {
     if (force[e] > peak_force[e]) peak_force[e] = force[e];
     if (moment[e] > peak_moment[e]) peak_moment[e] = moment[e];
-    if (g->limited) {
-      /* a leaky integrator of the time overloaded (grips.py): o <- decay o + gain [F > limit] */
-      over[e] = g->decay * over[e] + (force[e] > g->limit_force ? g->gain : 0.0);
-      if (over[e] > g->threshold) {
-        over[e] = 0.0;
-        breaks[e] += 1.0;
-        g->broken[n++] = e;
-      }
+    if (g->limited && overloaded(g, over + e, force[e])) {
+      breaks[e] += 1.0;
+      g->broken[n++] = e;
     }
   }
   g->nbroken = n;
@@ -121,7 +148,10 @@ int stick_steps(const mjModel* m, mjData* d, grips* g, int nstep, int split, con
    step); a forked child starts its own. stick_steps_batch takes the first share on the calling
    thread and returns when all are done; stick_steps_batch_start hands every share to the pool and
    returns at once (the caller, e.g. Python with its lock released, does other work meanwhile:
-   the simulations of the batch must not be touched), stick_steps_batch_wait waits for it. */
+   the simulations of the batch must not be touched), stick_steps_batch_wait waits for it. Each
+   done[i] is written under the pool's lock as simulation i ends; stick_steps_batch_wait_one waits
+   for one of them (done[] filled with -1 before the start), so that the caller takes up a finished
+   simulation while the pool steps the others. */
 typedef struct {
   int first, stride, n, nstep, split, finish;
   const mjModel** m;
@@ -130,24 +160,29 @@ typedef struct {
   int* done;
 } batch;
 
-static void run_batch(const batch* b) {
-  for (int i = b->first; i < b->n; i += b->stride) {
-    b->done[i] = stick_steps(b->m[i], b->d[i], b->g[i], b->nstep, b->split, NULL, NULL, NULL, 0, NULL, NULL);
-    if (b->finish && b->done[i] == b->nstep && !(b->g[i] && b->g[i]->nbroken)) mj_step1(b->m[i], b->d[i]);
-  }
-}
-
-enum { MAX_THREADS = 64 };
+enum { MAX_THREADS = 64, SPIN = 200 };
 
 static struct {
   pthread_mutex_t lock;
-  pthread_cond_t work, idle;
+  pthread_cond_t work, idle, ended;  /* ended: a simulation's done[i] was written */
   int started;      /* pool threads running (pool thread t = 1, 2, ... runs job[t]) */
   long generation;  /* counts the jobs handed out */
   int active;       /* pool threads taking part in the current job */
   int pending;      /* of them, still working */
   batch job[MAX_THREADS + 1];  /* job[0]: the caller's share (stick_steps_batch) */
-} pool = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER, 0, 0, 0, 0, {{0}}};
+} pool = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER,
+           0, 0, 0, 0, {{0}}};
+
+static void run_batch(const batch* b) {
+  for (int i = b->first; i < b->n; i += b->stride) {
+    int steps = stick_steps(b->m[i], b->d[i], b->g[i], b->nstep, b->split, NULL, NULL, NULL, 0, NULL, NULL);
+    if (b->finish && steps == b->nstep && !(b->g[i] && b->g[i]->nbroken)) mj_step1(b->m[i], b->d[i]);
+    pthread_mutex_lock(&pool.lock);
+    __atomic_store_n(b->done + i, steps, __ATOMIC_RELEASE);
+    pthread_cond_broadcast(&pool.ended);
+    pthread_mutex_unlock(&pool.lock);
+  }
+}
 
 static pthread_mutex_t calls = PTHREAD_MUTEX_INITIALIZER;  /* one batch at a time (callers on threads) */
 
@@ -174,6 +209,7 @@ static void pool_after_fork(void) {
   pthread_mutex_init(&pool.lock, NULL);
   pthread_cond_init(&pool.work, NULL);
   pthread_cond_init(&pool.idle, NULL);
+  pthread_cond_init(&pool.ended, NULL);
   pool.started = 0;
   pool.generation = 0;
   pool.active = pool.pending = 0;
@@ -244,4 +280,18 @@ int stick_steps_batch_start(int n, const mjModel** m, mjData** d, grips** g, int
 void stick_steps_batch_wait(void) {
   wait_pool();
   pthread_mutex_unlock(&calls);
+}
+
+/* After stick_steps_batch_start (and before stick_steps_batch_wait): wait until simulation i of
+   the batch whose done[] was filled with -1 has ended. */
+void stick_steps_batch_wait_one(const int* done, int i) {
+  /* usually it has ended, or soon will (a simulation's step is tens of microseconds): a look
+     without the lock, a short spin, and only then sleep (a wake-up costs a time slice on a busy host) */
+  for (int spin = 0; spin < SPIN; spin++) {
+    if (__atomic_load_n(done + i, __ATOMIC_ACQUIRE) >= 0) return;
+    sched_yield();
+  }
+  pthread_mutex_lock(&pool.lock);
+  while (done[i] < 0) pthread_cond_wait(&pool.ended, &pool.lock);
+  pthread_mutex_unlock(&pool.lock);
 }

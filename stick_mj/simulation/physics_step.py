@@ -123,15 +123,17 @@ class PhysicsStep:
 
 
 def run_batch(steppers: list[PhysicsStep], n: int, *, threads: int,
-              meanwhile: Callable[[], None] | None = None) -> None:
+              meanwhile: Callable[[], None] | None = None, then: Callable[[int], None] | None = None) -> None:
     """dm_control's legacy step (``mj_step2``, ``n - 1`` ``mj_step`` s, ``mj_step1``) of every
     simulation of ``steppers`` in one call, on ``threads`` threads (in C, without Python's lock):
     their actuator targets as they are, no motor noise and no effort; the grips' rule inside as in
     :meth:`PhysicsStep.run`, a break let go of (and the rest of that simulation's steps done) here.
 
     ``meanwhile``: called on this thread while the pool's threads step them (all ``threads`` of
-    them in the pool, Python's lock free for it): work on other simulations only; the batch is
-    waited for even when it raises."""
+    them in the pool, Python's lock free for it): work on other simulations only; ``then(i)``:
+    called for each simulation ``i`` in order as soon as it has ended (its break let go of), while
+    the pool still steps the later ones (a pipeline: Python takes up one simulation's results while
+    C steps the next). The batch is waited for even when either raises."""
     if any(s.motor_noise or s._effort for s in steppers):
         raise ValueError("run_batch steps without motor noise or effort")
     k = len(steppers)
@@ -140,18 +142,25 @@ def run_batch(steppers: list[PhysicsStep], n: int, *, threads: int,
             meanwhile()
         return
     entries = np.array([s.batch_entry() for s in steppers], dtype=np.uintp).T.copy()
-    done = np.zeros(k, dtype=np.intc)
+    done = np.full(k, -1, dtype=np.intc)
     lib = native.library()
     args = (k, entries[0].ctypes.data, entries[1].ctypes.data, entries[2].ctypes.data, n, 1, 1, done.ctypes.data,
             threads)
-    if meanwhile is None:
+    if meanwhile is None and then is None:
         lib.stick_steps_batch(*args)
-    else:
-        started = lib.stick_steps_batch_start(*args)
-        try:
+        for stepper, steps in zip(steppers, done.tolist(), strict=True):
+            stepper.resume(steps, n)
+        return
+    started = lib.stick_steps_batch_start(*args)
+    try:
+        if meanwhile is not None:
             meanwhile()
-        finally:
+        for i, stepper in enumerate(steppers):
             if started:
-                lib.stick_steps_batch_wait()
-    for stepper, steps in zip(steppers, done.tolist(), strict=True):
-        stepper.resume(steps, n)
+                lib.stick_steps_batch_wait_one(done.ctypes.data, i)
+            stepper.resume(int(done[i]), n)
+            if then is not None:
+                then(i)
+    finally:
+        if started:
+            lib.stick_steps_batch_wait()

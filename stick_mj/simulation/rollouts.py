@@ -13,7 +13,9 @@ body just after a grasp or a let-go, to roll out what would follow one.
 What a rollout reports per physics step (:class:`RolloutResult`): the effectors' planar
 positions and speeds, the COM, each hand's grip force (the norm of the force part of its hand
 body's ``cfrc_ext``: the connect or weld constraint's force on that hand, the same figure as the
-grip monitor's), and qpos.
+grip monitor's), and qpos; per rollout, where the grips' breaking rule (the grip monitor's, in C,
+from the body's overloads) first breaks each grip on those forces. A rollout goes on past such a
+step with the grip held: what follows a break is not the body's future, and a planner discards it.
 """
 
 from __future__ import annotations
@@ -46,6 +48,9 @@ class RolloutResult:
     qpos: np.ndarray
     kinetic: np.ndarray
     """The body's kinetic energy, J (samples, steps)."""
+    breaks: np.ndarray
+    """``breaks[i, k]``: the step after which the breaking rule breaks effector ``k``'s grip in rollout
+    ``i``, -1 never (samples, effectors)."""
 
 
 def planning_model(scene: Scene, timestep: float | None = None) -> mujoco.MjModel:
@@ -73,6 +78,8 @@ class Rollouts:
         m = self.model
         self._sites = np.array([m.site(e).id for e in scene.effectors])
         self._hands = np.array([m.body(f"hand/{e}").id for e in scene.effectors])
+        self.monitor = scene.grip_monitor(float(m.opt.timestep))
+        """The breaking rule at the planning model's timestep (its parameters; no state of its own)."""
         self.steps = 0
         """Physics steps rolled out so far (every rollout's)."""
         self.seconds = 0.0
@@ -108,8 +115,9 @@ class Rollouts:
         scratch.eq_active[:] = data.eq_active
         return scratch
 
-    def run(self, data: mujoco.MjData, ctrl: np.ndarray) -> RolloutResult:
-        """Roll ``ctrl`` (samples, steps, nu) out from ``data``'s state (its grips included)."""
+    def run(self, data: mujoco.MjData, ctrl: np.ndarray, overload: np.ndarray | None = None) -> RolloutResult:
+        """Roll ``ctrl`` (samples, steps, nu) out from ``data``'s state (its grips included); ``overload``:
+        each hand's overload of the body's breaking rule now (its monitor's ``get_state()[0]``; None: 0)."""
         start = time.perf_counter()
         ctrl = np.asarray(ctrl, dtype=float)
         n, steps = ctrl.shape[:2]
@@ -129,6 +137,7 @@ class Rollouts:
         moved = np.linalg.norm(np.diff(effector, axis=1), axis=-1) / self.model.opt.timestep
         speed = np.concatenate([moved[:, :1], moved], axis=1) if steps > 1 else np.zeros(effector.shape[:-1])
         force = np.linalg.norm(out["cfrc_ext"][:, :, self._hands, 3:], axis=-1)
+        breaks = self.monitor.first_breaks(force, overload)
         self.seconds += time.perf_counter() - start
         return RolloutResult(effector=effector, effector_speed=speed, com=out["subtree_com"][:, :, 1][..., [0, 2]],
-                             grip_force=force, qpos=out["qpos"], kinetic=out["energy"][:, :, 1])
+                             grip_force=force, qpos=out["qpos"], kinetic=out["energy"][:, :, 1], breaks=breaks)

@@ -215,8 +215,9 @@ class Scene:
         self._moment_tendon = {e: m.tendon(mj_name("grip", e) + "/moment").id for e in self.effectors} \
             if options.grip == "hand" else {}
 
-    def grip_monitor(self) -> GripMonitor:
-        """A :class:`~stick_mj.simulation.grip_monitor.GripMonitor` of this scene's grips."""
+    def grip_monitor(self, timestep: float | None = None) -> GripMonitor:
+        """A :class:`~stick_mj.simulation.grip_monitor.GripMonitor` of this scene's grips, its breaking
+        rule for physics steps of ``timestep`` s (None: the scene's)."""
         m = self.model
         eff_index = {e: k for k, e in enumerate(self.effectors)}
         of_eq = np.array([eff_index[self._grip_pair[i][0]] for i in range(m.neq)], dtype=np.int64)
@@ -225,7 +226,7 @@ class Scene:
             of_tendon[t] = eff_index[e]
         return GripMonitor(self.effectors, effector_of_eq=of_eq, tendon_effector=of_tendon,
                            weld=self.options.grip == "weld", limits=self.grip_limits,
-                           timestep=float(m.opt.timestep))
+                           timestep=float(m.opt.timestep if timestep is None else timestep))
 
     # --- element look-ups ------------------------------------------------------------------
 
