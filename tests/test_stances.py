@@ -392,3 +392,103 @@ def test_cli_climb_humanoid_writes_its_video_through_the_loop(tmp_path):
     seconds = summary["ticks"] * summary["control_dt_s"]
     assert summary["video_fps"] == 25 and summary["video_frames"] == math.floor(seconds * 25) + 1
     assert video.stat().st_size > 0
+
+
+def _ladder_start_poses(n: int = 300, seed: int = 0):
+    """Torso poses about the ladder's start stance (every limb held) and the planner of the figure."""
+    from stick_mj.planning.stance_planner import StancePlanner
+
+    agent = humanoid()
+    planner = StancePlanner(agent, "nprs-gd", StanceOptions(), 63.4, 1.39)
+    targets = {e: effector_point(agent, e, np.array(LADDER.holds[h])) for e, h in LADDER.start.items()}
+    rng = np.random.default_rng(seed)
+    neck = np.array([0.0, 0.62]) + rng.uniform(-0.15, 0.15, (n, 2))
+    angle = -math.pi / 2 + rng.uniform(-0.6, 0.6, n)
+    return agent, planner, targets, neck, angle
+
+
+def test_range_margin_is_the_least_distance_to_a_range_end_in_mujoco():
+    """The global phase's range margin of a pose (every limb held) is the least distance of a limited
+    joint or angle-limit tendon of the MuJoCo model from an end of its range."""
+    agent, planner, targets, neck, angle = _ladder_start_poses()
+    q, root, ok = planner.poser.pose(neck, angle, targets, {})
+    assert ok.sum() > 20
+    margin = planner.range_margin(q[ok], targets)
+    scene = build_scene(agent, LADDER)
+    m, data = scene.model, mujoco.MjData(scene.model)
+    joints, tendons = m.jnt_limited.astype(bool), m.tendon_limited.astype(bool)
+    expected = []
+    for k in np.flatnonzero(ok):
+        data.qpos[:] = scene.qpos_from(scene.canonical, q[k], root[k])
+        mujoco.mj_forward(m, data)
+        values = np.concatenate([data.qpos[m.jnt_qposadr[joints]], data.ten_length[tendons]])
+        ranges = np.vstack([m.jnt_range[joints], m.tendon_range[tendons]])
+        expected.append(np.minimum(values - ranges[:, 0], ranges[:, 1] - values).min())
+    np.testing.assert_allclose(margin, expected, atol=1e-9)
+    assert (margin >= -1e-9).all() and margin.min() < 0.1 < margin.max()
+
+
+def test_path_in_range_asks_every_pose_of_the_straight_torso_path():
+    """A straight torso path between two poses each within the ranges may leave them on the way; the
+    check (batched over the path's ends) is the poser's at the path's samples."""
+    from stick_mj.planning.stance_planner import PATH_CHECKS
+
+    _, planner, targets, neck, angle = _ladder_start_poses(seed=1)
+    poser = planner.poser
+    ok = poser.pose(neck, angle, targets, {})[2]
+    ends = (neck[ok], angle[ok])
+    u = np.arange(1, PATH_CHECKS + 1) / PATH_CHECKS
+    batched = []
+    for k in range(10):
+        start = (ends[0][k], float(ends[1][k]))
+        batched.append(planner.path_in_range(start, *ends, targets, {}))
+        one_by_one = [poser.pose(start[0] + u[:, None] * (n - start[0]), start[1] + u * (a - start[1]), targets,
+                                 {})[2].all() for n, a in zip(*ends, strict=True)]
+        np.testing.assert_array_equal(batched[-1], one_by_one)
+    batched = np.concatenate(batched)
+    assert 0.5 < batched.mean() < 1.0  # both ends in range, and some ways between are not
+
+
+def test_torso_path_finds_a_balance_whose_way_stays_in_range():
+    """With ``path_from`` the global phase takes a pose whose straight path from there, or its two
+    halves through the via it returns, keeps every held limb within its ranges, with the range margin."""
+    _, planner, targets, neck, angle = _ladder_start_poses(seed=2)
+    poser = planner.poser
+    ok = poser.pose(neck, angle, targets, {})[2]
+    support = {e: p for e, p in targets.items() if e != "right_hand"}
+    holds = {e: np.array(LADDER.holds[h]) for e, h in LADDER.start.items()}
+    for k in np.flatnonzero(ok)[:6]:
+        here = (neck[k], float(angle[k]))
+        (n1, a1), t, via = planner.torso_path(here, targets, free_relative={}, support=support, holds=holds,
+                                              rng=np.random.default_rng(0), path_from=here)
+        assert t is not None and t <= planner.options.load_margin
+        q = poser.pose(n1[None], np.array([a1]), targets, {})[0]
+        assert planner.range_margin(q, targets)[0] >= planner.options.range_margin
+        legs = [(here, (n1, a1))] if via is None else [(here, via), (via, (n1, a1))]
+        assert all(planner.path_in_range(a, b[0][None], np.array([b[1]]), targets, {})[0] for a, b in legs)
+
+
+def test_a_planned_reach_path_keeps_the_support_in_range():
+    """plan-route's reach test refuses a reach whose torso path takes a supporting limb out of its
+    ranges half way, though the balance and the reach poses are each within them."""
+    from stick_mj.planning.stance_search import reach_path_ok
+
+    _, planner, targets, neck, angle = _ladder_start_poses(seed=0)
+    poser = planner.poser
+    ok = poser.pose(neck, angle, targets, {})[2]
+    neck, angle = neck[ok], angle[ok]
+    e = "right_hand"
+    support = {k: p for k, p in targets.items() if k != e}
+    refused = accepted = 0
+    for i in range(len(angle)):
+        here = (neck[i], float(angle[i]))
+        straight = planner.path_in_range(here, neck, angle, support, {e: np.zeros(2)})
+        for j in np.flatnonzero(~straight)[:1].tolist() + np.flatnonzero(straight)[-1:].tolist():
+            got = reach_path_ok(poser, here, (neck[j], float(angle[j])), support=support, e=e, start=targets[e],
+                                goal=targets[e], lift=0.06)
+            assert got is False or straight[j]
+            refused += not straight[j]
+            accepted += got
+        if refused and accepted:
+            break
+    assert refused and accepted

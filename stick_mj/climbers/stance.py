@@ -226,11 +226,13 @@ class StanceFollower:
     def _path(self, torso_to: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
               moving: tuple[str, list[np.ndarray]] | None, free_relative: dict[str, np.ndarray],
               torso_by: float = 1.0):
-        """Reference poses ``(q, root, jump)``, one per tick, from the current pose to the torso
-        ``torso_to``; the torso arrives when the moving effector is ``torso_by`` of the way along its
-        path. ``jump``: the largest step of a joint in one tick as a share of its rate, after the
+        """Reference poses ``(q, root, jump, in_range)``, one per tick, from the current pose to the
+        torso ``torso_to``; the torso arrives when the moving effector is ``torso_by`` of the way along
+        its path. ``jump``: the largest step of a joint in one tick as a share of its rate, after the
         path has been slowed down to keep it under 1 (above :data:`JUMP`, a limb flips to its other
-        elbow or knee side somewhere on the path: no duration makes that smooth)."""
+        elbow or knee side somewhere on the path: no duration makes that smooth). ``in_range``:
+        every pose keeps the held limbs (all but the moving one) within their joint ranges and angle
+        limits (where one is not, the body stops at the range and the servos squeeze it)."""
         o, dt = self.options, self.body.agent.control_dt
         neck0, angle0 = self.poser.torso_of(self.q, self.root)
         neck1, angle1 = np.asarray(torso_to[0], dtype=float), float(torso_to[1])
@@ -253,7 +255,10 @@ class StanceFollower:
             if moving is not None:
                 along = s * cum[-1]
                 tg[moving[0]] = np.stack([np.interp(along, cum, pts[:, k]) for k in range(2)], axis=-1)
-            q, root, _ = self.poser.pose(neck, angle, tg, free_relative)
+            q, root, ok = self.poser.pose(neck, angle, tg, free_relative)
+            if moving is not None:  # a moving limb closes no chain: at its range it only stops
+                ok = self.poser.pose(neck, angle, {e: p for e, p in tg.items() if e != moving[0]}, free_relative)[2]
+            in_range = bool(ok.all())
             # start from the reference as it is (a grab leaves a hand's aim past its hold): the
             # difference fades out over the path
             fade = (1.0 - s)[:, None]
@@ -262,9 +267,9 @@ class StanceFollower:
             steps = np.abs(wrap(np.diff(np.vstack([self.q[None], q]), axis=0))).max(axis=0)
             worst = float((steps / max_step).max())
             if worst <= 1.0 or ticks >= o.move_budget:
-                return q, root, worst
+                return q, root, worst, in_range
             duration = min(duration * worst * 1.1, o.move_budget * dt)
-        return q, root, worst
+        return q, root, worst, in_range
 
     VIAS = ((0.0, -0.06), (0.0, -0.12), (-0.06, -0.06), (0.06, -0.06), (0.0, 0.06))
     """Offsets of the via torso (neck x, z from the middle of the way, m) tried when the straight
@@ -272,34 +277,36 @@ class StanceFollower:
     elbow where the neck passes its hand) has room when the torso goes round, mostly lower."""
 
     def _path_via(self, torso_to: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
-                  free_relative: dict[str, np.ndarray]):
-        """:meth:`_path` of a balance; when it jumps a limb, the first path through a via torso
-        (:attr:`VIAS`) whose two halves do not."""
-        q, root, jump = self._path(torso_to, targets, None, free_relative)
-        if jump <= JUMP:
-            return q, root, jump
+                  free_relative: dict[str, np.ndarray], via: tuple[np.ndarray, float] | None = None):
+        """:meth:`_path` of a balance; when it jumps a limb or leaves a range, the first path through
+        a via torso (``via``, the global phase's, then :attr:`VIAS`) whose two halves do neither (else
+        the straight one)."""
+        straight = self._path(torso_to, targets, None, free_relative)
+        if straight[2] <= JUMP and straight[3]:
+            return straight
         neck0, angle0 = self.poser.torso_of(self.q, self.root)
         middle = 0.5 * (neck0 + np.asarray(torso_to[0], dtype=float))
         start = self.q, self.root
-        for dx, dz in self.VIAS:
-            via = (middle + np.array([dx, dz]), 0.5 * (angle0 + float(torso_to[1])))
-            q1, root1, jump1 = self._path(via, targets, None, free_relative)
-            if jump1 > JUMP:
+        halfway = 0.5 * (angle0 + float(torso_to[1]))
+        for point in ([] if via is None else [via]) + [(middle + np.array(d), halfway) for d in self.VIAS]:
+            q1, root1, jump1, ok1 = self._path(point, targets, None, free_relative)
+            if jump1 > JUMP or not ok1:
                 continue
             self.q, self.root = q1[-1], root1[-1]
-            q2, root2, jump2 = self._path(torso_to, targets, None, free_relative)
+            q2, root2, jump2, ok2 = self._path(torso_to, targets, None, free_relative)
             self.q, self.root = start
-            if jump2 <= JUMP:
-                return np.vstack([q1, q2]), np.vstack([root1, root2]), max(jump1, jump2)
-        return q, root, jump
+            if jump2 <= JUMP and ok2:
+                return np.vstack([q1, q2]), np.vstack([root1, root2]), max(jump1, jump2), True
+        return straight
 
     def _reach_path(self, e: str, start: np.ndarray, goal: np.ndarray, *, aim: np.ndarray,
                     torso_to: tuple[np.ndarray, float], support: dict[str, np.ndarray],
                     free_relative: dict[str, np.ndarray]):
-        """The reach path ``(q, root, jump)`` of ``e`` from ``start`` to ``aim`` (a foot: up, over
-        and down onto it, the torso arriving once it has lifted, since a moving body would push off
-        its new hold); when the straight way jumps a limb, the first way through a via point
-        :data:`REACH_VIAS` m to either side of the middle that does not (else the least jump)."""
+        """The reach path ``(q, root, jump, in_range)`` of ``e`` from ``start`` to ``aim`` (a foot: up,
+        over and down onto it, the torso arriving once it has lifted, since a moving body would push
+        off its new hold); when the straight way jumps a limb or leaves a held limb's range, the first
+        way through a via point :data:`REACH_VIAS` m to either side of the middle that does neither
+        (else the first that does not jump, else the least jump)."""
         feet = self.body.agent.feet
         lift = np.array([0.0, self.options.lift])
         d = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
@@ -316,9 +323,10 @@ class StanceFollower:
             # gives a rising limb room: a folded knee or elbow flipped where the limb led
             by = (marks[0] if early else marks[-2]) if e in feet else (0.5 if early else 1.0)
             path = self._path(torso_to, support, (e, way), free_relative, torso_by=float(by))
-            if path[2] <= JUMP:
+            if path[2] <= JUMP and path[3]:
                 return path
-            best = path if best is None or path[2] < best[2] else best
+            if best is None or (path[2] <= JUMP) > (best[2] <= JUMP) or (best[2] > JUMP and path[2] < best[2]):
+                best = path
         return best
 
     def _follow(self, q: np.ndarray, root: np.ndarray, *, after_tick=None, back_off: bool = False) -> Ticks:
@@ -395,11 +403,12 @@ class StanceFollower:
             reach_targets[e] = goal - (self.options.press * np.array([0.0, 1.0]) if e in agent.feet else 0.0)
         torso_reach, _ = self.planner.torso(torso_now, reach_targets, free_relative=free, support=support, holds=holds,
                                             rng=self.rng)
-        # balance: the current stance, COM over the support without e, close to the reach torso
-        torso_bal, _ = self.planner.torso(torso_reach, held, free_relative=free, support=support, holds=holds,
-                                          rng=self.rng)
+        # balance: the current stance, COM over the support without e, close to the reach torso, by a
+        # path from here that keeps every held limb in range
+        torso_bal, _, via = self.planner.torso_path(torso_reach, held, free_relative=free, support=support,
+                                                    holds=holds, rng=self.rng, path_from=torso_now)
         while True:
-            q, root, jump = self._path_via(torso_bal, held, free)
+            q, root, jump, _ = self._path_via(torso_bal, held, free, via)
             done = (yield from self._follow(q, root, back_off=True)) if jump <= JUMP else None
             if done is True:
                 break
@@ -414,8 +423,9 @@ class StanceFollower:
                 return False
             rec.retries += 1
             planner = self.careful if done is None else self.planner  # a jump: an arm folded to its limit
-            torso_bal, _ = planner.torso(self.poser.torso_of(self.q, self.root), held, free_relative=free,
-                                         support=support, holds=holds, rng=self.rng)
+            here = self.poser.torso_of(self.q, self.root)
+            torso_bal, _, via = planner.torso_path(here, held, free_relative=free, support=support, holds=holds,
+                                                   rng=self.rng, path_from=here)
         for _ in range(self.options.settle_ticks):
             if not (yield from self._tick(self.q, self.root)):
                 return False
@@ -430,13 +440,17 @@ class StanceFollower:
         # go (a body that lets go by its own rule may take some ticks), travel, place
         if m.target is not None:
             goal = self.target_point(e, m.target)
-            q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
-                                             torso_to=torso_reach, support=support, free_relative=free)
+            # the reach pose by its path from here too: the support's limbs in range all the way
+            here = self.poser.torso_of(self.q, self.root)
+            torso_reach, _ = self.planner.torso(here, reach_targets, free_relative=free, support=support, holds=holds,
+                                                rng=self.rng, path_from=here, path_held=support)
+            q, root, jump, _ = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
+                                                torso_to=torso_reach, support=support, free_relative=free)
             if jump > JUMP:  # a reach pose that keeps the arms from their most folded, from here
-                torso_reach, _ = self.careful.torso(self.poser.torso_of(self.q, self.root), reach_targets,
-                                                    free_relative=free, support=support, holds=holds, rng=self.rng)
-                q, root, jump = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
-                                                 torso_to=torso_reach, support=support, free_relative=free)
+                torso_reach, _ = self.careful.torso(here, reach_targets, free_relative=free, support=support,
+                                                    holds=holds, rng=self.rng, path_from=here, path_held=support)
+                q, root, jump, _ = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
+                                                    torso_to=torso_reach, support=support, free_relative=free)
             if jump > JUMP:
                 rec.stuck = True
                 self.run_record.reason = (f"stuck: the path of {e} to {m.target} jumps a limb ({jump:.1f} x a "
@@ -481,6 +495,21 @@ class StanceFollower:
             self.body.grab(e, m.target)
         self.stance[e] = m.target
         rec.reached = True
+        return (yield from self._seat(free))
+
+    def _seat(self, free_relative: dict[str, np.ndarray]) -> Ticks:
+        """Ease the reference onto the held points over ``settle_ticks`` (linearly in ``q``, the torso
+        kept): a hand grabs with its aim up to 3 cm past its hold (the servo's sag), and a gripped
+        hand whose servo still pulls towards that aim is a squeeze between it and the other holds
+        (55-63 N on both hands of a development wall's next balance, where the LP asked for 0)."""
+        neck, angle = self.poser.torso_of(self.q, self.root)
+        q1, root1, ok = self.poser.pose(neck[None], np.array([angle]), self.held_targets(), free_relative)
+        if not ok[0] or (np.abs(wrap(q1[0] - self.q)) > JUMP * self.poser.rooting.max_step).any():
+            return True
+        q0, root0, n = self.q, self.root, self.options.settle_ticks
+        for k in range(1, n + 1):
+            if not (yield from self._tick(q0 + k / n * wrap(q1[0] - q0), root0 + k / n * (root1[0] - root0))):
+                return False
         return True
 
     def _climb(self) -> Ticks:

@@ -19,6 +19,7 @@ the suite's stance tasks use it; docs/humanoid.md explains the maths and the fig
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -32,6 +33,13 @@ from stick_mj.world.stances import StancePoser, static_forces
 
 STANCE_SAMPLERS = ("nprs-gd", "csrs-gd", "gd")
 """Global phases of the stance planner, by the report's controller names (module docstring)."""
+
+PATH_CHECKS = 16
+"""Poses at which :meth:`StancePlanner.path_in_range` samples a torso path (a 0.3 m path: every 2 cm)."""
+PATH_CHUNK = 64
+"""The best samples of :meth:`StancePlanner.torso_path` tried through a via."""
+PATH_VIAS = 32
+"""Via torsos :meth:`StancePlanner.torso_path` tries for each of them."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +63,10 @@ class StanceOptions:
     degrees): an arm folded to its limit flips to its other side on the next path. The route
     planner asks for 0.25; the climber's own default is 0, since a margin costs reach
     (docs/humanoid.md, Route planning)."""
+    range_margin: float = 0.1
+    """The global phase's poses keep every held limb's joint ranges and angle limits this far (rad)
+    from their ends (:meth:`StancePlanner.range_margin`): a pose at a range leaves it on almost
+    every path out (a hip at its 110 degrees, the trunk tilted towards the other side)."""
     friction: float = 0.5 * FOOT_FRICTION
     """Foot friction the statics may count on (half the contact's own: a margin for round holds)."""
     torso_speed: float = 0.15
@@ -92,9 +104,10 @@ class StanceOptions:
                 raise field_error(PlannerError, "stance options", name, value, "must be a whole number >= 1")
         if isinstance(self.retries, bool) or not isinstance(self.retries, int) or not 0 <= self.retries <= 100:
             raise field_error(PlannerError, "stance options", "retries", self.retries, "must be a whole number 0-100")
-        if isinstance(self.fold_margin, bool) or not isinstance(self.fold_margin, (int, float)) or \
-                not 0 <= self.fold_margin < 1:
-            raise field_error(PlannerError, "stance options", "fold_margin", self.fold_margin, "must be 0-1 rad")
+        for name in ("fold_margin", "range_margin"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
+                raise field_error(PlannerError, "stance options", name, value, "must be 0-1 rad")
         for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction",
                      "torso_speed", "turn_speed", "effector_speed", "lift"):
             value = getattr(self, name)
@@ -160,13 +173,76 @@ class StancePlanner:
         t = self.load(com, support, holds)
         return t is not None and t <= self.options.load_margin, t
 
+    def range_margin(self, q: np.ndarray, held: Iterable[str]) -> np.ndarray:
+        """The least distance (rad) of a ``held`` limb's joint from an end of its range or angle
+        limit, per pose of ``q (B, n)``: the elbow's or knee's interior angle within its
+        ``interior`` range, the shoulder's or hip's ``sign (theta_link - theta_torso)`` within its
+        limit (taken on the branch nearest the limit's middle, as the poser does)."""
+        theta = self.poser.rooting.link_angles(np.atleast_2d(q))
+        torso = theta[:, self.poser.torso_link]
+        least = np.full(len(theta), np.inf)
+        for e in held:
+            limb = self.poser.limbs[e]
+            inner = np.remainder(theta[:, limb.links[1]] - theta[:, limb.links[0]] + math.pi, 2 * math.pi) - math.pi
+            value = limb.interior_sign * inner
+            lo, hi = limb.interior
+            least = np.minimum(least, np.minimum(value - lo, hi - value))
+            if limb.limit is not None:
+                sign, lo, hi = limb.limit
+                value = sign * (theta[:, limb.links[0]] - torso)
+                value = value + 2 * math.pi * np.round((0.5 * (lo + hi) - value) / (2 * math.pi))
+                least = np.minimum(least, np.minimum(value - lo, hi - value))
+        return least
+
+    def path_in_range(self, start: tuple[np.ndarray, float], neck: np.ndarray, angle: np.ndarray,
+                      held: dict[str, np.ndarray], free_relative: dict[str, np.ndarray]) -> np.ndarray:
+        """Whether the straight torso path from ``start`` to each torso ``neck (B, 2)``, ``angle (B,)``
+        keeps every ``held`` limb on its point within its joint ranges and angle limits, ``(B,)``.
+
+        The path is ``neck(u) = (1 - u) n0 + u n1``, ``angle(u) = (1 - u) a0 + u a1`` (the climber's
+        paths, whatever their timing), sampled at ``u = k / PATH_CHECKS``, ``k = 1..PATH_CHECKS``;
+        its poses are the closed-form ones of :class:`~stick_mj.world.stances.StancePoser`. A path with
+        a pose out of range is one the body cannot follow: it stops at the range and the servos
+        squeeze it between its holds (docs/humanoid.md, "Why the balances back off")."""
+        neck = np.atleast_2d(np.asarray(neck, dtype=float))
+        angle = np.atleast_1d(np.asarray(angle, dtype=float))
+        n0, a0 = np.asarray(start[0], dtype=float), float(start[1])
+        u = np.arange(1, PATH_CHECKS + 1) / PATH_CHECKS
+        b = len(angle)
+        necks = n0 + u[None, :, None] * (neck[:, None, :] - n0)
+        angles = a0 + u[None, :] * (angle[:, None] - a0)
+        free = {e: free_relative.get(e, np.zeros(2)) for e in self.poser.limbs if e not in held}
+        _, _, ok = self.poser.pose(necks.reshape(-1, 2), angles.reshape(-1), held, free)
+        return ok.reshape(b, PATH_CHECKS).all(axis=1)
+
     def torso(self, current: tuple[np.ndarray, float], targets: dict[str, np.ndarray], *,
               free_relative: dict[str, np.ndarray], support: dict[str, np.ndarray],
-              holds: dict[str, np.ndarray], rng: np.random.Generator) -> tuple[tuple[np.ndarray, float],
-                                                                               float | None]:
-        """A torso pose for the stance ``targets`` with the COM over ``support`` and its hand load.
+              holds: dict[str, np.ndarray], rng: np.random.Generator,
+              path_from: tuple[np.ndarray, float] | None = None,
+              path_held: dict[str, np.ndarray] | None = None) -> tuple[tuple[np.ndarray, float], float | None]:
+        """A torso pose for the stance ``targets`` with the COM over ``support`` and its hand load:
+        :meth:`torso_path` without the via."""
+        pose, t, _ = self.torso_path(current, targets, free_relative=free_relative, support=support, holds=holds,
+                                     rng=rng, path_from=path_from, path_held=path_held)
+        return pose, t
 
-        Returns ``((neck, angle), t)``; ``t`` None when no sample is holdable by the support.
+    def torso_path(self, current: tuple[np.ndarray, float], targets: dict[str, np.ndarray], *,
+                   free_relative: dict[str, np.ndarray], support: dict[str, np.ndarray],
+                   holds: dict[str, np.ndarray], rng: np.random.Generator,
+                   path_from: tuple[np.ndarray, float] | None = None,
+                   path_held: dict[str, np.ndarray] | None = None
+                   ) -> tuple[tuple[np.ndarray, float], float | None, tuple[np.ndarray, float] | None]:
+        """A torso pose for the stance ``targets`` with the COM over ``support``, its hand load and
+        the via torso of its path.
+
+        Returns ``((neck, angle), t, via)``; ``t`` None when no sample is holdable by the support.
+        Without ``path_from``, the best sample by the score the statics LP holds (``via`` None). With
+        ``path_from`` (the torso the body is at), samples are taken by their path too
+        (:meth:`path_in_range`, the limbs of ``path_held``, default ``targets``): first those whose
+        straight path from there stays in range (``via`` None), then those joined to it by two straight
+        paths through a via, one of the samples of the first kind (at most :data:`PATH_VIAS` of them,
+        spread by their distance from ``path_from``), then, when neither is holdable, any (a path that
+        breaks a range somewhere: the caller finds out).
         """
         o = self.options
         neck0, angle0 = np.asarray(current[0], dtype=float), float(current[1])
@@ -185,6 +261,8 @@ class StancePlanner:
                 bends.append((np.abs(inner) - 0.9) ** 2)
             cost = ((com[:, 0] - x_star) / 0.03) ** 2 + 0.5 * np.sum(bends, axis=0)
             cost += (np.hypot(*(neck - neck0).T) / 0.15) ** 2 + ((angle - angle0) / 0.4) ** 2
+            if o.range_margin:
+                ok &= self.range_margin(q, targets) >= o.range_margin
             cost = np.where(ok, cost, np.inf)
             return cost, com
 
@@ -205,20 +283,51 @@ class StancePlanner:
                     angle = np.concatenate([[angle[best]], angle[best] + rng.uniform(-turn, turn, n)])
             candidates = (neck, angle)
         cost, com = score(*candidates)
-        order = np.argsort(cost, kind="stable")[:o.check_best]
+        order = np.argsort(cost, kind="stable")
+        order = order[np.isfinite(cost[order])]
+        if not len(order):
+            return (neck0, angle0), None, None
+        fallback = None
+        if path_from is not None:
+            held = targets if path_held is None else path_held
+            nk, an = candidates
+            direct = self.path_in_range(path_from, nk[order], an[order], held, free_relative)
+            found = self._holdable(order[direct][:o.check_best], candidates, com, support, holds)
+            if found[1] is not None and found[1] <= o.load_margin:
+                return (*found, None)
+            fallback = found if direct.any() else None
+            vias = order[direct]
+            if len(vias):
+                far = vias[np.argsort(-np.hypot(*(nk[vias] - path_from[0]).T), kind="stable")]
+                vias = far[np.unique(np.linspace(0, len(far) - 1, min(len(far), PATH_VIAS)).astype(int))]
+                joined = []
+                for i in order[~direct][:PATH_CHUNK]:
+                    through = self.path_in_range((nk[i], an[i]), nk[vias], an[vias], held, free_relative)
+                    if through.any():
+                        joined.append((i, int(vias[np.argmax(through)])))
+                        pose, t = self._holdable(np.array([i]), candidates, com, support, holds)
+                        if t is not None and t <= o.load_margin:
+                            v = joined[-1][1]
+                            return pose, t, (nk[v].copy(), float(an[v]))
+                        if len(joined) >= o.check_best:
+                            break
+        found = self._holdable(order[:o.check_best], candidates, com, support, holds)
+        if found[1] is not None and found[1] <= o.load_margin:
+            return (*found, None)
+        return (*(fallback or found), None)
+
+    def _holdable(self, order: np.ndarray, candidates, com: np.ndarray, support: dict[str, np.ndarray],
+                  holds: dict[str, np.ndarray]) -> tuple[tuple[np.ndarray, float], float | None]:
+        """The first of ``order`` the statics LP holds within ``load_margin``, else the first."""
         first = None
         for i in order:
-            if not np.isfinite(cost[i]):
-                break
             pose = (candidates[0][i].copy(), float(candidates[1][i]))
             t = self.load(com[i], support, holds)
             if first is None:
                 first = (pose, t)
-            if t is not None and t <= o.load_margin:
+            if t is not None and t <= self.options.load_margin:
                 return pose, t
-        if first is None:
-            return (neck0, angle0), None
-        return first
+        return first if first is not None else ((candidates[0][0].copy(), float(candidates[1][0])), None)
 
 
 def start_pose(planner: StancePlanner, route: Route, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

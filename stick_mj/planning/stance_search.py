@@ -40,11 +40,37 @@ from stick_mj.world.agents import Agent
 from stick_mj.world.grips import GripLimits, default_limits
 from stick_mj.world.routes import Route
 from stick_mj.world.rules import wrap
+from stick_mj.world.stances import StancePoser
 
 PATH_SAMPLES = 24
 PATH_STEP = 0.5
 """A planned move's reach path is sampled at 24 poses; a joint turning more than 0.5 rad between
 two of them is a limb flipping to its other side (the climber refuses such a path)."""
+
+
+def reach_path_ok(poser: StancePoser, torso0: tuple[np.ndarray, float], torso1: tuple[np.ndarray, float], *,
+                  support: dict[str, np.ndarray], e: str, start: np.ndarray, goal: np.ndarray, lift: float) -> bool:
+    """Whether the climber's reach path can be followed: the torso from ``torso0`` (the balance
+    pose) to ``torso1`` (the reach pose) in a straight line, ``e`` along its waypoints (a foot up
+    ``lift``, over and down; a hand straight), sampled at :data:`PATH_SAMPLES` poses ``u = k / 23``.
+    Every pose must keep each ``support`` limb on its point within its joint ranges and angle
+    limits (a held limb out of range stops the body there and the servos squeeze it between its
+    holds), and no joint may turn more than :data:`PATH_STEP` between two samples (a limb flipping
+    to its other elbow or knee side). The moving limb's own range is not asked: it closes no chain."""
+    feet = poser.agent.feet
+    up = np.array([0.0, lift])
+    way = np.array([start, start + up, goal + up, goal] if e in feet else [start, goal], dtype=float)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(way, axis=0).T))])
+    u = np.linspace(0.0, 1.0, PATH_SAMPLES)
+    along = u * cum[-1]
+    held = {k: np.broadcast_to(p, (len(u), 2)) for k, p in support.items()}
+    targets = {**held, e: np.stack([np.interp(along, cum, way[:, k]) for k in range(2)], axis=-1)}
+    n0, n1 = np.asarray(torso0[0], dtype=float), np.asarray(torso1[0], dtype=float)
+    neck = n0 + u[:, None] * (n1 - n0)
+    angle = float(torso0[1]) + u * (float(torso1[1]) - float(torso0[1]))
+    q, _, _ = poser.pose(neck, angle, targets, {})
+    _, _, ok = poser.pose(neck, angle, held, {e: np.zeros(2)})
+    return bool(ok.all()) and float(np.abs(wrap(np.diff(q, axis=0))).max()) <= PATH_STEP
 
 
 def hand_chain_gap(pos: dict[str, np.ndarray], starts: Iterable[str], end: str, hop: float) -> tuple[str, float] | None:
@@ -140,8 +166,11 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
         return min(travel(to_end[k]) + sum(travel(max(0.0, to_end[j] - spans[(j, k)])) for j in effectors if j != k)
                    for k in hands)
 
-    def pose_load(guess, targets: dict, support: dict, holds: dict):
-        torso, t = planner.torso(guess, targets, free_relative={}, support=support, holds=holds, rng=rng)
+    def pose_load(guess, targets: dict, support: dict, holds: dict, path_held: dict | None = None):
+        """The global phase's pose and load (None beyond the margin); with ``path_held``, chosen by
+        its path from ``guess`` too (the reach pose from the balance pose)."""
+        torso, t = planner.torso(guess, targets, free_relative={}, support=support, holds=holds, rng=rng,
+                                 path_from=None if path_held is None else guess, path_held=path_held)
         return torso, (None if t is None or t > options.load_margin else t)
 
     balance_cache: dict = {}
@@ -168,29 +197,14 @@ def plan_stances(agent: Agent, wall: Route, finish: str | None = None, start: di
         held = dict(zip(effectors, nxt, strict=True))
         pts = {k: point(k, v) for k, v in held.items()}
         support = {k: p for k, p in pts.items() if k != e}
-        reach, t_new = pose_load(torso, pts, support, {k: pos[v] for k, v in held.items()})
-        if t_new is None or not smooth_reach(torso, reach, support=support, e=e, start=point(e, state[i]), goal=pts[e]):
+        reach, t_new = pose_load(torso, pts, support, {k: pos[v] for k, v in held.items()}, path_held=support)
+        if t_new is None or not reach_path_ok(planner.poser, torso, reach, support=support, e=e,
+                                              start=point(e, state[i]), goal=pts[e], lift=planner.options.lift):
             return None
         t = max(t_old, t_new)
         edge_load[(state, nxt)] = t
         length = float(np.hypot(*(pos[nxt[i]] - pos[state[i]])))
         return length + options.load_cost * t + mc
-
-    lift = np.array([0.0, planner.options.lift])
-    u = np.linspace(0.0, 1.0, PATH_SAMPLES)
-
-    def smooth_reach(torso0, torso1, *, support: dict, e: str, start, goal) -> bool:
-        """Whether the climber's reach path (the torso from the balance pose to the reach pose, the
-        limb along its waypoints: a foot up, over and down) keeps every held limb on its hold within
-        reach and the ranges, and no limb flips to its other elbow or knee side on the way."""
-        way = np.array([start, start + lift, goal + lift, goal] if e in feet else [start, goal])
-        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(way, axis=0).T))])
-        along = u * cum[-1]
-        targets = {**{k: np.broadcast_to(p, (len(u), 2)) for k, p in support.items()},
-                   e: np.stack([np.interp(along, cum, way[:, k]) for k in range(2)], axis=-1)}
-        neck = torso0[0] + u[:, None] * (np.asarray(torso1[0]) - torso0[0])
-        q, _, ok = planner.poser.pose(neck, torso0[1] + u * (torso1[1] - torso0[1]), targets, {})
-        return float(np.abs(wrap(np.diff(q, axis=0))).max()) <= PATH_STEP
 
     near = {h: [(k, float(np.hypot(*(pos[k] - p)))) for k in pos if k != h and np.hypot(*(pos[k] - p)) <= step]
             for h, p in pos.items()}
