@@ -15,8 +15,11 @@ uses one core. Each case first climbs the short route once (imports, policy weig
 context: start-up, not climbing); the best of ``--repeat`` runs is reported. ``--phases``
 also times the parts of a tick in the headless run (ms per tick, wall): the mink local phase,
 the physics steps (``mj_step`` with the grip loads and the effort of every step), the checks
-after a tick, and the rest (planner, follower, servo). ``in rollouts``: the model-predictive
-climber's (``mpc``) share of the wall time in its rollouts.
+after a tick, and the rest (planner, follower, servo). ``bare mj_step``: the bound, bare
+``mj_step`` s on the same scene per wall second (``share``: ``sim / wall`` over it); ``cpu share``:
+``sim / cpu`` over the bare steps' rate per CPU second (under load a 10-second climb waits for the
+core more than a 0.1-second bound does, which lowers ``share`` but not ``cpu share``). ``in
+rollouts``: the model-predictive climber's (``mpc``) share of the wall time in its rollouts.
 """
 
 from __future__ import annotations
@@ -85,9 +88,10 @@ def timed_phases(totals: collections.Counter):
             setattr(owners[label], name, originals[label])
 
 
-def bare_rate(agent_name: str, route_name: str, grip: str, steps: int = 5000) -> float:
-    """The bound: simulated seconds per wall second of bare ``mj_step`` s on the climb's own scene,
-    from the start pose hanging by the start grips with the actuators holding it (no controller)."""
+def bare_rate(agent_name: str, route_name: str, grip: str, steps: int = 5000) -> tuple[float, float]:
+    """The bound: simulated seconds per wall second and per CPU second of bare ``mj_step`` s on the
+    climb's own scene, from the start pose hanging by the start grips with the actuators holding it
+    (no controller); the best of 3 runs each."""
     import mujoco
     import numpy as np
 
@@ -102,14 +106,14 @@ def bare_rate(agent_name: str, route_name: str, grip: str, steps: int = 5000) ->
     pivot = next(iter(route.start))
     backend.reset(pivot, initial_pose(backend.rooting_at(pivot)), dict(route.start))
     m, d = backend.model, backend.data
-    best = np.inf
+    wall = cpu = np.inf
     for _ in range(3):
         state = mujoco.MjData(m)
         mujoco.mj_copyData(state, m, d)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         mujoco.mj_step(m, state, steps)
-        best = min(best, time.perf_counter() - start)
-    return steps * m.opt.timestep / best
+        wall, cpu = min(wall, time.perf_counter() - start), min(cpu, time.process_time() - start_cpu)
+    return steps * m.opt.timestep / wall, steps * m.opt.timestep / cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,8 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared: figures are noisy under load)")
     print("| case | mode | ticks | sim s | wall s | sim/wall | sim/cpu | ms/tick (wall) | frames | bare mj_step "
-          "| share | in rollouts |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| share | cpu share | in rollouts |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for case in args.cases:
         agent, controller = case.split(":", 1)
         run(agent, controller, not args.headless, "short", args.grip)  # warm-up: imports, weights, GL context
@@ -134,14 +138,14 @@ def main(argv: list[str] | None = None) -> int:
             mode = "video 640x480@30" if video else "headless"
             if not best["ticks"]:  # refused at its first move (e.g. chain4 on the mantle route): nothing to time
                 print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | 0 | - | {best['wall']:.2f} "
-                      f"| - | - | - | {best['frames']} | | | | (refused before its first tick)", flush=True)
+                      f"| - | - | - | {best['frames']} | | | | | (refused before its first tick)", flush=True)
                 continue
-            bare = bare_rate(agent, args.route, args.grip)  # the bound, timed right after the climb
+            bare, bare_cpu = bare_rate(agent, args.route, args.grip)  # the bound, timed right after the climb
             print(f"| {agent} {controller} {args.grip} {args.route} | {mode} | {best['ticks']} | {best['sim']:.1f} | "
                   f"{best['wall']:.2f} | "
                   f"{best['sim'] / best['wall']:.1f}x | {best['sim'] / best['cpu']:.1f}x | "
                   f"{1e3 * best['wall'] / best['ticks']:.2f} | {best['frames']} | {bare:.0f}x | "
-                  f"{best['sim'] / best['wall'] / bare:.2f} | "
+                  f"{best['sim'] / best['wall'] / bare:.2f} | {best['sim'] / best['cpu'] / bare_cpu:.2f} | "
                   f"{'-' if best['rollouts'] is None else format(best['rollouts'] / best['wall'], '.0%')} |"
                   + ("" if best["finished"] else " (did not finish)"), flush=True)
         if args.phases:
@@ -151,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             rest = r["wall"] - sum(totals.values())
             parts = ", ".join(f"{label} {1e3 * totals[label] / r['ticks']:.2f}" for label in PHASES)
             print(f"|   {agent} {controller} ms per tick: {parts}, rest {1e3 * rest / r['ticks']:.2f} "
-                  f"(of {1e3 * r['wall'] / r['ticks']:.2f}) | | | | | | | | | | | |", flush=True)
+                  f"(of {1e3 * r['wall'] / r['ticks']:.2f}) | | | | | | | | | | | | |", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -205,8 +205,9 @@ def test_a_batch_of_no_simulations_steps_nothing():
 
 def test_a_batch_in_the_background_steps_as_in_the_foreground_while_python_works():
     """run_batch(meanwhile=...) hands every share to the pool threads and runs ``meanwhile`` on the
-    caller's thread: the same states as the batch of the calling thread, and a ``meanwhile`` that
-    raises still waits for the batch (the next batch does not block)."""
+    caller's thread, ``then(i)`` each simulation in order once it has stepped: the same states as
+    the batch of the calling thread, and a ``meanwhile`` that raises still waits for the batch (the
+    next batch does not block)."""
     from stick_mj.simulation.physics_step import run_batch
     from tasks import suite
 
@@ -219,17 +220,25 @@ def test_a_batch_in_the_background_steps_as_in_the_foreground_while_python_works
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (30, 3, environments()[0].action_spec().shape[0]))
     states = []
-    for background in (False, True):
-        envs, called = environments(), []
-        meanwhile = (lambda called=called: called.append(1)) if background else None
+    for mode in ("foreground", "background", "then"):
+        envs, called, ended = environments(), [], []
+        meanwhile = (lambda called=called: called.append(1)) if mode == "background" else None
+        then = (lambda i, envs=envs, ended=ended: ended.append((i, envs[i].physics.data.time))) if mode == "then" \
+            else None
         for step in actions:
             for env, action in zip(envs, step, strict=True):
                 env.physics.set_action(action)
-            run_batch([env.physics.stepper for env in envs], 10, threads=2,
-                      meanwhile=meanwhile)
+            before = envs[0].physics.data.time
+            run_batch([env.physics.stepper for env in envs], 10, threads=2, meanwhile=meanwhile, then=then)
+            if mode == "then":  # each taken up in order, its ten steps done
+                assert [i for i, _ in ended[-3:]] == [0, 1, 2]
+                assert all(t == pytest.approx(before + 10 * envs[0].physics.timestep()) for _, t in ended[-3:])
         states.append([np.concatenate([env.physics.data.qpos, env.physics.data.qvel]) for env in envs])
-        assert len(called) == (len(actions) if background else 0)
-    for a, b in zip(*states, strict=True):
+        assert len(called) == (len(actions) if mode == "background" else 0)
+        assert len(ended) == (3 * len(actions) if mode == "then" else 0)
+    for a, b in zip(states[0], states[2], strict=True):
+        assert a.tobytes() == b.tobytes()
+    for a, b in zip(states[0], states[1], strict=True):
         assert a.tobytes() == b.tobytes()
 
     def fail():
