@@ -1,11 +1,12 @@
 """Rollouts as a service against MuJoCo's own open-loop rollouts: steps per second, one run.
 
     nice -n 10 .venv/bin/python scripts/bench_rollouts.py [--agent two_arm] [--grip hand] [--samples 24]
-        [--horizon 0.6] [--threads 2] [--rounds 7]
+        [--horizon 0.6] [--offset 3.0] [--threads 2] [--rounds 7]
 
 From a body hanging from its start hold (``--grip``, the route's start, 10 still ticks), the same
-random actuator targets (``--samples`` rollouts of ``--horizon`` s at the body's timestep, seed 0)
-are rolled out, alternated round by round (the median of ``--rounds`` is printed, and the best):
+actuator targets (``--samples`` rollouts of ``--horizon`` s at the body's timestep, each a ramp to
+a random offset of ``--offset`` rad standard deviation, seed 0) are rolled out, alternated round
+by round (the median of ``--rounds`` is printed, and the best):
 
 - *service*: :meth:`stick_mj.simulation.rollouts.Rollouts.run`, everything the climbers read
   (effectors, speeds, COM, grip forces, qpos, energy) and the grips' breaking rule on the forces,
@@ -50,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grip", choices=GRIPS, default="hand")
     parser.add_argument("--samples", type=int, default=24)
     parser.add_argument("--horizon", type=float, default=0.6, help="s")
+    parser.add_argument("--offset", type=float, default=3.0, help="the targets' random offsets, rad (std)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--rounds", type=int, default=7)
     args = parser.parse_args(argv)
@@ -57,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, name) < 1:
             print(f"bench_rollouts: error: --{name}: {getattr(args, name)} must be positive", file=sys.stderr)
             return 2
+    if not 0 <= args.offset < 10:
+        print(f"bench_rollouts: error: --offset: {args.offset} must be in [0, 10) rad", file=sys.stderr)
+        return 2
     if not 0 < args.horizon < 10:
         print(f"bench_rollouts: error: --horizon: {args.horizon} must be in (0, 10) s", file=sys.stderr)
         return 2
@@ -70,7 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     service = Rollouts(body.scene, samples=args.samples, threads=args.threads)
     service.sync(model)
     steps = max(1, round(args.horizon / service.model.opt.timestep))
-    ctrl = data.ctrl + 0.3 * np.random.default_rng(0).standard_normal((args.samples, steps, model.nu))
+    # each rollout ramps the targets to a random offset over the horizon (as a planner's candidates)
+    ramp = np.linspace(0.0, 1.0, steps)[None, :, None]
+    ctrl = data.ctrl + args.offset * np.random.default_rng(0).standard_normal((args.samples, 1, model.nu)) * ramp
     overload = body.monitor.get_state()[0]
     # mujoco.rollout: the same planning model and start; the grips' eq_active travel with the targets
     start = np.empty(mujoco.mj_stateSize(service.model, _START))
