@@ -10,6 +10,14 @@ the mink local phase, for chain4 and two_arm; the stance climber for four_limb; 
 by every ``--policy`` of that domain and task. One markdown row per method: the
 episodes finished, holds reached per episode (mean, and how many episodes reached at least 5),
 the median steps of the finished episodes and the wall time.
+
+``--reach-bound`` adds, for each ``reach`` task of a two-effector domain, the quasi-static bound of
+the same levels: how many of their moves :mod:`stick_mj.analysis.reach` calls doable at rest
+(hanging, the COM not above the pivot), by a rigid swing, only inverted or mantled, or not at all
+under the level's grip limits (:meth:`~stick_mj.analysis.reach.MoveReach.verdict`; the least
+loads by SLSQP from 8 seeded starts per level). No quasi-static motion reaches a hold whose least
+moment at rest is over the grip's limit, so ``rest + mantle + inverted`` bounds what a quasi-static
+climber can finish; the others need momentum.
 """
 
 from __future__ import annotations
@@ -23,8 +31,10 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from stick_mj.analysis.reach import MoveReach  # noqa: E402
 from stick_mj.infra.exceptions import StickMjError  # noqa: E402
 from stick_mj.infra.io_policy import int_flag  # noqa: E402
+from stick_mj.planning.grip_bounds import least_fold, least_load  # noqa: E402
 from stick_mj.world.grips import GRIPS  # noqa: E402
 from tasks import benchmark  # noqa: E402
 from tasks.learned import LearnedPolicy  # noqa: E402
@@ -40,6 +50,27 @@ def row(name: str, rows: list[dict], seconds: float) -> str:
             f"{sum(h >= 5 for h in holds)} | {median} | {seconds:.0f} s |")
 
 
+def reach_bound(domain: str, episodes: int, grip: str, physics) -> dict[str, int]:
+    """How many of test levels ``0 .. episodes - 1`` of ``domain``'s reach have each verdict (module docstring)."""
+    verdicts: dict[str, int] = {}
+    folds: dict[str, float] = {}
+    for k in range(episodes):
+        env = benchmark.load(domain, "reach", split="test", random=k, level=benchmark.scored_level(k), grip=grip,
+                             physics=physics)
+        env.reset()
+        p = env.physics
+        rooting, (_, pivot), free = p.rooting(), p.planner_pose(), p.free_effector()
+        weight = float(p.model.body_subtreemass[1] * np.linalg.norm(p.model.opt.gravity))  # the level's m g
+        if rooting.pivot not in folds:
+            folds[rooting.pivot] = least_fold(rooting, np.random.default_rng([0, 1 << 20]), 8)  # m
+        moment, force, hanging = least_load(rooting, rooting.effector_vertex[free], goal=p.goal_position() - pivot,
+                                            weight=weight, rng=np.random.default_rng([0, k]), starts=8)
+        move = MoveReach(0, free, "", p.goal, 0.0, moment, force, hanging, weight * folds[rooting.pivot], weight)
+        verdict = move.verdict(p.scene.grip_limits)
+        verdicts[verdict] = verdicts.get(verdict, 0) + 1
+    return verdicts
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tasks", nargs="+", help="domain/task of the benchmark")
@@ -50,7 +81,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--actions", choices=benchmark.ACTIONS, default="absolute",
                         help="the scripted climber's actions (a policy plays with those it was trained with)")
     parser.add_argument("--no-scripted", action="store_true", help="only the policies")
+    parser.add_argument("--reach-bound", action="store_true",
+                        help="also the quasi-static bound of chain4's and two_arm's reach (module docstring)")
     args = parser.parse_args(argv)
+    if args.reach_bound and args.grip == "weld":
+        print(f"benchmark_table: error: --grip: {args.grip!r}: a weld has no limits, --reach-bound needs pin or hand",
+              file=sys.stderr)
+        return 2
     physics = benchmark.PhysicsRanges() if args.physics == "random" else None
     try:
         policies = [(p, LearnedPolicy.load(p)) for p in args.policy]
@@ -67,6 +104,13 @@ def main(argv: list[str] | None = None) -> int:
                 rows = benchmark.score(make, domain, task, episodes=args.episodes, grip=args.grip, physics=physics,
                                        actions=actions)
                 print(row(f"{name} {label}", rows, time.perf_counter() - start), flush=True)
+            if args.reach_bound and task == "reach" and domain != "four_limb":
+                start = time.perf_counter()
+                counts = reach_bound(domain, args.episodes, args.grip, physics)
+                named = ", ".join(f"{v} {counts.get(v, 0)}" for v in ("rest", "swing", "mantle", "inverted", "no"))
+                static = sum(counts.get(v, 0) for v in ("rest", "mantle", "inverted"))
+                print(f"| {name} quasi-static bound ({named}) | {args.episodes} | **<= {static} / "
+                      f"{args.episodes}** at rest | - | - | - | {time.perf_counter() - start:.0f} s |", flush=True)
     except StickMjError as exc:
         print(f"benchmark_table: error: {exc}", file=sys.stderr)
         return 2

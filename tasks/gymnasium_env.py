@@ -67,12 +67,14 @@ class SuiteEnv(DmControlCompatibilityV0):
 
 class BenchmarkEnv(SuiteEnv):
     """A benchmark task (:mod:`tasks.benchmark`) on one split's levels; ``reset(options={"level":
-    L})`` plays level ``L`` (e.g. ``benchmark.scored_level(k)``), ``info["level"]`` says which."""
+    L})`` plays level ``L`` (e.g. ``benchmark.scored_level(k)``), ``info["level"]`` says which;
+    ``gymnasium.make(id, actions="relative")`` gives the benchmark's relative actions."""
 
     def __init__(self, domain: str, task: str, *, split: str, grip: str = "hand", physics: bool = False,
-                 levels: int | None = None, render_mode: str | None = None, render_kwargs: dict | None = None):
+                 levels: int | None = None, actions: str = "absolute", render_mode: str | None = None,
+                 render_kwargs: dict | None = None):
         env = benchmark.load(domain, task, split=split, grip=grip, levels=levels,
-                             physics=benchmark.PhysicsRanges() if physics else None)
+                             physics=benchmark.PhysicsRanges() if physics else None, actions=actions)
         super().__init__(domain, task, render_mode=render_mode, render_kwargs=render_kwargs, env=env)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

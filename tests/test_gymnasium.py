@@ -120,3 +120,19 @@ def test_benchmark_ids_pass_the_env_checker_and_name_their_levels(split):
     np.testing.assert_array_equal(first["goal"], again["goal"])  # a level is one wall whatever the seed
     with pytest.raises(ValueError, match="is not a level of the"):
         env.reset(options={"level": stop})
+
+
+def test_benchmark_ids_take_relative_actions():
+    """``actions="relative"``: a zero action holds every joint's target at its angle (the suite's maps a
+    bounded joint to the middle of its range)."""
+    from tasks import benchmark
+
+    env = gymnasium.make("stick_mj/two_arm-reach-test-v0", actions="relative")
+    env.reset(seed=0, options={"level": benchmark.scored_level(0)})
+    physics = env.unwrapped.dm_env.physics
+    assert physics.action_span == benchmark.RELATIVE_SPAN
+    angles = physics.data.qpos[physics._act_qpos].copy()
+    env.step(np.zeros(5, dtype=np.float32))
+    np.testing.assert_allclose(physics.data.ctrl, angles, atol=1e-12)
+    with pytest.raises(Exception, match="actions"):
+        gymnasium.make("stick_mj/two_arm-reach-test-v0", actions="sideways")

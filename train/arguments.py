@@ -166,3 +166,19 @@ def run(prog: str, job: Callable[[], Any]) -> tuple[int, Any]:
             return 2, None
         except KeyboardInterrupt as exc:
             return interrupt.exit_code(exc), None
+
+
+def run_and_report(prog: str, job: Callable[[], Any], report: Callable[..., str]) -> int:
+    """:func:`run`'s exit code; a job that finished prints ``report(*result)``."""
+    code, done = run(prog, job)
+    if done is not None:
+        print(report(*done))
+    return code
+
+
+def wrote_policy(args: Any, policy: Any) -> str:
+    """The last line of a run that wrote ``OUT/policy.safetensors`` (a :class:`tasks.learned.LearnedPolicy`)."""
+    info = policy.info
+    amount = f"{info['steps']} steps" if "steps" in info else f"{info['pairs']} pairs"
+    return (f"wrote {args.out / 'policy.safetensors'}: {amount} in {info['train_minutes']} min, "
+            f"success {info['success']:.0%} over {args.eval_episodes} held-out episodes")

@@ -377,12 +377,12 @@ def main(argv: list[str] | None = None) -> int:
         args, given = parse_args(argv)
         return args, train(args, given)
 
-    code, done = arguments.run("train.cem_neck", job)  # SIGTERM as Ctrl-C: checkpoint saved, workers stopped
-    if done is not None:
-        args, policy = done
-        print(f"wrote {args.out / (policy.holding + '.safetensors')}: validation score {policy.score:.1f} "
-              f"in {time.perf_counter() - start:.1f} s")
-    return code
+    def report(args: Args, policy: NeckPolicy) -> str:
+        return (f"wrote {args.out / (policy.holding + '.safetensors')}: validation score {policy.score:.1f} "
+                f"in {time.perf_counter() - start:.1f} s")
+
+    # SIGTERM as Ctrl-C: checkpoint saved, workers stopped
+    return arguments.run_and_report("train.cem_neck", job, report)
 
 
 if __name__ == "__main__":

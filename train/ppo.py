@@ -7,7 +7,8 @@
 collects ``num_steps`` steps of each, computes GAE advantages and runs ``update_epochs``
 epochs of the clipped PPO objective over ``num_minibatches`` minibatches. Observations are
 flattened and normalised by running statistics (:class:`tasks.learned.RunningMeanStd`);
-rewards are scaled by ``1 - gamma`` so returns stay in [0, 1].
+rewards are scaled by ``1 - gamma`` so returns stay in [0, 1] (``--reward finish``: the finish's sparse
+reward with the task's as a potential, :class:`Envs`).
 
 Episode ends, the run folder, its outputs (:mod:`train.ppo_outputs`: checkpoint, ``log.csv``,
 ``curve.png``, videos; TensorBoard's event files) and resuming bit for bit are docs/rl.md's (*PPO*).
@@ -51,6 +52,9 @@ RUN_FILES = ("checkpoint.pt", "log.csv", "curve.png", "policy.safetensors")
 MAX_BATCH = 2**20
 """Most steps of one batch (``num_envs * num_steps``): its buffers stay below ~1 GB."""
 SEED = Range(*SEED_RANGE)
+REWARDS = ("task", "finish")
+LOAD_FROM = 0.8
+"""``--load-penalty`` counts a grip's force from this share of its limit on."""
 MANY = 1_000_000
 
 
@@ -86,6 +90,15 @@ class Args:
     vf_coef: float = arg(0.5, "value loss weight", range=Range(0, 100))
     max_grad_norm: float = arg(0.5, "gradient norm clip", range=Range(0, 1e6, lo_open=True))
     target_kl: float = arg(0.0, "stop an update's epochs past this KL (0: never)", range=Range(0, 100))
+    reward: str = arg("task", "training reward: task (the task's own) or finish (1 at the finish, the task's reward "
+                              "a potential: gamma phi(s') - phi(s), which leaves the optimal policy the finish's)",
+                      choices=REWARDS)
+    shaping: float = arg(0.5, "with --reward finish: phi = SHAPING x the task's reward (of the finish's 1)",
+                         range=Range(0, 10))
+    finish_bonus: float = arg(0.0, "the finish is worth 1 + FINISH_BONUS (1: the value of the task's best reward "
+                                    "forever)", range=Range(0, 1000))
+    load_penalty: float = arg(0.0, "per step, of the finish's 1: a grip's force past 0.8 of its limit "
+                                   "(linear, LOAD_PENALTY at the limit; limited grips)", range=Range(0, 100))
     hidden: int = arg(64, "width of the two hidden layers of actor and critic", range=Range(1, 4096))
     init_log_std: float = arg(-0.5, "initial log standard deviation of the actions", range=Range(-10, 2))
     seed: int = arg(1, "seed of the networks, the sampling and the environments", range=SEED)
@@ -140,6 +153,10 @@ def check_args(args: Args) -> None:
     if (args.domain, args.task) not in tasks:
         names = ", ".join(map("/".join, tasks))
         raise bad("task", f"is not a {'benchmark ' * args.benchmark}task of domain {args.domain!r} (tasks: {names})")
+    if args.reward == "task" and args.shaping != 0.5:
+        raise bad("shaping", "needs --reward finish")
+    if args.load_penalty and args.grip == "weld":
+        raise bad("load_penalty", "needs a limited grip (--grip pin or hand): a weld has no force limit")
     if not args.benchmark:
         for name, default in (("levels", 0), ("physics", "nominal"), ("actions", "absolute")):
             if getattr(args, name) != default:
@@ -206,9 +223,19 @@ def make_env(args: Args, random, *, training: bool, level: int | None = None):
 
 
 class Envs:
-    """``num_envs`` suite environments stepped in turn; a finished episode restarts at once."""
+    """``num_envs`` suite environments stepped in turn; a finished episode restarts at once.
+
+    The training reward of a step, in units of the finish's value (:func:`training_reward`):
+    ``(1 - gamma) r`` of the task's ``r`` (``--reward task``), or ``gamma phi(s') - phi(s)`` with
+    ``phi = shaping r`` and ``phi = 0`` once the episode has fallen or finished (``--reward
+    finish``: Ng et al. 1999's potential shaping of the finish's sparse reward, the same optimal
+    policy), less ``load_penalty * max(0, F / F_max - LOAD_FROM) / (1 - LOAD_FROM)`` of the
+    grips' largest force ``F`` after the step (limit ``F_max``, the level's). The finish's absorbing
+    state is worth ``1 + finish_bonus`` (added by the loop, as the time limit's bootstrap).
+    """
 
     def __init__(self, args: Args):
+        self.args = args
         self.envs = [make_env(args, np.random.RandomState([args.seed, 1, i]), training=True)
                      for i in range(args.num_envs)]
         self.keys = tuple(self.envs[0].observation_spec())
@@ -219,7 +246,7 @@ class Envs:
         self.videos = EpisodeVideos(args.out / "videos") if args.capture_video else None
 
     def step(self, actions: np.ndarray):
-        """Step every env: ``(reward, bootstrap, ended, final observations, finished episodes)``.
+        """Step every env: ``(training reward, bootstrap, ended, final observations, finished episodes)``.
 
         ``bootstrap[i]`` is the discount of an ended episode's last observation: 0 for a fall
         (or not ended), 1 for the time limit or the finish; ``final`` holds the last observation
@@ -230,9 +257,12 @@ class Envs:
         finished = np.zeros(n, dtype=bool)
         final = self.obs.copy()
         done_episodes = []
+        train = np.zeros(n)
         for i, env in enumerate(self.envs):
+            before = env.task.get_reward(env.physics) if self.args.reward == "finish" else 0.0
             ts = env.step(actions[i])
             reward[i] = ts.reward
+            train[i] = training_reward(self.args, env, ts, before)
             self.episode_reward[i] += ts.reward
             self.episode_length[i] += 1
             obs = flatten(ts.observation, self.keys)
@@ -251,7 +281,7 @@ class Envs:
                 if i == 0 and self.videos is not None:
                     self.videos.start(env, int(self.episodes[0]))
             self.obs[i] = obs
-        return reward, discount, ended, finished, final, done_episodes
+        return train, discount, ended, finished, final, done_episodes
 
     def get_state(self) -> dict:
         """As tensors (what ``torch.load(weights_only=True)`` reads back)."""
@@ -270,6 +300,21 @@ class Envs:
             if value.shape != getattr(self, name).shape:
                 raise ValueError(f"envs.{name} has the shape {tuple(value.shape)}")
             setattr(self, name, value.copy())
+
+
+def training_reward(args: Args, env, time_step, before: float) -> float:
+    """The training reward of ``time_step`` (:class:`Envs`), in units of the finish's value;
+    ``before``: the task's reward of the state the step left (``--reward finish``)."""
+    if args.reward == "task":
+        out = (1.0 - args.gamma) * time_step.reward
+    else:  # a fall or the finish ends in an absorbing state of potential 0 (the finish's value is added apart)
+        after = 0.0 if time_step.last() and (time_step.discount == 0.0 or env.task.finished) else time_step.reward
+        out = args.shaping * (args.gamma * after - before)
+    if args.load_penalty:
+        monitor = env.physics.grip_monitor
+        share = float(monitor.force.max(initial=0.0)) / monitor.limits.force
+        out -= args.load_penalty * max(0.0, share - LOAD_FROM) / (1.0 - LOAD_FROM)
+    return out
 
 
 def evaluate(policy: LearnedPolicy, args: Args, episodes: int) -> float:
@@ -372,7 +417,6 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
     act_buf = torch.zeros((args.num_steps, args.num_envs, n_act), dtype=torch.float64)
     logp_buf, rew_buf, done_buf, val_buf = (torch.zeros((args.num_steps, args.num_envs), dtype=torch.float64)
                                             for _ in range(4))
-    scale = 1.0 - args.gamma  # returns in [0, 1]; the finished state's value is exactly 1
     state = snapshot()
     if envs.videos is not None and checkpoint is None:  # a resumed run records from the next episode on
         envs.videos.start(envs.envs[0], 0)
@@ -393,14 +437,13 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
                     writer.add_scalar("charts/episodic_return", episode_reward, global_step)
                     writer.add_scalar("charts/episodic_length", length, global_step)
                 episodes += done
-                reward = reward * scale
                 # an ended episode: add the discounted value of its last state (dm_env discounts)
                 timeout = ended & ~finished & (discount > 0)
                 if timeout.any():
                     with torch.no_grad():
                         last = agent.value(torch.as_tensor(obs_rms.normalise(final[timeout]))).numpy()
                     reward[timeout] += args.gamma * last
-                reward[finished] += args.gamma * discount[finished] * 1.0
+                reward[finished] += args.gamma * discount[finished] * (1.0 + args.finish_bonus)
                 rew_buf[t], done_buf[t] = torch.as_tensor(reward), torch.as_tensor(ended.astype(float))
                 obs_rms.update(envs.obs)
             with torch.no_grad():
@@ -528,13 +571,8 @@ def main(argv: list[str] | None = None) -> int:
         args, given = parse_args(argv)
         return args, train(args, given)
 
-    code, done = arguments.run("train.ppo", job)  # SIGTERM as Ctrl-C: the last whole iteration is checkpointed
-    if done is not None:
-        args, policy = done
-        info = policy.info
-        print(f"wrote {args.out / 'policy.safetensors'}: {info['steps']} steps in {info['train_minutes']} min, "
-              f"success {info['success']:.0%} over {args.eval_episodes} held-out episodes")
-    return code
+    # SIGTERM as Ctrl-C: the last whole iteration is checkpointed
+    return arguments.run_and_report("train.ppo", job, arguments.wrote_policy)
 
 
 if __name__ == "__main__":
