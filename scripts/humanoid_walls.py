@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import os
 import sys
 import time
@@ -33,9 +34,11 @@ def _seeds(text: str) -> list[int]:
     return list(range(int(lo), int(hi or lo) + 1))
 
 
+@functools.cache
 def _plan(seed: int) -> tuple:
     """The wall, its plan and the timings: random-wall's wall time (its draws), and plan-route's
-    search on the kept wall in wall and CPU time (the CPU time does not grow with the machine's load)."""
+    search on the kept wall in wall and CPU time (the CPU time does not grow with the machine's load).
+    Kept per process: a worker's later climb seeds of the same wall reuse the first plan and its timings."""
     from stick_mj.planning.route_search import search_route
     from stick_mj.planning.walls import random_wall_plan
     from stick_mj.world.agents import humanoid

@@ -492,3 +492,32 @@ def test_a_planned_reach_path_keeps_the_support_in_range():
         if refused and accepted:
             break
     assert refused and accepted
+
+
+def test_a_gripped_hand_s_reference_is_eased_back_onto_its_hold():
+    """A hand grips with its aim past the hold (the servo's sag); its reference then comes back onto
+    the hold over settle_ticks, the torso kept, so that its servo does not pull on against the grip."""
+    agent = humanoid()
+    follower = StanceFollower(KinematicStanceBody(agent, LADDER, StancePoser(agent)), LADDER,
+                              options=StanceOptions(sampler="gd", samples=200))
+    poser, held = follower.poser, follower.held_targets()
+    torso = poser.torso_of(follower.q, follower.root)
+    past = {**held, "right_hand": held["right_hand"] + np.array([0.01, 0.005])}
+    q, root, ok = poser.pose(torso[0][None], np.array([torso[1]]), past, poser.free_relative(follower.q))
+    assert ok[0]
+    follower.q, follower.root = q[0], root[0]
+    steps, seat = [], follower._seat(poser.free_relative(follower.q))
+    try:
+        pose = next(seat)
+        while True:
+            steps.append(pose)
+            pose = seat.send(True)
+    except StopIteration as done:
+        assert done.value is True
+    assert len(steps) == follower.options.settle_ticks
+    last = steps[-1]
+    for e, p in held.items():
+        np.testing.assert_allclose(poser.point(last.q, last.root, e), p, atol=1e-9)
+    neck, angle = poser.torso_of(last.q, last.root)
+    np.testing.assert_allclose(neck, torso[0], atol=1e-9)
+    assert angle == pytest.approx(torso[1])
