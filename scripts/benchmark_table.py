@@ -13,9 +13,10 @@ the median steps of the finished episodes and the wall time.
 
 ``--reach-bound`` adds, for each ``reach`` task of a two-effector domain, the quasi-static bound of
 the same levels: how many of their moves :mod:`stick_mj.analysis.reach` calls doable at rest
-(hanging, the COM not above the pivot), by a rigid swing, only inverted or mantled, or not at all
-under the level's grip limits (:meth:`~stick_mj.analysis.reach.MoveReach.verdict`; the least
-loads by SLSQP from 8 seeded starts per level). No quasi-static motion reaches a hold whose least
+(hanging, the COM not above the pivot), by a rigid swing, by one with the wrist's work (up to the
+grip's moment limit), only inverted or mantled, or not at all under the level's grip limits
+(:meth:`~stick_mj.analysis.reach.MoveReach.verdict`; the least loads by SLSQP from 8 seeded
+starts per level). No quasi-static motion reaches a hold whose least
 moment at rest is over the grip's limit, so ``rest + mantle + inverted`` bounds what a quasi-static
 climber can finish; the others need momentum.
 """
@@ -50,6 +51,9 @@ def row(name: str, rows: list[dict], seconds: float) -> str:
             f"{sum(h >= 5 for h in holds)} | {median} | {seconds:.0f} s |")
 
 
+VERDICTS = ("rest", "swing", "wrist swing", "mantle", "inverted", "no")
+
+
 def reach_bound(domain: str, episodes: int, grip: str, physics) -> dict[str, int]:
     """How many of test levels ``0 .. episodes - 1`` of ``domain``'s reach have each verdict (module docstring)."""
     verdicts: dict[str, int] = {}
@@ -63,10 +67,13 @@ def reach_bound(domain: str, episodes: int, grip: str, physics) -> dict[str, int
         weight = float(p.model.body_subtreemass[1] * np.linalg.norm(p.model.opt.gravity))  # the level's m g
         if rooting.pivot not in folds:
             folds[rooting.pivot] = least_fold(rooting, np.random.default_rng([0, 1 << 20]), 8)  # m
-        moment, force, hanging = least_load(rooting, rooting.effector_vertex[free], goal=p.goal_position() - pivot,
-                                            weight=weight, rng=np.random.default_rng([0, k]), starts=8)
-        move = MoveReach(0, free, "", p.goal, 0.0, moment, force, hanging, weight * folds[rooting.pivot], weight)
-        verdict = move.verdict(p.scene.grip_limits)
+        limits = p.scene.grip_limits
+        moment, force, hanging, wrist_force = least_load(
+            rooting, rooting.effector_vertex[free], goal=p.goal_position() - pivot, weight=weight,
+            rng=np.random.default_rng([0, k]), starts=8, wrist=float(limits.torque))
+        move = MoveReach(0, free, "", p.goal, 0.0, moment, force, hanging, weight * folds[rooting.pivot], weight,
+                         wrist_force, float(limits.torque))
+        verdict = move.verdict(limits)
         verdicts[verdict] = verdicts.get(verdict, 0) + 1
     return verdicts
 
@@ -107,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.reach_bound and task == "reach" and domain != "four_limb":
                 start = time.perf_counter()
                 counts = reach_bound(domain, args.episodes, args.grip, physics)
-                named = ", ".join(f"{v} {counts.get(v, 0)}" for v in ("rest", "swing", "mantle", "inverted", "no"))
+                named = ", ".join(f"{v} {counts.get(v, 0)}" for v in VERDICTS)
                 static = sum(counts.get(v, 0) for v in ("rest", "mantle", "inverted"))
                 print(f"| {name} quasi-static bound ({named}) | {args.episodes} | **<= {static} / "
                       f"{args.episodes}** at rest | - | - | - | {time.perf_counter() - start:.0f} s |", flush=True)
