@@ -6,7 +6,8 @@
 Each run is ``stick_mj.commands.climb.climb`` in physics under the grip asked (``--set KEY=VALUE`` are the
 climbers' options, e.g. ``samples=16``); routes are built-in names or files. One line per run as
 it ends, then a markdown table: holds reached (mean over seeds), finished, grip breaks, falls,
-peak grip force against the limit, and real-time factor (simulated over wall seconds).
+peak grip force against the limit, and real-time factor (simulated over wall seconds; each run's line also
+over its process's CPU seconds on all threads, less sensitive to the load of a shared host).
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ from stick_mj.world.routes import load_route
 def _run(job: tuple) -> tuple:
     agent_name, route_name, climber, seed, grip, overrides = job
     agent, route = load_agent(agent_name), load_route(route_name)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     s = climb(agent, route, climber, seed=seed, scene_options=SceneOptions(grip=grip),
               controller_overrides=overrides.get(climber) or None)
-    return job, s, time.perf_counter() - start
+    return job, {**s, "cpu_s": round(time.process_time() - cpu, 3)}, time.perf_counter() - start
 
 
 def _rollout_rate(s: dict) -> str:
@@ -69,7 +70,9 @@ def main() -> None:
             print(f"{route} {agent} {climber} seed {seed}: {s['holds_reached']}/{s['holds_total']} holds, "
                   f"{s['grip_breaks']} breaks, {s['falls']} falls, peak {s['peak_grip_force']:.2f} / "
                   f"{s.get('grip_force', float('nan')):.2f} N, {s['sim_time_s']:.1f} s simulated in {wall:.1f} s "
-                  f"({s['sim_time_s'] / wall:.2f}x, load {os.getloadavg()[0]:.1f}{_rollout_rate(s)}); "
+                  f"({s['sim_time_s'] / wall:.2f}x; {s['cpu_s']:.1f} s CPU on all threads: "
+                  f"{s['sim_time_s'] / s['cpu_s']:.2f}x; "
+                  f"load {os.getloadavg()[0]:.1f}{_rollout_rate(s)}); "
                   f"{s.get('reason') or 'finished'}", flush=True)
     if args.json:
         with open(args.json, "w") as f:

@@ -89,3 +89,32 @@ def test_cli_climbs_with_mpc_and_writes_its_summary(tmp_path):
     bad = subprocess.run([*CLI, "climb", "--controller", "mpc", "--backend", "kinematic", "--quiet"],
                          env=ENV, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "physics" in bad.stderr
+
+
+def test_the_humanoid_climbs_with_mpc_options_of_its_own():
+    from stick_mj.climbers.mpc_stance import MpcStanceOptions
+    from stick_mj.world.agents import humanoid
+
+    assert climber_options("mpc", humanoid(), {"samples": 6}, stances=True) == MpcStanceOptions(samples=6)
+    with pytest.raises(PlannerError, match="not an option of the mpc controller"):
+        climber_options("mpc", humanoid(), {"w_reach": 1.0}, stances=True)  # a hold sequence's option
+    with pytest.raises(PlannerError, match="samples"):
+        MpcStanceOptions(samples=2)
+    with pytest.raises(PlannerError, match="physics body"):
+        climb(humanoid(), load_route("ladder"), "mpc", backend="kinematic")
+
+
+@pytest.mark.slow
+def test_the_humanoid_plays_the_stance_climbers_ticks_where_no_plan_does_better():
+    """With the hands and feet of the ladder's start, the MPC's rollouts find no plan that does
+    better than the stance climber's proposal (no grip near its margin): the climb is the stance
+    climber's to the bit, with the rollouts counted beside it."""
+    from stick_mj.world.agents import humanoid
+
+    kwargs = dict(seed=0, max_ticks=120, scene_options=SceneOptions(grip="hand"))
+    mpc = climb(humanoid(), load_route("ladder"), "mpc", **kwargs)
+    stance = climb(humanoid(), load_route("ladder"), "stance", **kwargs)
+    assert mpc["mpc_replans"] == 24 and mpc["mpc_deviations"] == 0 and mpc["mpc_rollout_steps"] > 0
+    physics = ("peak_grip_force", "peak_grip_moment", "peak_foot_force", "max_tracking_error_rad",
+               "holds_reached", "joint_limit_violations", "peak_actuator_force")
+    assert {k: mpc[k] for k in physics} == {k: stance[k] for k in physics}

@@ -71,26 +71,46 @@ class MpcOptions:
     exact). The grasp's and the let-go's checks always roll out at the body's timestep."""
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "noise", "catch_speed"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
-                raise field_error(PlannerError, "mpc options", name, value, "must be a positive finite number")
-        for name in ("margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break", "w_smooth", "w_energy"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
-                raise field_error(PlannerError, "mpc options", name, value, "must be >= 0 and finite")
+        check_options(self, positive=("horizon", "noise", "catch_speed"),
+                      nonnegative=("margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break", "w_smooth",
+                                   "w_energy"))
         if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
                                                or not isinstance(self.plan_timestep, (int, float))
                                                or not 1e-4 <= self.plan_timestep <= 0.01):
             raise field_error(PlannerError, "mpc options", "plan_timestep", self.plan_timestep,
                               "must be None or a number in [0.0001, 0.01] s")
-        if not self.margin < 1:
-            raise field_error(PlannerError, "mpc options", "margin", self.margin, "must be below 1")
-        for name, least in (("knots", 2), ("samples", 4), ("replan_ticks", 1), ("threads", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= 4096:
-                raise field_error(PlannerError, "mpc options", name, value,
-                                  f"must be a whole number in [{least}, 4096]")
+
+
+def check_options(options, *, positive: tuple[str, ...], nonnegative: tuple[str, ...]) -> None:
+    """An MPC's options: ``positive`` fields finite and > 0, ``nonnegative`` ones (``margin`` among
+    them, below 1) finite and >= 0, and the counts ``knots``, ``samples``, ``replan_ticks``,
+    ``threads`` whole numbers in range; else a one-line :class:`PlannerError` naming the field."""
+    for names, low_ok, rule in ((positive, lambda v: v > 0, "must be a positive finite number"),
+                                (nonnegative, lambda v: v >= 0, "must be >= 0 and finite")):
+        for name in names:
+            value = getattr(options, name)
+            number = not isinstance(value, bool) and isinstance(value, (int, float))
+            if not number or not (low_ok(value) and value < math.inf):
+                raise field_error(PlannerError, "mpc options", name, value, rule)
+    if not options.margin < 1:
+        raise field_error(PlannerError, "mpc options", "margin", options.margin, "must be below 1")
+    for name, least in (("knots", 2), ("samples", 4), ("replan_ticks", 1), ("threads", 1)):
+        value = getattr(options, name)
+        if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= 4096:
+            raise field_error(PlannerError, "mpc options", name, value, f"must be a whole number in [{least}, 4096]")
+
+
+def spline(knots: np.ndarray, knot_times: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """The plan's spline ``(..., len(times), nu)`` at ``times`` (s from the plan's start) of
+    ``knots`` ``(..., len(knot_times), nu)``: ``k_j + (k_{j+1} - k_j) (t - t_j) / (t_{j+1} - t_j)``
+    on ``t_j <= t < t_{j+1}``, ``t`` clipped to the last knot (``np.interp``'s arithmetic)."""
+    kt = knot_times
+    t = np.clip(times, 0.0, kt[-1])
+    j = np.minimum(np.searchsorted(kt, t, side="right") - 1, len(kt) - 2)
+    slope = (knots[..., j + 1, :] - knots[..., j, :]) / (kt[j + 1] - kt[j])[:, None]
+    out = slope * (t - kt[j])[:, None] + knots[..., j, :]
+    out[..., t == kt[-1], :] = knots[..., -1:, :]  # the last knot exactly, as np.interp gives it
+    return out
 
 
 class MpcFollower(RouteFollower):
@@ -220,16 +240,8 @@ class MpcFollower(RouteFollower):
                             rng=self.rng, starts=SEED_STARTS)
 
     def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
-        """The spline's targets ``(..., len(times), nu)`` at ``times`` (s) from the plan's start, of
-        ``knots`` ``(..., knots, nu)``: ``k_j + (k_{j+1} - k_j) (t - t_j) / (t_{j+1} - t_j)`` on
-        ``t_j <= t < t_{j+1}``, ``t`` clipped to the horizon (``np.interp``'s arithmetic)."""
-        kt = self.knot_times
-        t = np.clip(times, 0.0, kt[-1])
-        j = np.minimum(np.searchsorted(kt, t, side="right") - 1, len(kt) - 2)
-        slope = (knots[..., j + 1, :] - knots[..., j, :]) / (kt[j + 1] - kt[j])[:, None]
-        out = slope * (t - kt[j])[:, None] + knots[..., j, :]
-        out[..., t == kt[-1], :] = knots[..., -1:, :]  # the last knot exactly, as np.interp gives it
-        return out
+        """The plan's targets ``(..., len(times), nu)`` at ``times`` (s) of ``knots`` (:func:`spline`)."""
+        return spline(knots, self.knot_times, times)
 
     def _candidates(self, *, relaxed: bool = False) -> np.ndarray:
         """``(samples, knots, nu)``: the nominal shifted, the body held still, the ramp to the
@@ -328,21 +340,23 @@ class MpcFollower(RouteFollower):
                 self._adopt(relaxed, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))), self.checks)
                 return
             self.checks.sync(b.model)
-        kept = self.rollouts.run(b.data, self._controls(candidates, self.rollouts))
-        cost, _ = self._cost(kept, candidates, held)
-        best = int(np.argmin(cost))
-        chosen, source = kept, self.rollouts
+        after = worst = None
         if self.holding_both and not self._let_go:
+            # the let-go's check first: when some plan lets go within the margin, it is played at once
+            # and the plan of the body holding on is not needed
             old = self.pivot
             free = self._check(self.checks.released(b.data, old), candidates)
             after, worst = self._cost(free, candidates, [e for e in held if e != old])
-            if worst.min() <= 1.0:  # some plan lets go within the margin: let go now, with it
-                best = int(np.argmin(np.where(worst <= 1.0, after, np.inf)))
-                chosen, source = free, self.checks
+            if worst.min() <= 1.0:
                 self._switch()
-            else:
-                best = int(np.argmin(cost + after + self.mpc.w_grip * worst ** 2))
-        self._adopt(candidates, chosen, best, source)
+                self._adopt(candidates, free, int(np.argmin(np.where(worst <= 1.0, after, np.inf))), self.checks)
+                return
+            self.checks.sync(b.model)
+        kept = self.rollouts.run(b.data, self._controls(candidates, self.rollouts))
+        cost, _ = self._cost(kept, candidates, held)
+        if after is not None:  # hold on with the plan best for both now and the let-go to come
+            cost = cost + after + self.mpc.w_grip * worst ** 2
+        self._adopt(candidates, kept, int(np.argmin(cost)), self.rollouts)
 
     def _check(self, data, candidates: np.ndarray) -> RolloutResult:
         """The candidates rolled out exactly (the body's timestep) from ``data``: a grasp's or a let-go's check."""

@@ -42,6 +42,12 @@ class ClimberSpec:
     """The bodies it climbs with."""
     options: Callable[[], type]
     """Its options' dataclass (imported on use: a climber's module is loaded when it is asked for)."""
+    stance_options: Callable[[], type] | None = None
+    """A climber of hold sequences that also climbs stances (a figure with feet): its options there."""
+
+    def climbs(self, agent: Agent, route: Route) -> bool:
+        """Whether it climbs ``route``'s stances with ``agent`` (else its hold sequence)."""
+        return self.stances or (self.stance_options is not None and climbs_stances(agent, route))
 
 
 def _hang_options() -> type:
@@ -56,6 +62,12 @@ def _mpc_options() -> type:
     return MpcOptions
 
 
+def _mpc_stance_options() -> type:
+    from stick_mj.climbers.mpc_stance import MpcStanceOptions
+
+    return MpcStanceOptions
+
+
 def _stance_options() -> type:
     from stick_mj.planning.stance_planner import StanceOptions
 
@@ -67,8 +79,9 @@ CLIMBERS: dict[str, ClimberSpec] = {
        for name in CONTROLLERS},
     "hang": ClimberSpec("hang", "the hanging climber: poses below the holding hand, swings, mantles", False, BODIES,
                         _hang_options),
-    "mpc": ClimberSpec("mpc", "the model-predictive climber: predictive sampling over MuJoCo rollouts", False,
-                       ("physics",), _mpc_options),
+    "mpc": ClimberSpec("mpc", "the model-predictive climber: predictive sampling over MuJoCo rollouts (a figure "
+                       "with feet: around the stance climber's moves)", False, ("physics",), _mpc_options,
+                       _mpc_stance_options),
     "stance": ClimberSpec("stance", "the stance climber: several limbs on holds, one moves at a time", True, BODIES,
                           _stance_options),
 }
@@ -105,27 +118,27 @@ def check_climber(name: str, agent: Agent, route: Route, body: str = "physics") 
     if body not in spec.bodies:
         raise field_error(PlannerError, "--controller", "controller", name,
                           f"climbs with the {' or '.join(spec.bodies)} body, not {body}")
-    if spec.stances and not route.stances:
+    if spec.climbs(agent, route) and not route.stances:
         raise field_error(PlannerError, "--controller", "controller", name,
                           f"climbs stances: {route.source} has no stances for {agent.name} to climb")
-    if not spec.stances and climbs_stances(agent, route):
+    if not spec.climbs(agent, route) and climbs_stances(agent, route):
         raise field_error(PlannerError, "--controller", "controller", name,
                           f"climbs a hold sequence; {agent.name} on {route.name} climbs stances: use stance")
     return spec
 
 
-def climber_options(name: str, agent: Agent, overrides: dict | None = None):
+def climber_options(name: str, agent: Agent, overrides: dict | None = None, *, stances: bool = False):
     """``name``'s options with ``overrides`` (``--set key=value``) put in: a
     :class:`~stick_mj.planning.planner.Controller` for the report's controllers, else the
-    climber's options dataclass; an unknown name or option, or a value unlike its default, is a
-    one-line :class:`PlannerError`."""
+    climber's options dataclass (``stances``: its options for climbing stances, where it has
+    them); an unknown name or option, or a value unlike its default, is a one-line :class:`PlannerError`."""
     spec = CLIMBERS.get(name)
     if spec is None:
         raise field_error(PlannerError, "--controller", "controller", name,
                           f"unknown (known: {', '.join(CLIMBERS)}, ppo)")
     if name in CONTROLLERS:
         return make_controller(name, agent, **(overrides or {}))
-    options = spec.options()
+    options = spec.stance_options() if stances and spec.stance_options is not None else spec.options()
     defaults = options()
     known = {f.name for f in fields(options)}
     for key, value in (overrides or {}).items():
@@ -156,8 +169,13 @@ def make_climber(name: str, body, route: Route, *, seed: int, follow_options: Fo
                  overrides: dict | None = None) -> Climber:
     """The climber ``name`` on ``body``, placed at ``route``'s start (the body is reset: calling it
     again on the same body starts the climb over). ``overrides`` are its options (``--set``)."""
-    check_climber(name, body.agent, route, body.name)
-    options = climber_options(name, body.agent, overrides)
+    spec = check_climber(name, body.agent, route, body.name)
+    stances = spec.climbs(body.agent, route)
+    options = climber_options(name, body.agent, overrides, stances=stances)
+    if name == "mpc" and stances:
+        from stick_mj.climbers.mpc_stance import MpcStanceFollower
+
+        return MpcStanceFollower(body, route, seed=seed, mpc=options)
     if name == "stance":
         from stick_mj.climbers.stance import StanceFollower
 
@@ -180,13 +198,18 @@ def make_climb(name: str, agent: Agent, route: Route, *, backend: str = "physics
     """The climber ``name`` on a new body of the kind it climbs with (a stance body for the stance
     climber, :func:`make_body` else), placed at ``route``'s start: what ``climb`` and ``experiment`` run."""
     spec = check_climber(name, agent, route, backend)
-    if spec.stances:
+    if spec.climbs(agent, route):
         from stick_mj.climbers.stance import make_stance_body
 
-        options = climber_options(name, agent, overrides)
         motor_noise = 0.0 if physics_options is None else physics_options.motor_noise
-        body = make_stance_body(agent, route, backend=backend, seed=seed, scene_options=scene_options,
-                                motor_noise=motor_noise, options=options)
+        if spec.stances:
+            body = make_stance_body(agent, route, backend=backend, seed=seed, scene_options=scene_options,
+                                    motor_noise=motor_noise, options=climber_options(name, agent, overrides))
+        else:  # the MPC's body: the stance climber's own settings, its plans played around them
+            from stick_mj.climbers.mpc_stance import MpcStanceBody
+
+            body = make_stance_body(agent, route, backend=backend, seed=seed, scene_options=scene_options,
+                                    motor_noise=motor_noise, body=MpcStanceBody)
     else:
         body = make_body(backend, agent, route, scene_options=scene_options, physics_options=physics_options,
                          seed=seed)

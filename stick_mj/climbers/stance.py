@@ -525,14 +525,15 @@ class StanceFollower:
 
 def make_stance_body(agent: Agent, route: Route, *, backend: str = "physics", seed: int = 0,
                      scene_options: SceneOptions | None = None, motor_noise: float = 0.0,
-                     options: StanceOptions | None = None) -> KinematicStanceBody | PhysicsStanceBody:
-    """The stance body ``backend`` (``physics``: servos of stiffness ``options.kp``; ``kinematic``)
-    of ``agent`` at ``route``'s wall, not yet placed."""
+                     options: StanceOptions | None = None, body: type[PhysicsStanceBody] = PhysicsStanceBody
+                     ) -> KinematicStanceBody | PhysicsStanceBody:
+    """The stance body ``backend`` (``physics``: a ``body``, servos of stiffness ``options.kp``;
+    ``kinematic``) of ``agent`` at ``route``'s wall, not yet placed."""
     poser = StancePoser(agent)
     if backend == "physics":
         kp = (options or StanceOptions()).kp
-        return PhysicsStanceBody(agent, route, poser, scene_options=replace(scene_options or SceneOptions(), kp=kp),
-                                 options=StanceBodyOptions(motor_noise=motor_noise), seed=seed)
+        return body(agent, route, poser, scene_options=replace(scene_options or SceneOptions(), kp=kp),
+                    options=StanceBodyOptions(motor_noise=motor_noise), seed=seed)
     if backend == "kinematic":
         return KinematicStanceBody(agent, route, poser, scene_options=scene_options)
     raise field_error(PlannerError, "--backend", "backend", backend, "must be physics or kinematic")

@@ -70,7 +70,7 @@ def climb(
     """
     spec = check_climber(controller, agent, route, backend)
     for flag, value in (("rerun", outputs.rerun), ("plan", outputs.plan)):
-        if value is not None and spec.stances:
+        if value is not None and spec.climbs(agent, route):
             raise field_error(PlannerError, f"--{flag}", flag, str(value),
                               f"not available for the stance climber of {agent.name}")
     climber = make_climb(controller, agent, route, backend=backend, seed=seed, scene_options=scene_options,
