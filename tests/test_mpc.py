@@ -25,7 +25,8 @@ CLI = [sys.executable, "-m", "stick_mj"]
 
 
 @pytest.mark.parametrize("field, value", [("horizon", 0.0), ("samples", 3), ("knots", 1), ("margin", 1.0),
-                                          ("noise", float("nan")), ("replan_ticks", True), ("w_grip", -1.0)])
+                                          ("noise", float("nan")), ("replan_ticks", True), ("w_grip", -1.0),
+                                          ("track_tolerance", 0.0)])
 def test_bad_options_are_one_line_errors(field, value):
     with pytest.raises(PlannerError, match=field):
         MpcOptions(**{field: value})

@@ -66,12 +66,20 @@ class MpcOptions:
     """Weight of the swing's energy shortfall (moves out of reach at rest: the body pumps a swing)."""
     threads: int = 2
     """Rollout threads."""
+    lock_arrival: bool = False
+    """Play a plan that brings the reaching hand to its hold (within the slack, slower than
+    ``catch_speed``) to that tick without replanning, while the body follows its prediction."""
+    release_seed: bool = False
+    """Seek the move's seed pose first among those from which letting go of the pivot swings the
+    body about the new hold within the let-go check's margin (the ramp heads for the release)."""
+    track_tolerance: float = 1e-3
+    """How far (rad or m, any qpos) the body may be from the plan's prediction before it replans."""
     plan_timestep: float | None = None
     """The planning rollouts' physics timestep, s (None: the body's; a coarser one is faster and less
     exact). The grasp's and the let-go's checks always roll out at the body's timestep."""
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("horizon", "noise", "catch_speed"),
+        check_options(self, positive=("horizon", "noise", "catch_speed", "track_tolerance"),
                       nonnegative=("margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break", "w_smooth",
                                    "w_energy"))
         if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
@@ -150,6 +158,9 @@ class MpcFollower(RouteFollower):
         self._expected: np.ndarray | None = None  # (steps, nq): the nominal's rollout
         self._expected_dt = self.plan_dt  # its timestep, s
         self._check_steps = 0  # rollout steps of the grasp's and let-go's checks
+        self._replan_after = self.mpc.replan_ticks  # ticks of the nominal played before the next replan
+        self._tick_dt = self.substeps * self.body_dt
+        self.slack = body.options.slack
         self.holding_both = False
         self._let_go = False
 
@@ -166,7 +177,7 @@ class MpcFollower(RouteFollower):
             self.seed_pose = self.planner.q_star[0].copy()
         self.holding_both = False
         self._let_go = False
-        self._since_plan = self.mpc.replan_ticks  # plan now
+        self._since_plan = self._replan_after = self.mpc.replan_ticks  # plan now
 
     def _reached(self) -> bool:
         """The move is done: the old hold was let go (the pivot switched to the new one)."""
@@ -178,7 +189,7 @@ class MpcFollower(RouteFollower):
         self.move = None
         self.planner.since_switch[...] = 0
         self._let_go = self.holding_both = False
-        self._since_plan = self.mpc.replan_ticks
+        self._since_plan = self._replan_after = self.mpc.replan_ticks
 
     def _switch(self) -> None:
         """Let go of the old hold now: the new one becomes the pivot."""
@@ -194,7 +205,8 @@ class MpcFollower(RouteFollower):
             self._switch()  # the old grip broke while both held: the new hold is the pivot now
         reachable = not self.holding_both and b.reached(self.reacher, self.move.hold) \
             and b.effector_speed(self.reacher) < self.mpc.catch_speed
-        if self._since_plan >= self.mpc.replan_ticks or reachable:
+        due = self._since_plan >= self._replan_after or not self._on_track()
+        if due or reachable:
             self._replan(try_grasp=reachable)
         self._since_plan += 1
         times = self._plan_time + self.body_dt * np.arange(1, self.substeps + 1)
@@ -235,9 +247,17 @@ class MpcFollower(RouteFollower):
         vertex = r.effector_vertex[self.reacher]
         if float(np.linalg.norm(self.goal_point - pivot)) > r.reach(vertex):
             return None
-        band = 0.5 * self.limits.torque / body_weight(self.body.agent)
-        return hanging_pose(r, vertex, self.goal_point - pivot, q_from=q, band=band, clearance=SEED_CLEARANCE,
-                            rng=self.rng, starts=SEED_STARTS)
+        weight = body_weight(self.body.agent)
+        band = 0.5 * self.limits.torque / weight
+        # first a pose from which letting go of the pivot swings the body about the new hold within
+        # the let-go check's margin (the ramp heads for the release the check needs), else any
+        tries = ((weight, (1.0 - self.mpc.margin) * self.limits.force), None) if self.mpc.release_seed else (None,)
+        for letting_go in tries:
+            pose = hanging_pose(r, vertex, self.goal_point - pivot, q_from=q, band=band, clearance=SEED_CLEARANCE,
+                                rng=self.rng, starts=SEED_STARTS, letting_go=letting_go)
+            if pose is not None:
+                return pose
+        return None
 
     def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
         """The plan's targets ``(..., len(times), nu)`` at ``times`` (s) of ``knots`` (:func:`spline`)."""
@@ -370,6 +390,31 @@ class MpcFollower(RouteFollower):
         self._expected_dt = float(source.model.opt.timestep)
         self._plan_time = 0.0
         self._since_plan = 0
+        self._replan_after = self.mpc.replan_ticks
+        if self.mpc.lock_arrival and not self.holding_both:
+            self._replan_after = max(self._replan_after, self._arrival(rollouts, best))
+
+    def _arrival(self, r: RolloutResult, best: int) -> int:
+        """The first tick ``k >= 1`` at whose start rollout ``best`` has the reaching hand within the
+        slack of its hold and slower than ``catch_speed`` (where the body would try the grasp), or 0
+        when none in the horizon does. The rollouts record each step's start state, so tick ``k``'s
+        state is record ``k tick_dt / dt``."""
+        dt = self._expected_dt
+        index = np.round(np.arange(1, int(len(r.qpos[best]) * dt / self._tick_dt) + 1) * self._tick_dt / dt)
+        index = index[index < len(r.qpos[best])].astype(int)
+        k = self._effector_index[self.reacher]
+        near = np.linalg.norm(r.effector[best, index, k] - self.goal_point, axis=-1) < self.slack
+        slow = r.effector_speed[best, index, k] < self.mpc.catch_speed
+        arrives = near & slow
+        return int(np.argmax(arrives)) + 1 if arrives.any() else 0
+
+    def _on_track(self) -> bool:
+        """Whether the body's joints are where the nominal's rollout put them now (within
+        ``track_tolerance``): a locked plan is played only while they are."""
+        if self._expected is None or self._replan_after <= self.mpc.replan_ticks:
+            return True
+        index = min(max(round(self._plan_time / self._expected_dt), 1), len(self._expected)) - 1
+        return float(np.abs(self.body.data.qpos - self._expected[index]).max()) <= self.mpc.track_tolerance
 
     def summary_fields(self) -> dict:
         """The follower's fields, with the planning's figures (rollout steps in all, of them the
