@@ -65,3 +65,17 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, flags, message):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
     assert not (tmp_path / "new").exists()
+
+
+def test_shipped_four_limb_reach_policy_on_its_test_levels():
+    """assets/policies/bc_four_limb_reach_relative.safetensors (docs/rl.md): cloned from the stance
+    climber on 300 train levels (round 0 only), 99 of the 100 test levels; of k = 0..9 it finishes
+    all 10 (one miss allowed for another machine's rounding)."""
+    from stick_mj.planning.neck_policy import POLICIES_DIR
+
+    policy = LearnedPolicy.load(POLICIES_DIR / "bc_four_limb_reach_relative.safetensors")
+    args = policy.info["args"]
+    assert (policy.domain, policy.task, args["actions"], args["rounds"]) == ("four_limb", "reach", "relative", 0)
+    assert policy.info["trainer"] == "train.bc" and policy.info["success"] == pytest.approx(0.99)
+    rows = benchmark.score(lambda env: policy, "four_limb", "reach", episodes=10, actions="relative")
+    assert sum(r["finished"] for r in rows) >= 9
