@@ -8,7 +8,8 @@ For each wall seed: ``random_wall_plan`` (the wall ``stick-mj random-wall --seed
 the route ``plan-route`` finds on it, timed), then one physics climb of that route per climb
 seed under ``--grip`` (default ``hand``). Appends one row per climb to ``OUT/climbs.csv``
 (``--workers`` processes, at most 2), and prints the per-wall table of docs/humanoid.md and
-the totals (finished, breaks, falls per climb seed). ``--draw PNG``: instead, draw the first
+the totals (finished, breaks, falls per climb seed); ``--table CSV`` prints them for a climbs.csv
+already written (a run cut short). ``--draw PNG``: instead, draw the first
 four walls and their planned routes (each limb's holds in move order), no climb.
 """
 
@@ -79,7 +80,11 @@ def main() -> int:
     p.add_argument("--workers", type=int, choices=(1, 2), default=2)
     p.add_argument("--out", type=Path, default=None, help="folder of climbs.csv")
     p.add_argument("--draw", type=Path, default=None, help="draw the first four walls' plans into this PNG")
+    p.add_argument("--table", type=Path, default=None, help="print the table of this climbs.csv, no climb")
     args = p.parse_args()
+    if args.table is not None:
+        print(table(read_rows(args.table)))
+        return 0
     if args.draw is not None:
         draw([_plan(seed)[:2] for seed in args.walls[:4]], args.draw)
         return 0
@@ -103,6 +108,23 @@ def main() -> int:
                   file=sys.stderr, flush=True)
     print(table(rows))
     return 0
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a climbs.csv with the types the climbs wrote them with."""
+    floats = {"motor_noise", "plan_s", "plan_cpu_s", "random_wall_s", "load1", "worst_load", "peak_grip_force",
+              "peak_foot_force"}
+    ints = {"wall_seed", "climb_seed", "holds", "planned_moves", "holds_reached", "holds_total", "falls",
+            "grip_breaks"}
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        for k in floats & r.keys():
+            r[k] = float(r[k])
+        for k in ints & r.keys():
+            r[k] = int(r[k])
+        r["reached_finish"] = r["reached_finish"] == "True"
+    return rows
 
 
 def draw(plans: list, path: Path) -> None:
@@ -153,7 +175,9 @@ def table(rows: list[dict]) -> str:
         out.append(f"climb seed {seed}: finished {sum(r['reached_finish'] is True for r in some)}/{len(some)}, "
                    f"grip breaks {sum(int(r['grip_breaks'] or 0) for r in some)}, "
                    f"falls {sum(int(r['falls'] or 0) for r in some)}, "
-                   f"planned within 10 s {sum(r['plan_s'] <= 10 for r in some)}/{len(some)}")
+                   f"planned within 10 s {sum(r['plan_s'] <= 10 for r in some)}/{len(some)} "
+                   f"(of CPU {sum(r['plan_cpu_s'] <= 10 for r in some)}/{len(some)}, the most "
+                   f"{max(r['plan_cpu_s'] for r in some)} s)")
     return "\n".join(out)
 
 
