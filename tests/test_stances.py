@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from stick_mj.climbers.loop import run_climb
 from stick_mj.climbers.stance import StanceFollower, StanceOptions, make_stance_climber
 from stick_mj.infra.exceptions import AgentError, PlannerError, RouteError
-from stick_mj.simulation.scene import FOOT_OFFSET, SceneOptions, build_scene, effector_point
+from stick_mj.simulation.scene import FOOT_OFFSET, LEDGE_HALF_WIDTH, SceneOptions, build_scene, effector_point
 from stick_mj.simulation.stance_bodies import KinematicStanceBody
 from stick_mj.world.agents import agent_from_dict, humanoid, load_agent
 from stick_mj.world.grips import body_weight
@@ -197,6 +197,13 @@ def test_a_standing_foot_that_slides_drags_where_it_stands():
     others = [k for k in range(len(q)) if k not in legs]
     np.testing.assert_array_equal(moved[others], q[others])
     assert follower._standing(moved, root) is moved  # on its point: nothing to re-solve
+    # a foot sliding off its ledge's end drags its point only to foot_edge inside that end
+    hold_x = LADDER.holds[follower.stance["left_foot"]][0]
+    for shift in (0.05, -0.09):
+        body.effector_position = lambda node, s=shift: real(node) + (np.array([s, 0.0]) if node == "left_foot" else 0.0)
+        follower._slid()
+        edge = math.copysign(LEDGE_HALF_WIDTH - follower.options.foot_edge, shift)
+        np.testing.assert_allclose(body.placed["left_foot"], [hold_x + edge, stood[1]], atol=1e-12)
 
 
 @pytest.mark.slow

@@ -26,7 +26,7 @@ from stick_mj.climbers.base import Stop
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.stance_planner import StanceOptions, StancePlanner, foot_normal, start_pose
 from stick_mj.simulation.body import StancePose
-from stick_mj.simulation.scene import SceneOptions, effector_point
+from stick_mj.simulation.scene import LEDGE_HALF_WIDTH, SceneOptions, effector_point
 from stick_mj.simulation.stance_bodies import KinematicStanceBody, PhysicsStanceBody, StanceBodyOptions
 from stick_mj.world.agents import Agent
 from stick_mj.world.grips import default_limits
@@ -354,14 +354,17 @@ class StanceFollower:
 
     def _slid(self) -> None:
         """A standing foot more than ``foot_slip`` along its ledge from where it stands drags that
-        point along: the point stays ``foot_slip`` behind the foot (the reference moves smoothly)."""
-        for e in self.stance:
+        point along: the point stays ``foot_slip`` behind the foot (the reference moves smoothly),
+        and ``foot_edge`` inside the ledge's end (the leg's servo then holds the foot on its ledge)."""
+        for e, hold in self.stance.items():
             placed = self.body.placed.get(e)
             if e in self.body.agent.feet and placed is not None:
                 x = float(self.body.effector_position(e)[0])
                 slip = self.options.foot_slip
                 if abs(x - placed[0]) > slip:
-                    self.body.placed[e] = np.array([x - math.copysign(slip, x - placed[0]), placed[1]])
+                    centre, room = float(self.hold(hold)[0]), LEDGE_HALF_WIDTH - self.options.foot_edge
+                    x = float(np.clip(x - math.copysign(slip, x - placed[0]), centre - room, centre + room))
+                    self.body.placed[e] = np.array([x, placed[1]])
 
     def _standing(self, q: np.ndarray, root: np.ndarray) -> np.ndarray:
         """The reference ``q`` with every standing foot's leg re-solved onto where it stands (the

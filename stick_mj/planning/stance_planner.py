@@ -95,6 +95,10 @@ class StanceOptions:
     """A standing foot further than this along its ledge from where it stands drags that point
     along, this far behind it, m: the reference follows a foot that slides (else the legs' servos
     drag it back against the hands' grips: a squeeze between the feet and the hands)."""
+    foot_edge: float = 0.01
+    """A dragged stand point stays this far inside its ledge's end, m (``LEDGE_HALF_WIDTH`` from the
+    hold): a point dragged on past it took the foot off its ledge (random wall 1006, climb seed 0:
+    both feet slid 6.4 cm out from their holds and dropped off, a fall with no grip broken)."""
 
     def __post_init__(self) -> None:
         check_stance_sampler(self.sampler)
@@ -109,7 +113,7 @@ class StanceOptions:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
                 raise field_error(PlannerError, "stance options", name, value, "must be 0-1 rad")
         for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction",
-                     "torso_speed", "turn_speed", "effector_speed", "lift"):
+                     "torso_speed", "turn_speed", "effector_speed", "lift", "foot_edge"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "stance options", name, value, "must be a positive finite number")
