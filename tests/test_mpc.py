@@ -119,3 +119,23 @@ def test_the_humanoid_plays_the_stance_climbers_ticks_where_no_plan_does_better(
     physics = ("peak_grip_force", "peak_grip_moment", "peak_foot_force", "max_tracking_error_rad",
                "holds_reached", "joint_limit_violations", "peak_actuator_force")
     assert {k: mpc[k] for k in physics} == {k: stance[k] for k in physics}
+
+
+@pytest.mark.slow
+def test_a_swing_move_is_pumped_and_caught_at_its_turning_point(tmp_path):
+    """A hold 0.38 m across, out of reach hanging at rest (the ``swing`` route's first swing move):
+    the MPC pumps the swing with closed-loop rollouts and catches it at a turning point, letting go
+    of the old hold in the same tick, within both grip limits and a few hundred ticks."""
+    path = tmp_path / "swing1.json"
+    path.write_text(json.dumps({"name": "swing1", "holds": {"o": [0.0, 0.0], "w1": [0.38, 0.0]},
+                                "start": {"left_hand": "o"}, "sequence": ["w1"]}))
+    route = load_route(path)
+    body = make_body("physics", two_arm(), route, scene_options=SceneOptions(grip="hand"))
+    follower = MpcFollower(body, route, 0)
+    follower.decide()
+    assert follower.seed_pose is follower.pump.pose  # no hanging pose reaches it: a swing move
+    s = climb(two_arm(), route, "mpc", seed=0, max_ticks=400, scene_options=SceneOptions(grip="hand"))
+    assert s["reached_finish"], s.get("reason")
+    assert s["mpc_swing_catches"] == 1 and s["ticks"] < 400
+    assert s["grip_breaks"] == 0 and s["falls"] == 0
+    assert s["peak_grip_force"] <= s["grip_force"] and s["peak_grip_moment"] <= s["grip_torque"] + 1e-6

@@ -44,6 +44,15 @@ def _step_body(body: PhysicsBody, data: mujoco.MjData, ctrl: np.ndarray):
     return np.array(forces)
 
 
+def _assert_is_the_body(body: PhysicsBody, result, i: int, ctrl: np.ndarray) -> None:
+    """Rollout ``i`` of ``result`` is the body stepped from its state with ``ctrl``, to the last bit."""
+    data = mujoco.MjData(body.model)
+    mujoco.mj_copyData(data, body.model, body.data)
+    forces = _step_body(body, data, ctrl)
+    np.testing.assert_array_equal(result.qpos[i, -1], data.qpos)
+    np.testing.assert_allclose(result.grip_force[i], forces, atol=1e-9)
+
+
 @pytest.mark.parametrize("grip", ["hand", "weld"])
 def test_a_rollout_is_the_body_stepped_with_the_same_targets(grip):
     body = _hanging(grip)
@@ -52,11 +61,7 @@ def test_a_rollout_is_the_body_stepped_with_the_same_targets(grip):
     ctrl = _random_ctrl(body, 6, 120, seed=1)
     result = rollouts.run(body.data, ctrl)
     for i in (0, 5):
-        data = mujoco.MjData(body.model)
-        mujoco.mj_copyData(data, body.model, body.data)
-        forces = _step_body(body, data, ctrl[i])
-        np.testing.assert_array_equal(result.qpos[i, -1], data.qpos)
-        np.testing.assert_allclose(result.grip_force[i], forces, atol=1e-9)
+        _assert_is_the_body(body, result, i, ctrl[i])
     assert result.grip_force[:, :, 0].min() > 0 and result.grip_force[:, :, 1].max() == 0  # only the pivot holds
     assert rollouts.steps == 6 * 120
 
@@ -134,3 +139,33 @@ def test_the_breaking_rule_breaks_a_rollouts_grips_where_the_body_would():
                     expected[i, e] = s
     np.testing.assert_array_equal(result.breaks, expected)
     assert 0 < (result.breaks >= 0).any(axis=1).sum() < samples  # some rollouts break, some do not
+
+
+def test_a_closed_loop_rollout_played_open_loop_is_the_same_trajectory():
+    """A feedback law inside the rollouts (here a wrist torque against the pivot link's rate, set
+    from each step's live state) gives targets that, played on the body from the same state, give
+    the same trajectory to the last bit."""
+    body = _hanging("hand")
+    rollouts = Rollouts(body.scene, samples=3, threads=2)
+    rollouts.sync(body.model)
+    steps = 80
+    base = _random_ctrl(body, 3, steps, seed=3)
+    actuator, adr, dof, _ = body.servo.wrist_drive(body.rooting)
+    gains = np.array([0.0, 0.5, -0.5])
+    seen = []
+
+    def law(k, state):
+        seen.append(k)
+        ctrl = base[:, k].copy()
+        ctrl[:, actuator] = state.qpos[:, adr] + gains * state.qvel[:, dof]
+        return ctrl
+
+    result, played = rollouts.run_closed(body.data, steps, law)
+    assert seen == list(range(steps)) and played.shape == (3, steps, body.model.nu)
+    assert not np.array_equal(played[1], played[2])  # the law acted on each rollout's own state
+    for i in (1, 2):
+        _assert_is_the_body(body, result, i, played[i])
+    opened = rollouts.run(body.data, played)
+    np.testing.assert_array_equal(opened.qpos, result.qpos)
+    np.testing.assert_array_equal(opened.effector, result.effector)
+    assert rollouts.steps == 2 * 3 * steps

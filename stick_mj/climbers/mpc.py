@@ -19,6 +19,7 @@ import numpy as np
 from stick_mj.climbers.follower import FollowOptions, RouteFollower
 from stick_mj.climbers.hanging import HangOptions
 from stick_mj.climbers.hanging_poses import hanging_pose, swing_pose
+from stick_mj.climbers.mpc_swing import SHAPE_NOISE, PumpedSwing, stepped, turning_energy
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.planner import make_controller
 from stick_mj.simulation.body import ActuatorPlan, Driven, Simulated
@@ -32,8 +33,6 @@ ARRIVAL_LENGTH = 0.02
 """Distance over which the arrival term fades in, m."""
 SEED_CLEARANCE = 0.02
 """The hanging seed's COM at least this far below the pivot, m."""
-AMPLITUDE_SCALE = 0.1
-"""The swing's amplitude shortfall is measured in this many radians."""
 SEED_STARTS = 8
 """Random starts of the hanging seed's pose search."""
 
@@ -54,6 +53,10 @@ class MpcOptions:
     """Standard deviation of a knot's perturbation, rad (actuator targets)."""
     margin: float = 0.1
     """Share of a grip's force limit a plan keeps free."""
+    catch_margin: float = 0.05
+    """... and a swing's catch that lets go of the old hold at once (the swing about the new hold
+    that follows): the hanging climber plans that swing within 0.97 of the limit (its
+    ``swing_margin``), the swing pose's rigid bound is near it, and the check is exact."""
     catch_speed: float = 0.1
     """A hand takes its hold only slower than this, m/s."""
     w_reach: float = 1.0
@@ -80,8 +83,10 @@ class MpcOptions:
 
     def __post_init__(self) -> None:
         check_options(self, positive=("horizon", "noise", "catch_speed", "track_tolerance"),
-                      nonnegative=("margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break", "w_smooth",
-                                   "w_energy"))
+                      nonnegative=("margin", "catch_margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break",
+                                   "w_smooth", "w_energy"))
+        if not self.catch_margin < 1:
+            raise field_error(PlannerError, "mpc options", "catch_margin", self.catch_margin, "must be below 1")
         if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
                                                or not isinstance(self.plan_timestep, (int, float))
                                                or not 1e-4 <= self.plan_timestep <= 0.01):
@@ -163,6 +168,12 @@ class MpcFollower(RouteFollower):
         self.slack = body.options.slack
         self.holding_both = False
         self._let_go = False
+        self.pump: PumpedSwing | None = None
+        self._played: np.ndarray | None = None  # (steps, nu): a closed-loop plan's targets, as played
+        self._track = self._track_speed = None  # its rollout's reaching hand: positions, speeds
+        self._grasp_at: tuple[str, str, int, str | None] | None = None  # the tick's catch
+        self._catch_ahead: int | None = None  # the plan's step of a catch it predicts
+        self.catches = {"let go": 0, "held": 0}  # swings caught inside a tick, by what followed
 
     # --- the follower's hooks ------------------------------------------------------------------
 
@@ -170,9 +181,10 @@ class MpcFollower(RouteFollower):
         super()._plan_move(goal)  # the report's global phase (NPRS): a pose for the move
         self.goal_point = np.asarray(goal, dtype=float)
         self.seed_pose = self._hanging_seed() if self.limits is not None else None
-        self.swing_amplitude: float | None = None
+        self.pump: PumpedSwing | None = None  # a swing move's pump (closed-loop candidates)
         if self.seed_pose is None and self.limits is not None:
-            self.seed_pose, self.swing_amplitude = self._swing_seed()
+            self.pump = self._swing_seed()
+            self.seed_pose = None if self.pump is None else self.pump.pose
         if self.seed_pose is None:
             self.seed_pose = self.planner.q_star[0].copy()
         self.holding_both = False
@@ -190,6 +202,7 @@ class MpcFollower(RouteFollower):
         self.planner.since_switch[...] = 0
         self._let_go = self.holding_both = False
         self._since_plan = self._replan_after = self.mpc.replan_ticks
+        self._played = self._catch_ahead = None
 
     def _switch(self) -> None:
         """Let go of the old hold now: the new one becomes the pivot."""
@@ -205,39 +218,112 @@ class MpcFollower(RouteFollower):
             self._switch()  # the old grip broke while both held: the new hold is the pivot now
         reachable = not self.holding_both and b.reached(self.reacher, self.move.hold) \
             and b.effector_speed(self.reacher) < self.mpc.catch_speed
-        due = self._since_plan >= self._replan_after or not self._on_track()
+        committed = self._catch_ahead is not None and round(self._plan_time / self.body_dt) <= self._catch_ahead
+        due = (self._since_plan >= self._replan_after and not committed) or not self._on_track()
         if due or reachable:
             self._replan(try_grasp=reachable)
         self._since_plan += 1
+        self._grasp_at = None
+        if self._played is not None:  # a pumped swing's plan: the targets its closed-loop rollout played
+            first = round(self._plan_time / self.body_dt)
+            rows = np.minimum(np.arange(first, first + self.substeps), len(self._played) - 1)
+            self._plan_time += self.substeps * self.body_dt
+            ctrl = self._played[rows]
+            return self._catch(ctrl, first) if self._swinging() else ctrl
         times = self._plan_time + self.body_dt * np.arange(1, self.substeps + 1)
         self._plan_time = float(times[-1])
         return self._targets(self.nominal, times)
 
+    def ticked(self, realised: bool) -> None:
+        super().ticked(realised)
+        if self._grasp_at is not None and self._grasp_at[3] is not None:
+            self._let_go = True  # the tick's catch let go of the old hold: the move is done
+
     def _reference(self, step: np.ndarray) -> ActuatorPlan:
         r = self.body.rooting
         index = min(max(round(self._plan_time / self._expected_dt), 1), len(self._expected)) - 1
-        return ActuatorPlan(step, self.scene.joint_map(r).q(self._expected[index]))
+        return ActuatorPlan(step, self.scene.joint_map(r).q(self._expected[index]), grasp=self._grasp_at)
+
+    def _swinging(self) -> bool:
+        """A pumped swing is under way: a swing move, the pivot's hand alone holding."""
+        return self.pump is not None and not self.holding_both and len(self.body.grips()) == 1
+
+    def _catch(self, ctrl: np.ndarray, first: int) -> np.ndarray:
+        """The catch at a turning point, inside the tick (a swinging hand is slow only for
+        milliseconds there, docs/physics.md): where the plan's rollout has the hand within the
+        reach tolerance of its hold and slower than ``catch_speed`` after ``j`` of the tick's physics
+        steps (the slowest such), the body's state there (stepped exactly) is grasped in the check's
+        rollouts, first letting go of the old hold at once (the move done, as the hanging climber's
+        swing does), else holding both; the first of the two in which some plan keeps every grip
+        within its margin is played: ``j`` steps of the swing, the grasp (``ActuatorPlan.grasp``),
+        and that plan's first steps. ``ctrl`` the tick's targets, ``first`` the plan's step the tick
+        starts at."""
+        b = self.body
+        j = np.arange(self.substeps)
+        index = np.minimum(first + j, len(self._track) - 1)
+        catchable = self._catchable(self._track[index], self._track_speed[index])
+        if not catchable.any():
+            return ctrl
+        steps = int(j[catchable][np.argmin(self._track_speed[index][catchable])])
+        there = stepped(b.model, b.data, ctrl[:steps])
+        for release in (self.pivot, None):
+            grips = {self.reacher: self.move.hold} if release else {**b.grips(), self.reacher: self.move.hold}
+            relaxed = self._candidates(relaxed=True, data=there, grips=grips)
+            state = self.checks.grabbed(there, self.reacher, self.move.hold)
+            if release:
+                state = self.checks.released(state, release)
+            holding = self._check(state, relaxed)
+            cost, worst = self._cost(holding, relaxed, list(grips), margin=self.mpc.catch_margin if release else None)
+            self.checks.sync(b.model)
+            if worst.min() <= 1.0:
+                break
+        else:
+            self._catch_ahead = None  # not this catch: replan
+            return ctrl
+        best = int(np.argmin(np.where(worst <= 1.0, cost, np.inf)))
+        after = self._controls(relaxed[best:best + 1], self.checks)[0, :self.substeps - steps]
+        self._adopt(relaxed, holding, best, self.checks)
+        self._plan_time = (self.substeps - steps) * self.body_dt
+        self.holding_both = release is None
+        self._grasp_at = (self.reacher, self.move.hold, steps, release)
+        self.catches["let go" if release else "held"] += 1
+        return np.concatenate([ctrl[:steps], after])
+
+    def _catchable(self, position: np.ndarray, speed: np.ndarray) -> np.ndarray:
+        """Where a reaching hand at ``position`` ``(..., 2)`` moving at ``speed`` may take its hold."""
+        near = np.linalg.norm(position - self.goal_point, axis=-1) < self.body.options.slack
+        return near & (speed < self.mpc.catch_speed)
 
     # --- planning --------------------------------------------------------------------------------
 
-    def _swing_seed(self) -> tuple[np.ndarray | None, float | None]:
-        """For a hold out of reach at rest: the turning-point pose of the least-force swing that puts
-        the hand on it (the hanging climber's :func:`~stick_mj.climbers.hanging.swing_pose`) and the swing's
-        amplitude there (the COM's angle from straight below the pivot, rad), or ``(None, None)``."""
-        r = self.body.rooting
-        q, pivot = self.body.actual_pose()
+    def _swing_seed(self) -> PumpedSwing | None:
+        """For a hold out of reach at rest: the pump of a swing to it (:mod:`~stick_mj.climbers.mpc_swing`),
+        its turning-point pose that of the hanging climber's least-force swing putting the hand on
+        the hold (:func:`~stick_mj.climbers.hanging_poses.swing_pose`, the COM ``swing_radius`` from
+        the pivot, else ``swing_radius_least``), or None when no swing reaches it."""
+        b = self.body
+        r = b.rooting
+        q, pivot = b.actual_pose()
         vertex = r.effector_vertex[self.reacher]
         if float(np.linalg.norm(self.goal_point - pivot)) > r.reach(vertex):
-            return None, None
-        weight = body_weight(self.body.agent)
-        hang = HangOptions()  # the hanging climber's swing: its force share, wrist brake and COM radius
-        pose = swing_pose(r, vertex, self.goal_point - pivot, q_from=q, weight=weight,
-                          force=hang.swing_margin * self.limits.force, brake=hang.pump_share * self.limits.torque,
-                          rng=self.rng, starts=hang.starts, radius=hang.swing_radius)
-        if pose is None:
-            return None, None
-        c = r.com(pose, np.zeros(2))
-        return pose, float(np.arctan2(abs(c[0]), -c[1]))
+            return None
+        weight = body_weight(b.agent)
+        hang = HangOptions()  # the hanging climber's swing: its force share, wrist brake and COM radii
+        for radius in dict.fromkeys((hang.swing_radius, hang.swing_radius_least)):
+            pose = swing_pose(r, vertex, self.goal_point - pivot, q_from=q, weight=weight,
+                              force=hang.swing_margin * self.limits.force, brake=hang.pump_share * self.limits.torque,
+                              rng=self.rng, starts=hang.starts, radius=radius)
+            if pose is not None:
+                break
+        else:
+            return None
+        energy, _ = turning_energy(r.com(pose, np.zeros(2)), weight)
+        jm = self.scene.joint_map(r)
+        first = int(np.flatnonzero(r.first_joint)[0])
+        o = self.scene.options
+        return PumpedSwing(pose=pose, energy=energy, weight=weight, torque=self.limits.torque,
+                           drive=b.servo.wrist_drive(r), rate_row=jm.q_of_qpos[first],
+                           pivot_site=self.scene.node_site[self.pivot], kp=o.kp, kv=o.kv, shape=~r.first_joint)
 
     def _hanging_seed(self) -> np.ndarray | None:
         """The hanging climber's pose for the move (the hand on the hold, the COM below the pivot
@@ -263,14 +349,16 @@ class MpcFollower(RouteFollower):
         """The plan's targets ``(..., len(times), nu)`` at ``times`` (s) of ``knots`` (:func:`spline`)."""
         return spline(knots, self.knot_times, times)
 
-    def _candidates(self, *, relaxed: bool = False) -> np.ndarray:
+    def _candidates(self, *, relaxed: bool = False, data=None, grips=None) -> np.ndarray:
         """``(samples, knots, nu)``: the nominal shifted, the body held still, the ramp to the
         move's seed pose, and perturbations of the first (and of the ramp). ``relaxed``: the
-        nominal is the joints' angles as they are (no servo pulls: what a grasp starts from)."""
-        o, d = self.mpc, self.body.data
+        nominal is the joints' angles as they are (no servo pulls: what a grasp starts from).
+        ``data``, ``grips``: of a state other than the body's now (a catch's inside a tick)."""
+        o, d = self.mpc, self.body.data if data is None else data
+        grips = self.body.grips() if grips is None else grips
         now = d.ctrl.copy()
         for e, (actuator, adr) in self._wrists.items():
-            if e not in self.body.grips():  # a free hand's wrist keeps its angle (it only turns the hand)
+            if e not in grips:  # a free hand's wrist keeps its angle (it only turns the hand)
                 now[actuator] = d.qpos[adr]
         still = np.repeat(now[None], o.knots, axis=0)
         if self.nominal is None or relaxed:  # the joints' angles as they are: no servo pulls against a new grip
@@ -283,12 +371,13 @@ class MpcFollower(RouteFollower):
         ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
         free = np.zeros(len(now), dtype=bool)
         for e, (actuator, _) in self._wrists.items():
-            if e not in self.body.grips():
+            if e not in grips:
                 free[actuator] = True
         ramp[:, free] = now[free]
         n = o.samples
         # three scales of perturbation: coarse ones find a new motion, fine ones converge on the hold
-        scale = o.noise * NOISE_SCALES[np.arange(n) % len(NOISE_SCALES)]
+        swinging = self.pump is not None and not relaxed and len(grips) == 1
+        scale = (SHAPE_NOISE if swinging else o.noise) * NOISE_SCALES[np.arange(n) % len(NOISE_SCALES)]
         noise = self.rng.standard_normal((n, o.knots, len(now))) * scale[:, None, None]
         noise[:, 0] = 0.0
         noise[:, :, free] = 0.0
@@ -299,28 +388,27 @@ class MpcFollower(RouteFollower):
         out[0], out[1], out[2] = nominal, still, ramp
         return np.clip(out, self._lo, self._hi)
 
-    def _cost(self, r: RolloutResult, knots: np.ndarray, held: list[str]) -> tuple[np.ndarray, np.ndarray]:
-        """Each rollout's cost and its worst grip force over the limit's safe share (<= 1: safe)."""
+    def _cost(self, r: RolloutResult, knots: np.ndarray, held: list[str], *, closed: bool = False,
+              margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Each rollout's cost and its worst grip force over the limit's safe share (<= 1: safe);
+        ``closed``: rollouts of the pump's closed-loop candidates; ``margin``: the share kept free
+        (None: ``margin``)."""
         o = self.mpc
         k = self._effector_index[self.reacher]
         distance = np.linalg.norm(r.effector[:, :, k] - self.goal_point, axis=-1)
         # the closest approach over the horizon, not the mean: a swing that brings the hand nearer
         # at its next turning point is progress (pumping), though the hand is farther on average
-        cost = o.w_reach * distance.min(axis=1) + o.w_end * distance[:, -1]
-        cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
-        if self.swing_amplitude is not None:
-            # pump: the swing's largest angle in the horizon, up to the target's, in the swing pose's
-            # shape (a body changing shape moves its COM without swinging)
-            short = np.maximum(self.swing_amplitude - self._amplitude(r).max(axis=1), 0.0) / AMPLITUDE_SCALE
-            rooting = self.body.rooting
-            shape = ~rooting.first_joint
-            q = r.qpos @ self.scene.joint_map(rooting).q_of_qpos.T
-            off = ((q[..., shape] - self.seed_pose[shape]) ** 2).sum(axis=-1).mean(axis=1)
-            cost += o.w_energy * (short + off)
+        if closed:  # a pumped swing's rollouts: their own reach and energy terms (mpc_swing)
+            q = r.qpos @ self.scene.joint_map(self.body.rooting).q_of_qpos.T
+            cost = self.pump.cost(r, reacher=k, pivot=self._effector_index[self.pivot], goal=self.goal_point, q=q,
+                                  w_reach=o.w_reach, w_energy=o.w_energy)
+        else:
+            cost = o.w_reach * distance.min(axis=1) + o.w_end * distance[:, -1]
+            cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
         worst = np.zeros(len(cost))
         if self.limits is not None and held:
             f_max = self.limits.force
-            safe = (1.0 - o.margin) * f_max
+            safe = (1.0 - (o.margin if margin is None else margin)) * f_max
             force = r.grip_force[:, :, [self._effector_index[e] for e in held]]
             over = np.maximum(force - safe, 0.0) / f_max
             cost += o.w_grip * (over ** 2).max(axis=(1, 2))  # the peak: a grip breaks at its worst moment
@@ -328,11 +416,6 @@ class MpcFollower(RouteFollower):
             worst = force.max(axis=(1, 2)) / safe
         cost += o.w_smooth * (np.diff(knots, axis=1) ** 2).sum(axis=(1, 2))
         return cost, worst
-
-    def _amplitude(self, r: RolloutResult) -> np.ndarray:
-        """``(samples, steps)``: the COM's angle from straight below the pivot, rad (unsigned)."""
-        rel = r.com - self.body.effector_position(self.pivot)
-        return np.abs(np.arctan2(rel[..., 0], -rel[..., 1]))
 
     def _controls(self, candidates: np.ndarray, rollouts: Rollouts) -> np.ndarray:
         """``(samples, steps, nu)``: the candidates' targets at every physics step of ``rollouts``."""
@@ -360,6 +443,9 @@ class MpcFollower(RouteFollower):
                 self._adopt(relaxed, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))), self.checks)
                 return
             self.checks.sync(b.model)
+        if self._swinging():
+            self._replan_swing(candidates, held)
+            return
         after = worst = None
         if self.holding_both and not self._let_go:
             # the let-go's check first: when some plan lets go within the margin, it is played at once
@@ -384,6 +470,27 @@ class MpcFollower(RouteFollower):
         self._check_steps += controls.shape[0] * controls.shape[1]
         return self.checks.run(data, controls)
 
+    def _replan_swing(self, candidates: np.ndarray, held: list[str]) -> None:
+        """A swing move's replan: the candidates' shapes with pumps (:mod:`~stick_mj.climbers.mpc_swing`)
+        rolled out closed-loop at the body's timestep (the targets they played are the plan); the
+        nominal plays the rest of the plan being played first. A plan whose hand is catchable
+        ahead (within the reach tolerance of its hold, slower than ``catch_speed``) is kept, not
+        replanned, until its catch: it is exact, and a resampled one would lose the catch."""
+        rest = None if self._played is None else self._played[round(self._plan_time / self.body_dt):]
+        pump = self.pump.params(self.rng, len(candidates), seeded=2)  # candidate 2: the ramp to R's shape
+        targets = self._controls(candidates, self.checks)
+        law = self.pump.policy(targets, pump, fixed=rest)
+        result, played = self.checks.run_closed(self.body.data, targets.shape[1], law)
+        cost, _ = self._cost(result, candidates, held, closed=True)
+        best = int(np.argmin(cost))
+        self.pump.nominal = pump.take(best)
+        self._adopt(candidates, result, best, self.checks)
+        k = self._effector_index[self.reacher]
+        self._played = played[best]
+        self._track, self._track_speed = result.effector[best, :, k], result.effector_speed[best, :, k]
+        catchable = np.flatnonzero(self._catchable(self._track, self._track_speed)[1:]) + 1
+        self._catch_ahead = int(catchable[0]) if len(catchable) else None
+
     def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int, source: Rollouts) -> None:
         self.nominal = candidates[best]
         self._expected = rollouts.qpos[best]
@@ -391,6 +498,7 @@ class MpcFollower(RouteFollower):
         self._plan_time = 0.0
         self._since_plan = 0
         self._replan_after = self.mpc.replan_ticks
+        self._played = self._catch_ahead = None
         if self.mpc.lock_arrival and not self.holding_both:
             self._replan_after = max(self._replan_after, self._arrival(rollouts, best))
 
@@ -424,5 +532,6 @@ class MpcFollower(RouteFollower):
         steps = sum(r.steps for r in batches)
         return {**super().summary_fields(), "mpc_rollout_steps": int(steps),
                 "mpc_check_steps": self._check_steps,
+                "mpc_swing_catches": self.catches["let go"], "mpc_swing_catches_held": self.catches["held"],
                 "mpc_rollout_steps_per_sim_s": round(steps / sim, 1),
                 "mpc_rollout_wall_s": round(sum(r.seconds for r in batches), 3)}

@@ -40,6 +40,10 @@ class ActuatorPlan:
 
     ctrl: np.ndarray
     reference: np.ndarray
+    grasp: tuple[str, str, int, str | None] | None = None
+    """``(effector, hold, j, release)``: ``effector`` grasps ``hold`` where it is after the tick's
+    first ``j`` physics steps (a swing caught at its turning point, inside the tick); ``release``
+    None, or the pivot, let go of at the same step (``effector`` becomes the pivot)."""
 
 
 @dataclass(frozen=True)

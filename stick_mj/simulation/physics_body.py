@@ -178,7 +178,7 @@ class PhysicsBody(EventLog):
         if isinstance(reference, JointStep):
             return self._step_reference(reference.dq)
         if isinstance(reference, ActuatorPlan):
-            return self._drive(reference.ctrl, reference.reference)
+            return self._drive(reference.ctrl, reference.reference, grasp=reference.grasp)
         raise field_error(PlannerError, self.name, "reference", type(reference).__name__,
                           "the physics body plays joint steps and actuator plans")
 
@@ -243,18 +243,34 @@ class PhysicsBody(EventLog):
                     before[actuator] = after[actuator] = self.data.qpos[adr]
         return torque
 
-    def _drive(self, ctrl: np.ndarray, reference: np.ndarray) -> bool:
+    def _drive(self, ctrl: np.ndarray, reference: np.ndarray, *, grasp: tuple[str, str, int] | None = None) -> bool:
         """One control tick of actuator targets planned per physics step, ``ctrl`` (substeps, nu),
         e.g. by the model-predictive climber, instead of the servo's; ``reference`` (the current
         rooting's q) is the pose the plan expects at the tick's end, what :meth:`reference_pose`
-        reports and the tracking error is measured against. False once the run cannot go on."""
+        reports and the tracking error is measured against; ``grasp`` (:class:`ActuatorPlan`) a
+        grasp between two of the tick's physics steps, and a let-go of the pivot with it. False once
+        the run cannot go on."""
         if self.metrics.diverged or self.metrics.fell:
             return False
         ctrl = np.asarray(ctrl, dtype=float)
         if ctrl.shape != (self.substeps, self.model.nu):
             raise PlannerError(f"drive: ctrl of shape {ctrl.shape}, not ({self.substeps}, {self.model.nu})")
         self.servo.q_ref = np.asarray(reference, dtype=float).copy()
-        self.stepper.run(self.substeps, ctrl)
+        if grasp is None:
+            self.stepper.run(self.substeps, ctrl)
+        else:
+            effector, hold, j, release = grasp
+            if not 0 <= j < self.substeps:
+                raise PlannerError(f"drive: a grasp after {j} of the tick's {self.substeps} physics steps")
+            if release not in (None, self.rooting.pivot):
+                raise PlannerError(f"drive: a catch lets go of the pivot {self.rooting.pivot} or of nothing, "
+                                   f"not {release}")
+            if j:
+                self.stepper.run(j, ctrl[:j])
+            self.grasp(effector, hold, release=None)
+            if release is not None:
+                self.hand_over(effector)
+            self.stepper.run(self.substeps - j, ctrl[j:])
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
         self._actual = None

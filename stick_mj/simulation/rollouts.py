@@ -21,6 +21,7 @@ step with the grip held: what follows a break is not the body's future, and a pl
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -32,6 +33,25 @@ from stick_mj.simulation.scene import Scene
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 _SYNCED = ("eq_data", "tendon_frictionloss", "actuator_forcerange", "geom_conaffinity", "body_conaffinity")
 """Model fields a grip or foothold changes at run time (:meth:`Scene.grab`, :meth:`Scene.set_foothold`)."""
+_POSITIONAL = ("site_xpos", "subtree_com", "energy")
+_AFTER = ("cfrc_ext", "qpos")
+_RECORDED = _POSITIONAL + _AFTER
+
+
+@dataclass(frozen=True)
+class _ClosedState:
+    """The live state a closed-loop policy reads (:meth:`Rollouts.run_closed`), ``(samples, ...)`` each."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    site_xpos: np.ndarray
+    subtree_com: np.ndarray
+    energy: np.ndarray
+
+
+Policy = Callable[[int, _ClosedState], np.ndarray]
+"""A feedback law: ``policy(k, state)`` the targets ``(samples, nu)`` of physics step ``k``."""
 
 
 @dataclass(frozen=True)
@@ -123,21 +143,59 @@ class Rollouts:
         n, steps = ctrl.shape[:2]
         if n != self.samples:
             raise ValueError(f"rollouts: {n} control sequences for a batch of {self.samples}")
+        self._load(data)
+        out = self.batch.rollout(steps, control=ctrl, control_spec=_CTRL, record=_RECORDED)
+        self.steps += n * steps
+        result = self._result(out, overload)  # derived fields: of each step's start state (mj_step's forward pass)
+        self.seconds += time.perf_counter() - start
+        return result
+
+    def run_closed(self, data: mujoco.MjData, steps: int, policy: Policy,
+                   overload: np.ndarray | None = None) -> tuple[RolloutResult, np.ndarray]:
+        """Roll out ``steps`` physics steps from ``data``'s state, each step's targets ``(samples, nu)``
+        given by ``policy(k, state)`` from the state it starts from (a feedback law inside the
+        rollout: ``state`` has the live ``qpos``, ``qvel``, ``ctrl``, ``site_xpos``, ``subtree_com``
+        and ``energy`` of every rollout, the derived fields current); the result and the targets
+        played ``(samples, steps, nu)``. Played open loop by :meth:`run` (or by the body) from the
+        same state, those targets give the same trajectory to the last bit (the persistent batch's
+        ``mj_step`` continues from the velocity stage computed here, which it would compute itself);
+        ``overload`` as :meth:`run`'s."""
+        start = time.perf_counter()
+        self._load(data)
+        b = self.batch
+        state = _ClosedState(*(b.bind(k) for k in ("qpos", "qvel", "ctrl", "site_xpos", "subtree_com", "energy")))
+        velocity = int(mujoco.mjtStage.mjSTAGE_VEL)
+        b.forward(stage=velocity)
+        records = {k: b.bind(k) for k in _RECORDED}
+        out = {k: np.empty((self.samples, steps, *v.shape[1:]), dtype=v.dtype) for k, v in records.items()}
+        played = np.empty((self.samples, steps, self.model.nu))
+        for k in range(steps):
+            played[:, k] = state.ctrl[:] = policy(k, state)
+            for name in _POSITIONAL:  # as :meth:`run` records them: of the step's start state
+                out[name][:, k] = records[name]
+            b.step(stage=velocity)
+            for name in _AFTER:  # the state after the step, and the constraint forces of its start
+                out[name][:, k] = records[name]
+        self.steps += self.samples * steps
+        result = self._result(out, overload)
+        self.seconds += time.perf_counter() - start
+        return result, played
+
+    def _load(self, data: mujoco.MjData) -> None:
+        """Every rollout starts from ``data``'s state, its grips (``eq_active``) included."""
         self._qpos[:] = data.qpos
         self._qvel[:] = data.qvel
         self._act[:] = data.act
         self._warm[:] = data.qacc_warmstart
         self._ctrl[:] = data.ctrl
         self._eq[:] = data.eq_active
-        out = self.batch.rollout(steps, control=ctrl, control_spec=_CTRL,
-                                 record=("site_xpos", "subtree_com", "cfrc_ext", "qpos", "energy"))
-        self.steps += n * steps
-        # derived fields are recorded as of each step's start state (mj_step's forward pass)
+
+    def _result(self, out: dict, overload: np.ndarray | None) -> RolloutResult:
         effector = out["site_xpos"][:, :, self._sites][..., [0, 2]]
+        steps = effector.shape[1]
         moved = np.linalg.norm(np.diff(effector, axis=1), axis=-1) / self.model.opt.timestep
         speed = np.concatenate([moved[:, :1], moved], axis=1) if steps > 1 else np.zeros(effector.shape[:-1])
         force = np.linalg.norm(out["cfrc_ext"][:, :, self._hands, 3:], axis=-1)
         breaks = self.monitor.first_breaks(force, overload)
-        self.seconds += time.perf_counter() - start
         return RolloutResult(effector=effector, effector_speed=speed, com=out["subtree_com"][:, :, 1][..., [0, 2]],
                              grip_force=force, qpos=out["qpos"], kinetic=out["energy"][:, :, 1], breaks=breaks)
