@@ -6,12 +6,14 @@
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --transfer --out docs/img/hanging_transfer.png
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --controller mpc --route descent \
         --out docs/img/mpc_descent.png
+    MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --controller mpc --swing --out docs/img/mpc_swing.png
 
 One physics climb (``--controller hang --grip hand``, seed 0; ``--controller mpc``: the
 model-predictive climber), frames side by side, one camera on the whole route. Default: the
 staircase (``--route``), a frame at the start and after the grasp of every
 third hold. ``--swing``: the ``swing`` route's first swing move, a frame at the pump's start,
-at every turning point of the swing, and at the catch. ``--mantle``: the ``mantle`` route's
+at every turning point of the swing, and at the catch (``--controller mpc``: the model-predictive
+climber's pumped swing, its catch, and 0.4 s after it). ``--mantle``: the ``mantle`` route's
 first move, a frame at its start, folded over the hold, turned over the top, half-way up, and
 after the grasp of the hold above. ``--transfer``: random wall 4's mantle (0.25 m right and
 0.35 m up from ``o``), a frame standing over ``o``, at the grasp of the new hold with both hands
@@ -52,7 +54,7 @@ def main() -> None:
     parser.add_argument("--transfer", action="store_true", help="a mantle off to the side: the two-hand transfer")
     parser.add_argument("--route", default="staircase", help="the default strip's route")
     parser.add_argument("--controller", default="hang", choices=["hang", "mpc"],
-                        help="the climber (the swing, mantle and transfer strips are the hanging climber's)")
+                        help="the climber (the mantle and transfer strips are the hanging climber's)")
     parser.add_argument("--out", default="docs/img/hanging_staircase.png")
     args = parser.parse_args()
     name = "swing" if args.swing else "mantle" if args.mantle else args.route
@@ -111,6 +113,34 @@ def main() -> None:
             render(f, f"turn {state['turns'] - 1}  ")
         state["omega"] = swing.omega or state["omega"]
 
+    def mpc_swing(f) -> None:
+        """The model-predictive climber's first pumped swing: its turning points are where the COM's
+        angle about the pivot turns back; the catch is the follower's count of catches."""
+        if state["done"]:
+            return
+        caught = sum(f.catches.values())
+        if caught:
+            if not state.get("after"):
+                render(f, "caught, let go  " if f.catches["let go"] else "caught  ")
+                state["after"] = f.body.time
+            elif f.body.time - state["after"] >= 0.4:
+                render(f, "swinging on  ")
+                state["done"] = True
+            return
+        if not f._swinging():
+            return
+        rel = f.body.com() - f.body.effector_position(f.pivot)
+        theta = float(np.arctan2(rel[0], -rel[1]))
+        omega = theta - state.get("theta", theta)
+        state["theta"] = theta
+        if not state["turns"]:
+            render(f, "pump starts  ")
+            state["turns"] = 1
+        elif omega * state["omega"] < 0:  # a turning point
+            state["turns"] += 1
+            render(f, f"turn {state['turns'] - 1}  ")
+        state["omega"] = omega or state["omega"]
+
     def first_mantle(f) -> None:
         if state["done"]:
             return
@@ -145,11 +175,14 @@ def main() -> None:
             state["shown"].add(since)
             render(f, "both hands on  " if not since else f"+{0.5 * since:.1f} s  ")
 
-    observer = first_swing if args.swing else first_mantle if args.mantle else transfer if args.transfer \
+    swing_observer = mpc_swing if args.controller == "mpc" else first_swing
+    observer = swing_observer if args.swing else first_mantle if args.mantle else transfer if args.transfer \
         else every_third_hold
-    controller = "hang" if args.swing or args.mantle or args.transfer else args.controller
+    controller = "hang" if args.mantle or args.transfer else args.controller
+    # the MPC's first swing is caught within ~350 ticks of the start: the strip needs no more
+    ticks = 1500 if args.mantle or args.transfer else 700 if args.swing and controller == "mpc" else None
     summary = climb(load_agent(args.agent), route, controller, scene_options=SceneOptions(grip="hand"),
-                    observers=[Callback(observer)], max_ticks=1500 if args.mantle or args.transfer else None)
+                    observers=[Callback(observer)], max_ticks=ticks)
     strip = np.concatenate(frames, axis=1)
     imageio.imwrite(args.out, strip)
     for c in captions:

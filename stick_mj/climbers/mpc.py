@@ -19,7 +19,7 @@ import numpy as np
 from stick_mj.climbers.follower import FollowOptions, RouteFollower
 from stick_mj.climbers.hanging import HangOptions
 from stick_mj.climbers.hanging_poses import hanging_pose, swing_pose
-from stick_mj.climbers.mpc_swing import SHAPE_NOISE, PumpedSwing, stepped, turning_energy
+from stick_mj.climbers.mpc_swing import SHAPE_NOISE, PumpedSwing, stepped, swing_energy, turning_energy
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.planner import make_controller
 from stick_mj.simulation.body import ActuatorPlan, Driven, Simulated
@@ -67,14 +67,19 @@ class MpcOptions:
     w_smooth: float = 0.01
     w_energy: float = 1.0
     """Weight of the swing's energy shortfall (moves out of reach at rest: the body pumps a swing)."""
+    w_release: float = 5.0
+    """While both hands hold: weight of the swing a let-go would start about the new hold (its
+    energy over the body's weight, m; the least over the horizon and at its end)."""
     threads: int = 2
     """Rollout threads."""
     lock_arrival: bool = False
     """Play a plan that brings the reaching hand to its hold (within the slack, slower than
     ``catch_speed``) to that tick without replanning, while the body follows its prediction."""
-    release_seed: bool = False
+    release_seed: bool = True
     """Seek the move's seed pose first among those from which letting go of the pivot swings the
-    body about the new hold within the let-go check's margin (the ramp heads for the release)."""
+    body about the new hold within the let-go check's margin (the ramp heads for the release), and
+    where there is none, swing (the catch lets go at a turning point) before taking any hanging
+    pose; False: any hanging pose, else a swing."""
     track_tolerance: float = 1e-3
     """How far (rad or m, any qpos) the body may be from the plan's prediction before it replans."""
     plan_timestep: float | None = None
@@ -84,7 +89,7 @@ class MpcOptions:
     def __post_init__(self) -> None:
         check_options(self, positive=("horizon", "noise", "catch_speed", "track_tolerance"),
                       nonnegative=("margin", "catch_margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break",
-                                   "w_smooth", "w_energy"))
+                                   "w_smooth", "w_energy", "w_release"))
         if not self.catch_margin < 1:
             raise field_error(PlannerError, "mpc options", "catch_margin", self.catch_margin, "must be below 1")
         if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
@@ -180,11 +185,19 @@ class MpcFollower(RouteFollower):
     def _plan_move(self, goal: np.ndarray) -> None:
         super()._plan_move(goal)  # the report's global phase (NPRS): a pose for the move
         self.goal_point = np.asarray(goal, dtype=float)
-        self.seed_pose = self._hanging_seed() if self.limits is not None else None
+        # the seed (release_seed): a hanging pose whose let-go swings within the margin, else a swing
+        # (its catch lets go at a turning point, the COM swung towards the new hold), else any hanging
+        # pose (the two-hand part of the move then shifts the COM before letting go), else the global phase
         self.pump: PumpedSwing | None = None  # a swing move's pump (closed-loop candidates)
-        if self.seed_pose is None and self.limits is not None:
-            self.pump = self._swing_seed()
-            self.seed_pose = None if self.pump is None else self.pump.pose
+        self.seed_pose = None
+        if self.limits is not None:
+            self.seed_pose = self._hanging_seed(letting_go=self.mpc.release_seed)
+            if self.seed_pose is None:
+                self.pump = self._swing_seed()
+                if self.pump is not None:
+                    self.seed_pose = self.pump.pose
+                elif self.mpc.release_seed:
+                    self.seed_pose = self._hanging_seed(letting_go=False)
         if self.seed_pose is None:
             self.seed_pose = self.planner.q_star[0].copy()
         self.holding_both = False
@@ -325,9 +338,11 @@ class MpcFollower(RouteFollower):
                            drive=b.servo.wrist_drive(r), rate_row=jm.q_of_qpos[first],
                            pivot_site=self.scene.node_site[self.pivot], kp=o.kp, kv=o.kv, shape=~r.first_joint)
 
-    def _hanging_seed(self) -> np.ndarray | None:
+    def _hanging_seed(self, *, letting_go: bool) -> np.ndarray | None:
         """The hanging climber's pose for the move (the hand on the hold, the COM below the pivot
-        within the grip's moment), or None when it has none: then the global phase's pose seeds."""
+        within the grip's moment; ``letting_go``: and the rigid swing about the new hold once the old
+        one is let go within the grip's margin, :func:`~stick_mj.planning.grip_bounds.swing_force`),
+        or None when it has none."""
         r = self.body.rooting
         q, pivot = self.body.actual_pose()
         vertex = r.effector_vertex[self.reacher]
@@ -335,15 +350,9 @@ class MpcFollower(RouteFollower):
             return None
         weight = body_weight(self.body.agent)
         band = 0.5 * self.limits.torque / weight
-        # first a pose from which letting go of the pivot swings the body about the new hold within
-        # the let-go check's margin (the ramp heads for the release the check needs), else any
-        tries = ((weight, (1.0 - self.mpc.margin) * self.limits.force), None) if self.mpc.release_seed else (None,)
-        for letting_go in tries:
-            pose = hanging_pose(r, vertex, self.goal_point - pivot, q_from=q, band=band, clearance=SEED_CLEARANCE,
-                                rng=self.rng, starts=SEED_STARTS, letting_go=letting_go)
-            if pose is not None:
-                return pose
-        return None
+        release = (weight, (1.0 - self.mpc.margin) * self.limits.force) if letting_go else None
+        return hanging_pose(r, vertex, self.goal_point - pivot, q_from=q, band=band, clearance=SEED_CLEARANCE,
+                            rng=self.rng, starts=SEED_STARTS, letting_go=release)
 
     def _targets(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
         """The plan's targets ``(..., len(times), nu)`` at ``times`` (s) of ``knots`` (:func:`spline`)."""
@@ -460,9 +469,19 @@ class MpcFollower(RouteFollower):
             self.checks.sync(b.model)
         kept = self.rollouts.run(b.data, self._controls(candidates, self.rollouts))
         cost, _ = self._cost(kept, candidates, held)
-        if after is not None:  # hold on with the plan best for both now and the let-go to come
-            cost = cost + after + self.mpc.w_grip * worst ** 2
+        if after is not None:  # none lets go now: hold on with the plan that leads to a let-go (w_release)
+            cost = cost + self.mpc.w_release * self._release_swing(kept)
         self._adopt(candidates, kept, int(np.argmin(cost)), self.rollouts)
+
+    def _release_swing(self, r: RolloutResult) -> np.ndarray:
+        """``(samples,)``: the swing about the new hold that letting go of the old one would start,
+        least over the horizon plus at its end, as a height (its energy over the weight, m): the
+        two-hand part of a move leads the body to where the let-go's check can pass (a COM straight
+        below the new hold and at rest lets go into no swing)."""
+        weight = body_weight(self.body.agent)
+        k = self._effector_index[self.reacher]
+        height = swing_energy(r.kinetic, r.com, r.effector[:, :, k], weight) / weight
+        return height.min(axis=1) + height[:, -1]
 
     def _check(self, data, candidates: np.ndarray) -> RolloutResult:
         """The candidates rolled out exactly (the body's timestep) from ``data``: a grasp's or a let-go's check."""

@@ -135,9 +135,8 @@ class PumpedSwing:
         return law
 
     def swing_energy(self, kinetic: np.ndarray, com: np.ndarray, pivot: np.ndarray) -> np.ndarray:
-        """``E = K + W (c_z - p_z + |c - p|)``, J (module docstring), over any leading axes."""
-        rel = com - pivot
-        return kinetic + self.weight * (rel[..., 1] + np.linalg.norm(rel, axis=-1))
+        """:func:`swing_energy` of this body, J."""
+        return swing_energy(kinetic, com, pivot, self.weight)
 
     def cost(self, r: RolloutResult, *, reacher: int, pivot: int, goal: np.ndarray, q: np.ndarray,
              w_reach: float, w_energy: float) -> np.ndarray:
@@ -150,6 +149,14 @@ class PumpedSwing:
         short = np.maximum(self.energy - energy.max(axis=1), 0.0) / max(self.energy, 1e-9)
         off = ((q[..., self.shape] - self.pose[self.shape]) ** 2).sum(axis=-1).mean(axis=1)
         return w_reach * approach + w_energy * (short + off)
+
+
+def swing_energy(kinetic: np.ndarray, com: np.ndarray, pivot: np.ndarray, weight: float) -> np.ndarray:
+    """``E = K + W (c_z - p_z + |c - p|)``, J, over any leading axes: the energy of a body of weight
+    ``W`` and kinetic energy ``K`` above the bottom of a rigid swing about ``p`` in its current shape
+    (``c`` its COM). Let go of every hold but ``p`` in that state, it swings with this energy."""
+    rel = com - pivot
+    return kinetic + weight * (rel[..., 1] + np.linalg.norm(rel, axis=-1))
 
 
 def turning_energy(com: np.ndarray, weight: float) -> tuple[float, float]:
