@@ -8,18 +8,18 @@
         --out docs/img/mpc_descent.png
     MUJOCO_GL=egl .venv/bin/python scripts/hanging_frames.py --controller mpc --swing --out docs/img/mpc_swing.png
 
-One physics climb (``--controller hang --grip hand``, seed 0; ``--controller mpc``: the
-model-predictive climber), frames side by side, one camera on the whole route. Default: the
-staircase (``--route``), a frame at the start and after the grasp of every
-third hold. ``--swing``: the ``swing`` route's first swing move, a frame at the pump's start,
-at every turning point of the swing, and at the catch (``--controller mpc``: the model-predictive
-climber's pumped swing, its catch, and 0.4 s after it). ``--mantle``: the ``mantle`` route's
-first move, a frame at its start, folded over the hold, turned over the top, half-way up, and
-after the grasp of the hold above. ``--transfer``: random wall 4's mantle (0.25 m right and
-0.35 m up from ``o``), a frame standing over ``o``, at the grasp of the new hold with both hands
-on, half-way through the transfer, and after letting go of ``o``. Red: the COM, blue: the holds
-held. Printed per frame: the time, the holds reached and the peak grip force and moment so far
-against the grip's limits.
+One physics climb (``--controller hang --grip hand``, seed 0; ``--controller mpc``: the model-
+predictive climber), frames side by side, one camera on the whole route. Default: the staircase
+(``--route``), a frame at the start and after the grasp of every third hold. ``--swing``: the
+``swing`` route's first swing move, a frame at the pump's start, at every turning point of the
+swing, and at the catch (``--controller mpc``: the model-predictive climber's pumped swing, at
+its start, its last two turning points, the catch, and 0.4 s after it). ``--mantle``: the
+``mantle`` route's first move, a frame at its start, folded over the hold, turned over the top,
+half-way up, and after the grasp of the hold above. ``--transfer``: random wall 4's mantle (0.25
+m right and 0.35 m up from ``o``), a frame standing over ``o``, at the grasp of the new hold
+with both hands on, half-way through the transfer, and after letting go of ``o``. Red: the COM,
+blue: the holds held. Printed per frame: the time, the holds reached and the peak grip force and
+moment so far against the grip's limits.
 """
 
 from __future__ import annotations
@@ -183,6 +183,8 @@ def main() -> None:
     ticks = 1500 if args.mantle or args.transfer else 700 if args.swing and controller == "mpc" else None
     summary = climb(load_agent(args.agent), route, controller, scene_options=SceneOptions(grip="hand"),
                     observers=[Callback(observer)], max_ticks=ticks)
+    if args.swing and controller == "mpc":  # the pump's start, its last two turning points, the catch, after it
+        frames, captions = frames[:1] + frames[-4:], captions[:1] + captions[-4:]
     strip = np.concatenate(frames, axis=1)
     imageio.imwrite(args.out, strip)
     for c in captions:
