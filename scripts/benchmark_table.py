@@ -18,7 +18,8 @@ grip's moment limit), only inverted or mantled, or not at all under the level's 
 (:meth:`~stick_mj.analysis.reach.MoveReach.verdict`; the least loads by SLSQP from 8 seeded
 starts per level). No quasi-static motion reaches a hold whose least
 moment at rest is over the grip's limit, so ``rest + mantle + inverted`` bounds what a quasi-static
-climber can finish; the others need momentum.
+climber can finish, as far as the search sees (a local least moment: a pose it missed would add a
+level); the others need momentum.
 """
 
 from __future__ import annotations
