@@ -140,8 +140,7 @@ def swing_objective(rooting: Rooting, weight: float, about: np.ndarray | None = 
         if swing(q) >= 1e6 or r == 0.0:
             return np.zeros(rooting.n)
         u = r * r + o[1] * r
-        dr = (o @ jc) / r
-        du = 2.0 * o @ jc + jc[1] * r + o[1] * dr
+        du = 2.0 * o @ jc + jc[1] * r + o[1] * (o @ jc) / r
         inertia = float(rooting.inertia(q)) + mass * (float(o @ o) - float(c @ c))
         d_inertia = rooting.inertia_gradient(q) + 2.0 * mass * (o - c) @ jc
         if brake == 0.0:  # the rigid swing's own expression, to the bit
@@ -151,7 +150,7 @@ def swing_objective(rooting: Rooting, weight: float, about: np.ndarray | None = 
         if energy <= 0.0:
             return np.zeros(rooting.n)
         d_theta = (-o[1] * math.copysign(1.0, o[0]) * jc[0] + abs(o[0]) * jc[1]) / (r * r)
-        d_energy = weight * du - brake * (dr * theta + r * d_theta)
+        d_energy = weight * du - brake * ((o @ jc) / r * theta + r * d_theta)
         return 2.0 * mass * (d_energy * inertia - energy * d_inertia) / inertia ** 2
 
     return swing, swing_gradient
