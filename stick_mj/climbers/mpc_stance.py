@@ -32,7 +32,6 @@ import numpy as np
 from stick_mj.climbers.mpc import check_options, spline
 from stick_mj.climbers.stance import StanceFollower
 from stick_mj.infra.exceptions import PlannerError, field_error
-from stick_mj.simulation.body import StancePose
 from stick_mj.simulation.rollouts import RolloutResult, Rollouts
 from stick_mj.simulation.stance_bodies import PhysicsStanceBody
 
@@ -100,24 +99,14 @@ class MpcStanceBody(PhysicsStanceBody):
         """The offsets ``(..., len(times), nu)`` of ``knots`` ``(..., knots, nu)`` at ``times`` (s)."""
         return spline(knots, self.knot_times, times)
 
-    def apply(self, reference: StancePose) -> bool:
-        if not isinstance(reference, StancePose):
-            raise field_error(PlannerError, self.name, "reference", type(reference).__name__,
-                              "the stance body plays stance poses only")
-        if self._ended:
-            return False
-        before = self.data.ctrl.copy()
-        proposal = self._targets(reference.q)
+    def _tick_targets(self, before: np.ndarray, proposal: np.ndarray) -> np.ndarray:
+        """The proposal plus the plan's offset at the tick's end, replanned every ``replan_ticks``."""
         if self._since_plan >= self.mpc.replan_ticks:
             self._replan(before, proposal)
         self._since_plan += 1
-        ramp = self._ramp[:, 0]
-        times = self._plan_time + self.tick_dt * ramp
+        times = self._plan_time + self.tick_dt * self._ramp[:, 0]
         self._plan_time = float(times[-1])
-        after = proposal + self._delta(self.offset, times[-1:])[0]
-        self._stepper.run(self.substeps, before + (after - before) * self._ramp)
-        self._reference = reference
-        return self.observe(reference.q)
+        return proposal + self._delta(self.offset, times[-1:])[0]
 
     def _replan(self, before: np.ndarray, proposal: np.ndarray) -> None:
         """Roll the candidates out from the body's state and keep the cheapest (module docstring)."""

@@ -343,10 +343,15 @@ class PhysicsStanceBody(_Supports):
         if self._ended:
             return False
         before = self.data.ctrl.copy()
-        after = self._targets(reference.q)
+        after = self._tick_targets(before, self._targets(reference.q))
         self._stepper.run(self.substeps, before + (after - before) * self._ramp)
         self._reference = reference
         return self.observe(reference.q)
+
+    def _tick_targets(self, before: np.ndarray, proposal: np.ndarray) -> np.ndarray:
+        """The actuator targets this tick ramps to from ``before``, given the reference's own
+        ``proposal`` (here the proposal itself; a planning body adds its plan)."""
+        return proposal
 
     def _broke(self, effector: str) -> None:
         """``effector``'s grip broke and let go (:class:`PhysicsStep`)."""
