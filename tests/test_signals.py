@@ -165,6 +165,27 @@ def test_a_signal_while_the_temporary_file_is_made_leaves_no_file(tmp_path, monk
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_signal_in_the_middle_of_an_import_waits_until_the_module_is_whole(tmp_path, monkeypatch):
+    """SIGINT while a module's own code runs in its import (torch, interrupted so, aborted the
+    process): the module finishes its import, then the interrupt is raised outside it."""
+    from stick_mj.infra import interrupt
+
+    (tmp_path / "slow_module_under_test.py").write_text(
+        "import os, signal, time\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "deadline = time.monotonic() + 0.2\n"
+        "while time.monotonic() < deadline:  # ordinary bytecode: where the handler runs\n"
+        "    pass\n"
+        "WHOLE = True\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "slow_module_under_test", raising=False)
+    with interrupt.handled(), pytest.raises(interrupt.Interrupted) as raised:
+        import slow_module_under_test  # noqa: F401
+        time.sleep(1.0)  # the retried signal lands here
+    assert raised.value.signum == signal.SIGINT
+    assert sys.modules["slow_module_under_test"].WHOLE
+
+
 def test_a_signal_whose_exception_was_swallowed_still_stops_a_climb():
     """The handler's raise can land where Python ignores exceptions (a weakref callback of the
     import system): the signal is on record and the climb's next tick raises it."""

@@ -43,15 +43,22 @@ RETRY_SECONDS = 0.002
 
 
 def _loses(frame: FrameType | None) -> bool:
-    """Whether an exception raised in ``frame`` would be lost or turned into another: the import
-    system's own code (a failed C extension's import becomes "ImportError: initialization
-    failed", a weakref callback's exception is printed as "Exception ignored in ..." and
-    dropped) and ``__del__`` methods (printed and dropped too)."""
+    """Whether an exception raised in ``frame`` would be lost, turned into another, or leave a
+    module half made: ``__del__`` methods and weakref callbacks (printed as "Exception ignored in
+    ..." and dropped), and any frame inside an import, the module's own code included (a failed C
+    extension's import becomes "ImportError: initialization failed"; torch interrupted in the
+    middle of its ``__init__`` aborted the process, SIGABRT, with no clean-up), so a signal in an
+    import waits until the outermost import has finished."""
     if frame is None:
         return False
     code = frame.f_code
-    return code.co_filename.startswith("<frozen importlib") or code.co_name == "__del__" or \
-        os.path.basename(code.co_filename) in ("weakref.py", "_weakrefset.py")
+    if code.co_name == "__del__" or os.path.basename(code.co_filename) in ("weakref.py", "_weakrefset.py"):
+        return True
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
