@@ -186,6 +186,27 @@ def test_a_signal_in_the_middle_of_an_import_waits_until_the_module_is_whole(tmp
     assert sys.modules["slow_module_under_test"].WHOLE
 
 
+def test_a_signal_that_became_an_input_error_is_an_interrupt(tmp_path, monkeypatch, capsys):
+    """A signal whose exception C code turned into an error of its own (torch's, read as a bad
+    safetensors file): the command reports the interrupt, 128 + signal, not the error."""
+    from stick_mj.commands import cli
+    from stick_mj.infra import interrupt
+    from stick_mj.infra.exceptions import StickMjError
+
+    def load_that_lost_it(args):
+        interrupt._received.append(signal.SIGTERM)  # on record; its raise became the error below
+        raise StickMjError("p.safetensors: not a readable safetensors file")
+
+    monkeypatch.chdir(tmp_path)
+    add, _ = cli.COMMANDS["eval-policy"]
+    monkeypatch.setitem(cli.COMMANDS, "eval-policy", (add, load_that_lost_it))
+    assert cli.main(["eval-policy"]) == 128 + signal.SIGTERM
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "stick-mj: interrupted"
+    monkeypatch.setitem(cli.COMMANDS, "eval-policy", (add, lambda args: (_ for _ in ()).throw(StickMjError("bad"))))
+    assert cli.main(["eval-policy"]) == 2  # no signal: the error is the input's
+    assert capsys.readouterr().err.strip() == "stick-mj: error: bad"
+
+
 def test_a_signal_whose_exception_was_swallowed_still_stops_a_climb():
     """The handler's raise can land where Python ignores exceptions (a weakref callback of the
     import system): the signal is on record and the climb's next tick raises it."""

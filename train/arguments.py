@@ -161,11 +161,14 @@ def run(prog: str, job: Callable[[], Any]) -> tuple[int, Any]:
             return 0, job()
         except SystemExit as exc:  # usage errors (2), --help (0)
             return int(exc.code or 0), None
-        except StickMjError as exc:
-            print(f"{prog}: error: {one_line(str(exc))}", file=sys.stderr)
-            return 2, None
         except KeyboardInterrupt as exc:
             return interrupt.exit_code(exc), None
+        except StickMjError as exc:
+            if interrupt.received():  # the signal's exception became this error (stick_mj.commands.cli.main)
+                print(f"{prog}: interrupted", file=sys.stderr)
+                return interrupt.exit_code(), None
+            print(f"{prog}: error: {one_line(str(exc))}", file=sys.stderr)
+            return 2, None
 
 
 def run_and_report(prog: str, job: Callable[[], Any], report: Callable[..., str]) -> int:

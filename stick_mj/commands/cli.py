@@ -111,18 +111,20 @@ def main(argv: list[str] | None = None) -> int:
     with interrupt.handled():  # from the parsing on: the parser's set-up imports modules too
         try:
             return _main(argv)
-        except StickMjError as exc:
-            print(f"stick-mj: error: {one_line(str(exc))}", file=sys.stderr)
-            return 2
         except KeyboardInterrupt as exc:
             print("stick-mj: interrupted", file=sys.stderr)
             return interrupt.exit_code(exc)
-        except Exception:
-            if not interrupt.received():
+        except Exception as exc:
+            if interrupt.received():
+                # the signal's exception became another: in an import (mujoco: "initialization
+                # failed"), or in C code that reports it as its own error (torch's tensor from
+                # a safetensors file: "not a readable safetensors file")
+                print("stick-mj: interrupted", file=sys.stderr)
+                return interrupt.exit_code()
+            if not isinstance(exc, StickMjError):
                 raise
-            # the signal's exception became another in an import (mujoco: "initialization failed")
-            print("stick-mj: interrupted", file=sys.stderr)
-            return interrupt.exit_code()
+            print(f"stick-mj: error: {one_line(str(exc))}", file=sys.stderr)
+            return 2
 
 
 def entry() -> None:
