@@ -423,3 +423,26 @@ def test_shipped_benchmark_policy_on_its_test_levels():
     assert policy.info["success"] == pytest.approx(0.11) and policy.info["eval_levels"] == [2**31, 2**31 + 99]
     rows = benchmark.score(lambda env: policy, "two_arm", "reach", episodes=20, actions="relative")
     assert sum(r["finished"] for r in rows) >= 1
+
+
+def test_init_policy_starts_the_actor_and_the_statistics_from_the_file(tmp_path, capsys):
+    assert ppo.main([*TINY, "--out", str(tmp_path / "first")]) == 0
+    source = tmp_path / "first" / "policy.safetensors"
+    start = LearnedPolicy.load(source)
+    # a learning rate of 1e-12: the weights stay the file's (to 1e-9), the statistics mostly the file's
+    assert ppo.main([*TINY, "--seed", "4", "--learning-rate", "1e-12", "--init-policy", str(source),
+                     "--out", str(tmp_path / "warm")]) == 0
+    assert ppo.main([*TINY, "--seed", "4", "--learning-rate", "1e-12", "--out", str(tmp_path / "cold")]) == 0
+    warm, cold = (LearnedPolicy.load(tmp_path / name / "policy.safetensors") for name in ("warm", "cold"))
+    a, w, c = (p.actor.state_dict() for p in (start, warm, cold))
+    assert all(torch.allclose(a[k], w[k], atol=1e-9) for k in a)
+    assert not all(torch.allclose(a[k], c[k], atol=1e-3) for k in a)
+    shift = np.abs(warm.obs_mean - start.obs_mean) / np.sqrt(start.obs_var + 1e-8)
+    assert shift.max() < 0.2 and warm.info["args"]["init_policy"] == str(source)
+    for flags, message in (([], "no such file"), (["--domain", "two_arm"], "metadata.task"),
+                           (["--hidden", "8"], "metadata.hidden")):
+        init = str(tmp_path / "none.safetensors") if not flags else str(source)
+        assert ppo.main([*TINY, *flags, "--init-policy", init, "--out", str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "x").exists()  # refused before the run folder is made

@@ -56,6 +56,9 @@ REWARDS = ("task", "finish")
 LOAD_FROM = 0.8
 """``--load-penalty`` counts a grip's force from this share of its limit on."""
 MANY = 1_000_000
+INIT_COUNT = 10_000
+"""``--init-policy``'s observation statistics count as this many observations (~5 batches of 2,048):
+the running statistics move from the ones the actor was trained on slowly, not at the first batch."""
 
 
 @dataclass
@@ -101,6 +104,8 @@ class Args:
                                    "(linear, LOAD_PENALTY at the limit; limited grips)", range=Range(0, 100))
     hidden: int = arg(64, "width of the two hidden layers of actor and critic", range=Range(1, 4096))
     init_log_std: float = arg(-0.5, "initial log standard deviation of the actions", range=Range(-10, 2))
+    init_policy: str = arg("", "start the actor and the observation statistics from this policy file of the same "
+                           "task, observations and --hidden (train.bc's or train.ppo's policy.safetensors)")
     seed: int = arg(1, "seed of the networks, the sampling and the environments", range=SEED)
     out: Path = arg(Path("runs/ppo"), "the run's folder (new or empty; one level is created)")
     resume: bool = arg(False, "continue the run in OUT from OUT/checkpoint.pt")
@@ -168,6 +173,28 @@ def check_args(args: Args) -> None:
         raise bad("num_minibatches", f"must divide the batch of {batch} steps")
     if args.eval_seed + args.eval_episodes - 1 > SEED.hi:
         raise bad("eval_seed", f"plus --eval-episodes {args.eval_episodes} passes the largest seed {SEED.hi}")
+    if args.init_policy and not args.resume:  # a resumed run has the weights in its checkpoint
+        initial_policy(args)
+
+
+def initial_policy(args: Args) -> LearnedPolicy:
+    """``--init-policy``'s file, read and checked against the run: its task, its observation keys and
+    sizes, and an actor of the run's hidden layers (one line naming the file and the field otherwise)."""
+    source = args.init_policy
+    policy = LearnedPolicy.load(source)
+    env = make_env(args, 0, training=False, level=benchmark.scored_level(0) if args.benchmark else None)
+    keys = tuple(env.observation_spec())
+    if (policy.domain, policy.task) != (args.domain, args.task):
+        raise field_error(PolicyError, source, "metadata.task", f"{policy.domain}/{policy.task}",
+                          f"is not the run's task {args.domain}/{args.task}")
+    if policy.keys != keys:
+        raise field_error(PolicyError, source, "metadata.keys", list(policy.keys),
+                          f"are not the run's observations {list(keys)}")
+    policy.check_env(env, source)
+    if policy.hidden != (args.hidden, args.hidden):
+        raise field_error(PolicyError, source, "metadata.hidden", list(policy.hidden),
+                          f"is not the run's --hidden {args.hidden} (two layers)")
+    return policy
 
 
 def prepare_out(args: Args) -> None:
@@ -397,6 +424,10 @@ def train(args: Args, given: set[str] | None = None) -> LearnedPolicy:
         iteration, rows, train_seconds = restore(checkpoint, agent, optimizer=optimizer, obs_rms=obs_rms, envs=envs,
                                                  source=str(checkpoint_path))
     else:
+        if args.init_policy:
+            policy = initial_policy(args)
+            agent.actor.load_state_dict({k: v.double() for k, v in policy.actor.state_dict().items()})
+            obs_rms.mean, obs_rms.var, obs_rms.count = policy.obs_mean.copy(), policy.obs_var.copy(), float(INIT_COUNT)
         obs_rms.update(envs.obs)
 
     def snapshot() -> dict:
