@@ -34,8 +34,10 @@ def _run(job: tuple) -> tuple:
 
 
 def _rollout_rate(s: dict) -> str:
-    """The MPC climber's rollout steps per simulated second, for its runs' lines."""
-    return f", {s['mpc_rollout_steps_per_sim_s']:.0f} rollout steps per sim s" if "mpc_rollout_steps" in s else ""
+    """The MPC climber's rollout steps per simulated second and its recoveries, for its runs' lines."""
+    if "mpc_rollout_steps" not in s:
+        return ""
+    return f", {s['mpc_rollout_steps_per_sim_s']:.0f} rollout steps per sim s, {s.get('mpc_recoveries', 0)} recoveries"
 
 
 def _overrides(pairs: list[str], climbers: list[str]) -> dict:
@@ -69,7 +71,8 @@ def main() -> None:
             rows[job[:4]] = (s, wall)
             print(f"{route} {agent} {climber} seed {seed}: {s['holds_reached']}/{s['holds_total']} holds, "
                   f"{s['grip_breaks']} breaks, {s['falls']} falls, peak {s['peak_grip_force']:.2f} / "
-                  f"{s.get('grip_force', float('nan')):.2f} N, {s['sim_time_s']:.1f} s simulated in {wall:.1f} s "
+                  f"{s.get('grip_force', float('nan')):.2f} N, moment {s['peak_grip_moment']:.4f} / "
+                  f"{s.get('grip_torque', float('nan')):.4f} N m, {s['sim_time_s']:.1f} s simulated in {wall:.1f} s "
                   f"({s['sim_time_s'] / wall:.2f}x; {s['cpu_s']:.1f} s CPU on all threads: "
                   f"{s['sim_time_s'] / s['cpu_s']:.2f}x; "
                   f"load {os.getloadavg()[0]:.1f}{_rollout_rate(s)}); "
@@ -80,8 +83,8 @@ def main() -> None:
                       default=str)
     print()
     print("| route | agent | climber | holds (mean) | finished | breaks | falls | peak grip force / limit N "
-          "| real time |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| peak grip moment / limit N m | real time |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for route in args.routes:
         for agent in args.agents:
             for climber in args.climbers:
@@ -91,10 +94,12 @@ def main() -> None:
                 holds = sum(s["holds_reached"] for s in summaries) / len(summaries)
                 finished = sum(bool(s["reached_finish"]) for s in summaries)
                 peak = max(s["peak_grip_force"] for s in summaries)
+                moment = max(s["peak_grip_moment"] for s in summaries)
                 rt = sum(s["sim_time_s"] for s in summaries) / sum(w for _, w in runs)
                 print(f"| {route} | {agent} | {climber} | {holds:.1f}/{total} | {finished}/{len(summaries)} | "
                       f"{sum(s['grip_breaks'] for s in summaries)} | {sum(s['falls'] for s in summaries)} | "
-                      f"{peak:.2f} / {summaries[0].get('grip_force', float('nan')):.2f} | {rt:.2f}x |")
+                      f"{peak:.2f} / {summaries[0].get('grip_force', float('nan')):.2f} | "
+                      f"{moment:.4f} / {summaries[0].get('grip_torque', float('nan')):.4f} | {rt:.2f}x |")
 
 
 if __name__ == "__main__":

@@ -63,6 +63,56 @@ def test_a_coarse_planning_step_keeps_the_checks_exact():
     assert same.checks is same.rollouts  # at the body's step one batch does both
 
 
+def test_a_plan_past_the_limit_is_refused_and_with_none_within_it_the_body_backs_off():
+    """A candidate whose rollout takes a grip past ``1 - limit_margin`` of its limit is infeasible
+    however cheap; when every candidate is, the least load is played and replanned at every tick."""
+    route = load_route("short")
+    body = make_body("physics", two_arm(), route, scene_options=SceneOptions(grip="hand"))
+    follower = MpcFollower(body, route, 0, FollowOptions(), MpcOptions(samples=4))
+    cost = np.array([0.0, 1.0, 2.0, 3.0])
+    assert follower._choose(cost, np.array([0.96, 0.94, 0.5, 1.2])) == 1
+    assert not follower._recovering and follower.recoveries == 0
+    assert follower._choose(cost, np.array([0.99, 1.3, 0.97, 1.1])) == 2
+    assert follower._recovering and follower.recoveries == 1
+
+
+def test_a_grip_loaded_near_its_limit_is_recovered_at_every_tick():
+    """Hanging at rest under a force limit just above the body's weight, no plan keeps the grip
+    within ``1 - limit_margin`` of it: every replan is a recovery (the least load), made at every
+    tick, and the body holds on (no break) instead of pushing on with the cheapest plan."""
+    from stick_mj.climbers.loop import run_climb
+    from stick_mj.world.grips import body_weight
+
+    route = load_route("short")
+    weight = body_weight(two_arm())
+    body = make_body("physics", two_arm(), route,
+                     scene_options=SceneOptions(grip="hand", grip_force=weight / 0.97))
+    follower = MpcFollower(body, route, 0, FollowOptions(), MpcOptions(samples=8))
+    s = run_climb(follower, max_ticks=6)
+    assert follower.recoveries == 6 and follower._replan_after == 1
+    assert s["grip_breaks"] == 0 and s["peak_grip_force"] < s["grip_force"]
+
+
+def test_the_nominal_goes_on_with_the_plan_being_played_to_the_bit():
+    """Candidate 0 of a replan is the plan the body plays (its own spline from where it is, not the
+    re-knotted nominal): its rollout is the body's next ticks to the last bit, so a plan kept
+    feasible stays a feasible candidate."""
+    from stick_mj.climbers.loop import run_climb
+
+    route = load_route("staircase")
+    body = make_body("physics", two_arm(), route, scene_options=SceneOptions(grip="hand"))
+    follower = MpcFollower(body, route, 0, FollowOptions(), MpcOptions(samples=4))
+    run_climb(follower, max_ticks=4)  # a replan at tick 3: the nominal is 1 tick into its plan
+    assert follower._continues() and follower._plan_steps > 0
+    follower.rollouts.sync(body.model)
+    going_on = follower._controls(follower._candidates(), follower.rollouts, continued=True)
+    predicted = follower.rollouts.run(body.data, going_on).qpos[0]
+    follower._since_plan = -100  # no replan for the ticks compared
+    for tick in range(1, 3):
+        assert body.apply(follower.tick())
+        assert np.array_equal(body.data.qpos, predicted[tick * body.substeps - 1])
+
+
 @pytest.mark.slow
 def test_two_arm_climbs_under_the_hand_grip_within_its_limits():
     """The staircase's first holds under the honest grip, every grip within its force limit, and

@@ -35,6 +35,10 @@ SEED_CLEARANCE = 0.02
 """The hanging seed's COM at least this far below the pivot, m."""
 SEED_STARTS = 8
 """Random starts of the hanging seed's pose search."""
+SEED_SHORT = 0.5
+"""Where no swing reaches the hold itself, the swing seed aims this share of the grasp's slack short
+of it, towards the pivot (a hand within the slack takes its hold; a catch within the slack leaves
+the pivot that far from its hold, and the next move that much longer)."""
 
 
 @dataclass(frozen=True)
@@ -52,18 +56,19 @@ class MpcOptions:
     noise: float = 0.3
     """Standard deviation of a knot's perturbation, rad (actuator targets)."""
     margin: float = 0.1
-    """Share of a grip's force limit a plan keeps free."""
-    catch_margin: float = 0.05
-    """... and a swing's catch that lets go of the old hold at once (the swing about the new hold
-    that follows): the hanging climber plans that swing within 0.97 of the limit (its
-    ``swing_margin``), the swing pose's rigid bound is near it, and the check is exact."""
+    """Share of a grip's force limit a plan keeps free (the grip cost's knee; a grasp's and a let-go's checks)."""
+    limit_margin: float = 0.05
+    """Share of a grip's force limit no plan played may enter: a candidate whose rollout takes a held
+    grip past ``(1 - limit_margin) F_max`` is infeasible, played only when every candidate is (the
+    body then backs off: the least peak). Also a swing's catch that lets go of the old hold at once:
+    the hanging climber plans that swing within 0.97 of the limit (its ``swing_margin``), the swing
+    pose's rigid bound is near it, and the check is exact."""
     catch_speed: float = 0.1
     """A hand takes its hold only slower than this, m/s."""
     w_reach: float = 1.0
     w_end: float = 2.0
     w_arrive: float = 0.5
     w_grip: float = 1000.0
-    w_break: float = 1000.0
     w_smooth: float = 0.01
     w_energy: float = 1.0
     """Weight of the swing's energy shortfall (moves out of reach at rest: the body pumps a swing)."""
@@ -88,10 +93,10 @@ class MpcOptions:
 
     def __post_init__(self) -> None:
         check_options(self, positive=("horizon", "noise", "catch_speed", "track_tolerance"),
-                      nonnegative=("margin", "catch_margin", "w_reach", "w_end", "w_arrive", "w_grip", "w_break",
+                      nonnegative=("margin", "limit_margin", "w_reach", "w_end", "w_arrive", "w_grip",
                                    "w_smooth", "w_energy", "w_release"))
-        if not self.catch_margin < 1:
-            raise field_error(PlannerError, "mpc options", "catch_margin", self.catch_margin, "must be below 1")
+        if not self.limit_margin < 1:
+            raise field_error(PlannerError, "mpc options", "limit_margin", self.limit_margin, "must be below 1")
         if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
                                                or not isinstance(self.plan_timestep, (int, float))
                                                or not 1e-4 <= self.plan_timestep <= 0.01):
@@ -164,9 +169,12 @@ class MpcFollower(RouteFollower):
         self._effector_index = {e: k for k, e in enumerate(self.scene.effectors)}
         self.nominal: np.ndarray | None = None  # (knots, nu): the plan's targets at its knots
         self._since_plan = 0
-        self._plan_time = 0.0  # seconds of the nominal played so far
+        self._plan_steps = 0  # the body's physics steps of the nominal played so far
         self._expected: np.ndarray | None = None  # (steps, nq): the nominal's rollout
         self._expected_dt = self.plan_dt  # its timestep, s
+        self._expected_from = 0  # the nominal's step at which its rollout starts
+        self._recovering = False  # the last plan was the least bad of infeasible candidates
+        self.recoveries = 0  # replans at which no candidate kept the grips within limit_margin
         self._check_steps = 0  # rollout steps of the grasp's and let-go's checks
         self._replan_after = self.mpc.replan_ticks  # ticks of the nominal played before the next replan
         self._tick_dt = self.substeps * self.body_dt
@@ -193,7 +201,7 @@ class MpcFollower(RouteFollower):
         if self.limits is not None:
             self.seed_pose = self._hanging_seed(letting_go=self.mpc.release_seed)
             if self.seed_pose is None:
-                self.pump = self._swing_seed()
+                self.pump = self._swing_seed() or self._swing_seed(short=SEED_SHORT * self.slack)
                 if self.pump is not None:
                     self.seed_pose = self.pump.pose
                 elif self.mpc.release_seed:
@@ -231,20 +239,21 @@ class MpcFollower(RouteFollower):
             self._switch()  # the old grip broke while both held: the new hold is the pivot now
         reachable = not self.holding_both and b.reached(self.reacher, self.move.hold) \
             and b.effector_speed(self.reacher) < self.mpc.catch_speed
-        committed = self._catch_ahead is not None and round(self._plan_time / self.body_dt) <= self._catch_ahead
-        due = (self._since_plan >= self._replan_after and not committed) or not self._on_track()
+        committed = self._catch_ahead is not None and self._plan_steps <= self._catch_ahead
+        due = (self._since_plan >= self._replan_after and not committed) or not self._on_track() \
+            or self._near_limit()
         if due or reachable:
             self._replan(try_grasp=reachable)
         self._since_plan += 1
         self._grasp_at = None
         if self._played is not None:  # a pumped swing's plan: the targets its closed-loop rollout played
-            first = round(self._plan_time / self.body_dt)
+            first = self._plan_steps
             rows = np.minimum(np.arange(first, first + self.substeps), len(self._played) - 1)
-            self._plan_time += self.substeps * self.body_dt
+            self._plan_steps += self.substeps
             ctrl = self._played[rows]
             return self._catch(ctrl, first) if self._swinging() else ctrl
-        times = self._plan_time + self.body_dt * np.arange(1, self.substeps + 1)
-        self._plan_time = float(times[-1])
+        times = self.body_dt * (self._plan_steps + np.arange(1, self.substeps + 1))
+        self._plan_steps += self.substeps
         return self._targets(self.nominal, times)
 
     def ticked(self, realised: bool) -> None:
@@ -254,8 +263,13 @@ class MpcFollower(RouteFollower):
 
     def _reference(self, step: np.ndarray) -> ActuatorPlan:
         r = self.body.rooting
-        index = min(max(round(self._plan_time / self._expected_dt), 1), len(self._expected)) - 1
-        return ActuatorPlan(step, self.scene.joint_map(r).q(self._expected[index]), grasp=self._grasp_at)
+        return ActuatorPlan(step, self.scene.joint_map(r).q(self._expected[self._expected_index()]),
+                            grasp=self._grasp_at)
+
+    def _expected_index(self) -> int:
+        """The record of the nominal's rollout that is the body's state now."""
+        steps = round((self._plan_steps - self._expected_from) * self.body_dt / self._expected_dt)
+        return min(max(steps, 1), len(self._expected)) - 1
 
     def _swinging(self) -> bool:
         """A pumped swing is under way: a swing move, the pivot's hand alone holding."""
@@ -286,17 +300,19 @@ class MpcFollower(RouteFollower):
             if release:
                 state = self.checks.released(state, release)
             holding = self._check(state, relaxed)
-            cost, worst = self._cost(holding, relaxed, list(grips), margin=self.mpc.catch_margin if release else None)
+            cost, load = self._cost(holding, relaxed, list(grips))
+            within = load <= 1.0 - (self.mpc.limit_margin if release else self.mpc.margin)
             self.checks.sync(b.model)
-            if worst.min() <= 1.0:
+            if within.any():
                 break
         else:
             self._catch_ahead = None  # not this catch: replan
             return ctrl
-        best = int(np.argmin(np.where(worst <= 1.0, cost, np.inf)))
+        best = int(np.argmin(np.where(within, cost, np.inf)))
         after = self._controls(relaxed[best:best + 1], self.checks)[0, :self.substeps - steps]
+        self._recovering = False
         self._adopt(relaxed, holding, best, self.checks)
-        self._plan_time = (self.substeps - steps) * self.body_dt
+        self._plan_steps = self.substeps - steps
         self.holding_both = release is None
         self._grasp_at = (self.reacher, self.move.hold, steps, release)
         self.catches["let go" if release else "held"] += 1
@@ -309,21 +325,24 @@ class MpcFollower(RouteFollower):
 
     # --- planning --------------------------------------------------------------------------------
 
-    def _swing_seed(self) -> PumpedSwing | None:
+    def _swing_seed(self, short: float = 0.0) -> PumpedSwing | None:
         """For a hold out of reach at rest: the pump of a swing to it (:mod:`~stick_mj.climbers.mpc_swing`),
         its turning-point pose that of the hanging climber's least-force swing putting the hand on
-        the hold (:func:`~stick_mj.climbers.hanging_poses.swing_pose`, the COM ``swing_radius`` from
-        the pivot, else ``swing_radius_least``), or None when no swing reaches it."""
+        the hold, or ``short`` (m) short of it towards the pivot
+        (:func:`~stick_mj.climbers.hanging_poses.swing_pose`, the COM ``swing_radius`` from the
+        pivot, else ``swing_radius_least``), or None when no swing reaches it."""
         b = self.body
         r = b.rooting
         q, pivot = b.actual_pose()
         vertex = r.effector_vertex[self.reacher]
-        if float(np.linalg.norm(self.goal_point - pivot)) > r.reach(vertex):
+        span = float(np.linalg.norm(self.goal_point - pivot))
+        if span - short > r.reach(vertex):
             return None
+        target = (self.goal_point - pivot) * (1.0 - short / span)
         weight = body_weight(b.agent)
         hang = HangOptions()  # the hanging climber's swing: its force share, wrist brake and COM radii
         for radius in dict.fromkeys((hang.swing_radius, hang.swing_radius_least)):
-            pose = swing_pose(r, vertex, self.goal_point - pivot, q_from=q, weight=weight,
+            pose = swing_pose(r, vertex, target, q_from=q, weight=weight,
                               force=hang.swing_margin * self.limits.force, brake=hang.pump_share * self.limits.torque,
                               rng=self.rng, starts=hang.starts, radius=radius)
             if pose is not None:
@@ -374,7 +393,7 @@ class MpcFollower(RouteFollower):
             still[:] = d.qpos[self._actuated_qpos]
             nominal = still.copy()
         else:
-            nominal = self._targets(self.nominal, self._plan_time + self.knot_times)
+            nominal = self._targets(self.nominal, self._plan_steps * self.body_dt + self.knot_times)
         nominal[0] = now
         ramp_to = self.scene.ctrl_for(d, self.body.rooting, self.seed_pose)
         ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
@@ -397,11 +416,10 @@ class MpcFollower(RouteFollower):
         out[0], out[1], out[2] = nominal, still, ramp
         return np.clip(out, self._lo, self._hi)
 
-    def _cost(self, r: RolloutResult, knots: np.ndarray, held: list[str], *, closed: bool = False,
-              margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Each rollout's cost and its worst grip force over the limit's safe share (<= 1: safe);
-        ``closed``: rollouts of the pump's closed-loop candidates; ``margin``: the share kept free
-        (None: ``margin``)."""
+    def _cost(self, r: RolloutResult, knots: np.ndarray, held: list[str], *,
+              closed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Each rollout's cost and its load: the peak force of the ``held`` grips over the force
+        limit (0 without limits); ``closed``: rollouts of the pump's closed-loop candidates."""
         o = self.mpc
         k = self._effector_index[self.reacher]
         distance = np.linalg.norm(r.effector[:, :, k] - self.goal_point, axis=-1)
@@ -414,23 +432,41 @@ class MpcFollower(RouteFollower):
         else:
             cost = o.w_reach * distance.min(axis=1) + o.w_end * distance[:, -1]
             cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
-        worst = np.zeros(len(cost))
+        load = np.zeros(len(cost))
         if self.limits is not None and held:
             f_max = self.limits.force
-            safe = (1.0 - (o.margin if margin is None else margin)) * f_max
             force = r.grip_force[:, :, [self._effector_index[e] for e in held]]
-            over = np.maximum(force - safe, 0.0) / f_max
+            over = np.maximum(force - (1.0 - o.margin) * f_max, 0.0) / f_max
             cost += o.w_grip * (over ** 2).max(axis=(1, 2))  # the peak: a grip breaks at its worst moment
-            cost += o.w_break * (force > f_max).any(axis=(1, 2))
-            worst = force.max(axis=(1, 2)) / safe
+            load = force.max(axis=(1, 2)) / f_max
         cost += o.w_smooth * (np.diff(knots, axis=1) ** 2).sum(axis=(1, 2))
-        return cost, worst
+        return cost, load
 
-    def _controls(self, candidates: np.ndarray, rollouts: Rollouts) -> np.ndarray:
-        """``(samples, steps, nu)``: the candidates' targets at every physics step of ``rollouts``."""
+    def _choose(self, cost: np.ndarray, load: np.ndarray) -> int:
+        """The plan to play: the cheapest of the feasible candidates (their load within
+        ``1 - limit_margin``); when none is, the body backs off: the least load (a recovery, replanned
+        at every tick until a plan is feasible again)."""
+        feasible = load <= 1.0 - self.mpc.limit_margin
+        self._recovering = not feasible.any()
+        if self._recovering:
+            self.recoveries += 1
+            return int(np.argmin(load))
+        return int(np.argmin(np.where(feasible, cost, np.inf)))
+
+    def _controls(self, candidates: np.ndarray, rollouts: Rollouts, *, continued: bool = False) -> np.ndarray:
+        """``(samples, steps, nu)``: the candidates' targets at every physics step of ``rollouts``.
+        ``continued``: candidate 0 is the plan being played, on from where it is (its own spline,
+        not the re-knotted nominal's), so that its rollout is the body's future if nothing changes."""
         dt = float(rollouts.model.opt.timestep)
-        times = dt * np.arange(1, round(self.knot_times[-1] / dt) + 1)
-        return self._targets(candidates, times)
+        steps = np.arange(1, round(self.knot_times[-1] / dt) + 1)
+        out = self._targets(candidates, dt * steps)
+        if continued and self._continues():  # at the times the body's ticks play it (:meth:`_step`)
+            out[0] = self._targets(self.nominal, dt * (self._plan_steps * self.body_dt / dt + steps))
+        return out
+
+    def _continues(self) -> bool:
+        """Whether candidate 0 can be the open-loop plan being played (not a swing's closed-loop plan)."""
+        return self.nominal is not None and self._played is None
 
     def _replan(self, *, try_grasp: bool = False) -> None:
         """Roll the candidates out and keep the cheapest. ``try_grasp``: the hand is at its hold:
@@ -445,33 +481,39 @@ class MpcFollower(RouteFollower):
             relaxed = self._candidates(relaxed=True)
             grabbed = self.checks.grabbed(b.data, self.reacher, self.move.hold)
             holding = self._check(grabbed, relaxed)
-            cost, worst = self._cost(holding, relaxed, [*held, self.reacher])
-            if worst.min() <= 1.0:
+            cost, load = self._cost(holding, relaxed, [*held, self.reacher])
+            within = load <= 1.0 - self.mpc.margin
+            if within.any():
                 b.grasp(self.reacher, self.move.hold, release=None)
                 self.holding_both = True
-                self._adopt(relaxed, holding, int(np.argmin(np.where(worst <= 1.0, cost, np.inf))), self.checks)
+                self._recovering = False
+                self._adopt(relaxed, holding, int(np.argmin(np.where(within, cost, np.inf))), self.checks)
                 return
             self.checks.sync(b.model)
         if self._swinging():
             self._replan_swing(candidates, held)
             return
-        after = worst = None
-        if self.holding_both and not self._let_go:
+        continued = self._continues()
+        releasing = self.holding_both and not self._let_go
+        if releasing:
             # the let-go's check first: when some plan lets go within the margin, it is played at once
             # and the plan of the body holding on is not needed
             old = self.pivot
-            free = self._check(self.checks.released(b.data, old), candidates)
-            after, worst = self._cost(free, candidates, [e for e in held if e != old])
-            if worst.min() <= 1.0:
+            free = self._check(self.checks.released(b.data, old), candidates, continued=continued)
+            after, load = self._cost(free, candidates, [e for e in held if e != old])
+            within = load <= 1.0 - self.mpc.margin
+            if within.any():
                 self._switch()
-                self._adopt(candidates, free, int(np.argmin(np.where(worst <= 1.0, after, np.inf))), self.checks)
+                self._recovering = False
+                self._adopt(candidates, free, int(np.argmin(np.where(within, after, np.inf))), self.checks,
+                            continued=continued)
                 return
             self.checks.sync(b.model)
-        kept = self.rollouts.run(b.data, self._controls(candidates, self.rollouts))
-        cost, _ = self._cost(kept, candidates, held)
-        if after is not None:  # none lets go now: hold on with the plan that leads to a let-go (w_release)
+        kept = self.rollouts.run(b.data, self._controls(candidates, self.rollouts, continued=continued))
+        cost, load = self._cost(kept, candidates, held)
+        if releasing:  # none lets go now: hold on with the plan that leads to a let-go (w_release)
             cost = cost + self.mpc.w_release * self._release_swing(kept)
-        self._adopt(candidates, kept, int(np.argmin(cost)), self.rollouts)
+        self._adopt(candidates, kept, self._choose(cost, load), self.rollouts, continued=continued)
 
     def _release_swing(self, r: RolloutResult) -> np.ndarray:
         """``(samples,)``: the swing about the new hold that letting go of the old one would start,
@@ -483,9 +525,10 @@ class MpcFollower(RouteFollower):
         height = swing_energy(r.kinetic, r.com, r.effector[:, :, k], weight) / weight
         return height.min(axis=1) + height[:, -1]
 
-    def _check(self, data, candidates: np.ndarray) -> RolloutResult:
-        """The candidates rolled out exactly (the body's timestep) from ``data``: a grasp's or a let-go's check."""
-        controls = self._controls(candidates, self.checks)
+    def _check(self, data, candidates: np.ndarray, *, continued: bool = False) -> RolloutResult:
+        """The candidates rolled out exactly (the body's timestep) from ``data``: a grasp's or a
+        let-go's check (``continued``: :meth:`_controls`')."""
+        controls = self._controls(candidates, self.checks, continued=continued)
         self._check_steps += controls.shape[0] * controls.shape[1]
         return self.checks.run(data, controls)
 
@@ -495,30 +538,35 @@ class MpcFollower(RouteFollower):
         nominal plays the rest of the plan being played first. A plan whose hand is catchable
         ahead (within the reach tolerance of its hold, slower than ``catch_speed``) is kept, not
         replanned, until its catch: it is exact, and a resampled one would lose the catch."""
-        rest = None if self._played is None else self._played[round(self._plan_time / self.body_dt):]
+        rest = None if self._played is None else self._played[self._plan_steps:]
         pump = self.pump.params(self.rng, len(candidates), seeded=2)  # candidate 2: the ramp to R's shape
         targets = self._controls(candidates, self.checks)
         law = self.pump.policy(targets, pump, fixed=rest)
         result, played = self.checks.run_closed(self.body.data, targets.shape[1], law)
-        cost, _ = self._cost(result, candidates, held, closed=True)
-        best = int(np.argmin(cost))
+        cost, load = self._cost(result, candidates, held, closed=True)
+        best = self._choose(cost, load)
         self.pump.nominal = pump.take(best)
         self._adopt(candidates, result, best, self.checks)
         k = self._effector_index[self.reacher]
         self._played = played[best]
         self._track, self._track_speed = result.effector[best, :, k], result.effector_speed[best, :, k]
         catchable = np.flatnonzero(self._catchable(self._track, self._track_speed)[1:]) + 1
-        self._catch_ahead = int(catchable[0]) if len(catchable) else None
+        # a plan is kept to its catch only while it is feasible (a recovery replans at every tick)
+        self._catch_ahead = int(catchable[0]) if len(catchable) and not self._recovering else None
 
-    def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int, source: Rollouts) -> None:
-        self.nominal = candidates[best]
+    def _adopt(self, candidates: np.ndarray, rollouts: RolloutResult, best: int, source: Rollouts, *,
+               continued: bool = False) -> None:
+        """Play candidate ``best`` of ``rollouts`` (``continued`` and 0: the plan being played goes on)."""
+        if not (continued and best == 0):
+            self.nominal = candidates[best]
+            self._plan_steps = 0
         self._expected = rollouts.qpos[best]
         self._expected_dt = float(source.model.opt.timestep)
-        self._plan_time = 0.0
+        self._expected_from = self._plan_steps
         self._since_plan = 0
-        self._replan_after = self.mpc.replan_ticks
+        self._replan_after = 1 if self._recovering else self.mpc.replan_ticks
         self._played = self._catch_ahead = None
-        if self.mpc.lock_arrival and not self.holding_both:
+        if self.mpc.lock_arrival and not self.holding_both and not self._recovering:
             self._replan_after = max(self._replan_after, self._arrival(rollouts, best))
 
     def _arrival(self, r: RolloutResult, best: int) -> int:
@@ -537,11 +585,20 @@ class MpcFollower(RouteFollower):
 
     def _on_track(self) -> bool:
         """Whether the body's joints are where the nominal's rollout put them now (within
-        ``track_tolerance``): a locked plan is played only while they are."""
-        if self._expected is None or self._replan_after <= self.mpc.replan_ticks:
+        ``track_tolerance``): a plan kept past its replan interval (a locked arrival, a swing kept to
+        its catch) is played only while they are."""
+        kept = self._replan_after > self.mpc.replan_ticks or self._catch_ahead is not None
+        if self._expected is None or not kept:
             return True
-        index = min(max(round(self._plan_time / self._expected_dt), 1), len(self._expected)) - 1
-        return float(np.abs(self.body.data.qpos - self._expected[index]).max()) <= self.mpc.track_tolerance
+        return float(np.abs(self.body.data.qpos - self._expected[self._expected_index()]).max()) \
+            <= self.mpc.track_tolerance
+
+    def _near_limit(self) -> bool:
+        """Whether a held grip's force at the body's last physics step is past ``1 - limit_margin`` of
+        its limit (replan at once: the plan predicted otherwise, or it is a recovery's)."""
+        if self.limits is None:
+            return False
+        return float(self.body.monitor.force.max(initial=0.0)) > (1.0 - self.mpc.limit_margin) * self.limits.force
 
     def summary_fields(self) -> dict:
         """The follower's fields, with the planning's figures (rollout steps in all, of them the
@@ -552,5 +609,6 @@ class MpcFollower(RouteFollower):
         return {**super().summary_fields(), "mpc_rollout_steps": int(steps),
                 "mpc_check_steps": self._check_steps,
                 "mpc_swing_catches": self.catches["let go"], "mpc_swing_catches_held": self.catches["held"],
+                "mpc_recoveries": self.recoveries,
                 "mpc_rollout_steps_per_sim_s": round(steps / sim, 1),
                 "mpc_rollout_wall_s": round(sum(r.seconds for r in batches), 3)}
