@@ -2,11 +2,13 @@
 
 Each move of the route (the follower's: next hold, matching hands) is re-planned every
 ``replan_ticks`` control ticks: the actuators' targets over a ``horizon`` as a spline of
-``knots`` knots, the nominal (the last best, shifted) and ``samples - 1`` others (the body held
-still, a ramp to a seed pose from the existing planners, Gaussian perturbations) rolled out from
-the body's state (:class:`~stick_mj.simulation.rollouts.Rollouts`, grips carried, all cores); the cheapest is
-played. A grasp is taken, and the old hold let go, only when a rollout of what follows keeps every
-grip within its margin. The cost, the seeds and the figures: docs/mpc.md.
+``knots`` knots, the nominal (the plan being played, going on) and ``samples - 1`` others (the
+body held still, a ramp to a seed pose from the existing planners, Gaussian perturbations) rolled
+out from the body's state (:class:`~stick_mj.simulation.rollouts.Rollouts`, grips carried, all
+cores); the cheapest of those that keep every held grip within ``1 - limit_margin`` of its force
+limit is played, and when none does, the least loaded (the body backs off). A grasp is taken, and
+the old hold let go, only when a rollout of what follows keeps every grip within its margin. The
+cost, the seeds and the figures: docs/mpc.md.
 """
 
 from __future__ import annotations
