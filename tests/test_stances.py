@@ -311,6 +311,26 @@ def test_a_balance_that_loads_a_hand_past_back_off_retraces_and_the_move_is_refu
     assert calm["moves"][0]["reached"] and calm["moves"][0]["retries"] == 0
 
 
+@pytest.mark.parametrize("move", [0, 1])
+def test_a_reach_that_loads_a_hand_past_back_off_goes_back_onto_its_hold_and_is_tried_again(move):
+    """A squeeze during a reach (the limb in the air) ran to a break on random walls: above
+    ``back_off`` the body retraces the reach, the limb goes back onto the hold it left (a hand grips
+    it again, a foot stands on it), the move is tried from a new balance, then refused. The load is
+    a stand-in that reads 0.9 of grip_force while the move's limb is off its hold."""
+    climber = make_stance_climber(humanoid(), LADDER, seed=0, scene_options=SceneOptions(grip="hand"))
+    body, measured = climber.body, climber.body.grip_share
+    body.grip_share = lambda: 0.9 if len(climber.run_record.moves) == move + 1 and \
+        climber.current.effector not in body.on else measured()
+    summary = run_climb(climber)
+    m = summary["moves"][move]
+    assert summary["grip_breaks"] == 0 and summary["falls"] == 0 and not summary["reached_finish"]
+    assert m["retries"] == 2 and m["stuck"] and not m["reached"]
+    assert summary["reason"] == (f"stuck: reaching for {m['effector']} to {m['hold']}: loaded a hand to 0.90 of "
+                                 "grip_force, 3 tries")
+    assert body.on[m["effector"]] == m["from"]  # back on the hold it left
+    assert all(r["reached"] for r in summary["moves"][:move])
+
+
 def test_the_stance_climber_is_a_climber_of_the_one_loop():
     """Pull-based: each tick a StancePose; the move budget is asked through over_budget (the move
     is recorded stuck), the tick cap is the loop's, and grasps and releases reach the observers."""

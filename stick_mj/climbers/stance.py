@@ -225,18 +225,25 @@ class StanceFollower:
 
     def _path(self, torso_to: tuple[np.ndarray, float], targets: dict[str, np.ndarray],
               moving: tuple[str, list[np.ndarray]] | None, free_relative: dict[str, np.ndarray],
-              torso_by: float = 1.0):
+              torso_by: float = 1.0, torso_via: tuple[np.ndarray, float] | None = None):
         """Reference poses ``(q, root, jump, in_range)``, one per tick, from the current pose to the
         torso ``torso_to``; the torso arrives when the moving effector is ``torso_by`` of the way along
         its path. ``jump``: the largest step of a joint in one tick as a share of its rate, after the
         path has been slowed down to keep it under 1 (above :data:`JUMP`, a limb flips to its other
         elbow or knee side somewhere on the path: no duration makes that smooth). ``in_range``:
         every pose keeps the held limbs (all but the moving one) within their joint ranges and angle
-        limits (where one is not, the body stops at the range and the servos squeeze it)."""
+        limits (where one is not, the body stops at the range and the servos squeeze it). With
+        ``torso_via``, the torso goes there first, then on to ``torso_to`` (two straight ways)."""
         o, dt = self.options, self.body.agent.control_dt
         neck0, angle0 = self.poser.torso_of(self.q, self.root)
         neck1, angle1 = np.asarray(torso_to[0], dtype=float), float(torso_to[1])
-        duration = max(float(np.hypot(*(neck1 - neck0))) / o.torso_speed, abs(angle1 - angle0) / o.turn_speed, 0.1)
+        if torso_via is None:
+            duration = max(float(np.hypot(*(neck1 - neck0))) / o.torso_speed, abs(angle1 - angle0) / o.turn_speed,
+                           0.1)
+        else:
+            neck_v, angle_v = np.asarray(torso_via[0], dtype=float), float(torso_via[1])
+            duration = max((float(np.hypot(*(neck_v - neck0))) + float(np.hypot(*(neck1 - neck_v)))) / o.torso_speed,
+                           (abs(angle_v - angle0) + abs(angle1 - angle_v)) / o.turn_speed, 0.1)
         cum = None
         if moving is not None:
             pts = np.array(moving[1], dtype=float)
@@ -249,8 +256,13 @@ class StanceFollower:
             u = np.arange(1, ticks + 1) / ticks
             s = u * u * u * (u * (6 * u - 15) + 10)  # smootherstep: no jerk at the ends
             st = np.minimum(1.0, s / torso_by)
-            neck = neck0 + st[:, None] * (neck1 - neck0)
-            angle = angle0 + st * (angle1 - angle0)
+            if torso_via is None:
+                neck = neck0 + st[:, None] * (neck1 - neck0)
+                angle = angle0 + st * (angle1 - angle0)
+            else:
+                first, second = np.minimum(1.0, 2.0 * st), np.maximum(0.0, 2.0 * st - 1.0)
+                neck = neck0 + first[:, None] * (neck_v - neck0) + second[:, None] * (neck1 - neck_v)
+                angle = angle0 + first * (angle_v - angle0) + second * (angle1 - angle_v)
             tg = {e: np.broadcast_to(p, (ticks, 2)) for e, p in targets.items()}
             if moving is not None:
                 along = s * cum[-1]
@@ -301,12 +313,13 @@ class StanceFollower:
 
     def _reach_path(self, e: str, start: np.ndarray, goal: np.ndarray, *, aim: np.ndarray,
                     torso_to: tuple[np.ndarray, float], support: dict[str, np.ndarray],
-                    free_relative: dict[str, np.ndarray]):
+                    free_relative: dict[str, np.ndarray], torso_via: tuple[np.ndarray, float] | None = None):
         """The reach path ``(q, root, jump, in_range)`` of ``e`` from ``start`` to ``aim`` (a foot: up,
         over and down onto it, the torso arriving once it has lifted, since a moving body would push
         off its new hold); when the straight way jumps a limb or leaves a held limb's range, the first
         way through a via point :data:`REACH_VIAS` m to either side of the middle that does neither
-        (else the first that does not jump, else the least jump)."""
+        (else the first that does not jump, else the least jump). ``torso_via``: the torso's via
+        (:meth:`_path`)."""
         feet = self.body.agent.feet
         lift = np.array([0.0, self.options.lift])
         d = np.asarray(goal, dtype=float) - np.asarray(start, dtype=float)
@@ -322,16 +335,18 @@ class StanceFollower:
             # early: the torso arrives first (once a foot has lifted, half way for a hand), which
             # gives a rising limb room: a folded knee or elbow flipped where the limb led
             by = (marks[0] if early else marks[-2]) if e in feet else (0.5 if early else 1.0)
-            path = self._path(torso_to, support, (e, way), free_relative, torso_by=float(by))
+            path = self._path(torso_to, support, (e, way), free_relative, torso_by=float(by), torso_via=torso_via)
             if path[2] <= JUMP and path[3]:
                 return path
             if best is None or (path[2] <= JUMP) > (best[2] <= JUMP) or (best[2] > JUMP and path[2] < best[2]):
                 best = path
         return best
 
-    def _follow(self, q: np.ndarray, root: np.ndarray, *, after_tick=None, back_off: bool = False) -> Ticks:
+    def _follow(self, q: np.ndarray, root: np.ndarray, *, after_tick=None, back_off: bool = False,
+                after_retrace=None) -> Ticks:
         """Follow the path; False when the climb ends. With ``back_off``, a hand's grip share above
-        :attr:`StanceOptions.back_off` retraces the path followed so far and returns that share."""
+        :attr:`StanceOptions.back_off` retraces the path followed so far (``after_retrace`` after each
+        of its ticks) and returns that share."""
         for k in range(len(q)):
             if not (yield from self._tick(q[k], root[k])):
                 return False
@@ -342,6 +357,8 @@ class StanceFollower:
                 for j in range(k - 1, -1, -1):
                     if not (yield from self._tick(q[j], root[j])):
                         return False
+                    if after_retrace is not None:
+                        after_retrace()
                 return share
         return True
 
@@ -394,111 +411,187 @@ class StanceFollower:
         agent = self.body.agent
         e = m.effector
         free = self.poser.free_relative(self.q)
-        held = self.held_targets()
-        support = {k: p for k, p in held.items() if k != e}
-        holds = {k: self.hold(h) for k, h in self.stance.items()}
-        if not support:
+        if not {k for k in self.stance if k != e}:
             raise field_error(PlannerError, self.route.source, "stances", e, "a move must leave something held")
-        torso_now = self.poser.torso_of(self.q, self.root)
-        reach_targets = dict(support)
-        if m.target is not None:
-            goal = self.target_point(e, m.target)
-            reach_targets[e] = goal - (self.options.press * np.array([0.0, 1.0]) if e in agent.feet else 0.0)
-        torso_reach, _ = self.planner.torso(torso_now, reach_targets, free_relative=free, support=support, holds=holds,
-                                            rng=self.rng)
-        # balance: the current stance, COM over the support without e, close to the reach torso, by a
-        # path from here that keeps every held limb in range
-        torso_bal, _, via = self.planner.torso_path(torso_reach, held, free_relative=free, support=support,
-                                                    holds=holds, rng=self.rng, path_from=torso_now)
-        while True:
+        goal = None if m.target is None else self.target_point(e, m.target)
+        source = None if m.source is None else self.target_point(e, m.source)
+
+        def move_foot(to: str | None = m.target, point: np.ndarray | None = goal, off: str | None = m.source) -> None:
+            if e in agent.feet:
+                self.body.move_foot(e, off, to, point)
+
+        def move_back() -> None:  # the reach retraced: the foot's ledges switch back
+            move_foot(m.source, source, m.target)
+
+        planner = self.planner
+        while True:  # one try: balance, check, reach; a back-off or a reach that jumps tries again
+            held = self.held_targets()
+            support = {k: p for k, p in held.items() if k != e}
+            holds = {k: self.hold(h) for k, h in self.stance.items()}
+            reach_targets = dict(support)
+            if goal is not None:
+                reach_targets[e] = goal - (self.options.press * np.array([0.0, 1.0]) if e in agent.feet else 0.0)
+            here = self.poser.torso_of(self.q, self.root)
+            torso_reach, _ = planner.torso(here, reach_targets, free_relative=free, support=support, holds=holds,
+                                           rng=self.rng)
+            # balance: the current stance, COM over the support without e, close to the reach torso, by a
+            # path from here that keeps every held limb in range
+            torso_bal, _, via = planner.torso_path(torso_reach, held, free_relative=free, support=support,
+                                                   holds=holds, rng=self.rng, path_from=here,
+                                                   onward=None if goal is None else (torso_reach, support))
             q, root, jump, _ = self._path_via(torso_bal, held, free, via)
             done = (yield from self._follow(q, root, back_off=True)) if jump <= JUMP else None
-            if done is True:
-                break
             if done is False:
                 return False
-            if rec.retries >= self.options.retries:
-                rec.stuck = True
+            if done is not True:
                 what = f"a limb jumps on the path ({jump:.1f} x a joint's rate in a tick)" if done is None else \
                     f"loaded a hand to {done:.2f} of grip_force"
-                self.run_record.reason = (f"stuck: balancing for {e} to {m.target}: {what}, "
-                                          f"{rec.retries + 1} tries")
-                return False
-            rec.retries += 1
-            planner = self.careful if done is None else self.planner  # a jump: an arm folded to its limit
-            here = self.poser.torso_of(self.q, self.root)
-            torso_bal, _, via = planner.torso_path(here, held, free_relative=free, support=support, holds=holds,
-                                                   rng=self.rng, path_from=here)
-        for _ in range(self.options.settle_ticks):
-            if not (yield from self._tick(self.q, self.root)):
-                return False
-        actual = {k: self.body.effector_position(k) for k in support}
-        may, rec.hand_load = self.planner.may_start(self.body.com(), actual, holds)
-        if not may:
-            rec.stuck = True
-            share = "cannot" if rec.hand_load is None else f"needs {rec.hand_load:.2f} of grip_force to"
-            self.run_record.reason = f"stuck: the stance without {e} {share} hold the body (move to {m.target})"
-            return False
-        # reach: the path first (one that jumps a limb is refused before the limb lets go), then let
-        # go (a body that lets go by its own rule may take some ticks), travel, place
-        if m.target is not None:
-            goal = self.target_point(e, m.target)
-            # the reach pose by its path from here too: the support's limbs in range all the way
-            here = self.poser.torso_of(self.q, self.root)
-            torso_reach, _ = self.planner.torso(here, reach_targets, free_relative=free, support=support, holds=holds,
-                                                rng=self.rng, path_from=here, path_held=support)
-            q, root, jump, _ = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
-                                                torso_to=torso_reach, support=support, free_relative=free)
-            if jump > JUMP:  # a reach pose that keeps the arms from their most folded, from here
-                torso_reach, _ = self.careful.torso(here, reach_targets, free_relative=free, support=support,
-                                                    holds=holds, rng=self.rng, path_from=here, path_held=support)
-                q, root, jump, _ = self._reach_path(e, self.body.effector_position(e), goal, aim=reach_targets[e],
-                                                    torso_to=torso_reach, support=support, free_relative=free)
-            if jump > JUMP:
+                if not self._retry(rec, f"balancing for {e} to {m.target}: {what}"):
+                    return False
+                planner = self.careful if done is None else self.planner  # a jump: an arm folded to its limit
+                continue
+            for _ in range(self.options.settle_ticks):
+                if not (yield from self._tick(self.q, self.root)):
+                    return False
+            actual = {k: self.body.effector_position(k) for k in support}
+            may, rec.hand_load = self.planner.may_start(self.body.com(), actual, holds)
+            if not may:
                 rec.stuck = True
-                self.run_record.reason = (f"stuck: the path of {e} to {m.target} jumps a limb ({jump:.1f} x a "
-                                          f"joint's rate in a tick) by every way tried: refused before letting go")
+                share = "cannot" if rec.hand_load is None else f"needs {rec.hand_load:.2f} of grip_force to"
+                self.run_record.reason = f"stuck: the stance without {e} {share} hold the body (move to {m.target})"
                 return False
-        while m.source is not None and not self.body.release(e, m.source):
-            if not (yield from self._tick(self.q, self.root)):
+            if goal is None:
+                while m.source is not None and not self.body.release(e, m.source):
+                    if not (yield from self._tick(self.q, self.root)):
+                        return False
+                break
+            # reach: the path first (one that jumps a limb is refused before the limb lets go), then let
+            # go (a body that lets go by its own rule may take some ticks), travel, place
+            start = self.body.effector_position(e)
+            q, root, jump, in_range = self._reach_way(e, start, goal, reach_targets, support, holds, free,
+                                                      torso_reach)
+            if jump > JUMP:
+                if not self._retry(rec, f"the path of {e} to {m.target} jumps a limb ({jump:.1f} x a joint's "
+                                        f"rate in a tick) by every way tried: refused before letting go"):
+                    return False
+                planner = self.careful
+                continue
+            if not in_range and rec.retries < self.options.retries:
+                # a supporting limb leaves its range on the way (the servos would squeeze the body
+                # between its holds there): balance anew; the last try goes on, watched by back_off
+                rec.retries += 1
+                planner = self.planner
+                continue
+            while m.source is not None and not self.body.release(e, m.source):
+                if not (yield from self._tick(self.q, self.root)):
+                    return False
+            self.stance.pop(e, None)
+            done = yield from self._follow(q, root, after_tick=move_foot, back_off=True, after_retrace=move_back)
+            if done is False:
                 return False
-        self.stance.pop(e, None)
-        if m.target is None:
+            if done is True:
+                placed = yield from self._place(e, m.target, goal, reach_targets[e], support, free, move_foot)
+                if placed is None:
+                    return False
+                if placed:
+                    break
+                if not (yield from self._follow(q[::-1], root[::-1], after_tick=move_back)):
+                    return False
+                what = f"{e} did not reach {m.target}"
+            else:
+                what = f"reaching for {e} to {m.target}: loaded a hand to {done:.2f} of grip_force"
+            # a hand loaded past back_off while the limb was in the air, or the limb short of its hold:
+            # the body has retraced the reach, the limb goes back onto its hold, and the move is tried
+            # again from a new balance
+            back = reach_targets[e] if source is None else \
+                source - (self.options.press * np.array([0.0, 1.0]) if e in agent.feet else 0.0)
+            placed = True if m.source is None else (yield from self._place(e, m.source, source, back, support, free,
+                                                                           move_back))
+            if placed is None:
+                return False
+            if not placed:
+                rec.stuck = True
+                self.run_record.reason = f"stuck: {what}, and it did not get back onto {m.source}"
+                return False
+            if not self._retry(rec, what):
+                return False
+            planner = self.planner
+        if goal is None:
+            self.stance.pop(e, None)
             rec.reached = True
             return True
+        rec.reached = True
+        return (yield from self._seat(free))
 
-        def move_foot() -> None:
-            if e in agent.feet:
-                self.body.move_foot(e, m.source, m.target, goal)
-
-        if not (yield from self._follow(q, root, after_tick=move_foot)):
+    def _retry(self, rec: MoveRecord, what: str) -> bool:
+        """Count a try of the move; False (the move refused, ``what`` its reason) after ``retries``."""
+        if rec.retries >= self.options.retries:
+            rec.stuck = True
+            self.run_record.reason = f"stuck: {what}, {rec.retries + 1} tries"
             return False
-        aim = reach_targets[e].copy()
+        rec.retries += 1
+        return True
+
+    def _reach_way(self, e: str, start: np.ndarray, goal: np.ndarray, reach_targets: dict[str, np.ndarray],
+                   support: dict[str, np.ndarray], holds: dict[str, np.ndarray], free: dict[str, np.ndarray],
+                   planned: tuple[np.ndarray, float]):
+        """The reach path ``(q, root, jump, in_range)`` by :meth:`_reach_path`, the first way that neither
+        jumps a limb nor takes a supporting limb out of its ranges: to the reach pose chosen by its path
+        from here (the global phase's, through its via torso if it has one), to one that keeps the arms
+        from their most folded, to ``planned`` (the reach pose the balance was chosen for), or with the
+        torso kept where it is (only the limb moves: the support stays in the pose the balance put it
+        in, when the limb reaches its hold from there); else the first that does not jump."""
+        here = self.poser.torso_of(self.q, self.root)
+        best = None
+        for planner in (self.planner, self.careful, planned, None):
+            via = None
+            if isinstance(planner, tuple):
+                torso_reach = planner
+            elif planner is None:
+                neck, angle = here
+                if not self.poser.pose(neck[None], np.array([angle]), reach_targets, free)[2][0]:
+                    continue
+                torso_reach = here
+            else:
+                torso_reach, _, via = planner.torso_path(here, reach_targets, free_relative=free, support=support,
+                                                         holds=holds, rng=self.rng, path_from=here, path_held=support)
+            way = self._reach_path(e, start, goal, aim=reach_targets[e], torso_to=torso_reach, support=support,
+                                   free_relative=free, torso_via=via)
+            if way[2] <= JUMP and way[3]:
+                return way
+            if best is None or (best[2] > JUMP and way[2] < best[2]):
+                best = way
+        return best
+
+    def _place(self, e: str, hold: str, goal: np.ndarray, aim: np.ndarray, support: dict[str, np.ndarray],
+               free: dict[str, np.ndarray], move_foot) -> Ticks:
+        """Bring ``e`` onto ``hold`` (a hand within the reach tolerance of ``goal``, then it grips; a foot
+        until it stands) within ``dwell_ticks``: whether it did (None: the climb ended)."""
+        feet = self.body.agent.feet
+        first = aim.copy()
+        aim = aim.copy()
         for _ in range(self.options.dwell_ticks):
             move_foot()
-            placed = self.body.landed(e, m.target, goal) if e in agent.feet else \
+            placed = self.body.landed(e, hold, goal) if e in feet else \
                 within(self.body.effector_position(e), goal, SLACK)
             if placed:
                 break
             # the servo sags: aim past the goal by the error (bounded), the limb re-solved exactly
             aim = np.clip(aim + 0.3 * (goal - self.body.effector_position(e)), goal - 0.03, goal + 0.03)
-            if e in agent.feet:
-                aim[1] = min(aim[1], reach_targets[e][1])
+            if e in feet:
+                aim[1] = min(aim[1], first[1])
             neck, angle = self.poser.torso_of(self.q, self.root)
             qq, rr, ok = self.poser.pose(neck[None], np.array([angle]), {**support, e: aim}, free)
             if not ok[0] or (np.abs(wrap(qq[0] - self.q)) > JUMP * self.poser.rooting.max_step).any():
                 qq, rr = self.q[None], self.root[None]  # an aim the limb takes only by a jump: hold still
             if not (yield from self._tick(qq[0], rr[0])):
-                return False
+                return None
         else:
-            rec.stuck = True
-            self.run_record.reason = f"stuck: {e} did not reach {m.target}"
             return False
-        if e not in agent.feet:
-            self.body.grab(e, m.target)
-        self.stance[e] = m.target
-        rec.reached = True
-        return (yield from self._seat(free))
+        if e not in feet:
+            self.body.grab(e, hold)
+        self.stance[e] = hold
+        return True
 
     def _seat(self, free_relative: dict[str, np.ndarray]) -> Ticks:
         """Ease the reference onto the held points over ``settle_ticks`` (linearly in ``q``, the torso

@@ -234,7 +234,8 @@ class StancePlanner:
                    free_relative: dict[str, np.ndarray], support: dict[str, np.ndarray],
                    holds: dict[str, np.ndarray], rng: np.random.Generator,
                    path_from: tuple[np.ndarray, float] | None = None,
-                   path_held: dict[str, np.ndarray] | None = None
+                   path_held: dict[str, np.ndarray] | None = None,
+                   onward: tuple[tuple[np.ndarray, float], dict[str, np.ndarray]] | None = None
                    ) -> tuple[tuple[np.ndarray, float], float | None, tuple[np.ndarray, float] | None]:
         """A torso pose for the stance ``targets`` with the COM over ``support``, its hand load and
         the via torso of its path.
@@ -246,7 +247,10 @@ class StancePlanner:
         straight path from there stays in range (``via`` None), then those joined to it by two straight
         paths through a via, one of the samples of the first kind (at most :data:`PATH_VIAS` of them,
         spread by their distance from ``path_from``), then, when neither is holdable, any (a path that
-        breaks a range somewhere: the caller finds out).
+        breaks a range somewhere: the caller finds out). ``onward``: ``(torso, held)``, the next pose
+        and the limbs held on the way there (a balance's reach pose and its support): among the
+        samples of the first kind, those whose straight path on to it keeps ``held`` in range too are
+        taken first (the reach from the balance is then one the body can follow).
         """
         o = self.options
         neck0, angle0 = np.asarray(current[0], dtype=float), float(current[1])
@@ -296,6 +300,11 @@ class StancePlanner:
             held = targets if path_held is None else path_held
             nk, an = candidates
             direct = self.path_in_range(path_from, nk[order], an[order], held, free_relative)
+            if onward is not None:
+                both = direct & self.path_in_range(onward[0], nk[order], an[order], onward[1], free_relative)
+                found = self._holdable(order[both][:o.check_best], candidates, com, support, holds)
+                if both.any() and found[1] is not None and found[1] <= o.load_margin:
+                    return (*found, None)
             found = self._holdable(order[direct][:o.check_best], candidates, com, support, holds)
             if found[1] is not None and found[1] <= o.load_margin:
                 return (*found, None)
