@@ -56,11 +56,11 @@ def test_a_reachable_pair_of_goals_is_reached_and_paid():
 
 
 def test_the_blocked_reward_equals_the_tick_by_tick_reward():
-    """The rollout evaluates its reward terms a block of ticks at a time: the same numbers,
-    to the bit, as a reward summed tick by tick (the original's loop), whatever the block."""
+    """The planner kernel's rollout evaluates its reward terms a block of ticks at a time: the
+    same numbers, to the bit, as a reward summed tick by tick (the original's loop), whatever the block."""
     from stick_mj.planning.planner import Planner
 
-    ev = _evaluator(ticks=47, samples=2000)
+    ev = _evaluator(ticks=47, samples=2000, kernel="planner")
     hand, q0 = ev.sample(6, np.random.default_rng(1))
     neck = 0.5 * hand + [0.0, 0.1]
     c = ev.config
@@ -94,7 +94,61 @@ def test_the_blocked_reward_equals_the_tick_by_tick_reward():
     assert (first > 0).sum() >= 2 and (first < 0).any()  # some reach (at different ticks), some do not
 
 
-@pytest.mark.parametrize("field, value", [("ticks", 0), ("samples", 0), ("block", 0), ("slack", 0.0)])
+@pytest.mark.parametrize("holding, activation", [("left", "leaky_relu"), ("right", "relu")])
+def test_the_native_episodes_follow_the_planner(holding, activation):
+    """The C kernels (NPRS's ranking, the ticks and the reward) against the numpy planner they
+    re-implement, on the same episodes: the same tick of reach in nearly every episode, the
+    rewards and final distances equal to float32 rounding in most. The others drift apart over
+    the ticks as float32 rounding does: the planner in float64 differs from the planner in
+    float32 in more episodes than the kernels do (here 8 and 2 final hand distances by over
+    1 mm; docs/policy.md, Speed)."""
+    evs = {k: NeckEvaluator(two_arm(), holding, activation, EpisodeConfig(ticks=120, samples=4000, kernel=k))
+           for k in ("planner", "native")}
+    thetas = np.random.default_rng(7).normal(size=(12, n_params(6)))
+    goals, q0 = evs["native"].sample(20, np.random.default_rng(8))
+    necks = evs["native"].neck_goals(thetas, goals).reshape(-1, 2)
+    hands, starts = np.tile(goals, (12, 1)), np.tile(q0, (12, 1))
+    out = {k: ev.rollout(necks, hands, starts, np.random.default_rng(9)) for k, ev in evs.items()}
+    a, b = out["planner"], out["native"]
+    assert (np.abs(a.reward - b.reward) <= 1e-4 * np.abs(a.reward)).mean() >= 0.95
+    assert (np.abs(a.hand_distance - b.hand_distance) <= 1e-5).mean() >= 0.9
+    assert (np.abs(a.hand_distance - b.hand_distance) <= 1e-3).mean() >= 0.97
+    assert (a.first_reach == b.first_reach).mean() >= 0.97
+    assert a.reached.sum() >= 10 and abs(int(a.reached.sum()) - int(b.reached.sum())) <= 3
+
+
+def test_the_native_ranking_is_the_argmin_of_the_sampling_cost():
+    """stick_rank_shared against the same cost in float64: the least cost to rounding, the
+    first of equal costs (numpy's argmin), and samples after the last whole group of 8."""
+    from stick_mj.planning.planner_kernels import rank_shared
+
+    rng = np.random.default_rng(4)
+    for n_samples, T in ((1003, 1), (64, 2)):
+        X, Y = rng.normal(size=(n_samples, T)), rng.normal(size=(n_samples, T))
+        wcx, wcy = rng.normal(size=n_samples), rng.normal(size=n_samples)
+        goals, cb = rng.normal(size=(50, T, 2)), rng.normal(size=50)
+        best = rank_shared(X, Y, wcx=wcx, wcy=wcy, goals=goals, cb=cb, w_end=10.0)
+        f = [np.float32(v).astype(float) for v in (X, Y, wcx, wcy, goals, cb)]
+        cost = (np.abs(f[2][None] + f[5][:, None]) + f[3][None]
+                + 10.0 * np.hypot(f[0][None] - f[4][:, None, :, 0], f[1][None] - f[4][:, None, :, 1]).sum(axis=2))
+        chosen = cost[np.arange(50), best]
+        np.testing.assert_allclose(chosen, cost.min(axis=1), rtol=1e-6, atol=1e-6)
+        assert (best == cost.argmin(axis=1)).mean() >= 0.9
+    # a tie: every sample the same but two better ones, the first of them wins; one in the tail
+    X = np.ones((21, 1))
+    X[[9, 13], 0] = 0.5
+    zeros = np.zeros(21)
+    pick = rank_shared(X, np.zeros((21, 1)), wcx=zeros, wcy=zeros, goals=np.zeros((1, 1, 2)), cb=np.zeros(1),
+                       w_end=1.0)
+    assert pick.tolist() == [9]
+    X[20, 0] = 0.25  # the best sample after the last whole group
+    pick = rank_shared(X, np.zeros((21, 1)), wcx=zeros, wcy=zeros, goals=np.zeros((1, 1, 2)), cb=np.zeros(1),
+                       w_end=1.0)
+    assert pick.tolist() == [20]
+
+
+@pytest.mark.parametrize("field, value", [("ticks", 0), ("samples", 0), ("block", 0), ("slack", 0.0),
+                                          ("kernel", "fortran")])
 def test_an_episode_config_out_of_range_is_a_policy_error(field, value):
     from stick_mj.infra.exceptions import PolicyError
 

@@ -18,7 +18,10 @@ One episode, for a two-arm couple holding a pivot at the origin with the ``holdi
    training against high goals);
    at the end ``+500`` if ``|n - n*| < slack`` and ``+1000`` if ``|h - h*| < slack``.
 
-All ``K`` candidates x ``E`` episodes run as one planner batch of ``K E`` agents in lockstep.
+All ``K`` candidates x ``E`` episodes run as one batch of ``K E`` agents: by default through the
+C kernels of :mod:`stick_mj.planning.planner_kernels` (NPRS's draws and stages in numpy as the
+planner has them, its ranking and every agent's ticks and reward in C, ~6x faster), or with
+``kernel="planner"`` through the numpy planner in lockstep, the reference they are tested against.
 Every random draw comes from generators the caller seeds: same seeds, same scores, whatever
 way the candidates are split between processes (NPRS draws one sample set per call).
 """
@@ -30,11 +33,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from stick_mj.infra.exceptions import PolicyError, field_error
+from stick_mj.planning.loss import Loss, make_goals
 from stick_mj.planning.neck_policy import arm_lengths, batched_forward, decode, encode, region
 from stick_mj.planning.planner import Planner, make_controller
+from stick_mj.planning.sampling import Sampler
 from stick_mj.world.agents import Agent
 from stick_mj.world.kinematics import Rooting
 from stick_mj.world.rules import SLACK, pivot_side
+
+KERNELS = ("native", "planner")
 
 
 @dataclass(frozen=True)
@@ -52,13 +59,20 @@ class EpisodeConfig:
     neck_bonus: float = 500.0
     hand_bonus: float = 1000.0
     block: int = 1 << 15
-    """Agent-ticks whose reward terms are evaluated at once (speed only: any value gives the
-    same rewards to the bit)."""
+    """Agent-ticks whose reward terms are evaluated at once by the ``planner`` kernel (speed
+    only: any value gives the same rewards to the bit)."""
+    kernel: str = "native"
+    """``native``: NPRS's ranking and the ticks in C (:mod:`stick_mj.planning.planner_kernels`,
+    float32 only); ``planner``: the numpy planner itself, the reference the C is tested against."""
 
     def __post_init__(self) -> None:
         for name in ("ticks", "samples", "block"):
             if getattr(self, name) < 1:
                 raise field_error(PolicyError, "EpisodeConfig", name, getattr(self, name), "must be at least 1")
+        if self.kernel not in KERNELS:
+            raise field_error(PolicyError, "EpisodeConfig", "kernel", self.kernel, f"must be one of {KERNELS}")
+        if self.kernel == "native" and self.dtype != "float32":
+            raise field_error(PolicyError, "EpisodeConfig", "dtype", self.dtype, "the native kernel is float32")
         if not self.slack > 0:
             raise field_error(PolicyError, "EpisodeConfig", "slack", self.slack, "must be positive")
 
@@ -95,6 +109,7 @@ class NeckEvaluator:
         self.controller = make_controller("nprs-gd", agent, n_samples=config.samples)
         r = self.rooting
         self._rows = np.stack([r.P[r.vertex_of[self.neck]], r.P[r.vertex_of[self.hand]], r.com_weights]).astype(r.dtype)
+        self._native: tuple | None = None  # (sampler, episodes), built on the first native rollout
 
     def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """``n`` episodes relative to a pivot at the origin: hand goals ``(n, 2)``, start poses ``(n, dof)``."""
@@ -112,6 +127,8 @@ class NeckEvaluator:
     def rollout(self, neck_goals: np.ndarray, hand_goals: np.ndarray, q0: np.ndarray,
                 rng: np.random.Generator) -> Outcome:
         """Play ``B`` episodes with the given neck goals ``(B, 2)`` (pivot at the origin)."""
+        if self.config.kernel == "native":
+            return self._native_rollout(neck_goals, hand_goals, q0, rng)
         c = self.config
         B = len(hand_goals)
         pivot = np.zeros((B, 2))
@@ -143,6 +160,37 @@ class NeckEvaluator:
             first[newly] = start + hit[:, newly].argmax(axis=0) + 1
         dn, dh = dn[-1], dh[-1]
         reward = -total + (c.neck_bonus * (dn < c.slack) + c.hand_bonus * (dh < c.slack))
+        return Outcome(reward, dn, dh, first)
+
+    def _native_rollout(self, neck_goals: np.ndarray, hand_goals: np.ndarray, q0: np.ndarray,
+                        rng: np.random.Generator) -> Outcome:
+        """:meth:`rollout` through the C kernels: the planner's task, NPRS's draws and its stages
+        as the planner has them, the ranking and the ticks in C."""
+        from stick_mj.planning.planner_kernels import NeckEpisodes, RewardTerms  # builds its C on first use
+
+        c, ctl, r = self.config, self.controller, self.rooting
+        B = len(hand_goals)
+        pivot = np.zeros((B, 2), dtype=r.dtype)
+        task = make_goals(r, [(self.neck, neck_goals), (self.hand, hand_goals)], pivot)
+        if self._native is None:
+            # the kernels' update law is gd_local's for this controller (make_controller's nprs-gd);
+            # their reward reads the loss's COM row, the true COM when it is not discounted
+            law = (ctl.global_phase, ctl.com_y_mode, ctl.project_end, ctl.end_gain, ctl.relax_ticks, ctl.com_discount)
+            if law != ("nprs", "decay", True, 1.0, 0, 1.0) or ctl.end_step is None or ctl.com_target != "midpoint":
+                raise field_error(PolicyError, "EpisodeConfig", "kernel", c.kernel, f"not for controller {ctl}")
+            loss = Loss(r, ctl.loss_weights(), task.vertices)
+            reward = RewardTerms(c.neck_weight, c.hand_weight, c.com_y_weight, c.com_x_weight, c.slack)
+            self._native = (Sampler(r, task.vertices, ctl.sample_weights, native=True),
+                            NeckEpisodes(loss, blend_power=ctl.blend_power, end_step=ctl.end_step,
+                                         com_x_gain=ctl.com_x_gain, com_y_gain=ctl.com_y_gain,
+                                         own_chain=ctl.own_chain, reward=reward))
+        sampler, episodes = self._native
+        q = np.asarray(q0, dtype=r.dtype)
+        q_star = sampler.nprs(q, pivot, task=task, side=np.full(B, self.side, dtype=np.int8), rng=rng,
+                              n_samples=ctl.n_samples)
+        penalty, first, dn, dh = episodes.run(q, q_star, goals=task.goals, com_target_x=task.com_target_x,
+                                              neck_goals=neck_goals, hand_goals=hand_goals, ticks=c.ticks)
+        reward = -penalty + (c.neck_bonus * (dn < c.slack) + c.hand_bonus * (dh < c.slack))
         return Outcome(reward, dn, dh, first)
 
     def neck_goals(self, thetas: np.ndarray, hand_goals: np.ndarray) -> np.ndarray:

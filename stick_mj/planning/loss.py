@@ -116,6 +116,16 @@ class Loss:
         self._ones = np.ones((rooting.n, 1), dtype=rooting.dtype)
         self._limits: tuple = ()  # (lo, hi, shape, lo + tol, hi - tol) of the last descent's bounds
 
+    @property
+    def target_rows(self) -> np.ndarray:
+        """The target vertices' rows on the link vectors, ``(T, n)``."""
+        return self._target_rows
+
+    @property
+    def own_rows(self) -> np.ndarray:
+        """The target rows restricted to each target's own chain (``descent``'s ``own_chain``)."""
+        return self._own_rows
+
     def _tolerant_limits(self, bounds: tuple[np.ndarray, np.ndarray], shape: tuple[int, ...]
                          ) -> tuple[np.ndarray, np.ndarray]:
         """``lo + LIMIT_TOLERANCE`` and ``hi - LIMIT_TOLERANCE`` at full size ``shape``, cached

@@ -74,8 +74,10 @@ class Sampler:
     """NPRS and CSRS for one rooting and one tuple of target vertices."""
 
     def __init__(self, rooting: Rooting, vertices: tuple[int, ...], weights: SampleWeights = SampleWeights(),
-                 fk_dtype: type = np.float32):
+                 fk_dtype: type = np.float32, native: bool = False):
         self.rooting = rooting
+        self.native = native
+        """Rank NPRS's shared samples in C (:func:`stick_mj.planning.planner_kernels.rank_shared`)."""
         self.fk_dtype = np.dtype(fk_dtype)
         # samples are drawn, and their FK and ranking done, in fk_dtype (float32 by default:
         # faster, docs/planner.md, and its ~1e-7 m errors cannot change which sample is best in any way
@@ -134,13 +136,19 @@ class Sampler:
         ex, ey = self._fk.chain_link_vectors(samples, stage.chain)
         X, Y = ex @ stage.target_rows.T, ey @ stage.target_rows.T  # (K, T_s)
         cx, cy = ex @ stage.com_row, ey @ stage.com_row  # (K,)
+        wcx, wcy = (w.com_x * cx).astype(fk), (w.com_y * cy).astype(fk)
+        base = self._base(stage, q_star[agents], pivot[agents])
+        if self.native:
+            from stick_mj.planning.planner_kernels import rank_shared
+
+            goals = task.goals[agents][:, stage.targets] - base[:, None, :]
+            cb = w.com_x * (base[:, 0] - task.com_target_x[agents])
+            return rank_shared(X, Y, wcx=wcx, wcy=wcy, goals=goals, cb=cb, w_end=w.end)
         # w^2 |r_k - g_b|^2 = [x_k, y_k, |r_k|^2, 1] . w^2 [-2 gx_b, -2 gy_b, 1, |g_b|^2]: one
         # matrix product per target gives every (agent, sample) distance (the squared form
         # loses ~1e-7 m^2 to rounding, far below the reach tolerance)
         feats = [np.stack([X[:, k], Y[:, k], X[:, k] ** 2 + Y[:, k] ** 2, np.ones_like(X[:, k])], axis=1)
                  for k in range(X.shape[1])]
-        wcx, wcy = (w.com_x * cx).astype(fk), (w.com_y * cy).astype(fk)
-        base = self._base(stage, q_star[agents], pivot[agents])
         best = np.empty(agents.size, dtype=np.intp)
         step = max(1, _CHUNK // samples.shape[0])
         w2 = w.end * w.end

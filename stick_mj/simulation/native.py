@@ -1,6 +1,7 @@
 """The C half of the physics step (``physics_step.c``), built against the installed MuJoCo on first use.
 
-The library is compiled once per (source, MuJoCo build) into the user's cache directory
+:func:`build` builds it and the project's other C (the planner's kernels). A library is compiled
+once per (source, flags, MuJoCo build) into the user's cache directory
 (``$XDG_CACHE_HOME/stick_mj``, default ``~/.cache/stick_mj``) with the system's C compiler
 (``$CC``, default ``cc``) and MuJoCo's own headers and shared library from its wheel; it links
 to the very ``libmujoco`` the Python bindings have loaded, so it steps their ``MjModel`` and
@@ -66,28 +67,39 @@ def _cache_dir() -> Path:
     raise NativeBuildError(f"no writable cache directory for {SOURCE.name} (tried {base} and the temp dir)")
 
 
-@functools.cache
-def library() -> ctypes.CDLL:
-    """The compiled library (built on the first call of a process that finds no cached build)."""
-    include, libmujoco = _mujoco_paths()
-    source = SOURCE.read_bytes()
+def build(source: Path, *, mujoco_linked: bool, flags: tuple[str, ...] = ("-O2",)) -> ctypes.CDLL:
+    """The compiled ``source``, loaded: built once per (source, flags, compiler and, when
+    ``mujoco_linked``, MuJoCo build) into the cache directory, with ``-ffp-contract=off`` (the
+    same IEEE expressions as written) and, when ``mujoco_linked``, MuJoCo's headers and library."""
+    text = source.read_bytes()
     compiler = shlex.split(os.environ.get("CC", "cc"))
-    key = hashlib.sha256(source + str(libmujoco.resolve()).encode() + mujoco.__version__.encode()
-                         + " ".join(compiler).encode()).hexdigest()[:16]
-    target = _cache_dir() / f"physics_step-{key}.so"
+    linked: list[str] = []
+    key_parts = text + " ".join([*compiler, *flags]).encode()
+    if mujoco_linked:
+        include, libmujoco = _mujoco_paths()
+        linked = ["-I", str(include), str(libmujoco), f"-Wl,-rpath,{libmujoco.parent}"]
+        key_parts += str(libmujoco.resolve()).encode() + mujoco.__version__.encode()
+    key = hashlib.sha256(key_parts).hexdigest()[:16]
+    target = _cache_dir() / f"{source.stem}-{key}.so"
     if not target.is_file():
         with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
             built = Path(tmp) / target.name
-            command = [*compiler, "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-I", str(include), str(SOURCE),
-                       "-o", str(built), str(libmujoco), f"-Wl,-rpath,{libmujoco.parent}", "-lm", "-pthread"]
+            command = [*compiler, *flags, "-ffp-contract=off", "-fPIC", "-shared", str(source), "-o", str(built),
+                       *linked, "-lm", "-pthread"]
             try:
                 subprocess.run(command, check=True, capture_output=True, text=True)
             except (OSError, subprocess.CalledProcessError) as error:
                 why = getattr(error, "stderr", "") or str(error)
-                raise NativeBuildError(f"cannot build {SOURCE.name} with {compiler[0]}: "
+                raise NativeBuildError(f"cannot build {source.name} with {compiler[0]}: "
                                        f"{' '.join(why.split())[:300]}") from None
             os.replace(built, target)  # atomic: a concurrent build of the same key writes the same file
-    lib = ctypes.CDLL(str(target))
+    return ctypes.CDLL(str(target))
+
+
+@functools.cache
+def library() -> ctypes.CDLL:
+    """The compiled physics step (built on the first call of a process that finds no cached build)."""
+    lib = build(SOURCE, mujoco_linked=True)
     lib.stick_measure.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(Grips)]
     lib.stick_measure.restype = ctypes.c_int
     lib.stick_first_breaks.argtypes = [ctypes.POINTER(Grips), ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
