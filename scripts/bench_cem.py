@@ -1,6 +1,6 @@
 """Benchmark the CEM neck training: the 1- vs 2-worker speed-up and the full Table-1 wall time.
 
-    .venv/bin/python scripts/bench_cem.py                  # speed-up (12 paired blocks), then 2 x 2 full runs
+    .venv/bin/python scripts/bench_cem.py                  # cost model of both kernels, speed-up (12 paired blocks), 2 x 2 full runs
     .venv/bin/python scripts/bench_cem.py --skip-full      # speed-up only
     .venv/bin/python scripts/bench_cem.py --skip-full --plot docs/img/cem_speedup.png
 
@@ -23,6 +23,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import multiprocessing  # noqa: E402
+import resource  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -32,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
+from stick_mj.analysis.neck_episodes import KERNELS, EpisodeConfig, NeckEvaluator  # noqa: E402
 from stick_mj.planning.neck_policy import arm_lengths, n_params  # noqa: E402
 from stick_mj.world.agents import load_agent  # noqa: E402
 from train.cem_neck import Args, Scorer, initial_cem, make_evaluator, train  # noqa: E402
@@ -47,21 +49,28 @@ def load() -> str:
 
 
 def cost_model(args: Args) -> None:
-    evaluator = make_evaluator(args)
+    """Each episode kernel's score of 1, 26 and 51 networks in one process, wall and CPU time
+    (the CPU time is what a loaded host does not inflate), the kernels and sizes taking turns."""
+    evaluators = {kernel: NeckEvaluator(load_agent(args.agent), args.holding, args.activation,
+                                        EpisodeConfig(ticks=args.ticks, samples=args.samples, kernel=kernel))
+                  for kernel in KERNELS}
     thetas = np.random.default_rng(0).uniform(size=(51, network_size(args)))
-    runs: dict[int, list[float]] = {1: [], 26: [], 51: []}
+    runs: dict[tuple[str, int], list[tuple[float, float]]] = {(e, k): [] for e in KERNELS for k in (1, 26, 51)}
     for rep in range(9):  # the sizes take turns, so a slow stretch of the machine hits all three
-        for k, times in runs.items():
-            start = time.perf_counter()
-            evaluator.score_seeded(thetas[:k], [0, 1, rep], [0, 2, rep], args.episodes)
-            times.append(time.perf_counter() - start)
-    seconds = {k: min(times) for k, times in runs.items()}
-    for k, t in seconds.items():
-        print(f"scoring {k:2d} networks x {args.episodes} episodes in one process: {t * 1e3:6.1f} ms (min of 9)")
-    s = (seconds[51] - seconds[26]) / 25
-    fixed = seconds[26] - 26 * s
-    print(f"cost model: F = {fixed * 1e3:.1f} ms per process, s = {s * 1e3:.2f} ms per network; "
-          f"two idle cores can give at most {seconds[51] / seconds[26]:.2f}x; {load()}")
+        for (kernel, k), times in runs.items():
+            start, cpu = time.perf_counter(), time.process_time()
+            evaluators[kernel].score_seeded(thetas[:k], [0, 1, rep], [0, 2, rep], args.episodes)
+            times.append((time.perf_counter() - start, time.process_time() - cpu))
+    for kernel in KERNELS:
+        seconds = {k: min(w for w, _ in runs[kernel, k]) for k in (1, 26, 51)}
+        cpu = {k: min(c for _, c in runs[kernel, k]) for k in (1, 26, 51)}
+        for k, t in seconds.items():
+            print(f"{kernel} kernel: scoring {k:2d} networks x {args.episodes} episodes in one process: "
+                  f"{t * 1e3:6.1f} ms wall, {cpu[k] * 1e3:6.1f} ms CPU (min of 9)")
+        s = (cpu[51] - cpu[26]) / 25
+        fixed = cpu[26] - 26 * s
+        print(f"{kernel} kernel cost model (CPU): F = {fixed * 1e3:.1f} ms per process, s = {s * 1e3:.2f} ms per "
+              f"network; two idle cores can give at most {cpu[51] / cpu[26]:.2f}x; {load()}")
 
 
 def _time_scores(evaluator, thetas: np.ndarray, episodes: int, reps: int, out=None) -> list[float]:
@@ -161,16 +170,26 @@ def plot(one: np.ndarray, two: np.ndarray, block: int, path: Path) -> None:
     print(f"wrote {path}")
 
 
+def _cpu() -> tuple[float, float]:
+    """CPU seconds (user + system) of this process and of its ended children (the workers)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime, children.ru_utime + children.ru_stime
+
+
 def full_runs(args: Args, repeats: int) -> None:
+    """The whole training in turn with 1 and 2 workers, its wall time beside the CPU time of the
+    main process and of the worker: on two idle cores the wall time is about the larger."""
     wall: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
         for rep in range(repeats):  # 1, 2, 1, 2, ...: a slow stretch of the host hits both
             for workers, walls in wall.items():
-                start = time.perf_counter()
+                start, (own, children) = time.perf_counter(), _cpu()
                 out = Path(tmp) / f"w{workers}_{rep}"
                 policy = train(dataclasses.replace(args, workers=workers, out=out, progress=False))
                 walls.append(time.perf_counter() - start)
+                own_end, children_end = _cpu()
                 print(f"full Table-1 training ({args.holding}, {workers} worker(s)): {walls[-1]:.1f} s wall, "
+                      f"CPU {own_end - own:.1f} s main + {children_end - children:.1f} s worker, "
                       f"validation score {policy.score:.1f}; {load()}", flush=True)
     pairs = ", ".join(f"{a / b:.2f}x" for a, b in zip(wall[1], wall[2], strict=True))
     print(f"full-run speed-up 1 -> 2 workers: {min(wall[1]) / min(wall[2]):.2f}x (fastest runs); "

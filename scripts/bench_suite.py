@@ -7,8 +7,11 @@ For each task a uniform random policy steps the environment; interleaved call by
 *same-state* bound runs the step's ``n_sub_steps`` ``mj_step`` s on a shadow copy of the
 environment's MjData with the step's actuator targets (the physics the environment cannot
 avoid), and the *idle copy* steps a copy made before the first reset with zero targets (the
-figure used before). Medians of calls timed one by one, on one core; env / bound is the share
-of MuJoCo's speed the environment keeps (target >= 80% of the same-state bound). ``--phases``
+figure used before). Medians of calls timed one by one, on one core. An RL loop's step counts
+its share of the resets (one per episode), and so does the bound: a reset's own physics
+(``mj_resetData``, the reset state written, ``mj_forward``) on the shadow. env / bound is the share
+of MuJoCo's speed the loop keeps (target >= 80% of the same-state bound), step / bound the same
+without the resets on either side; ``ep steps`` the random policy's mean episode. ``--phases``
 times the calls of ``control.Environment.step`` one by one. The call order, ``--bound-first``
 and the figures: docs/rl.md, "Env speed".
 """
@@ -44,15 +47,25 @@ def bench(domain: str, task: str, steps: int, bound_first: bool = False, grip: s
     m, d, di = physics.model.ptr, physics.data.ptr, idle.data.ptr
     idle.set_control(np.zeros(m.nu))
     shadow = mujoco.MjData(m)
-    out = {name: [] for name in ("step", "reset", "bound", "idle", "nefc", "idle_nefc")}
+    out = {name: [] for name in ("step", "reset", "bound", "reset_bound", "idle", "nefc", "idle_nefc", "episode")}
     clock = time.perf_counter
     time_step = env.reset()
+    steps = 0
     for action in actions:
         if time_step.last():
+            out["episode"].append(steps)
             start = clock()
             time_step = env.reset()
             out["reset"].append(clock() - start)
+            steps = 0
+            start = clock()  # what MuJoCo itself does for a reset to that state
+            mujoco.mj_resetData(m, shadow)
+            shadow.qpos[:], shadow.qvel[:], shadow.ctrl[:] = d.qpos, d.qvel, d.ctrl
+            shadow.eq_active[:] = d.eq_active
+            mujoco.mj_forward(m, shadow)
+            out["reset_bound"].append(clock() - start)
             continue
+        steps += 1
         mujoco.mj_copyData(shadow, m, d)
         shadow.ctrl[:] = physics.action_to_ctrl(action)
         if bound_first:
@@ -119,18 +132,23 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench_suite: error: --tasks: {name!r} is not a task (domain/task)", file=sys.stderr)
             return 2
         pairs.append((domain, task))
-    print(f"{'task':24} {'env steps/s':>11} {'bound':>7} {'env/bound':>9} {'p10 env':>8} {'p10 bound':>9} "
-          f"{'idle bound':>10} {'env/idle':>8} {'nefc':>5} {'idle nefc':>9} {'reset ms':>8}")
+    print(f"{'task':24} {'env steps/s':>11} {'bound':>7} {'env/bound':>9} {'step/bound':>10} {'p10 env':>8} "
+          f"{'p10 bound':>9} {'idle bound':>10} {'env/idle':>8} {'nefc':>5} {'idle nefc':>9} {'ep steps':>8} "
+          f"{'reset ms':>8} {'its bound':>9}")
     for domain, task in pairs:
         t = bench(domain, task, args.steps, args.bound_first, args.grip)
-        # an RL loop's rate: a step plus its share of the resets (one per episode)
-        resets = np.median(t["reset"]) * len(t["reset"]) / len(t["step"]) if len(t["reset"]) else 0.0
-        env_rate = 1 / (np.median(t["step"]) + resets)
-        bound, idle = 1 / np.median(t["bound"]), 1 / np.median(t["idle"])
+        # an RL loop's rate: a step plus its share of the resets (one per episode); the bound's too
+        share = len(t["reset"]) / len(t["step"])
+        reset, reset_bound = (float(np.median(t[k])) if len(t[k]) else 0.0 for k in ("reset", "reset_bound"))
+        step, bound_step = np.median(t["step"]), np.median(t["bound"])
+        env_rate, bound = 1 / (step + share * reset), 1 / (bound_step + share * reset_bound)
+        idle = 1 / np.median(t["idle"])
         p10_env, p10_bound = 1 / np.percentile(t["step"], 10), 1 / np.percentile(t["bound"], 10)
-        print(f"{domain + '/' + task:24} {env_rate:>11.0f} {bound:>7.0f} {env_rate / bound:>9.0%} {p10_env:>8.0f} "
-              f"{p10_bound:>9.0f} {idle:>10.0f} {env_rate / idle:>8.0%} {t['nefc'].mean():>5.1f} "
-              f"{t['idle_nefc'].mean():>9.1f} {1e3 * np.median(t['reset']) if len(t['reset']) else 0:>8.2f}")
+        episode = np.mean(t["episode"]) if len(t["episode"]) else float(len(t["step"]))
+        print(f"{domain + '/' + task:24} {env_rate:>11.0f} {bound:>7.0f} {env_rate / bound:>9.0%} "
+              f"{bound_step / step:>10.0%} {p10_env:>8.0f} {p10_bound:>9.0f} {idle:>10.0f} {env_rate / idle:>8.0%} "
+              f"{t['nefc'].mean():>5.1f} {t['idle_nefc'].mean():>9.1f} {episode:>8.1f} {1e3 * reset:>8.2f} "
+              f"{1e3 * reset_bound:>9.3f}")
     order = "before" if args.bound_first else "after"
     print(f"({args.grip} grips; medians of {args.steps} calls each, timed one by one; "
           f"bound: the same state's mj_steps, timed {order} "

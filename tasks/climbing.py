@@ -313,20 +313,23 @@ class StanceClimb(Climb):
         q0, root0 = self._start_poses[None]
         neck0, angle0 = poser.torso_of(q0, root0)
         free = poser.free_relative(q0)
-        q0, root0, ok = poser.pose(neck0[None], np.array([angle0]), points, free)
+        # the template's torso and the first draw about it in one batch of the (elementwise)
+        # pose: the draw comes first from the random state, as nothing else draws before it
+        shift, turn = self.random.uniform(-START_SHIFT, START_SHIFT, 2), self.random.uniform(-START_TURN, START_TURN)
+        qs, roots, ok = poser.pose(np.stack([neck0, neck0 + shift]), np.array([angle0, angle0 + turn]), points, free)
         if not ok[0]:
             q0, root0 = start_pose(self.planner, route, np.random.default_rng(0))
             neck0, angle0 = poser.torso_of(q0, root0)
+            qs, roots, ok = poser.pose((neck0 + shift)[None], np.array([angle0 + turn]), points, free)
         else:
-            q0, root0 = q0[0], root0[0]
-        q, root = q0, root0
-        for _ in range(POSE_DRAWS):
+            q0, root0, qs, roots, ok = qs[0], roots[0], qs[1:], roots[1:], ok[1:]
+        for _ in range(POSE_DRAWS - 1):  # the other draws while none fits
+            if ok[0]:
+                break
             neck = neck0 + self.random.uniform(-START_SHIFT, START_SHIFT, 2)
             angle = angle0 + self.random.uniform(-START_TURN, START_TURN)
             qs, roots, ok = poser.pose(neck[None], np.array([angle]), points, free)
-            if ok[0]:
-                q, root = qs[0], roots[0]
-                break
+        q, root = (qs[0], roots[0]) if ok[0] else (q0, root0)
         scene.release_all(d, m)
         scene.clear_footholds(m)
         physics.new_episode_loads()
@@ -468,14 +471,12 @@ class Environment(control.Environment):
 
     def reset(self) -> dm_env.TimeStep:
         """``control.Environment.reset``: the same calls in the same order, without the context
-        manager of ``physics.reset_context``."""
+        manager of ``physics.reset_context`` and without its forward of the model's reset state,
+        which the tasks' ``initialize_episode`` overwrites unread (:meth:`Physics.reset_data`)."""
         self._reset_next_step = False
         self._step_count = 0
         task, physics = self._task, self._physics
-        try:
-            physics.reset()
-        except control.PhysicsError:  # (as reset_context: the task's initialisation follows)
-            pass
+        physics.reset_data()
         task.initialize_episode(physics)
         physics.after_reset()
         observation = task.get_observation(physics)

@@ -247,6 +247,13 @@ class Physics(mujoco.Physics):
         mj.mj_resetData(self._m, self._d)
         self._forward_unactuated()
 
+    def reset_data(self) -> None:
+        """``mj_resetData`` without :meth:`reset`'s forward, for a reset whose task then writes the
+        episode's state and forwards it (``Environment.reset``): the derived fields of the model's
+        reset state would be overwritten unread (the task computes the positions it reads itself)."""
+        self._version += 1
+        mj.mj_resetData(self._m, self._d)
+
     def after_reset(self) -> None:
         """dm_control's: a forward with the actuation disabled."""
         if self._m is None:
