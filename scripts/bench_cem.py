@@ -1,6 +1,6 @@
 """Benchmark the CEM neck training: the 1- vs 2-worker speed-up and the full Table-1 wall time.
 
-    .venv/bin/python scripts/bench_cem.py                  # cost model of both kernels, speed-up (12 paired blocks), 2 x 2 full runs
+    .venv/bin/python scripts/bench_cem.py                  # both kernels' cost, 12 paired blocks, 2 x 2 full runs
     .venv/bin/python scripts/bench_cem.py --skip-full      # speed-up only
     .venv/bin/python scripts/bench_cem.py --skip-full --plot docs/img/cem_speedup.png
 
