@@ -455,6 +455,27 @@ def test_range_margin_is_the_least_distance_to_a_range_end_in_mujoco():
     assert (margin >= -1e-9).all() and margin.min() < 0.1 < margin.max()
 
 
+def test_a_balance_with_an_onward_pose_is_one_whose_way_on_keeps_the_support_in_range():
+    """The climber's balance is chosen for the reach after it too (``torso_path(onward=...)``): a
+    reach pose 24 cm from the balance on random wall 505 left the one held arm out of range on most
+    of the way (a squeeze, then a break). Here the balance for the ladder's first move without the
+    onward pose has a way on to it that leaves a range; with it, one whose way on does not."""
+    _, planner, held, _, _ = _ladder_start_poses()
+    support = {k: p for k, p in held.items() if k != "right_hand"}
+    holds = {e: np.array(LADDER.holds[h]) for e, h in LADDER.start.items()}
+    here, onward = (np.array([0.0, 0.62]), -math.pi / 2), (np.array([0.02, 0.6]), -1.977)
+
+    def balance(**kw):
+        torso, load, _ = planner.torso_path(here, held, free_relative={}, support=support, holds=holds,
+                                            rng=np.random.default_rng(0), path_from=here, **kw)
+        way_on = planner.path_in_range(onward, torso[0][None], np.array([torso[1]]), support, {})[0]
+        return way_on, load
+
+    assert not balance()[0]
+    way_on, load = balance(onward=(onward, support))
+    assert way_on and load is not None and load <= planner.options.load_margin
+
+
 def test_path_in_range_asks_every_pose_of_the_straight_torso_path():
     """A straight torso path between two poses each within the ranges may leave them on the way; the
     check (batched over the path's ends) is the poser's at the path's samples."""
