@@ -10,7 +10,9 @@ seed under ``--grip`` (default ``hand``). Appends one row per climb to ``OUT/cli
 (``--workers`` processes, at most 2), and prints the per-wall table of docs/humanoid.md and
 the totals (finished, breaks, falls per climb seed); ``--table CSV`` prints them for a climbs.csv
 already written (a run cut short). ``--draw PNG``: instead, draw the first
-four walls and their planned routes (each limb's holds in move order), no climb.
+four walls and their planned routes (each limb's holds in move order), no climb. ``--draws``:
+instead, where each wall's random-wall time goes: every draw not kept (why, its CPU seconds) and
+the kept one's search (move tests, CPU seconds), no climb.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import argparse
 import csv
 import functools
 import os
+import re
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -81,7 +84,12 @@ def main() -> int:
     p.add_argument("--out", type=Path, default=None, help="folder of climbs.csv")
     p.add_argument("--draw", type=Path, default=None, help="draw the first four walls' plans into this PNG")
     p.add_argument("--table", type=Path, default=None, help="print the table of this climbs.csv, no climb")
+    p.add_argument("--draws", action="store_true", help="print each wall's draws and their CPU time, no climb")
     args = p.parse_args()
+    if args.draws:
+        for seed in args.walls:
+            print(draws(seed), flush=True)
+        return 0
     if args.table is not None:
         print(table(read_rows(args.table)))
         return 0
@@ -108,6 +116,29 @@ def main() -> int:
                   file=sys.stderr, flush=True)
     print(table(rows))
     return 0
+
+
+def draws(seed: int) -> str:
+    """One line: random-wall's draws of wall ``seed``, each not kept (why: no start stance, the search
+    exhausted, its bound and the move tests it had run: fewer than 800 is the wall-time bound; its
+    CPU s), then the kept one's search (move tests, CPU s) and the total."""
+    from stick_mj.planning.walls import random_wall_plan
+    from stick_mj.world.agents import humanoid
+
+    parts, t0 = [], time.process_time()
+    last = [t0]
+
+    def failed(why: str) -> None:
+        now = time.process_time()
+        tests = re.search(r"and (\d+) move tests in", why)
+        kind = "no start" if why == "no start stance" else f"bound at {tests[1]} tests" if tests else "exhausted"
+        parts.append(f"{kind} {now - last[0]:.1f}")
+        last[0] = now
+
+    _, plan = random_wall_plan(humanoid(), seed, draws=failed)
+    end = time.process_time()
+    return (f"wall {seed}: {len(parts) + 1} draws, CPU {end - t0:.1f} s: {', '.join(parts + ['kept'])} "
+            f"({plan.stats.edge_tests} move tests, {end - last[0]:.1f} s; {len(plan.route.stances)} moves)")
 
 
 def read_rows(path: Path) -> list[dict]:

@@ -200,7 +200,9 @@ def test_a_random_climbing_wall_is_three_metres_planned_with_margin_and_seeded(t
         for left, right in (agent.hands, agent.feet):
             assert o.spread[0] <= holds[b[right]][0] - holds[b[left]][0] <= o.spread[1]
     assert not any(a in agent.feet and b in agent.feet for a, b in zip(moved, moved[1:], strict=False))
-    assert random_wall_plan(agent, 7)[0] == wall  # seeded
+    not_kept: list[str] = []
+    assert random_wall_plan(agent, 7, draws=not_kept.append)[0] == wall  # seeded
+    assert len(not_kept) == 1 and not_kept[0].startswith("<wall wall7>: the search reached its bound")  # then kept
     again = search_route(agent, wall)  # plan-route (its defaults) finds the same route on the wall
     assert again.route.stances == route.stances
     run = _cli("random-wall", "--seed", "7", "-o", str(tmp_path / "w.json"))

@@ -11,6 +11,7 @@ its bounds (else the seed's generator draws again).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,11 +182,14 @@ in work, not time, so that a seed gives the same wall on any machine; 60 s is th
 
 def random_wall_plan(agent: Agent, seed: int, height: float | None = None, *, attempts: int = 20,
                      options: PlanOptions = WALL_SEARCH, wall_options: WallOptions | None = None,
-                     limits: GripLimits | None = None, progress: Progress | None = None) -> tuple[Route, RoutePlan]:
+                     limits: GripLimits | None = None, progress: Progress | None = None,
+                     draws: Callable[[str], None] | None = None) -> tuple[Route, RoutePlan]:
     """A random wall of holds ``height`` m tall (default :func:`default_height`) that the
     planner solves under the grip ``limits`` (default the agent's ``hand`` grip), and its plan:
     at most ``attempts`` draws, each search within ``options``' bounds (``wall_options``: default
-    :class:`WallOptions` for a figure, :func:`sequence_wall_options` for a two-effector agent)."""
+    :class:`WallOptions` for a figure, :func:`sequence_wall_options` for a two-effector agent).
+    ``draws`` gets why each draw that was not kept was not (no start stance, or the search's
+    message: where random-wall's time goes, docs/humanoid.md)."""
     height = default_height(agent) if height is None else height
     if not 0.5 <= height <= 20.0:
         raise field_error(RouteError, "--height", "height", height, "must be 0.5-20 m")
@@ -200,6 +204,8 @@ def random_wall_plan(agent: Agent, seed: int, height: float | None = None, *, at
         if agent.feet:
             wall = climbing_wall(agent, rng, height, f"wall{seed}", wall_options or WallOptions())
             if wall is None:
+                if draws is not None:
+                    draws("no start stance")
                 continue
         else:
             wall = sequence_wall(agent, rng, height, f"wall{seed}", wall_options)
@@ -207,6 +213,8 @@ def random_wall_plan(agent: Agent, seed: int, height: float | None = None, *, at
             return wall, search_route(agent, wall, options=options, limits=limits, seed=0, progress=progress)
         except NoRoute as exc:
             last = str(exc)
+            if draws is not None:
+                draws(last)
             continue
     raise field_error(PlannerError, "random-wall", "seed", seed,
                       f"no solvable wall of {height:g} m in {attempts} draws (the last: {last})")
