@@ -108,7 +108,9 @@ def test_docs_examples_run(monkeypatch):
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
-    gym, policy = re.findall(r"```python\n(.*?)```", (root / "docs" / "rl.md").read_text(), flags=re.S)
+    blocks = re.findall(r"```python\n(.*?)```", (root / "docs" / "rl.md").read_text(), flags=re.S)
+    # the examples, not the measurements of run folders that are not shipped
+    gym, policy = (next(b for b in blocks if name in b) for name in ("gym.make", "LearnedPolicy.load(\"assets"))
     monkeypatch.chdir(root)
     namespace = {}
     exec(compile(gym, "docs/rl.md", "exec"), namespace)  # noqa: S102
