@@ -3,10 +3,12 @@ sequence, refusals, and random two-effector walls."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import subprocess
 import sys
+import types
 
 import numpy as np
 import pytest
@@ -14,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stick_mj.analysis.reach import route_moves
+from stick_mj.planning import graph_search
 from stick_mj.planning.graph_search import NoRoute, PlanOptions
 from stick_mj.planning.grip_bounds import move_test, swing_force, swing_objective
 from stick_mj.planning.route_search import plan_route, search_route
@@ -114,7 +117,8 @@ def test_a_hold_out_of_hanging_reach_is_a_one_line_refusal(tmp_path):
     assert fine.returncode == 0 and json.loads((tmp_path / "r.json").read_text())["sequence"][-1] == "e", fine.stderr
 
 
-def test_a_random_two_effector_wall_is_seeded_irregular_low_started_and_plan_route_finds_its_route(tmp_path):
+def test_a_random_two_effector_wall_is_seeded_irregular_low_started_and_plan_route_finds_its_route(
+        tmp_path, monkeypatch):
     agent = two_arm()
     w = sequence_wall_options(agent)
     assert w.density == pytest.approx(30, abs=2) and 0.09 <= w.spacing <= 0.11  # docs/mpc.md, Random walls
@@ -129,6 +133,10 @@ def test_a_random_two_effector_wall_is_seeded_irregular_low_started_and_plan_rou
     assert plan.route.sequence[-1] == max(wall.holds, key=lambda h: (wall.holds[h][1], h))
     again, _ = random_wall_plan(agent, 11)
     assert again == wall
+    clock = itertools.count(0.0, 10.0)  # a host so loaded that every step of the search takes 10 s
+    monkeypatch.setattr(graph_search, "time", types.SimpleNamespace(perf_counter=lambda: next(clock)))
+    assert random_wall_plan(agent, 11)[0] == wall  # the wall's search is bounded in work, not time
+    monkeypatch.undo()
     path = tmp_path / "wall.json"
     run = subprocess.run([sys.executable, "-m", "stick_mj", "random-wall", "--agent", "two_arm", "--seed", "11",
                           "-o", str(path)], capture_output=True, text=True, timeout=600)

@@ -175,9 +175,10 @@ def default_height(agent: Agent) -> float:
     return 3.0 if agent.feet else 1.2
 
 
-WALL_SEARCH = PlanOptions(max_tests=800, max_seconds=60.0)
-"""A random wall's search: a draw whose route takes more than 800 move tests is redrawn (a bound
-in work, not time, so that a seed gives the same wall on any machine; 60 s is the safety net)."""
+WALL_SEARCH = PlanOptions(max_tests=800, max_seconds=1e6)
+"""A random wall's search: a draw whose route takes more than 800 move tests is redrawn. The bound
+is work only (800 tests, ~10 s of CPU at ~12 ms a test; Ctrl-C stops it): a wall-time bound would
+redraw a wall on a loaded host, so a seed's wall would depend on the machine's load."""
 
 
 def random_wall_plan(agent: Agent, seed: int, height: float | None = None, *, attempts: int = 20,
