@@ -21,6 +21,7 @@ import numpy as np
 from stick_mj.climbers.follower import FollowOptions, RouteFollower
 from stick_mj.climbers.hanging import HangOptions
 from stick_mj.climbers.hanging_poses import hanging_pose, swing_pose
+from stick_mj.climbers.mpc_rule import check_limit_margin, choose, grip_terms, near_limit
 from stick_mj.climbers.mpc_swing import SHAPE_NOISE, PumpedSwing, stepped, swing_energy, turning_energy
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.planning.planner import make_controller
@@ -97,8 +98,7 @@ class MpcOptions:
         check_options(self, positive=("horizon", "noise", "catch_speed", "track_tolerance"),
                       nonnegative=("margin", "limit_margin", "w_reach", "w_end", "w_arrive", "w_grip",
                                    "w_smooth", "w_energy", "w_release"))
-        if not self.limit_margin < 1:
-            raise field_error(PlannerError, "mpc options", "limit_margin", self.limit_margin, "must be below 1")
+        check_limit_margin(self)
         if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
                                                or not isinstance(self.plan_timestep, (int, float))
                                                or not 1e-4 <= self.plan_timestep <= 0.01):
@@ -436,11 +436,9 @@ class MpcFollower(RouteFollower):
             cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
         load = np.zeros(len(cost))
         if self.limits is not None and held:
-            f_max = self.limits.force
-            force = r.grip_force[:, :, [self._effector_index[e] for e in held]]
-            over = np.maximum(force - (1.0 - o.margin) * f_max, 0.0) / f_max
-            cost += o.w_grip * (over ** 2).max(axis=(1, 2))  # the peak: a grip breaks at its worst moment
-            load = force.max(axis=(1, 2)) / f_max
+            penalty, load = grip_terms(r.grip_force[:, :, [self._effector_index[e] for e in held]],
+                                       self.limits.force, o.margin)
+            cost += o.w_grip * penalty
         cost += o.w_smooth * (np.diff(knots, axis=1) ** 2).sum(axis=(1, 2))
         return cost, load
 
@@ -448,12 +446,9 @@ class MpcFollower(RouteFollower):
         """The plan to play: the cheapest of the feasible candidates (their load within
         ``1 - limit_margin``); when none is, the body backs off: the least load (a recovery, replanned
         at every tick until a plan is feasible again)."""
-        feasible = load <= 1.0 - self.mpc.limit_margin
-        self._recovering = not feasible.any()
-        if self._recovering:
-            self.recoveries += 1
-            return int(np.argmin(load))
-        return int(np.argmin(np.where(feasible, cost, np.inf)))
+        best, self._recovering = choose(cost, load, self.mpc.limit_margin)
+        self.recoveries += self._recovering
+        return best
 
     def _controls(self, candidates: np.ndarray, rollouts: Rollouts, *, continued: bool = False) -> np.ndarray:
         """``(samples, steps, nu)``: the candidates' targets at every physics step of ``rollouts``.
@@ -600,7 +595,7 @@ class MpcFollower(RouteFollower):
         its limit (replan at once: the plan predicted otherwise, or it is a recovery's)."""
         if self.limits is None:
             return False
-        return float(self.body.monitor.force.max(initial=0.0)) > (1.0 - self.mpc.limit_margin) * self.limits.force
+        return near_limit(self.body.monitor.force, self.limits.force, self.mpc.limit_margin)
 
     def summary_fields(self) -> dict:
         """The follower's fields, with the planning's figures (rollout steps in all, of them the

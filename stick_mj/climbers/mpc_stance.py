@@ -6,7 +6,7 @@ would play, feed-forward included). The MPC plans the targets the body plays: ev
 ``replan_ticks`` ticks it rolls the body's model forward from the body's state
 (:class:`~stick_mj.simulation.rollouts.Rollouts`, its own model copy, the grips and footholds
 carried) under ``samples`` candidate plans ``u(t) = P(t) + delta(t)`` over ``horizon`` seconds, and
-the body plays the cheapest with the same grip monitor. ``P`` is the proposal held (``P(t) = p``
+the body plays the cheapest feasible one with the same grip monitor. ``P`` is the proposal held (``P(t) = p``
 after the first tick, over which the servo ramps to it from the targets played now): the climber's
 next proposals are not known, and extrapolating the last change (a new move's first step, the
 feed-forward's jump at a grasp) predicted loads no tick played. ``delta`` is a spline of ``knots`` knots from the
@@ -14,13 +14,17 @@ offset played now: back to the proposal, the last plan shifted, held, and Gaussi
 of those. Cost of a rollout over its physics steps (``F`` a held hand's grip force, ``F_max`` its
 limit, ``x_e`` a placed effector's position and ``x_e^0`` where it was placed)::
 
-    w_grip max relu(F - (1 - margin) F_max)^2 / F_max^2 + w_break [any F > F_max]
+    w_grip max relu(F - (1 - margin) F_max)^2 / F_max^2
       + w_slip relu(max |x_e - x_e^0| - d_free)^2 + w_deviate mean_knots |delta|^2
 
 (``d_free`` half the fall rule's distance), so the proposal is played unless a rollout predicts
-it loads a grip past its margin (or slides a placed limb) and some plan does better. Where the
-offset is zero and the proposal wins, the tick is the stance climber's own, to the bit. Figures
-and commands: docs/mpc.md, "The humanoid".
+it loads a grip past its margin (or slides a placed limb) and some plan does better. The grips'
+limit is the two-effector climber's rule (:mod:`~stick_mj.climbers.mpc_rule`): a plan whose
+rollout takes a held grip past ``(1 - limit_margin) F_max`` is not played however cheap, and
+when every plan does, the least loaded is (the body backs off) and the body replans at every
+tick until a plan is feasible again, and at once after a tick that ended with a grip past that
+bound. Where the offset is zero and the proposal wins, the tick is the stance climber's own, to
+the bit. Figures and commands: docs/mpc.md, "The humanoid".
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stick_mj.climbers.mpc import check_options, spline
+from stick_mj.climbers.mpc_rule import check_limit_margin, choose, grip_terms, near_limit
 from stick_mj.climbers.stance import StanceFollower
 from stick_mj.infra.exceptions import PlannerError, field_error
 from stick_mj.simulation.rollouts import RolloutResult, Rollouts
@@ -57,17 +62,19 @@ class MpcStanceOptions:
     noise: float = 0.05
     """Standard deviation of a knot's perturbation, rad (actuator targets)."""
     margin: float = 0.1
-    """Share of a grip's force limit a plan keeps free."""
+    """Share of a grip's force limit a plan keeps free (the grip cost's knee)."""
+    limit_margin: float = 0.05
+    """Share of a grip's force limit no plan played may enter (:mod:`~stick_mj.climbers.mpc_rule`)."""
     w_grip: float = 1000.0
-    w_break: float = 1000.0
     w_slip: float = 1000.0
     w_deviate: float = 1.0
     threads: int = 2
     """Rollout threads."""
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("horizon", "noise"), nonnegative=("margin", "w_grip", "w_break", "w_slip",
+        check_options(self, positive=("horizon", "noise"), nonnegative=("margin", "limit_margin", "w_grip", "w_slip",
                                                                          "w_deviate"))
+        check_limit_margin(self)
 
 
 class MpcStanceBody(PhysicsStanceBody):
@@ -86,13 +93,14 @@ class MpcStanceBody(PhysicsStanceBody):
         self._index = {e: k for k, e in enumerate(self.scene.effectors)}
         self.offset = np.zeros((mpc.knots, self.model.nu))  # the plan played: delta's knots
         self._plan_time = 0.0  # seconds of it played
-        self._since_plan = mpc.replan_ticks
-        self.replans = self.deviations = 0
+        self._since_plan = self._replan_after = mpc.replan_ticks
+        self.replans = self.deviations = self.recoveries = 0
 
     def reset(self, q, root, stance, points):
         out = super().reset(q, root, stance, points)
         self.offset[:] = 0.0
         self._plan_time, self._since_plan = 0.0, self.mpc.replan_ticks
+        self._replan_after = self.mpc.replan_ticks
         return out
 
     def _delta(self, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -100,8 +108,11 @@ class MpcStanceBody(PhysicsStanceBody):
         return spline(knots, self.knot_times, times)
 
     def _tick_targets(self, before: np.ndarray, proposal: np.ndarray) -> np.ndarray:
-        """The proposal plus the plan's offset at the tick's end, replanned every ``replan_ticks``."""
-        if self._since_plan >= self.mpc.replan_ticks:
+        """The proposal plus the plan's offset at the tick's end, replanned every ``replan_ticks``
+        (every tick while backing off, and at once after a tick that ended near a grip's limit)."""
+        limits = self.scene.grip_limits
+        if self._since_plan >= self._replan_after or (
+                limits is not None and near_limit(self.monitor.force, limits.force, self.mpc.limit_margin)):
             self._replan(before, proposal)
         self._since_plan += 1
         times = self._plan_time + self.tick_dt * self._ramp[:, 0]
@@ -131,29 +142,33 @@ class MpcStanceBody(PhysicsStanceBody):
         controls[:, first] = before + (end - before) * tau[first, None]
         self.rollouts.sync(self.model)
         result = self.rollouts.run(self.data, controls)
-        best = int(np.argmin(self._cost(result, knots)))
+        best, recovering = choose(*self._cost(result, knots), o.limit_margin)
+        self.recoveries += recovering
         self.deviations += bool(knots[best].any())
         self.offset = knots[best]
         self._plan_time, self._since_plan = 0.0, 0
+        self._replan_after = 1 if recovering else o.replan_ticks
 
-    def _cost(self, r: RolloutResult, knots: np.ndarray) -> np.ndarray:
+    def _cost(self, r: RolloutResult, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each rollout's cost and its load (the held grips' peak force over the limit; 0 without limits)."""
         o = self.mpc
         cost = o.w_deviate * (knots ** 2).sum(axis=-1).mean(axis=1)
+        load = np.zeros(len(cost))
         limits = self.scene.grip_limits
         hands = [self._index[e] for e in self.grips()]
         if limits is not None and hands:
-            force = r.grip_force[:, :, hands]
-            over = np.maximum(force - (1.0 - o.margin) * limits.force, 0.0) / limits.force
-            cost += o.w_grip * (over ** 2).max(axis=(1, 2)) + o.w_break * (force > limits.force).any(axis=(1, 2))
+            penalty, load = grip_terms(r.grip_force[:, :, hands], limits.force, o.margin)
+            cost += o.w_grip * penalty
         if self.placed:
             effectors = [self._index[e] for e in self.placed]
             placed = np.array([self.placed[e] for e in self.placed])
             slip = np.linalg.norm(r.effector[:, :, effectors] - placed, axis=-1).max(axis=(1, 2))
             cost += o.w_slip * np.maximum(slip - SLIP_FREE * self.options.fall_distance, 0.0) ** 2
-        return cost
+        return cost, load
 
     def summary_fields(self) -> dict:
         return {**super().summary_fields(), "mpc_replans": self.replans, "mpc_deviations": self.deviations,
+                "mpc_recoveries": self.recoveries,
                 "mpc_rollout_steps": int(self.rollouts.steps),
                 "mpc_rollout_steps_per_sim_s": round(self.rollouts.steps / max(self.time, 1e-9), 1),
                 "mpc_rollout_wall_s": round(self.rollouts.seconds, 3)}
