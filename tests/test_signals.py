@@ -207,6 +207,27 @@ def test_a_signal_that_became_an_input_error_is_an_interrupt(tmp_path, monkeypat
     assert capsys.readouterr().err.strip() == "stick-mj: error: bad"
 
 
+def test_the_training_scripts_report_outcomes_by_the_commands_rule(capsys):
+    """train's scripts and the CLI share one rule (``interrupt.run_command``): a lost signal's
+    error is the interrupt, an input error is exit 2, any other exception is a bug and raised."""
+    from stick_mj.infra import interrupt
+    from stick_mj.infra.exceptions import StickMjError
+    from train.arguments import run_and_report
+
+    def lost_it():
+        interrupt._received.append(signal.SIGHUP)
+        raise RuntimeError("initialization failed")
+
+    assert run_and_report("train.x", lost_it, str) == 128 + signal.SIGHUP
+    assert capsys.readouterr().err == "train.x: interrupted\n"
+    assert run_and_report("train.x", lambda: (_ for _ in ()).throw(StickMjError("a\nb")), str) == 2
+    assert capsys.readouterr().err == "train.x: error: a\\nb\n"  # escaped: one line
+    with pytest.raises(ValueError):
+        run_and_report("train.x", lambda: (_ for _ in ()).throw(ValueError("bug")), str)
+    assert run_and_report("train.x", lambda: ("done",), str) == 0
+    assert capsys.readouterr().out == "done\n"
+
+
 def test_a_signal_whose_exception_was_swallowed_still_stops_a_climb():
     """The handler's raise can land where Python ignores exceptions (a weakref callback of the
     import system): the signal is on record and the climb's next tick raises it."""

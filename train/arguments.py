@@ -15,14 +15,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from stick_mj.infra import interrupt
-from stick_mj.infra.exceptions import PolicyError, StickMjError, field_error, one_line
+from stick_mj.infra.exceptions import PolicyError, field_error
 from stick_mj.infra.io_policy import parse_number, parse_whole
 
 
@@ -152,28 +151,12 @@ def resumed(args: Any, given: set[str], saved: object, resumable: set[str], sour
     return cls(**saved)
 
 
-def run(prog: str, job: Callable[[], Any]) -> tuple[int, Any]:
-    """``(exit code, result)`` of a script's ``job``, SIGINT and SIGTERM raising as Ctrl-C (the
-    script checkpoints and unwinds: exit code 128 + the signal); a usage error, or a
-    :class:`StickMjError`, is one line on stderr and exit code 2 (the result is then None)."""
-    with interrupt.handled():
-        try:
-            return 0, job()
-        except SystemExit as exc:  # usage errors (2), --help (0)
-            return int(exc.code or 0), None
-        except KeyboardInterrupt as exc:
-            return interrupt.exit_code(exc), None
-        except StickMjError as exc:
-            if interrupt.received():  # the signal's exception became this error (stick_mj.commands.cli.main)
-                print(f"{prog}: interrupted", file=sys.stderr)
-                return interrupt.exit_code(), None
-            print(f"{prog}: error: {one_line(str(exc))}", file=sys.stderr)
-            return 2, None
-
-
 def run_and_report(prog: str, job: Callable[[], Any], report: Callable[..., str]) -> int:
-    """:func:`run`'s exit code; a job that finished prints ``report(*result)``."""
-    code, done = run(prog, job)
+    """The exit code of a script's ``job`` (:func:`stick_mj.infra.interrupt.run_command`: SIGINT,
+    SIGTERM and SIGHUP raise as Ctrl-C, so the script checkpoints and unwinds, exit code 128 + the
+    signal; a usage error or a :class:`StickMjError` is one line on stderr and exit code 2); a
+    job that finished prints ``report(*result)``."""
+    code, done = interrupt.run_command(prog, job)
     if done is not None:
         print(report(*done))
     return code

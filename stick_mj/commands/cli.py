@@ -19,7 +19,7 @@ from pathlib import Path
 from stick_mj.commands import climb_commands, study_commands
 from stick_mj.infra import interrupt
 from stick_mj.infra import io_policy as io
-from stick_mj.infra.exceptions import SceneError, StickMjError, one_line
+from stick_mj.infra.exceptions import SceneError, one_line
 
 EXIT_CODES = """exit codes:
   0    success (climb: the finish was reached; check: the plan is plausible)
@@ -108,23 +108,10 @@ def _main(argv: list[str] | None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    with interrupt.handled():  # from the parsing on: the parser's set-up imports modules too
-        try:
-            return _main(argv)
-        except KeyboardInterrupt as exc:
-            print("stick-mj: interrupted", file=sys.stderr)
-            return interrupt.exit_code(exc)
-        except Exception as exc:
-            if interrupt.received():
-                # the signal's exception became another: in an import (mujoco: "initialization
-                # failed"), or in C code that reports it as its own error (torch's tensor from
-                # a safetensors file: "not a readable safetensors file")
-                print("stick-mj: interrupted", file=sys.stderr)
-                return interrupt.exit_code()
-            if not isinstance(exc, StickMjError):
-                raise
-            print(f"stick-mj: error: {one_line(str(exc))}", file=sys.stderr)
-            return 2
+    """The command line's exit code (:func:`interrupt.run_command`: from the parsing on, whose
+    set-up imports modules too); a command that ran returns its own."""
+    code, returned = interrupt.run_command("stick-mj", lambda: _main(argv))
+    return code if returned is None else returned
 
 
 def entry() -> None:

@@ -16,8 +16,13 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from types import FrameType
+from typing import TypeVar
+
+from stick_mj.infra.exceptions import StickMjError, one_line
+
+T = TypeVar("T")
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 """The signals a command stops on (a terminal's hang-up included: its workers must not be left)."""
@@ -117,6 +122,32 @@ def handled() -> Iterator[None]:
     finally:
         for signum, old in previous.items():
             signal.signal(signum, old)
+
+
+def run_command(prog: str, job: Callable[[], T]) -> tuple[int, T | None]:
+    """``(exit code, result)`` of a command's ``job`` within :func:`handled`: 0 and its result; a
+    usage error's (argparse's ``SystemExit``) code; an interrupt, ``128 + signal`` and the line
+    ``PROG: interrupted``; a :class:`StickMjError`, exit code 2 and ``PROG: error: ...`` on one
+    line (the result is then None). Any other exception is a bug and propagates, unless a signal
+    arrived first: then it is the signal's exception turned into another (in an import, mujoco's
+    "initialization failed"; in C code that reports it as its own error, torch's tensor from a
+    safetensors file: "not a readable safetensors file") and reported as the interrupt."""
+    with handled():
+        try:
+            return 0, job()
+        except SystemExit as exc:
+            return int(exc.code or 0), None
+        except KeyboardInterrupt as exc:
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return exit_code(exc), None
+        except Exception as exc:
+            if received():
+                print(f"{prog}: interrupted", file=sys.stderr)
+                return exit_code(), None
+            if not isinstance(exc, StickMjError):
+                raise
+            print(f"{prog}: error: {one_line(str(exc))}", file=sys.stderr)
+            return 2, None
 
 
 def received() -> bool:
