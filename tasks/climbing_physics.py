@@ -6,6 +6,7 @@ state of grips and holds a task reads (docs/tasks.md, *What the agent sees and d
 from __future__ import annotations
 
 import collections
+import ctypes
 import math
 import struct
 
@@ -16,6 +17,7 @@ from dm_control import mujoco
 from dm_control.mujoco import wrapper
 from dm_control.rl import control
 
+from stick_mj.simulation import native
 from stick_mj.simulation.body import Event, EventLog
 from stick_mj.simulation.grip_monitor import GripMonitor
 from stick_mj.simulation.physics_step import PhysicsStep
@@ -34,6 +36,8 @@ REWARD_MARGIN = 0.5
 OBSERVATION_KEYS = ("joint_angles", "joint_velocities", "effectors", "com", "goal", "grips")
 
 _NO_ACTUATION = int(mj.mjtDisableBit.mjDSBL_ACTUATION)
+_C_ACTIONS = (np.dtype(np.float32), np.dtype(np.float64))
+"""Action dtypes C maps (their values are doubles exactly); numpy converts any other."""
 
 
 def _buffer_view(data: mj.MjData, arrays: list[np.ndarray]) -> tuple[np.ndarray, list[int]]:
@@ -64,6 +68,7 @@ class Physics(mujoco.Physics):
     """The loads of a limited grip (``pin``, ``hand``) and the breaking rule, measured after every
     physics step (None for ``weld``: nothing breaks); a new one each episode."""
     _version = 0  # counts steps, forwards, resets, hold moves (dm_control's constructor forwards)
+    _gathered_version = -1  # the _version at which the C step last read the frame's state
     _frame = None
     _m = None  # the model's and data's pointers, set by _index
     motor_noise = 0.0
@@ -154,27 +159,64 @@ class Physics(mujoco.Physics):
         self._gathered_head, self._gathered_tail = self._gathered[:head], self._gathered[head:]
         self._gather_io = (self._state.take, self._gather, self._gathered_head,
                            memoryview(self._gathered[positions:positions + 2 * n_eff]).tolist)
+        # the same action map and gather for C (physics_step.c's control_io), one call a step
+        self._io_arrays = (np.array(self._ctrl_gain, dtype=float), np.array(self._ctrl_mid, dtype=float),
+                           np.array(added, dtype=np.intc), np.zeros(m.nu), np.array(self._gather, dtype=np.intc))
+        gain, mid, adds, action, gather = self._io_arrays
+        self._io = io = native.ControlIO(m=m._address, d=d._address, g=None, ngather=len(gather),
+                                         base=self._state.ctypes.data)
+        for name, array in (("gain", gain), ("mid", mid), ("added", adds), ("action", action), ("gather", gather),
+                            ("gathered", self._gathered_head)):
+            setattr(io, name, array.ctypes.data_as(type(getattr(io, name))))
+        lib = native.library()
+        self._control = (ctypes.addressof(io), lib.stick_control_step, lib.stick_set_action, action.__setitem__,
+                         (m.nu,))
         self._grips_key, self._grip = None, None
         self._frame = self._holds = None
+        self._gathered_version = -1
         self._new_stepper()
 
     def step(self, nstep: int = 1) -> None:
         """dm_control's legacy step (``mj_step2``, ``nstep - 1`` ``mj_step`` s, ``mj_step1``, so
         the position-dependent fields match ``qpos`` after it) with the pointers looked up once;
         dm_control's own for RK4 models or ``legacy_step = False``."""
+        self.act_and_step(None, nstep)
+
+    def act_and_step(self, action: np.ndarray | None, nstep: int) -> None:
+        """:meth:`set_action` of ``action`` (None: the targets as they are), then :meth:`step`: one call
+        into C (``stick_control_step``: the action map, the substeps with the grips' rule, ``mj_step1``,
+        dm_control's check of the warnings and the read of the next :meth:`frame`'s state) unless
+        the step is dm_control's own or has motor noise; Python finishes a step at which a grip broke."""
         self._version += 1
-        if not self.plain_step():
-            return super().step(nstep)
-        m, d = self._m, self._d
-        before = self._warnings_list()  # dm_control's check_invalid_state without the context manager
-        if self.grip_monitor is not None or self._stepper.motor_noise:  # a limited grip's loads (as in a
-            self._stepper.run(nstep, split=True)  # climb) or motor noise: after every physics step
-        else:
-            mj.mj_step2(m, d)
-            if nstep > 1:
-                mj.mj_step(m, d, nstep - 1)
-        mj.mj_step1(m, d)
+        if not self.plain_step() or self._stepper.motor_noise:
+            if action is not None:
+                self.set_action(action)
+            if not self.plain_step():
+                return super().step(nstep)
+            before = self._warnings_list()  # dm_control's check_invalid_state without the context manager
+            self._stepper.run(nstep, split=True)  # the noise drawn for every physics step
+            mj.mj_step1(self._m, self._d)
+            self.check_warnings(before)
+            return
+        address, control_step = self._control[:2]
+        act = action is not None and self._action_in(action)
+        if action is not None and not act:  # (another dtype or shape: numpy's conversions)
+            self.set_action(action)
+        done = control_step(address, act, nstep)
+        if self._io.finished:
+            self._gathered_version = self._version
+            return
+        before = list(self._io.warnings)
+        self._stepper.resume(done, nstep)  # a grip broke: let go and do the rest (or only check the warnings)
         self.check_warnings(before)
+
+    def _action_in(self, action: np.ndarray) -> bool:
+        """Whether ``action`` is one C maps (``nu`` float32 or float64), copied into its input if so;
+        any other is :meth:`set_action`'s Python's, as numpy converts it."""
+        if isinstance(action, np.ndarray) and action.shape == self._control[4] and action.dtype in _C_ACTIONS:
+            self._control[3](slice(None), action)
+            return True
+        return False
 
     def plain_step(self) -> bool:
         """Whether :meth:`step` is the legacy step of MuJoCo's own integrators."""
@@ -212,6 +254,7 @@ class Physics(mujoco.Physics):
         """The one physics step (:class:`PhysicsStep`) of this model, data and grip monitor."""
         self._stepper = PhysicsStep(self.scene, self._m, self._d, monitor=self.grip_monitor,
                                     motor_noise=self.motor_noise, rng=self.noise_random)
+        self._io.g = self._stepper.batch_entry()[2] or None
 
     @property
     def stepper(self) -> PhysicsStep:
@@ -428,6 +471,9 @@ class Physics(mujoco.Physics):
         # out = gain * clip(a, -1, 1) + mid + the angle (unbounded joints), on Python floats: for
         # a handful of actuators a few numpy calls cost more than the arithmetic. A bounded joint adds
         # the 0.0 after qpos, which changes no value (its gain * a + mid is never -0.0)
+        if out is None and self._action_in(action):  # the same expression in C
+            self._control[2](self._control[0])
+            return
         gain, mid, added, shape, qpos, pack, ctrl_view = self._action_io
         a = np.asarray(action)
         if a.shape != shape:  # broadcast (or refuse) as numpy does
@@ -522,7 +568,8 @@ class _Frame:
         g = self.grips = physics._grips()
         self.version, self.goal_id, goal = physics._version, g.goal_id, g.goal
         take, gather, head, effectors = physics._gather_io
-        take(gather, out=head)
+        if physics._gathered_version != self.version:  # (else the C step has just read it)
+            take(gather, out=head)
         eff = self.effectors = effectors()
         self.pivot = g.pivot_xz if g.pivot_xz is not None else (eff[g.root_x], eff[g.root_x + 1])
         self.goal = goal

@@ -376,3 +376,47 @@ def test_state_under_the_hand_grip_carries_which_hand_holds_its_moment():
     for action in np.random.RandomState(1).uniform(-1, 1, (10, m.nu)):
         a, b = env.step(action), other.step(action)
         np.testing.assert_array_equal(a.observation["joint_angles"], b.observation["joint_angles"])
+
+
+@pytest.mark.parametrize("domain, span", [("two_arm", None), ("four_limb", None), ("chain4", 0.3)])
+def test_the_c_action_map_writes_the_targets_of_the_python_one(domain, span):
+    """physics.set_action of a float32 or float64 action runs in C (physics_step.c's
+    stick_set_action): the same targets, bit for bit, as the Python map (``action_to_ctrl``),
+    clipping, NaN and infinities included, absolute and relative actions; an action of another
+    dtype or a broadcast one goes through Python's."""
+    env = load(domain, "reach", seed=1, grip="hand")
+    env.reset()
+    physics = env.physics
+    if span is not None:
+        physics.relative_actions(span)
+    nu = physics.model.nu
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        env.step(rng.uniform(-1, 1, nu))  # (a new state: the unbounded targets add the angles)
+        action = rng.uniform(-2, 2, nu)
+        action[rng.integers(nu)] = [np.nan, np.inf, -np.inf, 1.0, -1.0][k % 5]
+        for a in (action, action.astype(np.float32), action.astype(np.float32).tolist(), np.float32(0.5)):
+            expected = physics.action_to_ctrl(a)  # (Python's map, into an array)
+            physics.set_action(a)
+            assert physics.data.ctrl.tobytes() == expected.tobytes()
+
+
+def test_a_c_step_reads_the_state_the_frame_would_read():
+    """The C control step (stick_control_step) leaves in ``_gathered`` what a fresh read of the
+    MjData gives, and a frame after a change of the state (a forward) reads afresh."""
+    env = load("two_arm", "reach", seed=2, grip="hand")
+    env.reset()
+    physics = env.physics
+    take, gather, head, _ = physics._gather_io
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        time_step = env.step(rng.uniform(-1, 1, physics.model.nu).astype(np.float32))
+        np.testing.assert_array_equal(head, take(gather))
+        if time_step.last():
+            env.reset()
+    before = head.copy()
+    physics.data.qpos[:] += 0.05
+    physics.forward()
+    physics.frame()
+    assert not np.array_equal(head, before)
+    np.testing.assert_array_equal(head, take(gather))

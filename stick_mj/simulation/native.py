@@ -39,6 +39,16 @@ class Grips(ctypes.Structure):
                 ("nbroken", ctypes.c_int)]
 
 
+class ControlIO(ctypes.Structure):
+    """``control_io`` of ``physics_step.c``: a suite environment's action map, grips and gather (see there)."""
+
+    _fields_ = [("m", ctypes.c_void_p), ("d", ctypes.c_void_p), ("g", ctypes.c_void_p), ("gain", _double_p),
+                ("mid", _double_p), ("added", _int_p), ("action", _double_p), ("ngather", ctypes.c_int),
+                ("gather", _int_p), ("base", ctypes.c_void_p), ("gathered", _double_p),
+                ("warnings", ctypes.c_int * int(mujoco.mjtWarning.mjNWARNING)),
+                ("finished", ctypes.c_int)]
+
+
 class NativeBuildError(StickMjError, RuntimeError):
     """``physics_step.c`` could not be compiled (no C compiler, or MuJoCo's headers missing): the
     CLI reports it in one line, as any failed run."""
@@ -109,6 +119,10 @@ def library() -> ctypes.CDLL:
                                 ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
                                 ctypes.c_void_p]
     lib.stick_steps.restype = ctypes.c_int
+    lib.stick_set_action.argtypes = [ctypes.c_void_p]
+    lib.stick_set_action.restype = None
+    lib.stick_control_step.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int]
+    lib.stick_control_step.restype = ctypes.c_int
     lib.stick_steps_batch.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
                                       ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
     lib.stick_steps_batch.restype = None

@@ -141,6 +141,57 @@ int stick_steps(const mjModel* m, mjData* d, grips* g, int nstep, int split, con
   return nstep;
 }
 
+/* A suite environment's control step (tasks/climbing_physics.py, Physics.control_step): its
+   action map, the physics step and the read of its observation's state, in one call. */
+typedef struct {
+  const mjModel* m;
+  mjData* d;
+  grips* g;                  /* NULL: no grip measured */
+  const double* gain;        /* (nu) action -> target: gain clip(a, -1, 1) + mid + qpos[added] */
+  const double* mid;         /* (nu) */
+  const int* added;          /* (nu) the qpos address a target adds (an unbounded joint's angle), nq: none */
+  const double* action;      /* (nu) the action */
+  int ngather;
+  const int* gather;         /* (ngather) what a step reads, as offsets from base ... */
+  const double* base;        /* ... the start of the float64 span of d's buffer that holds it */
+  double* gathered;          /* out (ngather) */
+  int warnings[mjNWARNING];  /* out: the warning counts before the step */
+  int finished;              /* out: 1 when the step ended here (mj_step1 done, no new warning, gathered) */
+} control_io;
+
+/* ctrl = the targets of io->action. The same expression as the Python of Physics.set_action:
+   clip(a) by comparisons (NaN passes), then (gain a + mid) + angle. */
+void stick_set_action(const control_io* io) {
+  const mjModel* m = io->m;
+  mjData* d = io->d;
+  for (int j = 0; j < m->nu; j++) {
+    double x = io->action[j];
+    double a = x > 1.0 ? 1.0 : x < -1.0 ? -1.0 : x;
+    double angle = io->added[j] < m->nq ? d->qpos[io->added[j]] : 0.0;
+    d->ctrl[j] = io->gain[j] * a + io->mid[j] + angle;
+  }
+}
+
+/* dm_control's legacy step of nstep physics steps (mj_step2, nstep - 1 mj_step, mj_step1) after
+   io->action's targets (act 0: ctrl as it is), the grips' rule after each; then the state
+   a step reads into gathered. Returns the steps done: fewer than nstep, or io->finished 0, when
+   a grip broke (Python lets go and finishes the step) or a warning was raised (Python raises it). */
+int stick_control_step(control_io* io, int act, int nstep) {
+  mjData* d = io->d;
+  for (int i = 0; i < mjNWARNING; i++) io->warnings[i] = d->warning[i].number;
+  io->finished = 0;
+  if (act) stick_set_action(io);
+  int done = stick_steps(io->m, d, io->g, nstep, 1, NULL, NULL, NULL, 0, NULL, NULL);
+  if (done < nstep || (io->g && io->g->nbroken)) return done;
+  mj_step1(io->m, d);
+  for (int i = 0; i < mjNWARNING; i++) {
+    if (d->warning[i].number != io->warnings[i]) return done;
+  }
+  for (int i = 0; i < io->ngather; i++) io->gathered[i] = io->base[io->gather[i]];
+  io->finished = 1;
+  return done;
+}
+
 /* stick_steps of n simulations at once, on up to nthread threads (simulation i in share i % nthread),
    each then finished by mj_step1 when finish and no grip of it broke (dm_control's legacy step);
    done[i] is the steps simulation i did (nstep, or fewer at a break). The threads are a pool
