@@ -489,8 +489,12 @@ class Environment(control.Environment):
         order and the same time steps, with the attributes read once."""
         if self._reset_next_step:
             return self.reset()
-        self._task.before_step(action, self._physics)
-        self._physics.step(self._n_sub_steps)
+        task, physics = self._task, self._physics
+        if type(task).before_step is Climb.before_step:  # (set_action): with the step, one call into C
+            physics.act_and_step(action, self._n_sub_steps)
+        else:
+            task.before_step(action, physics)
+            physics.step(self._n_sub_steps)
         return self.after_physics()
 
     @property
