@@ -3,12 +3,14 @@
 For each climber (``quasi-static``: the servo and COM terms as on weld grips; ``balanced``:
 the smooth servo of limited grips and the COM-x target over the holding hand; both with the
 report's controllers chain4 nprs-gd and csrs-gd, two_arm cem; ``hanging``: the hanging
-climber ``hang``, two_arm and chain4), ``grip_torque`` and seed, one physics climb with the
+climber ``hang``, two_arm and chain4; ``mpc``: the model-predictive climber, two_arm and chain4),
+``grip_torque`` and seed, one physics climb with the
 ``hand`` grip (default ``grip_force``). Also the COM-terms ablation of the report's
 controllers under the default grip (``com_x_gain = com_y_gain = 0`` against the report's values).
 
     .venv/bin/python scripts/grip_curve.py --seeds 5 --out results/grip_curve
     .venv/bin/python scripts/grip_curve.py --seeds 2 --first-seed 3 --out results/b --merge results/a/runs.csv
+    .venv/bin/python scripts/grip_curve.py --seeds 1 --climbers mpc --agents chain4 --torques 0 0.25 --out results/c
 
 writes ``runs.csv``, ``table.md`` and ``grip_curve.png`` into ``--out`` (and prints the table);
 ``--merge`` adds the rows of earlier runs (other seeds) to the tables, figure and ``runs.csv``.
@@ -26,7 +28,8 @@ from pathlib import Path
 TORQUES = (0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 30.0)
 REPORT_CONTROLLERS = (("chain4", "nprs-gd"), ("chain4", "csrs-gd"), ("two_arm", "cem"))
 LINES = tuple((c, a, ctl) for c in ("quasi-static", "balanced") for a, ctl in REPORT_CONTROLLERS) \
-    + (("hanging", "two_arm", "hang"), ("hanging", "chain4", "hang"))
+    + (("hanging", "two_arm", "hang"), ("hanging", "chain4", "hang"),
+       ("mpc", "two_arm", "mpc"), ("mpc", "chain4", "mpc"))
 """(climber, agent, controller) of every curve; the COM-terms ablation is of the first six."""
 ABLATED = LINES[:6]
 FIELDS = ("study", "climber", "agent", "controller", "grip_torque", "seed", "holds_reached", "holds_total", "reason",
@@ -44,7 +47,7 @@ def run(study: str, climber: str, *, agent_name: str, controller: str, torque: f
 
     agent = load_agent(agent_name)
     overrides = {"com_target": "pivot"} if climber == "balanced" else {}
-    physics = PhysicsOptions(smooth=climber != "quasi-static")  # the hanging climber: climb's defaults
+    physics = PhysicsOptions(smooth=climber != "quasi-static")  # the hanging and MPC climbers: climb's defaults
     if study == "no-com-terms":  # every COM term off: sampling loss, gradient law and mink's ComTask
         end = make_controller("nprs-gd" if controller == "cem" else controller, agent).sample_weights.end
         overrides |= {"com_x_gain": 0.0, "com_y_gain": 0.0, "sample_weights": SampleWeights(end, 0.0, 0.0)}
@@ -68,11 +71,20 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--climbers", nargs="+", choices=sorted({c for c, _, _ in LINES}),
                         default=sorted({c for c, _, _ in LINES}), help="only these climbers' runs")
+    parser.add_argument("--agents", nargs="+", choices=sorted({a for _, a, _ in LINES}),
+                        default=sorted({a for _, a, _ in LINES}), help="only these agents' runs")
+    parser.add_argument("--torques", nargs="+", type=float, default=list(TORQUES), metavar="N_M",
+                        help=f"only these grip_torque values of the curve's ({', '.join(f'{t:g}' for t in TORQUES)})")
     args = parser.parse_args()
     if args.seeds < (0 if args.merge else 1) or args.workers < 1 or args.first_seed < 0:
         print("grip_curve: --seeds (but for a merge) and --workers must be at least 1, --first-seed at least 0",
               file=sys.stderr)
         return 2
+    for t in args.torques:
+        if t not in TORQUES:
+            print(f"grip_curve: --torques {t:g}: not one of the curve's {', '.join(f'{t:g}' for t in TORQUES)}",
+                  file=sys.stderr)
+            return 2
     for path in args.merge:
         if not path.is_file():
             print(f"grip_curve: --merge {path}: no such file", file=sys.stderr)
@@ -81,9 +93,10 @@ def main() -> int:
     if not args.out.parent.is_dir():
         print(f"grip_curve: --out {args.out}: parent folder does not exist", file=sys.stderr)
         return 2
-    jobs = [("curve", c, a, ctl, t, s) for c, a, ctl in LINES for t in TORQUES for s in seeds if c in args.climbers]
+    chosen = [(c, a, ctl) for c, a, ctl in LINES if c in args.climbers and a in args.agents]
+    jobs = [("curve", c, a, ctl, t, s) for c, a, ctl in chosen for t in TORQUES for s in seeds if t in args.torques]
     jobs += [(study, c, a, ctl, None, s) for study in ("com-terms", "no-com-terms") for c, a, ctl in ABLATED
-             for s in seeds if c in args.climbers]
+             for s in seeds if (c, a, ctl) in chosen and len(args.torques) == len(TORQUES)]
     rows = []
     try:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -163,12 +176,13 @@ def plot(rows: list[dict], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     x = range(len(TORQUES))
-    styles = {"quasi-static": ":", "balanced": "--", "hanging": "-"}
+    styles = {"quasi-static": ":", "balanced": "--", "hanging": "-", "mpc": "-."}
     for c, a, ctl in LINES:
         sel = [[r["holds_reached"] for r in rows if r["study"] == "curve" and r["climber"] == c
                 and (r["agent"], r["controller"]) == (a, ctl) and r["grip_torque"] == t] for t in TORQUES]
-        if all(sel):
-            ax.plot(x, [sum(s) / len(s) for s in sel], styles[c], marker="o", label=f"{c}: {a} {ctl}")
+        at = [k for k in x if sel[k]]  # a curve with limits not run is drawn where it was
+        if at:
+            ax.plot(at, [sum(sel[k]) / len(sel[k]) for k in at], styles[c], marker="o", label=f"{c}: {a} {ctl}")
     ax.set_xticks(list(x), [f"{t:g}" for t in TORQUES])
     ax.set_xlabel("grip_torque, N m (hand grip)")
     ax.set_ylabel("holds reached (of 35)")
