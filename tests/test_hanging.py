@@ -17,6 +17,7 @@ from stick_mj.climbers.hanging import HangOptions
 from stick_mj.climbers.hanging_poses import (
     Leg,
     balanced,
+    closure_pose,
     com_angle,
     fold_pose,
     hanging_pose,
@@ -52,6 +53,22 @@ def test_balanced_hangs_the_com_below_the_pivot_with_the_lever_arm_asked(seed, o
     shape = ~rooting.first_joint  # a rigid turn: the shape is untouched
     np.testing.assert_array_equal(b[shape], q[shape])
     assert np.ptp(b[rooting.first_joint] - q[rooting.first_joint]) < 1e-12
+
+
+def test_closure_pose_keeps_both_hands_on_and_moves_the_com_over():
+    """A transfer's step (both hands on holds 0.2 m apart, the COM under the pivot): the pose it
+    solves has the reaching hand on its hold and the COM's x 2 cm towards it, within 0.1 mm."""
+    rooting = Rooting(two_arm(), "left_hand")
+    vertex = rooting.effector_vertex["right_hand"]
+    closure = np.array([0.2, 0.05])
+    q = hanging_pose(rooting, vertex, closure, q_from=np.zeros(rooting.n), band=0.02, clearance=0.02,
+                     rng=np.random.default_rng(0), starts=8)
+    assert q is not None
+    x = float(rooting.com(q, ORIGIN)[0])
+    moved = closure_pose(rooting, q, vertex, closure, x + 0.02)
+    assert np.linalg.norm(rooting.point(moved, ORIGIN, vertex) - closure) < 1e-4
+    assert float(rooting.com(moved, ORIGIN)[0]) == pytest.approx(x + 0.02, abs=1e-4)
+    np.testing.assert_array_equal(moved, rooting.clamp(moved))
 
 
 def test_hanging_pose_meets_its_constraints_or_says_none():

@@ -24,6 +24,7 @@ from stick_mj.climbers.hanging_poses import (
     Swing,
     Transfer,
     balanced,
+    closure_pose,
     com_angle,
     fold_pose,
     hanging_pose,
@@ -133,6 +134,101 @@ class HangOptions:
                 raise field_error(PlannerError, "hang options", name, value, "out of range")
 
 
+class LegPlanner:
+    """The hanging climber's legs (:class:`~stick_mj.climbers.hanging_poses.Leg`): their timing and a
+    mantle's three, for ``body`` under ``hang``'s options, the COM's lever arm within ``band`` (m)
+    and the body's turns within the wrist's ``pump_torque`` (N m). The hanging climber plays them;
+    the model-predictive climber follows a mantle's as its seed (docs/mpc.md)."""
+
+    def __init__(self, body: RootedBody, hang: HangOptions, band: float, pump_torque: float):
+        self.body, self.hang, self.band, self.pump_torque = body, hang, band, pump_torque
+
+    def leg_to(self, q_from: np.ndarray, q_to: np.ndarray, offset_from: float, offset_to: float,
+               balance: str | None) -> Leg:
+        """A leg from ``q_from`` to ``q_to`` (its turn on the nearest branch), no faster than ``rate``
+        and no shorter than its turn needs (:meth:`turn_ticks`)."""
+        first = self.body.rooting.first_joint
+        q_to = q_to.copy()
+        q_to[first] = q_from[first] + wrap(q_to[first] - q_from[first])
+        d = q_to - q_from  # the shape's change: its joints, and each chain's turn relative to the first's
+        span = max(float(np.abs(d[~first]).max(initial=0.0)), float(np.abs(d[first] - d[first][0]).max()))
+        if balance is None:  # the body turns as a whole too
+            span = max(span, abs(float(d[first][0])))
+        ticks = max(1, math.ceil(span / (self.hang.rate * self.body.agent.control_dt)))
+        leg = Leg(q_from, q_to, offset_from, offset_to, ticks, balance)
+        if balance is not None:
+            # the leg's ends whose COM comes within 2 bands of the pivot keep the turn they enter with
+            grid = np.linspace(0.0, 1.0, 101)
+            far = [bool(np.hypot(*self.body.rooting.com(leg.shape(s), ORIGIN)) >= 2.0 * self.band) for s in grid]
+            if any(far):
+                lo, hi = far.index(True), len(far) - 1 - far[::-1].index(True)
+                leg = replace(leg, balance_span=(float(grid[lo]), float(grid[hi])))
+        return replace(leg, ticks=max(leg.ticks, self.turn_ticks(leg)))
+
+    def turn_ticks(self, leg: Leg) -> int:
+        """The fewest ticks in which the body's turn along ``leg`` (the reference's absolute angle
+        ``theta(s)`` on the minimum-jerk profile) needs no more than ``turn_share * grip_torque`` of
+        the wrist for its acceleration, ``I |theta'' s'^2 + theta' s''| <= turn_share grip_torque``, and
+        turns no faster than the body's joints may (``rates``): the balanced angle turns fast where
+        the COM passes near the pivot, and a wrist asked for more falls behind (a perfect tracker
+        of such a leg needs 0.8-3.9 N m of grip moment, stick-mj check). Duration ``T``: the
+        minimum-jerk ``s'`` scales as ``1 / T`` and ``s''`` as ``1 / T^2``."""
+        r = self.body.rooting
+        k = int(np.flatnonzero(r.first_joint)[0])
+        grid = np.linspace(0.0, 1.0, 201)
+        poses = [leg.pose(r, x) for x in grid]
+        theta = np.unwrap([float(p[k]) for p in poses])
+        slope = np.gradient(theta, grid)
+        curve = np.gradient(slope, grid)
+        tau = grid  # the profile's time, 0 to 1
+        s = np.array([min_jerk(t) for t in tau])
+        speed = 30 * tau ** 2 * (1 - tau) ** 2  # s' T, of min_jerk
+        push = 60 * tau * (1 - tau) * (1 - 2 * tau)  # s'' T^2
+        slope_t, curve_t = np.interp(s, grid, slope), np.interp(s, grid, curve)
+        inertia = np.interp(s, grid, [float(r.inertia(p)) for p in poses])
+        duration = float(np.abs(slope_t * speed).max()) / float(r.rates[k])
+        budget = self.hang.turn_share * self.pump_torque / self.hang.pump_share
+        if budget > 0:
+            duration = max(duration, math.sqrt(float((inertia * np.abs(curve_t * speed ** 2 + slope_t * push)).max())
+                                               / budget))
+        return math.ceil(duration / self.body.agent.control_dt - 1e-9)
+
+    @staticmethod
+    def path_pose(rooting, legs: list[Leg], tick: float) -> np.ndarray:
+        """The reference of the path ``legs`` at ``tick`` (control ticks from its start, any real
+        number): each leg on its minimum-jerk profile over its ticks, the last leg's end after them."""
+        for leg in legs:
+            if tick < leg.ticks:
+                return leg.pose(rooting, min_jerk(max(tick, 0.0) / leg.ticks))
+            tick -= leg.ticks
+        return legs[-1].pose(rooting, 1.0)
+
+    def mantle(self, q_start: np.ndarray, vertex: int, goal: np.ndarray, *, rng: np.random.Generator,
+               letting_go: tuple[float, float]) -> tuple[list[Leg], bool] | None:
+        """The mantle's legs (fold, turn over the top, stand) to a standing pose that reaches ``goal``
+        (relative to the pivot) and lets go into a swing within ``letting_go`` (``(W, force)``), and
+        whether the move needs a transfer (no such standing pose: one kept ``transfer_slack`` inside
+        the joints' ranges instead); None when the body has no mantle there."""
+        r = self.body.rooting
+        hang = self.hang
+        stand = hanging_pose(r, vertex, goal, q_from=q_start, band=self.band, clearance=hang.clearance,
+                             rng=rng, starts=hang.starts, letting_go=letting_go, above=True)
+        transfer = False
+        if stand is None and hang.transfer:
+            stand = hanging_pose(r, vertex, goal, q_from=q_start, band=self.band, clearance=hang.clearance,
+                                 rng=rng, starts=hang.starts, above=True, inset=hang.transfer_slack)
+            transfer = stand is not None
+        if stand is None:
+            return None
+        fold = fold_pose(r, q_start, radius=self.band, rng=rng, starts=hang.starts)
+        if fold is None:
+            return None
+        folding = self.leg_to(q_start, fold, float(r.com(q_start, ORIGIN)[0]), 0.0, "below")
+        standing = self.leg_to(fold, stand, 0.0, float(r.com(stand, ORIGIN)[0]), "above")
+        turning = self.leg_to(folding.pose(r, 1.0), standing.pose(r, 0.0), 0.0, 0.0, None)
+        return [folding, turning, standing], transfer
+
+
 class HangingFollower(RouteFollower):
     """The route follower with the hanging climber's moves (docs/physics.md, the hanging climber); the route
     order, matching, grasps and the record are :class:`~stick_mj.climbers.follower.RouteFollower`'s."""
@@ -150,6 +246,7 @@ class HangingFollower(RouteFollower):
         """The largest planned grip force of a swing move, N."""
         self.pump_torque = hang.pump_share * limits.torque
         """The pump's largest wrist torque, N m."""
+        self.legs = LegPlanner(body, hang, self.band, self.pump_torque)
         self.swing: Swing | None = None
         """The swing move under way, if the current move is one."""
         self._path: list[Leg] | None = None
@@ -200,9 +297,10 @@ class HangingFollower(RouteFollower):
             target = self._swing_to(q_start, vertex, goal - pivot, self.hang.swing_radius)
         # a mantle reaches above the hold, and a grip that holds no moment cannot stand a body over it
         if target is None and not self.refusal and self.hang.mantle and goal[1] > pivot[1] and self.band > 0:
-            legs = self._mantle_legs(q_start, vertex, goal - pivot)
-            if legs is not None:
-                self._path, self._leg, self._tick, self.mantle = legs, 0, 0, True
+            mantle = self.legs.mantle(q_start, vertex, goal - pivot, rng=self.rng, letting_go=self.letting_go)
+            self._transfer_planned = mantle is not None and mantle[1]
+            if mantle is not None:
+                self._path, self._leg, self._tick, self.mantle = mantle[0], 0, 0, True
                 return
         if target is None and not self.refusal and self.hang.swing \
                 and self.hang.swing_radius_least < self.hang.swing_radius:
@@ -220,7 +318,7 @@ class HangingFollower(RouteFollower):
                             f"{self.letting_go[1]:.1f} N{swing}{mantle} (stick-mj reach: the moment it needs)")
             return
         offset_end = 0.0 if self.swing is not None else float(r.com(target, ORIGIN)[0])
-        self._path = [self._leg_to(q_start, target, float(r.com(q_start, ORIGIN)[0]), offset_end, "below")]
+        self._path = [self.legs.leg_to(q_start, target, float(r.com(q_start, ORIGIN)[0]), offset_end, "below")]
         self._leg, self._tick = 0, 0
 
     def _swing_to(self, q_start: np.ndarray, vertex: int, goal: np.ndarray, radius: float) -> np.ndarray | None:
@@ -239,76 +337,6 @@ class HangingFollower(RouteFollower):
         angle, com_radius = com_angle(r.com(pose, ORIGIN), ORIGIN)
         self.swing = Swing(pose, angle, com_radius, self.letting_go[0] * com_radius * (1.0 - math.cos(angle)))
         return balanced(r, pose)  # R's shape, hanging still: then the pump
-
-    def _leg_to(self, q_from: np.ndarray, q_to: np.ndarray, offset_from: float, offset_to: float,
-                balance: str | None) -> Leg:
-        """A leg from ``q_from`` to ``q_to`` (its turn on the nearest branch), no faster than ``rate``
-        and no shorter than its turn needs (:meth:`_turn_ticks`)."""
-        first = self.body.rooting.first_joint
-        q_to = q_to.copy()
-        q_to[first] = q_from[first] + wrap(q_to[first] - q_from[first])
-        d = q_to - q_from  # the shape's change: its joints, and each chain's turn relative to the first's
-        span = max(float(np.abs(d[~first]).max(initial=0.0)), float(np.abs(d[first] - d[first][0]).max()))
-        if balance is None:  # the body turns as a whole too
-            span = max(span, abs(float(d[first][0])))
-        ticks = max(1, math.ceil(span / (self.hang.rate * self.body.agent.control_dt)))
-        leg = Leg(q_from, q_to, offset_from, offset_to, ticks, balance)
-        if balance is not None:
-            # the leg's ends whose COM comes within 2 bands of the pivot keep the turn they enter with
-            grid = np.linspace(0.0, 1.0, 101)
-            far = [bool(np.hypot(*self.body.rooting.com(leg.shape(s), ORIGIN)) >= 2.0 * self.band) for s in grid]
-            if any(far):
-                lo, hi = far.index(True), len(far) - 1 - far[::-1].index(True)
-                leg = replace(leg, balance_span=(float(grid[lo]), float(grid[hi])))
-        return replace(leg, ticks=max(leg.ticks, self._turn_ticks(leg)))
-
-    def _turn_ticks(self, leg: Leg) -> int:
-        """The fewest ticks in which the body's turn along ``leg`` (the reference's absolute angle
-        ``theta(s)`` on the minimum-jerk profile) needs no more than ``turn_share * grip_torque`` of
-        the wrist for its acceleration, ``I |theta'' s'^2 + theta' s''| <= turn_share grip_torque``, and
-        turns no faster than the body's joints may (``rates``): the balanced angle turns fast where
-        the COM passes near the pivot, and a wrist asked for more falls behind (a perfect tracker
-        of such a leg needs 0.8-3.9 N m of grip moment, stick-mj check). Duration ``T``: the
-        minimum-jerk ``s'`` scales as ``1 / T`` and ``s''`` as ``1 / T^2``."""
-        r = self.body.rooting
-        k = int(np.flatnonzero(r.first_joint)[0])
-        grid = np.linspace(0.0, 1.0, 201)
-        poses = [leg.pose(r, x) for x in grid]
-        theta = np.unwrap([float(p[k]) for p in poses])
-        slope = np.gradient(theta, grid)
-        curve = np.gradient(slope, grid)
-        tau = grid  # the profile's time, 0 to 1
-        s = np.array([min_jerk(t) for t in tau])
-        speed = 30 * tau ** 2 * (1 - tau) ** 2  # s' T, of min_jerk
-        push = 60 * tau * (1 - tau) * (1 - 2 * tau)  # s'' T^2
-        slope_t, curve_t = np.interp(s, grid, slope), np.interp(s, grid, curve)
-        inertia = np.interp(s, grid, [float(r.inertia(p)) for p in poses])
-        duration = float(np.abs(slope_t * speed).max()) / float(r.rates[k])
-        budget = self.hang.turn_share * self.pump_torque / self.hang.pump_share
-        if budget > 0:
-            duration = max(duration, math.sqrt(float((inertia * np.abs(curve_t * speed ** 2 + slope_t * push)).max())
-                                               / budget))
-        return math.ceil(duration / self.body.agent.control_dt - 1e-9)
-
-    def _mantle_legs(self, q_start: np.ndarray, vertex: int, goal: np.ndarray) -> list[Leg] | None:
-        """The mantle's legs to a standing pose that reaches ``goal`` (relative to the pivot), or None."""
-        r = self.body.rooting
-        stand = hanging_pose(r, vertex, goal, q_from=q_start, band=self.band, clearance=self.hang.clearance,
-                             rng=self.rng, starts=self.hang.starts, letting_go=self.letting_go, above=True)
-        self._transfer_planned = False
-        if stand is None and self.hang.transfer:
-            stand = hanging_pose(r, vertex, goal, q_from=q_start, band=self.band, clearance=self.hang.clearance,
-                                 rng=self.rng, starts=self.hang.starts, above=True, inset=self.hang.transfer_slack)
-            self._transfer_planned = stand is not None
-        if stand is None:
-            return None
-        fold = fold_pose(r, q_start, radius=self.band, rng=self.rng, starts=self.hang.starts)
-        if fold is None:
-            return None
-        folding = self._leg_to(q_start, fold, float(r.com(q_start, ORIGIN)[0]), 0.0, "below")
-        standing = self._leg_to(fold, stand, 0.0, float(r.com(stand, ORIGIN)[0]), "above")
-        turning = self._leg_to(folding.pose(r, 1.0), standing.pose(r, 0.0), 0.0, 0.0, None)
-        return [folding, turning, standing]
 
     def _move_budget(self) -> int:
         """``move_budget`` plus the ticks spent waiting for the swing after letting go to die down
@@ -512,11 +540,7 @@ class HangingFollower(RouteFollower):
         tr.held += tr.rate < 0.1 * nominal
         x = tr.com_from + tr.progress * (float(tr.closure[0]) - tr.com_from)
         vertex = r.effector_vertex[self.reacher]
-        q = tr.pose.copy()
-        for _ in range(3):
-            error = np.concatenate([tr.closure - r.point(q, ORIGIN, vertex), [x - float(r.com(q, ORIGIN)[0])]])
-            jacobian = np.vstack([r.jacobian(q, vertex), r.com_jacobian(q)[0]])
-            q = r.clamp(q + np.linalg.lstsq(jacobian, error, rcond=None)[0])
+        q = closure_pose(r, tr.pose, vertex, tr.closure, x)
         # no joint faster than ``rate``: where the COM's x hardly moves with the chain's free motion
         # the solve turns the joints fast; the COM's progress waits for them
         change = towards(r, q, tr.pose)

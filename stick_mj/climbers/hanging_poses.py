@@ -286,6 +286,18 @@ class Transfer:
     """Ticks of the pivot wrist's torque being let go of."""
 
 
+def closure_pose(rooting: Rooting, q: np.ndarray, vertex: int, closure: np.ndarray, com_x: float,
+                 iterations: int = 3) -> np.ndarray:
+    """A pose near ``q`` with vertex ``vertex`` at ``closure`` and the COM's x at ``com_x`` (both
+    relative to the pivot): ``iterations`` Gauss-Newton steps, least-norm, clamped to the joints'
+    ranges (a two-hand transfer's path: both hands on their holds while the COM moves over)."""
+    for _ in range(iterations):
+        error = np.concatenate([closure - rooting.point(q, ORIGIN, vertex), [com_x - float(rooting.com(q, ORIGIN)[0])]])
+        jacobian = np.vstack([rooting.jacobian(q, vertex), rooting.com_jacobian(q)[0]])
+        q = rooting.clamp(q + np.linalg.lstsq(jacobian, error, rcond=None)[0])
+    return q
+
+
 def com_angle(com: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:
     """``(theta, r)`` of the COM about the pivot: ``theta`` from straight below, positive towards +x."""
     c = np.asarray(com, dtype=float) - pivot

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stick_mj.climbers.follower import FollowOptions, RouteFollower
-from stick_mj.climbers.hanging import HangOptions
-from stick_mj.climbers.hanging_poses import hanging_pose, swing_pose
+from stick_mj.climbers.hanging import HangOptions, LegPlanner
+from stick_mj.climbers.hanging_poses import ORIGIN, closure_pose, hanging_pose, swing_pose
 from stick_mj.climbers.mpc_rule import check_limit_margin, choose, grip_terms, near_limit
 from stick_mj.climbers.mpc_swing import SHAPE_NOISE, PumpedSwing, stepped, swing_energy, turning_energy
 from stick_mj.infra.exceptions import PlannerError, field_error
@@ -38,6 +38,8 @@ SEED_CLEARANCE = 0.02
 """The hanging seed's COM at least this far below the pivot, m."""
 SEED_STARTS = 8
 """Random starts of the hanging seed's pose search."""
+TRACK_EVERY = 0.05
+"""A mantle's tracking cost compares the rollout with the legs' reference this often, s."""
 SEED_SHORT = 0.5
 """Where no swing reaches the hold itself, the swing seed aims this share of the grasp's slack short
 of it, towards the pivot (a hand within the slack takes its hold; a catch within the slack leaves
@@ -88,6 +90,13 @@ class MpcOptions:
     body about the new hold within the let-go check's margin (the ramp heads for the release), and
     where there is none, swing (the catch lets go at a turning point) before taking any hanging
     pose; False: any hanging pose, else a swing."""
+    mantle: bool = True
+    """Where no hanging pose and no swing reaches a hold above the pivot, follow the hanging climber's
+    mantle (fold over the hold, turn over the top, stand on it: its legs in time) as the seed and the
+    reference of a tracking cost; False: the global phase's pose."""
+    w_track: float = 10.0
+    """Weight of a mantle's tracking cost (the squared distance of the rollout's pose from the legs'
+    reference, rad^2, mean over the horizon); while the legs last it replaces the reach terms."""
     track_tolerance: float = 1e-3
     """How far (rad or m, any qpos) the body may be from the plan's prediction before it replans."""
     plan_timestep: float | None = None
@@ -97,7 +106,7 @@ class MpcOptions:
     def __post_init__(self) -> None:
         check_options(self, positive=("horizon", "noise", "catch_speed", "track_tolerance"),
                       nonnegative=("margin", "limit_margin", "w_reach", "w_end", "w_arrive", "w_grip",
-                                   "w_smooth", "w_energy", "w_release"))
+                                   "w_smooth", "w_energy", "w_release", "w_track"))
         check_limit_margin(self)
         if self.plan_timestep is not None and (isinstance(self.plan_timestep, bool)
                                                or not isinstance(self.plan_timestep, (int, float))
@@ -184,6 +193,8 @@ class MpcFollower(RouteFollower):
         self.holding_both = False
         self._let_go = False
         self.pump: PumpedSwing | None = None
+        self.mantle_path: list | None = None  # a mantle move's legs (the hanging climber's)
+        self._mantle_tick = 0  # control ticks of the mantle played
         self._played: np.ndarray | None = None  # (steps, nu): a closed-loop plan's targets, as played
         self._track = self._track_speed = None  # its rollout's reaching hand: positions, speeds
         self._grasp_at: tuple[str, str, int, str | None] | None = None  # the tick's catch
@@ -199,15 +210,23 @@ class MpcFollower(RouteFollower):
         # (its catch lets go at a turning point, the COM swung towards the new hold), else any hanging
         # pose (the two-hand part of the move then shifts the COM before letting go), else the global phase
         self.pump: PumpedSwing | None = None  # a swing move's pump (closed-loop candidates)
+        self.mantle_path, self._mantle_tick = None, 0
         self.seed_pose = None
+        self.seed_lets_go = False  # the seed pose lets go of the pivot within the margin
         if self.limits is not None:
             self.seed_pose = self._hanging_seed(letting_go=self.mpc.release_seed)
+            self.seed_lets_go = self.mpc.release_seed and self.seed_pose is not None
             if self.seed_pose is None:
                 self.pump = self._swing_seed() or self._swing_seed(short=SEED_SHORT * self.slack)
                 if self.pump is not None:
                     self.seed_pose = self.pump.pose
                 elif self.mpc.release_seed:
                     self.seed_pose = self._hanging_seed(letting_go=False)
+            mantle = self._mantle_seed() if self.seed_pose is None and self.mpc.mantle else None
+            if mantle is not None:
+                self.mantle_path, transfer = mantle
+                self.seed_pose = LegPlanner.path_pose(self.body.rooting, self.mantle_path, math.inf)
+                self.seed_lets_go = not transfer
         if self.seed_pose is None:
             self.seed_pose = self.planner.q_star[0].copy()
         self.holding_both = False
@@ -247,6 +266,7 @@ class MpcFollower(RouteFollower):
         if due or reachable:
             self._replan(try_grasp=reachable)
         self._since_plan += 1
+        self._mantle_tick += 1
         self._grasp_at = None
         if self._played is not None:  # a pumped swing's plan: the targets its closed-loop rollout played
             first = self._plan_steps
@@ -359,6 +379,20 @@ class MpcFollower(RouteFollower):
                            drive=b.servo.wrist_drive(r), rate_row=jm.q_of_qpos[first],
                            pivot_site=self.scene.node_site[self.pivot], kp=o.kp, kv=o.kv, shape=~r.first_joint)
 
+    def _mantle_seed(self) -> tuple[list, bool] | None:
+        """For a hold above the pivot that no hanging pose and no swing reaches: the hanging climber's
+        mantle legs (:meth:`~stick_mj.climbers.hanging.LegPlanner.mantle`, its options; the standing
+        pose lets go within this climber's margin, else one for a transfer: True), or None."""
+        b = self.body
+        q, pivot = b.actual_pose()
+        if self.goal_point[1] <= pivot[1]:
+            return None
+        hang, weight = HangOptions(), body_weight(b.agent)
+        planner = LegPlanner(b, hang, hang.margin * self.limits.torque / weight, hang.pump_share * self.limits.torque)
+        found = planner.mantle(q, b.rooting.effector_vertex[self.reacher], self.goal_point - pivot, rng=self.rng,
+                               letting_go=(weight, (1.0 - self.mpc.margin) * self.limits.force))
+        return found
+
     def _hanging_seed(self, *, letting_go: bool) -> np.ndarray | None:
         """The hanging climber's pose for the move (the hand on the hold, the COM below the pivot
         within the grip's moment; ``letting_go``: and the rigid swing about the new hold once the old
@@ -397,8 +431,15 @@ class MpcFollower(RouteFollower):
         else:
             nominal = self._targets(self.nominal, self._plan_steps * self.body_dt + self.knot_times)
         nominal[0] = now
-        ramp_to = self.scene.ctrl_for(d, self.body.rooting, self.seed_pose)
-        ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
+        if self._tracking():  # the mantle's legs at the knots' times
+            r = self.body.rooting
+            ramp = np.stack([now] + [self.scene.ctrl_for(d, r, LegPlanner.path_pose(r, self.mantle_path, tick))
+                                     for tick in self._mantle_tick + self.knot_times[1:] / self._tick_dt])
+        elif data is None and self.holding_both and not self.seed_lets_go:
+            ramp = now[None] + self._transfer_offsets()
+        else:
+            ramp_to = self.scene.ctrl_for(d, self.body.rooting, self.seed_pose)
+            ramp = now[None] + np.linspace(0.0, 1.0, o.knots)[:, None] * (ramp_to - now)[None]
         free = np.zeros(len(now), dtype=bool)
         for e, (actuator, _) in self._wrists.items():
             if e not in grips:
@@ -434,6 +475,9 @@ class MpcFollower(RouteFollower):
         else:
             cost = o.w_reach * distance.min(axis=1) + o.w_end * distance[:, -1]
             cost += o.w_arrive * (r.effector_speed[:, :, k] ** 2 * np.exp(-distance / ARRIVAL_LENGTH)).mean(axis=1)
+        if not closed and self._tracking():
+            legs_left = self._mantle_tick < sum(leg.ticks for leg in self.mantle_path)
+            cost = o.w_track * self._tracking_error(r) + (0.0 if legs_left else cost)
         load = np.zeros(len(cost))
         if self.limits is not None and held:
             penalty, load = grip_terms(r.grip_force[:, :, [self._effector_index[e] for e in held]],
@@ -441,6 +485,45 @@ class MpcFollower(RouteFollower):
             cost += o.w_grip * penalty
         cost += o.w_smooth * (np.diff(knots, axis=1) ** 2).sum(axis=(1, 2))
         return cost, load
+
+    def _transfer_offsets(self) -> np.ndarray:
+        """``(knots, nu)``: with both hands on and a seed that does not let go, the targets' change
+        at the knots along the hanging climber's transfer (both hands kept where they are, the COM's
+        x towards the new hold's vertical at ``transfer_speed``: letting go there starts no swing,
+        :func:`~stick_mj.climbers.hanging_poses.closure_pose`), from the targets of the pose now."""
+        b = self.body
+        r = b.rooting
+        q, pivot = b.actual_pose()
+        vertex = r.effector_vertex[self.reacher]
+        closure = b.effector_position(self.reacher) - pivot
+        com_x = float(r.com(q, ORIGIN)[0])
+        step = HangOptions().transfer_speed * self.knot_times
+        base = self.scene.ctrl_for(b.data, r, q)
+        out = np.zeros((len(self.knot_times), len(base)))
+        for j, x in enumerate(com_x + np.clip(float(closure[0]) - com_x, -step, step)):
+            if j:
+                q = closure_pose(r, q, vertex, closure, float(x))
+                out[j] = self.scene.ctrl_for(b.data, r, q) - base
+        return out
+
+    def _tracking(self) -> bool:
+        """Whether the plan follows a mantle's legs (one hand holding: until the grasp)."""
+        return self.mantle_path is not None and not self.holding_both
+
+    def _tracking_error(self, r: RolloutResult) -> np.ndarray:
+        """``(samples,)``: the mean squared distance (rad^2, every joint of the rooting, the absolute
+        angle's wrapped) of the rollouts' poses from the mantle's legs, every ``TRACK_EVERY`` s of the
+        horizon (each record a step's start state, its time from the tick's)."""
+        rooting = self.body.rooting
+        steps = r.qpos.shape[1]
+        dt = self.knot_times[-1] / steps
+        index = np.unique(np.round(np.arange(0.0, steps * dt, TRACK_EVERY) / dt).astype(int))
+        ref = np.stack([LegPlanner.path_pose(rooting, self.mantle_path, self._mantle_tick + i * dt / self._tick_dt)
+                        for i in index])
+        jm = self.scene.joint_map(rooting)
+        error = r.qpos[:, index] @ jm.q_of_qpos.T + jm.q_offset - ref
+        error = (error + math.pi) % (2.0 * math.pi) - math.pi
+        return (error ** 2).sum(axis=-1).mean(axis=1)
 
     def _choose(self, cost: np.ndarray, load: np.ndarray) -> int:
         """The plan to play: the cheapest of the feasible candidates (their load within
