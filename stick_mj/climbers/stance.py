@@ -36,9 +36,9 @@ from stick_mj.world.stances import Stance, StanceMove, StancePoser, max_simultan
 
 __all__ = ["StanceFollower", "StanceOptions", "make_stance_body", "make_stance_climber"]
 
-Ticks = Generator[StancePose, bool, "bool | float | None"]
+Ticks = Generator[StancePose, bool, "bool | str | None"]
 """A part of the climb: yields each tick's reference, is sent whether the body realised it, and
-returns whether the climb goes on (a balance's back-off returns the grip share that stopped it)."""
+returns whether the climb goes on (a path's back-off returns what stopped it)."""
 
 
 CAREFUL_FOLD = 0.25
@@ -66,10 +66,12 @@ class MoveRecord:
     """The statics LP's largest hand-force share of the remaining stance when the move started."""
     retries: int = 0
     """Balances backed off (:attr:`StanceOptions.back_off`)."""
+    reseats: int = 0
+    """Standing feet put back on their holds' centres during the move (:attr:`StanceOptions.reseat`)."""
 
     def to_dict(self) -> dict:
         return {"effector": self.effector, "from": self.source, "hold": self.target, "reached": self.reached,
-                "stuck": self.stuck, "ticks": self.ticks, "retries": self.retries,
+                "stuck": self.stuck, "ticks": self.ticks, "retries": self.retries, "reseats": self.reseats,
                 "hand_load": None if self.hand_load is None else round(self.hand_load, 6)}
 
 
@@ -343,23 +345,31 @@ class StanceFollower:
         return best
 
     def _follow(self, q: np.ndarray, root: np.ndarray, *, after_tick=None, back_off: bool = False,
-                after_retrace=None) -> Ticks:
+                after_retrace=None, moving: str = "") -> Ticks:
         """Follow the path; False when the climb ends. With ``back_off``, a hand's grip share above
-        :attr:`StanceOptions.back_off` retraces the path followed so far (``after_retrace`` after each
-        of its ticks) and returns that share."""
+        :attr:`StanceOptions.back_off`, or a standing foot but ``moving`` further than
+        ``foot_back_off`` from its hold's centre, retraces the path followed so far
+        (``after_retrace`` after each of its ticks) and returns what stopped it."""
+        o = self.options
         for k in range(len(q)):
             if not (yield from self._tick(q[k], root[k])):
                 return False
             if after_tick is not None:
                 after_tick()
+            if not back_off:
+                continue
             share = self.body.grip_share()
-            if back_off and share > self.options.back_off:
+            slid = self._off_centre(moving, o.foot_back_off)
+            if share > o.back_off or slid:
                 for j in range(k - 1, -1, -1):
                     if not (yield from self._tick(q[j], root[j])):
                         return False
                     if after_retrace is not None:
                         after_retrace()
-                return share
+                if share > o.back_off:
+                    return f"loaded a hand to {share:.2f} of grip_force"
+                f, off = slid[0]
+                return f"{f} slid {100 * off:.1f} cm from the centre of {self.stance[f]}"
         return True
 
     def _tick(self, q: np.ndarray, root: np.ndarray) -> Ticks:
@@ -404,9 +414,13 @@ class StanceFollower:
 
     # --- one move ---------------------------------------------------------------------------
 
-    def _move(self, m: StanceMove) -> Ticks:
-        rec = MoveRecord(m.effector, m.source, m.target)
-        self.run_record.moves.append(rec)
+    def _move(self, m: StanceMove, rec: MoveRecord | None = None) -> Ticks:
+        """One move of the route; with ``rec``, a re-seat (:meth:`_reseat`): not one of the route's
+        moves, and no foot is re-seated before it."""
+        reseat = rec is not None
+        if rec is None:
+            rec = MoveRecord(m.effector, m.source, m.target)
+            self.run_record.moves.append(rec)
         self.current = rec
         agent = self.body.agent
         e = m.effector
@@ -424,7 +438,14 @@ class StanceFollower:
             move_foot(m.source, source, m.target)
 
         planner = self.planner
+        refused: set[str] = set()  # feet whose re-seat was refused in this move
         while True:  # one try: balance, check, reach; a back-off or a reach that jumps tries again
+            for foot in [] if reseat else self._off_centre(e, self.options.reseat, refused):
+                done = yield from self._reseat(foot, rec)
+                if done is False:
+                    return False
+                if done is None:
+                    refused.add(foot)
             held = self.held_targets()
             support = {k: p for k, p in held.items() if k != e}
             holds = {k: self.hold(h) for k, h in self.stance.items()}
@@ -440,12 +461,11 @@ class StanceFollower:
                                                    holds=holds, rng=self.rng, path_from=here,
                                                    onward=None if goal is None else (torso_reach, support))
             q, root, jump, _ = self._path_via(torso_bal, held, free, via)
-            done = (yield from self._follow(q, root, back_off=True)) if jump <= JUMP else None
+            done = (yield from self._follow(q, root, back_off=True, moving=e)) if jump <= JUMP else None
             if done is False:
                 return False
             if done is not True:
-                what = f"a limb jumps on the path ({jump:.1f} x a joint's rate in a tick)" if done is None else \
-                    f"loaded a hand to {done:.2f} of grip_force"
+                what = f"a limb jumps on the path ({jump:.1f} x a joint's rate in a tick)" if done is None else done
                 if not self._retry(rec, f"balancing for {e} to {m.target}: {what}"):
                     return False
                 planner = self.careful if done is None else self.planner  # a jump: an arm folded to its limit
@@ -486,7 +506,8 @@ class StanceFollower:
                 if not (yield from self._tick(self.q, self.root)):
                     return False
             self.stance.pop(e, None)
-            done = yield from self._follow(q, root, after_tick=move_foot, back_off=True, after_retrace=move_back)
+            done = yield from self._follow(q, root, after_tick=move_foot, back_off=True, after_retrace=move_back,
+                                           moving=e)
             if done is False:
                 return False
             if done is True:
@@ -499,8 +520,9 @@ class StanceFollower:
                     return False
                 what = f"{e} did not reach {m.target}"
             else:
-                what = f"reaching for {e} to {m.target}: loaded a hand to {done:.2f} of grip_force"
-            # a hand loaded past back_off while the limb was in the air, or the limb short of its hold:
+                what = f"reaching for {e} to {m.target}: {done}"
+            # a hand loaded past back_off or a foot slid to its ledge's end while the limb was in the
+            # air, or the limb short of its hold:
             # the body has retraced the reach, the limb goes back onto its hold, and the move is tried
             # again from a new balance
             back = reach_targets[e] if source is None else \
@@ -522,6 +544,36 @@ class StanceFollower:
             return True
         rec.reached = True
         return (yield from self._seat(free))
+
+    def _off_centre(self, moving: str, limit: float, skip: set[str] = frozenset()) -> list[tuple[str, float]]:
+        """The standing feet but ``moving`` (and ``skip``) further than ``limit`` along their ledges
+        from their holds' centres, with how far, m."""
+        out = []
+        for f, hold in self.stance.items():
+            if f in self.body.agent.feet and f != moving and f not in skip:
+                off = abs(float(self.body.effector_position(f)[0]) - float(self.hold(hold)[0]))
+                if off > limit:
+                    out.append((f, off))
+        return out
+
+    def _reseat(self, foot: tuple[str, float], move: MoveRecord) -> Ticks:
+        """Put a standing foot that has slid along its ledge back on its hold's centre before
+        ``move`` goes on: a move of the foot from its hold onto the same hold (balance over the other
+        limbs, lift, down onto the centre). True when it is back; None when it was refused before
+        the foot lifted (the move goes on without it); False when the climb has ended."""
+        f, _ = foot
+        hold = self.stance[f]
+        rec = MoveRecord(f, hold, hold)
+        done = yield from self._move(StanceMove(f, hold, hold), rec)
+        self.current = move
+        move.ticks += rec.ticks
+        if done:
+            move.reseats += 1
+            return True
+        if self._sent is False or f not in self.stance:
+            return False
+        self.run_record.reason = None
+        return None
 
     def _retry(self, rec: MoveRecord, what: str) -> bool:
         """Count a try of the move; False (the move refused, ``what`` its reason) after ``retries``."""

@@ -427,7 +427,10 @@ class PhysicsStanceBody(_Supports):
         (self._ledges.add if on else self._ledges.discard)((foot, hold))
 
     def move_foot(self, foot: str, source: str | None, target: str, point: np.ndarray) -> None:
-        """A moving foot's ledges, by :func:`foot_ledges` (the suite's rule too)."""
+        """A moving foot's ledges, by :func:`foot_ledges` (the suite's rule too); a foot re-seated on
+        the hold it stands on keeps that ledge (it lifts off it and comes back down onto it)."""
+        if source == target:
+            return
         off, on = foot_ledges(self.effector_position(foot), point,
                               touching=self.scene.foot_force(self.model, self.data, foot) > 0.0,
                               source_on=(foot, source) in self._ledges, target_on=(foot, target) in self._ledges)
