@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -345,25 +344,6 @@ def test_a_foot_that_has_slid_off_centre_is_re_seated_before_the_move():
     assert all(m["reached"] for m in moves[:-1]) and sum(m["reseats"] for m in moves) >= 1
     route_moves = [m.effector for m in stance_moves(route_stances(LADDER))]
     assert [m["effector"] for m in moves] == route_moves[:len(moves)]  # a re-seat is no move of the route
-
-
-def test_a_foot_sliding_to_its_ledge_s_end_during_a_reach_backs_the_reach_off():
-    """A standing foot further than ``foot_back_off`` from its hold's centre while the limb is in the
-    air stops the reach as a hand's load does: the body retraces, the limb goes back onto its hold,
-    and the move is refused after its tries. The slide is a stand-in: the left foot reads 3.9 cm
-    right of where it is (on its hold's centre) while the right hand is off its hold."""
-    climber = make_stance_climber(humanoid(), LADDER, seed=0, scene_options=SceneOptions(grip="hand"))
-    body, real = climber.body, climber.body.effector_position
-    body.effector_position = lambda node: real(node) + (np.array([0.039, 0.0]) if node == "left_foot" and
-                                                       "right_hand" not in body.on else 0.0)
-    summary = run_climb(climber)
-    m = summary["moves"][0]
-    assert summary["grip_breaks"] == 0 and summary["falls"] == 0 and not summary["reached_finish"]
-    assert m["retries"] == 2 and m["stuck"] and not m["reached"]
-    said = re.fullmatch(r"stuck: reaching for right_hand to R6: left_foot slid (\d+\.\d) cm from the centre of L0, "
-                        r"3 tries", summary["reason"])
-    assert said and float(said.group(1)) >= 100 * climber.options.foot_back_off, summary["reason"]
-    assert body.on["right_hand"] == "R5"
 
 
 def test_the_stance_climber_is_a_climber_of_the_one_loop():

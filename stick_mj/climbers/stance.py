@@ -36,9 +36,9 @@ from stick_mj.world.stances import Stance, StanceMove, StancePoser, max_simultan
 
 __all__ = ["StanceFollower", "StanceOptions", "make_stance_body", "make_stance_climber"]
 
-Ticks = Generator[StancePose, bool, "bool | str | None"]
+Ticks = Generator[StancePose, bool, "bool | float | None"]
 """A part of the climb: yields each tick's reference, is sent whether the body realised it, and
-returns whether the climb goes on (a path's back-off returns what stopped it)."""
+returns whether the climb goes on (a balance's back-off returns the grip share that stopped it)."""
 
 
 CAREFUL_FOLD = 0.25
@@ -345,31 +345,23 @@ class StanceFollower:
         return best
 
     def _follow(self, q: np.ndarray, root: np.ndarray, *, after_tick=None, back_off: bool = False,
-                after_retrace=None, moving: str = "") -> Ticks:
+                after_retrace=None) -> Ticks:
         """Follow the path; False when the climb ends. With ``back_off``, a hand's grip share above
-        :attr:`StanceOptions.back_off`, or a standing foot but ``moving`` further than
-        ``foot_back_off`` from its hold's centre, retraces the path followed so far
-        (``after_retrace`` after each of its ticks) and returns what stopped it."""
-        o = self.options
+        :attr:`StanceOptions.back_off` retraces the path followed so far (``after_retrace`` after each
+        of its ticks) and returns that share."""
         for k in range(len(q)):
             if not (yield from self._tick(q[k], root[k])):
                 return False
             if after_tick is not None:
                 after_tick()
-            if not back_off:
-                continue
             share = self.body.grip_share()
-            slid = self._off_centre(moving, o.foot_back_off)
-            if share > o.back_off or slid:
+            if back_off and share > self.options.back_off:
                 for j in range(k - 1, -1, -1):
                     if not (yield from self._tick(q[j], root[j])):
                         return False
                     if after_retrace is not None:
                         after_retrace()
-                if share > o.back_off:
-                    return f"loaded a hand to {share:.2f} of grip_force"
-                f, off = slid[0]
-                return f"{f} slid {100 * off:.1f} cm from the centre of {self.stance[f]}"
+                return share
         return True
 
     def _tick(self, q: np.ndarray, root: np.ndarray) -> Ticks:
@@ -440,7 +432,7 @@ class StanceFollower:
         planner = self.planner
         refused: set[str] = set()  # feet whose re-seat was refused in this move
         while True:  # one try: balance, check, reach; a back-off or a reach that jumps tries again
-            for foot in [] if reseat else self._off_centre(e, self.options.reseat, refused):
+            for foot in [] if reseat else self._off_centre(e, refused):
                 done = yield from self._reseat(foot, rec)
                 if done is False:
                     return False
@@ -461,11 +453,12 @@ class StanceFollower:
                                                    holds=holds, rng=self.rng, path_from=here,
                                                    onward=None if goal is None else (torso_reach, support))
             q, root, jump, _ = self._path_via(torso_bal, held, free, via)
-            done = (yield from self._follow(q, root, back_off=True, moving=e)) if jump <= JUMP else None
+            done = (yield from self._follow(q, root, back_off=True)) if jump <= JUMP else None
             if done is False:
                 return False
             if done is not True:
-                what = f"a limb jumps on the path ({jump:.1f} x a joint's rate in a tick)" if done is None else done
+                what = f"a limb jumps on the path ({jump:.1f} x a joint's rate in a tick)" if done is None else \
+                    f"loaded a hand to {done:.2f} of grip_force"
                 if not self._retry(rec, f"balancing for {e} to {m.target}: {what}"):
                     return False
                 planner = self.careful if done is None else self.planner  # a jump: an arm folded to its limit
@@ -506,8 +499,7 @@ class StanceFollower:
                 if not (yield from self._tick(self.q, self.root)):
                     return False
             self.stance.pop(e, None)
-            done = yield from self._follow(q, root, after_tick=move_foot, back_off=True, after_retrace=move_back,
-                                           moving=e)
+            done = yield from self._follow(q, root, after_tick=move_foot, back_off=True, after_retrace=move_back)
             if done is False:
                 return False
             if done is True:
@@ -520,9 +512,8 @@ class StanceFollower:
                     return False
                 what = f"{e} did not reach {m.target}"
             else:
-                what = f"reaching for {e} to {m.target}: {done}"
-            # a hand loaded past back_off or a foot slid to its ledge's end while the limb was in the
-            # air, or the limb short of its hold:
+                what = f"reaching for {e} to {m.target}: loaded a hand to {done:.2f} of grip_force"
+            # a hand loaded past back_off while the limb was in the air, or the limb short of its hold:
             # the body has retraced the reach, the limb goes back onto its hold, and the move is tried
             # again from a new balance
             back = reach_targets[e] if source is None else \
@@ -545,23 +536,17 @@ class StanceFollower:
         rec.reached = True
         return (yield from self._seat(free))
 
-    def _off_centre(self, moving: str, limit: float, skip: set[str] = frozenset()) -> list[tuple[str, float]]:
-        """The standing feet but ``moving`` (and ``skip``) further than ``limit`` along their ledges
-        from their holds' centres, with how far, m."""
-        out = []
-        for f, hold in self.stance.items():
-            if f in self.body.agent.feet and f != moving and f not in skip:
-                off = abs(float(self.body.effector_position(f)[0]) - float(self.hold(hold)[0]))
-                if off > limit:
-                    out.append((f, off))
-        return out
+    def _off_centre(self, moving: str, skip: set[str]) -> list[str]:
+        """The standing feet but ``moving`` and ``skip`` further than ``reseat`` along their ledges
+        from their holds' centres."""
+        return [f for f, hold in self.stance.items() if f in self.body.agent.feet and f != moving and f not in skip
+                and abs(float(self.body.effector_position(f)[0]) - float(self.hold(hold)[0])) > self.options.reseat]
 
-    def _reseat(self, foot: tuple[str, float], move: MoveRecord) -> Ticks:
+    def _reseat(self, f: str, move: MoveRecord) -> Ticks:
         """Put a standing foot that has slid along its ledge back on its hold's centre before
         ``move`` goes on: a move of the foot from its hold onto the same hold (balance over the other
         limbs, lift, down onto the centre). True when it is back; None when it was refused before
         the foot lifted (the move goes on without it); False when the climb has ended."""
-        f, _ = foot
         hold = self.stance[f]
         rec = MoveRecord(f, hold, hold)
         done = yield from self._move(StanceMove(f, hold, hold), rec)

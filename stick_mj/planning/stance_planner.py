@@ -103,10 +103,6 @@ class StanceOptions:
     """A standing foot further than this from its hold's centre (along the ledge) before a move is
     lifted and put back on the centre first, m: feet slide 1-2 cm along their ledges in most moves
     and nothing else brings them back, so they walk to the ledge's end and off it."""
-    foot_back_off: float = 0.038
-    """A standing foot further than this from its hold's centre while the body balances or a limb
-    reaches stops the path as a hand's load above ``back_off`` does, m: 2 mm short of the ledge's
-    end, where the foot's contact reaches the ledge's corner and the foot rolls off it."""
 
     def __post_init__(self) -> None:
         check_stance_sampler(self.sampler)
@@ -121,8 +117,7 @@ class StanceOptions:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
                 raise field_error(PlannerError, "stance options", name, value, "must be 0-1 rad")
         for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction",
-                     "torso_speed", "turn_speed", "effector_speed", "lift", "foot_edge", "reseat",
-                     "foot_back_off"):
+                     "torso_speed", "turn_speed", "effector_speed", "lift", "foot_edge", "reseat"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "stance options", name, value, "must be a positive finite number")
