@@ -36,9 +36,9 @@ from stick_mj.world.stances import Stance, StanceMove, StancePoser, max_simultan
 
 __all__ = ["StanceFollower", "StanceOptions", "make_stance_body", "make_stance_climber"]
 
-Ticks = Generator[StancePose, bool, "bool | float | None"]
+Ticks = Generator[StancePose, bool, "bool | str | None"]
 """A part of the climb: yields each tick's reference, is sent whether the body realised it, and
-returns whether the climb goes on (a balance's back-off returns the grip share that stopped it)."""
+returns whether the climb goes on (a path's back-off returns what stopped it)."""
 
 
 CAREFUL_FOLD = 0.25
@@ -345,23 +345,26 @@ class StanceFollower:
         return best
 
     def _follow(self, q: np.ndarray, root: np.ndarray, *, after_tick=None, back_off: bool = False,
-                after_retrace=None) -> Ticks:
+                after_retrace=None, moving: str = "", slide: float | None = None) -> Ticks:
         """Follow the path; False when the climb ends. With ``back_off``, a hand's grip share above
-        :attr:`StanceOptions.back_off` retraces the path followed so far (``after_retrace`` after each
-        of its ticks) and returns that share."""
+        :attr:`StanceOptions.back_off` (or, with ``slide``, a standing foot but ``moving`` further
+        than ``slide`` from its hold's centre) retraces the path followed so far (``after_retrace``
+        after each of its ticks) and returns what stopped it."""
         for k in range(len(q)):
             if not (yield from self._tick(q[k], root[k])):
                 return False
             if after_tick is not None:
                 after_tick()
             share = self.body.grip_share()
-            if back_off and share > self.options.back_off:
+            slid = [] if slide is None else self._off_centre(moving, set(), slide)
+            if back_off and (share > self.options.back_off or slid):
                 for j in range(k - 1, -1, -1):
                     if not (yield from self._tick(q[j], root[j])):
                         return False
                     if after_retrace is not None:
                         after_retrace()
-                return share
+                return f"loaded a hand to {share:.2f} of grip_force" if share > self.options.back_off else \
+                    f"{slid[0]} slid {slide * 100:.0f} cm from the centre of {self.stance[slid[0]]}"
         return True
 
     def _tick(self, q: np.ndarray, root: np.ndarray) -> Ticks:
@@ -410,6 +413,7 @@ class StanceFollower:
         """One move of the route; with ``rec``, a re-seat (:meth:`_reseat`): not one of the route's
         moves, and no foot is re-seated before it."""
         reseat = rec is not None
+        tries, slide = (0, self.options.reseat_slide) if reseat else (self.options.retries, None)
         if rec is None:
             rec = MoveRecord(m.effector, m.source, m.target)
             self.run_record.moves.append(rec)
@@ -432,7 +436,7 @@ class StanceFollower:
         planner = self.planner
         refused: set[str] = set()  # feet whose re-seat was refused in this move
         while True:  # one try: balance, check, reach; a back-off or a reach that jumps tries again
-            for foot in [] if reseat else self._off_centre(e, refused):
+            for foot in [] if reseat else self._off_centre(e, refused, self.options.reseat):
                 done = yield from self._reseat(foot, rec)
                 if done is False:
                     return False
@@ -453,13 +457,12 @@ class StanceFollower:
                                                    holds=holds, rng=self.rng, path_from=here,
                                                    onward=None if goal is None else (torso_reach, support))
             q, root, jump, _ = self._path_via(torso_bal, held, free, via)
-            done = (yield from self._follow(q, root, back_off=True)) if jump <= JUMP else None
+            done = (yield from self._follow(q, root, back_off=True, moving=e, slide=slide)) if jump <= JUMP else None
             if done is False:
                 return False
             if done is not True:
-                what = f"a limb jumps on the path ({jump:.1f} x a joint's rate in a tick)" if done is None else \
-                    f"loaded a hand to {done:.2f} of grip_force"
-                if not self._retry(rec, f"balancing for {e} to {m.target}: {what}"):
+                what = f"a limb jumps on the path ({jump:.1f} x a joint's rate in a tick)" if done is None else done
+                if not self._retry(rec, f"balancing for {e} to {m.target}: {what}", tries):
                     return False
                 planner = self.careful if done is None else self.planner  # a jump: an arm folded to its limit
                 continue
@@ -485,11 +488,11 @@ class StanceFollower:
                                                       torso_reach)
             if jump > JUMP:
                 if not self._retry(rec, f"the path of {e} to {m.target} jumps a limb ({jump:.1f} x a joint's "
-                                        f"rate in a tick) by every way tried: refused before letting go"):
+                                        f"rate in a tick) by every way tried: refused before letting go", tries):
                     return False
                 planner = self.careful
                 continue
-            if not in_range and rec.retries < self.options.retries:
+            if not in_range and rec.retries < tries:
                 # a supporting limb leaves its range on the way (the servos would squeeze the body
                 # between its holds there): balance anew; the last try goes on, watched by back_off
                 rec.retries += 1
@@ -499,7 +502,8 @@ class StanceFollower:
                 if not (yield from self._tick(self.q, self.root)):
                     return False
             self.stance.pop(e, None)
-            done = yield from self._follow(q, root, after_tick=move_foot, back_off=True, after_retrace=move_back)
+            done = yield from self._follow(q, root, after_tick=move_foot, back_off=True, after_retrace=move_back,
+                                           moving=e, slide=slide)
             if done is False:
                 return False
             if done is True:
@@ -512,7 +516,7 @@ class StanceFollower:
                     return False
                 what = f"{e} did not reach {m.target}"
             else:
-                what = f"reaching for {e} to {m.target}: loaded a hand to {done:.2f} of grip_force"
+                what = f"reaching for {e} to {m.target}: {done}"
             # a hand loaded past back_off while the limb was in the air, or the limb short of its hold:
             # the body has retraced the reach, the limb goes back onto its hold, and the move is tried
             # again from a new balance
@@ -526,7 +530,7 @@ class StanceFollower:
                 rec.stuck = True
                 self.run_record.reason = f"stuck: {what}, and it did not get back onto {m.source}"
                 return False
-            if not self._retry(rec, what):
+            if not self._retry(rec, what, tries):
                 return False
             planner = self.planner
         if goal is None:
@@ -536,17 +540,19 @@ class StanceFollower:
         rec.reached = True
         return (yield from self._seat(free))
 
-    def _off_centre(self, moving: str, skip: set[str]) -> list[str]:
-        """The standing feet but ``moving`` and ``skip`` further than ``reseat`` along their ledges
+    def _off_centre(self, moving: str, skip: set[str], limit: float) -> list[str]:
+        """The standing feet but ``moving`` and ``skip`` further than ``limit`` along their ledges
         from their holds' centres."""
         return [f for f, hold in self.stance.items() if f in self.body.agent.feet and f != moving and f not in skip
-                and abs(float(self.body.effector_position(f)[0]) - float(self.hold(hold)[0])) > self.options.reseat]
+                and abs(float(self.body.effector_position(f)[0]) - float(self.hold(hold)[0])) > limit]
 
     def _reseat(self, f: str, move: MoveRecord) -> Ticks:
         """Put a standing foot that has slid along its ledge back on its hold's centre before
         ``move`` goes on: a move of the foot from its hold onto the same hold (balance over the other
-        limbs, lift, down onto the centre). True when it is back; None when it was refused before
-        the foot lifted (the move goes on without it); False when the climb has ended."""
+        limbs, lift, down onto the centre), tried once: a hand loaded past ``back_off`` or the other
+        foot sliding past ``reseat_slide`` retraces it. True when the foot is back on the centre;
+        None when the re-seat was refused and the foot is on its hold (the move goes on without it);
+        False when the climb has ended."""
         hold = self.stance[f]
         rec = MoveRecord(f, hold, hold)
         done = yield from self._move(StanceMove(f, hold, hold), rec)
@@ -560,9 +566,9 @@ class StanceFollower:
         self.run_record.reason = None
         return None
 
-    def _retry(self, rec: MoveRecord, what: str) -> bool:
-        """Count a try of the move; False (the move refused, ``what`` its reason) after ``retries``."""
-        if rec.retries >= self.options.retries:
+    def _retry(self, rec: MoveRecord, what: str, tries: int) -> bool:
+        """Count a try of the move; False (the move refused, ``what`` its reason) after ``tries``."""
+        if rec.retries >= tries:
             rec.stuck = True
             self.run_record.reason = f"stuck: {what}, {rec.retries + 1} tries"
             return False

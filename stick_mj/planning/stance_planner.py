@@ -103,6 +103,10 @@ class StanceOptions:
     """A standing foot further than this from its hold's centre (along the ledge) before a move is
     lifted and put back on the centre first, m: feet slide 1-2 cm along their ledges in most moves
     and nothing else brings them back, so they walk to the ledge's end and off it."""
+    reseat_slide: float = 0.03
+    """A re-seat whose balance or lift slides the other standing foot further than this from its
+    hold's centre is retraced and given up (the move goes on without it), m: the balance puts the
+    COM over that foot, which can slide out 4-6 cm (the ladder, climb seed 19: to 6 cm)."""
 
     def __post_init__(self) -> None:
         check_stance_sampler(self.sampler)
@@ -117,7 +121,8 @@ class StanceOptions:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
                 raise field_error(PlannerError, "stance options", name, value, "must be 0-1 rad")
         for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction",
-                     "torso_speed", "turn_speed", "effector_speed", "lift", "foot_edge", "reseat"):
+                     "torso_speed", "turn_speed", "effector_speed", "lift", "foot_edge", "reseat",
+                     "reseat_slide"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "stance options", name, value, "must be a positive finite number")
