@@ -117,6 +117,25 @@ def test_the_native_episodes_follow_the_planner(holding, activation):
     assert a.reached.sum() >= 10 and abs(int(a.reached.sum()) - int(b.reached.sum())) <= 3
 
 
+@pytest.mark.parametrize("holding, activation", [("left", "leaky_relu"), ("right", "relu")])
+def test_the_native_episodes_equal_the_planner_s_to_float32_rounding_before_they_drift(holding, activation):
+    """Over an episode's first 10 ticks (before float32 rounding compounds into different
+    trajectories), every episode of the C kernels has the numpy planner's reward and final hand
+    distance to a few float32 roundings (measured: 6e-9 relative, 6e-8 m; the bound is 1e-6), and
+    the same tick of reach: a change of either implementation's maths shows here."""
+    evs = {k: NeckEvaluator(two_arm(), holding, activation, EpisodeConfig(ticks=10, samples=4000, kernel=k))
+           for k in ("planner", "native")}
+    thetas = np.random.default_rng(7).normal(size=(12, n_params(6)))
+    goals, q0 = evs["native"].sample(20, np.random.default_rng(8))
+    necks = evs["native"].neck_goals(thetas, goals).reshape(-1, 2)
+    hands, starts = np.tile(goals, (12, 1)), np.tile(q0, (12, 1))
+    out = {k: ev.rollout(necks, hands, starts, np.random.default_rng(9)) for k, ev in evs.items()}
+    a, b = out["planner"], out["native"]
+    np.testing.assert_allclose(b.reward, a.reward, rtol=1e-6)
+    np.testing.assert_allclose(b.hand_distance, a.hand_distance, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(b.first_reach, a.first_reach)
+
+
 def test_the_native_ranking_is_the_argmin_of_the_sampling_cost():
     """stick_rank_shared against the same cost in float64: the least cost to rounding, the
     first of equal costs (numpy's argmin), and samples after the last whole group of 8."""
