@@ -15,7 +15,10 @@ ways, alternated round by round (``--rounds``; the best round of each is printed
 Figures are environment steps per second (``envs x steps / wall``) and their ratios to *loop*
 (the target: >= 1.6x the sequential rate on 2 cores), and the CPU time of an environment step
 (all threads and worker processes). The load average is printed (the machine is shared: a busy
-core takes from the parallel ways' gain, not from their CPU time).
+core takes from the parallel ways' gain, not from their CPU time). For *procs* also its CPU
+bound on free cores: the loop's CPU time over the busiest worker's plus the parent's (each
+worker's share runs on a core of its own; the parent waits in the pipes), the speed-up the
+processes would give were a core free for each of them.
 """
 
 from __future__ import annotations
@@ -63,11 +66,14 @@ def rates(domain: str, task: str, *, envs: int, threads: int, processes: int, st
     clock, workers = time.perf_counter, [worker.pid for worker in procs._workers]
     for name, env in (("procs", procs), ("vector", vector), ("sync", sync)):
         env.reset(seed=0)
-        start, cpu = clock(), time.process_time() + _cpu_seconds(workers)
+        start, cpu, shares = clock(), time.process_time(), [_cpu_seconds([pid]) for pid in workers]
         for action in actions:
             env.step(action)
-        wall, cpu = clock() - start, time.process_time() + _cpu_seconds(workers) - cpu
-        out[name] = (envs * steps / wall, 1e6 * cpu / (envs * steps))
+        wall, cpu = clock() - start, time.process_time() - cpu
+        shares = [_cpu_seconds([pid]) - share for pid, share in zip(workers, shares, strict=True)]
+        out[name] = (envs * steps / wall, 1e6 * (cpu + sum(shares)) / (envs * steps))
+        if name == "procs":
+            critical = 1e6 * (cpu + max(shares)) / (envs * steps)
     procs.close()
     for i, env in enumerate(singles):
         env.reset(seed=i)
@@ -78,6 +84,7 @@ def rates(domain: str, task: str, *, envs: int, threads: int, processes: int, st
             if terminated or truncated:
                 env.reset()
     out["loop"] = (envs * steps / (clock() - start), 1e6 * (time.process_time() - cpu) / (envs * steps))
+    out["procs_bound"] = (out["loop"][1] / critical, critical)
     return out
 
 
@@ -109,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in WAYS:
         print(f"{name:8} {best[name][0]:>11.0f} {best[name][0] / best['loop'][0]:>6.2f}x {best[name][1]:>11.0f}   "
               + " ".join(f"{r[name][0]:.0f}" for r in rounds))
+    print("procs' CPU bound on free cores (loop CPU / (busiest worker + parent) per env step): "
+          + " ".join(f"{r['procs_bound'][0]:.2f}x ({r['procs_bound'][1]:.0f} us)" for r in rounds))
     print(f"(load average {load:.1f} before, {os.getloadavg()[0]:.1f} after, on {os.cpu_count()} cores, "
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})")
     return 0
