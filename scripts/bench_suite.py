@@ -1,7 +1,7 @@
 """Environment speed of the task suite against its MuJoCo bound.
 
     nice -n 10 .venv/bin/python scripts/bench_suite.py [--tasks chain4/reach two_arm/reach] [--steps 10000]
-        [--phases] [--bound-first] [--grip weld|pin|hand]
+        [--phases] [--bound-first] [--grip weld|pin|hand] [--clock wall|cpu]
 
 For each task a uniform random policy steps the environment; interleaved call by call, the
 *same-state* bound runs the step's ``n_sub_steps`` ``mj_step`` s on a shadow copy of the
@@ -12,8 +12,10 @@ its share of the resets (one per episode), and so does the bound: a reset's own 
 (``mj_resetData``, the reset state written, ``mj_forward``) on the shadow. env / bound is the share
 of MuJoCo's speed the loop keeps (target >= 80% of the same-state bound), step / bound the same
 without the resets on either side; ``ep steps`` the random policy's mean episode. ``--phases``
-times the calls of ``control.Environment.step`` one by one. The call order, ``--bound-first``
-and the figures: docs/rl.md, "Env speed".
+times the calls of ``control.Environment.step`` one by one. ``--clock cpu`` times every call by
+the thread's CPU time instead of the wall clock: on a host other sessions load, a call the
+scheduler preempts keeps its own time (both sides pay the caches the others share). The call
+order, ``--bound-first`` and the figures: docs/rl.md, "Env speed".
 """
 
 from __future__ import annotations
@@ -32,12 +34,16 @@ import mujoco  # noqa: E402
 from stick_mj.world.grips import GRIPS  # noqa: E402
 from tasks import suite  # noqa: E402
 
+CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 
-def bench(domain: str, task: str, steps: int, bound_first: bool = False, grip: str = "weld") -> dict[str, np.ndarray]:
+
+def bench(domain: str, task: str, steps: int, bound_first: bool = False, grip: str = "weld",
+          clock: str = "wall") -> dict[str, np.ndarray]:
     """Seconds of every call (``step``, ``reset``, ``bound``: same state, ``idle``: idle copy) and
     the constraint rows of the environment's and the idle copy's states (``nefc``, ``idle_nefc``);
     ``bound_first``: the same-state bound is timed before the environment's step; ``grip``: the
-    tasks' grip kind (a limited one runs the breaking rule after every physics step)."""
+    tasks' grip kind (a limited one runs the breaking rule after every physics step); ``clock``:
+    of :data:`CLOCKS`."""
     env = suite.load(domain, task, task_kwargs={"random": 0, "grip": grip})
     spec = env.action_spec()
     actions = np.random.RandomState(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape)).astype(spec.dtype)
@@ -48,7 +54,7 @@ def bench(domain: str, task: str, steps: int, bound_first: bool = False, grip: s
     idle.set_control(np.zeros(m.nu))
     shadow = mujoco.MjData(m)
     out = {name: [] for name in ("step", "reset", "bound", "reset_bound", "idle", "nefc", "idle_nefc", "episode")}
-    clock = time.perf_counter
+    clock = CLOCKS[clock]
     time_step = env.reset()
     steps = 0
     for action in actions:
@@ -90,7 +96,7 @@ def bench(domain: str, task: str, steps: int, bound_first: bool = False, grip: s
 PHASES = ("before_step", "physics.step", "after_step", "get_reward", "get_observation", "get_termination")
 
 
-def phases(domain: str, task: str, steps: int, grip: str = "weld") -> dict[str, float]:
+def phases(domain: str, task: str, steps: int, grip: str = "weld", clock: str = "wall") -> dict[str, float]:
     """Median seconds of each call of a control step (``PHASES``), made in ``control.Environment.step``'s order."""
     env = suite.load(domain, task, task_kwargs={"random": 0, "grip": grip})
     spec = env.action_spec()
@@ -101,7 +107,7 @@ def phases(domain: str, task: str, steps: int, grip: str = "weld") -> dict[str, 
              lambda a: climb.after_step(physics), lambda a: climb.get_reward(physics),
              lambda a: climb.get_observation(physics), lambda a: climb.get_termination(physics))
     times = np.empty((steps, len(calls)))
-    clock = time.perf_counter
+    clock = CLOCKS[clock]
     env.reset()
     for k, action in enumerate(actions):
         for j, call in enumerate(calls):
@@ -121,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--phases", action="store_true", help="also time each call of a step (medians, us)")
     parser.add_argument("--bound-first", action="store_true", help="time the same-state bound before the env's step")
     parser.add_argument("--grip", choices=GRIPS, default="weld", help="the tasks' grip kind (default: weld)")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
+                        help="time calls by the wall clock or the thread's CPU time (default: wall)")
     args = parser.parse_args(argv)
     if args.steps < 1:
         print(f"bench_suite: error: --steps: {args.steps} must be positive", file=sys.stderr)
@@ -136,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{'p10 bound':>9} {'idle bound':>10} {'env/idle':>8} {'nefc':>5} {'idle nefc':>9} {'ep steps':>8} "
           f"{'reset ms':>8} {'its bound':>9}")
     for domain, task in pairs:
-        t = bench(domain, task, args.steps, args.bound_first, args.grip)
+        t = bench(domain, task, args.steps, args.bound_first, args.grip, args.clock)
         # an RL loop's rate: a step plus its share of the resets (one per episode); the bound's too
         share = len(t["reset"]) / len(t["step"])
         reset, reset_bound = (float(np.median(t[k])) if len(t[k]) else 0.0 for k in ("reset", "reset_bound"))
@@ -150,14 +158,14 @@ def main(argv: list[str] | None = None) -> int:
               f"{t['nefc'].mean():>5.1f} {t['idle_nefc'].mean():>9.1f} {episode:>8.1f} {1e3 * reset:>8.2f} "
               f"{1e3 * reset_bound:>9.3f}")
     order = "before" if args.bound_first else "after"
-    print(f"({args.grip} grips; medians of {args.steps} calls each, timed one by one; "
+    print(f"({args.grip} grips; medians of {args.steps} calls each, timed one by one by {args.clock} time; "
           f"bound: the same state's mj_steps, timed {order} "
           f"the env's step; p10: the fastest tenth; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, "
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})")
     if args.phases:
         print(f"\n{'task (us per call)':24} " + " ".join(f"{name:>15}" for name in PHASES))
         for domain, task in pairs:
-            split = phases(domain, task, args.steps, args.grip)
+            split = phases(domain, task, args.steps, args.grip, args.clock)
             print(f"{domain + '/' + task:24} " + " ".join(f"{1e6 * split[name]:>15.1f}" for name in PHASES))
     return 0
 
