@@ -189,3 +189,33 @@ def test_a_swing_move_is_pumped_and_caught_at_its_turning_point(tmp_path):
     assert s["mpc_swing_catches"] == 1 and s["ticks"] < 400
     assert s["grip_breaks"] == 0 and s["falls"] == 0
     assert s["peak_grip_force"] <= s["grip_force"] and s["peak_grip_moment"] <= s["grip_torque"] + 1e-6
+
+
+def test_a_mantle_move_follows_the_hanging_climbers_legs():
+    """The ``mantle`` route's first move (0.38 m up: no hanging pose, no swing): the seed is the
+    hanging climber's mantle (fold, turn over the top, stand with the COM over the pivot and the
+    hand on the hold), the ramp candidate is its legs at the knots' times, and a rollout of it
+    tracks them more closely than the body held still."""
+    from stick_mj.climbers.hanging import LegPlanner
+    from stick_mj.climbers.hanging_poses import ORIGIN
+    from stick_mj.climbers.loop import run_climb
+
+    route = load_route("mantle")
+    body = make_body("physics", two_arm(), route, scene_options=SceneOptions(grip="hand"))
+    follower = MpcFollower(body, route, 0, FollowOptions(), MpcOptions(samples=8))
+    run_climb(follower, max_ticks=1)
+    legs, r = follower.mantle_path, body.rooting
+    assert legs is not None and len(legs) == 3 and follower.pump is None
+    stand = follower.seed_pose
+    assert float(r.com(stand, ORIGIN)[1]) > 0.0  # standing over the pivot
+    hand = r.point(stand, ORIGIN, r.effector_vertex[follower.reacher])
+    assert np.linalg.norm(hand - (follower.goal_point - body.actual_pose()[1])) < body.options.slack
+    candidates = follower._candidates()
+    ahead = follower._mantle_tick + follower.knot_times[1] / follower._tick_dt  # the second knot's tick
+    want = body.scene.ctrl_for(body.data, r, LegPlanner.path_pose(r, legs, ahead))
+    free = [a for e, (a, _) in follower._wrists.items() if e not in body.grips()]
+    keep = np.setdiff1d(np.arange(body.model.nu), free)
+    np.testing.assert_allclose(candidates[2, 1, keep], np.clip(want, follower._lo, follower._hi)[keep])
+    result = follower.rollouts.run(body.data, follower._controls(candidates, follower.rollouts))
+    error = follower._tracking_error(result)
+    assert error[2] < error[1]  # the legs' ramp against the body held still
