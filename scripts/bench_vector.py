@@ -16,9 +16,9 @@ Figures are environment steps per second (``envs x steps / wall``) and their rat
 (the target: >= 1.6x the sequential rate on 2 cores), and the CPU time of an environment step
 (all threads and worker processes). The load average is printed (the machine is shared: a busy
 core takes from the parallel ways' gain, not from their CPU time). For *procs* also its CPU
-bound on free cores: the loop's CPU time over the busiest worker's plus the parent's (each
-worker's share runs on a core of its own; the parent waits in the pipes), the speed-up the
-processes would give were a core free for each of them.
+bound on free cores: the loop's CPU time over the busiest process's (this one steps the first
+share, the workers the others, at the same time), the speed-up the processes would give were a
+core free for each of them.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def rates(domain: str, task: str, *, envs: int, threads: int, processes: int, st
         shares = [_cpu_seconds([pid]) - share for pid, share in zip(workers, shares, strict=True)]
         out[name] = (envs * steps / wall, 1e6 * (cpu + sum(shares)) / (envs * steps))
         if name == "procs":
-            critical = 1e6 * (cpu + max(shares)) / (envs * steps)
+            critical = 1e6 * max(cpu, *shares) / (envs * steps)
     procs.close()
     for i, env in enumerate(singles):
         env.reset(seed=i)
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in WAYS:
         print(f"{name:8} {best[name][0]:>11.0f} {best[name][0] / best['loop'][0]:>6.2f}x {best[name][1]:>11.0f}   "
               + " ".join(f"{r[name][0]:.0f}" for r in rounds))
-    print("procs' CPU bound on free cores (loop CPU / (busiest worker + parent) per env step): "
+    print("procs' CPU bound on free cores (loop CPU / the busiest process's, per env step): "
           + " ".join(f"{r['procs_bound'][0]:.2f}x ({r['procs_bound'][1]:.0f} us)" for r in rounds))
     print(f"(load average {load:.1f} before, {os.getloadavg()[0]:.1f} after, on {os.cpu_count()} cores, "
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})")

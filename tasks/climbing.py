@@ -213,6 +213,11 @@ class Climb(base.Task):
         return None
 
 
+_SET_ACTION = Climb.before_step
+"""Climb's ``before_step`` (``set_action``), which ``Environment.step`` makes in C with the physics
+step; a task that overrides it (or a patch of it) is called instead."""
+
+
 STILL_SPEED = 0.05
 """A move of a stance task starts only while the COM moves slower than this, m/s (a body at rest)."""
 START_SHIFT = 0.02
@@ -490,7 +495,7 @@ class Environment(control.Environment):
         if self._reset_next_step:
             return self.reset()
         task, physics = self._task, self._physics
-        if type(task).before_step is Climb.before_step:  # (set_action): with the step, one call into C
+        if type(task).before_step is _SET_ACTION:  # (Climb's own): with the step, one call into C
             physics.act_and_step(action, self._n_sub_steps)
         else:
             task.before_step(action, physics)

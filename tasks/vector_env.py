@@ -171,50 +171,69 @@ class _Shared:
             np.frombuffer(self.action_values, dtype=np.float32).reshape(n, self.nu)
 
 
+class _Share:
+    """Sub-environments ``indices`` of a :class:`SuiteProcessVectorEnv`, stepped one by one into
+    its shared outputs (in a worker process, or in the env's own)."""
+
+    def __init__(self, domain: str, task: str, indices: list[int], task_kwargs: dict | None,
+                 environment_kwargs: dict | None, shared: _Shared):
+        self.indices = indices
+        self.envs = [SuiteEnv(domain, task, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
+                     for _ in indices]
+        self._dm = [env.dm_env for env in self.envs]
+        self._views = shared.views()
+        self._autoreset = [False] * len(indices)
+
+    def reset(self, seeds: list[int | None], options: dict[str, Any] | None) -> list[dict]:
+        """Reset every environment of the share (``seeds``: one each); their reset infos."""
+        batch, infos = self._views[0], []
+        for k, (i, env, seed) in enumerate(zip(self.indices, self.envs, seeds, strict=True)):
+            obs, info = env.reset(seed=seed, options=options)
+            for key, value in obs.items():
+                batch[key][i] = value
+            infos.append(info)
+            self._autoreset[k] = False
+        return infos
+
+    def step(self) -> None:
+        """One step of every environment of the share on its shared action (a reset of those whose
+        episode ended at the last one)."""
+        batch, rewards, terminated, truncated, finished, actions = self._views
+        for k, (i, env) in enumerate(zip(self.indices, self.envs, strict=True)):
+            rewards[i] = terminated[i] = truncated[i] = finished[i] = 0.0
+            if self._autoreset[k]:
+                obs, _ = env.reset()
+                for key, value in obs.items():
+                    batch[key][i] = value
+            else:
+                dm = self._dm[k]
+                _record(dm.step(actions[i]), dm, i, batch, rewards, terminated, truncated, finished)
+            self._autoreset[k] = bool(terminated[i] or truncated[i])
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
 def _worker(domain: str, task: str, indices: list[int], task_kwargs: dict | None, environment_kwargs: dict | None,
             shared: _Shared, pipe) -> None:
-    """A :class:`SuiteProcessVectorEnv` worker: the sub-environments ``indices``, stepped one by one
-    on the commands of ``pipe`` (``("step", None)``, ``("reset", (seeds, options))``, ``("close", None)``);
-    it answers each with None, the reset's infos, or the exception a command raised."""
+    """A :class:`SuiteProcessVectorEnv` worker: the :class:`_Share` of ``indices``, on the commands of
+    ``pipe`` (``("step", None)``, ``("reset", (seeds, options))``, ``("close", None)``); it answers each
+    with None, the reset's infos, or the exception a command raised."""
     try:
-        envs = [SuiteEnv(domain, task, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
-                for _ in indices]
+        share = _Share(domain, task, indices, task_kwargs, environment_kwargs, shared)
         pipe.send(None)
     except Exception as error:  # (e.g. a bad task option: the parent raises it)
         pipe.send(error)
         return
-    dm = [env.dm_env for env in envs]
-    batch, rewards, terminated, truncated, finished, actions = shared.views()
-    autoreset = [False] * len(indices)
     while True:
         command, argument = pipe.recv()
         if command == "close":
-            for env in envs:
-                env.close()
+            share.close()
             pipe.send(None)
             return
         try:
-            if command == "reset":
-                seeds, options = argument
-                infos = []
-                for k, (i, env, seed) in enumerate(zip(indices, envs, seeds, strict=True)):
-                    obs, info = env.reset(seed=seed, options=options)
-                    for key, value in obs.items():
-                        batch[key][i] = value
-                    infos.append(info)
-                    autoreset[k] = False
-                pipe.send(infos)
-                continue
-            for k, (i, env) in enumerate(zip(indices, envs, strict=True)):
-                rewards[i] = terminated[i] = truncated[i] = finished[i] = 0.0
-                if autoreset[k]:
-                    obs, _ = env.reset()
-                    for key, value in obs.items():
-                        batch[key][i] = value
-                else:
-                    _record(dm[k].step(actions[i]), dm[k], i, batch, rewards, terminated, truncated, finished)
-                autoreset[k] = bool(terminated[i] or truncated[i])
-            pipe.send(None)
+            pipe.send(share.reset(*argument) if command == "reset" else share.step())
         except Exception as error:
             pipe.send(error)
 
@@ -223,9 +242,11 @@ DEAD_WORKER = "a worker process of the vector env ended (killed, or out of memor
 
 
 class SuiteProcessVectorEnv(VectorEnv):
-    """``num_envs`` copies of ``domain``/``task`` in ``processes`` worker processes, each stepping its
-    share of them one by one (Python's lock is per process, so each worker's Python, its resets
-    included, runs on a core of its own; :class:`SuiteVectorEnv` parallelises only the physics).
+    """``num_envs`` copies of ``domain``/``task`` in ``processes`` processes, this one and
+    ``processes - 1`` workers, each stepping its share of them one by one (Python's lock is per
+    process, so each share's Python, its resets included, runs on a core of its own;
+    :class:`SuiteVectorEnv` parallelises only the physics). This process steps the first share
+    while the workers step theirs: one wake-up per worker and step.
 
     The same API, seeds and episodes as :class:`SuiteVectorEnv` (sub-environment ``i`` seeded with
     ``seed + i``; autoreset ``NEXT_STEP``; ``infos["finished"]``); the actions and outputs go through
@@ -258,7 +279,7 @@ class SuiteProcessVectorEnv(VectorEnv):
          self._actions) = self._shared.views()
         self._shares = [share.tolist() for share in np.array_split(np.arange(num_envs), self.processes)]
         self._pipes, self._workers = [], []
-        for share in self._shares:
+        for share in self._shares[1:]:
             parent, child = ctx.Pipe()
             worker = ctx.Process(target=_worker, args=(domain, task, share, task_kwargs, environment_kwargs,
                                                        self._shared, child), daemon=True)
@@ -267,20 +288,29 @@ class SuiteProcessVectorEnv(VectorEnv):
             self._pipes.append(parent)
             self._workers.append(worker)
         self._autoreset = np.zeros(num_envs, dtype=bool)
+        self._own: _Share | None = None
         try:
+            self._own = _Share(domain, task, self._shares[0], task_kwargs, environment_kwargs, self._shared)
             self._answers()  # (each worker answers once its environments are built)
         except BaseException:
             self.close()
             raise
 
-    def _send(self, commands: list[tuple[str, Any]]) -> list:
-        """Each worker's command, then every worker's answer (:meth:`_answers`)."""
+    def _send(self, commands: list[tuple[str, Any]], own: Callable[[], Any]) -> list:
+        """Each worker's command, ``own()`` (the same for this process's share) meanwhile, then
+        every share's answer, this one's first (:meth:`_answers`; a worker's exception raised
+        before this process's)."""
         try:
             for pipe, command in zip(self._pipes, commands, strict=True):
                 pipe.send(command)
         except BrokenPipeError:
             raise RuntimeError(DEAD_WORKER) from None
-        return self._answers()
+        try:
+            mine = own()
+        except Exception:
+            self._answers()
+            raise
+        return [mine, *self._answers()]
 
     def _answers(self) -> list:
         """Every worker's answer to its last command (a worker's exception raised here)."""
@@ -298,7 +328,9 @@ class SuiteProcessVectorEnv(VectorEnv):
             else seed
         if len(seeds) != self.num_envs:
             raise ValueError(f"seed: {len(seeds)} seeds for {self.num_envs} environments")
-        answers = self._send([("reset", ([seeds[i] for i in share], options)) for share in self._shares])
+        mine = [seeds[i] for i in self._shares[0]]
+        answers = self._send([("reset", ([seeds[i] for i in share], options)) for share in self._shares[1:]],
+                             lambda: self._own.reset(mine, options))
         infos: dict = {}
         for share, answer in zip(self._shares, answers, strict=True):
             for i, info in zip(share, answer, strict=True):
@@ -310,7 +342,7 @@ class SuiteProcessVectorEnv(VectorEnv):
         """One step of every sub-environment (a reset of those whose episode ended at the last one);
         ``infos["finished"]`` as :meth:`SuiteVectorEnv.step`'s."""
         self._actions[:] = actions
-        self._send([("step", None)] * len(self._pipes))
+        self._send([("step", None)] * len(self._pipes), self._own.step)
         stepped = ~self._autoreset
         terminated, truncated = self._terminated.astype(bool), self._truncated.astype(bool)
         self._autoreset = terminated | truncated
@@ -318,6 +350,9 @@ class SuiteProcessVectorEnv(VectorEnv):
                 truncated, {"finished": self._finished.astype(bool), "_finished": stepped})
 
     def close_extras(self, **kwargs: Any) -> None:
+        own = getattr(self, "_own", None)
+        if own is not None:
+            own.close()
         for pipe, worker in zip(self._pipes, self._workers, strict=True):
             try:
                 pipe.send(("close", None))

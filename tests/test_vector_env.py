@@ -73,8 +73,8 @@ def test_a_worker_s_error_is_raised_in_the_parent_and_a_dead_worker_is_reported(
     monkeypatch.undo()
     vector = SuiteProcessVectorEnv("two_arm", "reach", 2, processes=2, context="fork")
     vector.reset(seed=0)
-    vector._workers[1].kill()
-    vector._workers[1].join()
+    vector._workers[0].kill()  # (the second share's: this process steps the first)
+    vector._workers[0].join()
     with pytest.raises(RuntimeError, match="worker process"):
         vector.step(vector.action_space.sample())
     vector.close()
