@@ -73,7 +73,7 @@ def rates(domain: str, task: str, *, envs: int, threads: int, processes: int, st
         shares = [_cpu_seconds([pid]) - share for pid, share in zip(workers, shares, strict=True)]
         out[name] = (envs * steps / wall, 1e6 * (cpu + sum(shares)) / (envs * steps))
         if name == "procs":
-            critical = 1e6 * max(cpu, *shares) / (envs * steps)
+            critical = 1e6 * max([cpu, *shares]) / (envs * steps)
     procs.close()
     for i, env in enumerate(singles):
         env.reset(seed=i)
