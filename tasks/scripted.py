@@ -32,6 +32,7 @@ the policy only waits for a limb to be let go of and reads where it stands.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import dm_env
@@ -319,7 +320,9 @@ class StancePolicy:
             raise field_error(PlannerError, "stance policy", "task", type(env.task).__name__,
                               "needs a stance task (a route with stances)")
         self.env, self.seed = env, seed
-        self.options = replace(options or StanceOptions(), sampler=controller)
+        # no re-seats: the environment lets go of the route's next limb only, so a foot lifted off
+        # the hold it stands on would wait for a release that never comes
+        self.options = replace(options or StanceOptions(), sampler=controller, reseat=math.inf)
         self.follower: StanceFollower | None = None
         self._climbing = False
         self._reference: np.ndarray | None = None

@@ -102,7 +102,8 @@ class StanceOptions:
     reseat: float = 0.02
     """A standing foot further than this from its hold's centre (along the ledge) before a move is
     lifted and put back on the centre first, m: feet slide 1-2 cm along their ledges in most moves
-    and nothing else brings them back, so they walk to the ledge's end and off it."""
+    and nothing else brings them back, so they walk to the ledge's end and off it. ``inf``: never
+    (the suite's stance tasks, whose rules let only the route's next limb go)."""
     reseat_slide: float = 0.03
     """A re-seat whose balance or lift slides the other standing foot further than this from its
     hold's centre is retraced and given up (the move goes on without it), m: the balance puts the
@@ -110,6 +111,8 @@ class StanceOptions:
 
     def __post_init__(self) -> None:
         check_stance_sampler(self.sampler)
+        if isinstance(self.reseat, bool) or not isinstance(self.reseat, (int, float)) or not self.reseat > 0:
+            raise field_error(PlannerError, "stance options", "reseat", self.reseat, "must be a positive number, m")
         for name in ("samples", "rounds", "check_best", "move_budget", "dwell_ticks"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -121,8 +124,7 @@ class StanceOptions:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
                 raise field_error(PlannerError, "stance options", name, value, "must be 0-1 rad")
         for name in ("torso_box", "trunk_box", "load_margin", "reach_share", "back_off", "friction",
-                     "torso_speed", "turn_speed", "effector_speed", "lift", "foot_edge", "reseat",
-                     "reseat_slide"):
+                     "torso_speed", "turn_speed", "effector_speed", "lift", "foot_edge", "reseat_slide"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
                 raise field_error(PlannerError, "stance options", name, value, "must be a positive finite number")
