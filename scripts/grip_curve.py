@@ -13,7 +13,13 @@ controllers under the default grip (``com_x_gain = com_y_gain = 0`` against the 
     .venv/bin/python scripts/grip_curve.py --seeds 1 --climbers mpc --agents chain4 --torques 0 0.25 --out results/c
 
 writes ``runs.csv``, ``table.md`` and ``grip_curve.png`` into ``--out`` (and prints the table);
-``--merge`` adds the rows of earlier runs (other seeds) to the tables, figure and ``runs.csv``.
+``--merge`` adds the rows of earlier runs (other seeds) to the tables, figure and ``runs.csv``;
+``--published FILE`` (a ``table.md`` of an earlier run, or a doc holding that table) adds the
+curves of lines with no runs here as that table has them, means over its seeds (the table says
+so beside the line, the figure draws them):
+
+    .venv/bin/python scripts/grip_curve.py --seeds 0 --out results/gc --merge results/c/runs.csv \
+        --published docs/physics.md
 """
 
 from __future__ import annotations
@@ -68,6 +74,7 @@ def main() -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--merge", type=Path, nargs="*", default=[], help="runs.csv files of other seeds")
+    parser.add_argument("--published", type=Path, help="a table.md (or doc) whose curves add the lines not run here")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--climbers", nargs="+", choices=sorted({c for c, _, _ in LINES}),
                         default=sorted({c for c, _, _ in LINES}), help="only these climbers' runs")
@@ -76,7 +83,7 @@ def main() -> int:
     parser.add_argument("--torques", nargs="+", type=float, default=list(TORQUES), metavar="N_M",
                         help=f"only these grip_torque values of the curve's ({', '.join(f'{t:g}' for t in TORQUES)})")
     args = parser.parse_args()
-    if args.seeds < (0 if args.merge else 1) or args.workers < 1 or args.first_seed < 0:
+    if args.seeds < (0 if args.merge or args.published else 1) or args.workers < 1 or args.first_seed < 0:
         print("grip_curve: --seeds (but for a merge) and --workers must be at least 1, --first-seed at least 0",
               file=sys.stderr)
         return 2
@@ -85,10 +92,11 @@ def main() -> int:
             print(f"grip_curve: --torques {t:g}: not one of the curve's {', '.join(f'{t:g}' for t in TORQUES)}",
                   file=sys.stderr)
             return 2
-    for path in args.merge:
-        if not path.is_file():
-            print(f"grip_curve: --merge {path}: no such file", file=sys.stderr)
+    for flag, path in [*(("--merge", p) for p in args.merge), ("--published", args.published)]:
+        if path is not None and not path.is_file():
+            print(f"grip_curve: {flag} {path}: no such file", file=sys.stderr)
             return 2
+    published = published_cells(args.published) if args.published else {}
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     if not args.out.parent.is_dir():
         print(f"grip_curve: --out {args.out}: parent folder does not exist", file=sys.stderr)
@@ -119,9 +127,9 @@ def main() -> int:
         writer = csv.DictWriter(f, FIELDS)
         writer.writeheader()
         writer.writerows(rows)
-    table = tables(rows)
+    table = tables(rows, published)
     (args.out / "table.md").write_text(table)
-    plot(rows, args.out / "grip_curve.png")
+    plot(rows, args.out / "grip_curve.png", published)
     print(table, end="")
     return 0
 
@@ -136,14 +144,33 @@ def parse(row: dict) -> dict:
     return out
 
 
+def published_cells(path: Path) -> dict[tuple[str, str, str], list[str]]:
+    """The curve table's lines in ``path`` (a ``table.md``, or a doc holding one): each line's
+    cells as printed (``mean (finished/runs)``, ``-`` where not run), the first table that has it."""
+    out: dict = {}
+    for line in path.read_text().splitlines():
+        parts = [p.strip() for p in line.strip().strip("|").split("|")]
+        if len(parts) != 2 + len(TORQUES) or len(parts[1].split()) != 2:
+            continue
+        key = (parts[0], *parts[1].split())
+        if key in LINES and key not in out:
+            out[key] = parts[2:]
+    return out
+
+
+def _published_mean(cell: str) -> float | None:
+    return None if cell == "-" else float(cell.split()[0])
+
+
 def mean_holds(rows: list[dict]) -> str:
     holds = [r["holds_reached"] for r in rows]
     finished = sum(r["holds_reached"] == r["holds_total"] for r in rows)
     return f"{sum(holds) / len(holds):.1f} ({finished}/{len(rows)})"
 
 
-def tables(rows: list[dict]) -> str:
+def tables(rows: list[dict], published: dict | None = None) -> str:
     curve = [r for r in rows if r["study"] == "curve"]
+    published = published or {}
     lines = ["Holds reached of 35, mean over the seeds (finished runs / runs), hand grip, standard route.", "",
              "| climber | agent controller | " + " | ".join(f"{t:g} N m" for t in TORQUES) + " |",
              "|---|---|" + "---|" * len(TORQUES)]
@@ -152,6 +179,8 @@ def tables(rows: list[dict]) -> str:
                   and r["grip_torque"] == t] for t in TORQUES]
         if any(cells):
             lines.append(f"| {c} | {a} {ctl} | " + " | ".join(mean_holds(x) if x else "-" for x in cells) + " |")
+        elif (c, a, ctl) in published:
+            lines.append(f"| {c} | {a} {ctl} (published) | " + " | ".join(published[c, a, ctl]) + " |")
     lines += ["", "COM-terms ablation, default hand grip: holds reached (finished), grip breaks, peak grip force (N).",
               "", "| climber | agent controller | report's COM gains | COM gains 0 |", "|---|---|---|---|"]
     for c, a, ctl in ABLATED:
@@ -168,7 +197,7 @@ def tables(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(rows: list[dict], path: Path) -> None:
+def plot(rows: list[dict], path: Path, published: dict | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,9 +209,12 @@ def plot(rows: list[dict], path: Path) -> None:
     for c, a, ctl in LINES:
         sel = [[r["holds_reached"] for r in rows if r["study"] == "curve" and r["climber"] == c
                 and (r["agent"], r["controller"]) == (a, ctl) and r["grip_torque"] == t] for t in TORQUES]
-        at = [k for k in x if sel[k]]  # a curve with limits not run is drawn where it was
+        means = [sum(s) / len(s) if s else None for s in sel]
+        if not any(sel) and (c, a, ctl) in (published or {}):
+            means = [_published_mean(cell) for cell in published[c, a, ctl]]
+        at = [k for k in x if means[k] is not None]  # a curve with limits not run is drawn where it was
         if at:
-            ax.plot(at, [sum(sel[k]) / len(sel[k]) for k in at], styles[c], marker="o", label=f"{c}: {a} {ctl}")
+            ax.plot(at, [means[k] for k in at], styles[c], marker="o", label=f"{c}: {a} {ctl}")
     ax.set_xticks(list(x), [f"{t:g}" for t in TORQUES])
     ax.set_xlabel("grip_torque, N m (hand grip)")
     ax.set_ylabel("holds reached (of 35)")
