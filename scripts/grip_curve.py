@@ -212,9 +212,9 @@ def plot(rows: list[dict], path: Path, published: dict | None = None) -> None:
         means = [sum(s) / len(s) if s else None for s in sel]
         if not any(sel) and (c, a, ctl) in (published or {}):
             means = [_published_mean(cell) for cell in published[c, a, ctl]]
-        at = [k for k in x if means[k] is not None]  # a curve with limits not run is drawn where it was
-        if at:
-            ax.plot(at, [means[k] for k in at], styles[c], marker="o", label=f"{c}: {a} {ctl}")
+        if any(m is not None for m in means):  # a limit not run is a gap in its curve
+            ax.plot(x, [float("nan") if m is None else m for m in means], styles[c], marker="o",
+                    label=f"{c}: {a} {ctl}")
     ax.set_xticks(list(x), [f"{t:g}" for t in TORQUES])
     ax.set_xlabel("grip_torque, N m (hand grip)")
     ax.set_ylabel("holds reached (of 35)")
