@@ -228,6 +228,32 @@ def test_the_training_scripts_report_outcomes_by_the_commands_rule(capsys):
     assert capsys.readouterr().out == "done\n"
 
 
+def test_a_reported_signal_is_not_raised_again_by_its_retry(monkeypatch, capsys):
+    """A signal that landed where its raise would be lost is sent again a moment later; if the
+    command reports it first (its exception became an error), the retry must not follow: it
+    raised again inside the report (a traceback after ``stick-mj: interrupted``)."""
+    from stick_mj.infra import interrupt
+    from stick_mj.infra.exceptions import StickMjError
+
+    losses = iter([True])
+    monkeypatch.setattr(interrupt, "_loses", lambda frame: next(losses, False))
+    monkeypatch.setattr(interrupt, "RETRY_SECONDS", 0.05)
+
+    def lost_in_an_import():
+        os.kill(os.getpid(), signal.SIGHUP)  # recorded, its raise put off (the patched _loses)
+        raise StickMjError("initialization failed")
+
+    assert interrupt.run_command("stick-mj", lost_in_an_import) == (128 + signal.SIGHUP, None)
+    assert capsys.readouterr().err == "stick-mj: interrupted\n"
+    late = []
+    previous = signal.signal(signal.SIGHUP, lambda signum, frame: late.append(signum))
+    try:
+        time.sleep(0.3)
+    finally:
+        signal.signal(signal.SIGHUP, previous)
+    assert late == []
+
+
 def test_a_signal_whose_exception_was_swallowed_still_stops_a_climb():
     """The handler's raise can land where Python ignores exceptions (a weakref callback of the
     import system): the signal is on record and the climb's next tick raises it."""

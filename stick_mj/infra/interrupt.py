@@ -78,11 +78,23 @@ def _handler(signum: int, frame: FrameType | None) -> None:
         return
     if _loses(frame):  # raise it a moment later, in ordinary code (another thread sends it again)
         _retrying.append(signum)
-        timer = threading.Timer(RETRY_SECONDS, signal.pthread_kill, (threading.main_thread().ident, signum))
+        timer = threading.Timer(RETRY_SECONDS, _resend, (signum,))
         timer.daemon = True
         timer.start()
         return
     raise Interrupted(signum)
+
+
+def _resend(signum: int) -> None:
+    if _retrying:  # not yet raised another way (:func:`_consume`)
+        signal.pthread_kill(threading.main_thread().ident, signum)
+
+
+def _consume() -> None:
+    """The first signal is being raised or reported: a retry of it still on its way is a second
+    signal (on record, not raised), so it cannot cut short the clean-up or the report it started
+    (a retried SIGHUP raised again inside ``run_command``'s own ``PROG: interrupted`` line)."""
+    _retrying.clear()
 
 
 def check() -> None:
@@ -91,6 +103,7 @@ def check() -> None:
     whose exceptions Python ignores (a weakref callback of the import system, "Exception ignored
     in ... _get_module_lock"), it was swallowed and a climb ran on after its SIGINT."""
     if _received and not _depth[0]:
+        _consume()
         raise Interrupted(_received[0])
 
 
@@ -138,9 +151,11 @@ def run_command(prog: str, job: Callable[[], T]) -> tuple[int, T | None]:
         except SystemExit as exc:
             return int(exc.code or 0), None
         except KeyboardInterrupt as exc:
+            _consume()
             print(f"{prog}: interrupted", file=sys.stderr)
             return exit_code(exc), None
         except Exception as exc:
+            _consume()
             if received():
                 print(f"{prog}: interrupted", file=sys.stderr)
                 return exit_code(), None
