@@ -94,6 +94,19 @@ def test_the_blocked_reward_equals_the_tick_by_tick_reward():
     assert (first > 0).sum() >= 2 and (first < 0).any()  # some reach (at different ticks), some do not
 
 
+def _planner_and_native_episodes(holding: str, activation: str, *, ticks: int):
+    """The same 240 seeded episodes (12 networks x 20 goals) run by the numpy planner and by the
+    C kernels: their two rollouts."""
+    evs = {k: NeckEvaluator(two_arm(), holding, activation, EpisodeConfig(ticks=ticks, samples=4000, kernel=k))
+           for k in ("planner", "native")}
+    thetas = np.random.default_rng(7).normal(size=(12, n_params(6)))
+    goals, q0 = evs["native"].sample(20, np.random.default_rng(8))
+    necks = evs["native"].neck_goals(thetas, goals).reshape(-1, 2)
+    hands, starts = np.tile(goals, (12, 1)), np.tile(q0, (12, 1))
+    out = {k: ev.rollout(necks, hands, starts, np.random.default_rng(9)) for k, ev in evs.items()}
+    return out["planner"], out["native"]
+
+
 @pytest.mark.parametrize("holding, activation", [("left", "leaky_relu"), ("right", "relu")])
 def test_the_native_episodes_follow_the_planner(holding, activation):
     """The C kernels (NPRS's ranking, the ticks and the reward) against the numpy planner they
@@ -102,14 +115,7 @@ def test_the_native_episodes_follow_the_planner(holding, activation):
     the ticks as float32 rounding does: the planner in float64 differs from the planner in
     float32 in more episodes than the kernels do (here 8 and 2 final hand distances by over
     1 mm; docs/policy.md, Speed)."""
-    evs = {k: NeckEvaluator(two_arm(), holding, activation, EpisodeConfig(ticks=120, samples=4000, kernel=k))
-           for k in ("planner", "native")}
-    thetas = np.random.default_rng(7).normal(size=(12, n_params(6)))
-    goals, q0 = evs["native"].sample(20, np.random.default_rng(8))
-    necks = evs["native"].neck_goals(thetas, goals).reshape(-1, 2)
-    hands, starts = np.tile(goals, (12, 1)), np.tile(q0, (12, 1))
-    out = {k: ev.rollout(necks, hands, starts, np.random.default_rng(9)) for k, ev in evs.items()}
-    a, b = out["planner"], out["native"]
+    a, b = _planner_and_native_episodes(holding, activation, ticks=120)
     assert (np.abs(a.reward - b.reward) <= 1e-4 * np.abs(a.reward)).mean() >= 0.95
     assert (np.abs(a.hand_distance - b.hand_distance) <= 1e-5).mean() >= 0.9
     assert (np.abs(a.hand_distance - b.hand_distance) <= 1e-3).mean() >= 0.97
@@ -123,14 +129,7 @@ def test_the_native_episodes_equal_the_planner_s_to_float32_rounding_before_they
     trajectories), every episode of the C kernels has the numpy planner's reward and final hand
     distance to a few float32 roundings (measured: 6e-9 relative, 6e-8 m; the bound is 1e-6), and
     the same tick of reach: a change of either implementation's maths shows here."""
-    evs = {k: NeckEvaluator(two_arm(), holding, activation, EpisodeConfig(ticks=10, samples=4000, kernel=k))
-           for k in ("planner", "native")}
-    thetas = np.random.default_rng(7).normal(size=(12, n_params(6)))
-    goals, q0 = evs["native"].sample(20, np.random.default_rng(8))
-    necks = evs["native"].neck_goals(thetas, goals).reshape(-1, 2)
-    hands, starts = np.tile(goals, (12, 1)), np.tile(q0, (12, 1))
-    out = {k: ev.rollout(necks, hands, starts, np.random.default_rng(9)) for k, ev in evs.items()}
-    a, b = out["planner"], out["native"]
+    a, b = _planner_and_native_episodes(holding, activation, ticks=10)
     np.testing.assert_allclose(b.reward, a.reward, rtol=1e-6)
     np.testing.assert_allclose(b.hand_distance, a.hand_distance, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(b.first_reach, a.first_reach)
